@@ -1,0 +1,54 @@
+cmake_minimum_required(VERSION 3.18)
+project(jointkin VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(JOINTKIN_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(JOINTKIN_NATIVE "Optimise for the build machine (-march=native)" OFF)
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_path(FCCP_INCLUDE_DIR libfccp/csv.h REQUIRED)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(JOINTKIN_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+file(GLOB_RECURSE JOINTKIN_CORE_SOURCES CONFIGURE_DEPENDS src/jointkin/*.cpp)
+add_library(jointkin_core STATIC ${JOINTKIN_CORE_SOURCES})
+add_library(jointkin::core ALIAS jointkin_core)
+target_include_directories(jointkin_core PUBLIC src)
+target_include_directories(jointkin_core SYSTEM PRIVATE ${FCCP_INCLUDE_DIR})
+target_compile_definitions(jointkin_core PUBLIC JOINTKIN_VERSION="${PROJECT_VERSION}")
+target_link_libraries(jointkin_core PUBLIC Eigen3::Eigen Ceres::ceres spdlog::spdlog Threads::Threads)
+
+# fast-cpp-csv-parser copies file names with strncpy into fixed buffers.
+set_source_files_properties(src/jointkin/io/trial_csv.cpp PROPERTIES COMPILE_OPTIONS -Wno-stringop-truncation)
+
+file(GLOB JOINTKIN_APP_SOURCES CONFIGURE_DEPENDS apps/jointkin/*.cpp)
+add_executable(jointkin ${JOINTKIN_APP_SOURCES})
+target_link_libraries(jointkin PRIVATE jointkin::core CLI11::CLI11)
+
+if(JOINTKIN_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  file(GLOB JOINTKIN_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
+  add_executable(jointkin_tests ${JOINTKIN_TEST_SOURCES})
+  target_link_libraries(jointkin_tests PRIVATE jointkin::core GTest::gtest_main)
+  target_compile_definitions(jointkin_tests PRIVATE
+    JOINTKIN_EXE="$<TARGET_FILE:jointkin>"
+    JOINTKIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(jointkin_tests jointkin)
+  gtest_discover_tests(jointkin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endif()

@@ -1,0 +1,70 @@
+// jointkin simulate: two segments, one IMU each, with ground truth.
+#include <spdlog/spdlog.h>
+
+#include "common.hpp"
+#include "jointkin/simulate/motion.hpp"
+#include "jointkin/simulate/simulator.hpp"
+
+namespace jointkin::cli {
+
+Runner addSimulateCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "simulate",
+      "Simulate two rigid segments joined by a spherical joint, one IMU on each; writes "
+      "PREFIX.csv, PREFIX_ref.csv, PREFIX_truth.csv, PREFIX.json");
+  struct Opts {
+    sim::SimulationOptions s;
+    std::string prefix;
+    double gyr_noise = -1, acc_noise = -1, gyr_bias = -1, gyr_bias_rw = -1, acc_bias = -1;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("motion", o->s.motion, "gait | robot | arbitrary")
+      ->capture_default_str()
+      ->check(CLI::IsMember(sim::motionNames()));
+  cmd->add_option("-o,--output", o->prefix, "Output prefix (writes PREFIX.csv, ...)")->required();
+  cmd->add_option("--duration", o->s.duration_s, "Duration [s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--rate", o->s.rate_hz, "Sampling rate [Hz]")
+      ->capture_default_str()
+      ->check(CLI::Range(5.0, 10000.0));
+  cmd->add_option("--seed", o->s.seed, "Random seed (motion, mounting, noise)")
+      ->capture_default_str();
+  cmd->add_option("--static-seconds", o->s.static_s, "Still start [s]")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--speed", o->s.speed, "Speed factor of the motion")
+      ->capture_default_str()
+      ->check(CLI::Range(0.05, 10.0));
+  cmd->add_option("--grade", o->s.grade_name,
+                  "Sensor errors: ideal | good (gyro 0.003 rad/s, acc 0.03 m/s^2, bias 0.5 deg/s, "
+                  "rw 2e-5, acc bias 0.02) | consumer (0.01, 0.08, 1.5 deg/s, 2e-4, 0.1)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"ideal", "good", "consumer"}));
+  cmd->add_option("--gyr-noise", o->gyr_noise, "Override: gyro white noise std [rad/s]");
+  cmd->add_option("--acc-noise", o->acc_noise, "Override: accelerometer white noise std [m/s^2]");
+  cmd->add_option("--gyr-bias", o->gyr_bias, "Override: constant gyro bias per axis [rad/s]");
+  cmd->add_option("--gyr-bias-rw", o->gyr_bias_rw,
+                  "Override: gyro bias random walk [rad/s/sqrt(s)]");
+  cmd->add_option("--acc-bias", o->acc_bias, "Override: accelerometer bias per axis [m/s^2]");
+  cmd->add_option("--misalignment", o->s.misalignment_deg,
+                  "Angle of the reference bodies' misalignment to the sensors [deg]")
+      ->capture_default_str();
+  return [o]() {
+    sim::SimulationOptions s = o->s;
+    s.grade = sim::SensorGrade::named(s.grade_name);
+    if (o->gyr_noise >= 0) s.grade.gyr_noise = o->gyr_noise;
+    if (o->acc_noise >= 0) s.grade.acc_noise = o->acc_noise;
+    if (o->gyr_bias >= 0) s.grade.gyr_bias = o->gyr_bias;
+    if (o->gyr_bias_rw >= 0) s.grade.gyr_bias_rw = o->gyr_bias_rw;
+    if (o->acc_bias >= 0) s.grade.acc_bias = o->acc_bias;
+    const sim::Simulation result = sim::simulate(s);
+    sim::writeSimulation(result, o->prefix);
+    spdlog::info("simulated {} s of {} ({} samples at {} Hz, grade {})", s.duration_s, s.motion,
+                 result.trial.size(), s.rate_hz, s.grade_name);
+    spdlog::info("wrote {0}.csv, {0}_ref.csv, {0}_truth.csv, {0}.json", o->prefix);
+    return 0;
+  };
+}
+
+}  // namespace jointkin::cli

@@ -1,0 +1,32 @@
+// jointkin CLI: options and helpers shared by the subcommands.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/model/trial_check.hpp"
+
+namespace jointkin::cli {
+
+/// How a subcommand gets its trial: TRIAL.csv plus unit and timing options.
+struct TrialInput {
+  std::string path;
+  std::string acc_unit = "m/s2";
+  std::string gyr_unit = "rad/s";
+  bool resample = false;
+  double time_tolerance = 0.25;
+  double static_seconds = 0.0;
+
+  void addOptions(CLI::App* app);
+  /// Reads, validates and checks; logs the warnings. Throws InputError.
+  ImuTrial load(TrialCheck* check = nullptr) const;
+};
+
+/// A subcommand: registers itself and returns the function that runs it.
+using Runner = std::function<int()>;
+Runner addInfoCommand(CLI::App& app);
+Runner addSimulateCommand(CLI::App& app);
+
+}  // namespace jointkin::cli

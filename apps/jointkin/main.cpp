@@ -1,0 +1,68 @@
+// jointkin: drift-free 3-D joint angles from two IMUs (Weygers et al. 2020).
+//
+// Thin entry point: parses the command line, sets up logging on stderr, runs
+// one subcommand and maps outcomes to exit codes (CONVENTIONS.md):
+//   0 success, 1 estimation failed, 2 bad usage or bad input.
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <iostream>
+#include <map>
+
+#include "common.hpp"
+#include "jointkin/error.hpp"
+
+int main(int argc, char** argv) {
+  using namespace jointkin;
+  CLI::App app{
+      "jointkin: drift-free 3-D joint angles from two body-worn IMUs (accelerometer + "
+      "gyroscope) on adjacent segments, after Weygers et al., IEEE Sensors J. 2020.",
+      "jointkin"};
+  app.set_version_flag("--version", std::string("jointkin ") + JOINTKIN_VERSION);
+  int verbosity = 0;
+  bool quiet = false;
+  app.add_flag("-v,--verbose", verbosity, "More log output on stderr (-vv: trace)");
+  app.add_flag("-q,--quiet", quiet, "Only errors on stderr");
+  app.require_subcommand(1);
+  app.fallthrough();
+
+  std::map<std::string, cli::Runner> runners;
+  runners["info"] = cli::addInfoCommand(app);
+  runners["simulate"] = cli::addSimulateCommand(app);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+
+  auto logger = spdlog::stderr_color_mt("jointkin");
+  logger->set_pattern("jointkin: %^%l%$: %v");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(quiet ? spdlog::level::err
+                          : verbosity >= 2 ? spdlog::level::trace
+                          : verbosity == 1 ? spdlog::level::debug
+                                           : spdlog::level::info);
+
+  const std::string name = app.get_subcommands().front()->get_name();
+  try {
+    return runners.at(name)();
+  } catch (const InputError& e) {
+    spdlog::error("{}", e.what());
+    return 2;
+  } catch (const EstimationError& e) {
+    spdlog::error("estimation failed: {}", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    spdlog::error("internal error: {}", e.what());
+    return 1;
+  }
+}

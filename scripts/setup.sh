@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Installs what jointkin needs from Debian packages; quick and silent when
+# everything is already there (checks with dpkg before calling apt-get).
+set -euo pipefail
+
+packages=(cmake g++ make libeigen3-dev libceres-dev libcli11-dev libspdlog-dev libfccp-dev
+          libgtest-dev python3-numpy python3-scipy python3-matplotlib)
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+if ((${#missing[@]} == 0)); then
+  exit 0
+fi
+sudo=""
+if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
+echo "setup: installing ${missing[*]}" >&2
+$sudo apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2

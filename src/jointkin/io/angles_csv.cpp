@@ -1,0 +1,98 @@
+#include "jointkin/io/angles_csv.hpp"
+
+#include <cmath>
+#include <fstream>
+
+#include "jointkin/error.hpp"
+#include "jointkin/io/output_file.hpp"
+#include "jointkin/io/text_file.hpp"
+
+namespace jointkin {
+
+std::string formatAnglesCsv(const AnglesTable& table) {
+  std::string out;
+  out.reserve(table.t.size() * 130 + 128);
+  out += "t,q_w,q_x,q_y,q_z";
+  for (int a : table.euler.axes) out += std::string(",angle_") + char('x' + a) + "_deg";
+  const bool sigma = !table.sigma_rad.empty();
+  if (sigma) {
+    for (int a : table.euler.axes) out += std::string(",sigma_") + char('x' + a) + "_deg";
+  }
+  out += '\n';
+  for (std::size_t i = 0; i < table.t.size(); ++i) {
+    const Quat q = positiveW(table.q_S1S2[i].normalized());
+    const Vec3 e = eulerFromRotation(q.toRotationMatrix(), table.euler) * kDegPerRad;
+    appendNumber(out, table.t[i], 12);
+    for (double c : quatToWxyz(q)) {
+      out += ',';
+      appendNumber(out, c, 10);
+    }
+    for (int k = 0; k < 3; ++k) {
+      out += ',';
+      appendNumber(out, e[k], 10);
+    }
+    if (sigma) {
+      for (int k = 0; k < 3; ++k) {
+        out += ',';
+        appendNumber(out, table.sigma_rad[i][k] * kDegPerRad, 6);
+      }
+    }
+    out += '\n';
+  }
+  return out;
+}
+
+void writeAnglesCsv(const std::string& path, const AnglesTable& table) {
+  writeFileAtomically(path, formatAnglesCsv(table));
+}
+
+AnglesTable readAnglesCsv(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::string line;
+  long n = 0;
+  std::vector<std::string> names;
+  while (std::getline(in, line)) {
+    ++n;
+    if (n == 1) stripBom(line);
+    if (line.empty() || line[0] == '#' || line == "\r") continue;
+    names = splitFields(line);
+    break;
+  }
+  if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
+  const char* need[] = {"t", "q_w", "q_x", "q_y", "q_z"};
+  int idx[5];
+  for (int k = 0; k < 5; ++k) {
+    idx[k] = -1;
+    for (std::size_t j = 0; j < names.size(); ++j) {
+      if (names[j] == need[k]) idx[k] = static_cast<int>(j);
+    }
+    if (idx[k] < 0) {
+      throw InputError(path, n, 0, std::string("missing column '") + need[k] + "' in the header");
+    }
+  }
+  AnglesTable table;
+  while (std::getline(in, line)) {
+    ++n;
+    if (line.empty() || line[0] == '#' || line == "\r") continue;
+    const auto f = splitFields(line);
+    double v[5];
+    for (int k = 0; k < 5; ++k) {
+      const auto j = static_cast<std::size_t>(idx[k]);
+      if (j >= f.size()) {
+        throw InputError(path, n, static_cast<long>(f.size()) + 1, "truncated row");
+      }
+      if (!parseDouble(f[j].data(), f[j].data() + f[j].size(), v[k]) || !std::isfinite(v[k])) {
+        throw InputError(path, n, static_cast<long>(j) + 1,
+                         std::string("column '") + need[k] + "': not a finite number: '" + f[j] +
+                             "'");
+      }
+    }
+    table.t.push_back(v[0]);
+    table.q_S1S2.push_back(Quat(v[1], v[2], v[3], v[4]).normalized());
+  }
+  if (table.t.empty()) throw InputError(path, n, 0, "no data rows after the header");
+  return table;
+}
+
+}  // namespace jointkin

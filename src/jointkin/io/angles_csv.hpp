@@ -1,0 +1,34 @@
+// jointkin: the angles CSV of CONVENTIONS.md (output of smooth and filter).
+//
+//   t, q_w, q_x, q_y, q_z, angle_x_deg, angle_y_deg, angle_z_deg [, sigma_*_deg]
+//
+// q is q_S1S2 written with w >= 0; the angles are the intrinsic Euler angles
+// of R_S1S2 in the chosen sequence (default x-y'-z''), in degrees. With another
+// sequence the angle columns follow the sequence order (e.g. angle_z_deg first).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "jointkin/math/euler.hpp"
+#include "jointkin/math/quaternion.hpp"
+
+namespace jointkin {
+
+struct AnglesTable {
+  std::vector<double> t;        ///< time [s]
+  std::vector<Quat> q_S1S2;     ///< relative orientation per sample
+  std::vector<Vec3> sigma_rad;  ///< optional per-axis 1-sigma [rad]; empty = none
+  EulerSequence euler;          ///< sequence of the angle columns
+};
+
+/// Formats the table as CSV text.
+std::string formatAnglesCsv(const AnglesTable& table);
+
+/// Writes atomically ("-" = stdout); throws InputError when it cannot.
+void writeAnglesCsv(const std::string& path, const AnglesTable& table);
+
+/// Reads an angles CSV (columns by name; the quaternion columns are used).
+AnglesTable readAnglesCsv(const std::string& path);
+
+}  // namespace jointkin

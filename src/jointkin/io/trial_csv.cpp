@@ -1,0 +1,288 @@
+#include "jointkin/io/trial_csv.hpp"
+
+#include <libfccp/csv.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "jointkin/error.hpp"
+#include "jointkin/io/text_file.hpp"
+#include "jointkin/math/quaternion.hpp"
+
+namespace jointkin {
+
+namespace {
+
+constexpr int kNumColumns = 13;
+
+using TrialReader =
+    io::CSVReader<kNumColumns, io::trim_chars<' ', '\t'>, io::no_quote_escape<','>,
+                  io::throw_on_overflow, io::single_and_empty_line_comment<'#'>>;
+
+/// The header as the file has it: the first line that is not a comment or blank.
+struct HeaderScan {
+  long line = 0;
+  std::vector<std::string> names;
+};
+
+HeaderScan scanHeader(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  HeaderScan h;
+  std::string line;
+  long n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    if (n == 1) stripBom(line);
+    const auto b = line.find_first_not_of(" \t\r");
+    if (b == std::string::npos || line[b] == '#') continue;
+    h.line = n;
+    h.names = splitFields(line);
+    return h;
+  }
+  return h;
+}
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+}  // namespace
+
+const std::vector<std::string>& trialColumns() {
+  static const std::vector<std::string> cols = {
+      "t",      "acc1_x", "acc1_y", "acc1_z", "gyr1_x", "gyr1_y", "gyr1_z",
+      "acc2_x", "acc2_y", "acc2_z", "gyr2_x", "gyr2_y", "gyr2_z"};
+  return cols;
+}
+
+AccUnit parseAccUnit(const std::string& s) {
+  if (s == "m/s2" || s == "m/s^2" || s == "mps2") return AccUnit::MetersPerSecond2;
+  if (s == "g") return AccUnit::G;
+  throw InputError("--acc-unit", 0, 0, "unknown accelerometer unit '" + s + "' (use m/s2 or g)");
+}
+
+GyrUnit parseGyrUnit(const std::string& s) {
+  if (s == "rad/s") return GyrUnit::RadPerSecond;
+  if (s == "deg/s" || s == "dps") return GyrUnit::DegPerSecond;
+  throw InputError("--gyr-unit", 0, 0, "unknown gyroscope unit '" + s + "' (use rad/s or deg/s)");
+}
+
+ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
+                      TrialReadInfo* info) {
+  std::FILE* file = std::fopen(path.c_str(), "rb");
+  if (!file) {
+    throw InputError(path, 0, 0, std::string("cannot open file: ") + std::strerror(errno));
+  }
+  // Skip a UTF-8 byte-order mark (spreadsheet exports write one).
+  unsigned char bom[3] = {0, 0, 0};
+  const std::size_t got = std::fread(bom, 1, 3, file);
+  if (!(got == 3 && bom[0] == 0xEF && bom[1] == 0xBB && bom[2] == 0xBF)) std::rewind(file);
+
+  const HeaderScan header = scanHeader(path);
+  if (header.line == 0) {
+    std::fclose(file);
+    throw InputError(path, 0, 0, "empty file: no header and no data (expected a header line "
+                                 "with t, acc1_x, ..., gyr2_z)");
+  }
+  // 1-based file column of each required field, for messages.
+  const auto& cols = trialColumns();
+  std::vector<long> file_col(kNumColumns, 0);
+  for (int k = 0; k < kNumColumns; ++k) {
+    const auto it = std::find(header.names.begin(), header.names.end(), cols[k]);
+    if (it == header.names.end()) {
+      std::fclose(file);
+      // A header that is all numbers is data without a header.
+      double d;
+      const std::string& first = header.names.front();
+      if (parseDouble(first.data(), first.data() + first.size(), d)) {
+        throw InputError(path, header.line, 1,
+                         "no header: the first line is data; add the header line "
+                         "t,acc1_x,acc1_y,acc1_z,gyr1_x,...,gyr2_z");
+      }
+      throw InputError(path, header.line, 0, "missing column '" + cols[k] + "' in the header");
+    }
+    if (std::count(header.names.begin(), header.names.end(), cols[k]) > 1) {
+      std::fclose(file);
+      throw InputError(path, header.line,
+                       static_cast<long>(std::find(it + 1, header.names.end(), cols[k]) -
+                                         header.names.begin()) + 1,
+                       "column '" + cols[k] + "' appears twice in the header");
+    }
+    file_col[k] = static_cast<long>(it - header.names.begin()) + 1;
+  }
+
+  const double acc_scale = options.acc_unit == AccUnit::G ? kStandardGravity : 1.0;
+  const double gyr_scale = options.gyr_unit == GyrUnit::DegPerSecond ? kPi / 180.0 : 1.0;
+
+  ImuTrial trial;
+  trial.source = path;
+  std::vector<double> buf;  // 13 values per row, converted
+  buf.reserve(13 * 1024);
+  std::vector<long> lines;
+  try {
+    TrialReader reader(path, file);  // takes ownership of `file`
+    reader.read_header(io::ignore_extra_column, "t", "acc1_x", "acc1_y", "acc1_z", "gyr1_x",
+                       "gyr1_y", "gyr1_z", "acc2_x", "acc2_y", "acc2_z", "gyr2_x", "gyr2_y",
+                       "gyr2_z");
+    char* cell[kNumColumns];
+    while (reader.read_row(cell[0], cell[1], cell[2], cell[3], cell[4], cell[5], cell[6],
+                           cell[7], cell[8], cell[9], cell[10], cell[11], cell[12])) {
+      const long line = static_cast<long>(reader.get_file_line());
+      for (int k = 0; k < kNumColumns; ++k) {
+        double v;
+        const char* b = cell[k];
+        const char* e = b + std::strlen(b);
+        if (!parseDouble(b, e, v)) {
+          throw InputError(path, line, file_col[k],
+                           b == e ? "column '" + cols[k] + "': empty cell"
+                                  : "column '" + cols[k] + "': not a number: '" +
+                                        std::string(b, e) + "'");
+        }
+        if (!std::isfinite(v)) {
+          throw InputError(path, line, file_col[k],
+                           "column '" + cols[k] + "': non-finite value '" + std::string(b, e) +
+                               "' (NaN/inf are not allowed in a trial)");
+        }
+        if (k == 0) {
+          buf.push_back(v);
+        } else {
+          buf.push_back(v * ((k - 1) % 6 < 3 ? acc_scale : gyr_scale));
+        }
+      }
+      lines.push_back(line);
+    }
+  } catch (const io::error::too_few_columns& e) {
+    const std::string text = readFileLine(path, e.file_line);
+    const long have = static_cast<long>(splitFields(text).size());
+    throw InputError(path, e.file_line, have + 1,
+                     "truncated row: " + std::to_string(have) + " of " +
+                         std::to_string(header.names.size()) + " columns");
+  } catch (const io::error::too_many_columns& e) {
+    throw InputError(path, e.file_line, static_cast<long>(header.names.size()) + 1,
+                     "row has more columns than the header (" +
+                         std::to_string(header.names.size()) + ")");
+  } catch (const io::error::header_missing&) {
+    throw InputError(path, 0, 0, "empty file: no header");
+  } catch (const io::error::line_length_limit_exceeded& e) {
+    throw InputError(path, e.file_line, 0, "line too long (binary file?)");
+  } catch (const io::error::can_not_open_file&) {
+    throw InputError(path, 0, 0, "cannot open file");
+  } catch (const io::error::base& e) {
+    throw InputError(path, 0, 0, std::string("cannot read CSV: ") + e.what());
+  }
+
+  const std::size_t n = lines.size();
+  if (n == 0) {
+    throw InputError(path, header.line + 1, 0, "no data rows after the header");
+  }
+  trial.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double* r = &buf[13 * i];
+    const auto c = static_cast<Eigen::Index>(i);
+    trial.t[i] = r[0];
+    trial.acc1.col(c) << r[1], r[2], r[3];
+    trial.gyr1.col(c) << r[4], r[5], r[6];
+    trial.acc2.col(c) << r[7], r[8], r[9];
+    trial.gyr2.col(c) << r[10], r[11], r[12];
+  }
+  if (n < options.min_samples) {
+    throw InputError(path, lines.back(), 0,
+                     "too few samples: " + std::to_string(n) + " (at least " +
+                         std::to_string(options.min_samples) + " needed)");
+  }
+  validateTiming(trial, lines, options, info, file_col[0]);
+  return trial;
+}
+
+namespace {
+
+/// Linear interpolation of all channels onto a uniform grid with step dt.
+void resampleUniform(ImuTrial& trial, double dt) {
+  const std::size_t n_old = trial.size();
+  const double t0 = trial.t.front();
+  const auto n_new = static_cast<std::size_t>(std::floor((trial.t.back() - t0) / dt + 1e-9)) + 1;
+  ImuTrial out;
+  out.source = trial.source;
+  out.resize(n_new);
+  std::size_t j = 0;
+  for (std::size_t i = 0; i < n_new; ++i) {
+    const double ti = t0 + static_cast<double>(i) * dt;
+    while (j + 2 < n_old && trial.t[j + 1] <= ti) ++j;
+    const double w = std::clamp((ti - trial.t[j]) / (trial.t[j + 1] - trial.t[j]), 0.0, 1.0);
+    const auto a = static_cast<Eigen::Index>(j), b = a + 1, c = static_cast<Eigen::Index>(i);
+    out.t[i] = ti;
+    out.acc1.col(c) = (1 - w) * trial.acc1.col(a) + w * trial.acc1.col(b);
+    out.gyr1.col(c) = (1 - w) * trial.gyr1.col(a) + w * trial.gyr1.col(b);
+    out.acc2.col(c) = (1 - w) * trial.acc2.col(a) + w * trial.acc2.col(b);
+    out.gyr2.col(c) = (1 - w) * trial.gyr2.col(a) + w * trial.gyr2.col(b);
+  }
+  out.rate_hz = 1.0 / dt;
+  trial = std::move(out);
+}
+
+}  // namespace
+
+void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
+                    const TrialReadOptions& options, TrialReadInfo* info, long time_column) {
+  const std::string& path = trial.source;
+  const std::size_t n = trial.size();
+  auto lineOf = [&](std::size_t i) { return i < lines.size() ? lines[i] : 0L; };
+  for (std::size_t i = 1; i < n; ++i) {
+    if (!(trial.t[i] > trial.t[i - 1])) {
+      throw InputError(path, lineOf(i), time_column,
+                       "time is not strictly increasing: t = " + fmt(trial.t[i]) +
+                           " s after t = " + fmt(trial.t[i - 1]) + " s (line " +
+                           std::to_string(lineOf(i - 1)) + ")");
+    }
+  }
+  std::vector<double> dts(n - 1);
+  for (std::size_t i = 1; i < n; ++i) dts[i - 1] = trial.t[i] - trial.t[i - 1];
+  std::vector<double> sorted = dts;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  // Nominal step: the mean of the steps near the median (robust to gaps, and
+  // unbiased under jitter where the median alone can pick one of two modes).
+  const double median = sorted[sorted.size() / 2];
+  double sum = 0.0;
+  std::size_t count = 0;
+  for (double s : dts) {
+    if (s > 0.5 * median && s < 1.5 * median) {
+      sum += s;
+      ++count;
+    }
+  }
+  const double dt = count > 0 ? sum / static_cast<double>(count) : median;
+  trial.rate_hz = 1.0 / dt;
+
+  std::size_t bad = 0;
+  for (std::size_t i = 1; i < n; ++i) {
+    const double step = dts[i - 1];
+    if (std::abs(step - dt) <= options.time_tolerance * dt) continue;
+    ++bad;
+    if (options.resample) continue;
+    const std::string where = " between t = " + fmt(trial.t[i - 1]) + " s (line " +
+                              std::to_string(lineOf(i - 1)) + ") and t = " + fmt(trial.t[i]) +
+                              " s";
+    if (step > dt) {
+      const long missing = std::lround(step / dt) - 1;
+      throw InputError(path, lineOf(i), time_column,
+                       "gap in time of " + fmt(step) + " s (about " +
+                           std::to_string(std::max(1L, missing)) + " samples missing at " +
+                           fmt(trial.rate_hz) + " Hz)" + where +
+                           "; use --resample to interpolate");
+    }
+    throw InputError(path, lineOf(i), time_column,
+                     "irregular sampling: time step " + fmt(step) + " s against the trial's " +
+                         fmt(dt) + " s" + where + " (tolerance " +
+                         fmt(100 * options.time_tolerance) + " %); use --resample to interpolate");
+  }
+  if (info) info->resampled_gaps = bad;
+  if (options.resample && bad > 0) resampleUniform(trial, dt);
+}
+
+}  // namespace jointkin

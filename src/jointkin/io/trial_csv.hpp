@@ -1,0 +1,60 @@
+// jointkin: reading the trial CSV of CONVENTIONS.md.
+//
+// Columns are found by name in any order; extra columns are ignored; lines
+// starting with '#' (and blank lines) are skipped. Every problem is an
+// InputError naming the file, the line and the column.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "jointkin/model/imu_trial.hpp"
+
+namespace jointkin {
+
+enum class AccUnit { MetersPerSecond2, G };
+enum class GyrUnit { RadPerSecond, DegPerSecond };
+
+/// Standard gravity used for --acc-unit g [m/s^2].
+inline constexpr double kStandardGravity = 9.80665;
+
+struct TrialReadOptions {
+  AccUnit acc_unit = AccUnit::MetersPerSecond2;  ///< unit of acc* columns in the file
+  GyrUnit gyr_unit = GyrUnit::RadPerSecond;      ///< unit of gyr* columns in the file
+  /// Allowed deviation of a time step from the median step, as a fraction of
+  /// it (0.25: steps of 0.75..1.25 dt pass; larger ones are gaps).
+  double time_tolerance = 0.25;
+  /// Linearly interpolate gaps and jitter onto a uniform grid at the median
+  /// rate instead of rejecting them.
+  bool resample = false;
+  /// Fewer samples than this is an error.
+  std::size_t min_samples = 20;
+};
+
+/// The required column names, in canonical order.
+const std::vector<std::string>& trialColumns();
+
+/// What the reader noticed without failing (e.g. the number of samples
+/// filled in by resampling).
+struct TrialReadInfo {
+  std::size_t resampled_gaps = 0;   ///< time steps outside tolerance that were resampled
+  std::size_t comment_lines = 0;
+};
+
+/// Reads and validates a trial; throws InputError.
+ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options = {},
+                      TrialReadInfo* info = nullptr);
+
+/// Parses the unit options' spellings ("m/s2", "m/s^2", "g"; "rad/s", "deg/s").
+AccUnit parseAccUnit(const std::string& s);
+GyrUnit parseGyrUnit(const std::string& s);
+
+/// Validates the time column of an already-read trial (strictly increasing,
+/// uniform within tolerance) and sets rate_hz. `lines[k]` is the file line
+/// of sample k (for messages; may be empty). With options.resample, resamples
+/// instead of failing on gaps. Shared by all readers.
+void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
+                    const TrialReadOptions& options, TrialReadInfo* info,
+                    long time_column = 1);
+
+}  // namespace jointkin

@@ -1,0 +1,33 @@
+// jointkin: the in-memory two-IMU trial.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+namespace jointkin {
+
+/// Two IMUs sampled together at a uniform rate. Sensor 1 is on the proximal
+/// segment (S1, e.g. thigh), sensor 2 on the distal one (S2, e.g. shank).
+/// Column k of each 3xN matrix is sample k, in that sensor's own frame.
+struct ImuTrial {
+  std::string source;          ///< file name, for messages
+  std::vector<double> t;       ///< time [s], strictly increasing, uniform
+  Eigen::Matrix3Xd acc1, gyr1;  ///< S1 specific force [m/s^2], angular rate [rad/s]
+  Eigen::Matrix3Xd acc2, gyr2;  ///< S2 specific force [m/s^2], angular rate [rad/s]
+  double rate_hz = 0.0;        ///< sampling rate [Hz] (from the median time step)
+
+  std::size_t size() const { return t.size(); }
+  double dt() const { return 1.0 / rate_hz; }
+  double duration() const { return t.empty() ? 0.0 : t.back() - t.front(); }
+
+  void resize(std::size_t n) {
+    t.resize(n);
+    acc1.resize(3, static_cast<Eigen::Index>(n));
+    gyr1.resize(3, static_cast<Eigen::Index>(n));
+    acc2.resize(3, static_cast<Eigen::Index>(n));
+    gyr2.resize(3, static_cast<Eigen::Index>(n));
+  }
+};
+
+}  // namespace jointkin

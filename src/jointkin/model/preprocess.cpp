@@ -1,0 +1,194 @@
+#include "jointkin/model/preprocess.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace jointkin {
+
+namespace {
+
+/// Prefix sums of x and x^2 of the rows of m, for O(1) window mean/variance.
+struct PrefixStats {
+  Eigen::Matrix3Xd s, s2;
+  explicit PrefixStats(const Eigen::Matrix3Xd& m) : s(3, m.cols() + 1), s2(3, m.cols() + 1) {
+    s.col(0).setZero();
+    s2.col(0).setZero();
+    for (Eigen::Index i = 0; i < m.cols(); ++i) {
+      s.col(i + 1) = s.col(i) + m.col(i);
+      s2.col(i + 1) = s2.col(i) + m.col(i).cwiseAbs2();
+    }
+  }
+  Vec3 mean(Eigen::Index a, Eigen::Index b) const {
+    return (s.col(b) - s.col(a)) / static_cast<double>(b - a);
+  }
+  Vec3 stddev(Eigen::Index a, Eigen::Index b) const {
+    const double n = static_cast<double>(b - a);
+    const Vec3 m = mean(a, b);
+    return ((s2.col(b) - s2.col(a)) / n - m.cwiseAbs2()).cwiseMax(0.0).cwiseSqrt();
+  }
+};
+
+SensorStillStats sensorStats(const Eigen::Matrix3Xd& acc, const Eigen::Matrix3Xd& gyr,
+                             std::size_t begin, std::size_t end) {
+  SensorStillStats st;
+  const auto b = static_cast<Eigen::Index>(begin);
+  const auto n = static_cast<Eigen::Index>(end - begin);
+  const auto g = gyr.middleCols(b, n);
+  const auto a = acc.middleCols(b, n);
+  st.gyr_bias = g.rowwise().mean();
+  st.acc_mean = a.rowwise().mean();
+  const double denom = std::max<double>(1.0, static_cast<double>(n - 1));
+  st.gyr_noise_std = ((g.colwise() - st.gyr_bias).cwiseAbs2().rowwise().sum() / denom).cwiseSqrt();
+  st.acc_noise_std = ((a.colwise() - st.acc_mean).cwiseAbs2().rowwise().sum() / denom).cwiseSqrt();
+  st.acc_magnitude = st.acc_mean.norm();
+  return st;
+}
+
+}  // namespace
+
+std::vector<StillPeriod> findStillPeriods(const ImuTrial& trial, const StillOptions& opt) {
+  const auto n = static_cast<Eigen::Index>(trial.size());
+  const Eigen::Index w = std::max<Eigen::Index>(5, std::lround(opt.window_s * trial.rate_hz));
+  std::vector<StillPeriod> out;
+  if (n < w) return out;
+  const PrefixStats pa1(trial.acc1), pg1(trial.gyr1), pa2(trial.acc2), pg2(trial.gyr2);
+  // still[k]: the window [k, k+w) is still; a sample is still when any
+  // window containing it is.
+  std::vector<char> sample_still(static_cast<std::size_t>(n), 0);
+  for (Eigen::Index k = 0; k + w <= n; ++k) {
+    const bool still = pg1.stddev(k, k + w).maxCoeff() < opt.gyr_std_max &&
+                       pg2.stddev(k, k + w).maxCoeff() < opt.gyr_std_max &&
+                       pg1.mean(k, k + w).norm() < opt.gyr_mean_max &&
+                       pg2.mean(k, k + w).norm() < opt.gyr_mean_max &&
+                       pa1.stddev(k, k + w).maxCoeff() < opt.acc_std_max &&
+                       pa2.stddev(k, k + w).maxCoeff() < opt.acc_std_max;
+    if (still) std::fill(sample_still.begin() + k, sample_still.begin() + k + w, 1);
+  }
+  std::size_t i = 0;
+  const auto un = static_cast<std::size_t>(n);
+  while (i < un) {
+    if (!sample_still[i]) {
+      ++i;
+      continue;
+    }
+    std::size_t j = i;
+    while (j < un && sample_still[j]) ++j;
+    StillPeriod p;
+    p.begin = i;
+    p.end = j;
+    p.t_begin = trial.t[i];
+    p.t_end = trial.t[j - 1] + trial.dt();
+    if (p.duration() >= opt.min_duration_s) out.push_back(p);
+    i = j;
+  }
+  return out;
+}
+
+StillStats stillStats(const ImuTrial& trial, std::size_t begin, std::size_t end) {
+  StillStats st;
+  st.period.begin = begin;
+  st.period.end = end;
+  st.period.t_begin = trial.t[begin];
+  st.period.t_end = trial.t[end - 1] + trial.dt();
+  st.s1 = sensorStats(trial.acc1, trial.gyr1, begin, end);
+  st.s2 = sensorStats(trial.acc2, trial.gyr2, begin, end);
+  return st;
+}
+
+std::optional<StillStats> initialStill(const ImuTrial& trial, double static_seconds,
+                                       const StillOptions& opt) {
+  if (trial.size() < 2) return std::nullopt;
+  if (static_seconds > 0.0) {
+    std::size_t end = 0;
+    while (end < trial.size() && trial.t[end] < trial.t.front() + static_seconds - 1e-9) ++end;
+    if (end < 2) return std::nullopt;
+    return stillStats(trial, 0, end);
+  }
+  const auto periods = findStillPeriods(trial, opt);
+  if (periods.empty() || periods.front().t_begin > trial.t.front() + opt.initial_start_max_s) {
+    return std::nullopt;
+  }
+  // A detected period reaches up to a window into the first movement; leave
+  // that window out of the statistics (but keep at least half the period).
+  const StillPeriod& p = periods.front();
+  const auto w = static_cast<std::size_t>(std::lround(opt.window_s * trial.rate_hz));
+  const std::size_t len = p.end - p.begin;
+  const std::size_t end = p.end - std::min(w, len / 2);
+  StillStats st = stillStats(trial, p.begin, end);
+  st.period = p;
+  return st;
+}
+
+Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt) {
+  const Eigen::Index n = gyr.cols();
+  Eigen::Matrix3Xd dw(3, n);
+  if (n < 2) {
+    dw.setZero();
+    return dw;
+  }
+  const double k5 = 1.0 / (12.0 * dt);
+  for (Eigen::Index k = 2; k + 2 < n; ++k) {
+    dw.col(k) = (gyr.col(k - 2) - 8.0 * gyr.col(k - 1) + 8.0 * gyr.col(k + 1) - gyr.col(k + 2)) * k5;
+  }
+  const double k3 = 0.5 / dt;
+  if (n >= 3) {
+    dw.col(1) = (gyr.col(2) - gyr.col(0)) * k3;
+    dw.col(n - 2) = (gyr.col(n - 1) - gyr.col(n - 3)) * k3;
+  }
+  dw.col(0) = (gyr.col(1) - gyr.col(0)) / dt;
+  dw.col(n - 1) = (gyr.col(n - 1) - gyr.col(n - 2)) / dt;
+  return dw;
+}
+
+std::vector<std::string> unitWarnings(const ImuTrial& trial,
+                                      const std::optional<StillStats>& still) {
+  std::vector<std::string> w;
+  char buf[256];
+  // Gyroscope: human and robot motion stays below ~35 rad/s (2000 deg/s, the
+  // largest common full-scale range); a 99th percentile above 15 rad/s means
+  // the file is almost certainly in deg/s.
+  for (int s = 1; s <= 2; ++s) {
+    const Eigen::Matrix3Xd& g = s == 1 ? trial.gyr1 : trial.gyr2;
+    std::vector<double> norms(static_cast<std::size_t>(g.cols()));
+    for (Eigen::Index i = 0; i < g.cols(); ++i) norms[static_cast<std::size_t>(i)] = g.col(i).norm();
+    if (norms.empty()) continue;
+    const std::size_t k = norms.size() * 99 / 100;
+    std::nth_element(norms.begin(), norms.begin() + static_cast<long>(k), norms.end());
+    if (norms[k] > 15.0) {
+      std::snprintf(buf, sizeof buf,
+                    "gyr%d: 99th percentile of |rate| is %.1f, implausible in rad/s; "
+                    "if the file is in deg/s, use --gyr-unit deg/s",
+                    s, norms[k]);
+      w.emplace_back(buf);
+    }
+  }
+  // Accelerometer: at rest it reads |g| = 9.81 m/s^2; ~1 means the file is in g.
+  auto checkAcc = [&](int s, double mag) {
+    if (mag > 0.5 && mag < 1.5) {
+      std::snprintf(buf, sizeof buf,
+                    "acc%d: magnitude at rest is %.3f, which looks like units of g; "
+                    "use --acc-unit g",
+                    s, mag);
+      w.emplace_back(buf);
+    } else if (mag < 8.5 || mag > 11.0) {
+      std::snprintf(buf, sizeof buf,
+                    "acc%d: magnitude at rest is %.3f m/s^2, far from 9.81; check the "
+                    "accelerometer unit (--acc-unit m/s2|g) and calibration",
+                    s, mag);
+      w.emplace_back(buf);
+    }
+  };
+  if (still) {
+    checkAcc(1, still->s1.acc_magnitude);
+    checkAcc(2, still->s2.acc_magnitude);
+  } else if (trial.size() > 0) {
+    // No still period: the mean specific force over the trial is close to g
+    // for any bounded motion.
+    checkAcc(1, trial.acc1.rowwise().mean().norm());
+    checkAcc(2, trial.acc2.rowwise().mean().norm());
+  }
+  return w;
+}
+
+}  // namespace jointkin

@@ -1,0 +1,68 @@
+// jointkin: preprocessing shared by every estimator: still periods, gyro bias
+// and noise from the initial still period, angular acceleration.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "jointkin/math/quaternion.hpp"
+#include "jointkin/model/imu_trial.hpp"
+
+namespace jointkin {
+
+/// Thresholds for "both sensors are still".
+struct StillOptions {
+  double window_s = 0.25;        ///< moving window length [s]
+  double gyr_std_max = 0.035;    ///< max per-axis gyro std in the window [rad/s]
+  double gyr_mean_max = 0.15;    ///< max |mean gyro| in the window [rad/s] (bias included)
+  double acc_std_max = 0.25;     ///< max per-axis accelerometer std in the window [m/s^2]
+  double min_duration_s = 0.5;   ///< shorter still stretches are not reported [s]
+  double initial_start_max_s = 0.5;  ///< the initial still period must begin by then [s]
+};
+
+/// A still stretch: samples [begin, end).
+struct StillPeriod {
+  std::size_t begin = 0, end = 0;
+  double t_begin = 0.0, t_end = 0.0;
+  double duration() const { return t_end - t_begin; }
+};
+
+/// Statistics of one sensor over a still period.
+struct SensorStillStats {
+  Vec3 gyr_bias = Vec3::Zero();       ///< mean gyro [rad/s], in the sensor frame
+  Vec3 gyr_noise_std = Vec3::Zero();  ///< per-axis gyro std [rad/s]
+  Vec3 acc_mean = Vec3::Zero();       ///< mean specific force [m/s^2]
+  Vec3 acc_noise_std = Vec3::Zero();  ///< per-axis accelerometer std [m/s^2]
+  double acc_magnitude = 0.0;         ///< |acc_mean| [m/s^2]
+};
+
+/// Both sensors over the initial still period.
+struct StillStats {
+  /// The still period. When it was detected, the statistics leave out its
+  /// last window, which reaches into the first movement.
+  StillPeriod period;
+  SensorStillStats s1, s2;
+};
+
+/// All still stretches where both sensors are still, in time order.
+std::vector<StillPeriod> findStillPeriods(const ImuTrial& trial, const StillOptions& opt = {});
+
+/// Statistics of both sensors over samples [begin, end).
+StillStats stillStats(const ImuTrial& trial, std::size_t begin, std::size_t end);
+
+/// The initial still period: the first `static_seconds` of the trial when
+/// given (> 0), else the first detected still period when it begins within
+/// opt.initial_start_max_s of the start. nullopt when there is none.
+std::optional<StillStats> initialStill(const ImuTrial& trial, double static_seconds = 0.0,
+                                       const StillOptions& opt = {});
+
+/// Angular acceleration by the 5-point central difference
+///   dw[k] = (w[k-2] - 8 w[k-1] + 8 w[k+1] - w[k+2]) / (12 dt),
+/// 3-point central one sample from the ends and one-sided at the ends.
+Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt);
+
+/// Unit sanity checks; each warning names the option to use.
+std::vector<std::string> unitWarnings(const ImuTrial& trial, const std::optional<StillStats>& still);
+
+}  // namespace jointkin

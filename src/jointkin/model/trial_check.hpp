@@ -1,0 +1,29 @@
+// jointkin: the checks every estimation runs on a trial before it starts,
+// and the summary `jointkin info` prints.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "jointkin/io/json.hpp"
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/model/preprocess.hpp"
+
+namespace jointkin {
+
+struct TrialCheck {
+  std::vector<StillPeriod> still_periods;  ///< both sensors still
+  std::optional<StillStats> initial;       ///< initial still period, if any
+  std::vector<std::string> warnings;       ///< unit and set-up warnings
+};
+
+/// Finds still periods, the initial still period (the first `static_seconds`
+/// when > 0) and collects warnings (units, no initial still period, resampling).
+TrialCheck checkTrial(const ImuTrial& trial, double static_seconds = 0.0,
+                      const TrialReadInfo& read_info = {}, const StillOptions& opt = {});
+
+/// The JSON summary of `jointkin info`.
+json::Value trialSummaryJson(const ImuTrial& trial, const TrialCheck& check);
+
+}  // namespace jointkin

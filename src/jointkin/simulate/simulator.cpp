@@ -1,0 +1,216 @@
+#include "jointkin/simulate/simulator.hpp"
+
+#include <cmath>
+#include <random>
+
+#include "jointkin/error.hpp"
+#include "jointkin/io/output_file.hpp"
+#include "jointkin/simulate/motion.hpp"
+
+namespace jointkin::sim {
+
+SensorGrade SensorGrade::named(const std::string& name) {
+  SensorGrade g;
+  if (name == "ideal") return g;
+  if (name == "good") {
+    g.gyr_noise = 0.003;
+    g.acc_noise = 0.03;
+    g.gyr_bias = 0.5 * kRadPerDeg;
+    g.gyr_bias_rw = 2e-5;
+    g.acc_bias = 0.02;
+    return g;
+  }
+  if (name == "consumer") {
+    g.gyr_noise = 0.01;
+    g.acc_noise = 0.08;
+    g.gyr_bias = 1.5 * kRadPerDeg;
+    g.gyr_bias_rw = 2e-4;
+    g.acc_bias = 0.1;
+    return g;
+  }
+  throw InputError("--grade", 0, 0, "unknown sensor grade '" + name +
+                                        "' (use ideal, good or consumer)");
+}
+
+namespace {
+
+Quat randomRotation(std::mt19937_64& rng) {
+  std::normal_distribution<double> N(0.0, 1.0);
+  Quat q(N(rng), N(rng), N(rng), N(rng));
+  return positiveW(q.normalized());
+}
+
+Quat randomRotationOfAngle(std::mt19937_64& rng, double angle_rad) {
+  std::normal_distribution<double> N(0.0, 1.0);
+  const Vec3 axis = Vec3(N(rng), N(rng), N(rng)).normalized();
+  return quatExp(angle_rad * axis);
+}
+
+Vec3 randomSigns(std::mt19937_64& rng, double magnitude) {
+  std::bernoulli_distribution B(0.5);
+  return Vec3(B(rng) ? magnitude : -magnitude, B(rng) ? magnitude : -magnitude,
+              B(rng) ? magnitude : -magnitude);
+}
+
+}  // namespace
+
+Simulation simulate(const SimulationOptions& o) {
+  if (!(o.rate_hz > 0.0)) throw InputError("--rate", 0, 0, "rate must be positive");
+  if (!(o.duration_s > 0.0)) throw InputError("--duration", 0, 0, "duration must be positive");
+  if (o.static_s < 0.0 || o.static_s >= o.duration_s) {
+    throw InputError("--static-seconds", 0, 0, "still start must be in [0, duration)");
+  }
+  MotionParams mp;
+  mp.duration_s = o.duration_s;
+  mp.static_s = o.static_s;
+  mp.speed = o.speed;
+  mp.seed = o.seed;
+  const auto motion = makeMotion(o.motion, mp);
+
+  std::mt19937_64 rng(o.seed);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  std::normal_distribution<double> N(0.0, 1.0);
+
+  Simulation sim;
+  sim.options = o;
+  // Random mounting of each sensor on its segment, and its position.
+  const Mat3 R_seg1_S1 = randomRotation(rng).toRotationMatrix();
+  const Mat3 R_seg2_S2 = randomRotation(rng).toRotationMatrix();
+  const Vec3 jitter1(0.02 * U(rng), 0.02 * U(rng), 0.03 * U(rng));
+  const Vec3 jitter2(0.02 * U(rng), 0.02 * U(rng), 0.03 * U(rng));
+  const Vec3 c1 = motion->sensor1_from_jc_seg1 + jitter1;  // sensor position rel. jc, seg frame
+  const Vec3 c2 = motion->sensor2_from_jc_seg2 + jitter2;
+  sim.r1 = R_seg1_S1.transpose() * (-c1);
+  sim.r2 = R_seg2_S2.transpose() * (-c2);
+  sim.q_BG = randomRotation(rng);
+  const double mis = o.misalignment_deg * kRadPerDeg;
+  sim.q_S1R1 = randomRotationOfAngle(rng, mis);
+  sim.q_S2R2 = randomRotationOfAngle(rng, mis);
+
+  const SensorGrade& g = o.grade;
+  Vec3 b1 = randomSigns(rng, g.gyr_bias), b2 = randomSigns(rng, g.gyr_bias);
+  sim.gyr_bias1_start = b1;
+  sim.gyr_bias2_start = b2;
+  sim.acc_bias1 = randomSigns(rng, g.acc_bias);
+  sim.acc_bias2 = randomSigns(rng, g.acc_bias);
+
+  const double dt = 1.0 / o.rate_hz;
+  const auto n = static_cast<std::size_t>(std::floor(o.duration_s * o.rate_hz + 1e-9));
+  ImuTrial& tr = sim.trial;
+  tr.source = "simulate:" + o.motion;
+  tr.resize(n);
+  tr.rate_hz = o.rate_hz;
+  sim.q_GS1.resize(n);
+  sim.q_GS2.resize(n);
+  sim.q_BR1.resize(n);
+  sim.q_BR2.resize(n);
+  const Vec3 g_G(0.0, 0.0, -kGravity);
+  const double rw = g.gyr_bias_rw * std::sqrt(dt);
+  auto noise3 = [&](double s) { return Vec3(s * N(rng), s * N(rng), s * N(rng)); };
+
+  for (std::size_t k = 0; k < n; ++k) {
+    const double t = static_cast<double>(k) * dt;
+    const MotionState ms = motion->at(t);
+    const auto c = static_cast<Eigen::Index>(k);
+    const Mat3 R_GS1 = ms.seg1.R * R_seg1_S1;
+    const Mat3 R_GS2 = ms.seg2.R * R_seg2_S2;
+    const Vec3 w1 = R_seg1_S1.transpose() * ms.seg1.w, dw1 = R_seg1_S1.transpose() * ms.seg1.dw;
+    const Vec3 w2 = R_seg2_S2.transpose() * ms.seg2.w, dw2 = R_seg2_S2.transpose() * ms.seg2.dw;
+    const Vec3 a_S1 = ms.a_jc_G - R_GS1 * (dw1.cross(sim.r1) + w1.cross(w1.cross(sim.r1)));
+    const Vec3 a_S2 = ms.a_jc_G - R_GS2 * (dw2.cross(sim.r2) + w2.cross(w2.cross(sim.r2)));
+    tr.t[k] = t;
+    tr.gyr1.col(c) = w1 + b1 + noise3(g.gyr_noise);
+    tr.gyr2.col(c) = w2 + b2 + noise3(g.gyr_noise);
+    tr.acc1.col(c) = R_GS1.transpose() * (a_S1 - g_G) + sim.acc_bias1 + noise3(g.acc_noise);
+    tr.acc2.col(c) = R_GS2.transpose() * (a_S2 - g_G) + sim.acc_bias2 + noise3(g.acc_noise);
+    b1 += noise3(rw);
+    b2 += noise3(rw);
+    sim.q_GS1[k] = Quat(R_GS1).normalized();
+    sim.q_GS2[k] = Quat(R_GS2).normalized();
+    sim.q_BR1[k] = sim.q_BG * sim.q_GS1[k] * sim.q_S1R1;
+    sim.q_BR2[k] = sim.q_BG * sim.q_GS2[k] * sim.q_S2R2;
+  }
+  sim.gyr_bias1_end = b1;
+  sim.gyr_bias2_end = b2;
+  return sim;
+}
+
+json::Value Simulation::metadata() const {
+  using json::Value;
+  const SimulationOptions& o = options;
+  Value m = Value::object();
+  m["source"] = "jointkin simulate";
+  m["version"] = JOINTKIN_VERSION;
+  m["motion"] = o.motion;
+  m["seed"] = static_cast<double>(o.seed);
+  m["rate_hz"] = o.rate_hz;
+  m["samples"] = trial.size();
+  m["duration_s"] = static_cast<double>(trial.size()) / o.rate_hz;
+  m["static_s"] = o.static_s;
+  m["speed"] = o.speed;
+  m["joint_dof"] = 3;
+  m["r1"] = r1;
+  m["r2"] = r2;
+  Value& s = m["sensor_errors"];
+  s["grade"] = o.grade_name;
+  s["gyr_noise_rad_s"] = o.grade.gyr_noise;
+  s["acc_noise_m_s2"] = o.grade.acc_noise;
+  s["gyr_bias_rad_s"] = o.grade.gyr_bias;
+  s["gyr_bias_rw_rad_s_sqrt_s"] = o.grade.gyr_bias_rw;
+  s["acc_bias_m_s2"] = o.grade.acc_bias;
+  m["gyr_bias1_start"] = gyr_bias1_start;
+  m["gyr_bias2_start"] = gyr_bias2_start;
+  m["gyr_bias1_end"] = gyr_bias1_end;
+  m["gyr_bias2_end"] = gyr_bias2_end;
+  m["acc_bias1"] = acc_bias1;
+  m["acc_bias2"] = acc_bias2;
+  m["gravity_m_s2"] = kGravity;
+  m["misalignment_deg"] = o.misalignment_deg;
+  m["q_S1R1"] = Value::quat(positiveW(q_S1R1));
+  m["q_S2R2"] = Value::quat(positiveW(q_S2R2));
+  m["q_BG"] = Value::quat(positiveW(q_BG));
+  m["reference"] = "q1/q2 = q_BR1/q_BR2 = q_BG q_GSi q_SiRi";
+  return m;
+}
+
+void writeSimulation(const Simulation& sim, const std::string& prefix) {
+  const ImuTrial& tr = sim.trial;
+  const std::size_t n = tr.size();
+  std::string csv, ref, truth;
+  csv.reserve(n * 200);
+  ref.reserve(n * 110);
+  truth.reserve(n * 60);
+  csv = "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n";
+  ref = "t,q1_w,q1_x,q1_y,q1_z,q2_w,q2_x,q2_y,q2_z\n";
+  truth = "t,q_w,q_x,q_y,q_z\n";
+  auto addQuat = [](std::string& out, const Quat& q) {
+    for (double c : quatToWxyz(positiveW(q))) {
+      out += ',';
+      appendNumber(out, c, 12);
+    }
+  };
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    appendNumber(csv, tr.t[k], 12);
+    for (const Eigen::Matrix3Xd* m : {&tr.acc1, &tr.gyr1, &tr.acc2, &tr.gyr2}) {
+      for (int a = 0; a < 3; ++a) {
+        csv += ',';
+        appendNumber(csv, (*m)(a, c), 10);
+      }
+    }
+    csv += '\n';
+    appendNumber(ref, tr.t[k], 12);
+    addQuat(ref, sim.q_BR1[k]);
+    addQuat(ref, sim.q_BR2[k]);
+    ref += '\n';
+    appendNumber(truth, tr.t[k], 12);
+    addQuat(truth, sim.q_S1S2(k));
+    truth += '\n';
+  }
+  writeFileAtomically(prefix + ".csv", csv);
+  writeFileAtomically(prefix + "_ref.csv", ref);
+  writeFileAtomically(prefix + "_truth.csv", truth);
+  writeFileAtomically(prefix + ".json", sim.metadata().dump(1) + "\n");
+}
+
+}  // namespace jointkin::sim

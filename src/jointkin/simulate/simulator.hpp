@@ -1,0 +1,68 @@
+// jointkin: two-IMU simulator with ground truth (`jointkin simulate`).
+//
+// Physics (paper eq. 1 and 3, our sign for r in CONVENTIONS.md):
+//   gyroscope      y_w = w_S + b_w(t) + e_w,    b_w a random walk from b_w(0)
+//   accelerometer  y_a = R_SG (a_S - g_G) + b_a + e_a,   g_G = (0, 0, -9.81)
+//   sensor position p_S = p_jc - R_GS r,  so  a_S = a_jc - R_GS ([dw x] + [w x]^2) r
+// with r the vector from the sensor to the joint centre in the sensor frame.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "jointkin/io/json.hpp"
+#include "jointkin/math/quaternion.hpp"
+#include "jointkin/model/imu_trial.hpp"
+
+namespace jointkin::sim {
+
+inline constexpr double kGravity = 9.81;  ///< |g| used by the simulator [m/s^2]
+
+/// Sensor error model. Noise values are per-sample standard deviations.
+struct SensorGrade {
+  double gyr_noise = 0.0;    ///< white gyro noise [rad/s]
+  double acc_noise = 0.0;    ///< white accelerometer noise [m/s^2]
+  double gyr_bias = 0.0;     ///< constant gyro bias per axis (random sign) [rad/s]
+  double gyr_bias_rw = 0.0;  ///< gyro bias random walk [rad/s/sqrt(s)]
+  double acc_bias = 0.0;     ///< accelerometer bias per axis (random sign) [m/s^2]
+
+  /// "ideal" (no errors), "good", "consumer"; throws InputError otherwise.
+  static SensorGrade named(const std::string& name);
+};
+
+struct SimulationOptions {
+  std::string motion = "gait";  ///< gait | robot | arbitrary
+  double duration_s = 60.0;     ///< [s]
+  double rate_hz = 100.0;       ///< [Hz]
+  unsigned long long seed = 1;
+  double static_s = 5.0;        ///< still start [s]
+  double speed = 1.0;           ///< motion speed factor
+  SensorGrade grade = SensorGrade::named("good");
+  std::string grade_name = "good";
+  double misalignment_deg = 3.0;  ///< angle of the reference-body misalignments [deg]
+};
+
+struct Simulation {
+  SimulationOptions options;
+  ImuTrial trial;                    ///< what the sensors measure
+  std::vector<Quat> q_GS1, q_GS2;    ///< true sensor orientations in G
+  std::vector<Quat> q_BR1, q_BR2;    ///< reference bodies in the base frame B
+  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();  ///< sensor -> joint centre [m], sensor frames
+  Quat q_S1R1, q_S2R2, q_BG;         ///< constant misalignments of the reference
+  Vec3 gyr_bias1_start, gyr_bias2_start;  ///< gyro bias at t = 0 [rad/s]
+  Vec3 gyr_bias1_end, gyr_bias2_end;      ///< gyro bias at the end [rad/s]
+  Vec3 acc_bias1, acc_bias2;              ///< accelerometer biases [m/s^2]
+
+  /// The true joint orientation q_S1S2 = q_GS1* q_GS2 at sample k.
+  Quat q_S1S2(std::size_t k) const { return q_GS1[k].conjugate() * q_GS2[k]; }
+  /// The sidecar JSON (CONVENTIONS.md).
+  json::Value metadata() const;
+};
+
+Simulation simulate(const SimulationOptions& options);
+
+/// Writes PREFIX.csv, PREFIX_ref.csv, PREFIX_truth.csv and PREFIX.json,
+/// each atomically.
+void writeSimulation(const Simulation& sim, const std::string& prefix);
+
+}  // namespace jointkin::sim

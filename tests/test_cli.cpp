@@ -1,0 +1,108 @@
+// The jointkin executable: exit codes, messages on stderr, data on stdout,
+// all-or-nothing outputs (CONVENTIONS.md).
+#include "jointkin/io/json.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+using test::runJointkin;
+using test::TempDir;
+
+const char* kHeader =
+    "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n";
+
+std::string quoted(const std::string& s) { return "'" + s + "'"; }
+
+TEST(Cli, VersionAndHelp) {
+  auto r = runJointkin("--version");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("jointkin " JOINTKIN_VERSION), std::string::npos);
+  r = runJointkin("--help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("info"), std::string::npos);
+  EXPECT_NE(r.out.find("simulate"), std::string::npos);
+  r = runJointkin("info --help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("--acc-unit"), std::string::npos);
+}
+
+TEST(Cli, BadUsageIsExitCode2) {
+  EXPECT_EQ(runJointkin("").exit_code, 2);
+  EXPECT_EQ(runJointkin("no-such-command").exit_code, 2);
+  EXPECT_EQ(runJointkin("info").exit_code, 2);  // missing TRIAL
+  EXPECT_EQ(runJointkin("simulate walk -o /tmp/x").exit_code, 2);
+}
+
+TEST(Cli, InfoPrintsJsonSummaryOnStdout) {
+  const auto r = runJointkin("-q info " + quoted(test::sourcePath("sample_data/sim_gait.csv")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(r.err.empty()) << r.err;
+  const auto j = json::parse(r.out);
+  EXPECT_EQ(j.at("samples").asNumber(), 3000);
+  EXPECT_NEAR(j.at("rate_hz").asNumber(), 100.0, 1e-6);
+  EXPECT_TRUE(j.at("initial_still").isObject());
+  EXPECT_NEAR(j.at("initial_still").at("end_s").asNumber(), 5.0, 0.4);
+  EXPECT_EQ(j.at("warnings").size(), 0u);
+}
+
+TEST(Cli, BadInputIsExitCode2WithFileLineColumn) {
+  TempDir d;
+  std::string s = kHeader;
+  for (int k = 0; k < 30; ++k) {
+    s += std::to_string(k * 0.01) + ",0,0,9.81,0,0,0,0,0,9.81,0,0,0\n";
+  }
+  s += "0.30,0,0,9.81,0,oops,0,0,0,9.81,0,0,0\n";  // line 32, column 6
+  test::writeText(d.file("bad.csv"), s);
+  const auto r = runJointkin("info " + quoted(d.file("bad.csv")) + " -o " + quoted(d.file("o.json")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(d.file("bad.csv") + ":32:6: column 'gyr1_y'"), std::string::npos) << r.err;
+  EXPECT_TRUE(r.out.empty());
+  EXPECT_FALSE(test::fs::exists(d.file("o.json"))) << "no output on failure";
+}
+
+TEST(Cli, MissingFileIsExitCode2) {
+  const auto r = runJointkin("info /nonexistent/trial.csv");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("/nonexistent/trial.csv: cannot open file"), std::string::npos) << r.err;
+}
+
+TEST(Cli, UnitWarningNamesTheOption) {
+  TempDir d;
+  std::string s = kHeader;
+  for (int k = 0; k < 200; ++k) {
+    s += std::to_string(k * 0.01) + ",0,0,1.0,0,0,0,0,0,1.0,0,0,0\n";
+  }
+  test::writeText(d.file("g.csv"), s);
+  auto r = runJointkin("info " + quoted(d.file("g.csv")));
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.err.find("--acc-unit g"), std::string::npos) << r.err;
+  r = runJointkin("info --acc-unit g " + quoted(d.file("g.csv")));
+  EXPECT_EQ(r.err.find("--acc-unit g"), std::string::npos) << r.err;
+}
+
+TEST(Cli, OutputIntoMissingFolderFailsCleanly) {
+  const auto r = runJointkin("info " + quoted(test::sourcePath("sample_data/sim_gait.csv")) +
+                             " -o /nonexistent/dir/x.json");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("/nonexistent/dir/x.json: cannot write output"), std::string::npos)
+      << r.err;
+}
+
+TEST(Cli, SimulateWritesTheFourFiles) {
+  TempDir d;
+  const auto r =
+      runJointkin("simulate robot --duration 8 --static-seconds 2 --rate 50 --seed 4 -o " +
+                  quoted(d.file("rb")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* f : {"rb.csv", "rb_ref.csv", "rb_truth.csv", "rb.json"}) {
+    EXPECT_TRUE(test::fs::exists(d.file(f))) << f;
+  }
+  const auto info = runJointkin("info " + quoted(d.file("rb.csv")));
+  ASSERT_EQ(info.exit_code, 0) << info.err;
+  EXPECT_EQ(json::parse(info.out).at("samples").asNumber(), 400);
+  EXPECT_EQ(runJointkin("simulate gait --grade perfect -o " + quoted(d.file("x"))).exit_code, 2);
+}
+
+}  // namespace
+}  // namespace jointkin

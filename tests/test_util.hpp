@@ -1,0 +1,85 @@
+// jointkin tests: shared helpers (temporary folders, files, running the CLI).
+#pragma once
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "jointkin/math/quaternion.hpp"
+
+namespace jointkin::test {
+
+namespace fs = std::filesystem;
+
+/// Tolerances named once.
+inline constexpr double kTolQuat = 1e-9;
+
+/// A fresh temporary folder removed at the end of the test.
+class TempDir {
+ public:
+  TempDir() {
+    std::string tmpl = (fs::temp_directory_path() / "jointkin_test_XXXXXX").string();
+    char* p = mkdtemp(tmpl.data());
+    if (!p) throw std::runtime_error("mkdtemp failed");
+    path_ = p;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+inline void writeText(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+}
+
+inline std::string readText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string out;  ///< stdout
+  std::string err;  ///< stderr
+};
+
+/// Runs the jointkin executable with `args` (a shell-quoted string).
+inline CommandResult runJointkin(const std::string& args, const std::string& stdin_file = "") {
+  TempDir tmp;
+  const std::string out = tmp.file("out"), err = tmp.file("err");
+  std::string cmd = std::string("'") + JOINTKIN_EXE + "' " + args + " >'" + out + "' 2>'" + err +
+                    "'";
+  if (!stdin_file.empty()) cmd += " <'" + stdin_file + "'";
+  const int status = std::system(cmd.c_str());
+  CommandResult r;
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = readText(out);
+  r.err = readText(err);
+  return r;
+}
+
+/// Where the repository's files are (sample_data/, tests/data/).
+inline std::string sourcePath(const std::string& rel) {
+  return (fs::path(JOINTKIN_SOURCE_DIR) / rel).string();
+}
+
+/// Rotation angle between two quaternions [deg], sign-invariant.
+inline double angleDeg(const Quat& a, const Quat& b) { return rotationAngle(a, b) * kDegPerRad; }
+
+}  // namespace jointkin::test
