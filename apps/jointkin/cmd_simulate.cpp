@@ -36,6 +36,11 @@ Runner addSimulateCommand(CLI::App& app) {
   cmd->add_option("--speed", o->s.speed, "Speed factor of the motion")
       ->capture_default_str()
       ->check(CLI::Range(0.05, 10.0));
+  cmd->add_option("--dof", o->s.dof,
+                  "Joint degrees of freedom: 1 (hinge), 2, 3; 0 = the motion's own (gait 3, "
+                  "robot 2, arbitrary 3)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 3));
   cmd->add_option("--grade", o->s.grade_name,
                   "Sensor errors: ideal | good (gyro 0.003 rad/s, acc 0.03 m/s^2, bias 0.5 deg/s, "
                   "rw 2e-5, acc bias 0.02) | consumer (0.01, 0.08, 1.5 deg/s, 2e-4, 0.1)")

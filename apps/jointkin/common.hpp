@@ -5,6 +5,7 @@
 #include <functional>
 #include <string>
 
+#include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/trial_check.hpp"
 
@@ -28,5 +29,12 @@ struct TrialInput {
 using Runner = std::function<int()>;
 Runner addInfoCommand(CLI::App& app);
 Runner addSimulateCommand(CLI::App& app);
+Runner addJointCenterCommand(CLI::App& app);
+
+/// The joint-centre tuning options (--jc-*), shared by joint-center, smooth, filter.
+void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& options);
+/// Estimates r1, r2 for a loaded trial and logs the outcome.
+JointCenterResult runJointCenter(const ImuTrial& trial, const TrialCheck& check,
+                                 const JointCenterOptions& options);
 
 }  // namespace jointkin::cli

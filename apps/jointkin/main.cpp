@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   std::map<std::string, cli::Runner> runners;
   runners["info"] = cli::addInfoCommand(app);
   runners["simulate"] = cli::addSimulateCommand(app);
+  runners["joint-center"] = cli::addJointCenterCommand(app);
 
   try {
     app.parse(argc, argv);

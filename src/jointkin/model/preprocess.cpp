@@ -141,6 +141,55 @@ Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt) {
   return dw;
 }
 
+PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats>& still) {
+  PreparedTrial p;
+  p.from_still = still.has_value();
+  if (still) {
+    p.gyr_bias1 = still->s1.gyr_bias;
+    p.gyr_bias2 = still->s2.gyr_bias;
+    p.gyr_noise1 = still->s1.gyr_noise_std.mean();
+    p.gyr_noise2 = still->s2.gyr_noise_std.mean();
+    p.acc_noise1 = still->s1.acc_noise_std.mean();
+    p.acc_noise2 = still->s2.acc_noise_std.mean();
+  } else {
+    p.gyr_noise1 = p.gyr_noise2 = kDefaultGyrNoise;
+    p.acc_noise1 = p.acc_noise2 = kDefaultAccNoise;
+  }
+  p.gyr1 = trial.gyr1.colwise() - p.gyr_bias1;
+  p.gyr2 = trial.gyr2.colwise() - p.gyr_bias2;
+  p.dgyr1 = angularAcceleration(p.gyr1, trial.dt());
+  p.dgyr2 = angularAcceleration(p.gyr2, trial.dt());
+  return p;
+}
+
+Eigen::Matrix3Xd lowpassZeroPhase(const Eigen::Matrix3Xd& x, double cutoff_hz, double rate_hz) {
+  if (cutoff_hz <= 0.0 || x.cols() < 3) return x;
+  // Bilinear-transform Butterworth biquad (2nd order).
+  const double K = std::tan(kPi * std::min(cutoff_hz, 0.45 * rate_hz) / rate_hz);
+  const double norm = 1.0 / (1.0 + std::sqrt(2.0) * K + K * K);
+  const double b0 = K * K * norm, b1 = 2.0 * b0, b2 = b0;
+  const double a1 = 2.0 * (K * K - 1.0) * norm, a2 = (1.0 - std::sqrt(2.0) * K + K * K) * norm;
+  Eigen::Matrix3Xd y = x;
+  auto pass = [&](auto index) {
+    // Start in the steady state of the first sample, so edges do not ring.
+    const Eigen::Index n = y.cols();
+    Vec3 x1 = y.col(index(0)), x2 = x1, y1 = x1, y2 = x1;
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const Vec3 xk = y.col(index(k));
+      const Vec3 yk = b0 * xk + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2;
+      x2 = x1;
+      x1 = xk;
+      y2 = y1;
+      y1 = yk;
+      y.col(index(k)) = yk;
+    }
+  };
+  const Eigen::Index last = y.cols() - 1;
+  pass([](Eigen::Index k) { return k; });
+  pass([last](Eigen::Index k) { return last - k; });
+  return y;
+}
+
 std::vector<std::string> unitWarnings(const ImuTrial& trial,
                                       const std::optional<StillStats>& still) {
   std::vector<std::string> w;

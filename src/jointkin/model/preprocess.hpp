@@ -62,6 +62,29 @@ std::optional<StillStats> initialStill(const ImuTrial& trial, double static_seco
 /// 3-point central one sample from the ends and one-sided at the ends.
 Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt);
 
+/// What the estimators work from: bias-corrected rates, angular
+/// accelerations and noise levels, all in the sensor frames.
+struct PreparedTrial {
+  Eigen::Matrix3Xd gyr1, gyr2;    ///< gyro minus the initial-still bias [rad/s]
+  Eigen::Matrix3Xd dgyr1, dgyr2;  ///< 5-point angular acceleration [rad/s^2]
+  Vec3 gyr_bias1 = Vec3::Zero(), gyr_bias2 = Vec3::Zero();  ///< removed bias [rad/s]
+  double gyr_noise1 = 0.0, gyr_noise2 = 0.0;  ///< white gyro noise std, mean over axes [rad/s]
+  double acc_noise1 = 0.0, acc_noise2 = 0.0;  ///< accelerometer noise std [m/s^2]
+  bool from_still = false;  ///< bias and noise come from a still period
+};
+
+/// Used when the trial has no still start.
+inline constexpr double kDefaultGyrNoise = 0.01;  ///< [rad/s]
+inline constexpr double kDefaultAccNoise = 0.1;   ///< [m/s^2]
+
+/// Removes the gyro bias of the initial still period `still` (none: no
+/// correction, default noise levels) and differentiates the rates.
+PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats>& still);
+
+/// Zero-phase low-pass: a 2nd-order Butterworth run forwards and backwards
+/// (4th order in magnitude, no delay). cutoff_hz <= 0 returns x unchanged.
+Eigen::Matrix3Xd lowpassZeroPhase(const Eigen::Matrix3Xd& x, double cutoff_hz, double rate_hz);
+
 /// Unit sanity checks; each warning names the option to use.
 std::vector<std::string> unitWarnings(const ImuTrial& trial, const std::optional<StillStats>& still);
 

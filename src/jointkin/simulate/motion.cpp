@@ -30,7 +30,7 @@ struct Step {
 // is given at velocity level (only accelerations are needed).
 class GaitMotion : public Motion {
  public:
-  explicit GaitMotion(const MotionParams& p) : p_(p) {
+  explicit GaitMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
     sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);   // lateral thigh, mid-distance
     sensor2_from_jc_seg2 = Vec3(0.02, 0.055, -0.14);  // latero-cranial shank
     std::mt19937_64 rng(p.seed * 7919ULL + 17ULL);
@@ -92,8 +92,8 @@ class GaitMotion : public Motion {
     MotionState s;
     s.seg1 = evalChain(chain);
     chain.push_back({kY, knee_flex});
-    chain.push_back({kX, knee_var});
-    chain.push_back({kZ, knee_rot});
+    if (dof_ >= 3) chain.push_back({kX, knee_var});
+    if (dof_ >= 2) chain.push_back({kZ, knee_rot});
     s.seg2 = evalChain(chain);
 
     // Hip: forward velocity along the heading (acceleration = its first
@@ -116,6 +116,7 @@ class GaitMotion : public Motion {
   }
   static constexpr double kThighLength = 0.44;  // hip to knee [m]
   MotionParams p_;
+  int dof_ = 3;
   double start_ = 0.0, heading0_ = 0.0, f0_ = 0.9;
   std::vector<Step> envelope_, heading_, cadence_;
 };
@@ -127,7 +128,7 @@ class GaitMotion : public Motion {
 // frequency, j2 and j3 at twice it.
 class RobotMotion : public Motion {
  public:
-  explicit RobotMotion(const MotionParams& p) : p_(p) {
+  explicit RobotMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 2) {
     sensor1_from_jc_seg1 = Vec3(0.03, 0.0, -0.16);  // on link 1, below the elbow
     sensor2_from_jc_seg2 = Vec3(0.03, 0.0, 0.18);   // on link 2, beyond the elbow
   }
@@ -147,7 +148,8 @@ class RobotMotion : public Motion {
     MotionState s;
     s.seg1 = evalChain(chain);
     chain.push_back({kY, j3});
-    chain.push_back({kX, j4});
+    if (dof_ >= 2) chain.push_back({kX, j4});
+    if (dof_ >= 3) chain.push_back({kZ, 0.4 * e * sin(phi + Jet2(1.2))});
     s.seg2 = evalChain(chain);
     s.a_jc_G = leverAcceleration(s.seg1, Vec3(0.0, 0.0, kLink1));
     return s;
@@ -157,6 +159,7 @@ class RobotMotion : public Motion {
   static constexpr double kPeriod = 5.0;  // one eight at speed 1 [s]
   static constexpr double kLink1 = 0.32;  // base pivot to the joint [m]
   MotionParams p_;
+  int dof_ = 2;
 };
 
 // ---------------------------------------------------------------------------
@@ -164,7 +167,7 @@ class RobotMotion : public Motion {
 // slow heading drift) and a moving joint centre; sums of random sinusoids.
 class ArbitraryMotion : public Motion {
  public:
-  explicit ArbitraryMotion(const MotionParams& p) : p_(p) {
+  explicit ArbitraryMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
     std::mt19937_64 rng(p.seed * 104729ULL + 3ULL);
     std::uniform_real_distribution<double> U(0.0, 1.0);
     auto u = [&](double a, double b) { return a + (b - a) * U(rng); };
@@ -199,8 +202,8 @@ class ArbitraryMotion : public Motion {
     MotionState s;
     s.seg1 = evalChain(chain);
     chain.push_back({kX, eval(seg2_[0])});
-    chain.push_back({kY, eval(seg2_[1])});
-    chain.push_back({kZ, eval(seg2_[2])});
+    if (dof_ >= 2) chain.push_back({kY, eval(seg2_[1])});
+    if (dof_ >= 3) chain.push_back({kZ, eval(seg2_[2])});
     s.seg2 = evalChain(chain);
     s.a_jc_G = Vec3(eval(jc_[0]).dd, eval(jc_[1]).dd, eval(jc_[2]).dd);
     return s;
@@ -211,6 +214,7 @@ class ArbitraryMotion : public Motion {
     double amp, omega, phase;
   };
   MotionParams p_;
+  int dof_ = 3;
   double drift_ = 0.0;
   std::vector<Sine> seg1_[3], seg2_[3], jc_[3];
 };

@@ -24,6 +24,7 @@ struct MotionParams {
   double duration_s = 60.0;  ///< total length [s]
   double static_s = 5.0;     ///< still start [s]
   double speed = 1.0;        ///< speed factor (robot; gait scales cadence)
+  int dof = 0;               ///< joint degrees of freedom 1..3; 0 = the motion's natural one
   unsigned long long seed = 1;
 };
 

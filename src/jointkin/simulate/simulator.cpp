@@ -64,6 +64,7 @@ Simulation simulate(const SimulationOptions& o) {
   mp.duration_s = o.duration_s;
   mp.static_s = o.static_s;
   mp.speed = o.speed;
+  mp.dof = o.dof;
   mp.seed = o.seed;
   const auto motion = makeMotion(o.motion, mp);
 
@@ -148,7 +149,7 @@ json::Value Simulation::metadata() const {
   m["duration_s"] = static_cast<double>(trial.size()) / o.rate_hz;
   m["static_s"] = o.static_s;
   m["speed"] = o.speed;
-  m["joint_dof"] = 3;
+  m["joint_dof"] = o.dof > 0 ? o.dof : (o.motion == "robot" ? 2 : 3);
   m["r1"] = r1;
   m["r2"] = r2;
   Value& s = m["sensor_errors"];

@@ -37,6 +37,7 @@ struct SimulationOptions {
   unsigned long long seed = 1;
   double static_s = 5.0;        ///< still start [s]
   double speed = 1.0;           ///< motion speed factor
+  int dof = 0;                  ///< joint DoF 1..3 (1 = hinge); 0 = the motion's default
   SensorGrade grade = SensorGrade::named("good");
   std::string grade_name = "good";
   double misalignment_deg = 3.0;  ///< angle of the reference-body misalignments [deg]

@@ -1,0 +1,281 @@
+#include "jointkin/estimation/joint_center.hpp"
+
+#include <ceres/ceres.h>
+#include <spdlog/spdlog.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <random>
+
+#include "jointkin/error.hpp"
+#include "jointkin/estimation/joint_center_residuals.hpp"
+#include "jointkin/model/joint_center_accel.hpp"
+
+namespace jointkin {
+
+namespace {
+
+struct Sample {
+  Vec3 a1, a2;
+  Mat3 K1, K2;
+};
+
+std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double scale) {
+  if (name == "huber") return std::make_unique<ceres::HuberLoss>(scale);
+  if (name == "cauchy") return std::make_unique<ceres::CauchyLoss>(scale);
+  if (name == "none") return nullptr;
+  throw InputError("--loss", 0, 0, "unknown loss '" + name + "' (use huber, cauchy or none)");
+}
+
+struct Fit {
+  Vec3 r1, r2;
+  Vec3 b1 = Vec3::Zero(), b2 = Vec3::Zero();
+  double initial_cost = 0.0, final_cost = 0.0;
+  int iterations = 0;
+};
+
+/// One robust fit from a start point; bias_sigma > 0 estimates the
+/// accelerometer biases with that prior [m/s^2], else they stay 0.
+Fit solve(const std::vector<Sample>& samples, const Fit& start, const std::string& loss,
+          double scale, double bias_sigma) {
+  Fit f = start;
+  ceres::Problem::Options po;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  const auto loss_fn = makeLoss(loss, scale);
+  for (const auto& s : samples) {
+    problem.AddResidualBlock(new NormDifferenceResidual(s.a1, s.K1, s.a2, s.K2), loss_fn.get(),
+                             f.r1.data(), f.r2.data(), f.b1.data(), f.b2.data());
+  }
+  if (bias_sigma > 0.0) {
+    problem.AddResidualBlock(new BiasPrior(bias_sigma), nullptr, f.b1.data());
+    problem.AddResidualBlock(new BiasPrior(bias_sigma), nullptr, f.b2.data());
+  } else {
+    problem.SetParameterBlockConstant(f.b1.data());
+    problem.SetParameterBlockConstant(f.b2.data());
+  }
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = 100;
+  so.function_tolerance = 1e-10;
+  so.parameter_tolerance = 1e-10;
+  so.gradient_tolerance = 1e-12;
+  so.num_threads = 1;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  f.initial_cost = summary.initial_cost;
+  f.final_cost = summary.final_cost;
+  f.iterations = static_cast<int>(summary.iterations.size());
+  return f;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const auto mid = v.begin() + static_cast<long>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+}  // namespace
+
+double jointCenterResidual(const Vec3& a1, const Vec3& w1, const Vec3& dw1, const Vec3& a2,
+                           const Vec3& w2, const Vec3& dw2, const Vec3& r1, const Vec3& r2) {
+  return (a1 + leverTerm(w1, dw1, r1)).norm() - (a2 + leverTerm(w2, dw2, r2)).norm();
+}
+
+JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial& prep,
+                                      const JointCenterOptions& opt) {
+  const auto t_start = std::chrono::steady_clock::now();
+  JointCenterResult res;
+  const Eigen::Index n = static_cast<Eigen::Index>(trial.size());
+
+  // Optional low-pass before differencing.
+  Eigen::Matrix3Xd acc1 = trial.acc1, acc2 = trial.acc2, w1 = prep.gyr1, w2 = prep.gyr2;
+  Eigen::Matrix3Xd dw1 = prep.dgyr1, dw2 = prep.dgyr2;
+  if (opt.lowpass_hz > 0.0) {
+    acc1 = lowpassZeroPhase(acc1, opt.lowpass_hz, trial.rate_hz);
+    acc2 = lowpassZeroPhase(acc2, opt.lowpass_hz, trial.rate_hz);
+    w1 = lowpassZeroPhase(w1, opt.lowpass_hz, trial.rate_hz);
+    w2 = lowpassZeroPhase(w2, opt.lowpass_hz, trial.rate_hz);
+    dw1 = angularAcceleration(w1, trial.dt());
+    dw2 = angularAcceleration(w2, trial.dt());
+  }
+
+  // Excitation of a sample: the smaller of |K1|, |K2| (Frobenius). A sample
+  // informs r_i only through K_i, so both must be excited. Candidates exceed
+  // a quarter of the 75th percentile (relative: slow motions still count) and
+  // an absolute floor that noise alone does not reach.
+  std::vector<double> excitation(static_cast<std::size_t>(n), 0.0);
+  std::vector<Mat3> K1(static_cast<std::size_t>(n)), K2(static_cast<std::size_t>(n));
+  for (Eigen::Index k = 2; k + 2 < n; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    K1[i] = leverMatrix(w1.col(k), dw1.col(k));
+    K2[i] = leverMatrix(w2.col(k), dw2.col(k));
+    excitation[i] = std::min(K1[i].norm(), K2[i].norm());
+  }
+  std::vector<double> sorted = excitation;
+  std::sort(sorted.begin(), sorted.end());
+  const double p75 = sorted.empty() ? 0.0 : sorted[sorted.size() * 3 / 4];
+  constexpr double kExcitationFloor = 0.2;  // [rad/s^2]
+  const double threshold = std::max(kExcitationFloor, 0.25 * p75);
+  std::vector<std::size_t> candidates;
+  for (std::size_t i = 0; i < excitation.size(); ++i) {
+    if (excitation[i] > threshold) candidates.push_back(i);
+  }
+  res.candidates = candidates.size();
+  if (candidates.size() < opt.min_samples) {
+    throw EstimationError(
+        "not enough excitation to estimate the joint centre: " +
+        std::to_string(candidates.size()) + " moving samples (at least " +
+        std::to_string(opt.min_samples) +
+        " needed); record more movement of both segments, or give --r1 and --r2");
+  }
+  // Well spread in time: an even stride over the candidates.
+  std::vector<Sample> samples;
+  const std::size_t m = std::min(opt.max_samples, candidates.size());
+  samples.reserve(m);
+  for (std::size_t j = 0; j < m; ++j) {
+    const std::size_t i = candidates[j * candidates.size() / m];
+    const auto k = static_cast<Eigen::Index>(i);
+    samples.push_back({acc1.col(k), acc2.col(k), K1[i], K2[i]});
+  }
+  res.samples_used = samples.size();
+
+  // Stage 1: multi-start (the problem is non-convex) with a generous Huber
+  // scale; stage 2: refit from the best with the robust scale of its residuals.
+  std::mt19937_64 rng(opt.start_seed);
+  std::normal_distribution<double> N(0.0, 1.0);
+  constexpr double kStartRadius = 0.2;  // typical |r| on a body segment [m]
+  constexpr double kStage1Scale = 1.0;  // [m/s^2]
+  Fit best;
+  best.final_cost = std::numeric_limits<double>::infinity();
+  for (int s = 0; s < std::max(1, opt.starts); ++s) {
+    Fit start;
+    start.r1 = start.r2 = Vec3::Zero();
+    if (s > 0) {
+      start.r1 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
+      start.r2 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
+    }
+    const Fit f = solve(samples, start, opt.loss == "none" ? "none" : "huber", kStage1Scale, 0.0);
+    spdlog::debug("joint centre start {}: cost {:.6g} after {} iterations", s, f.final_cost,
+                  f.iterations);
+    if (f.final_cost < best.final_cost) best = f;
+  }
+  auto residualsAt = [&](const Fit& f) {
+    std::vector<double> e(samples.size());
+    for (std::size_t j = 0; j < samples.size(); ++j) {
+      const Sample& q = samples[j];
+      e[j] = (q.a1 - f.b1 + q.K1 * f.r1).norm() - (q.a2 - f.b2 + q.K2 * f.r2).norm();
+    }
+    return e;
+  };
+  double scale = opt.loss_scale;
+  if (scale <= 0.0) {
+    std::vector<double> absres = residualsAt(best);
+    for (double& v : absres) v = std::abs(v);
+    scale = std::max(0.01, 1.345 * 1.4826 * median(absres));
+  }
+  res.loss_scale = opt.loss == "none" ? 0.0 : scale;
+  Fit fit = solve(samples, best, opt.loss, scale, opt.acc_bias_sigma);
+  res.initial_cost = best.initial_cost;
+  res.final_cost = fit.final_cost;
+  res.iterations = best.iterations + fit.iterations;
+
+  // Conditioning of r: the information matrix J^T J of the residuals (plus
+  // the bias priors), with the biases marginalised out (Schur complement),
+  // as "singular values" sqrt(eig).
+  const bool with_bias = opt.acc_bias_sigma > 0.0;
+  Eigen::Matrix<double, 12, 12> H = Eigen::Matrix<double, 12, 12>::Zero();
+  for (const Sample& q : samples) {
+    const Vec3 e1 = q.a1 - fit.b1 + q.K1 * fit.r1, e2 = q.a2 - fit.b2 + q.K2 * fit.r2;
+    const Eigen::RowVector3d u1 = e1.transpose() / std::max(e1.norm(), 1e-12);
+    const Eigen::RowVector3d u2 = e2.transpose() / std::max(e2.norm(), 1e-12);
+    Eigen::Matrix<double, 1, 12> j;
+    j << u1 * q.K1, -u2 * q.K2, -u1, u2;
+    H.noalias() += j.transpose() * j;
+  }
+  Eigen::Matrix<double, 6, 6> Hr = H.topLeftCorner<6, 6>();
+  if (with_bias) {
+    Eigen::Matrix<double, 6, 6> Hb = H.bottomRightCorner<6, 6>();
+    Hb.diagonal().array() += 1.0 / (opt.acc_bias_sigma * opt.acc_bias_sigma);
+    Hr -= H.topRightCorner<6, 6>() * Hb.ldlt().solve(H.bottomLeftCorner<6, 6>());
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(Hr);
+  Vec6 sv;
+  for (int i = 0; i < 6; ++i) sv[i] = std::sqrt(std::max(0.0, eig.eigenvalues()[5 - i]));
+  res.singular_values = sv;
+  res.acc_bias1 = fit.b1;
+  res.acc_bias2 = fit.b2;
+  const double s1 = res.singular_values[0], s5 = res.singular_values[4],
+               s6 = res.singular_values[5];
+  res.condition_number = s6 > 0.0 ? s1 / s6 : std::numeric_limits<double>::infinity();
+  res.weakest_direction = eig.eigenvectors().col(0);
+  constexpr double kUnobservable = 0.01;  // sigma_5 below 1 % of sigma_1
+  if (s5 < kUnobservable * s1) {
+    throw EstimationError(
+        "the joint centre is not determined by this motion: two or more directions are "
+        "unobservable (singular values " + std::to_string(s5) + ", " + std::to_string(s6) +
+        " against " + std::to_string(s1) + "); record movement about more than one axis, or "
+        "give --r1 and --r2");
+  }
+  Vec6 r;
+  r << fit.r1, fit.r2;
+  if (s6 < opt.hinge_ratio * s5) {
+    res.hinge = true;
+    const Vec6 v = res.weakest_direction;
+    r -= r.dot(v) * v;  // closest to the sensors along the axis
+    res.axis1 = v.head<3>().normalized();
+    res.axis2 = v.tail<3>().normalized();
+    res.warnings.push_back(
+        "near-hinge motion: the joint centre's position along the rotation axis is not "
+        "observable; r1, r2 are the points on the axis closest to the sensors");
+  }
+  res.r1 = r.head<3>();
+  res.r2 = r.tail<3>();
+  fit.r1 = res.r1;
+  fit.r2 = res.r2;
+  std::vector<double> e = residualsAt(fit);
+  double sum = 0.0;
+  for (double v : e) sum += v * v;
+  res.rms_residual = std::sqrt(sum / static_cast<double>(e.size()));
+  if (res.r1.norm() > 1.0 || res.r2.norm() > 1.0) {
+    res.warnings.push_back("a joint-centre vector is longer than 1 m: check the set-up and units");
+  }
+  res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return res;
+}
+
+json::Value jointCenterJson(const JointCenterResult& r) {
+  json::Value v = json::Value::object();
+  v["r1"] = r.r1;
+  v["r2"] = r.r2;
+  v["rms_residual_m_s2"] = r.rms_residual;
+  v["initial_cost"] = r.initial_cost;
+  v["final_cost"] = r.final_cost;
+  v["iterations"] = r.iterations;
+  v["loss_scale_m_s2"] = r.loss_scale;
+  v["acc_bias1"] = r.acc_bias1;
+  v["acc_bias2"] = r.acc_bias2;
+  v["candidates"] = r.candidates;
+  v["samples_used"] = r.samples_used;
+  json::Value& c = v["conditioning"];
+  c["singular_values"] = std::vector<double>(r.singular_values.data(), r.singular_values.data() + 6);
+  c["condition_number"] = r.condition_number;
+  c["weakest_to_next"] = r.singular_values[4] > 0 ? r.singular_values[5] / r.singular_values[4] : 0.0;
+  c["weakest_direction"] =
+      std::vector<double>(r.weakest_direction.data(), r.weakest_direction.data() + 6);
+  c["hinge"] = r.hinge;
+  if (r.hinge) {
+    c["axis1"] = r.axis1;
+    c["axis2"] = r.axis2;
+  }
+  v["time_s"] = r.time_s;
+  v["warnings"] = r.warnings;
+  return v;
+}
+
+}  // namespace jointkin
