@@ -142,9 +142,7 @@ TEST(JointCenter, IndependentOfTheStartPoints) {
 
 TEST(JointCenter, StillTrialIsAnEstimationError) {
   const auto s = simulate("gait", 0, 30.0, 1);
-  ImuTrial still = s.trial;
-  still.resize(400);  // the first 4 s: still
-  still.rate_hz = s.trial.rate_hz;
+  const ImuTrial still = s.trial.slice(0, 400);  // the first 4 s: still
   EXPECT_THROW(estimate(still), EstimationError);
 }
 

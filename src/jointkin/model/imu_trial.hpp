@@ -21,6 +21,21 @@ struct ImuTrial {
   double dt() const { return 1.0 / rate_hz; }
   double duration() const { return t.empty() ? 0.0 : t.back() - t.front(); }
 
+  /// Samples [begin, end) as a trial of their own.
+  ImuTrial slice(std::size_t begin, std::size_t end) const {
+    ImuTrial out;
+    out.source = source;
+    out.rate_hz = rate_hz;
+    out.t.assign(t.begin() + static_cast<long>(begin), t.begin() + static_cast<long>(end));
+    const auto b = static_cast<Eigen::Index>(begin), n = static_cast<Eigen::Index>(end - begin);
+    out.acc1 = acc1.middleCols(b, n);
+    out.gyr1 = gyr1.middleCols(b, n);
+    out.acc2 = acc2.middleCols(b, n);
+    out.gyr2 = gyr2.middleCols(b, n);
+    return out;
+  }
+
+  /// Sets the number of samples; the contents are undefined afterwards.
   void resize(std::size_t n) {
     t.resize(n);
     acc1.resize(3, static_cast<Eigen::Index>(n));
