@@ -1,6 +1,9 @@
 #include <cmath>
 
+#include <charconv>
+
 #include "jointkin/error.hpp"
+#include "jointkin/io/text_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
 #include "test_util.hpp"
@@ -282,6 +285,32 @@ TEST(TrialCsvWarnings, PlausibleUnitsGiveNoWarning) {
   writeText(d.file("ok.csv"), kHeader + validRows(100));
   const ImuTrial tr = readTrialCsv(d.file("ok.csv"));
   EXPECT_TRUE(unitWarnings(tr, initialStill(tr)).empty());
+}
+
+}  // namespace
+}  // namespace jointkin
+
+namespace jointkin {
+namespace {
+
+// The fast decimal path must give the same double as the standard parser.
+TEST(ParseDouble, MatchesFromCharsBitForBit) {
+  const char* cases[] = {"0",         "-0.00247955", "9.80665",  "1e-3",  "-12.5E+2",
+                         "0.1",       "123456789012345", "1234567890123456789", "3.14159265358979323846",
+                         "1e22",      "1e23",        "4.9e-324", "+2.5",  "0.000000000000000000000001234"};
+  for (const char* c : cases) {
+    double a = 0, b = 0;
+    const std::string s(c);
+    ASSERT_TRUE(parseDouble(s.data(), s.data() + s.size(), a)) << c;
+    const char* start = c[0] == '+' ? c + 1 : c;
+    std::from_chars(start, c + s.size(), b);
+    EXPECT_EQ(a, b) << c;
+  }
+  for (const char* bad : {"", "-", ".", "1.2.3", "1e", "abc", "1,5", "0x10", "1e+"}) {
+    double v;
+    const std::string s(bad);
+    EXPECT_FALSE(parseDouble(s.data(), s.data() + s.size(), v)) << bad;
+  }
 }
 
 }  // namespace

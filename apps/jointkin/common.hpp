@@ -30,6 +30,8 @@ using Runner = std::function<int()>;
 Runner addInfoCommand(CLI::App& app);
 Runner addSimulateCommand(CLI::App& app);
 Runner addJointCenterCommand(CLI::App& app);
+Runner addSmoothCommand(CLI::App& app);
+Runner addFilterCommand(CLI::App& app);
 
 /// The joint-centre tuning options (--jc-*), shared by joint-center, smooth, filter.
 void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& options);

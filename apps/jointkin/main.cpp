@@ -28,9 +28,11 @@ int main(int argc, char** argv) {
   app.fallthrough();
 
   std::map<std::string, cli::Runner> runners;
+  runners["smooth"] = cli::addSmoothCommand(app);
+  runners["filter"] = cli::addFilterCommand(app);
+  runners["joint-center"] = cli::addJointCenterCommand(app);
   runners["info"] = cli::addInfoCommand(app);
   runners["simulate"] = cli::addSimulateCommand(app);
-  runners["joint-center"] = cli::addJointCenterCommand(app);
 
   try {
     app.parse(argc, argv);

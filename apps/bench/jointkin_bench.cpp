@@ -1,0 +1,96 @@
+// jointkin micro-benchmarks (Google Benchmark) on a simulated 7-minute
+// 100 Hz gait trial: reading, joint centre, filter pass, smoother solve.
+// End-to-end wall time and peak memory of the CLI: scripts/bench.sh.
+#include <benchmark/benchmark.h>
+
+#include <filesystem>
+
+#include "jointkin/estimation/filter.hpp"
+#include "jointkin/estimation/initial_alignment.hpp"
+#include "jointkin/estimation/joint_center.hpp"
+#include "jointkin/estimation/smoother.hpp"
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/model/preprocess.hpp"
+#include "jointkin/simulate/simulator.hpp"
+
+namespace {
+
+using namespace jointkin;
+
+/// The trial, simulated once and written to a temporary file.
+struct Fixture {
+  std::string path;
+  ImuTrial trial;
+  PreparedTrial prep;
+  std::optional<StillStats> still;
+  LinkInputs in;
+  Fixture() {
+    sim::SimulationOptions o;
+    o.motion = "gait";
+    o.duration_s = 425.0;  // 42,500 rows
+    o.rate_hz = 100.0;
+    const auto s = sim::simulate(o);
+    path = (std::filesystem::temp_directory_path() / "jointkin_bench_gait.csv").string();
+    sim::writeSimulation(s, path.substr(0, path.size() - 4));
+    trial = readTrialCsv(path);
+    still = initialStill(trial);
+    prep = prepareTrial(trial, still);
+    in = makeLinkInputs(trial, prep, s.r1, s.r2);
+  }
+};
+
+Fixture& fixture() {
+  static Fixture f;
+  return f;
+}
+
+void BM_ReadTrialCsv(benchmark::State& state) {
+  const auto& f = fixture();
+  for (auto _ : state) {
+    ImuTrial t = readTrialCsv(f.path);
+    benchmark::DoNotOptimize(t.acc1.data());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
+}
+BENCHMARK(BM_ReadTrialCsv)->Unit(benchmark::kMillisecond);
+
+void BM_JointCenter(benchmark::State& state) {
+  const auto& f = fixture();
+  for (auto _ : state) {
+    const PreparedTrial prep = prepareTrial(f.trial, f.still);
+    benchmark::DoNotOptimize(estimateJointCenter(f.trial, prep).r1);
+  }
+}
+BENCHMARK(BM_JointCenter)->Unit(benchmark::kMillisecond);
+
+void BM_FilterPass(benchmark::State& state) {
+  const auto& f = fixture();
+  FilterOptions fo;
+  fo.gyr_noise1 = f.prep.gyr_noise1;
+  fo.gyr_noise2 = f.prep.gyr_noise2;
+  const auto align = initialAlignment(f.trial, f.in, f.still);
+  for (auto _ : state) {
+    auto run = runFilter(f.in, fo, align.q_GS1, align.q_GS2, initialCovariance(fo));
+    benchmark::DoNotOptimize(run.q_GS2.back());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
+}
+BENCHMARK(BM_FilterPass)->Unit(benchmark::kMillisecond);
+
+void BM_SmootherSolve(benchmark::State& state) {
+  const auto& f = fixture();
+  FilterOptions fo;
+  fo.gyr_noise1 = f.prep.gyr_noise1;
+  fo.gyr_noise2 = f.prep.gyr_noise2;
+  const auto align = initialAlignment(f.trial, f.in, f.still);
+  const auto run = runFilter(f.in, fo, align.q_GS1, align.q_GS2, initialCovariance(fo));
+  for (auto _ : state) {
+    auto sm = runSmoother(f.in, f.prep.gyr_noise1, f.prep.gyr_noise2, run.q_GS1, run.q_GS2);
+    benchmark::DoNotOptimize(sm.final_cost);
+  }
+}
+BENCHMARK(BM_SmootherSolve)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,75 @@
+// jointkin: the model both estimators share (paper section II), one
+// implementation for the filter and the smoother.
+//
+// Frames: q_GSi maps S_i to the (arbitrary) global frame G. Deviations are
+// LEFT rotation vectors in G: R_GSi = exp([eta_i x]) R~_GSi (the convention
+// of ceres::QuaternionManifold).
+//
+// Link (paper eq. 4): the joint centre has one acceleration,
+//   e_link = R_GS1 a_jc,1 - R_GS2 a_jc,2 = 0 + noise      [m/s^2]
+// with a_jc,i = y_a,i + K_i r_i (eq. 5, our sign). With u_i = R~_GSi a_jc,i:
+//   de/deta_1 = -[u_1 x],   de/deta_2 = +[u_2 x]          (eq. 7/9 in left form)
+//
+// Dynamics (eq. 2, with the rates at both ends of the step: the paper's
+// T*y_w,t-1 step lags half a sample):
+//   q_t = q_t-1 (x) exp(phi_t),  phi_t = stepRotation(w_t-1, w_t, T)   (body frame)
+//   e_w = Log(R_t Exp(phi)^T R_t-1^T)                     [rad], in G
+//   de/deta_t = Jl^-1(e),  de/deta_t-1 = -Jr^-1(e)
+#pragma once
+
+#include <Eigen/Core>
+
+#include "jointkin/math/quaternion.hpp"
+#include "jointkin/math/so3.hpp"
+#include "jointkin/model/imu_trial.hpp"
+#include "jointkin/model/integrate.hpp"
+#include "jointkin/model/joint_center_accel.hpp"
+#include "jointkin/model/preprocess.hpp"
+
+namespace jointkin {
+
+/// Everything the estimators read per sample, in the sensor frames.
+struct LinkInputs {
+  Eigen::Matrix3Xd a1, a2;  ///< joint-centre specific force a_jc,i [m/s^2]
+  std::vector<Quat> dq1, dq2;  ///< exp(phi_t) for the step t-1 -> t (dq[0] = identity)
+  double dt = 0.0;             ///< [s]
+  std::size_t size() const { return static_cast<std::size_t>(a1.cols()); }
+};
+
+/// a_jc for both sensors and the gyro steps, from a prepared trial and r.
+inline LinkInputs makeLinkInputs(const ImuTrial& trial, const PreparedTrial& prep, const Vec3& r1,
+                                 const Vec3& r2) {
+  LinkInputs in;
+  in.dt = trial.dt();
+  in.a1 = jointCenterAccel(trial.acc1, prep.gyr1, prep.dgyr1, r1);
+  in.a2 = jointCenterAccel(trial.acc2, prep.gyr2, prep.dgyr2, r2);
+  const std::size_t n = trial.size();
+  in.dq1.assign(n, Quat::Identity());
+  in.dq2.assign(n, Quat::Identity());
+  for (std::size_t k = 1; k < n; ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    in.dq1[k] = quatExp(stepRotation(prep.gyr1.col(c - 1), prep.gyr1.col(c), in.dt));
+    in.dq2[k] = quatExp(stepRotation(prep.gyr2.col(c - 1), prep.gyr2.col(c), in.dt));
+  }
+  return in;
+}
+
+/// e_link and its left-perturbation Jacobians (may be null).
+inline Vec3 linkResidual(const Mat3& R_GS1, const Vec3& a1, const Mat3& R_GS2, const Vec3& a2,
+                         Mat3* J1 = nullptr, Mat3* J2 = nullptr) {
+  const Vec3 u1 = R_GS1 * a1, u2 = R_GS2 * a2;
+  if (J1) *J1 = -skew(u1);
+  if (J2) *J2 = skew(u2);
+  return u1 - u2;
+}
+
+/// e_w = Log(q_t (x) dq* (x) q_prev*) [rad] and its Jacobians (may be null).
+inline Vec3 dynamicsResidual(const Quat& q_prev, const Quat& q_t, const Quat& dq,
+                             Mat3* J_prev = nullptr, Mat3* J_t = nullptr) {
+  const Vec3 e = quatLog(q_t * dq.conjugate() * q_prev.conjugate());
+  if (J_t) *J_t = leftJacobianInverse(e);
+  if (J_prev) *J_prev = -rightJacobianInverse(e);
+  return e;
+}
+
+}  // namespace jointkin

@@ -1,0 +1,173 @@
+#include "jointkin/estimation/pipeline.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+
+#include "jointkin/error.hpp"
+
+namespace jointkin {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+void checkFinite(const std::vector<Quat>& q, const char* what) {
+  for (const auto& x : q) {
+    if (!x.coeffs().allFinite()) throw EstimationError(std::string(what) + " diverged (NaN)");
+  }
+}
+
+}  // namespace
+
+std::vector<Quat> PipelineResult::relative() const {
+  std::vector<Quat> out(q_GS1.size());
+  for (std::size_t k = 0; k < out.size(); ++k) out[k] = q_GS1[k].conjugate() * q_GS2[k];
+  return out;
+}
+
+PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
+                                   const PipelineOptions& opt) {
+  if (opt.method != "smooth" && opt.method != "filter") {
+    throw InputError("method", 0, 0, "unknown method '" + opt.method + "'");
+  }
+  PipelineResult res;
+  res.method = opt.method;
+  auto t = Clock::now();
+  PreparedTrial prep = prepareTrial(trial, check.initial);
+  res.times.preprocess = since(t);
+
+  t = Clock::now();
+  if (opt.r1 && opt.r2) {
+    res.r1 = *opt.r1;
+    res.r2 = *opt.r2;
+  } else {
+    res.joint_center = estimateJointCenter(trial, prep, opt.joint_center);
+    res.r1 = res.joint_center->r1;
+    res.r2 = res.joint_center->r2;
+    for (const auto& w : res.joint_center->warnings) {
+      spdlog::warn("{}: joint centre: {}", trial.source, w);
+    }
+  }
+  res.times.joint_center = since(t);
+
+  t = Clock::now();
+  const LinkInputs in = makeLinkInputs(trial, prep, res.r1, res.r2);
+  res.alignment = initialAlignment(trial, in, check.initial, opt.align_window_s);
+  FilterOptions fo = opt.filter;
+  if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
+  if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
+  const Mat6 P0 = initialCovariance(fo);
+  FilterRun fwd = runFilter(in, fo, res.alignment.q_GS1, res.alignment.q_GS2, P0);
+  checkFinite(fwd.q_GS1, "the filter");
+  checkFinite(fwd.q_GS2, "the filter");
+  res.filter_mean_nis = fwd.mean_nis;
+  res.filter_downweighted = fwd.downweighted;
+  if (opt.method == "filter") {
+    res.times.solve = since(t);
+    res.q_GS1 = std::move(fwd.q_GS1);
+    res.q_GS2 = std::move(fwd.q_GS2);
+    res.sigma_rel = std::move(fwd.sigma_rel);
+  } else {
+    // Backward pass from the forward filter's (converged) end state: every
+    // sample then has an estimate that has seen enough motion.
+    Mat6 Pend = P0;
+    Pend.bottomRightCorner<3, 3>() = P0.topLeftCorner<3, 3>();
+    FilterRun bwd = runFilter(in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true);
+    checkFinite(bwd.q_GS1, "the backward filter");
+    checkFinite(bwd.q_GS2, "the backward filter");
+    res.times.initialise = since(t);
+    t = Clock::now();
+    SmootherResult sm = runSmoother(in, prep.gyr_noise1, prep.gyr_noise2, bwd.q_GS1, bwd.q_GS2,
+                                    opt.smoother);
+    checkFinite(sm.q_GS1, "the smoother");
+    checkFinite(sm.q_GS2, "the smoother");
+    res.times.solve = since(t);
+    if (!sm.converged) {
+      spdlog::warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
+                   sm.message);
+    }
+    res.q_GS1 = std::move(sm.q_GS1);
+    res.q_GS2 = std::move(sm.q_GS2);
+    sm.q_GS1.clear();
+    sm.q_GS2.clear();
+    res.smoother = std::move(sm);
+  }
+  // Keep the scalars of the preparation only.
+  prep.gyr1.resize(3, 0);
+  prep.gyr2.resize(3, 0);
+  prep.dgyr1.resize(3, 0);
+  prep.dgyr2.resize(3, 0);
+  res.prep = std::move(prep);
+  return res;
+}
+
+json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
+                           const PipelineOptions& opt, const PipelineResult& r) {
+  using json::Value;
+  Value v = Value::object();
+  v["method"] = r.method;
+  v["input"] = trial.source;
+  v["version"] = JOINTKIN_VERSION;
+  v["samples"] = trial.size();
+  v["rate_hz"] = trial.rate_hz;
+  v["duration_s"] = trial.duration() + trial.dt();
+  v["r1"] = r.r1;
+  v["r2"] = r.r2;
+  v["r_source"] = r.joint_center ? "estimated" : "given";
+  if (r.joint_center) v["joint_center"] = jointCenterJson(*r.joint_center);
+  Value& pre = v["preprocess"];
+  pre["still_start"] = r.prep.from_still;
+  pre["gyr_bias1"] = r.prep.gyr_bias1;
+  pre["gyr_bias2"] = r.prep.gyr_bias2;
+  pre["gyr_noise1"] = r.prep.gyr_noise1;
+  pre["gyr_noise2"] = r.prep.gyr_noise2;
+  pre["acc_noise1"] = r.prep.acc_noise1;
+  pre["acc_noise2"] = r.prep.acc_noise2;
+  Value& al = v["initial_alignment"];
+  al["window_start_s"] = trial.t[std::min(r.alignment.first_sample, trial.size() - 1)];
+  al["window_end_s"] = trial.t[std::min(r.alignment.last_sample, trial.size() - 1)];
+  al["link_residual_rms_m_s2"] = r.alignment.residual_rms;
+  Value& f = v["filter"];
+  f["link_sigma_m_s2"] = opt.filter.link_sigma;
+  f["huber_k"] = opt.filter.huber_k;
+  f["init_sigma1_rad"] = opt.filter.init_sigma1;
+  f["init_sigma2_rad"] = opt.filter.init_sigma2;
+  f["mean_nis"] = r.filter_mean_nis;
+  f["downweighted_updates"] = r.filter_downweighted;
+  if (r.smoother) {
+    const SmootherResult& s = *r.smoother;
+    Value& sv = v["solver"];
+    sv["iterations"] = s.iterations;
+    sv["initial_cost"] = s.initial_cost;
+    sv["final_cost"] = s.final_cost;
+    sv["termination"] = s.termination;
+    sv["converged"] = s.converged;
+    sv["message"] = s.message;
+    sv["link_sigma_m_s2"] = s.link_sigma;
+    sv["gyr_sigma1_rad_s"] = s.gyr_sigma1;
+    sv["gyr_sigma2_rad_s"] = s.gyr_sigma2;
+    sv["loss"] = opt.smoother.loss;
+    sv["loss_scale_sigma"] = opt.smoother.loss_scale;
+    sv["outliers"] = s.outliers;
+    sv["time_setup_s"] = s.time_setup_s;
+    sv["time_ceres_s"] = s.time_solve_s;
+    sv["time_linear_solver_s"] = s.time_linear_solver_s;
+    sv["time_jacobian_s"] = s.time_jacobian_s;
+    sv["time_preprocessor_s"] = s.time_preprocessor_s;
+  }
+  Value& t = v["time_s"];
+  t["read"] = r.times.read;
+  t["preprocess"] = r.times.preprocess;
+  t["joint_center"] = r.times.joint_center;
+  t["initialise"] = r.times.initialise;
+  t["solve"] = r.times.solve;
+  t["write"] = r.times.write;
+  t["total"] = r.times.read + r.times.preprocess + r.times.joint_center + r.times.initialise +
+               r.times.solve + r.times.write;
+  v["warnings"] = check.warnings;
+  return v;
+}
+
+}  // namespace jointkin

@@ -1,0 +1,58 @@
+// jointkin: trial -> joint angles, the steps `smooth` and `filter` share:
+// preprocess (bias, noise, angular acceleration), joint centre (unless
+// given), initial alignment, the forward filter, and for the smoother a
+// backward filter pass as its starting point and the Ceres solve.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "jointkin/estimation/filter.hpp"
+#include "jointkin/estimation/initial_alignment.hpp"
+#include "jointkin/estimation/joint_center.hpp"
+#include "jointkin/estimation/smoother.hpp"
+#include "jointkin/io/json.hpp"
+#include "jointkin/model/trial_check.hpp"
+
+namespace jointkin {
+
+struct PipelineOptions {
+  std::string method = "smooth";  ///< smooth | filter
+  std::optional<Vec3> r1, r2;     ///< given joint-centre vectors [m]; else estimated
+  JointCenterOptions joint_center;
+  FilterOptions filter;
+  SmootherOptions smoother;
+  double align_window_s = 30.0;  ///< motion used for the initial relative heading [s]
+};
+
+struct StageTimes {
+  double read = 0, preprocess = 0, joint_center = 0, initialise = 0, solve = 0, write = 0;
+};
+
+struct PipelineResult {
+  std::string method;
+  std::vector<Quat> q_GS1, q_GS2;  ///< estimated sensor orientations in G
+  std::vector<Vec3> sigma_rel;     ///< filter: 1-sigma of q_S1S2 about S1 axes [rad]
+  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();
+  std::optional<JointCenterResult> joint_center;  ///< when estimated
+  PreparedTrial prep;                             ///< without the big arrays
+  InitialAlignment alignment;
+  double filter_mean_nis = 0.0;
+  std::size_t filter_downweighted = 0;
+  std::optional<SmootherResult> smoother;
+  StageTimes times;
+
+  /// q_S1S2[t] = q_GS1[t]* q_GS2[t] (paper eq. 10).
+  std::vector<Quat> relative() const;
+};
+
+/// Runs the whole estimation. Throws EstimationError when it fails.
+PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
+                                   const PipelineOptions& options);
+
+/// The report JSON of CONVENTIONS.md (without reference metrics).
+json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
+                           const PipelineOptions& options, const PipelineResult& result);
+
+}  // namespace jointkin

@@ -1,0 +1,169 @@
+#include "jointkin/estimation/smoother.hpp"
+
+#include <ceres/ceres.h>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <deque>
+#include <thread>
+
+#include "jointkin/error.hpp"
+#include "jointkin/estimation/smoother_residuals.hpp"
+
+namespace jointkin {
+
+namespace {
+
+/// Logs every iteration at info level (cost, step, time).
+class ProgressLogger final : public ceres::IterationCallback {
+ public:
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    spdlog::info("smoother: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, {:.3f} s",
+                 s.iteration, s.cost, -s.cost_change, s.step_norm, s.cumulative_time_in_seconds);
+    return ceres::SOLVER_CONTINUE;
+  }
+};
+
+std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double scale) {
+  if (name == "huber") return std::make_unique<ceres::HuberLoss>(scale);
+  if (name == "cauchy") return std::make_unique<ceres::CauchyLoss>(scale);
+  if (name == "none") return nullptr;
+  throw InputError("--loss", 0, 0, "unknown loss '" + name + "' (use huber, cauchy or none)");
+}
+
+double seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+}  // namespace
+
+double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,
+                       const std::vector<Quat>& q2) {
+  std::vector<double> comps;
+  comps.reserve(3 * in.size());
+  for (std::size_t k = 0; k < in.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    const Vec3 e = q1[k] * Vec3(in.a1.col(c)) - q2[k] * Vec3(in.a2.col(c));
+    for (int a = 0; a < 3; ++a) comps.push_back(std::abs(e[a]));
+  }
+  if (comps.empty()) return 0.0;
+  auto mid = comps.begin() + static_cast<long>(comps.size() / 2);
+  std::nth_element(comps.begin(), mid, comps.end());
+  return 1.4826 * *mid;
+}
+
+SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                           const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                           const SmootherOptions& opt) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::size_t n = in.size();
+  SmootherResult res;
+  res.link_sigma = opt.link_sigma > 0.0 ? opt.link_sigma : robustLinkSigma(in, q1_0, q2_0);
+  // A floor keeps a noise-free (simulated) trial well conditioned.
+  res.link_sigma = std::max(res.link_sigma, 1e-3);
+  res.gyr_sigma1 = std::max(gyr_noise1, 1e-5);
+  res.gyr_sigma2 = std::max(gyr_noise2, 1e-5);
+  spdlog::info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s",
+               n, res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
+
+  // All quaternions in one array: sample t holds q_GS1 at 8t, q_GS2 at 8t+4.
+  std::vector<double> x(8 * n);
+  for (std::size_t k = 0; k < n; ++k) {
+    quatToWxyz(q1_0[k].normalized(), &x[8 * k]);
+    quatToWxyz(q2_0[k].normalized(), &x[8 * k + 4]);
+  }
+  auto q1p = [&](std::size_t k) { return &x[8 * k]; };
+  auto q2p = [&](std::size_t k) { return &x[8 * k + 4]; };
+
+  // Cost functions live in deques (stable addresses, few allocations) that
+  // the problem does not own.
+  std::deque<LinkCost> links;
+  std::deque<DynamicsCost> dyn;
+  const double s_link = 1.0 / res.link_sigma;
+  const double s_w1 = 1.0 / (res.gyr_sigma1 * in.dt), s_w2 = 1.0 / (res.gyr_sigma2 * in.dt);
+  OrientationPriorCost prior(q1_0.front().normalized(), 1.0 / opt.init_sigma);
+  ceres::QuaternionManifold manifold;
+  const auto loss = makeLoss(opt.loss, opt.loss_scale);
+
+  ceres::Problem::Options po;
+  po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.disable_all_safety_checks = true;
+  ceres::Problem problem(po);
+  for (std::size_t k = 0; k < n; ++k) {
+    problem.AddParameterBlock(q1p(k), 4, &manifold);
+    problem.AddParameterBlock(q2p(k), 4, &manifold);
+  }
+  problem.AddResidualBlock(&prior, nullptr, q1p(0));
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    links.emplace_back(in.a1.col(c), in.a2.col(c), s_link);
+    problem.AddResidualBlock(&links.back(), loss.get(), q1p(k), q2p(k));
+    if (k > 0) {
+      dyn.emplace_back(in.dq1[k], s_w1);
+      problem.AddResidualBlock(&dyn.back(), nullptr, q1p(k - 1), q1p(k));
+      dyn.emplace_back(in.dq2[k], s_w2);
+      problem.AddResidualBlock(&dyn.back(), nullptr, q2p(k - 1), q2p(k));
+    }
+  }
+
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  so.sparse_linear_algebra_library_type =
+      opt.sparse_library == "eigen"      ? ceres::EIGEN_SPARSE
+      : opt.sparse_library == "cxsparse" ? ceres::CX_SPARSE
+                                         : ceres::SUITE_SPARSE;
+  if (opt.banded_ordering) {
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+    for (std::size_t k = 0; k < n; ++k) {
+      ordering->AddElementToGroup(q1p(k), static_cast<int>(k));
+      ordering->AddElementToGroup(q2p(k), static_cast<int>(k));
+    }
+    so.linear_solver_ordering = ordering;
+  }
+  so.num_threads = opt.threads > 0 ? opt.threads
+                                   : std::max(1u, std::thread::hardware_concurrency());
+  so.max_num_iterations = opt.max_iterations;
+  // Start as Gauss-Newton (the paper's Opt.-algorithm 2): from the filter's
+  // estimate the full step is good; LM's damping only returns if a step fails.
+  so.initial_trust_region_radius = opt.initial_trust_radius;
+  so.function_tolerance = opt.function_tolerance;
+  so.gradient_tolerance = 1e-12;
+  so.parameter_tolerance = 1e-10;
+  so.logging_type = ceres::SILENT;
+  ProgressLogger progress;
+  so.callbacks.push_back(&progress);
+  res.time_setup_s = seconds(t0);
+
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  res.time_solve_s = summary.total_time_in_seconds;
+  res.time_linear_solver_s = summary.linear_solver_time_in_seconds;
+  res.time_jacobian_s = summary.jacobian_evaluation_time_in_seconds;
+  res.time_preprocessor_s = summary.preprocessor_time_in_seconds;
+  res.iterations = static_cast<int>(summary.iterations.size()) - 1;
+  res.initial_cost = summary.initial_cost;
+  res.final_cost = summary.final_cost;
+  res.termination = ceres::TerminationTypeToString(summary.termination_type);
+  res.message = summary.message;
+  res.converged = summary.termination_type == ceres::CONVERGENCE;
+  spdlog::debug("{}", summary.BriefReport());
+  if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
+    throw EstimationError("the smoother failed: " + summary.message);
+  }
+  res.q_GS1.resize(n);
+  res.q_GS2.resize(n);
+  const double thr = opt.loss_scale * res.link_sigma;
+  for (std::size_t k = 0; k < n; ++k) {
+    res.q_GS1[k] = quatFromWxyz(q1p(k)).normalized();
+    res.q_GS2[k] = quatFromWxyz(q2p(k)).normalized();
+    const auto c = static_cast<Eigen::Index>(k);
+    const Vec3 e = res.q_GS1[k] * Vec3(in.a1.col(c)) - res.q_GS2[k] * Vec3(in.a2.col(c));
+    if (e.norm() > thr) ++res.outliers;
+  }
+  return res;
+}
+
+}  // namespace jointkin

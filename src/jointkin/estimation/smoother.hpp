@@ -1,0 +1,70 @@
+// jointkin: Opt.-algorithm 2 of the paper, optimisation-based smoothing over
+// all samples, as one Ceres problem:
+//
+//   min  sum_i |e_init,i|^2 + sum_i sum_t |e_w,i,t|^2 + sum_t rho(|e_link,t|^2)     (eq. 8)
+//
+// over q_GS1[t], q_GS2[t] (ceres::QuaternionManifold, w-first), residuals in
+// smoother_residuals.hpp, rho a robust loss on the link only. The prior sits
+// on q_GS1[0] alone: it fixes the free global rotation (gauge) without
+// pulling the relative orientation, which is what is estimated.
+// The normal equations are block-banded in time; the parameter blocks are
+// handed to the sparse Cholesky in time order (one ordering group per
+// sample), which keeps the factor banded.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "jointkin/estimation/link_model.hpp"
+
+namespace jointkin {
+
+struct SmootherOptions {
+  /// Link noise std [m/s^2]; 0 = estimate it from the link residuals at the
+  /// starting point (1.4826 x their median absolute value, per component).
+  double link_sigma = 0.0;
+  std::string loss = "huber";  ///< huber | cauchy | none (on the link residuals)
+  /// Robust scale in units of sigma_link: a link residual beyond 3 sigma
+  /// (3 % of Gaussian 3-D residuals) is down-weighted as an outlier.
+  double loss_scale = 3.0;
+  double init_sigma = 1e-3;  ///< prior std on q_GS1[0] [rad] (gauge)
+  int max_iterations = 50;
+  /// Ceres' initial trust-region radius: large = start with Gauss-Newton
+  /// steps (3 iterations from the filter start on a 7-min gait trial, against
+  /// 15 with Ceres' default 1e4).
+  double initial_trust_radius = 1e8;
+  /// Ceres: stop when an iteration lowers the cost by less than this
+  /// fraction (1e-6: 3-4 iterations from the filter start; the angles change
+  /// by < 0.001 deg after that on simulated gait).
+  double function_tolerance = 1e-5;
+  int threads = 0;                   ///< 0 = all cores
+  bool banded_ordering = true;       ///< time-ordered elimination
+  std::string sparse_library = "suitesparse";  ///< suitesparse | eigen
+};
+
+struct SmootherResult {
+  std::vector<Quat> q_GS1, q_GS2;
+  int iterations = 0;
+  double initial_cost = 0.0, final_cost = 0.0;
+  std::string termination;  ///< Ceres' termination type
+  std::string message;      ///< Ceres' message
+  bool converged = false;
+  double link_sigma = 0.0;   ///< used [m/s^2]
+  double gyr_sigma1 = 0.0, gyr_sigma2 = 0.0;  ///< used [rad/s]
+  std::size_t outliers = 0;  ///< link residuals beyond the loss scale at the end
+  double time_setup_s = 0.0, time_solve_s = 0.0;
+  double time_linear_solver_s = 0.0, time_jacobian_s = 0.0, time_preprocessor_s = 0.0;
+};
+
+/// Smooths from the starting orientations q1_0, q2_0 (one per sample).
+/// gyr_noise_i: gyro noise std per sensor [rad/s]. Throws EstimationError
+/// when Ceres fails or the result is not finite.
+SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                           const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                           const SmootherOptions& options = {});
+
+/// 1.4826 x the median absolute link residual component at (q1, q2) [m/s^2].
+double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,
+                       const std::vector<Quat>& q2);
+
+}  // namespace jointkin

@@ -1,0 +1,96 @@
+// jointkin: the residuals of Opt.-algorithm 2 (paper eq. 8) as Ceres cost
+// functions with analytic Jacobians.
+//
+// Parameter blocks are unit quaternions q_GSi[t], SCALAR FIRST [w, x, y, z],
+// on ceres::QuaternionManifold (Plus(q, d) = exp(2d) (x) q: a LEFT
+// perturbation in G). Each Jacobian is derived for the left rotation vector
+// eta (link_model.hpp) and handed to Ceres in ambient coordinates by
+// ambientFromLeftJacobian (math/so3.hpp); tests check every one against
+// numeric differentiation on the manifold.
+#pragma once
+
+#include <ceres/sized_cost_function.h>
+
+#include "jointkin/estimation/link_model.hpp"
+
+namespace jointkin {
+
+inline Quat quatFromParams(const double* p) { return Quat(p[0], p[1], p[2], p[3]); }
+
+// Link between the sensors at one sample (paper eq. 4, a_jc from eq. 5):
+//   e = s (R_GS1 a_jc,1 - R_GS2 a_jc,2)                      [unitless]
+// s = 1 / sigma_link [s^2/m] (square-root information, isotropic).
+// Parameters: q_GS1[t], q_GS2[t]. The robust loss is set on this block.
+class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
+ public:
+  LinkCost(const Vec3& a1, const Vec3& a2, double sqrt_info)
+      : a1_(a1), a2_(a2), s_(sqrt_info) {}
+
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const Quat q1 = quatFromParams(p[0]), q2 = quatFromParams(p[1]);
+    Mat3 J1, J2;
+    const Vec3 e = linkResidual(q1.toRotationMatrix(), a1_, q2.toRotationMatrix(), a2_, &J1, &J2);
+    Eigen::Map<Vec3>{residuals} = s_ * e;
+    if (jacobians) {
+      if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * J1, q1, jacobians[0]);
+      if (jacobians[1]) ambientFromLeftJacobian<3>(s_ * J2, q2, jacobians[1]);
+    }
+    return true;
+  }
+
+ private:
+  const Vec3 a1_, a2_;
+  const double s_;
+};
+
+// Gyroscope dynamics of one sensor between t-1 and t (paper eq. 2 with the
+// rates at both ends; Kok et al. 2017, sec. 4):
+//   e = s Log(R_t Exp(phi)^T R_t-1^T)                        [unitless]
+// s = 1 / (sigma_w T) [1/rad]: the rotation over one step carries the gyro
+// noise integrated over T. Parameters: q_GSi[t-1], q_GSi[t].
+class DynamicsCost final : public ceres::SizedCostFunction<3, 4, 4> {
+ public:
+  DynamicsCost(const Quat& dq, double sqrt_info) : dq_(dq), s_(sqrt_info) {}
+
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const Quat q_prev = quatFromParams(p[0]), q_t = quatFromParams(p[1]);
+    Mat3 Jp, Jt;
+    const Vec3 e = dynamicsResidual(q_prev, q_t, dq_, jacobians ? &Jp : nullptr,
+                                    jacobians ? &Jt : nullptr);
+    Eigen::Map<Vec3>{residuals} = s_ * e;
+    if (jacobians) {
+      if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * Jp, q_prev, jacobians[0]);
+      if (jacobians[1]) ambientFromLeftJacobian<3>(s_ * Jt, q_t, jacobians[1]);
+    }
+    return true;
+  }
+
+ private:
+  const Quat dq_;
+  const double s_;
+};
+
+// Prior on an orientation (paper eq. 8, "initial"):
+//   e = s Log(R R_prior^T)                                   [unitless]
+// s = 1 / sigma_init [1/rad]. On q_GS1[0] it fixes the gauge: without a
+// magnetometer the problem is invariant to any common rotation of G.
+class OrientationPriorCost final : public ceres::SizedCostFunction<3, 4> {
+ public:
+  OrientationPriorCost(const Quat& prior, double sqrt_info) : prior_(prior), s_(sqrt_info) {}
+
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const Quat q = quatFromParams(p[0]);
+    const Vec3 e = quatLog(q * prior_.conjugate());
+    Eigen::Map<Vec3>{residuals} = s_ * e;
+    if (jacobians && jacobians[0]) {
+      ambientFromLeftJacobian<3>(Mat3(s_ * leftJacobianInverse(e)), q, jacobians[0]);
+    }
+    return true;
+  }
+
+ private:
+  const Quat prior_;
+  const double s_;
+};
+
+}  // namespace jointkin
