@@ -38,9 +38,10 @@ struct Fit {
 };
 
 /// One robust fit from a start point; bias_sigma > 0 estimates the
-/// accelerometer biases with that prior [m/s^2], else they stay 0.
+/// accelerometer biases with that prior [m/s^2], else they stay 0; fixed_r
+/// holds r1, r2 at the start values.
 Fit solve(const std::vector<Sample>& samples, const Fit& start, const std::string& loss,
-          double scale, double bias_sigma) {
+          double scale, double bias_sigma, bool fixed_r = false) {
   Fit f = start;
   ceres::Problem::Options po;
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -49,6 +50,10 @@ Fit solve(const std::vector<Sample>& samples, const Fit& start, const std::strin
   for (const auto& s : samples) {
     problem.AddResidualBlock(new NormDifferenceResidual(s.a1, s.K1, s.a2, s.K2), loss_fn.get(),
                              f.r1.data(), f.r2.data(), f.b1.data(), f.b2.data());
+  }
+  if (fixed_r) {
+    problem.SetParameterBlockConstant(f.r1.data());
+    problem.SetParameterBlockConstant(f.r2.data());
   }
   if (bias_sigma > 0.0) {
     problem.AddResidualBlock(new BiasPrior(bias_sigma), nullptr, f.b1.data());
@@ -151,9 +156,15 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   std::normal_distribution<double> N(0.0, 1.0);
   constexpr double kStartRadius = 0.2;  // typical |r| on a body segment [m]
   constexpr double kStage1Scale = 1.0;  // [m/s^2]
+  const bool fixed = opt.fixed_r1.has_value() && opt.fixed_r2.has_value();
   Fit best;
   best.final_cost = std::numeric_limits<double>::infinity();
-  for (int s = 0; s < std::max(1, opt.starts); ++s) {
+  if (fixed) {
+    best.r1 = *opt.fixed_r1;
+    best.r2 = *opt.fixed_r2;
+    best = solve(samples, best, opt.loss == "none" ? "none" : "huber", kStage1Scale, 0.0, true);
+  }
+  for (int s = 0; s < (fixed ? 0 : std::max(1, opt.starts)); ++s) {
     Fit start;
     start.r1 = start.r2 = Vec3::Zero();
     if (s > 0) {
@@ -180,7 +191,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
     scale = std::max(0.01, 1.345 * 1.4826 * median(absres));
   }
   res.loss_scale = opt.loss == "none" ? 0.0 : scale;
-  Fit fit = solve(samples, best, opt.loss, scale, opt.acc_bias_sigma);
+  Fit fit = solve(samples, best, opt.loss, scale, opt.acc_bias_sigma, fixed);
   res.initial_cost = best.initial_cost;
   res.final_cost = fit.final_cost;
   res.iterations = best.iterations + fit.iterations;
@@ -215,7 +226,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   res.condition_number = s6 > 0.0 ? s1 / s6 : std::numeric_limits<double>::infinity();
   res.weakest_direction = eig.eigenvectors().col(0);
   constexpr double kUnobservable = 0.01;  // sigma_5 below 1 % of sigma_1
-  if (s5 < kUnobservable * s1) {
+  if (!fixed && s5 < kUnobservable * s1) {
     throw EstimationError(
         "the joint centre is not determined by this motion: two or more directions are "
         "unobservable (singular values " + std::to_string(s5) + ", " + std::to_string(s6) +
@@ -224,7 +235,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   }
   Vec6 r;
   r << fit.r1, fit.r2;
-  if (s6 < opt.hinge_ratio * s5) {
+  if (!fixed && s6 < opt.hinge_ratio * s5) {
     res.hinge = true;
     const Vec6 v = res.weakest_direction;
     r -= r.dot(v) * v;  // closest to the sensors along the axis

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -52,6 +53,9 @@ struct JointCenterOptions {
   /// its uncertainty is more than 5x that of any other. (Measured: hinge
   /// joints 0.02-0.17, 2- and 3-DoF joints 0.25-0.93, simulated and recorded.)
   double hinge_ratio = 0.2;
+  /// Given joint-centre vectors: held fixed, only the accelerometer biases
+  /// are estimated (one start, no hinge handling).
+  std::optional<Vec3> fixed_r1, fixed_r2;
   /// Minimum number of excited samples.
   std::size_t min_samples = 100;
 };

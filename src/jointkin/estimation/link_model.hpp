@@ -31,25 +31,32 @@ namespace jointkin {
 /// Everything the estimators read per sample, in the sensor frames.
 struct LinkInputs {
   Eigen::Matrix3Xd a1, a2;  ///< joint-centre specific force a_jc,i [m/s^2]
-  std::vector<Quat> dq1, dq2;  ///< exp(phi_t) for the step t-1 -> t (dq[0] = identity)
+  std::vector<Vec3> phi1, phi2;  ///< step rotation phi_t of t-1 -> t (phi[0] = 0) [rad]
+  std::vector<Quat> dq1, dq2;    ///< exp(phi_t) (dq[0] = identity)
   double dt = 0.0;             ///< [s]
   std::size_t size() const { return static_cast<std::size_t>(a1.cols()); }
 };
 
-/// a_jc for both sensors and the gyro steps, from a prepared trial and r.
+/// a_jc for both sensors and the gyro steps, from a prepared trial, r and
+/// the accelerometer biases b_i (removed: a_jc,i = y_a,i - b_i + K_i r_i).
 inline LinkInputs makeLinkInputs(const ImuTrial& trial, const PreparedTrial& prep, const Vec3& r1,
-                                 const Vec3& r2) {
+                                 const Vec3& r2, const Vec3& acc_bias1 = Vec3::Zero(),
+                                 const Vec3& acc_bias2 = Vec3::Zero()) {
   LinkInputs in;
   in.dt = trial.dt();
-  in.a1 = jointCenterAccel(trial.acc1, prep.gyr1, prep.dgyr1, r1);
-  in.a2 = jointCenterAccel(trial.acc2, prep.gyr2, prep.dgyr2, r2);
+  in.a1 = jointCenterAccel(trial.acc1.colwise() - acc_bias1, prep.gyr1, prep.dgyr1, r1);
+  in.a2 = jointCenterAccel(trial.acc2.colwise() - acc_bias2, prep.gyr2, prep.dgyr2, r2);
   const std::size_t n = trial.size();
+  in.phi1.assign(n, Vec3::Zero());
+  in.phi2.assign(n, Vec3::Zero());
   in.dq1.assign(n, Quat::Identity());
   in.dq2.assign(n, Quat::Identity());
   for (std::size_t k = 1; k < n; ++k) {
     const auto c = static_cast<Eigen::Index>(k);
-    in.dq1[k] = quatExp(stepRotation(prep.gyr1.col(c - 1), prep.gyr1.col(c), in.dt));
-    in.dq2[k] = quatExp(stepRotation(prep.gyr2.col(c - 1), prep.gyr2.col(c), in.dt));
+    in.phi1[k] = stepRotation(prep.gyr1.col(c - 1), prep.gyr1.col(c), in.dt);
+    in.phi2[k] = stepRotation(prep.gyr2.col(c - 1), prep.gyr2.col(c), in.dt);
+    in.dq1[k] = quatExp(in.phi1[k]);
+    in.dq2[k] = quatExp(in.phi2[k]);
   }
   return in;
 }

@@ -39,21 +39,22 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   res.times.preprocess = since(t);
 
   t = Clock::now();
-  if (opt.r1 && opt.r2) {
-    res.r1 = *opt.r1;
-    res.r2 = *opt.r2;
-  } else {
-    res.joint_center = estimateJointCenter(trial, prep, opt.joint_center);
-    res.r1 = res.joint_center->r1;
-    res.r2 = res.joint_center->r2;
-    for (const auto& w : res.joint_center->warnings) {
-      spdlog::warn("{}: joint centre: {}", trial.source, w);
-    }
+  // Joint centre and accelerometer biases (paper step 1); with given r only
+  // the biases are estimated.
+  JointCenterOptions jco = opt.joint_center;
+  jco.fixed_r1 = opt.r1;
+  jco.fixed_r2 = opt.r2;
+  res.joint_center = estimateJointCenter(trial, prep, jco);
+  res.r1 = res.joint_center->r1;
+  res.r2 = res.joint_center->r2;
+  for (const auto& w : res.joint_center->warnings) {
+    spdlog::warn("{}: joint centre: {}", trial.source, w);
   }
   res.times.joint_center = since(t);
 
   t = Clock::now();
-  const LinkInputs in = makeLinkInputs(trial, prep, res.r1, res.r2);
+  const LinkInputs in = makeLinkInputs(trial, prep, res.r1, res.r2, res.joint_center->acc_bias1,
+                                       res.joint_center->acc_bias2);
   res.alignment = initialAlignment(trial, in, check.initial, opt.align_window_s);
   FilterOptions fo = opt.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
@@ -115,7 +116,7 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   v["duration_s"] = trial.duration() + trial.dt();
   v["r1"] = r.r1;
   v["r2"] = r.r2;
-  v["r_source"] = r.joint_center ? "estimated" : "given";
+  v["r_source"] = opt.r1 ? "given" : "estimated";
   if (r.joint_center) v["joint_center"] = jointCenterJson(*r.joint_center);
   Value& pre = v["preprocess"];
   pre["still_start"] = r.prep.from_still;

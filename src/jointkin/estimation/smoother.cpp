@@ -80,6 +80,15 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   // the problem does not own.
   std::deque<LinkCost> links;
   std::deque<DynamicsCost> dyn;
+  std::deque<BiasStepCost> bias_steps;
+  std::deque<BiasPriorCost> bias_priors;
+  // Gyro-bias corrections: segment j covers samples [j L, (j+1) L).
+  const bool with_bias = opt.bias_segment_s > 0.0;
+  const std::size_t seg_len =
+      with_bias ? std::max<std::size_t>(1, static_cast<std::size_t>(opt.bias_segment_s / in.dt)) : n;
+  const std::size_t n_seg = with_bias ? (n + seg_len - 1) / seg_len : 1;
+  std::vector<double> bias(6 * n_seg, 0.0);  // segment j: sensor 1 at 6j, sensor 2 at 6j+3
+  auto bp = [&](int sensor, std::size_t k) { return &bias[6 * (k / seg_len) + 3 * sensor]; };
   const double s_link = 1.0 / res.link_sigma;
   const double s_w1 = 1.0 / (res.gyr_sigma1 * in.dt), s_w2 = 1.0 / (res.gyr_sigma2 * in.dt);
   OrientationPriorCost prior(q1_0.front().normalized(), 1.0 / opt.init_sigma);
@@ -96,16 +105,34 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     problem.AddParameterBlock(q1p(k), 4, &manifold);
     problem.AddParameterBlock(q2p(k), 4, &manifold);
   }
+  for (std::size_t j = 0; j < n_seg; ++j) {
+    problem.AddParameterBlock(&bias[6 * j], 3);
+    problem.AddParameterBlock(&bias[6 * j + 3], 3);
+  }
+  if (with_bias) {
+    bias_priors.emplace_back(opt.bias_prior_sigma);
+    problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[0]);
+    problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[3]);
+    bias_steps.emplace_back(opt.bias_random_walk * std::sqrt(static_cast<double>(seg_len) * in.dt));
+    for (std::size_t j = 1; j < n_seg; ++j) {
+      problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1)], &bias[6 * j]);
+      problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1) + 3],
+                               &bias[6 * j + 3]);
+    }
+  } else {
+    problem.SetParameterBlockConstant(&bias[0]);
+    problem.SetParameterBlockConstant(&bias[3]);
+  }
   problem.AddResidualBlock(&prior, nullptr, q1p(0));
   for (std::size_t k = 0; k < n; ++k) {
     const auto c = static_cast<Eigen::Index>(k);
     links.emplace_back(in.a1.col(c), in.a2.col(c), s_link);
     problem.AddResidualBlock(&links.back(), loss.get(), q1p(k), q2p(k));
     if (k > 0) {
-      dyn.emplace_back(in.dq1[k], s_w1);
-      problem.AddResidualBlock(&dyn.back(), nullptr, q1p(k - 1), q1p(k));
-      dyn.emplace_back(in.dq2[k], s_w2);
-      problem.AddResidualBlock(&dyn.back(), nullptr, q2p(k - 1), q2p(k));
+      dyn.emplace_back(in.phi1[k], in.dt, s_w1);
+      problem.AddResidualBlock(&dyn.back(), nullptr, q1p(k - 1), q1p(k), bp(0, k));
+      dyn.emplace_back(in.phi2[k], in.dt, s_w2);
+      problem.AddResidualBlock(&dyn.back(), nullptr, q2p(k - 1), q2p(k), bp(1, k));
     }
   }
 
@@ -120,6 +147,12 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     for (std::size_t k = 0; k < n; ++k) {
       ordering->AddElementToGroup(q1p(k), static_cast<int>(k));
       ordering->AddElementToGroup(q2p(k), static_cast<int>(k));
+    }
+    // A segment's bias blocks right after the segment's last sample.
+    for (std::size_t j = 0; j < n_seg; ++j) {
+      const int g = static_cast<int>(std::min(n - 1, (j + 1) * seg_len - 1));
+      ordering->AddElementToGroup(&bias[6 * j], g);
+      ordering->AddElementToGroup(&bias[6 * j + 3], g);
     }
     so.linear_solver_ordering = ordering;
   }
@@ -152,6 +185,12 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   spdlog::debug("{}", summary.BriefReport());
   if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
     throw EstimationError("the smoother failed: " + summary.message);
+  }
+  if (with_bias) {
+    for (std::size_t j = 0; j < n_seg; ++j) {
+      res.bias_correction1.emplace_back(bias[6 * j], bias[6 * j + 1], bias[6 * j + 2]);
+      res.bias_correction2.emplace_back(bias[6 * j + 3], bias[6 * j + 4], bias[6 * j + 5]);
+    }
   }
   res.q_GS1.resize(n);
   res.q_GS2.resize(n);

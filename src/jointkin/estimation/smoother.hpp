@@ -28,6 +28,13 @@ struct SmootherOptions {
   /// (3 % of Gaussian 3-D residuals) is down-weighted as an outlier.
   double loss_scale = 3.0;
   double init_sigma = 1e-3;  ///< prior std on q_GS1[0] [rad] (gauge)
+  /// Estimate a correction of each sensor's gyro bias, piecewise constant
+  /// over segments of this length [s]; 0 = off (bias from the still start only).
+  double bias_segment_s = 60.0;
+  /// Prior std of the first segment's correction [rad/s] (1 deg/s).
+  double bias_prior_sigma = 0.0175;
+  /// Gyro bias random walk between segments [rad/s/sqrt(s)].
+  double bias_random_walk = 1e-4;
   int max_iterations = 50;
   /// Ceres' initial trust-region radius: large = start with Gauss-Newton
   /// steps (3 iterations from the filter start on a 7-min gait trial, against
@@ -51,6 +58,8 @@ struct SmootherResult {
   bool converged = false;
   double link_sigma = 0.0;   ///< used [m/s^2]
   double gyr_sigma1 = 0.0, gyr_sigma2 = 0.0;  ///< used [rad/s]
+  /// Estimated bias corrections per segment (empty when off) [rad/s].
+  std::vector<Vec3> bias_correction1, bias_correction2;
   std::size_t outliers = 0;  ///< link residuals beyond the loss scale at the end
   double time_setup_s = 0.0, time_solve_s = 0.0;
   double time_linear_solver_s = 0.0, time_jacobian_s = 0.0, time_preprocessor_s = 0.0;

@@ -44,30 +44,77 @@ class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
 };
 
 // Gyroscope dynamics of one sensor between t-1 and t (paper eq. 2 with the
-// rates at both ends; Kok et al. 2017, sec. 4):
-//   e = s Log(R_t Exp(phi)^T R_t-1^T)                        [unitless]
+// rates at both ends; Kok et al. 2017, sec. 4), with a correction db of the
+// gyro bias removed in preprocessing:
+//   phi' = phi - T db,   e = s Log(R_t Exp(phi')^T R_t-1^T)   [unitless]
 // s = 1 / (sigma_w T) [1/rad]: the rotation over one step carries the gyro
-// noise integrated over T. Parameters: q_GSi[t-1], q_GSi[t].
-class DynamicsCost final : public ceres::SizedCostFunction<3, 4, 4> {
+// noise integrated over T. Parameters: q_GSi[t-1], q_GSi[t], db_i [rad/s]
+// (S_i frame). Jacobian in db (Exp(-phi + T db) ~ Exp(-phi) Exp(Jr(-phi) T db)):
+//   de/d(db) = s Jr^-1(e) R_t-1 Jr(-phi) T.
+class DynamicsCost final : public ceres::SizedCostFunction<3, 4, 4, 3> {
  public:
-  DynamicsCost(const Quat& dq, double sqrt_info) : dq_(dq), s_(sqrt_info) {}
+  DynamicsCost(const Vec3& phi, double dt, double sqrt_info) : phi_(phi), dt_(dt), s_(sqrt_info) {}
 
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     const Quat q_prev = quatFromParams(p[0]), q_t = quatFromParams(p[1]);
+    const Eigen::Map<const Vec3> db(p[2]);
+    const Vec3 phi = phi_ - dt_ * db;
     Mat3 Jp, Jt;
-    const Vec3 e = dynamicsResidual(q_prev, q_t, dq_, jacobians ? &Jp : nullptr,
-                                    jacobians ? &Jt : nullptr);
+    const bool want = jacobians != nullptr;
+    const Vec3 e =
+        dynamicsResidual(q_prev, q_t, quatExp(phi), want ? &Jp : nullptr, want ? &Jt : nullptr);
     Eigen::Map<Vec3>{residuals} = s_ * e;
-    if (jacobians) {
-      if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * Jp, q_prev, jacobians[0]);
-      if (jacobians[1]) ambientFromLeftJacobian<3>(s_ * Jt, q_t, jacobians[1]);
+    if (want) {
+      if (jacobians[0]) ambientFromLeftJacobian<3>(Mat3(s_ * Jp), q_prev, jacobians[0]);
+      if (jacobians[1]) ambientFromLeftJacobian<3>(Mat3(s_ * Jt), q_t, jacobians[1]);
+      if (jacobians[2]) {
+        Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Jb(jacobians[2]);
+        Jb = (s_ * dt_) * rightJacobianInverse(e) * q_prev.toRotationMatrix() * rightJacobian(-phi);
+      }
     }
     return true;
   }
 
  private:
-  const Quat dq_;
-  const double s_;
+  const Vec3 phi_;
+  const double dt_, s_;
+};
+
+// Random walk of the gyro-bias correction between consecutive segments
+// (or, with one block, a zero-mean prior on the first):
+//   e = (db[j] - db[j-1]) / sigma     or     e = db[0] / sigma     [unitless]
+// sigma = sigma_rw sqrt(segment length) [rad/s], resp. the prior's std.
+class BiasStepCost final : public ceres::SizedCostFunction<3, 3, 3> {
+ public:
+  explicit BiasStepCost(double sigma) : inv_(1.0 / sigma) {}
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    for (int i = 0; i < 3; ++i) residuals[i] = inv_ * (p[1][i] - p[0][i]);
+    if (jacobians) {
+      using M = Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
+      if (jacobians[0]) M{jacobians[0]} = -inv_ * Mat3::Identity();
+      if (jacobians[1]) M{jacobians[1]} = inv_ * Mat3::Identity();
+    }
+    return true;
+  }
+
+ private:
+  const double inv_;
+};
+
+class BiasPriorCost final : public ceres::SizedCostFunction<3, 3> {
+ public:
+  explicit BiasPriorCost(double sigma) : inv_(1.0 / sigma) {}
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    for (int i = 0; i < 3; ++i) residuals[i] = inv_ * p[0][i];
+    if (jacobians && jacobians[0]) {
+      Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> J(jacobians[0]);
+      J = inv_ * Mat3::Identity();
+    }
+    return true;
+  }
+
+ private:
+  const double inv_;
 };
 
 // Prior on an orientation (paper eq. 8, "initial"):

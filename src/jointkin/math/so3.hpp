@@ -27,6 +27,22 @@ inline Mat3 leftJacobianInverse(const Vec3& phi) {
   return Mat3::Identity() - 0.5 * W + c * W * W;
 }
 
+/// Right Jacobian of SO(3): Exp(phi + d) ~ Exp(phi) Exp(Jr(phi) d),
+///   Jr(phi) = I - (1 - cos th)/th^2 [phi x] + (th - sin th)/th^3 [phi x]^2.
+inline Mat3 rightJacobian(const Vec3& phi) {
+  const double th = phi.norm();
+  const Mat3 W = skew(phi);
+  double a, b;
+  if (th < 1e-4) {
+    a = 0.5 - th * th / 24.0;
+    b = 1.0 / 6.0 - th * th / 120.0;
+  } else {
+    a = (1.0 - std::cos(th)) / (th * th);
+    b = (th - std::sin(th)) / (th * th * th);
+  }
+  return Mat3::Identity() - a * W + b * W * W;
+}
+
 /// Inverse of the right Jacobian: Jr^-1(phi) = Jl^-1(-phi).
 inline Mat3 rightJacobianInverse(const Vec3& phi) { return leftJacobianInverse(-phi); }
 
