@@ -80,7 +80,7 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     checkFinite(bwd.q_GS2, "the backward filter");
     res.times.initialise = since(t);
     t = Clock::now();
-    SmootherResult sm = runSmoother(in, prep.gyr_noise1, prep.gyr_noise2, bwd.q_GS1, bwd.q_GS2,
+    SmootherResult sm = runSmootherWindowed(in, prep.gyr_noise1, prep.gyr_noise2, bwd.q_GS1, bwd.q_GS2,
                                     opt.smoother);
     checkFinite(sm.q_GS1, "the smoother");
     checkFinite(sm.q_GS2, "the smoother");
@@ -152,6 +152,7 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     sv["loss"] = opt.smoother.loss;
     sv["loss_scale_sigma"] = opt.smoother.loss_scale;
     sv["outliers"] = s.outliers;
+    sv["windows"] = s.windows;
     sv["time_setup_s"] = s.time_setup_s;
     sv["time_ceres_s"] = s.time_solve_s;
     sv["time_linear_solver_s"] = s.time_linear_solver_s;

@@ -205,4 +205,80 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   return res;
 }
 
+LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t end) {
+  LinkInputs out;
+  out.dt = in.dt;
+  const auto b = static_cast<Eigen::Index>(begin), m = static_cast<Eigen::Index>(end - begin);
+  out.a1 = in.a1.middleCols(b, m);
+  out.a2 = in.a2.middleCols(b, m);
+  auto cut = [&](const auto& v) { return std::decay_t<decltype(v)>(v.begin() + b, v.begin() + b + m); };
+  out.phi1 = cut(in.phi1);
+  out.phi2 = cut(in.phi2);
+  out.dq1 = cut(in.dq1);
+  out.dq2 = cut(in.dq2);
+  // The first sample of a slice has no step into it.
+  out.phi1[0] = out.phi2[0] = Vec3::Zero();
+  out.dq1[0] = out.dq2[0] = Quat::Identity();
+  return out;
+}
+
+SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                                   const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                                   const SmootherOptions& opt) {
+  const std::size_t n = in.size();
+  const auto core = static_cast<std::size_t>(opt.window_s / in.dt);
+  const auto margin = static_cast<std::size_t>(opt.margin_s / in.dt);
+  if (opt.window_s <= 0.0 || n <= core + 2 * margin) {
+    return runSmoother(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt);
+  }
+  // One link sigma for the whole trial, from the starting point.
+  SmootherOptions wopt = opt;
+  if (wopt.link_sigma <= 0.0) wopt.link_sigma = std::max(robustLinkSigma(in, q1_0, q2_0), 1e-3);
+  SmootherResult total;
+  total.q_GS1.resize(n);
+  total.q_GS2.resize(n);
+  total.windows = 0;
+  total.converged = true;
+  for (std::size_t c0 = 0; c0 < n; c0 += core) {
+    // The last core takes the remainder when it is short.
+    std::size_t c1 = std::min(n, c0 + core);
+    if (n - c1 < core / 2) c1 = n;
+    const std::size_t w0 = c0 > margin ? c0 - margin : 0, w1 = std::min(n, c1 + margin);
+    spdlog::info("smoother: window {}: samples {}..{} (core {}..{})", total.windows + 1, w0, w1,
+                 c0, c1);
+    const std::vector<Quat> a(q1_0.begin() + static_cast<long>(w0), q1_0.begin() + static_cast<long>(w1));
+    const std::vector<Quat> b(q2_0.begin() + static_cast<long>(w0), q2_0.begin() + static_cast<long>(w1));
+    SmootherResult w = runSmoother(sliceLinkInputs(in, w0, w1), gyr_noise1, gyr_noise2, a, b, wopt);
+    // Match this window's global frame to the previous one at the join.
+    Quat C = Quat::Identity();
+    if (c0 > 0) C = total.q_GS1[c0 - 1] * w.q_GS1[c0 - 1 - w0].conjugate();
+    for (std::size_t k = c0; k < c1; ++k) {
+      total.q_GS1[k] = (C * w.q_GS1[k - w0]).normalized();
+      total.q_GS2[k] = (C * w.q_GS2[k - w0]).normalized();
+    }
+    total.iterations += w.iterations;
+    total.initial_cost += w.initial_cost;
+    total.final_cost += w.final_cost;
+    total.converged = total.converged && w.converged;
+    total.termination = w.termination;
+    total.message = w.message;
+    total.link_sigma = w.link_sigma;
+    total.gyr_sigma1 = w.gyr_sigma1;
+    total.gyr_sigma2 = w.gyr_sigma2;
+    total.outliers += w.outliers;
+    total.time_setup_s += w.time_setup_s;
+    total.time_solve_s += w.time_solve_s;
+    total.time_linear_solver_s += w.time_linear_solver_s;
+    total.time_jacobian_s += w.time_jacobian_s;
+    total.time_preprocessor_s += w.time_preprocessor_s;
+    total.bias_correction1.insert(total.bias_correction1.end(), w.bias_correction1.begin(),
+                                  w.bias_correction1.end());
+    total.bias_correction2.insert(total.bias_correction2.end(), w.bias_correction2.begin(),
+                                  w.bias_correction2.end());
+    ++total.windows;
+    if (c1 == n) break;
+  }
+  return total;
+}
+
 }  // namespace jointkin

@@ -46,7 +46,12 @@ struct SmootherOptions {
   double function_tolerance = 1e-5;
   int threads = 0;                   ///< 0 = all cores
   bool banded_ordering = true;       ///< time-ordered elimination
-  std::string sparse_library = "suitesparse";  ///< suitesparse | eigen
+  std::string sparse_library = "suitesparse";  ///< suitesparse | cxsparse | eigen
+  /// Trials longer than window_s + 2 margin_s are smoothed in consecutive
+  /// windows (cores of window_s, each solved with margin_s of data on both
+  /// sides), so memory stays bounded and time linear; 0 = one solve always.
+  double window_s = 600.0;
+  double margin_s = 30.0;
 };
 
 struct SmootherResult {
@@ -61,6 +66,7 @@ struct SmootherResult {
   /// Estimated bias corrections per segment (empty when off) [rad/s].
   std::vector<Vec3> bias_correction1, bias_correction2;
   std::size_t outliers = 0;  ///< link residuals beyond the loss scale at the end
+  int windows = 1;           ///< solves the trial was split into
   double time_setup_s = 0.0, time_solve_s = 0.0;
   double time_linear_solver_s = 0.0, time_jacobian_s = 0.0, time_preprocessor_s = 0.0;
 };
@@ -71,6 +77,17 @@ struct SmootherResult {
 SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
                            const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                            const SmootherOptions& options = {});
+
+/// runSmoother over overlapping windows when the trial is longer than
+/// options.window_s + 2 options.margin_s (else one solve). The windows'
+/// free global rotations are matched at each join, so q_GS1/q_GS2 stay
+/// continuous; the relative orientation does not depend on them.
+SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                                   const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                                   const SmootherOptions& options = {});
+
+/// Samples [begin, end) of the link inputs.
+LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t end);
 
 /// 1.4826 x the median absolute link residual component at (q1, q2) [m/s^2].
 double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,

@@ -1,0 +1,329 @@
+// The smoother (Opt.-algorithm 2) and the filter (Filt.-algorithm 1): their
+// residuals' Jacobians, accuracy against simulated truth, recorded-data
+// regression, robustness and the CLI contract.
+#include <ceres/gradient_checker.h>
+#include <ceres/manifold.h>
+
+#include <random>
+
+#include "jointkin/error.hpp"
+#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/estimation/smoother_residuals.hpp"
+#include "jointkin/io/angles_csv.hpp"
+#include "jointkin/io/json.hpp"
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/math/so3.hpp"
+#include "jointkin/simulate/simulator.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+constexpr double kTolJacobian = 1e-6;  // relative, against numeric differentiation
+
+Quat randomQuat(std::mt19937& rng) {
+  std::normal_distribution<double> N(0.0, 1.0);
+  return Quat(N(rng), N(rng), N(rng), N(rng)).normalized();
+}
+
+TEST(So3, JacobiansMatchDefinitions) {
+  std::mt19937 rng(1);
+  const Vec3 phi(0.3, -0.7, 0.4), d(1e-7, -2e-7, 1.5e-7);
+  // Exp(phi + d) = Exp(phi) Exp(Jr(phi) d)
+  const Quat lhs = quatExp(phi + d), rhs = quatExp(phi) * quatExp(rightJacobian(phi) * d);
+  EXPECT_LT(rotationAngle(lhs, rhs), 1e-12);
+  EXPECT_LT((rightJacobian(phi) * rightJacobianInverse(phi) - Mat3::Identity()).norm(), 1e-12);
+  // The Plus Jacobian matches Ceres' QuaternionManifold.
+  const Quat q = randomQuat(rng);
+  double x[4], J[12];
+  quatToWxyz(q, x);
+  ceres::QuaternionManifold().PlusJacobian(x, J);
+  const Eigen::Map<Eigen::Matrix<double, 4, 3, Eigen::RowMajor>> Jc(J);
+  EXPECT_LT((Jc - quaternionPlusJacobian(q)).norm(), 1e-12);
+}
+
+/// Compares the analytic Jacobians of `cost` (in the manifolds' tangent
+/// spaces) with Ceres' numeric ones, element-wise against the block's scale
+/// (entries that are exactly zero analytically come out ~1e-14 numerically,
+/// so a per-entry relative error is meaningless there).
+::testing::AssertionResult jacobiansMatch(const ceres::CostFunction& cost,
+                                          const std::vector<const ceres::Manifold*>& manifolds,
+                                          const double* const* params) {
+  ceres::NumericDiffOptions nd;
+  ceres::GradientChecker checker(&cost, &manifolds, nd);
+  ceres::GradientChecker::ProbeResults out;
+  checker.Probe(params, kTolJacobian, &out);
+  if (!out.return_value) return ::testing::AssertionFailure() << "cost function failed";
+  for (std::size_t b = 0; b < out.local_jacobians.size(); ++b) {
+    const auto& J = out.local_jacobians[b];
+    const auto& N = out.local_numeric_jacobians[b];
+    const double scale = std::max(1.0, N.cwiseAbs().maxCoeff());
+    const double err = (J - N).cwiseAbs().maxCoeff();
+    if (err > kTolJacobian * scale) {
+      return ::testing::AssertionFailure() << "block " << b << ": max error " << err
+                                           << " against scale " << scale << "\n" << out.error_log;
+    }
+  }
+  return ::testing::AssertionSuccess();
+}
+
+// Every hand-written Jacobian against numeric differentiation on the
+// quaternion manifold.
+TEST(SmootherResiduals, JacobiansMatchNumericDifferentiation) {
+  std::mt19937 rng(7);
+  ceres::QuaternionManifold qm;
+  for (int trial = 0; trial < 5; ++trial) {
+    double q1[4], q2[4], db[3] = {0.01, -0.02, 0.005};
+    quatToWxyz(randomQuat(rng), q1);
+    const Quat step = quatExp(Vec3(0.02, -0.01, 0.03));
+    quatToWxyz(quatFromWxyz(q1) * step * quatExp(Vec3(1e-3, 2e-3, -1e-3)), q2);
+
+    const LinkCost link(Vec3(1.0, 9.5, -2.0), Vec3(-0.5, 8.8, 3.0), 10.0);
+    const std::vector<const ceres::Manifold*> m2 = {&qm, &qm};
+    const double* p2[2] = {q1, q2};
+    EXPECT_TRUE(jacobiansMatch(link, m2, p2));
+
+    const DynamicsCost dyn(Vec3(0.02, -0.01, 0.03), 0.01, 300.0);
+    const std::vector<const ceres::Manifold*> m3 = {&qm, &qm, nullptr};
+    const double* p3[3] = {q1, q2, db};
+    EXPECT_TRUE(jacobiansMatch(dyn, m3, p3));
+
+    // 1 rad from q1: away from Log's branch cut at pi.
+    const OrientationPriorCost prior(quatExp(Vec3(0.5, -0.3, 0.8)) * quatFromWxyz(q1), 1e3);
+    const std::vector<const ceres::Manifold*> m1 = {&qm};
+    const double* p1[1] = {q1};
+    EXPECT_TRUE(jacobiansMatch(prior, m1, p1));
+
+    const BiasStepCost walk(1e-3);
+    const double b0[3] = {0.001, 0.0, -0.002};
+    const double* pb[2] = {b0, db};
+    EXPECT_TRUE(jacobiansMatch(walk, {nullptr, nullptr}, pb));
+  }
+}
+
+struct SimRun {
+  sim::Simulation sim;
+  PipelineResult res;
+};
+
+SimRun runOnSimulation(const std::string& motion, double duration, const std::string& grade,
+                       const std::string& method, unsigned long long seed, double speed = 1.0) {
+  sim::SimulationOptions o;
+  o.motion = motion;
+  o.duration_s = duration;
+  o.seed = seed;
+  o.speed = speed;
+  o.grade_name = grade;
+  o.grade = sim::SensorGrade::named(grade);
+  SimRun r{sim::simulate(o), {}};
+  const TrialCheck check = checkTrial(r.sim.trial);
+  PipelineOptions p;
+  p.method = method;
+  r.res = estimateJointAngles(r.sim.trial, check, p);
+  return r;
+}
+
+struct ErrorStats {
+  double rms = 0, max = 0, first_minute = 0, last_minute = 0;
+};
+
+/// Angle between estimate and truth from `start_s` on [deg].
+ErrorStats errors(const SimRun& r, double start_s) {
+  const auto q = r.res.relative();
+  const double rate = r.sim.trial.rate_hz;
+  const auto k0 = static_cast<std::size_t>(start_s * rate);
+  const auto minute = static_cast<std::size_t>(60 * rate);
+  ErrorStats e;
+  double s = 0, sf = 0, sl = 0;
+  std::size_t nf = 0, nl = 0;
+  const std::size_t n = q.size();
+  for (std::size_t k = k0; k < n; ++k) {
+    const double a = test::angleDeg(q[k], r.sim.q_S1S2(k));
+    s += a * a;
+    e.max = std::max(e.max, a);
+    if (k < k0 + minute) sf += a * a, ++nf;
+    if (k + minute >= n) sl += a * a, ++nl;
+  }
+  e.rms = std::sqrt(s / static_cast<double>(n - k0));
+  e.first_minute = std::sqrt(sf / static_cast<double>(nf));
+  e.last_minute = std::sqrt(sl / static_cast<double>(nl));
+  return e;
+}
+
+// Issue targets: 7-minute gait, grade good: RMS <= 0.3, max <= 1.5, no growth.
+TEST(Smoother, SevenMinuteGaitGoodGrade) {
+  const auto r = runOnSimulation("gait", 420, "good", "smooth", 21);
+  const auto e = errors(r, r.sim.options.static_s);
+  EXPECT_LE(e.rms, 0.3);
+  EXPECT_LE(e.max, 1.5);
+  EXPECT_LE(e.last_minute, e.first_minute + 0.2);
+  ASSERT_TRUE(r.res.smoother.has_value());
+  EXPECT_TRUE(r.res.smoother->converged) << r.res.smoother->message;
+}
+
+TEST(Smoother, SevenMinuteGaitConsumerGrade) {
+  const auto r = runOnSimulation("gait", 420, "consumer", "smooth", 22);
+  EXPECT_LE(errors(r, r.sim.options.static_s).rms, 1.0);
+}
+
+TEST(Smoother, SlowRobotHalfSpeed) {
+  const auto r = runOnSimulation("robot", 300, "good", "smooth", 23, 0.5);
+  EXPECT_LE(errors(r, r.sim.options.static_s).rms, 1.0);
+}
+
+// Robustness: a gyro bias the still start gets wrong (the still start is
+// cut to 0.3 s, so the estimate is poor) plus standing pauses and turns:
+// the smoother must not break down anywhere.
+TEST(Smoother, RobustToBiasErrorAndPauses) {
+  sim::SimulationOptions o;
+  o.motion = "gait";
+  o.duration_s = 300;
+  o.seed = 24;
+  o.grade_name = "consumer";
+  o.grade = sim::SensorGrade::named("consumer");
+  o.grade.gyr_bias = 3.0 * kRadPerDeg;
+  const auto s = sim::simulate(o);
+  const TrialCheck check = checkTrial(s.trial, 0.3);
+  PipelineOptions p;
+  const auto res = estimateJointAngles(s.trial, check, p);
+  const auto q = res.relative();
+  double worst = 0;
+  for (std::size_t k = static_cast<std::size_t>(5 * s.trial.rate_hz); k < q.size(); ++k) {
+    worst = std::max(worst, test::angleDeg(q[k], s.q_S1S2(k)));
+  }
+  EXPECT_LT(worst, 5.0);
+}
+
+TEST(Smoother, WindowsAgreeWithOneSolve) {
+  sim::SimulationOptions o;
+  o.motion = "arbitrary";
+  o.duration_s = 150;
+  o.seed = 25;
+  const auto s = sim::simulate(o);
+  const TrialCheck check = checkTrial(s.trial);
+  PipelineOptions one, win;
+  win.smoother.window_s = 40;
+  win.smoother.margin_s = 15;
+  const auto a = estimateJointAngles(s.trial, check, one);
+  const auto b = estimateJointAngles(s.trial, check, win);
+  ASSERT_GT(b.smoother->windows, 2);
+  const auto qa = a.relative(), qb = b.relative();
+  double worst = 0;
+  for (std::size_t k = 600; k < qa.size(); ++k) worst = std::max(worst, test::angleDeg(qa[k], qb[k]));
+  EXPECT_LT(worst, 0.1);
+  // Absolute orientations are continuous across the joins.
+  for (std::size_t k = 1; k < b.q_GS1.size(); ++k) {
+    ASSERT_LT(test::angleDeg(b.q_GS1[k - 1], b.q_GS1[k]), 5.0) << k;
+  }
+}
+
+TEST(Filter, GaitGoodGradeAfterConvergence) {
+  const auto r = runOnSimulation("gait", 180, "good", "filter", 26);
+  EXPECT_LE(errors(r, r.sim.options.static_s + 10).rms, 1.0);
+  EXPECT_EQ(r.res.sigma_rel.size(), r.res.q_GS1.size());
+}
+
+// Recorded data, scored as the data's own package scores it (one-sample
+// shift, no alignment). Stored regression values from docs/validation.md;
+// the tolerance allows small numerical differences, not regressions.
+double dfjimuScore(const std::vector<Quat>& q, const std::string& ref_path) {
+  std::ifstream in(ref_path);
+  std::string line;
+  std::getline(in, line);
+  std::vector<Quat> ref;
+  while (std::getline(in, line)) {
+    double v[9];
+    std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &v[0], &v[1], &v[2], &v[3],
+                &v[4], &v[5], &v[6], &v[7], &v[8]);
+    ref.push_back(Quat(v[1], v[2], v[3], v[4]).conjugate() * Quat(v[5], v[6], v[7], v[8]));
+  }
+  double s = 0;
+  std::size_t n = 0;
+  for (std::size_t k = 0; k + 1 < q.size() && k < ref.size(); ++k) {
+    if (!ref[k].coeffs().allFinite()) continue;
+    const double a = test::angleDeg(q[k + 1], ref[k]);
+    s += a * a;
+    ++n;
+  }
+  return std::sqrt(s / static_cast<double>(n));
+}
+
+struct Recorded {
+  const char* base;
+  double smooth_max, filter_max;  // degrees: stored values + tolerance
+};
+
+TEST(RecordedRegression, SmootherAndFilterOnRecordedSets) {
+  // Measured with this code (docs/validation.md, scripts/validate.py):
+  //   smooth 1D_01 3.454, 2D_01 1.552, 3D_01 2.246 (peer smoother 4.12, 3.05, 3.55)
+  //   filter 1D_01 3.891, 2D_01 2.426, 3D_01 3.706 (peer filter 4.15, 3.00, 4.11)
+  // The test fails when a change makes any of them worse by more than 0.2 deg.
+  constexpr double kTol = 0.2;
+  const Recorded sets[] = {{"tests/data/dfjimu/1D_01", 3.454 + kTol, 3.891 + kTol},
+                           {"tests/data/dfjimu/2D_01", 1.552 + kTol, 2.426 + kTol},
+                           {"sample_data/dfjimu/3D_01", 2.246 + kTol, 3.706 + kTol}};
+  for (const auto& s : sets) {
+    const std::string base = test::sourcePath(s.base);
+    const ImuTrial tr = readTrialCsv(base + ".csv");
+    const TrialCheck check = checkTrial(tr);
+    for (const char* method : {"smooth", "filter"}) {
+      PipelineOptions p;
+      p.method = method;
+      const double score = dfjimuScore(estimateJointAngles(tr, check, p).relative(), base + "_ref.csv");
+      EXPECT_LE(score, std::string(method) == "smooth" ? s.smooth_max : s.filter_max)
+          << s.base << " " << method;
+    }
+  }
+}
+
+TEST(EstimatorCli, SmoothWritesAnglesAndReport) {
+  test::TempDir d;
+  const std::string trial = test::sourcePath("sample_data/sim_gait.csv");
+  const auto r = test::runJointkin("-q smooth '" + trial + "' -o '" + d.file("a.csv") +
+                                   "' --report '" + d.file("r.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const AnglesTable t = readAnglesCsv(d.file("a.csv"));
+  EXPECT_EQ(t.t.size(), 3000u);
+  const std::string head = test::readText(d.file("a.csv")).substr(0, 80);
+  EXPECT_EQ(head.substr(0, head.find('\n')),
+            "t,q_w,q_x,q_y,q_z,angle_x_deg,angle_y_deg,angle_z_deg");
+  for (const auto& q : t.q_S1S2) ASSERT_GE(q.w(), 0.0);
+  const auto rep = json::parseFile(d.file("r.json"));
+  for (const char* k : {"method", "input", "samples", "rate_hz", "r1", "r2", "solver", "time_s"}) {
+    EXPECT_TRUE(rep.contains(k)) << k;
+  }
+  EXPECT_TRUE(rep.at("solver").contains("iterations"));
+  EXPECT_TRUE(rep.at("solver").contains("final_cost"));
+}
+
+TEST(EstimatorCli, FilterToStdoutWithSigmaColumns) {
+  const auto r = test::runJointkin("-q filter '" + test::sourcePath("sample_data/sim_gait.csv") +
+                                   "' -o - --r1 0.0,0.1,0.2 --r2 0.0,-0.1,0.15");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.substr(0, r.out.find('\n')),
+            "t,q_w,q_x,q_y,q_z,angle_x_deg,angle_y_deg,angle_z_deg,sigma_x_deg,sigma_y_deg,"
+            "sigma_z_deg");
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3001);
+}
+
+TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {
+  test::TempDir d;
+  std::string s =
+      "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n";
+  for (int k = 0; k < 3000; ++k) s += std::to_string(k * 0.01) + ",0,0,9.81,0,0,0,0,0,9.81,0,0,0\n";
+  test::writeText(d.file("still.csv"), s);
+  const auto r = test::runJointkin("smooth '" + d.file("still.csv") + "' -o '" + d.file("o.csv") + "'");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("not enough excitation"), std::string::npos) << r.err;
+  EXPECT_FALSE(test::fs::exists(d.file("o.csv")));
+}
+
+TEST(EstimatorCli, HalfGivenRIsBadUsage) {
+  const auto r = test::runJointkin("smooth '" + test::sourcePath("sample_data/sim_gait.csv") +
+                                   "' -o - --r1 0,0,0.1");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("give both --r1 and --r2"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace jointkin
