@@ -4,7 +4,7 @@
 set -euo pipefail
 
 packages=(cmake g++ make libeigen3-dev libceres-dev libcli11-dev libspdlog-dev libfccp-dev
-          libgtest-dev libbenchmark-dev python3-numpy python3-scipy python3-matplotlib)
+          libgtest-dev libbenchmark-dev time python3-numpy python3-scipy python3-matplotlib)
 missing=()
 for p in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

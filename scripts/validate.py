@@ -170,7 +170,7 @@ def main():
     if not os.path.exists(EXE):
         sys.exit("build first: scripts/build.sh")
     lines = ["# Validation", "",
-             "Produced by `scripts/validate.py` (%s, jointkin %s). Regenerate after any change "
+             "Produced by `scripts/validate.py` (%s, %s). Regenerate after any change "
              "to the estimators." % (time.strftime("%Y-%m-%d"), run(["--version"]).strip()), ""]
     with tempfile.TemporaryDirectory() as tmp:
         if os.path.isdir(a.shared):

@@ -8,7 +8,10 @@
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
+#include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/estimation/smoother.hpp"
+#include "jointkin/model/trial_check.hpp"
+#include <spdlog/spdlog.h>
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
 #include "jointkin/simulate/simulator.hpp"
@@ -77,20 +80,31 @@ void BM_FilterPass(benchmark::State& state) {
 }
 BENCHMARK(BM_FilterPass)->Unit(benchmark::kMillisecond);
 
-void BM_SmootherSolve(benchmark::State& state) {
+/// The whole estimation after reading: preprocessing, joint centre, initial
+/// alignment, filter passes and (smooth) the Ceres solve.
+void BM_Estimate(benchmark::State& state, const std::string& method) {
   const auto& f = fixture();
-  FilterOptions fo;
-  fo.gyr_noise1 = f.prep.gyr_noise1;
-  fo.gyr_noise2 = f.prep.gyr_noise2;
-  const auto align = initialAlignment(f.trial, f.in, f.still);
-  const auto run = runFilter(f.in, fo, align.q_GS1, align.q_GS2, initialCovariance(fo));
+  const TrialCheck check = checkTrial(f.trial);
+  PipelineOptions p;
+  p.method = method;
   for (auto _ : state) {
-    auto sm = runSmoother(f.in, f.prep.gyr_noise1, f.prep.gyr_noise2, run.q_GS1, run.q_GS2);
-    benchmark::DoNotOptimize(sm.final_cost);
+    auto res = estimateJointAngles(f.trial, check, p);
+    benchmark::DoNotOptimize(res.q_GS2.back());
   }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
 }
-BENCHMARK(BM_SmootherSolve)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK_CAPTURE(BM_Estimate, filter, std::string("filter"))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Estimate, smooth, std::string("smooth"))
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(3);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  spdlog::set_level(spdlog::level::warn);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

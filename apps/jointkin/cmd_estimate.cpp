@@ -116,6 +116,18 @@ Runner addSmoothCommand(CLI::App& app) {
   cmd->add_option("--loss-scale", s.loss_scale, "Robust loss scale, in link sigmas")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--bias-segment", s.bias_segment_s,
+                  "Gyro-bias correction: segment length [s]; 0 = keep the still-start bias")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--bias-rw", s.bias_random_walk,
+                  "Gyro-bias random walk between segments [rad/s/sqrt(s)]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--window", s.window_s,
+                  "Trials longer than this (+ margins) are smoothed in windows [s]; 0 = never")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--max-iterations", s.max_iterations, "Gauss-Newton/LM iterations at most")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);

@@ -15,14 +15,26 @@ namespace jointkin {
 
 namespace {
 
-/// Logs every iteration at info level (cost, step, time).
+/// Logs every iteration at info level (cost, step, time), and stops once a
+/// successful iteration lowers the cost (1/2 chi^2 of the whitened
+/// residuals) by less than `min_decrease`: a log-likelihood gain below one
+/// unit moves the estimate by far less than its own uncertainty. On recorded
+/// trials the smoother otherwise creeps along a flat valley of the gyro-bias
+/// corrections for tens of iterations without changing the angles.
 class ProgressLogger final : public ceres::IterationCallback {
  public:
+  explicit ProgressLogger(double min_decrease) : min_decrease_(min_decrease) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
     spdlog::info("smoother: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, {:.3f} s",
                  s.iteration, s.cost, -s.cost_change, s.step_norm, s.cumulative_time_in_seconds);
+    if (s.iteration > 0 && s.step_is_successful && s.cost_change < min_decrease_) {
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
     return ceres::SOLVER_CONTINUE;
   }
+
+ private:
+  const double min_decrease_;
 };
 
 std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double scale) {
@@ -166,7 +178,7 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   so.gradient_tolerance = 1e-12;
   so.parameter_tolerance = 1e-10;
   so.logging_type = ceres::SILENT;
-  ProgressLogger progress;
+  ProgressLogger progress(opt.min_cost_decrease);
   so.callbacks.push_back(&progress);
   res.time_setup_s = seconds(t0);
 
@@ -181,7 +193,12 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   res.final_cost = summary.final_cost;
   res.termination = ceres::TerminationTypeToString(summary.termination_type);
   res.message = summary.message;
-  res.converged = summary.termination_type == ceres::CONVERGENCE;
+  res.converged = summary.termination_type == ceres::CONVERGENCE ||
+                  summary.termination_type == ceres::USER_SUCCESS;
+  if (summary.termination_type == ceres::USER_SUCCESS) {
+    res.message = "cost decrease below " + std::to_string(opt.min_cost_decrease) +
+                  " (1/2 chi^2 units) in the last iteration";
+  }
   spdlog::debug("{}", summary.BriefReport());
   if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
     throw EstimationError("the smoother failed: " + summary.message);

@@ -44,6 +44,9 @@ struct SmootherOptions {
   /// fraction (1e-6: 3-4 iterations from the filter start; the angles change
   /// by < 0.001 deg after that on simulated gait).
   double function_tolerance = 1e-5;
+  /// Also stop when an iteration lowers the cost by less than this, in
+  /// units of 1/2 chi^2 (one unit of log-likelihood).
+  double min_cost_decrease = 1.0;
   int threads = 0;                   ///< 0 = all cores
   bool banded_ordering = true;       ///< time-ordered elimination
   std::string sparse_library = "suitesparse";  ///< suitesparse | cxsparse | eigen

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Set-up, build, then the main job on the bundled sample data:
+# joint angles by the smoother for a simulated gait trial and a real recording.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${JOINTKIN_BUILD_DIR:-$root/build}"
+out="${JOINTKIN_DEMO_OUT:-$root/out/demo}"
+"$root/scripts/build.sh"
+jk="$build/jointkin"
+mkdir -p "$out"
+
+for trial in sim_gait dfjimu/3D_01; do
+  name="$(basename "$trial")"
+  "$jk" info "$root/sample_data/$trial.csv" -o "$out/${name}_info.json"
+  "$jk" smooth "$root/sample_data/$trial.csv" -o "$out/${name}_smooth.csv" \
+    --report "$out/${name}_smooth.json"
+  "$jk" filter "$root/sample_data/$trial.csv" -o "$out/${name}_filter.csv" \
+    --report "$out/${name}_filter.json"
+done
+
+# Accuracy of the simulated trial against its known truth.
+/usr/bin/python3 - "$out" "$root/sample_data" <<'PY'
+import sys, numpy as np
+out, data = sys.argv[1], sys.argv[2]
+def q(path):
+    d = np.genfromtxt(path, delimiter=",", names=True)
+    return d["t"], np.stack([d["q_w"], d["q_x"], d["q_y"], d["q_z"]], 1)
+_, truth = q(data + "/sim_gait_truth.csv")
+for method in ("smooth", "filter"):
+    t, est = q(out + "/sim_gait_%s.csv" % method)
+    err = np.degrees(2 * np.arccos(np.abs(np.sum(est * truth, 1)).clip(0, 1)))[t >= 5.0]
+    print("sim_gait %s: error against the truth %.2f deg RMS, %.2f deg max" %
+          (method, np.sqrt(np.mean(err ** 2)), err.max()))
+PY
+echo "results in $out:"
+ls -1 "$out"
