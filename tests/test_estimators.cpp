@@ -94,7 +94,7 @@ TEST(SmootherResiduals, JacobiansMatchNumericDifferentiation) {
     const double* p1[1] = {q1};
     EXPECT_TRUE(jacobiansMatch(prior, m1, p1));
 
-    const BiasStepCost walk(1e-3);
+    const RandomWalkStep walk(1e-3);
     const double b0[3] = {0.001, 0.0, -0.002};
     const double* pb[2] = {b0, db};
     EXPECT_TRUE(jacobiansMatch(walk, {nullptr, nullptr}, pb));
@@ -108,13 +108,8 @@ struct SimRun {
 
 SimRun runOnSimulation(const std::string& motion, double duration, const std::string& grade,
                        const std::string& method, unsigned long long seed, double speed = 1.0) {
-  sim::SimulationOptions o;
-  o.motion = motion;
-  o.duration_s = duration;
-  o.seed = seed;
+  sim::SimulationOptions o = test::simOptions(motion, duration, grade, seed);
   o.speed = speed;
-  o.grade_name = grade;
-  o.grade = sim::SensorGrade::named(grade);
   SimRun r{sim::simulate(o), {}};
   const TrialCheck check = checkTrial(r.sim.trial);
   PipelineOptions p;
@@ -175,12 +170,7 @@ TEST(Smoother, SlowRobotHalfSpeed) {
 // cut to 0.3 s, so the estimate is poor) plus standing pauses and turns:
 // the smoother must not break down anywhere.
 TEST(Smoother, RobustToBiasErrorAndPauses) {
-  sim::SimulationOptions o;
-  o.motion = "gait";
-  o.duration_s = 300;
-  o.seed = 24;
-  o.grade_name = "consumer";
-  o.grade = sim::SensorGrade::named("consumer");
+  sim::SimulationOptions o = test::simOptions("gait", 300, "consumer", 24);
   o.grade.gyr_bias = 3.0 * kRadPerDeg;
   const auto s = sim::simulate(o);
   const TrialCheck check = checkTrial(s.trial, 0.3);
@@ -195,11 +185,7 @@ TEST(Smoother, RobustToBiasErrorAndPauses) {
 }
 
 TEST(Smoother, WindowsAgreeWithOneSolve) {
-  sim::SimulationOptions o;
-  o.motion = "arbitrary";
-  o.duration_s = 150;
-  o.seed = 25;
-  const auto s = sim::simulate(o);
+  const auto s = sim::simulate(test::simOptions("arbitrary", 150, "good", 25));
   const TrialCheck check = checkTrial(s.trial);
   PipelineOptions one, win;
   win.smoother.window_s = 40;

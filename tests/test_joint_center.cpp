@@ -5,6 +5,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
+#include "jointkin/estimation/vector_priors.hpp"
 #include "jointkin/io/json.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
@@ -20,15 +21,7 @@ constexpr double kTolRecordedCm = 2.0;  // recorded 3-D sets vs the measured r [
 
 sim::Simulation simulate(const std::string& motion, int dof, double duration,
                          unsigned long long seed, const std::string& grade = "good") {
-  sim::SimulationOptions o;
-  o.motion = motion;
-  o.dof = dof;
-  o.duration_s = duration;
-  o.rate_hz = 100.0;
-  o.seed = seed;
-  o.grade_name = grade;
-  o.grade = sim::SensorGrade::named(grade);
-  return sim::simulate(o);
+  return sim::simulate(test::simOptions(motion, duration, grade, seed, 100.0, dof));
 }
 
 JointCenterResult estimate(const ImuTrial& trial, const JointCenterOptions& opt = {}) {
@@ -58,7 +51,7 @@ TEST(JointCenterResidual, JacobiansMatchNumericDifferentiation) {
   ceres::GradientChecker checker(&cost, euclidean, nd);
   ceres::GradientChecker::ProbeResults results;
   EXPECT_TRUE(checker.Probe(params, 1e-7, &results)) << results.error_log;
-  const BiasPrior prior(0.5);
+  const ZeroMeanPrior prior(0.5);
   ceres::GradientChecker prior_checker(&prior, euclidean, nd);
   EXPECT_TRUE(prior_checker.Probe(params, 1e-9, &results)) << results.error_log;
 }

@@ -18,14 +18,7 @@ using sim::Jet2;
 
 sim::SimulationOptions opts(const std::string& motion, double duration, double rate,
                             const std::string& grade = "ideal", unsigned long long seed = 1) {
-  sim::SimulationOptions o;
-  o.motion = motion;
-  o.duration_s = duration;
-  o.rate_hz = rate;
-  o.seed = seed;
-  o.grade_name = grade;
-  o.grade = sim::SensorGrade::named(grade);
-  return o;
+  return test::simOptions(motion, duration, grade, seed, rate);
 }
 
 TEST(Jet, ProductAndChainRules) {

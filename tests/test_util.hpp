@@ -13,6 +13,7 @@
 #include <string>
 
 #include "jointkin/math/quaternion.hpp"
+#include "jointkin/simulate/simulator.hpp"
 
 namespace jointkin::test {
 
@@ -77,6 +78,22 @@ inline CommandResult runJointkin(const std::string& args, const std::string& std
 /// Where the repository's files are (sample_data/, tests/data/).
 inline std::string sourcePath(const std::string& rel) {
   return (fs::path(JOINTKIN_SOURCE_DIR) / rel).string();
+}
+
+/// Simulator options for tests (dof 0 = the motion's own).
+inline sim::SimulationOptions simOptions(const std::string& motion, double duration_s,
+                                         const std::string& grade = "good",
+                                         unsigned long long seed = 1, double rate_hz = 100.0,
+                                         int dof = 0) {
+  sim::SimulationOptions o;
+  o.motion = motion;
+  o.duration_s = duration_s;
+  o.rate_hz = rate_hz;
+  o.seed = seed;
+  o.dof = dof;
+  o.grade_name = grade;
+  o.grade = sim::SensorGrade::named(grade);
+  return o;
 }
 
 /// Rotation angle between two quaternions [deg], sign-invariant.

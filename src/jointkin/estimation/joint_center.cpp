@@ -12,6 +12,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
+#include "jointkin/estimation/vector_priors.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 
 namespace jointkin {
@@ -56,8 +57,8 @@ Fit solve(const std::vector<Sample>& samples, const Fit& start, const std::strin
     problem.SetParameterBlockConstant(f.r2.data());
   }
   if (bias_sigma > 0.0) {
-    problem.AddResidualBlock(new BiasPrior(bias_sigma), nullptr, f.b1.data());
-    problem.AddResidualBlock(new BiasPrior(bias_sigma), nullptr, f.b2.data());
+    problem.AddResidualBlock(new ZeroMeanPrior(bias_sigma), nullptr, f.b1.data());
+    problem.AddResidualBlock(new ZeroMeanPrior(bias_sigma), nullptr, f.b2.data());
   } else {
     problem.SetParameterBlockConstant(f.b1.data());
     problem.SetParameterBlockConstant(f.b2.data());

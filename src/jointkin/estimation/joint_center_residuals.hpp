@@ -46,22 +46,4 @@ class NormDifferenceResidual final : public ceres::SizedCostFunction<1, 3, 3, 3,
   const Mat3 K1_, K2_;
 };
 
-// Zero-mean prior on an accelerometer bias: e = b / sigma_b (3 residuals).
-class BiasPrior final : public ceres::SizedCostFunction<3, 3> {
- public:
-  explicit BiasPrior(double sigma) : inv_sigma_(1.0 / sigma) {}
-  bool Evaluate(double const* const* params, double* residuals,
-                double** jacobians) const override {
-    for (int i = 0; i < 3; ++i) residuals[i] = inv_sigma_ * params[0][i];
-    if (jacobians && jacobians[0]) {
-      Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> J(jacobians[0]);
-      J = inv_sigma_ * Mat3::Identity();
-    }
-    return true;
-  }
-
- private:
-  const double inv_sigma_;
-};
-
 }  // namespace jointkin

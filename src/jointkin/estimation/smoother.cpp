@@ -92,8 +92,8 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   // the problem does not own.
   std::deque<LinkCost> links;
   std::deque<DynamicsCost> dyn;
-  std::deque<BiasStepCost> bias_steps;
-  std::deque<BiasPriorCost> bias_priors;
+  std::deque<RandomWalkStep> bias_steps;
+  std::deque<ZeroMeanPrior> bias_priors;
   // Gyro-bias corrections: segment j covers samples [j L, (j+1) L).
   const bool with_bias = opt.bias_segment_s > 0.0;
   const std::size_t seg_len =

@@ -12,6 +12,7 @@
 #include <ceres/sized_cost_function.h>
 
 #include "jointkin/estimation/link_model.hpp"
+#include "jointkin/estimation/vector_priors.hpp"
 
 namespace jointkin {
 
@@ -78,43 +79,6 @@ class DynamicsCost final : public ceres::SizedCostFunction<3, 4, 4, 3> {
  private:
   const Vec3 phi_;
   const double dt_, s_;
-};
-
-// Random walk of the gyro-bias correction between consecutive segments
-// (or, with one block, a zero-mean prior on the first):
-//   e = (db[j] - db[j-1]) / sigma     or     e = db[0] / sigma     [unitless]
-// sigma = sigma_rw sqrt(segment length) [rad/s], resp. the prior's std.
-class BiasStepCost final : public ceres::SizedCostFunction<3, 3, 3> {
- public:
-  explicit BiasStepCost(double sigma) : inv_(1.0 / sigma) {}
-  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
-    for (int i = 0; i < 3; ++i) residuals[i] = inv_ * (p[1][i] - p[0][i]);
-    if (jacobians) {
-      using M = Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
-      if (jacobians[0]) M{jacobians[0]} = -inv_ * Mat3::Identity();
-      if (jacobians[1]) M{jacobians[1]} = inv_ * Mat3::Identity();
-    }
-    return true;
-  }
-
- private:
-  const double inv_;
-};
-
-class BiasPriorCost final : public ceres::SizedCostFunction<3, 3> {
- public:
-  explicit BiasPriorCost(double sigma) : inv_(1.0 / sigma) {}
-  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
-    for (int i = 0; i < 3; ++i) residuals[i] = inv_ * p[0][i];
-    if (jacobians && jacobians[0]) {
-      Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> J(jacobians[0]);
-      J = inv_ * Mat3::Identity();
-    }
-    return true;
-  }
-
- private:
-  const double inv_;
 };
 
 // Prior on an orientation (paper eq. 8, "initial"):
