@@ -184,10 +184,34 @@ TEST(Smoother, RobustToBiasErrorAndPauses) {
   EXPECT_LT(worst, 5.0);
 }
 
+// The default robust losses (Huber at 3 sigma_link in the smoother, Cauchy
+// in the joint-centre fit): impacts that hit one sensor for single samples
+// (1 % of the samples, 20 m/s^2) must change the angles little against the
+// same trial without them; without a robust loss in the smoother they do.
+TEST(Smoother, RobustLossesRejectImpacts) {
+  const auto clean = sim::simulate(test::simOptions("gait", 180, "good", 27));
+  auto hit = clean;
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<Eigen::Index> pick(600, hit.trial.acc2.cols() - 1);
+  for (int i = 0; i < 180; ++i) hit.trial.acc2.col(pick(rng)) += Vec3(15.0, -10.0, 8.0);
+  auto rms = [](const sim::Simulation& s, const std::string& loss) {
+    PipelineOptions p;
+    p.smoother.loss = loss;
+    const auto q = estimateJointAngles(s.trial, checkTrial(s.trial), p).relative();
+    double sum = 0;
+    for (std::size_t k = 600; k < q.size(); ++k) sum += std::pow(test::angleDeg(q[k], s.q_S1S2(k)), 2);
+    return std::sqrt(sum / static_cast<double>(q.size() - 600));
+  };
+  const double base = rms(clean, "huber"), huber = rms(hit, "huber"), none = rms(hit, "none");
+  EXPECT_LT(huber, base + 0.5) << "clean " << base << ", impacts " << huber;
+  EXPECT_GT(none, huber + 0.5) << "without a robust loss " << none << ", with " << huber;
+}
+
 TEST(Smoother, WindowsAgreeWithOneSolve) {
   const auto s = sim::simulate(test::simOptions("arbitrary", 150, "good", 25));
   const TrialCheck check = checkTrial(s.trial);
   PipelineOptions one, win;
+  one.smoother.window_s = 0;  // one solve
   win.smoother.window_s = 40;
   win.smoother.margin_s = 15;
   const auto a = estimateJointAngles(s.trial, check, one);

@@ -2,6 +2,7 @@
 // 100 Hz gait trial: reading, joint centre, filter pass, smoother solve.
 // End-to-end wall time and peak memory of the CLI: scripts/bench.sh.
 #include <benchmark/benchmark.h>
+#include <malloc.h>
 
 #include <filesystem>
 
@@ -102,6 +103,9 @@ BENCHMARK_CAPTURE(BM_Estimate, smooth, std::string("smooth"))
 
 int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::warn);
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);  // as the jointkin CLI (apps/jointkin/main.cpp)
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TOP_PAD, 256 << 20);
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

@@ -15,7 +15,7 @@ void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& o) {
   cmd->add_option("--jc-samples", o.max_samples, "Samples in the well-spread subset")
       ->capture_default_str()
       ->check(CLI::Range(200, 1000000));
-  cmd->add_option("--jc-loss", o.loss, "Robust loss: huber | cauchy | none")
+  cmd->add_option("--jc-loss", o.loss, "Robust loss of the final fit: cauchy | huber | none")
       ->capture_default_str()
       ->check(CLI::IsMember({"huber", "cauchy", "none"}));
   cmd->add_option("--jc-acc-bias", o.acc_bias_sigma,
@@ -27,7 +27,7 @@ void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& o) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--jc-loss-scale", o.loss_scale,
-                  "Robust loss scale [m/s^2]; 0 = 1.345 x the robust spread of a first fit")
+                  "Robust loss scale [m/s^2]; 0 = 2.385 (Cauchy) or 1.345 (Huber) x the robust spread of a first fit")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
 }

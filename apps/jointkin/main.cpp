@@ -6,6 +6,8 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <malloc.h>
+
 #include <CLI/CLI.hpp>
 #include <iostream>
 #include <map>
@@ -15,6 +17,13 @@
 
 int main(int argc, char** argv) {
   using namespace jointkin;
+  // Keep freed memory in the heap instead of returning large blocks to the
+  // kernel: Ceres allocates and frees big buffers every iteration, and with
+  // glibc's defaults each one comes back as fresh zeroed pages (page faults
+  // were 18 % of a 7-minute smooth; with this 1-hour trials run 25 % faster).
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TOP_PAD, 256 << 20);
   CLI::App app{
       "jointkin: drift-free 3-D joint angles from two body-worn IMUs (accelerometer + "
       "gyroscope) on adjacent segments, after Weygers et al., IEEE Sensors J. 2020.",

@@ -163,7 +163,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   if (fixed) {
     best.r1 = *opt.fixed_r1;
     best.r2 = *opt.fixed_r2;
-    best = solve(samples, best, opt.loss == "none" ? "none" : "huber", kStage1Scale, 0.0, true);
+    best = solve(samples, best, opt.loss, kStage1Scale, 0.0, true);
   }
   for (int s = 0; s < (fixed ? 0 : std::max(1, opt.starts)); ++s) {
     Fit start;
@@ -172,7 +172,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
       start.r1 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
       start.r2 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
     }
-    const Fit f = solve(samples, start, opt.loss == "none" ? "none" : "huber", kStage1Scale, 0.0);
+    const Fit f = solve(samples, start, opt.loss, kStage1Scale, 0.0);
     spdlog::debug("joint centre start {}: cost {:.6g} after {} iterations", s, f.final_cost,
                   f.iterations);
     if (f.final_cost < best.final_cost) best = f;
@@ -189,7 +189,8 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   if (scale <= 0.0) {
     std::vector<double> absres = residualsAt(best);
     for (double& v : absres) v = std::abs(v);
-    scale = std::max(0.01, 1.345 * 1.4826 * median(absres));
+    const double k = opt.loss == "cauchy" ? 2.385 : 1.345;
+    scale = std::max(0.01, k * 1.4826 * median(absres));
   }
   res.loss_scale = opt.loss == "none" ? 0.0 : scale;
   Fit fit = solve(samples, best, opt.loss, scale, opt.acc_bias_sigma, fixed);

@@ -37,10 +37,15 @@ struct JointCenterOptions {
   /// noise in proportion to frequency; that noise in K both biases r and
   /// masks a hinge's unobservable direction (measured on simulated trials).
   double lowpass_hz = 10.0;
-  std::string loss = "huber";  ///< huber | cauchy | none
-  /// Robust loss scale [m/s^2]; 0 = automatic, 1.345 x the robust (MAD)
-  /// spread of the residuals of a first fit (95 % efficiency for Gaussian
-  /// noise, down-weights impacts and skin-motion spikes).
+  /// Loss of the final fit: cauchy | huber | none. Cauchy by default: its
+  /// influence falls to zero for gross outliers, while Huber's stays
+  /// constant, and impacts (heel strikes) all push the accelerometer biases
+  /// the same way; 1 % of 20 m/s^2 spikes moved the biases by 0.2 m/s^2 and
+  /// the angles by 1 deg with Huber, 0.1 deg with Cauchy (simulated gait).
+  std::string loss = "cauchy";
+  /// Robust loss scale [m/s^2]; 0 = automatic: the robust (MAD) spread of
+  /// the residuals of a first fit times 2.385 (Cauchy) or 1.345 (Huber), the
+  /// constants with 95 % efficiency for Gaussian noise.
   double loss_scale = 0.0;
   int starts = 8;  ///< start points of the non-convex problem
   unsigned long long start_seed = 12345;  ///< seed of the random start points

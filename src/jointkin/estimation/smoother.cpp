@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <atomic>
 #include <deque>
+#include <exception>
 #include <thread>
 
 #include "jointkin/error.hpp"
@@ -23,10 +25,12 @@ namespace {
 /// corrections for tens of iterations without changing the angles.
 class ProgressLogger final : public ceres::IterationCallback {
  public:
-  explicit ProgressLogger(double min_decrease) : min_decrease_(min_decrease) {}
+  ProgressLogger(double min_decrease, std::string label)
+      : min_decrease_(min_decrease), label_(std::move(label)) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
-    spdlog::info("smoother: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, {:.3f} s",
-                 s.iteration, s.cost, -s.cost_change, s.step_norm, s.cumulative_time_in_seconds);
+    spdlog::info("smoother{}: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, {:.3f} s",
+                 label_, s.iteration, s.cost, -s.cost_change, s.step_norm,
+                 s.cumulative_time_in_seconds);
     if (s.iteration > 0 && s.step_is_successful && s.cost_change < min_decrease_) {
       return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
     }
@@ -35,6 +39,7 @@ class ProgressLogger final : public ceres::IterationCallback {
 
  private:
   const double min_decrease_;
+  const std::string label_;
 };
 
 std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double scale) {
@@ -178,7 +183,7 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   so.gradient_tolerance = 1e-12;
   so.parameter_tolerance = 1e-10;
   so.logging_type = ceres::SILENT;
-  ProgressLogger progress(opt.min_cost_decrease);
+  ProgressLogger progress(opt.min_cost_decrease, opt.log_label);
   so.callbacks.push_back(&progress);
   res.time_setup_s = seconds(t0);
 
@@ -200,8 +205,16 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
                   " (1/2 chi^2 units) in the last iteration";
   }
   spdlog::debug("{}", summary.BriefReport());
+  spdlog::info("smoother{}: {} after {} iterations, cost {:.6e} -> {:.6e}, {:.3f} s", opt.log_label,
+               res.termination, res.iterations, res.initial_cost, res.final_cost,
+               res.time_setup_s + res.time_solve_s);
   if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
     throw EstimationError("the smoother failed: " + summary.message);
+  }
+  if (!res.converged) {
+    throw EstimationError("the smoother did not converge in " + std::to_string(res.iterations) +
+                          " iterations (" + summary.message +
+                          "); try --max-iterations, or check the input");
   }
   if (with_bias) {
     for (std::size_t j = 0; j < n_seg; ++j) {
@@ -243,57 +256,100 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
                                    const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                                    const SmootherOptions& opt) {
   const std::size_t n = in.size();
-  const auto core = static_cast<std::size_t>(opt.window_s / in.dt);
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  const unsigned workers_max = opt.threads > 0 ? static_cast<unsigned>(opt.threads) : cores;
   const auto margin = static_cast<std::size_t>(opt.margin_s / in.dt);
-  if (opt.window_s <= 0.0 || n <= core + 2 * margin) {
-    return runSmoother(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt);
+  // Cores of at most window_s; on several cores, trials with at least
+  // min_parallel_core_s per core are split so that every core solves one.
+  std::size_t n_win = 1;
+  if (opt.window_s > 0.0) {
+    const auto core_max = static_cast<std::size_t>(opt.window_s / in.dt);
+    if (n > core_max + 2 * margin) n_win = (n + core_max - 1) / core_max;
+    const auto core_min = static_cast<std::size_t>(opt.min_parallel_core_s / in.dt);
+    if (workers_max > 1 && core_min > 0) {
+      n_win = std::max<std::size_t>(n_win, std::min<std::size_t>(workers_max, n / core_min));
+    }
   }
+  if (n_win <= 1) return runSmoother(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt);
+
   // One link sigma for the whole trial, from the starting point.
   SmootherOptions wopt = opt;
   if (wopt.link_sigma <= 0.0) wopt.link_sigma = std::max(robustLinkSigma(in, q1_0, q2_0), 1e-3);
+  const unsigned workers = static_cast<unsigned>(std::min<std::size_t>(workers_max, n_win));
+  wopt.threads = std::max(1u, workers_max / workers);
+  struct Window {
+    std::size_t c0, c1, w0, w1;
+    SmootherResult r;
+    std::exception_ptr error;
+  };
+  std::vector<Window> wins(n_win);
+  for (std::size_t i = 0; i < n_win; ++i) {
+    Window& w = wins[i];
+    w.c0 = i * n / n_win;
+    w.c1 = (i + 1) * n / n_win;
+    w.w0 = w.c0 > margin ? w.c0 - margin : 0;
+    w.w1 = std::min(n, w.c1 + margin);
+  }
+  spdlog::info("smoother: {} windows of ~{:.0f} s (+{:.0f} s margins), {} at a time", n_win,
+               static_cast<double>(n) / static_cast<double>(n_win) * in.dt, opt.margin_s, workers);
+  std::atomic<std::size_t> next{0};
+  auto work = [&]() {
+    for (std::size_t i; (i = next++) < n_win;) {
+      Window& w = wins[i];
+      try {
+        SmootherOptions o = wopt;
+        o.log_label = " [window " + std::to_string(i + 1) + "/" + std::to_string(n_win) + "]";
+        const std::vector<Quat> a(q1_0.begin() + static_cast<long>(w.w0),
+                                  q1_0.begin() + static_cast<long>(w.w1));
+        const std::vector<Quat> b(q2_0.begin() + static_cast<long>(w.w0),
+                                  q2_0.begin() + static_cast<long>(w.w1));
+        w.r = runSmoother(sliceLinkInputs(in, w.w0, w.w1), gyr_noise1, gyr_noise2, a, b, o);
+      } catch (...) {
+        w.error = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (unsigned t = 1; t < workers; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  for (const auto& w : wins) {
+    if (w.error) std::rethrow_exception(w.error);
+  }
+
   SmootherResult total;
   total.q_GS1.resize(n);
   total.q_GS2.resize(n);
-  total.windows = 0;
+  total.windows = static_cast<int>(n_win);
   total.converged = true;
-  for (std::size_t c0 = 0; c0 < n; c0 += core) {
-    // The last core takes the remainder when it is short.
-    std::size_t c1 = std::min(n, c0 + core);
-    if (n - c1 < core / 2) c1 = n;
-    const std::size_t w0 = c0 > margin ? c0 - margin : 0, w1 = std::min(n, c1 + margin);
-    spdlog::info("smoother: window {}: samples {}..{} (core {}..{})", total.windows + 1, w0, w1,
-                 c0, c1);
-    const std::vector<Quat> a(q1_0.begin() + static_cast<long>(w0), q1_0.begin() + static_cast<long>(w1));
-    const std::vector<Quat> b(q2_0.begin() + static_cast<long>(w0), q2_0.begin() + static_cast<long>(w1));
-    SmootherResult w = runSmoother(sliceLinkInputs(in, w0, w1), gyr_noise1, gyr_noise2, a, b, wopt);
+  for (std::size_t i = 0; i < n_win; ++i) {
+    const Window& w = wins[i];
     // Match this window's global frame to the previous one at the join.
     Quat C = Quat::Identity();
-    if (c0 > 0) C = total.q_GS1[c0 - 1] * w.q_GS1[c0 - 1 - w0].conjugate();
-    for (std::size_t k = c0; k < c1; ++k) {
-      total.q_GS1[k] = (C * w.q_GS1[k - w0]).normalized();
-      total.q_GS2[k] = (C * w.q_GS2[k - w0]).normalized();
+    if (i > 0) C = total.q_GS1[w.c0 - 1] * w.r.q_GS1[w.c0 - 1 - w.w0].conjugate();
+    for (std::size_t k = w.c0; k < w.c1; ++k) {
+      total.q_GS1[k] = (C * w.r.q_GS1[k - w.w0]).normalized();
+      total.q_GS2[k] = (C * w.r.q_GS2[k - w.w0]).normalized();
     }
-    total.iterations += w.iterations;
-    total.initial_cost += w.initial_cost;
-    total.final_cost += w.final_cost;
-    total.converged = total.converged && w.converged;
-    total.termination = w.termination;
-    total.message = w.message;
-    total.link_sigma = w.link_sigma;
-    total.gyr_sigma1 = w.gyr_sigma1;
-    total.gyr_sigma2 = w.gyr_sigma2;
-    total.outliers += w.outliers;
-    total.time_setup_s += w.time_setup_s;
-    total.time_solve_s += w.time_solve_s;
-    total.time_linear_solver_s += w.time_linear_solver_s;
-    total.time_jacobian_s += w.time_jacobian_s;
-    total.time_preprocessor_s += w.time_preprocessor_s;
-    total.bias_correction1.insert(total.bias_correction1.end(), w.bias_correction1.begin(),
-                                  w.bias_correction1.end());
-    total.bias_correction2.insert(total.bias_correction2.end(), w.bias_correction2.begin(),
-                                  w.bias_correction2.end());
-    ++total.windows;
-    if (c1 == n) break;
+    total.iterations += w.r.iterations;
+    total.initial_cost += w.r.initial_cost;
+    total.final_cost += w.r.final_cost;
+    total.converged = total.converged && w.r.converged;
+    total.termination = w.r.termination;
+    total.message = w.r.message;
+    total.link_sigma = w.r.link_sigma;
+    total.gyr_sigma1 = w.r.gyr_sigma1;
+    total.gyr_sigma2 = w.r.gyr_sigma2;
+    total.outliers += w.r.outliers;
+    total.time_setup_s += w.r.time_setup_s;
+    total.time_solve_s += w.r.time_solve_s;
+    total.time_linear_solver_s += w.r.time_linear_solver_s;
+    total.time_jacobian_s += w.r.time_jacobian_s;
+    total.time_preprocessor_s += w.r.time_preprocessor_s;
+    total.bias_correction1.insert(total.bias_correction1.end(), w.r.bias_correction1.begin(),
+                                  w.r.bias_correction1.end());
+    total.bias_correction2.insert(total.bias_correction2.end(), w.r.bias_correction2.begin(),
+                                  w.r.bias_correction2.end());
   }
   return total;
 }

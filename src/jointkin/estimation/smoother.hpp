@@ -55,6 +55,11 @@ struct SmootherOptions {
   /// sides), so memory stays bounded and time linear; 0 = one solve always.
   double window_s = 600.0;
   double margin_s = 30.0;
+  /// With several cores, a trial is also split when every core then gets at
+  /// least this much of it [s]; the windows are solved in parallel, one
+  /// core each (0 = only split for length).
+  double min_parallel_core_s = 120.0;
+  std::string log_label;  ///< prefix of the progress log lines
 };
 
 struct SmootherResult {
@@ -82,9 +87,11 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
                            const SmootherOptions& options = {});
 
 /// runSmoother over overlapping windows when the trial is longer than
-/// options.window_s + 2 options.margin_s (else one solve). The windows'
-/// free global rotations are matched at each join, so q_GS1/q_GS2 stay
-/// continuous; the relative orientation does not depend on them.
+/// options.window_s + 2 options.margin_s, or long enough to give every core
+/// options.min_parallel_core_s (else one solve). Windows are solved in
+/// parallel; their free global rotations are matched at each join, so
+/// q_GS1/q_GS2 stay continuous (the relative orientation does not depend on
+/// them).
 SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
                                    const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                                    const SmootherOptions& options = {});
