@@ -227,10 +227,39 @@ TEST(Smoother, WindowsAgreeWithOneSolve) {
   }
 }
 
-TEST(Filter, GaitGoodGradeAfterConvergence) {
-  const auto r = runOnSimulation("gait", 180, "good", "filter", 26);
-  EXPECT_LE(errors(r, r.sim.options.static_s + 10).rms, 1.0);
+// Issue targets, from 10 s after the first movement: 7-minute gait, grade
+// good <= 0.5 deg without growth; consumer <= 2.0; slow robot <= 1.5.
+TEST(Filter, SevenMinuteGaitGoodGrade) {
+  const auto r = runOnSimulation("gait", 420, "good", "filter", 21);
+  const auto e = errors(r, r.sim.options.static_s + 10);
+  EXPECT_LE(e.rms, 0.5);
+  EXPECT_LE(e.last_minute, e.first_minute + 0.2);
   EXPECT_EQ(r.res.sigma_rel.size(), r.res.q_GS1.size());
+}
+
+TEST(Filter, SevenMinuteGaitConsumerGrade) {
+  const auto r = runOnSimulation("gait", 420, "consumer", "filter", 22);
+  EXPECT_LE(errors(r, r.sim.options.static_s + 10).rms, 2.0);
+}
+
+TEST(Filter, SlowRobotHalfSpeed) {
+  const auto r = runOnSimulation("robot", 300, "good", "filter", 23, 0.5);
+  EXPECT_LE(errors(r, r.sim.options.static_s + 10).rms, 1.5);
+}
+
+// The filter's reported 1-sigma should cover the actual error most of the
+// time once converged (a consistency check of P, loose: 3 sigma, 95 %).
+TEST(Filter, SigmaCoversTheError) {
+  const auto r = runOnSimulation("arbitrary", 120, "good", "filter", 28);
+  const auto q = r.res.relative();
+  std::size_t inside = 0, n = 0;
+  for (std::size_t k = 3000; k < q.size(); ++k) {
+    const Vec3 err = quatLog(r.sim.q_S1S2(k).conjugate() * q[k]);  // about S1 axes
+    const Vec3& s = r.res.sigma_rel[k];
+    inside += (err.cwiseAbs().array() <= 3.0 * s.array()).all() ? 1 : 0;
+    ++n;
+  }
+  EXPECT_GT(static_cast<double>(inside) / static_cast<double>(n), 0.95);
 }
 
 // Recorded data, scored as the data's own package scores it (one-sample
@@ -265,13 +294,13 @@ struct Recorded {
 
 TEST(RecordedRegression, SmootherAndFilterOnRecordedSets) {
   // Measured with this code (docs/validation.md, scripts/validate.py):
-  //   smooth 1D_01 3.454, 2D_01 1.552, 3D_01 2.246 (peer smoother 4.12, 3.05, 3.55)
-  //   filter 1D_01 3.891, 2D_01 2.426, 3D_01 3.706 (peer filter 4.15, 3.00, 4.11)
+  //   smooth 1D_01 3.433, 2D_01 1.536, 3D_01 2.210 (peer smoother 4.12, 3.05, 3.55)
+  //   filter 1D_01 3.458, 2D_01 1.864, 3D_01 2.801 (peer filter 4.15, 3.00, 4.11)
   // The test fails when a change makes any of them worse by more than 0.2 deg.
   constexpr double kTol = 0.2;
-  const Recorded sets[] = {{"tests/data/dfjimu/1D_01", 3.454 + kTol, 3.891 + kTol},
-                           {"tests/data/dfjimu/2D_01", 1.552 + kTol, 2.426 + kTol},
-                           {"sample_data/dfjimu/3D_01", 2.246 + kTol, 3.706 + kTol}};
+  const Recorded sets[] = {{"tests/data/dfjimu/1D_01", 3.433 + kTol, 3.458 + kTol},
+                           {"tests/data/dfjimu/2D_01", 1.536 + kTol, 1.864 + kTol},
+                           {"sample_data/dfjimu/3D_01", 2.210 + kTol, 2.801 + kTol}};
   for (const auto& s : sets) {
     const std::string base = test::sourcePath(s.base);
     const ImuTrial tr = readTrialCsv(base + ".csv");
@@ -314,6 +343,39 @@ TEST(EstimatorCli, FilterToStdoutWithSigmaColumns) {
             "t,q_w,q_x,q_y,q_z,angle_x_deg,angle_y_deg,angle_z_deg,sigma_x_deg,sigma_y_deg,"
             "sigma_z_deg");
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3001);
+}
+
+// Offline and --online give identical angles for the same input and r.
+TEST(EstimatorCli, OnlineEqualsOffline) {
+  test::TempDir d;
+  const std::string trial = test::sourcePath("sample_data/sim_gait.csv");
+  const std::string r = " --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14";
+  const auto off = test::runJointkin("-q filter '" + trial + "' -o -" + r);
+  const auto on = test::runJointkin("-q filter --online" + r, trial);
+  ASSERT_EQ(off.exit_code, 0) << off.err;
+  ASSERT_EQ(on.exit_code, 0) << on.err;
+  EXPECT_EQ(on.out.size(), off.out.size());
+  EXPECT_TRUE(on.out == off.out) << "online and offline differ";
+  // Without r: the stream calibrates on its first 20 s and then streams.
+  const auto cal = test::runJointkin("-q filter --online", trial);
+  ASSERT_EQ(cal.exit_code, 0) << cal.err;
+  EXPECT_EQ(std::count(cal.out.begin(), cal.out.end(), '\n'), 3001);
+}
+
+// A bad row: everything before it is written, the message names the line,
+// exit code 2.
+TEST(EstimatorCli, OnlineBadRowFlushesAndExits2) {
+  test::TempDir d;
+  const std::string text = test::readText(test::sourcePath("sample_data/sim_gait.csv"));
+  std::size_t pos = 0;
+  for (int i = 0; i < 1001; ++i) pos = text.find('\n', pos) + 1;  // header + 1000 rows
+  test::writeText(d.file("bad.csv"), text.substr(0, pos) + "10.0,1,2,x,4,5,6,7,8,9,10,11,12\n");
+  const auto r = test::runJointkin("filter --online --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14",
+                                   d.file("bad.csv"));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("<stdin>:1002:4: column 'acc1_z': not a number: 'x'"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1001);  // header + 1000 rows
 }
 
 TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {

@@ -11,6 +11,8 @@
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 
+#include <iostream>
+
 namespace jointkin::cli {
 
 namespace {
@@ -20,6 +22,7 @@ struct EstimateOpts {
   PipelineOptions p;
   std::vector<double> r1, r2;
   std::string out, report, euler = "xyz";
+  bool online = false;
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -34,7 +37,66 @@ std::string defaultOutput(const std::string& trial, const std::string& method) {
   return (p.parent_path() / (p.stem().string() + "_" + method + ".csv")).string();
 }
 
+/// filter --online: trial CSV on stdin, angles CSV on stdout, row by row.
+int runOnline(const EstimateOpts& o) {
+  if (!o.in.path.empty() && o.in.path != "-") {
+    throw InputError(o.in.path, 0, 0, "--online reads standard input; give no TRIAL (or '-')");
+  }
+  if (!o.out.empty() && o.out != "-") {
+    throw InputError(o.out, 0, 0, "--online writes standard output; leave out -o");
+  }
+  const EulerSequence seq = EulerSequence::parse(o.euler);
+  StreamFilterOptions so = o.p.stream;
+  if (so.calib_s <= 0.0) so.calib_s = 20.0;  // a stream has no "whole trial"
+  so.align_window_s = o.p.align_window_s;
+  so.r1 = vec3(o.r1);
+  so.r2 = vec3(o.r2);
+  if (so.r1.has_value() != so.r2.has_value()) {
+    throw InputError(so.r1 ? "--r2" : "--r1", 0, 0, "give both --r1 and --r2, or neither");
+  }
+  so.joint_center = o.p.joint_center;
+  so.filter = o.p.filter;
+  so.static_s = o.in.static_seconds;
+  so.time_tolerance = o.in.time_tolerance;
+  const std::string name = "<stdin>";
+  std::vector<AngleRow> rows;
+  std::string text;
+  auto flush = [&]() {
+    for (const auto& r : rows) appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
+    rows.clear();
+    std::fwrite(text.data(), 1, text.size(), stdout);
+    std::fflush(stdout);
+    text.clear();
+  };
+  TrialStreamReader reader(std::cin, name, o.in.readOptions());
+  StreamFilter sf(so, name);
+  text = anglesCsvHeader(seq, true);
+  flush();
+  TrialRow row;
+  try {
+    while (reader.next(row)) {
+      sf.push(row, rows);
+      if (!rows.empty()) flush();
+    }
+  } catch (const InputError&) {
+    // Everything before the bad row is written (the last two rows with the
+    // end-of-stream differences), then the error ends the stream.
+    try {
+      sf.finish(rows);
+    } catch (const EstimationError&) {
+      // too short to calibrate: nothing to write
+    }
+    flush();
+    throw;
+  }
+  sf.finish(rows);
+  flush();
+  return 0;
+}
+
 int runEstimate(const EstimateOpts& o) {
+  if (o.online) return runOnline(o);
+  if (o.in.path.empty()) throw InputError("TRIAL", 0, 0, "no trial given (or use --online)");
   using Clock = std::chrono::steady_clock;
   const auto t_read = Clock::now();
   TrialCheck check;
@@ -73,7 +135,7 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                              std::shared_ptr<EstimateOpts> o) {
   auto* cmd = app.add_subcommand(method, help);
   o->p.method = method;
-  o->in.addOptions(cmd);
+  o->in.addOptions(cmd, method != "filter");
   cmd->add_option("-o,--output", o->out,
                   "Angles CSV to write ('-' = stdout; default TRIAL_" + method + ".csv)");
   cmd->add_option("--report", o->report, "Report JSON to write (solver summary, timings, r)");
@@ -86,10 +148,16 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--euler", o->euler, "Euler sequence of the angle columns (intrinsic)")
       ->capture_default_str();
   addJointCenterOptions(cmd, o->p.joint_center);
-  cmd->add_option("--filter-link-sigma", o->p.filter.link_sigma,
-                  "Filter: link noise std [m/s^2]")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  if (method == "filter") {
+    cmd->add_option("--link-sigma", o->p.filter.link_sigma, "Link noise std [m/s^2]")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+  } else {
+    cmd->add_option("--filter-link-sigma", o->p.filter.link_sigma,
+                    "Link noise std of the filter that gives the start [m/s^2]")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+  }
   cmd->add_option("--align-window", o->p.align_window_s,
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
@@ -143,10 +211,21 @@ Runner addSmoothCommand(CLI::App& app) {
 
 Runner addFilterCommand(CLI::App& app) {
   auto o = std::make_shared<EstimateOpts>();
-  addEstimateCommand(
+  auto* cmd = addEstimateCommand(
       app, "filter",
-      "Joint angles by the multiplicative EKF over both sensors' orientations (Filt.-algorithm 1)",
+      "Joint angles by the multiplicative EKF over both sensors' orientations (Filt.-algorithm 1); "
+      "causal: the same angles offline and --online",
       o);
+  cmd->add_flag("--online", o->online,
+                "Read the trial CSV from standard input and write an angles row to standard "
+                "output for every input row, flushed as it goes (2 samples behind)");
+  cmd->add_option("--calib-seconds", o->p.stream.calib_s,
+                  "Without --r1/--r2: seconds at the start that give r and the accelerometer "
+                  "biases (0 = the whole trial; --online: default 20)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 3600.0));
+  cmd->add_flag("!--no-bias", o->p.filter.estimate_bias,
+                "Do not estimate gyro-bias corrections (keep the still-start bias)");
   return [o]() { return runEstimate(*o); };
 }
 

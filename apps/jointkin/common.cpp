@@ -4,9 +4,10 @@
 
 namespace jointkin::cli {
 
-void TrialInput::addOptions(CLI::App* app) {
-  app->add_option("trial", path, "Trial CSV (CONVENTIONS.md): t, acc1_*, gyr1_*, acc2_*, gyr2_*")
-      ->required();
+void TrialInput::addOptions(CLI::App* app, bool trial_required) {
+  auto* opt = app->add_option("trial", path,
+                              "Trial CSV (docs/conventions.md): t, acc1_*, gyr1_*, acc2_*, gyr2_*");
+  if (trial_required) opt->required();
   app->add_option("--acc-unit", acc_unit, "Accelerometer unit in the file: m/s2 or g")
       ->capture_default_str();
   app->add_option("--gyr-unit", gyr_unit, "Gyroscope unit in the file: rad/s or deg/s")
@@ -23,12 +24,17 @@ void TrialInput::addOptions(CLI::App* app) {
       ->check(CLI::NonNegativeNumber);
 }
 
-ImuTrial TrialInput::load(TrialCheck* check) const {
+TrialReadOptions TrialInput::readOptions() const {
   TrialReadOptions opt;
   opt.acc_unit = parseAccUnit(acc_unit);
   opt.gyr_unit = parseGyrUnit(gyr_unit);
   opt.resample = resample;
   opt.time_tolerance = time_tolerance;
+  return opt;
+}
+
+ImuTrial TrialInput::load(TrialCheck* check) const {
+  const TrialReadOptions opt = readOptions();
   TrialReadInfo info;
   ImuTrial trial = readTrialCsv(path, opt, &info);
   TrialCheck c = checkTrial(trial, static_seconds, info);

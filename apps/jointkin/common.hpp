@@ -20,7 +20,9 @@ struct TrialInput {
   double time_tolerance = 0.25;
   double static_seconds = 0.0;
 
-  void addOptions(CLI::App* app);
+  /// `trial_required` false: TRIAL may be left out (filter --online).
+  void addOptions(CLI::App* app, bool trial_required = true);
+  TrialReadOptions readOptions() const;
   /// Reads, validates and checks; logs the warnings. Throws InputError.
   ImuTrial load(TrialCheck* check = nullptr) const;
 };

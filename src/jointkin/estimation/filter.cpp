@@ -4,44 +4,67 @@
 
 namespace jointkin {
 
-Mat6 initialCovariance(const FilterOptions& o) {
-  Mat6 P = Mat6::Zero();
-  P.topLeftCorner<3, 3>().diagonal().setConstant(o.init_sigma1 * o.init_sigma1);
-  P.bottomRightCorner<3, 3>().diagonal().setConstant(o.init_sigma2 * o.init_sigma2);
+Mat12 initialCovariance(const FilterOptions& o) {
+  Mat12 P = Mat12::Zero();
+  P.block<3, 3>(0, 0).diagonal().setConstant(o.init_sigma1 * o.init_sigma1);
+  P.block<3, 3>(3, 3).diagonal().setConstant(o.init_sigma2 * o.init_sigma2);
+  if (o.estimate_bias) {
+    P.block<6, 6>(6, 6).diagonal().setConstant(o.init_bias_sigma * o.init_bias_sigma);
+  }
   return P;
 }
 
 JointOrientationFilter::JointOrientationFilter(const FilterOptions& options, double dt,
                                                const Quat& q_GS1, const Quat& q_GS2,
-                                               const Mat6& P0)
+                                               const Mat12& P0, const Vec3& b1, const Vec3& b2)
     : opt_(options),
+      dt_(dt),
       q_var1_(dt * dt * options.gyr_noise1 * options.gyr_noise1),
       q_var2_(dt * dt * options.gyr_noise2 * options.gyr_noise2),
+      b_var_(options.estimate_bias ? dt * options.bias_random_walk * options.bias_random_walk
+                                   : 0.0),
       q1_(q_GS1.normalized()),
       q2_(q_GS2.normalized()),
+      b1_(b1),
+      b2_(b2),
       P_(P0) {}
 
-void JointOrientationFilter::predict(const Quat& dq1, const Quat& dq2, bool backward) {
-  if (backward) {
-    q1_ = (q1_ * dq1.conjugate()).normalized();
-    q2_ = (q2_ * dq2.conjugate()).normalized();
-  } else {
-    q1_ = (q1_ * dq1).normalized();
-    q2_ = (q2_ * dq2).normalized();
+void JointOrientationFilter::predict(const Vec3& phi1, const Vec3& phi2, bool backward) {
+  const double sign = backward ? -1.0 : 1.0;
+  q1_ = (q1_ * quatExp(sign * (phi1 - dt_ * b1_))).normalized();
+  q2_ = (q2_ * quatExp(sign * (phi2 - dt_ * b2_))).normalized();
+  if (opt_.estimate_bias) {
+    // P <- F P F^T with F = [I Gb; 0 I], Gb = blockdiag(G1, G2), G_i = -s T R_i:
+    //   A += Gb B^T + B Gb^T + Gb C Gb^T,  B += Gb C   (A = P_xx, B = P_xb, C = P_bb)
+    // Gb is applied block-wise (3 rows at a time).
+    const Mat3 G1 = -sign * dt_ * q1_.toRotationMatrix(), G2 = -sign * dt_ * q2_.toRotationMatrix();
+    auto applyGb = [&](const Mat6& X) {
+      Mat6 Y;
+      Y.topRows<3>().noalias() = G1 * X.topRows<3>();
+      Y.bottomRows<3>().noalias() = G2 * X.bottomRows<3>();
+      return Y;
+    };
+    const Mat6 B = P_.topRightCorner<6, 6>();
+    const Mat6 GC = applyGb(P_.bottomRightCorner<6, 6>());
+    const Mat6 GBt = applyGb(B.transpose());
+    P_.topLeftCorner<6, 6>() += GBt + GBt.transpose() + applyGb(GC.transpose());
+    P_.topRightCorner<6, 6>() = B + GC;
+    P_.bottomLeftCorner<6, 6>() = P_.topRightCorner<6, 6>().transpose();
+    P_.block<6, 6>(6, 6).diagonal().array() += b_var_;
   }
-  P_.topLeftCorner<3, 3>().diagonal().array() += q_var1_;
-  P_.bottomRightCorner<3, 3>().diagonal().array() += q_var2_;
+  P_.block<3, 3>(0, 0).diagonal().array() += q_var1_;
+  P_.block<3, 3>(3, 3).diagonal().array() += q_var2_;
 }
 
 void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   Mat3 J1, J2;
   const Vec3 e = linkResidual(q1_.toRotationMatrix(), a1, q2_.toRotationMatrix(), a2, &J1, &J2);
-  Eigen::Matrix<double, 3, 6> H;
+  Eigen::Matrix<double, 3, 6> H;  // the bias columns of H are zero
   H << J1, J2;
   const Vec3 y = -e;
-  const Eigen::Matrix<double, 6, 3> PHt = P_ * H.transpose();
+  const Eigen::Matrix<double, 12, 3> PHt = P_.leftCols<6>() * H.transpose();
   const double r = opt_.link_sigma * opt_.link_sigma;
-  Mat3 S = H * PHt;
+  Mat3 S = H * PHt.topRows<6>();
   S.diagonal().array() += r;
   Eigen::LDLT<Mat3> ldlt(S);
   last_nis_ = y.dot(ldlt.solve(y));
@@ -52,17 +75,24 @@ void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
     ldlt.compute(S);
     ++downweighted_;
   }
-  const Eigen::Matrix<double, 6, 3> K = ldlt.solve(PHt.transpose()).transpose();
-  const Eigen::Matrix<double, 6, 1> eta = K * y;
-  // Joseph-free form, then symmetrised: P - K S K^T.
-  Mat6 P = P_ - K * S * K.transpose();
-  const Vec3 eta1 = eta.head<3>(), eta2 = eta.tail<3>();
+  const Eigen::Matrix<double, 12, 3> K = ldlt.solve(PHt.transpose()).transpose();
+  const Eigen::Matrix<double, 12, 1> dx = K * y;
+  P_.noalias() -= PHt * K.transpose();  // = K S K^T, as K = P H^T S^-1
+  const Vec3 eta1 = dx.segment<3>(0), eta2 = dx.segment<3>(3);
   q1_ = (quatExp(eta1) * q1_).normalized();
   q2_ = (quatExp(eta2) * q2_).normalized();
-  Mat6 J = Mat6::Identity();
-  J.topLeftCorner<3, 3>() += 0.5 * skew(eta1);
-  J.bottomRightCorner<3, 3>() += 0.5 * skew(eta2);
-  P_ = J * P * J.transpose();
+  if (opt_.estimate_bias) {
+    b1_ += dx.segment<3>(6);
+    b2_ += dx.segment<3>(9);
+  }
+  // Reset: P <- J P J^T with J = I + M, M = 1/2 blockdiag([eta_1 x], [eta_2 x], 0, 0),
+  // to first order P + M P + (M P)^T: the dropped M P M^T is O(|eta|^2) ~ 1e-8
+  // relative for the per-sample corrections of a filter.
+  Eigen::Matrix<double, 6, 12> MP;
+  MP.topRows<3>().noalias() = 0.5 * skew(eta1) * P_.topRows<3>();
+  MP.bottomRows<3>().noalias() = 0.5 * skew(eta2) * P_.middleRows<3>(3);
+  P_.topRows<6>() += MP;
+  P_.leftCols<6>() += MP.transpose();
   P_ = 0.5 * (P_ + P_.transpose()).eval();
 }
 
@@ -76,23 +106,24 @@ Vec3 JointOrientationFilter::relativeSigma() const {
 }
 
 FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Quat& q_GS1,
-                    const Quat& q_GS2, const Mat6& P0, bool backward) {
+                    const Quat& q_GS2, const Mat12& P0, bool backward, const Vec3& b1,
+                    const Vec3& b2) {
   const std::size_t n = in.size();
   FilterRun run;
   run.q_GS1.resize(n);
   run.q_GS2.resize(n);
   run.sigma_rel.resize(n);
   if (n == 0) return run;
-  JointOrientationFilter f(options, in.dt, q_GS1, q_GS2, P0);
+  JointOrientationFilter f(options, in.dt, q_GS1, q_GS2, P0, b1, b2);
   double nis = 0.0;
   for (std::size_t j = 0; j < n; ++j) {
     const std::size_t k = backward ? n - 1 - j : j;
     if (j > 0) {
       // Forward: the step (k-1 -> k) is dq[k]; backward: (k+1 -> k) undoes dq[k+1].
       if (backward) {
-        f.predict(in.dq1[k + 1], in.dq2[k + 1], true);
+        f.predict(in.phi1[k + 1], in.phi2[k + 1], true);
       } else {
-        f.predict(in.dq1[k], in.dq2[k]);
+        f.predict(in.phi1[k], in.phi2[k]);
       }
     }
     const auto c = static_cast<Eigen::Index>(k);
@@ -103,6 +134,9 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
     run.sigma_rel[k] = f.relativeSigma();
   }
   run.mean_nis = nis / static_cast<double>(n);
+  run.bias_correction1 = f.biasCorrection1();
+  run.bias_correction2 = f.biasCorrection2();
+  run.final_covariance = f.covariance();
   run.downweighted = f.downweighted();
   return run;
 }

@@ -1,22 +1,29 @@
 // jointkin: Filt.-algorithm 1 of the paper, a multiplicative EKF over the
-// 6-D orientation deviation of both sensors.
+// orientation deviation of both sensors, extended by a correction of each
+// sensor's gyro bias (the bias removed in preprocessing is only as good as the
+// still start, and it drifts).
 //
-// State: q~_GS1, q~_GS2 (the linearisation points) and the covariance P of
-// eta = [eta_1; eta_2] in R^6, with LEFT deviations expressed in G:
-//   R_GSi = exp([eta_i x]) R~_GSi.
-// With deviations in G the gyro step R_t = R_t-1 Exp(phi) carries eta over
-// unchanged, so (paper step 6)
-//   F = I_6,   G = blockdiag(R~_GS1 T, R~_GS2 T),   Q = blockdiag(s_w1^2 I, s_w2^2 I)
-//   G Q G^T = T^2 blockdiag(s_w1^2 I, s_w2^2 I)   (isotropic: R~ drops out).
-// (With body-frame deviations, R = R~ (I + [eta x]) as the paper writes, F is
-// the transpose of the step rotation, not I.)
+// State: q~_GS1, q~_GS2 (linearisation points), bias corrections b_1, b_2
+// [rad/s] (sensor frames), and the covariance P of
+// x = [eta_1; eta_2; db_1; db_2] in R^12, with LEFT orientation deviations
+// expressed in G: R_GSi = exp([eta_i x]) R~_GSi.
+// Time update (paper steps 5-6), forward: q_i <- q_i Exp(phi_i - T b_i).
+// With deviations in G the step carries eta over unchanged, and a bias error
+// db rotates by -T db in the body frame, i.e. -T R~_GSi db in G:
+//   F = [ I_6  Gb ; 0  I_6 ],   Gb = blockdiag(-T R~_GS1, -T R~_GS2)
+//   Q = blockdiag(T^2 s_w1^2 I, T^2 s_w2^2 I, T s_rw^2 I, T s_rw^2 I)
+// (the gyro noise enters as G Q G^T with G = blockdiag(R~ T): isotropic, R~
+// drops out). Backward passes use q_i <- q_i Exp(-(phi_i - T b_i)) and +T R~.
+// (With body-frame deviations, R = R~ (I + [eta x]) as the paper writes, F
+// is the transposed step rotation, not I.)
 // Measurement (paper eq. 4, 6, 7 in left form), u_i = R~_GSi a_jc,i:
-//   y = 0 - (u_1 - u_2),   H = [ -[u_1 x]   [u_2 x] ],   R = s_link^2 I_3
+//   y = 0 - (u_1 - u_2),   H = [ -[u_1 x]   [u_2 x]   0   0 ],   R = s_link^2 I_3
 // An innovation whose Mahalanobis length d exceeds kHuber is down-weighted
 // (R scaled by d / kHuber, Huber's weight), so impacts do not yank the state.
-// Relinearisation (steps 12-13): q~_i <- exp(eta_i) q~_i, and
-//   P <- J P J^T,  J = blockdiag(I + 1/2 [eta_i x]),
-// the first-order map of the old deviation onto the new linearisation point.
+// Relinearisation (steps 12-13): q~_i <- exp(eta_i) q~_i, b_i <- b_i + db_i,
+//   P <- J P J^T,  J = blockdiag(I + 1/2 [eta_1 x], I + 1/2 [eta_2 x], I, I),
+// the first-order map of the old deviation onto the new linearisation point
+// (applied to first order in eta).
 #pragma once
 
 #include <Eigen/Core>
@@ -27,30 +34,42 @@
 namespace jointkin {
 
 using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Mat12 = Eigen::Matrix<double, 12, 12>;
 
 struct FilterOptions {
-  double link_sigma = 0.5;  ///< link noise std [m/s^2]
+  /// Link noise std [m/s^2]. 0.2: the robust spread of the link residuals
+  /// that the smoother finds on recorded body-worn data (0.18-0.20 m/s^2 on
+  /// the dfjimu sets); lower values converge faster on clean data.
+  double link_sigma = 0.2;
   double gyr_noise1 = 0.0, gyr_noise2 = 0.0;  ///< gyro noise std [rad/s]; 0 = from the trial
   double init_sigma1 = 1e-3;  ///< initial std of eta_1 [rad] (fixes the free global rotation)
   double init_sigma2 = 0.3;   ///< initial std of eta_2 [rad] (relative orientation unknown)
   double huber_k = 3.0;       ///< innovation gate, Mahalanobis units; <= 0 = off
+  /// Estimate the gyro-bias corrections; false = keep the still-start bias.
+  bool estimate_bias = true;
+  double init_bias_sigma = 0.005;   ///< initial std of db_i [rad/s]
+  double bias_random_walk = 1e-4;   ///< [rad/s/sqrt(s)]
 };
 
 /// The filter itself, one sample at a time (offline and online share it).
 class JointOrientationFilter {
  public:
   JointOrientationFilter(const FilterOptions& options, double dt, const Quat& q_GS1,
-                         const Quat& q_GS2, const Mat6& P0);
+                         const Quat& q_GS2, const Mat12& P0, const Vec3& b1 = Vec3::Zero(),
+                         const Vec3& b2 = Vec3::Zero());
 
-  /// Time update with the step rotations exp(phi_i) of the sample interval
-  /// (forward: q <- q dq; backward: q <- q dq*).
-  void predict(const Quat& dq1, const Quat& dq2, bool backward = false);
+  /// Time update with the step rotations phi_i of the sample interval [rad]
+  /// (bias-corrected in preprocessing; the filter's own correction is applied
+  /// here). Forward: q <- q Exp(phi - T b); backward: q <- q Exp(-(phi - T b)).
+  void predict(const Vec3& phi1, const Vec3& phi2, bool backward = false);
   /// Measurement update with the joint-centre accelerations of this sample.
   void update(const Vec3& a1, const Vec3& a2);
 
   const Quat& q_GS1() const { return q1_; }
   const Quat& q_GS2() const { return q2_; }
-  const Mat6& covariance() const { return P_; }
+  const Vec3& biasCorrection1() const { return b1_; }
+  const Vec3& biasCorrection2() const { return b2_; }
+  const Mat12& covariance() const { return P_; }
   /// 1-sigma of the relative orientation about the S1 axes [rad].
   Vec3 relativeSigma() const;
   /// Normalised innovation squared of the last update (expect ~3).
@@ -59,26 +78,32 @@ class JointOrientationFilter {
 
  private:
   FilterOptions opt_;
+  double dt_;
   double q_var1_, q_var2_;  // T^2 s_w^2 per step [rad^2]
+  double b_var_;            // T s_rw^2 per step [(rad/s)^2]
   Quat q1_, q2_;
-  Mat6 P_;
+  Vec3 b1_, b2_;
+  Mat12 P_;
   double last_nis_ = 0.0;
   std::size_t downweighted_ = 0;
 };
 
 struct FilterRun {
   std::vector<Quat> q_GS1, q_GS2;
+  Vec3 bias_correction1 = Vec3::Zero(), bias_correction2 = Vec3::Zero();  ///< at the end
+  Mat12 final_covariance = Mat12::Zero();
   std::vector<Vec3> sigma_rel;  ///< relativeSigma() per sample [rad]
   double mean_nis = 0.0;
   std::size_t downweighted = 0;
 };
 
-/// Runs the filter over all samples. Forward from (q_GS1, q_GS2, P0), or
+/// Runs the filter over all samples. Forward from (q_GS1, q_GS2, P0, b), or
 /// backward from the last sample.
 FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Quat& q_GS1,
-                    const Quat& q_GS2, const Mat6& P0, bool backward = false);
+                    const Quat& q_GS2, const Mat12& P0, bool backward = false,
+                    const Vec3& b1 = Vec3::Zero(), const Vec3& b2 = Vec3::Zero());
 
 /// Initial covariance from the options.
-Mat6 initialCovariance(const FilterOptions& options);
+Mat12 initialCovariance(const FilterOptions& options);
 
 }  // namespace jointkin

@@ -21,6 +21,49 @@ void checkFinite(const std::vector<Quat>& q, const char* what) {
 
 }  // namespace
 
+/// The filter: the causal stream of stream_filter.hpp over the trial's rows,
+/// the same code as `filter --online`.
+PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt) {
+  const auto t0 = Clock::now();
+  StreamFilterOptions so = opt.stream;
+  so.align_window_s = opt.align_window_s;
+  so.r1 = opt.r1;
+  so.r2 = opt.r2;
+  so.joint_center = opt.joint_center;
+  so.filter = opt.filter;
+  StreamFilter sf(so, trial.source);
+  std::vector<AngleRow> rows;
+  rows.reserve(trial.size());
+  for (std::size_t k = 0; k < trial.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    TrialRow r;
+    r.t = trial.t[k];
+    r.acc1 = trial.acc1.col(c);
+    r.gyr1 = trial.gyr1.col(c);
+    r.acc2 = trial.acc2.col(c);
+    r.gyr2 = trial.gyr2.col(c);
+    r.line = static_cast<long>(k) + 2;
+    sf.push(r, rows);
+  }
+  sf.finish(rows);
+  PipelineResult res;
+  res.method = "filter";
+  const StreamCalibration& cal = sf.calibration();
+  res.r1 = cal.r1;
+  res.r2 = cal.r2;
+  res.joint_center = cal.joint_center;
+  res.prep = cal.prep;
+  res.buffered = cal.buffered;
+  res.filter_downweighted = sf.downweighted();
+  for (const auto& r : rows) {
+    res.q_GS1.push_back(r.q_GS1);
+    res.q_GS2.push_back(r.q_GS2);
+    res.sigma_rel.push_back(r.sigma_rad);
+  }
+  res.times.solve = since(t0);
+  return res;
+}
+
 std::vector<Quat> PipelineResult::relative() const {
   std::vector<Quat> out(q_GS1.size());
   for (std::size_t k = 0; k < out.size(); ++k) out[k] = q_GS1[k].conjugate() * q_GS2[k];
@@ -34,6 +77,7 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   }
   PipelineResult res;
   res.method = opt.method;
+  if (opt.method == "filter") return runStreamFilter(trial, opt);
   auto t = Clock::now();
   PreparedTrial prep = prepareTrial(trial, check.initial);
   res.times.preprocess = since(t);
@@ -59,7 +103,7 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   FilterOptions fo = opt.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
-  const Mat6 P0 = initialCovariance(fo);
+  const Mat12 P0 = initialCovariance(fo);
   FilterRun fwd = runFilter(in, fo, res.alignment.q_GS1, res.alignment.q_GS2, P0);
   checkFinite(fwd.q_GS1, "the filter");
   checkFinite(fwd.q_GS2, "the filter");
@@ -73,9 +117,15 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   } else {
     // Backward pass from the forward filter's (converged) end state: every
     // sample then has an estimate that has seen enough motion.
-    Mat6 Pend = P0;
-    Pend.bottomRightCorner<3, 3>() = P0.topLeftCorner<3, 3>();
-    FilterRun bwd = runFilter(in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true);
+    // Its covariance: the forward end state's bias covariance, orientations
+    // reset to the gauge-fixing prior on sensor 1 and a small one on sensor 2.
+    Mat12 Pend = fwd.final_covariance;
+    Pend.topRows<6>().setZero();
+    Pend.leftCols<6>().setZero();
+    Pend.block<3, 3>(0, 0).diagonal().setConstant(fo.init_sigma1 * fo.init_sigma1);
+    Pend.block<3, 3>(3, 3).diagonal().setConstant(0.02 * 0.02);
+    FilterRun bwd = runFilter(in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true,
+                              fwd.bias_correction1, fwd.bias_correction2);
     checkFinite(bwd.q_GS1, "the backward filter");
     checkFinite(bwd.q_GS2, "the backward filter");
     res.times.initialise = since(t);
@@ -117,6 +167,7 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   v["r1"] = r.r1;
   v["r2"] = r.r2;
   v["r_source"] = opt.r1 ? "given" : "estimated";
+  if (r.method == "filter") v["buffered_samples"] = r.buffered;
   if (r.joint_center) v["joint_center"] = jointCenterJson(*r.joint_center);
   Value& pre = v["preprocess"];
   pre["still_start"] = r.prep.from_still;

@@ -12,6 +12,7 @@
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/smoother.hpp"
+#include "jointkin/estimation/stream_filter.hpp"
 #include "jointkin/io/json.hpp"
 #include "jointkin/model/trial_check.hpp"
 
@@ -22,6 +23,16 @@ struct PipelineOptions {
   std::optional<Vec3> r1, r2;     ///< given joint-centre vectors [m]; else estimated
   JointCenterOptions joint_center;
   FilterOptions filter;
+  /// The filter's start-up (calibration buffer, still start); r1, r2 and the
+  /// joint-centre and filter options are taken from the fields above.
+  StreamFilterOptions stream = offlineStream();
+
+  /// Offline the filter calibrates r on the whole trial.
+  static StreamFilterOptions offlineStream() {
+    StreamFilterOptions s;
+    s.calib_s = 0.0;
+    return s;
+  }
   SmootherOptions smoother;
   double align_window_s = 30.0;  ///< motion used for the initial relative heading [s]
 };
@@ -38,6 +49,7 @@ struct PipelineResult {
   std::optional<JointCenterResult> joint_center;  ///< when estimated
   PreparedTrial prep;                             ///< without the big arrays
   InitialAlignment alignment;
+  std::size_t buffered = 0;  ///< filter: rows held back for the start-up
   double filter_mean_nis = 0.0;
   std::size_t filter_downweighted = 0;
   std::optional<SmootherResult> smoother;

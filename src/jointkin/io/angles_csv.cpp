@@ -9,35 +9,46 @@
 
 namespace jointkin {
 
+std::string anglesCsvHeader(const EulerSequence& euler, bool sigma) {
+  std::string out = "t,q_w,q_x,q_y,q_z";
+  for (int a : euler.axes) out += std::string(",angle_") + char('x' + a) + "_deg";
+  if (sigma) {
+    for (int a : euler.axes) out += std::string(",sigma_") + char('x' + a) + "_deg";
+  }
+  return out + '\n';
+}
+
+void appendAnglesCsvRow(std::string& out, double t, const Quat& q_S1S2, const EulerSequence& euler,
+                        const Vec3* sigma_rad) {
+  const Quat q = positiveW(q_S1S2.normalized());
+  const Vec3 e = eulerFromRotation(q.toRotationMatrix(), euler) * kDegPerRad;
+  appendNumber(out, t, 12);
+  for (double c : quatToWxyz(q)) {
+    out += ',';
+    appendNumber(out, c, 10);
+  }
+  for (int k = 0; k < 3; ++k) {
+    out += ',';
+    appendNumber(out, e[k], 10);
+  }
+  if (sigma_rad) {
+    // In the sequence's axis order, like the angle columns.
+    for (int a : euler.axes) {
+      out += ',';
+      appendNumber(out, (*sigma_rad)[a] * kDegPerRad, 6);
+    }
+  }
+  out += '\n';
+}
+
 std::string formatAnglesCsv(const AnglesTable& table) {
   std::string out;
   out.reserve(table.t.size() * 130 + 128);
-  out += "t,q_w,q_x,q_y,q_z";
-  for (int a : table.euler.axes) out += std::string(",angle_") + char('x' + a) + "_deg";
   const bool sigma = !table.sigma_rad.empty();
-  if (sigma) {
-    for (int a : table.euler.axes) out += std::string(",sigma_") + char('x' + a) + "_deg";
-  }
-  out += '\n';
+  out += anglesCsvHeader(table.euler, sigma);
   for (std::size_t i = 0; i < table.t.size(); ++i) {
-    const Quat q = positiveW(table.q_S1S2[i].normalized());
-    const Vec3 e = eulerFromRotation(q.toRotationMatrix(), table.euler) * kDegPerRad;
-    appendNumber(out, table.t[i], 12);
-    for (double c : quatToWxyz(q)) {
-      out += ',';
-      appendNumber(out, c, 10);
-    }
-    for (int k = 0; k < 3; ++k) {
-      out += ',';
-      appendNumber(out, e[k], 10);
-    }
-    if (sigma) {
-      for (int k = 0; k < 3; ++k) {
-        out += ',';
-        appendNumber(out, table.sigma_rad[i][k] * kDegPerRad, 6);
-      }
-    }
-    out += '\n';
+    appendAnglesCsvRow(out, table.t[i], table.q_S1S2[i], table.euler,
+                       sigma ? &table.sigma_rad[i] : nullptr);
   }
   return out;
 }

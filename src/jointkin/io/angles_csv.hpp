@@ -22,6 +22,12 @@ struct AnglesTable {
   EulerSequence euler;          ///< sequence of the angle columns
 };
 
+/// The header line (with '\n'); `sigma` adds the sigma_*_deg columns.
+std::string anglesCsvHeader(const EulerSequence& euler, bool sigma);
+/// Appends one row (with '\n'); sigma_rad may be null.
+void appendAnglesCsvRow(std::string& out, double t, const Quat& q_S1S2, const EulerSequence& euler,
+                        const Vec3* sigma_rad);
+
 /// Formats the table as CSV text.
 std::string formatAnglesCsv(const AnglesTable& table);
 

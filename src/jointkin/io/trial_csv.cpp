@@ -73,6 +73,102 @@ GyrUnit parseGyrUnit(const std::string& s) {
   throw InputError("--gyr-unit", 0, 0, "unknown gyroscope unit '" + s + "' (use rad/s or deg/s)");
 }
 
+std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const std::string& path,
+                                 long line) {
+  const auto& cols = trialColumns();
+  std::vector<long> file_col(kNumColumns, 0);
+  for (int k = 0; k < kNumColumns; ++k) {
+    const auto it = std::find(names.begin(), names.end(), cols[k]);
+    if (it == names.end()) {
+      // A header that is all numbers is data without a header.
+      double d;
+      const std::string& first = names.front();
+      if (parseDouble(first.data(), first.data() + first.size(), d)) {
+        throw InputError(path, line, 1,
+                         "no header: the first line is data; add the header line "
+                         "t,acc1_x,acc1_y,acc1_z,gyr1_x,...,gyr2_z");
+      }
+      throw InputError(path, line, 0, "missing column '" + cols[k] + "' in the header");
+    }
+    if (std::count(names.begin(), names.end(), cols[k]) > 1) {
+      throw InputError(path, line,
+                       static_cast<long>(std::find(it + 1, names.end(), cols[k]) - names.begin()) + 1,
+                       "column '" + cols[k] + "' appears twice in the header");
+    }
+    file_col[k] = static_cast<long>(it - names.begin()) + 1;
+  }
+  return file_col;
+}
+
+double parseTrialCell(const char* b, const char* e, int k, const std::string& path, long line,
+                      long column) {
+  const std::string& name = trialColumns()[static_cast<std::size_t>(k)];
+  double v;
+  if (!parseDouble(b, e, v)) {
+    throw InputError(path, line, column,
+                     b == e ? "column '" + name + "': empty cell"
+                            : "column '" + name + "': not a number: '" + std::string(b, e) + "'");
+  }
+  if (!std::isfinite(v)) {
+    throw InputError(path, line, column,
+                     "column '" + name + "': non-finite value '" + std::string(b, e) +
+                         "' (NaN/inf are not allowed in a trial)");
+  }
+  return v;
+}
+
+TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
+                                     const TrialReadOptions& options)
+    : in_(in), name_(std::move(name)) {
+  acc_scale_ = options.acc_unit == AccUnit::G ? kStandardGravity : 1.0;
+  gyr_scale_ = options.gyr_unit == GyrUnit::DegPerSecond ? kPi / 180.0 : 1.0;
+  std::string text;
+  while (std::getline(in_, text)) {
+    ++line_;
+    if (line_ == 1) stripBom(text);
+    const auto b = text.find_first_not_of(" \t\r");
+    if (b == std::string::npos || text[b] == '#') continue;
+    names_ = splitFields(text);
+    file_col_ = mapTrialHeader(names_, name_, line_);
+    return;
+  }
+  throw InputError(name_, 0, 0, "empty input: no header");
+}
+
+bool TrialStreamReader::next(TrialRow& row) {
+  std::string text;
+  while (std::getline(in_, text)) {
+    ++line_;
+    const auto b = text.find_first_not_of(" \t\r");
+    if (b == std::string::npos || text[b] == '#') continue;
+    const auto f = splitFields(text);
+    if (f.size() < names_.size()) {
+      throw InputError(name_, line_, static_cast<long>(f.size()) + 1,
+                       "truncated row: " + std::to_string(f.size()) + " of " +
+                           std::to_string(names_.size()) + " columns");
+    }
+    if (f.size() > names_.size()) {
+      throw InputError(name_, line_, static_cast<long>(names_.size()) + 1,
+                       "row has more columns than the header (" + std::to_string(names_.size()) +
+                           ")");
+    }
+    double v[kNumColumns];
+    for (int k = 0; k < kNumColumns; ++k) {
+      const std::string& cell = f[static_cast<std::size_t>(file_col_[static_cast<std::size_t>(k)] - 1)];
+      v[k] = parseTrialCell(cell.data(), cell.data() + cell.size(), k, name_, line_,
+                            file_col_[static_cast<std::size_t>(k)]);
+    }
+    row.t = v[0];
+    row.acc1 = acc_scale_ * Vec3(v[1], v[2], v[3]);
+    row.gyr1 = gyr_scale_ * Vec3(v[4], v[5], v[6]);
+    row.acc2 = acc_scale_ * Vec3(v[7], v[8], v[9]);
+    row.gyr2 = gyr_scale_ * Vec3(v[10], v[11], v[12]);
+    row.line = line_;
+    return true;
+  }
+  return false;
+}
+
 ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
                       TrialReadInfo* info) {
   std::FILE* file = std::fopen(path.c_str(), "rb");
@@ -91,32 +187,13 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
                                  "with t, acc1_x, ..., gyr2_z)");
   }
   // 1-based file column of each required field, for messages.
-  const auto& cols = trialColumns();
-  std::vector<long> file_col(kNumColumns, 0);
-  for (int k = 0; k < kNumColumns; ++k) {
-    const auto it = std::find(header.names.begin(), header.names.end(), cols[k]);
-    if (it == header.names.end()) {
-      std::fclose(file);
-      // A header that is all numbers is data without a header.
-      double d;
-      const std::string& first = header.names.front();
-      if (parseDouble(first.data(), first.data() + first.size(), d)) {
-        throw InputError(path, header.line, 1,
-                         "no header: the first line is data; add the header line "
-                         "t,acc1_x,acc1_y,acc1_z,gyr1_x,...,gyr2_z");
-      }
-      throw InputError(path, header.line, 0, "missing column '" + cols[k] + "' in the header");
-    }
-    if (std::count(header.names.begin(), header.names.end(), cols[k]) > 1) {
-      std::fclose(file);
-      throw InputError(path, header.line,
-                       static_cast<long>(std::find(it + 1, header.names.end(), cols[k]) -
-                                         header.names.begin()) + 1,
-                       "column '" + cols[k] + "' appears twice in the header");
-    }
-    file_col[k] = static_cast<long>(it - header.names.begin()) + 1;
+  std::vector<long> file_col;
+  try {
+    file_col = mapTrialHeader(header.names, path, header.line);
+  } catch (...) {
+    std::fclose(file);
+    throw;
   }
-
   const double acc_scale = options.acc_unit == AccUnit::G ? kStandardGravity : 1.0;
   const double gyr_scale = options.gyr_unit == GyrUnit::DegPerSecond ? kPi / 180.0 : 1.0;
 
@@ -135,25 +212,9 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
                            cell[7], cell[8], cell[9], cell[10], cell[11], cell[12])) {
       const long line = static_cast<long>(reader.get_file_line());
       for (int k = 0; k < kNumColumns; ++k) {
-        double v;
         const char* b = cell[k];
-        const char* e = b + std::strlen(b);
-        if (!parseDouble(b, e, v)) {
-          throw InputError(path, line, file_col[k],
-                           b == e ? "column '" + cols[k] + "': empty cell"
-                                  : "column '" + cols[k] + "': not a number: '" +
-                                        std::string(b, e) + "'");
-        }
-        if (!std::isfinite(v)) {
-          throw InputError(path, line, file_col[k],
-                           "column '" + cols[k] + "': non-finite value '" + std::string(b, e) +
-                               "' (NaN/inf are not allowed in a trial)");
-        }
-        if (k == 0) {
-          buf.push_back(v);
-        } else {
-          buf.push_back(v * ((k - 1) % 6 < 3 ? acc_scale : gyr_scale));
-        }
+        const double v = parseTrialCell(b, b + std::strlen(b), k, path, line, file_col[k]);
+        buf.push_back(k == 0 ? v : v * ((k - 1) % 6 < 3 ? acc_scale : gyr_scale));
       }
       lines.push_back(line);
     }

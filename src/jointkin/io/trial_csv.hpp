@@ -5,8 +5,11 @@
 // InputError naming the file, the line and the column.
 #pragma once
 
+#include <istream>
 #include <string>
 #include <vector>
+
+#include "jointkin/math/quaternion.hpp"
 
 #include "jointkin/model/imu_trial.hpp"
 
@@ -48,6 +51,43 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options =
 /// Parses the unit options' spellings ("m/s2", "m/s^2", "g"; "rad/s", "deg/s").
 AccUnit parseAccUnit(const std::string& s);
 GyrUnit parseGyrUnit(const std::string& s);
+
+/// 1-based column of each required field (canonical order) in a header;
+/// throws InputError naming `path` and `line` (missing, duplicate, no header).
+std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const std::string& path,
+                                 long line);
+
+/// One cell of a trial row (column k of trialColumns()), checked: a finite
+/// number. Throws InputError naming path, line and column.
+double parseTrialCell(const char* begin, const char* end, int k, const std::string& path,
+                      long line, long column);
+
+/// One row of a trial, in SI units.
+struct TrialRow {
+  double t = 0.0;
+  Vec3 acc1, gyr1, acc2, gyr2;
+  long line = 0;  ///< line in the input
+};
+
+/// Reads a trial CSV line by line from a stream (standard input for
+/// `filter --online`), with the same column and cell checks as
+/// readTrialCsv. Timing is checked by the consumer, which knows the rate.
+class TrialStreamReader {
+ public:
+  /// Reads up to and including the header; throws InputError.
+  TrialStreamReader(std::istream& in, std::string name, const TrialReadOptions& options);
+  /// The next row; false at the end of the input. Throws InputError.
+  bool next(TrialRow& row);
+  const std::string& name() const { return name_; }
+
+ private:
+  std::istream& in_;
+  std::string name_;
+  std::vector<std::string> names_;
+  std::vector<long> file_col_;
+  long line_ = 0;
+  double acc_scale_ = 1.0, gyr_scale_ = 1.0;
+};
 
 /// Validates the time column of an already-read trial (strictly increasing,
 /// uniform within tolerance) and sets rate_hz. `lines[k]` is the file line

@@ -1,0 +1,218 @@
+#include "jointkin/estimation/stream_filter.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "jointkin/error.hpp"
+#include "jointkin/estimation/initial_alignment.hpp"
+#include "jointkin/estimation/link_model.hpp"
+
+namespace jointkin {
+
+namespace {
+
+constexpr std::size_t kRateSteps = 10;  // steps that set the nominal rate
+
+ImuTrial toTrial(const std::vector<TrialRow>& rows, double rate_hz, const std::string& source) {
+  ImuTrial tr;
+  tr.source = source;
+  tr.resize(rows.size());
+  tr.rate_hz = rate_hz;
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    tr.t[k] = rows[k].t;
+    tr.acc1.col(c) = rows[k].acc1;
+    tr.gyr1.col(c) = rows[k].gyr1;
+    tr.acc2.col(c) = rows[k].acc2;
+    tr.gyr2.col(c) = rows[k].gyr2;
+  }
+  return tr;
+}
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+}  // namespace
+
+StreamFilter::StreamFilter(const StreamFilterOptions& options, std::string source)
+    : opt_(options), source_(std::move(source)) {}
+
+void StreamFilter::checkTiming(const TrialRow& row) {
+  if (n_in_ > 0 && !(row.t > t_prev_)) {
+    throw InputError(source_, row.line, 1,
+                     "time is not strictly increasing: t = " + fmt(row.t) + " s after t = " +
+                         fmt(t_prev_) + " s (line " + std::to_string(line_prev_) + ")");
+  }
+  if (dt_ > 0.0) {
+    const double step = row.t - t_prev_;
+    if (std::abs(step - dt_) > opt_.time_tolerance * dt_) {
+      throw InputError(source_, row.line, 1,
+                       (step > dt_ ? "gap in time of " : "irregular sampling: time step ") +
+                           fmt(step) + " s against the stream's " + fmt(dt_) + " s after t = " +
+                           fmt(t_prev_) + " s (line " + std::to_string(line_prev_) + ")");
+    }
+  }
+  t_prev_ = row.t;
+  line_prev_ = row.line;
+}
+
+bool StreamFilter::calibrationReady() const {
+  if (dt_ <= 0.0 || buffer_.size() < kRateSteps + 1) return false;
+  const double span = buffer_.back().t - buffer_.front().t;
+  const bool given_r = opt_.r1 && opt_.r2;
+  if (!given_r) return opt_.calib_s > 0.0 && span >= opt_.calib_s;
+  if (opt_.static_s > 0.0) return span >= opt_.static_s;
+  if (span >= opt_.max_static_s) return true;
+  // Detected still start: done once motion has been seen after it.
+  const ImuTrial tr = toTrial(buffer_, 1.0 / dt_, source_);
+  const auto periods = findStillPeriods(tr);
+  if (periods.empty()) return span >= 0.5;  // no still start
+  return periods.front().end < buffer_.size();
+}
+
+void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
+  checkTiming(row);
+  ++n_in_;
+  if (!cal_.done) {
+    buffer_.push_back(row);
+    if (dt_ <= 0.0 && buffer_.size() == kRateSteps + 1) {
+      std::vector<double> steps;
+      for (std::size_t k = 1; k < buffer_.size(); ++k) steps.push_back(buffer_[k].t - buffer_[k - 1].t);
+      std::nth_element(steps.begin(), steps.begin() + static_cast<long>(steps.size() / 2), steps.end());
+      dt_ = steps[steps.size() / 2];
+      for (std::size_t k = 1; k < buffer_.size(); ++k) {
+        const double s = buffer_[k].t - buffer_[k - 1].t;
+        if (std::abs(s - dt_) > opt_.time_tolerance * dt_) {
+          throw InputError(source_, buffer_[k].line, 1,
+                           "irregular sampling at the start: step " + fmt(s) + " s against " +
+                               fmt(dt_) + " s");
+        }
+      }
+    }
+    if (calibrationReady()) calibrate(out);
+    return;
+  }
+  TrialRow r = row;
+  r.gyr1 -= cal_.prep.gyr_bias1;
+  r.gyr2 -= cal_.prep.gyr_bias2;
+  recent_.push_back(r);
+  const std::size_t k = n_in_ - 1;
+  if (k >= 2) emit(k - 2, out, false);
+}
+
+void StreamFilter::calibrate(std::vector<AngleRow>& out) {
+  cal_.rate_hz = 1.0 / dt_;
+  const ImuTrial tr = toTrial(buffer_, cal_.rate_hz, source_);
+  cal_.still = initialStill(tr, opt_.static_s);
+  if (!cal_.still) {
+    cal_.warnings.push_back("no still period at the start: gyro bias assumed 0");
+  }
+  PreparedTrial prep = prepareTrial(tr, cal_.still);
+  if (opt_.r1 && opt_.r2) {
+    cal_.r1 = *opt_.r1;
+    cal_.r2 = *opt_.r2;
+    cal_.acc_bias1 = opt_.acc_bias1;
+    cal_.acc_bias2 = opt_.acc_bias2;
+  } else {
+    cal_.joint_center = estimateJointCenter(tr, prep, opt_.joint_center);
+    cal_.r1 = cal_.joint_center->r1;
+    cal_.r2 = cal_.joint_center->r2;
+    cal_.acc_bias1 = cal_.joint_center->acc_bias1;
+    cal_.acc_bias2 = cal_.joint_center->acc_bias2;
+    for (const auto& w : cal_.joint_center->warnings) cal_.warnings.push_back("joint centre: " + w);
+  }
+  const LinkInputs in =
+      makeLinkInputs(tr, prep, cal_.r1, cal_.r2, cal_.acc_bias1, cal_.acc_bias2);
+  const double window =
+      opt_.calib_s > 0.0 ? std::min(opt_.calib_s, opt_.align_window_s) : opt_.align_window_s;
+  const InitialAlignment align = initialAlignment(tr, in, cal_.still, window);
+  FilterOptions fo = opt_.filter;
+  if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
+  if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
+  filter_.emplace(fo, dt_, align.q_GS1, align.q_GS2, initialCovariance(fo));
+  prep.gyr1.resize(3, 0);
+  prep.gyr2.resize(3, 0);
+  prep.dgyr1.resize(3, 0);
+  prep.dgyr2.resize(3, 0);
+  cal_.prep = std::move(prep);
+  cal_.buffered = buffer_.size();
+  cal_.done = true;
+  for (const auto& w : cal_.warnings) spdlog::warn("{}: {}", source_, w);
+  spdlog::info("{}: calibrated on the first {} samples: r1 = [{:.4f}, {:.4f}, {:.4f}] m, "
+               "r2 = [{:.4f}, {:.4f}, {:.4f}] m",
+               source_, buffer_.size(), cal_.r1.x(), cal_.r1.y(), cal_.r1.z(), cal_.r2.x(),
+               cal_.r2.y(), cal_.r2.z());
+  // Catch up on the buffered rows.
+  std::vector<TrialRow> rows = std::move(buffer_);
+  buffer_.clear();
+  n_in_ = 0;
+  for (const auto& r : rows) {
+    TrialRow c = r;
+    c.gyr1 -= cal_.prep.gyr_bias1;
+    c.gyr2 -= cal_.prep.gyr_bias2;
+    recent_.push_back(c);
+    ++n_in_;
+    if (n_in_ >= 3) emit(n_in_ - 3, out, false);
+  }
+}
+
+void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) {
+  // recent_ holds samples recent_first_ .. recent_first_ + size - 1.
+  const std::size_t last = recent_first_ + recent_.size() - 1;
+  auto w = [&](std::size_t j, int s) -> const Vec3& {
+    const TrialRow& r = recent_[j - recent_first_];
+    return s == 1 ? r.gyr1 : r.gyr2;
+  };
+  // Angular acceleration at k, exactly as angularAcceleration() (preprocess.cpp).
+  auto dw = [&](int s) -> Vec3 {
+    const std::size_t n = at_end ? last + 1 : std::numeric_limits<std::size_t>::max();
+    if (k >= 2 && k + 2 <= last && k + 2 < n) {
+      return (w(k - 2, s) - 8.0 * w(k - 1, s) + 8.0 * w(k + 1, s) - w(k + 2, s)) / (12.0 * dt_);
+    }
+    if (last == 0) return Vec3::Zero();
+    if (k == 0) return (w(1, s) - w(0, s)) / dt_;
+    if (k == last) return (w(k, s) - w(k - 1, s)) / dt_;
+    return (w(k + 1, s) - w(k - 1, s)) / (2.0 * dt_);  // one sample from an end
+  };
+  const TrialRow& r = recent_[k - recent_first_];
+  if (k > 0) {
+    filter_->predict(stepRotation(w_prev1_, r.gyr1, dt_), stepRotation(w_prev2_, r.gyr2, dt_));
+  }
+  const Vec3 a1 = r.acc1 - cal_.acc_bias1 + leverTerm(r.gyr1, dw(1), cal_.r1);
+  const Vec3 a2 = r.acc2 - cal_.acc_bias2 + leverTerm(r.gyr2, dw(2), cal_.r2);
+  filter_->update(a1, a2);
+  w_prev1_ = r.gyr1;
+  w_prev2_ = r.gyr2;
+  AngleRow row;
+  row.t = r.t;
+  row.q_GS1 = filter_->q_GS1();
+  row.q_GS2 = filter_->q_GS2();
+  row.q_S1S2 = row.q_GS1.conjugate() * row.q_GS2;
+  row.sigma_rad = filter_->relativeSigma();
+  out.push_back(row);
+  ++n_out_;
+  // Keep two samples behind k for the next difference.
+  while (recent_first_ + 2 < k + 1 && !recent_.empty()) {
+    recent_.pop_front();
+    ++recent_first_;
+  }
+}
+
+void StreamFilter::finish(std::vector<AngleRow>& out) {
+  if (!cal_.done) {
+    if (buffer_.size() < kRateSteps + 1 || dt_ <= 0.0) {
+      throw EstimationError("input too short to calibrate the filter: " +
+                            std::to_string(buffer_.size()) + " samples");
+    }
+    calibrate(out);
+  }
+  while (n_out_ < n_in_) emit(n_out_, out, true);
+}
+
+}  // namespace jointkin

@@ -1,0 +1,98 @@
+// jointkin: the filter as a causal stream (`jointkin filter`, with or without
+// --online): one row in, angle rows out, at most two samples behind the input
+// (the 5-point angular acceleration needs two samples ahead).
+//
+// Start-up: rows are buffered until the start is calibrated, then the buffer
+// is processed (catch-up) and the rest streams:
+//   - the still start gives the gyro bias and noise (the first --static-seconds,
+//     or detected, at most max_static_s);
+//   - without r1, r2: the first calib_s seconds give r1, r2, the accelerometer
+//     biases (joint-centre fit) and the initial relative heading (alignment);
+//   - with r1, r2 given: only the still start is buffered; the accelerometer
+//     biases are taken as given (default 0) and the heading starts from tilt.
+// Offline and online runs are the same code, so they give identical angles.
+#pragma once
+
+#include <deque>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "jointkin/estimation/filter.hpp"
+#include "jointkin/estimation/joint_center.hpp"
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/model/preprocess.hpp"
+
+namespace jointkin {
+
+struct StreamFilterOptions {
+  std::optional<Vec3> r1, r2;  ///< given joint-centre vectors [m]
+  Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();  ///< with given r [m/s^2]
+  /// Calibration buffer without r [s]; <= 0: the whole input (offline).
+  double calib_s = 20.0;
+  double align_window_s = 30.0;  ///< motion used for the initial heading, at most [s]
+  double static_s = 0.0;       ///< still start [s]; 0 = detect
+  double max_static_s = 5.0;   ///< detection stops waiting for motion after this [s]
+  double time_tolerance = 0.25;  ///< allowed step deviation, fraction of the nominal step
+  JointCenterOptions joint_center;
+  FilterOptions filter;
+};
+
+struct AngleRow {
+  double t = 0.0;
+  Quat q_GS1, q_GS2;
+  Quat q_S1S2;
+  Vec3 sigma_rad = Vec3::Zero();  ///< 1-sigma about the S1 axes
+};
+
+/// What the start-up found, for reports and logs.
+struct StreamCalibration {
+  bool done = false;
+  double rate_hz = 0.0;
+  std::optional<StillStats> still;
+  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();
+  Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();
+  std::optional<JointCenterResult> joint_center;  ///< when r was estimated
+  PreparedTrial prep;                             ///< scalars only
+  std::size_t buffered = 0;                       ///< rows held back at the start
+  std::vector<std::string> warnings;
+};
+
+class StreamFilter {
+ public:
+  StreamFilter(const StreamFilterOptions& options, std::string source);
+
+  /// Adds one row (times strictly increasing, uniform); appends the rows
+  /// that are ready to `out`. Throws InputError (timing) naming the line.
+  void push(const TrialRow& row, std::vector<AngleRow>& out);
+  /// End of the input: appends the remaining rows. Throws EstimationError
+  /// when the input was too short to calibrate.
+  void finish(std::vector<AngleRow>& out);
+
+  const StreamCalibration& calibration() const { return cal_; }
+  std::size_t downweighted() const { return filter_ ? filter_->downweighted() : 0; }
+
+ private:
+  bool calibrationReady() const;
+  void calibrate(std::vector<AngleRow>& out);
+  void checkTiming(const TrialRow& row);
+  /// Feeds sample k of the window into the filter once w[k+2] is known (or at the end).
+  void emit(std::size_t k, std::vector<AngleRow>& out, bool at_end);
+
+  StreamFilterOptions opt_;
+  std::string source_;
+  StreamCalibration cal_;
+  std::vector<TrialRow> buffer_;  // start-up rows
+  double dt_ = 0.0;
+  double t_prev_ = 0.0;
+  long line_prev_ = 0;
+  std::size_t n_in_ = 0, n_out_ = 0;
+  // The last rows (bias-corrected rates), for the 5-point difference.
+  std::deque<TrialRow> recent_;
+  std::size_t recent_first_ = 0;  // sample index of recent_.front()
+  Vec3 w_prev1_, w_prev2_;        // rates of the last filtered sample
+  std::optional<JointOrientationFilter> filter_;
+  Quat q1_0_, q2_0_;
+};
+
+}  // namespace jointkin
