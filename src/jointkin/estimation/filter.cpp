@@ -1,6 +1,6 @@
 #include "jointkin/estimation/filter.hpp"
 
-#include <Eigen/Cholesky>
+#include <Eigen/LU>
 
 namespace jointkin {
 
@@ -40,8 +40,8 @@ void JointOrientationFilter::predict(const Vec3& phi1, const Vec3& phi2, bool ba
     const Mat3 G1 = -sign * dt_ * q1_.toRotationMatrix(), G2 = -sign * dt_ * q2_.toRotationMatrix();
     auto applyGb = [&](const Mat6& X) {
       Mat6 Y;
-      Y.topRows<3>().noalias() = G1 * X.topRows<3>();
-      Y.bottomRows<3>().noalias() = G2 * X.bottomRows<3>();
+      Y.topRows<3>() = G1.lazyProduct(X.topRows<3>());
+      Y.bottomRows<3>() = G2.lazyProduct(X.bottomRows<3>());
       return Y;
     };
     const Mat6 B = P_.topRightCorner<6, 6>();
@@ -62,22 +62,22 @@ void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   Eigen::Matrix<double, 3, 6> H;  // the bias columns of H are zero
   H << J1, J2;
   const Vec3 y = -e;
-  const Eigen::Matrix<double, 12, 3> PHt = P_.leftCols<6>() * H.transpose();
+  const Eigen::Matrix<double, 12, 3> PHt = P_.leftCols<6>().lazyProduct(H.transpose());
   const double r = opt_.link_sigma * opt_.link_sigma;
-  Mat3 S = H * PHt.topRows<6>();
+  Mat3 S = H.lazyProduct(PHt.topRows<6>());
   S.diagonal().array() += r;
-  Eigen::LDLT<Mat3> ldlt(S);
-  last_nis_ = y.dot(ldlt.solve(y));
+  Mat3 Sinv = S.inverse();  // closed form for 3x3 (S is positive definite)
+  last_nis_ = y.dot(Sinv * y);
   const double d = std::sqrt(std::max(0.0, last_nis_));
   if (opt_.huber_k > 0.0 && d > opt_.huber_k) {
     // Huber weight k/d on the measurement: its variance grows by d/k.
     S.diagonal().array() += r * (d / opt_.huber_k - 1.0);
-    ldlt.compute(S);
+    Sinv = S.inverse();
     ++downweighted_;
   }
-  const Eigen::Matrix<double, 12, 3> K = ldlt.solve(PHt.transpose()).transpose();
+  const Eigen::Matrix<double, 12, 3> K = PHt.lazyProduct(Sinv);
   const Eigen::Matrix<double, 12, 1> dx = K * y;
-  P_.noalias() -= PHt * K.transpose();  // = K S K^T, as K = P H^T S^-1
+  P_ -= PHt.lazyProduct(K.transpose());  // = K S K^T, as K = P H^T S^-1
   const Vec3 eta1 = dx.segment<3>(0), eta2 = dx.segment<3>(3);
   q1_ = (quatExp(eta1) * q1_).normalized();
   q2_ = (quatExp(eta2) * q2_).normalized();
@@ -89,11 +89,13 @@ void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   // to first order P + M P + (M P)^T: the dropped M P M^T is O(|eta|^2) ~ 1e-8
   // relative for the per-sample corrections of a filter.
   Eigen::Matrix<double, 6, 12> MP;
-  MP.topRows<3>().noalias() = 0.5 * skew(eta1) * P_.topRows<3>();
-  MP.bottomRows<3>().noalias() = 0.5 * skew(eta2) * P_.middleRows<3>(3);
+  MP.topRows<3>() = (0.5 * skew(eta1)).lazyProduct(P_.topRows<3>());
+  MP.bottomRows<3>() = (0.5 * skew(eta2)).lazyProduct(P_.middleRows<3>(3));
   P_.topRows<6>() += MP;
   P_.leftCols<6>() += MP.transpose();
-  P_ = 0.5 * (P_ + P_.transpose()).eval();
+  for (int i = 0; i < 12; ++i) {  // symmetrise in place
+    for (int j = i + 1; j < 12; ++j) P_(i, j) = P_(j, i) = 0.5 * (P_(i, j) + P_(j, i));
+  }
 }
 
 Vec3 JointOrientationFilter::relativeSigma() const {

@@ -8,7 +8,9 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <atomic>
 #include <random>
+#include <thread>
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
@@ -165,14 +167,34 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
     best.r2 = *opt.fixed_r2;
     best = solve(samples, best, opt.loss, kStage1Scale, 0.0, true);
   }
-  for (int s = 0; s < (fixed ? 0 : std::max(1, opt.starts)); ++s) {
-    Fit start;
-    start.r1 = start.r2 = Vec3::Zero();
+  // The starts are independent: solved on all cores, the best kept (ties
+  // resolved by start index, so the result does not depend on the threads).
+  const int n_starts = fixed ? 0 : std::max(1, opt.starts);
+  std::vector<Fit> starts(static_cast<std::size_t>(n_starts));
+  for (int s = 0; s < n_starts; ++s) {
+    Fit& st = starts[static_cast<std::size_t>(s)];
+    st.r1 = st.r2 = Vec3::Zero();
     if (s > 0) {
-      start.r1 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
-      start.r2 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
+      st.r1 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
+      st.r2 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
     }
-    const Fit f = solve(samples, start, opt.loss, kStage1Scale, 0.0);
+  }
+  std::vector<Fit> fits(starts.size());
+  std::atomic<int> next{0};
+  auto work = [&]() {
+    for (int s; (s = next++) < n_starts;) {
+      const auto i = static_cast<std::size_t>(s);
+      fits[i] = solve(samples, starts[i], opt.loss, kStage1Scale, 0.0);
+    }
+  };
+  const unsigned threads = std::min<unsigned>(std::max(1u, std::thread::hardware_concurrency()),
+                                              static_cast<unsigned>(std::max(1, n_starts)));
+  std::vector<std::thread> pool;
+  for (unsigned t = 1; t < threads; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  for (int s = 0; s < n_starts; ++s) {
+    const Fit& f = fits[static_cast<std::size_t>(s)];
     spdlog::debug("joint centre start {}: cost {:.6g} after {} iterations", s, f.final_cost,
                   f.iterations);
     if (f.final_cost < best.final_cost) best = f;

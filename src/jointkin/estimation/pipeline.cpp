@@ -32,6 +32,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   so.joint_center = opt.joint_center;
   so.filter = opt.filter;
   StreamFilter sf(so, trial.source);
+  if (so.calib_s <= 0.0 || !(so.r1 && so.r2)) sf.reserve(trial.size());
   std::vector<AngleRow> rows;
   rows.reserve(trial.size());
   for (std::size_t k = 0; k < trial.size(); ++k) {

@@ -127,11 +127,17 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
     cal_.acc_bias2 = cal_.joint_center->acc_bias2;
     for (const auto& w : cal_.joint_center->warnings) cal_.warnings.push_back("joint centre: " + w);
   }
-  const LinkInputs in =
-      makeLinkInputs(tr, prep, cal_.r1, cal_.r2, cal_.acc_bias1, cal_.acc_bias2);
   const double window =
       opt_.calib_s > 0.0 ? std::min(opt_.calib_s, opt_.align_window_s) : opt_.align_window_s;
-  const InitialAlignment align = initialAlignment(tr, in, cal_.still, window);
+  // The alignment reads the still start and `window` seconds of motion only.
+  const std::size_t need = std::min(
+      tr.size(), (cal_.still ? cal_.still->period.end : 0) +
+                     static_cast<std::size_t>(std::lround(window * cal_.rate_hz)) + 1);
+  const ImuTrial head = need < tr.size() ? tr.slice(0, need) : tr;
+  const PreparedTrial head_prep = need < tr.size() ? prepareTrial(head, cal_.still) : prep;
+  const LinkInputs in =
+      makeLinkInputs(head, head_prep, cal_.r1, cal_.r2, cal_.acc_bias1, cal_.acc_bias2);
+  const InitialAlignment align = initialAlignment(head, in, cal_.still, window);
   FilterOptions fo = opt_.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;

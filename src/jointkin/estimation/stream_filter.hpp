@@ -69,6 +69,9 @@ class StreamFilter {
   /// when the input was too short to calibrate.
   void finish(std::vector<AngleRow>& out);
 
+  /// Expected number of rows (offline): reserves the start-up buffer.
+  void reserve(std::size_t rows) { buffer_.reserve(rows); }
+
   const StreamCalibration& calibration() const { return cal_; }
   std::size_t downweighted() const { return filter_ ? filter_->downweighted() : 0; }
 

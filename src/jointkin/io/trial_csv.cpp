@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -199,9 +200,16 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
 
   ImuTrial trial;
   trial.source = path;
-  std::vector<double> buf;  // 13 values per row, converted
-  buf.reserve(13 * 1024);
+  // 13 values per row, converted. Reserved from the file size (a row has at
+  // least 26 characters), so it never grows; untouched pages cost nothing.
+  std::vector<double> buf;
+  {
+    std::error_code ec;
+    const auto bytes = std::filesystem::file_size(path, ec);
+    buf.reserve(13 * (ec ? 1024 : static_cast<std::size_t>(bytes / 26 + 16)));
+  }
   std::vector<long> lines;
+  lines.reserve(buf.capacity() / 13);
   try {
     TrialReader reader(path, file);  // takes ownership of `file`
     reader.read_header(io::ignore_extra_column, "t", "acc1_x", "acc1_y", "acc1_z", "gyr1_x",

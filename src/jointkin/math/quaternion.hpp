@@ -40,16 +40,18 @@ inline void quatToWxyz(const Quat& q, double* out) {
   out[3] = q.z();
 }
 
-/// exp map: rotation vector v [rad] -> unit quaternion (series near 0).
+/// exp map: rotation vector v [rad] -> unit quaternion. Below 1e-3 rad the
+/// Taylor series (cos(th/2) = 1 - th^2/8 + th^4/384, sin(th/2)/th = 1/2 -
+/// th^2/48 + th^4/3840) is exact to double precision and avoids sin/cos.
 inline Quat quatExp(const Vec3& v) {
-  const double theta = v.norm();
-  const double half = 0.5 * theta;
-  double k;  // sin(theta/2) / theta
-  if (theta < 1e-8) {
-    k = 0.5 - theta * theta / 48.0;
-  } else {
-    k = std::sin(half) / theta;
+  const double t2 = v.squaredNorm();
+  if (t2 < 1e-6) {
+    const double k = 0.5 - t2 / 48.0 + t2 * t2 / 3840.0;
+    return Quat(1.0 - t2 / 8.0 + t2 * t2 / 384.0, k * v.x(), k * v.y(), k * v.z());
   }
+  const double theta = std::sqrt(t2);
+  const double half = 0.5 * theta;
+  const double k = std::sin(half) / theta;
   return Quat(std::cos(half), k * v.x(), k * v.y(), k * v.z());
 }
 
