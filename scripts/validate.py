@@ -131,16 +131,22 @@ def simulated_angle_tables(tmp, lines, quick):
     lines += ["## Joint angles on simulated trials", "",
               "Error = angle between estimated and true `q_S1S2` (`PREFIX_truth.csv`), from the "
               "first movement (smoother) or 10 s after it (filter); r estimated by jointkin. "
-              "\"Growth\" = RMS of the last minute minus RMS of the first minute.", "",
-              "| set-up | method | RMS ° | max ° | growth ° | wall s |", "|---|---|---|---|---|---|"]
+              "\"Growth\" = RMS of the last minute minus RMS of the first minute. "
+              "\"Converged\" (filter) = seconds from the first movement until the error stays "
+              "below 2° for the rest of the trial.", "",
+              "| set-up | method | RMS ° | max ° | growth ° | converged s | wall s |",
+              "|---|---|---|---|---|---|---|"]
     setups = [("gait 7 min, good", ["gait", "--duration", "420", "--grade", "good"]),
               ("gait 7 min, consumer", ["gait", "--duration", "420", "--grade", "consumer"]),
+              ("robot 5 min, good", ["robot", "--duration", "300"]),
               ("robot half speed 5 min, good", ["robot", "--duration", "300", "--speed", "0.5"]),
-              ("arbitrary 5 min, good", ["arbitrary", "--duration", "300"])]
+              ("robot quarter speed 5 min, good", ["robot", "--duration", "300", "--speed", "0.25"]),
+              ("arbitrary 5 min, good", ["arbitrary", "--duration", "300"]),
+              ("gait 1 hour, good", ["gait", "--duration", "3600", "--grade", "good"])]
     if quick:
         setups = setups[:1]
     for name, args in setups:
-        pre = os.path.join(tmp, "sim_" + name.split()[0] + str(abs(hash(name)) % 1000))
+        pre = os.path.join(tmp, "sim_%d" % len(lines))
         run(["simulate"] + args + ["--seed", "21", "-o", pre])
         meta = json.load(open(pre + ".json"))
         t_truth, q_truth = quats(pre + "_truth.csv", "q_")
@@ -156,8 +162,15 @@ def simulated_angle_tables(tmp, lines, quick):
             e, tm = err[m], t[m]
             first = e[tm < tm[0] + 60]; last = e[tm > tm[-1] - 60]
             rms = lambda v: float(np.sqrt(np.mean(v ** 2)))
-            lines.append("| %s | %s | %.3f | %.3f | %+.3f | %.2f |" % (
-                name, method, rms(e), e.max(), rms(last) - rms(first), wall))
+            conv = ""
+            if method == "filter":
+                moving = t >= meta["static_s"]
+                bad = np.nonzero(moving & (err >= 2.0))[0]
+                conv = "%.1f" % ((t[bad[-1]] if len(bad) else meta["static_s"]) - meta["static_s"])
+                if len(bad) and bad[-1] == len(t) - 1:
+                    conv = "never"
+            lines.append("| %s | %s | %.3f | %.3f | %+.3f | %s | %.2f |" % (
+                name, method, rms(e), e.max(), rms(last) - rms(first), conv, wall))
     lines.append("")
 
 

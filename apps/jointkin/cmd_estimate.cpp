@@ -196,6 +196,9 @@ Runner addSmoothCommand(CLI::App& app) {
                   "Trials longer than this (+ margins) are smoothed in windows [s]; 0 = never")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--margin", s.margin_s, "Data on each side of a window [s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--max-iterations", s.max_iterations, "Gauss-Newton/LM iterations at most")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
