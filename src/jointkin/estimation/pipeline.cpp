@@ -56,6 +56,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.prep = cal.prep;
   res.buffered = cal.buffered;
   res.filter_downweighted = sf.downweighted();
+  res.filter_mean_nis = sf.meanNis();
   for (const auto& r : rows) {
     res.q_GS1.push_back(r.q_GS1);
     res.q_GS2.push_back(r.q_GS2);

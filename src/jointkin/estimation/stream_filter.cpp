@@ -193,6 +193,7 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
   const Vec3 a1 = r.acc1 - cal_.acc_bias1 + leverTerm(r.gyr1, dw(1), cal_.r1);
   const Vec3 a2 = r.acc2 - cal_.acc_bias2 + leverTerm(r.gyr2, dw(2), cal_.r2);
   filter_->update(a1, a2);
+  nis_sum_ += filter_->lastNis();
   w_prev1_ = r.gyr1;
   w_prev2_ = r.gyr2;
   AngleRow row;

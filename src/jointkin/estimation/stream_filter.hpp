@@ -74,6 +74,8 @@ class StreamFilter {
 
   const StreamCalibration& calibration() const { return cal_; }
   std::size_t downweighted() const { return filter_ ? filter_->downweighted() : 0; }
+  /// Mean normalised innovation squared so far (expect ~3 when consistent).
+  double meanNis() const { return n_out_ ? nis_sum_ / static_cast<double>(n_out_) : 0.0; }
 
  private:
   bool calibrationReady() const;
@@ -90,6 +92,7 @@ class StreamFilter {
   double t_prev_ = 0.0;
   long line_prev_ = 0;
   std::size_t n_in_ = 0, n_out_ = 0;
+  double nis_sum_ = 0.0;
   // The last rows (bias-corrected rates), for the 5-point difference.
   std::deque<TrialRow> recent_;
   std::size_t recent_first_ = 0;  // sample index of recent_.front()
