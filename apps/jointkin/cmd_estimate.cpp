@@ -21,7 +21,8 @@ struct EstimateOpts {
   TrialInput in;
   PipelineOptions p;
   std::vector<double> r1, r2;
-  std::string out, report, euler = "xyz";
+  std::string out, report, euler = "xyz", ref;
+  EvaluationOptions eval;
   bool online = false;
 };
 
@@ -121,9 +122,9 @@ int runEstimate(const EstimateOpts& o) {
   const std::string out = o.out.empty() ? defaultOutput(o.in.path, p.method) : o.out;
   writeAnglesCsv(out, table);
   res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
-  if (!o.report.empty()) {
-    writeFileAtomically(o.report, pipelineReport(trial, check, p, res).dump(2) + "\n");
-  }
+  json::Value report = pipelineReport(trial, check, p, res);
+  if (!o.ref.empty()) report["evaluation"] = runEvaluation(table, o.ref, o.eval);
+  if (!o.report.empty()) writeFileAtomically(o.report, report.dump(2) + "\n");
   const double total = res.times.read + res.times.preprocess + res.times.joint_center +
                        res.times.initialise + res.times.solve + res.times.write;
   spdlog::info("{}: {} samples in {:.3f} s -> {}", p.method, trial.size(), total,
@@ -147,6 +148,9 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
       ->expected(3);
   cmd->add_option("--euler", o->euler, "Euler sequence of the angle columns (intrinsic)")
       ->capture_default_str();
+  cmd->add_option("--ref", o->ref,
+                  "Reference CSV to score against (metrics in the log and the --report JSON)");
+  addEvaluationOptions(cmd, o->eval);
   addJointCenterOptions(cmd, o->p.joint_center);
   if (method == "filter") {
     cmd->add_option("--link-sigma", o->p.filter.link_sigma, "Link noise std [m/s^2]")

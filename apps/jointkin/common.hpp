@@ -6,6 +6,8 @@
 #include <string>
 
 #include "jointkin/estimation/joint_center.hpp"
+#include "jointkin/evaluation/evaluate.hpp"
+#include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/trial_check.hpp"
 
@@ -34,6 +36,13 @@ Runner addSimulateCommand(CLI::App& app);
 Runner addJointCenterCommand(CLI::App& app);
 Runner addSmoothCommand(CLI::App& app);
 Runner addFilterCommand(CLI::App& app);
+Runner addEvaluateCommand(CLI::App& app);
+
+/// --no-align, --max-shift (evaluate, and smooth/filter with --ref).
+void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
+/// Reads the reference, scores the table, logs a summary; the metrics JSON.
+json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
+                          const EvaluationOptions& options);
 
 /// The joint-centre tuning options (--jc-*), shared by joint-center, smooth, filter.
 void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& options);

@@ -40,6 +40,7 @@ int main(int argc, char** argv) {
   runners["smooth"] = cli::addSmoothCommand(app);
   runners["filter"] = cli::addFilterCommand(app);
   runners["joint-center"] = cli::addJointCenterCommand(app);
+  runners["evaluate"] = cli::addEvaluateCommand(app);
   runners["info"] = cli::addInfoCommand(app);
   runners["simulate"] = cli::addSimulateCommand(app);
 

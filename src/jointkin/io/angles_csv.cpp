@@ -60,16 +60,9 @@ void writeAnglesCsv(const std::string& path, const AnglesTable& table) {
 AnglesTable readAnglesCsv(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, 0, "cannot open file");
-  std::string line;
   long n = 0;
-  std::vector<std::string> names;
-  while (std::getline(in, line)) {
-    ++n;
-    if (n == 1) stripBom(line);
-    if (line.empty() || line[0] == '#' || line == "\r") continue;
-    names = splitFields(line);
-    break;
-  }
+  const std::vector<std::string> names = readHeaderFields(in, n);
+  std::string line;
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
   const char* need[] = {"t", "q_w", "q_x", "q_y", "q_z"};
   int idx[5];
@@ -83,9 +76,7 @@ AnglesTable readAnglesCsv(const std::string& path) {
     }
   }
   AnglesTable table;
-  while (std::getline(in, line)) {
-    ++n;
-    if (line.empty() || line[0] == '#' || line == "\r") continue;
+  while (nextContentLine(in, line, n)) {
     const auto f = splitFields(line);
     double v[5];
     for (int k = 0; k < 5; ++k) {

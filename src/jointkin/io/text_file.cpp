@@ -18,6 +18,23 @@ std::string readFileLine(const std::string& path, long line_no) {
   return {};
 }
 
+bool nextContentLine(std::istream& in, std::string& text, long& line) {
+  while (std::getline(in, text)) {
+    ++line;
+    if (line == 1) stripBom(text);
+    const auto b = text.find_first_not_of(" \t\r");
+    if (b == std::string::npos || text[b] == '#') continue;
+    return true;
+  }
+  return false;
+}
+
+std::vector<std::string> readHeaderFields(std::istream& in, long& line) {
+  std::string text;
+  if (!nextContentLine(in, text, line)) return {};
+  return splitFields(text);
+}
+
 std::vector<std::string> splitFields(const std::string& line, char sep) {
   std::vector<std::string> out;
   std::size_t start = 0;

@@ -1,6 +1,7 @@
 // jointkin: small text-file helpers shared by the readers.
 #pragma once
 
+#include <istream>
 #include <string>
 #include <vector>
 
@@ -8,6 +9,14 @@ namespace jointkin {
 
 /// Line `line_no` (1-based) of a file without its line end; "" if missing.
 std::string readFileLine(const std::string& path, long line_no);
+
+/// Reads lines until one that is neither blank nor a '#' comment; false at
+/// the end of the input. A UTF-8 byte-order mark on line 1 is dropped.
+/// `line` counts the lines read (1-based number of the returned line).
+bool nextContentLine(std::istream& in, std::string& text, long& line);
+
+/// The fields of the first content line (the header); empty at the end.
+std::vector<std::string> readHeaderFields(std::istream& in, long& line);
 
 /// Splits on `sep`, trimming spaces, tabs and a trailing '\r' from each field.
 std::vector<std::string> splitFields(const std::string& line, char sep = ',');

@@ -33,17 +33,9 @@ struct HeaderScan {
 HeaderScan scanHeader(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   HeaderScan h;
-  std::string line;
   long n = 0;
-  while (std::getline(in, line)) {
-    ++n;
-    if (n == 1) stripBom(line);
-    const auto b = line.find_first_not_of(" \t\r");
-    if (b == std::string::npos || line[b] == '#') continue;
-    h.line = n;
-    h.names = splitFields(line);
-    return h;
-  }
+  h.names = readHeaderFields(in, n);
+  if (!h.names.empty()) h.line = n;
   return h;
 }
 
@@ -123,25 +115,14 @@ TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
     : in_(in), name_(std::move(name)) {
   acc_scale_ = options.acc_unit == AccUnit::G ? kStandardGravity : 1.0;
   gyr_scale_ = options.gyr_unit == GyrUnit::DegPerSecond ? kPi / 180.0 : 1.0;
-  std::string text;
-  while (std::getline(in_, text)) {
-    ++line_;
-    if (line_ == 1) stripBom(text);
-    const auto b = text.find_first_not_of(" \t\r");
-    if (b == std::string::npos || text[b] == '#') continue;
-    names_ = splitFields(text);
-    file_col_ = mapTrialHeader(names_, name_, line_);
-    return;
-  }
-  throw InputError(name_, 0, 0, "empty input: no header");
+  names_ = readHeaderFields(in_, line_);
+  if (names_.empty()) throw InputError(name_, 0, 0, "empty input: no header");
+  file_col_ = mapTrialHeader(names_, name_, line_);
 }
 
 bool TrialStreamReader::next(TrialRow& row) {
   std::string text;
-  while (std::getline(in_, text)) {
-    ++line_;
-    const auto b = text.find_first_not_of(" \t\r");
-    if (b == std::string::npos || text[b] == '#') continue;
+  while (nextContentLine(in_, text, line_)) {
     const auto f = splitFields(text);
     if (f.size() < names_.size()) {
       throw InputError(name_, line_, static_cast<long>(f.size()) + 1,

@@ -1,0 +1,190 @@
+#include "jointkin/evaluation/evaluate.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+
+#include "jointkin/error.hpp"
+
+namespace jointkin {
+
+namespace {
+
+using Mat4 = Eigen::Matrix4d;
+using Vec4 = Eigen::Vector4d;
+
+Vec4 wxyz(const Quat& q) { return Vec4(q.w(), q.x(), q.y(), q.z()); }
+Quat fromWxyz(const Vec4& v) { return Quat(v[0], v[1], v[2], v[3]); }
+
+/// L(p) q = p (x) q, w-first.
+Mat4 leftMatrix(const Quat& p) {
+  Mat4 L;
+  L << p.w(), -p.x(), -p.y(), -p.z(),  //
+      p.x(), p.w(), -p.z(), p.y(),     //
+      p.y(), p.z(), p.w(), -p.x(),     //
+      p.z(), -p.y(), p.x(), p.w();
+  return L;
+}
+
+/// R(q) p = p (x) q, w-first.
+Mat4 rightMatrix(const Quat& q) {
+  Mat4 R;
+  R << q.w(), -q.x(), -q.y(), -q.z(),  //
+      q.x(), q.w(), q.z(), -q.y(),     //
+      q.y(), -q.z(), q.w(), q.x(),     //
+      q.z(), q.y(), -q.x(), q.w();
+  return R;
+}
+
+double wrapDeg(double d) {
+  while (d > 180.0) d -= 360.0;
+  while (d < -180.0) d += 360.0;
+  return d;
+}
+
+}  // namespace
+
+Misalignment estimateMisalignment(const std::vector<Quat>& a, const std::vector<Quat>& b,
+                                  const std::vector<char>& valid) {
+  Quat x = Quat::Identity(), y = Quat::Identity();
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    if (valid[k]) {
+      y = a[k].conjugate() * b[k];  // exact at the first sample with x = I
+      break;
+    }
+  }
+  // Sign consistency and the fit, repeated until the signs settle.
+  for (int pass = 0; pass < 4; ++pass) {
+    Eigen::Matrix<double, 8, 8> A = Eigen::Matrix<double, 8, 8>::Zero();
+    for (std::size_t k = 0; k < a.size(); ++k) {
+      if (!valid[k]) continue;
+      const Quat lhs = a[k] * y, rhs = x * b[k];
+      const double s = wxyz(lhs).dot(wxyz(rhs)) < 0.0 ? -1.0 : 1.0;
+      Eigen::Matrix<double, 4, 8> M;
+      M << -rightMatrix(b[k]), s * leftMatrix(a[k]);
+      A.noalias() += M.transpose() * M;
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 8, 8>> eig(A);
+    const Eigen::Matrix<double, 8, 1> z = eig.eigenvectors().col(0);
+    x = fromWxyz(z.head<4>()).normalized();
+    y = fromWxyz(z.tail<4>()).normalized();
+  }
+  Misalignment m;
+  m.q_S1R1 = positiveW(x.conjugate());
+  m.q_S2R2 = positiveW(y.conjugate());
+  double sum = 0.0;
+  std::size_t n = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    if (!valid[k]) continue;
+    const double e = rotationAngle(a[k] * y, x * b[k]) * kDegPerRad;
+    sum += e * e;
+    ++n;
+  }
+  m.residual_rms_deg = n ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+  return m;
+}
+
+Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
+                          const EvaluationOptions& opt) {
+  std::vector<char> matched;
+  const std::vector<Quat> q_R1R2 = referenceRelativeAt(ref, est.t, matched);
+  const std::size_t n = est.t.size();
+  Evaluation best;
+  double best_rms = std::numeric_limits<double>::infinity();
+  for (int s = -opt.max_shift; s <= opt.max_shift; ++s) {
+    // Pairs (reference k, estimate k + s).
+    std::vector<Quat> a, b;
+    std::vector<char> valid;
+    std::vector<double> t;
+    for (std::size_t k = 0; k < n; ++k) {
+      const long j = static_cast<long>(k) + s;
+      if (j < 0 || j >= static_cast<long>(n)) continue;
+      a.push_back(q_R1R2[k]);
+      b.push_back(est.q_S1S2[static_cast<std::size_t>(j)]);
+      valid.push_back(matched[k]);
+      t.push_back(est.t[k]);
+    }
+    const std::size_t used = static_cast<std::size_t>(std::count(valid.begin(), valid.end(), 1));
+    if (used < 10) continue;
+    Evaluation e;
+    e.shift = s;
+    e.aligned = opt.align;
+    e.used = used;
+    e.occluded = n - used;
+    if (opt.align) e.misalignment = estimateMisalignment(a, b, valid);
+    const Quat x = e.misalignment.q_S1R1, y = e.misalignment.q_S2R2.conjugate();
+    double sum = 0;
+    Eigen::Matrix3Xd ea(3, static_cast<Eigen::Index>(used)), er(3, static_cast<Eigen::Index>(used));
+    Eigen::Index c = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) {
+      if (!valid[k]) continue;
+      const Quat ref_s = x * a[k] * y;  // q_S1R1 q_R1R2 q_R2S2
+      const double err = rotationAngle(ref_s, b[k]) * kDegPerRad;
+      e.error_deg.push_back(err);
+      e.t.push_back(t[k]);
+      sum += err * err;
+      ea.col(c) = eulerFromRotation(b[k].toRotationMatrix(), opt.euler) * kDegPerRad;
+      er.col(c) = eulerFromRotation(ref_s.toRotationMatrix(), opt.euler) * kDegPerRad;
+      ++c;
+    }
+    e.error_rms_deg = std::sqrt(sum / static_cast<double>(used));
+    if (e.error_rms_deg >= best_rms) continue;
+    best_rms = e.error_rms_deg;
+    std::vector<double> sorted = e.error_deg;
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2),
+                     sorted.end());
+    e.error_median_deg = sorted[sorted.size() / 2];
+    e.error_max_deg = *std::max_element(e.error_deg.begin(), e.error_deg.end());
+    for (int ax = 0; ax < 3; ++ax) {
+      // Differences wrapped to +-180 deg; the reference's angles made
+      // continuous around the estimate's for the regression.
+      Eigen::VectorXd est_a = ea.row(ax).transpose(), ref_a = er.row(ax).transpose();
+      for (Eigen::Index i = 0; i < est_a.size(); ++i) ref_a[i] = est_a[i] - wrapDeg(est_a[i] - ref_a[i]);
+      const Eigen::VectorXd d = est_a - ref_a;
+      e.rmse_deg[ax] = std::sqrt(d.squaredNorm() / static_cast<double>(d.size()));
+      const double mr = ref_a.mean(), me = est_a.mean();
+      const double ss_tot = (ref_a.array() - mr).square().sum();
+      e.r2[ax] = ss_tot > 0 ? 1.0 - d.squaredNorm() / ss_tot : 0.0;
+      const double sr = std::sqrt(ss_tot), se = std::sqrt((est_a.array() - me).square().sum());
+      const double cov = ((ref_a.array() - mr) * (est_a.array() - me)).sum();
+      e.olp_slope[ax] = sr > 0 ? std::copysign(se / sr, cov) : 0.0;
+      e.olp_intercept[ax] = me - e.olp_slope[ax] * mr;
+    }
+    best = std::move(e);
+  }
+  if (!std::isfinite(best_rms)) {
+    throw EstimationError("fewer than 10 samples of the estimate match the reference " +
+                          ref.source + " in time");
+  }
+  return best;
+}
+
+json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler) {
+  json::Value v = json::Value::object();
+  auto axes = [&](const Vec3& x) {
+    json::Value o = json::Value::object();
+    for (int k = 0; k < 3; ++k) o[std::string(1, static_cast<char>('x' + euler.axes[k]))] = x[k];
+    return o;
+  };
+  v["aligned"] = e.aligned;
+  v["rmse_deg"] = axes(e.rmse_deg);
+  json::Value& ea = v["error_angle_deg"];
+  ea["rms"] = e.error_rms_deg;
+  ea["median"] = e.error_median_deg;
+  ea["max"] = e.error_max_deg;
+  v["r2_coefficient"] = axes(e.r2);
+  v["olp_slope"] = axes(e.olp_slope);
+  v["olp_intercept_deg"] = axes(e.olp_intercept);
+  v["q_S1R1"] = json::Value::quat(e.misalignment.q_S1R1);
+  v["q_S2R2"] = json::Value::quat(e.misalignment.q_S2R2);
+  v["misalignment_deg"] = std::vector<double>{
+      rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
+      rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad};
+  v["alignment_residual_rms_deg"] = e.misalignment.residual_rms_deg;
+  v["time_shift_samples"] = e.shift;
+  v["reference_samples_used"] = e.used;
+  v["reference_samples_skipped"] = e.occluded;
+  return v;
+}
+
+}  // namespace jointkin

@@ -1,0 +1,61 @@
+// jointkin: evaluation against a reference (paper sections IV-B, V-B, V-C).
+//
+// Constant misalignments (paper eq. 11): the reference bodies R_i are not the
+// sensor frames S_i, so with a = q_R1R2[t] (reference) and b = q_S1S2[t]
+// (estimate), the unknowns x = q_R1S1 and y = q_R2S2 satisfy
+//   a (x) y = x (x) b    <=>    [ -R(b)  L(a) ] [x; y] = 0
+// with L, R the left/right quaternion-product matrices. The least-squares
+// solution with |x| = |y| = 1 is the eigenvector of sum M^T M (8x8) for the
+// smallest eigenvalue, split and normalised (the closed form of Hol's thesis,
+// Theorem 4.2). Quaternion signs are made consistent per sample first.
+// The reference is then compared in the sensor frames:
+//   q_S1S2,ref[t] = q_S1R1 (x) q_R1R2[t] (x) q_R2S2.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "jointkin/io/angles_csv.hpp"
+#include "jointkin/io/json.hpp"
+#include "jointkin/io/reference_csv.hpp"
+
+namespace jointkin {
+
+struct Misalignment {
+  Quat q_S1R1 = Quat::Identity(), q_S2R2 = Quat::Identity();
+  double residual_rms_deg = 0.0;  ///< rotation angle of a y (x b)* after the fit, RMS
+};
+
+/// Fits the constant misalignments from matched samples (valid[k] != 0).
+Misalignment estimateMisalignment(const std::vector<Quat>& q_R1R2, const std::vector<Quat>& q_S1S2,
+                                  const std::vector<char>& valid);
+
+struct EvaluationOptions {
+  bool align = true;   ///< false: score against conj(q1) q2 of the reference as it is
+  int max_shift = 5;   ///< search estimate[t + s] against reference[t], |s| <= max_shift
+  EulerSequence euler;
+};
+
+struct Evaluation {
+  Vec3 rmse_deg = Vec3::Zero();  ///< per Euler axis (sequence order)
+  double error_rms_deg = 0, error_median_deg = 0, error_max_deg = 0;  ///< error angle
+  Vec3 r2 = Vec3::Zero();                               ///< coefficient of determination
+  Vec3 olp_slope = Vec3::Zero(), olp_intercept = Vec3::Zero();  ///< ordinary least products
+  int shift = 0;                  ///< samples, estimate[t + shift] against reference[t]
+  std::size_t used = 0;           ///< reference samples in the metrics
+  std::size_t occluded = 0;       ///< skipped (NaN or not matched)
+  bool aligned = true;
+  Misalignment misalignment;
+  std::vector<double> t, error_deg;  ///< per used sample
+};
+
+/// Scores an angles table against a reference. Throws EstimationError when
+/// fewer than 10 samples can be matched.
+Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
+                          const EvaluationOptions& options = {});
+
+/// The metrics as the report JSON of CONVENTIONS.md (rmse_deg, error_angle_deg,
+/// r2_coefficient, q_S1R1, q_S2R2, reference samples used, ...).
+json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler);
+
+}  // namespace jointkin

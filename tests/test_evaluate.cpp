@@ -1,0 +1,136 @@
+// Evaluation against a reference: constant misalignments (paper eq. 11),
+// metrics, occlusions, time shift, rates, the CLI.
+#include "jointkin/error.hpp"
+#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/evaluation/evaluate.hpp"
+#include "jointkin/io/json.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+constexpr double kTolMisalignmentDeg = 0.1;
+
+struct Case {
+  sim::Simulation sim;
+  Reference ref;
+  AnglesTable truth;
+};
+
+Case makeCase(unsigned long long seed = 3, double duration_s = 120,
+              const std::string& motion = "gait") {
+  Case c{sim::simulate(test::simOptions(motion, duration_s, "good", seed)), {}, {}};
+  const auto& s = c.sim;
+  c.ref.source = "sim";
+  c.ref.t = s.trial.t;
+  c.ref.q_BR1 = s.q_BR1;
+  c.ref.q_BR2 = s.q_BR2;
+  c.ref.valid.assign(s.trial.size(), 1);
+  c.truth.t = s.trial.t;
+  for (std::size_t k = 0; k < s.trial.size(); ++k) c.truth.q_S1S2.push_back(s.q_S1S2(k));
+  return c;
+}
+
+TEST(Evaluate, RecoversTheMisalignmentsFromTheTruth) {
+  const Case c = makeCase();
+  const Evaluation e = evaluateAngles(c.truth, c.ref);
+  EXPECT_LT(test::angleDeg(e.misalignment.q_S1R1, c.sim.q_S1R1), 1e-6);
+  EXPECT_LT(test::angleDeg(e.misalignment.q_S2R2, c.sim.q_S2R2), 1e-6);
+  EXPECT_LT(e.error_rms_deg, 1e-5);
+  EXPECT_EQ(e.shift, 0);
+  EXPECT_GT(e.r2.minCoeff(), 0.999999);
+  EXPECT_NEAR(e.olp_slope[0], 1.0, 1e-6);
+}
+
+// With the smoother's estimate of a 3-D motion: misalignments within 0.1 deg,
+// and the aligned error equals the error against the truth within 0.1 deg.
+// (When the joint turns about one axis only, as a near-hinge knee in gait,
+// turning both misalignments about that axis leaves eq. 11 unchanged: they
+// are then not determined along it, although the aligned error still is.)
+TEST(Evaluate, MisalignmentsAndErrorFromTheSmoother) {
+  const Case c = makeCase(4, 300, "arbitrary");
+  PipelineOptions p;
+  const auto res = estimateJointAngles(c.sim.trial, checkTrial(c.sim.trial), p);
+  AnglesTable est;
+  est.t = c.sim.trial.t;
+  est.q_S1S2 = res.relative();
+  const Evaluation e = evaluateAngles(est, c.ref);
+  EXPECT_LT(test::angleDeg(e.misalignment.q_S1R1, c.sim.q_S1R1), kTolMisalignmentDeg);
+  EXPECT_LT(test::angleDeg(e.misalignment.q_S2R2, c.sim.q_S2R2), kTolMisalignmentDeg);
+  double sum = 0;
+  for (std::size_t k = 0; k < est.t.size(); ++k) {
+    sum += std::pow(test::angleDeg(est.q_S1S2[k], c.sim.q_S1S2(k)), 2);
+  }
+  const double truth_rms = std::sqrt(sum / static_cast<double>(est.t.size()));
+  EXPECT_NEAR(e.error_rms_deg, truth_rms, 0.1);
+}
+
+TEST(Evaluate, OccludedSamplesAreSkippedAndCounted) {
+  Case c = makeCase();
+  for (std::size_t k = 2000; k < 3200; ++k) c.ref.valid[k] = 0;
+  const Evaluation e = evaluateAngles(c.truth, c.ref);
+  EXPECT_EQ(e.occluded, 1200u);
+  EXPECT_EQ(e.used, c.truth.t.size() - 1200);
+  EXPECT_LT(e.error_rms_deg, 1e-5);
+}
+
+TEST(Evaluate, NoAlignScoresTheRawReference) {
+  const Case c = makeCase();
+  EvaluationOptions o;
+  o.align = false;
+  const Evaluation e = evaluateAngles(c.truth, c.ref, o);
+  // Both bodies are misaligned by 3 deg: the raw error is of that order.
+  EXPECT_GT(e.error_rms_deg, 1.0);
+  EXPECT_LT(e.error_rms_deg, 6.1);
+}
+
+TEST(Evaluate, FindsATimeShift) {
+  Case c = makeCase();
+  AnglesTable shifted = c.truth;  // estimate[t + 2] = truth[t]
+  for (std::size_t k = shifted.q_S1S2.size() - 1; k >= 2; --k) shifted.q_S1S2[k] = shifted.q_S1S2[k - 2];
+  const Evaluation e = evaluateAngles(shifted, c.ref);
+  EXPECT_EQ(e.shift, 2);
+  EXPECT_LT(e.error_rms_deg, 1e-5);
+}
+
+TEST(Evaluate, ReferenceAtAnotherRateIsInterpolated) {
+  Case c = makeCase();
+  Reference half;  // every other sample: 50 Hz against the 100 Hz estimate
+  for (std::size_t k = 0; k < c.ref.size(); k += 2) {
+    half.t.push_back(c.ref.t[k]);
+    half.q_BR1.push_back(c.ref.q_BR1[k]);
+    half.q_BR2.push_back(c.ref.q_BR2[k]);
+    half.valid.push_back(1);
+  }
+  const Evaluation e = evaluateAngles(c.truth, half);
+  EXPECT_LT(test::angleDeg(e.misalignment.q_S1R1, c.sim.q_S1R1), kTolMisalignmentDeg);
+  EXPECT_LT(e.error_rms_deg, 0.2);  // slerp between samples 20 ms apart during gait
+}
+
+TEST(EvaluateCli, ReportAndErrors) {
+  test::TempDir d;
+  const auto s = sim::simulate(test::simOptions("arbitrary", 20, "good", 5));
+  sim::writeSimulation(s, d.file("a"));
+  auto r = test::runJointkin("-q evaluate '" + d.file("a_truth.csv") + "' --ref '" +
+                             d.file("a_ref.csv") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = json::parse(r.out);
+  for (const char* k : {"rmse_deg", "error_angle_deg", "r2_coefficient", "q_S1R1", "q_S2R2",
+                        "reference_samples_used"}) {
+    EXPECT_TRUE(j.contains(k)) << k;
+  }
+  EXPECT_LT(test::angleDeg(j.at("q_S1R1").asQuat(), s.q_S1R1), kTolMisalignmentDeg);
+  r = test::runJointkin("evaluate '" + d.file("a_truth.csv") + "' --ref /nonexistent.csv");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("/nonexistent.csv: cannot open file"), std::string::npos) << r.err;
+  // NaN rows in the reference are occlusions, not errors.
+  std::string text = test::readText(d.file("a_ref.csv"));
+  const std::size_t p = text.find('\n', text.find('\n') + 1);  // end of the first data row
+  test::writeText(d.file("occ_ref.csv"), text.substr(0, p + 1) + "0.005,nan,nan,nan,nan,nan,nan,nan,nan\n" +
+                                             text.substr(p + 1));
+  r = test::runJointkin("-q evaluate '" + d.file("a_truth.csv") + "' --ref '" + d.file("occ_ref.csv") + "'");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+}
+
+}  // namespace
+}  // namespace jointkin
