@@ -39,6 +39,8 @@ set_source_files_properties(src/jointkin/io/trial_csv.cpp PROPERTIES COMPILE_OPT
 file(GLOB JOINTKIN_APP_SOURCES CONFIGURE_DEPENDS apps/jointkin/*.cpp)
 add_executable(jointkin ${JOINTKIN_APP_SOURCES})
 target_link_libraries(jointkin PRIVATE jointkin::core CLI11::CLI11)
+# --plot runs scripts/plot.py from the source tree (or $JOINTKIN_PLOT_SCRIPT).
+target_compile_definitions(jointkin PRIVATE JOINTKIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 if(JOINTKIN_BUILD_TESTS)
   enable_testing()

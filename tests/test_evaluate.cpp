@@ -132,5 +132,23 @@ TEST(EvaluateCli, ReportAndErrors) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
 }
 
+// smooth --ref --plot: metrics in the report and the three PNGs.
+TEST(EvaluateCli, SmoothWithReferenceAndPlots) {
+  test::TempDir d;
+  const std::string base = test::sourcePath("sample_data/dfjimu/3D_01");
+  const auto r = test::runJointkin("-q smooth '" + base + ".csv' -o '" + d.file("a.csv") +
+                                   "' --ref '" + base + "_ref.csv' --plot '" + d.file("plots") +
+                                   "' --report '" + d.file("r.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto rep = json::parseFile(d.file("r.json"));
+  const auto& ev = rep.at("evaluation");
+  EXPECT_LT(ev.at("error_angle_deg").at("rms").asNumber(), 3.0);
+  EXPECT_GT(ev.at("r2_coefficient").at("y").asNumber(), 0.99);
+  for (const char* png : {"a_angles.png", "a_error.png", "a_correlation.png"}) {
+    EXPECT_GT(test::fs::file_size(d.path() / "plots" / png), 10000u) << png;
+  }
+  EXPECT_EQ(test::runJointkin("smooth '" + base + ".csv' -o - --plot /tmp/x").exit_code, 2);
+}
+
 }  // namespace
 }  // namespace jointkin

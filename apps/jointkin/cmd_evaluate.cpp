@@ -3,7 +3,11 @@
 
 #include "common.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
+#include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
+
+#include <cstdlib>
+#include <filesystem>
 
 namespace jointkin::cli {
 
@@ -17,7 +21,8 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
 }
 
 json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
-                          const EvaluationOptions& opt) {
+                          const EvaluationOptions& opt, const std::string& plot_dir,
+                          const std::string& name) {
   const Reference ref = readReferenceCsv(ref_path);
   EvaluationOptions o = opt;
   o.euler = table.euler;
@@ -31,6 +36,30 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
       rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad, e.used, e.occluded);
   json::Value v = evaluationJson(e, o.euler);
   v["reference"] = ref_path;
+  if (!plot_dir.empty()) v["plots"] = plotEvaluation(e, o.euler, plot_dir, name);
+  return v;
+}
+
+json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler,
+                           const std::string& dir, const std::string& name) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
+  const std::string csv = (fs::path(dir) / (name + "_evaluation.csv")).string();
+  writeFileAtomically(csv, evaluationCsv(e, euler));
+  // scripts/plot.py beside the sources (or $JOINTKIN_PLOT_SCRIPT).
+  const char* env = std::getenv("JOINTKIN_PLOT_SCRIPT");
+  const std::string script = env ? env : std::string(JOINTKIN_SOURCE_DIR) + "/scripts/plot.py";
+  const std::string cmd = "/usr/bin/python3 '" + script + "' '" + csv + "' --out '" + dir +
+                          "' --name '" + name + "' >&2";
+  spdlog::info("plots: {}", cmd);
+  if (std::system(cmd.c_str()) != 0) {
+    throw EstimationError("plotting failed (" + script + "; needs python3-matplotlib)");
+  }
+  json::Value v = json::Value::object();
+  v["data"] = csv;
+  v["folder"] = dir;
   return v;
 }
 
@@ -40,7 +69,7 @@ Runner addEvaluateCommand(CLI::App& app) {
       "Score an angles CSV against a reference CSV: constant misalignments (paper eq. 11), "
       "RMSE per axis, error angle, R^2, least-products regression, time shift");
   struct Opts {
-    std::string angles, ref, report = "-", euler = "xyz";
+    std::string angles, ref, report = "-", euler = "xyz", plot;
     EvaluationOptions e;
   };
   auto o = std::make_shared<Opts>();
@@ -52,13 +81,15 @@ Runner addEvaluateCommand(CLI::App& app) {
   cmd->add_option("--euler", o->euler, "Euler sequence for the per-axis metrics")
       ->capture_default_str();
   addEvaluationOptions(cmd, o->e);
+  cmd->add_option("--plot", o->plot, "Folder for PNG plots (scripts/plot.py, matplotlib)");
   return [o]() {
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
     json::Value v = json::Value::object();
     v["input"] = o->angles;
     v["samples"] = table.t.size();
-    const json::Value metrics = runEvaluation(table, o->ref, o->e);
+    const json::Value metrics = runEvaluation(table, o->ref, o->e, o->plot,
+                                              std::filesystem::path(o->angles).stem().string());
     for (const auto& kv : metrics.members()) v[kv.first] = kv.second;
     writeFileAtomically(o->report, v.dump(2) + "\n");
     return 0;

@@ -41,8 +41,13 @@ Runner addEvaluateCommand(CLI::App& app);
 /// --no-align, --max-shift (evaluate, and smooth/filter with --ref).
 void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
 /// Reads the reference, scores the table, logs a summary; the metrics JSON.
+/// With a plot folder, also the evaluation CSV and PNGs named after `name`.
 json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
-                          const EvaluationOptions& options);
+                          const EvaluationOptions& options, const std::string& plot_dir = "",
+                          const std::string& name = "");
+/// Writes NAME_evaluation.csv into `dir` and runs scripts/plot.py on it.
+json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler,
+                           const std::string& dir, const std::string& name);
 
 /// The joint-centre tuning options (--jc-*), shared by joint-center, smooth, filter.
 void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& options);

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "jointkin/error.hpp"
+#include "jointkin/io/output_file.hpp"
 
 namespace jointkin {
 
@@ -122,6 +123,8 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
       const double err = rotationAngle(ref_s, b[k]) * kDegPerRad;
       e.error_deg.push_back(err);
       e.t.push_back(t[k]);
+      e.est_S1S2.push_back(b[k]);
+      e.ref_S1S2.push_back(ref_s);
       sum += err * err;
       ea.col(c) = eulerFromRotation(b[k].toRotationMatrix(), opt.euler) * kDegPerRad;
       er.col(c) = eulerFromRotation(ref_s.toRotationMatrix(), opt.euler) * kDegPerRad;
@@ -157,6 +160,28 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           ref.source + " in time");
   }
   return best;
+}
+
+std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler) {
+  std::string out = "t";
+  for (const char* who : {"ref", "est"}) {
+    for (int a : euler.axes) out += std::string(",") + who + "_angle_" + char('x' + a) + "_deg";
+  }
+  out += ",error_deg\n";
+  for (std::size_t k = 0; k < e.t.size(); ++k) {
+    appendNumber(out, e.t[k], 12);
+    for (const Quat* q : {&e.ref_S1S2[k], &e.est_S1S2[k]}) {
+      const Vec3 a = eulerFromRotation(q->toRotationMatrix(), euler) * kDegPerRad;
+      for (int i = 0; i < 3; ++i) {
+        out += ',';
+        appendNumber(out, a[i], 8);
+      }
+    }
+    out += ',';
+    appendNumber(out, e.error_deg[k], 6);
+    out += '\n';
+  }
+  return out;
 }
 
 json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler) {

@@ -47,12 +47,17 @@ struct Evaluation {
   bool aligned = true;
   Misalignment misalignment;
   std::vector<double> t, error_deg;  ///< per used sample
+  std::vector<Quat> est_S1S2, ref_S1S2;  ///< per used sample: estimate, aligned reference
 };
 
 /// Scores an angles table against a reference. Throws EstimationError when
 /// fewer than 10 samples can be matched.
 Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           const EvaluationOptions& options = {});
+
+/// Per-sample CSV for plots: t, the Euler angles of the aligned reference and
+/// of the estimate, and the error angle [deg].
+std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler);
 
 /// The metrics as the report JSON of CONVENTIONS.md (rmse_deg, error_angle_deg,
 /// r2_coefficient, q_S1R1, q_S2R2, reference samples used, ...).
