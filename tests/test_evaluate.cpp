@@ -2,6 +2,7 @@
 // metrics, occlusions, time shift, rates, the CLI.
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/evaluation/cycles.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/json.hpp"
 #include "test_util.hpp"
@@ -130,6 +131,39 @@ TEST(EvaluateCli, ReportAndErrors) {
                                              text.substr(p + 1));
   r = test::runJointkin("-q evaluate '" + d.file("a_truth.csv") + "' --ref '" + d.file("occ_ref.csv") + "'");
   EXPECT_EQ(r.exit_code, 0) << r.err;
+}
+
+// Cycles (paper Table I): the truth of the robot's repeated eight has no
+// spread across cycles; the smoother's estimate a small one; a movement
+// without repetition is an estimation error.
+TEST(Cycles, RobotEightIsConsistent) {
+  const auto s = sim::simulate(test::simOptions("robot", 90, "good", 2));
+  AnglesTable truth;
+  truth.t = s.trial.t;
+  for (std::size_t k = 0; k < s.trial.size(); ++k) truth.q_S1S2.push_back(s.q_S1S2(k));
+  CycleOptions o;
+  o.skip_s = 5.0;
+  const CycleStats c = analyseCycles(truth, o);
+  EXPECT_NEAR(c.period_s, 5.0, 0.02);  // the simulator's cycle at speed 1
+  EXPECT_GE(c.cycles, 15u);
+  EXPECT_LT(c.max_sigma_deg.maxCoeff(), 1e-6);
+  PipelineOptions p;
+  AnglesTable est;
+  est.t = s.trial.t;
+  est.q_S1S2 = estimateJointAngles(s.trial, checkTrial(s.trial), p).relative();
+  const CycleStats ce = analyseCycles(est, o);
+  EXPECT_EQ(ce.cycles, c.cycles);
+  EXPECT_LT(ce.mean_sigma_deg.maxCoeff(), 0.5);
+}
+
+TEST(Cycles, NoRepetitionIsAnError) {
+  const auto s = sim::simulate(test::simOptions("arbitrary", 30, "ideal", 2));
+  AnglesTable a;
+  a.t = s.trial.t;
+  for (std::size_t k = 0; k < s.trial.size(); ++k) a.q_S1S2.push_back(s.q_S1S2(k));
+  CycleOptions o;
+  o.min_period_s = 20.0;  // no period that fits three times into the trial
+  EXPECT_THROW(analyseCycles(a, o), EstimationError);
 }
 
 // smooth --ref --plot: metrics in the report and the three PNGs.

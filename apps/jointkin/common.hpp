@@ -37,6 +37,7 @@ Runner addJointCenterCommand(CLI::App& app);
 Runner addSmoothCommand(CLI::App& app);
 Runner addFilterCommand(CLI::App& app);
 Runner addEvaluateCommand(CLI::App& app);
+Runner addCyclesCommand(CLI::App& app);
 
 /// --no-align, --max-shift (evaluate, and smooth/filter with --ref).
 void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);

@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
   runners["filter"] = cli::addFilterCommand(app);
   runners["joint-center"] = cli::addJointCenterCommand(app);
   runners["evaluate"] = cli::addEvaluateCommand(app);
+  runners["cycles"] = cli::addCyclesCommand(app);
   runners["info"] = cli::addInfoCommand(app);
   runners["simulate"] = cli::addSimulateCommand(app);
 
