@@ -38,6 +38,7 @@ Runner addSmoothCommand(CLI::App& app);
 Runner addFilterCommand(CLI::App& app);
 Runner addEvaluateCommand(CLI::App& app);
 Runner addCyclesCommand(CLI::App& app);
+Runner addBatchCommand(CLI::App& app);
 
 /// --no-align, --max-shift (evaluate, and smooth/filter with --ref).
 void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);

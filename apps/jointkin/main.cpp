@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   runners["joint-center"] = cli::addJointCenterCommand(app);
   runners["evaluate"] = cli::addEvaluateCommand(app);
   runners["cycles"] = cli::addCyclesCommand(app);
+  runners["batch"] = cli::addBatchCommand(app);
   runners["info"] = cli::addInfoCommand(app);
   runners["simulate"] = cli::addSimulateCommand(app);
 

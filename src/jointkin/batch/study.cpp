@@ -1,0 +1,180 @@
+#include "jointkin/batch/study.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+
+#include "jointkin/io/output_file.hpp"
+#include "jointkin/io/text_file.hpp"
+#include "jointkin/io/trial_csv.hpp"
+
+namespace jointkin {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+bool endsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+/// True when the file's header names every required trial column.
+bool looksLikeTrial(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  long line = 0;
+  const auto names = readHeaderFields(in, line);
+  for (const auto& c : trialColumns()) {
+    if (std::find(names.begin(), names.end(), c) == names.end()) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& exclude) {
+  std::vector<StudyTrial> out;
+  const fs::path ex = exclude.empty() ? fs::path() : fs::weakly_canonical(exclude);
+  for (auto it = fs::recursive_directory_iterator(study); it != fs::recursive_directory_iterator();
+       ++it) {
+    if (!ex.empty() && it->is_directory() && fs::weakly_canonical(it->path()) == ex) {
+      it.disable_recursion_pending();
+      continue;
+    }
+    if (!it->is_regular_file() || it->path().extension() != ".csv") continue;
+    const std::string stem = it->path().stem().string();
+    bool skip = false;
+    for (const char* s : {"_ref", "_truth", "_smooth", "_filter", "_evaluation", "_angles"}) {
+      skip = skip || endsWith(stem, s);
+    }
+    if (skip || stem == "summary" || !looksLikeTrial(it->path())) continue;
+    StudyTrial t;
+    t.csv = it->path();
+    const fs::path ref = it->path().parent_path() / (stem + "_ref.csv");
+    if (fs::exists(ref)) t.ref = ref;
+    t.relative = fs::relative(it->path(), study);
+    t.subject = t.relative.has_parent_path() ? t.relative.begin()->string() : "";
+    t.name = stem;
+    out.push_back(std::move(t));
+  }
+  std::sort(out.begin(), out.end(),
+            [](const StudyTrial& a, const StudyTrial& b) { return a.relative < b.relative; });
+  return out;
+}
+
+TrialOutputs trialOutputs(const StudyTrial& t, const fs::path& out, const std::string& method) {
+  const fs::path dir = out / t.relative.parent_path();
+  TrialOutputs o;
+  o.angles = dir / (t.name + "_" + method + ".csv");
+  o.report = dir / (t.name + "_" + method + ".json");
+  o.log = dir / (t.name + "_" + method + ".log");
+  o.plots = dir / (t.name + "_" + method + "_plots");
+  return o;
+}
+
+SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const json::Value& r) {
+  SummaryRow row;
+  row.subject = t.subject;
+  row.trial = t.name;
+  row.method = method;
+  auto num = [&](const json::Value* v) { return v && v->isNumber() ? v->asNumber() : NAN; };
+  row.samples = num(r.find("samples"));
+  row.duration_s = num(r.find("duration_s"));
+  if (const auto* ts = r.find("time_s")) row.wall_s = num(ts->find("total"));
+  if (const auto* e = r.find("evaluation")) {
+    if (const auto* m = e->find("rmse_deg")) {
+      row.rmse_x = num(m->find("x"));
+      row.rmse_y = num(m->find("y"));
+      row.rmse_z = num(m->find("z"));
+    }
+    if (const auto* a = e->find("error_angle_deg")) {
+      row.err_rms = num(a->find("rms"));
+      row.err_max = num(a->find("max"));
+    }
+  }
+  return row;
+}
+
+namespace {
+
+std::string csvField(const std::string& s) {
+  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
+void num(std::string& out, double v) {
+  if (std::isfinite(v)) appendNumber(out, v, 6);
+}
+
+}  // namespace
+
+std::string summaryCsv(const std::vector<SummaryRow>& rows) {
+  std::string out =
+      "subject,trial,samples,duration_s,method,wall_s,rmse_x_deg,rmse_y_deg,rmse_z_deg,"
+      "error_rms_deg,error_max_deg,status\n";
+  for (const auto& r : rows) {
+    out += csvField(r.subject) + "," + csvField(r.trial) + ",";
+    num(out, r.samples);
+    out += ",";
+    num(out, r.duration_s);
+    out += "," + r.method + ",";
+    num(out, r.wall_s);
+    for (double v : {r.rmse_x, r.rmse_y, r.rmse_z, r.err_rms, r.err_max}) {
+      out += ",";
+      num(out, v);
+    }
+    out += "," + csvField(r.status) + "\n";
+  }
+  return out;
+}
+
+std::string summaryMarkdown(const std::vector<SummaryRow>& rows) {
+  std::size_t ok = 0, failed = 0;
+  for (const auto& r : rows) (r.status == "ok" ? ok : failed)++;
+  std::string out = "# Study summary\n\n" + std::to_string(rows.size()) + " trials: " +
+                    std::to_string(ok) + " ok, " + std::to_string(failed) + " failed.\n\n";
+  // Mean and max of each metric across the trials that have it, overall and per subject.
+  struct Acc {
+    std::vector<double> v[5];
+  };
+  std::map<std::string, Acc> groups;
+  for (const auto& r : rows) {
+    if (r.status != "ok") continue;
+    const double m[5] = {r.rmse_x, r.rmse_y, r.rmse_z, r.err_rms, r.err_max};
+    for (const std::string& g : {std::string("(all)"), r.subject.empty() ? std::string("(top)") : r.subject}) {
+      for (int i = 0; i < 5; ++i) {
+        if (std::isfinite(m[i])) groups[g].v[i].push_back(m[i]);
+      }
+    }
+  }
+  out += "| group | trials | RMSE x ° mean / max | RMSE y ° mean / max | RMSE z ° mean / max | "
+         "error rms ° mean / max | error max ° mean / max |\n|---|---|---|---|---|---|---|\n";
+  char buf[64];
+  for (const auto& [g, acc] : groups) {
+    out += "| " + g + " | " + std::to_string(acc.v[3].size()) + " |";
+    for (const auto& v : acc.v) {
+      if (v.empty()) {
+        out += " – |";
+        continue;
+      }
+      double s = 0, mx = 0;
+      for (double x : v) s += x, mx = std::max(mx, x);
+      std::snprintf(buf, sizeof buf, " %.2f / %.2f |", s / static_cast<double>(v.size()), mx);
+      out += buf;
+    }
+    out += "\n";
+  }
+  if (groups.empty()) out += "| (no trial with a reference) | 0 | | | | | |\n";
+  if (failed) {
+    out += "\n## Failed\n\n";
+    for (const auto& r : rows) {
+      if (r.status != "ok") out += "- " + r.subject + "/" + r.trial + ": " + r.status + "\n";
+    }
+  }
+  return out;
+}
+
+}  // namespace jointkin

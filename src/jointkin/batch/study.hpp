@@ -1,0 +1,46 @@
+// jointkin: study folders for `jointkin batch`: finding the trials, naming
+// their outputs, and the summary tables built from the per-trial reports.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "jointkin/io/json.hpp"
+
+namespace jointkin {
+
+struct StudyTrial {
+  std::filesystem::path csv;       ///< the trial
+  std::filesystem::path ref;       ///< NAME_ref.csv beside it, or empty
+  std::filesystem::path relative;  ///< csv relative to the study folder
+  std::string subject;             ///< first folder below the study folder ("" at the top)
+  std::string name;                ///< file stem
+};
+
+/// Every trial below `study`: NAME.csv files whose header has the trial
+/// columns, except reference, truth and jointkin output files, and nothing
+/// inside `exclude` (the output folder). Sorted by path.
+std::vector<StudyTrial> findStudyTrials(const std::filesystem::path& study,
+                                        const std::filesystem::path& exclude = {});
+
+/// Output paths of a trial under `out`, mirroring the study's folders.
+struct TrialOutputs {
+  std::filesystem::path angles, report, log, plots;
+};
+TrialOutputs trialOutputs(const StudyTrial& t, const std::filesystem::path& out,
+                          const std::string& method);
+
+/// One summary row from a trial's report (status "ok"), or a failure.
+struct SummaryRow {
+  std::string subject, trial, method, status = "ok";
+  double samples = 0, duration_s = 0, wall_s = 0;
+  double rmse_x = NAN, rmse_y = NAN, rmse_z = NAN, err_rms = NAN, err_max = NAN;
+};
+SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const json::Value& report);
+
+/// summary.csv and summary.md texts.
+std::string summaryCsv(const std::vector<SummaryRow>& rows);
+std::string summaryMarkdown(const std::vector<SummaryRow>& rows);
+
+}  // namespace jointkin
