@@ -46,7 +46,7 @@ if(JOINTKIN_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
-  file(GLOB JOINTKIN_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
+  file(GLOB JOINTKIN_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp tests/regression/*.cpp)
   add_executable(jointkin_tests ${JOINTKIN_TEST_SOURCES})
   target_link_libraries(jointkin_tests PRIVATE jointkin::core GTest::gtest_main)
   target_compile_definitions(jointkin_tests PRIVATE

@@ -110,20 +110,40 @@ def recorded_angle_tables(shared, tmp, lines):
               "| set | smooth (shift 1) | smooth (shift 0) | peer smoother | filter (shift 1) | filter (shift 0) | peer filter |",
               "|---|---|---|---|---|---|---|"]
     sm, fi = [], []
+    aligned = []
     for i, s in enumerate(SETS):
         row = [s]
+        arow = [s]
         for method, peer in [("smooth", PEER_SMOOTH[i]), ("filter", PEER_FILTER[i])]:
             out = os.path.join(tmp, "%s_%s.csv" % (s, method))
-            run([method, os.path.join(shared, s + ".csv"), "-o", out])
-            _, q = quats(out, "q_")
             ref = os.path.join(shared, s + "_ref.csv")
+            rep = out + ".json"
+            run([method, os.path.join(shared, s + ".csv"), "-o", out, "--ref", ref, "--report", rep])
+            ev = json.load(open(rep))["evaluation"]
+            arow += ["%.2f / %.2f / %.2f" % tuple(ev["rmse_deg"][k] for k in "xyz"),
+                     "%.2f" % ev["error_angle_deg"]["rms"],
+                     "%.3f" % min(ev["r2_coefficient"][k] for k in "xyz")]
+            _, q = quats(out, "q_")
             s1, s0 = dfjimu_score(q, ref, 1), dfjimu_score(q, ref, 0)
             (sm if method == "smooth" else fi).append((s1, s0, peer))
             row += ["%.2f%s" % (s1, " (worse)" if s1 > peer else ""), "%.2f" % s0, "%.2f" % peer]
         lines.append("| " + " | ".join(row) + " |")
+        aligned.append("| " + " | ".join(arow) + " |")
     sm, fi = np.array(sm), np.array(fi)
     lines.append("| **mean** | **%.2f** | %.2f | %.2f | **%.2f** | %.2f | %.2f |" % (
         *sm.mean(0), *fi.mean(0)))
+    lines += ["", "Paper-style metrics (sections IV-B, V-C): after removing the constant "
+              "misalignments of the reference bodies (eq. 11) and the best time shift "
+              "(`jointkin evaluate`), per intrinsic X-Y'-Z'' axis.", "",
+              "| set | smooth RMSE x/y/z ° | smooth error ° | smooth min R² | filter RMSE x/y/z ° | "
+              "filter error ° | filter min R² |", "|---|---|---|---|---|---|---|"] + aligned
+    lines += ["", "Reading this table: on the 1-DoF sets the joint turns about one axis, so rotating both "
+              "misalignments about it leaves eq. 11 unchanged; the fit is free along that direction "
+              "and the Euler x and z errors, large and opposite, largely cancel (compare the error "
+              "angle). On the 2-DoF sets one Euler axis barely moves, so its R² (1 − residual / "
+              "variance) is meaningless; the least R² is shown to make that visible. 1D_01 has an "
+              "optical-tracking glitch at t ≈ 14.9 s (q1 jumps by ~100° between two samples), which "
+              "sets its maximum error."]
     lines.append("")
 
 

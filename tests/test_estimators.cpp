@@ -262,59 +262,6 @@ TEST(Filter, SigmaCoversTheError) {
   EXPECT_GT(static_cast<double>(inside) / static_cast<double>(n), 0.95);
 }
 
-// Recorded data, scored as the data's own package scores it (one-sample
-// shift, no alignment). Stored regression values from docs/validation.md;
-// the tolerance allows small numerical differences, not regressions.
-double dfjimuScore(const std::vector<Quat>& q, const std::string& ref_path) {
-  std::ifstream in(ref_path);
-  std::string line;
-  std::getline(in, line);
-  std::vector<Quat> ref;
-  while (std::getline(in, line)) {
-    double v[9];
-    std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &v[0], &v[1], &v[2], &v[3],
-                &v[4], &v[5], &v[6], &v[7], &v[8]);
-    ref.push_back(Quat(v[1], v[2], v[3], v[4]).conjugate() * Quat(v[5], v[6], v[7], v[8]));
-  }
-  double s = 0;
-  std::size_t n = 0;
-  for (std::size_t k = 0; k + 1 < q.size() && k < ref.size(); ++k) {
-    if (!ref[k].coeffs().allFinite()) continue;
-    const double a = test::angleDeg(q[k + 1], ref[k]);
-    s += a * a;
-    ++n;
-  }
-  return std::sqrt(s / static_cast<double>(n));
-}
-
-struct Recorded {
-  const char* base;
-  double smooth_max, filter_max;  // degrees: stored values + tolerance
-};
-
-TEST(RecordedRegression, SmootherAndFilterOnRecordedSets) {
-  // Measured with this code (docs/validation.md, scripts/validate.py):
-  //   smooth 1D_01 3.433, 2D_01 1.536, 3D_01 2.210 (peer smoother 4.12, 3.05, 3.55)
-  //   filter 1D_01 3.458, 2D_01 1.864, 3D_01 2.801 (peer filter 4.15, 3.00, 4.11)
-  // The test fails when a change makes any of them worse by more than 0.2 deg.
-  constexpr double kTol = 0.2;
-  const Recorded sets[] = {{"tests/data/dfjimu/1D_01", 3.433 + kTol, 3.458 + kTol},
-                           {"tests/data/dfjimu/2D_01", 1.536 + kTol, 1.864 + kTol},
-                           {"sample_data/dfjimu/3D_01", 2.210 + kTol, 2.801 + kTol}};
-  for (const auto& s : sets) {
-    const std::string base = test::sourcePath(s.base);
-    const ImuTrial tr = readTrialCsv(base + ".csv");
-    const TrialCheck check = checkTrial(tr);
-    for (const char* method : {"smooth", "filter"}) {
-      PipelineOptions p;
-      p.method = method;
-      const double score = dfjimuScore(estimateJointAngles(tr, check, p).relative(), base + "_ref.csv");
-      EXPECT_LE(score, std::string(method) == "smooth" ? s.smooth_max : s.filter_max)
-          << s.base << " " << method;
-    }
-  }
-}
-
 TEST(EstimatorCli, SmoothWritesAnglesAndReport) {
   test::TempDir d;
   const std::string trial = test::sourcePath("sample_data/sim_gait.csv");

@@ -21,7 +21,7 @@ struct EstimateOpts {
   TrialInput in;
   PipelineOptions p;
   std::vector<double> r1, r2;
-  std::string out, report, euler = "xyz", ref, plot;
+  std::string out, report, euler = "xyz", ref, plot, markdown;
   EvaluationOptions eval;
   bool online = false;
 };
@@ -125,9 +125,10 @@ int runEstimate(const EstimateOpts& o) {
   json::Value report = pipelineReport(trial, check, p, res);
   if (!o.ref.empty()) {
     report["evaluation"] = runEvaluation(table, o.ref, o.eval, o.plot,
-                                         std::filesystem::path(out).stem().string());
-  } else if (!o.plot.empty()) {
-    throw InputError("--plot", 0, 0, "--plot needs --ref (the plots compare with the reference)");
+                                         std::filesystem::path(out).stem().string(), o.markdown);
+  } else if (!o.plot.empty() || !o.markdown.empty()) {
+    throw InputError(o.plot.empty() ? "--markdown" : "--plot", 0, 0,
+                     "--plot and --markdown need --ref (they compare with the reference)");
   }
   if (!o.report.empty()) writeFileAtomically(o.report, report.dump(2) + "\n");
   const double total = res.times.read + res.times.preprocess + res.times.joint_center +
@@ -157,6 +158,7 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                   "Reference CSV to score against (metrics in the log and the --report JSON)");
   addEvaluationOptions(cmd, o->eval);
   cmd->add_option("--plot", o->plot, "With --ref: folder for PNG plots (scripts/plot.py)");
+  cmd->add_option("--markdown", o->markdown, "With --ref: the metrics as a Markdown report");
   addJointCenterOptions(cmd, o->p.joint_center);
   if (method == "filter") {
     cmd->add_option("--link-sigma", o->p.filter.link_sigma, "Link noise std [m/s^2]")

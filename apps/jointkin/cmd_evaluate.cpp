@@ -22,7 +22,7 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
 
 json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
                           const EvaluationOptions& opt, const std::string& plot_dir,
-                          const std::string& name) {
+                          const std::string& name, const std::string& markdown) {
   const Reference ref = readReferenceCsv(ref_path);
   EvaluationOptions o = opt;
   o.euler = table.euler;
@@ -37,6 +37,9 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
   json::Value v = evaluationJson(e, o.euler);
   v["reference"] = ref_path;
   if (!plot_dir.empty()) v["plots"] = plotEvaluation(e, o.euler, plot_dir, name);
+  if (!markdown.empty()) {
+    writeFileAtomically(markdown, evaluationMarkdown(e, o.euler, name + " against " + ref_path));
+  }
   return v;
 }
 
@@ -69,7 +72,7 @@ Runner addEvaluateCommand(CLI::App& app) {
       "Score an angles CSV against a reference CSV: constant misalignments (paper eq. 11), "
       "RMSE per axis, error angle, R^2, least-products regression, time shift");
   struct Opts {
-    std::string angles, ref, report = "-", euler = "xyz", plot;
+    std::string angles, ref, report = "-", euler = "xyz", plot, markdown;
     EvaluationOptions e;
   };
   auto o = std::make_shared<Opts>();
@@ -82,14 +85,16 @@ Runner addEvaluateCommand(CLI::App& app) {
       ->capture_default_str();
   addEvaluationOptions(cmd, o->e);
   cmd->add_option("--plot", o->plot, "Folder for PNG plots (scripts/plot.py, matplotlib)");
+  cmd->add_option("--markdown", o->markdown, "Also write the metrics as a Markdown report");
   return [o]() {
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
     json::Value v = json::Value::object();
     v["input"] = o->angles;
     v["samples"] = table.t.size();
-    const json::Value metrics = runEvaluation(table, o->ref, o->e, o->plot,
-                                              std::filesystem::path(o->angles).stem().string());
+    const json::Value metrics =
+        runEvaluation(table, o->ref, o->e, o->plot,
+                      std::filesystem::path(o->angles).stem().string(), o->markdown);
     for (const auto& kv : metrics.members()) v[kv.first] = kv.second;
     writeFileAtomically(o->report, v.dump(2) + "\n");
     return 0;

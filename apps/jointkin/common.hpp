@@ -44,9 +44,10 @@ Runner addBatchCommand(CLI::App& app);
 void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
 /// Reads the reference, scores the table, logs a summary; the metrics JSON.
 /// With a plot folder, also the evaluation CSV and PNGs named after `name`.
+/// With a Markdown path, also the Markdown report.
 json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
                           const EvaluationOptions& options, const std::string& plot_dir = "",
-                          const std::string& name = "");
+                          const std::string& name = "", const std::string& markdown = "");
 /// Writes NAME_evaluation.csv into `dir` and runs scripts/plot.py on it.
 json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler,
                            const std::string& dir, const std::string& name);

@@ -3,6 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
@@ -180,6 +181,41 @@ std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler) {
     out += ',';
     appendNumber(out, e.error_deg[k], 6);
     out += '\n';
+  }
+  return out;
+}
+
+std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
+                               const std::string& title) {
+  char buf[256];
+  std::string out = "# Evaluation: " + title + "\n\n";
+  std::snprintf(buf, sizeof buf,
+                "%s; %zu reference samples used, %zu skipped; time shift %d samples.\n\n",
+                e.aligned ? "Aligned (constant misalignments removed, paper eq. 11)"
+                          : "Not aligned (raw reference)",
+                e.used, e.occluded, e.shift);
+  out += buf;
+  std::snprintf(buf, sizeof buf, "Error angle: %.3f deg RMS, %.3f median, %.3f max.\n\n",
+                e.error_rms_deg, e.error_median_deg, e.error_max_deg);
+  out += buf;
+  out += "| axis | RMSE deg | R^2 | OLP slope | OLP intercept deg |\n|---|---|---|---|---|\n";
+  for (int k = 0; k < 3; ++k) {
+    std::snprintf(buf, sizeof buf, "| %c | %.3f | %.5f | %.4f | %.3f |\n",
+                  static_cast<char>('x' + euler.axes[k]), e.rmse_deg[k], e.r2[k],
+                  e.olp_slope[k], e.olp_intercept[k]);
+    out += buf;
+  }
+  if (e.aligned) {
+    const auto q1 = quatToWxyz(e.misalignment.q_S1R1), q2 = quatToWxyz(e.misalignment.q_S2R2);
+    std::snprintf(buf, sizeof buf,
+                  "\nMisalignments: q_S1R1 = [%.5f, %.5f, %.5f, %.5f] (%.2f deg), q_S2R2 = "
+                  "[%.5f, %.5f, %.5f, %.5f] (%.2f deg); fit residual %.3f deg RMS.\n",
+                  q1[0], q1[1], q1[2], q1[3],
+                  rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad, q2[0],
+                  q2[1], q2[2], q2[3],
+                  rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad,
+                  e.misalignment.residual_rms_deg);
+    out += buf;
   }
   return out;
 }

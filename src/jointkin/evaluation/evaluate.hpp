@@ -59,6 +59,10 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
 /// of the estimate, and the error angle [deg].
 std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler);
 
+/// The metrics as a short Markdown report (title names the estimate).
+std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
+                               const std::string& title);
+
 /// The metrics as the report JSON of CONVENTIONS.md (rmse_deg, error_angle_deg,
 /// r2_coefficient, q_S1R1, q_S2R2, reference samples used, ...).
 json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler);
