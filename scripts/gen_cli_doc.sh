@@ -14,7 +14,7 @@ jk="${JOINTKIN_BUILD_DIR:-$root/build}/jointkin"
   echo '```'
   "$jk" --help
   echo '```'
-  for sub in smooth filter evaluate cycles batch joint-center info simulate; do
+  for sub in smooth filter evaluate cycles batch pair joint-center info simulate; do
     echo
     echo "## jointkin $sub"
     echo

@@ -97,7 +97,9 @@ int runOnline(const EstimateOpts& o) {
 
 int runEstimate(const EstimateOpts& o) {
   if (o.online) return runOnline(o);
-  if (o.in.path.empty()) throw InputError("TRIAL", 0, 0, "no trial given (or use --online)");
+  if (o.in.path.empty() && o.in.imu1.empty()) {
+    throw InputError("TRIAL", 0, 0, "no trial given (TRIAL, --imu1/--imu2, or --online)");
+  }
   using Clock = std::chrono::steady_clock;
   const auto t_read = Clock::now();
   TrialCheck check;
@@ -119,7 +121,8 @@ int runEstimate(const EstimateOpts& o) {
   table.q_S1S2 = res.relative();
   table.euler = seq;
   table.sigma_rad = res.sigma_rel;
-  const std::string out = o.out.empty() ? defaultOutput(o.in.path, p.method) : o.out;
+  const std::string out =
+      o.out.empty() ? defaultOutput(o.in.path.empty() ? o.in.imu1 : o.in.path, p.method) : o.out;
   writeAnglesCsv(out, table);
   res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
   json::Value report = pipelineReport(trial, check, p, res);

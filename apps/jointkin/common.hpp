@@ -8,6 +8,7 @@
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/angles_csv.hpp"
+#include "jointkin/io/imu_csv.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/trial_check.hpp"
 
@@ -16,6 +17,8 @@ namespace jointkin::cli {
 /// How a subcommand gets its trial: TRIAL.csv plus unit and timing options.
 struct TrialInput {
   std::string path;
+  std::string imu1, imu2;  ///< per-sensor files instead of TRIAL
+  PairOptions pair;
   std::string acc_unit = "m/s2";
   std::string gyr_unit = "rad/s";
   bool resample = false;
@@ -39,6 +42,10 @@ Runner addFilterCommand(CLI::App& app);
 Runner addEvaluateCommand(CLI::App& app);
 Runner addCyclesCommand(CLI::App& app);
 Runner addBatchCommand(CLI::App& app);
+Runner addPairCommand(CLI::App& app);
+
+/// --rate, --max-gap (pair, and every command with --imu1/--imu2).
+void addPairOptions(CLI::App* cmd, PairOptions& options);
 
 /// --no-align, --max-shift (evaluate, and smooth/filter with --ref).
 void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);

@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
   runners["evaluate"] = cli::addEvaluateCommand(app);
   runners["cycles"] = cli::addCyclesCommand(app);
   runners["batch"] = cli::addBatchCommand(app);
+  runners["pair"] = cli::addPairCommand(app);
   runners["info"] = cli::addInfoCommand(app);
   runners["simulate"] = cli::addSimulateCommand(app);
 

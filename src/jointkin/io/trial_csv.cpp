@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "jointkin/error.hpp"
+#include "jointkin/io/output_file.hpp"
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/math/quaternion.hpp"
 
@@ -54,6 +55,24 @@ const std::vector<std::string>& trialColumns() {
   return cols;
 }
 
+std::string formatTrialCsv(const ImuTrial& tr) {
+  std::string csv;
+  csv.reserve(tr.size() * 200 + 128);
+  csv = "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n";
+  for (std::size_t k = 0; k < tr.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    appendNumber(csv, tr.t[k], 12);
+    for (const Eigen::Matrix3Xd* m : {&tr.acc1, &tr.gyr1, &tr.acc2, &tr.gyr2}) {
+      for (int a = 0; a < 3; ++a) {
+        csv += ',';
+        appendNumber(csv, (*m)(a, c), 10);
+      }
+    }
+    csv += '\n';
+  }
+  return csv;
+}
+
 AccUnit parseAccUnit(const std::string& s) {
   if (s == "m/s2" || s == "m/s^2" || s == "mps2") return AccUnit::MetersPerSecond2;
   if (s == "g") return AccUnit::G;
@@ -93,6 +112,18 @@ std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const st
   return file_col;
 }
 
+void checkRowWidth(std::size_t have, std::size_t want, const std::string& path, long line) {
+  if (have < want) {
+    throw InputError(path, line, static_cast<long>(have) + 1,
+                     "truncated row: " + std::to_string(have) + " of " + std::to_string(want) +
+                         " columns");
+  }
+  if (have > want) {
+    throw InputError(path, line, static_cast<long>(want) + 1,
+                     "row has more columns than the header (" + std::to_string(want) + ")");
+  }
+}
+
 double parseTrialCell(const char* b, const char* e, int k, const std::string& path, long line,
                       long column) {
   const std::string& name = trialColumns()[static_cast<std::size_t>(k)];
@@ -113,8 +144,8 @@ double parseTrialCell(const char* b, const char* e, int k, const std::string& pa
 TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
                                      const TrialReadOptions& options)
     : in_(in), name_(std::move(name)) {
-  acc_scale_ = options.acc_unit == AccUnit::G ? kStandardGravity : 1.0;
-  gyr_scale_ = options.gyr_unit == GyrUnit::DegPerSecond ? kPi / 180.0 : 1.0;
+  acc_scale_ = unitScale(options.acc_unit);
+  gyr_scale_ = unitScale(options.gyr_unit);
   names_ = readHeaderFields(in_, line_);
   if (names_.empty()) throw InputError(name_, 0, 0, "empty input: no header");
   file_col_ = mapTrialHeader(names_, name_, line_);
@@ -124,16 +155,7 @@ bool TrialStreamReader::next(TrialRow& row) {
   std::string text;
   while (nextContentLine(in_, text, line_)) {
     const auto f = splitFields(text);
-    if (f.size() < names_.size()) {
-      throw InputError(name_, line_, static_cast<long>(f.size()) + 1,
-                       "truncated row: " + std::to_string(f.size()) + " of " +
-                           std::to_string(names_.size()) + " columns");
-    }
-    if (f.size() > names_.size()) {
-      throw InputError(name_, line_, static_cast<long>(names_.size()) + 1,
-                       "row has more columns than the header (" + std::to_string(names_.size()) +
-                           ")");
-    }
+    checkRowWidth(f.size(), names_.size(), name_, line_);
     double v[kNumColumns];
     for (int k = 0; k < kNumColumns; ++k) {
       const std::string& cell = f[static_cast<std::size_t>(file_col_[static_cast<std::size_t>(k)] - 1)];
@@ -176,8 +198,8 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
     std::fclose(file);
     throw;
   }
-  const double acc_scale = options.acc_unit == AccUnit::G ? kStandardGravity : 1.0;
-  const double gyr_scale = options.gyr_unit == GyrUnit::DegPerSecond ? kPi / 180.0 : 1.0;
+  const double acc_scale = unitScale(options.acc_unit);
+  const double gyr_scale = unitScale(options.gyr_unit);
 
   ImuTrial trial;
   trial.source = path;

@@ -21,6 +21,10 @@ enum class GyrUnit { RadPerSecond, DegPerSecond };
 /// Standard gravity used for --acc-unit g [m/s^2].
 inline constexpr double kStandardGravity = 9.80665;
 
+/// Factor from the file's unit to SI (m/s^2, rad/s).
+inline double unitScale(AccUnit u) { return u == AccUnit::G ? kStandardGravity : 1.0; }
+inline double unitScale(GyrUnit u) { return u == GyrUnit::DegPerSecond ? kPi / 180.0 : 1.0; }
+
 struct TrialReadOptions {
   AccUnit acc_unit = AccUnit::MetersPerSecond2;  ///< unit of acc* columns in the file
   GyrUnit gyr_unit = GyrUnit::RadPerSecond;      ///< unit of gyr* columns in the file
@@ -48,6 +52,9 @@ struct TrialReadInfo {
 ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options = {},
                       TrialReadInfo* info = nullptr);
 
+/// The trial as the canonical wide CSV (header, then one row per sample).
+std::string formatTrialCsv(const ImuTrial& trial);
+
 /// Parses the unit options' spellings ("m/s2", "m/s^2", "g"; "rad/s", "deg/s").
 AccUnit parseAccUnit(const std::string& s);
 GyrUnit parseGyrUnit(const std::string& s);
@@ -56,6 +63,10 @@ GyrUnit parseGyrUnit(const std::string& s);
 /// throws InputError naming `path` and `line` (missing, duplicate, no header).
 std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const std::string& path,
                                  long line);
+
+/// Throws InputError (truncated row / more columns than the header) unless
+/// a row has exactly `want` fields.
+void checkRowWidth(std::size_t have, std::size_t want, const std::string& path, long line);
 
 /// One cell of a trial row (column k of trialColumns()), checked: a finite
 /// number. Throws InputError naming path, line and column.

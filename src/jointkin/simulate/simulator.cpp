@@ -5,6 +5,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/io/trial_csv.hpp"
 #include "jointkin/simulate/motion.hpp"
 
 namespace jointkin::sim {
@@ -177,11 +178,9 @@ json::Value Simulation::metadata() const {
 void writeSimulation(const Simulation& sim, const std::string& prefix) {
   const ImuTrial& tr = sim.trial;
   const std::size_t n = tr.size();
-  std::string csv, ref, truth;
-  csv.reserve(n * 200);
+  std::string ref, truth;
   ref.reserve(n * 110);
   truth.reserve(n * 60);
-  csv = "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n";
   ref = "t,q1_w,q1_x,q1_y,q1_z,q2_w,q2_x,q2_y,q2_z\n";
   truth = "t,q_w,q_x,q_y,q_z\n";
   auto addQuat = [](std::string& out, const Quat& q) {
@@ -191,15 +190,6 @@ void writeSimulation(const Simulation& sim, const std::string& prefix) {
     }
   };
   for (std::size_t k = 0; k < n; ++k) {
-    const auto c = static_cast<Eigen::Index>(k);
-    appendNumber(csv, tr.t[k], 12);
-    for (const Eigen::Matrix3Xd* m : {&tr.acc1, &tr.gyr1, &tr.acc2, &tr.gyr2}) {
-      for (int a = 0; a < 3; ++a) {
-        csv += ',';
-        appendNumber(csv, (*m)(a, c), 10);
-      }
-    }
-    csv += '\n';
     appendNumber(ref, tr.t[k], 12);
     addQuat(ref, sim.q_BR1[k]);
     addQuat(ref, sim.q_BR2[k]);
@@ -208,6 +198,7 @@ void writeSimulation(const Simulation& sim, const std::string& prefix) {
     addQuat(truth, sim.q_S1S2(k));
     truth += '\n';
   }
+  const std::string csv = formatTrialCsv(tr);
   writeFileAtomically(prefix + ".csv", csv);
   writeFileAtomically(prefix + "_ref.csv", ref);
   writeFileAtomically(prefix + "_truth.csv", truth);

@@ -1,0 +1,71 @@
+// jointkin pair --imu1 A --imu2 B -o trial.csv: two per-sensor recordings
+// into the canonical wide trial CSV.
+#include <spdlog/spdlog.h>
+
+#include <filesystem>
+
+#include "common.hpp"
+#include "jointkin/error.hpp"
+#include "jointkin/io/output_file.hpp"
+
+namespace jointkin::cli {
+
+Runner addPairCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "pair",
+      "Pair two per-sensor recordings (sensor 1 = proximal) into one trial CSV: clock offset, "
+      "overlap, common rate, short dropouts interpolated");
+  struct Opts {
+    TrialInput in;  // units, --imu1/--imu2, --rate, --max-gap
+    std::string out, report;
+  };
+  auto o = std::make_shared<Opts>();
+  cmd->add_option("--imu1", o->in.imu1, "Sensor 1's CSV (t, acc_x, acc_y, acc_z, gyr_x, ...)")
+      ->required();
+  cmd->add_option("--imu2", o->in.imu2, "Sensor 2's CSV")->required();
+  cmd->add_option("-o,--output", o->out,
+                  "Trial CSV to write; with --split-at-gaps NAME_part1.csv, NAME_part2.csv, ...")
+      ->required();
+  cmd->add_option("--acc-unit", o->in.acc_unit, "Accelerometer unit in the files: m/s2 or g")
+      ->capture_default_str();
+  cmd->add_option("--gyr-unit", o->in.gyr_unit, "Gyroscope unit in the files: rad/s or deg/s")
+      ->capture_default_str();
+  addPairOptions(cmd, o->in.pair);
+  cmd->add_flag("--split-at-gaps", o->in.pair.split_at_gaps,
+                "Write the pieces between long dropouts as separate trials instead of failing");
+  cmd->add_option("--report", o->report, "JSON with the clock offset and the dropouts");
+  return [o]() {
+    const TrialReadOptions ro = o->in.readOptions();
+    const PairResult pr =
+        pairImus(readImuCsv(o->in.imu1, ro), readImuCsv(o->in.imu2, ro), o->in.pair);
+    for (const auto& w : pr.warnings) spdlog::warn("{}", w);
+    namespace fs = std::filesystem;
+    json::Value rep = json::Value::object();
+    rep["imu1"] = o->in.imu1;
+    rep["imu2"] = o->in.imu2;
+    rep["clock_offset_s"] = pr.clock_offset_s;
+    rep["interpolated_samples1"] = pr.interpolated1;
+    rep["interpolated_samples2"] = pr.interpolated2;
+    rep["rate_hz"] = pr.trials.front().rate_hz;
+    json::Value& files = rep["trials"] = json::Value::array();
+    for (std::size_t i = 0; i < pr.trials.size(); ++i) {
+      const fs::path p(o->out);
+      const std::string path =
+          pr.trials.size() == 1
+              ? o->out
+              : (p.parent_path() / (p.stem().string() + "_part" + std::to_string(i + 1) + ".csv"))
+                    .string();
+      writeFileAtomically(path, formatTrialCsv(pr.trials[i]));
+      files.push(path);
+      spdlog::info("wrote {} ({} samples at {:.4g} Hz)", path, pr.trials[i].size(),
+                   pr.trials[i].rate_hz);
+    }
+    rep["warnings"] = pr.warnings;
+    spdlog::info("clock offset {:.4f} s; interpolated {} + {} samples", pr.clock_offset_s,
+                 pr.interpolated1, pr.interpolated2);
+    if (!o->report.empty()) writeFileAtomically(o->report, rep.dump(2) + "\n");
+    return 0;
+  };
+}
+
+}  // namespace jointkin::cli

@@ -1,0 +1,169 @@
+#include "jointkin/io/imu_csv.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+
+#include "jointkin/error.hpp"
+#include "jointkin/io/text_file.hpp"
+
+namespace jointkin {
+
+namespace {
+
+const char* kCols[] = {"t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"};
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+double medianStep(const std::vector<double>& t) {
+  std::vector<double> d;
+  for (std::size_t k = 1; k < t.size(); ++k) d.push_back(t[k] - t[k - 1]);
+  std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
+  return d[d.size() / 2];
+}
+
+/// Linear interpolation of one channel set at time x (sorted t, hint j).
+Vec3 interp(const std::vector<double>& t, const Eigen::Matrix3Xd& m, double x, std::size_t& j) {
+  while (j + 2 < t.size() && t[j + 1] <= x) ++j;
+  const double w = std::clamp((x - t[j]) / (t[j + 1] - t[j]), 0.0, 1.0);
+  const auto a = static_cast<Eigen::Index>(j);
+  return (1 - w) * m.col(a) + w * m.col(a + 1);
+}
+
+}  // namespace
+
+SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  long line = 0;
+  const auto names = readHeaderFields(in, line);
+  if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
+  std::size_t col[7];
+  for (int k = 0; k < 7; ++k) {
+    const auto it = std::find(names.begin(), names.end(), kCols[k]);
+    if (it == names.end()) {
+      throw InputError(path, line, 0, std::string("missing column '") + kCols[k] +
+                                          "' in the header (per-sensor CSV: t, acc_x, acc_y, "
+                                          "acc_z, gyr_x, gyr_y, gyr_z)");
+    }
+    col[k] = static_cast<std::size_t>(it - names.begin());
+  }
+  const double as = unitScale(options.acc_unit), gs = unitScale(options.gyr_unit);
+  SingleImu imu;
+  imu.source = path;
+  std::vector<double> v;
+  std::string text;
+  while (nextContentLine(in, text, line)) {
+    const auto f = splitFields(text);
+    checkRowWidth(f.size(), names.size(), path, line);
+    double r[7];
+    for (int k = 0; k < 7; ++k) {
+      const std::string& c = f[col[k]];
+      if (!parseDouble(c.data(), c.data() + c.size(), r[k]) || !std::isfinite(r[k])) {
+        throw InputError(path, line, static_cast<long>(col[k]) + 1,
+                         std::string("column '") + kCols[k] + "': not a finite number: '" + c + "'");
+      }
+    }
+    if (!imu.t.empty() && !(r[0] > imu.t.back())) {
+      throw InputError(path, line, static_cast<long>(col[0]) + 1,
+                       "time is not strictly increasing: t = " + fmt(r[0]) + " s after " +
+                           fmt(imu.t.back()) + " s");
+    }
+    imu.t.push_back(r[0]);
+    imu.lines.push_back(line);
+    for (int k = 1; k < 7; ++k) v.push_back(r[k] * (k <= 3 ? as : gs));
+  }
+  if (imu.t.size() < 20) {
+    throw InputError(path, line, 0, "too few samples: " + std::to_string(imu.t.size()));
+  }
+  const auto n = static_cast<Eigen::Index>(imu.t.size());
+  imu.acc.resize(3, n);
+  imu.gyr.resize(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double* r = &v[static_cast<std::size_t>(6 * k)];
+    imu.acc.col(k) << r[0], r[1], r[2];
+    imu.gyr.col(k) << r[3], r[4], r[5];
+  }
+  imu.rate_hz = 1.0 / medianStep(imu.t);
+  return imu;
+}
+
+PairResult pairImus(const SingleImu& a, const SingleImu& b, const PairOptions& opt) {
+  PairResult res;
+  const double dt1 = 1.0 / a.rate_hz, dt2 = 1.0 / b.rate_hz;
+  const double rate = opt.rate_hz > 0 ? opt.rate_hz : std::min(a.rate_hz, b.rate_hz);
+  const double dt = 1.0 / rate;
+  // Dropouts: steps of more than 1.5 nominal steps.
+  struct Gap {
+    double t0, t1;
+  };
+  std::vector<Gap> long_gaps;
+  auto scan = [&](const SingleImu& s, double step, std::size_t& filled) {
+    for (std::size_t k = 1; k < s.size(); ++k) {
+      const double d = s.t[k] - s.t[k - 1];
+      if (d <= 1.5 * step) continue;
+      const long missing = std::lround(d / step) - 1;
+      if (missing <= opt.max_gap) {
+        filled += static_cast<std::size_t>(missing);
+        continue;
+      }
+      if (!opt.split_at_gaps) {
+        throw InputError(s.source, s.lines[k], 1,
+                         "dropout of " + std::to_string(missing) + " samples (" + fmt(d) +
+                             " s) after t = " + fmt(s.t[k - 1]) + " s; at most --max-gap " +
+                             std::to_string(opt.max_gap) + " are interpolated; use "
+                             "--split-at-gaps to write the pieces as separate trials");
+      }
+      long_gaps.push_back({s.t[k - 1], s.t[k]});
+    }
+  };
+  scan(a, dt1, res.interpolated1);
+  // Clock offset of sensor 2 (given; 0 when both files share a clock).
+  res.clock_offset_s = opt.clock_offset_s;
+  SingleImu b2 = b;
+  for (double& x : b2.t) x += res.clock_offset_s;
+  scan(b2, dt2, res.interpolated2);
+  // Overlap, then pieces between long gaps.
+  const double t0 = std::max(a.t.front(), b2.t.front()), t1 = std::min(a.t.back(), b2.t.back());
+  if (!(t1 - t0 > 20 * dt)) {
+    throw InputError(b.source, 0, 0, "the two recordings do not overlap in time (after a clock "
+                                     "offset of " + fmt(res.clock_offset_s) + " s)");
+  }
+  std::sort(long_gaps.begin(), long_gaps.end(), [](const Gap& x, const Gap& y) { return x.t0 < y.t0; });
+  std::vector<std::pair<double, double>> spans;
+  double s0 = t0;
+  for (const auto& g : long_gaps) {
+    if (g.t1 <= s0 || g.t0 >= t1) continue;
+    if (g.t0 > s0) spans.emplace_back(s0, g.t0);
+    s0 = std::max(s0, g.t1);
+  }
+  if (t1 > s0) spans.emplace_back(s0, t1);
+  for (const auto& [u0, u1] : spans) {
+    const auto n = static_cast<std::size_t>(std::floor((u1 - u0) / dt + 1e-9)) + 1;
+    if (n < 20) continue;
+    ImuTrial tr;
+    tr.source = a.source + " + " + b.source;
+    tr.resize(n);
+    tr.rate_hz = rate;
+    std::size_t j1 = 0, j2 = 0, k1 = 0, k2 = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double x = u0 + static_cast<double>(i) * dt;
+      const auto c = static_cast<Eigen::Index>(i);
+      tr.t[i] = x - t0;
+      tr.acc1.col(c) = interp(a.t, a.acc, x, j1);
+      tr.gyr1.col(c) = interp(a.t, a.gyr, x, k1);
+      tr.acc2.col(c) = interp(b2.t, b2.acc, x, j2);
+      tr.gyr2.col(c) = interp(b2.t, b2.gyr, x, k2);
+    }
+    res.trials.push_back(std::move(tr));
+  }
+  if (res.trials.empty()) throw InputError(a.source, 0, 0, "no piece of at least 20 samples");
+  return res;
+}
+
+}  // namespace jointkin

@@ -1,0 +1,123 @@
+// Two per-sensor recordings into one trial: generic per-sensor CSV, clock
+// offset, dropouts, different rates, split at gaps, the CLI.
+#include "jointkin/error.hpp"
+#include "jointkin/io/imu_csv.hpp"
+#include "jointkin/io/json.hpp"
+#include "jointkin/io/angles_csv.hpp"
+#include "jointkin/io/output_file.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+/// Writes sensor `s` (1 or 2) of samples [0, n) every `step` samples, with
+/// `offset` added to t and samples `drop` left out.
+void writeSensor(const ImuTrial& tr, int s, const std::string& path, std::size_t step = 1,
+                 double offset = 0.0, const std::vector<std::size_t>& drop = {}) {
+  std::string out = "t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n";
+  const Eigen::Matrix3Xd& a = s == 1 ? tr.acc1 : tr.acc2;
+  const Eigen::Matrix3Xd& g = s == 1 ? tr.gyr1 : tr.gyr2;
+  for (std::size_t k = 0; k < tr.size(); k += step) {
+    if (std::find(drop.begin(), drop.end(), k) != drop.end()) continue;
+    const auto c = static_cast<Eigen::Index>(k);
+    appendNumber(out, tr.t[k] + offset, 15);
+    for (const Eigen::Matrix3Xd* m : {&a, &g}) {
+      for (int i = 0; i < 3; ++i) {
+        out += ',';
+        appendNumber(out, (*m)(i, c), 15);
+      }
+    }
+    out += '\n';
+  }
+  test::writeText(path, out);
+}
+
+TEST(Pair, RoundTripGivesTheWideTrial) {
+  test::TempDir d;
+  const auto s = sim::simulate(test::simOptions("gait", 20, "good", 12));
+  writeSensor(s.trial, 1, d.file("a.csv"));
+  writeSensor(s.trial, 2, d.file("b.csv"));
+  const PairResult p = pairImus(readImuCsv(d.file("a.csv")), readImuCsv(d.file("b.csv")));
+  ASSERT_EQ(p.trials.size(), 1u);
+  const ImuTrial& t = p.trials[0];
+  ASSERT_EQ(t.size(), s.trial.size());
+  EXPECT_LT((t.acc2 - s.trial.acc2).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((t.gyr1 - s.trial.gyr1).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_EQ(p.interpolated1 + p.interpolated2, 0u);
+}
+
+// Sensor 2 at twice the rate, on a clock 3 s ahead, with a 2-sample dropout:
+// paired at the lower rate after the given offset, the dropout interpolated.
+TEST(Pair, ClockOffsetDropoutAndDifferentRates) {
+  test::TempDir d;
+  const auto s = sim::simulate(test::simOptions("gait", 20, "good", 13, 200.0));
+  writeSensor(s.trial, 1, d.file("a.csv"), 2);                 // 100 Hz
+  writeSensor(s.trial, 2, d.file("b.csv"), 1, 3.0, {1001, 1002});  // 200 Hz
+  PairOptions o;
+  o.clock_offset_s = -3.0;
+  const PairResult p = pairImus(readImuCsv(d.file("a.csv")), readImuCsv(d.file("b.csv")), o);
+  ASSERT_EQ(p.trials.size(), 1u);
+  const ImuTrial& t = p.trials[0];
+  EXPECT_NEAR(t.rate_hz, 100.0, 1e-6);
+  EXPECT_EQ(p.interpolated2, 2u);
+  ASSERT_EQ(t.size(), s.trial.size() / 2);
+  // Away from the dropout the values are the 200 Hz samples at the 100 Hz times.
+  for (std::size_t k = 0; k < t.size(); k += 37) {
+    if (k >= 498 && k <= 503) continue;
+    EXPECT_LT((t.acc2.col(static_cast<Eigen::Index>(k)) - s.trial.acc2.col(static_cast<Eigen::Index>(2 * k))).norm(), 1e-6) << k;
+  }
+}
+
+TEST(Pair, LongDropoutNamesTheLineOrSplits) {
+  test::TempDir d;
+  const auto s = sim::simulate(test::simOptions("gait", 20, "good", 14));
+  std::vector<std::size_t> gap;
+  for (std::size_t k = 1000; k < 1010; ++k) gap.push_back(k);
+  writeSensor(s.trial, 1, d.file("a.csv"));
+  writeSensor(s.trial, 2, d.file("b.csv"), 1, 0.0, gap);
+  try {
+    pairImus(readImuCsv(d.file("a.csv")), readImuCsv(d.file("b.csv")));
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), d.file("b.csv"));
+    EXPECT_EQ(e.line(), 1002);  // header on line 1, rows 0..999 on 2..1001, then the gap
+    EXPECT_NE(e.message().find("dropout of 10 samples"), std::string::npos) << e.what();
+  }
+  PairOptions o;
+  o.split_at_gaps = true;
+  const PairResult p = pairImus(readImuCsv(d.file("a.csv")), readImuCsv(d.file("b.csv")), o);
+  ASSERT_EQ(p.trials.size(), 2u);
+  EXPECT_EQ(p.trials[0].size(), 1000u);  // samples 0..999
+  EXPECT_EQ(p.trials[1].size(), s.trial.size() - 1010);
+}
+
+TEST(PairCli, SameAnglesAsTheWideCsvAndClearErrors) {
+  test::TempDir d;
+  const std::string wide = test::sourcePath("sample_data/sim_gait.csv");
+  const ImuTrial tr = readTrialCsv(wide);
+  writeSensor(tr, 1, d.file("a.csv"));
+  writeSensor(tr, 2, d.file("b.csv"));
+  auto r = test::runJointkin("-q pair --imu1 '" + d.file("a.csv") + "' --imu2 '" + d.file("b.csv") +
+                             "' -o '" + d.file("p.csv") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(readTrialCsv(d.file("p.csv")).size(), tr.size());
+  const auto a = test::runJointkin("-q smooth '" + wide + "' -o '" + d.file("w.csv") + "'");
+  const auto b = test::runJointkin("-q smooth --imu1 '" + d.file("a.csv") + "' --imu2 '" +
+                                   d.file("b.csv") + "' -o '" + d.file("x.csv") + "'");
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  const AnglesTable wa = readAnglesCsv(d.file("w.csv")), xa = readAnglesCsv(d.file("x.csv"));
+  ASSERT_EQ(wa.t.size(), xa.t.size());
+  double worst = 0;
+  for (std::size_t k = 0; k < wa.t.size(); ++k) worst = std::max(worst, test::angleDeg(wa.q_S1S2[k], xa.q_S1S2[k]));
+  EXPECT_LT(worst, 0.01);
+  test::writeText(d.file("bad.csv"), "t,acc_x,acc_y,gyr_x,gyr_y,gyr_z\n0,1,2,3,4,5\n");
+  r = test::runJointkin("info --imu1 '" + d.file("bad.csv") + "' --imu2 '" + d.file("b.csv") + "'");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(d.file("bad.csv") + ":1: missing column 'acc_z'"), std::string::npos) << r.err;
+  r = test::runJointkin("info --imu1 '" + d.file("a.csv") + "'");
+  EXPECT_EQ(r.exit_code, 2);
+}
+
+}  // namespace
+}  // namespace jointkin
