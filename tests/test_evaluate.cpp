@@ -75,6 +75,13 @@ TEST(Evaluate, OccludedSamplesAreSkippedAndCounted) {
   EXPECT_LT(e.error_rms_deg, 1e-5);
 }
 
+TEST(Evaluate, ReferenceGlitchesAreCounted) {
+  Case c = makeCase();
+  EXPECT_EQ(evaluateAngles(c.truth, c.ref).reference_jumps, 0u);
+  c.ref.q_BR1[5000] = quatExp(Vec3(1.5, 0, 0)) * c.ref.q_BR1[5000];  // one sample off by 86 deg
+  EXPECT_EQ(evaluateAngles(c.truth, c.ref).reference_jumps, 2u);      // into it and out of it
+}
+
 TEST(Evaluate, NoAlignScoresTheRawReference) {
   const Case c = makeCase();
   EvaluationOptions o;

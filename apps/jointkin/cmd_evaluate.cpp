@@ -34,6 +34,11 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
       ref_path, e.error_rms_deg, e.error_max_deg, e.rmse_deg[0], e.rmse_deg[1], e.rmse_deg[2],
       e.shift, rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
       rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad, e.used, e.occluded);
+  if (e.reference_jumps > 0) {
+    spdlog::warn("{}: {} reference samples jump by more than {:.0f} deg from the previous one "
+                 "(tracking glitches?); they are kept in the metrics",
+                 ref_path, e.reference_jumps, kReferenceJumpDeg);
+  }
   json::Value v = evaluationJson(e, o.euler);
   v["reference"] = ref_path;
   if (!plot_dir.empty()) v["plots"] = plotEvaluation(e, o.euler, plot_dir, name);

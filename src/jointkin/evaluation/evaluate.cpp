@@ -156,6 +156,12 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
     }
     best = std::move(e);
   }
+  for (std::size_t k = 1; k < ref.size(); ++k) {
+    if (!ref.valid[k] || !ref.valid[k - 1]) continue;
+    const double j = std::max(rotationAngle(ref.q_BR1[k], ref.q_BR1[k - 1]),
+                              rotationAngle(ref.q_BR2[k], ref.q_BR2[k - 1])) * kDegPerRad;
+    if (j > kReferenceJumpDeg) ++best.reference_jumps;
+  }
   if (!std::isfinite(best_rms)) {
     throw EstimationError("fewer than 10 samples of the estimate match the reference " +
                           ref.source + " in time");
@@ -245,6 +251,7 @@ json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler) {
   v["time_shift_samples"] = e.shift;
   v["reference_samples_used"] = e.used;
   v["reference_samples_skipped"] = e.occluded;
+  v["reference_jumps"] = e.reference_jumps;
   return v;
 }
 

@@ -30,6 +30,9 @@ struct Misalignment {
 Misalignment estimateMisalignment(const std::vector<Quat>& q_R1R2, const std::vector<Quat>& q_S1S2,
                                   const std::vector<char>& valid);
 
+/// A reference body turning this much between two samples is a glitch [deg].
+inline constexpr double kReferenceJumpDeg = 30.0;
+
 struct EvaluationOptions {
   bool align = true;   ///< false: score against conj(q1) q2 of the reference as it is
   int max_shift = 5;   ///< search estimate[t + s] against reference[t], |s| <= max_shift
@@ -44,6 +47,10 @@ struct Evaluation {
   int shift = 0;                  ///< samples, estimate[t + shift] against reference[t]
   std::size_t used = 0;           ///< reference samples in the metrics
   std::size_t occluded = 0;       ///< skipped (NaN or not matched)
+  /// Reference samples whose body orientation jumps by more than
+  /// kReferenceJumpDeg from the previous sample (tracking glitches); counted
+  /// and warned about, not removed.
+  std::size_t reference_jumps = 0;
   bool aligned = true;
   Misalignment misalignment;
   std::vector<double> t, error_deg;  ///< per used sample
