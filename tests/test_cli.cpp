@@ -54,7 +54,8 @@ TEST(Cli, BadInputIsExitCode2WithFileLineColumn) {
   }
   s += "0.30,0,0,9.81,0,oops,0,0,0,9.81,0,0,0\n";  // line 32, column 6
   test::writeText(d.file("bad.csv"), s);
-  const auto r = runJointkin("info " + quoted(d.file("bad.csv")) + " -o " + quoted(d.file("o.json")));
+  const auto r =
+      runJointkin("info " + quoted(d.file("bad.csv")) + " -o " + quoted(d.file("o.json")));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find(d.file("bad.csv") + ":32:6: column 'gyr1_y'"), std::string::npos) << r.err;
   EXPECT_TRUE(r.out.empty());
@@ -85,8 +86,7 @@ TEST(Cli, OutputIntoMissingFolderFailsCleanly) {
   const auto r = runJointkin("info " + quoted(test::sourcePath("sample_data/sim_gait.csv")) +
                              " -o /nonexistent/dir/x.json");
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("/nonexistent/dir/x.json: cannot write output"), std::string::npos)
-      << r.err;
+  EXPECT_NE(r.err.find("/nonexistent/dir/x.json: cannot write output"), std::string::npos) << r.err;
 }
 
 TEST(Cli, SimulateWritesTheFourFiles) {

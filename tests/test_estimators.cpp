@@ -60,8 +60,9 @@ TEST(So3, JacobiansMatchDefinitions) {
     const double scale = std::max(1.0, N.cwiseAbs().maxCoeff());
     const double err = (J - N).cwiseAbs().maxCoeff();
     if (err > kTolJacobian * scale) {
-      return ::testing::AssertionFailure() << "block " << b << ": max error " << err
-                                           << " against scale " << scale << "\n" << out.error_log;
+      return ::testing::AssertionFailure()
+             << "block " << b << ": max error " << err << " against scale " << scale << "\n"
+             << out.error_log;
     }
   }
   return ::testing::AssertionSuccess();
@@ -199,7 +200,8 @@ TEST(Smoother, RobustLossesRejectImpacts) {
     p.smoother.loss = loss;
     const auto q = estimateJointAngles(s.trial, checkTrial(s.trial), p).relative();
     double sum = 0;
-    for (std::size_t k = 600; k < q.size(); ++k) sum += std::pow(test::angleDeg(q[k], s.q_S1S2(k)), 2);
+    for (std::size_t k = 600; k < q.size(); ++k)
+      sum += std::pow(test::angleDeg(q[k], s.q_S1S2(k)), 2);
     return std::sqrt(sum / static_cast<double>(q.size() - 600));
   };
   const double base = rms(clean, "huber"), huber = rms(hit, "huber"), none = rms(hit, "none");
@@ -219,7 +221,8 @@ TEST(Smoother, WindowsAgreeWithOneSolve) {
   ASSERT_GT(b.smoother->windows, 2);
   const auto qa = a.relative(), qb = b.relative();
   double worst = 0;
-  for (std::size_t k = 600; k < qa.size(); ++k) worst = std::max(worst, test::angleDeg(qa[k], qb[k]));
+  for (std::size_t k = 600; k < qa.size(); ++k)
+    worst = std::max(worst, test::angleDeg(qa[k], qb[k]));
   EXPECT_LT(worst, 0.1);
   // Absolute orientations are continuous across the joins.
   for (std::size_t k = 1; k < b.q_GS1.size(); ++k) {
@@ -331,7 +334,8 @@ TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {
       "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n";
   for (int k = 0; k < 3000; ++k) s += std::to_string(k * 0.01) + ",0,0,9.81,0,0,0,0,0,9.81,0,0,0\n";
   test::writeText(d.file("still.csv"), s);
-  const auto r = test::runJointkin("smooth '" + d.file("still.csv") + "' -o '" + d.file("o.csv") + "'");
+  const auto r =
+      test::runJointkin("smooth '" + d.file("still.csv") + "' -o '" + d.file("o.csv") + "'");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("not enough excitation"), std::string::npos) << r.err;
   EXPECT_FALSE(test::fs::exists(d.file("o.csv")));

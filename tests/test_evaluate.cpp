@@ -79,7 +79,7 @@ TEST(Evaluate, ReferenceGlitchesAreCounted) {
   Case c = makeCase();
   EXPECT_EQ(evaluateAngles(c.truth, c.ref).reference_jumps, 0u);
   c.ref.q_BR1[5000] = quatExp(Vec3(1.5, 0, 0)) * c.ref.q_BR1[5000];  // one sample off by 86 deg
-  EXPECT_EQ(evaluateAngles(c.truth, c.ref).reference_jumps, 2u);      // into it and out of it
+  EXPECT_EQ(evaluateAngles(c.truth, c.ref).reference_jumps, 2u);     // into it and out of it
 }
 
 TEST(Evaluate, NoAlignScoresTheRawReference) {
@@ -95,7 +95,8 @@ TEST(Evaluate, NoAlignScoresTheRawReference) {
 TEST(Evaluate, FindsATimeShift) {
   Case c = makeCase();
   AnglesTable shifted = c.truth;  // estimate[t + 2] = truth[t]
-  for (std::size_t k = shifted.q_S1S2.size() - 1; k >= 2; --k) shifted.q_S1S2[k] = shifted.q_S1S2[k - 2];
+  for (std::size_t k = shifted.q_S1S2.size() - 1; k >= 2; --k)
+    shifted.q_S1S2[k] = shifted.q_S1S2[k - 2];
   const Evaluation e = evaluateAngles(shifted, c.ref);
   EXPECT_EQ(e.shift, 2);
   EXPECT_LT(e.error_rms_deg, 1e-5);
@@ -134,9 +135,11 @@ TEST(EvaluateCli, ReportAndErrors) {
   // NaN rows in the reference are occlusions, not errors.
   std::string text = test::readText(d.file("a_ref.csv"));
   const std::size_t p = text.find('\n', text.find('\n') + 1);  // end of the first data row
-  test::writeText(d.file("occ_ref.csv"), text.substr(0, p + 1) + "0.005,nan,nan,nan,nan,nan,nan,nan,nan\n" +
-                                             text.substr(p + 1));
-  r = test::runJointkin("-q evaluate '" + d.file("a_truth.csv") + "' --ref '" + d.file("occ_ref.csv") + "'");
+  test::writeText(
+      d.file("occ_ref.csv"),
+      text.substr(0, p + 1) + "0.005,nan,nan,nan,nan,nan,nan,nan,nan\n" + text.substr(p + 1));
+  r = test::runJointkin("-q evaluate '" + d.file("a_truth.csv") + "' --ref '" +
+                        d.file("occ_ref.csv") + "'");
   EXPECT_EQ(r.exit_code, 0) << r.err;
 }
 

@@ -61,10 +61,10 @@ TEST(JointCenterResidual, ZeroAtTheTruth) {
   const auto prep = prepareTrial(s.trial, std::nullopt);
   double worst = 0.0;
   for (Eigen::Index k = 600; k < 1900; k += 7) {
-    worst = std::max(worst, std::abs(jointCenterResidual(
-                                s.trial.acc1.col(k), prep.gyr1.col(k), prep.dgyr1.col(k),
-                                s.trial.acc2.col(k), prep.gyr2.col(k), prep.dgyr2.col(k), s.r1,
-                                s.r2)));
+    worst =
+        std::max(worst, std::abs(jointCenterResidual(
+                            s.trial.acc1.col(k), prep.gyr1.col(k), prep.dgyr1.col(k),
+                            s.trial.acc2.col(k), prep.gyr2.col(k), prep.dgyr2.col(k), s.r1, s.r2)));
   }
   EXPECT_LT(worst, 0.01);  // m/s^2: only the 5-point difference's error
 }
@@ -147,8 +147,8 @@ TEST(JointCenter, LowpassKeepsTheLevelAndRemovesNoise) {
     x.col(k) = Vec3(1.0, std::sin(2 * kPi * 1.0 * t), std::sin(2 * kPi * 40.0 * t));
   }
   const auto y = lowpassZeroPhase(x, 10.0, rate);
-  EXPECT_NEAR(y(0, 1000), 1.0, 1e-9);               // DC kept
-  EXPECT_NEAR(y(1, 1000), x(1, 1000), 0.01);        // 1 Hz kept, no delay
+  EXPECT_NEAR(y(0, 1000), 1.0, 1e-9);                                  // DC kept
+  EXPECT_NEAR(y(1, 1000), x(1, 1000), 0.01);                           // 1 Hz kept, no delay
   EXPECT_LT(y.row(2).segment(100, 1800).cwiseAbs().maxCoeff(), 0.01);  // 40 Hz gone
 }
 

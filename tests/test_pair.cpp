@@ -1,9 +1,9 @@
 // Two per-sensor recordings into one trial: generic per-sensor CSV, clock
 // offset, dropouts, different rates, split at gaps, the CLI.
 #include "jointkin/error.hpp"
+#include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/imu_csv.hpp"
 #include "jointkin/io/json.hpp"
-#include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "test_util.hpp"
 
@@ -51,7 +51,7 @@ TEST(Pair, RoundTripGivesTheWideTrial) {
 TEST(Pair, ClockOffsetDropoutAndDifferentRates) {
   test::TempDir d;
   const auto s = sim::simulate(test::simOptions("gait", 20, "good", 13, 200.0));
-  writeSensor(s.trial, 1, d.file("a.csv"), 2);                 // 100 Hz
+  writeSensor(s.trial, 1, d.file("a.csv"), 2);                     // 100 Hz
   writeSensor(s.trial, 2, d.file("b.csv"), 1, 3.0, {1001, 1002});  // 200 Hz
   PairOptions o;
   o.clock_offset_s = -3.0;
@@ -64,7 +64,11 @@ TEST(Pair, ClockOffsetDropoutAndDifferentRates) {
   // Away from the dropout the values are the 200 Hz samples at the 100 Hz times.
   for (std::size_t k = 0; k < t.size(); k += 37) {
     if (k >= 498 && k <= 503) continue;
-    EXPECT_LT((t.acc2.col(static_cast<Eigen::Index>(k)) - s.trial.acc2.col(static_cast<Eigen::Index>(2 * k))).norm(), 1e-6) << k;
+    EXPECT_LT((t.acc2.col(static_cast<Eigen::Index>(k)) -
+               s.trial.acc2.col(static_cast<Eigen::Index>(2 * k)))
+                  .norm(),
+              1e-6)
+        << k;
   }
 }
 
@@ -109,12 +113,14 @@ TEST(PairCli, SameAnglesAsTheWideCsvAndClearErrors) {
   const AnglesTable wa = readAnglesCsv(d.file("w.csv")), xa = readAnglesCsv(d.file("x.csv"));
   ASSERT_EQ(wa.t.size(), xa.t.size());
   double worst = 0;
-  for (std::size_t k = 0; k < wa.t.size(); ++k) worst = std::max(worst, test::angleDeg(wa.q_S1S2[k], xa.q_S1S2[k]));
+  for (std::size_t k = 0; k < wa.t.size(); ++k)
+    worst = std::max(worst, test::angleDeg(wa.q_S1S2[k], xa.q_S1S2[k]));
   EXPECT_LT(worst, 0.01);
   test::writeText(d.file("bad.csv"), "t,acc_x,acc_y,gyr_x,gyr_y,gyr_z\n0,1,2,3,4,5\n");
   r = test::runJointkin("info --imu1 '" + d.file("bad.csv") + "' --imu2 '" + d.file("b.csv") + "'");
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find(d.file("bad.csv") + ":1: missing column 'acc_z'"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(d.file("bad.csv") + ":1: missing column 'acc_z'"), std::string::npos)
+      << r.err;
   r = test::runJointkin("info --imu1 '" + d.file("a.csv") + "'");
   EXPECT_EQ(r.exit_code, 2);
 }

@@ -118,7 +118,8 @@ TEST_P(SimulatorMotions, StillSensorReadsGravityUp) {
   }
   // And it moves afterwards.
   double peak = 0.0;
-  for (Eigen::Index k = 600; k < s.trial.gyr1.cols(); ++k) peak = std::max(peak, s.trial.gyr1.col(k).norm());
+  for (Eigen::Index k = 600; k < s.trial.gyr1.cols(); ++k)
+    peak = std::max(peak, s.trial.gyr1.col(k).norm());
   EXPECT_GT(peak, 0.5);
 }
 
@@ -188,7 +189,8 @@ TEST(Simulator, GaitHasPausesAndTurns) {
 TEST(Simulator, RobotSpeedFactorScalesRates) {
   auto peak = [](const sim::Simulation& s) {
     double p = 0.0;
-    for (Eigen::Index k = 0; k < s.trial.gyr1.cols(); ++k) p = std::max(p, s.trial.gyr1.col(k).norm());
+    for (Eigen::Index k = 0; k < s.trial.gyr1.cols(); ++k)
+      p = std::max(p, s.trial.gyr1.col(k).norm());
     return p;
   };
   auto o = opts("robot", 40.0, 100.0);

@@ -1,6 +1,5 @@
-#include <cmath>
-
 #include <charconv>
+#include <cmath>
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/text_file.hpp"
@@ -60,12 +59,13 @@ TEST(TrialCsv, ReadsValidTrialAndRate) {
 TEST(TrialCsv, ColumnsByNameInAnyOrderWithCommentsAndExtras) {
   TempDir d;
   // Reversed columns plus an extra one, comments and a blank line.
-  std::string s = "# recorded on a bench\n"
-                  "gyr2_z,gyr2_y,gyr2_x,acc2_z,acc2_y,acc2_x,extra,gyr1_z,gyr1_y,gyr1_x,acc1_z,"
-                  "acc1_y,acc1_x,t\n";
+  std::string s =
+      "# recorded on a bench\n"
+      "gyr2_z,gyr2_y,gyr2_x,acc2_z,acc2_y,acc2_x,extra,gyr1_z,gyr1_y,gyr1_x,acc1_z,"
+      "acc1_y,acc1_x,t\n";
   for (int k = 0; k < 30; ++k) {
-    s += "0.3,0.2,0.1,9.7,0.5,0.4,hello,0.03,0.02,0.01,9.8,0.05,0.04," +
-         std::to_string(k * 0.02) + "\n";
+    s += "0.3,0.2,0.1,9.7,0.5,0.4,hello,0.03,0.02,0.01,9.8,0.05,0.04," + std::to_string(k * 0.02) +
+         "\n";
     if (k == 10) s += "# a comment in the middle\n\n";
   }
   writeText(d.file("b.csv"), s);
@@ -192,7 +192,8 @@ TEST(TrialCsvErrors, TruncatedRow) {
 
 TEST(TrialCsvErrors, TooManyColumnsInRow) {
   TempDir d;
-  writeText(d.file("w.csv"), kHeader + validRows(3) + "0.03,0.1,0.2,9.81,0,0,0,0.1,-0.2,9.81,0,0,0,7\n");
+  writeText(d.file("w.csv"),
+            kHeader + validRows(3) + "0.03,0.1,0.2,9.81,0,0,0,0.1,-0.2,9.81,0,0,0,7\n");
   expectError(d.file("w.csv"), 5, 14, "more columns than the header");
 }
 
@@ -295,9 +296,20 @@ namespace {
 
 // The fast decimal path must give the same double as the standard parser.
 TEST(ParseDouble, MatchesFromCharsBitForBit) {
-  const char* cases[] = {"0",         "-0.00247955", "9.80665",  "1e-3",  "-12.5E+2",
-                         "0.1",       "123456789012345", "1234567890123456789", "3.14159265358979323846",
-                         "1e22",      "1e23",        "4.9e-324", "+2.5",  "0.000000000000000000000001234"};
+  const char* cases[] = {"0",
+                         "-0.00247955",
+                         "9.80665",
+                         "1e-3",
+                         "-12.5E+2",
+                         "0.1",
+                         "123456789012345",
+                         "1234567890123456789",
+                         "3.14159265358979323846",
+                         "1e22",
+                         "1e23",
+                         "4.9e-324",
+                         "+2.5",
+                         "0.000000000000000000000001234"};
   for (const char* c : cases) {
     double a = 0, b = 0;
     const std::string s(c);

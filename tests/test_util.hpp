@@ -64,8 +64,8 @@ struct CommandResult {
 inline CommandResult runJointkin(const std::string& args, const std::string& stdin_file = "") {
   TempDir tmp;
   const std::string out = tmp.file("out"), err = tmp.file("err");
-  std::string cmd = std::string("'") + JOINTKIN_EXE + "' " + args + " >'" + out + "' 2>'" + err +
-                    "'";
+  std::string cmd =
+      std::string("'") + JOINTKIN_EXE + "' " + args + " >'" + out + "' 2>'" + err + "'";
   if (!stdin_file.empty()) cmd += " <'" + stdin_file + "'";
   const int status = std::system(cmd.c_str());
   CommandResult r;

@@ -3,6 +3,7 @@
 // End-to-end wall time and peak memory of the CLI: scripts/bench.sh.
 #include <benchmark/benchmark.h>
 #include <malloc.h>
+#include <spdlog/spdlog.h>
 
 #include <filesystem>
 
@@ -11,10 +12,9 @@
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/estimation/smoother.hpp"
-#include "jointkin/model/trial_check.hpp"
-#include <spdlog/spdlog.h>
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
+#include "jointkin/model/trial_check.hpp"
 #include "jointkin/simulate/simulator.hpp"
 
 namespace {

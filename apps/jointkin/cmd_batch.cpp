@@ -67,7 +67,9 @@ Runner addBatchCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({"smooth", "filter"}));
   cmd->add_option("-o,--output", o->out, "Output folder (default: STUDY/jointkin_METHOD)");
-  cmd->add_option("--jobs,-j", o->jobs, "Trials at a time")->capture_default_str()->check(CLI::Range(1u, 256u));
+  cmd->add_option("--jobs,-j", o->jobs, "Trials at a time")
+      ->capture_default_str()
+      ->check(CLI::Range(1u, 256u));
   cmd->add_flag("--force", o->force, "Redo trials whose outputs are newer than their inputs");
   cmd->add_flag("--plot", o->plot, "Plots for trials with a reference");
   cmd->add_flag("--list", o->list, "Only print the trials, one per line");
@@ -103,9 +105,8 @@ Runner addBatchCommand(CLI::App& app) {
                              newer(to.report, t.csv) && (t.ref.empty() || newer(to.report, t.ref));
           int status = 0;
           if (!fresh) {
-            std::string c = quote(exe) + " -q " + o->method + " " + quote(t.csv.string()) +
-                            " -o " + quote(to.angles.string()) + " --report " +
-                            quote(to.report.string());
+            std::string c = quote(exe) + " -q " + o->method + " " + quote(t.csv.string()) + " -o " +
+                            quote(to.angles.string()) + " --report " + quote(to.report.string());
             if (!t.ref.empty()) {
               c += " --ref " + quote(t.ref.string());
               if (o->plot) c += " --plot " + quote(to.plots.string());
@@ -136,8 +137,8 @@ Runner addBatchCommand(CLI::App& app) {
                          std::string(static_cast<std::size_t>(w - fill), ' ').c_str(), d,
                          trials.size(), failed.load(), d == trials.size() ? "\n" : "");
           } else {
-            spdlog::info("batch: {}/{} {}: {}{}", d, trials.size(), t.relative.string(),
-                         row.status, fresh ? " (up to date)" : "");
+            spdlog::info("batch: {}/{} {}: {}{}", d, trials.size(), t.relative.string(), row.status,
+                         fresh ? " (up to date)" : "");
           }
         }
       };

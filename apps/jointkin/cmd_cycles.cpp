@@ -21,8 +21,9 @@ Runner addCyclesCommand(CLI::App& app) {
   cmd->add_option("-o,--output", o->out, "Where to write the JSON ('-' = stdout)")
       ->capture_default_str();
   cmd->add_option("--euler", o->euler, "Euler sequence of the axes")->capture_default_str();
-  cmd->add_option("--axis", o->axis, "Axis whose peaks split the cycles: x, y or z (default: the "
-                                     "one that varies most)")
+  cmd->add_option("--axis", o->axis,
+                  "Axis whose peaks split the cycles: x, y or z (default: the "
+                  "one that varies most)")
       ->check(CLI::IsMember({"x", "y", "z"}));
   cmd->add_option("--skip", o->c.skip_s, "Ignore the first seconds [s]")->capture_default_str();
   cmd->add_option("--min-period", o->c.min_period_s, "Shortest cycle [s]")->capture_default_str();
@@ -38,10 +39,11 @@ Runner addCyclesCommand(CLI::App& app) {
       }
     }
     const CycleStats s = analyseCycles(table, c);
-    spdlog::info("cycles: {} of {:.2f} s; mean sigma {:.3f}/{:.3f}/{:.3f} deg, max {:.3f}/{:.3f}/"
-                 "{:.3f} deg",
-                 s.cycles, s.period_s, s.mean_sigma_deg[0], s.mean_sigma_deg[1],
-                 s.mean_sigma_deg[2], s.max_sigma_deg[0], s.max_sigma_deg[1], s.max_sigma_deg[2]);
+    spdlog::info(
+        "cycles: {} of {:.2f} s; mean sigma {:.3f}/{:.3f}/{:.3f} deg, max {:.3f}/{:.3f}/"
+        "{:.3f} deg",
+        s.cycles, s.period_s, s.mean_sigma_deg[0], s.mean_sigma_deg[1], s.mean_sigma_deg[2],
+        s.max_sigma_deg[0], s.max_sigma_deg[1], s.max_sigma_deg[2]);
     json::Value v = json::Value::object();
     v["input"] = o->angles;
     const json::Value cj = cyclesJson(s, table.euler);

@@ -4,14 +4,13 @@
 
 #include <chrono>
 #include <filesystem>
+#include <iostream>
 
 #include "common.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/output_file.hpp"
-
-#include <iostream>
 
 namespace jointkin::cli {
 
@@ -186,8 +185,7 @@ Runner addSmoothCommand(CLI::App& app) {
   auto o = std::make_shared<EstimateOpts>();
   auto* cmd = addEstimateCommand(
       app, "smooth",
-      "Joint angles by optimisation-based smoothing over all samples (Opt.-algorithm 2, Ceres)",
-      o);
+      "Joint angles by optimisation-based smoothing over all samples (Opt.-algorithm 2, Ceres)", o);
   SmootherOptions& s = o->p.smoother;
   cmd->add_option("--link-sigma", s.link_sigma,
                   "Link noise std [m/s^2]; 0 = from the residuals at the start point")

@@ -1,13 +1,13 @@
 // jointkin evaluate ANGLES.csv --ref REF.csv: metrics against a reference.
 #include <spdlog/spdlog.h>
 
-#include "common.hpp"
-#include "jointkin/evaluation/evaluate.hpp"
-#include "jointkin/error.hpp"
-#include "jointkin/io/output_file.hpp"
-
 #include <cstdlib>
 #include <filesystem>
+
+#include "common.hpp"
+#include "jointkin/error.hpp"
+#include "jointkin/evaluation/evaluate.hpp"
+#include "jointkin/io/output_file.hpp"
 
 namespace jointkin::cli {
 
@@ -35,9 +35,10 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
       e.shift, rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
       rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad, e.used, e.occluded);
   if (e.reference_jumps > 0) {
-    spdlog::warn("{}: {} reference samples jump by more than {:.0f} deg from the previous one "
-                 "(tracking glitches?); they are kept in the metrics",
-                 ref_path, e.reference_jumps, kReferenceJumpDeg);
+    spdlog::warn(
+        "{}: {} reference samples jump by more than {:.0f} deg from the previous one "
+        "(tracking glitches?); they are kept in the metrics",
+        ref_path, e.reference_jumps, kReferenceJumpDeg);
   }
   json::Value v = evaluationJson(e, o.euler);
   v["reference"] = ref_path;
@@ -48,8 +49,8 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
   return v;
 }
 
-json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler,
-                           const std::string& dir, const std::string& name) {
+json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
+                           const std::string& name) {
   namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(dir, ec);

@@ -6,8 +6,9 @@ namespace jointkin::cli {
 
 Runner addInfoCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
-      "info", "Validate a trial and print a JSON summary: rate, still periods, gyro bias and "
-              "noise from the initial still period, warnings");
+      "info",
+      "Validate a trial and print a JSON summary: rate, still periods, gyro bias and "
+      "noise from the initial still period, warnings");
   struct Opts {
     TrialInput in;
     std::string out = "-";

@@ -27,7 +27,8 @@ void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& o) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--jc-loss-scale", o.loss_scale,
-                  "Robust loss scale [m/s^2]; 0 = 2.385 (Cauchy) or 1.345 (Huber) x the robust spread of a first fit")
+                  "Robust loss scale [m/s^2]; 0 = 2.385 (Cauchy) or 1.345 (Huber) x the robust "
+                  "spread of a first fit")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
 }

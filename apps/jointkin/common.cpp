@@ -8,8 +8,8 @@ namespace jointkin::cli {
 
 void TrialInput::addOptions(CLI::App* app, bool trial_required) {
   app->add_option("trial", path,
-                  "Trial CSV (docs/conventions.md): t, acc1_*, gyr1_*, acc2_*, gyr2_*"
-                  + std::string(trial_required ? " (or --imu1/--imu2)" : ""));
+                  "Trial CSV (docs/conventions.md): t, acc1_*, gyr1_*, acc2_*, gyr2_*" +
+                      std::string(trial_required ? " (or --imu1/--imu2)" : ""));
   app->add_option("--imu1", imu1,
                   "Instead of TRIAL: sensor 1's own CSV (t, acc_x..., gyr_x...; proximal)");
   app->add_option("--imu2", imu2, "Instead of TRIAL: sensor 2's own CSV (distal)");
@@ -62,11 +62,12 @@ ImuTrial TrialInput::load(TrialCheck* check) const {
     }
     PairResult pr = pairImus(readImuCsv(imu1, opt), readImuCsv(imu2, opt), pair);
     for (const auto& w : pr.warnings) spdlog::warn("{}", w);
-    spdlog::info("paired {} and {}: clock offset {:.4f} s, {} + {} samples interpolated",
-                 imu1, imu2, pr.clock_offset_s, pr.interpolated1, pr.interpolated2);
+    spdlog::info("paired {} and {}: clock offset {:.4f} s, {} + {} samples interpolated", imu1,
+                 imu2, pr.clock_offset_s, pr.interpolated1, pr.interpolated2);
     if (pr.trials.size() != 1) {
-      throw InputError(imu1, 0, 0, "the pair splits into pieces at long dropouts; write them "
-                                   "with jointkin pair --split-at-gaps");
+      throw InputError(imu1, 0, 0,
+                       "the pair splits into pieces at long dropouts; write them "
+                       "with jointkin pair --split-at-gaps");
     }
     trial = std::move(pr.trials.front());
   } else {
@@ -75,8 +76,8 @@ ImuTrial TrialInput::load(TrialCheck* check) const {
   }
   TrialCheck c = checkTrial(trial, static_seconds, info);
   for (const auto& w : c.warnings) spdlog::warn("{}: {}", trial.source, w);
-  spdlog::info("{}: {} samples at {:.4g} Hz ({:.1f} s)", trial.source, trial.size(),
-               trial.rate_hz, trial.duration());
+  spdlog::info("{}: {} samples at {:.4g} Hz ({:.1f} s)", trial.source, trial.size(), trial.rate_hz,
+               trial.duration());
   if (check) *check = std::move(c);
   return trial;
 }

@@ -56,8 +56,8 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
                           const EvaluationOptions& options, const std::string& plot_dir = "",
                           const std::string& name = "", const std::string& markdown = "");
 /// Writes NAME_evaluation.csv into `dir` and runs scripts/plot.py on it.
-json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler,
-                           const std::string& dir, const std::string& name);
+json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
+                           const std::string& name);
 
 /// The joint-centre tuning options (--jc-*), shared by joint-center, smooth, filter.
 void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& options);

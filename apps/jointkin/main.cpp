@@ -3,10 +3,9 @@
 // Thin entry point: parses the command line, sets up logging on stderr, runs
 // one subcommand and maps outcomes to exit codes (CONVENTIONS.md):
 //   0 success, 1 estimation failed, 2 bad usage or bad input.
+#include <malloc.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
-
-#include <malloc.h>
 
 #include <CLI/CLI.hpp>
 #include <iostream>
@@ -63,10 +62,10 @@ int main(int argc, char** argv) {
   auto logger = spdlog::stderr_color_mt("jointkin");
   logger->set_pattern("jointkin: %^%l%$: %v");
   spdlog::set_default_logger(logger);
-  spdlog::set_level(quiet ? spdlog::level::err
-                          : verbosity >= 2 ? spdlog::level::trace
-                          : verbosity == 1 ? spdlog::level::debug
-                                           : spdlog::level::info);
+  spdlog::set_level(quiet            ? spdlog::level::err
+                    : verbosity >= 2 ? spdlog::level::trace
+                    : verbosity == 1 ? spdlog::level::debug
+                                     : spdlog::level::info);
 
   const std::string name = app.get_subcommands().front()->get_name();
   try {

@@ -3,12 +3,12 @@
 // attribution, so a clone without ../shared passes), compared with the stored
 // metrics; a metric worse than stored by more than the tolerance fails.
 // Regenerate the file with scripts/update_regression.py after an intended change.
+#include "../test_util.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/json.hpp"
 #include "jointkin/io/reference_csv.hpp"
 #include "jointkin/io/trial_csv.hpp"
-#include "../test_util.hpp"
 
 namespace jointkin {
 namespace {
@@ -53,7 +53,8 @@ TEST(Regression, StoredMetricsDoNotGetWorse) {
     EXPECT_LE(e.error_rms_deg, s.at("error_rms_deg").asNumber() + tol) << what;
     const Vec3 rmse = s.at("rmse_deg").asVec3();
     for (int k = 0; k < 3; ++k) EXPECT_LE(e.rmse_deg[k], rmse[k] + tol) << what << " axis " << k;
-    EXPECT_LE(packageScore(est.q_S1S2, base + "_ref.csv"), s.at("package_score_deg").asNumber() + tol)
+    EXPECT_LE(packageScore(est.q_S1S2, base + "_ref.csv"),
+              s.at("package_score_deg").asNumber() + tol)
         << what;
   }
 }

@@ -17,7 +17,8 @@ namespace fs = std::filesystem;
 namespace {
 
 bool endsWith(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
 /// True when the file's header names every required trial column.
@@ -134,8 +135,9 @@ std::string summaryCsv(const std::vector<SummaryRow>& rows) {
 std::string summaryMarkdown(const std::vector<SummaryRow>& rows) {
   std::size_t ok = 0, failed = 0;
   for (const auto& r : rows) (r.status == "ok" ? ok : failed)++;
-  std::string out = "# Study summary\n\n" + std::to_string(rows.size()) + " trials: " +
-                    std::to_string(ok) + " ok, " + std::to_string(failed) + " failed.\n\n";
+  std::string out = "# Study summary\n\n" + std::to_string(rows.size()) +
+                    " trials: " + std::to_string(ok) + " ok, " + std::to_string(failed) +
+                    " failed.\n\n";
   // Mean and max of each metric across the trials that have it, overall and per subject.
   struct Acc {
     std::vector<double> v[5];
@@ -144,14 +146,16 @@ std::string summaryMarkdown(const std::vector<SummaryRow>& rows) {
   for (const auto& r : rows) {
     if (r.status != "ok") continue;
     const double m[5] = {r.rmse_x, r.rmse_y, r.rmse_z, r.err_rms, r.err_max};
-    for (const std::string& g : {std::string("(all)"), r.subject.empty() ? std::string("(top)") : r.subject}) {
+    for (const std::string& g :
+         {std::string("(all)"), r.subject.empty() ? std::string("(top)") : r.subject}) {
       for (int i = 0; i < 5; ++i) {
         if (std::isfinite(m[i])) groups[g].v[i].push_back(m[i]);
       }
     }
   }
-  out += "| group | trials | RMSE x ° mean / max | RMSE y ° mean / max | RMSE z ° mean / max | "
-         "error rms ° mean / max | error max ° mean / max |\n|---|---|---|---|---|---|---|\n";
+  out +=
+      "| group | trials | RMSE x ° mean / max | RMSE y ° mean / max | RMSE z ° mean / max | "
+      "error rms ° mean / max | error max ° mean / max |\n|---|---|---|---|---|---|---|\n";
   char buf[64];
   for (const auto& [g, acc] : groups) {
     out += "| " + g + " | " + std::to_string(acc.v[3].size()) + " |";

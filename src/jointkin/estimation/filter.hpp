@@ -47,8 +47,8 @@ struct FilterOptions {
   double huber_k = 3.0;       ///< innovation gate, Mahalanobis units; <= 0 = off
   /// Estimate the gyro-bias corrections; false = keep the still-start bias.
   bool estimate_bias = true;
-  double init_bias_sigma = 0.005;   ///< initial std of db_i [rad/s]
-  double bias_random_walk = 1e-4;   ///< [rad/s/sqrt(s)]
+  double init_bias_sigma = 0.005;  ///< initial std of db_i [rad/s]
+  double bias_random_walk = 1e-4;  ///< [rad/s/sqrt(s)]
 };
 
 /// The filter itself, one sample at a time (offline and online share it).

@@ -18,7 +18,7 @@
 namespace jointkin {
 
 struct InitialAlignment {
-  Quat q_GS1, q_GS2;          ///< at sample 0
+  Quat q_GS1, q_GS2;                              ///< at sample 0
   std::size_t first_sample = 0, last_sample = 0;  ///< window used for the heading
   double residual_rms = 0.0;  ///< link residual RMS in that window after alignment [m/s^2]
 };

@@ -5,10 +5,10 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <memory>
-#include <atomic>
 #include <random>
 #include <thread>
 
@@ -137,9 +137,8 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   res.candidates = candidates.size();
   if (candidates.size() < opt.min_samples) {
     throw EstimationError(
-        "not enough excitation to estimate the joint centre: " +
-        std::to_string(candidates.size()) + " moving samples (at least " +
-        std::to_string(opt.min_samples) +
+        "not enough excitation to estimate the joint centre: " + std::to_string(candidates.size()) +
+        " moving samples (at least " + std::to_string(opt.min_samples) +
         " needed); record more movement of both segments, or give --r1 and --r2");
   }
   // Well spread in time: an even stride over the candidates.
@@ -253,8 +252,9 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   if (!fixed && s5 < kUnobservable * s1) {
     throw EstimationError(
         "the joint centre is not determined by this motion: two or more directions are "
-        "unobservable (singular values " + std::to_string(s5) + ", " + std::to_string(s6) +
-        " against " + std::to_string(s1) + "); record movement about more than one axis, or "
+        "unobservable (singular values " +
+        std::to_string(s5) + ", " + std::to_string(s6) + " against " + std::to_string(s1) +
+        "); record movement about more than one axis, or "
         "give --r1 and --r2");
   }
   Vec6 r;
@@ -298,9 +298,11 @@ json::Value jointCenterJson(const JointCenterResult& r) {
   v["candidates"] = r.candidates;
   v["samples_used"] = r.samples_used;
   json::Value& c = v["conditioning"];
-  c["singular_values"] = std::vector<double>(r.singular_values.data(), r.singular_values.data() + 6);
+  c["singular_values"] =
+      std::vector<double>(r.singular_values.data(), r.singular_values.data() + 6);
   c["condition_number"] = r.condition_number;
-  c["weakest_to_next"] = r.singular_values[4] > 0 ? r.singular_values[5] / r.singular_values[4] : 0.0;
+  c["weakest_to_next"] =
+      r.singular_values[4] > 0 ? r.singular_values[5] / r.singular_values[4] : 0.0;
   c["weakest_direction"] =
       std::vector<double>(r.weakest_direction.data(), r.weakest_direction.data() + 6);
   c["hinge"] = r.hinge;

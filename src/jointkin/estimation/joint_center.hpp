@@ -47,7 +47,7 @@ struct JointCenterOptions {
   /// the residuals of a first fit times 2.385 (Cauchy) or 1.345 (Huber), the
   /// constants with 95 % efficiency for Gaussian noise.
   double loss_scale = 0.0;
-  int starts = 8;  ///< start points of the non-convex problem
+  int starts = 8;                         ///< start points of the non-convex problem
   unsigned long long start_seed = 12345;  ///< seed of the random start points
   /// Estimate constant accelerometer biases b1, b2 along with r, with a
   /// zero-mean prior of this std [m/s^2]; 0 = assume none. An uncorrected
@@ -66,20 +66,20 @@ struct JointCenterOptions {
 };
 
 struct JointCenterResult {
-  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();  ///< [m], sensor frames
+  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();    ///< [m], sensor frames
   double initial_cost = 0.0, final_cost = 0.0;  ///< Ceres cost of the chosen start
-  double rms_residual = 0.0;   ///< RMS of | |a_jc1| - |a_jc2| | at r [m/s^2]
+  double rms_residual = 0.0;                    ///< RMS of | |a_jc1| - |a_jc2| | at r [m/s^2]
   Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();  ///< estimated [m/s^2]
-  double loss_scale = 0.0;     ///< robust scale used [m/s^2]
-  std::size_t candidates = 0;  ///< excited samples
+  double loss_scale = 0.0;                                  ///< robust scale used [m/s^2]
+  std::size_t candidates = 0;                               ///< excited samples
   std::size_t samples_used = 0;
   int iterations = 0;
   /// sqrt of the eigenvalues of the information matrix of r (biases
   /// marginalised), descending: the singular values of the whitened Jacobian.
   Vec6 singular_values = Vec6::Zero();
-  double condition_number = 0.0;        ///< sigma_1 / sigma_6
-  Vec6 weakest_direction = Vec6::Zero();  ///< eigenvector of sigma_6 (r1, r2 stacked)
-  bool hinge = false;                     ///< one direction unobservable
+  double condition_number = 0.0;                    ///< sigma_1 / sigma_6
+  Vec6 weakest_direction = Vec6::Zero();            ///< eigenvector of sigma_6 (r1, r2 stacked)
+  bool hinge = false;                               ///< one direction unobservable
   Vec3 axis1 = Vec3::Zero(), axis2 = Vec3::Zero();  ///< hinge axis in S1, S2 (unit) if hinge
   double time_s = 0.0;
   std::vector<std::string> warnings;

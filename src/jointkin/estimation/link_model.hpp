@@ -30,10 +30,10 @@ namespace jointkin {
 
 /// Everything the estimators read per sample, in the sensor frames.
 struct LinkInputs {
-  Eigen::Matrix3Xd a1, a2;  ///< joint-centre specific force a_jc,i [m/s^2]
+  Eigen::Matrix3Xd a1, a2;       ///< joint-centre specific force a_jc,i [m/s^2]
   std::vector<Vec3> phi1, phi2;  ///< step rotation phi_t of t-1 -> t (phi[0] = 0) [rad]
   std::vector<Quat> dq1, dq2;    ///< exp(phi_t) (dq[0] = identity)
-  double dt = 0.0;             ///< [s]
+  double dt = 0.0;               ///< [s]
   std::size_t size() const { return static_cast<std::size_t>(a1.cols()); }
 };
 

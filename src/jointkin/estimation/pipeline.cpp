@@ -11,7 +11,9 @@ namespace jointkin {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 void checkFinite(const std::vector<Quat>& q, const char* what) {
   for (const auto& x : q) {
@@ -132,8 +134,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     checkFinite(bwd.q_GS2, "the backward filter");
     res.times.initialise = since(t);
     t = Clock::now();
-    SmootherResult sm = runSmootherWindowed(in, prep.gyr_noise1, prep.gyr_noise2, bwd.q_GS1, bwd.q_GS2,
-                                    opt.smoother);
+    SmootherResult sm = runSmootherWindowed(in, prep.gyr_noise1, prep.gyr_noise2, bwd.q_GS1,
+                                            bwd.q_GS2, opt.smoother);
     checkFinite(sm.q_GS1, "the smoother");
     checkFinite(sm.q_GS2, "the smoother");
     res.times.solve = since(t);

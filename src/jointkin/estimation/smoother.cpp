@@ -4,8 +4,8 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
-#include <chrono>
 #include <atomic>
+#include <chrono>
 #include <deque>
 #include <exception>
 #include <thread>
@@ -81,8 +81,8 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   res.link_sigma = std::max(res.link_sigma, 1e-3);
   res.gyr_sigma1 = std::max(gyr_noise1, 1e-5);
   res.gyr_sigma2 = std::max(gyr_noise2, 1e-5);
-  spdlog::info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s",
-               n, res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
+  spdlog::info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s", n,
+               res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
 
   // All quaternions in one array: sample t holds q_GS1 at 8t, q_GS2 at 8t+4.
   std::vector<double> x(8 * n);
@@ -102,7 +102,8 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   // Gyro-bias corrections: segment j covers samples [j L, (j+1) L).
   const bool with_bias = opt.bias_segment_s > 0.0;
   const std::size_t seg_len =
-      with_bias ? std::max<std::size_t>(1, static_cast<std::size_t>(opt.bias_segment_s / in.dt)) : n;
+      with_bias ? std::max<std::size_t>(1, static_cast<std::size_t>(opt.bias_segment_s / in.dt))
+                : n;
   const std::size_t n_seg = with_bias ? (n + seg_len - 1) / seg_len : 1;
   std::vector<double> bias(6 * n_seg, 0.0);  // segment j: sensor 1 at 6j, sensor 2 at 6j+3
   auto bp = [&](int sensor, std::size_t k) { return &bias[6 * (k / seg_len) + 3 * sensor]; };
@@ -155,10 +156,9 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
 
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  so.sparse_linear_algebra_library_type =
-      opt.sparse_library == "eigen"      ? ceres::EIGEN_SPARSE
-      : opt.sparse_library == "cxsparse" ? ceres::CX_SPARSE
-                                         : ceres::SUITE_SPARSE;
+  so.sparse_linear_algebra_library_type = opt.sparse_library == "eigen"      ? ceres::EIGEN_SPARSE
+                                          : opt.sparse_library == "cxsparse" ? ceres::CX_SPARSE
+                                                                             : ceres::SUITE_SPARSE;
   if (opt.banded_ordering) {
     auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
     for (std::size_t k = 0; k < n; ++k) {
@@ -173,8 +173,8 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     }
     so.linear_solver_ordering = ordering;
   }
-  so.num_threads = opt.threads > 0 ? opt.threads
-                                   : std::max(1u, std::thread::hardware_concurrency());
+  so.num_threads =
+      opt.threads > 0 ? opt.threads : std::max(1u, std::thread::hardware_concurrency());
   so.max_num_iterations = opt.max_iterations;
   // Start as Gauss-Newton (the paper's Opt.-algorithm 2): from the filter's
   // estimate the full step is good; LM's damping only returns if a step fails.
@@ -241,7 +241,9 @@ LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t 
   const auto b = static_cast<Eigen::Index>(begin), m = static_cast<Eigen::Index>(end - begin);
   out.a1 = in.a1.middleCols(b, m);
   out.a2 = in.a2.middleCols(b, m);
-  auto cut = [&](const auto& v) { return std::decay_t<decltype(v)>(v.begin() + b, v.begin() + b + m); };
+  auto cut = [&](const auto& v) {
+    return std::decay_t<decltype(v)>(v.begin() + b, v.begin() + b + m);
+  };
   out.phi1 = cut(in.phi1);
   out.phi2 = cut(in.phi2);
   out.dq1 = cut(in.dq1);

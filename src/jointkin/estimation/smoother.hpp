@@ -47,8 +47,8 @@ struct SmootherOptions {
   /// Also stop when an iteration lowers the cost by less than this, in
   /// units of 1/2 chi^2 (one unit of log-likelihood).
   double min_cost_decrease = 1.0;
-  int threads = 0;                   ///< 0 = all cores
-  bool banded_ordering = true;       ///< time-ordered elimination
+  int threads = 0;                             ///< 0 = all cores
+  bool banded_ordering = true;                 ///< time-ordered elimination
   std::string sparse_library = "suitesparse";  ///< suitesparse | cxsparse | eigen
   /// Trials longer than window_s + 2 margin_s are smoothed in consecutive
   /// windows (cores of window_s, each solved with margin_s of data on both
@@ -69,7 +69,7 @@ struct SmootherResult {
   std::string termination;  ///< Ceres' termination type
   std::string message;      ///< Ceres' message
   bool converged = false;
-  double link_sigma = 0.0;   ///< used [m/s^2]
+  double link_sigma = 0.0;                    ///< used [m/s^2]
   double gyr_sigma1 = 0.0, gyr_sigma2 = 0.0;  ///< used [rad/s]
   /// Estimated bias corrections per segment (empty when off) [rad/s].
   std::vector<Vec3> bias_correction1, bias_correction2;

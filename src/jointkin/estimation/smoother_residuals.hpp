@@ -24,8 +24,7 @@ inline Quat quatFromParams(const double* p) { return Quat(p[0], p[1], p[2], p[3]
 // Parameters: q_GS1[t], q_GS2[t]. The robust loss is set on this block.
 class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
  public:
-  LinkCost(const Vec3& a1, const Vec3& a2, double sqrt_info)
-      : a1_(a1), a2_(a2), s_(sqrt_info) {}
+  LinkCost(const Vec3& a1, const Vec3& a2, double sqrt_info) : a1_(a1), a2_(a2), s_(sqrt_info) {}
 
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     const Quat q1 = quatFromParams(p[0]), q2 = quatFromParams(p[1]);

@@ -9,6 +9,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/link_model.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin {
 
@@ -32,12 +33,6 @@ ImuTrial toTrial(const std::vector<TrialRow>& rows, double rate_hz, const std::s
   return tr;
 }
 
-std::string fmt(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
 }  // namespace
 
 StreamFilter::StreamFilter(const StreamFilterOptions& options, std::string source)
@@ -46,16 +41,18 @@ StreamFilter::StreamFilter(const StreamFilterOptions& options, std::string sourc
 void StreamFilter::checkTiming(const TrialRow& row) {
   if (n_in_ > 0 && !(row.t > t_prev_)) {
     throw InputError(source_, row.line, 1,
-                     "time is not strictly increasing: t = " + fmt(row.t) + " s after t = " +
-                         fmt(t_prev_) + " s (line " + std::to_string(line_prev_) + ")");
+                     "time is not strictly increasing: t = " + shortNumber(row.t) +
+                         " s after t = " + shortNumber(t_prev_) + " s (line " +
+                         std::to_string(line_prev_) + ")");
   }
   if (dt_ > 0.0) {
     const double step = row.t - t_prev_;
     if (std::abs(step - dt_) > opt_.time_tolerance * dt_) {
       throw InputError(source_, row.line, 1,
                        (step > dt_ ? "gap in time of " : "irregular sampling: time step ") +
-                           fmt(step) + " s against the stream's " + fmt(dt_) + " s after t = " +
-                           fmt(t_prev_) + " s (line " + std::to_string(line_prev_) + ")");
+                           shortNumber(step) + " s against the stream's " + shortNumber(dt_) +
+                           " s after t = " + shortNumber(t_prev_) + " s (line " +
+                           std::to_string(line_prev_) + ")");
     }
   }
   t_prev_ = row.t;
@@ -83,15 +80,17 @@ void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
     buffer_.push_back(row);
     if (dt_ <= 0.0 && buffer_.size() == kRateSteps + 1) {
       std::vector<double> steps;
-      for (std::size_t k = 1; k < buffer_.size(); ++k) steps.push_back(buffer_[k].t - buffer_[k - 1].t);
-      std::nth_element(steps.begin(), steps.begin() + static_cast<long>(steps.size() / 2), steps.end());
+      for (std::size_t k = 1; k < buffer_.size(); ++k)
+        steps.push_back(buffer_[k].t - buffer_[k - 1].t);
+      std::nth_element(steps.begin(), steps.begin() + static_cast<long>(steps.size() / 2),
+                       steps.end());
       dt_ = steps[steps.size() / 2];
       for (std::size_t k = 1; k < buffer_.size(); ++k) {
         const double s = buffer_[k].t - buffer_[k - 1].t;
         if (std::abs(s - dt_) > opt_.time_tolerance * dt_) {
           throw InputError(source_, buffer_[k].line, 1,
-                           "irregular sampling at the start: step " + fmt(s) + " s against " +
-                               fmt(dt_) + " s");
+                           "irregular sampling at the start: step " + shortNumber(s) +
+                               " s against " + shortNumber(dt_) + " s");
         }
       }
     }
@@ -130,9 +129,9 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   const double window =
       opt_.calib_s > 0.0 ? std::min(opt_.calib_s, opt_.align_window_s) : opt_.align_window_s;
   // The alignment reads the still start and `window` seconds of motion only.
-  const std::size_t need = std::min(
-      tr.size(), (cal_.still ? cal_.still->period.end : 0) +
-                     static_cast<std::size_t>(std::lround(window * cal_.rate_hz)) + 1);
+  const std::size_t need =
+      std::min(tr.size(), (cal_.still ? cal_.still->period.end : 0) +
+                              static_cast<std::size_t>(std::lround(window * cal_.rate_hz)) + 1);
   const ImuTrial head = need < tr.size() ? tr.slice(0, need) : tr;
   const PreparedTrial head_prep = need < tr.size() ? prepareTrial(head, cal_.still) : prep;
   const LinkInputs in =
@@ -150,10 +149,11 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   cal_.buffered = buffer_.size();
   cal_.done = true;
   for (const auto& w : cal_.warnings) spdlog::warn("{}: {}", source_, w);
-  spdlog::info("{}: calibrated on the first {} samples: r1 = [{:.4f}, {:.4f}, {:.4f}] m, "
-               "r2 = [{:.4f}, {:.4f}, {:.4f}] m",
-               source_, buffer_.size(), cal_.r1.x(), cal_.r1.y(), cal_.r1.z(), cal_.r2.x(),
-               cal_.r2.y(), cal_.r2.z());
+  spdlog::info(
+      "{}: calibrated on the first {} samples: r1 = [{:.4f}, {:.4f}, {:.4f}] m, "
+      "r2 = [{:.4f}, {:.4f}, {:.4f}] m",
+      source_, buffer_.size(), cal_.r1.x(), cal_.r1.y(), cal_.r1.z(), cal_.r2.x(), cal_.r2.y(),
+      cal_.r2.z());
   // Catch up on the buffered rows.
   std::vector<TrialRow> rows = std::move(buffer_);
   buffer_.clear();

@@ -26,13 +26,13 @@
 namespace jointkin {
 
 struct StreamFilterOptions {
-  std::optional<Vec3> r1, r2;  ///< given joint-centre vectors [m]
+  std::optional<Vec3> r1, r2;                               ///< given joint-centre vectors [m]
   Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();  ///< with given r [m/s^2]
   /// Calibration buffer without r [s]; <= 0: the whole input (offline).
   double calib_s = 20.0;
   double align_window_s = 30.0;  ///< motion used for the initial heading, at most [s]
-  double static_s = 0.0;       ///< still start [s]; 0 = detect
-  double max_static_s = 5.0;   ///< detection stops waiting for motion after this [s]
+  double static_s = 0.0;         ///< still start [s]; 0 = detect
+  double max_static_s = 5.0;     ///< detection stops waiting for motion after this [s]
   double time_tolerance = 0.25;  ///< allowed step deviation, fraction of the nominal step
   JointCenterOptions joint_center;
   FilterOptions filter;

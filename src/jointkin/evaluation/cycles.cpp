@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "jointkin/error.hpp"
+#include "jointkin/evaluation/evaluate.hpp"
 
 namespace jointkin {
 
@@ -61,9 +62,10 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
       break;
     }
   }
-  if (best == 0) throw EstimationError("no repetition found: the movement has no cycle period in " +
-                                       std::to_string(opt.min_period_s) + ".." +
-                                       std::to_string(opt.max_period_s) + " s");
+  if (best == 0)
+    throw EstimationError("no repetition found: the movement has no cycle period in " +
+                          std::to_string(opt.min_period_s) + ".." +
+                          std::to_string(opt.max_period_s) + " s");
   c.period_s = static_cast<double>(best) * dt;
   // Peaks: the maximum of each stretch above the mean, at least 0.7 periods apart.
   const auto min_gap = static_cast<std::size_t>(0.7 * static_cast<double>(best));
@@ -111,16 +113,11 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
 
 json::Value cyclesJson(const CycleStats& c, const EulerSequence& euler) {
   json::Value v = json::Value::object();
-  auto axes = [&](const Vec3& x) {
-    json::Value o = json::Value::object();
-    for (int k = 0; k < 3; ++k) o[std::string(1, static_cast<char>('x' + euler.axes[k]))] = x[k];
-    return o;
-  };
   v["peak_axis"] = std::string(1, static_cast<char>('x' + euler.axes[c.axis]));
   v["period_s"] = c.period_s;
   v["cycles"] = c.cycles;
-  v["mean_sigma_deg"] = axes(c.mean_sigma_deg);
-  v["max_sigma_deg"] = axes(c.max_sigma_deg);
+  v["mean_sigma_deg"] = axesJson(c.mean_sigma_deg, euler);
+  v["max_sigma_deg"] = axesJson(c.max_sigma_deg, euler);
   json::Value& mc = v["mean_cycle_deg"] = json::Value::array();
   json::Value& sc = v["sigma_cycle_deg"] = json::Value::array();
   for (std::size_t p = 0; p < c.mean_cycle_deg.size(); ++p) {

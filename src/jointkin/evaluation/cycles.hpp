@@ -14,16 +14,16 @@
 namespace jointkin {
 
 struct CycleOptions {
-  int axis = -1;          ///< Euler axis index 0..2 for the peaks; -1 = the one that varies most
-  int points = 101;       ///< samples per normalised cycle
+  int axis = -1;     ///< Euler axis index 0..2 for the peaks; -1 = the one that varies most
+  int points = 101;  ///< samples per normalised cycle
   double min_period_s = 0.3, max_period_s = 30.0;  ///< search range of the period [s]
-  double skip_s = 0.0;    ///< ignore the first seconds (e.g. the still start)
+  double skip_s = 0.0;  ///< ignore the first seconds (e.g. the still start)
 };
 
 struct CycleStats {
   int axis = 0;
-  double period_s = 0.0;               ///< from the autocorrelation
-  std::vector<std::size_t> peaks;      ///< sample indices
+  double period_s = 0.0;           ///< from the autocorrelation
+  std::vector<std::size_t> peaks;  ///< sample indices
   std::size_t cycles = 0;
   Vec3 mean_sigma_deg = Vec3::Zero();  ///< mean over the cycle of the std across cycles
   Vec3 max_sigma_deg = Vec3::Zero();   ///< max over the cycle

@@ -143,7 +143,8 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
       // Differences wrapped to +-180 deg; the reference's angles made
       // continuous around the estimate's for the regression.
       Eigen::VectorXd est_a = ea.row(ax).transpose(), ref_a = er.row(ax).transpose();
-      for (Eigen::Index i = 0; i < est_a.size(); ++i) ref_a[i] = est_a[i] - wrapDeg(est_a[i] - ref_a[i]);
+      for (Eigen::Index i = 0; i < est_a.size(); ++i)
+        ref_a[i] = est_a[i] - wrapDeg(est_a[i] - ref_a[i]);
       const Eigen::VectorXd d = est_a - ref_a;
       e.rmse_deg[ax] = std::sqrt(d.squaredNorm() / static_cast<double>(d.size()));
       const double mr = ref_a.mean(), me = est_a.mean();
@@ -159,7 +160,8 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
   for (std::size_t k = 1; k < ref.size(); ++k) {
     if (!ref.valid[k] || !ref.valid[k - 1]) continue;
     const double j = std::max(rotationAngle(ref.q_BR1[k], ref.q_BR1[k - 1]),
-                              rotationAngle(ref.q_BR2[k], ref.q_BR2[k - 1])) * kDegPerRad;
+                              rotationAngle(ref.q_BR2[k], ref.q_BR2[k - 1])) *
+                     kDegPerRad;
     if (j > kReferenceJumpDeg) ++best.reference_jumps;
   }
   if (!std::isfinite(best_rms)) {
@@ -167,6 +169,12 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           ref.source + " in time");
   }
   return best;
+}
+
+json::Value axesJson(const Vec3& x, const EulerSequence& euler) {
+  json::Value o = json::Value::object();
+  for (int k = 0; k < 3; ++k) o[std::string(1, static_cast<char>('x' + euler.axes[k]))] = x[k];
+  return o;
 }
 
 std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler) {
@@ -207,8 +215,8 @@ std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
   out += "| axis | RMSE deg | R^2 | OLP slope | OLP intercept deg |\n|---|---|---|---|---|\n";
   for (int k = 0; k < 3; ++k) {
     std::snprintf(buf, sizeof buf, "| %c | %.3f | %.5f | %.4f | %.3f |\n",
-                  static_cast<char>('x' + euler.axes[k]), e.rmse_deg[k], e.r2[k],
-                  e.olp_slope[k], e.olp_intercept[k]);
+                  static_cast<char>('x' + euler.axes[k]), e.rmse_deg[k], e.r2[k], e.olp_slope[k],
+                  e.olp_intercept[k]);
     out += buf;
   }
   if (e.aligned) {
@@ -217,9 +225,8 @@ std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
                   "\nMisalignments: q_S1R1 = [%.5f, %.5f, %.5f, %.5f] (%.2f deg), q_S2R2 = "
                   "[%.5f, %.5f, %.5f, %.5f] (%.2f deg); fit residual %.3f deg RMS.\n",
                   q1[0], q1[1], q1[2], q1[3],
-                  rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad, q2[0],
-                  q2[1], q2[2], q2[3],
-                  rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad,
+                  rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad, q2[0], q2[1],
+                  q2[2], q2[3], rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad,
                   e.misalignment.residual_rms_deg);
     out += buf;
   }
@@ -228,25 +235,20 @@ std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
 
 json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler) {
   json::Value v = json::Value::object();
-  auto axes = [&](const Vec3& x) {
-    json::Value o = json::Value::object();
-    for (int k = 0; k < 3; ++k) o[std::string(1, static_cast<char>('x' + euler.axes[k]))] = x[k];
-    return o;
-  };
   v["aligned"] = e.aligned;
-  v["rmse_deg"] = axes(e.rmse_deg);
+  v["rmse_deg"] = axesJson(e.rmse_deg, euler);
   json::Value& ea = v["error_angle_deg"];
   ea["rms"] = e.error_rms_deg;
   ea["median"] = e.error_median_deg;
   ea["max"] = e.error_max_deg;
-  v["r2_coefficient"] = axes(e.r2);
-  v["olp_slope"] = axes(e.olp_slope);
-  v["olp_intercept_deg"] = axes(e.olp_intercept);
+  v["r2_coefficient"] = axesJson(e.r2, euler);
+  v["olp_slope"] = axesJson(e.olp_slope, euler);
+  v["olp_intercept_deg"] = axesJson(e.olp_intercept, euler);
   v["q_S1R1"] = json::Value::quat(e.misalignment.q_S1R1);
   v["q_S2R2"] = json::Value::quat(e.misalignment.q_S2R2);
-  v["misalignment_deg"] = std::vector<double>{
-      rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
-      rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad};
+  v["misalignment_deg"] =
+      std::vector<double>{rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
+                          rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad};
   v["alignment_residual_rms_deg"] = e.misalignment.residual_rms_deg;
   v["time_shift_samples"] = e.shift;
   v["reference_samples_used"] = e.used;

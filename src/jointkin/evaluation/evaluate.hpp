@@ -34,26 +34,26 @@ Misalignment estimateMisalignment(const std::vector<Quat>& q_R1R2, const std::ve
 inline constexpr double kReferenceJumpDeg = 30.0;
 
 struct EvaluationOptions {
-  bool align = true;   ///< false: score against conj(q1) q2 of the reference as it is
-  int max_shift = 5;   ///< search estimate[t + s] against reference[t], |s| <= max_shift
+  bool align = true;  ///< false: score against conj(q1) q2 of the reference as it is
+  int max_shift = 5;  ///< search estimate[t + s] against reference[t], |s| <= max_shift
   EulerSequence euler;
 };
 
 struct Evaluation {
   Vec3 rmse_deg = Vec3::Zero();  ///< per Euler axis (sequence order)
   double error_rms_deg = 0, error_median_deg = 0, error_max_deg = 0;  ///< error angle
-  Vec3 r2 = Vec3::Zero();                               ///< coefficient of determination
+  Vec3 r2 = Vec3::Zero();                                       ///< coefficient of determination
   Vec3 olp_slope = Vec3::Zero(), olp_intercept = Vec3::Zero();  ///< ordinary least products
-  int shift = 0;                  ///< samples, estimate[t + shift] against reference[t]
-  std::size_t used = 0;           ///< reference samples in the metrics
-  std::size_t occluded = 0;       ///< skipped (NaN or not matched)
+  int shift = 0;             ///< samples, estimate[t + shift] against reference[t]
+  std::size_t used = 0;      ///< reference samples in the metrics
+  std::size_t occluded = 0;  ///< skipped (NaN or not matched)
   /// Reference samples whose body orientation jumps by more than
   /// kReferenceJumpDeg from the previous sample (tracking glitches); counted
   /// and warned about, not removed.
   std::size_t reference_jumps = 0;
   bool aligned = true;
   Misalignment misalignment;
-  std::vector<double> t, error_deg;  ///< per used sample
+  std::vector<double> t, error_deg;      ///< per used sample
   std::vector<Quat> est_S1S2, ref_S1S2;  ///< per used sample: estimate, aligned reference
 };
 
@@ -61,6 +61,9 @@ struct Evaluation {
 /// fewer than 10 samples can be matched.
 Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           const EvaluationOptions& options = {});
+
+/// {"x": v[0], "y": v[1], "z": v[2]} with the keys in the sequence's axis order.
+json::Value axesJson(const Vec3& v, const EulerSequence& euler);
 
 /// Per-sample CSV for plots: t, the Euler angles of the aligned reference and
 /// of the estimate, and the error angle [deg].

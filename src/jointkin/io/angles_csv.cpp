@@ -85,9 +85,9 @@ AnglesTable readAnglesCsv(const std::string& path) {
         throw InputError(path, n, static_cast<long>(f.size()) + 1, "truncated row");
       }
       if (!parseDouble(f[j].data(), f[j].data() + f[j].size(), v[k]) || !std::isfinite(v[k])) {
-        throw InputError(path, n, static_cast<long>(j) + 1,
-                         std::string("column '") + need[k] + "': not a finite number: '" + f[j] +
-                             "'");
+        throw InputError(
+            path, n, static_cast<long>(j) + 1,
+            std::string("column '") + need[k] + "': not a finite number: '" + f[j] + "'");
       }
     }
     table.t.push_back(v[0]);

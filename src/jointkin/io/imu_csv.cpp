@@ -14,12 +14,6 @@ namespace {
 
 const char* kCols[] = {"t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"};
 
-std::string fmt(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
 double medianStep(const std::vector<double>& t) {
   std::vector<double> d;
   for (std::size_t k = 1; k < t.size(); ++k) d.push_back(t[k] - t[k - 1]);
@@ -47,9 +41,10 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
   for (int k = 0; k < 7; ++k) {
     const auto it = std::find(names.begin(), names.end(), kCols[k]);
     if (it == names.end()) {
-      throw InputError(path, line, 0, std::string("missing column '") + kCols[k] +
-                                          "' in the header (per-sensor CSV: t, acc_x, acc_y, "
-                                          "acc_z, gyr_x, gyr_y, gyr_z)");
+      throw InputError(path, line, 0,
+                       std::string("missing column '") + kCols[k] +
+                           "' in the header (per-sensor CSV: t, acc_x, acc_y, "
+                           "acc_z, gyr_x, gyr_y, gyr_z)");
     }
     col[k] = static_cast<std::size_t>(it - names.begin());
   }
@@ -65,14 +60,15 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
     for (int k = 0; k < 7; ++k) {
       const std::string& c = f[col[k]];
       if (!parseDouble(c.data(), c.data() + c.size(), r[k]) || !std::isfinite(r[k])) {
-        throw InputError(path, line, static_cast<long>(col[k]) + 1,
-                         std::string("column '") + kCols[k] + "': not a finite number: '" + c + "'");
+        throw InputError(
+            path, line, static_cast<long>(col[k]) + 1,
+            std::string("column '") + kCols[k] + "': not a finite number: '" + c + "'");
       }
     }
     if (!imu.t.empty() && !(r[0] > imu.t.back())) {
       throw InputError(path, line, static_cast<long>(col[0]) + 1,
-                       "time is not strictly increasing: t = " + fmt(r[0]) + " s after " +
-                           fmt(imu.t.back()) + " s");
+                       "time is not strictly increasing: t = " + shortNumber(r[0]) + " s after " +
+                           shortNumber(imu.t.back()) + " s");
     }
     imu.t.push_back(r[0]);
     imu.lines.push_back(line);
@@ -114,9 +110,10 @@ PairResult pairImus(const SingleImu& a, const SingleImu& b, const PairOptions& o
       }
       if (!opt.split_at_gaps) {
         throw InputError(s.source, s.lines[k], 1,
-                         "dropout of " + std::to_string(missing) + " samples (" + fmt(d) +
-                             " s) after t = " + fmt(s.t[k - 1]) + " s; at most --max-gap " +
-                             std::to_string(opt.max_gap) + " are interpolated; use "
+                         "dropout of " + std::to_string(missing) + " samples (" + shortNumber(d) +
+                             " s) after t = " + shortNumber(s.t[k - 1]) + " s; at most --max-gap " +
+                             std::to_string(opt.max_gap) +
+                             " are interpolated; use "
                              "--split-at-gaps to write the pieces as separate trials");
       }
       long_gaps.push_back({s.t[k - 1], s.t[k]});
@@ -131,10 +128,13 @@ PairResult pairImus(const SingleImu& a, const SingleImu& b, const PairOptions& o
   // Overlap, then pieces between long gaps.
   const double t0 = std::max(a.t.front(), b2.t.front()), t1 = std::min(a.t.back(), b2.t.back());
   if (!(t1 - t0 > 20 * dt)) {
-    throw InputError(b.source, 0, 0, "the two recordings do not overlap in time (after a clock "
-                                     "offset of " + fmt(res.clock_offset_s) + " s)");
+    throw InputError(b.source, 0, 0,
+                     "the two recordings do not overlap in time (after a clock "
+                     "offset of " +
+                         shortNumber(res.clock_offset_s) + " s)");
   }
-  std::sort(long_gaps.begin(), long_gaps.end(), [](const Gap& x, const Gap& y) { return x.t0 < y.t0; });
+  std::sort(long_gaps.begin(), long_gaps.end(),
+            [](const Gap& x, const Gap& y) { return x.t0 < y.t0; });
   std::vector<std::pair<double, double>> spans;
   double s0 = t0;
   for (const auto& g : long_gaps) {

@@ -33,15 +33,15 @@ struct SingleImu {
 SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options = {});
 
 struct PairOptions {
-  double rate_hz = 0.0;        ///< common rate [Hz]; 0 = the lower of the two
-  int max_gap = 3;             ///< dropouts of at most this many samples are interpolated
-  bool split_at_gaps = false;  ///< longer dropouts split the trial instead of failing
+  double rate_hz = 0.0;         ///< common rate [Hz]; 0 = the lower of the two
+  int max_gap = 3;              ///< dropouts of at most this many samples are interpolated
+  bool split_at_gaps = false;   ///< longer dropouts split the trial instead of failing
   double clock_offset_s = 0.0;  ///< added to sensor 2's time stamps [s]
 };
 
 struct PairResult {
-  std::vector<ImuTrial> trials;  ///< one, or the pieces between long gaps
-  double clock_offset_s = 0.0;   ///< t2 + offset = t1 on the common clock
+  std::vector<ImuTrial> trials;                      ///< one, or the pieces between long gaps
+  double clock_offset_s = 0.0;                       ///< t2 + offset = t1 on the common clock
   std::size_t interpolated1 = 0, interpolated2 = 0;  ///< samples filled in
   std::vector<std::string> warnings;
 };

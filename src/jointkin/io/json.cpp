@@ -74,11 +74,21 @@ void dumpString(std::string& out, const std::string& s) {
   out += '"';
   for (char c : s) {
     switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\r':
+        out += "\\r";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(c) < 0x20) {
           char buf[8];
@@ -110,8 +120,12 @@ bool isFlatNumberArray(const std::vector<Value>& a) {
 
 void Value::dumpTo(std::string& out, int indent, int depth) const {
   switch (type_) {
-    case Type::Null: out += "null"; break;
-    case Type::Bool: out += bool_ ? "true" : "false"; break;
+    case Type::Null:
+      out += "null";
+      break;
+    case Type::Bool:
+      out += bool_ ? "true" : "false";
+      break;
     case Type::Number: {
       if (!std::isfinite(number_)) {
         out += "null";
@@ -127,7 +141,9 @@ void Value::dumpTo(std::string& out, int indent, int depth) const {
       }
       break;
     }
-    case Type::String: dumpString(out, string_); break;
+    case Type::String:
+      dumpString(out, string_);
+      break;
     case Type::Array: {
       out += '[';
       const bool flat = isFlatNumberArray(array_);
@@ -189,8 +205,8 @@ class Parser {
     throw InputError(source_, line, col, "invalid JSON: " + what);
   }
   void skipSpace() {
-    while (pos_ < s_.size() && (s_[pos_] == ' ' || s_[pos_] == '\n' || s_[pos_] == '\r' ||
-                                s_[pos_] == '\t')) {
+    while (pos_ < s_.size() &&
+           (s_[pos_] == ' ' || s_[pos_] == '\n' || s_[pos_] == '\r' || s_[pos_] == '\t')) {
       ++pos_;
     }
   }
@@ -273,11 +289,21 @@ class Parser {
         if (pos_ >= s_.size()) fail("unterminated escape");
         const char e = s_[pos_++];
         switch (e) {
-          case 'n': out += '\n'; break;
-          case 't': out += '\t'; break;
-          case 'r': out += '\r'; break;
-          case 'b': out += '\b'; break;
-          case 'f': out += '\f'; break;
+          case 'n':
+            out += '\n';
+            break;
+          case 't':
+            out += '\t';
+            break;
+          case 'r':
+            out += '\r';
+            break;
+          case 'b':
+            out += '\b';
+            break;
+          case 'f':
+            out += '\f';
+            break;
           case 'u': {
             if (pos_ + 4 > s_.size()) fail("short \\u escape");
             const unsigned code = std::stoul(s_.substr(pos_, 4), nullptr, 16);
@@ -294,7 +320,8 @@ class Parser {
             }
             break;
           }
-          default: out += e;
+          default:
+            out += e;
         }
       } else {
         out += c;

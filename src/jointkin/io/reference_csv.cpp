@@ -50,8 +50,8 @@ Reference readReferenceCsv(const std::string& path) {
       throw InputError(path, n, static_cast<long>(col[0]) + 1, "time is not strictly increasing");
     }
     const Quat q1(v[1], v[2], v[3], v[4]), q2(v[5], v[6], v[7], v[8]);
-    const bool ok = q1.coeffs().allFinite() && q2.coeffs().allFinite() && q1.norm() > 0.5 &&
-                    q2.norm() > 0.5;
+    const bool ok =
+        q1.coeffs().allFinite() && q2.coeffs().allFinite() && q1.norm() > 0.5 && q2.norm() > 0.5;
     ref.t.push_back(v[0]);
     ref.q_BR1.push_back(ok ? q1.normalized() : Quat::Identity());
     ref.q_BR2.push_back(ok ? q2.normalized() : Quat::Identity());

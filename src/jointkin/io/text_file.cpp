@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cstdint>
+#include <cstdio>
 #include <fstream>
 
 namespace jointkin {
@@ -48,6 +49,12 @@ std::vector<std::string> splitFields(const std::string& line, char sep) {
     start = end + 1;
   }
   return out;
+}
+
+std::string shortNumber(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
 }
 
 void stripBom(std::string& s) {

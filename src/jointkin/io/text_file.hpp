@@ -24,6 +24,9 @@ std::vector<std::string> splitFields(const std::string& line, char sep = ',');
 /// Removes a leading UTF-8 byte-order mark, if any.
 void stripBom(std::string& s);
 
+/// A number for messages: 6 significant digits ("%.6g").
+std::string shortNumber(double v);
+
 /// Parses a whole cell as a double. Returns false when it is not a number
 /// (empty, trailing text, ...). NaN and inf parse and are returned as such.
 bool parseDouble(const char* begin, const char* end, double& out);

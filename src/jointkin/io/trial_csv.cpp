@@ -21,9 +21,8 @@ namespace {
 
 constexpr int kNumColumns = 13;
 
-using TrialReader =
-    io::CSVReader<kNumColumns, io::trim_chars<' ', '\t'>, io::no_quote_escape<','>,
-                  io::throw_on_overflow, io::single_and_empty_line_comment<'#'>>;
+using TrialReader = io::CSVReader<kNumColumns, io::trim_chars<' ', '\t'>, io::no_quote_escape<','>,
+                                  io::throw_on_overflow, io::single_and_empty_line_comment<'#'>>;
 
 /// The header as the file has it: the first line that is not a comment or blank.
 struct HeaderScan {
@@ -40,18 +39,12 @@ HeaderScan scanHeader(const std::string& path) {
   return h;
 }
 
-std::string fmt(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
 }  // namespace
 
 const std::vector<std::string>& trialColumns() {
-  static const std::vector<std::string> cols = {
-      "t",      "acc1_x", "acc1_y", "acc1_z", "gyr1_x", "gyr1_y", "gyr1_z",
-      "acc2_x", "acc2_y", "acc2_z", "gyr2_x", "gyr2_y", "gyr2_z"};
+  static const std::vector<std::string> cols = {"t",      "acc1_x", "acc1_y", "acc1_z", "gyr1_x",
+                                                "gyr1_y", "gyr1_z", "acc2_x", "acc2_y", "acc2_z",
+                                                "gyr2_x", "gyr2_y", "gyr2_z"};
   return cols;
 }
 
@@ -103,9 +96,10 @@ std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const st
       throw InputError(path, line, 0, "missing column '" + cols[k] + "' in the header");
     }
     if (std::count(names.begin(), names.end(), cols[k]) > 1) {
-      throw InputError(path, line,
-                       static_cast<long>(std::find(it + 1, names.end(), cols[k]) - names.begin()) + 1,
-                       "column '" + cols[k] + "' appears twice in the header");
+      throw InputError(
+          path, line,
+          static_cast<long>(std::find(it + 1, names.end(), cols[k]) - names.begin()) + 1,
+          "column '" + cols[k] + "' appears twice in the header");
     }
     file_col[k] = static_cast<long>(it - names.begin()) + 1;
   }
@@ -114,9 +108,9 @@ std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const st
 
 void checkRowWidth(std::size_t have, std::size_t want, const std::string& path, long line) {
   if (have < want) {
-    throw InputError(path, line, static_cast<long>(have) + 1,
-                     "truncated row: " + std::to_string(have) + " of " + std::to_string(want) +
-                         " columns");
+    throw InputError(
+        path, line, static_cast<long>(have) + 1,
+        "truncated row: " + std::to_string(have) + " of " + std::to_string(want) + " columns");
   }
   if (have > want) {
     throw InputError(path, line, static_cast<long>(want) + 1,
@@ -158,7 +152,8 @@ bool TrialStreamReader::next(TrialRow& row) {
     checkRowWidth(f.size(), names_.size(), name_, line_);
     double v[kNumColumns];
     for (int k = 0; k < kNumColumns; ++k) {
-      const std::string& cell = f[static_cast<std::size_t>(file_col_[static_cast<std::size_t>(k)] - 1)];
+      const std::string& cell =
+          f[static_cast<std::size_t>(file_col_[static_cast<std::size_t>(k)] - 1)];
       v[k] = parseTrialCell(cell.data(), cell.data() + cell.size(), k, name_, line_,
                             file_col_[static_cast<std::size_t>(k)]);
     }
@@ -187,8 +182,9 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
   const HeaderScan header = scanHeader(path);
   if (header.line == 0) {
     std::fclose(file);
-    throw InputError(path, 0, 0, "empty file: no header and no data (expected a header line "
-                                 "with t, acc1_x, ..., gyr2_z)");
+    throw InputError(path, 0, 0,
+                     "empty file: no header and no data (expected a header line "
+                     "with t, acc1_x, ..., gyr2_z)");
   }
   // 1-based file column of each required field, for messages.
   std::vector<long> file_col;
@@ -219,8 +215,8 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
                        "gyr1_y", "gyr1_z", "acc2_x", "acc2_y", "acc2_z", "gyr2_x", "gyr2_y",
                        "gyr2_z");
     char* cell[kNumColumns];
-    while (reader.read_row(cell[0], cell[1], cell[2], cell[3], cell[4], cell[5], cell[6],
-                           cell[7], cell[8], cell[9], cell[10], cell[11], cell[12])) {
+    while (reader.read_row(cell[0], cell[1], cell[2], cell[3], cell[4], cell[5], cell[6], cell[7],
+                           cell[8], cell[9], cell[10], cell[11], cell[12])) {
       const long line = static_cast<long>(reader.get_file_line());
       for (int k = 0; k < kNumColumns; ++k) {
         const char* b = cell[k];
@@ -236,9 +232,9 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
                      "truncated row: " + std::to_string(have) + " of " +
                          std::to_string(header.names.size()) + " columns");
   } catch (const io::error::too_many_columns& e) {
-    throw InputError(path, e.file_line, static_cast<long>(header.names.size()) + 1,
-                     "row has more columns than the header (" +
-                         std::to_string(header.names.size()) + ")");
+    throw InputError(
+        path, e.file_line, static_cast<long>(header.names.size()) + 1,
+        "row has more columns than the header (" + std::to_string(header.names.size()) + ")");
   } catch (const io::error::header_missing&) {
     throw InputError(path, 0, 0, "empty file: no header");
   } catch (const io::error::line_length_limit_exceeded& e) {
@@ -308,8 +304,8 @@ void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
   for (std::size_t i = 1; i < n; ++i) {
     if (!(trial.t[i] > trial.t[i - 1])) {
       throw InputError(path, lineOf(i), time_column,
-                       "time is not strictly increasing: t = " + fmt(trial.t[i]) +
-                           " s after t = " + fmt(trial.t[i - 1]) + " s (line " +
+                       "time is not strictly increasing: t = " + shortNumber(trial.t[i]) +
+                           " s after t = " + shortNumber(trial.t[i - 1]) + " s (line " +
                            std::to_string(lineOf(i - 1)) + ")");
     }
   }
@@ -337,21 +333,22 @@ void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
     if (std::abs(step - dt) <= options.time_tolerance * dt) continue;
     ++bad;
     if (options.resample) continue;
-    const std::string where = " between t = " + fmt(trial.t[i - 1]) + " s (line " +
-                              std::to_string(lineOf(i - 1)) + ") and t = " + fmt(trial.t[i]) +
-                              " s";
+    const std::string where = " between t = " + shortNumber(trial.t[i - 1]) + " s (line " +
+                              std::to_string(lineOf(i - 1)) +
+                              ") and t = " + shortNumber(trial.t[i]) + " s";
     if (step > dt) {
       const long missing = std::lround(step / dt) - 1;
       throw InputError(path, lineOf(i), time_column,
-                       "gap in time of " + fmt(step) + " s (about " +
+                       "gap in time of " + shortNumber(step) + " s (about " +
                            std::to_string(std::max(1L, missing)) + " samples missing at " +
-                           fmt(trial.rate_hz) + " Hz)" + where +
+                           shortNumber(trial.rate_hz) + " Hz)" + where +
                            "; use --resample to interpolate");
     }
     throw InputError(path, lineOf(i), time_column,
-                     "irregular sampling: time step " + fmt(step) + " s against the trial's " +
-                         fmt(dt) + " s" + where + " (tolerance " +
-                         fmt(100 * options.time_tolerance) + " %); use --resample to interpolate");
+                     "irregular sampling: time step " + shortNumber(step) +
+                         " s against the trial's " + shortNumber(dt) + " s" + where +
+                         " (tolerance " + shortNumber(100 * options.time_tolerance) +
+                         " %); use --resample to interpolate");
   }
   if (info) info->resampled_gaps = bad;
   if (options.resample && bad > 0) resampleUniform(trial, dt);

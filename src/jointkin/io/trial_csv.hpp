@@ -10,7 +10,6 @@
 #include <vector>
 
 #include "jointkin/math/quaternion.hpp"
-
 #include "jointkin/model/imu_trial.hpp"
 
 namespace jointkin {
@@ -44,7 +43,7 @@ const std::vector<std::string>& trialColumns();
 /// What the reader noticed without failing (e.g. the number of samples
 /// filled in by resampling).
 struct TrialReadInfo {
-  std::size_t resampled_gaps = 0;   ///< time steps outside tolerance that were resampled
+  std::size_t resampled_gaps = 0;  ///< time steps outside tolerance that were resampled
   std::size_t comment_lines = 0;
 };
 
@@ -70,8 +69,8 @@ void checkRowWidth(std::size_t have, std::size_t want, const std::string& path, 
 
 /// One cell of a trial row (column k of trialColumns()), checked: a finite
 /// number. Throws InputError naming path, line and column.
-double parseTrialCell(const char* begin, const char* end, int k, const std::string& path,
-                      long line, long column);
+double parseTrialCell(const char* begin, const char* end, int k, const std::string& path, long line,
+                      long column);
 
 /// One row of a trial, in SI units.
 struct TrialRow {
@@ -105,7 +104,6 @@ class TrialStreamReader {
 /// of sample k (for messages; may be empty). With options.resample, resamples
 /// instead of failing on gaps. Shared by all readers.
 void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
-                    const TrialReadOptions& options, TrialReadInfo* info,
-                    long time_column = 1);
+                    const TrialReadOptions& options, TrialReadInfo* info, long time_column = 1);
 
 }  // namespace jointkin

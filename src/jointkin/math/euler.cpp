@@ -22,9 +22,9 @@ EulerSequence EulerSequence::parse(const std::string& name) {
       return seq;
     }
   }
-  throw InputError("--euler", 0, 0,
-                   "unknown Euler sequence '" + name +
-                       "' (use one of xyz, xzy, yxz, yzx, zxy, zyx)");
+  throw InputError(
+      "--euler", 0, 0,
+      "unknown Euler sequence '" + name + "' (use one of xyz, xzy, yxz, yzx, zxy, zyx)");
 }
 
 std::string EulerSequence::name() const {

@@ -11,11 +11,11 @@ namespace jointkin {
 /// segment (S1, e.g. thigh), sensor 2 on the distal one (S2, e.g. shank).
 /// Column k of each 3xN matrix is sample k, in that sensor's own frame.
 struct ImuTrial {
-  std::string source;          ///< file name, for messages
-  std::vector<double> t;       ///< time [s], strictly increasing, uniform
+  std::string source;           ///< file name, for messages
+  std::vector<double> t;        ///< time [s], strictly increasing, uniform
   Eigen::Matrix3Xd acc1, gyr1;  ///< S1 specific force [m/s^2], angular rate [rad/s]
   Eigen::Matrix3Xd acc2, gyr2;  ///< S2 specific force [m/s^2], angular rate [rad/s]
-  double rate_hz = 0.0;        ///< sampling rate [Hz] (from the median time step)
+  double rate_hz = 0.0;         ///< sampling rate [Hz] (from the median time step)
 
   std::size_t size() const { return t.size(); }
   double dt() const { return 1.0 / rate_hz; }

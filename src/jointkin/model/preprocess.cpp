@@ -129,7 +129,8 @@ Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt) {
   }
   const double k5 = 1.0 / (12.0 * dt);
   for (Eigen::Index k = 2; k + 2 < n; ++k) {
-    dw.col(k) = (gyr.col(k - 2) - 8.0 * gyr.col(k - 1) + 8.0 * gyr.col(k + 1) - gyr.col(k + 2)) * k5;
+    dw.col(k) =
+        (gyr.col(k - 2) - 8.0 * gyr.col(k - 1) + 8.0 * gyr.col(k + 1) - gyr.col(k + 2)) * k5;
   }
   const double k3 = 0.5 / dt;
   if (n >= 3) {
@@ -200,7 +201,8 @@ std::vector<std::string> unitWarnings(const ImuTrial& trial,
   for (int s = 1; s <= 2; ++s) {
     const Eigen::Matrix3Xd& g = s == 1 ? trial.gyr1 : trial.gyr2;
     std::vector<double> norms(static_cast<std::size_t>(g.cols()));
-    for (Eigen::Index i = 0; i < g.cols(); ++i) norms[static_cast<std::size_t>(i)] = g.col(i).norm();
+    for (Eigen::Index i = 0; i < g.cols(); ++i)
+      norms[static_cast<std::size_t>(i)] = g.col(i).norm();
     if (norms.empty()) continue;
     const std::size_t k = norms.size() * 99 / 100;
     std::nth_element(norms.begin(), norms.begin() + static_cast<long>(k), norms.end());

@@ -13,11 +13,11 @@ namespace jointkin {
 
 /// Thresholds for "both sensors are still".
 struct StillOptions {
-  double window_s = 0.25;        ///< moving window length [s]
-  double gyr_std_max = 0.035;    ///< max per-axis gyro std in the window [rad/s]
-  double gyr_mean_max = 0.15;    ///< max |mean gyro| in the window [rad/s] (bias included)
-  double acc_std_max = 0.25;     ///< max per-axis accelerometer std in the window [m/s^2]
-  double min_duration_s = 0.5;   ///< shorter still stretches are not reported [s]
+  double window_s = 0.25;            ///< moving window length [s]
+  double gyr_std_max = 0.035;        ///< max per-axis gyro std in the window [rad/s]
+  double gyr_mean_max = 0.15;        ///< max |mean gyro| in the window [rad/s] (bias included)
+  double acc_std_max = 0.25;         ///< max per-axis accelerometer std in the window [m/s^2]
+  double min_duration_s = 0.5;       ///< shorter still stretches are not reported [s]
   double initial_start_max_s = 0.5;  ///< the initial still period must begin by then [s]
 };
 
@@ -70,7 +70,7 @@ struct PreparedTrial {
   Vec3 gyr_bias1 = Vec3::Zero(), gyr_bias2 = Vec3::Zero();  ///< removed bias [rad/s]
   double gyr_noise1 = 0.0, gyr_noise2 = 0.0;  ///< white gyro noise std, mean over axes [rad/s]
   double acc_noise1 = 0.0, acc_noise2 = 0.0;  ///< accelerometer noise std [m/s^2]
-  bool from_still = false;  ///< bias and noise come from a still period
+  bool from_still = false;                    ///< bias and noise come from a still period
 };
 
 /// Used when the trial has no still start.
@@ -86,6 +86,7 @@ PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats
 Eigen::Matrix3Xd lowpassZeroPhase(const Eigen::Matrix3Xd& x, double cutoff_hz, double rate_hz);
 
 /// Unit sanity checks; each warning names the option to use.
-std::vector<std::string> unitWarnings(const ImuTrial& trial, const std::optional<StillStats>& still);
+std::vector<std::string> unitWarnings(const ImuTrial& trial,
+                                      const std::optional<StillStats>& still);
 
 }  // namespace jointkin

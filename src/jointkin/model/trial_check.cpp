@@ -4,8 +4,8 @@
 
 namespace jointkin {
 
-TrialCheck checkTrial(const ImuTrial& trial, double static_seconds,
-                      const TrialReadInfo& read_info, const StillOptions& opt) {
+TrialCheck checkTrial(const ImuTrial& trial, double static_seconds, const TrialReadInfo& read_info,
+                      const StillOptions& opt) {
   TrialCheck c;
   c.still_periods = findStillPeriods(trial, opt);
   c.initial = initialStill(trial, static_seconds, opt);
@@ -23,9 +23,9 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds,
     c.warnings.emplace_back(buf);
   }
   if (read_info.resampled_gaps > 0) {
-    c.warnings.push_back("resampled onto a uniform grid: " +
-                         std::to_string(read_info.resampled_gaps) +
-                         " time steps were outside the tolerance");
+    c.warnings.push_back(
+        "resampled onto a uniform grid: " + std::to_string(read_info.resampled_gaps) +
+        " time steps were outside the tolerance");
   }
   return c;
 }

@@ -31,7 +31,7 @@ struct Step {
 class GaitMotion : public Motion {
  public:
   explicit GaitMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
-    sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);   // lateral thigh, mid-distance
+    sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);    // lateral thigh, mid-distance
     sensor2_from_jc_seg2 = Vec3(0.02, 0.055, -0.14);  // latero-cranial shank
     std::mt19937_64 rng(p.seed * 7919ULL + 17ULL);
     std::uniform_real_distribution<double> U(0.0, 1.0);
@@ -173,8 +173,8 @@ class ArbitraryMotion : public Motion {
     auto u = [&](double a, double b) { return a + (b - a) * U(rng); };
     auto sines = [&](double amp_max, double f_max) {
       std::vector<Sine> s(3);
-      for (auto& c : s) c = {amp_max / 3.0 * u(0.5, 1.0), 2.0 * kPi * u(0.08, f_max) * p.speed,
-                             u(-kPi, kPi)};
+      for (auto& c : s)
+        c = {amp_max / 3.0 * u(0.5, 1.0), 2.0 * kPi * u(0.08, f_max) * p.speed, u(-kPi, kPi)};
       return s;
     };
     drift_ = u(-0.3, 0.3);
@@ -193,12 +193,12 @@ class ArbitraryMotion : public Motion {
     const Jet2 e = smoothstep(tm / 1.5);
     auto eval = [&](const std::vector<Sine>& s) {
       Jet2 v(0.0);
-      for (const auto& c : s) v += c.amp * (sin(c.omega * tm + Jet2(c.phase)) - Jet2(std::sin(c.phase)));
+      for (const auto& c : s)
+        v += c.amp * (sin(c.omega * tm + Jet2(c.phase)) - Jet2(std::sin(c.phase)));
       return e * v;
     };
-    std::vector<ElementaryRotation> chain = {{kZ, eval(seg1_[0]) + drift_ * e * tm},
-                                             {kY, eval(seg1_[1])},
-                                             {kX, eval(seg1_[2])}};
+    std::vector<ElementaryRotation> chain = {
+        {kZ, eval(seg1_[0]) + drift_ * e * tm}, {kY, eval(seg1_[1])}, {kX, eval(seg1_[2])}};
     MotionState s;
     s.seg1 = evalChain(chain);
     chain.push_back({kX, eval(seg2_[0])});
@@ -230,7 +230,8 @@ std::unique_ptr<Motion> makeMotion(const std::string& name, const MotionParams& 
   if (name == "gait") return std::make_unique<GaitMotion>(params);
   if (name == "robot") return std::make_unique<RobotMotion>(params);
   if (name == "arbitrary") return std::make_unique<ArbitraryMotion>(params);
-  throw InputError("--motion", 0, 0, "unknown motion '" + name + "' (use gait, robot or arbitrary)");
+  throw InputError("--motion", 0, 0,
+                   "unknown motion '" + name + "' (use gait, robot or arbitrary)");
 }
 
 }  // namespace jointkin::sim

@@ -15,8 +15,8 @@
 namespace jointkin::sim {
 
 struct MotionState {
-  ChainKinematics seg1;  ///< R_G_seg1, body rate and acceleration of segment 1
-  ChainKinematics seg2;  ///< the same for segment 2
+  ChainKinematics seg1;        ///< R_G_seg1, body rate and acceleration of segment 1
+  ChainKinematics seg2;        ///< the same for segment 2
   Vec3 a_jc_G = Vec3::Zero();  ///< joint-centre acceleration in G [m/s^2] (gravity excluded)
 };
 

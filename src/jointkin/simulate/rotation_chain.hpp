@@ -17,7 +17,7 @@
 namespace jointkin::sim {
 
 struct ElementaryRotation {
-  Vec3 axis;  ///< unit axis in the frame before this rotation
+  Vec3 axis;   ///< unit axis in the frame before this rotation
   Jet2 angle;  ///< [rad] with its time derivatives
 };
 

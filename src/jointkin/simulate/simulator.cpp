@@ -29,8 +29,8 @@ SensorGrade SensorGrade::named(const std::string& name) {
     g.acc_bias = 0.1;
     return g;
   }
-  throw InputError("--grade", 0, 0, "unknown sensor grade '" + name +
-                                        "' (use ideal, good or consumer)");
+  throw InputError("--grade", 0, 0,
+                   "unknown sensor grade '" + name + "' (use ideal, good or consumer)");
 }
 
 namespace {

@@ -35,9 +35,9 @@ struct SimulationOptions {
   double duration_s = 60.0;     ///< [s]
   double rate_hz = 100.0;       ///< [Hz]
   unsigned long long seed = 1;
-  double static_s = 5.0;        ///< still start [s]
-  double speed = 1.0;           ///< motion speed factor
-  int dof = 0;                  ///< joint DoF 1..3 (1 = hinge); 0 = the motion's default
+  double static_s = 5.0;  ///< still start [s]
+  double speed = 1.0;     ///< motion speed factor
+  int dof = 0;            ///< joint DoF 1..3 (1 = hinge); 0 = the motion's default
   SensorGrade grade = SensorGrade::named("good");
   std::string grade_name = "good";
   double misalignment_deg = 3.0;  ///< angle of the reference-body misalignments [deg]
@@ -45,14 +45,14 @@ struct SimulationOptions {
 
 struct Simulation {
   SimulationOptions options;
-  ImuTrial trial;                    ///< what the sensors measure
-  std::vector<Quat> q_GS1, q_GS2;    ///< true sensor orientations in G
-  std::vector<Quat> q_BR1, q_BR2;    ///< reference bodies in the base frame B
+  ImuTrial trial;                             ///< what the sensors measure
+  std::vector<Quat> q_GS1, q_GS2;             ///< true sensor orientations in G
+  std::vector<Quat> q_BR1, q_BR2;             ///< reference bodies in the base frame B
   Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();  ///< sensor -> joint centre [m], sensor frames
-  Quat q_S1R1, q_S2R2, q_BG;         ///< constant misalignments of the reference
-  Vec3 gyr_bias1_start, gyr_bias2_start;  ///< gyro bias at t = 0 [rad/s]
-  Vec3 gyr_bias1_end, gyr_bias2_end;      ///< gyro bias at the end [rad/s]
-  Vec3 acc_bias1, acc_bias2;              ///< accelerometer biases [m/s^2]
+  Quat q_S1R1, q_S2R2, q_BG;                  ///< constant misalignments of the reference
+  Vec3 gyr_bias1_start, gyr_bias2_start;      ///< gyro bias at t = 0 [rad/s]
+  Vec3 gyr_bias1_end, gyr_bias2_end;          ///< gyro bias at the end [rad/s]
+  Vec3 acc_bias1, acc_bias2;                  ///< accelerometer biases [m/s^2]
 
   /// The true joint orientation q_S1S2 = q_GS1* q_GS2 at sample k.
   Quat q_S1S2(std::size_t k) const { return q_GS1[k].conjugate() * q_GS2[k]; }
