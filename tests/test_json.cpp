@@ -26,6 +26,16 @@ TEST(Json, DumpParseRoundTrip) {
   EXPECT_EQ(back.members().front().first, "name");
 }
 
+TEST(Json, MergeCopiesMembersInOrderAndOverwrites) {
+  json::Value a = json::Value::object(), b = json::Value::object();
+  a["x"] = 1;
+  a["y"] = 2;
+  b["y"] = 3;
+  b["z"] = 4;
+  a.merge(b);
+  EXPECT_EQ(a.dump(-1), "{\"x\":1,\"y\":3,\"z\":4}");
+}
+
 TEST(Json, NonFiniteIsNull) {
   json::Value v = json::Value::object();
   v["bad"] = std::nan("");

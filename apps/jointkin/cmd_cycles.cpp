@@ -46,8 +46,7 @@ Runner addCyclesCommand(CLI::App& app) {
         s.max_sigma_deg[0], s.max_sigma_deg[1], s.max_sigma_deg[2]);
     json::Value v = json::Value::object();
     v["input"] = o->angles;
-    const json::Value cj = cyclesJson(s, table.euler);
-    for (const auto& kv : cj.members()) v[kv.first] = kv.second;
+    v.merge(cyclesJson(s, table.euler));
     writeFileAtomically(o->out, v.dump(1) + "\n");
     return 0;
   };

@@ -98,10 +98,8 @@ Runner addEvaluateCommand(CLI::App& app) {
     json::Value v = json::Value::object();
     v["input"] = o->angles;
     v["samples"] = table.t.size();
-    const json::Value metrics =
-        runEvaluation(table, o->ref, o->e, o->plot,
-                      std::filesystem::path(o->angles).stem().string(), o->markdown);
-    for (const auto& kv : metrics.members()) v[kv.first] = kv.second;
+    v.merge(runEvaluation(table, o->ref, o->e, o->plot,
+                          std::filesystem::path(o->angles).stem().string(), o->markdown));
     writeFileAtomically(o->report, v.dump(2) + "\n");
     return 0;
   };

@@ -69,8 +69,7 @@ Runner addJointCenterCommand(CLI::App& app) {
     v["input"] = trial.source;
     v["samples"] = trial.size();
     v["rate_hz"] = trial.rate_hz;
-    const json::Value jc = jointCenterJson(r);
-    for (const auto& kv : jc.members()) v[kv.first] = kv.second;
+    v.merge(jointCenterJson(r));
     writeFileAtomically(o->out, v.dump(2) + "\n");
     return 0;
   };

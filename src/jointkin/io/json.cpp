@@ -34,6 +34,11 @@ const Value& Value::at(const std::string& key) const {
   return *v;
 }
 
+Value& Value::merge(const Value& other) {
+  for (const auto& kv : other.members()) (*this)[kv.first] = kv.second;
+  return *this;
+}
+
 Value& Value::push(Value v) {
   if (type_ == Type::Null) type_ = Type::Array;
   if (type_ != Type::Array) throw Error("json: not an array");

@@ -73,6 +73,10 @@ class Value {
   /// Object lookup that throws Error naming the key when missing.
   const Value& at(const std::string& key) const;
 
+  /// Copies every member of the object `other` into this object (same keys
+  /// are overwritten); returns *this.
+  Value& merge(const Value& other);
+
   /// Array append (turns null into an array).
   Value& push(Value v);
   const std::vector<Value>& items() const { return array_; }

@@ -98,6 +98,13 @@ StillStats stillStats(const ImuTrial& trial, std::size_t begin, std::size_t end)
 
 std::optional<StillStats> initialStill(const ImuTrial& trial, double static_seconds,
                                        const StillOptions& opt) {
+  if (static_seconds > 0.0 || trial.size() < 2) return initialStill(trial, {}, static_seconds, opt);
+  return initialStill(trial, findStillPeriods(trial, opt), static_seconds, opt);
+}
+
+std::optional<StillStats> initialStill(const ImuTrial& trial,
+                                       const std::vector<StillPeriod>& periods,
+                                       double static_seconds, const StillOptions& opt) {
   if (trial.size() < 2) return std::nullopt;
   if (static_seconds > 0.0) {
     std::size_t end = 0;
@@ -105,7 +112,6 @@ std::optional<StillStats> initialStill(const ImuTrial& trial, double static_seco
     if (end < 2) return std::nullopt;
     return stillStats(trial, 0, end);
   }
-  const auto periods = findStillPeriods(trial, opt);
   if (periods.empty() || periods.front().t_begin > trial.t.front() + opt.initial_start_max_s) {
     return std::nullopt;
   }

@@ -56,6 +56,10 @@ StillStats stillStats(const ImuTrial& trial, std::size_t begin, std::size_t end)
 /// opt.initial_start_max_s of the start. nullopt when there is none.
 std::optional<StillStats> initialStill(const ImuTrial& trial, double static_seconds = 0.0,
                                        const StillOptions& opt = {});
+/// The same from still periods already found by findStillPeriods(trial, opt).
+std::optional<StillStats> initialStill(const ImuTrial& trial,
+                                       const std::vector<StillPeriod>& periods,
+                                       double static_seconds, const StillOptions& opt);
 
 /// Angular acceleration by the 5-point central difference
 ///   dw[k] = (w[k-2] - 8 w[k-1] + 8 w[k+1] - w[k+2]) / (12 dt),

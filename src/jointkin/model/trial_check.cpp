@@ -8,7 +8,7 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds, const TrialR
                       const StillOptions& opt) {
   TrialCheck c;
   c.still_periods = findStillPeriods(trial, opt);
-  c.initial = initialStill(trial, static_seconds, opt);
+  c.initial = initialStill(trial, c.still_periods, static_seconds, opt);
   c.warnings = unitWarnings(trial, c.initial);
   if (!c.initial) {
     c.warnings.push_back(
