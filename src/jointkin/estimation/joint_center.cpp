@@ -126,8 +126,9 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
     excitation[i] = std::min(K1[i].norm(), K2[i].norm());
   }
   std::vector<double> sorted = excitation;
-  std::sort(sorted.begin(), sorted.end());
-  const double p75 = sorted.empty() ? 0.0 : sorted[sorted.size() * 3 / 4];
+  const auto q75 = sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() * 3 / 4);
+  if (!sorted.empty()) std::nth_element(sorted.begin(), q75, sorted.end());
+  const double p75 = sorted.empty() ? 0.0 : *q75;
   constexpr double kExcitationFloor = 0.2;  // [rad/s^2]
   const double threshold = std::max(kExcitationFloor, 0.25 * p75);
   std::vector<std::size_t> candidates;

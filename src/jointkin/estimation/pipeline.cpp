@@ -59,6 +59,9 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.buffered = cal.buffered;
   res.filter_downweighted = sf.downweighted();
   res.filter_mean_nis = sf.meanNis();
+  res.q_GS1.reserve(rows.size());
+  res.q_GS2.reserve(rows.size());
+  res.sigma_rel.reserve(rows.size());
   for (const auto& r : rows) {
     res.q_GS1.push_back(r.q_GS1);
     res.q_GS2.push_back(r.q_GS2);

@@ -56,6 +56,7 @@ std::vector<StillPeriod> findStillPeriods(const ImuTrial& trial, const StillOpti
   // still[k]: the window [k, k+w) is still; a sample is still when any
   // window containing it is.
   std::vector<char> sample_still(static_cast<std::size_t>(n), 0);
+  Eigen::Index covered = 0;  // samples [0, covered) are already marked
   for (Eigen::Index k = 0; k + w <= n; ++k) {
     const bool still = pg1.stddev(k, k + w).maxCoeff() < opt.gyr_std_max &&
                        pg2.stddev(k, k + w).maxCoeff() < opt.gyr_std_max &&
@@ -63,7 +64,10 @@ std::vector<StillPeriod> findStillPeriods(const ImuTrial& trial, const StillOpti
                        pg2.mean(k, k + w).norm() < opt.gyr_mean_max &&
                        pa1.stddev(k, k + w).maxCoeff() < opt.acc_std_max &&
                        pa2.stddev(k, k + w).maxCoeff() < opt.acc_std_max;
-    if (still) std::fill(sample_still.begin() + k, sample_still.begin() + k + w, 1);
+    if (still) {
+      std::fill(sample_still.begin() + std::max(k, covered), sample_still.begin() + k + w, 1);
+      covered = k + w;
+    }
   }
   std::size_t i = 0;
   const auto un = static_cast<std::size_t>(n);
