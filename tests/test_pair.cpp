@@ -95,6 +95,27 @@ TEST(Pair, LongDropoutNamesTheLineOrSplits) {
   EXPECT_EQ(p.trials[1].size(), s.trial.size() - 1010);
 }
 
+// The case end to end: sensor 2 at twice the rate, on a clock
+// 700.25 s ahead (no overlap: the offset must be estimated), with a
+// 2-sample dropout. Paired at 100 Hz after the estimated offset.
+TEST(PairCli, EstimatedOffsetDropoutAndDifferentRates) {
+  test::TempDir d;
+  const auto s = sim::simulate(test::simOptions("gait", 60, "good", 31, 200.0));
+  writeSensor(s.trial, 1, d.file("a.csv"), 2);                        // 100 Hz
+  writeSensor(s.trial, 2, d.file("b.csv"), 1, 700.25, {3001, 3002});  // 200 Hz
+  const auto r =
+      test::runJointkin("pair --imu1 '" + d.file("a.csv") + "' --imu2 '" + d.file("b.csv") +
+                        "' -o '" + d.file("p.csv") + "' --report '" + d.file("p.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json::Value rep = json::parse(test::readText(d.file("p.json")));
+  EXPECT_NEAR(rep["clock_offset_s"].asNumber(), -700.25, 0.004);
+  EXPECT_TRUE(rep["clock_offset_estimate"]["applied"].asBool());
+  EXPECT_EQ(rep["interpolated_samples2"].asNumber(), 2.0);
+  EXPECT_NEAR(rep["rate_hz"].asNumber(), 100.0, 1e-6);
+  EXPECT_NE(r.err.find("clock offset estimate -700.2"), std::string::npos) << r.err;
+  EXPECT_GT(readTrialCsv(d.file("p.csv")).size(), 5900u);
+}
+
 TEST(PairCli, SameAnglesAsTheWideCsvAndClearErrors) {
   test::TempDir d;
   const std::string wide = test::sourcePath("sample_data/sim_gait.csv");

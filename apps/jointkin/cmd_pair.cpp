@@ -26,27 +26,19 @@ Runner addPairCommand(CLI::App& app) {
   cmd->add_option("-o,--output", o->out,
                   "Trial CSV to write; with --split-at-gaps NAME_part1.csv, NAME_part2.csv, ...")
       ->required();
-  cmd->add_option("--acc-unit", o->in.acc_unit, "Accelerometer unit in the files: m/s2 or g")
-      ->capture_default_str();
-  cmd->add_option("--gyr-unit", o->in.gyr_unit, "Gyroscope unit in the files: rad/s or deg/s")
-      ->capture_default_str();
+  addUnitOptions(cmd, o->in);
   addPairOptions(cmd, o->in.pair);
   cmd->add_flag("--split-at-gaps", o->in.pair.split_at_gaps,
                 "Write the pieces between long dropouts as separate trials instead of failing");
   cmd->add_option("--report", o->report, "JSON with the clock offset and the dropouts");
   return [o]() {
     const TrialReadOptions ro = o->in.readOptions();
-    const PairResult pr =
-        pairImus(readImuCsv(o->in.imu1, ro), readImuCsv(o->in.imu2, ro), o->in.pair);
-    for (const auto& w : pr.warnings) spdlog::warn("{}", w);
+    const PairResult pr = pairFiles(o->in.imu1, o->in.imu2, ro, o->in.pair);
     namespace fs = std::filesystem;
     json::Value rep = json::Value::object();
     rep["imu1"] = o->in.imu1;
     rep["imu2"] = o->in.imu2;
-    rep["clock_offset_s"] = pr.clock_offset_s;
-    rep["interpolated_samples1"] = pr.interpolated1;
-    rep["interpolated_samples2"] = pr.interpolated2;
-    rep["rate_hz"] = pr.trials.front().rate_hz;
+    rep.merge(pairJson(pr));
     json::Value& files = rep["trials"] = json::Value::array();
     for (std::size_t i = 0; i < pr.trials.size(); ++i) {
       const fs::path p(o->out);
@@ -60,9 +52,6 @@ Runner addPairCommand(CLI::App& app) {
       spdlog::info("wrote {} ({} samples at {:.4g} Hz)", path, pr.trials[i].size(),
                    pr.trials[i].rate_hz);
     }
-    rep["warnings"] = pr.warnings;
-    spdlog::info("clock offset {:.4f} s; interpolated {} + {} samples", pr.clock_offset_s,
-                 pr.interpolated1, pr.interpolated2);
     if (!o->report.empty()) writeFileAtomically(o->report, rep.dump(2) + "\n");
     return 0;
   };

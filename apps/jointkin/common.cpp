@@ -2,7 +2,12 @@
 
 #include <spdlog/spdlog.h>
 
+#include <cmath>
+#include <map>
+
 #include "jointkin/error.hpp"
+#include "jointkin/estimation/clock_offset.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin::cli {
 
@@ -14,10 +19,7 @@ void TrialInput::addOptions(CLI::App* app, bool trial_required) {
                   "Instead of TRIAL: sensor 1's own CSV (t, acc_x..., gyr_x...; proximal)");
   app->add_option("--imu2", imu2, "Instead of TRIAL: sensor 2's own CSV (distal)");
   addPairOptions(app, pair);
-  app->add_option("--acc-unit", acc_unit, "Accelerometer unit in the file: m/s2 or g")
-      ->capture_default_str();
-  app->add_option("--gyr-unit", gyr_unit, "Gyroscope unit in the file: rad/s or deg/s")
-      ->capture_default_str();
+  addUnitOptions(app, *this);
   app->add_flag("--resample", resample,
                 "Interpolate gaps and irregular steps onto a uniform grid instead of failing");
   app->add_option("--time-tolerance", time_tolerance,
@@ -32,23 +34,104 @@ void TrialInput::addOptions(CLI::App* app, bool trial_required) {
 
 TrialReadOptions TrialInput::readOptions() const {
   TrialReadOptions opt;
-  opt.acc_unit = parseAccUnit(acc_unit);
-  opt.gyr_unit = parseGyrUnit(gyr_unit);
+  opt.acc_unit_given = !acc_unit.empty();
+  opt.gyr_unit_given = !gyr_unit.empty();
+  if (opt.acc_unit_given) opt.acc_unit = parseAccUnit(acc_unit);
+  if (opt.gyr_unit_given) opt.gyr_unit = parseGyrUnit(gyr_unit);
   opt.resample = resample;
   opt.time_tolerance = time_tolerance;
   return opt;
 }
 
+void addUnitOptions(CLI::App* app, TrialInput& in) {
+  app->add_option("--acc-unit", in.acc_unit,
+                  "Accelerometer unit in the file(s): m/s2 or g (default m/s2; vendor exports: "
+                  "their documented unit)");
+  app->add_option("--gyr-unit", in.gyr_unit,
+                  "Gyroscope unit in the file(s): rad/s or deg/s (default rad/s; vendor exports: "
+                  "their documented unit, e.g. deg/s for Movella DOT)");
+}
+
 void addPairOptions(CLI::App* cmd, PairOptions& o) {
+  const std::map<std::string, PairBy> by{
+      {"auto", PairBy::Auto}, {"time", PairBy::Time}, {"counter", PairBy::Counter}};
+  cmd->add_option("--pair-by", o.pair_by,
+                  "Paired files: match samples by 'time' stamps, packet 'counter', or 'auto' "
+                  "(counter for two MT Manager exports of one recording, else time)")
+      ->transform(CLI::CheckedTransformer(by, CLI::ignore_case))
+      ->default_str("auto");
   cmd->add_option("--rate", o.rate_hz, "Paired files: common rate [Hz] (default: the lower one)")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--clock-offset", o.clock_offset_s,
-                  "Paired files: seconds added to sensor 2's time stamps (its clock's offset)")
-      ->capture_default_str();
+  o.offset_mode = OffsetMode::Auto;
+  cmd->add_option_function<std::string>(
+         "--clock-offset",
+         [&o](const std::string& v) {
+           if (v == "auto") {
+             o.offset_mode = OffsetMode::Auto;
+           } else if (v == "estimate") {
+             o.offset_mode = OffsetMode::Estimate;
+           } else {
+             double x = 0.0;
+             if (!parseDouble(v.data(), v.data() + v.size(), x) || !std::isfinite(x)) {
+               throw CLI::ValidationError("--clock-offset",
+                                          "'" + v + "': use auto, estimate or seconds");
+             }
+             o.offset_mode = OffsetMode::Given;
+             o.clock_offset_s = x;
+           }
+         },
+         "Paired files: seconds added to sensor 2's time stamps; 'estimate' (from the "
+         "joint-centre constraint); 'auto': 0 when the files overlap in time (the estimate is "
+         "reported as a check), else estimated")
+      ->default_str("auto");
+  cmd->add_option("--max-offset", o.max_offset_s,
+                  "Paired files: the estimate searches +- this many seconds [s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--max-gap", o.max_gap,
                   "Paired files: dropouts of at most this many samples are interpolated")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000));
+}
+
+PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
+                     const PairOptions& pair) {
+  const SingleImu a = readImuFile(imu1, read), b = readImuFile(imu2, read);
+  for (const SingleImu* s : {&a, &b}) {
+    spdlog::info("{}: {}, {} samples at {:.4g} Hz (time from {})", s->source, formatName(s->format),
+                 s->size(), s->rate_hz, s->time_source);
+  }
+  PairResult pr = pairRecordings(a, b, pair);
+  for (const auto& w : pr.warnings) spdlog::warn("{}", w);
+  const ClockOffsetCheck& c = pr.offset_check;
+  if (c.estimated) {
+    spdlog::info("clock offset estimate {:.4f} s (residual {:.3f} m/s^2, sharpness {:.2f}){}",
+                 c.estimate_s, c.residual, c.sharpness, c.applied ? ", applied" : ", as a check");
+  }
+  spdlog::info("paired by {}: clock offset {:.4f} s, {} + {} samples interpolated", pr.paired_by,
+               pr.clock_offset_s, pr.interpolated1, pr.interpolated2);
+  return pr;
+}
+
+json::Value pairJson(const PairResult& pr) {
+  json::Value v = json::Value::object();
+  v["paired_by"] = pr.paired_by;
+  v["clock_offset_s"] = pr.clock_offset_s;
+  const ClockOffsetCheck& c = pr.offset_check;
+  if (c.estimated) {
+    json::Value& e = v["clock_offset_estimate"];
+    e["estimate_s"] = c.estimate_s;
+    e["nominal_s"] = c.nominal_s;
+    e["applied"] = c.applied;
+    e["residual_m_s2"] = c.residual;
+    e["sharpness"] = c.sharpness;
+    e["reliable"] = c.reliable;
+  }
+  v["interpolated_samples1"] = pr.interpolated1;
+  v["interpolated_samples2"] = pr.interpolated2;
+  v["rate_hz"] = pr.trials.front().rate_hz;
+  v["warnings"] = pr.warnings;
+  return v;
 }
 
 ImuTrial TrialInput::load(TrialCheck* check) const {
@@ -60,10 +143,7 @@ ImuTrial TrialInput::load(TrialCheck* check) const {
       throw InputError(imu1.empty() ? "--imu1" : "--imu2", 0, 0,
                        "give both --imu1 and --imu2 and no TRIAL, or a TRIAL alone");
     }
-    PairResult pr = pairImus(readImuCsv(imu1, opt), readImuCsv(imu2, opt), pair);
-    for (const auto& w : pr.warnings) spdlog::warn("{}", w);
-    spdlog::info("paired {} and {}: clock offset {:.4f} s, {} + {} samples interpolated", imu1,
-                 imu2, pr.clock_offset_s, pr.interpolated1, pr.interpolated2);
+    PairResult pr = pairFiles(imu1, imu2, opt, pair);
     if (pr.trials.size() != 1) {
       throw InputError(imu1, 0, 0,
                        "the pair splits into pieces at long dropouts; write them "

@@ -19,8 +19,8 @@ struct TrialInput {
   std::string path;
   std::string imu1, imu2;  ///< per-sensor files instead of TRIAL
   PairOptions pair;
-  std::string acc_unit = "m/s2";
-  std::string gyr_unit = "rad/s";
+  std::string acc_unit;  // "" = m/s2 (a vendor export: its documented unit)
+  std::string gyr_unit;  // "" = rad/s (a vendor export: its documented unit)
   bool resample = false;
   double time_tolerance = 0.25;
   double static_seconds = 0.0;
@@ -46,6 +46,13 @@ Runner addPairCommand(CLI::App& app);
 
 /// --rate, --max-gap (pair, and every command with --imu1/--imu2).
 void addPairOptions(CLI::App* cmd, PairOptions& options);
+/// Reads and pairs two per-sensor files (any format), logging what it found.
+PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
+                     const PairOptions& pair);
+/// The pairing facts for reports (`pair --report`).
+json::Value pairJson(const PairResult& result);
+/// --acc-unit, --gyr-unit into `in` ("" = the format's own unit).
+void addUnitOptions(CLI::App* app, TrialInput& in);
 
 /// --no-align, --max-shift (evaluate, and smooth/filter with --ref).
 void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);

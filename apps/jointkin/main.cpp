@@ -5,9 +5,9 @@
 //   0 success, 1 estimation failed, 2 bad usage or bad input.
 #include <gnu/libc-version.h>
 #include <malloc.h>
-#include <unistd.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <cstdio>

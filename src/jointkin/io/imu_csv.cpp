@@ -74,25 +74,84 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
     imu.lines.push_back(line);
     for (int k = 1; k < 7; ++k) v.push_back(r[k] * (k <= 3 ? as : gs));
   }
-  if (imu.t.size() < 20) {
-    throw InputError(path, line, 0, "too few samples: " + std::to_string(imu.t.size()));
+  finishImuRead(imu, v, options.min_samples, line);
+  return imu;
+}
+
+void finishImuRead(SingleImu& imu, const std::vector<double>& values, std::size_t min_samples,
+                   long last_line) {
+  if (imu.t.size() < std::max<std::size_t>(min_samples, 2)) {
+    throw InputError(imu.source, last_line, 0, "too few samples: " + std::to_string(imu.t.size()));
   }
   const auto n = static_cast<Eigen::Index>(imu.t.size());
   imu.acc.resize(3, n);
   imu.gyr.resize(3, n);
   for (Eigen::Index k = 0; k < n; ++k) {
-    const double* r = &v[static_cast<std::size_t>(6 * k)];
+    const double* r = &values[static_cast<std::size_t>(6 * k)];
     imu.acc.col(k) << r[0], r[1], r[2];
     imu.gyr.col(k) << r[3], r[4], r[5];
   }
   imu.rate_hz = 1.0 / medianStep(imu.t);
-  return imu;
 }
 
-PairResult pairImus(const SingleImu& a, const SingleImu& b, const PairOptions& opt) {
+namespace {
+
+/// Whether the two files' packet counters count one shared clock: both MT
+/// Manager exports (one recording of an Xsens system numbers the packets of
+/// all its sensors alike) with overlapping counter ranges.
+bool sharedCounter(const SingleImu& a, const SingleImu& b) {
+  if (a.counter.empty() || b.counter.empty()) return false;
+  if (a.format != ImuFormat::XsensMtManager || b.format != ImuFormat::XsensMtManager) return false;
+  return std::max(a.counter.front(), b.counter.front()) <
+         std::min(a.counter.back(), b.counter.back());
+}
+
+/// Times from the packet counter: counter / rate, the rate stated in the
+/// metadata or else the one of the time stamps.
+void timesFromCounter(SingleImu& s, double rate) {
+  for (std::size_t k = 0; k < s.size(); ++k) s.t[k] = static_cast<double>(s.counter[k]) / rate;
+  s.rate_hz = rate;
+}
+
+}  // namespace
+
+bool pairsByCounter(const SingleImu& a, const SingleImu& b, const PairOptions& opt) {
+  return opt.pair_by == PairBy::Counter || (opt.pair_by == PairBy::Auto && sharedCounter(a, b));
+}
+
+PairResult pairImus(const SingleImu& a_in, const SingleImu& b, const PairOptions& opt) {
   PairResult res;
-  const double dt1 = 1.0 / a.rate_hz, dt2 = 1.0 / b.rate_hz;
-  const double rate = opt.rate_hz > 0 ? opt.rate_hz : std::min(a.rate_hz, b.rate_hz);
+  const SingleImu* pa = &a_in;
+  SingleImu a_counted;
+  SingleImu b2 = b;
+  const bool by_counter = pairsByCounter(a_in, b, opt);
+  if (by_counter) {
+    for (const SingleImu* s : {&a_in, &b}) {
+      if (s->counter.empty()) {
+        throw InputError(s->source, 0, 0, "pairing by packet counter, but the file has none");
+      }
+    }
+    const auto rate_of = [](const SingleImu& s) {
+      return s.header_rate_hz > 0.0 ? s.header_rate_hz : s.rate_hz;
+    };
+    const double r1 = rate_of(a_in), r2 = rate_of(b);
+    if (std::abs(r1 / r2 - 1.0) > 0.01) {
+      throw InputError(b.source, 0, 0,
+                       "pairing by packet counter needs one rate: " + shortNumber(r1) + " Hz and " +
+                           shortNumber(r2) + " Hz (pair by time stamps instead)");
+    }
+    a_counted = a_in;
+    timesFromCounter(a_counted, r1);
+    timesFromCounter(b2, r1);
+    pa = &a_counted;
+    res.paired_by = "packet counter";
+    if (opt.clock_offset_s != 0.0) {
+      res.warnings.push_back("a clock offset does not apply when pairing by packet counter");
+    }
+  }
+  const SingleImu& a = *pa;
+  const double dt1 = 1.0 / a.rate_hz, dt2 = 1.0 / b2.rate_hz;
+  const double rate = opt.rate_hz > 0 ? opt.rate_hz : std::min(a.rate_hz, b2.rate_hz);
   const double dt = 1.0 / rate;
   // Dropouts: steps of more than 1.5 nominal steps.
   struct Gap {
@@ -120,9 +179,8 @@ PairResult pairImus(const SingleImu& a, const SingleImu& b, const PairOptions& o
     }
   };
   scan(a, dt1, res.interpolated1);
-  // Clock offset of sensor 2 (given; 0 when both files share a clock).
-  res.clock_offset_s = opt.clock_offset_s;
-  SingleImu b2 = b;
+  // Clock offset of sensor 2 (given or estimated; 0 when both files share a clock).
+  res.clock_offset_s = by_counter ? 0.0 : opt.clock_offset_s;
   for (double& x : b2.t) x += res.clock_offset_s;
   scan(b2, dt2, res.interpolated2);
   // Overlap, then pieces between long gaps.
@@ -143,8 +201,11 @@ PairResult pairImus(const SingleImu& a, const SingleImu& b, const PairOptions& o
     s0 = std::max(s0, g.t1);
   }
   if (t1 > s0) spans.emplace_back(s0, t1);
+  for (const SingleImu* s : {&a, &b}) {
+    for (const auto& w : s->warnings) res.warnings.push_back(w);
+  }
   for (const auto& [u0, u1] : spans) {
-    const auto n = static_cast<std::size_t>(std::floor((u1 - u0) / dt + 1e-9)) + 1;
+    const auto n = static_cast<std::size_t>(std::floor((u1 - u0) / dt + 1e-6)) + 1;
     if (n < 20) continue;
     ImuTrial tr;
     tr.source = a.source + " + " + b.source;

@@ -27,6 +27,9 @@ inline double unitScale(GyrUnit u) { return u == GyrUnit::DegPerSecond ? kPi / 1
 struct TrialReadOptions {
   AccUnit acc_unit = AccUnit::MetersPerSecond2;  ///< unit of acc* columns in the file
   GyrUnit gyr_unit = GyrUnit::RadPerSecond;      ///< unit of gyr* columns in the file
+  /// Set when the user named the unit: it then overrides a vendor format's
+  /// documented unit (per-sensor exports).
+  bool acc_unit_given = false, gyr_unit_given = false;
   /// Allowed deviation of a time step from the median step, as a fraction of
   /// it (0.25: steps of 0.75..1.25 dt pass; larger ones are gaps).
   double time_tolerance = 0.25;
