@@ -35,6 +35,8 @@ target_link_libraries(jointkin_core PUBLIC Eigen3::Eigen Ceres::ceres spdlog::sp
 
 # fast-cpp-csv-parser copies file names with strncpy into fixed buffers.
 set_source_files_properties(src/jointkin/io/trial_csv.cpp PROPERTIES COMPILE_OPTIONS -Wno-stringop-truncation)
+# The filter pass: sqrt and friends need not set errno (no branch per call).
+set_source_files_properties(src/jointkin/estimation/filter.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 
 file(GLOB JOINTKIN_APP_SOURCES CONFIGURE_DEPENDS apps/jointkin/*.cpp)
 add_executable(jointkin ${JOINTKIN_APP_SOURCES})

@@ -131,8 +131,17 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
   const double nominal = shared ? 0.0 : a.t.front() - b.t.front();
   ClockOffsetOptions co;
   co.search_s = opt.max_offset_s;
-  ClockOffsetCheck check = estimateClockOffset(a, b, nominal, co);
   const bool apply = opt.offset_mode == OffsetMode::Estimate || !shared;
+  ClockOffsetCheck check;
+  try {
+    check = estimateClockOffset(a, b, nominal, co);
+  } catch (const std::exception& e) {
+    if (apply) throw;
+    // Only a check on files that share a clock: go on with offset 0.
+    PairResult res = pairImus(a, b, po);
+    res.warnings.push_back(std::string("clock offset not checked: ") + e.what());
+    return res;
+  }
   if (apply && !check.reliable) {
     throw EstimationError(
         "the clock offset estimate (" + shortNumber(check.estimate_s) +

@@ -33,11 +33,14 @@ void JointOrientationFilter::predict(const Vec3& phi1, const Vec3& phi2, bool ba
   const double sign = backward ? -1.0 : 1.0;
   q1_ = (q1_ * quatExp(sign * (phi1 - dt_ * b1_))).normalized();
   q2_ = (q2_ * quatExp(sign * (phi2 - dt_ * b2_))).normalized();
+  R1_ = q1_.toRotationMatrix();  // also the update's linearisation point
+  R2_ = q2_.toRotationMatrix();
+  rotations_valid_ = true;
   if (opt_.estimate_bias) {
     // P <- F P F^T with F = [I Gb; 0 I], Gb = blockdiag(G1, G2), G_i = -s T R_i:
     //   A += Gb B^T + B Gb^T + Gb C Gb^T,  B += Gb C   (A = P_xx, B = P_xb, C = P_bb)
     // Gb is applied block-wise (3 rows at a time).
-    const Mat3 G1 = -sign * dt_ * q1_.toRotationMatrix(), G2 = -sign * dt_ * q2_.toRotationMatrix();
+    const Mat3 G1 = -sign * dt_ * R1_, G2 = -sign * dt_ * R2_;
     auto applyGb = [&](const Mat6& X) {
       Mat6 Y;
       Y.topRows<3>() = G1.lazyProduct(X.topRows<3>());
@@ -58,7 +61,12 @@ void JointOrientationFilter::predict(const Vec3& phi1, const Vec3& phi2, bool ba
 
 void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   Mat3 J1, J2;
-  const Vec3 e = linkResidual(q1_.toRotationMatrix(), a1, q2_.toRotationMatrix(), a2, &J1, &J2);
+  if (!rotations_valid_) {
+    R1_ = q1_.toRotationMatrix();
+    R2_ = q2_.toRotationMatrix();
+  }
+  rotations_valid_ = false;  // q1_, q2_ change below
+  const Vec3 e = linkResidual(R1_, a1, R2_, a2, &J1, &J2);
   Eigen::Matrix<double, 3, 6> H;  // the bias columns of H are zero
   H << J1, J2;
   const Vec3 y = -e;
@@ -93,9 +101,9 @@ void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   MP.bottomRows<3>() = (0.5 * skew(eta2)).lazyProduct(P_.middleRows<3>(3));
   P_.topRows<6>() += MP;
   P_.leftCols<6>() += MP.transpose();
-  for (int i = 0; i < 12; ++i) {  // symmetrise in place
-    for (int j = i + 1; j < 12; ++j) P_(i, j) = P_(j, i) = 0.5 * (P_(i, j) + P_(j, i));
-  }
+  // Symmetrise: the upper triangle from the lower (no temporary; both
+  // triangles hold the same values up to rounding).
+  P_.triangularView<Eigen::StrictlyUpper>() = P_.transpose();
 }
 
 Vec3 JointOrientationFilter::relativeSigma() const {
@@ -104,7 +112,8 @@ Vec3 JointOrientationFilter::relativeSigma() const {
   const Mat3 C = P_.topLeftCorner<3, 3>() + P_.bottomRightCorner<3, 3>() -
                  P_.topRightCorner<3, 3>() - P_.bottomLeftCorner<3, 3>();
   const Mat3 R = q1_.toRotationMatrix();
-  return (R.transpose() * C * R).diagonal().cwiseMax(0.0).cwiseSqrt();
+  // diag(R^T C R)_i = r_i^T C r_i, r_i the columns of R.
+  return (R.array() * (C * R).array()).colwise().sum().transpose().cwiseMax(0.0).cwiseSqrt();
 }
 
 FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Quat& q_GS1,

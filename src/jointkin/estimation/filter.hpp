@@ -82,6 +82,8 @@ class JointOrientationFilter {
   double q_var1_, q_var2_;  // T^2 s_w^2 per step [rad^2]
   double b_var_;            // T s_rw^2 per step [(rad/s)^2]
   Quat q1_, q2_;
+  Mat3 R1_, R2_;                  // rotation matrices of q1_, q2_ when rotations_valid_
+  bool rotations_valid_ = false;  // set by predict, used and cleared by update
   Vec3 b1_, b2_;
   Mat12 P_;
   double last_nis_ = 0.0;
