@@ -1,5 +1,7 @@
 // The jointkin executable: exit codes, messages on stderr, data on stdout,
 // all-or-nothing outputs (CONVENTIONS.md).
+#include <cstdlib>
+
 #include "jointkin/io/json.hpp"
 #include "test_util.hpp"
 
@@ -102,6 +104,22 @@ TEST(Cli, SimulateWritesTheFourFiles) {
   ASSERT_EQ(info.exit_code, 0) << info.err;
   EXPECT_EQ(json::parse(info.out).at("samples").asNumber(), 400);
   EXPECT_EQ(runJointkin("simulate gait --grade perfect -o " + quoted(d.file("x"))).exit_code, 2);
+}
+
+// The huge-page re-exec (apps/jointkin/main.cpp) changes memory only: the
+// same bytes come out with it and with JOINTKIN_HUGEPAGES=0. (The --online
+// tests run through the exec too: stdin survives it.)
+TEST(Cli, HugePageReexecChangesNothingButMemory) {
+  test::TempDir d;
+  const std::string trial = test::sourcePath("sample_data/sim_gait.csv");
+  auto a = test::runJointkin("-q filter '" + trial + "' -o '" + d.file("a.csv") + "'");
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  ::setenv("JOINTKIN_HUGEPAGES", "0", 1);
+  auto b = test::runJointkin("-q filter '" + trial + "' -o '" + d.file("b.csv") + "'");
+  ::unsetenv("JOINTKIN_HUGEPAGES");
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  EXPECT_EQ(test::readText(d.file("a.csv")), test::readText(d.file("b.csv")));
+  EXPECT_FALSE(test::readText(d.file("a.csv")).empty());
 }
 
 }  // namespace
