@@ -41,3 +41,14 @@ for cmd in info joint-center filter smooth; do
   done
   echo "$row"
 done
+echo
+echo "Without the huge-page heap (\`JOINTKIN_HUGEPAGES=0\`), 7 min, best of 3:"
+for cmd in filter smooth; do
+  best=""
+  for i in 1 2 3; do
+    line=$( { JOINTKIN_HUGEPAGES=0 /usr/bin/time -f "%e %M" "$jk" -q "$cmd" "$tmp/g7.csv" \
+      -o "$tmp/out.csv" >/dev/null; } 2>&1 | tail -1)
+    if [ -z "$best" ] || awk -v a="${line% *}" -v b="${best% *}" 'BEGIN{exit !(a<b)}'; then best="$line"; fi
+  done
+  echo "- \`jointkin $cmd\`: ${best% *} s / $(( ${best#* } / 1024 )) MB"
+done
