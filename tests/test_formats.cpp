@@ -26,6 +26,15 @@ void expectFixtureValues(const SingleImu& s, double tol) {
   }
 }
 
+TEST(Formats, GenericPerSensorCsv) {
+  const SingleImu s = readImuFile(test::sourcePath("tests/data/formats/generic.csv"));
+  EXPECT_EQ(s.format, ImuFormat::Generic);
+  EXPECT_NEAR(s.rate_hz, 100.0, 1e-6);
+  EXPECT_NEAR(s.t.front(), 12.0, 1e-12);
+  EXPECT_TRUE(s.counter.empty());
+  expectFixtureValues(s, 1e-6);  // columns found by name, the extra one ignored
+}
+
 TEST(Formats, XsensMtManagerExport) {
   const SingleImu s = readImuFile(test::sourcePath("tests/data/formats/xsens_mtm.txt"));
   EXPECT_EQ(s.format, ImuFormat::XsensMtManager);
@@ -207,8 +216,9 @@ TEST(Formats, CounterPairingFillsMissingPackets) {
 }
 
 // Sensor 2's clock 500.613 s off and not overlapping: the offset is
-// estimated from the joint-centre constraint. On one clock it is 0 and the
-// estimate is reported as a check; a 43 ms skew draws a warning.
+// estimated from the joint-centre constraint. Overlapping files with a 43 ms
+// skew: estimated and applied (with a warning). On one clock the estimate
+// agrees with 0 and the samples are not resampled.
 TEST(ClockOffset, EstimatedFromTheJointCentreConstraint) {
   const auto s = sim::simulate(test::simOptions("gait", 60, "good", 22));
   test::TempDir d;
@@ -226,15 +236,18 @@ TEST(ClockOffset, EstimatedFromTheJointCentreConstraint) {
 
   writeVendor(s.trial, 2, Vendor::Dot, d.file("c.csv"), 1000000 + 43000, 0);
   p = pairRecordings(a, readImuFile(d.file("c.csv")), o);
+  EXPECT_TRUE(p.offset_check.applied);
+  EXPECT_NEAR(p.clock_offset_s, -0.043, 0.004);
+  ASSERT_FALSE(p.warnings.empty());
+  EXPECT_NE(p.warnings.back().find("clocks differ"), std::string::npos);
+
+  writeVendor(s.trial, 2, Vendor::Dot, d.file("e.csv"), 1000000, 0);
+  p = pairRecordings(a, readImuFile(d.file("e.csv")), o);
+  EXPECT_TRUE(p.offset_check.estimated);
   EXPECT_FALSE(p.offset_check.applied);
   EXPECT_EQ(p.clock_offset_s, 0.0);
-  EXPECT_NEAR(p.offset_check.estimate_s, -0.043, 0.004);
-  ASSERT_FALSE(p.warnings.empty());
-  EXPECT_NE(p.warnings.back().find("clock offset of"), std::string::npos);
-
-  o.offset_mode = OffsetMode::Estimate;
-  p = pairRecordings(a, readImuFile(d.file("c.csv")), o);
-  EXPECT_NEAR(p.clock_offset_s, -0.043, 0.004);
+  EXPECT_NEAR(p.offset_check.estimate_s, 0.0, 0.004);
+  EXPECT_TRUE(p.warnings.empty());
 }
 
 /// Sensor 2 of `s` on a clock 900 s off: the estimate must be refused with

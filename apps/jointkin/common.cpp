@@ -81,8 +81,8 @@ void addPairOptions(CLI::App* cmd, PairOptions& o) {
            }
          },
          "Paired files: seconds added to sensor 2's time stamps; 'estimate' (from the "
-         "joint-centre constraint); 'auto': 0 when the files overlap in time (the estimate is "
-         "reported as a check), else estimated")
+         "joint-centre constraint); 'auto': estimated, but files that overlap in time keep 0 "
+         "unless the estimate differs by more than 1.5 samples")
       ->default_str("auto");
   cmd->add_option("--max-offset", o.max_offset_s,
                   "Paired files: the estimate searches +- this many seconds [s]")
@@ -106,7 +106,8 @@ PairResult pairFiles(const std::string& imu1, const std::string& imu2, const Tri
   const ClockOffsetCheck& c = pr.offset_check;
   if (c.estimated) {
     spdlog::info("clock offset estimate {:.4f} s (residual {:.3f} m/s^2, sharpness {:.2f}){}",
-                 c.estimate_s, c.residual, c.sharpness, c.applied ? ", applied" : ", as a check");
+                 c.estimate_s, c.residual, c.sharpness,
+                 c.applied ? ", applied" : ", not applied: within 1.5 samples of one clock");
   }
   spdlog::info("paired by {}: clock offset {:.4f} s, {} + {} samples interpolated", pr.paired_by,
                pr.clock_offset_s, pr.interpolated1, pr.interpolated2);

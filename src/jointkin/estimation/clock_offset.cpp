@@ -87,6 +87,10 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   const double h = std::max(dt, S / 40.0);
   for (double x = nominal - S; x <= nominal + S + 1e-9; x += h) curve.push_back({x, 0.0});
   scoreAll(curve);
+  for (const Point& p : curve) {
+    spdlog::trace("clock offset candidate {:.4f} s: joint-centre residual {:.4f} m/s^2", p.offset,
+                  p.residual);
+  }
   auto best = *std::min_element(curve.begin(), curve.end(), [](const Point& p, const Point& q) {
     return p.residual < q.residual;
   });
@@ -124,43 +128,49 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
     return pairImus(a, b, opt);
   }
   PairOptions po = opt;
-  // Time stamps: is a shared clock plausible (the spans overlap by half the shorter)?
+  // Time stamps. Files whose spans overlap by half the shorter are probably on
+  // one clock (nominal offset 0); others are aligned at their first samples.
   const double overlap = std::min(a.t.back(), b.t.back()) - std::max(a.t.front(), b.t.front());
   const double shorter = std::min(a.t.back() - a.t.front(), b.t.back() - b.t.front());
   const bool shared = overlap >= 0.5 * shorter;
   const double nominal = shared ? 0.0 : a.t.front() - b.t.front();
+  const bool must = opt.offset_mode == OffsetMode::Estimate || !shared;  // no fallback
   ClockOffsetOptions co;
   co.search_s = opt.max_offset_s;
-  const bool apply = opt.offset_mode == OffsetMode::Estimate || !shared;
   ClockOffsetCheck check;
+  std::string failure;
   try {
     check = estimateClockOffset(a, b, nominal, co);
+    if (!check.reliable) {
+      failure = "the clock offset estimate (" + shortNumber(check.estimate_s) +
+                " s) is not distinct: the joint-centre residual varies by less than 30 % over "
+                "the search range (too little motion, or motion that repeats within "
+                "+-max-offset?)";
+    }
   } catch (const std::exception& e) {
-    if (apply) throw;
-    // Only a check on files that share a clock: go on with offset 0.
+    failure = e.what();
+  }
+  if (!failure.empty()) {
+    if (must) throw EstimationError(failure + "; give --clock-offset SECONDS");
+    // Files on one clock, and the check failed: go on with offset 0.
     PairResult res = pairImus(a, b, po);
-    res.warnings.push_back(std::string("clock offset not checked: ") + e.what());
+    res.warnings.push_back("clock offset not checked: " + failure);
+    res.offset_check = check;
     return res;
   }
-  if (apply && !check.reliable) {
-    throw EstimationError(
-        "the clock offset estimate (" + shortNumber(check.estimate_s) +
-        " s) is not distinct: the joint-centre residual varies by less than 30 % over the "
-        "search range (too little motion, or motion that repeats within +-max-offset?); give "
-        "--clock-offset SECONDS or a smaller --max-offset");
-  }
-  po.clock_offset_s = apply ? check.estimate_s : 0.0;
+  // Apply the estimate unless the files share a clock and it agrees with 0
+  // within its accuracy (measured: up to 0.65 samples; docs/formats.md), so
+  // that a shared clock is not resampled by a fraction of a sample.
+  const double dt = 1.0 / std::min(a.rate_hz, b.rate_hz);
+  const bool apply = must || std::abs(check.estimate_s - nominal) > 1.5 * dt;
+  po.clock_offset_s = apply ? check.estimate_s : nominal;
   PairResult res = pairImus(a, b, po);
   check.applied = apply;
-  if (!apply) {
-    const double dt = 1.0 / std::min(a.rate_hz, b.rate_hz);
-    if (check.reliable && std::abs(check.estimate_s) > 2.0 * dt) {
-      res.warnings.push_back(
-          "the files look like one clock (they overlap in time), but the "
-          "joint-centre residual is lowest at a clock offset of " +
-          shortNumber(check.estimate_s) +
-          " s; check the recording, or pair with --clock-offset estimate");
-    }
+  if (apply && shared) {
+    res.warnings.push_back(
+        "the files overlap in time but their clocks differ: sensor 2's clock "
+        "offset is estimated at " +
+        shortNumber(check.estimate_s) + " s and applied");
   }
   res.offset_check = check;
   return res;

@@ -70,8 +70,9 @@ enum class PairBy {
 
 /// Where sensor 2's clock offset comes from (time-stamp pairing).
 enum class OffsetMode {
-  Auto,      ///< files that overlap in time share a clock (offset 0; the estimate is
-             ///< reported as a check); files that do not are aligned by the estimate
+  Auto,      ///< estimate; files that overlap in time are taken to share a clock and keep
+             ///< offset 0 unless the estimate differs by more than 1.5 samples; files that
+             ///< do not overlap are aligned by the estimate
   Estimate,  ///< always apply the estimate
   Given,     ///< clock_offset_s
 };
