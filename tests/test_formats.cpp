@@ -102,7 +102,7 @@ TEST(Formats, BadVendorInputNamesFileLineAndColumn) {
   } catch (const InputError& e) {
     EXPECT_EQ(e.line(), 16);
     EXPECT_EQ(e.column(), 7);
-    EXPECT_NE(e.message().find("'Acc_Y': not a finite number: 'abc'"), std::string::npos);
+    EXPECT_NE(e.message().find("column 'Acc_Y': not a number: 'abc'"), std::string::npos);
   }
   // A truncated last row (line 43), through the CLI: exit 2, file:line.
   std::string cut = good.substr(0, good.size() - 40);

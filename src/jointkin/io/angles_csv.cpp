@@ -84,11 +84,8 @@ AnglesTable readAnglesCsv(const std::string& path) {
       if (j >= f.size()) {
         throw InputError(path, n, static_cast<long>(f.size()) + 1, "truncated row");
       }
-      if (!parseDouble(f[j].data(), f[j].data() + f[j].size(), v[k]) || !std::isfinite(v[k])) {
-        throw InputError(
-            path, n, static_cast<long>(j) + 1,
-            std::string("column '") + need[k] + "': not a finite number: '" + f[j] + "'");
-      }
+      v[k] = parseFiniteCell(f[j].data(), f[j].data() + f[j].size(), need[k], path, n,
+                             static_cast<long>(j) + 1);
     }
     table.t.push_back(v[0]);
     table.q_S1S2.push_back(Quat(v[1], v[2], v[3], v[4]).normalized());

@@ -59,11 +59,8 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
     double r[7];
     for (int k = 0; k < 7; ++k) {
       const std::string& c = f[col[k]];
-      if (!parseDouble(c.data(), c.data() + c.size(), r[k]) || !std::isfinite(r[k])) {
-        throw InputError(
-            path, line, static_cast<long>(col[k]) + 1,
-            std::string("column '") + kCols[k] + "': not a finite number: '" + c + "'");
-      }
+      r[k] = parseFiniteCell(c.data(), c.data() + c.size(), kCols[k], path, line,
+                             static_cast<long>(col[k]) + 1);
     }
     if (!imu.t.empty() && !(r[0] > imu.t.back())) {
       throw InputError(path, line, static_cast<long>(col[0]) + 1,

@@ -162,10 +162,7 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
       imu.header_rate_hz > 0.0 ? 1.0 / (imu.header_rate_hz * spec.tick_s) : 0.0;
   auto number = [&](const std::vector<std::string>& f, long c, const char* what, double& out) {
     const std::string& s = f[static_cast<std::size_t>(c)];
-    if (!parseDouble(s.data(), s.data() + s.size(), out) || !std::isfinite(out)) {
-      throw InputError(path, line, c + 1,
-                       std::string("column '") + what + "': not a finite number: '" + s + "'");
-    }
+    out = parseFiniteCell(s.data(), s.data() + s.size(), what, path, line, c + 1);
   };
   while (std::getline(in, text)) {
     ++line;

@@ -1,9 +1,12 @@
 #include "jointkin/io/text_file.hpp"
 
 #include <charconv>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
+
+#include "jointkin/error.hpp"
 
 namespace jointkin {
 
@@ -132,6 +135,22 @@ bool parseDouble(const char* begin, const char* end, double& out) {
   if (*begin == '+') ++begin;  // from_chars does not take a leading '+'
   const auto res = std::from_chars(begin, end, out);
   return res.ec == std::errc() && res.ptr == end;
+}
+
+double parseFiniteCell(const char* b, const char* e, const std::string& name,
+                       const std::string& path, long line, long column) {
+  double v;
+  if (!parseDouble(b, e, v)) {
+    throw InputError(path, line, column,
+                     b == e ? "column '" + name + "': empty cell"
+                            : "column '" + name + "': not a number: '" + std::string(b, e) + "'");
+  }
+  if (!std::isfinite(v)) {
+    throw InputError(path, line, column,
+                     "column '" + name + "': non-finite value '" + std::string(b, e) +
+                         "' (NaN/inf are not allowed)");
+  }
+  return v;
 }
 
 }  // namespace jointkin

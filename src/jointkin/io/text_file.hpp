@@ -31,4 +31,9 @@ std::string shortNumber(double v);
 /// (empty, trailing text, ...). NaN and inf parse and are returned as such.
 bool parseDouble(const char* begin, const char* end, double& out);
 
+/// One finite number from the cell [begin, end) of column `name`; throws
+/// InputError(path, line, column) for an empty cell, text, NaN or inf.
+double parseFiniteCell(const char* begin, const char* end, const std::string& name,
+                       const std::string& path, long line, long column);
+
 }  // namespace jointkin

@@ -120,19 +120,7 @@ void checkRowWidth(std::size_t have, std::size_t want, const std::string& path, 
 
 double parseTrialCell(const char* b, const char* e, int k, const std::string& path, long line,
                       long column) {
-  const std::string& name = trialColumns()[static_cast<std::size_t>(k)];
-  double v;
-  if (!parseDouble(b, e, v)) {
-    throw InputError(path, line, column,
-                     b == e ? "column '" + name + "': empty cell"
-                            : "column '" + name + "': not a number: '" + std::string(b, e) + "'");
-  }
-  if (!std::isfinite(v)) {
-    throw InputError(path, line, column,
-                     "column '" + name + "': non-finite value '" + std::string(b, e) +
-                         "' (NaN/inf are not allowed in a trial)");
-  }
-  return v;
+  return parseFiniteCell(b, e, trialColumns()[static_cast<std::size_t>(k)], path, line, column);
 }
 
 TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
