@@ -47,11 +47,13 @@ void JointOrientationFilter::predict(const Vec3& phi1, const Vec3& phi2, bool ba
       Y.bottomRows<3>() = G2.lazyProduct(X.bottomRows<3>());
       return Y;
     };
-    const Mat6 B = P_.topRightCorner<6, 6>();
+    // With D = B^T + 1/2 (Gb C)^T (C symmetric): Gb B^T + B Gb^T + Gb C Gb^T
+    // = Gb D + (Gb D)^T, two block products instead of three.
     const Mat6 GC = applyGb(P_.bottomRightCorner<6, 6>());
-    const Mat6 GBt = applyGb(B.transpose());
-    P_.topLeftCorner<6, 6>() += GBt + GBt.transpose() + applyGb(GC.transpose());
-    P_.topRightCorner<6, 6>() = B + GC;
+    const Mat6 D = P_.topRightCorner<6, 6>().transpose() + 0.5 * GC.transpose();
+    const Mat6 E = applyGb(D);
+    P_.topLeftCorner<6, 6>() += E + E.transpose();
+    P_.topRightCorner<6, 6>() += GC;
     P_.bottomLeftCorner<6, 6>() = P_.topRightCorner<6, 6>().transpose();
     P_.block<6, 6>(6, 6).diagonal().array() += b_var_;
   }
