@@ -4,6 +4,21 @@
 
 namespace jointkin {
 
+namespace {
+
+/// Row-wise cross products: row i of the result is X.row(i) x u. (X [u x]^T
+/// in matrix form, at a third of the flops of the 12x3 by 3x3 product.)
+template <typename Derived>
+Eigen::Matrix<double, 12, 3> rowsCross(const Eigen::MatrixBase<Derived>& X, const Vec3& u) {
+  Eigen::Matrix<double, 12, 3> out;
+  out.col(0) = X.col(1) * u.z() - X.col(2) * u.y();
+  out.col(1) = X.col(2) * u.x() - X.col(0) * u.z();
+  out.col(2) = X.col(0) * u.y() - X.col(1) * u.x();
+  return out;
+}
+
+}  // namespace
+
 Mat12 initialCovariance(const FilterOptions& o) {
   Mat12 P = Mat12::Zero();
   P.block<3, 3>(0, 0).diagonal().setConstant(o.init_sigma1 * o.init_sigma1);
@@ -72,7 +87,10 @@ void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   Eigen::Matrix<double, 3, 6> H;  // the bias columns of H are zero
   H << J1, J2;
   const Vec3 y = -e;
-  const Eigen::Matrix<double, 12, 3> PHt = P_.leftCols<6>().lazyProduct(H.transpose());
+  // P H^T with H = [-[u1 x], [u2 x]], u_i = R_i a_i (linkResidual): row i of
+  // P[:, 0:3] [u1 x] is P(i, 0:3) x u1 (the bias columns of H are zero).
+  const Eigen::Matrix<double, 12, 3> PHt =
+      rowsCross(P_.leftCols<3>(), R1_ * a1) - rowsCross(P_.middleCols<3>(3), R2_ * a2);
   const double r = opt_.link_sigma * opt_.link_sigma;
   Mat3 S = H.lazyProduct(PHt.topRows<6>());
   S.diagonal().array() += r;
@@ -98,11 +116,12 @@ void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   // Reset: P <- J P J^T with J = I + M, M = 1/2 blockdiag([eta_1 x], [eta_2 x], 0, 0),
   // to first order P + M P + (M P)^T: the dropped M P M^T is O(|eta|^2) ~ 1e-8
   // relative for the per-sample corrections of a filter.
-  Eigen::Matrix<double, 6, 12> MP;
-  MP.topRows<3>() = (0.5 * skew(eta1)).lazyProduct(P_.topRows<3>());
-  MP.bottomRows<3>() = (0.5 * skew(eta2)).lazyProduct(P_.middleRows<3>(3));
-  P_.topRows<6>() += MP;
-  P_.leftCols<6>() += MP.transpose();
+  // P M^T: columns 0..2 are P[:, 0:3] (1/2 [eta_1 x])^T, row-wise 1/2 eta_1 x P(i, 0:3).
+  Eigen::Matrix<double, 12, 6> PMt;
+  PMt.leftCols<3>() = -0.5 * rowsCross(P_.leftCols<3>(), eta1);
+  PMt.rightCols<3>() = -0.5 * rowsCross(P_.middleCols<3>(3), eta2);
+  P_.leftCols<6>() += PMt;
+  P_.topRows<6>() += PMt.transpose();
   // Symmetrise: the upper triangle from the lower (no temporary; both
   // triangles hold the same values up to rounding).
   P_.triangularView<Eigen::StrictlyUpper>() = P_.transpose();
