@@ -1,5 +1,6 @@
 // jointkin batch: discovery, parallel runs, failures, summaries, re-runs.
 #include "jointkin/batch/study.hpp"
+#include "jointkin/io/angles_csv.hpp"
 #include "test_util.hpp"
 
 namespace jointkin {
@@ -66,6 +67,63 @@ TEST(Batch, ListPrintsOneTrialPerLine) {
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 2);
   EXPECT_NE(r.out.find("s01/walk.csv"), std::string::npos);
+}
+
+// Paired recordings: s01/walk1_thigh.csv + walk1_shank.csv (+ walk1_ref.csv),
+// s02/run_thigh.csv without its partner.
+TEST(Batch, PairedRecordingsByTag) {
+  test::TempDir d;
+  fs::create_directories(d.path() / "s01");
+  fs::create_directories(d.path() / "s02");
+  const auto s = sim::simulate(test::simOptions("gait", 30, "good", 10));
+  sim::writeSimulation(s, d.file("sim"));
+  test::writeSensor(s.trial, 1, d.file("s01/walk1_thigh.csv"));
+  test::writeSensor(s.trial, 2, d.file("s01/walk1_shank.csv"));
+  fs::copy_file(d.file("sim_ref.csv"), d.file("s01/walk1_ref.csv"));
+  test::writeSensor(s.trial, 1, d.file("s02/run_thigh.csv"));
+  test::writeText(d.file("s02/thigh_notes.json"), "{}");  // not a recording
+
+  const auto pairs = findStudyPairs(d.path(), "thigh", "shank");
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_EQ(pairs[0].name, "walk1");
+  EXPECT_EQ(pairs[0].imu2.filename(), "walk1_shank.csv");
+  EXPECT_FALSE(pairs[0].ref.empty());
+  EXPECT_TRUE(pairs[0].problem.empty());
+  EXPECT_EQ(pairs[1].name, "run");
+  EXPECT_NE(pairs[1].problem.find("no sensor-2 file"), std::string::npos);
+
+  const std::string out = d.file("out");
+  const auto r = test::runJointkin("batch '" + d.path().string() + "' -o '" + out +
+                                   "' --method filter --imu1-tag thigh --imu2-tag shank");
+  EXPECT_EQ(r.exit_code, 1) << r.err;  // s02 has no partner
+  const std::string csv = test::readText(out + "/summary.csv");
+  EXPECT_NE(csv.find("s01,walk1,3000,30,filter,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("s02,run,"), std::string::npos);
+  EXPECT_NE(csv.find("no sensor-2 file"), std::string::npos);
+  EXPECT_TRUE(fs::exists(out + "/s01/walk1_filter.csv"));
+  // The same angles as the trial CSV gives (its numbers are printed with fewer digits).
+  ASSERT_EQ(test::runJointkin("-q filter '" + d.file("sim.csv") + "' -o '" + d.file("w.csv") + "'")
+                .exit_code,
+            0);
+  const AnglesTable w = readAnglesCsv(d.file("w.csv"));
+  const AnglesTable b = readAnglesCsv(out + "/s01/walk1_filter.csv");
+  ASSERT_EQ(w.t.size(), b.t.size());
+  double worst = 0.0;
+  for (std::size_t k = 0; k < w.t.size(); ++k) {
+    worst = std::max(worst, test::angleDeg(w.q_S1S2[k], b.q_S1S2[k]));
+  }
+  EXPECT_LT(worst, 0.01);
+  // The s01 row has metrics against its reference (rmse_x_deg, the 7th field, is set).
+  const auto row = csv.substr(csv.find("s01,walk1,"),
+                              csv.find('\n', csv.find("s01,walk1,")) - csv.find("s01,walk1,"));
+  std::vector<std::string> fields;
+  for (std::size_t a = 0, b; a <= row.size(); a = b + 1) {
+    b = std::min(row.find(',', a), row.size());
+    fields.push_back(row.substr(a, b - a));
+  }
+  ASSERT_GE(fields.size(), 12u) << row;
+  EXPECT_FALSE(fields[6].empty()) << row;
+  EXPECT_EQ(fields[11], "ok") << row;
 }
 
 }  // namespace

@@ -10,27 +10,7 @@
 namespace jointkin {
 namespace {
 
-/// Writes sensor `s` (1 or 2) of samples [0, n) every `step` samples, with
-/// `offset` added to t and samples `drop` left out.
-void writeSensor(const ImuTrial& tr, int s, const std::string& path, std::size_t step = 1,
-                 double offset = 0.0, const std::vector<std::size_t>& drop = {}) {
-  std::string out = "t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n";
-  const Eigen::Matrix3Xd& a = s == 1 ? tr.acc1 : tr.acc2;
-  const Eigen::Matrix3Xd& g = s == 1 ? tr.gyr1 : tr.gyr2;
-  for (std::size_t k = 0; k < tr.size(); k += step) {
-    if (std::find(drop.begin(), drop.end(), k) != drop.end()) continue;
-    const auto c = static_cast<Eigen::Index>(k);
-    appendNumber(out, tr.t[k] + offset, 15);
-    for (const Eigen::Matrix3Xd* m : {&a, &g}) {
-      for (int i = 0; i < 3; ++i) {
-        out += ',';
-        appendNumber(out, (*m)(i, c), 15);
-      }
-    }
-    out += '\n';
-  }
-  test::writeText(path, out);
-}
+using test::writeSensor;
 
 TEST(Pair, RoundTripGivesTheWideTrial) {
   test::TempDir d;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
@@ -12,7 +13,9 @@
 #include <sstream>
 #include <string>
 
+#include "jointkin/io/output_file.hpp"
 #include "jointkin/math/quaternion.hpp"
+#include "jointkin/model/imu_trial.hpp"
 #include "jointkin/simulate/simulator.hpp"
 
 namespace jointkin::test {
@@ -98,5 +101,27 @@ inline sim::SimulationOptions simOptions(const std::string& motion, double durat
 
 /// Rotation angle between two quaternions [deg], sign-invariant.
 inline double angleDeg(const Quat& a, const Quat& b) { return rotationAngle(a, b) * kDegPerRad; }
+
+/// Writes sensor `s` (1 or 2) of a trial as a generic per-sensor CSV: every
+/// `step`-th sample, `offset` added to t, samples `drop` left out.
+inline void writeSensor(const ImuTrial& tr, int s, const std::string& path, std::size_t step = 1,
+                        double offset = 0.0, const std::vector<std::size_t>& drop = {}) {
+  std::string out = "t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n";
+  const Eigen::Matrix3Xd& a = s == 1 ? tr.acc1 : tr.acc2;
+  const Eigen::Matrix3Xd& g = s == 1 ? tr.gyr1 : tr.gyr2;
+  for (std::size_t k = 0; k < tr.size(); k += step) {
+    if (std::find(drop.begin(), drop.end(), k) != drop.end()) continue;
+    const auto c = static_cast<Eigen::Index>(k);
+    appendNumber(out, tr.t[k] + offset, 15);
+    for (const Eigen::Matrix3Xd* m : {&a, &g}) {
+      for (int i = 0; i < 3; ++i) {
+        out += ',';
+        appendNumber(out, (*m)(i, c), 15);
+      }
+    }
+    out += '\n';
+  }
+  writeText(path, out);
+}
 
 }  // namespace jointkin::test

@@ -57,7 +57,7 @@ Runner addBatchCommand(CLI::App& app) {
       "Run smooth or filter on every trial below a study folder (NAME.csv, with NAME_ref.csv when "
       "present), in parallel, mirroring the folders in the output, with summary.csv/summary.md");
   struct Opts {
-    std::string study, out, method = "smooth", summarize;
+    std::string study, out, method = "smooth", summarize, tag1, tag2;
     unsigned jobs = std::max(1u, std::thread::hardware_concurrency());
     bool force = false, list = false, plot = false;
   };
@@ -70,6 +70,12 @@ Runner addBatchCommand(CLI::App& app) {
   cmd->add_option("--jobs,-j", o->jobs, "Trials at a time")
       ->capture_default_str()
       ->check(CLI::Range(1u, 256u));
+  cmd->add_option("--imu1-tag", o->tag1,
+                  "Paired recordings instead of trial CSVs: files whose name contains this are "
+                  "sensor 1's (e.g. thigh); with --imu2-tag");
+  cmd->add_option("--imu2-tag", o->tag2,
+                  "Sensor 2's partner: the same name with the sensor-1 tag replaced by this (e.g. "
+                  "shank)");
   cmd->add_flag("--force", o->force, "Redo trials whose outputs are newer than their inputs");
   cmd->add_flag("--plot", o->plot, "Plots for trials with a reference");
   cmd->add_flag("--list", o->list, "Only print the trials, one per line");
@@ -81,13 +87,29 @@ Runner addBatchCommand(CLI::App& app) {
     const fs::path out = !o->summarize.empty() ? fs::path(o->summarize)
                          : o->out.empty()      ? study / ("jointkin_" + o->method)
                                                : fs::path(o->out);
-    const auto trials = findStudyTrials(study, out);
+    if (o->tag1.empty() != o->tag2.empty() || (!o->tag1.empty() && o->tag1 == o->tag2)) {
+      throw InputError("--imu1-tag", 0, 0, "give two different tags, --imu1-tag and --imu2-tag");
+    }
+    const bool paired = !o->tag1.empty();
+    const auto trials =
+        paired ? findStudyPairs(study, o->tag1, o->tag2, out) : findStudyTrials(study, out);
     if (o->list) {
-      for (const auto& t : trials) std::printf("%s\n", t.csv.string().c_str());
+      for (const auto& t : trials) {
+        if (paired) {  // sensor 1, sensor 2, the trial's name with its sub-folder
+          std::printf("%s\t%s\t%s\n", t.csv.string().c_str(), t.imu2.string().c_str(),
+                      (t.relative.parent_path() / t.name).string().c_str());
+        } else {
+          std::printf("%s\n", t.csv.string().c_str());
+        }
+      }
       std::fflush(stdout);
       return 0;
     }
-    if (trials.empty()) throw InputError(o->study, 0, 0, "no trial CSV below this folder");
+    if (trials.empty()) {
+      throw InputError(o->study, 0, 0,
+                       paired ? "no file with '" + o->tag1 + "' in its name below this folder"
+                              : std::string("no trial CSV below this folder"));
+    }
     std::vector<SummaryRow> rows(trials.size());
     if (o->summarize.empty()) {
       const std::string exe = selfExe();
@@ -101,11 +123,19 @@ Runner addBatchCommand(CLI::App& app) {
           const TrialOutputs to = trialOutputs(t, out, o->method);
           std::error_code ec;
           fs::create_directories(to.report.parent_path(), ec);
-          const bool fresh = !o->force && fs::exists(to.report) && fs::exists(to.angles) &&
-                             newer(to.report, t.csv) && (t.ref.empty() || newer(to.report, t.ref));
+          const bool fresh = t.problem.empty() && !o->force && fs::exists(to.report) &&
+                             fs::exists(to.angles) && newer(to.report, t.csv) &&
+                             (t.imu2.empty() || newer(to.report, t.imu2)) &&
+                             (t.ref.empty() || newer(to.report, t.ref));
           int status = 0;
-          if (!fresh) {
-            std::string c = quote(exe) + " -q " + o->method + " " + quote(t.csv.string()) + " -o " +
+          if (!t.problem.empty()) {
+            status = 2;
+            writeFileAtomically(to.log.string(), "jointkin: error: " + t.problem + "\n");
+          } else if (!fresh) {
+            const std::string input = t.imu2.empty() ? quote(t.csv.string())
+                                                     : "--imu1 " + quote(t.csv.string()) +
+                                                           " --imu2 " + quote(t.imu2.string());
+            std::string c = quote(exe) + " -q " + o->method + " " + input + " -o " +
                             quote(to.angles.string()) + " --report " + quote(to.report.string());
             if (!t.ref.empty()) {
               c += " --ref " + quote(t.ref.string());

@@ -32,10 +32,9 @@ bool looksLikeTrial(const fs::path& p) {
   return true;
 }
 
-}  // namespace
-
-std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& exclude) {
-  std::vector<StudyTrial> out;
+/// Calls f(path) for every regular file below `study`, outside `exclude`.
+template <typename F>
+void forEachStudyFile(const fs::path& study, const fs::path& exclude, F f) {
   const fs::path ex = exclude.empty() ? fs::path() : fs::weakly_canonical(exclude);
   for (auto it = fs::recursive_directory_iterator(study); it != fs::recursive_directory_iterator();
        ++it) {
@@ -43,24 +42,73 @@ std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& e
       it.disable_recursion_pending();
       continue;
     }
-    if (!it->is_regular_file() || it->path().extension() != ".csv") continue;
-    const std::string stem = it->path().stem().string();
+    if (it->is_regular_file()) f(it->path());
+  }
+}
+
+void finishTrial(StudyTrial& t, const fs::path& study) {
+  const fs::path ref = t.csv.parent_path() / (t.name + "_ref.csv");
+  if (fs::exists(ref)) t.ref = ref;
+  t.relative = fs::relative(t.csv, study);
+  t.subject = t.relative.has_parent_path() ? t.relative.begin()->string() : "";
+}
+
+void sortTrials(std::vector<StudyTrial>& v) {
+  std::sort(v.begin(), v.end(),
+            [](const StudyTrial& a, const StudyTrial& b) { return a.relative < b.relative; });
+}
+
+}  // namespace
+
+std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& exclude) {
+  std::vector<StudyTrial> out;
+  forEachStudyFile(study, exclude, [&](const fs::path& path) {
+    if (path.extension() != ".csv") return;
+    const std::string stem = path.stem().string();
     bool skip = false;
     for (const char* s : {"_ref", "_truth", "_smooth", "_filter", "_evaluation", "_angles"}) {
       skip = skip || endsWith(stem, s);
     }
-    if (skip || stem == "summary" || !looksLikeTrial(it->path())) continue;
+    if (skip || stem == "summary" || !looksLikeTrial(path)) return;
     StudyTrial t;
-    t.csv = it->path();
-    const fs::path ref = it->path().parent_path() / (stem + "_ref.csv");
-    if (fs::exists(ref)) t.ref = ref;
-    t.relative = fs::relative(it->path(), study);
-    t.subject = t.relative.has_parent_path() ? t.relative.begin()->string() : "";
+    t.csv = path;
     t.name = stem;
+    finishTrial(t, study);
     out.push_back(std::move(t));
-  }
-  std::sort(out.begin(), out.end(),
-            [](const StudyTrial& a, const StudyTrial& b) { return a.relative < b.relative; });
+  });
+  sortTrials(out);
+  return out;
+}
+
+std::vector<StudyTrial> findStudyPairs(const fs::path& study, const std::string& tag1,
+                                       const std::string& tag2, const fs::path& exclude) {
+  std::vector<StudyTrial> out;
+  forEachStudyFile(study, exclude, [&](const fs::path& path) {
+    const std::string file = path.filename().string(), ext = path.extension().string();
+    if (ext != ".csv" && ext != ".txt" && ext != ".tsv") return;  // recordings, not sidecars
+    const auto at = file.find(tag1);
+    if (at == std::string::npos || endsWith(path.stem().string(), "_ref")) return;
+    StudyTrial t;
+    t.csv = path;
+    std::string partner = file;
+    partner.replace(at, tag1.size(), tag2);
+    t.imu2 = path.parent_path() / partner;
+    if (!fs::is_regular_file(t.imu2)) {
+      t.problem = "no sensor-2 file " + t.imu2.string() + " beside " + path.string();
+    }
+    std::string name = path.stem().string();
+    if (at < name.size()) name.erase(at, std::min(tag1.size(), name.size() - at));
+    const auto sep = [](char c) { return c == '_' || c == '-' || c == ' ' || c == '.'; };
+    while (!name.empty() && sep(name.back())) name.pop_back();
+    while (!name.empty() && sep(name.front())) name.erase(0, 1);
+    for (std::size_t k = 1; k < name.size(); ++k) {  // "walk__1" -> "walk_1"
+      if (sep(name[k]) && sep(name[k - 1])) name.erase(k--, 1);
+    }
+    t.name = name.empty() ? path.parent_path().filename().string() : name;
+    finishTrial(t, study);
+    out.push_back(std::move(t));
+  });
+  sortTrials(out);
   return out;
 }
 

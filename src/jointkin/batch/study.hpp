@@ -11,11 +11,13 @@
 namespace jointkin {
 
 struct StudyTrial {
-  std::filesystem::path csv;       ///< the trial
+  std::filesystem::path csv;       ///< the trial (paired recordings: sensor 1's file)
+  std::filesystem::path imu2;      ///< paired recordings: sensor 2's file; empty for a trial CSV
   std::filesystem::path ref;       ///< NAME_ref.csv beside it, or empty
   std::filesystem::path relative;  ///< csv relative to the study folder
   std::string subject;             ///< first folder below the study folder ("" at the top)
-  std::string name;                ///< file stem
+  std::string name;                ///< file stem (paired: the stem without the sensor tag)
+  std::string problem;             ///< why it cannot run (e.g. no partner file), or empty
 };
 
 /// Every trial below `study`: NAME.csv files whose header has the trial
@@ -23,6 +25,16 @@ struct StudyTrial {
 /// inside `exclude` (the output folder). Sorted by path.
 std::vector<StudyTrial> findStudyTrials(const std::filesystem::path& study,
                                         const std::filesystem::path& exclude = {});
+
+/// Paired recordings below `study`: every file (any extension) whose name
+/// contains `tag1` is sensor 1's; its partner is the name with `tag1`
+/// replaced by `tag2` in the same folder (missing: the trial's `problem`).
+/// The trial's name is the stem without the tag (and the separators left
+/// around it), or the folder's name when nothing else is left; NAME_ref.csv
+/// beside them is the reference. Nothing inside `exclude`. Sorted by path.
+std::vector<StudyTrial> findStudyPairs(const std::filesystem::path& study, const std::string& tag1,
+                                       const std::string& tag2,
+                                       const std::filesystem::path& exclude = {});
 
 /// Output paths of a trial under `out`, mirroring the study's folders.
 struct TrialOutputs {
