@@ -9,13 +9,11 @@ jk="${JOINTKIN_BUILD_DIR:-$root/build}/jointkin"
 offset="${1:-500.613}"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
-echo "| simulated 90-s trial (seed 7) | estimate [s] | error [ms] | sharpness |"
-echo "|---|---|---|---|"
-for cfg in "gait" "gait --grade consumer" "gait --dof 1" "gait --speed 0.5" "arbitrary" "robot" \
-  "robot --speed 0.5"; do
-  # shellcheck disable=SC2086
-  "$jk" -q simulate $cfg --duration 90 --seed 7 -o "$tmp/c"
-  /usr/bin/python3 - "$tmp/c.csv" "$offset" "$tmp/a.csv" "$tmp/b.csv" <<'PY'
+# One wide trial -> two per-sensor files, sensor 2's clock moved by $offset,
+# then `jointkin pair`; prints a table row (label, estimate, error, sharpness).
+check() {
+  local trial="$1" label="$2"
+  /usr/bin/python3 - "$trial" "$offset" "$tmp/a.csv" "$tmp/b.csv" <<'PY'
 import sys
 import numpy as np
 src, off, out1, out2 = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4]
@@ -27,13 +25,29 @@ for s, path, o in ((1, out1, 0.0), (2, out2, off)):
 PY
   if "$jk" -q pair --imu1 "$tmp/a.csv" --imu2 "$tmp/b.csv" -o "$tmp/p.csv" \
     --report "$tmp/p.json" 2>"$tmp/err"; then
-    /usr/bin/python3 - "$tmp/p.json" "$offset" "$cfg" <<'PY'
+    /usr/bin/python3 - "$tmp/p.json" "$offset" "$label" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1])); e = r['clock_offset_estimate']; off = float(sys.argv[2])
 print(f"| {sys.argv[3]} | {r['clock_offset_s']:.4f} | {abs(r['clock_offset_s'] + off) * 1000:.1f} "
       f"| {e['sharpness']:.1f} |")
 PY
   else
-    echo "| $cfg | refused (exit $?): not distinct | | |"
+    echo "| $label | refused (exit $?): not distinct | | |"
   fi
+}
+echo "| simulated 90-s trial (seed 7), 100 Hz | estimate [s] | error [ms] | sharpness |"
+echo "|---|---|---|---|"
+for cfg in "gait" "gait --grade consumer" "gait --dof 1" "gait --speed 0.5" "arbitrary" "robot" \
+  "robot --speed 0.5"; do
+  # shellcheck disable=SC2086
+  "$jk" -q simulate $cfg --duration 90 --seed 7 -o "$tmp/c"
+  check "$tmp/c.csv" "$cfg"
 done
+# The recorded sets (50 Hz, Xsens MTw), when ../shared/data/dfjimu is there.
+data="${DFJIMU:-$root/../shared/data/dfjimu}"
+if [ -d "$data" ]; then
+  echo
+  echo "| recorded set (dfjimu), 50 Hz | estimate [s] | error [ms] | sharpness |"
+  echo "|---|---|---|---|"
+  for f in "$data"/[123]D_0[1-7].csv; do check "$f" "$(basename "$f" .csv)"; done
+fi

@@ -231,7 +231,7 @@ TEST(ClockOffset, EstimatedFromTheJointCentreConstraint) {
   ASSERT_TRUE(p.offset_check.estimated);
   EXPECT_TRUE(p.offset_check.applied);
   EXPECT_TRUE(p.offset_check.reliable);
-  EXPECT_NEAR(p.clock_offset_s, -500.613, 0.004);
+  EXPECT_NEAR(p.clock_offset_s, -500.613, 0.002);
   EXPECT_GT(p.trials[0].size(), 5900u);
 
   writeVendor(s.trial, 2, Vendor::Dot, d.file("c.csv"), 1000000 + 43000, 0);

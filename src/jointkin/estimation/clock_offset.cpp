@@ -46,8 +46,22 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
                          shortNumber(S) + " s of the nominal offset " + shortNumber(nominal) +
                          " s (give --clock-offset SECONDS)");
   }
-  const SingleImu ca = crop(a, w0, w1);
-  const SingleImu cb = crop(b, w0 - nominal - S - 0.5, w1 - nominal + S + 0.5);
+  SingleImu ca = crop(a, w0, w1);
+  SingleImu cb = crop(b, w0 - nominal - S - 0.5, w1 - nominal + S + 0.5);
+  // Gyro biases from the still start (paired at the nominal offset: a still
+  // period outlasts the offset's uncertainty), as the estimators remove them.
+  try {
+    PairOptions pn;
+    pn.max_gap = 1000;
+    pn.clock_offset_s = nominal;
+    const ImuTrial whole = pairImus(a, b, pn).trials.front();
+    if (const auto still = initialStill(whole, 0.0)) {
+      ca.gyr.colwise() -= still->s1.gyr_bias;
+      cb.gyr.colwise() -= still->s2.gyr_bias;
+    }
+  } catch (const std::exception&) {
+    // no still start to be found: biases stay
+  }
   const double dt = 1.0 / std::min(a.rate_hz, b.rate_hz);
   PairOptions po;
   po.max_gap = 1000;
@@ -99,19 +113,33 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
         "cannot estimate the clock offset: the joint-centre fit failed "
         "for every candidate (too little motion?)");
   }
-  // Whole samples around the best grid point, then a parabola.
+  auto lowest = [](const std::vector<Point>& pts) {
+    return std::min_element(pts.begin(), pts.end(),
+                            [](const Point& p, const Point& q) { return p.residual < q.residual; });
+  };
+  // Whole samples around the best grid point, then quarter samples around the
+  // best of those, then a parabola through the lowest three (the curve is not
+  // a parabola a sample away from its minimum).
   std::vector<Point> fine;
   for (double x = best.offset - h; x <= best.offset + h + 1e-9; x += dt) fine.push_back({x, 0.0});
   scoreAll(fine);
-  const auto it = std::min_element(fine.begin(), fine.end(), [](const Point& p, const Point& q) {
-    return p.residual < q.residual;
-  });
+  const double x1 = lowest(fine)->offset;
+  std::vector<Point> finest;
+  for (int k = -4; k <= 4; ++k) finest.push_back({x1 + 0.25 * dt * k, 0.0});
+  scoreAll(finest);
+  for (const auto* pts : {&fine, &finest}) {
+    for (const Point& p : *pts) {
+      spdlog::trace("clock offset {:.5f} s: joint-centre residual {:.5f} m/s^2", p.offset,
+                    p.residual);
+    }
+  }
+  const auto it = lowest(finest);
   res.estimate_s = it->offset;
   res.residual = it->residual;
-  if (it != fine.begin() && it + 1 != fine.end()) {
+  if (it != finest.begin() && it + 1 != finest.end()) {
     const double ym = (it - 1)->residual, y0 = it->residual, yp = (it + 1)->residual;
     const double den = ym - 2.0 * y0 + yp;
-    if (den > 0.0) res.estimate_s += 0.5 * dt * (ym - yp) / den;
+    if (den > 0.0) res.estimate_s += 0.5 * 0.25 * dt * (ym - yp) / den;
   }
   double away = std::numeric_limits<double>::infinity();
   for (const Point& p : curve) {

@@ -5,10 +5,11 @@
 // equal norms (Seel et al. 2014):  | y_a1 + K1 r1 | = | y_a2 + K2 r2 |.
 // A wrong offset pairs sensor 1 at t with sensor 2 at t + e, and no r makes
 // the norms agree. For each candidate offset the joint centre is fitted
-// (joint_center.hpp, on a subsample of a motion window) and the RMS residual
-// scored; the estimate is the minimiser: a coarse grid over nominal +- the
-// search range, then whole samples around the best, then a parabola through
-// the three best for the sub-sample part.
+// (joint_center.hpp, on a subsample of a window of the recording, gyro biases
+// of the still start removed) and the RMS residual scored; the estimate is the
+// minimiser: a coarse grid over nominal +- the search range, then whole
+// samples around the best, then quarter samples, then a parabola through the
+// three lowest for the rest.
 //
 // (Cross-correlating the gyro or accelerometer norms, tried first, was biased
 // by the lever-arm terms and ambiguous on periodic motion: 0.1-3 s wrong on
