@@ -193,8 +193,11 @@ TEST(FormatsCli, EachFormatRoundTripsThroughPair) {
     EXPECT_LT((p.gyr2 - tr.gyr2).cwiseAbs().maxCoeff(), 1e-7);  // CSV print precision
     EXPECT_LT((p.acc1 - tr.acc1).cwiseAbs().maxCoeff(), 1e-7);
     r = test::runJointkin("-q filter --imu1 '" + f1 + "' --imu2 '" + f2 + "' -o '" +
-                          d.file("x.csv") + "'");
+                          d.file("x.csv") + "' --report '" + d.file("x.json") + "'");
     ASSERT_EQ(r.exit_code, 0) << r.err;
+    json::Value xr = json::parse(test::readText(d.file("x.json")));
+    EXPECT_EQ(xr["pairing"]["paired_by"].asString(), rep["paired_by"].asString());
+    EXPECT_EQ(xr["pairing"]["imu2"].asString(), f2);
     EXPECT_LT(worstAngleDeg(d.file("w.csv"), d.file("x.csv")), 1e-4);
   }
 }

@@ -102,7 +102,8 @@ int runEstimate(const EstimateOpts& o) {
   using Clock = std::chrono::steady_clock;
   const auto t_read = Clock::now();
   TrialCheck check;
-  const ImuTrial trial = o.in.load(&check);
+  json::Value pairing;
+  const ImuTrial trial = o.in.load(&check, &pairing);
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   const EulerSequence seq = EulerSequence::parse(o.euler);
   PipelineOptions p = o.p;
@@ -125,6 +126,7 @@ int runEstimate(const EstimateOpts& o) {
   writeAnglesCsv(out, table);
   res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
   json::Value report = pipelineReport(trial, check, p, res);
+  if (!pairing.isNull()) report["pairing"] = pairing;
   if (!o.ref.empty()) {
     report["evaluation"] = runEvaluation(table, o.ref, o.eval, o.plot,
                                          std::filesystem::path(out).stem().string(), o.markdown);

@@ -35,10 +35,7 @@ Runner addPairCommand(CLI::App& app) {
     const TrialReadOptions ro = o->in.readOptions();
     const PairResult pr = pairFiles(o->in.imu1, o->in.imu2, ro, o->in.pair);
     namespace fs = std::filesystem;
-    json::Value rep = json::Value::object();
-    rep["imu1"] = o->in.imu1;
-    rep["imu2"] = o->in.imu2;
-    rep.merge(pairJson(pr));
+    json::Value rep = pairJson(pr, o->in.imu1, o->in.imu2);
     json::Value& files = rep["trials"] = json::Value::array();
     for (std::size_t i = 0; i < pr.trials.size(); ++i) {
       const fs::path p(o->out);

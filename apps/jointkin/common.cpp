@@ -114,8 +114,10 @@ PairResult pairFiles(const std::string& imu1, const std::string& imu2, const Tri
   return pr;
 }
 
-json::Value pairJson(const PairResult& pr) {
+json::Value pairJson(const PairResult& pr, const std::string& imu1, const std::string& imu2) {
   json::Value v = json::Value::object();
+  v["imu1"] = imu1;
+  v["imu2"] = imu2;
   v["paired_by"] = pr.paired_by;
   v["clock_offset_s"] = pr.clock_offset_s;
   const ClockOffsetCheck& c = pr.offset_check;
@@ -135,7 +137,7 @@ json::Value pairJson(const PairResult& pr) {
   return v;
 }
 
-ImuTrial TrialInput::load(TrialCheck* check) const {
+ImuTrial TrialInput::load(TrialCheck* check, json::Value* pairing) const {
   const TrialReadOptions opt = readOptions();
   TrialReadInfo info;
   ImuTrial trial;
@@ -145,6 +147,7 @@ ImuTrial TrialInput::load(TrialCheck* check) const {
                        "give both --imu1 and --imu2 and no TRIAL, or a TRIAL alone");
     }
     PairResult pr = pairFiles(imu1, imu2, opt, pair);
+    if (pairing) *pairing = pairJson(pr, imu1, imu2);
     if (pr.trials.size() != 1) {
       throw InputError(imu1, 0, 0,
                        "the pair splits into pieces at long dropouts; write them "

@@ -29,7 +29,8 @@ struct TrialInput {
   void addOptions(CLI::App* app, bool trial_required = true);
   TrialReadOptions readOptions() const;
   /// Reads, validates and checks; logs the warnings. Throws InputError.
-  ImuTrial load(TrialCheck* check = nullptr) const;
+  /// With --imu1/--imu2, `pairing` (if given) gets the files and pairJson().
+  ImuTrial load(TrialCheck* check = nullptr, json::Value* pairing = nullptr) const;
 };
 
 /// A subcommand: registers itself and returns the function that runs it.
@@ -49,8 +50,8 @@ void addPairOptions(CLI::App* cmd, PairOptions& options);
 /// Reads and pairs two per-sensor files (any format), logging what it found.
 PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
                      const PairOptions& pair);
-/// The pairing facts for reports (`pair --report`).
-json::Value pairJson(const PairResult& result);
+/// The pairing facts for reports (`pair --report`, "pairing" in smooth/filter reports).
+json::Value pairJson(const PairResult& result, const std::string& imu1, const std::string& imu2);
 /// --acc-unit, --gyr-unit into `in` ("" = the format's own unit).
 void addUnitOptions(CLI::App* app, TrialInput& in);
 
