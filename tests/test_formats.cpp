@@ -104,6 +104,32 @@ TEST(Formats, BadVendorInputNamesFileLineAndColumn) {
     EXPECT_EQ(e.column(), 7);
     EXPECT_NE(e.message().find("column 'Acc_Y': not a number: 'abc'"), std::string::npos);
   }
+  // Time stamps that go backwards (not a wrap-around): row 5 (line 18) repeats
+  // an earlier SampleTimeFine; a counter that steps back by 2.
+  std::string back = good;
+  const auto row4 = back.find("\n4,"), row5 = back.find("\n5,");
+  const std::string stf4 = back.substr(back.find(',', row4) + 1, 10);
+  back.replace(back.find(',', row5) + 1, 10, stf4);
+  test::writeText(d.file("d.csv"), back);
+  try {
+    readImuFile(d.file("d.csv"));
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 18);
+    EXPECT_EQ(e.column(), 2);
+    EXPECT_NE(e.message().find("not strictly increasing"), std::string::npos) << e.what();
+  }
+  std::string mtm =
+      test::readText(test::sourcePath("tests/data/formats/xsens_mtm_counter_only.txt"));
+  mtm.replace(mtm.find("\n00110\t"), 7, "\n00108\t");
+  test::writeText(d.file("e.txt"), mtm);
+  try {
+    readImuFile(d.file("e.txt"));
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 14);  // 2 metadata lines, the header, rows from line 4 (counter 100)
+    EXPECT_NE(e.message().find("PacketCounter goes backwards"), std::string::npos) << e.what();
+  }
   // A truncated last row (line 43), through the CLI: exit 2, file:line.
   std::string cut = good.substr(0, good.size() - 40);
   test::writeText(d.file("c.csv"), cut);

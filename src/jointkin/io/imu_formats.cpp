@@ -17,6 +17,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/imu_csv.hpp"
@@ -69,24 +70,22 @@ double numberAfter(const std::string& text, const std::string& key) {
   return parseDouble(text.data() + p, text.data() + e, v) ? v : 0.0;
 }
 
-/// Undoes the wrap-around of a counter: `raw` values that fall below the
-/// previous one get the modulus (of `moduli`) whose step is closest to
-/// `expected_step` (or the first, without one) added from then on.
+/// Undoes the wrap-around of a counter: a `raw` value below the previous one
+/// is a wrap when some modulus of `moduli` makes the step positive and less
+/// than half of it (the smallest such step is taken); anything else is the
+/// counter going backwards, returned as NaN.
 class Unwrapper {
  public:
   explicit Unwrapper(std::vector<double> moduli) : moduli_(std::move(moduli)) {}
-  double next(double raw, double expected_step) {
+  double next(double raw) {
     if (started_ && raw < prev_) {
-      double best = moduli_.front();
-      if (expected_step > 0.0) {
-        for (double m : moduli_) {
-          if (std::abs(raw + m - prev_ - expected_step) <
-              std::abs(raw + best - prev_ - expected_step)) {
-            best = m;
-          }
-        }
+      double best = std::numeric_limits<double>::infinity();
+      for (double m : moduli_) {
+        const double step = raw + m - prev_;
+        if (step > 0.0 && step < 0.5 * m && step < best) best = step;
       }
-      offset_ += best;
+      if (!std::isfinite(best)) return std::numeric_limits<double>::quiet_NaN();
+      offset_ += best - (raw - prev_);
     }
     started_ = true;
     prev_ = raw;
@@ -158,8 +157,6 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
   Unwrapper stf(spec.time_wraps), pc({spec.counter_wrap});
   bool use_stf = false, decided = false;
   std::size_t skipped_zero = 0;
-  const double nominal_ticks =
-      imu.header_rate_hz > 0.0 ? 1.0 / (imu.header_rate_hz * spec.tick_s) : 0.0;
   auto number = [&](const std::vector<std::string>& f, long c, const char* what, double& out) {
     const std::string& s = f[static_cast<std::size_t>(c)];
     out = parseFiniteCell(s.data(), s.data() + s.size(), what, path, line, c + 1);
@@ -195,14 +192,25 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
     double count = 0.0, ticks = 0.0;
     if (c_pc >= 0 && !f[static_cast<std::size_t>(c_pc)].empty()) {
       number(f, c_pc, "PacketCounter", count);
-      imu.counter.push_back(static_cast<std::int64_t>(std::llround(pc.next(count, 1.0))));
+      const double unwrapped = pc.next(count);
+      if (std::isnan(unwrapped)) {
+        throw InputError(
+            path, line, c_pc + 1,
+            "PacketCounter goes backwards: " + shortNumber(count) + " after a larger value");
+      }
+      imu.counter.push_back(static_cast<std::int64_t>(std::llround(unwrapped)));
     } else if (c_pc >= 0 && !imu.counter.empty()) {
       throw InputError(path, line, c_pc + 1, "column 'PacketCounter': empty");
     }
     double t = 0.0;
     if (use_stf) {
       number(f, c_stf, "SampleTimeFine", ticks);
-      t = stf.next(ticks, nominal_ticks) * spec.tick_s;
+      t = stf.next(ticks) * spec.tick_s;
+      if (std::isnan(t)) {
+        throw InputError(path, line, c_stf + 1,
+                         "time is not strictly increasing: SampleTimeFine " + shortNumber(ticks) +
+                             " after a larger value (not a wrap-around)");
+      }
     } else {
       t = static_cast<double>(imu.counter.back()) / imu.header_rate_hz;
     }
