@@ -80,30 +80,20 @@ TEST(Formats, MovellaDotExport) {
 TEST(Formats, BadVendorInputNamesFileLineAndColumn) {
   test::TempDir d;
   const std::string good = test::readText(test::sourcePath("tests/data/formats/movella_dot.csv"));
+  auto expectError = [](const std::string& path, long line, long column, const std::string& text) {
+    test::expectInputError([&] { readImuFile(path); }, path, line, column, text);
+  };
   // A missing gyroscope column: the header line.
   std::string noGyr = good;
   noGyr.replace(noGyr.find(",Gyr_Z"), 6, ",Foo_Z");
   test::writeText(d.file("a.csv"), noGyr);
-  try {
-    readImuFile(d.file("a.csv"));
-    FAIL() << "no error";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.line(), 12);
-    EXPECT_NE(e.message().find("missing column 'Gyr_Z'"), std::string::npos) << e.what();
-  }
+  expectError(d.file("a.csv"), 12, -1, "missing column 'Gyr_Z'");
   // A non-number (Acc_Y of the row with counter 3, line 16, column 7).
   std::string bad = good;
   const auto row3 = bad.find("\n3,");
   bad.replace(bad.find("-0.02000000000000", row3), 17, "abc");
   test::writeText(d.file("b.csv"), bad);
-  try {
-    readImuFile(d.file("b.csv"));
-    FAIL() << "no error";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.line(), 16);
-    EXPECT_EQ(e.column(), 7);
-    EXPECT_NE(e.message().find("column 'Acc_Y': not a number: 'abc'"), std::string::npos);
-  }
+  expectError(d.file("b.csv"), 16, 7, "column 'Acc_Y': not a number: 'abc'");
   // Time stamps that go backwards (not a wrap-around): row 5 (line 18) repeats
   // an earlier SampleTimeFine; a counter that steps back by 2.
   std::string back = good;
@@ -111,25 +101,13 @@ TEST(Formats, BadVendorInputNamesFileLineAndColumn) {
   const std::string stf4 = back.substr(back.find(',', row4) + 1, 10);
   back.replace(back.find(',', row5) + 1, 10, stf4);
   test::writeText(d.file("d.csv"), back);
-  try {
-    readImuFile(d.file("d.csv"));
-    FAIL() << "no error";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.line(), 18);
-    EXPECT_EQ(e.column(), 2);
-    EXPECT_NE(e.message().find("not strictly increasing"), std::string::npos) << e.what();
-  }
+  expectError(d.file("d.csv"), 18, 2, "not strictly increasing");
   std::string mtm =
       test::readText(test::sourcePath("tests/data/formats/xsens_mtm_counter_only.txt"));
   mtm.replace(mtm.find("\n00110\t"), 7, "\n00108\t");
   test::writeText(d.file("e.txt"), mtm);
-  try {
-    readImuFile(d.file("e.txt"));
-    FAIL() << "no error";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.line(), 14);  // 2 metadata lines, the header, rows from line 4 (counter 100)
-    EXPECT_NE(e.message().find("PacketCounter goes backwards"), std::string::npos) << e.what();
-  }
+  // 2 metadata lines, the header, rows from line 4 (counter 100).
+  expectError(d.file("e.txt"), 14, 1, "PacketCounter goes backwards");
   // A truncated last row (line 43), through the CLI: exit 2, file:line.
   std::string cut = good.substr(0, good.size() - 40);
   test::writeText(d.file("c.csv"), cut);

@@ -33,16 +33,7 @@ std::string validRows(int n, double acc_z = 9.81, double gyr = 0.01) {
 /// message contains `text`.
 void expectError(const std::string& path, long line, long column, const std::string& text,
                  const TrialReadOptions& opt = {}) {
-  try {
-    readTrialCsv(path, opt);
-    FAIL() << "no error for " << path;
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.file(), path);
-    EXPECT_EQ(e.line(), line) << e.what();
-    EXPECT_EQ(e.column(), column) << e.what();
-    EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
-    EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "one line";
-  }
+  test::expectInputError([&] { readTrialCsv(path, opt); }, path, line, column, text);
 }
 
 TEST(TrialCsv, ReadsValidTrialAndRate) {

@@ -13,6 +13,7 @@
 #include <sstream>
 #include <string>
 
+#include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/math/quaternion.hpp"
 #include "jointkin/model/imu_trial.hpp"
@@ -122,6 +123,23 @@ inline void writeSensor(const ImuTrial& tr, int s, const std::string& path, std:
     out += '\n';
   }
   writeText(path, out);
+}
+
+/// Expects read() to throw an InputError naming `path`, `line` and `column`
+/// (column < 0: any) whose one-line message contains `text`.
+template <typename Read>
+void expectInputError(Read read, const std::string& path, long line, long column,
+                      const std::string& text) {
+  try {
+    read();
+    ADD_FAILURE() << "no error for " << path;
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), path);
+    EXPECT_EQ(e.line(), line) << e.what();
+    if (column >= 0) EXPECT_EQ(e.column(), column) << e.what();
+    EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "one line";
+  }
 }
 
 }  // namespace jointkin::test
