@@ -19,8 +19,11 @@ Runner addInfoCommand(CLI::App& app) {
       ->capture_default_str();
   return [o]() {
     TrialCheck check;
-    const ImuTrial trial = o->in.load(&check);
-    writeFileAtomically(o->out, trialSummaryJson(trial, check).dump(2) + "\n");
+    json::Value pairing;
+    const ImuTrial trial = o->in.load(&check, &pairing);
+    json::Value summary = trialSummaryJson(trial, check);
+    if (!pairing.isNull()) summary["pairing"] = pairing;
+    writeFileAtomically(o->out, summary.dump(2) + "\n");
     return 0;
   };
 }
