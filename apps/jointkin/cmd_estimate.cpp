@@ -244,6 +244,10 @@ Runner addFilterCommand(CLI::App& app) {
       ->check(CLI::Range(0.0, 3600.0));
   cmd->add_flag("!--no-bias", o->p.filter.estimate_bias,
                 "Do not estimate gyro-bias corrections (keep the still-start bias)");
+  cmd->add_option("--bias-rw", o->p.filter.bias_random_walk,
+                  "Gyro-bias random walk of the filter's bias states [rad/s/sqrt(s)]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   return [o]() { return runEstimate(*o); };
 }
 
