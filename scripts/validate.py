@@ -147,6 +147,38 @@ def recorded_angle_tables(shared, tmp, lines):
     lines.append("")
 
 
+def simulate_and_score(tmp, args, seed):
+    """Simulates one trial and runs both methods; per method: RMS, max, growth,
+    convergence time and wall time, measured as the table header says."""
+    pre = os.path.join(tmp, "sim_%s_%d" % ("_".join(a.strip("-") for a in args[:1]), seed))
+    run(["simulate"] + args + ["--seed", str(seed), "-o", pre])
+    meta = json.load(open(pre + ".json"))
+    t_truth, q_truth = quats(pre + "_truth.csv", "q_")
+    res = {}
+    for method in ["smooth", "filter"]:
+        out = pre + "_" + method + ".csv"
+        t0 = time.time()
+        run([method, pre + ".csv", "-o", out])
+        wall = time.time() - t0
+        t, q = quats(out, "q_")
+        err = angle_deg(q, q_truth)
+        start = meta["static_s"] + (0.0 if method == "smooth" else 10.0)
+        m = t >= start
+        e, tm = err[m], t[m]
+        first = e[tm < tm[0] + 60]; last = e[tm > tm[-1] - 60]
+        rms = lambda v: float(np.sqrt(np.mean(v ** 2)))
+        conv = ""
+        if method == "filter":
+            moving = t >= meta["static_s"]
+            bad = np.nonzero(moving & (err >= 2.0))[0]
+            conv = "%.1f" % ((t[bad[-1]] if len(bad) else meta["static_s"]) - meta["static_s"])
+            if len(bad) and bad[-1] == len(t) - 1:
+                conv = "never"
+        res[method] = dict(rms=rms(e), max=float(e.max()), growth=rms(last) - rms(first),
+                           conv=conv, wall=wall)
+    return res
+
+
 def simulated_angle_tables(tmp, lines, quick):
     lines += ["## Joint angles on simulated trials", "",
               "Error = angle between estimated and true `q_S1S2` (`PREFIX_truth.csv`), from the "
@@ -166,31 +198,31 @@ def simulated_angle_tables(tmp, lines, quick):
     if quick:
         setups = setups[:1]
     for name, args in setups:
-        pre = os.path.join(tmp, "sim_%d" % len(lines))
-        run(["simulate"] + args + ["--seed", "21", "-o", pre])
-        meta = json.load(open(pre + ".json"))
-        t_truth, q_truth = quats(pre + "_truth.csv", "q_")
+        res = simulate_and_score(tmp, args, 21)
         for method in ["smooth", "filter"]:
-            out = pre + "_" + method + ".csv"
-            t0 = time.time()
-            run([method, pre + ".csv", "-o", out])
-            wall = time.time() - t0
-            t, q = quats(out, "q_")
-            err = angle_deg(q, q_truth)
-            start = meta["static_s"] + (0.0 if method == "smooth" else 10.0)
-            m = t >= start
-            e, tm = err[m], t[m]
-            first = e[tm < tm[0] + 60]; last = e[tm > tm[-1] - 60]
-            rms = lambda v: float(np.sqrt(np.mean(v ** 2)))
-            conv = ""
-            if method == "filter":
-                moving = t >= meta["static_s"]
-                bad = np.nonzero(moving & (err >= 2.0))[0]
-                conv = "%.1f" % ((t[bad[-1]] if len(bad) else meta["static_s"]) - meta["static_s"])
-                if len(bad) and bad[-1] == len(t) - 1:
-                    conv = "never"
+            r = res[method]
             lines.append("| %s | %s | %.3f | %.3f | %+.3f | %s | %.2f |" % (
-                name, method, rms(e), e.max(), rms(last) - rms(first), conv, wall))
+                name, method, r["rms"], r["max"], r["growth"], r["conv"], r["wall"]))
+    lines.append("")
+    if quick:
+        return
+    # The targets over several seeds: the spread of the RMS error.
+    targets = [("gait 7 min, good", setups[0][1], 0.3, 0.5),
+               ("gait 7 min, consumer", setups[1][1], 1.0, 2.0),
+               ("robot half speed 5 min, good", setups[3][1], 1.0, 1.5)]
+    seeds = list(range(1, 7))
+    lines += ["### Over seeds %d–%d" % (seeds[0], seeds[-1]), "",
+              "RMS error as above; min / median / max over the seeds, and how many exceed the "
+              "target of the smoother and filter issues.", "",
+              "| set-up | method | target ° | min ° | median ° | max ° | above target |",
+              "|---|---|---|---|---|---|---|"]
+    for name, args, t_smooth, t_filter in targets:
+        per = [simulate_and_score(tmp, args, s) for s in seeds]
+        for method, target in (("smooth", t_smooth), ("filter", t_filter)):
+            v = np.array([p[method]["rms"] for p in per])
+            above = ", ".join("seed %d: %.2f" % (s, x) for s, x in zip(seeds, v) if x > target)
+            lines.append("| %s | %s | %.1f | %.3f | %.3f | %.3f | %s |" % (
+                name, method, target, v.min(), np.median(v), v.max(), above or "none"))
     lines.append("")
 
 
