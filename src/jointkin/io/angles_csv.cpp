@@ -76,8 +76,9 @@ AnglesTable readAnglesCsv(const std::string& path) {
     }
   }
   AnglesTable table;
+  std::vector<std::string_view> f;
   while (nextContentLine(in, line, n)) {
-    const auto f = splitFields(line);
+    splitFieldViews(line, ',', f);
     double v[5];
     for (int k = 0; k < 5; ++k) {
       const auto j = static_cast<std::size_t>(idx[k]);

@@ -53,12 +53,13 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
   imu.source = path;
   std::vector<double> v;
   std::string text;
+  std::vector<std::string_view> f;
   while (nextContentLine(in, text, line)) {
-    const auto f = splitFields(text);
+    splitFieldViews(text, ',', f);
     checkRowWidth(f.size(), names.size(), path, line);
     double r[7];
     for (int k = 0; k < 7; ++k) {
-      const std::string& c = f[col[k]];
+      const std::string_view c = f[col[k]];
       r[k] = parseFiniteCell(c.data(), c.data() + c.size(), kCols[k], path, line,
                              static_cast<long>(col[k]) + 1);
     }

@@ -157,15 +157,16 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
   Unwrapper stf(spec.time_wraps), pc({spec.counter_wrap});
   bool use_stf = false, decided = false;
   std::size_t skipped_zero = 0;
-  auto number = [&](const std::vector<std::string>& f, long c, const char* what, double& out) {
-    const std::string& s = f[static_cast<std::size_t>(c)];
+  std::vector<std::string_view> f;
+  auto number = [&](long c, const char* what, double& out) {
+    const std::string_view s = f[static_cast<std::size_t>(c)];
     out = parseFiniteCell(s.data(), s.data() + s.size(), what, path, line, c + 1);
   };
   while (std::getline(in, text)) {
     ++line;
     if (!text.empty() && text.back() == '\r') text.pop_back();
     if (text.find_first_not_of(" \t,;") == std::string::npos) continue;  // blank
-    const auto f = splitFields(text, sep);
+    splitFieldViews(text, sep, f);
     long need = *std::max_element(col, col + 6);
     need = std::max({need, c_stf, c_pc});
     if (static_cast<long>(f.size()) <= need) {
@@ -184,14 +185,14 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
       decided = true;
     }
     double r[6];
-    for (int k = 0; k < 6; ++k) number(f, col[k], kInertial[k], r[k]);
+    for (int k = 0; k < 6; ++k) number(col[k], kInertial[k], r[k]);
     if (imu.t.empty() && std::all_of(r, r + 6, [](double x) { return x == 0.0; })) {
       ++skipped_zero;
       continue;
     }
     double count = 0.0, ticks = 0.0;
     if (c_pc >= 0 && !f[static_cast<std::size_t>(c_pc)].empty()) {
-      number(f, c_pc, "PacketCounter", count);
+      number(c_pc, "PacketCounter", count);
       const double unwrapped = pc.next(count);
       if (std::isnan(unwrapped)) {
         throw InputError(
@@ -204,7 +205,7 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
     }
     double t = 0.0;
     if (use_stf) {
-      number(f, c_stf, "SampleTimeFine", ticks);
+      number(c_stf, "SampleTimeFine", ticks);
       t = stf.next(ticks) * spec.tick_s;
       if (std::isnan(t)) {
         throw InputError(path, line, c_stf + 1,

@@ -28,8 +28,9 @@ Reference readReferenceCsv(const std::string& path) {
   }
   Reference ref;
   ref.source = path;
+  std::vector<std::string_view> f;
   while (nextContentLine(in, line, n)) {
-    const auto f = splitFields(line);
+    splitFieldViews(line, ',', f);
     double v[9];
     for (int k = 0; k < 9; ++k) {
       if (col[k] >= f.size() || f[col[k]].empty()) {
@@ -37,10 +38,11 @@ Reference readReferenceCsv(const std::string& path) {
         v[k] = std::nan("");  // missing quaternion: occluded
         continue;
       }
-      const std::string& c = f[col[k]];
+      const std::string_view c = f[col[k]];
       if (!parseDouble(c.data(), c.data() + c.size(), v[k])) {
-        throw InputError(path, n, static_cast<long>(col[k]) + 1,
-                         std::string("column '") + kCols[k] + "': not a number: '" + c + "'");
+        throw InputError(
+            path, n, static_cast<long>(col[k]) + 1,
+            std::string("column '") + kCols[k] + "': not a number: '" + std::string(c) + "'");
       }
     }
     if (!std::isfinite(v[0])) {

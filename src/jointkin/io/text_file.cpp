@@ -40,18 +40,24 @@ std::vector<std::string> readHeaderFields(std::istream& in, long& line) {
 }
 
 std::vector<std::string> splitFields(const std::string& line, char sep) {
-  std::vector<std::string> out;
+  std::vector<std::string_view> views;
+  splitFieldViews(line, sep, views);
+  return {views.begin(), views.end()};
+}
+
+void splitFieldViews(std::string_view line, char sep, std::vector<std::string_view>& out) {
+  out.clear();
   std::size_t start = 0;
   for (;;) {
     const std::size_t end = line.find(sep, start);
-    std::string f = line.substr(start, end == std::string::npos ? std::string::npos : end - start);
+    std::string_view f =
+        line.substr(start, end == std::string_view::npos ? line.npos : end - start);
     const auto b = f.find_first_not_of(" \t\r");
     const auto e = f.find_last_not_of(" \t\r");
-    out.push_back(b == std::string::npos ? std::string() : f.substr(b, e - b + 1));
-    if (end == std::string::npos) break;
+    out.push_back(b == std::string_view::npos ? std::string_view() : f.substr(b, e - b + 1));
+    if (end == std::string_view::npos) break;
     start = end + 1;
   }
-  return out;
 }
 
 std::string shortNumber(double v) {

@@ -3,6 +3,7 @@
 
 #include <istream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace jointkin {
@@ -20,6 +21,10 @@ std::vector<std::string> readHeaderFields(std::istream& in, long& line);
 
 /// Splits on `sep`, trimming spaces, tabs and a trailing '\r' from each field.
 std::vector<std::string> splitFields(const std::string& line, char sep = ',');
+
+/// The same as splitFields, into `out` as views of `line` (no allocation once
+/// `out` has grown; for readers of large files).
+void splitFieldViews(std::string_view line, char sep, std::vector<std::string_view>& out);
 
 /// Removes a leading UTF-8 byte-order mark, if any.
 void stripBom(std::string& s);

@@ -135,12 +135,13 @@ TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
 
 bool TrialStreamReader::next(TrialRow& row) {
   std::string text;
+  std::vector<std::string_view> f;
   while (nextContentLine(in_, text, line_)) {
-    const auto f = splitFields(text);
+    splitFieldViews(text, ',', f);
     checkRowWidth(f.size(), names_.size(), name_, line_);
     double v[kNumColumns];
     for (int k = 0; k < kNumColumns; ++k) {
-      const std::string& cell =
+      const std::string_view cell =
           f[static_cast<std::size_t>(file_col_[static_cast<std::size_t>(k)] - 1)];
       v[k] = parseTrialCell(cell.data(), cell.data() + cell.size(), k, name_, line_,
                             file_col_[static_cast<std::size_t>(k)]);
