@@ -57,6 +57,16 @@ TEST(Formats, XsensMtManagerWithoutSampleTimeUsesTheCounter) {
   EXPECT_NEAR(s.t.front(), 1.0, 1e-12);  // counter 100 at 100 Hz
   EXPECT_NEAR(s.t.back(), 1.29, 1e-12);
   expectFixtureValues(s, 1e-6);
+  // The older column name "Counter" is the same counter.
+  test::TempDir d;
+  std::string old =
+      test::readText(test::sourcePath("tests/data/formats/xsens_mtm_counter_only.txt"));
+  old.replace(old.find("PacketCounter"), 13, "Counter");
+  test::writeText(d.file("old.txt"), old);
+  const SingleImu o = readImuFile(d.file("old.txt"));
+  EXPECT_EQ(o.format, ImuFormat::XsensMtManager);
+  ASSERT_EQ(o.counter.size(), 30u);
+  EXPECT_EQ(o.counter.front(), 100);
 }
 
 TEST(Formats, MovellaDotExport) {

@@ -53,7 +53,8 @@ bool hasField(const std::vector<std::string>& f, const char* name) {
 
 /// A vendor header: has Acc_X and a time or counter column.
 bool isVendorHeader(const std::vector<std::string>& f) {
-  return hasField(f, "Acc_X") && (hasField(f, "PacketCounter") || hasField(f, "SampleTimeFine"));
+  return hasField(f, "Acc_X") &&
+         (hasField(f, "PacketCounter") || hasField(f, "Counter") || hasField(f, "SampleTimeFine"));
 }
 
 /// The first number in `text` after `key` (e.g. "Update Rate: 100.0Hz" -> 100).
@@ -147,7 +148,9 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
     const auto it = std::find(names.begin(), names.end(), n);
     return it == names.end() ? -1 : static_cast<long>(it - names.begin());
   };
-  const long c_stf = find("SampleTimeFine"), c_pc = find("PacketCounter");
+  // "Counter" is the older MT Manager name of the packet counter (MTw Awinda manual).
+  const long c_stf = find("SampleTimeFine"),
+             c_pc = find("PacketCounter") >= 0 ? find("PacketCounter") : find("Counter");
   const double as = opt.acc_unit_given ? unitScale(opt.acc_unit) : unitScale(spec.acc);
   const double gs = opt.gyr_unit_given ? unitScale(opt.gyr_unit) : unitScale(spec.gyr);
 
