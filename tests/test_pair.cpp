@@ -96,6 +96,25 @@ TEST(PairCli, EstimatedOffsetDropoutAndDifferentRates) {
   EXPECT_GT(readTrialCsv(d.file("p.csv")).size(), 5900u);
 }
 
+// simulate --per-sensor writes the two files; with sensor 2 on its own clock
+// the pairing finds the offset.
+TEST(PairCli, SimulatedPerSensorFilesWithAClockOffset) {
+  test::TempDir d;
+  auto r = test::runJointkin(
+      "-q simulate gait --duration 40 --seed 32 --per-sensor "
+      "--imu2-clock 300.25 -o '" +
+      d.file("s") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const SingleImu a = readImuFile(d.file("s_imu1.csv")), b = readImuFile(d.file("s_imu2.csv"));
+  EXPECT_NEAR(b.t.front() - a.t.front(), 300.25, 1e-9);
+  r = test::runJointkin("pair --imu1 '" + d.file("s_imu1.csv") + "' --imu2 '" +
+                        d.file("s_imu2.csv") + "' -o '" + d.file("p.csv") + "' --report '" +
+                        d.file("p.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json::Value rep = json::parse(test::readText(d.file("p.json")));
+  EXPECT_NEAR(rep["clock_offset_s"].asNumber(), -300.25, 0.003);
+}
+
 TEST(PairCli, SameAnglesAsTheWideCsvAndClearErrors) {
   test::TempDir d;
   const std::string wide = test::sourcePath("sample_data/sim_gait.csv");

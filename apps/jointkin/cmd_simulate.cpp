@@ -2,6 +2,7 @@
 #include <spdlog/spdlog.h>
 
 #include "common.hpp"
+#include "jointkin/io/output_file.hpp"
 #include "jointkin/simulate/motion.hpp"
 #include "jointkin/simulate/simulator.hpp"
 
@@ -16,6 +17,8 @@ Runner addSimulateCommand(CLI::App& app) {
     sim::SimulationOptions s;
     std::string prefix;
     double gyr_noise = -1, acc_noise = -1, gyr_bias = -1, gyr_bias_rw = -1, acc_bias = -1;
+    bool per_sensor = false;
+    double imu2_clock = 0.0;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("motion", o->s.motion, "gait | robot | arbitrary")
@@ -55,6 +58,12 @@ Runner addSimulateCommand(CLI::App& app) {
   cmd->add_option("--misalignment", o->s.misalignment_deg,
                   "Angle of the reference bodies' misalignment to the sensors [deg]")
       ->capture_default_str();
+  cmd->add_flag("--per-sensor", o->per_sensor,
+                "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "
+                "per-sensor CSV, for --imu1/--imu2 and jointkin pair)");
+  cmd->add_option("--imu2-clock", o->imu2_clock,
+                  "With --per-sensor: seconds added to sensor 2's time stamps (a clock of its own)")
+      ->capture_default_str();
   return [o]() {
     sim::SimulationOptions s = o->s;
     s.grade = sim::SensorGrade::named(s.grade_name);
@@ -68,6 +77,12 @@ Runner addSimulateCommand(CLI::App& app) {
     spdlog::info("simulated {} s of {} ({} samples at {} Hz, grade {})", s.duration_s, s.motion,
                  result.trial.size(), s.rate_hz, s.grade_name);
     spdlog::info("wrote {0}.csv, {0}_ref.csv, {0}_truth.csv, {0}.json", o->prefix);
+    if (o->per_sensor) {
+      writeFileAtomically(o->prefix + "_imu1.csv", formatImuCsv(result.trial, 1));
+      writeFileAtomically(o->prefix + "_imu2.csv", formatImuCsv(result.trial, 2, o->imu2_clock));
+      spdlog::info("wrote {0}_imu1.csv, {0}_imu2.csv (sensor 2's clock {1} s ahead)", o->prefix,
+                   o->imu2_clock);
+    }
     return 0;
   };
 }

@@ -56,6 +56,9 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options =
 
 /// The trial as the canonical wide CSV (header, then one row per sample).
 std::string formatTrialCsv(const ImuTrial& trial);
+/// Sensor 1 or 2 of a trial as a generic per-sensor CSV (t, acc_x, ..., gyr_z),
+/// with `time_offset_s` added to the times (a clock of its own).
+std::string formatImuCsv(const ImuTrial& trial, int sensor, double time_offset_s = 0.0);
 
 /// Parses the unit options' spellings ("m/s2", "m/s^2", "g"; "rad/s", "deg/s").
 AccUnit parseAccUnit(const std::string& s);
