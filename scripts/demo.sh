@@ -18,6 +18,12 @@ for trial in sim_gait dfjimu/3D_01; do
     --report "$out/${name}_filter.json"
 done
 
+# Two per-sensor files, sensor 2 on a clock 12.5 s ahead: paired (offset
+# estimated), then smoothed.
+"$jk" -q simulate gait --duration 60 --seed 3 --per-sensor --imu2-clock 12.5 -o "$out/pair_sim"
+"$jk" smooth --imu1 "$out/pair_sim_imu1.csv" --imu2 "$out/pair_sim_imu2.csv" \
+  -o "$out/pair_sim_smooth.csv" --report "$out/pair_sim_smooth.json"
+
 # Accuracy of the simulated trial against its known truth.
 /usr/bin/python3 - "$out" "$root/sample_data" <<'PY'
 import sys, numpy as np

@@ -113,6 +113,20 @@ TEST(PairCli, SimulatedPerSensorFilesWithAClockOffset) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   json::Value rep = json::parse(test::readText(d.file("p.json")));
   EXPECT_NEAR(rep["clock_offset_s"].asNumber(), -300.25, 0.003);
+  // 12.5 s: the files still overlap by most of their span, but the offset is
+  // beyond the search around 0; the search at aligned starts finds it.
+  r = test::runJointkin(
+      "-q simulate gait --duration 40 --seed 32 --per-sensor "
+      "--imu2-clock 12.5 -o '" +
+      d.file("s") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::runJointkin("pair --imu1 '" + d.file("s_imu1.csv") + "' --imu2 '" +
+                        d.file("s_imu2.csv") + "' -o '" + d.file("p.csv") + "' --report '" +
+                        d.file("p.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  rep = json::parse(test::readText(d.file("p.json")));
+  EXPECT_NEAR(rep["clock_offset_s"].asNumber(), -12.5, 0.003);
+  EXPECT_NE(r.err.find("clocks differ"), std::string::npos) << r.err;
 }
 
 TEST(PairCli, SameAnglesAsTheWideCsvAndClearErrors) {

@@ -107,7 +107,9 @@ PairResult pairFiles(const std::string& imu1, const std::string& imu2, const Tri
   if (c.estimated) {
     spdlog::info("clock offset estimate {:.4f} s (residual {:.3f} m/s^2, sharpness {:.2f}){}",
                  c.estimate_s, c.residual, c.sharpness,
-                 c.applied ? ", applied" : ", not applied: within 1.5 samples of one clock");
+                 c.applied    ? ", applied"
+                 : c.reliable ? ", not applied: within 1.5 samples of one clock"
+                              : ", not distinct: not applied");
   }
   spdlog::info("paired by {}: clock offset {:.4f} s, {} + {} samples interpolated", pr.paired_by,
                pr.clock_offset_s, pr.interpolated1, pr.interpolated2);

@@ -157,41 +157,53 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
   }
   PairOptions po = opt;
   // Time stamps. Files whose spans overlap by half the shorter are probably on
-  // one clock (nominal offset 0); others are aligned at their first samples.
+  // one clock (nominal offset 0); the offset that aligns their first samples
+  // is searched too (recordings started together on separate clocks), and
+  // is the only candidate for files that do not overlap.
   const double overlap = std::min(a.t.back(), b.t.back()) - std::max(a.t.front(), b.t.front());
   const double shorter = std::min(a.t.back() - a.t.front(), b.t.back() - b.t.front());
   const bool shared = overlap >= 0.5 * shorter;
-  const double nominal = shared ? 0.0 : a.t.front() - b.t.front();
+  const double aligned = a.t.front() - b.t.front();
   const bool must = opt.offset_mode == OffsetMode::Estimate || !shared;  // no fallback
   ClockOffsetOptions co;
   co.search_s = opt.max_offset_s;
+  std::vector<double> nominals;
+  if (shared) nominals.push_back(0.0);
+  if (!shared || std::abs(aligned) > co.search_s) nominals.push_back(aligned);
   ClockOffsetCheck check;
   std::string failure;
-  try {
-    check = estimateClockOffset(a, b, nominal, co);
-    if (!check.reliable) {
-      failure = "the clock offset estimate (" + shortNumber(check.estimate_s) +
-                " s) is not distinct: the joint-centre residual varies by less than 30 % over "
-                "the search range (too little motion, or motion that repeats within "
-                "+-max-offset?)";
+  for (double nominal : nominals) {
+    try {
+      const ClockOffsetCheck c = estimateClockOffset(a, b, nominal, co);
+      if (c.reliable && (!check.reliable || c.residual < check.residual)) check = c;
+      if (!check.reliable && !check.estimated) check = c;
+    } catch (const std::exception& e) {
+      if (failure.empty()) failure = e.what();
     }
-  } catch (const std::exception& e) {
-    failure = e.what();
+  }
+  if (check.reliable) {
+    failure.clear();
+  } else if (check.estimated) {
+    failure = "the clock offset estimate (" + shortNumber(check.estimate_s) +
+              " s) is not distinct: the joint-centre residual varies by less than 30 % over the "
+              "search range (too little motion, motion that repeats within +-max-offset, or an "
+              "offset beyond it?)";
   }
   if (!failure.empty()) {
     if (must) throw EstimationError(failure + "; give --clock-offset SECONDS");
     // Files on one clock, and the check failed: go on with offset 0.
     PairResult res = pairImus(a, b, po);
-    res.warnings.push_back("clock offset not checked: " + failure);
+    res.warnings.push_back("clock offset not checked: " + failure +
+                           "; paired with offset 0 (give --clock-offset if the clocks differ)");
     res.offset_check = check;
     return res;
   }
   // Apply the estimate unless the files share a clock and it agrees with 0
-  // within its accuracy (measured: up to 0.65 samples; docs/formats.md), so
+  // within its accuracy (measured: up to 0.62 samples; docs/formats.md), so
   // that a shared clock is not resampled by a fraction of a sample.
   const double dt = 1.0 / std::min(a.rate_hz, b.rate_hz);
-  const bool apply = must || std::abs(check.estimate_s - nominal) > 1.5 * dt;
-  po.clock_offset_s = apply ? check.estimate_s : nominal;
+  const bool apply = must || std::abs(check.estimate_s) > 1.5 * dt;
+  po.clock_offset_s = apply ? check.estimate_s : 0.0;
   PairResult res = pairImus(a, b, po);
   check.applied = apply;
   if (apply && shared) {
