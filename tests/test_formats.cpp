@@ -118,6 +118,12 @@ TEST(Formats, BadVendorInputNamesFileLineAndColumn) {
   test::writeText(d.file("e.txt"), mtm);
   // 2 metadata lines, the header, rows from line 4 (counter 100).
   expectError(d.file("e.txt"), 14, 1, "PacketCounter goes backwards");
+  // Time from the counter, and the first counter cell empty.
+  std::string nocount =
+      test::readText(test::sourcePath("tests/data/formats/xsens_mtm_counter_only.txt"));
+  nocount.replace(nocount.find("\n00100\t"), 7, "\n\t");
+  test::writeText(d.file("f.txt"), nocount);
+  expectError(d.file("f.txt"), 4, 1, "column 'PacketCounter': empty cell");
   // A truncated last row (line 43), through the CLI: exit 2, file:line.
   std::string cut = good.substr(0, good.size() - 40);
   test::writeText(d.file("c.csv"), cut);

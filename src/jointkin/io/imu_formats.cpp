@@ -165,13 +165,12 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
     const std::string_view s = f[static_cast<std::size_t>(c)];
     out = parseFiniteCell(s.data(), s.data() + s.size(), what, path, line, c + 1);
   };
+  const long need = std::max({*std::max_element(col, col + 6), c_stf, c_pc});  // last column used
   while (std::getline(in, text)) {
     ++line;
     if (!text.empty() && text.back() == '\r') text.pop_back();
     if (text.find_first_not_of(" \t,;") == std::string::npos) continue;  // blank
     splitFieldViews(text, sep, f);
-    long need = *std::max_element(col, col + 6);
-    need = std::max({need, c_stf, c_pc});
     if (static_cast<long>(f.size()) <= need) {
       throw InputError(path, line, static_cast<long>(f.size()) + 1,
                        "truncated row: " + std::to_string(f.size()) + " fields, the header has " +
@@ -194,7 +193,8 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
       continue;
     }
     double count = 0.0, ticks = 0.0;
-    if (c_pc >= 0 && !f[static_cast<std::size_t>(c_pc)].empty()) {
+    const bool has_count = c_pc >= 0 && !f[static_cast<std::size_t>(c_pc)].empty();
+    if (has_count) {
       number(c_pc, "PacketCounter", count);
       const double unwrapped = pc.next(count);
       if (std::isnan(unwrapped)) {
@@ -203,8 +203,9 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
             "PacketCounter goes backwards: " + shortNumber(count) + " after a larger value");
       }
       imu.counter.push_back(static_cast<std::int64_t>(std::llround(unwrapped)));
-    } else if (c_pc >= 0 && !imu.counter.empty()) {
-      throw InputError(path, line, c_pc + 1, "column 'PacketCounter': empty");
+    } else if (c_pc >= 0 && (!imu.counter.empty() || !use_stf)) {
+      // A counter that stops, or the time source missing.
+      throw InputError(path, line, c_pc + 1, "column 'PacketCounter': empty cell");
     }
     double t = 0.0;
     if (use_stf) {
