@@ -19,7 +19,7 @@ namespace {
 struct EstimateOpts {
   TrialInput in;
   PipelineOptions p;
-  std::vector<double> r1, r2;
+  std::vector<double> r1, r2, b1, b2;
   std::string out, report, euler = "xyz", ref, plot, markdown;
   EvaluationOptions eval;
   bool online = false;
@@ -55,7 +55,10 @@ int runOnline(const EstimateOpts& o) {
     throw InputError(so.r1 ? "--r2" : "--r1", 0, 0, "give both --r1 and --r2, or neither");
   }
   so.joint_center = o.p.joint_center;
+  so.derivative = o.p.derivative;
   so.filter = o.p.filter;
+  if (!o.b1.empty()) so.acc_bias1 = *vec3(o.b1);
+  if (!o.b2.empty()) so.acc_bias2 = *vec3(o.b2);
   so.static_s = o.in.static_seconds;
   so.time_tolerance = o.in.time_tolerance;
   const std::string name = "<stdin>";
@@ -112,6 +115,12 @@ int runEstimate(const EstimateOpts& o) {
   if (p.r1.has_value() != p.r2.has_value()) {
     throw InputError(p.r1 ? "--r2" : "--r1", 0, 0, "give both --r1 and --r2, or neither");
   }
+  p.acc_bias1 = vec3(o.b1);
+  p.acc_bias2 = vec3(o.b2);
+  if (p.acc_bias1.has_value() != p.acc_bias2.has_value()) {
+    throw InputError(p.acc_bias1 ? "--acc-bias2" : "--acc-bias1", 0, 0,
+                     "give both --acc-bias1 and --acc-bias2, or neither");
+  }
   PipelineResult res = estimateJointAngles(trial, check, p);
   res.times.read = read_s;
 
@@ -156,6 +165,14 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--r2", o->r2, "Joint-centre vector of sensor 2, x,y,z [m] (default: estimated)")
       ->delimiter(',')
       ->expected(3);
+  cmd->add_option("--acc-bias1", o->b1,
+                  "Accelerometer bias of sensor 1, x,y,z [m/s^2], held fixed (default: estimated)")
+      ->delimiter(',')
+      ->expected(3);
+  cmd->add_option("--acc-bias2", o->b2,
+                  "Accelerometer bias of sensor 2, x,y,z [m/s^2], held fixed (default: estimated)")
+      ->delimiter(',')
+      ->expected(3);
   cmd->add_option("--euler", o->euler, "Euler sequence of the angle columns (intrinsic)")
       ->capture_default_str();
   cmd->add_option("--ref", o->ref,
@@ -164,6 +181,7 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--plot", o->plot, "With --ref: folder for PNG plots (scripts/plot.py)");
   cmd->add_option("--markdown", o->markdown, "With --ref: the metrics as a Markdown report");
   addJointCenterOptions(cmd, o->p.joint_center);
+  addDerivativeOptions(cmd, o->p.derivative);
   if (method == "filter") {
     cmd->add_option("--link-sigma", o->p.filter.link_sigma, "Link noise std [m/s^2]")
         ->capture_default_str()
@@ -217,6 +235,24 @@ Runner addSmoothCommand(CLI::App& app) {
   cmd->add_option("--max-iterations", s.max_iterations, "Gauss-Newton/LM iterations at most")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--calib-rate", s.calibration_rate_hz,
+                  "Rate of the smoother that estimates r and the accelerometer biases [Hz]; 0 = "
+                  "the trial's rate")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("!--no-full-rate", s.refine_full_rate,
+                "Skip the full-rate pass after the calibration: the reduced-rate solution, "
+                "interpolated along the gyro, is the answer");
+  cmd->add_option_function<std::string>(
+         "--calibrate",
+         [&s](const std::string& v) {
+           s.calibrate = v != "none";
+           s.fix_r = v == "b";
+           s.fix_bias = v == "r";
+         },
+         "Estimate with the orientations (one Ceres block, 3-D link, 1-sigma in the report): "
+         "r, b (accelerometer biases), rb; none (default) keeps the joint-centre fit's")
+      ->check(CLI::IsMember({"r", "b", "rb", "none"}));
   cmd->add_option("--threads", s.threads, "Threads for Ceres; 0 = all cores")
       ->capture_default_str();
   cmd->add_option("--sparse", s.sparse_library, "Sparse Cholesky: suitesparse | cxsparse | eigen")

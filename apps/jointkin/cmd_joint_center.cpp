@@ -1,17 +1,56 @@
 // jointkin joint-center TRIAL.csv: r1, r2 from the data (Seel et al.).
 #include <spdlog/spdlog.h>
 
+#include <cmath>
+#include <cstdlib>
+
 #include "common.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/io/output_file.hpp"
 
 namespace jointkin::cli {
 
+namespace {
+
+/// An option taking auto | off | a positive cut-off [Hz]; auto = -1, off = 0.
+void addCutoffOption(CLI::App* cmd, const std::string& names, double& target,
+                     const std::string& help) {
+  cmd->add_option_function<std::string>(
+         names,
+         [&target, names](const std::string& v) {
+           if (v == "auto") {
+             target = -1.0;
+             return;
+           }
+           if (v == "off" || v == "0") {
+             target = 0.0;
+             return;
+           }
+           char* end = nullptr;
+           const double x = std::strtod(v.c_str(), &end);
+           if (end == v.c_str() || *end != '\0' || !std::isfinite(x) || !(x > 0.0)) {
+             throw CLI::ValidationError(names, "must be auto, off or a positive number [Hz]");
+           }
+           target = x;
+         },
+         help)
+      ->type_name("auto|off|HZ");
+}
+
+}  // namespace
+
+void addDerivativeOptions(CLI::App* cmd, DerivativeOptions& d) {
+  addCutoffOption(cmd, "--lowpass", d.lowpass_hz,
+                  "Low-pass of the rates before the angular acceleration of the estimators' link, "
+                  "per sensor: auto (the cut-off follows the gyro spectrum and noise, "
+                  "docs/algorithms.md), off, or a cut-off [Hz] (default auto)");
+}
+
 void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& o) {
-  cmd->add_option("--jc-lowpass", o.lowpass_hz,
-                  "Low-pass cut-off for gyro and accelerometer before differencing [Hz]; 0 = off")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+  addCutoffOption(cmd, "--jc-lowpass", o.lowpass_hz,
+                  "Joint-centre fit: low-pass of specific force and rates before differencing: "
+                  "auto (chosen by cross-validation of the fit, docs/algorithms.md), off, or a "
+                  "cut-off [Hz] (default auto)");
   cmd->add_option("--jc-samples", o.max_samples, "Samples in the well-spread subset")
       ->capture_default_str()
       ->check(CLI::Range(200, 1000000));
@@ -34,8 +73,8 @@ void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& o) {
 }
 
 JointCenterResult runJointCenter(const ImuTrial& trial, const TrialCheck& check,
-                                 const JointCenterOptions& o) {
-  const PreparedTrial prep = prepareTrial(trial, check.initial);
+                                 const JointCenterOptions& o, const DerivativeOptions& d) {
+  const PreparedTrial prep = prepareTrial(trial, check.initial, d);
   JointCenterResult r = estimateJointCenter(trial, prep, o);
   for (const auto& w : r.warnings) spdlog::warn("{}: joint centre: {}", trial.source, w);
   spdlog::info(
@@ -54,17 +93,19 @@ Runner addJointCenterCommand(CLI::App& app) {
   struct Opts {
     TrialInput in;
     JointCenterOptions jc;
+    DerivativeOptions derivative;
     std::string out = "-";
   };
   auto o = std::make_shared<Opts>();
   o->in.addOptions(cmd);
   addJointCenterOptions(cmd, o->jc);
+  addDerivativeOptions(cmd, o->derivative);
   cmd->add_option("--json,-o", o->out, "Where to write the JSON ('-' = stdout)")
       ->capture_default_str();
   return [o]() {
     TrialCheck check;
     const ImuTrial trial = o->in.load(&check);
-    const JointCenterResult r = runJointCenter(trial, check, o->jc);
+    const JointCenterResult r = runJointCenter(trial, check, o->jc, o->derivative);
     json::Value v = json::Value::object();
     v["input"] = trial.source;
     v["samples"] = trial.size();

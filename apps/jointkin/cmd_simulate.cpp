@@ -21,7 +21,7 @@ Runner addSimulateCommand(CLI::App& app) {
     double imu2_clock = 0.0;
   };
   auto o = std::make_shared<Opts>();
-  cmd->add_option("motion", o->s.motion, "gait | robot | arbitrary")
+  cmd->add_option("motion", o->s.motion, "gait | jog | chair | cycling | robot | arbitrary")
       ->capture_default_str()
       ->check(CLI::IsMember(sim::motionNames()));
   cmd->add_option("-o,--output", o->prefix, "Output prefix (writes PREFIX.csv, ...)")->required();
@@ -58,6 +58,11 @@ Runner addSimulateCommand(CLI::App& app) {
   cmd->add_option("--misalignment", o->s.misalignment_deg,
                   "Angle of the reference bodies' misalignment to the sensors [deg]")
       ->capture_default_str();
+  cmd->add_flag("--vary", o->s.vary,
+                "Draw the set-up per seed: motion parameters (gait: stride 0.7-1.1 Hz, pauses "
+                "5-20 s, knee ab/adduction and rotation 2-10 deg, heel-strike impacts), |r| "
+                "5-30 cm, biases up to the grade's maxima (good 0.05 m/s^2, 1 deg/s; consumer "
+                "0.3 m/s^2, 3 deg/s)");
   cmd->add_flag("--per-sensor", o->per_sensor,
                 "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "
                 "per-sensor CSV, for --imu1/--imu2 and jointkin pair)");

@@ -69,8 +69,11 @@ json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler, cons
 
 /// The joint-centre tuning options (--jc-*), shared by joint-center, smooth, filter.
 void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& options);
+/// --lowpass (angular acceleration), shared by joint-center, smooth, filter.
+void addDerivativeOptions(CLI::App* cmd, DerivativeOptions& options);
 /// Estimates r1, r2 for a loaded trial and logs the outcome.
 JointCenterResult runJointCenter(const ImuTrial& trial, const TrialCheck& check,
-                                 const JointCenterOptions& options);
+                                 const JointCenterOptions& options,
+                                 const DerivativeOptions& derivative);
 
 }  // namespace jointkin::cli

@@ -69,13 +69,22 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   JointCenterOptions jo;
   jo.max_samples = 800;
   jo.starts = 3;
+  jo.lowpass_hz = 0.0;  // the trials are low-passed before (below)
   auto score = [&](double offset) {
     PairOptions po_local = po;
     po_local.clock_offset_s = offset;
     try {
       const PairResult p = pairImus(ca, cb, po_local);
-      const ImuTrial& tr = p.trials.front();
-      const PreparedTrial prep = prepareTrial(tr, std::nullopt);
+      // Scored on a 10 Hz low-pass of rates and specific force: a smooth
+      // residual curve over the offset (measured: 0-1.3 ms on the recorded
+      // sets, docs/formats.md).
+      ImuTrial tr = p.trials.front();
+      for (Eigen::Matrix3Xd* m : {&tr.acc1, &tr.acc2, &tr.gyr1, &tr.gyr2}) {
+        *m = lowpassZeroPhase(*m, 10.0, tr.rate_hz);
+      }
+      DerivativeOptions none;
+      none.lowpass_hz = 0.0;
+      const PreparedTrial prep = prepareTrial(tr, std::nullopt, none);
       return estimateJointCenter(tr, prep, jo).rms_residual;
     } catch (const std::exception&) {
       return std::numeric_limits<double>::infinity();

@@ -81,6 +81,16 @@ Fit solve(const std::vector<Sample>& samples, const Fit& start, const std::strin
   return f;
 }
 
+/// |a1 - b1 + K1 r1| - |a2 - b2 + K2 r2| of every sample at a fit [m/s^2].
+std::vector<double> normResiduals(const std::vector<Sample>& samples, const Fit& f) {
+  std::vector<double> e(samples.size());
+  for (std::size_t j = 0; j < samples.size(); ++j) {
+    const Sample& q = samples[j];
+    e[j] = (q.a1 - f.b1 + q.K1 * f.r1).norm() - (q.a2 - f.b2 + q.K2 * f.r2).norm();
+  }
+  return e;
+}
+
 double median(std::vector<double> v) {
   if (v.empty()) return 0.0;
   const auto mid = v.begin() + static_cast<long>(v.size() / 2);
@@ -95,24 +105,30 @@ double jointCenterResidual(const Vec3& a1, const Vec3& w1, const Vec3& dw1, cons
   return (a1 + leverTerm(w1, dw1, r1)).norm() - (a2 + leverTerm(w2, dw2, r2)).norm();
 }
 
-JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial& prep,
-                                      const JointCenterOptions& opt) {
-  const auto t_start = std::chrono::steady_clock::now();
-  JointCenterResult res;
-  const Eigen::Index n = static_cast<Eigen::Index>(trial.size());
+/// The signals of the fit at one low-pass cut-off: specific force and
+/// bias-corrected rates low-passed alike (zero-phase, so the link holds for
+/// the filtered signals up to the products in [w x]^2), the angular
+/// acceleration from the filtered rates; cut-off 0: as measured.
+struct Signals {
+  Eigen::Matrix3Xd acc1, acc2, w1, w2, dw1, dw2;
+};
+Signals signalsAt(const ImuTrial& trial, const PreparedTrial& prep, double cutoff_hz) {
+  Signals g;
+  g.acc1 = lowpassZeroPhase(trial.acc1, cutoff_hz, trial.rate_hz);
+  g.acc2 = lowpassZeroPhase(trial.acc2, cutoff_hz, trial.rate_hz);
+  g.w1 = lowpassZeroPhase(prep.gyr1, cutoff_hz, trial.rate_hz);
+  g.w2 = lowpassZeroPhase(prep.gyr2, cutoff_hz, trial.rate_hz);
+  g.dw1 = angularAcceleration(g.w1, trial.dt());
+  g.dw2 = angularAcceleration(g.w2, trial.dt());
+  return g;
+}
 
-  // Optional low-pass before differencing.
-  Eigen::Matrix3Xd acc1 = trial.acc1, acc2 = trial.acc2, w1 = prep.gyr1, w2 = prep.gyr2;
-  Eigen::Matrix3Xd dw1 = prep.dgyr1, dw2 = prep.dgyr2;
-  if (opt.lowpass_hz > 0.0) {
-    acc1 = lowpassZeroPhase(acc1, opt.lowpass_hz, trial.rate_hz);
-    acc2 = lowpassZeroPhase(acc2, opt.lowpass_hz, trial.rate_hz);
-    w1 = lowpassZeroPhase(w1, opt.lowpass_hz, trial.rate_hz);
-    w2 = lowpassZeroPhase(w2, opt.lowpass_hz, trial.rate_hz);
-    dw1 = angularAcceleration(w1, trial.dt());
-    dw2 = angularAcceleration(w2, trial.dt());
-  }
-
+/// The excited, well-spread samples of the fit.
+std::vector<Sample> selectSamples(const Signals& g, const JointCenterOptions& opt,
+                                  std::size_t* n_candidates) {
+  const Eigen::Index n = g.acc1.cols();
+  const Eigen::Matrix3Xd &acc1 = g.acc1, &acc2 = g.acc2, &w1 = g.w1, &w2 = g.w2;
+  const Eigen::Matrix3Xd &dw1 = g.dw1, &dw2 = g.dw2;
   // Excitation of a sample: the smaller of |K1|, |K2| (Frobenius). A sample
   // informs r_i only through K_i, so both must be excited. Candidates exceed
   // a quarter of the 75th percentile (relative: slow motions still count) and
@@ -135,7 +151,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   for (std::size_t i = 0; i < excitation.size(); ++i) {
     if (excitation[i] > threshold) candidates.push_back(i);
   }
-  res.candidates = candidates.size();
+  *n_candidates = candidates.size();
   if (candidates.size() < opt.min_samples) {
     throw EstimationError(
         "not enough excitation to estimate the joint centre: " + std::to_string(candidates.size()) +
@@ -151,10 +167,15 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
     const auto k = static_cast<Eigen::Index>(i);
     samples.push_back({acc1.col(k), acc2.col(k), K1[i], K2[i]});
   }
-  res.samples_used = samples.size();
+  return samples;
+}
 
-  // Stage 1: multi-start (the problem is non-convex) with a generous Huber
-  // scale; stage 2: refit from the best with the robust scale of its residuals.
+/// The robust fit of r (and the biases) to the samples: stage 1 multi-start
+/// (the problem is non-convex) with a generous scale, stage 2 a refit from the
+/// best with the robust scale of its residuals. Returns the stage-1 best in
+/// *first and the loss scale used in *scale_used.
+Fit robustFit(const std::vector<Sample>& samples, const JointCenterOptions& opt, int n_starts_opt,
+              Fit* first, double* scale_used) {
   std::mt19937_64 rng(opt.start_seed);
   std::normal_distribution<double> N(0.0, 1.0);
   constexpr double kStartRadius = 0.2;  // typical |r| on a body segment [m]
@@ -169,7 +190,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   }
   // The starts are independent: solved on all cores, the best kept (ties
   // resolved by start index, so the result does not depend on the threads).
-  const int n_starts = fixed ? 0 : std::max(1, opt.starts);
+  const int n_starts = fixed ? 0 : std::max(1, n_starts_opt);
   std::vector<Fit> starts(static_cast<std::size_t>(n_starts));
   for (int s = 0; s < n_starts; ++s) {
     Fit& st = starts[static_cast<std::size_t>(s)];
@@ -199,14 +220,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
                   f.iterations);
     if (f.final_cost < best.final_cost) best = f;
   }
-  auto residualsAt = [&](const Fit& f) {
-    std::vector<double> e(samples.size());
-    for (std::size_t j = 0; j < samples.size(); ++j) {
-      const Sample& q = samples[j];
-      e[j] = (q.a1 - f.b1 + q.K1 * f.r1).norm() - (q.a2 - f.b2 + q.K2 * f.r2).norm();
-    }
-    return e;
-  };
+  auto residualsAt = [&](const Fit& f) { return normResiduals(samples, f); };
   double scale = opt.loss_scale;
   if (scale <= 0.0) {
     std::vector<double> absres = residualsAt(best);
@@ -214,8 +228,79 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
     const double k = opt.loss == "cauchy" ? 2.385 : 1.345;
     scale = std::max(0.01, k * 1.4826 * median(absres));
   }
-  res.loss_scale = opt.loss == "none" ? 0.0 : scale;
-  Fit fit = solve(samples, best, opt.loss, scale, opt.acc_bias_sigma, fixed);
+  *first = best;
+  *scale_used = opt.loss == "none" ? 0.0 : scale;
+  return solve(samples, best, opt.loss, scale, opt.acc_bias_sigma, fixed);
+}
+
+JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial& prep,
+                                      const JointCenterOptions& opt) {
+  const auto t_start = std::chrono::steady_clock::now();
+  JointCenterResult res;
+  const bool fixed = opt.fixed_r1.has_value() && opt.fixed_r2.has_value();
+
+  // The low-pass: given, off, or chosen from the data. Each candidate
+  // cut-off's fit (on its own filtered signals) is scored on one common
+  // yardstick: the robust spread (1.4826 x median |e|) of the norm residuals
+  // of samples formed at a light low-pass, a quarter of the rate, the same
+  // for every candidate. Scoring each candidate on its own filtered residuals
+  // would favour the lowest cut-off (it removes noise from the score itself);
+  // on the common yardstick, too low a cut-off shows as distortion of K r and
+  // too high as the noise-driven shrinkage of r (errors in variables).
+  double cutoff = opt.lowpass_hz;
+  if (cutoff < 0.0) {
+    // Enough excitation at all? Tested at 10 Hz (the former fixed cut-off),
+    // where gyro noise alone does not pass the excitation floor; throws.
+    std::size_t n_check = 0;
+    selectSamples(signalsAt(trial, prep, 10.0), opt, &n_check);
+    // At most 20 Hz: the low-pass also keeps gyro noise out of the excitation
+    // test and out of the hinge test's weakest direction (measured: with
+    // unfiltered 100 Hz gait the hinge goes undetected).
+    const double kCandidates[] = {3.0, 4.5, 6.0, 8.0, 11.0, 15.0, 20.0};
+    std::size_t n_eval = 0;
+    std::vector<Sample> eval;
+    try {
+      eval = selectSamples(signalsAt(trial, prep, 0.25 * trial.rate_hz), opt, &n_eval);
+    } catch (const EstimationError&) {
+      // not enough excitation: the fit below says so
+    }
+    double best_score = std::numeric_limits<double>::infinity();
+    for (double c : kCandidates) {
+      if (eval.empty()) break;
+      if (c >= 0.4 * trial.rate_hz) continue;
+      std::size_t nc = 0;
+      std::vector<Sample> train;
+      try {
+        train = selectSamples(signalsAt(trial, prep, c), opt, &nc);
+      } catch (const EstimationError&) {
+        continue;
+      }
+      Fit first;
+      double sc = 0.0;
+      const Fit f = robustFit(train, opt, std::min(3, opt.starts), &first, &sc);
+      std::vector<double> e = normResiduals(eval, f);
+      for (double& v : e) v = std::abs(v);
+      const double score = 1.4826 * median(e);
+      res.lowpass_scores.emplace_back(c, score);
+      spdlog::debug("joint centre: low-pass {} Hz: spread {:.4f} m/s^2", c, score);
+      best_score = std::min(best_score, score);
+    }
+    for (const auto& [c, score] : res.lowpass_scores) {
+      if (score <= best_score && cutoff < 0.0) cutoff = c;
+    }
+    // Too few excited samples at the light low-pass: 10 Hz (the former fixed
+    // cut-off), at which the fit below reports the lack of excitation.
+    if (cutoff < 0.0) cutoff = 10.0;
+  }
+  res.lowpass_hz = cutoff;
+  const Signals sig = signalsAt(trial, prep, cutoff);
+  std::vector<Sample> samples = selectSamples(sig, opt, &res.candidates);
+  res.samples_used = samples.size();
+  Fit best;
+  double scale = 0.0;
+  Fit fit = robustFit(samples, opt, opt.starts, &best, &scale);
+  res.loss_scale = scale;
+  auto residualsAt = [&](const Fit& f) { return normResiduals(samples, f); };
   res.initial_cost = best.initial_cost;
   res.final_cost = fit.final_cost;
   res.iterations = best.iterations + fit.iterations;
@@ -297,6 +382,17 @@ json::Value jointCenterJson(const JointCenterResult& r) {
   v["acc_bias1"] = r.acc_bias1;
   v["acc_bias2"] = r.acc_bias2;
   v["candidates"] = r.candidates;
+  v["lowpass_hz"] = r.lowpass_hz;
+  if (!r.lowpass_scores.empty()) {
+    json::Value& cv = v["lowpass_cross_validation"];
+    cv = json::Value::array();
+    for (const auto& [c, score] : r.lowpass_scores) {
+      json::Value e = json::Value::object();
+      e["cutoff_hz"] = c;
+      e["heldout_spread_m_s2"] = score;
+      cv.push(e);
+    }
+  }
   v["samples_used"] = r.samples_used;
   json::Value& c = v["conditioning"];
   c["singular_values"] =

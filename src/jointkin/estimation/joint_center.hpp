@@ -31,12 +31,11 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 
 struct JointCenterOptions {
   std::size_t max_samples = 3000;  ///< size of the well-spread subset
-  /// Zero-phase low-pass cut-off for gyro and accelerometer before
-  /// differencing [Hz]; 0 = off. Default 10 Hz: segment motion in gait and
-  /// most movement lies below it, while the 5-point difference amplifies gyro
-  /// noise in proportion to frequency; that noise in K both biases r and
-  /// masks a hinge's unobservable direction (measured on simulated trials).
-  double lowpass_hz = 10.0;
+  /// Zero-phase low-pass of specific force and rates before differencing
+  /// [Hz]: < 0 = chosen per trial by cross-validation (the candidate cut-off
+  /// whose fit on half the samples leaves the smallest robust residual on the
+  /// other half), 0 = off, > 0 = this cut-off.
+  double lowpass_hz = -1.0;
   /// Loss of the final fit: cauchy | huber | none. Cauchy by default: its
   /// influence falls to zero for gross outliers, while Huber's stays
   /// constant, and impacts (heel strikes) all push the accelerometer biases
@@ -52,7 +51,7 @@ struct JointCenterOptions {
   /// Estimate constant accelerometer biases b1, b2 along with r, with a
   /// zero-mean prior of this std [m/s^2]; 0 = assume none. An uncorrected
   /// bias of 0.03 m/s^2 moves r by centimetres on slow motion.
-  double acc_bias_sigma = 0.5;
+  double acc_bias_sigma = 0.2;
   /// Hinge test: the weakest direction's singular value relative to the
   /// next one (sigma_6 / sigma_5) below this means one unobservable direction:
   /// its uncertainty is more than 5x that of any other. (Measured: hinge
@@ -81,6 +80,9 @@ struct JointCenterResult {
   Vec6 weakest_direction = Vec6::Zero();            ///< eigenvector of sigma_6 (r1, r2 stacked)
   bool hinge = false;                               ///< one direction unobservable
   Vec3 axis1 = Vec3::Zero(), axis2 = Vec3::Zero();  ///< hinge axis in S1, S2 (unit) if hinge
+  double lowpass_hz = 0.0;  ///< cut-off used [Hz]; 0 = none
+  /// Cross-validation: (candidate cut-off [Hz], held-out robust spread [m/s^2]).
+  std::vector<std::pair<double, double>> lowpass_scores;
   double time_s = 0.0;
   std::vector<std::string> warnings;
 };

@@ -28,25 +28,74 @@
 
 namespace jointkin {
 
+/// The calibration of the link: joint-centre vectors and constant
+/// accelerometer biases, c = [r1; r2; b1; b2] (the smoother's 12-vector block).
+struct LinkCalibration {
+  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();  ///< sensor -> joint centre [m], sensor frames
+  Vec3 b1 = Vec3::Zero(), b2 = Vec3::Zero();  ///< accelerometer biases [m/s^2], sensor frames
+  Eigen::Matrix<double, 12, 1> stacked() const {
+    Eigen::Matrix<double, 12, 1> c;
+    c << r1, r2, b1, b2;
+    return c;
+  }
+  static LinkCalibration fromStacked(const double* c) {
+    LinkCalibration k;
+    k.r1 = Vec3(c[0], c[1], c[2]);
+    k.r2 = Vec3(c[3], c[4], c[5]);
+    k.b1 = Vec3(c[6], c[7], c[8]);
+    k.b2 = Vec3(c[9], c[10], c[11]);
+    return k;
+  }
+};
+
 /// Everything the estimators read per sample, in the sensor frames.
 struct LinkInputs {
-  Eigen::Matrix3Xd a1, a2;       ///< joint-centre specific force a_jc,i [m/s^2]
+  Eigen::Matrix3Xd a1, a2;       ///< joint-centre specific force a_jc,i at `calibration` [m/s^2]
+  Eigen::Matrix3Xd y1, y2;       ///< measured specific force y_a,i [m/s^2]
+  std::vector<Mat3> K1, K2;      ///< K_i = [w x]^2 + [dw x] (a_jc,i = y_a,i - b_i + K_i r_i)
   std::vector<Vec3> phi1, phi2;  ///< step rotation phi_t of t-1 -> t (phi[0] = 0) [rad]
   std::vector<Quat> dq1, dq2;    ///< exp(phi_t) (dq[0] = identity)
   double dt = 0.0;               ///< [s]
+  LinkCalibration calibration;   ///< r and biases that a1, a2 were formed with
   std::size_t size() const { return static_cast<std::size_t>(a1.cols()); }
+
+  /// Forms a1, a2 anew for another calibration.
+  void recalibrate(const LinkCalibration& c) {
+    calibration = c;
+    for (Eigen::Index k = 0; k < a1.cols(); ++k) {
+      const auto i = static_cast<std::size_t>(k);
+      a1.col(k) = y1.col(k) - c.b1 + K1[i] * c.r1;
+      a2.col(k) = y2.col(k) - c.b2 + K2[i] * c.r2;
+    }
+  }
 };
 
 /// a_jc for both sensors and the gyro steps, from a prepared trial, r and
 /// the accelerometer biases b_i (removed: a_jc,i = y_a,i - b_i + K_i r_i).
+/// K uses prep.dgyr (the angular acceleration of preprocessing).
 inline LinkInputs makeLinkInputs(const ImuTrial& trial, const PreparedTrial& prep, const Vec3& r1,
                                  const Vec3& r2, const Vec3& acc_bias1 = Vec3::Zero(),
                                  const Vec3& acc_bias2 = Vec3::Zero()) {
   LinkInputs in;
   in.dt = trial.dt();
-  in.a1 = jointCenterAccel(trial.acc1.colwise() - acc_bias1, prep.gyr1, prep.dgyr1, r1);
-  in.a2 = jointCenterAccel(trial.acc2.colwise() - acc_bias2, prep.gyr2, prep.dgyr2, r2);
   const std::size_t n = trial.size();
+  in.y1 = trial.acc1;
+  in.y2 = trial.acc2;
+  in.a1.resize(3, static_cast<Eigen::Index>(n));
+  in.a2.resize(3, static_cast<Eigen::Index>(n));
+  in.K1.resize(n);
+  in.K2.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    in.K1[k] = leverMatrix(prep.gyr1.col(c), prep.dgyr1.col(c));
+    in.K2[k] = leverMatrix(prep.gyr2.col(c), prep.dgyr2.col(c));
+  }
+  LinkCalibration cal;
+  cal.r1 = r1;
+  cal.r2 = r2;
+  cal.b1 = acc_bias1;
+  cal.b2 = acc_bias2;
+  in.recalibrate(cal);
   in.phi1.assign(n, Vec3::Zero());
   in.phi2.assign(n, Vec3::Zero());
   in.dq1.assign(n, Quat::Identity());

@@ -5,6 +5,7 @@
 #include <chrono>
 
 #include "jointkin/error.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin {
 
@@ -32,6 +33,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   so.r1 = opt.r1;
   so.r2 = opt.r2;
   so.joint_center = opt.joint_center;
+  so.derivative = opt.derivative;
   so.filter = opt.filter;
   StreamFilter sf(so, trial.source);
   if (so.calib_s <= 0.0 || !(so.r1 && so.r2)) sf.reserve(trial.size());
@@ -54,6 +56,11 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   const StreamCalibration& cal = sf.calibration();
   res.r1 = cal.r1;
   res.r2 = cal.r2;
+  res.calibration.r1 = cal.r1;
+  res.calibration.r2 = cal.r2;
+  res.calibration.b1 = cal.acc_bias1;
+  res.calibration.b2 = cal.acc_bias2;
+  res.calibration_source = cal.joint_center ? "joint-centre fit" : "given";
   res.joint_center = cal.joint_center;
   res.prep = cal.prep;
   res.buffered = cal.buffered;
@@ -86,7 +93,15 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   res.method = opt.method;
   if (opt.method == "filter") return runStreamFilter(trial, opt);
   auto t = Clock::now();
-  PreparedTrial prep = prepareTrial(trial, check.initial);
+  PreparedTrial prep = prepareTrial(trial, check.initial, opt.derivative);
+  for (const auto* lp : {&prep.lowpass1, &prep.lowpass2}) {
+    spdlog::info("{}: angular acceleration of sensor {}: {}", trial.source,
+                 lp == &prep.lowpass1 ? 1 : 2,
+                 lp->cutoff_hz > 0.0 ? "low-pass " + shortNumber(lp->cutoff_hz) + " Hz (" +
+                                           lp->rule + ", signal band to " +
+                                           shortNumber(lp->band_edge_hz) + " Hz)"
+                                     : "no low-pass (" + lp->rule + ")");
+  }
   res.times.preprocess = since(t);
 
   t = Clock::now();
@@ -95,7 +110,19 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   JointCenterOptions jco = opt.joint_center;
   jco.fixed_r1 = opt.r1;
   jco.fixed_r2 = opt.r2;
-  res.joint_center = estimateJointCenter(trial, prep, jco);
+  const bool given_bias = opt.acc_bias1 && opt.acc_bias2;
+  if (given_bias) {
+    // The fit sees the specific force less the given biases and fits none.
+    ImuTrial unbiased = trial;
+    unbiased.acc1.colwise() -= *opt.acc_bias1;
+    unbiased.acc2.colwise() -= *opt.acc_bias2;
+    jco.acc_bias_sigma = 0.0;
+    res.joint_center = estimateJointCenter(unbiased, prep, jco);
+    res.joint_center->acc_bias1 = *opt.acc_bias1;
+    res.joint_center->acc_bias2 = *opt.acc_bias2;
+  } else {
+    res.joint_center = estimateJointCenter(trial, prep, jco);
+  }
   res.r1 = res.joint_center->r1;
   res.r2 = res.joint_center->r2;
   for (const auto& w : res.joint_center->warnings) {
@@ -137,8 +164,12 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     checkFinite(bwd.q_GS2, "the backward filter");
     res.times.initialise = since(t);
     t = Clock::now();
+    SmootherOptions so = opt.smoother;
+    so.fix_r = so.fix_r || (opt.r1 && opt.r2);
+    so.fix_bias = so.fix_bias || given_bias;
+    if (res.joint_center->hinge) so.hinge_direction = res.joint_center->weakest_direction;
     SmootherResult sm = runSmootherWindowed(in, prep.gyr_noise1, prep.gyr_noise2, bwd.q_GS1,
-                                            bwd.q_GS2, opt.smoother);
+                                            bwd.q_GS2, so);
     checkFinite(sm.q_GS1, "the smoother");
     checkFinite(sm.q_GS2, "the smoother");
     res.times.solve = since(t);
@@ -148,6 +179,11 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     }
     res.q_GS1 = std::move(sm.q_GS1);
     res.q_GS2 = std::move(sm.q_GS2);
+    res.calibration = sm.calibration;
+    res.calibration_covariance = sm.calibration_covariance;
+    res.calibration_source = sm.calibrated ? "smoother" : "joint-centre fit";
+    res.r1 = sm.calibration.r1;
+    res.r2 = sm.calibration.r2;
     sm.q_GS1.clear();
     sm.q_GS2.clear();
     res.smoother = std::move(sm);
@@ -174,8 +210,34 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   v["r1"] = r.r1;
   v["r2"] = r.r2;
   v["r_source"] = opt.r1 ? "given" : "estimated";
+  v["acc_bias_source"] = opt.acc_bias1 ? "given" : "estimated";
   if (r.method == "filter") v["buffered_samples"] = r.buffered;
   if (r.joint_center) v["joint_center"] = jointCenterJson(*r.joint_center);
+  {
+    Value& c = v["calibration"];
+    c["source"] = r.calibration_source;
+    c["r1"] = r.calibration.r1;
+    c["r2"] = r.calibration.r2;
+    c["acc_bias1"] = r.calibration.b1;
+    c["acc_bias2"] = r.calibration.b2;
+    const Eigen::MatrixXd& C = r.calibration_covariance;
+    if (C.rows() == 12 && C.cols() == 12) {
+      const Eigen::VectorXd sd = C.diagonal().cwiseMax(0.0).cwiseSqrt();
+      const char* names[4] = {"r1_sigma_m", "r2_sigma_m", "acc_bias1_sigma_m_s2",
+                              "acc_bias2_sigma_m_s2"};
+      for (int i = 0; i < 4; ++i) {
+        c[names[i]] = Vec3(sd.segment<3>(3 * i));
+        if (i < 2) v[names[i]] = Vec3(sd.segment<3>(3 * i));
+      }
+    }
+    if (r.joint_center && r.joint_center->hinge) {
+      c["hinge"] = true;
+      c["note"] =
+          "near-hinge motion: r's component along the joint axis is not observable and is held "
+          "at the joint-centre fit's (the point on the axis closest to the sensors); its "
+          "sigma reflects that hold, not the data";
+    }
+  }
   Value& pre = v["preprocess"];
   pre["still_start"] = r.prep.from_still;
   pre["gyr_bias1"] = r.prep.gyr_bias1;
@@ -184,6 +246,14 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   pre["gyr_noise2"] = r.prep.gyr_noise2;
   pre["acc_noise1"] = r.prep.acc_noise1;
   pre["acc_noise2"] = r.prep.acc_noise2;
+  for (int i = 1; i <= 2; ++i) {
+    const LowpassChoice& lp = i == 1 ? r.prep.lowpass1 : r.prep.lowpass2;
+    Value& l = pre[i == 1 ? "dgyr_lowpass1" : "dgyr_lowpass2"];
+    l["cutoff_hz"] = lp.cutoff_hz;
+    l["rule"] = lp.rule;
+    l["signal_band_hz"] = lp.band_edge_hz;
+    l["noise_floor_rad2_s2_hz"] = lp.noise_floor;
+  }
   Value& al = v["initial_alignment"];
   al["window_start_s"] = trial.t[std::min(r.alignment.first_sample, trial.size() - 1)];
   al["window_end_s"] = trial.t[std::min(r.alignment.last_sample, trial.size() - 1)];

@@ -21,7 +21,10 @@ namespace jointkin {
 struct PipelineOptions {
   std::string method = "smooth";  ///< smooth | filter
   std::optional<Vec3> r1, r2;     ///< given joint-centre vectors [m]; else estimated
+  /// Given accelerometer biases [m/s^2], held fixed; else estimated.
+  std::optional<Vec3> acc_bias1, acc_bias2;
   JointCenterOptions joint_center;
+  DerivativeOptions derivative;  ///< the angular acceleration's low-pass
   FilterOptions filter;
   /// The filter's start-up (calibration buffer, still start); r1, r2 and the
   /// joint-centre and filter options are taken from the fields above.
@@ -46,6 +49,13 @@ struct PipelineResult {
   std::vector<Quat> q_GS1, q_GS2;  ///< estimated sensor orientations in G
   std::vector<Vec3> sigma_rel;     ///< filter: 1-sigma of q_S1S2 about S1 axes [rad]
   Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();
+  /// The final calibration (r and accelerometer biases) the angles rest on,
+  /// and where it comes from: "smoother" (estimated with the orientations),
+  /// "filter refinement", "joint-centre fit" or "given".
+  LinkCalibration calibration;
+  std::string calibration_source;
+  /// Its 12x12 covariance (r1, r2, b1, b2) when known, else 0x0.
+  Eigen::MatrixXd calibration_covariance;
   std::optional<JointCenterResult> joint_center;  ///< when estimated
   PreparedTrial prep;                             ///< without the big arrays
   InitialAlignment alignment;

@@ -7,39 +7,98 @@
 #include <atomic>
 #include <chrono>
 #include <deque>
+#include <Eigen/Eigenvalues>
 #include <exception>
 #include <thread>
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/smoother_residuals.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin {
 
 namespace {
 
-/// Logs every iteration at info level (cost, step, time), and stops once a
-/// successful iteration lowers the cost (1/2 chi^2 of the whitened
-/// residuals) by less than `min_decrease`: a log-likelihood gain below one
-/// unit moves the estimate by far less than its own uncertainty. On recorded
-/// trials the smoother otherwise creeps along a flat valley of the gyro-bias
-/// corrections for tens of iterations without changing the angles.
-class ProgressLogger final : public ceres::IterationCallback {
+/// Logs every iteration at info level (cost, step, largest angle change,
+/// time) and stops the solve on what matters:
+///  - the relative orientations changed by less than `angle_deg` RMS over the
+///    samples (and none by more than ten times that) in the iteration, and
+///    the calibration (r, biases) moved by less than 0.1 mm and 1e-3 m/s^2; or
+///  - a successful iteration lowered the cost (1/2 chi^2 of the whitened
+///    residuals) by less than `min_decrease`: a log-likelihood gain below one
+///    unit moves the estimate by far less than its own uncertainty.
+/// Needs Solver::Options::update_state_every_iteration (it reads the state).
+class ProgressMonitor final : public ceres::IterationCallback {
  public:
-  ProgressLogger(double min_decrease, std::string label)
-      : min_decrease_(min_decrease), label_(std::move(label)) {}
+  ProgressMonitor(const std::vector<double>& x, const double* calib, double min_decrease,
+                  double max_angle_deg, std::string label)
+      : x_(x),
+        calib_(calib),
+        min_decrease_(min_decrease),
+        max_angle_deg_(max_angle_deg),
+        label_(std::move(label)),
+        prev_(relative()) {
+    if (calib_) prev_calib_.assign(calib_, calib_ + 12);
+  }
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
-    spdlog::info("smoother{}: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, {:.3f} s",
-                 label_, s.iteration, s.cost, -s.cost_change, s.step_norm,
-                 s.cumulative_time_in_seconds);
-    if (s.iteration > 0 && s.step_is_successful && s.cost_change < min_decrease_) {
-      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    double change = 0.0, sum2 = 0.0, dr = 0.0, db = 0.0;
+    if (s.iteration > 0 && s.step_is_successful) {
+      std::vector<Quat> now = relative();
+      for (std::size_t k = 0; k < now.size(); ++k) {
+        const double d = std::abs(now[k].dot(prev_[k]));
+        const double a = 2.0 * std::acos(std::min(1.0, d));
+        change = std::max(change, a);
+        sum2 += a * a;
+      }
+      rms_change_deg_ = std::sqrt(sum2 / static_cast<double>(std::max<std::size_t>(1, now.size()))) /
+                        kRadPerDeg;
+      prev_ = std::move(now);
+      if (calib_) {
+        for (int i = 0; i < 6; ++i) dr = std::max(dr, std::abs(calib_[i] - prev_calib_[i]));
+        for (int i = 6; i < 12; ++i) db = std::max(db, std::abs(calib_[i] - prev_calib_[i]));
+        prev_calib_.assign(calib_, calib_ + 12);
+      }
+      last_change_deg_ = change / kRadPerDeg;
+    }
+    spdlog::info(
+        "smoother{}: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, angle change "
+        "rms {:.4f} max {:.4f} deg, {:.3f} s",
+        label_, s.iteration, s.cost, -s.cost_change, s.step_norm, rms_change_deg_,
+        last_change_deg_, s.cumulative_time_in_seconds);
+    if (s.iteration > 0 && s.step_is_successful) {
+      if (rms_change_deg_ < max_angle_deg_ && last_change_deg_ < 10.0 * max_angle_deg_ &&
+          dr < 1e-4 && db < 1e-3) {
+        reason_ = "the angles changed by " + shortNumber(rms_change_deg_) + " deg RMS (at most " +
+                  shortNumber(last_change_deg_) + " deg) in the last iteration";
+        return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+      }
+      if (s.cost_change < min_decrease_) {
+        reason_ = "cost decrease below " + shortNumber(min_decrease_) +
+                  " (1/2 chi^2 units) in the last iteration";
+        return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+      }
     }
     return ceres::SOLVER_CONTINUE;
   }
+  const std::string& reason() const { return reason_; }
+  double lastChangeDeg() const { return last_change_deg_; }
 
  private:
-  const double min_decrease_;
+  std::vector<Quat> relative() const {
+    std::vector<Quat> out(x_.size() / 8);
+    for (std::size_t k = 0; k < out.size(); ++k) {
+      out[k] = quatFromWxyz(&x_[8 * k]).conjugate() * quatFromWxyz(&x_[8 * k + 4]);
+    }
+    return out;
+  }
+  const std::vector<double>& x_;
+  const double* calib_;
+  const double min_decrease_, max_angle_deg_;
   const std::string label_;
+  std::vector<Quat> prev_;
+  std::vector<double> prev_calib_;
+  double last_change_deg_ = 0.0, rms_change_deg_ = 0.0;
+  std::string reason_;
 };
 
 std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double scale) {
@@ -96,6 +155,7 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   // Cost functions live in deques (stable addresses, few allocations) that
   // the problem does not own.
   std::deque<LinkCost> links;
+  std::deque<CalibratedLinkCost> calib_links;
   std::deque<DynamicsCost> dyn;
   std::deque<RandomWalkStep> bias_steps;
   std::deque<ZeroMeanPrior> bias_priors;
@@ -142,10 +202,47 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     problem.SetParameterBlockConstant(&bias[3]);
   }
   problem.AddResidualBlock(&prior, nullptr, q1p(0));
+
+  // The calibration block c = [r1; r2; b1; b2] (unless all of it is held).
+  const bool calibrate = opt.calibrate && !(opt.fix_r && opt.fix_bias) && !in.K1.empty();
+  Eigen::Matrix<double, 12, 1> calib = in.calibration.stacked();
+  std::optional<ceres::SubsetManifold> held;
+  std::optional<CalibrationPriorCost> calib_prior;
+  if (calibrate) {
+    if (opt.fix_r || opt.fix_bias) {
+      std::vector<int> constant;
+      for (int i = 0; i < 6; ++i) constant.push_back(opt.fix_r ? i : i + 6);
+      held.emplace(12, constant);
+      problem.AddParameterBlock(calib.data(), 12, &*held);
+    } else {
+      problem.AddParameterBlock(calib.data(), 12);
+    }
+    // Prior information: zero-mean r (weak) and biases; a hinge's
+    // unobservable direction of (r1, r2) held at its start value.
+    Eigen::Matrix<double, 12, 12> info = Eigen::Matrix<double, 12, 12>::Zero();
+    info.diagonal().head<6>().setConstant(1.0 / (opt.r_prior_sigma * opt.r_prior_sigma));
+    info.diagonal().tail<6>().setConstant(1.0 /
+                                          (opt.acc_bias_prior_sigma * opt.acc_bias_prior_sigma));
+    Eigen::Matrix<double, 12, 1> c0 = Eigen::Matrix<double, 12, 1>::Zero();
+    if (opt.hinge_direction && !opt.fix_r) {
+      const Eigen::Matrix<double, 6, 1> v = opt.hinge_direction->normalized();
+      info.topLeftCorner<6, 6>() += v * v.transpose() / (opt.hinge_sigma * opt.hinge_sigma);
+      // The prior's mean: zero across the axis, the start along it.
+      c0.head<6>() = v * v.dot(calib.head<6>());
+    }
+    const Eigen::Matrix<double, 12, 12> L = info.llt().matrixU();
+    calib_prior.emplace(c0, L);
+    problem.AddResidualBlock(&*calib_prior, nullptr, calib.data());
+  }
   for (std::size_t k = 0; k < n; ++k) {
     const auto c = static_cast<Eigen::Index>(k);
-    links.emplace_back(in.a1.col(c), in.a2.col(c), s_link);
-    problem.AddResidualBlock(&links.back(), loss.get(), q1p(k), q2p(k));
+    if (calibrate) {
+      calib_links.emplace_back(in.y1.col(c), in.K1[k], in.y2.col(c), in.K2[k], s_link);
+      problem.AddResidualBlock(&calib_links.back(), loss.get(), q1p(k), q2p(k), calib.data());
+    } else {
+      links.emplace_back(in.a1.col(c), in.a2.col(c), s_link);
+      problem.AddResidualBlock(&links.back(), loss.get(), q1p(k), q2p(k));
+    }
     if (k > 0) {
       dyn.emplace_back(in.phi1[k], in.dt, s_w1);
       problem.AddResidualBlock(&dyn.back(), nullptr, q1p(k - 1), q1p(k), bp(0, k));
@@ -171,6 +268,9 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
       ordering->AddElementToGroup(&bias[6 * j], g);
       ordering->AddElementToGroup(&bias[6 * j + 3], g);
     }
+    // The calibration touches every sample: last, so the factor stays banded
+    // with one dense border.
+    if (calibrate) ordering->AddElementToGroup(calib.data(), static_cast<int>(n));
     so.linear_solver_ordering = ordering;
   }
   so.num_threads =
@@ -183,7 +283,9 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   so.gradient_tolerance = 1e-12;
   so.parameter_tolerance = 1e-10;
   so.logging_type = ceres::SILENT;
-  ProgressLogger progress(opt.min_cost_decrease, opt.log_label);
+  so.update_state_every_iteration = true;  // the monitor reads the state
+  ProgressMonitor progress(x, calibrate ? calib.data() : nullptr, opt.min_cost_decrease,
+                           opt.max_angle_change_deg, opt.log_label);
   so.callbacks.push_back(&progress);
   res.time_setup_s = seconds(t0);
 
@@ -200,9 +302,16 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   res.message = summary.message;
   res.converged = summary.termination_type == ceres::CONVERGENCE ||
                   summary.termination_type == ceres::USER_SUCCESS;
-  if (summary.termination_type == ceres::USER_SUCCESS) {
-    res.message = "cost decrease below " + std::to_string(opt.min_cost_decrease) +
-                  " (1/2 chi^2 units) in the last iteration";
+  res.last_angle_change_deg = progress.lastChangeDeg();
+  if (summary.termination_type == ceres::USER_SUCCESS) res.message = progress.reason();
+  if (!res.converged && summary.termination_type == ceres::NO_CONVERGENCE &&
+      res.last_angle_change_deg < opt.accept_angle_change_deg) {
+    // The cost still creeps, but the angles no longer move by what matters.
+    res.message = "stopped after " + std::to_string(res.iterations) +
+                  " iterations; the last changed no angle by more than " +
+                  shortNumber(res.last_angle_change_deg) + " deg";
+    spdlog::warn("smoother{}: {}", opt.log_label, res.message);
+    res.converged = true;
   }
   spdlog::debug("{}", summary.BriefReport());
   spdlog::info("smoother{}: {} after {} iterations, cost {:.6e} -> {:.6e}, {:.3f} s", opt.log_label,
@@ -216,6 +325,32 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
                           " iterations (" + summary.message +
                           "); try --max-iterations, or check the input");
   }
+  res.calibration = in.calibration;
+  if (calibrate) {
+    res.calibration = LinkCalibration::fromStacked(calib.data());
+    res.calibrated = true;
+    if (opt.covariance) {
+      const auto tc = std::chrono::steady_clock::now();
+      // Gauss-Newton covariance at the solution (robustified, whitened
+      // Jacobian; the held coordinates of a SubsetManifold get zero rows).
+      ceres::Covariance::Options co;
+      co.num_threads = so.num_threads;
+      co.algorithm_type = ceres::SPARSE_QR;
+      ceres::Covariance cov(co);
+      const std::vector<std::pair<const double*, const double*>> blocks = {
+          {calib.data(), calib.data()}};
+      if (cov.Compute(blocks, &problem)) {
+        Eigen::Matrix<double, 12, 12, Eigen::RowMajor> C;
+        cov.GetCovarianceBlock(calib.data(), calib.data(), C.data());
+        res.calibration_covariance = C;
+      } else {
+        spdlog::warn("smoother{}: the calibration's covariance could not be computed",
+                     opt.log_label);
+      }
+      spdlog::info("smoother{}: calibration covariance in {:.3f} s", opt.log_label,
+                   seconds(tc));
+    }
+  }
   if (with_bias) {
     for (std::size_t j = 0; j < n_seg; ++j) {
       res.bias_correction1.emplace_back(bias[6 * j], bias[6 * j + 1], bias[6 * j + 2]);
@@ -225,14 +360,64 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   res.q_GS1.resize(n);
   res.q_GS2.resize(n);
   const double thr = opt.loss_scale * res.link_sigma;
+  const LinkCalibration& cal = res.calibration;
   for (std::size_t k = 0; k < n; ++k) {
     res.q_GS1[k] = quatFromWxyz(q1p(k)).normalized();
     res.q_GS2[k] = quatFromWxyz(q2p(k)).normalized();
     const auto c = static_cast<Eigen::Index>(k);
-    const Vec3 e = res.q_GS1[k] * Vec3(in.a1.col(c)) - res.q_GS2[k] * Vec3(in.a2.col(c));
+    const Vec3 a1 = calibrate ? Vec3(in.y1.col(c) - cal.b1 + in.K1[k] * cal.r1) : in.a1.col(c);
+    const Vec3 a2 = calibrate ? Vec3(in.y2.col(c) - cal.b2 + in.K2[k] * cal.r2) : in.a2.col(c);
+    const Vec3 e = res.q_GS1[k] * a1 - res.q_GS2[k] * a2;
     if (e.norm() > thr) ++res.outliers;
   }
   return res;
+}
+
+void combineCalibrations(const std::vector<LinkCalibration>& cals,
+                         const std::vector<Eigen::MatrixXd>& covs, LinkCalibration* out,
+                         Eigen::MatrixXd* out_cov) {
+  using Mat12d = Eigen::Matrix<double, 12, 12>;
+  using Vec12d = Eigen::Matrix<double, 12, 1>;
+  const bool weighted = std::all_of(covs.begin(), covs.end(), [](const Eigen::MatrixXd& c) {
+    return c.rows() == 12 && c.cols() == 12 && c.allFinite();
+  });
+  Vec12d mean = Vec12d::Zero();
+  if (!weighted) {
+    for (const auto& c : cals) mean += c.stacked() / static_cast<double>(cals.size());
+    *out = LinkCalibration::fromStacked(mean.data());
+    out_cov->resize(0, 0);
+    return;
+  }
+  // Information-weighted mean: sum L_i c_i / sum L_i with L_i the
+  // (pseudo-)inverse of window i's covariance (held parts have no
+  // information). Overlapping margins count twice: slightly optimistic.
+  auto pinv = [](const Mat12d& C) {
+    const Eigen::SelfAdjointEigenSolver<Mat12d> eig(C);
+    const double top = eig.eigenvalues().maxCoeff();
+    Vec12d inv = Vec12d::Zero();
+    for (int i = 0; i < 12; ++i) {
+      if (eig.eigenvalues()[i] > 1e-12 * top) inv[i] = 1.0 / eig.eigenvalues()[i];
+    }
+    return Mat12d(eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose());
+  };
+  Mat12d info = Mat12d::Zero();
+  Vec12d weighted_sum = Vec12d::Zero();
+  for (std::size_t i = 0; i < cals.size(); ++i) {
+    const Mat12d L = pinv(covs[i]);
+    info += L;
+    weighted_sum += L * cals[i].stacked();
+  }
+  const Mat12d C = pinv(info);
+  mean = C * weighted_sum;
+  // Held parts (no information anywhere): the plain mean.
+  for (int i = 0; i < 12; ++i) {
+    if (info(i, i) <= 0.0) {
+      mean[i] = 0.0;
+      for (const auto& c : cals) mean[i] += c.stacked()[i] / static_cast<double>(cals.size());
+    }
+  }
+  *out = LinkCalibration::fromStacked(mean.data());
+  *out_cov = C;
 }
 
 LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t end) {
@@ -241,6 +426,9 @@ LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t 
   const auto b = static_cast<Eigen::Index>(begin), m = static_cast<Eigen::Index>(end - begin);
   out.a1 = in.a1.middleCols(b, m);
   out.a2 = in.a2.middleCols(b, m);
+  out.y1 = in.y1.middleCols(b, m);
+  out.y2 = in.y2.middleCols(b, m);
+  out.calibration = in.calibration;
   auto cut = [&](const auto& v) {
     return std::decay_t<decltype(v)>(v.begin() + b, v.begin() + b + m);
   };
@@ -248,16 +436,145 @@ LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t 
   out.phi2 = cut(in.phi2);
   out.dq1 = cut(in.dq1);
   out.dq2 = cut(in.dq2);
+  if (!in.K1.empty()) {
+    out.K1 = cut(in.K1);
+    out.K2 = cut(in.K2);
+  }
   // The first sample of a slice has no step into it.
   out.phi1[0] = out.phi2[0] = Vec3::Zero();
   out.dq1[0] = out.dq2[0] = Quat::Identity();
   return out;
 }
 
+LinkInputs decimateLinkInputs(const LinkInputs& in, std::size_t m) {
+  LinkInputs out;
+  const std::size_t n = in.size();
+  const std::size_t nd = m > 0 ? (n + m - 1) / m : 0;
+  out.dt = in.dt * static_cast<double>(m);
+  out.calibration = in.calibration;
+  out.a1.resize(3, static_cast<Eigen::Index>(nd));
+  out.a2.resize(3, static_cast<Eigen::Index>(nd));
+  out.y1.resize(3, static_cast<Eigen::Index>(nd));
+  out.y2.resize(3, static_cast<Eigen::Index>(nd));
+  out.K1.resize(nd);
+  out.K2.resize(nd);
+  out.phi1.assign(nd, Vec3::Zero());
+  out.phi2.assign(nd, Vec3::Zero());
+  out.dq1.assign(nd, Quat::Identity());
+  out.dq2.assign(nd, Quat::Identity());
+  for (std::size_t j = 0; j < nd; ++j) {
+    const std::size_t k = j * m;
+    const auto c = static_cast<Eigen::Index>(k), cj = static_cast<Eigen::Index>(j);
+    out.a1.col(cj) = in.a1.col(c);
+    out.a2.col(cj) = in.a2.col(c);
+    out.y1.col(cj) = in.y1.col(c);
+    out.y2.col(cj) = in.y2.col(c);
+    out.K1[j] = in.K1[k];
+    out.K2[j] = in.K2[k];
+    if (j > 0) {
+      // The m steps (k - m, k] composed: q_k = q_{k-m} dq_{k-m+1} ... dq_k.
+      Quat d1 = Quat::Identity(), d2 = Quat::Identity();
+      for (std::size_t i = k - m + 1; i <= k; ++i) {
+        d1 = d1 * in.dq1[i];
+        d2 = d2 * in.dq2[i];
+      }
+      out.dq1[j] = d1.normalized();
+      out.dq2[j] = d2.normalized();
+      out.phi1[j] = quatLog(out.dq1[j]);
+      out.phi2[j] = quatLog(out.dq2[j]);
+    }
+  }
+  return out;
+}
+
+namespace {
+
+/// The calibration from a smoother at a reduced rate: every m-th sample's
+/// link, the gyro steps between composed (their noise adds up: sigma sqrt(m)
+/// per composed step). Then the full-rate smoother with the calibration held,
+/// started from the reduced solution carried along the gyro steps.
+/// The calibration's border in the normal equations (12 columns touching
+/// every sample) makes each factorisation several times dearer; at 25 Hz
+/// the constants r and b are still determined by thousands of samples.
+SmootherResult calibrateReduced(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                                const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                                const SmootherOptions& opt, std::size_t m) {
+  const std::size_t n = in.size();
+  const LinkInputs dec = decimateLinkInputs(in, m);
+  std::vector<Quat> a(dec.size()), b(dec.size());
+  for (std::size_t j = 0; j < dec.size(); ++j) {
+    a[j] = q1_0[j * m];
+    b[j] = q2_0[j * m];
+  }
+  SmootherOptions ro = opt;
+  ro.calibration_rate_hz = 0.0;  // solve this one as it is
+  ro.log_label = opt.log_label + " [calibration at " + shortNumber(1.0 / dec.dt) + " Hz]";
+  const double sm = std::sqrt(static_cast<double>(m));
+  SmootherResult red = runSmootherWindowed(dec, gyr_noise1 * sm, gyr_noise2 * sm, a, b, ro);
+  // Full rate: between two reduced samples, the orientation carried forward
+  // from the earlier one and backward from the later one along the gyro
+  // steps, blended in proportion to the distance (slerp), so the two
+  // solutions meet without a jump.
+  std::vector<Quat> s1(n), s2(n);
+  const std::size_t nd = red.q_GS1.size();
+  for (std::size_t j = 0; j < nd; ++j) {
+    const std::size_t k0 = j * m, k1 = std::min(n - 1, (j + 1) * m);
+    s1[k0] = red.q_GS1[j];
+    s2[k0] = red.q_GS2[j];
+    if (j + 1 >= nd) {  // the tail after the last reduced sample: carried forward
+      for (std::size_t k = k0 + 1; k < n; ++k) {
+        s1[k] = (s1[k - 1] * in.dq1[k]).normalized();
+        s2[k] = (s2[k - 1] * in.dq2[k]).normalized();
+      }
+      break;
+    }
+    Quat f1 = s1[k0], f2 = s2[k0];
+    std::vector<Quat> b1(k1 - k0 + 1), b2(k1 - k0 + 1);
+    b1.back() = red.q_GS1[j + 1];
+    b2.back() = red.q_GS2[j + 1];
+    for (std::size_t k = k1; k > k0 + 1; --k) {
+      b1[k - 1 - k0] = (b1[k - k0] * in.dq1[k].conjugate()).normalized();
+      b2[k - 1 - k0] = (b2[k - k0] * in.dq2[k].conjugate()).normalized();
+    }
+    for (std::size_t k = k0 + 1; k < k1; ++k) {
+      f1 = (f1 * in.dq1[k]).normalized();
+      f2 = (f2 * in.dq2[k]).normalized();
+      const double w = static_cast<double>(k - k0) / static_cast<double>(k1 - k0);
+      s1[k] = f1.slerp(w, b1[k - k0]).normalized();
+      s2[k] = f2.slerp(w, b2[k - k0]).normalized();
+    }
+  }
+  if (!opt.refine_full_rate) {
+    red.q_GS1 = std::move(s1);
+    red.q_GS2 = std::move(s2);
+    red.calibration_iterations = red.iterations;
+    red.calibration_rate_hz = 1.0 / dec.dt;
+    return red;
+  }
+  LinkInputs full = in;
+  full.recalibrate(red.calibration);
+  SmootherOptions fo = opt;
+  fo.calibrate = false;
+  SmootherResult res = runSmootherWindowed(full, gyr_noise1, gyr_noise2, s1, s2, fo);
+  res.calibration = red.calibration;
+  res.calibration_covariance = red.calibration_covariance;
+  res.calibrated = true;
+  res.calibration_iterations = red.iterations;
+  res.calibration_rate_hz = 1.0 / dec.dt;
+  return res;
+}
+
+}  // namespace
+
 SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
                                    const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                                    const SmootherOptions& opt) {
   const std::size_t n = in.size();
+  if (opt.calibrate && !(opt.fix_r && opt.fix_bias) && opt.calibration_rate_hz > 0.0 &&
+      !in.K1.empty()) {
+    const auto m = static_cast<std::size_t>(std::floor(1.0 / (in.dt * opt.calibration_rate_hz)));
+    if (m >= 2) return calibrateReduced(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt, m);
+  }
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
   const unsigned workers_max = opt.threads > 0 ? static_cast<unsigned>(opt.threads) : cores;
   const auto margin = static_cast<std::size_t>(opt.margin_s / in.dt);
@@ -352,6 +669,18 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
                                   w.r.bias_correction1.end());
     total.bias_correction2.insert(total.bias_correction2.end(), w.r.bias_correction2.begin(),
                                   w.r.bias_correction2.end());
+    total.last_angle_change_deg = std::max(total.last_angle_change_deg, w.r.last_angle_change_deg);
+  }
+  total.calibration = in.calibration;
+  if (wins.front().r.calibrated) {
+    std::vector<LinkCalibration> cals;
+    std::vector<Eigen::MatrixXd> covs;
+    for (const auto& w : wins) {
+      cals.push_back(w.r.calibration);
+      covs.push_back(w.r.calibration_covariance);
+    }
+    total.calibrated = true;
+    combineCalibrations(cals, covs, &total.calibration, &total.calibration_covariance);
   }
   return total;
 }

@@ -12,6 +12,7 @@
 // sample), which keeps the factor banded.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,51 @@ struct SmootherOptions {
   double bias_prior_sigma = 0.0175;
   /// Gyro bias random walk between segments [rad/s/sqrt(s)].
   double bias_random_walk = 1e-4;
+  /// Estimate the calibration (r1, r2, accelerometer biases b1, b2) with the
+  /// orientations: one 12-vector parameter block in every link residual,
+  /// started from the inputs' calibration (the joint-centre fit). false =
+  /// keep the inputs' calibration fixed. Off by default: over the simulated
+  /// families it did not improve the angles on fast motion (gait, jogging,
+  /// cycling: within 0.03 deg of the fit's r) and made them worse on slow
+  /// motion (half-speed robot 0.58 -> 1.66 deg, r off by 5.6 cm), see
+  /// docs/algorithms.md. `jointkin smooth --calibrate r|b|rb`.
+  bool calibrate = false;
+  bool fix_r = false;  ///< hold r1, r2 (given by the user)
+  /// Hold b1, b2 at the inputs' values (the joint-centre fit's). Estimated
+  /// with the orientations, the biases trade against a constant tilt of the
+  /// relative orientation: on simulated gait with gyro noise (good grade) the
+  /// joint estimate settled 0.05-0.2 m/s^2 from the truth with a 0.25-0.6 deg
+  /// offset, while the orientation-free norm fit gave 0.03 m/s^2, 0.06 deg.
+  bool fix_bias = false;
+  /// Zero-mean prior std of r_i [m]: weak, a sensor sits within about half a
+  /// metre of the joint.
+  double r_prior_sigma = 0.5;
+  /// Zero-mean prior std of each accelerometer bias component [m/s^2]:
+  /// covers good (<= 0.05) and consumer-grade (<= 0.3) sensors. Only the
+  /// combinations that the motion leaves unobserved (the relative
+  /// orientation must vary for b1 and b2 to separate) rest on it.
+  double acc_bias_prior_sigma = 0.2;
+  /// Near-hinge motion: the unobservable direction of (r1, r2) (unit, r1
+  /// then r2), held at the inputs' value by a prior of hinge_sigma [m].
+  std::optional<Eigen::Matrix<double, 6, 1>> hinge_direction;
+  double hinge_sigma = 1e-3;
+  /// Stop once the relative orientations changed by less than this RMS over
+  /// the samples in an iteration, none by more than ten times it (and r by
+  /// < 0.1 mm, b by < 1e-3 m/s^2) [deg].
+  double max_angle_change_deg = 0.01;
+  /// Reaching max_iterations is accepted (with a warning) when the last
+  /// iteration changed no angle by more than this [deg]; else the smoother fails.
+  double accept_angle_change_deg = 0.1;
+  /// 1-sigma uncertainties of the calibration (ceres::Covariance).
+  bool covariance = true;
+  /// The calibration is estimated by a smoother at about this rate (every
+  /// m-th sample's link, the gyro steps between composed), then the full-rate
+  /// smoother runs with it held; 0 = estimate it at the full rate.
+  double calibration_rate_hz = 25.0;
+  /// After the reduced-rate solve, smooth at the full rate with the
+  /// calibration held; false = the reduced solution, interpolated along the
+  /// gyro steps, is the answer.
+  bool refine_full_rate = true;
   int max_iterations = 50;
   /// Ceres' initial trust-region radius: large = start with Gauss-Newton
   /// steps (3 iterations from the filter start on a 7-min gait trial, against
@@ -74,6 +120,16 @@ struct SmootherResult {
   /// Estimated bias corrections per segment (empty when off) [rad/s].
   std::vector<Vec3> bias_correction1, bias_correction2;
   std::size_t outliers = 0;  ///< link residuals beyond the loss scale at the end
+  /// The calibration at the end (the inputs' when not estimated).
+  LinkCalibration calibration;
+  bool calibrated = false;  ///< estimated by the smoother
+  int calibration_iterations = 0;    ///< of the reduced-rate calibration solve
+  double calibration_rate_hz = 0.0;  ///< its rate (0: estimated at the full rate)
+  /// Its covariance (r1, r2, b1, b2), zero rows for held parts; empty
+  /// (0x0) when not computed.
+  Eigen::MatrixXd calibration_covariance;
+  /// Largest change of a relative orientation in the last iteration [deg].
+  double last_angle_change_deg = 0.0;
   int windows = 1;           ///< solves the trial was split into
   double time_setup_s = 0.0, time_solve_s = 0.0;
   double time_linear_solver_s = 0.0, time_jacobian_s = 0.0, time_preprocessor_s = 0.0;
@@ -95,6 +151,16 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
 SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
                                    const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                                    const SmootherOptions& options = {});
+
+/// One calibration from several windows' estimates: information-weighted
+/// by their covariances when all have one (12x12), else the mean.
+void combineCalibrations(const std::vector<LinkCalibration>& cals,
+                         const std::vector<Eigen::MatrixXd>& covs, LinkCalibration* out,
+                         Eigen::MatrixXd* out_cov);
+
+/// Every m-th sample of the link inputs with the m gyro steps between
+/// composed (a smoother at a reduced rate).
+LinkInputs decimateLinkInputs(const LinkInputs& in, std::size_t m);
 
 /// Samples [begin, end) of the link inputs.
 LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t end);

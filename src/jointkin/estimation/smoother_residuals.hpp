@@ -43,6 +43,68 @@ class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
   const double s_;
 };
 
+// The link with the calibration as unknowns (paper eq. 4 with eq. 5 written
+// out): c = [r1; r2; b1; b2] is one parameter block shared by all samples,
+//   e = s (R_GS1 (y1 - b1 + K1 r1) - R_GS2 (y2 - b2 + K2 r2))   [unitless]
+// linear in c:  de/dc = s [R1 K1, -R2 K2, -R1, R2];  in the orientations as
+// LinkCost with u_i = R_GSi a_jc,i. Parameters: q_GS1[t], q_GS2[t], c.
+class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 12> {
+ public:
+  CalibratedLinkCost(const Vec3& y1, const Mat3& K1, const Vec3& y2, const Mat3& K2,
+                     double sqrt_info)
+      : y1_(y1), y2_(y2), K1_(K1), K2_(K2), s_(sqrt_info) {}
+
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const Quat q1 = quatFromParams(p[0]), q2 = quatFromParams(p[1]);
+    const Eigen::Map<const Vec3> r1(p[2]), r2(p[2] + 3), b1(p[2] + 6), b2(p[2] + 9);
+    const Vec3 a1 = y1_ - b1 + K1_ * r1, a2 = y2_ - b2 + K2_ * r2;
+    const Mat3 R1 = q1.toRotationMatrix(), R2 = q2.toRotationMatrix();
+    Mat3 J1, J2;
+    const Vec3 e = linkResidual(R1, a1, R2, a2, &J1, &J2);
+    Eigen::Map<Vec3>{residuals} = s_ * e;
+    if (jacobians) {
+      if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * J1, q1, jacobians[0]);
+      if (jacobians[1]) ambientFromLeftJacobian<3>(s_ * J2, q2, jacobians[1]);
+      if (jacobians[2]) {
+        Eigen::Map<Eigen::Matrix<double, 3, 12, Eigen::RowMajor>> Jc(jacobians[2]);
+        Jc.block<3, 3>(0, 0) = s_ * R1 * K1_;
+        Jc.block<3, 3>(0, 3) = -s_ * R2 * K2_;
+        Jc.block<3, 3>(0, 6) = -s_ * R1;
+        Jc.block<3, 3>(0, 9) = s_ * R2;
+      }
+    }
+    return true;
+  }
+
+ private:
+  const Vec3 y1_, y2_;
+  const Mat3 K1_, K2_;
+  const double s_;
+};
+
+// Gaussian prior on the calibration block: e = L (c - c0), L^T L = the prior
+// information (weak on r, per-grade on the biases, strong along a hinge's
+// unobservable direction).                                     [unitless]
+class CalibrationPriorCost final : public ceres::SizedCostFunction<12, 12> {
+ public:
+  using Mat12 = Eigen::Matrix<double, 12, 12>;
+  using Vec12 = Eigen::Matrix<double, 12, 1>;
+  CalibrationPriorCost(const Vec12& c0, const Mat12& sqrt_info) : c0_(c0), L_(sqrt_info) {}
+
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const Eigen::Map<const Vec12> c(p[0]);
+    Eigen::Map<Vec12>{residuals} = L_ * (c - c0_);
+    if (jacobians && jacobians[0]) {
+      Eigen::Map<Eigen::Matrix<double, 12, 12, Eigen::RowMajor>>{jacobians[0]} = L_;
+    }
+    return true;
+  }
+
+ private:
+  const Vec12 c0_;
+  const Mat12 L_;
+};
+
 // Gyroscope dynamics of one sensor between t-1 and t (paper eq. 2 with the
 // rates at both ends; Kok et al. 2017, sec. 4), with a correction db of the
 // gyro bias removed in preprocessing:

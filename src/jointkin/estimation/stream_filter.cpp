@@ -112,7 +112,7 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   if (!cal_.still) {
     cal_.warnings.push_back("no still period at the start: gyro bias assumed 0");
   }
-  PreparedTrial prep = prepareTrial(tr, cal_.still);
+  PreparedTrial prep = prepareTrial(tr, cal_.still, opt_.derivative);
   if (opt_.r1 && opt_.r2) {
     cal_.r1 = *opt_.r1;
     cal_.r2 = *opt_.r2;

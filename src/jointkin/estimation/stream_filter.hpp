@@ -35,6 +35,7 @@ struct StreamFilterOptions {
   double max_static_s = 5.0;     ///< detection stops waiting for motion after this [s]
   double time_tolerance = 0.25;  ///< allowed step deviation, fraction of the nominal step
   JointCenterOptions joint_center;
+  DerivativeOptions derivative;  ///< for the calibration's joint-centre fit
   FilterOptions filter;
 };
 

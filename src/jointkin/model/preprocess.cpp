@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <cstdio>
+#include <unsupported/Eigen/FFT>
 
 namespace jointkin {
 
@@ -152,7 +154,77 @@ Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt) {
   return dw;
 }
 
-PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats>& still) {
+LowpassChoice chooseLowpass(const Eigen::Matrix3Xd& gyr, double rate_hz,
+                            const std::optional<Vec3>& noise_std, std::size_t begin,
+                            const DerivativeOptions& opt) {
+  LowpassChoice c;
+  if (opt.lowpass_hz == 0.0) {
+    c.rule = "off";
+    return c;
+  }
+  if (opt.lowpass_hz > 0.0) {
+    c.rule = "given";
+    c.cutoff_hz = opt.lowpass_hz;
+    return c;
+  }
+  c.rule = "auto";
+  // Welch: Hann-windowed segments of >= 2 s (a power of two), half overlap.
+  const auto n_all = static_cast<std::size_t>(gyr.cols());
+  const std::size_t n = begin < n_all ? n_all - begin : 0;
+  std::size_t L = 64;
+  while (static_cast<double>(L) < 2.0 * rate_hz) L *= 2;
+  if (n < L) {
+    c.rule = "auto: too short for a spectrum, no low-pass";
+    return c;
+  }
+  Eigen::FFT<double> fft;
+  std::vector<double> psd(L / 2 + 1, 0.0), win(L), seg(L);
+  double wsum2 = 0.0;
+  for (std::size_t i = 0; i < L; ++i) {
+    win[i] = 0.5 - 0.5 * std::cos(2.0 * kPi * static_cast<double>(i) / static_cast<double>(L));
+    wsum2 += win[i] * win[i];
+  }
+  std::vector<std::complex<double>> spec;
+  std::size_t segments = 0;
+  for (std::size_t s0 = begin; s0 + L <= n_all; s0 += L / 2, ++segments) {
+    for (int a = 0; a < 3; ++a) {
+      double mean = 0.0;
+      for (std::size_t i = 0; i < L; ++i) mean += gyr(a, static_cast<Eigen::Index>(s0 + i));
+      mean /= static_cast<double>(L);
+      for (std::size_t i = 0; i < L; ++i) {
+        seg[i] = (gyr(a, static_cast<Eigen::Index>(s0 + i)) - mean) * win[i];
+      }
+      fft.fwd(spec, seg);
+      for (std::size_t f = 0; f <= L / 2; ++f) {
+        // One-sided density: 2 |X|^2 / (fs sum w^2), DC and Nyquist once.
+        const double k = (f == 0 || f == L / 2) ? 1.0 : 2.0;
+        psd[f] += k * std::norm(spec[f]) / (rate_hz * wsum2);
+      }
+    }
+  }
+  for (double& v : psd) v /= static_cast<double>(segments);
+  const double df = rate_hz / static_cast<double>(L);
+  if (noise_std) {
+    c.noise_floor = 2.0 * noise_std->squaredNorm() / rate_hz;
+  } else {
+    c.noise_floor = *std::min_element(psd.begin() + static_cast<long>(psd.size() / 2), psd.end());
+  }
+  std::size_t edge = 0;
+  for (std::size_t f = 1; f < psd.size(); ++f) {
+    if (psd[f] > opt.snr * c.noise_floor) edge = f;
+  }
+  c.band_edge_hz = static_cast<double>(edge) * df;
+  const double cut = std::max(opt.min_hz, opt.factor * c.band_edge_hz);
+  if (cut >= 0.4 * rate_hz) {
+    c.rule = "auto: signal up to the Nyquist band, no low-pass";
+    return c;
+  }
+  c.cutoff_hz = cut;
+  return c;
+}
+
+PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats>& still,
+                           const DerivativeOptions& derivative) {
   PreparedTrial p;
   p.from_still = still.has_value();
   if (still) {
@@ -168,8 +240,19 @@ PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats
   }
   p.gyr1 = trial.gyr1.colwise() - p.gyr_bias1;
   p.gyr2 = trial.gyr2.colwise() - p.gyr_bias2;
-  p.dgyr1 = angularAcceleration(p.gyr1, trial.dt());
-  p.dgyr2 = angularAcceleration(p.gyr2, trial.dt());
+  // The spectrum after the still start (its samples would only add floor).
+  const std::size_t begin = still ? still->period.end : 0;
+  std::optional<Vec3> noise1, noise2;
+  if (still) {
+    noise1 = still->s1.gyr_noise_std;
+    noise2 = still->s2.gyr_noise_std;
+  }
+  p.lowpass1 = chooseLowpass(p.gyr1, trial.rate_hz, noise1, begin, derivative);
+  p.lowpass2 = chooseLowpass(p.gyr2, trial.rate_hz, noise2, begin, derivative);
+  p.dgyr1 = angularAcceleration(lowpassZeroPhase(p.gyr1, p.lowpass1.cutoff_hz, trial.rate_hz),
+                                trial.dt());
+  p.dgyr2 = angularAcceleration(lowpassZeroPhase(p.gyr2, p.lowpass2.cutoff_hz, trial.rate_hz),
+                                trial.dt());
   return p;
 }
 

@@ -66,11 +66,53 @@ std::optional<StillStats> initialStill(const ImuTrial& trial,
 /// 3-point central one sample from the ends and one-sided at the ends.
 Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt);
 
+/// How the angular acceleration is formed: each sensor's rates are
+/// low-passed (zero-phase Butterworth) before the 5-point difference, at a
+/// cut-off that follows the data unless one is given.
+///
+/// The rule (automatic): the signal band of a sensor ends at the highest
+/// frequency where its gyro power spectrum (Welch, summed over the axes)
+/// exceeds `snr` times the white-noise floor (from the still start's gyro
+/// noise, 2 sigma^2 / fs per axis; without a still start, the spectrum's
+/// minimum over the upper half band). The cut-off is `factor` times that
+/// edge (the zero-phase filter passes 99 % of the amplitude up to 0.4 x
+/// the cut-off), at least min_hz; none when it reaches 0.4 x the rate.
+/// Why: the 5-point difference amplifies gyro noise in proportion to
+/// frequency, and that noise in K = [w x]^2 + [dw x] biases r towards zero
+/// (errors in variables: the link residual's noise grows with |r|), while a
+/// fixed cut-off below the signal band distorts K r (gait has content above
+/// 10 Hz, chair rises end below 4 Hz).
+struct DerivativeOptions {
+  /// < 0: automatic (per sensor); 0: no low-pass; > 0: this cut-off [Hz].
+  double lowpass_hz = -1.0;
+  double snr = 10.0;    ///< signal-band threshold over the noise floor (power)
+  double factor = 2.5;  ///< cut-off / signal-band edge
+  double min_hz = 2.0;  ///< lowest automatic cut-off [Hz]
+};
+
+/// What the spectral rule found for one sensor.
+struct LowpassChoice {
+  double cutoff_hz = 0.0;      ///< used; 0 = none
+  double band_edge_hz = 0.0;   ///< signal band's upper edge (automatic rule)
+  double noise_floor = 0.0;    ///< white-noise PSD summed over axes [(rad/s)^2/Hz]
+  std::string rule;            ///< "auto", "given", "off", "auto: ..." (why none)
+};
+
+/// The automatic cut-off for one sensor's rates (bias removed or not);
+/// `noise_std`: the still start's per-axis gyro noise, or empty; samples
+/// [begin, end) are analysed.
+LowpassChoice chooseLowpass(const Eigen::Matrix3Xd& gyr, double rate_hz,
+                            const std::optional<Vec3>& noise_std, std::size_t begin,
+                            const DerivativeOptions& opt = {});
+
 /// What the estimators work from: bias-corrected rates, angular
 /// accelerations and noise levels, all in the sensor frames.
 struct PreparedTrial {
   Eigen::Matrix3Xd gyr1, gyr2;    ///< gyro minus the initial-still bias [rad/s]
-  Eigen::Matrix3Xd dgyr1, dgyr2;  ///< 5-point angular acceleration [rad/s^2]
+  /// Angular acceleration [rad/s^2]: the 5-point difference of the rates
+  /// low-passed as `lowpass1`, `lowpass2` say.
+  Eigen::Matrix3Xd dgyr1, dgyr2;
+  LowpassChoice lowpass1, lowpass2;
   Vec3 gyr_bias1 = Vec3::Zero(), gyr_bias2 = Vec3::Zero();  ///< removed bias [rad/s]
   double gyr_noise1 = 0.0, gyr_noise2 = 0.0;  ///< white gyro noise std, mean over axes [rad/s]
   double acc_noise1 = 0.0, acc_noise2 = 0.0;  ///< accelerometer noise std [m/s^2]
@@ -83,7 +125,8 @@ inline constexpr double kDefaultAccNoise = 0.1;   ///< [m/s^2]
 
 /// Removes the gyro bias of the initial still period `still` (none: no
 /// correction, default noise levels) and differentiates the rates.
-PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats>& still);
+PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats>& still,
+                           const DerivativeOptions& derivative = {});
 
 /// Zero-phase low-pass: a 2nd-order Butterworth run forwards and backwards
 /// (4th order in magnitude, no delay). cutoff_hz <= 0 returns x unchanged.

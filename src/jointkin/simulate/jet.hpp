@@ -42,6 +42,11 @@ inline Jet2 cos(Jet2 a) {
   return {c, -s * a.d, -c * a.d * a.d - s * a.dd};
 }
 
+inline Jet2 exp(Jet2 a) {
+  const double e = std::exp(a.v);
+  return {e, e * a.d, e * (a.dd + a.d * a.d)};
+}
+
 /// Quintic smooth step 6x^5 - 15x^4 + 10x^3 on [0, 1], 0 before, 1 after:
 /// continuous up to the second derivative, so accelerations have no jumps.
 inline Jet2 smoothstep(Jet2 x) {

@@ -24,13 +24,60 @@ struct Step {
   Jet2 integral(Jet2 t) const { return height * len * smoothstepIntegral((t - Jet2(t0)) / len); }
 };
 
+/// A bump 64 s^3 (1 - s)^3 on s in [0, 1] (peak 1 at s = 1/2), 0 outside;
+/// continuous up to the second derivative.
+Jet2 bump(Jet2 s) {
+  if (s.v <= 0.0 || s.v >= 1.0) return {0.0};
+  const Jet2 u = s * (Jet2(1.0) - s);
+  return 64.0 * u * u * u;
+}
+
+/// Segment 1 from `chain` (the rotations down to the thigh), segment 2 with
+/// the knee added: flexion about y, ab/adduction about x (3 DoF), rotation
+/// about z (2 or more DoF).
+void kneeSegments(std::vector<ElementaryRotation> chain, const Jet2& flex, const Jet2& var,
+                  const Jet2& rot, int dof, MotionState* s) {
+  s->seg1 = evalChain(chain);
+  chain.push_back({kY, flex});
+  if (dof >= 3) chain.push_back({kX, var});
+  if (dof >= 2) chain.push_back({kZ, rot});
+  s->seg2 = evalChain(chain);
+}
+
+/// Draws a motion's parameters: uniform in [a, b] with MotionParams::vary,
+/// else the middle of the range (one fixed set-up).
+class ParamDraw {
+ public:
+  ParamDraw(const MotionParams& p, unsigned long long salt)
+      : vary_(p.vary), rng_(p.seed * salt + 29ULL) {}
+  double operator()(double a, double b) { return vary_ ? a + (b - a) * U_(rng_) : 0.5 * (a + b); }
+  /// Always drawn (e.g. a heading), vary or not.
+  double always(double a, double b) { return a + (b - a) * U_(rng_); }
+
+ private:
+  bool vary_;
+  std::mt19937_64 rng_;
+  std::uniform_real_distribution<double> U_{0.0, 1.0};
+};
+
+/// Phase x in [-pi, pi) around a multiple of 2 pi (its derivatives unchanged).
+Jet2 wrapPhase(Jet2 x) {
+  return x - Jet2(2.0 * kPi * std::floor((x.v + kPi) / (2.0 * kPi)));
+}
+
 // ---------------------------------------------------------------------------
-// Gait: walking with turns, cadence changes, standing pauses and turning on
-// the spot. Segment 1 = thigh (hip above), segment 2 = shank; the hip's path
-// is given at velocity level (only accelerations are needed).
+// Gait: walking (or jogging) with turns, cadence changes, standing pauses and
+// turning on the spot. Segment 1 = thigh (hip above), segment 2 = shank; the
+// hip's path is given at velocity level (only accelerations are needed).
+// With MotionParams::vary the gait's parameters are drawn per seed and heel
+// strikes add short transients: a zero-mean vertical acceleration pulse at
+// the hip (second derivative of a Gaussian, 8-15 ms) and a quick knee-flexion
+// kink (1-3 deg over 15-30 ms), so the signals have content well above 10 Hz
+// as recorded gait does.
 class GaitMotion : public Motion {
  public:
-  explicit GaitMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
+  GaitMotion(const MotionParams& p, bool jog)
+      : p_(p), jog_(jog), dof_(p.dof > 0 ? p.dof : 3) {
     sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);    // lateral thigh, mid-distance
     sensor2_from_jc_seg2 = Vec3(0.02, 0.055, -0.14);  // latero-cranial shank
     std::mt19937_64 rng(p.seed * 7919ULL + 17ULL);
@@ -39,12 +86,28 @@ class GaitMotion : public Motion {
     start_ = p.static_s;
     heading0_ = u(-kPi, kPi);
     f0_ = 0.9 * p.speed;
+    f_ref_ = 0.9;
+    if (p.vary || jog) {
+      // Drawn after the draws above, so vary keeps the heading of the seed.
+      f0_ = (jog ? u(1.25, 1.5) : u(0.7, 1.1)) * p.speed;
+      f_ref_ = f0_;
+      stride_ = jog ? u(1.8, 2.6) : u(1.1, 1.6);
+      knee_var_ = u(2.0, 10.0) * kRadPerDeg;
+      knee_rot_ = u(2.0, 10.0) * kRadPerDeg;
+      knee_amp_ = jog ? u(1.15, 1.35) : u(0.85, 1.15);
+      impact_acc_ = jog ? u(20.0, 40.0) : u(8.0, 20.0);
+      impact_acc_width_ = u(0.008, 0.015);
+      impact_knee_ = (jog ? u(2.0, 4.0) : u(1.0, 3.0)) * kRadPerDeg;
+      impact_knee_width_ = u(0.015, 0.03);
+      bounce_ = jog ? u(0.04, 0.07) : u(0.015, 0.03);
+    }
+    const bool varied = p.vary || jog;
     double t = start_ + u(8.0, 14.0);
     while (t < p.duration_s - 4.0) {
       const double kind = U(rng);
-      if (kind < 0.3) {
+      if (kind < (jog ? 0.12 : 0.3)) {
         // Standing pause; half of them turn on the spot.
-        const double len = u(3.0, 6.0);
+        const double len = varied ? u(5.0, 20.0) : u(3.0, 6.0);
         const bool turn = U(rng) < 0.5;
         const double depth = turn ? 0.7 : 1.0;  // turning keeps a little stepping
         envelope_.push_back({t, 1.0, -depth});
@@ -56,14 +119,14 @@ class GaitMotion : public Motion {
         heading_.push_back({t, len, (U(rng) < 0.5 ? -1 : 1) * u(0.8, 3.1)});
         t += len;
       } else {
-        const double target = p.speed * u(0.72, 1.08);
+        const double target = varied ? f0_ * u(0.85, 1.15) : p.speed * u(0.72, 1.08);
         cadence_.push_back({t, 3.0, target - f0_ - cadenceSum()});
         t += 3.0;
       }
       t += u(6.0, 16.0);
     }
   }
-  std::string name() const override { return "gait"; }
+  std::string name() const override { return jog_ ? "jog" : "gait"; }
 
   MotionState at(double tv) const override {
     const Jet2 t = Jet2::time(tv);
@@ -78,32 +141,38 @@ class GaitMotion : public Motion {
       cycles += s.integral(t);
     }
     const Jet2 phi = 2.0 * kPi * cycles;
-    const Jet2 A = e * (f / 0.9);  // stride amplitude grows with cadence
+    const Jet2 A = e * (f / f_ref_);  // stride amplitude grows with cadence
     const Jet2 hip_flex = 0.06 * e + 0.40 * A * sin(phi);
     const Jet2 hip_add = 0.07 * A * sin(phi + Jet2(0.4));
     const Jet2 hip_rot = 0.09 * A * sin(phi + Jet2(1.1));
-    const Jet2 knee_flex =
-        A * (Jet2(0.62) + 0.42 * sin(phi - Jet2(1.9)) + 0.18 * sin(2.0 * phi + Jet2(0.8)));
-    const Jet2 knee_var = 0.035 * A * sin(phi + Jet2(0.2));
-    const Jet2 knee_rot = 0.10 * A * sin(phi - Jet2(0.5));
+    Jet2 knee_flex = knee_amp_ * A *
+                     (Jet2(0.62) + 0.42 * sin(phi - Jet2(1.9)) + 0.18 * sin(2.0 * phi + Jet2(0.8)));
+    // Heel strike once per stride (phase 0 modulo 2 pi): Gaussian-shaped
+    // transients of the hip's vertical acceleration and the knee flexion.
+    Jet2 a_impact(0.0);
+    if (impact_acc_ > 0.0) {
+      const Jet2 x = wrapPhase(phi) / (2.0 * kPi * f_ref_);  // ~ seconds from the strike
+      const Jet2 xa = x / impact_acc_width_, xk = x / impact_knee_width_;
+      // (1 - x^2) exp(-x^2 / 2): zero mean, so the hip does not drift.
+      a_impact = impact_acc_ * e * (Jet2(1.0) - xa * xa) * exp(-0.5 * xa * xa);
+      knee_flex += impact_knee_ * e * exp(-0.5 * xk * xk);
+    }
+    const Jet2 knee_var = knee_var_ * A * sin(phi + Jet2(0.2));
+    const Jet2 knee_rot = knee_rot_ * A * sin(phi - Jet2(0.5));
 
     std::vector<ElementaryRotation> chain = {
         {kZ, psi}, {kY, -hip_flex}, {kX, hip_add}, {kZ, hip_rot}};
     MotionState s;
-    s.seg1 = evalChain(chain);
-    chain.push_back({kY, knee_flex});
-    if (dof_ >= 3) chain.push_back({kX, knee_var});
-    if (dof_ >= 2) chain.push_back({kZ, knee_rot});
-    s.seg2 = evalChain(chain);
+    kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
 
     // Hip: forward velocity along the heading (acceleration = its first
     // derivative), lateral sway and vertical bounce given as positions.
-    const Jet2 v_fwd = e * 1.4 * f * (Jet2(1.0) + 0.08 * sin(2.0 * phi));
+    const Jet2 v_fwd = e * stride_ * f * (Jet2(1.0) + 0.08 * sin(2.0 * phi));
     const Jet2 sway = 0.025 * A * sin(phi);
-    const Jet2 bounce = 0.02 * A * cos(2.0 * phi);
+    const Jet2 bounce = bounce_ * A * cos(2.0 * phi);
     const Jet2 vx = v_fwd * cos(psi), vy = v_fwd * sin(psi);
     const Jet2 sx = -1.0 * sway * sin(psi), sy = sway * cos(psi);
-    const Vec3 a_hip(vx.d + sx.dd, vy.d + sy.dd, bounce.dd);
+    const Vec3 a_hip(vx.d + sx.dd, vy.d + sy.dd, bounce.dd + a_impact.v);
     s.a_jc_G = a_hip + leverAcceleration(s.seg1, Vec3(0.0, 0.0, -kThighLength));
     return s;
   }
@@ -116,9 +185,128 @@ class GaitMotion : public Motion {
   }
   static constexpr double kThighLength = 0.44;  // hip to knee [m]
   MotionParams p_;
+  bool jog_ = false;
   int dof_ = 3;
-  double start_ = 0.0, heading0_ = 0.0, f0_ = 0.9;
+  double start_ = 0.0, heading0_ = 0.0, f0_ = 0.9, f_ref_ = 0.9;
+  double stride_ = 1.4;                             // forward speed per stride frequency [m]
+  double knee_var_ = 0.035, knee_rot_ = 0.10;       // amplitudes [rad]
+  double knee_amp_ = 1.0, bounce_ = 0.02;           // knee flexion scale; bounce [m]
+  double impact_acc_ = 0.0, impact_acc_width_ = 0;  // [m/s^2], [s]
+  double impact_knee_ = 0.0, impact_knee_width_ = 0;  // [rad], [s]
   std::vector<Step> envelope_, heading_, cadence_;
+};
+
+// ---------------------------------------------------------------------------
+// Chair rises: sitting (knee ~92 deg, thigh near horizontal) for 4-6 s, rising
+// in 1.5-2.2 s, standing 3-4.5 s, sitting down in 1.8-2.5 s, repeated; the
+// trial starts seated. The foot stays on the floor: the ankle is fixed, so the
+// knee (joint centre) moves with the shank about it. While seated and
+// standing, a little postural sway (under 1 deg). Segment 1 = thigh, 2 = shank.
+class ChairMotion : public Motion {
+ public:
+  explicit ChairMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
+    sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);
+    sensor2_from_jc_seg2 = Vec3(0.02, 0.055, -0.14);
+    ParamDraw u(p, 3571ULL);
+    heading_ = u.always(0.0, 2.0 * kPi);
+    sit_knee_ = u(88.0, 96.0) * kRadPerDeg;
+    sit_hip_ = u(80.0, 90.0) * kRadPerDeg;
+    shank_lean_ = u(10.0, 20.0) * kRadPerDeg;
+    knee_var_ = u(1.0, 4.0) * kRadPerDeg;
+    knee_rot_ = u(2.0, 8.0) * kRadPerDeg;
+    double t = p.static_s;  // seated still start
+    const double sp = 1.0 / p.speed;
+    while (t < p.duration_s) {
+      const double rise = u(1.5, 2.2) * sp, stand = u(3.0, 4.5) * sp, sit = u(1.8, 2.5) * sp;
+      rises_.push_back({t, rise, 1.0});
+      rises_.push_back({t + rise + stand, sit, -1.0});
+      t += rise + stand + sit + u(4.0, 6.0) * sp;
+    }
+  }
+  std::string name() const override { return "chair"; }
+
+  MotionState at(double tv) const override {
+    const Jet2 t = Jet2::time(tv);
+    Jet2 up(0.0), lean(0.0);  // standing fraction; the shank's forward lean
+    for (const auto& s : rises_) {
+      up += s.at(t);
+      lean += bump((t - Jet2(s.t0)) / s.len);
+    }
+    // Postural sway after the still start.
+    const Jet2 on = smoothstep((t - Jet2(p_.static_s)) / 1.0);
+    const Jet2 sway = 0.012 * on * sin(2.0 * kPi * 0.23 * t) + 0.006 * on * sin(2.0 * kPi * 0.61 * t);
+    const Jet2 hip_flex = sit_hip_ + (0.05 - sit_hip_) * up + 0.3 * lean + sway;
+    const Jet2 shank = (sit_knee_ - sit_hip_) + (0.04 - (sit_knee_ - sit_hip_)) * up +
+                       shank_lean_ * lean + 0.5 * sway;
+    const Jet2 knee_flex = hip_flex + shank;  // the shank's pitch = knee - hip
+    // Screw-home: internal rotation grows with flexion; a little varus sway.
+    const Jet2 knee_rot = knee_rot_ * (knee_flex / sit_knee_);
+    const Jet2 knee_var = knee_var_ * (Jet2(0.5) * lean + 10.0 * sway);
+    std::vector<ElementaryRotation> chain = {{kZ, Jet2(heading_) + 0.5 * sway}, {kY, -hip_flex}};
+    MotionState s;
+    kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
+    // The ankle is fixed: the knee is at R_seg2 (0, 0, L) from it.
+    s.a_jc_G = leverAcceleration(s.seg2, Vec3(0.0, 0.0, kShankLength));
+    return s;
+  }
+
+ private:
+  static constexpr double kShankLength = 0.42;  // knee to ankle [m]
+  MotionParams p_;
+  int dof_ = 3;
+  double heading_ = 0.0, sit_knee_ = 1.6, sit_hip_ = 1.5, shank_lean_ = 0.26;
+  double knee_var_ = 0.04, knee_rot_ = 0.09;
+  std::vector<Step> rises_;
+};
+
+// ---------------------------------------------------------------------------
+// Ergometer cycling: the hip is fixed on the saddle, the crank turns at
+// 55-85 rpm (speed 1: 70); thigh and shank swing in the sagittal plane with a
+// little knee ab/adduction and rotation; the heading barely changes.
+class CyclingMotion : public Motion {
+ public:
+  explicit CyclingMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
+    sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);
+    sensor2_from_jc_seg2 = Vec3(0.02, 0.055, -0.14);
+    ParamDraw u(p, 6271ULL);
+    heading_ = u.always(0.0, 2.0 * kPi);
+    f_ = u(55.0, 85.0) / 60.0 * p.speed;
+    hip_mean_ = u(40.0, 55.0) * kRadPerDeg;
+    hip_amp_ = u(15.0, 22.0) * kRadPerDeg;
+    knee_mean_ = u(70.0, 85.0) * kRadPerDeg;
+    knee_amp_ = u(28.0, 36.0) * kRadPerDeg;
+    knee_var_ = u(1.0, 4.0) * kRadPerDeg;
+    knee_rot_ = u(2.0, 6.0) * kRadPerDeg;
+    hip_add_ = u(1.0, 4.0) * kRadPerDeg;
+  }
+  std::string name() const override { return "cycling"; }
+
+  MotionState at(double tv) const override {
+    const Jet2 t = Jet2::time(tv);
+    const Jet2 tm = t - Jet2(p_.static_s);
+    const Jet2 e = smoothstep(tm / 2.0);
+    // The crank's rate ramps up over 2 s; pedalling starts from the pose at rest.
+    const Jet2 phi = 2.0 * kPi * f_ * 2.0 * smoothstepIntegral(tm / 2.0);
+    const Jet2 hip_flex = hip_mean_ + hip_amp_ * e * (sin(phi) + 0.08 * sin(2.0 * phi + Jet2(0.5)));
+    const Jet2 knee_flex =
+        knee_mean_ + knee_amp_ * e * (sin(phi - Jet2(0.45)) + 0.1 * sin(2.0 * phi));
+    const Jet2 hip_add = hip_add_ * e * sin(phi + Jet2(1.2));
+    const Jet2 knee_var = knee_var_ * e * sin(phi + Jet2(0.7));
+    const Jet2 knee_rot = knee_rot_ * e * sin(phi - Jet2(1.0));
+    std::vector<ElementaryRotation> chain = {
+        {kZ, Jet2(heading_) + 0.01 * e * sin(0.31 * t)}, {kY, -hip_flex}, {kX, hip_add}};
+    MotionState s;
+    kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
+    s.a_jc_G = leverAcceleration(s.seg1, Vec3(0.0, 0.0, -kThighLength));
+    return s;
+  }
+
+ private:
+  static constexpr double kThighLength = 0.44;
+  MotionParams p_;
+  int dof_ = 3;
+  double heading_ = 0.0, f_ = 70.0 / 60.0, hip_mean_ = 0.8, hip_amp_ = 0.32;
+  double knee_mean_ = 1.35, knee_amp_ = 0.56, knee_var_ = 0.04, knee_rot_ = 0.07, hip_add_ = 0.04;
 };
 
 // ---------------------------------------------------------------------------
@@ -222,16 +410,20 @@ class ArbitraryMotion : public Motion {
 }  // namespace
 
 const std::vector<std::string>& motionNames() {
-  static const std::vector<std::string> names = {"gait", "robot", "arbitrary"};
+  static const std::vector<std::string> names = {"gait",    "jog",   "chair",
+                                                 "cycling", "robot", "arbitrary"};
   return names;
 }
 
 std::unique_ptr<Motion> makeMotion(const std::string& name, const MotionParams& params) {
-  if (name == "gait") return std::make_unique<GaitMotion>(params);
+  if (name == "gait") return std::make_unique<GaitMotion>(params, false);
+  if (name == "jog") return std::make_unique<GaitMotion>(params, true);
+  if (name == "chair") return std::make_unique<ChairMotion>(params);
+  if (name == "cycling") return std::make_unique<CyclingMotion>(params);
   if (name == "robot") return std::make_unique<RobotMotion>(params);
   if (name == "arbitrary") return std::make_unique<ArbitraryMotion>(params);
   throw InputError("--motion", 0, 0,
-                   "unknown motion '" + name + "' (use gait, robot or arbitrary)");
+                   "unknown motion '" + name + "' (use gait, jog, chair, cycling, robot or arbitrary)");
 }
 
 }  // namespace jointkin::sim

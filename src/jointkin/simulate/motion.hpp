@@ -26,6 +26,12 @@ struct MotionParams {
   double speed = 1.0;        ///< speed factor (robot; gait scales cadence)
   int dof = 0;               ///< joint degrees of freedom 1..3; 0 = the motion's natural one
   unsigned long long seed = 1;
+  /// Draw the motion's parameters per seed (gait: stride frequency 0.7-1.1 Hz,
+  /// speed, pauses 5-20 s, knee ab/adduction and rotation 2-10 deg, heel-strike
+  /// impacts; the other motions likewise), for validation that no single set
+  /// of parameters can be tuned to. false: the fixed parameters of earlier
+  /// versions (the bundled sample and the tests).
+  bool vary = false;
 };
 
 class Motion {
@@ -39,7 +45,8 @@ class Motion {
   Vec3 sensor2_from_jc_seg2{0.0, 0.06, -0.16};
 };
 
-/// "gait", "robot" or "arbitrary"; throws InputError for other names.
+/// "gait", "jog", "chair", "cycling", "robot" or "arbitrary"; throws
+/// InputError for other names.
 std::unique_ptr<Motion> makeMotion(const std::string& name, const MotionParams& params);
 
 /// The motion names makeMotion accepts.

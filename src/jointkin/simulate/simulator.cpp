@@ -19,6 +19,8 @@ SensorGrade SensorGrade::named(const std::string& name) {
     g.gyr_bias = 0.5 * kRadPerDeg;
     g.gyr_bias_rw = 2e-5;
     g.acc_bias = 0.02;
+    g.gyr_bias_max = 1.0 * kRadPerDeg;
+    g.acc_bias_max = 0.05;
     return g;
   }
   if (name == "consumer") {
@@ -27,6 +29,8 @@ SensorGrade SensorGrade::named(const std::string& name) {
     g.gyr_bias = 1.5 * kRadPerDeg;
     g.gyr_bias_rw = 2e-4;
     g.acc_bias = 0.1;
+    g.gyr_bias_max = 3.0 * kRadPerDeg;
+    g.acc_bias_max = 0.3;
     return g;
   }
   throw InputError("--grade", 0, 0,
@@ -67,6 +71,7 @@ Simulation simulate(const SimulationOptions& o) {
   mp.speed = o.speed;
   mp.dof = o.dof;
   mp.seed = o.seed;
+  mp.vary = o.vary;
   const auto motion = makeMotion(o.motion, mp);
 
   std::mt19937_64 rng(o.seed);
@@ -80,8 +85,18 @@ Simulation simulate(const SimulationOptions& o) {
   const Mat3 R_seg2_S2 = randomRotation(rng).toRotationMatrix();
   const Vec3 jitter1(0.02 * U(rng), 0.02 * U(rng), 0.03 * U(rng));
   const Vec3 jitter2(0.02 * U(rng), 0.02 * U(rng), 0.03 * U(rng));
-  const Vec3 c1 = motion->sensor1_from_jc_seg1 + jitter1;  // sensor position rel. jc, seg frame
-  const Vec3 c2 = motion->sensor2_from_jc_seg2 + jitter2;
+  Vec3 c1 = motion->sensor1_from_jc_seg1 + jitter1;  // sensor position rel. jc, seg frame
+  Vec3 c2 = motion->sensor2_from_jc_seg2 + jitter2;
+  std::uniform_real_distribution<double> Ur(0.05, 0.30);
+  if (o.vary) {
+    // |r| from 5 to 30 cm: the same direction, a drawn length (at least
+    // 4 cm along the segment, so the sensor stays on it).
+    for (Vec3* c : {&c1, &c2}) {
+      const double len = Ur(rng);
+      *c = len * c->normalized();
+      if (std::abs(c->z()) < 0.04) c->z() = std::copysign(0.04, c->z());
+    }
+  }
   sim.r1 = R_seg1_S1.transpose() * (-c1);
   sim.r2 = R_seg2_S2.transpose() * (-c2);
   sim.q_BG = randomRotation(rng);
@@ -91,10 +106,17 @@ Simulation simulate(const SimulationOptions& o) {
 
   const SensorGrade& g = o.grade;
   Vec3 b1 = randomSigns(rng, g.gyr_bias), b2 = randomSigns(rng, g.gyr_bias);
-  sim.gyr_bias1_start = b1;
-  sim.gyr_bias2_start = b2;
   sim.acc_bias1 = randomSigns(rng, g.acc_bias);
   sim.acc_bias2 = randomSigns(rng, g.acc_bias);
+  if (o.vary) {
+    auto uniform3 = [&](double m) { return Vec3(m * U(rng), m * U(rng), m * U(rng)); };
+    b1 = uniform3(g.gyr_bias_max);
+    b2 = uniform3(g.gyr_bias_max);
+    sim.acc_bias1 = uniform3(g.acc_bias_max);
+    sim.acc_bias2 = uniform3(g.acc_bias_max);
+  }
+  sim.gyr_bias1_start = b1;
+  sim.gyr_bias2_start = b2;
 
   const double dt = 1.0 / o.rate_hz;
   const auto n = static_cast<std::size_t>(std::floor(o.duration_s * o.rate_hz + 1e-9));
@@ -150,6 +172,7 @@ json::Value Simulation::metadata() const {
   m["duration_s"] = static_cast<double>(trial.size()) / o.rate_hz;
   m["static_s"] = o.static_s;
   m["speed"] = o.speed;
+  m["vary"] = o.vary;
   m["joint_dof"] = o.dof > 0 ? o.dof : (o.motion == "robot" ? 2 : 3);
   m["r1"] = r1;
   m["r2"] = r2;

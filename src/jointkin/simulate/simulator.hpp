@@ -25,13 +25,17 @@ struct SensorGrade {
   double gyr_bias = 0.0;     ///< constant gyro bias per axis (random sign) [rad/s]
   double gyr_bias_rw = 0.0;  ///< gyro bias random walk [rad/s/sqrt(s)]
   double acc_bias = 0.0;     ///< accelerometer bias per axis (random sign) [m/s^2]
+  /// With SimulationOptions::vary: the biases per axis are drawn uniformly
+  /// from [-max, max] instead of +-gyr_bias, +-acc_bias.
+  double gyr_bias_max = 0.0;  ///< [rad/s]
+  double acc_bias_max = 0.0;  ///< [m/s^2]
 
   /// "ideal" (no errors), "good", "consumer"; throws InputError otherwise.
   static SensorGrade named(const std::string& name);
 };
 
 struct SimulationOptions {
-  std::string motion = "gait";  ///< gait | robot | arbitrary
+  std::string motion = "gait";  ///< gait | jog | chair | cycling | robot | arbitrary
   double duration_s = 60.0;     ///< [s]
   double rate_hz = 100.0;       ///< [Hz]
   unsigned long long seed = 1;
@@ -41,6 +45,11 @@ struct SimulationOptions {
   SensorGrade grade = SensorGrade::named("good");
   std::string grade_name = "good";
   double misalignment_deg = 3.0;  ///< angle of the reference-body misalignments [deg]
+  /// Draw per seed: the motion's parameters (MotionParams::vary), the
+  /// sensors' distances from the joint centre (|r| 5-30 cm), and the biases
+  /// uniformly up to the grade's maxima. false: the fixed set-up of earlier
+  /// versions (bundled samples, tests).
+  bool vary = false;
 };
 
 struct Simulation {
