@@ -122,5 +122,44 @@ TEST(Cli, HugePageReexecChangesNothingButMemory) {
   EXPECT_FALSE(test::readText(d.file("a.csv")).empty());
 }
 
+// The calibration options: the report says where r and the biases come
+// from, with 1-sigma when the smoother estimated them; bad values are
+// usage errors before any computation.
+TEST(Cli, CalibrationOptionsAndReport) {
+  TempDir d;
+  const std::string trial = quoted(test::sourcePath("sample_data/sim_gait.csv"));
+  auto r = runJointkin("-q smooth " + trial + " -o " + quoted(d.file("a.csv")) + " --report " +
+                       quoted(d.file("a.json")) + " --calibrate r");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto j = json::parseFile(d.file("a.json"));
+  EXPECT_EQ(j.at("calibration").at("source").asString(), "smoother");
+  EXPECT_EQ(j.at("r1_sigma_m").size(), 3u);
+  EXPECT_GT(j.at("r1_sigma_m").asVec3().minCoeff(), 0.0);
+  EXPECT_EQ(j.at("calibration").at("acc_bias1_sigma_m_s2").asVec3().norm(), 0.0);  // held
+  EXPECT_TRUE(j.at("preprocess").at("dgyr_lowpass1").isObject());
+  EXPECT_GT(j.at("joint_center").at("lowpass_hz").asNumber(), 0.0);
+  // Default: the joint-centre fit's calibration, no sigma.
+  r = runJointkin("-q smooth " + trial + " -o " + quoted(d.file("b.csv")) + " --report " +
+                  quoted(d.file("b.json")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = json::parseFile(d.file("b.json"));
+  EXPECT_EQ(j.at("calibration").at("source").asString(), "joint-centre fit");
+  EXPECT_FALSE(j.contains("r1_sigma_m"));
+  // Given biases are held and reported as given.
+  r = runJointkin("-q filter " + trial + " -o " + quoted(d.file("c.csv")) + " --report " +
+                  quoted(d.file("c.json")) + " --acc-bias1 0.01,0,0 --acc-bias2 0,0,0.02");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = json::parseFile(d.file("c.json"));
+  EXPECT_NEAR(j.at("calibration").at("acc_bias1").asVec3().x(), 0.01, 1e-12);
+  EXPECT_NEAR(j.at("calibration").at("acc_bias2").asVec3().z(), 0.02, 1e-12);
+  // Usage errors.
+  for (const char* bad : {" --acc-bias1 0,0,0", " --lowpass fast", " --jc-lowpass -3",
+                          " --calibrate all"}) {
+    r = runJointkin("-q smooth " + trial + " -o " + quoted(d.file("x.csv")) + bad);
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.err;
+    EXPECT_FALSE(test::fs::exists(d.file("x.csv"))) << bad;
+  }
+}
+
 }  // namespace
 }  // namespace jointkin

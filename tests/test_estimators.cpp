@@ -99,7 +99,43 @@ TEST(SmootherResiduals, JacobiansMatchNumericDifferentiation) {
     const double b0[3] = {0.001, 0.0, -0.002};
     const double* pb[2] = {b0, db};
     EXPECT_TRUE(jacobiansMatch(walk, {nullptr, nullptr}, pb));
+
+    // The link with the calibration block c = [r1; r2; b1; b2].
+    const Mat3 K1 = leverMatrix(Vec3(1.0, -2.0, 0.5), Vec3(10.0, 3.0, -7.0));
+    const Mat3 K2 = leverMatrix(Vec3(-0.5, 1.5, 2.0), Vec3(-4.0, 8.0, 2.0));
+    const CalibratedLinkCost clink(Vec3(1.0, 9.5, -2.0), K1, Vec3(-0.5, 8.8, 3.0), K2, 10.0);
+    const double c[12] = {0.1, -0.05, 0.2, -0.12, 0.03, -0.15, 0.02, -0.01, 0.03, 0.0, 0.04, -0.02};
+    const std::vector<const ceres::Manifold*> mc = {&qm, &qm, nullptr};
+    const double* pc[3] = {q1, q2, c};
+    EXPECT_TRUE(jacobiansMatch(clink, mc, pc));
   }
+}
+
+// The calibrated link at c equals the plain link at a_jc = y - b + K r.
+TEST(SmootherResiduals, CalibratedLinkIsThePlainLinkAtTheCalibration) {
+  std::mt19937 rng(3);
+  double q1[4], q2[4];
+  quatToWxyz(randomQuat(rng), q1);
+  quatToWxyz(randomQuat(rng), q2);
+  const Vec3 y1(0.5, 9.7, -1.0), y2(-1.0, 9.0, 2.0), w1(1, 2, 3), dw1(-3, 1, 4), w2(-1, 0.5, 2),
+      dw2(2, -5, 1);
+  LinkCalibration cal;
+  cal.r1 = Vec3(0.1, 0.02, -0.2);
+  cal.r2 = Vec3(-0.05, 0.1, 0.15);
+  cal.b1 = Vec3(0.03, -0.02, 0.01);
+  cal.b2 = Vec3(-0.01, 0.05, 0.0);
+  const Mat3 K1 = leverMatrix(w1, dw1), K2 = leverMatrix(w2, dw2);
+  const auto c = cal.stacked();
+  const CalibratedLinkCost clink(y1, K1, y2, K2, 5.0);
+  const LinkCost link(y1 - cal.b1 + K1 * cal.r1, y2 - cal.b2 + K2 * cal.r2, 5.0);
+  double e1[3], e2[3];
+  const double* pc[3] = {q1, q2, c.data()};
+  const double* pl[2] = {q1, q2};
+  ASSERT_TRUE(clink.Evaluate(pc, e1, nullptr));
+  ASSERT_TRUE(link.Evaluate(pl, e2, nullptr));
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(e1[i], e2[i], 1e-12);
+  // And K r as the lever term.
+  EXPECT_LT((K1 * cal.r1 - leverTerm(w1, dw1, cal.r1)).norm(), 1e-12);
 }
 
 struct SimRun {
@@ -245,6 +281,68 @@ TEST(Filter, SevenMinuteGaitConsumerGrade) {
   EXPECT_LE(errors(r, r.sim.options.static_s + 10).rms, 2.0);
 }
 
+// A lost lock: the filter starts with sensor 2 turned 150 deg about z and an
+// initial uncertainty too small to come back by itself; the lock monitor
+// finds the innovations far above the expected and re-locks from the link.
+TEST(Filter, RelocksAfterALostLock) {
+  const auto s = sim::simulate(test::simOptions("gait", 60, "good", 31));
+  const auto still = initialStill(s.trial);
+  const PreparedTrial prep = prepareTrial(s.trial, still);
+  const LinkInputs in = makeLinkInputs(s.trial, prep, s.r1, s.r2, s.acc_bias1, s.acc_bias2);
+  FilterOptions fo;
+  fo.gyr_noise1 = prep.gyr_noise1;
+  fo.gyr_noise2 = prep.gyr_noise2;
+  fo.init_sigma2 = 1e-3;
+  const Quat q2 = quatExp(Vec3(0.0, 0.0, 150.0 * kRadPerDeg)) * s.q_GS2[0];
+  const FilterRun run = runFilter(in, fo, s.q_GS1[0], q2, initialCovariance(fo));
+  ASSERT_FALSE(run.relock_samples.empty());
+  auto err = [&](std::size_t k) {
+    return rotationAngle(run.q_GS1[k].conjugate() * run.q_GS2[k], s.q_S1S2(k)) / kRadPerDeg;
+  };
+  const std::size_t first = run.relock_samples.front();
+  EXPECT_GT(err(first - 1), 30.0);  // lost before the re-lock
+  double worst_late = 0.0;
+  for (std::size_t k = in.size() - 2000; k < in.size(); ++k) worst_late = std::max(worst_late, err(k));
+  EXPECT_LT(worst_late, 2.0);
+}
+
+// No re-lock on a trial the filter tracks.
+TEST(Filter, NoRelockWhenTracking) {
+  const auto r = runOnSimulation("gait", 120, "consumer", "filter", 32);
+  EXPECT_TRUE(r.res.filter_relock_times.empty());
+}
+
+// The calibration in the smoother (--calibrate): r estimated with the
+// orientations lands within 1 cm on fast motion, and its reported 1-sigma is
+// finite and small; with r and biases held it reports what it was given.
+TEST(Smoother, CalibratesRWithTheOrientations) {
+  sim::SimulationOptions o = test::simOptions("jog", 120, "good", 33);
+  o.vary = true;
+  const auto s = sim::simulate(o);
+  const TrialCheck check = checkTrial(s.trial);
+  PipelineOptions p;
+  p.smoother.calibrate = true;
+  p.smoother.fix_bias = true;
+  const PipelineResult res = estimateJointAngles(s.trial, check, p);
+  EXPECT_EQ(res.calibration_source, "smoother");
+  EXPECT_LT((res.calibration.r1 - s.r1).norm(), 0.01);
+  EXPECT_LT((res.calibration.r2 - s.r2).norm(), 0.01);
+  ASSERT_EQ(res.calibration_covariance.rows(), 12);
+  const double sd = std::sqrt(res.calibration_covariance(0, 0));
+  EXPECT_GT(sd, 0.0);
+  EXPECT_LT(sd, 0.01);
+  // The held biases: zero rows in the covariance.
+  const double held_norm = res.calibration_covariance.block<6, 6>(6, 6).norm();
+  EXPECT_EQ(held_norm, 0.0);
+  const auto q = res.relative();
+  double sum = 0.0;
+  for (std::size_t k = 500; k < q.size(); ++k) {
+    const double e = rotationAngle(q[k], s.q_S1S2(k)) / kRadPerDeg;
+    sum += e * e;
+  }
+  EXPECT_LT(std::sqrt(sum / static_cast<double>(q.size() - 500)), 0.3);
+}
+
 TEST(Filter, SlowRobotHalfSpeed) {
   const auto r = runOnSimulation("robot", 300, "good", "filter", 23, 0.5);
   EXPECT_LE(errors(r, r.sim.options.static_s + 10).rms, 1.5);
@@ -295,11 +393,14 @@ TEST(EstimatorCli, FilterToStdoutWithSigmaColumns) {
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3001);
 }
 
-// Offline and --online give identical angles for the same input and r.
+// Offline and --online give identical angles for the same input, r and
+// accelerometer biases. (With r alone, offline fits the biases on the whole
+// trial, which a stream cannot.)
 TEST(EstimatorCli, OnlineEqualsOffline) {
   test::TempDir d;
   const std::string trial = test::sourcePath("sample_data/sim_gait.csv");
-  const std::string r = " --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14";
+  const std::string r =
+      " --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14 --acc-bias1 0.01,0,-0.02 --acc-bias2 0,0.02,0";
   const auto off = test::runJointkin("-q filter '" + trial + "' -o -" + r);
   const auto on = test::runJointkin("-q filter --online" + r, trial);
   ASSERT_EQ(off.exit_code, 0) << off.err;

@@ -2,6 +2,8 @@
 
 #include <filesystem>
 
+#include <random>
+
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
@@ -159,6 +161,60 @@ TEST(JointCenter, LowpassKeepsTheLevelAndRemovesNoise) {
   EXPECT_NEAR(y(0, 1000), 1.0, 1e-9);                                  // DC kept
   EXPECT_NEAR(y(1, 1000), x(1, 1000), 0.01);                           // 1 Hz kept, no delay
   EXPECT_LT(y.row(2).segment(100, 1800).cwiseAbs().maxCoeff(), 0.01);  // 40 Hz gone
+}
+
+// The automatic cut-off (cross-validated on a common yardstick): on jogging
+// with heel-strike impacts it stays above the old fixed 10 Hz, which moved r
+// by centimetres there; r within 1 cm; the scores are reported.
+TEST(JointCenter, LowpassFollowsTheData) {
+  auto o = test::simOptions("jog", 120, "good", 1);
+  o.vary = true;
+  const auto s = sim::simulate(o);
+  const auto r = estimate(s.trial);
+  EXPECT_GT(r.lowpass_hz, 10.0);
+  EXPECT_GE(r.lowpass_scores.size(), 5u);
+  EXPECT_LT(cm(r.r1 - s.r1), kTolCm);
+  EXPECT_LT(cm(r.r2 - s.r2), kTolCm);
+  JointCenterOptions fixed10;
+  fixed10.lowpass_hz = 10.0;
+  const auto r10 = estimate(s.trial, fixed10);
+  EXPECT_TRUE(r10.lowpass_scores.empty());
+  EXPECT_EQ(r10.lowpass_hz, 10.0);
+}
+
+// The spectral rule for the link's angular acceleration: the cut-off sits
+// above the signal band (2.5 x its edge), none for broadband signals, and
+// the floor comes from the still start's noise.
+TEST(Preprocess, LowpassRuleFollowsTheSpectrum) {
+  const double rate = 100.0;
+  const Eigen::Index n = 6000;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> N(0.0, 0.003);
+  Eigen::Matrix3Xd slow(3, n), broad(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double t = static_cast<double>(k) / rate;
+    const double s = std::sin(2 * kPi * 1.5 * t) + 0.3 * std::sin(2 * kPi * 3.0 * t);
+    slow.col(k) = Vec3(s + N(rng), 0.5 * s + N(rng), N(rng));
+    double b = 0.0;  // harmonics up to 45 Hz
+    for (int h = 1; h <= 30; ++h) b += 0.2 * std::sin(2 * kPi * 1.5 * h * t + h);
+    broad.col(k) = Vec3(b + N(rng), N(rng), N(rng));
+  }
+  const Vec3 noise = Vec3::Constant(0.003);
+  const LowpassChoice a = chooseLowpass(slow, rate, noise, 0);
+  // The 3 Hz line's window leakage lifts a few bins above it over 10x the
+  // (very low) floor: the edge errs on the high side, as intended.
+  EXPECT_GE(a.band_edge_hz, 2.9);
+  EXPECT_LE(a.band_edge_hz, 5.0);
+  EXPECT_NEAR(a.cutoff_hz, 2.5 * a.band_edge_hz, 1e-9);
+  EXPECT_NEAR(a.noise_floor, 2.0 * 3 * 0.003 * 0.003 / rate, 1e-12);
+  const LowpassChoice b = chooseLowpass(broad, rate, noise, 0);
+  EXPECT_EQ(b.cutoff_hz, 0.0) << b.rule;
+  DerivativeOptions off;
+  off.lowpass_hz = 0.0;
+  EXPECT_EQ(chooseLowpass(slow, rate, noise, 0, off).cutoff_hz, 0.0);
+  DerivativeOptions given;
+  given.lowpass_hz = 12.0;
+  EXPECT_EQ(chooseLowpass(slow, rate, noise, 0, given).cutoff_hz, 12.0);
 }
 
 // Recorded 3-D sets: within 2 cm of the set-up's measured vectors. The

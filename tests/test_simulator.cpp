@@ -74,9 +74,12 @@ TEST_P(SimulatorMotions, NoiseFreeGyroIntegratesToTruth) {
   for (std::size_t k = 0; k < q1.size(); k += 100) {
     worst = std::max({worst, test::angleDeg(q1[k], s.q_GS1[k]), test::angleDeg(q2[k], s.q_GS2[k])});
   }
-  EXPECT_LE(worst, 0.01);
-  EXPECT_LE(test::angleDeg(q1.back(), s.q_GS1.back()), 0.01);
-  EXPECT_LE(test::angleDeg(q2.back(), s.q_GS2.back()), 0.01);
+  // Jogging's heel-strike transients (8-15 ms, up to 10 rad/s) leave the
+  // 1 kHz integrator a little more.
+  const double tol = GetParam() == "jog" ? 0.02 : 0.01;
+  EXPECT_LE(worst, tol);
+  EXPECT_LE(test::angleDeg(q1.back(), s.q_GS1.back()), tol);
+  EXPECT_LE(test::angleDeg(q2.back(), s.q_GS2.back()), tol);
 }
 
 // Paper eq. 4 with a_jc from eq. 5 (our sign): R_GS1 a_jc,1 = R_GS2 a_jc,2.
@@ -97,8 +100,9 @@ double linkResidualRms(const sim::Simulation& s) {
 }
 
 TEST_P(SimulatorMotions, LinkEquationHoldsWithTruth) {
-  // Noise-free: only the 5-point difference's truncation error remains.
-  EXPECT_LT(linkResidualRms(sim::simulate(opts(GetParam(), 30.0, 100.0))), 0.01);
+  // Noise-free at 1 kHz: only the 5-point difference's truncation error
+  // remains (at 100 Hz the heel-strike transients of jogging leave 0.04).
+  EXPECT_LT(linkResidualRms(sim::simulate(opts(GetParam(), 30.0, 1000.0))), 0.01);
   // With sensor noise and biases: the noise level (acc noise, gyro noise
   // through K r, the biases), well below the motion's accelerations.
   const auto noisy = sim::simulate(opts(GetParam(), 30.0, 100.0, "good"));
@@ -145,7 +149,66 @@ TEST_P(SimulatorMotions, ReferenceCarriesTheMisalignments) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllMotions, SimulatorMotions,
-                         ::testing::Values("gait", "robot", "arbitrary"));
+                         ::testing::Values("gait", "jog", "chair", "cycling", "robot",
+                                           "arbitrary"));
+
+// --vary: the set-up is drawn per seed within the documented ranges, and the
+// physics stays consistent (the link holds with the truth, noise-free).
+TEST(Simulator, VaryDrawsTheSetUpWithinItsRanges) {
+  std::vector<double> lengths;
+  for (unsigned long long seed = 1; seed <= 8; ++seed) {
+    auto o = opts("gait", 20.0, 100.0, "consumer", seed);
+    o.vary = true;
+    const auto s = sim::simulate(o);
+    for (const Vec3* r : {&s.r1, &s.r2}) {
+      EXPECT_GE(r->norm(), 0.05 - 1e-9);
+      EXPECT_LE(r->norm(), 0.30 + 1e-9);
+      lengths.push_back(r->norm());
+    }
+    EXPECT_LE(s.acc_bias1.cwiseAbs().maxCoeff(), 0.3);
+    EXPECT_LE(s.gyr_bias2_start.cwiseAbs().maxCoeff(), 3.0 * kRadPerDeg);
+  }
+  const auto [lo, hi] = std::minmax_element(lengths.begin(), lengths.end());
+  EXPECT_GT(*hi - *lo, 0.08) << "lengths are drawn, not fixed";
+  auto o = opts("gait", 30.0, 1000.0, "ideal", 5);
+  o.vary = true;
+  EXPECT_LT(linkResidualRms(sim::simulate(o)), 0.01);
+}
+
+// Heel-strike impacts (vary) put content above 10 Hz into the shank's rates;
+// the fixed gait has none there.
+TEST(Simulator, VariedGaitHasContentAbove10Hz) {
+  auto o = opts("gait", 60.0, 200.0, "ideal", 3);
+  const auto fixed = sim::simulate(o);
+  o.vary = true;
+  const auto varied = sim::simulate(o);
+  auto highBand = [](const sim::Simulation& s) {
+    // RMS of the rates minus their 10 Hz low-pass: what lies above 10 Hz.
+    const Eigen::Matrix3Xd lp = lowpassZeroPhase(s.trial.gyr2, 10.0, s.trial.rate_hz);
+    return std::sqrt((s.trial.gyr2 - lp).squaredNorm() / static_cast<double>(lp.cols()));
+  };
+  EXPECT_GT(highBand(varied), 10.0 * highBand(fixed));
+}
+
+// Chair rises: long still sitting at about 90 deg of knee flexion.
+TEST(Simulator, ChairRisesSitAtNinetyDegrees) {
+  const auto s = sim::simulate(opts("chair", 40.0, 100.0, "ideal", 2));
+  EXPECT_LT(rotationAngle(s.q_S1S2(300), s.q_S1S2(0)) * kDegPerRad, 1.0);  // both seated
+  // The knee (segment frames, no mounting): about 92 deg seated, straight standing.
+  sim::MotionParams mp;
+  mp.duration_s = 40.0;
+  const auto m = sim::makeMotion("chair", mp);
+  auto knee = [&](double t) {
+    const auto st = m->at(t);
+    return Eigen::AngleAxisd(st.seg1.R.transpose() * st.seg2.R).angle() * kDegPerRad;
+  };
+  EXPECT_NEAR(knee(1.0), 92.0, 3.0);
+  double straightest = 180.0;
+  for (double t = 5.0; t < 14.0; t += 0.1) straightest = std::min(straightest, knee(t));
+  EXPECT_LT(straightest, 10.0);
+  const auto periods = findStillPeriods(s.trial);
+  EXPECT_GE(periods.size(), 2u) << "still again between the rises";
+}
 
 TEST(Simulator, SameSeedSameDataOtherSeedOtherData) {
   const auto a = sim::simulate(opts("gait", 10.0, 100.0, "good", 7));

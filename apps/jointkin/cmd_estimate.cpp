@@ -57,8 +57,11 @@ int runOnline(const EstimateOpts& o) {
   so.joint_center = o.p.joint_center;
   so.derivative = o.p.derivative;
   so.filter = o.p.filter;
-  if (!o.b1.empty()) so.acc_bias1 = *vec3(o.b1);
-  if (!o.b2.empty()) so.acc_bias2 = *vec3(o.b2);
+  if (!o.b1.empty() && !o.b2.empty()) {
+    so.acc_bias1 = *vec3(o.b1);
+    so.acc_bias2 = *vec3(o.b2);
+    so.acc_bias_given = true;
+  }
   so.static_s = o.in.static_seconds;
   so.time_tolerance = o.in.time_tolerance;
   const std::string name = "<stdin>";

@@ -1,6 +1,9 @@
 #include "jointkin/estimation/filter.hpp"
 
+#include <Eigen/Geometry>
 #include <Eigen/LU>
+
+#include "jointkin/estimation/initial_alignment.hpp"
 
 namespace jointkin {
 
@@ -127,6 +130,59 @@ void JointOrientationFilter::update(const Vec3& a1, const Vec3& a2) {
   P_.triangularView<Eigen::StrictlyUpper>() = P_.transpose();
 }
 
+void JointOrientationFilter::relock(const Mat3& C) {
+  q2_ = (Quat(C) * q2_).normalized();
+  rotations_valid_ = false;
+  // The window's Kabsch lands within some degrees of the truth: sensor 2's
+  // deviation gets an uncertainty of at least 0.3 rad (17 deg) to converge
+  // from there, and the gyro-bias corrections (learnt while the lock was
+  // lost) their initial one; the correlations are dropped.
+  const double s2 = std::max(opt_.init_sigma2, 0.3);
+  P_.middleRows<3>(3).setZero();
+  P_.middleCols<3>(3).setZero();
+  P_.block<3, 3>(3, 3).diagonal().setConstant(s2 * s2);
+  if (opt_.estimate_bias) {
+    P_.bottomRows<6>().setZero();
+    P_.rightCols<6>().setZero();
+    P_.block<6, 6>(6, 6).diagonal().setConstant(opt_.init_bias_sigma * opt_.init_bias_sigma);
+  }
+}
+
+LockMonitor::LockMonitor(double dt, const LockOptions& options)
+    : opt_(options), window_(std::max<std::size_t>(10, static_cast<std::size_t>(options.window_s / dt))) {}
+
+std::optional<Mat3> LockMonitor::push(double nis, const Vec3& u1, const Vec3& u2) {
+  pairs_.emplace_back(u1, u2);
+  nis_.push_back(nis);
+  nis_sum_ += nis;
+  if (nis_.size() > window_) {
+    nis_sum_ -= nis_.front();
+    nis_.pop_front();
+    pairs_.pop_front();
+  }
+  if (nis_.size() < window_) return std::nullopt;
+  window_nis_ = nis_sum_ / static_cast<double>(nis_.size());
+  if (!(window_nis_ > opt_.nis_lost)) return std::nullopt;
+  Mat3 B = Mat3::Zero();
+  Vec3 m1 = Vec3::Zero(), m2 = Vec3::Zero();
+  for (const auto& [a, b] : pairs_) {
+    B += a * b.transpose();
+    m1 += a;
+    m2 += b;
+  }
+  double spread = 0.0;
+  Mat3 C = kabschRotation(B, &spread);
+  // One direction only (e.g. still): the tilt that maps the mean u2 onto u1.
+  if (spread < 0.05) C = Quat::FromTwoVectors(m2, m1).toRotationMatrix();
+  const double angle = Eigen::AngleAxisd(C).angle();
+  pairs_.clear();
+  nis_.clear();
+  nis_sum_ = 0.0;
+  if (angle < opt_.min_angle_deg * kRadPerDeg) return std::nullopt;
+  ++relocks_;
+  return C;
+}
+
 Vec3 JointOrientationFilter::relativeSigma() const {
   // q_S1S2 = q_GS1* q_GS2: its deviation in G is eta_2 - eta_1; in S1
   // coordinates R_S1G (eta_2 - eta_1).
@@ -147,6 +203,7 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
   run.sigma_rel.resize(n);
   if (n == 0) return run;
   JointOrientationFilter f(options, in.dt, q_GS1, q_GS2, P0, b1, b2);
+  LockMonitor lock(in.dt);
   double nis = 0.0;
   for (std::size_t j = 0; j < n; ++j) {
     const std::size_t k = backward ? n - 1 - j : j;
@@ -161,6 +218,11 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
     const auto c = static_cast<Eigen::Index>(k);
     f.update(in.a1.col(c), in.a2.col(c));
     nis += f.lastNis();
+    const Vec3 a1 = in.a1.col(c), a2 = in.a2.col(c);
+    if (auto C = lock.push(f.lastNis(), f.lastR1() * a1, f.lastR2() * a2)) {
+      f.relock(*C);
+      run.relock_samples.push_back(k);
+    }
     run.q_GS1[k] = f.q_GS1();
     run.q_GS2[k] = f.q_GS2();
     run.sigma_rel[k] = f.relativeSigma();

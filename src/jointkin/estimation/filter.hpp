@@ -27,6 +27,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <deque>
+#include <optional>
 #include <vector>
 
 #include "jointkin/estimation/link_model.hpp"
@@ -70,6 +72,12 @@ class JointOrientationFilter {
   const Vec3& biasCorrection1() const { return b1_; }
   const Vec3& biasCorrection2() const { return b2_; }
   const Mat12& covariance() const { return P_; }
+  /// Re-lock: sensor 2's orientation turned by C in G (q~_GS2 <- C q~_GS2),
+  /// its deviation's covariance reset to the initial one (no correlations).
+  void relock(const Mat3& C);
+  /// The linearisation-point rotations of the last update (R~_GS1, R~_GS2).
+  const Mat3& lastR1() const { return R1_; }
+  const Mat3& lastR2() const { return R2_; }
   /// 1-sigma of the relative orientation about the S1 axes [rad].
   Vec3 relativeSigma() const;
   /// Normalised innovation squared of the last update (expect ~3).
@@ -90,6 +98,37 @@ class JointOrientationFilter {
   std::size_t downweighted_ = 0;
 };
 
+/// Watches the innovations for a lost lock (the filter confidently wrong, as
+/// after a mirrored or slipped heading): over a sliding window the mean
+/// normalised innovation squared (NIS, 3 when consistent; at most 11 over a
+/// whole recorded dfjimu trial) exceeds `nis_lost`. It then proposes the
+/// re-lock the initial alignment would make: the Kabsch rotation that maps
+/// the window's u2 = R~_GS2 a_jc,2 onto u1 = R~_GS1 a_jc,1 (when the window
+/// spans only one direction, e.g. standing still, the tilt part alone).
+struct LockOptions {
+  double window_s = 2.0;    ///< sliding window [s]
+  double nis_lost = 100.0;  ///< window mean NIS that means "lost"
+  double min_angle_deg = 5.0;  ///< smaller corrections are left to the filter [deg]
+};
+
+class LockMonitor {
+ public:
+  LockMonitor(double dt, const LockOptions& options = {});
+  /// After each update: its NIS and u1, u2 (G). Returns the rotation C to
+  /// apply to sensor 2 when the lock is lost (then the window restarts).
+  std::optional<Mat3> push(double nis, const Vec3& u1, const Vec3& u2);
+  std::size_t relocks() const { return relocks_; }
+  double lastWindowNis() const { return window_nis_; }
+
+ private:
+  LockOptions opt_;
+  std::size_t window_;
+  std::deque<std::pair<Vec3, Vec3>> pairs_;
+  std::deque<double> nis_;
+  double nis_sum_ = 0.0, window_nis_ = 0.0;
+  std::size_t relocks_ = 0;
+};
+
 struct FilterRun {
   std::vector<Quat> q_GS1, q_GS2;
   Vec3 bias_correction1 = Vec3::Zero(), bias_correction2 = Vec3::Zero();  ///< at the end
@@ -97,6 +136,7 @@ struct FilterRun {
   std::vector<Vec3> sigma_rel;  ///< relativeSigma() per sample [rad]
   double mean_nis = 0.0;
   std::size_t downweighted = 0;
+  std::vector<std::size_t> relock_samples;  ///< where the lock was found lost and re-made
 };
 
 /// Runs the filter over all samples. Forward from (q_GS1, q_GS2, P0, b), or

@@ -9,6 +9,17 @@ Quat tiltFromGravity(const Vec3& acc) {
   return Quat::FromTwoVectors(acc.normalized(), Vec3::UnitZ()).normalized();
 }
 
+Mat3 kabschRotation(const Mat3& B, double* second_ratio) {
+  const Eigen::JacobiSVD<Mat3> svd(B, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Mat3 D = Mat3::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+  if (second_ratio) {
+    const double s1 = svd.singularValues()[0];
+    *second_ratio = s1 > 0.0 ? svd.singularValues()[1] / s1 : 0.0;
+  }
+  return svd.matrixU() * D * svd.matrixV().transpose();
+}
+
 InitialAlignment initialAlignment(const ImuTrial& trial, const LinkInputs& in,
                                   const std::optional<StillStats>& still, double window_s) {
   InitialAlignment out;
@@ -47,11 +58,7 @@ InitialAlignment initialAlignment(const ImuTrial& trial, const LinkInputs& in,
     B += u1 * u2.transpose();
     pairs.emplace_back(u1, u2);
   }
-  // Kabsch: C = U diag(1, 1, det(U V^T)) V^T maximises sum u1^T C u2.
-  const Eigen::JacobiSVD<Mat3> svd(B, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Mat3 D = Mat3::Identity();
-  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
-  const Mat3 C = svd.matrixU() * D * svd.matrixV().transpose();
+  const Mat3 C = kabschRotation(B);
   out.q_GS2 = (Quat(C) * out.q_GS2).normalized();
   double sum = 0.0;
   for (const auto& [u1, u2] : pairs) sum += (u1 - C * u2).squaredNorm();

@@ -23,6 +23,12 @@ struct InitialAlignment {
   double residual_rms = 0.0;  ///< link residual RMS in that window after alignment [m/s^2]
 };
 
+/// Kabsch / Horn: the rotation C maximising sum u1^T C u2, from
+/// B = sum u1 u2^T (C = U diag(1, 1, det(U V^T)) V^T of the SVD B = U S V^T).
+/// `second_ratio` (may be null): S_2 / S_1, how far the pairs span more than
+/// one direction (near 0: all along one axis, the rotation about it is free).
+Mat3 kabschRotation(const Mat3& B, double* second_ratio = nullptr);
+
 /// Rotation taking "acc" (specific force at rest, sensor frame) onto +z.
 Quat tiltFromGravity(const Vec3& acc);
 

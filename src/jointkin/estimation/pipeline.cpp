@@ -32,6 +32,11 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   so.align_window_s = opt.align_window_s;
   so.r1 = opt.r1;
   so.r2 = opt.r2;
+  if (opt.acc_bias1 && opt.acc_bias2) {
+    so.acc_bias1 = *opt.acc_bias1;
+    so.acc_bias2 = *opt.acc_bias2;
+    so.acc_bias_given = true;
+  }
   so.joint_center = opt.joint_center;
   so.derivative = opt.derivative;
   so.filter = opt.filter;
@@ -60,12 +65,15 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.calibration.r2 = cal.r2;
   res.calibration.b1 = cal.acc_bias1;
   res.calibration.b2 = cal.acc_bias2;
-  res.calibration_source = cal.joint_center ? "joint-centre fit" : "given";
+  res.calibration_source = !opt.r1            ? "joint-centre fit"
+                           : cal.joint_center ? "given r; biases by the joint-centre fit"
+                                              : "given";
   res.joint_center = cal.joint_center;
   res.prep = cal.prep;
   res.buffered = cal.buffered;
   res.filter_downweighted = sf.downweighted();
   res.filter_mean_nis = sf.meanNis();
+  res.filter_relock_times = sf.relockTimes();
   res.q_GS1.reserve(rows.size());
   res.q_GS2.reserve(rows.size());
   res.sigma_rel.reserve(rows.size());
@@ -265,6 +273,8 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   f["init_sigma2_rad"] = opt.filter.init_sigma2;
   f["mean_nis"] = r.filter_mean_nis;
   f["downweighted_updates"] = r.filter_downweighted;
+  f["relocks"] = r.filter_relock_times.size();
+  f["relock_times_s"] = r.filter_relock_times;
   if (r.smoother) {
     const SmootherResult& s = *r.smoother;
     Value& sv = v["solver"];

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <Eigen/Geometry>
 #include <cmath>
 #include <cstdio>
 
@@ -63,7 +64,9 @@ bool StreamFilter::calibrationReady() const {
   if (dt_ <= 0.0 || buffer_.size() < kRateSteps + 1) return false;
   const double span = buffer_.back().t - buffer_.front().t;
   const bool given_r = opt_.r1 && opt_.r2;
-  if (!given_r) return opt_.calib_s > 0.0 && span >= opt_.calib_s;
+  // Offline with r given but not the biases: the whole input (bias fit).
+  const bool fit_biases = given_r && !opt_.acc_bias_given && opt_.calib_s <= 0.0;
+  if (!given_r || fit_biases) return opt_.calib_s > 0.0 && span >= opt_.calib_s;
   if (opt_.static_s > 0.0) return span >= opt_.static_s;
   if (span >= opt_.max_static_s) return true;
   // Detected still start: done once motion has been seen after it.
@@ -118,6 +121,29 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
     cal_.r2 = *opt_.r2;
     cal_.acc_bias1 = opt_.acc_bias1;
     cal_.acc_bias2 = opt_.acc_bias2;
+    if (!opt_.acc_bias_given && opt_.calib_s <= 0.0) {
+      // Offline: the biases from the whole trial, r held (as the smoother).
+      JointCenterOptions jo = opt_.joint_center;
+      jo.fixed_r1 = opt_.r1;
+      jo.fixed_r2 = opt_.r2;
+      cal_.joint_center = estimateJointCenter(tr, prep, jo);
+      cal_.acc_bias1 = cal_.joint_center->acc_bias1;
+      cal_.acc_bias2 = cal_.joint_center->acc_bias2;
+    }
+  } else if (opt_.acc_bias_given) {
+    // The fit sees the specific force less the given biases and fits none.
+    ImuTrial unbiased = tr;
+    unbiased.acc1.colwise() -= opt_.acc_bias1;
+    unbiased.acc2.colwise() -= opt_.acc_bias2;
+    JointCenterOptions jo = opt_.joint_center;
+    jo.acc_bias_sigma = 0.0;
+    cal_.joint_center = estimateJointCenter(unbiased, prep, jo);
+    cal_.joint_center->acc_bias1 = opt_.acc_bias1;
+    cal_.joint_center->acc_bias2 = opt_.acc_bias2;
+    cal_.r1 = cal_.joint_center->r1;
+    cal_.r2 = cal_.joint_center->r2;
+    cal_.acc_bias1 = opt_.acc_bias1;
+    cal_.acc_bias2 = opt_.acc_bias2;
   } else {
     cal_.joint_center = estimateJointCenter(tr, prep, opt_.joint_center);
     cal_.r1 = cal_.joint_center->r1;
@@ -141,6 +167,7 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
   filter_.emplace(fo, dt_, align.q_GS1, align.q_GS2, initialCovariance(fo));
+  lock_.emplace(dt_);
   prep.gyr1.resize(3, 0);
   prep.gyr2.resize(3, 0);
   prep.dgyr1.resize(3, 0);
@@ -194,6 +221,14 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
   const Vec3 a2 = r.acc2 - cal_.acc_bias2 + leverTerm(r.gyr2, dw(2), cal_.r2);
   filter_->update(a1, a2);
   nis_sum_ += filter_->lastNis();
+  if (auto C = lock_->push(filter_->lastNis(), filter_->lastR1() * a1, filter_->lastR2() * a2)) {
+    filter_->relock(*C);
+    relock_times_.push_back(r.t);
+    spdlog::warn("{}: the filter lost its lock at t = {} s (innovations {:.0f} x the expected over "
+                 "{} s): re-locked sensor 2 by {:.1f} deg from the link",
+                 source_, shortNumber(r.t), lock_->lastWindowNis() / 3.0, 2,
+                 Eigen::AngleAxisd(*C).angle() / kRadPerDeg);
+  }
   w_prev1_ = r.gyr1;
   w_prev2_ = r.gyr2;
   AngleRow row;

@@ -27,7 +27,11 @@ namespace jointkin {
 
 struct StreamFilterOptions {
   std::optional<Vec3> r1, r2;                               ///< given joint-centre vectors [m]
-  Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();  ///< with given r [m/s^2]
+  Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();  ///< given biases [m/s^2]
+  /// acc_bias1/2 were given (held). Otherwise, with r given, the biases are
+  /// fitted (joint-centre fit with r held) when the calibration buffer is
+  /// the whole input (offline), else taken as acc_bias1/2 (default 0).
+  bool acc_bias_given = false;
   /// Calibration buffer without r [s]; <= 0: the whole input (offline).
   double calib_s = 20.0;
   double align_window_s = 30.0;  ///< motion used for the initial heading, at most [s]
@@ -77,6 +81,8 @@ class StreamFilter {
   std::size_t downweighted() const { return filter_ ? filter_->downweighted() : 0; }
   /// Mean normalised innovation squared so far (expect ~3 when consistent).
   double meanNis() const { return n_out_ ? nis_sum_ / static_cast<double>(n_out_) : 0.0; }
+  /// Times [s] at which the lock was found lost and re-made (LockMonitor).
+  const std::vector<double>& relockTimes() const { return relock_times_; }
 
  private:
   bool calibrationReady() const;
@@ -99,6 +105,8 @@ class StreamFilter {
   std::size_t recent_first_ = 0;  // sample index of recent_.front()
   Vec3 w_prev1_, w_prev2_;        // rates of the last filtered sample
   std::optional<JointOrientationFilter> filter_;
+  std::optional<LockMonitor> lock_;
+  std::vector<double> relock_times_;
   Quat q1_0_, q2_0_;
 };
 
