@@ -343,6 +343,32 @@ TEST(Smoother, CalibratesRWithTheOrientations) {
   EXPECT_LT(std::sqrt(sum / static_cast<double>(q.size() - 500)), 0.3);
 }
 
+// Any rate: at 1 kHz the smoother solves at 200 Hz (every 5th link, gyro
+// steps composed) and interpolates along the gyro; the filter updates the
+// link at 200 Hz with the angular acceleration over 5-sample spacing. Both
+// as accurate as at 100 Hz (0.1-0.2 deg on this gait).
+TEST(AnyRate, OneKilohertzGait) {
+  sim::SimulationOptions o = test::simOptions("gait", 40, "good", 35, 1000.0);
+  o.vary = true;
+  const auto s = sim::simulate(o);
+  const TrialCheck check = checkTrial(s.trial);
+  for (const char* method : {"smooth", "filter"}) {
+    PipelineOptions p;
+    p.method = method;
+    const PipelineResult res = estimateJointAngles(s.trial, check, p);
+    if (res.smoother) EXPECT_NEAR(res.smoother->solved_rate_hz, 200.0, 1e-9);
+    const auto q = res.relative();
+    ASSERT_EQ(q.size(), s.trial.size());
+    const std::size_t k0 = static_cast<std::size_t>((o.static_s + 10.0) * 1000.0);
+    double sum = 0.0;
+    for (std::size_t k = k0; k < q.size(); ++k) {
+      const double e = rotationAngle(q[k], s.q_S1S2(k)) / kRadPerDeg;
+      sum += e * e;
+    }
+    EXPECT_LT(std::sqrt(sum / static_cast<double>(q.size() - k0)), 0.4) << method;
+  }
+}
+
 TEST(Filter, SlowRobotHalfSpeed) {
   const auto r = runOnSimulation("robot", 300, "good", "filter", 23, 0.5);
   EXPECT_LE(errors(r, r.sim.options.static_s + 10).rms, 1.5);

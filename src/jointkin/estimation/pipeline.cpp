@@ -73,6 +73,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.buffered = cal.buffered;
   res.filter_downweighted = sf.downweighted();
   res.filter_mean_nis = sf.meanNis();
+  res.filter_link_sigma = cal.link_sigma;
   res.filter_relock_times = sf.relockTimes();
   res.q_GS1.reserve(rows.size());
   res.q_GS2.reserve(rows.size());
@@ -268,6 +269,7 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   al["link_residual_rms_m_s2"] = r.alignment.residual_rms;
   Value& f = v["filter"];
   f["link_sigma_m_s2"] = opt.filter.link_sigma;
+  if (r.method == "filter") f["link_sigma_used_m_s2"] = r.filter_link_sigma;
   f["huber_k"] = opt.filter.huber_k;
   f["init_sigma1_rad"] = opt.filter.init_sigma1;
   f["init_sigma2_rad"] = opt.filter.init_sigma2;
@@ -291,6 +293,12 @@ json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     sv["loss_scale_sigma"] = opt.smoother.loss_scale;
     sv["outliers"] = s.outliers;
     sv["windows"] = s.windows;
+    sv["solved_rate_hz"] = s.solved_rate_hz > 0.0 ? s.solved_rate_hz : trial.rate_hz;
+    if (s.calibrated) {
+      sv["calibration_rate_hz"] = s.calibration_rate_hz > 0.0 ? s.calibration_rate_hz : trial.rate_hz;
+      sv["calibration_iterations"] = s.calibration_iterations;
+    }
+    sv["last_angle_change_deg"] = s.last_angle_change_deg;
     sv["time_setup_s"] = s.time_setup_s;
     sv["time_ceres_s"] = s.time_solve_s;
     sv["time_linear_solver_s"] = s.time_linear_solver_s;

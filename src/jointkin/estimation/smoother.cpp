@@ -489,6 +489,75 @@ LinkInputs decimateLinkInputs(const LinkInputs& in, std::size_t m) {
 
 namespace {
 
+/// Full rate from a solution at every m-th sample: between two reduced
+/// samples, the orientation carried forward from the earlier one and
+/// backward from the later one along the gyro steps, blended in proportion
+/// to the distance (slerp), so the two meet without a jump.
+void interpolateAlongGyro(const LinkInputs& in, std::size_t m, const std::vector<Quat>& r1,
+                          const std::vector<Quat>& r2, std::vector<Quat>* o1,
+                          std::vector<Quat>* o2) {
+  const std::size_t n = in.size();
+  std::vector<Quat>& s1 = *o1;
+  std::vector<Quat>& s2 = *o2;
+  s1.assign(n, Quat::Identity());
+  s2.assign(n, Quat::Identity());
+  const std::size_t nd = r1.size();
+  for (std::size_t j = 0; j < nd; ++j) {
+    const std::size_t k0 = j * m, k1 = std::min(n - 1, (j + 1) * m);
+    s1[k0] = r1[j];
+    s2[k0] = r2[j];
+    if (j + 1 >= nd) {  // the tail after the last reduced sample: carried forward
+      for (std::size_t k = k0 + 1; k < n; ++k) {
+        s1[k] = (s1[k - 1] * in.dq1[k]).normalized();
+        s2[k] = (s2[k - 1] * in.dq2[k]).normalized();
+      }
+      break;
+    }
+    Quat f1 = s1[k0], f2 = s2[k0];
+    std::vector<Quat> b1(k1 - k0 + 1), b2(k1 - k0 + 1);
+    b1.back() = r1[j + 1];
+    b2.back() = r2[j + 1];
+    for (std::size_t k = k1; k > k0 + 1; --k) {
+      b1[k - 1 - k0] = (b1[k - k0] * in.dq1[k].conjugate()).normalized();
+      b2[k - 1 - k0] = (b2[k - k0] * in.dq2[k].conjugate()).normalized();
+    }
+    for (std::size_t k = k0 + 1; k < k1; ++k) {
+      f1 = (f1 * in.dq1[k]).normalized();
+      f2 = (f2 * in.dq2[k]).normalized();
+      const double w = static_cast<double>(k - k0) / static_cast<double>(k1 - k0);
+      s1[k] = f1.slerp(w, b1[k - k0]).normalized();
+      s2[k] = f2.slerp(w, b2[k - k0]).normalized();
+    }
+  }
+}
+
+/// High rates: the smoother at every m-th sample (the gyro steps between
+/// composed, m = the smallest that brings the rate to max_rate_hz at most),
+/// then interpolated along the gyro. At 1 kHz the link's samples are a
+/// tenfold oversampling of what body motion holds, and a full-rate problem
+/// costs ten times the time and memory.
+SmootherResult smoothDecimated(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                               const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                               const SmootherOptions& opt, std::size_t m) {
+  const LinkInputs dec = decimateLinkInputs(in, m);
+  std::vector<Quat> a(dec.size()), b(dec.size());
+  for (std::size_t j = 0; j < dec.size(); ++j) {
+    a[j] = q1_0[j * m];
+    b[j] = q2_0[j * m];
+  }
+  SmootherOptions ro = opt;
+  ro.max_rate_hz = 0.0;
+  ro.log_label = opt.log_label + " [at " + shortNumber(1.0 / dec.dt) + " Hz]";
+  const double sm = std::sqrt(static_cast<double>(m));
+  SmootherResult red = runSmootherWindowed(dec, gyr_noise1 * sm, gyr_noise2 * sm, a, b, ro);
+  std::vector<Quat> s1, s2;
+  interpolateAlongGyro(in, m, red.q_GS1, red.q_GS2, &s1, &s2);
+  red.q_GS1 = std::move(s1);
+  red.q_GS2 = std::move(s2);
+  red.solved_rate_hz = 1.0 / dec.dt;
+  return red;
+}
+
 /// The calibration from a smoother at a reduced rate: every m-th sample's
 /// link, the gyro steps between composed (their noise adds up: sigma sqrt(m)
 /// per composed step). Then the full-rate smoother with the calibration held,
@@ -511,39 +580,8 @@ SmootherResult calibrateReduced(const LinkInputs& in, double gyr_noise1, double 
   ro.log_label = opt.log_label + " [calibration at " + shortNumber(1.0 / dec.dt) + " Hz]";
   const double sm = std::sqrt(static_cast<double>(m));
   SmootherResult red = runSmootherWindowed(dec, gyr_noise1 * sm, gyr_noise2 * sm, a, b, ro);
-  // Full rate: between two reduced samples, the orientation carried forward
-  // from the earlier one and backward from the later one along the gyro
-  // steps, blended in proportion to the distance (slerp), so the two
-  // solutions meet without a jump.
-  std::vector<Quat> s1(n), s2(n);
-  const std::size_t nd = red.q_GS1.size();
-  for (std::size_t j = 0; j < nd; ++j) {
-    const std::size_t k0 = j * m, k1 = std::min(n - 1, (j + 1) * m);
-    s1[k0] = red.q_GS1[j];
-    s2[k0] = red.q_GS2[j];
-    if (j + 1 >= nd) {  // the tail after the last reduced sample: carried forward
-      for (std::size_t k = k0 + 1; k < n; ++k) {
-        s1[k] = (s1[k - 1] * in.dq1[k]).normalized();
-        s2[k] = (s2[k - 1] * in.dq2[k]).normalized();
-      }
-      break;
-    }
-    Quat f1 = s1[k0], f2 = s2[k0];
-    std::vector<Quat> b1(k1 - k0 + 1), b2(k1 - k0 + 1);
-    b1.back() = red.q_GS1[j + 1];
-    b2.back() = red.q_GS2[j + 1];
-    for (std::size_t k = k1; k > k0 + 1; --k) {
-      b1[k - 1 - k0] = (b1[k - k0] * in.dq1[k].conjugate()).normalized();
-      b2[k - 1 - k0] = (b2[k - k0] * in.dq2[k].conjugate()).normalized();
-    }
-    for (std::size_t k = k0 + 1; k < k1; ++k) {
-      f1 = (f1 * in.dq1[k]).normalized();
-      f2 = (f2 * in.dq2[k]).normalized();
-      const double w = static_cast<double>(k - k0) / static_cast<double>(k1 - k0);
-      s1[k] = f1.slerp(w, b1[k - k0]).normalized();
-      s2[k] = f2.slerp(w, b2[k - k0]).normalized();
-    }
-  }
+  std::vector<Quat> s1, s2;
+  interpolateAlongGyro(in, m, red.q_GS1, red.q_GS2, &s1, &s2);
   if (!opt.refine_full_rate) {
     red.q_GS1 = std::move(s1);
     red.q_GS2 = std::move(s2);
@@ -570,6 +608,10 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
                                    const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                                    const SmootherOptions& opt) {
   const std::size_t n = in.size();
+  if (opt.max_rate_hz > 0.0 && 1.0 / in.dt > opt.max_rate_hz * (1.0 + 1e-9)) {
+    const auto m = static_cast<std::size_t>(std::ceil(1.0 / (in.dt * opt.max_rate_hz) - 1e-9));
+    if (m >= 2) return smoothDecimated(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt, m);
+  }
   if (opt.calibrate && !(opt.fix_r && opt.fix_bias) && opt.calibration_rate_hz > 0.0 &&
       !in.K1.empty()) {
     const auto m = static_cast<std::size_t>(std::floor(1.0 / (in.dt * opt.calibration_rate_hz)));

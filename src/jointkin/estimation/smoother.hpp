@@ -77,6 +77,10 @@ struct SmootherOptions {
   /// m-th sample's link, the gyro steps between composed), then the full-rate
   /// smoother runs with it held; 0 = estimate it at the full rate.
   double calibration_rate_hz = 25.0;
+  /// Trials sampled faster are smoothed at every m-th sample (the smallest m
+  /// that brings the rate to this or below; the gyro steps between composed)
+  /// and interpolated along the gyro to every sample [Hz]; 0 = never.
+  double max_rate_hz = 200.0;
   /// After the reduced-rate solve, smooth at the full rate with the
   /// calibration held; false = the reduced solution, interpolated along the
   /// gyro steps, is the answer.
@@ -125,6 +129,7 @@ struct SmootherResult {
   bool calibrated = false;  ///< estimated by the smoother
   int calibration_iterations = 0;    ///< of the reduced-rate calibration solve
   double calibration_rate_hz = 0.0;  ///< its rate (0: estimated at the full rate)
+  double solved_rate_hz = 0.0;       ///< the rate solved at when decimated (max_rate_hz), else 0
   /// Its covariance (r1, r2, b1, b2), zero rows for held parts; empty
   /// (0x0) when not computed.
   Eigen::MatrixXd calibration_covariance;

@@ -105,7 +105,8 @@ void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
   r.gyr2 -= cal_.prep.gyr_bias2;
   recent_.push_back(r);
   const std::size_t k = n_in_ - 1;
-  if (k >= 2) emit(k - 2, out, false);
+  const std::size_t lag = 2 * stride_;
+  if (k >= lag) emit(k - lag, out, false);
 }
 
 void StreamFilter::calibrate(std::vector<AngleRow>& out) {
@@ -166,8 +167,24 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   FilterOptions fo = opt_.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
+  // The stream's angular acceleration is the plain 5-point difference (a
+  // causal stream cannot low-pass without delay): its gyro noise, amplified
+  // by sqrt(130)/12 / T, enters the link as dw x r, per axis (2/3) of
+  // (sigma_dw |r|)^2. Added to the link variance, so the filter does not
+  // trust the link beyond its noise at high rates (at 100 Hz with good
+  // sensors it adds ~5 %; at 1 kHz it triples sigma).
+  stride_ = opt_.max_update_hz > 0.0
+                ? std::max<std::size_t>(
+                      1, static_cast<std::size_t>(std::ceil(cal_.rate_hz / opt_.max_update_hz - 1e-9)))
+                : 1;
+  const double c5 = std::sqrt(130.0) / 12.0 / (dt_ * static_cast<double>(stride_));
+  const double lever_var = 2.0 / 3.0 * c5 * c5 *
+                           (std::pow(fo.gyr_noise1 * cal_.r1.norm(), 2) +
+                            std::pow(fo.gyr_noise2 * cal_.r2.norm(), 2));
+  fo.link_sigma = std::sqrt(fo.link_sigma * fo.link_sigma + lever_var);
+  cal_.link_sigma = fo.link_sigma;
   filter_.emplace(fo, dt_, align.q_GS1, align.q_GS2, initialCovariance(fo));
-  lock_.emplace(dt_);
+  lock_.emplace(dt_ * static_cast<double>(stride_));
   prep.gyr1.resize(3, 0);
   prep.gyr2.resize(3, 0);
   prep.dgyr1.resize(3, 0);
@@ -191,7 +208,7 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
     c.gyr2 -= cal_.prep.gyr_bias2;
     recent_.push_back(c);
     ++n_in_;
-    if (n_in_ >= 3) emit(n_in_ - 3, out, false);
+    if (n_in_ >= 2 * stride_ + 1) emit(n_in_ - 1 - 2 * stride_, out, false);
   }
 }
 
@@ -202,32 +219,43 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
     const TrialRow& r = recent_[j - recent_first_];
     return s == 1 ? r.gyr1 : r.gyr2;
   };
-  // Angular acceleration at k, exactly as angularAcceleration() (preprocess.cpp).
+  // Angular acceleration at k, as angularAcceleration() (preprocess.cpp) on
+  // samples `h` apart (h = stride_: the update rate's spacing).
+  const std::size_t h = stride_;
+  const double T = dt_ * static_cast<double>(h);
   auto dw = [&](int s) -> Vec3 {
-    const std::size_t n = at_end ? last + 1 : std::numeric_limits<std::size_t>::max();
-    if (k >= 2 && k + 2 <= last && k + 2 < n) {
-      return (w(k - 2, s) - 8.0 * w(k - 1, s) + 8.0 * w(k + 1, s) - w(k + 2, s)) / (12.0 * dt_);
+    if (k >= 2 * h && k + 2 * h <= last) {
+      return (w(k - 2 * h, s) - 8.0 * w(k - h, s) + 8.0 * w(k + h, s) - w(k + 2 * h, s)) /
+             (12.0 * T);
     }
     if (last == 0) return Vec3::Zero();
-    if (k == 0) return (w(1, s) - w(0, s)) / dt_;
-    if (k == last) return (w(k, s) - w(k - 1, s)) / dt_;
-    return (w(k + 1, s) - w(k - 1, s)) / (2.0 * dt_);  // one sample from an end
+    if (k < h) return (w(std::min(last, k + h), s) - w(k, s)) / T;
+    if (k + h > last) return (w(k, s) - w(k - h, s)) / T;
+    return (w(k + h, s) - w(k - h, s)) / (2.0 * T);  // near an end
   };
   const TrialRow& r = recent_[k - recent_first_];
   if (k > 0) {
     filter_->predict(stepRotation(w_prev1_, r.gyr1, dt_), stepRotation(w_prev2_, r.gyr2, dt_));
   }
-  const Vec3 a1 = r.acc1 - cal_.acc_bias1 + leverTerm(r.gyr1, dw(1), cal_.r1);
-  const Vec3 a2 = r.acc2 - cal_.acc_bias2 + leverTerm(r.gyr2, dw(2), cal_.r2);
-  filter_->update(a1, a2);
-  nis_sum_ += filter_->lastNis();
-  if (auto C = lock_->push(filter_->lastNis(), filter_->lastR1() * a1, filter_->lastR2() * a2)) {
-    filter_->relock(*C);
+  // Updates at every stride_-th sample (all of them up to max_update_hz).
+  const bool update = k % h == 0;
+  std::optional<Mat3> relock;
+  if (update) {
+    const Vec3 a1 = r.acc1 - cal_.acc_bias1 + leverTerm(r.gyr1, dw(1), cal_.r1);
+    const Vec3 a2 = r.acc2 - cal_.acc_bias2 + leverTerm(r.gyr2, dw(2), cal_.r2);
+    filter_->update(a1, a2);
+    nis_sum_ += filter_->lastNis();
+    ++n_updates_;
+    relock = lock_->push(filter_->lastNis(), filter_->lastR1() * a1, filter_->lastR2() * a2);
+  }
+  if (relock) {
+    const Mat3 C = *relock;
+    filter_->relock(C);
     relock_times_.push_back(r.t);
     spdlog::warn("{}: the filter lost its lock at t = {} s (innovations {:.0f} x the expected over "
                  "{} s): re-locked sensor 2 by {:.1f} deg from the link",
                  source_, shortNumber(r.t), lock_->lastWindowNis() / 3.0, 2,
-                 Eigen::AngleAxisd(*C).angle() / kRadPerDeg);
+                 Eigen::AngleAxisd(C).angle() / kRadPerDeg);
   }
   w_prev1_ = r.gyr1;
   w_prev2_ = r.gyr2;
@@ -239,8 +267,8 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
   row.sigma_rad = filter_->relativeSigma();
   out.push_back(row);
   ++n_out_;
-  // Keep two samples behind k for the next difference.
-  while (recent_first_ + 2 < k + 1 && !recent_.empty()) {
+  // Keep 2 h samples behind k for the next difference.
+  while (recent_first_ + 2 * h < k + 1 && !recent_.empty()) {
     recent_.pop_front();
     ++recent_first_;
   }

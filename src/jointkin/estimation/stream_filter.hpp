@@ -1,6 +1,7 @@
 // jointkin: the filter as a causal stream (`jointkin filter`, with or without
 // --online): one row in, angle rows out, at most two samples behind the input
-// (the 5-point angular acceleration needs two samples ahead).
+// (the 5-point angular acceleration needs two samples ahead; above
+// max_update_hz, 2 m samples).
 //
 // Start-up: rows are buffered until the start is calibrated, then the buffer
 // is processed (catch-up) and the rest streams:
@@ -38,6 +39,13 @@ struct StreamFilterOptions {
   double static_s = 0.0;         ///< still start [s]; 0 = detect
   double max_static_s = 5.0;     ///< detection stops waiting for motion after this [s]
   double time_tolerance = 0.25;  ///< allowed step deviation, fraction of the nominal step
+  /// Faster inputs get the link update at every m-th sample only (the
+  /// smallest m that brings the update rate to this or below), with the
+  /// angular acceleration from samples m apart; the gyro steps run at every
+  /// sample, the output has every row. At 10 kHz the 5-point difference of
+  /// adjacent samples amplifies gyro noise 100-fold (measured: filter 7.5 deg
+  /// on a 10 kHz gait). The output then lags 2 m samples. 0 = never [Hz].
+  double max_update_hz = 200.0;
   JointCenterOptions joint_center;
   DerivativeOptions derivative;  ///< for the calibration's joint-centre fit
   FilterOptions filter;
@@ -60,6 +68,7 @@ struct StreamCalibration {
   std::optional<JointCenterResult> joint_center;  ///< when r was estimated
   PreparedTrial prep;                             ///< scalars only
   std::size_t buffered = 0;                       ///< rows held back at the start
+  double link_sigma = 0.0;  ///< the filter's link std with the lever-noise term [m/s^2]
   std::vector<std::string> warnings;
 };
 
@@ -80,7 +89,11 @@ class StreamFilter {
   const StreamCalibration& calibration() const { return cal_; }
   std::size_t downweighted() const { return filter_ ? filter_->downweighted() : 0; }
   /// Mean normalised innovation squared so far (expect ~3 when consistent).
-  double meanNis() const { return n_out_ ? nis_sum_ / static_cast<double>(n_out_) : 0.0; }
+  double meanNis() const {
+    return n_updates_ ? nis_sum_ / static_cast<double>(n_updates_) : 0.0;
+  }
+  /// The link update rate [Hz] (the input's up to max_update_hz).
+  double updateRateHz() const { return cal_.rate_hz / static_cast<double>(stride_); }
   /// Times [s] at which the lock was found lost and re-made (LockMonitor).
   const std::vector<double>& relockTimes() const { return relock_times_; }
 
@@ -98,7 +111,8 @@ class StreamFilter {
   double dt_ = 0.0;
   double t_prev_ = 0.0;
   long line_prev_ = 0;
-  std::size_t n_in_ = 0, n_out_ = 0;
+  std::size_t n_in_ = 0, n_out_ = 0, n_updates_ = 0;
+  std::size_t stride_ = 1;  // link updates at every stride_-th sample
   double nis_sum_ = 0.0;
   // The last rows (bias-corrected rates), for the 5-point difference.
   std::deque<TrialRow> recent_;
