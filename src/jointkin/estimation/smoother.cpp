@@ -531,6 +531,28 @@ void interpolateAlongGyro(const LinkInputs& in, std::size_t m, const std::vector
   }
 }
 
+/// The smoother on every m-th sample of `in` (the gyro steps between composed:
+/// their noise adds up, sigma sqrt(m) per composed step), its solution then
+/// interpolated along the gyro to every sample. `ro` is solved as it is.
+SmootherResult solveReduced(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                            const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                            SmootherOptions ro, std::size_t m, const std::string& what) {
+  const LinkInputs dec = decimateLinkInputs(in, m);
+  std::vector<Quat> a(dec.size()), b(dec.size());
+  for (std::size_t j = 0; j < dec.size(); ++j) {
+    a[j] = q1_0[j * m];
+    b[j] = q2_0[j * m];
+  }
+  ro.log_label += " [" + what + " " + shortNumber(1.0 / dec.dt) + " Hz]";
+  const double sm = std::sqrt(static_cast<double>(m));
+  SmootherResult red = runSmootherWindowed(dec, gyr_noise1 * sm, gyr_noise2 * sm, a, b, ro);
+  std::vector<Quat> s1, s2;
+  interpolateAlongGyro(in, m, red.q_GS1, red.q_GS2, &s1, &s2);
+  red.q_GS1 = std::move(s1);
+  red.q_GS2 = std::move(s2);
+  return red;
+}
+
 /// High rates: the smoother at every m-th sample (the gyro steps between
 /// composed, m = the smallest that brings the rate to max_rate_hz at most),
 /// then interpolated along the gyro. At 1 kHz the link's samples are a
@@ -539,22 +561,10 @@ void interpolateAlongGyro(const LinkInputs& in, std::size_t m, const std::vector
 SmootherResult smoothDecimated(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
                                const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                                const SmootherOptions& opt, std::size_t m) {
-  const LinkInputs dec = decimateLinkInputs(in, m);
-  std::vector<Quat> a(dec.size()), b(dec.size());
-  for (std::size_t j = 0; j < dec.size(); ++j) {
-    a[j] = q1_0[j * m];
-    b[j] = q2_0[j * m];
-  }
   SmootherOptions ro = opt;
   ro.max_rate_hz = 0.0;
-  ro.log_label = opt.log_label + " [at " + shortNumber(1.0 / dec.dt) + " Hz]";
-  const double sm = std::sqrt(static_cast<double>(m));
-  SmootherResult red = runSmootherWindowed(dec, gyr_noise1 * sm, gyr_noise2 * sm, a, b, ro);
-  std::vector<Quat> s1, s2;
-  interpolateAlongGyro(in, m, red.q_GS1, red.q_GS2, &s1, &s2);
-  red.q_GS1 = std::move(s1);
-  red.q_GS2 = std::move(s2);
-  red.solved_rate_hz = 1.0 / dec.dt;
+  SmootherResult red = solveReduced(in, gyr_noise1, gyr_noise2, q1_0, q2_0, ro, m, "at");
+  red.solved_rate_hz = 1.0 / (in.dt * static_cast<double>(m));
   return red;
 }
 
@@ -568,37 +578,22 @@ SmootherResult smoothDecimated(const LinkInputs& in, double gyr_noise1, double g
 SmootherResult calibrateReduced(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
                                 const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
                                 const SmootherOptions& opt, std::size_t m) {
-  const std::size_t n = in.size();
-  const LinkInputs dec = decimateLinkInputs(in, m);
-  std::vector<Quat> a(dec.size()), b(dec.size());
-  for (std::size_t j = 0; j < dec.size(); ++j) {
-    a[j] = q1_0[j * m];
-    b[j] = q2_0[j * m];
-  }
   SmootherOptions ro = opt;
   ro.calibration_rate_hz = 0.0;  // solve this one as it is
-  ro.log_label = opt.log_label + " [calibration at " + shortNumber(1.0 / dec.dt) + " Hz]";
-  const double sm = std::sqrt(static_cast<double>(m));
-  SmootherResult red = runSmootherWindowed(dec, gyr_noise1 * sm, gyr_noise2 * sm, a, b, ro);
-  std::vector<Quat> s1, s2;
-  interpolateAlongGyro(in, m, red.q_GS1, red.q_GS2, &s1, &s2);
-  if (!opt.refine_full_rate) {
-    red.q_GS1 = std::move(s1);
-    red.q_GS2 = std::move(s2);
-    red.calibration_iterations = red.iterations;
-    red.calibration_rate_hz = 1.0 / dec.dt;
-    return red;
-  }
+  SmootherResult red = solveReduced(in, gyr_noise1, gyr_noise2, q1_0, q2_0, ro, m, "calibration at");
+  red.calibration_iterations = red.iterations;
+  red.calibration_rate_hz = 1.0 / (in.dt * static_cast<double>(m));
+  if (!opt.refine_full_rate) return red;
   LinkInputs full = in;
   full.recalibrate(red.calibration);
   SmootherOptions fo = opt;
   fo.calibrate = false;
-  SmootherResult res = runSmootherWindowed(full, gyr_noise1, gyr_noise2, s1, s2, fo);
+  SmootherResult res = runSmootherWindowed(full, gyr_noise1, gyr_noise2, red.q_GS1, red.q_GS2, fo);
   res.calibration = red.calibration;
   res.calibration_covariance = red.calibration_covariance;
   res.calibrated = true;
   res.calibration_iterations = red.iterations;
-  res.calibration_rate_hz = 1.0 / dec.dt;
+  res.calibration_rate_hz = red.calibration_rate_hz;
   return res;
 }
 
