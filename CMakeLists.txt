@@ -21,6 +21,13 @@ find_package(spdlog REQUIRED)
 find_path(FCCP_INCLUDE_DIR libfccp/csv.h REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# scripts/test.sh --sanitize: everything built with ASan + UBSan.
+option(JOINTKIN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(JOINTKIN_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(JOINTKIN_NATIVE)
   add_compile_options(-march=native)
 endif()
@@ -34,7 +41,9 @@ target_compile_definitions(jointkin_core PUBLIC JOINTKIN_VERSION="${PROJECT_VERS
 target_link_libraries(jointkin_core PUBLIC Eigen3::Eigen Ceres::ceres spdlog::spdlog Threads::Threads)
 
 # fast-cpp-csv-parser copies file names with strncpy into fixed buffers.
-set_source_files_properties(src/jointkin/io/trial_csv.cpp PROPERTIES COMPILE_OPTIONS -Wno-stringop-truncation)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/jointkin/io/trial_csv.cpp PROPERTIES COMPILE_OPTIONS -Wno-stringop-truncation)
+endif()
 # The filter pass: sqrt and friends need not set errno (no branch per call).
 set_source_files_properties(src/jointkin/estimation/filter.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 
@@ -56,6 +65,29 @@ if(JOINTKIN_BUILD_TESTS)
     JOINTKIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(jointkin_tests jointkin)
   gtest_discover_tests(jointkin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endif()
+
+# libFuzzer targets for the readers (clang only; scripts/fuzz.sh builds and runs them).
+option(JOINTKIN_FUZZ "Build the libFuzzer targets (needs clang and libfuzzer-14-dev)" OFF)
+if(JOINTKIN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "JOINTKIN_FUZZ needs clang (CXX=clang++)")
+  endif()
+  # The readers alone (io/ and the Euler sequences they name), instrumented.
+  file(GLOB JOINTKIN_IO_SOURCES CONFIGURE_DEPENDS src/jointkin/io/*.cpp)
+  add_library(jointkin_io_fuzz STATIC ${JOINTKIN_IO_SOURCES} src/jointkin/math/euler.cpp)
+  target_include_directories(jointkin_io_fuzz PUBLIC src)
+  target_include_directories(jointkin_io_fuzz SYSTEM PRIVATE ${FCCP_INCLUDE_DIR})
+  target_link_libraries(jointkin_io_fuzz PUBLIC Eigen3::Eigen spdlog::spdlog Threads::Threads)
+  set(JOINTKIN_FUZZ_FLAGS -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined
+      -fno-sanitize-recover=undefined)
+  target_compile_options(jointkin_io_fuzz PRIVATE ${JOINTKIN_FUZZ_FLAGS} -fsanitize=fuzzer-no-link)
+  foreach(target fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json)
+    add_executable(${target} tests/fuzz/${target}.cpp)
+    target_compile_options(${target} PRIVATE ${JOINTKIN_FUZZ_FLAGS} -fsanitize=fuzzer)
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
+    target_link_libraries(${target} PRIVATE jointkin_io_fuzz)
+  endforeach()
 endif()
 
 if(JOINTKIN_BUILD_BENCH)

@@ -5,6 +5,8 @@ set -euo pipefail
 
 packages=(cmake g++ make libeigen3-dev libceres-dev libcli11-dev libspdlog-dev libfccp-dev
           libgtest-dev libbenchmark-dev time python3-numpy python3-scipy python3-matplotlib)
+# `setup.sh fuzz`: also what scripts/fuzz.sh needs (clang with libFuzzer).
+if [ "${1:-}" = fuzz ]; then packages+=(clang libfuzzer-14-dev); fi
 missing=()
 for p in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

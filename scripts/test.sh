@@ -1,7 +1,17 @@
 #!/usr/bin/env bash
 # Set-up, build, then the whole test suite (unit, CLI, accuracy, regression).
+#   scripts/test.sh [CTEST_ARGS...]
+#   scripts/test.sh --sanitize [CTEST_ARGS...]   the same suite built with
+#       AddressSanitizer + UndefinedBehaviorSanitizer, in build-asan/
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+if [ "${1:-}" = --sanitize ]; then
+  shift
+  export JOINTKIN_BUILD_DIR="${JOINTKIN_BUILD_DIR:-$root/build-asan}"
+  export JOINTKIN_CMAKE_ARGS="-DJOINTKIN_SANITIZE=ON -DJOINTKIN_BUILD_BENCH=OFF"
+  export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1"
+  export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+fi
 build="${JOINTKIN_BUILD_DIR:-$root/build}"
 "$root/scripts/build.sh"
 cd "$build"

@@ -7,7 +7,7 @@ Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
 output is measured by this run with the binary in build/.
 """
-import argparse, json, os, subprocess, sys, tempfile, time
+import argparse, glob, json, os, subprocess, sys, tempfile, time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -226,11 +226,170 @@ def simulated_angle_tables(tmp, lines, quick):
     lines.append("")
 
 
+FAMILIES = ["gait", "jog", "chair", "cycling", "robot", "arbitrary"]
+
+
+def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), methods=("smooth", "filter")):
+    """One randomised trial (simulate --vary): per method the RMS angle error
+    (from the first movement; filter from 10 s after it), r and b errors, or
+    the failure."""
+    pre = os.path.join(tmp, "v_%s_%s_%d_%g" % (motion, grade, seed, rate))
+    if not os.path.exists(pre + ".json"):
+        run(["simulate", motion, "--vary", "--seed", str(seed), "--grade", grade, "--rate",
+             "%g" % rate, "--duration", "%g" % duration, "-o", pre])
+    meta = json.load(open(pre + ".json"))
+    _, q_truth = quats(pre + "_truth.csv", "q_")
+    res = {}
+    for method in methods:
+        out = pre + "_%s%s%s.csv" % (method, "_given" if given else "", "_".join(extra))
+        rep = out + ".json"
+        args = [method, pre + ".csv", "-o", out, "--report", rep] + list(extra)
+        if given:
+            args += ["--r1", ",".join("%.9g" % v for v in meta["r1"]),
+                     "--r2", ",".join("%.9g" % v for v in meta["r2"])]
+        try:
+            run(args)
+        except RuntimeError as e:
+            res[method] = dict(fail=str(e).splitlines()[-1][-160:])
+            continue
+        t, q = quats(out, "q_")
+        err = angle_deg(q, q_truth)
+        start = meta["static_s"] + (0.0 if method == "smooth" else 10.0)
+        rms = float(np.sqrt(np.mean(err[t >= start] ** 2)))
+        r = json.load(open(rep))
+        cal = r["calibration"]
+        e = np.concatenate([np.subtract(cal["r1"], meta["r1"]), np.subtract(cal["r2"], meta["r2"])])
+        jc = r.get("joint_center", {})
+        if jc.get("conditioning", {}).get("hinge"):
+            v = np.array(jc["conditioning"]["weakest_direction"])
+            e = e - e.dot(v) * v  # across the hinge's unobservable direction
+        dr = 100 * max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:]))
+        db = max(np.linalg.norm(np.subtract(cal["acc_bias1"], meta["acc_bias1"])),
+                 np.linalg.norm(np.subtract(cal["acc_bias2"], meta["acc_bias2"])))
+        res[method] = dict(rms=rms, dr=dr, db=db, wall=r["time_s"]["total"],
+                           relocks=r["filter"].get("relocks", 0) if method == "filter" else 0)
+    return res
+
+
+def dist(v):
+    v = np.asarray(v, float)
+    if len(v) == 0:
+        return "–", "–", "–"
+    return "%.3f" % np.median(v), "%.3f" % np.percentile(v, 90), "%.3f" % v.max()
+
+
+def randomised_tables(tmp, lines, seeds, rate_seeds, duration):
+    lines += ["## Randomised families (`jointkin simulate MOTION --vary`)", "",
+              "Each seed draws its own set-up: motion parameters (gait: stride 0.7–1.1 Hz, "
+              "pauses 5–20 s with or without turning on the spot, knee ab/adduction and rotation "
+              "2–10°, heel-strike impacts; jog: 1.25–1.5 Hz with harder impacts; chair rises: "
+              "4–6 s seated at 88–96° knee flexion; ergometer cycling 55–85 rpm, fixed hip), "
+              "sensor mounting, |r| 5–30 cm, biases up to the grade's maxima (good: 0.05 m/s², "
+              "1°/s; consumer: 0.3 m/s², 3°/s). %g s per trial, r estimated. RMS angle error "
+              "against the truth (smoother from the first movement, filter from 10 s after it): "
+              "median / 90th percentile / max over the seeds; r error = the larger of |Δr1|, "
+              "|Δr2| (across the unobservable direction when the fit reports near-hinge motion); "
+              "b error = the larger of |Δb1|, |Δb2|. Failed = exit status not 0." % duration, "",
+              "| motion | grade | seeds | smoother ° med / p90 / max | filter ° med / p90 / max | "
+              "r cm med / p90 / max | b m/s² med / p90 / max | failed | filter re-locks | "
+              "smoother s (median) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for motion in FAMILIES:
+        for grade in ["good", "consumer"]:
+            per = [run_trial(tmp, motion, s, grade, 100, duration) for s in seeds]
+            sm = [p["smooth"] for p in per if "rms" in p["smooth"]]
+            fi = [p["filter"] for p in per if "rms" in p["filter"]]
+            failed = sum("fail" in p[m] for p in per for m in ("smooth", "filter"))
+            reasons = sorted({p[m]["fail"] for p in per for m in ("smooth", "filter") if "fail" in p[m]})
+            lines.append("| %s | %s | %d | %s | %s | %s | %s | %d%s | %d | %.2f |" % (
+                motion, grade, len(seeds), " / ".join(dist([x["rms"] for x in sm])),
+                " / ".join(dist([x["rms"] for x in fi])), " / ".join(dist([x["dr"] for x in sm])),
+                " / ".join(dist([x["db"] for x in sm])), failed,
+                (" (" + "; ".join(reasons)[:200] + ")") if reasons else "",
+                sum(x["relocks"] for x in fi), np.median([x["wall"] for x in sm]) if sm else 0))
+            print(motion, grade, "done", file=sys.stderr, flush=True)
+    lines.append("")
+    lines += ["### With the true r given (good grade)", "",
+              "The smoother should never lose to the filter: trials where its RMS error exceeds "
+              "the filter's by more than 0.01°.", "",
+              "| motion | seeds | smoother ° med / p90 / max | filter ° med / p90 / max | smoother worse |",
+              "|---|---|---|---|---|"]
+    for motion in FAMILIES:
+        per = [run_trial(tmp, motion, s, "good", 100, duration, given=True) for s in seeds]
+        ok = [p for p in per if "rms" in p["smooth"] and "rms" in p["filter"]]
+        worse = ["%d: %.2f vs %.2f" % (s, p["smooth"]["rms"], p["filter"]["rms"])
+                 for s, p in zip(seeds, per) if p in ok and p["smooth"]["rms"] > p["filter"]["rms"] + 0.01]
+        lines.append("| %s | %d | %s | %s | %d%s |" % (
+            motion, len(seeds), " / ".join(dist([p["smooth"]["rms"] for p in ok])),
+            " / ".join(dist([p["filter"]["rms"] for p in ok])), len(worse),
+            (" (seeds " + ", ".join(worse) + ")") if worse else ""))
+    lines.append("")
+    lines += ["### Rates (gait, good grade)", "",
+              "The same randomised gait sampled at each rate; %g s per trial." % duration, "",
+              "| rate Hz | seeds | smoother ° med / p90 / max | filter ° med / p90 / max | failed | smoother s (median) |",
+              "|---|---|---|---|---|---|"]
+    for rate in [50, 100, 200, 500, 1000]:
+        per = [run_trial(tmp, "gait", s, "good", rate, duration) for s in rate_seeds]
+        sm = [p["smooth"] for p in per if "rms" in p["smooth"]]
+        fi = [p["filter"] for p in per if "rms" in p["filter"]]
+        failed = sum("fail" in p[m] for p in per for m in ("smooth", "filter"))
+        lines.append("| %d | %d | %s | %s | %d | %.2f |" % (
+            rate, len(rate_seeds), " / ".join(dist([x["rms"] for x in sm])),
+            " / ".join(dist([x["rms"] for x in fi])), failed,
+            np.median([x["wall"] for x in sm]) if sm else 0))
+        print("rate", rate, "done", file=sys.stderr, flush=True)
+    lines.append("")
+
+
+BIAS_PRIORS = ["0.05", "0.2", "0.5", "1.0"]
+
+
+def bias_prior_table(shared, tmp, lines, seeds, duration):
+    """The smoother's error over the joint-centre fit's bias prior: the
+    evidence for the default (--jc-acc-bias 0.5)."""
+    lines += ["## The accelerometer-bias prior (`--jc-acc-bias`)", "",
+              "The joint-centre fit's zero-mean prior on b1, b2 (std, m/s²) against the "
+              "smoother's RMS angle error (median / 90th percentile over seeds %d–%d, "
+              "randomised families, %g s, r estimated) and the recorded sets' mean (shift 1). "
+              "No value is best everywhere; the default 0.5 covers consumer-grade offsets." % (
+                  seeds[0], seeds[-1], duration), "",
+              "| motion | grade | " + " | ".join("σ %s" % b for b in BIAS_PRIORS) + " |",
+              "|---|---|" + "---|" * len(BIAS_PRIORS)]
+    for motion in FAMILIES:
+        for grade in ["good", "consumer"]:
+            cells = []
+            for b in BIAS_PRIORS:
+                per = [run_trial(tmp, motion, s, grade, 100, duration, extra=("--jc-acc-bias", b),
+                                 methods=("smooth",)) for s in seeds]
+                v = [p["smooth"]["rms"] for p in per if "rms" in p["smooth"]]
+                fails = len(per) - len(v)
+                cells.append("%.3f / %.3f%s" % (np.median(v), np.percentile(v, 90),
+                                                " (%d failed)" % fails if fails else "") if v else "–")
+            lines.append("| %s | %s | %s |" % (motion, grade, " | ".join(cells)))
+        print("bias prior", motion, "done", file=sys.stderr, flush=True)
+    if os.path.isdir(shared):
+        cells = []
+        for b in BIAS_PRIORS:
+            v = []
+            for ref in sorted(glob.glob(os.path.join(shared, "*_ref.csv"))):
+                out = os.path.join(tmp, "bp_%s_%s.csv" % (os.path.basename(ref), b))
+                run(["smooth", ref.replace("_ref.csv", ".csv"), "-o", out, "--jc-acc-bias", b])
+                v.append(dfjimu_score(quats(out, "q_")[1], ref, 1))
+            cells.append("%.3f (mean)" % np.mean(v))
+        lines.append("| recorded dfjimu | – | %s |" % " | ".join(cells))
+    lines.append("")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--shared", default=os.path.join(ROOT, "..", "shared", "data", "dfjimu"))
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "validation.md"))
     ap.add_argument("--quick", action="store_true", help="one simulated set-up only")
+    ap.add_argument("--seeds", type=int, default=20, help="seeds per randomised family")
+    ap.add_argument("--rate-seeds", type=int, default=10, help="seeds per rate")
+    ap.add_argument("--duration", type=float, default=180.0, help="randomised trials [s]")
+    ap.add_argument("--only-randomised", action="store_true",
+                    help="only the randomised families (a separate file, --out)")
     a = ap.parse_args()
     if not os.path.exists(EXE):
         sys.exit("build first: scripts/build.sh")
@@ -238,12 +397,20 @@ def main():
              "Produced by `scripts/validate.py` (%s, %s). Regenerate after any change "
              "to the estimators." % (time.strftime("%Y-%m-%d"), run(["--version"]).strip()), ""]
     with tempfile.TemporaryDirectory() as tmp:
-        if os.path.isdir(a.shared):
+        if a.only_randomised:
+            randomised_tables(tmp, lines, list(range(1, a.seeds + 1)),
+                              list(range(1, a.rate_seeds + 1)), a.duration)
+        elif os.path.isdir(a.shared):
             joint_center_tables(a.shared, tmp, lines)
             recorded_angle_tables(a.shared, tmp, lines)
         else:
             lines += ["(recorded data not found at %s: skipped)" % a.shared, ""]
-        simulated_angle_tables(tmp, lines, a.quick)
+        if not a.only_randomised:
+            simulated_angle_tables(tmp, lines, a.quick)
+            if not a.quick:
+                randomised_tables(tmp, lines, list(range(1, a.seeds + 1)),
+                                  list(range(1, a.rate_seeds + 1)), a.duration)
+                bias_prior_table(a.shared, tmp, lines, list(range(1, 6)), 120.0)
     with open(a.out + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(a.out + ".tmp", a.out)

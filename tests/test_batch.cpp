@@ -60,6 +60,60 @@ TEST(Batch, RunsRecordsFailuresAndSummarises) {
   EXPECT_NE(test::readText(out + "/summary.csv").find("s01,walk,"), std::string::npos);
 }
 
+// Issue 12, rows 1, 15, 16: a corrupt or stale report is a failed row, not a
+// crash or an "ok"; CSVs that look like trials but are not complete are
+// failed rows, not silently skipped.
+TEST(Batch, CorruptStaleAndIncompleteAreFailedRows) {
+  test::TempDir d;
+  fs::create_directories(d.path() / "s1");
+  const auto s = sim::simulate(test::simOptions("gait", 20, "good", 9));
+  sim::writeSimulation(s, d.file("s1/a"));
+  sim::writeSimulation(s, d.file("s1/b"));
+  const std::string out = d.file("out");
+  const std::string study = "'" + d.path().string() + "' -o '" + out + "' --method filter -j 2";
+  auto r = test::runJointkin("-q batch " + study);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // An empty report: with -j 2 the batch went down with "terminate called".
+  test::writeText(out + "/s1/b_filter.json", "");
+  r = test::runJointkin("-q batch '" + d.path().string() + "' --summarize '" + out +
+                        "' --method filter");
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  std::string csv = test::readText(out + "/summary.csv");
+  EXPECT_NE(csv.find("s1,a,2000,20,filter,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("unreadable report"), std::string::npos) << csv;
+  // A run (here -j 2) redoes the trial whose report is unreadable.
+  r = test::runJointkin("-q batch " + study);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(test::readText(out + "/summary.csv").find("s1,b,2000,20,filter,"), std::string::npos);
+  test::writeText(out + "/s1/b_filter.json", "{");
+  // A trial that breaks after a good run: its old outputs go, the row fails.
+  test::writeText(d.file("s1/b.csv"), test::readText(d.file("s1/b.csv")) + "1,2,3\n");
+  r = test::runJointkin("-q batch " + study);
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_FALSE(fs::exists(out + "/s1/b_filter.csv"));
+  EXPECT_FALSE(fs::exists(out + "/s1/b_filter.json"));
+  csv = test::readText(out + "/summary.csv");
+  EXPECT_NE(csv.find("s1,b,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("failed: "), std::string::npos) << csv;
+  // Incomplete look-alikes.
+  test::writeText(d.file("s1/c.csv"), "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z\n0,1,2,3,4,5,6\n");
+  test::writeText(d.file("s1/e.csv"), "");
+  test::writeText(d.file("s1/u.csv"), "T,ACC1_X,ACC1_Y,ACC1_Z,GYR1_X,GYR1_Y,GYR1_Z,ACC2_X,ACC2_Y,"
+                                      "ACC2_Z,GYR2_X,GYR2_Y,GYR2_Z\n");
+  test::writeText(d.file("s1/notes.csv"), "name,value\nx,1\n");  // not a trial at all
+  const auto trials = findStudyTrials(d.path() / "s1");
+  ASSERT_EQ(trials.size(), 5u);
+  EXPECT_NE(trials[2].problem.find("no column acc2_x"), std::string::npos) << trials[2].problem;
+  EXPECT_NE(trials[3].problem.find("empty file"), std::string::npos) << trials[3].problem;
+  EXPECT_NE(trials[4].problem.find("case-sensitive"), std::string::npos) << trials[4].problem;
+  r = test::runJointkin("-q batch " + study);
+  csv = test::readText(out + "/summary.csv");
+  EXPECT_NE(csv.find("s1,c,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("s1,e,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("s1,u,"), std::string::npos) << csv;
+  EXPECT_EQ(csv.find("notes"), std::string::npos) << csv;
+}
+
 TEST(Batch, ListPrintsOneTrialPerLine) {
   test::TempDir d;
   makeStudy(d);

@@ -161,5 +161,63 @@ TEST(Cli, CalibrationOptionsAndReport) {
   }
 }
 
+// Bad option values and outputs that would overwrite an input are refused
+// before anything is read or computed (issue 12, rows 4, 7, 9, 13, 14, 22).
+TEST(Cli, RefusesBadOptionsBeforeComputing) {
+  TempDir d;
+  const std::string src = test::sourcePath("sample_data/sim_gait.csv");
+  const std::string trial = d.file("t.csv");
+  test::writeText(trial, test::readText(src));
+  const std::string before = test::readText(trial);
+  struct Case {
+    std::string args, needle;
+  };
+  const std::vector<Case> cases = {
+      {"smooth " + quoted(trial) + " -o " + quoted(trial), "refusing to overwrite"},
+      {"filter " + quoted(trial) + " -o " + quoted(d.file("a.csv")) + " --report " +
+           quoted(trial),
+       "refusing to overwrite"},
+      {"smooth " + quoted(trial) + " -o " + quoted(d.file("a.csv")) + " --report " +
+           quoted(d.file("a.csv")),
+       "one file"},
+      {"smooth " + quoted(trial) + " -o - --report -", "mix CSV and JSON"},
+      {"filter " + quoted(trial) + " -o " + quoted(d.file("a.csv")) + " --r1 nan,0,0 --r2 0,0,0",
+       "--r1"},
+      {"filter " + quoted(trial) + " -o " + quoted(d.file("a.csv")) + " --r1 1e9,0,0 --r2 0,0,0",
+       "--r1"},
+      {"smooth " + quoted(trial) + " -o " + quoted(d.file("a.csv")) + " --acc-bias1 0,0,99 "
+       "--acc-bias2 0,0,0",
+       "--acc-bias1"},
+      {"smooth " + quoted(trial) + " -o " + quoted(d.file("a.csv")) + " --static-seconds 1000",
+       "shorter than the trial"},
+      {"smooth " + quoted(trial) + " -o " + quoted(d.file("a.csv")) + " --markdown " +
+           quoted(d.file("m.md")),
+       "need --ref"},
+  };
+  for (const auto& c : cases) {
+    const auto r = runJointkin("-q " + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.err;
+    EXPECT_NE(r.err.find(c.needle), std::string::npos) << c.args << "\n" << r.err;
+    EXPECT_TRUE(r.out.empty()) << c.args;
+    EXPECT_FALSE(test::fs::exists(d.file("a.csv"))) << c.args;
+    EXPECT_FALSE(test::fs::exists(d.file("m.md"))) << c.args;
+  }
+  EXPECT_EQ(test::readText(trial), before) << "the input is untouched";
+}
+
+// The offline filter honours --static-seconds (it was only read --online).
+TEST(Cli, OfflineFilterHonoursStaticSeconds) {
+  TempDir d;
+  const std::string trial = quoted(test::sourcePath("sample_data/sim_gait.csv"));
+  auto bias = [&](const std::string& secs) {
+    const auto r = runJointkin("-q filter " + trial + " -o " + quoted(d.file("a.csv")) +
+                               " --report " + quoted(d.file("a.json")) + " --static-seconds " +
+                               secs);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return json::parseFile(d.file("a.json")).at("preprocess").at("gyr_bias1").asVec3();
+  };
+  EXPECT_GT((bias("1") - bias("4")).norm(), 0.0);
+}
+
 }  // namespace
 }  // namespace jointkin

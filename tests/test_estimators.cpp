@@ -356,7 +356,9 @@ TEST(AnyRate, OneKilohertzGait) {
     PipelineOptions p;
     p.method = method;
     const PipelineResult res = estimateJointAngles(s.trial, check, p);
-    if (res.smoother) EXPECT_NEAR(res.smoother->solved_rate_hz, 200.0, 1e-9);
+    if (res.smoother) {
+      EXPECT_NEAR(res.smoother->solved_rate_hz, 200.0, 1e-9);
+    }
     const auto q = res.relative();
     ASSERT_EQ(q.size(), s.trial.size());
     const std::size_t k0 = static_cast<std::size_t>((o.static_s + 10.0) * 1000.0);

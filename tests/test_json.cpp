@@ -53,6 +53,16 @@ TEST(Json, ParseErrorNamesLineAndColumn) {
   }
 }
 
+// Strict strings (found by fuzz_json: a bad \u escape ended in std::terminate).
+TEST(Json, StringEscapesAreStrict) {
+  EXPECT_EQ(json::parse("\"a\\u00e9\\ud83d\\ude00\\/\"").asString(),
+            "a\xc3\xa9\xf0\x9f\x98\x80/");
+  for (const char* bad : {"\"\\u00zz\"", "\"\\u12\"", "\"\\ud83d\"", "\"\\udc00\"",
+                          "\"\\ud83d\\u0041\"", "\"\\q\"", "\"a\tb\""}) {
+    EXPECT_THROW(json::parse(bad), InputError) << bad;
+  }
+}
+
 }  // namespace
 }  // namespace jointkin
 

@@ -244,6 +244,14 @@ TEST(TrialCsv, ResampleFillsGap) {
   EXPECT_EQ(tr.size(), 60u);
   EXPECT_EQ(info.resampled_gaps, 1u);
   EXPECT_NEAR(tr.gyr1(0, 31), 3.1, 1e-9);  // linear in between
+  // A gap longer than a second is not interpolated (nor a far-off stamp).
+  std::string far = kHeader;
+  for (int k = 0; k < 60; ++k) {
+    far += std::to_string(k < 40 ? k * 0.01 : 1e6 + k * 0.01) + ",0.1,0.2,9.81,0,0,0,0.1,-0.2,9.81,0,0,0\n";
+  }
+  writeText(d.file("far.csv"), far);
+  test::expectInputError([&] { readTrialCsv(d.file("far.csv"), opt); }, d.file("far.csv"), 42, 1,
+                         "too long to interpolate");
 }
 
 TEST(TrialCsvErrors, TooFewSamples) {
@@ -254,11 +262,15 @@ TEST(TrialCsvErrors, TooFewSamples) {
 
 TEST(TrialCsvWarnings, GyroInDegreesPerSecond) {
   TempDir d;
-  writeText(d.file("deg.csv"), kHeader + validRows(100, 9.81, 60.0));
+  writeText(d.file("deg.csv"), kHeader + validRows(100, 9.81, 40.0));
   const ImuTrial tr = readTrialCsv(d.file("deg.csv"));
   const auto w = unitWarnings(tr, std::nullopt);
   ASSERT_FALSE(w.empty());
   EXPECT_NE(w[0].find("--gyr-unit deg/s"), std::string::npos) << w[0];
+  // Beyond 50 "rad/s" it is an error at read, with the same hint.
+  writeText(d.file("deg2.csv"), kHeader + validRows(100, 9.81, 60.0));
+  test::expectInputError([&] { readTrialCsv(d.file("deg2.csv")); }, d.file("deg2.csv"), 2, 5,
+                         "--gyr-unit deg/s");
 }
 
 TEST(TrialCsvWarnings, AccelerometerInG) {

@@ -136,7 +136,9 @@ void expectInputError(Read read, const std::string& path, long line, long column
   } catch (const InputError& e) {
     EXPECT_EQ(e.file(), path);
     EXPECT_EQ(e.line(), line) << e.what();
-    if (column >= 0) EXPECT_EQ(e.column(), column) << e.what();
+    if (column >= 0) {
+      EXPECT_EQ(e.column(), column) << e.what();
+    }
     EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
     EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "one line";
   }

@@ -2,18 +2,18 @@
 // summary. Each trial runs as its own `jointkin smooth|filter` process (a
 // failure or crash stays with its trial, with a log beside its outputs).
 #include <spdlog/spdlog.h>
-#include <sys/wait.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <filesystem>
 #include <mutex>
-#include <thread>
 
 #include "common.hpp"
 #include "jointkin/batch/study.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/parallel.hpp"
 
 namespace jointkin::cli {
 
@@ -21,10 +21,19 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
+// Ctrl-C / SIGTERM during a batch: no new trial starts, the running ones are
+// stopped (they remove their temporary files), the summary of what ran is
+// written and the batch exits 128 + the signal.
+std::atomic<int> g_stop_signal{0};
+constexpr int kMaxJobs = 256;
+std::atomic<int> g_children[kMaxJobs];
+
+extern "C" void onBatchSignal(int sig) {
+  g_stop_signal.store(sig);
+  for (auto& c : g_children) {
+    const int pid = c.load();
+    if (pid > 0) ::kill(pid, sig);  // a terminal's Ctrl-C reaches them anyway
+  }
 }
 
 std::string selfExe() {
@@ -113,48 +122,88 @@ Runner addBatchCommand(CLI::App& app) {
     std::vector<SummaryRow> rows(trials.size());
     if (o->summarize.empty()) {
       const std::string exe = selfExe();
-      const unsigned jobs = std::min<unsigned>(o->jobs, static_cast<unsigned>(trials.size()));
+      const unsigned jobs = std::min<unsigned>(std::min<unsigned>(o->jobs, kMaxJobs),
+                                               static_cast<unsigned>(trials.size()));
+      for (auto& c : g_children) c.store(0);
+      for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
+        struct sigaction sa {};
+        sa.sa_handler = onBatchSignal;
+        sigemptyset(&sa.sa_mask);
+        ::sigaction(sig, &sa, nullptr);
+      }
       const bool tty = isatty(STDERR_FILENO);
-      std::atomic<std::size_t> next{0}, done{0}, failed{0};
+      std::atomic<std::size_t> done{0}, failed{0};
       std::mutex io;
-      auto work = [&]() {
-        for (std::size_t i; (i = next++) < trials.size();) {
+      parallelFor(trials.size(), jobs, [&](std::size_t i) {
+        {
           const StudyTrial& t = trials[i];
           const TrialOutputs to = trialOutputs(t, out, o->method);
           std::error_code ec;
           fs::create_directories(to.report.parent_path(), ec);
-          const bool fresh = t.problem.empty() && !o->force && fs::exists(to.report) &&
-                             fs::exists(to.angles) && newer(to.report, t.csv) &&
-                             (t.imu2.empty() || newer(to.report, t.imu2)) &&
-                             (t.ref.empty() || newer(to.report, t.ref));
+          std::string why;
+          // Up to date: outputs newer than the inputs and a readable report
+          // (an unreadable one is redone).
+          bool fresh = t.problem.empty() && !o->force && fs::exists(to.report) &&
+                       fs::exists(to.angles) && newer(to.report, t.csv) &&
+                       (t.imu2.empty() || newer(to.report, t.imu2)) &&
+                       (t.ref.empty() || newer(to.report, t.ref));
+          if (fresh) {
+            reportRow(t, o->method, to.report, &why);
+            fresh = why.empty();
+          }
           int status = 0;
+          bool stopped = false;
+          if (!fresh) {
+            // A run that fails must not leave the outputs of an earlier one.
+            fs::remove(to.angles, ec);
+            fs::remove(to.report, ec);
+          }
           if (!t.problem.empty()) {
             status = 2;
             writeFileAtomically(to.log.string(), "jointkin: error: " + t.problem + "\n");
           } else if (!fresh) {
-            const std::string input = t.imu2.empty() ? quote(t.csv.string())
-                                                     : "--imu1 " + quote(t.csv.string()) +
-                                                           " --imu2 " + quote(t.imu2.string());
-            std::string c = quote(exe) + " -q " + o->method + " " + input + " -o " +
-                            quote(to.angles.string()) + " --report " + quote(to.report.string());
-            if (!t.ref.empty()) {
-              c += " --ref " + quote(t.ref.string());
-              if (o->plot) c += " --plot " + quote(to.plots.string());
+            std::vector<std::string> argv = {exe, "-q", o->method};
+            if (t.imu2.empty()) {
+              argv.push_back(t.csv.string());
+            } else {
+              argv.insert(argv.end(), {"--imu1", t.csv.string(), "--imu2", t.imu2.string()});
             }
-            if (jobs > 1 && o->method == "smooth") c += " --threads 1";
-            c += " > " + quote(to.log.string()) + " 2>&1";
-            const int rc = std::system(c.c_str());
-            status = WIFEXITED(rc) ? WEXITSTATUS(rc) : 1;
+            argv.insert(argv.end(), {"-o", to.angles.string(), "--report", to.report.string()});
+            if (!t.ref.empty()) {
+              argv.insert(argv.end(), {"--ref", t.ref.string()});
+              if (o->plot) argv.insert(argv.end(), {"--plot", to.plots.string()});
+            }
+            if (jobs > 1 && o->method == "smooth") argv.insert(argv.end(), {"--threads", "1"});
+            if (g_stop_signal.load()) {
+              stopped = true;
+            } else {
+              std::atomic<int>* slot = nullptr;  // a free pid slot for the signal handler
+              for (auto& c : g_children) {
+                int expected = 0;
+                if (c.compare_exchange_strong(expected, -1)) {
+                  slot = &c;
+                  break;
+                }
+              }
+              const ProcessStatus ps = runProcess(argv, to.log.string(), slot);
+              if (slot) slot->store(0);
+              status = ps.signal ? 128 + ps.signal : ps.exit_code;
+              stopped = ps.signal != 0 && g_stop_signal.load() != 0;
+            }
           }
           SummaryRow row;
-          if (status == 0 && fs::exists(to.report)) {
-            row = summaryRow(t, o->method, json::parseFile(to.report.string()));
+          why.clear();
+          if (stopped) {
+            why = "interrupted (signal " + std::to_string(g_stop_signal.load()) + ")";
             fs::remove(to.log, ec);
+          } else if (status == 0 && fs::exists(to.report)) {
+            row = reportRow(t, o->method, to.report, &why);
+            if (why.empty()) fs::remove(to.log, ec);
           } else {
-            row.subject = t.subject;
-            row.trial = t.name;
-            row.method = o->method;
-            row.status = "failed: " + lastLine(to.log);
+            why = lastLine(to.log);
+          }
+          if (!why.empty()) {
+            row = failedRow(t, o->method, why);
             ++failed;
           }
           rows[i] = row;
@@ -171,22 +220,13 @@ Runner addBatchCommand(CLI::App& app) {
                          fresh ? " (up to date)" : "");
           }
         }
-      };
-      std::vector<std::thread> pool;
-      for (unsigned j = 1; j < jobs; ++j) pool.emplace_back(work);
-      work();
-      for (auto& th : pool) th.join();
+      });
     } else {
       for (std::size_t i = 0; i < trials.size(); ++i) {
         const TrialOutputs to = trialOutputs(trials[i], out, o->method);
-        if (fs::exists(to.report)) {
-          rows[i] = summaryRow(trials[i], o->method, json::parseFile(to.report.string()));
-        } else {
-          rows[i].subject = trials[i].subject;
-          rows[i].trial = trials[i].name;
-          rows[i].method = o->method;
-          rows[i].status = "failed: no report " + to.report.string();
-        }
+        std::string why = "no report " + to.report.string();
+        if (fs::exists(to.report)) rows[i] = reportRow(trials[i], o->method, to.report, &why);
+        if (!why.empty()) rows[i] = failedRow(trials[i], o->method, why);
       }
     }
     std::error_code ec;
@@ -197,6 +237,10 @@ Runner addBatchCommand(CLI::App& app) {
     for (const auto& r : rows) n_failed += r.status != "ok";
     spdlog::info("batch: {} trials, {} failed; summary in {}", rows.size(), n_failed,
                  (out / "summary.csv").string());
+    if (const int sig = g_stop_signal.load()) {
+      spdlog::error("batch interrupted (signal {}): the summary lists what ran", sig);
+      return 128 + sig;
+    }
     return n_failed ? 1 : 0;
   };
 }

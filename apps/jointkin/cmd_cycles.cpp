@@ -29,6 +29,7 @@ Runner addCyclesCommand(CLI::App& app) {
   cmd->add_option("--min-period", o->c.min_period_s, "Shortest cycle [s]")->capture_default_str();
   cmd->add_option("--max-period", o->c.max_period_s, "Longest cycle [s]")->capture_default_str();
   return [o]() {
+    checkOutputs({{"-o", o->out}}, {o->angles});
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
     CycleOptions c = o->c;

@@ -11,6 +11,7 @@
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin::cli {
 
@@ -68,7 +69,15 @@ int runOnline(const EstimateOpts& o) {
   std::vector<AngleRow> rows;
   std::string text;
   auto flush = [&]() {
-    for (const auto& r : rows) appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
+    for (const auto& r : rows) {
+      if (!r.q_S1S2.coeffs().allFinite() || !r.sigma_rad.allFinite()) {
+        std::fwrite(text.data(), 1, text.size(), stdout);  // the good rows before it
+        std::fflush(stdout);
+        throw EstimationError("the filter diverged (NaN) at t = " + shortNumber(r.t) +
+                              " s; the stream ends here");
+      }
+      appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
+    }
     rows.clear();
     std::fwrite(text.data(), 1, text.size(), stdout);
     std::fflush(stdout);
@@ -100,7 +109,45 @@ int runOnline(const EstimateOpts& o) {
   return 0;
 }
 
+/// A given vector: three finite components, |v| at most `max_norm`.
+void checkGivenVector(const std::vector<double>& v, const char* option, double max_norm,
+                      const char* unit) {
+  if (v.empty()) return;
+  const Vec3 x(v[0], v[1], v[2]);
+  if (!x.allFinite() || x.norm() > max_norm) {
+    throw InputError(option, 0, 0,
+                     "must be three finite numbers of length at most " + shortNumber(max_norm) +
+                         " " + unit + " (got " + shortNumber(v[0]) + "," + shortNumber(v[1]) +
+                         "," + shortNumber(v[2]) + ")");
+  }
+}
+
+/// Everything that can be checked before reading or computing: option
+/// combinations, given values, outputs that would overwrite an input.
+void checkEstimateOptions(const EstimateOpts& o) {
+  if ((!o.plot.empty() || !o.markdown.empty()) && o.ref.empty()) {
+    throw InputError(o.plot.empty() ? "--markdown" : "--plot", 0, 0,
+                     "--plot and --markdown need --ref (they compare with the reference)");
+  }
+  if (o.out == "-" && o.report == "-") {
+    throw InputError("--report", 0, 0, "-o - and --report - would mix CSV and JSON on stdout");
+  }
+  if (!o.report.empty() && o.report != "-" && o.report == o.out) {
+    throw InputError("--report", 0, 0, "the report and the angles would go to one file");
+  }
+  checkGivenVector(o.r1, "--r1", 2.0, "m");
+  checkGivenVector(o.r2, "--r2", 2.0, "m");
+  checkGivenVector(o.b1, "--acc-bias1", 5.0, "m/s^2");
+  checkGivenVector(o.b2, "--acc-bias2", 5.0, "m/s^2");
+  checkOutputs({{"-o", o.out}, {"--report", o.report}, {"--markdown", o.markdown}},
+               {o.in.path, o.in.imu1, o.in.imu2, o.ref});
+  if (!o.ref.empty() && !std::filesystem::is_regular_file(o.ref)) {
+    throw InputError(o.ref, 0, 0, "--ref: no such file");
+  }
+}
+
 int runEstimate(const EstimateOpts& o) {
+  checkEstimateOptions(o);
   if (o.online) return runOnline(o);
   if (o.in.path.empty() && o.in.imu1.empty()) {
     throw InputError("TRIAL", 0, 0, "no trial given (TRIAL, --imu1/--imu2, or --online)");
@@ -112,7 +159,15 @@ int runEstimate(const EstimateOpts& o) {
   const ImuTrial trial = o.in.load(&check, &pairing);
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   const EulerSequence seq = EulerSequence::parse(o.euler);
+  if (o.in.static_seconds > 0.0 && o.in.static_seconds >= trial.duration()) {
+    throw InputError("--static-seconds", 0, 0,
+                     "the still start (" + shortNumber(o.in.static_seconds) +
+                         " s) must be shorter than the trial (" + shortNumber(trial.duration()) +
+                         " s)");
+  }
   PipelineOptions p = o.p;
+  p.stream.static_s = o.in.static_seconds;  // the filter's own start-up, offline too
+  p.stream.time_tolerance = o.in.time_tolerance;
   p.r1 = vec3(o.r1);
   p.r2 = vec3(o.r2);
   if (p.r1.has_value() != p.r2.has_value()) {
@@ -135,17 +190,17 @@ int runEstimate(const EstimateOpts& o) {
   table.sigma_rad = res.sigma_rel;
   const std::string out =
       o.out.empty() ? defaultOutput(o.in.path.empty() ? o.in.imu1 : o.in.path, p.method) : o.out;
+  // The evaluation first: a reference that does not fit leaves no angles behind.
+  json::Value evaluation;
+  if (!o.ref.empty()) {
+    evaluation = runEvaluation(table, o.ref, o.eval, o.plot,
+                               std::filesystem::path(out).stem().string(), o.markdown);
+  }
   writeAnglesCsv(out, table);
   res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
   json::Value report = pipelineReport(trial, check, p, res);
   if (!pairing.isNull()) report["pairing"] = pairing;
-  if (!o.ref.empty()) {
-    report["evaluation"] = runEvaluation(table, o.ref, o.eval, o.plot,
-                                         std::filesystem::path(out).stem().string(), o.markdown);
-  } else if (!o.plot.empty() || !o.markdown.empty()) {
-    throw InputError(o.plot.empty() ? "--markdown" : "--plot", 0, 0,
-                     "--plot and --markdown need --ref (they compare with the reference)");
-  }
+  if (!o.ref.empty()) report["evaluation"] = evaluation;
   if (!o.report.empty()) writeFileAtomically(o.report, report.dump(2) + "\n");
   const double total = res.times.read + res.times.preprocess + res.times.joint_center +
                        res.times.initialise + res.times.solve + res.times.write;

@@ -60,10 +60,10 @@ json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler, cons
   // scripts/plot.py beside the sources (or $JOINTKIN_PLOT_SCRIPT).
   const char* env = std::getenv("JOINTKIN_PLOT_SCRIPT");
   const std::string script = env ? env : std::string(JOINTKIN_SOURCE_DIR) + "/scripts/plot.py";
-  const std::string cmd = "/usr/bin/python3 '" + script + "' '" + csv + "' --out '" + dir +
-                          "' --name '" + name + "' >&2";
-  spdlog::info("plots: {}", cmd);
-  if (std::system(cmd.c_str()) != 0) {
+  const std::vector<std::string> argv = {"/usr/bin/python3", script, csv, "--out", dir,
+                                         "--name", name};
+  spdlog::info("plots: {} {} into {}", argv[0], script, dir);
+  if (!runProcess(argv).ok()) {
     throw EstimationError("plotting failed (" + script + "; needs python3-matplotlib)");
   }
   json::Value v = json::Value::object();
@@ -93,6 +93,7 @@ Runner addEvaluateCommand(CLI::App& app) {
   cmd->add_option("--plot", o->plot, "Folder for PNG plots (scripts/plot.py, matplotlib)");
   cmd->add_option("--markdown", o->markdown, "Also write the metrics as a Markdown report");
   return [o]() {
+    checkOutputs({{"--report", o->report}, {"--markdown", o->markdown}}, {o->angles, o->ref});
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
     json::Value v = json::Value::object();

@@ -18,6 +18,7 @@ Runner addInfoCommand(CLI::App& app) {
   cmd->add_option("-o,--output", o->out, "Where to write the JSON ('-' = stdout)")
       ->capture_default_str();
   return [o]() {
+    checkOutputs({{"-o", o->out}}, {o->in.path, o->in.imu1, o->in.imu2});
     TrialCheck check;
     json::Value pairing;
     const ImuTrial trial = o->in.load(&check, &pairing);

@@ -103,6 +103,7 @@ Runner addJointCenterCommand(CLI::App& app) {
   cmd->add_option("--json,-o", o->out, "Where to write the JSON ('-' = stdout)")
       ->capture_default_str();
   return [o]() {
+    checkOutputs({{"-o", o->out}}, {o->in.path, o->in.imu1, o->in.imu2});
     TrialCheck check;
     const ImuTrial trial = o->in.load(&check);
     const JointCenterResult r = runJointCenter(trial, check, o->jc, o->derivative);

@@ -32,6 +32,7 @@ Runner addPairCommand(CLI::App& app) {
                 "Write the pieces between long dropouts as separate trials instead of failing");
   cmd->add_option("--report", o->report, "JSON with the clock offset and the dropouts");
   return [o]() {
+    checkOutputs({{"-o", o->out}, {"--report", o->report}}, {o->in.imu1, o->in.imu2});
     const TrialReadOptions ro = o->in.readOptions();
     const PairResult pr = pairFiles(o->in.imu1, o->in.imu2, ro, o->in.pair);
     namespace fs = std::filesystem;

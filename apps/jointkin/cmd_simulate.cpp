@@ -25,9 +25,9 @@ Runner addSimulateCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember(sim::motionNames()));
   cmd->add_option("-o,--output", o->prefix, "Output prefix (writes PREFIX.csv, ...)")->required();
-  cmd->add_option("--duration", o->s.duration_s, "Duration [s]")
+  cmd->add_option("--duration", o->s.duration_s, "Duration [s], at most a day")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1.0, 86400.0));
   cmd->add_option("--rate", o->s.rate_hz, "Sampling rate [Hz]")
       ->capture_default_str()
       ->check(CLI::Range(5.0, 10000.0));

@@ -1,8 +1,15 @@
 #include "common.hpp"
 
+#include <spawn.h>
 #include <spdlog/spdlog.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <fcntl.h>
 
+#include <cerrno>
 #include <cmath>
+#include <cstring>
+#include <filesystem>
 #include <map>
 
 #include "jointkin/error.hpp"
@@ -60,8 +67,9 @@ void addPairOptions(CLI::App* cmd, PairOptions& o) {
                   "(counter for two MT Manager exports of one recording, else time)")
       ->transform(CLI::CheckedTransformer(by, CLI::ignore_case))
       ->default_str("auto");
-  cmd->add_option("--rate", o.rate_hz, "Paired files: common rate [Hz] (default: the lower one)")
-      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--rate", o.rate_hz,
+                  "Paired files: common rate [Hz], at most 10 kHz (default: the lower one)")
+      ->check(CLI::Range(0.0, 10000.0));
   o.offset_mode = OffsetMode::Auto;
   cmd->add_option_function<std::string>(
          "--clock-offset",
@@ -96,6 +104,10 @@ void addPairOptions(CLI::App* cmd, PairOptions& o) {
 
 PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
                      const PairOptions& pair) {
+  std::error_code ec;
+  if (std::filesystem::equivalent(imu1, imu2, ec) && !ec) {
+    throw InputError(imu2, 0, 0, "--imu2 is the same file as --imu1 (" + imu1 + ")");
+  }
   const SingleImu a = readImuFile(imu1, read), b = readImuFile(imu2, read);
   for (const SingleImu* s : {&a, &b}) {
     spdlog::info("{}: {}, {} samples at {:.4g} Hz (time from {})", s->source, formatName(s->format),
@@ -166,6 +178,75 @@ ImuTrial TrialInput::load(TrialCheck* check, json::Value* pairing) const {
                trial.duration());
   if (check) *check = std::move(c);
   return trial;
+}
+
+namespace {
+
+/// True when both name the same existing file (device and inode).
+bool sameFile(const std::string& a, const std::string& b) {
+  if (a.empty() || b.empty() || a == "-" || b == "-") return false;
+  std::error_code ec;
+  return std::filesystem::equivalent(a, b, ec) && !ec;
+}
+
+}  // namespace
+
+void checkOutputs(const std::vector<std::pair<std::string, std::string>>& outputs,
+                  const std::vector<std::string>& inputs) {
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const auto& [what, path] = outputs[i];
+    if (path.empty() || path == "-") continue;
+    if (std::filesystem::is_directory(path)) {
+      throw InputError(path, 0, 0, what + " is a folder; give a file name");
+    }
+    for (const std::string& input : inputs) {
+      if (path == input || sameFile(input, path)) {
+        throw InputError(path, 0, 0,
+                         what + " is the input file " + input + ": refusing to overwrite it");
+      }
+    }
+    for (std::size_t j = 0; j < i; ++j) {
+      if (outputs[j].second == path || sameFile(outputs[j].second, path)) {
+        throw InputError(path, 0, 0, what + " and " + outputs[j].first + " name one file");
+      }
+    }
+  }
+}
+
+ProcessStatus runProcess(const std::vector<std::string>& argv, const std::string& output,
+                         std::atomic<int>* pid_out) {
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  if (!output.empty()) {
+    posix_spawn_file_actions_addopen(&fa, STDOUT_FILENO, output.c_str(),
+                                     O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&fa, STDOUT_FILENO, STDERR_FILENO);
+  } else {
+    posix_spawn_file_actions_adddup2(&fa, STDERR_FILENO, STDOUT_FILENO);
+  }
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, args[0], &fa, nullptr, args.data(), ::environ);
+  posix_spawn_file_actions_destroy(&fa);
+  if (rc != 0) {
+    throw InputError(argv[0], 0, 0, std::string("cannot run: ") + std::strerror(rc));
+  }
+  if (pid_out) pid_out->store(pid);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (pid_out) pid_out->store(0);
+  ProcessStatus ps;
+  if (WIFSIGNALED(status)) {
+    ps.signal = WTERMSIG(status);
+  } else {
+    ps.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 1;
+    // The child's own exit after a signal (128 + n) counts as that signal.
+    if (ps.exit_code > 128 && ps.exit_code <= 128 + 64) ps.signal = ps.exit_code - 128;
+  }
+  return ps;
 }
 
 }  // namespace jointkin::cli

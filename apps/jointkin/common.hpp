@@ -2,8 +2,10 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <atomic>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
@@ -75,5 +77,25 @@ void addDerivativeOptions(CLI::App* cmd, DerivativeOptions& options);
 JointCenterResult runJointCenter(const ImuTrial& trial, const TrialCheck& check,
                                  const JointCenterOptions& options,
                                  const DerivativeOptions& derivative);
+
+/// Refuses (InputError) an output that is one of the inputs (same device and
+/// inode: also through links) or the same file as another output. `outputs`
+/// are (option, path) pairs; empty paths and "-" are skipped.
+void checkOutputs(const std::vector<std::pair<std::string, std::string>>& outputs,
+                  const std::vector<std::string>& inputs);
+
+/// How a child process ended: its exit status, or the signal that ended it.
+struct ProcessStatus {
+  int exit_code = 0;  ///< valid when signal == 0
+  int signal = 0;
+  bool ok() const { return signal == 0 && exit_code == 0; }
+};
+/// Runs argv[0] (a path) with these arguments, no shell involved (names may
+/// hold any character). Its stdout and stderr go to `output` (created or
+/// truncated), or to this process's stderr when empty. `pid_out`, if given,
+/// receives the child's pid while it runs (0 again after). Throws
+/// InputError when it cannot be started.
+ProcessStatus runProcess(const std::vector<std::string>& argv, const std::string& output = "",
+                         std::atomic<int>* pid_out = nullptr);
 
 }  // namespace jointkin::cli

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <cerrno>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -20,6 +21,7 @@
 
 #include "common.hpp"
 #include "jointkin/error.hpp"
+#include "jointkin/io/output_file.hpp"
 
 namespace {
 
@@ -108,9 +110,17 @@ int main(int argc, char** argv) {
                     : verbosity == 1 ? spdlog::level::debug
                                      : spdlog::level::info);
 
+  removeTempFilesOnSignals();
   const std::string name = app.get_subcommands().front()->get_name();
   try {
-    return runners.at(name)();
+    const int status = runners.at(name)();
+    // Data on stdout that did not arrive (a full disk, a closed pipe) is a failure.
+    errno = 0;
+    if (std::fflush(stdout) != 0 || std::ferror(stdout)) {
+      spdlog::error("cannot write standard output: {}", std::strerror(errno ? errno : EIO));
+      return 2;
+    }
+    return status;
   } catch (const InputError& e) {
     spdlog::error("{}", e.what());
     return 2;

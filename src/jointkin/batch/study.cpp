@@ -1,6 +1,7 @@
 #include "jointkin/batch/study.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -21,15 +22,48 @@ bool endsWith(const std::string& s, const std::string& suffix) {
          s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-/// True when the file's header names every required trial column.
-bool looksLikeTrial(const fs::path& p) {
+/// Whether a CSV is a trial: "" = yes; "-" = not one (another table); else
+/// why it looks like one but is not complete (a failed row, not a silent skip):
+/// an empty file, a header with t and some acc/gyr columns but not all, or
+/// the columns in another case.
+std::string trialProblem(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   long line = 0;
-  const auto names = readHeaderFields(in, line);
-  for (const auto& c : trialColumns()) {
-    if (std::find(names.begin(), names.end(), c) == names.end()) return false;
+  std::vector<std::string> names;
+  try {
+    names = readHeaderFields(in, line, p.string());
+  } catch (const std::exception& e) {
+    return p.string() + ": " + e.what();
   }
-  return true;
+  if (names.empty()) return p.string() + ": empty file: no header";
+  auto lower = [](std::string s) {
+    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+  };
+  std::vector<std::string> missing, other_case;
+  bool any_sensor = false;
+  for (const auto& c : trialColumns()) {
+    if (std::find(names.begin(), names.end(), c) != names.end()) {
+      any_sensor = any_sensor || c != "t";
+      continue;
+    }
+    const bool found = std::any_of(names.begin(), names.end(),
+                                   [&](const std::string& n) { return lower(n) == c; });
+    (found ? other_case : missing).push_back(c);
+    any_sensor = any_sensor || (found && c != "t");
+  }
+  if (missing.empty() && other_case.empty()) return "";
+  const bool has_t = std::any_of(names.begin(), names.end(), [&](const std::string& n) {
+    return lower(n) == "t" || lower(n) == "time";
+  });
+  if (!has_t || !any_sensor) return "-";
+  auto list = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& c : v) s += (s.empty() ? "" : ", ") + c;
+    return s;
+  };
+  if (!missing.empty()) return p.string() + ": not a complete trial: no column " + list(missing);
+  return p.string() + ": column names are case-sensitive (lower case): " + list(other_case);
 }
 
 /// Calls f(path) for every regular file below `study`, outside `exclude`.
@@ -69,9 +103,12 @@ std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& e
     for (const char* s : {"_ref", "_truth", "_smooth", "_filter", "_evaluation", "_angles"}) {
       skip = skip || endsWith(stem, s);
     }
-    if (skip || stem == "summary" || !looksLikeTrial(path)) return;
+    if (skip || stem == "summary") return;
+    const std::string problem = trialProblem(path);
+    if (problem == "-") return;
     StudyTrial t;
     t.csv = path;
+    t.problem = problem;
     t.name = stem;
     finishTrial(t, study);
     out.push_back(std::move(t));
@@ -143,6 +180,45 @@ SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const json
     }
   }
   return row;
+}
+
+SummaryRow failedRow(const StudyTrial& t, const std::string& method, const std::string& why) {
+  SummaryRow row;
+  row.subject = t.subject;
+  row.trial = t.name;
+  row.method = method;
+  row.status = "failed: " + (why.empty() ? std::string("no message") : why);
+  return row;
+}
+
+SummaryRow reportRow(const StudyTrial& t, const std::string& method,
+                     const std::filesystem::path& report, std::string* why) {
+  namespace fs = std::filesystem;
+  why->clear();
+  std::error_code ea;
+  const auto t_report = fs::last_write_time(report, ea);
+  for (const fs::path& in : {t.csv, t.imu2, t.ref}) {
+    std::error_code eb;
+    if (in.empty()) continue;
+    const auto t_in = fs::last_write_time(in, eb);
+    if (!ea && !eb && t_report < t_in) {
+      *why = "stale report " + report.string() + " (older than " + in.string() + ")";
+      return {};
+    }
+  }
+  try {
+    const json::Value r = json::parseFile(report.string());
+    const json::Value* m = r.find("method");
+    if (!r.isObject() || !m || !m->isString() || m->asString() != method ||
+        !r.find("samples")) {
+      *why = "not a '" + method + "' report: " + report.string();
+      return {};
+    }
+    return summaryRow(t, method, r);
+  } catch (const std::exception& e) {
+    *why = std::string("unreadable report: ") + e.what();
+    return {};
+  }
 }
 
 namespace {

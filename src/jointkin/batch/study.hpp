@@ -50,6 +50,13 @@ struct SummaryRow {
   double rmse_x = NAN, rmse_y = NAN, rmse_z = NAN, err_rms = NAN, err_max = NAN;
 };
 SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const json::Value& report);
+/// A failed row: status "failed: why".
+SummaryRow failedRow(const StudyTrial& t, const std::string& method, const std::string& why);
+/// The row of the report file at `report`; when it cannot be read, is not a
+/// report of `method`, or is older than the trial's inputs (stale), *why says
+/// so and the row is not to be used.
+SummaryRow reportRow(const StudyTrial& t, const std::string& method,
+                     const std::filesystem::path& report, std::string* why);
 
 /// summary.csv and summary.md texts.
 std::string summaryCsv(const std::vector<SummaryRow>& rows);

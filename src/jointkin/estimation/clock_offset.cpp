@@ -5,11 +5,11 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <thread>
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/parallel.hpp"
 
 namespace jointkin {
 
@@ -95,16 +95,7 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   };
   // Scores the candidates in parallel (one joint-centre fit each).
   auto scoreAll = [&](std::vector<Point>& pts) {
-    const unsigned n_threads = std::max(1u, std::min(4u, std::thread::hardware_concurrency()));
-    std::vector<std::thread> pool;
-    for (unsigned w = 0; w < n_threads; ++w) {
-      pool.emplace_back([&, w] {
-        for (std::size_t i = w; i < pts.size(); i += n_threads) {
-          pts[i].residual = score(pts[i].offset);
-        }
-      });
-    }
-    for (auto& th : pool) th.join();
+    parallelFor(pts.size(), 0, [&](std::size_t i) { pts[i].residual = score(pts[i].offset); });
   };
   std::vector<Point> curve;
   const double h = std::max(dt, S / 40.0);

@@ -5,17 +5,17 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <random>
-#include <thread>
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
 #include "jointkin/estimation/vector_priors.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
+#include "jointkin/parallel.hpp"
 
 namespace jointkin {
 
@@ -175,7 +175,7 @@ std::vector<Sample> selectSamples(const Signals& g, const JointCenterOptions& op
 /// best with the robust scale of its residuals. Returns the stage-1 best in
 /// *first and the loss scale used in *scale_used.
 Fit robustFit(const std::vector<Sample>& samples, const JointCenterOptions& opt, int n_starts_opt,
-              Fit* first, double* scale_used) {
+              Fit* first, double* scale_used, const Fit* warm = nullptr) {
   std::mt19937_64 rng(opt.start_seed);
   std::normal_distribution<double> N(0.0, 1.0);
   constexpr double kStartRadius = 0.2;  // typical |r| on a body segment [m]
@@ -190,30 +190,24 @@ Fit robustFit(const std::vector<Sample>& samples, const JointCenterOptions& opt,
   }
   // The starts are independent: solved on all cores, the best kept (ties
   // resolved by start index, so the result does not depend on the threads).
-  const int n_starts = fixed ? 0 : std::max(1, n_starts_opt);
+  // A warm start (the fit of a neighbouring low-pass) replaces the search.
+  const int n_starts = fixed ? 0 : warm ? 1 : std::max(1, n_starts_opt);
   std::vector<Fit> starts(static_cast<std::size_t>(n_starts));
   for (int s = 0; s < n_starts; ++s) {
     Fit& st = starts[static_cast<std::size_t>(s)];
     st.r1 = st.r2 = Vec3::Zero();
-    if (s > 0) {
+    if (warm) {
+      st.r1 = warm->r1;
+      st.r2 = warm->r2;
+    } else if (s > 0) {
       st.r1 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
       st.r2 = kStartRadius * Vec3(N(rng), N(rng), N(rng)).normalized();
     }
   }
   std::vector<Fit> fits(starts.size());
-  std::atomic<int> next{0};
-  auto work = [&]() {
-    for (int s; (s = next++) < n_starts;) {
-      const auto i = static_cast<std::size_t>(s);
-      fits[i] = solve(samples, starts[i], opt.loss, kStage1Scale, 0.0);
-    }
-  };
-  const unsigned threads = std::min<unsigned>(std::max(1u, std::thread::hardware_concurrency()),
-                                              static_cast<unsigned>(std::max(1, n_starts)));
-  std::vector<std::thread> pool;
-  for (unsigned t = 1; t < threads; ++t) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
+  parallelFor(starts.size(), 0, [&](std::size_t i) {
+    fits[i] = solve(samples, starts[i], opt.loss, kStage1Scale, 0.0);
+  });
   for (int s = 0; s < n_starts; ++s) {
     const Fit& f = fits[static_cast<std::size_t>(s)];
     spdlog::debug("joint centre start {}: cost {:.6g} after {} iterations", s, f.final_cost,
@@ -248,11 +242,17 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   // on the common yardstick, too low a cut-off shows as distortion of K r and
   // too high as the noise-driven shrinkage of r (errors in variables).
   double cutoff = opt.lowpass_hz;
+  std::optional<Fit> warm;
   if (cutoff < 0.0) {
     // Enough excitation at all? Tested at 10 Hz (the former fixed cut-off),
     // where gyro noise alone does not pass the excitation floor; throws.
+    // The multi-start search runs once, here; every candidate starts from
+    // its result (the cut-off moves the minimum, not the basin).
     std::size_t n_check = 0;
-    selectSamples(signalsAt(trial, prep, 10.0), opt, &n_check);
+    const std::vector<Sample> s10 = selectSamples(signalsAt(trial, prep, 10.0), opt, &n_check);
+    Fit first10;
+    double sc10 = 0.0;
+    if (!fixed) warm = robustFit(s10, opt, opt.starts, &first10, &sc10);
     // At most 20 Hz: the low-pass also keeps gyro noise out of the excitation
     // test and out of the hinge test's weakest direction (measured: with
     // unfiltered 100 Hz gait the hinge goes undetected).
@@ -264,26 +264,33 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
     } catch (const EstimationError&) {
       // not enough excitation: the fit below says so
     }
-    double best_score = std::numeric_limits<double>::infinity();
+    // The candidates are independent: fitted in parallel, scored in order.
+    std::vector<double> cands;
     for (double c : kCandidates) {
-      if (eval.empty()) break;
-      if (c >= 0.4 * trial.rate_hz) continue;
+      if (!eval.empty() && c < 0.4 * trial.rate_hz) cands.push_back(c);
+    }
+    std::vector<double> scores(cands.size(), -1.0);
+    parallelFor(cands.size(), 0, [&](std::size_t k) {
       std::size_t nc = 0;
       std::vector<Sample> train;
       try {
-        train = selectSamples(signalsAt(trial, prep, c), opt, &nc);
+        train = selectSamples(signalsAt(trial, prep, cands[k]), opt, &nc);
       } catch (const EstimationError&) {
-        continue;
+        return;  // too little excitation at this cut-off: not a candidate
       }
       Fit first;
       double sc = 0.0;
-      const Fit f = robustFit(train, opt, std::min(3, opt.starts), &first, &sc);
+      const Fit f = robustFit(train, opt, 1, &first, &sc, warm ? &*warm : nullptr);
       std::vector<double> e = normResiduals(eval, f);
       for (double& v : e) v = std::abs(v);
-      const double score = 1.4826 * median(e);
-      res.lowpass_scores.emplace_back(c, score);
-      spdlog::debug("joint centre: low-pass {} Hz: spread {:.4f} m/s^2", c, score);
-      best_score = std::min(best_score, score);
+      scores[k] = 1.4826 * median(e);
+    });
+    double best_score = std::numeric_limits<double>::infinity();
+    for (std::size_t k = 0; k < cands.size(); ++k) {
+      if (scores[k] < 0.0) continue;
+      res.lowpass_scores.emplace_back(cands[k], scores[k]);
+      spdlog::debug("joint centre: low-pass {} Hz: spread {:.4f} m/s^2", cands[k], scores[k]);
+      best_score = std::min(best_score, scores[k]);
     }
     for (const auto& [c, score] : res.lowpass_scores) {
       if (score <= best_score && cutoff < 0.0) cutoff = c;
@@ -298,7 +305,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   res.samples_used = samples.size();
   Fit best;
   double scale = 0.0;
-  Fit fit = robustFit(samples, opt, opt.starts, &best, &scale);
+  Fit fit = robustFit(samples, opt, opt.starts, &best, &scale, warm ? &*warm : nullptr);
   res.loss_scale = scale;
   auto residualsAt = [&](const Fit& f) { return normResiduals(samples, f); };
   res.initial_cost = best.initial_cost;

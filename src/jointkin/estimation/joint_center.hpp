@@ -50,8 +50,11 @@ struct JointCenterOptions {
   unsigned long long start_seed = 12345;  ///< seed of the random start points
   /// Estimate constant accelerometer biases b1, b2 along with r, with a
   /// zero-mean prior of this std [m/s^2]; 0 = assume none. An uncorrected
-  /// bias of 0.03 m/s^2 moves r by centimetres on slow motion.
-  double acc_bias_sigma = 0.2;
+  /// bias of 0.03 m/s^2 moves r by centimetres on slow motion. 0.5 covers
+  /// the zero-g offsets of consumer MEMS (about +-50 mg); a tighter 0.2 was
+  /// better on cycling and jogging but worse on gait, chair rises, the robot,
+  /// consumer grade and the recorded sets (docs/algorithms.md).
+  double acc_bias_sigma = 0.5;
   /// Hinge test: the weakest direction's singular value relative to the
   /// next one (sigma_6 / sigma_5) below this means one unobservable direction:
   /// its uncertainty is more than 5x that of any other. (Measured: hinge

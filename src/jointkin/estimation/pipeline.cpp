@@ -83,6 +83,8 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
     res.q_GS2.push_back(r.q_GS2);
     res.sigma_rel.push_back(r.sigma_rad);
   }
+  checkFinite(res.q_GS1, "the filter");
+  checkFinite(res.q_GS2, "the filter");
   res.times.solve = since(t0);
   return res;
 }

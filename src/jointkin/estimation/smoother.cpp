@@ -4,16 +4,15 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <deque>
 #include <Eigen/Eigenvalues>
-#include <exception>
 #include <thread>
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/smoother_residuals.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/parallel.hpp"
 
 namespace jointkin {
 
@@ -636,7 +635,6 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
   struct Window {
     std::size_t c0, c1, w0, w1;
     SmootherResult r;
-    std::exception_ptr error;
   };
   std::vector<Window> wins(n_win);
   for (std::size_t i = 0; i < n_win; ++i) {
@@ -648,30 +646,16 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
   }
   spdlog::info("smoother: {} windows of ~{:.0f} s (+{:.0f} s margins), {} at a time", n_win,
                static_cast<double>(n) / static_cast<double>(n_win) * in.dt, opt.margin_s, workers);
-  std::atomic<std::size_t> next{0};
-  auto work = [&]() {
-    for (std::size_t i; (i = next++) < n_win;) {
-      Window& w = wins[i];
-      try {
-        SmootherOptions o = wopt;
-        o.log_label = " [window " + std::to_string(i + 1) + "/" + std::to_string(n_win) + "]";
-        const std::vector<Quat> a(q1_0.begin() + static_cast<long>(w.w0),
-                                  q1_0.begin() + static_cast<long>(w.w1));
-        const std::vector<Quat> b(q2_0.begin() + static_cast<long>(w.w0),
-                                  q2_0.begin() + static_cast<long>(w.w1));
-        w.r = runSmoother(sliceLinkInputs(in, w.w0, w.w1), gyr_noise1, gyr_noise2, a, b, o);
-      } catch (...) {
-        w.error = std::current_exception();
-      }
-    }
-  };
-  std::vector<std::thread> pool;
-  for (unsigned t = 1; t < workers; ++t) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
-  for (const auto& w : wins) {
-    if (w.error) std::rethrow_exception(w.error);
-  }
+  parallelFor(n_win, workers, [&](std::size_t i) {
+    Window& w = wins[i];
+    SmootherOptions o = wopt;
+    o.log_label = " [window " + std::to_string(i + 1) + "/" + std::to_string(n_win) + "]";
+    const std::vector<Quat> a(q1_0.begin() + static_cast<long>(w.w0),
+                              q1_0.begin() + static_cast<long>(w.w1));
+    const std::vector<Quat> b(q2_0.begin() + static_cast<long>(w.w0),
+                              q2_0.begin() + static_cast<long>(w.w1));
+    w.r = runSmoother(sliceLinkInputs(in, w.w0, w.w1), gyr_noise1, gyr_noise2, a, b, o);
+  });
 
   SmootherResult total;
   total.q_GS1.resize(n);

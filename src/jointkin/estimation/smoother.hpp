@@ -85,7 +85,7 @@ struct SmootherOptions {
   /// calibration held; false = the reduced solution, interpolated along the
   /// gyro steps, is the answer.
   bool refine_full_rate = true;
-  int max_iterations = 50;
+  int max_iterations = 100;
   /// Ceres' initial trust-region radius: large = start with Gauss-Newton
   /// steps (3 iterations from the filter start on a 7-min gait trial, against
   /// 15 with Ceres' default 1e4).

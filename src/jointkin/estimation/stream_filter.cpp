@@ -18,21 +18,6 @@ namespace {
 
 constexpr std::size_t kRateSteps = 10;  // steps that set the nominal rate
 
-ImuTrial toTrial(const std::vector<TrialRow>& rows, double rate_hz, const std::string& source) {
-  ImuTrial tr;
-  tr.source = source;
-  tr.resize(rows.size());
-  tr.rate_hz = rate_hz;
-  for (std::size_t k = 0; k < rows.size(); ++k) {
-    const auto c = static_cast<Eigen::Index>(k);
-    tr.t[k] = rows[k].t;
-    tr.acc1.col(c) = rows[k].acc1;
-    tr.gyr1.col(c) = rows[k].gyr1;
-    tr.acc2.col(c) = rows[k].acc2;
-    tr.gyr2.col(c) = rows[k].gyr2;
-  }
-  return tr;
-}
 
 }  // namespace
 
@@ -70,7 +55,7 @@ bool StreamFilter::calibrationReady() const {
   if (opt_.static_s > 0.0) return span >= opt_.static_s;
   if (span >= opt_.max_static_s) return true;
   // Detected still start: done once motion has been seen after it.
-  const ImuTrial tr = toTrial(buffer_, 1.0 / dt_, source_);
+  const ImuTrial tr = trialFromRows(buffer_, source_, 1.0 / dt_);
   const auto periods = findStillPeriods(tr);
   if (periods.empty()) return span >= 0.5;  // no still start
   return periods.front().end < buffer_.size();
@@ -111,7 +96,7 @@ void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
 
 void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   cal_.rate_hz = 1.0 / dt_;
-  const ImuTrial tr = toTrial(buffer_, cal_.rate_hz, source_);
+  const ImuTrial tr = trialFromRows(buffer_, source_, cal_.rate_hz);
   cal_.still = initialStill(tr, opt_.static_s);
   if (!cal_.still) {
     cal_.warnings.push_back("no still period at the start: gyro bias assumed 0");

@@ -7,6 +7,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin {
 
@@ -88,6 +89,34 @@ Misalignment estimateMisalignment(const std::vector<Quat>& a, const std::vector<
 
 Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           const EvaluationOptions& opt) {
+  // The reference must overlap the estimate in time, at a comparable rate: a
+  // time column in other units (ms) or another recording gave an R^2 of
+  // -1e28, not an answer.
+  auto medianStep = [](const std::vector<double>& t) {
+    std::vector<double> d;
+    for (std::size_t k = 1; k < t.size(); ++k) d.push_back(t[k] - t[k - 1]);
+    if (d.empty()) return 0.0;
+    std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
+    return d[d.size() / 2];
+  };
+  if (est.t.size() > 1 && ref.t.size() > 1) {
+    const double e0 = est.t.front(), e1 = est.t.back(), r0 = ref.t.front(), r1 = ref.t.back();
+    const std::string spans = "the reference spans " + shortNumber(r0) + " to " +
+                              shortNumber(r1) + " s, the estimate " + shortNumber(e0) + " to " +
+                              shortNumber(e1) + " s";
+    if (!(std::min(e1, r1) > std::max(e0, r0))) {
+      throw InputError(ref.source, 0, 0,
+                       "the reference does not overlap the estimate in time (" + spans +
+                           "): another recording, or a time column not in seconds?");
+    }
+    const double ratio = medianStep(ref.t) / medianStep(est.t);
+    if (!(ratio < 100.0 && ratio > 0.01)) {
+      throw InputError(ref.source, 0, 0,
+                       "the reference's time step is " + shortNumber(ratio) +
+                           " times the estimate's (" + spans +
+                           "): is one time column not in seconds?");
+    }
+  }
   std::vector<char> matched;
   const std::vector<Quat> q_R1R2 = referenceRelativeAt(ref, est.t, matched);
   const std::size_t n = est.t.size();

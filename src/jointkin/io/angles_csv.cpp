@@ -61,7 +61,7 @@ AnglesTable readAnglesCsv(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, 0, "cannot open file");
   long n = 0;
-  const std::vector<std::string> names = readHeaderFields(in, n);
+  const std::vector<std::string> names = readHeaderFields(in, n, path);
   std::string line;
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
   const char* need[] = {"t", "q_w", "q_x", "q_y", "q_z"};
@@ -77,7 +77,7 @@ AnglesTable readAnglesCsv(const std::string& path) {
   }
   AnglesTable table;
   std::vector<std::string_view> f;
-  while (nextContentLine(in, line, n)) {
+  while (nextContentLine(in, line, n, path)) {
     splitFieldViews(line, ',', f);
     double v[5];
     for (int k = 0; k < 5; ++k) {

@@ -35,7 +35,7 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, 0, "cannot open file");
   long line = 0;
-  const auto names = readHeaderFields(in, line);
+  const auto names = readHeaderFields(in, line, path);
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
   std::size_t col[7];
   for (int k = 0; k < 7; ++k) {
@@ -54,7 +54,7 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
   std::vector<double> v;
   std::string text;
   std::vector<std::string_view> f;
-  while (nextContentLine(in, text, line)) {
+  while (nextContentLine(in, text, line, path)) {
     splitFieldViews(text, ',', f);
     checkRowWidth(f.size(), names.size(), path, line);
     double r[7];
@@ -70,7 +70,10 @@ SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
     }
     imu.t.push_back(r[0]);
     imu.lines.push_back(line);
-    for (int k = 1; k < 7; ++k) v.push_back(r[k] * (k <= 3 ? as : gs));
+    for (int k = 1; k < 7; ++k) {
+      v.push_back(sensorValue(r[k], k <= 3 ? as : gs, k > 3, kCols[k], path, line,
+                              static_cast<long>(col[k]) + 1));
+    }
   }
   finishImuRead(imu, v, options.min_samples, line);
   return imu;

@@ -109,7 +109,7 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
   long line = 0;
   std::vector<std::string> names;
   char sep = spec.sep;
-  while (std::getline(in, text)) {
+  while (readLineLimited(in, text, line + 1, path)) {
     ++line;
     if (line == 1) stripBom(text);
     if (!text.empty() && text.back() == '\r') text.pop_back();
@@ -119,6 +119,17 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
         names = f;
         sep = c;
         break;
+      }
+      // A vendor header without the raw signals: an orientation-only export.
+      if (f.size() > 1 && !hasField(f, "Acc_X") &&
+          (hasField(f, "PacketCounter") || hasField(f, "SampleTimeFine")) &&
+          (hasField(f, "Quat_W") || hasField(f, "Euler_X") || hasField(f, "FreeAcc_X") ||
+           hasField(f, "dq_W"))) {
+        throw InputError(path, line, 0,
+                         "this export has no Acc_X ... Gyr_Z columns (orientation output of a "
+                         "sensor-fusion mode); jointkin needs the raw signals: export or record "
+                         "acceleration and angular velocity (DOT: a custom mode with Acc and "
+                         "Gyr; MT Manager: Acceleration and Rate of Turn)");
       }
     }
     if (!names.empty()) break;
@@ -166,7 +177,7 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
     out = parseFiniteCell(s.data(), s.data() + s.size(), what, path, line, c + 1);
   };
   const long need = std::max({*std::max_element(col, col + 6), c_stf, c_pc});  // last column used
-  while (std::getline(in, text)) {
+  while (readLineLimited(in, text, line + 1, path)) {
     ++line;
     if (!text.empty() && text.back() == '\r') text.pop_back();
     if (text.find_first_not_of(" \t,;") == std::string::npos) continue;  // blank
@@ -227,7 +238,9 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
     }
     imu.t.push_back(t);
     imu.lines.push_back(line);
-    for (int k = 0; k < 6; ++k) v.push_back(r[k] * (k < 3 ? as : gs));
+    for (int k = 0; k < 6; ++k) {
+      v.push_back(sensorValue(r[k], k < 3 ? as : gs, k >= 3, kInertial[k], path, line, col[k] + 1));
+    }
   }
   if (imu.counter.size() != imu.t.size()) imu.counter.clear();
   if (skipped_zero > 0) {
@@ -247,7 +260,7 @@ ImuFormat detect(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, 0, "cannot open file");
   std::string text;
-  for (int i = 0; i < 40 && std::getline(in, text); ++i) {
+  for (int i = 0; i < 40 && readLineLimited(in, text, i + 1, path); ++i) {
     if (i == 0) stripBom(text);
     if (!text.empty() && text.back() == '\r') text.pop_back();
     if (text.find_first_not_of(" \t") == std::string::npos) continue;
@@ -255,8 +268,13 @@ ImuFormat detect(const std::string& path) {
     if (text.rfind("sep=", 0) == 0 || text.rfind("DeviceTag", 0) == 0) {
       return ImuFormat::MovellaDot;
     }
-    if (isVendorHeader(splitFields(text, '\t'))) return ImuFormat::XsensMtManager;
-    if (isVendorHeader(splitFields(text, ','))) return ImuFormat::MovellaDot;
+    // A vendor header: the counter or the fine time stamp (with or without
+    // the raw signals; the reader says what is missing).
+    auto vendor = [](const std::vector<std::string>& f) {
+      return isVendorHeader(f) || hasField(f, "PacketCounter") || hasField(f, "SampleTimeFine");
+    };
+    if (vendor(splitFields(text, '\t'))) return ImuFormat::XsensMtManager;
+    if (vendor(splitFields(text, ','))) return ImuFormat::MovellaDot;
     if (text[0] != '#') return ImuFormat::Generic;  // a generic header (or not ours)
   }
   return ImuFormat::Generic;

@@ -285,6 +285,42 @@ class Parser {
       fail("expected ',' or ']'");
     }
   }
+  /// Four hex digits of a \u escape.
+  unsigned hex4() {
+    if (pos_ + 4 > s_.size()) fail("short \\u escape");
+    unsigned code = 0;
+    for (int k = 0; k < 4; ++k) {
+      const char h = s_[pos_++];
+      code <<= 4;
+      if (h >= '0' && h <= '9') {
+        code |= static_cast<unsigned>(h - '0');
+      } else if (h >= 'a' && h <= 'f') {
+        code |= static_cast<unsigned>(h - 'a' + 10);
+      } else if (h >= 'A' && h <= 'F') {
+        code |= static_cast<unsigned>(h - 'A' + 10);
+      } else {
+        fail("invalid \\u escape: not four hex digits");
+      }
+    }
+    return code;
+  }
+  static void appendUtf8(std::string& out, unsigned code) {
+    if (code < 0x80) {
+      out += static_cast<char>(code);
+    } else if (code < 0x800) {
+      out += static_cast<char>(0xC0 | (code >> 6));
+      out += static_cast<char>(0x80 | (code & 0x3F));
+    } else if (code < 0x10000) {
+      out += static_cast<char>(0xE0 | (code >> 12));
+      out += static_cast<char>(0x80 | ((code >> 6) & 0x3F));
+      out += static_cast<char>(0x80 | (code & 0x3F));
+    } else {
+      out += static_cast<char>(0xF0 | (code >> 18));
+      out += static_cast<char>(0x80 | ((code >> 12) & 0x3F));
+      out += static_cast<char>(0x80 | ((code >> 6) & 0x3F));
+      out += static_cast<char>(0x80 | (code & 0x3F));
+    }
+  }
   std::string parseString() {
     ++pos_;  // opening quote
     std::string out;
@@ -310,24 +346,30 @@ class Parser {
             out += '\f';
             break;
           case 'u': {
-            if (pos_ + 4 > s_.size()) fail("short \\u escape");
-            const unsigned code = std::stoul(s_.substr(pos_, 4), nullptr, 16);
-            pos_ += 4;
-            if (code < 0x80) {
-              out += static_cast<char>(code);
-            } else if (code < 0x800) {
-              out += static_cast<char>(0xC0 | (code >> 6));
-              out += static_cast<char>(0x80 | (code & 0x3F));
-            } else {
-              out += static_cast<char>(0xE0 | (code >> 12));
-              out += static_cast<char>(0x80 | ((code >> 6) & 0x3F));
-              out += static_cast<char>(0x80 | (code & 0x3F));
+            unsigned code = hex4();
+            if (code >= 0xDC00 && code <= 0xDFFF) fail("invalid \\u escape: a lone low surrogate");
+            if (code >= 0xD800 && code <= 0xDBFF) {  // UTF-16 surrogate pair (RFC 8259, 7)
+              if (pos_ + 2 > s_.size() || s_[pos_] != '\\' || s_[pos_ + 1] != 'u') {
+                fail("invalid \\u escape: a high surrogate without its low half");
+              }
+              pos_ += 2;
+              const unsigned low = hex4();
+              if (low < 0xDC00 || low > 0xDFFF) fail("invalid \\u escape: not a low surrogate");
+              code = 0x10000 + ((code - 0xD800) << 10) + (low - 0xDC00);
             }
+            appendUtf8(out, code);
             break;
           }
-          default:
+          case '"':
+          case '\\':
+          case '/':
             out += e;
+            break;
+          default:
+            fail(std::string("invalid escape '\\") + e + "'");
         }
+      } else if (static_cast<unsigned char>(c) < 0x20) {
+        fail("control character in a string (write it as \\u00XX)");
       } else {
         out += c;
       }

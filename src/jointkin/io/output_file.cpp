@@ -1,36 +1,129 @@
 #include "jointkin/io/output_file.hpp"
 
+#include <signal.h>
 #include <unistd.h>
 
+#include <atomic>
+#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 
 #include "jointkin/error.hpp"
 
 namespace jointkin {
 
+namespace {
+
+// Temporary files being written, for removal on SIGINT/SIGTERM/SIGHUP. Fixed
+// slots of plain memory: the handler may only use async-signal-safe calls.
+constexpr int kTempSlots = 64;
+constexpr std::size_t kTempPathMax = 4096;
+struct TempSlot {
+  std::atomic<int> used{0};
+  char path[kTempPathMax];
+};
+TempSlot g_temp[kTempSlots];
+
+extern "C" void removeTempFilesAndRaise(int sig) {
+  for (auto& slot : g_temp) {
+    if (slot.used.load() == 2) ::unlink(slot.path);
+  }
+  ::signal(sig, SIG_DFL);
+  ::raise(sig);
+}
+
+/// Registers a temporary path (-1 when it does not fit a slot: then it is
+/// simply not cleaned up on a signal).
+int registerTemp(const std::string& path) {
+  if (path.size() >= kTempPathMax) return -1;
+  for (int i = 0; i < kTempSlots; ++i) {
+    int expected = 0;
+    if (g_temp[i].used.compare_exchange_strong(expected, 1)) {
+      std::memcpy(g_temp[i].path, path.c_str(), path.size() + 1);
+      g_temp[i].used.store(2);
+      return i;
+    }
+  }
+  return -1;
+}
+
+void releaseTemp(int slot) {
+  if (slot >= 0) g_temp[slot].used.store(0);
+}
+
+[[noreturn]] void writeError(const std::string& path, int err) {
+  throw InputError(path, 0, 0, std::string("cannot write output: ") + std::strerror(err));
+}
+
+/// Writes all of text to an open stream and flushes it; false on any error.
+bool writeAll(std::FILE* f, const std::string& text) {
+  return std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0;
+}
+
+}  // namespace
+
+void removeTempFilesOnSignals() {
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
+    struct sigaction old {};
+    if (::sigaction(sig, nullptr, &old) == 0 && old.sa_handler == SIG_IGN) continue;  // nohup
+    struct sigaction sa {};
+    sa.sa_handler = removeTempFilesAndRaise;
+    sigemptyset(&sa.sa_mask);
+    ::sigaction(sig, &sa, nullptr);
+  }
+}
+
 void writeFileAtomically(const std::string& path, const std::string& text) {
   if (path == "-") {
-    std::fwrite(text.data(), 1, text.size(), stdout);
-    std::fflush(stdout);
+    errno = 0;
+    if (!writeAll(stdout, text)) writeError("<stdout>", errno ? errno : EIO);
     return;
   }
-  // Temporary name in the same directory so rename() is atomic.
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  // A symlink is written through: the file it points to is replaced.
+  fs::path target = path;
+  if (fs::is_symlink(fs::symlink_status(target, ec))) {
+    target = fs::weakly_canonical(target, ec);
+    if (ec) writeError(path, ec.value());
+  }
+  // Devices, FIFOs and sockets are written directly (they cannot be renamed onto).
+  const fs::file_status st = fs::status(target, ec);
+  if (!ec && fs::exists(st) && !fs::is_regular_file(st)) {
+    if (fs::is_directory(st)) writeError(path, EISDIR);
+    std::FILE* f = std::fopen(target.c_str(), "wb");
+    if (!f) writeError(path, errno);
+    errno = 0;
+    const bool ok = writeAll(f, text);
+    const int err = errno;
+    if (std::fclose(f) != 0 || !ok) writeError(path, err ? err : EIO);
+    return;
+  }
+  // A temporary name in the same directory, so that rename() is atomic.
+  const std::string tmp = target.string() + ".tmp." + std::to_string(::getpid());
+  const int slot = registerTemp(tmp);
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) {
-    throw InputError(path, 0, 0, std::string("cannot write output: ") + std::strerror(errno));
-  }
-  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-  const bool closed = std::fclose(f) == 0;
-  if (!ok || !closed || std::rename(tmp.c_str(), path.c_str()) != 0) {
     const int err = errno;
-    std::remove(tmp.c_str());
-    throw InputError(path, 0, 0, std::string("cannot write output: ") + std::strerror(err));
+    releaseTemp(slot);
+    writeError(path, err);
   }
+  errno = 0;
+  const bool ok = writeAll(f, text);
+  int err = errno;
+  const bool closed = std::fclose(f) == 0;
+  if (!closed && !err) err = errno;
+  if (!ok || !closed || std::rename(tmp.c_str(), target.c_str()) != 0) {
+    if (ok && closed) err = errno;
+    std::remove(tmp.c_str());
+    releaseTemp(slot);
+    writeError(path, err ? err : EIO);
+  }
+  releaseTemp(slot);
 }
 
 void appendNumber(std::string& out, double v, int digits) {

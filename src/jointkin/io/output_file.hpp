@@ -9,8 +9,17 @@
 
 namespace jointkin {
 
-/// Writes `text` to `path` atomically ("-" = stdout).
+/// Writes `text` to `path` atomically ("-" = stdout): to a temporary file
+/// beside it, then renamed onto it. A symlink is written
+/// through (its target is replaced); a device, FIFO or socket is written
+/// directly. Every write is checked: a full disk or a closed stdout throws
+/// InputError, and the temporary file is removed.
 void writeFileAtomically(const std::string& path, const std::string& text);
+
+/// Installs handlers for SIGINT, SIGTERM and SIGHUP (unless ignored) that
+/// remove the temporary files being written, then end the process with that
+/// signal. For programs (the CLI); a library user may have handlers of its own.
+void removeTempFilesOnSignals();
 
 /// Appends v formatted with `digits` significant digits (shortest general
 /// form, locale independent) to out.

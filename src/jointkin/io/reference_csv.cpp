@@ -15,7 +15,7 @@ Reference readReferenceCsv(const std::string& path) {
   static const char* kCols[] = {"t",    "q1_w", "q1_x", "q1_y", "q1_z",
                                 "q2_w", "q2_x", "q2_y", "q2_z"};
   long n = 0;
-  const std::vector<std::string> names = readHeaderFields(in, n);
+  const std::vector<std::string> names = readHeaderFields(in, n, path);
   std::string line;
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
   std::size_t col[9];
@@ -29,7 +29,7 @@ Reference readReferenceCsv(const std::string& path) {
   Reference ref;
   ref.source = path;
   std::vector<std::string_view> f;
-  while (nextContentLine(in, line, n)) {
+  while (nextContentLine(in, line, n, path)) {
     splitFieldViews(line, ',', f);
     double v[9];
     for (int k = 0; k < 9; ++k) {

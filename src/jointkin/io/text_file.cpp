@@ -1,5 +1,6 @@
 #include "jointkin/io/text_file.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -22,8 +23,28 @@ std::string readFileLine(const std::string& path, long line_no) {
   return {};
 }
 
-bool nextContentLine(std::istream& in, std::string& text, long& line) {
-  while (std::getline(in, text)) {
+bool readLineLimited(std::istream& in, std::string& text, long line, const std::string& name) {
+  text.clear();
+  std::streambuf* sb = in.rdbuf();
+  for (;;) {
+    const int c = sb->sbumpc();
+    if (c == std::char_traits<char>::eof()) {
+      in.setstate(std::ios::eofbit);
+      if (text.empty()) in.setstate(std::ios::failbit);
+      return !text.empty();
+    }
+    if (c == '\n') return true;
+    if (text.size() >= kMaxLineBytes) {
+      throw InputError(name, line, 0,
+                       "line longer than 1 MiB: not a text table (a binary file, data without "
+                       "line breaks, or line breaks that are bare carriage returns?)");
+    }
+    text.push_back(static_cast<char>(c));
+  }
+}
+
+bool nextContentLine(std::istream& in, std::string& text, long& line, const std::string& name) {
+  while (readLineLimited(in, text, line + 1, name)) {
     ++line;
     if (line == 1) stripBom(text);
     const auto b = text.find_first_not_of(" \t\r");
@@ -33,9 +54,9 @@ bool nextContentLine(std::istream& in, std::string& text, long& line) {
   return false;
 }
 
-std::vector<std::string> readHeaderFields(std::istream& in, long& line) {
+std::vector<std::string> readHeaderFields(std::istream& in, long& line, const std::string& name) {
   std::string text;
-  if (!nextContentLine(in, text, line)) return {};
+  if (!nextContentLine(in, text, line, name)) return {};
   return splitFields(text);
 }
 
@@ -147,14 +168,45 @@ double parseFiniteCell(const char* b, const char* e, const std::string& name,
                        const std::string& path, long line, long column) {
   double v;
   if (!parseDouble(b, e, v)) {
+    if (b != e) {
+      // A number beyond double's range (1e400) is not "not a number".
+      const char* q = *b == '+' ? b + 1 : b;
+      double dummy;
+      const auto res = std::from_chars(q, e, dummy);
+      if (res.ec == std::errc::result_out_of_range && res.ptr == e) {
+        throw InputError(path, line, column,
+                         "column '" + name + "': number out of range: '" +
+                             std::string(b, std::min<std::size_t>(e - b, 40)) + "'");
+      }
+    }
+    const std::string cell(b, std::min<std::size_t>(static_cast<std::size_t>(e - b), 40));
     throw InputError(path, line, column,
                      b == e ? "column '" + name + "': empty cell"
-                            : "column '" + name + "': not a number: '" + std::string(b, e) + "'");
+                            : "column '" + name + "': not a number: '" + cell +
+                                  (e - b > 40 ? "...'" : "'"));
   }
   if (!std::isfinite(v)) {
     throw InputError(path, line, column,
                      "column '" + name + "': non-finite value '" + std::string(b, e) +
                          "' (NaN/inf are not allowed)");
+  }
+  return v;
+}
+
+double sensorValue(double value, double scale, bool gyro, const std::string& name,
+                   const std::string& path, long line, long column) {
+  const double v = value * scale;
+  const double limit = gyro ? kMaxRate : kMaxSpecificForce;
+  if (!(std::abs(v) <= limit)) {
+    // Rates in deg/s read as rad/s are the common mistake: say so.
+    const bool deg = gyro && scale == 1.0 && std::abs(value) <= kMaxRate * 180.0 / M_PI;
+    throw InputError(path, line, column,
+                     "column '" + name + "': " + shortNumber(value) +
+                         (gyro ? " is beyond any gyroscope's range (|rate| <= 50 rad/s = 2865 deg/s)"
+                               : " is beyond any accelerometer's range (|specific force| <= 50 g)") +
+                         (deg ? "; rates in deg/s? give --gyr-unit deg/s"
+                              : "; a sentinel, a corrupt row or the wrong unit (--acc-unit, "
+                                "--gyr-unit)?"));
   }
   return v;
 }

@@ -1,6 +1,7 @@
 // jointkin: small text-file helpers shared by the readers.
 #pragma once
 
+#include <cstddef>
 #include <istream>
 #include <string>
 #include <string_view>
@@ -14,10 +15,21 @@ std::string readFileLine(const std::string& path, long line_no);
 /// Reads lines until one that is neither blank nor a '#' comment; false at
 /// the end of the input. A UTF-8 byte-order mark on line 1 is dropped.
 /// `line` counts the lines read (1-based number of the returned line).
-bool nextContentLine(std::istream& in, std::string& text, long& line);
+/// A line longer than kMaxLineBytes is an InputError naming `name` and the
+/// line (a binary file, or a stream of zeros, would otherwise fill memory).
+bool nextContentLine(std::istream& in, std::string& text, long& line,
+                     const std::string& name = "");
+
+/// The longest line any reader accepts [bytes].
+constexpr std::size_t kMaxLineBytes = 1 << 20;
+
+/// std::getline (without the '\n') with the kMaxLineBytes limit; `line` is
+/// the number of the line being read, for the error. False at the end.
+bool readLineLimited(std::istream& in, std::string& text, long line, const std::string& name);
 
 /// The fields of the first content line (the header); empty at the end.
-std::vector<std::string> readHeaderFields(std::istream& in, long& line);
+std::vector<std::string> readHeaderFields(std::istream& in, long& line,
+                                          const std::string& name = "");
 
 /// Splits on `sep`, trimming spaces, tabs and a trailing '\r' from each field.
 std::vector<std::string> splitFields(const std::string& line, char sep = ',');
@@ -40,5 +52,18 @@ bool parseDouble(const char* begin, const char* end, double& out);
 /// InputError(path, line, column) for an empty cell, text, NaN or inf.
 double parseFiniteCell(const char* begin, const char* end, const std::string& name,
                        const std::string& path, long line, long column);
+
+/// The physical range of the sensor channels, in SI units after unit
+/// conversion: 50 g for specific force, 50 rad/s (2865 deg/s) for rates --
+/// beyond any body-worn MEMS IMU (typically +-16 g, +-2000 deg/s). A value
+/// outside is a sentinel, a unit mistake or a corrupt row.
+constexpr double kMaxSpecificForce = 50.0 * 9.80665;  // [m/s^2]
+constexpr double kMaxRate = 50.0;                      // [rad/s]
+
+/// `value` (as read) times `scale` (to SI); throws InputError(path, line,
+/// column) naming the column when the result is beyond the physical range of
+/// an accelerometer (`gyro` false) or a gyroscope.
+double sensorValue(double value, double scale, bool gyro, const std::string& name,
+                   const std::string& path, long line, long column);
 
 }  // namespace jointkin

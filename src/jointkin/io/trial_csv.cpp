@@ -3,6 +3,8 @@
 #include <libfccp/csv.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -21,8 +23,17 @@ namespace {
 
 constexpr int kNumColumns = 13;
 
+/// Comment lines as nextContentLine has them: blank, or '#' after spaces and tabs
+/// (fast-cpp-csv-parser's own policy takes '#' in the first column only).
+struct IndentedHashComment {
+  static bool is_comment(const char* line) {
+    while (*line == ' ' || *line == '\t' || *line == '\r') ++line;
+    return *line == '#' || *line == '\0';
+  }
+};
+
 using TrialReader = io::CSVReader<kNumColumns, io::trim_chars<' ', '\t'>, io::no_quote_escape<','>,
-                                  io::throw_on_overflow, io::single_and_empty_line_comment<'#'>>;
+                                  io::throw_on_overflow, IndentedHashComment>;
 
 /// The header as the file has it: the first line that is not a comment or blank.
 struct HeaderScan {
@@ -34,7 +45,7 @@ HeaderScan scanHeader(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   HeaderScan h;
   long n = 0;
-  h.names = readHeaderFields(in, n);
+  h.names = readHeaderFields(in, n, path);
   if (!h.names.empty()) h.line = n;
   return h;
 }
@@ -95,6 +106,36 @@ GyrUnit parseGyrUnit(const std::string& s) {
   throw InputError("--gyr-unit", 0, 0, "unknown gyroscope unit '" + s + "' (use rad/s or deg/s)");
 }
 
+namespace {
+
+/// Why a header line that lacks a column may not be what it seems: the usual
+/// export accidents, as a hint for the message ("" when none applies).
+std::string headerHint(const std::vector<std::string>& names) {
+  std::string all;
+  for (const auto& n : names) all += n + ",";
+  auto has = [&](const char* what) { return all.find(what) != std::string::npos; };
+  if (all.find('\0') != std::string::npos || has("\xFF\xFE") || has("\xFE\xFF")) {
+    return " (the file looks UTF-16 encoded: save it as UTF-8 or ASCII)";
+  }
+  if (all.find('\r') != std::string::npos) {
+    return " (the lines end in a bare carriage return: convert the line breaks to LF or CRLF)";
+  }
+  if (names.size() == 1 && has(";")) return " (fields separated by ';': jointkin reads ',')";
+  if (names.size() == 1 && has("\t")) return " (fields separated by tabs: jointkin reads ',')";
+  if (has("\"")) return " (quoted column names: write them without quotes)";
+  std::string lower = all;
+  for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (lower != all && lower.find("acc1_x") != std::string::npos) {
+    return " (column names are case-sensitive: t, acc1_x, ... in lower case)";
+  }
+  if (has("Acc_X") || has("PacketCounter") || has("SampleTimeFine") || has("Quat_")) {
+    return " (a vendor export: give the sensors' files with --imu1/--imu2, docs/formats.md)";
+  }
+  return "";
+}
+
+}  // namespace
+
 std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const std::string& path,
                                  long line) {
   const auto& cols = trialColumns();
@@ -110,7 +151,8 @@ std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const st
                          "no header: the first line is data; add the header line "
                          "t,acc1_x,acc1_y,acc1_z,gyr1_x,...,gyr2_z");
       }
-      throw InputError(path, line, 0, "missing column '" + cols[k] + "' in the header");
+      throw InputError(path, line, 0,
+                       "missing column '" + cols[k] + "' in the header" + headerHint(names));
     }
     if (std::count(names.begin(), names.end(), cols[k]) > 1) {
       throw InputError(
@@ -145,7 +187,7 @@ TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
     : in_(in), name_(std::move(name)) {
   acc_scale_ = unitScale(options.acc_unit);
   gyr_scale_ = unitScale(options.gyr_unit);
-  names_ = readHeaderFields(in_, line_);
+  names_ = readHeaderFields(in_, line_, name_);
   if (names_.empty()) throw InputError(name_, 0, 0, "empty input: no header");
   file_col_ = mapTrialHeader(names_, name_, line_);
 }
@@ -153,29 +195,89 @@ TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
 bool TrialStreamReader::next(TrialRow& row) {
   std::string text;
   std::vector<std::string_view> f;
-  while (nextContentLine(in_, text, line_)) {
+  while (nextContentLine(in_, text, line_, name_)) {
     splitFieldViews(text, ',', f);
     checkRowWidth(f.size(), names_.size(), name_, line_);
     double v[kNumColumns];
     for (int k = 0; k < kNumColumns; ++k) {
       const std::string_view cell =
           f[static_cast<std::size_t>(file_col_[static_cast<std::size_t>(k)] - 1)];
-      v[k] = parseTrialCell(cell.data(), cell.data() + cell.size(), k, name_, line_,
-                            file_col_[static_cast<std::size_t>(k)]);
+      const long col = file_col_[static_cast<std::size_t>(k)];
+      v[k] = parseTrialCell(cell.data(), cell.data() + cell.size(), k, name_, line_, col);
+      if (k > 0) {
+        const bool gyro = (k - 1) % 6 >= 3;
+        v[k] = sensorValue(v[k], gyro ? gyr_scale_ : acc_scale_, gyro,
+                           trialColumns()[static_cast<std::size_t>(k)], name_, line_, col);
+      }
     }
     row.t = v[0];
-    row.acc1 = acc_scale_ * Vec3(v[1], v[2], v[3]);
-    row.gyr1 = gyr_scale_ * Vec3(v[4], v[5], v[6]);
-    row.acc2 = acc_scale_ * Vec3(v[7], v[8], v[9]);
-    row.gyr2 = gyr_scale_ * Vec3(v[10], v[11], v[12]);
+    row.acc1 = Vec3(v[1], v[2], v[3]);
+    row.gyr1 = Vec3(v[4], v[5], v[6]);
+    row.acc2 = Vec3(v[7], v[8], v[9]);
+    row.gyr2 = Vec3(v[10], v[11], v[12]);
     row.line = line_;
     return true;
   }
   return false;
 }
 
+ImuTrial trialFromRows(const std::vector<TrialRow>& rows, const std::string& source,
+                       double rate_hz) {
+  ImuTrial tr;
+  tr.source = source;
+  tr.resize(rows.size());
+  tr.rate_hz = rate_hz;
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    tr.t[k] = rows[k].t;
+    tr.acc1.col(c) = rows[k].acc1;
+    tr.gyr1.col(c) = rows[k].gyr1;
+    tr.acc2.col(c) = rows[k].acc2;
+    tr.gyr2.col(c) = rows[k].gyr2;
+  }
+  return tr;
+}
+
+namespace {
+
+/// A trial from a pipe or FIFO (read once, row by row).
+ImuTrial readTrialFromStream(const std::string& path, const TrialReadOptions& options,
+                             TrialReadInfo* info) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, 0, std::string("cannot open: ") + std::strerror(errno));
+  TrialStreamReader reader(in, path, options);
+  std::vector<TrialRow> rows;
+  std::vector<long> lines;
+  TrialRow row;
+  while (reader.next(row)) {
+    rows.push_back(row);
+    lines.push_back(row.line);
+  }
+  if (rows.empty()) throw InputError(path, 0, 0, "no data rows after the header");
+  if (rows.size() < options.min_samples) {
+    throw InputError(path, lines.back(), 0,
+                     "too few samples: " + std::to_string(rows.size()) + " (at least " +
+                         std::to_string(options.min_samples) + " needed)");
+  }
+  ImuTrial trial = trialFromRows(rows, path);
+  validateTiming(trial, lines, options, info, reader.timeColumn());
+  return trial;
+}
+
+}  // namespace
+
 ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
                       TrialReadInfo* info) {
+  {
+    std::error_code ec;
+    const auto st = std::filesystem::status(path, ec);
+    if (!ec && std::filesystem::is_directory(st)) {
+      throw InputError(path, 0, 0, "is a folder, not a trial CSV (batch runs folders)");
+    }
+    if (!ec && std::filesystem::exists(st) && !std::filesystem::is_regular_file(st)) {
+      return readTrialFromStream(path, options, info);
+    }
+  }
   std::FILE* file = std::fopen(path.c_str(), "rb");
   if (!file) {
     throw InputError(path, 0, 0, std::string("cannot open file: ") + std::strerror(errno));
@@ -227,12 +329,21 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
       for (int k = 0; k < kNumColumns; ++k) {
         const char* b = cell[k];
         const double v = parseTrialCell(b, b + std::strlen(b), k, path, line, file_col[k]);
-        buf.push_back(k == 0 ? v : v * ((k - 1) % 6 < 3 ? acc_scale : gyr_scale));
+        const bool gyro = (k - 1) % 6 >= 3;
+        buf.push_back(k == 0 ? v
+                             : sensorValue(v, gyro ? gyr_scale : acc_scale, gyro,
+                                           trialColumns()[static_cast<std::size_t>(k)], path, line,
+                                           file_col[k]));
       }
       lines.push_back(line);
     }
   } catch (const io::error::too_few_columns& e) {
     const std::string text = readFileLine(path, e.file_line);
+    if (const auto nul = text.find('\0'); nul != std::string::npos) {
+      const long field = static_cast<long>(std::count(text.begin(), text.begin() + nul, ',')) + 1;
+      throw InputError(path, e.file_line, field,
+                       "NUL byte: binary data in a text file (a damaged copy?)");
+    }
     const long have = static_cast<long>(splitFields(text).size());
     throw InputError(path, e.file_line, have + 1,
                      "truncated row: " + std::to_string(have) + " of " +
@@ -332,12 +443,28 @@ void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
   }
   const double dt = count > 0 ? sum / static_cast<double>(count) : median;
   trial.rate_hz = 1.0 / dt;
+  if (dt > 1.0) {
+    throw InputError(path, lineOf(1), time_column,
+                     "the time steps give " + shortNumber(trial.rate_hz) +
+                         " Hz, implausible for an IMU: the time column must be in seconds "
+                         "(milliseconds or microseconds?)");
+  }
 
   std::size_t bad = 0;
   for (std::size_t i = 1; i < n; ++i) {
     const double step = dts[i - 1];
     if (std::abs(step - dt) <= options.time_tolerance * dt) continue;
     ++bad;
+    // Interpolating more than a second (or 100 samples) invents motion, and a
+    // far-off time stamp would make the grid as large as memory.
+    if (options.resample && step > std::max(1.0, 100.0 * dt)) {
+      throw InputError(path, lineOf(i), time_column,
+                       "gap in time of " + shortNumber(step) + " s after t = " +
+                           shortNumber(trial.t[i - 1]) + " s (line " +
+                           std::to_string(lineOf(i - 1)) +
+                           "): too long to interpolate (at most 1 s or 100 samples); split the "
+                           "trial there");
+    }
     if (options.resample) continue;
     const std::string where = " between t = " + shortNumber(trial.t[i - 1]) + " s (line " +
                               std::to_string(lineOf(i - 1)) +

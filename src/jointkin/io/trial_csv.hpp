@@ -95,6 +95,8 @@ class TrialStreamReader {
   /// The next row; false at the end of the input. Throws InputError.
   bool next(TrialRow& row);
   const std::string& name() const { return name_; }
+  /// The 1-based file column of t (for messages).
+  long timeColumn() const { return file_col_.empty() ? 1 : file_col_[0]; }
 
  private:
   std::istream& in_;
@@ -104,6 +106,10 @@ class TrialStreamReader {
   long line_ = 0;
   double acc_scale_ = 1.0, gyr_scale_ = 1.0;
 };
+
+/// The rows as a trial (rate_hz as given; 0 = not known yet).
+ImuTrial trialFromRows(const std::vector<TrialRow>& rows, const std::string& source,
+                       double rate_hz = 0.0);
 
 /// Validates the time column of an already-read trial (strictly increasing,
 /// uniform within tolerance) and sets rate_hz. `lines[k]` is the file line

@@ -23,6 +23,12 @@ struct TrialCheck {
 TrialCheck checkTrial(const ImuTrial& trial, double static_seconds = 0.0,
                       const TrialReadInfo& read_info = {}, const StillOptions& opt = {});
 
+/// Warnings about the sensors' signals: a channel constant over the whole
+/// trial (dead), saturation (an extreme value held in runs of >= 3 samples,
+/// at least twice, far from the signal's median), isolated one-sample spikes,
+/// and a sampling rate below 20 Hz.
+std::vector<std::string> sensorWarnings(const ImuTrial& trial);
+
 /// The JSON summary of `jointkin info`.
 json::Value trialSummaryJson(const ImuTrial& trial, const TrialCheck& check);
 

@@ -1,0 +1,276 @@
+// Bad input never yields an answer, and nothing is lost (issue 12): a table of
+// bad fixtures made from the sample trial, each checked for the exit code, the
+// message (with line and column where there is one), no output and no
+// temporary file left, and inputs untouched.
+#include <signal.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+#include "jointkin/io/json.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+namespace fs = std::filesystem;
+using test::runJointkin;
+using test::TempDir;
+
+std::string q(const std::string& s) { return "'" + s + "'"; }
+
+/// The sample trial's lines.
+std::vector<std::string> sampleLines() {
+  std::istringstream in(test::readText(test::sourcePath("sample_data/sim_gait.csv")));
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  return lines;
+}
+
+std::string joinLines(const std::vector<std::string>& lines, const std::string& eol = "\n") {
+  std::string s;
+  for (const auto& l : lines) s += l + eol;
+  return s;
+}
+
+/// Sets field `col` (0-based) of line `line` (0-based, 0 = header) to `value`.
+void setField(std::vector<std::string>& lines, std::size_t line, std::size_t col,
+              const std::string& value) {
+  std::vector<std::string> f;
+  std::stringstream ss(lines[line]);
+  for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+  f[col] = value;
+  std::string out;
+  for (std::size_t i = 0; i < f.size(); ++i) out += (i ? "," : "") + f[i];
+  lines[line] = out;
+}
+
+bool anyTempFile(const fs::path& dir) {
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.path().filename().string().find(".tmp.") != std::string::npos) return true;
+  }
+  return false;
+}
+
+struct BadCase {
+  std::string name;
+  std::function<std::string(const std::vector<std::string>&)> make;  ///< the trial text
+  std::string command;  ///< "smooth", "filter", "info"
+  int exit_code;
+  std::string needle;  ///< in stderr
+};
+
+TEST(BadInput, TrialsThatAreRefusedWithLineAndColumn) {
+  TempDir d;
+  const std::vector<BadCase> cases = {
+      {"huge cell", [](auto l) { setField(l, 1500, 5, "1e308"); return joinLines(l); }, "filter",
+       2, "t.csv:1501:6: column 'gyr1_y': 1e+308 is beyond any gyroscope's range"},
+      {"float sentinel",
+       [](auto l) { setField(l, 1500, 1, "3.4028235e38"); return joinLines(l); }, "smooth", 2,
+       "t.csv:1501:2: column 'acc1_x'"},
+      {"spikes of 1e4",
+       [](auto l) {
+         for (std::size_t k = 500; k < l.size(); k += 500) setField(l, k, 8, "1e4");
+         return joinLines(l);
+       },
+       "smooth", 2, "t.csv:501:9: column 'acc2_y'"},
+      {"out of double range",
+       [](auto l) { setField(l, 10, 3, "1e400"); return joinLines(l); }, "info", 2,
+       "t.csv:11:4: column 'acc1_z': number out of range"},
+      {"time in ms",
+       [](auto l) {
+         for (std::size_t k = 1; k < l.size(); ++k) setField(l, k, 0, std::to_string(10 * (k - 1)));
+         return joinLines(l);
+       },
+       "info", 2, "must be in seconds"},
+      {"semicolons",
+       [](auto l) {
+         for (auto& s : l) std::replace(s.begin(), s.end(), ',', ';');
+         return joinLines(l);
+       },
+       "info", 2, "separated by ';'"},
+      {"bare CR", [](auto l) { return joinLines(l, "\r"); }, "info", 2, "carriage return"},
+      {"upper case",
+       [](auto l) {
+         std::transform(l[0].begin(), l[0].end(), l[0].begin(), ::toupper);
+         return joinLines(l);
+       },
+       "info", 2, "case-sensitive"},
+      {"no line breaks", [](auto) { return std::string(2 << 20, '0'); }, "info", 2,
+       "t.csv:1: line longer than 1 MiB"},
+      {"NUL byte",
+       [](auto l) {
+         l[100][20] = '\0';
+         return joinLines(l);
+       },
+       "info", 2, "t.csv:101:3: NUL byte"},
+      {"an indented comment before the header is a comment",
+       [](auto l) {
+         l[0] = "   # exported by a logger\n" + l[0];
+         setField(l, 5, 2, "x");
+         return joinLines(l);
+       },
+       "info", 2, "t.csv:7:3: column 'acc1_y': not a number"},
+      {"DOT orientation-only export given as a sensor file",
+       [](auto) {
+         return std::string(
+             "PacketCounter,SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z\n1,1000,1,0,0,0\n");
+       },
+       "info --imu2 " + q(test::sourcePath("tests/data/formats/generic.csv")) + " --imu1", 2,
+       "no Acc_X"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::string trial = d.file("t.csv"), out = d.file("out.csv");
+    test::writeText(trial, c.make(sampleLines()));
+    const std::string before = test::readText(trial);
+    const auto r = runJointkin("-q " + c.command + " " + q(trial) +
+                               (c.command.rfind("info", 0) == 0 ? "" : " -o " + q(out)));
+    EXPECT_EQ(r.exit_code, c.exit_code) << r.err;
+    EXPECT_NE(r.err.find(c.needle), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+    EXPECT_FALSE(anyTempFile(d.path()));
+    EXPECT_EQ(test::readText(trial), before);
+  }
+}
+
+TEST(BadInput, SaturationDeadSensorAndLowRateAreWarned) {
+  TempDir d;
+  auto lines = sampleLines();
+  // Gyro 2 clipped at +-2 rad/s; gyro 1's x axis dead (always 0).
+  for (std::size_t k = 1; k < lines.size(); ++k) {
+    std::stringstream ss(lines[k]);
+    std::vector<std::string> f;
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    for (int c = 10; c <= 12; ++c) {
+      const double v = std::stod(f[static_cast<std::size_t>(c)]);
+      if (v > 2.0) f[static_cast<std::size_t>(c)] = "2";
+      if (v < -2.0) f[static_cast<std::size_t>(c)] = "-2";
+    }
+    f[4] = "0";
+    std::string s;
+    for (std::size_t i = 0; i < f.size(); ++i) s += (i ? "," : "") + f[i];
+    lines[k] = s;
+  }
+  test::writeText(d.file("clip.csv"), joinLines(lines));
+  const auto r = runJointkin("info " + q(d.file("clip.csv")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("saturates at 2"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("gyr1_x is constant"), std::string::npos) << r.err;
+  const auto warnings = json::parse(r.out).at("warnings");
+  EXPECT_NE(warnings.dump().find("saturates"), std::string::npos);
+  // The untouched sample: no such warnings.
+  const auto ok = runJointkin("info " + q(test::sourcePath("sample_data/sim_gait.csv")));
+  EXPECT_EQ(ok.err.find("saturates"), std::string::npos) << ok.err;
+  EXPECT_EQ(ok.err.find("spike"), std::string::npos) << ok.err;
+  EXPECT_EQ(ok.err.find("constant"), std::string::npos) << ok.err;
+}
+
+TEST(BadInput, PipesSymlinksDevicesAndFullDisks) {
+  TempDir d;
+  const std::string src = test::sourcePath("sample_data/sim_gait.csv");
+  // A trial from a pipe is read once.
+  const std::string piped = d.file("piped.json");
+  const int st_pipe = std::system(("cat " + q(src) + " | '" + JOINTKIN_EXE +
+                                   "' -q info /dev/stdin > " + q(piped))
+                                      .c_str());
+  EXPECT_EQ(st_pipe, 0);
+  EXPECT_NE(test::readText(piped).find("\"samples\": 3000"), std::string::npos);
+  test::CommandResult r;
+  // A folder is not a trial.
+  r = runJointkin("-q info " + q(d.path().string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("is a folder"), std::string::npos) << r.err;
+  // -o a symlink: written through, the link stays a link.
+  const std::string target = d.file("target.csv"), link = d.file("link.csv");
+  test::writeText(target, "old\n");
+  fs::create_symlink(target, link);
+  r = runJointkin("-q filter " + q(src) + " -o " + q(link));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::is_symlink(link));
+  EXPECT_EQ(test::readText(target).rfind("t,", 0), 0u);
+  // A device is written directly (not replaced by a regular file).
+  r = runJointkin("-q joint-center " + q(src) + " -o /dev/null");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  struct stat st {};
+  ASSERT_EQ(::stat("/dev/null", &st), 0);
+  EXPECT_TRUE(S_ISCHR(st.st_mode));
+  // A full disk: not exit 0.
+  if (fs::exists("/dev/full")) {
+    auto full = [&](const std::string& args) {
+      const std::string cmd =
+          std::string("'") + JOINTKIN_EXE + "' -q " + args + " > /dev/full 2>/dev/null";
+      const int status = std::system(cmd.c_str());
+      return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    };
+    EXPECT_EQ(full("info " + q(src)), 2);
+    EXPECT_EQ(full("filter " + q(src) + " -o -"), 2);
+  }
+}
+
+TEST(BadInput, OutputsThatWouldLoseAFile) {
+  TempDir d;
+  const std::string src = test::sourcePath("sample_data/sim_gait.csv");
+  // pair: -o is --imu1; --imu1 and --imu2 one file.
+  const auto s = sim::simulate(test::simOptions("gait", 20, "good", 3));
+  test::writeSensor(s.trial, 1, d.file("a.csv"));
+  test::writeSensor(s.trial, 2, d.file("b.csv"));
+  const std::string before = test::readText(d.file("a.csv"));
+  auto r = runJointkin("-q pair --imu1 " + q(d.file("a.csv")) + " --imu2 " + q(d.file("b.csv")) +
+                       " -o " + q(d.file("a.csv")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("refusing to overwrite"), std::string::npos) << r.err;
+  EXPECT_EQ(test::readText(d.file("a.csv")), before);
+  r = runJointkin("-q pair --imu1 " + q(d.file("a.csv")) + " --imu2 " + q(d.file("a.csv")) +
+                  " -o " + q(d.file("p.csv")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("same file"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(d.file("p.csv")));
+  r = runJointkin("-q pair --imu1 " + q(d.file("a.csv")) + " --imu2 " + q(d.file("b.csv")) +
+                  " -o " + q(d.file("p.csv")) + " --rate 1e6");
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  // evaluate: a reference whose time is in ms.
+  std::istringstream in(test::readText(test::sourcePath("sample_data/sim_gait_ref.csv")));
+  std::string ref, line;
+  for (long k = 0; std::getline(in, line); ++k) {
+    if (k > 0) {
+      const auto c = line.find(',');
+      line = std::to_string(1000.0 * std::stod(line.substr(0, c))) + line.substr(c);
+    }
+    ref += line + "\n";
+  }
+  test::writeText(d.file("ref_ms.csv"), ref);
+  r = runJointkin("-q filter " + q(src) + " -o " + q(d.file("f.csv")) + " --ref " +
+                  q(d.file("ref_ms.csv")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("not in seconds"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(d.file("f.csv")));
+  EXPECT_FALSE(anyTempFile(d.path()));
+}
+
+// SIGTERM during a batch: the running trial stops, the summary of what ran is
+// written, exit 128 + 15, no temporary file left.
+TEST(BadInput, TerminatedBatchStopsCleanly) {
+  TempDir d;
+  const auto s = sim::simulate(test::simOptions("gait", 60, "good", 4));
+  for (int i = 0; i < 8; ++i) {
+    fs::create_directories(d.path() / "study" / "s1");
+    sim::writeSimulation(s, d.file("study/s1/t" + std::to_string(i)));
+  }
+  const std::string out = d.file("out");
+  test::writeText(d.file("run.sh"), "'" + std::string(JOINTKIN_EXE) + "' -q batch " +
+                                        q(d.file("study")) + " -o " + q(out) +
+                                        " -j 1 & p=$!; sleep 1; kill -TERM $p; wait $p\n");
+  const int status = std::system(("sh " + q(d.file("run.sh")) + " 2>/dev/null").c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 128 + SIGTERM);
+  const std::string csv = test::readText(out + "/summary.csv");
+  EXPECT_NE(csv.find("interrupted"), std::string::npos) << csv;
+  EXPECT_FALSE(anyTempFile(d.path()));
+}
+
+}  // namespace
+}  // namespace jointkin
