@@ -52,3 +52,40 @@ for cmd in filter smooth; do
   done
   echo "- \`jointkin $cmd\`: ${best% *} s / $(( ${best#* } / 1024 )) MB"
 done
+
+# A function for "best of N" of one command line: prints "WALL_S RSS_KB".
+best_of() {
+  local n=$1 best="" line
+  shift
+  for ((i = 0; i < n; i++)); do
+    line=$( { /usr/bin/time -f "%e %M" "$@" >/dev/null; } 2>&1 | tail -1)
+    if [ -z "$best" ] || awk -v a="${line% *}" -v b="${best% *}" 'BEGIN{exit !(a<b)}'; then best="$line"; fi
+  done
+  echo "$best"
+}
+
+echo
+echo "## Every motion family, 7 minutes at 100 Hz (best of 3; wall s / peak RSS MB)"
+echo
+echo "\`jointkin simulate MOTION --vary --seed 1 --duration 420\` (good grade), r estimated."
+echo
+echo "| motion | \`smooth\` | \`filter\` |"
+echo "|---|---|---|"
+for m in gait jog chair cycling robot arbitrary; do
+  "$jk" -q simulate "$m" --vary --seed 1 --duration 420 -o "$tmp/f_$m"
+  s=$(best_of 3 "$jk" -q smooth "$tmp/f_$m.csv" -o "$tmp/out.csv")
+  f=$(best_of 3 "$jk" -q filter "$tmp/f_$m.csv" -o "$tmp/out.csv")
+  echo "| $m | ${s% *} s / $(( ${s#* } / 1024 )) MB | ${f% *} s / $(( ${f#* } / 1024 )) MB |"
+done
+
+echo
+echo "## High rates: 60 s of gait (one run; wall s / peak RSS MB)"
+echo
+echo "| rate | \`smooth\` | \`filter\` |"
+echo "|---|---|---|"
+for rate in 1000 10000; do
+  "$jk" -q simulate gait --duration 60 --rate "$rate" --seed 2 -o "$tmp/r$rate"
+  s=$(best_of 1 "$jk" -q smooth "$tmp/r$rate.csv" -o "$tmp/out.csv")
+  f=$(best_of 1 "$jk" -q filter "$tmp/r$rate.csv" -o "$tmp/out.csv")
+  echo "| $rate Hz | ${s% *} s / $(( ${s#* } / 1024 )) MB | ${f% *} s / $(( ${f#* } / 1024 )) MB |"
+done

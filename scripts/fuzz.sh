@@ -4,6 +4,7 @@
 #   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     (default 600, all four)
 # Seed corpus: the repository's fixtures. Findings (crash-*, leak-*, timeout-*)
 # go to build-fuzz/findings/TARGET/; the exit status is non-zero if any.
+# JOINTKIN_FUZZ_SEED=N makes a run reproducible (libFuzzer -seed=N).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 secs="${1:-600}"
@@ -35,6 +36,7 @@ for t in "${targets[@]}"; do
   max_len=65536; [ "$t" = fuzz_trial_csv ] && max_len=8192
   if ! ASAN_OPTIONS=detect_leaks=1 "$build/$t" "$corpus" -max_total_time="$secs" -max_len="$max_len" \
       -timeout=10 -rss_limit_mb=2048 -artifact_prefix="$findings/" -print_final_stats=1 \
+      ${JOINTKIN_FUZZ_SEED:+-seed=$JOINTKIN_FUZZ_SEED} \
       > "$build/$t.log" 2>&1; then
     echo "fuzz: $t FOUND a problem: see $build/$t.log and $findings/" >&2
     status=1

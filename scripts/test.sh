@@ -14,5 +14,11 @@ if [ "${1:-}" = --sanitize ]; then
 fi
 build="${JOINTKIN_BUILD_DIR:-$root/build}"
 "$root/scripts/build.sh"
-cd "$build"
-ctest --output-on-failure -j "$(nproc 2>/dev/null || echo 2)" "$@"
+(cd "$build" && ctest --output-on-failure -j "$(nproc 2>/dev/null || echo 2)" "$@")
+# The readers under AddressSanitizer + UBSan: a short, reproducible libFuzzer
+# run of each target from the fixtures (the full runs: scripts/fuzz.sh 600).
+# JOINTKIN_FUZZ_SECONDS=0 skips it.
+secs="${JOINTKIN_FUZZ_SECONDS:-15}"
+if [ "$secs" != 0 ] && [ -z "${JOINTKIN_CMAKE_ARGS:-}" ]; then
+  JOINTKIN_FUZZ_SEED=1 "$root/scripts/fuzz.sh" "$secs"
+fi

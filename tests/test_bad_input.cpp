@@ -114,6 +114,25 @@ TEST(BadInput, TrialsThatAreRefusedWithLineAndColumn) {
          return joinLines(l);
        },
        "info", 2, "t.csv:7:3: column 'acc1_y': not a number"},
+      {"tabs",
+       [](auto l) {
+         for (auto& x : l) std::replace(x.begin(), x.end(), ',', '\t');
+         return joinLines(l);
+       },
+       "info", 2, "separated by tabs"},
+      {"quoted names",
+       [](auto l) {
+         l[0] = "\"t\",\"acc1_x\"" + l[0].substr(l[0].find(",acc1_y"));
+         return joinLines(l);
+       },
+       "info", 2, "quoted column names"},
+      {"UTF-16",
+       [](auto l) {
+         std::string u = "\xFF\xFE";
+         for (char ch : joinLines(l)) u += std::string(1, ch) + '\0';
+         return u.substr(0, 200000);
+       },
+       "info", 2, "UTF-16"},
       {"DOT orientation-only export given as a sensor file",
        [](auto) {
          return std::string(
@@ -249,6 +268,43 @@ TEST(BadInput, OutputsThatWouldLoseAFile) {
   EXPECT_NE(r.err.find("not in seconds"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(d.file("f.csv")));
   EXPECT_FALSE(anyTempFile(d.path()));
+}
+
+// Rows 13, 19, 21, 23: options checked before computing, a stream of zeros
+// on --online, a low rate warned, names that a shell would split.
+TEST(BadInput, OptionsStreamsRatesAndOddNames) {
+  TempDir d;
+  const std::string src = test::sourcePath("sample_data/sim_gait.csv");
+  auto r = runJointkin("-q smooth " + q(src) + " -o " + q(d.file("a.csv")) + " --ref " +
+                       q(d.file("missing_ref.csv")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--ref: no such file"), std::string::npos) << r.err;
+  fs::create_directories(d.path() / "folder");
+  r = runJointkin("-q smooth " + q(src) + " -o " + q(d.file("a.csv")) + " --report " +
+                  q(d.file("folder")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("is a folder"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(d.file("a.csv")));
+  // 2 MiB of zeros without a line break on the online stream: an error, not memory.
+  test::writeText(d.file("zeros"), std::string(2 << 20, '\0'));
+  r = runJointkin("-q filter --online", d.file("zeros"));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("line longer than 1 MiB"), std::string::npos) << r.err;
+  // A 5 Hz trial: warned.
+  auto lines = sampleLines();
+  std::vector<std::string> slow = {lines[0]};
+  for (std::size_t k = 1; k < lines.size(); k += 20) slow.push_back(lines[k]);
+  test::writeText(d.file("slow.csv"), joinLines(slow));
+  r = runJointkin("info " + q(d.file("slow.csv")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("sampling rate is low (5 Hz)"), std::string::npos) << r.err;
+  // A trial whose name holds a quote and a space runs in a batch (no shell).
+  fs::create_directories(d.path() / "study" / "s 1");
+  fs::copy_file(src, d.path() / "study" / "s 1" / "it's a trial.csv");
+  r = runJointkin("-q batch " + q(d.file("study")) + " -o " + q(d.file("out")) +
+                  " --method filter");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(d.path() / "out" / "s 1" / "it's a trial_filter.csv"));
 }
 
 // SIGTERM during a batch: the running trial stops, the summary of what ran is

@@ -3,6 +3,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <charconv>
@@ -60,8 +61,15 @@ void releaseTemp(int slot) {
 }
 
 /// Writes all of text to an open stream and flushes it; false on any error.
+/// In pieces of 8 MiB: a write(2) to a file is not interrupted, so a signal
+/// (and the removal of the temporary file) waits for at most one piece.
 bool writeAll(std::FILE* f, const std::string& text) {
-  return std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0;
+  constexpr std::size_t kPiece = std::size_t{8} << 20;
+  for (std::size_t at = 0; at < text.size(); at += kPiece) {
+    const std::size_t n = std::min(kPiece, text.size() - at);
+    if (std::fwrite(text.data() + at, 1, n, f) != n || std::fflush(f) != 0) return false;
+  }
+  return std::fflush(f) == 0;
 }
 
 }  // namespace
