@@ -26,6 +26,12 @@ option(JOINTKIN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanit
 if(JOINTKIN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
                       -fno-omit-frame-pointer -g1)
+  # Under ASan, Eigen stops trusting malloc's 16-byte alignment and uses its own
+  # aligned allocator, whose free() then misreads Eigen objects allocated by the
+  # (uninstrumented) Ceres library: ASan reported heap-buffer-overflows in
+  # ceres::GradientChecker's results. glibc's malloc on LP64 (and ASan's) is
+  # 16-byte aligned, so the assumption stays as in the normal build.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
   add_link_options(-fsanitize=address,undefined)
 endif()
 if(JOINTKIN_NATIVE)

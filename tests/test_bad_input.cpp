@@ -307,6 +307,23 @@ TEST(BadInput, OptionsStreamsRatesAndOddNames) {
   EXPECT_TRUE(fs::exists(d.path() / "out" / "s 1" / "it's a trial_filter.csv"));
 }
 
+// SIGTERM while an output is being written: the temporary file goes too.
+TEST(BadInput, TerminatedWriteLeavesNoTemporaryFile) {
+  TempDir d;
+  test::writeText(d.file("run.sh"),
+                  "cd " + q(d.path().string()) + " || exit 9\n'" + std::string(JOINTKIN_EXE) +
+                      "' -q simulate gait --duration 8000 -o big & p=$!\n"
+                      "while kill -0 $p 2>/dev/null; do\n"
+                      "  if ls | grep -q '\\.tmp\\.'; then kill -TERM $p; break; fi\n"
+                      "  sleep 0.01\n"
+                      "done\n"
+                      "wait $p\n");
+  const int status = std::system(("sh " + q(d.file("run.sh")) + " 2>/dev/null").c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 128 + SIGTERM) << "terminated while writing";
+  EXPECT_FALSE(anyTempFile(d.path()));
+}
+
 // SIGTERM during a batch: the running trial stops, the summary of what ran is
 // written, exit 128 + 15, no temporary file left.
 TEST(BadInput, TerminatedBatchStopsCleanly) {
