@@ -36,6 +36,12 @@ std::string joinLines(const std::vector<std::string>& lines, const std::string& 
   return s;
 }
 
+/// The lines with every ',' replaced by `sep`, joined.
+std::string withSeparator(std::vector<std::string> lines, char sep) {
+  for (auto& l : lines) std::replace(l.begin(), l.end(), ',', sep);
+  return joinLines(lines);
+}
+
 /// Sets field `col` (0-based) of line `line` (0-based, 0 = header) to `value`.
 void setField(std::vector<std::string>& lines, std::size_t line, std::size_t col,
               const std::string& value) {
@@ -86,12 +92,7 @@ TEST(BadInput, TrialsThatAreRefusedWithLineAndColumn) {
          return joinLines(l);
        },
        "info", 2, "must be in seconds"},
-      {"semicolons",
-       [](auto l) {
-         for (auto& s : l) std::replace(s.begin(), s.end(), ',', ';');
-         return joinLines(l);
-       },
-       "info", 2, "separated by ';'"},
+      {"semicolons", [](auto l) { return withSeparator(l, ';'); }, "info", 2, "separated by ';'"},
       {"bare CR", [](auto l) { return joinLines(l, "\r"); }, "info", 2, "carriage return"},
       {"upper case",
        [](auto l) {
@@ -114,12 +115,7 @@ TEST(BadInput, TrialsThatAreRefusedWithLineAndColumn) {
          return joinLines(l);
        },
        "info", 2, "t.csv:7:3: column 'acc1_y': not a number"},
-      {"tabs",
-       [](auto l) {
-         for (auto& x : l) std::replace(x.begin(), x.end(), ',', '\t');
-         return joinLines(l);
-       },
-       "info", 2, "separated by tabs"},
+      {"tabs", [](auto l) { return withSeparator(l, '\t'); }, "info", 2, "separated by tabs"},
       {"quoted names",
        [](auto l) {
          l[0] = "\"t\",\"acc1_x\"" + l[0].substr(l[0].find(",acc1_y"));

@@ -185,8 +185,7 @@ Runner addBatchCommand(CLI::App& app) {
                   break;
                 }
               }
-              const ProcessStatus ps = runProcess(argv, to.log.string(), slot);
-              if (slot) slot->store(0);
+              const ProcessStatus ps = runProcess(argv, to.log.string(), slot);  // frees the slot
               status = ps.signal ? 128 + ps.signal : ps.exit_code;
               stopped = ps.signal != 0 && g_stop_signal.load() != 0;
             }

@@ -132,9 +132,6 @@ void checkEstimateOptions(const EstimateOpts& o) {
   if (o.out == "-" && o.report == "-") {
     throw InputError("--report", 0, 0, "-o - and --report - would mix CSV and JSON on stdout");
   }
-  if (!o.report.empty() && o.report != "-" && o.report == o.out) {
-    throw InputError("--report", 0, 0, "the report and the angles would go to one file");
-  }
   checkGivenVector(o.r1, "--r1", 2.0, "m");
   checkGivenVector(o.r2, "--r2", 2.0, "m");
   checkGivenVector(o.b1, "--acc-bias1", 5.0, "m/s^2");

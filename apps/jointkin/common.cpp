@@ -102,10 +102,20 @@ void addPairOptions(CLI::App* cmd, PairOptions& o) {
       ->check(CLI::Range(0, 1000));
 }
 
+namespace {
+
+/// True when both name the same existing file (device and inode).
+bool sameFile(const std::string& a, const std::string& b) {
+  if (a.empty() || b.empty() || a == "-" || b == "-") return false;
+  std::error_code ec;
+  return std::filesystem::equivalent(a, b, ec) && !ec;
+}
+
+}  // namespace
+
 PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
                      const PairOptions& pair) {
-  std::error_code ec;
-  if (std::filesystem::equivalent(imu1, imu2, ec) && !ec) {
+  if (sameFile(imu1, imu2)) {
     throw InputError(imu2, 0, 0, "--imu2 is the same file as --imu1 (" + imu1 + ")");
   }
   const SingleImu a = readImuFile(imu1, read), b = readImuFile(imu2, read);
@@ -179,17 +189,6 @@ ImuTrial TrialInput::load(TrialCheck* check, json::Value* pairing) const {
   if (check) *check = std::move(c);
   return trial;
 }
-
-namespace {
-
-/// True when both name the same existing file (device and inode).
-bool sameFile(const std::string& a, const std::string& b) {
-  if (a.empty() || b.empty() || a == "-" || b == "-") return false;
-  std::error_code ec;
-  return std::filesystem::equivalent(a, b, ec) && !ec;
-}
-
-}  // namespace
 
 void checkOutputs(const std::vector<std::pair<std::string, std::string>>& outputs,
                   const std::vector<std::string>& inputs) {

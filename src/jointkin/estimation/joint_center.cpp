@@ -14,6 +14,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
 #include "jointkin/estimation/vector_priors.hpp"
+#include "jointkin/math/stats.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/parallel.hpp"
 
@@ -89,13 +90,6 @@ std::vector<double> normResiduals(const std::vector<Sample>& samples, const Fit&
     e[j] = (q.a1 - f.b1 + q.K1 * f.r1).norm() - (q.a2 - f.b2 + q.K2 * f.r2).norm();
   }
   return e;
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const auto mid = v.begin() + static_cast<long>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/smoother_residuals.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/math/stats.hpp"
 #include "jointkin/parallel.hpp"
 
 namespace jointkin {
@@ -122,10 +123,7 @@ double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,
     const Vec3 e = q1[k] * Vec3(in.a1.col(c)) - q2[k] * Vec3(in.a2.col(c));
     for (int a = 0; a < 3; ++a) comps.push_back(std::abs(e[a]));
   }
-  if (comps.empty()) return 0.0;
-  auto mid = comps.begin() + static_cast<long>(comps.size() / 2);
-  std::nth_element(comps.begin(), mid, comps.end());
-  return 1.4826 * *mid;
+  return 1.4826 * median(std::move(comps));
 }
 
 SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,

@@ -8,6 +8,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/math/stats.hpp"
 
 namespace jointkin {
 
@@ -95,9 +96,7 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
   auto medianStep = [](const std::vector<double>& t) {
     std::vector<double> d;
     for (std::size_t k = 1; k < t.size(); ++k) d.push_back(t[k] - t[k - 1]);
-    if (d.empty()) return 0.0;
-    std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
-    return d[d.size() / 2];
+    return median(std::move(d));
   };
   if (est.t.size() > 1 && ref.t.size() > 1) {
     const double e0 = est.t.front(), e1 = est.t.back(), r0 = ref.t.front(), r1 = ref.t.back();
@@ -163,10 +162,7 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
     e.error_rms_deg = std::sqrt(sum / static_cast<double>(used));
     if (e.error_rms_deg >= best_rms) continue;
     best_rms = e.error_rms_deg;
-    std::vector<double> sorted = e.error_deg;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2),
-                     sorted.end());
-    e.error_median_deg = sorted[sorted.size() / 2];
+    e.error_median_deg = median(e.error_deg);
     e.error_max_deg = *std::max_element(e.error_deg.begin(), e.error_deg.end());
     for (int ax = 0; ax < 3; ++ax) {
       // Differences wrapped to +-180 deg; the reference's angles made

@@ -1,5 +1,7 @@
 #include "jointkin/model/trial_check.hpp"
 
+#include "jointkin/math/stats.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -7,13 +9,6 @@
 namespace jointkin {
 
 namespace {
-
-double medianOf(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const auto mid = v.begin() + static_cast<long>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
 
 std::string num(double v) {
   char buf[32];
@@ -43,9 +38,9 @@ std::vector<std::string> sensorWarnings(const ImuTrial& trial) {
       std::vector<double> x(n), d(n - 1);  // the row is strided: copied element-wise
       for (std::size_t k = 0; k < n; ++k) x[k] = row(static_cast<Eigen::Index>(k));
       for (std::size_t k = 1; k < n; ++k) d[k - 1] = std::abs(x[k] - x[k - 1]);
-      const double med = medianOf(x);
+      const double med = median(x);
       // The sample-to-sample scale of the signal (robust), never 0.
-      const double s = std::max(1.4826 * medianOf(d), gyro ? 1e-4 : 1e-3);
+      const double s = std::max(1.4826 * median(d), gyro ? 1e-4 : 1e-3);
       // Saturation: an extreme value held in runs of >= 3 samples, far from
       // the bulk of the signal (a quantised still signal repeats its extremes
       // too, but within a few steps of its median).
