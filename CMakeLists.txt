@@ -18,6 +18,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
 find_path(FCCP_INCLUDE_DIR libfccp/csv.h REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
@@ -44,7 +45,8 @@ add_library(jointkin::core ALIAS jointkin_core)
 target_include_directories(jointkin_core PUBLIC src)
 target_include_directories(jointkin_core SYSTEM PRIVATE ${FCCP_INCLUDE_DIR})
 target_compile_definitions(jointkin_core PUBLIC JOINTKIN_VERSION="${PROJECT_VERSION}")
-target_link_libraries(jointkin_core PUBLIC Eigen3::Eigen Ceres::ceres spdlog::spdlog Threads::Threads)
+target_link_libraries(jointkin_core PUBLIC Eigen3::Eigen Ceres::ceres spdlog::spdlog
+                      nlohmann_json::nlohmann_json Threads::Threads)
 
 # fast-cpp-csv-parser copies file names with strncpy into fixed buffers.
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
@@ -84,7 +86,7 @@ if(JOINTKIN_FUZZ)
   add_library(jointkin_io_fuzz STATIC ${JOINTKIN_IO_SOURCES} src/jointkin/math/euler.cpp)
   target_include_directories(jointkin_io_fuzz PUBLIC src)
   target_include_directories(jointkin_io_fuzz SYSTEM PRIVATE ${FCCP_INCLUDE_DIR})
-  target_link_libraries(jointkin_io_fuzz PUBLIC Eigen3::Eigen spdlog::spdlog Threads::Threads)
+  target_link_libraries(jointkin_io_fuzz PUBLIC Eigen3::Eigen spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads)
   set(JOINTKIN_FUZZ_FLAGS -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined
       -fno-sanitize-recover=undefined)
   target_compile_options(jointkin_io_fuzz PRIVATE ${JOINTKIN_FUZZ_FLAGS} -fsanitize=fuzzer-no-link)

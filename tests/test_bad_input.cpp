@@ -10,7 +10,7 @@
 #include <functional>
 #include <sstream>
 
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "test_util.hpp"
 
 namespace jointkin {

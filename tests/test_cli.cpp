@@ -1,8 +1,8 @@
 // The jointkin executable: exit codes, messages on stderr, data on stdout,
-// all-or-nothing outputs (CONVENTIONS.md).
+// all-or-nothing outputs (docs/conventions.md).
 #include <cstdlib>
 
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "test_util.hpp"
 
 namespace jointkin {
@@ -41,10 +41,10 @@ TEST(Cli, InfoPrintsJsonSummaryOnStdout) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(r.err.empty()) << r.err;
   const auto j = json::parse(r.out);
-  EXPECT_EQ(j.at("samples").asNumber(), 3000);
-  EXPECT_NEAR(j.at("rate_hz").asNumber(), 100.0, 1e-6);
-  EXPECT_TRUE(j.at("initial_still").isObject());
-  EXPECT_NEAR(j.at("initial_still").at("end_s").asNumber(), 5.0, 0.4);
+  EXPECT_EQ(j.at("samples").get<double>(), 3000);
+  EXPECT_NEAR(j.at("rate_hz").get<double>(), 100.0, 1e-6);
+  EXPECT_TRUE(j.at("initial_still").is_object());
+  EXPECT_NEAR(j.at("initial_still").at("end_s").get<double>(), 5.0, 0.4);
   EXPECT_EQ(j.at("warnings").size(), 0u);
 }
 
@@ -102,7 +102,7 @@ TEST(Cli, SimulateWritesTheFourFiles) {
   }
   const auto info = runJointkin("info " + quoted(d.file("rb.csv")));
   ASSERT_EQ(info.exit_code, 0) << info.err;
-  EXPECT_EQ(json::parse(info.out).at("samples").asNumber(), 400);
+  EXPECT_EQ(json::parse(info.out).at("samples").get<double>(), 400);
   EXPECT_EQ(runJointkin("simulate gait --grade perfect -o " + quoted(d.file("x"))).exit_code, 2);
 }
 
@@ -132,26 +132,26 @@ TEST(Cli, CalibrationOptionsAndReport) {
                        quoted(d.file("a.json")) + " --calibrate r");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   auto j = json::parseFile(d.file("a.json"));
-  EXPECT_EQ(j.at("calibration").at("source").asString(), "smoother");
+  EXPECT_EQ(j.at("calibration").at("source").get<std::string>(), "smoother");
   EXPECT_EQ(j.at("r1_sigma_m").size(), 3u);
-  EXPECT_GT(j.at("r1_sigma_m").asVec3().minCoeff(), 0.0);
-  EXPECT_EQ(j.at("calibration").at("acc_bias1_sigma_m_s2").asVec3().norm(), 0.0);  // held
-  EXPECT_TRUE(j.at("preprocess").at("dgyr_lowpass1").isObject());
-  EXPECT_GT(j.at("joint_center").at("lowpass_hz").asNumber(), 0.0);
+  EXPECT_GT(j.at("r1_sigma_m").get<Vec3>().minCoeff(), 0.0);
+  EXPECT_EQ(j.at("calibration").at("acc_bias1_sigma_m_s2").get<Vec3>().norm(), 0.0);  // held
+  EXPECT_TRUE(j.at("preprocess").at("dgyr_lowpass1").is_object());
+  EXPECT_GT(j.at("joint_center").at("lowpass_hz").get<double>(), 0.0);
   // Default: the joint-centre fit's calibration, no sigma.
   r = runJointkin("-q smooth " + trial + " -o " + quoted(d.file("b.csv")) + " --report " +
                   quoted(d.file("b.json")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   j = json::parseFile(d.file("b.json"));
-  EXPECT_EQ(j.at("calibration").at("source").asString(), "joint-centre fit");
+  EXPECT_EQ(j.at("calibration").at("source").get<std::string>(), "joint-centre fit");
   EXPECT_FALSE(j.contains("r1_sigma_m"));
   // Given biases are held and reported as given.
   r = runJointkin("-q filter " + trial + " -o " + quoted(d.file("c.csv")) + " --report " +
                   quoted(d.file("c.json")) + " --acc-bias1 0.01,0,0 --acc-bias2 0,0,0.02");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   j = json::parseFile(d.file("c.json"));
-  EXPECT_NEAR(j.at("calibration").at("acc_bias1").asVec3().x(), 0.01, 1e-12);
-  EXPECT_NEAR(j.at("calibration").at("acc_bias2").asVec3().z(), 0.02, 1e-12);
+  EXPECT_NEAR(j.at("calibration").at("acc_bias1").get<Vec3>().x(), 0.01, 1e-12);
+  EXPECT_NEAR(j.at("calibration").at("acc_bias2").get<Vec3>().z(), 0.02, 1e-12);
   // Usage errors.
   for (const char* bad : {" --acc-bias1 0,0,0", " --lowpass fast", " --jc-lowpass -3",
                           " --calibrate all"}) {
@@ -214,7 +214,7 @@ TEST(Cli, OfflineFilterHonoursStaticSeconds) {
                                " --report " + quoted(d.file("a.json")) + " --static-seconds " +
                                secs);
     EXPECT_EQ(r.exit_code, 0) << r.err;
-    return json::parseFile(d.file("a.json")).at("preprocess").at("gyr_bias1").asVec3();
+    return json::parseFile(d.file("a.json")).at("preprocess").at("gyr_bias1").get<Vec3>();
   };
   EXPECT_GT((bias("1") - bias("4")).norm(), 0.0);
 }

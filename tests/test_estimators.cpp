@@ -10,7 +10,7 @@
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/estimation/smoother_residuals.hpp"
 #include "jointkin/io/angles_csv.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/math/so3.hpp"
 #include "jointkin/simulate/simulator.hpp"

@@ -4,7 +4,7 @@
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/evaluation/cycles.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "test_util.hpp"
 
 namespace jointkin {
@@ -128,7 +128,7 @@ TEST(EvaluateCli, ReportAndErrors) {
                         "reference_samples_used"}) {
     EXPECT_TRUE(j.contains(k)) << k;
   }
-  EXPECT_LT(test::angleDeg(j.at("q_S1R1").asQuat(), s.q_S1R1), kTolMisalignmentDeg);
+  EXPECT_LT(test::angleDeg(json::toQuat(j.at("q_S1R1")), s.q_S1R1), kTolMisalignmentDeg);
   r = test::runJointkin("evaluate '" + d.file("a_truth.csv") + "' --ref /nonexistent.csv");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("/nonexistent.csv: cannot open file"), std::string::npos) << r.err;
@@ -186,8 +186,8 @@ TEST(EvaluateCli, SmoothWithReferenceAndPlots) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto rep = json::parseFile(d.file("r.json"));
   const auto& ev = rep.at("evaluation");
-  EXPECT_LT(ev.at("error_angle_deg").at("rms").asNumber(), 3.0);
-  EXPECT_GT(ev.at("r2_coefficient").at("y").asNumber(), 0.99);
+  EXPECT_LT(ev.at("error_angle_deg").at("rms").get<double>(), 3.0);
+  EXPECT_GT(ev.at("r2_coefficient").at("y").get<double>(), 0.99);
   for (const char* png : {"a_angles.png", "a_error.png", "a_correlation.png"}) {
     EXPECT_GT(test::fs::file_size(d.path() / "plots" / png), 10000u) << png;
   }

@@ -7,7 +7,7 @@
 #include "jointkin/estimation/clock_offset.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/imu_csv.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "test_util.hpp"
 
@@ -205,9 +205,9 @@ TEST(FormatsCli, EachFormatRoundTripsThroughPair) {
     auto r = test::runJointkin("pair --imu1 '" + f1 + "' --imu2 '" + f2 + "' -o '" +
                                d.file("p.csv") + "' --report '" + d.file("p.json") + "'");
     ASSERT_EQ(r.exit_code, 0) << r.err;
-    json::Value rep = json::parse(test::readText(d.file("p.json")));
-    EXPECT_EQ(rep["paired_by"].asString(), mtm ? "packet counter" : "time stamps");
-    EXPECT_EQ(rep["clock_offset_s"].asNumber(), 0.0);
+    Json rep = json::parse(test::readText(d.file("p.json")));
+    EXPECT_EQ(rep["paired_by"].get<std::string>(), mtm ? "packet counter" : "time stamps");
+    EXPECT_EQ(rep["clock_offset_s"].get<double>(), 0.0);
     const ImuTrial p = readTrialCsv(d.file("p.csv"));
     ASSERT_EQ(p.size(), tr.size());
     EXPECT_LT((p.gyr2 - tr.gyr2).cwiseAbs().maxCoeff(), 1e-7);  // CSV print precision
@@ -215,9 +215,9 @@ TEST(FormatsCli, EachFormatRoundTripsThroughPair) {
     r = test::runJointkin("-q filter --imu1 '" + f1 + "' --imu2 '" + f2 + "' -o '" +
                           d.file("x.csv") + "' --report '" + d.file("x.json") + "'");
     ASSERT_EQ(r.exit_code, 0) << r.err;
-    json::Value xr = json::parse(test::readText(d.file("x.json")));
-    EXPECT_EQ(xr["pairing"]["paired_by"].asString(), rep["paired_by"].asString());
-    EXPECT_EQ(xr["pairing"]["imu2"].asString(), f2);
+    Json xr = json::parse(test::readText(d.file("x.json")));
+    EXPECT_EQ(xr["pairing"]["paired_by"].get<std::string>(), rep["paired_by"].get<std::string>());
+    EXPECT_EQ(xr["pairing"]["imu2"].get<std::string>(), f2);
     EXPECT_LT(worstAngleDeg(d.file("w.csv"), d.file("x.csv")), 1e-4);
   }
 }

@@ -8,7 +8,7 @@
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
 #include "jointkin/estimation/vector_priors.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/model/preprocess.hpp"
@@ -229,8 +229,8 @@ TEST(JointCenterRecorded, ThreeDofSetsAgreeWithin2cm) {
     const ImuTrial tr = readTrialCsv(base + ".csv");
     const auto meta = json::parseFile(base + ".json");
     const auto r = estimate(tr);
-    EXPECT_LT(cm(r.r1 - meta.at("r1").asVec3()), kTolRecordedCm) << base;
-    EXPECT_LT(cm(r.r2 - meta.at("r2").asVec3()), kTolRecordedCm) << base;
+    EXPECT_LT(cm(r.r1 - meta.at("r1").get<Vec3>()), kTolRecordedCm) << base;
+    EXPECT_LT(cm(r.r2 - meta.at("r2").get<Vec3>()), kTolRecordedCm) << base;
     EXPECT_FALSE(r.hinge) << base;
   }
 }
@@ -241,8 +241,8 @@ TEST(JointCenterCli, PrintsJsonAndFailsWithExit1OnStillData) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = json::parse(r.out);
   EXPECT_EQ(j.at("r1").size(), 3u);
-  EXPECT_TRUE(j.at("conditioning").at("condition_number").isNumber());
-  EXPECT_GT(j.at("samples_used").asNumber(), 500);
+  EXPECT_TRUE(j.at("conditioning").at("condition_number").is_number());
+  EXPECT_GT(j.at("samples_used").get<double>(), 500);
 
   test::TempDir d;
   std::string s =

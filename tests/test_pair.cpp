@@ -3,7 +3,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/imu_csv.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "test_util.hpp"
 
@@ -87,11 +87,11 @@ TEST(PairCli, EstimatedOffsetDropoutAndDifferentRates) {
       test::runJointkin("pair --imu1 '" + d.file("a.csv") + "' --imu2 '" + d.file("b.csv") +
                         "' -o '" + d.file("p.csv") + "' --report '" + d.file("p.json") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  json::Value rep = json::parse(test::readText(d.file("p.json")));
-  EXPECT_NEAR(rep["clock_offset_s"].asNumber(), -700.25, 0.004);
-  EXPECT_TRUE(rep["clock_offset_estimate"]["applied"].asBool());
-  EXPECT_EQ(rep["interpolated_samples2"].asNumber(), 2.0);
-  EXPECT_NEAR(rep["rate_hz"].asNumber(), 100.0, 1e-6);
+  Json rep = json::parse(test::readText(d.file("p.json")));
+  EXPECT_NEAR(rep["clock_offset_s"].get<double>(), -700.25, 0.004);
+  EXPECT_TRUE(rep["clock_offset_estimate"]["applied"].get<bool>());
+  EXPECT_EQ(rep["interpolated_samples2"].get<double>(), 2.0);
+  EXPECT_NEAR(rep["rate_hz"].get<double>(), 100.0, 1e-6);
   EXPECT_NE(r.err.find("clock offset estimate -700.2"), std::string::npos) << r.err;
   EXPECT_GT(readTrialCsv(d.file("p.csv")).size(), 5900u);
 }
@@ -111,8 +111,8 @@ TEST(PairCli, SimulatedPerSensorFilesWithAClockOffset) {
                         d.file("s_imu2.csv") + "' -o '" + d.file("p.csv") + "' --report '" +
                         d.file("p.json") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  json::Value rep = json::parse(test::readText(d.file("p.json")));
-  EXPECT_NEAR(rep["clock_offset_s"].asNumber(), -300.25, 0.003);
+  Json rep = json::parse(test::readText(d.file("p.json")));
+  EXPECT_NEAR(rep["clock_offset_s"].get<double>(), -300.25, 0.003);
   // 12.5 s: the files still overlap by most of their span, but the offset is
   // beyond the search around 0; the search at aligned starts finds it.
   r = test::runJointkin(
@@ -125,7 +125,7 @@ TEST(PairCli, SimulatedPerSensorFilesWithAClockOffset) {
                         d.file("p.json") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   rep = json::parse(test::readText(d.file("p.json")));
-  EXPECT_NEAR(rep["clock_offset_s"].asNumber(), -12.5, 0.003);
+  EXPECT_NEAR(rep["clock_offset_s"].get<double>(), -12.5, 0.003);
   EXPECT_NE(r.err.find("clocks differ"), std::string::npos) << r.err;
 }
 

@@ -1,7 +1,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/integrate.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
@@ -273,8 +273,8 @@ TEST(Simulator, WritesAllFilesReadableByTheTrialReader) {
   ASSERT_EQ(tr.size(), s.trial.size());
   EXPECT_NEAR(tr.acc2(1, 123), s.trial.acc2(1, 123), 1e-8);
   const auto meta = json::parseFile(d.file("x.json"));
-  EXPECT_LT((meta.at("r1").asVec3() - s.r1).norm(), 1e-15);
-  EXPECT_EQ(meta.at("samples").asNumber(), 500);
+  EXPECT_LT((meta.at("r1").get<Vec3>() - s.r1).norm(), 1e-15);
+  EXPECT_EQ(meta.at("samples").get<double>(), 500);
   EXPECT_TRUE(test::fs::exists(d.file("x_ref.csv")));
   const std::string truth = test::readText(d.file("x_truth.csv"));
   EXPECT_EQ(truth.substr(0, truth.find('\n')), "t,q_w,q_x,q_y,q_z");

@@ -93,6 +93,14 @@ TEST(TrialCsv, UnitConversionOnRead) {
   EXPECT_EQ(parseGyrUnit("deg/s"), GyrUnit::DegPerSecond);
   EXPECT_THROW(parseAccUnit("mg"), InputError);
   EXPECT_THROW(parseGyrUnit("rpm"), InputError);
+  try {
+    parseGyrUnit("rpm");
+  } catch (const InputError& e) {
+    EXPECT_TRUE(e.isBadSetting());
+    EXPECT_EQ(e.setting(), Setting::GyrUnit);
+    EXPECT_EQ(std::string(e.what()).rfind("gyr_unit: unknown gyroscope unit 'rpm'", 0), 0u)
+        << e.what();
+  }
 }
 
 TEST(TrialCsvErrors, MissingFile) {
@@ -203,7 +211,7 @@ TEST(TrialCsvErrors, GapInTimeNamesLineAndOption) {
   }
   writeText(d.file("g.csv"), s);
   expectError(d.file("g.csv"), 32, 1, "gap in time");
-  expectError(d.file("g.csv"), 32, 1, "--resample");
+  expectError(d.file("g.csv"), 32, 1, "(resample)");
 }
 
 TEST(TrialCsvErrors, IrregularSampling) {
@@ -266,11 +274,18 @@ TEST(TrialCsvWarnings, GyroInDegreesPerSecond) {
   const ImuTrial tr = readTrialCsv(d.file("deg.csv"));
   const auto w = unitWarnings(tr, std::nullopt);
   ASSERT_FALSE(w.empty());
-  EXPECT_NE(w[0].find("--gyr-unit deg/s"), std::string::npos) << w[0];
+  EXPECT_NE(w[0].find("(gyr_unit deg/s)"), std::string::npos) << w[0];
   // Beyond 50 "rad/s" it is an error at read, with the same hint.
   writeText(d.file("deg2.csv"), kHeader + validRows(100, 9.81, 60.0));
   test::expectInputError([&] { readTrialCsv(d.file("deg2.csv")); }, d.file("deg2.csv"), 2, 5,
-                         "--gyr-unit deg/s");
+                         "(gyr_unit deg/s)");
+  try {
+    readTrialCsv(d.file("deg2.csv"));
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.setting(), Setting::GyrUnit);
+    EXPECT_EQ(e.settingValue(), "deg/s");
+    EXPECT_FALSE(e.isBadSetting());
+  }
 }
 
 TEST(TrialCsvWarnings, AccelerometerInG) {
@@ -281,7 +296,7 @@ TEST(TrialCsvWarnings, AccelerometerInG) {
   ASSERT_TRUE(still.has_value());
   const auto w = unitWarnings(tr, still);
   ASSERT_EQ(w.size(), 2u);
-  EXPECT_NE(w[0].find("--acc-unit g"), std::string::npos) << w[0];
+  EXPECT_NE(w[0].find("(acc_unit g)"), std::string::npos) << w[0];
 }
 
 TEST(TrialCsvWarnings, PlausibleUnitsGiveNoWarning) {
@@ -321,7 +336,7 @@ TEST(ParseDouble, MatchesFromCharsBitForBit) {
     std::from_chars(start, c + s.size(), b);
     EXPECT_EQ(a, b) << c;
   }
-  for (const char* bad : {"", "-", ".", "1.2.3", "1e", "abc", "1,5", "0x10", "1e+"}) {
+  for (const char* bad : {"", "-", ".", "1.2.3", "1e", "abc", "1,5", "0x10", "1e+", "+-1", "+", "-+1"}) {
     double v;
     const std::string s(bad);
     EXPECT_FALSE(parseDouble(s.data(), s.data() + s.size(), v)) << bad;

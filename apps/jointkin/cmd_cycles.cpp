@@ -45,10 +45,10 @@ Runner addCyclesCommand(CLI::App& app) {
         "{:.3f} deg",
         s.cycles, s.period_s, s.mean_sigma_deg[0], s.mean_sigma_deg[1], s.mean_sigma_deg[2],
         s.max_sigma_deg[0], s.max_sigma_deg[1], s.max_sigma_deg[2]);
-    json::Value v = json::Value::object();
+    Json v = Json::object();
     v["input"] = o->angles;
-    v.merge(cyclesJson(s, table.euler));
-    writeFileAtomically(o->out, v.dump(1) + "\n");
+    v.update(cyclesJson(s, table.euler));
+    writeFileAtomically(o->out, json::dump(v, 1) + "\n");
     return 0;
   };
 }

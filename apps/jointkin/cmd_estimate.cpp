@@ -1,5 +1,5 @@
 // jointkin smooth | filter TRIAL.csv: joint angles (Opt.-algorithm 2 or
-// Filt.-algorithm 1), written as the angles CSV of CONVENTIONS.md.
+// Filt.-algorithm 1), written as the angles CSV of docs/conventions.md.
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -152,7 +152,7 @@ int runEstimate(const EstimateOpts& o) {
   using Clock = std::chrono::steady_clock;
   const auto t_read = Clock::now();
   TrialCheck check;
-  json::Value pairing;
+  Json pairing;
   const ImuTrial trial = o.in.load(&check, &pairing);
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   const EulerSequence seq = EulerSequence::parse(o.euler);
@@ -188,17 +188,17 @@ int runEstimate(const EstimateOpts& o) {
   const std::string out =
       o.out.empty() ? defaultOutput(o.in.path.empty() ? o.in.imu1 : o.in.path, p.method) : o.out;
   // The evaluation first: a reference that does not fit leaves no angles behind.
-  json::Value evaluation;
+  Json evaluation;
   if (!o.ref.empty()) {
     evaluation = runEvaluation(table, o.ref, o.eval, o.plot,
                                std::filesystem::path(out).stem().string(), o.markdown);
   }
   writeAnglesCsv(out, table);
   res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
-  json::Value report = pipelineReport(trial, check, p, res);
-  if (!pairing.isNull()) report["pairing"] = pairing;
+  Json report = pipelineReport(trial, check, p, res);
+  if (!pairing.is_null()) report["pairing"] = pairing;
   if (!o.ref.empty()) report["evaluation"] = evaluation;
-  if (!o.report.empty()) writeFileAtomically(o.report, report.dump(2) + "\n");
+  if (!o.report.empty()) writeFileAtomically(o.report, json::dump(report, 2) + "\n");
   const double total = res.times.read + res.times.preprocess + res.times.joint_center +
                        res.times.initialise + res.times.solve + res.times.write;
   spdlog::info("{}: {} samples in {:.3f} s -> {}", p.method, trial.size(), total,

@@ -20,7 +20,7 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
       ->check(CLI::Range(0, 1000));
 }
 
-json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
+Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
                           const EvaluationOptions& opt, const std::string& plot_dir,
                           const std::string& name, const std::string& markdown) {
   const Reference ref = readReferenceCsv(ref_path);
@@ -40,7 +40,7 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
         "(tracking glitches?); they are kept in the metrics",
         ref_path, e.reference_jumps, kReferenceJumpDeg);
   }
-  json::Value v = evaluationJson(e, o.euler);
+  Json v = evaluationJson(e, o.euler);
   v["reference"] = ref_path;
   if (!plot_dir.empty()) v["plots"] = plotEvaluation(e, o.euler, plot_dir, name);
   if (!markdown.empty()) {
@@ -49,7 +49,7 @@ json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
   return v;
 }
 
-json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
+Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
                            const std::string& name) {
   namespace fs = std::filesystem;
   std::error_code ec;
@@ -66,7 +66,7 @@ json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler, cons
   if (!runProcess(argv).ok()) {
     throw EstimationError("plotting failed (" + script + "; needs python3-matplotlib)");
   }
-  json::Value v = json::Value::object();
+  Json v = Json::object();
   v["data"] = csv;
   v["folder"] = dir;
   return v;
@@ -96,12 +96,12 @@ Runner addEvaluateCommand(CLI::App& app) {
     checkOutputs({{"--report", o->report}, {"--markdown", o->markdown}}, {o->angles, o->ref});
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
-    json::Value v = json::Value::object();
+    Json v = Json::object();
     v["input"] = o->angles;
     v["samples"] = table.t.size();
-    v.merge(runEvaluation(table, o->ref, o->e, o->plot,
+    v.update(runEvaluation(table, o->ref, o->e, o->plot,
                           std::filesystem::path(o->angles).stem().string(), o->markdown));
-    writeFileAtomically(o->report, v.dump(2) + "\n");
+    writeFileAtomically(o->report, json::dump(v, 2) + "\n");
     return 0;
   };
 }

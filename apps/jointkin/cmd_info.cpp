@@ -20,11 +20,11 @@ Runner addInfoCommand(CLI::App& app) {
   return [o]() {
     checkOutputs({{"-o", o->out}}, {o->in.path, o->in.imu1, o->in.imu2});
     TrialCheck check;
-    json::Value pairing;
+    Json pairing;
     const ImuTrial trial = o->in.load(&check, &pairing);
-    json::Value summary = trialSummaryJson(trial, check);
-    if (!pairing.isNull()) summary["pairing"] = pairing;
-    writeFileAtomically(o->out, summary.dump(2) + "\n");
+    Json summary = trialSummaryJson(trial, check);
+    if (!pairing.is_null()) summary["pairing"] = pairing;
+    writeFileAtomically(o->out, json::dump(summary, 2) + "\n");
     return 0;
   };
 }

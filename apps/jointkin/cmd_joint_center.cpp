@@ -107,12 +107,12 @@ Runner addJointCenterCommand(CLI::App& app) {
     TrialCheck check;
     const ImuTrial trial = o->in.load(&check);
     const JointCenterResult r = runJointCenter(trial, check, o->jc, o->derivative);
-    json::Value v = json::Value::object();
+    Json v = Json::object();
     v["input"] = trial.source;
     v["samples"] = trial.size();
     v["rate_hz"] = trial.rate_hz;
-    v.merge(jointCenterJson(r));
-    writeFileAtomically(o->out, v.dump(2) + "\n");
+    v.update(jointCenterJson(r));
+    writeFileAtomically(o->out, json::dump(v, 2) + "\n");
     return 0;
   };
 }

@@ -36,8 +36,8 @@ Runner addPairCommand(CLI::App& app) {
     const TrialReadOptions ro = o->in.readOptions();
     const PairResult pr = pairFiles(o->in.imu1, o->in.imu2, ro, o->in.pair);
     namespace fs = std::filesystem;
-    json::Value rep = pairJson(pr, o->in.imu1, o->in.imu2);
-    json::Value& files = rep["trials"] = json::Value::array();
+    Json rep = pairJson(pr, o->in.imu1, o->in.imu2);
+    Json& files = rep["trials"] = Json::array();
     for (std::size_t i = 0; i < pr.trials.size(); ++i) {
       const fs::path p(o->out);
       const std::string path =
@@ -46,11 +46,11 @@ Runner addPairCommand(CLI::App& app) {
               : (p.parent_path() / (p.stem().string() + "_part" + std::to_string(i + 1) + ".csv"))
                     .string();
       writeFileAtomically(path, formatTrialCsv(pr.trials[i]));
-      files.push(path);
+      files.push_back(path);
       spdlog::info("wrote {} ({} samples at {:.4g} Hz)", path, pr.trials[i].size(),
                    pr.trials[i].rate_hz);
     }
-    if (!o->report.empty()) writeFileAtomically(o->report, rep.dump(2) + "\n");
+    if (!o->report.empty()) writeFileAtomically(o->report, json::dump(rep, 2) + "\n");
     return 0;
   };
 }

@@ -138,15 +138,15 @@ PairResult pairFiles(const std::string& imu1, const std::string& imu2, const Tri
   return pr;
 }
 
-json::Value pairJson(const PairResult& pr, const std::string& imu1, const std::string& imu2) {
-  json::Value v = json::Value::object();
+Json pairJson(const PairResult& pr, const std::string& imu1, const std::string& imu2) {
+  Json v = Json::object();
   v["imu1"] = imu1;
   v["imu2"] = imu2;
   v["paired_by"] = pr.paired_by;
   v["clock_offset_s"] = pr.clock_offset_s;
   const ClockOffsetCheck& c = pr.offset_check;
   if (c.estimated) {
-    json::Value& e = v["clock_offset_estimate"];
+    Json& e = v["clock_offset_estimate"];
     e["estimate_s"] = c.estimate_s;
     e["nominal_s"] = c.nominal_s;
     e["applied"] = c.applied;
@@ -161,7 +161,7 @@ json::Value pairJson(const PairResult& pr, const std::string& imu1, const std::s
   return v;
 }
 
-ImuTrial TrialInput::load(TrialCheck* check, json::Value* pairing) const {
+ImuTrial TrialInput::load(TrialCheck* check, Json* pairing) const {
   const TrialReadOptions opt = readOptions();
   TrialReadInfo info;
   ImuTrial trial;

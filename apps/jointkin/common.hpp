@@ -32,7 +32,7 @@ struct TrialInput {
   TrialReadOptions readOptions() const;
   /// Reads, validates and checks; logs the warnings. Throws InputError.
   /// With --imu1/--imu2, `pairing` (if given) gets the files and pairJson().
-  ImuTrial load(TrialCheck* check = nullptr, json::Value* pairing = nullptr) const;
+  ImuTrial load(TrialCheck* check = nullptr, Json* pairing = nullptr) const;
 };
 
 /// A subcommand: registers itself and returns the function that runs it.
@@ -53,7 +53,7 @@ void addPairOptions(CLI::App* cmd, PairOptions& options);
 PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
                      const PairOptions& pair);
 /// The pairing facts for reports (`pair --report`, "pairing" in smooth/filter reports).
-json::Value pairJson(const PairResult& result, const std::string& imu1, const std::string& imu2);
+Json pairJson(const PairResult& result, const std::string& imu1, const std::string& imu2);
 /// --acc-unit, --gyr-unit into `in` ("" = the format's own unit).
 void addUnitOptions(CLI::App* app, TrialInput& in);
 
@@ -62,11 +62,11 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
 /// Reads the reference, scores the table, logs a summary; the metrics JSON.
 /// With a plot folder, also the evaluation CSV and PNGs named after `name`.
 /// With a Markdown path, also the Markdown report.
-json::Value runEvaluation(const AnglesTable& table, const std::string& ref_path,
+Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
                           const EvaluationOptions& options, const std::string& plot_dir = "",
                           const std::string& name = "", const std::string& markdown = "");
 /// Writes NAME_evaluation.csv into `dir` and runs scripts/plot.py on it.
-json::Value plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
+Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
                            const std::string& name);
 
 /// The joint-centre tuning options (--jc-*), shared by joint-center, smooth, filter.

@@ -1,7 +1,7 @@
 // jointkin: drift-free 3-D joint angles from two IMUs (Weygers et al. 2020).
 //
 // Thin entry point: parses the command line, sets up logging on stderr, runs
-// one subcommand and maps outcomes to exit codes (CONVENTIONS.md):
+// one subcommand and maps outcomes to exit codes (docs/conventions.md):
 //   0 success, 1 estimation failed, 2 bad usage or bad input.
 #include <gnu/libc-version.h>
 #include <malloc.h>
@@ -20,6 +20,7 @@
 #include <string>
 
 #include "common.hpp"
+#include "wording.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
 
@@ -102,7 +103,9 @@ int main(int argc, char** argv) {
     return 2;
   }
 
-  auto logger = spdlog::stderr_color_mt("jointkin");
+  auto logger = std::make_shared<spdlog::logger>(
+      "jointkin", cli::wordingSink(std::make_shared<spdlog::sinks::stderr_color_sink_mt>()));
+  spdlog::register_logger(logger);
   logger->set_pattern("jointkin: %^%l%$: %v");
   spdlog::set_default_logger(logger);
   spdlog::set_level(quiet            ? spdlog::level::err

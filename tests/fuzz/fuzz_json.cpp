@@ -3,14 +3,14 @@
 #include <cstdlib>
 
 #include "fuzz_common.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace jointkin;
   const std::string text(reinterpret_cast<const char*>(data), size);
   fuzz::expectOnlyJointkinErrors([&] {
-    const json::Value v = json::parse(text, "<fuzz>");
-    const std::string once = v.dump(1);
+    const Json v = json::parse(text, "<fuzz>");
+    const std::string once = json::dump(v, 1);
     if (json::parse(once, "<dump>").dump(1) != once) std::abort();
   });
   return 0;

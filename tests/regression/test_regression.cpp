@@ -6,7 +6,7 @@
 #include "../test_util.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/reference_csv.hpp"
 #include "jointkin/io/trial_csv.hpp"
 
@@ -37,10 +37,10 @@ double packageScore(const std::vector<Quat>& q, const std::string& ref_path) {
 
 TEST(Regression, StoredMetricsDoNotGetWorse) {
   const auto expected = json::parseFile(test::sourcePath("tests/regression/expected.json"));
-  const double tol = expected.at("tolerance_deg").asNumber();
+  const double tol = expected.at("tolerance_deg").get<double>();
   ASSERT_GE(expected.at("sets").size(), 8u);
-  for (const auto& s : expected.at("sets").items()) {
-    const std::string trial = s.at("trial").asString(), method = s.at("method").asString();
+  for (const auto& s : expected.at("sets")) {
+    const std::string trial = s.at("trial").get<std::string>(), method = s.at("method").get<std::string>();
     const std::string base = test::sourcePath(trial);
     const ImuTrial tr = readTrialCsv(base + ".csv");
     PipelineOptions p;
@@ -50,11 +50,11 @@ TEST(Regression, StoredMetricsDoNotGetWorse) {
     est.q_S1S2 = estimateJointAngles(tr, checkTrial(tr), p).relative();
     const Evaluation e = evaluateAngles(est, readReferenceCsv(base + "_ref.csv"));
     const std::string what = trial + " " + method;
-    EXPECT_LE(e.error_rms_deg, s.at("error_rms_deg").asNumber() + tol) << what;
-    const Vec3 rmse = s.at("rmse_deg").asVec3();
+    EXPECT_LE(e.error_rms_deg, s.at("error_rms_deg").get<double>() + tol) << what;
+    const Vec3 rmse = s.at("rmse_deg").get<Vec3>();
     for (int k = 0; k < 3; ++k) EXPECT_LE(e.rmse_deg[k], rmse[k] + tol) << what << " axis " << k;
     EXPECT_LE(packageScore(est.q_S1S2, base + "_ref.csv"),
-              s.at("package_score_deg").asNumber() + tol)
+              s.at("package_score_deg").get<double>() + tol)
         << what;
   }
 }

@@ -159,26 +159,25 @@ TrialOutputs trialOutputs(const StudyTrial& t, const fs::path& out, const std::s
   return o;
 }
 
-SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const json::Value& r) {
+SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const Json& r) {
   SummaryRow row;
   row.subject = t.subject;
   row.trial = t.name;
   row.method = method;
-  auto num = [&](const json::Value* v) { return v && v->isNumber() ? v->asNumber() : NAN; };
-  row.samples = num(r.find("samples"));
-  row.duration_s = num(r.find("duration_s"));
-  if (const auto* ts = r.find("time_s")) row.wall_s = num(ts->find("total"));
-  if (const auto* e = r.find("evaluation")) {
-    if (const auto* m = e->find("rmse_deg")) {
-      row.rmse_x = num(m->find("x"));
-      row.rmse_y = num(m->find("y"));
-      row.rmse_z = num(m->find("z"));
-    }
-    if (const auto* a = e->find("error_angle_deg")) {
-      row.err_rms = num(a->find("rms"));
-      row.err_max = num(a->find("max"));
-    }
-  }
+  using json::numberOr;
+  const Json none = Json::object();
+  auto member = [&](const Json& o, const char* key) -> const Json& {
+    return o.is_object() && o.contains(key) ? o.at(key) : none;
+  };
+  row.samples = numberOr(r, "samples");
+  row.duration_s = numberOr(r, "duration_s");
+  row.wall_s = numberOr(member(r, "time_s"), "total");
+  const Json& e = member(r, "evaluation");
+  row.rmse_x = numberOr(member(e, "rmse_deg"), "x");
+  row.rmse_y = numberOr(member(e, "rmse_deg"), "y");
+  row.rmse_z = numberOr(member(e, "rmse_deg"), "z");
+  row.err_rms = numberOr(member(e, "error_angle_deg"), "rms");
+  row.err_max = numberOr(member(e, "error_angle_deg"), "max");
   return row;
 }
 
@@ -207,10 +206,9 @@ SummaryRow reportRow(const StudyTrial& t, const std::string& method,
     }
   }
   try {
-    const json::Value r = json::parseFile(report.string());
-    const json::Value* m = r.find("method");
-    if (!r.isObject() || !m || !m->isString() || m->asString() != method ||
-        !r.find("samples")) {
+    const Json r = json::parseFile(report.string());
+    if (!r.is_object() || !r.contains("method") || r["method"] != method ||
+        !r.contains("samples")) {
       *why = "not a '" + method + "' report: " + report.string();
       return {};
     }

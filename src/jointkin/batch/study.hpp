@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 
 namespace jointkin {
 
@@ -49,7 +49,7 @@ struct SummaryRow {
   double samples = 0, duration_s = 0, wall_s = 0;
   double rmse_x = NAN, rmse_y = NAN, rmse_z = NAN, err_rms = NAN, err_max = NAN;
 };
-SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const json::Value& report);
+SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const Json& report);
 /// A failed row: status "failed: why".
 SummaryRow failedRow(const StudyTrial& t, const std::string& method, const std::string& why);
 /// The row of the report file at `report`; when it cannot be read, is not a

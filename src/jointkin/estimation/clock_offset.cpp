@@ -44,7 +44,8 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
     throw InputError(b.source, 0, 0,
                      "cannot estimate the clock offset: less than 10 s of overlap within +-" +
                          shortNumber(S) + " s of the nominal offset " + shortNumber(nominal) +
-                         " s (give --clock-offset SECONDS)");
+                         " s; give the offset (clock_offset_s)",
+                     Setting::ClockOffset);
   }
   SingleImu ca = crop(a, w0, w1);
   SingleImu cb = crop(b, w0 - nominal - S - 0.5, w1 - nominal + S + 0.5);
@@ -186,15 +187,15 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
   } else if (check.estimated) {
     failure = "the clock offset estimate (" + shortNumber(check.estimate_s) +
               " s) is not distinct: the joint-centre residual varies by less than 30 % over the "
-              "search range (too little motion, motion that repeats within +-max-offset, or an "
+              "search range (too little motion, motion that repeats within the search range, or an "
               "offset beyond it?)";
   }
   if (!failure.empty()) {
-    if (must) throw EstimationError(failure + "; give --clock-offset SECONDS");
+    if (must) throw EstimationError(failure + "; give the offset (clock_offset_s)", Setting::ClockOffset);
     // Files on one clock, and the check failed: go on with offset 0.
     PairResult res = pairImus(a, b, po);
     res.warnings.push_back("clock offset not checked: " + failure +
-                           "; paired with offset 0 (give --clock-offset if the clocks differ)");
+                           "; paired with offset 0 (give the offset if the clocks differ: clock_offset_s)");
     res.offset_check = check;
     return res;
   }

@@ -31,7 +31,7 @@ std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double sc
   if (name == "huber") return std::make_unique<ceres::HuberLoss>(scale);
   if (name == "cauchy") return std::make_unique<ceres::CauchyLoss>(scale);
   if (name == "none") return nullptr;
-  throw InputError("--loss", 0, 0, "unknown loss '" + name + "' (use huber, cauchy or none)");
+  throw InputError::badSetting(Setting::Loss, "unknown loss '" + name + "' (use huber, cauchy or none)");
 }
 
 struct Fit {
@@ -150,7 +150,8 @@ std::vector<Sample> selectSamples(const Signals& g, const JointCenterOptions& op
     throw EstimationError(
         "not enough excitation to estimate the joint centre: " + std::to_string(candidates.size()) +
         " moving samples (at least " + std::to_string(opt.min_samples) +
-        " needed); record more movement of both segments, or give --r1 and --r2");
+        " needed); record more movement of both segments, or give the vectors (r1,r2)",
+        Setting::JointCenterVectors);
   }
   // Well spread in time: an even stride over the candidates.
   std::vector<Sample> samples;
@@ -341,8 +342,8 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
         "the joint centre is not determined by this motion: two or more directions are "
         "unobservable (singular values " +
         std::to_string(s5) + ", " + std::to_string(s6) + " against " + std::to_string(s1) +
-        "); record movement about more than one axis, or "
-        "give --r1 and --r2");
+        "); record movement about more than one axis, or give the vectors (r1,r2)",
+        Setting::JointCenterVectors);
   }
   Vec6 r;
   r << fit.r1, fit.r2;
@@ -371,8 +372,8 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   return res;
 }
 
-json::Value jointCenterJson(const JointCenterResult& r) {
-  json::Value v = json::Value::object();
+Json jointCenterJson(const JointCenterResult& r) {
+  Json v = Json::object();
   v["r1"] = r.r1;
   v["r2"] = r.r2;
   v["rms_residual_m_s2"] = r.rms_residual;
@@ -385,17 +386,17 @@ json::Value jointCenterJson(const JointCenterResult& r) {
   v["candidates"] = r.candidates;
   v["lowpass_hz"] = r.lowpass_hz;
   if (!r.lowpass_scores.empty()) {
-    json::Value& cv = v["lowpass_cross_validation"];
-    cv = json::Value::array();
+    Json& cv = v["lowpass_cross_validation"];
+    cv = Json::array();
     for (const auto& [c, score] : r.lowpass_scores) {
-      json::Value e = json::Value::object();
+      Json e = Json::object();
       e["cutoff_hz"] = c;
       e["heldout_spread_m_s2"] = score;
-      cv.push(e);
+      cv.push_back(e);
     }
   }
   v["samples_used"] = r.samples_used;
-  json::Value& c = v["conditioning"];
+  Json& c = v["conditioning"];
   c["singular_values"] =
       std::vector<double>(r.singular_values.data(), r.singular_values.data() + 6);
   c["condition_number"] = r.condition_number;

@@ -5,7 +5,7 @@
 // For rigid segments the joint centre has one acceleration; seen from the two
 // sensors its magnitude is the same:
 //   || y_a1 + K1 r1 || = || y_a2 + K2 r2 ||,   K_i = [w_i x]^2 + [dw_i x]
-// (CONVENTIONS.md sign: r_i from sensor i to the joint centre, frame S_i).
+// (docs/conventions.md sign: r_i from sensor i to the joint centre, frame S_i).
 // r = (r1, r2) minimises the robust sum of squared differences of the norms
 // over a well-spread subset of the excited samples.
 //
@@ -20,7 +20,7 @@
 #include <string>
 #include <vector>
 
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/math/quaternion.hpp"
 #include "jointkin/model/imu_trial.hpp"
 #include "jointkin/model/preprocess.hpp"
@@ -96,7 +96,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
                                       const JointCenterOptions& options = {});
 
 /// The result as the JSON object of `jointkin joint-center` and of reports.
-json::Value jointCenterJson(const JointCenterResult& result);
+Json jointCenterJson(const JointCenterResult& result);
 
 /// The residual |y_a1 + K1 r1| - |y_a2 + K2 r2| of one sample (for tests
 /// and for scoring a given r).

@@ -208,9 +208,9 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   return res;
 }
 
-json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
+Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
                            const PipelineOptions& opt, const PipelineResult& r) {
-  using json::Value;
+  using Value = Json;
   Value v = Value::object();
   v["method"] = r.method;
   v["input"] = trial.source;

@@ -13,7 +13,7 @@
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/smoother.hpp"
 #include "jointkin/estimation/stream_filter.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/model/trial_check.hpp"
 
 namespace jointkin {
@@ -75,8 +75,8 @@ struct PipelineResult {
 PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
                                    const PipelineOptions& options);
 
-/// The report JSON of CONVENTIONS.md (without reference metrics).
-json::Value pipelineReport(const ImuTrial& trial, const TrialCheck& check,
+/// The report JSON of docs/conventions.md (without reference metrics).
+Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
                            const PipelineOptions& options, const PipelineResult& result);
 
 }  // namespace jointkin

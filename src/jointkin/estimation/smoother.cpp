@@ -105,7 +105,7 @@ std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double sc
   if (name == "huber") return std::make_unique<ceres::HuberLoss>(scale);
   if (name == "cauchy") return std::make_unique<ceres::CauchyLoss>(scale);
   if (name == "none") return nullptr;
-  throw InputError("--loss", 0, 0, "unknown loss '" + name + "' (use huber, cauchy or none)");
+  throw InputError::badSetting(Setting::Loss, "unknown loss '" + name + "' (use huber, cauchy or none)");
 }
 
 double seconds(std::chrono::steady_clock::time_point since) {
@@ -320,7 +320,8 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   if (!res.converged) {
     throw EstimationError("the smoother did not converge in " + std::to_string(res.iterations) +
                           " iterations (" + summary.message +
-                          "); try --max-iterations, or check the input");
+                          "); allow more iterations (max_iterations), or check the input",
+                          Setting::MaxIterations);
   }
   res.calibration = in.calibration;
   if (calibrate) {

@@ -111,18 +111,18 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
   return c;
 }
 
-json::Value cyclesJson(const CycleStats& c, const EulerSequence& euler) {
-  json::Value v = json::Value::object();
+Json cyclesJson(const CycleStats& c, const EulerSequence& euler) {
+  Json v = Json::object();
   v["peak_axis"] = std::string(1, static_cast<char>('x' + euler.axes[c.axis]));
   v["period_s"] = c.period_s;
   v["cycles"] = c.cycles;
   v["mean_sigma_deg"] = axesJson(c.mean_sigma_deg, euler);
   v["max_sigma_deg"] = axesJson(c.max_sigma_deg, euler);
-  json::Value& mc = v["mean_cycle_deg"] = json::Value::array();
-  json::Value& sc = v["sigma_cycle_deg"] = json::Value::array();
+  Json& mc = v["mean_cycle_deg"] = Json::array();
+  Json& sc = v["sigma_cycle_deg"] = Json::array();
   for (std::size_t p = 0; p < c.mean_cycle_deg.size(); ++p) {
-    mc.push(json::Value(c.mean_cycle_deg[p]));
-    sc.push(json::Value(c.sigma_cycle_deg[p]));
+    mc.push_back(c.mean_cycle_deg[p]);
+    sc.push_back(c.sigma_cycle_deg[p]);
   }
   return v;
 }

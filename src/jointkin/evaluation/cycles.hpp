@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "jointkin/io/angles_csv.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 
 namespace jointkin {
 
@@ -33,6 +33,6 @@ struct CycleStats {
 /// Throws EstimationError when fewer than 3 cycles are found.
 CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& options = {});
 
-json::Value cyclesJson(const CycleStats& c, const EulerSequence& euler);
+Json cyclesJson(const CycleStats& c, const EulerSequence& euler);
 
 }  // namespace jointkin

@@ -196,8 +196,8 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
   return best;
 }
 
-json::Value axesJson(const Vec3& x, const EulerSequence& euler) {
-  json::Value o = json::Value::object();
+Json axesJson(const Vec3& x, const EulerSequence& euler) {
+  Json o = Json::object();
   for (int k = 0; k < 3; ++k) o[std::string(1, static_cast<char>('x' + euler.axes[k]))] = x[k];
   return o;
 }
@@ -258,19 +258,19 @@ std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
   return out;
 }
 
-json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler) {
-  json::Value v = json::Value::object();
+Json evaluationJson(const Evaluation& e, const EulerSequence& euler) {
+  Json v = Json::object();
   v["aligned"] = e.aligned;
   v["rmse_deg"] = axesJson(e.rmse_deg, euler);
-  json::Value& ea = v["error_angle_deg"];
+  Json& ea = v["error_angle_deg"];
   ea["rms"] = e.error_rms_deg;
   ea["median"] = e.error_median_deg;
   ea["max"] = e.error_max_deg;
   v["r2_coefficient"] = axesJson(e.r2, euler);
   v["olp_slope"] = axesJson(e.olp_slope, euler);
   v["olp_intercept_deg"] = axesJson(e.olp_intercept, euler);
-  v["q_S1R1"] = json::Value::quat(e.misalignment.q_S1R1);
-  v["q_S2R2"] = json::Value::quat(e.misalignment.q_S2R2);
+  v["q_S1R1"] = json::quat(e.misalignment.q_S1R1);
+  v["q_S2R2"] = json::quat(e.misalignment.q_S2R2);
   v["misalignment_deg"] =
       std::vector<double>{rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
                           rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad};

@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "jointkin/io/angles_csv.hpp"
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/reference_csv.hpp"
 
 namespace jointkin {
@@ -63,7 +63,7 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           const EvaluationOptions& options = {});
 
 /// {"x": v[0], "y": v[1], "z": v[2]} with the keys in the sequence's axis order.
-json::Value axesJson(const Vec3& v, const EulerSequence& euler);
+Json axesJson(const Vec3& v, const EulerSequence& euler);
 
 /// Per-sample CSV for plots: t, the Euler angles of the aligned reference and
 /// of the estimate, and the error angle [deg].
@@ -73,8 +73,8 @@ std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler);
 std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
                                const std::string& title);
 
-/// The metrics as the report JSON of CONVENTIONS.md (rmse_deg, error_angle_deg,
+/// The metrics as the report JSON of docs/conventions.md (rmse_deg, error_angle_deg,
 /// r2_coefficient, q_S1R1, q_S2R2, reference samples used, ...).
-json::Value evaluationJson(const Evaluation& e, const EulerSequence& euler);
+Json evaluationJson(const Evaluation& e, const EulerSequence& euler);
 
 }  // namespace jointkin

@@ -1,4 +1,4 @@
-// jointkin: the angles CSV of CONVENTIONS.md (output of smooth and filter).
+// jointkin: the angles CSV of docs/conventions.md (output of smooth and filter).
 //
 //   t, q_w, q_x, q_y, q_z, angle_x_deg, angle_y_deg, angle_z_deg [, sigma_*_deg]
 //

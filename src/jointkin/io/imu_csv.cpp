@@ -171,10 +171,10 @@ PairResult pairImus(const SingleImu& a_in, const SingleImu& b, const PairOptions
       if (!opt.split_at_gaps) {
         throw InputError(s.source, s.lines[k], 1,
                          "dropout of " + std::to_string(missing) + " samples (" + shortNumber(d) +
-                             " s) after t = " + shortNumber(s.t[k - 1]) + " s; at most --max-gap " +
-                             std::to_string(opt.max_gap) +
-                             " are interpolated; use "
-                             "--split-at-gaps to write the pieces as separate trials");
+                             " s) after t = " + shortNumber(s.t[k - 1]) + " s; at most " + std::to_string(opt.max_gap) +
+                             " are interpolated (max_gap); split the recording at long gaps "
+                             "to keep the pieces as separate trials (split_at_gaps)",
+                         Setting::SplitAtGaps);
       }
       long_gaps.push_back({s.t[k - 1], s.t[k]});
     }

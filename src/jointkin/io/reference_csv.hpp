@@ -1,4 +1,4 @@
-// jointkin: the reference CSV of CONVENTIONS.md (optional input, for evaluation):
+// jointkin: the reference CSV of docs/conventions.md (optional input, for evaluation):
 //   t, q1_w, q1_x, q1_y, q1_z, q2_w, q2_x, q2_y, q2_z   = q_BR1, q_BR2
 // A row whose quaternion is NaN or missing is an occluded sample: kept as
 // invalid, skipped in metrics, never interpolated over.

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <cstdint>
 #include <cstdio>
 #include <fstream>
 
@@ -94,72 +93,11 @@ void stripBom(std::string& s) {
   }
 }
 
-namespace {
-
-/// Clinger's fast path: a decimal with at most 15 significant digits and a
-/// power of ten within +-22 is exactly representable as m * 10^e with both
-/// factors exact doubles, so one multiplication or division rounds correctly
-/// (W. D. Clinger, "How to read floating point numbers accurately", 1990).
-/// Returns false when the text is outside that case.
-bool parseDecimalFast(const char* p, const char* end, double& out) {
-  static constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
-                                      1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
-                                      1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
-  bool negative = false;
-  if (p != end && (*p == '-' || *p == '+')) negative = *p++ == '-';
-  std::uint64_t mantissa = 0;
-  int digits = 0, exponent = 0;
-  bool any = false;
-  while (p != end && *p >= '0' && *p <= '9') {
-    if (mantissa == 0 && *p == '0') {
-      ++p;  // leading zeros do not count
-      any = true;
-      continue;
-    }
-    if (++digits > 15) return false;
-    mantissa = mantissa * 10 + static_cast<std::uint64_t>(*p++ - '0');
-    any = true;
-  }
-  if (p != end && *p == '.') {
-    ++p;
-    while (p != end && *p >= '0' && *p <= '9') {
-      any = true;
-      if (mantissa == 0 && *p == '0') {
-        --exponent;
-        ++p;
-        continue;
-      }
-      if (++digits > 15) return false;
-      mantissa = mantissa * 10 + static_cast<std::uint64_t>(*p++ - '0');
-      --exponent;
-    }
-  }
-  if (!any) return false;
-  if (p != end && (*p == 'e' || *p == 'E')) {
-    ++p;
-    bool eneg = false;
-    if (p != end && (*p == '-' || *p == '+')) eneg = *p++ == '-';
-    if (p == end) return false;
-    int e = 0;
-    while (p != end && *p >= '0' && *p <= '9') {
-      e = e * 10 + (*p++ - '0');
-      if (e > 1000) return false;
-    }
-    exponent += eneg ? -e : e;
-  }
-  if (p != end || exponent < -22 || exponent > 22) return false;
-  double v = static_cast<double>(mantissa);
-  v = exponent < 0 ? v / kPow10[-exponent] : v * kPow10[exponent];
-  out = negative ? -v : v;
-  return true;
-}
-
-}  // namespace
-
 bool parseDouble(const char* begin, const char* end, double& out) {
   if (begin == end) return false;
-  if (parseDecimalFast(begin, end, out)) return true;
-  if (*begin == '+') ++begin;  // from_chars does not take a leading '+'
+  if (*begin == '+') {  // from_chars does not take a leading '+'
+    if (++begin == end || *begin == '-') return false;
+  }
   const auto res = std::from_chars(begin, end, out);
   return res.ec == std::errc() && res.ptr == end;
 }
@@ -204,9 +142,10 @@ double sensorValue(double value, double scale, bool gyro, const std::string& nam
                      "column '" + name + "': " + shortNumber(value) +
                          (gyro ? " is beyond any gyroscope's range (|rate| <= 50 rad/s = 2865 deg/s)"
                                : " is beyond any accelerometer's range (|specific force| <= 50 g)") +
-                         (deg ? "; rates in deg/s? give --gyr-unit deg/s"
-                              : "; a sentinel, a corrupt row or the wrong unit (--acc-unit, "
-                                "--gyr-unit)?"));
+                         (deg ? "; rates in deg/s? (gyr_unit deg/s)"
+                              : "; a sentinel, a corrupt row or the wrong unit (acc_unit / "
+                                "gyr_unit)?"),
+                     deg ? Setting::GyrUnit : Setting::None, deg ? "deg/s" : "");
   }
   return v;
 }

@@ -97,13 +97,13 @@ std::string formatImuCsv(const ImuTrial& tr, int sensor, double time_offset_s) {
 AccUnit parseAccUnit(const std::string& s) {
   if (s == "m/s2" || s == "m/s^2" || s == "mps2") return AccUnit::MetersPerSecond2;
   if (s == "g") return AccUnit::G;
-  throw InputError("--acc-unit", 0, 0, "unknown accelerometer unit '" + s + "' (use m/s2 or g)");
+  throw InputError::badSetting(Setting::AccUnit, "unknown accelerometer unit '" + s + "' (use m/s2 or g)");
 }
 
 GyrUnit parseGyrUnit(const std::string& s) {
   if (s == "rad/s") return GyrUnit::RadPerSecond;
   if (s == "deg/s" || s == "dps") return GyrUnit::DegPerSecond;
-  throw InputError("--gyr-unit", 0, 0, "unknown gyroscope unit '" + s + "' (use rad/s or deg/s)");
+  throw InputError::badSetting(Setting::GyrUnit, "unknown gyroscope unit '" + s + "' (use rad/s or deg/s)");
 }
 
 namespace {
@@ -129,7 +129,7 @@ std::string headerHint(const std::vector<std::string>& names) {
     return " (column names are case-sensitive: t, acc1_x, ... in lower case)";
   }
   if (has("Acc_X") || has("PacketCounter") || has("SampleTimeFine") || has("Quat_")) {
-    return " (a vendor export: give the sensors' files with --imu1/--imu2, docs/formats.md)";
+    return " (a vendor export: give the sensors' files one per sensor (imu1,imu2), docs/formats.md)";
   }
   return "";
 }
@@ -475,13 +475,15 @@ void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
                        "gap in time of " + shortNumber(step) + " s (about " +
                            std::to_string(std::max(1L, missing)) + " samples missing at " +
                            shortNumber(trial.rate_hz) + " Hz)" + where +
-                           "; use --resample to interpolate");
+                           "; interpolate onto a regular grid (resample)",
+                       Setting::Resample);
     }
     throw InputError(path, lineOf(i), time_column,
                      "irregular sampling: time step " + shortNumber(step) +
                          " s against the trial's " + shortNumber(dt) + " s" + where +
                          " (tolerance " + shortNumber(100 * options.time_tolerance) +
-                         " %); use --resample to interpolate");
+                         " %); interpolate onto a regular grid (resample)",
+                     Setting::Resample);
   }
   if (info) info->resampled_gaps = bad;
   if (options.resample && bad > 0) resampleUniform(trial, dt);

@@ -1,4 +1,4 @@
-// jointkin: reading the trial CSV of CONVENTIONS.md.
+// jointkin: reading the trial CSV of docs/conventions.md.
 //
 // Columns are found by name in any order; extra columns are ignored; lines
 // starting with '#' (and blank lines) are skipped. Every problem is an

@@ -22,8 +22,8 @@ EulerSequence EulerSequence::parse(const std::string& name) {
       return seq;
     }
   }
-  throw InputError(
-      "--euler", 0, 0,
+  throw InputError::badSetting(
+      Setting::EulerSequence,
       "unknown Euler sequence '" + name + "' (use one of xyz, xzy, yxz, yzx, zxy, zyx)");
 }
 

@@ -1,7 +1,7 @@
 // jointkin: Euler (Tait-Bryan) angles.
 //
 // Intrinsic sequence i-j'-k'' with R = R_i(a) * R_j(b) * R_k(c); the default
-// "xyz" is the Cardan X-Y'-Z'' of CONVENTIONS.md. Angles in radians here;
+// "xyz" is the Cardan X-Y'-Z'' of docs/conventions.md. Angles in radians here;
 // degrees only in files (columns ending _deg).
 #pragma once
 

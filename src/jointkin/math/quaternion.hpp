@@ -66,7 +66,7 @@ inline Vec3 quatLog(const Quat& q_in) {
   return angle / s * u;
 }
 
-/// q or -q, whichever has w >= 0 (CONVENTIONS.md: written quaternions have w >= 0).
+/// q or -q, whichever has w >= 0 (docs/conventions.md: written quaternions have w >= 0).
 inline Quat positiveW(const Quat& q) {
   return q.w() < 0.0 ? Quat(-q.w(), -q.x(), -q.y(), -q.z()) : q;
 }

@@ -1,5 +1,5 @@
 // jointkin: the joint-centre acceleration seen from one sensor (paper eq. 5,
-// with r pointing from the sensor to the joint centre, CONVENTIONS.md):
+// with r pointing from the sensor to the joint centre, docs/conventions.md):
 //
 //   a_jc,S = y_a + K r,   K = [w x]^2 + [dw x]
 //

@@ -302,7 +302,7 @@ std::vector<std::string> unitWarnings(const ImuTrial& trial,
     if (norms[k] > 15.0) {
       std::snprintf(buf, sizeof buf,
                     "gyr%d: 99th percentile of |rate| is %.1f, implausible in rad/s; "
-                    "if the file is in deg/s, use --gyr-unit deg/s",
+                    "is the file in deg/s? (gyr_unit deg/s)",
                     s, norms[k]);
       w.emplace_back(buf);
     }
@@ -311,14 +311,14 @@ std::vector<std::string> unitWarnings(const ImuTrial& trial,
   auto checkAcc = [&](int s, double mag) {
     if (mag > 0.5 && mag < 1.5) {
       std::snprintf(buf, sizeof buf,
-                    "acc%d: magnitude at rest is %.3f, which looks like units of g; "
-                    "use --acc-unit g",
+                    "acc%d: magnitude at rest is %.3f, which looks like units of g "
+                    "(acc_unit g)",
                     s, mag);
       w.emplace_back(buf);
     } else if (mag < 8.5 || mag > 11.0) {
       std::snprintf(buf, sizeof buf,
                     "acc%d: magnitude at rest is %.3f m/s^2, far from 9.81; check the "
-                    "accelerometer unit (--acc-unit m/s2|g) and calibration",
+                    "accelerometer unit (acc_unit m/s2|g) and calibration",
                     s, mag);
       w.emplace_back(buf);
     }

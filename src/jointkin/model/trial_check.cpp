@@ -99,7 +99,8 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds, const TrialR
   if (!c.initial) {
     c.warnings.push_back(
         "no still period at the start: gyro bias cannot be estimated (assumed 0) and noise "
-        "levels fall back to defaults; give --static-seconds if the start is still");
+        "levels fall back to defaults; give the still start's length if the start is still "
+        "(static_s)");
   } else if (c.initial->period.duration() < 1.0) {
     char buf[160];
     std::snprintf(buf, sizeof buf,
@@ -119,8 +120,8 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds, const TrialR
 
 namespace {
 
-json::Value sensorJson(const SensorStillStats& s) {
-  json::Value v = json::Value::object();
+Json sensorJson(const SensorStillStats& s) {
+  Json v = Json::object();
   v["gyr_bias"] = s.gyr_bias;
   v["gyr_bias_deg_s"] = Vec3(s.gyr_bias * kDegPerRad);
   v["gyr_noise_std"] = s.gyr_noise_std;
@@ -132,24 +133,24 @@ json::Value sensorJson(const SensorStillStats& s) {
 
 }  // namespace
 
-json::Value trialSummaryJson(const ImuTrial& trial, const TrialCheck& check) {
-  json::Value v = json::Value::object();
+Json trialSummaryJson(const ImuTrial& trial, const TrialCheck& check) {
+  Json v = Json::object();
   v["input"] = trial.source;
   v["samples"] = trial.size();
   v["rate_hz"] = trial.rate_hz;
   v["duration_s"] = trial.duration() + trial.dt();
   v["t_start"] = trial.t.front();
   v["t_end"] = trial.t.back();
-  json::Value& periods = v["still_periods"] = json::Value::array();
+  Json& periods = v["still_periods"] = Json::array();
   for (const auto& p : check.still_periods) {
-    json::Value pj = json::Value::object();
+    Json pj = Json::object();
     pj["start_s"] = p.t_begin;
     pj["end_s"] = p.t_end;
     pj["duration_s"] = p.duration();
-    periods.push(pj);
+    periods.push_back(pj);
   }
   if (check.initial) {
-    json::Value& in = v["initial_still"];
+    Json& in = v["initial_still"];
     in["start_s"] = check.initial->period.t_begin;
     in["end_s"] = check.initial->period.t_end;
     in["samples"] = check.initial->period.end - check.initial->period.begin;

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
 
@@ -30,6 +30,6 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds = 0.0,
 std::vector<std::string> sensorWarnings(const ImuTrial& trial);
 
 /// The JSON summary of `jointkin info`.
-json::Value trialSummaryJson(const ImuTrial& trial, const TrialCheck& check);
+Json trialSummaryJson(const ImuTrial& trial, const TrialCheck& check);
 
 }  // namespace jointkin

@@ -422,8 +422,8 @@ std::unique_ptr<Motion> makeMotion(const std::string& name, const MotionParams& 
   if (name == "cycling") return std::make_unique<CyclingMotion>(params);
   if (name == "robot") return std::make_unique<RobotMotion>(params);
   if (name == "arbitrary") return std::make_unique<ArbitraryMotion>(params);
-  throw InputError("--motion", 0, 0,
-                   "unknown motion '" + name + "' (use gait, jog, chair, cycling, robot or arbitrary)");
+  throw InputError::badSetting(Setting::Motion,
+                               "unknown motion '" + name + "' (use gait, jog, chair, cycling, robot or arbitrary)");
 }
 
 }  // namespace jointkin::sim

@@ -33,8 +33,8 @@ SensorGrade SensorGrade::named(const std::string& name) {
     g.acc_bias_max = 0.3;
     return g;
   }
-  throw InputError("--grade", 0, 0,
-                   "unknown sensor grade '" + name + "' (use ideal, good or consumer)");
+  throw InputError::badSetting(Setting::SensorGrade,
+                                 "unknown sensor grade '" + name + "' (use ideal, good or consumer)");
 }
 
 namespace {
@@ -60,10 +60,10 @@ Vec3 randomSigns(std::mt19937_64& rng, double magnitude) {
 }  // namespace
 
 Simulation simulate(const SimulationOptions& o) {
-  if (!(o.rate_hz > 0.0)) throw InputError("--rate", 0, 0, "rate must be positive");
-  if (!(o.duration_s > 0.0)) throw InputError("--duration", 0, 0, "duration must be positive");
+  if (!(o.rate_hz > 0.0)) throw InputError::badSetting(Setting::Rate, "rate must be positive");
+  if (!(o.duration_s > 0.0)) throw InputError::badSetting(Setting::Duration, "duration must be positive");
   if (o.static_s < 0.0 || o.static_s >= o.duration_s) {
-    throw InputError("--static-seconds", 0, 0, "still start must be in [0, duration)");
+    throw InputError::badSetting(Setting::StaticSeconds, "still start must be in [0, duration)");
   }
   MotionParams mp;
   mp.duration_s = o.duration_s;
@@ -159,8 +159,8 @@ Simulation simulate(const SimulationOptions& o) {
   return sim;
 }
 
-json::Value Simulation::metadata() const {
-  using json::Value;
+Json Simulation::metadata() const {
+  using Value = Json;
   const SimulationOptions& o = options;
   Value m = Value::object();
   m["source"] = "jointkin simulate";
@@ -191,9 +191,9 @@ json::Value Simulation::metadata() const {
   m["acc_bias2"] = acc_bias2;
   m["gravity_m_s2"] = kGravity;
   m["misalignment_deg"] = o.misalignment_deg;
-  m["q_S1R1"] = Value::quat(positiveW(q_S1R1));
-  m["q_S2R2"] = Value::quat(positiveW(q_S2R2));
-  m["q_BG"] = Value::quat(positiveW(q_BG));
+  m["q_S1R1"] = json::quat(positiveW(q_S1R1));
+  m["q_S2R2"] = json::quat(positiveW(q_S2R2));
+  m["q_BG"] = json::quat(positiveW(q_BG));
   m["reference"] = "q1/q2 = q_BR1/q_BR2 = q_BG q_GSi q_SiRi";
   return m;
 }
@@ -225,7 +225,7 @@ void writeSimulation(const Simulation& sim, const std::string& prefix) {
   writeFileAtomically(prefix + ".csv", csv);
   writeFileAtomically(prefix + "_ref.csv", ref);
   writeFileAtomically(prefix + "_truth.csv", truth);
-  writeFileAtomically(prefix + ".json", sim.metadata().dump(1) + "\n");
+  writeFileAtomically(prefix + ".json", json::dump(sim.metadata(), 1) + "\n");
 }
 
 }  // namespace jointkin::sim

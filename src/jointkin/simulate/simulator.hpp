@@ -1,6 +1,6 @@
 // jointkin: two-IMU simulator with ground truth (`jointkin simulate`).
 //
-// Physics (paper eq. 1 and 3, our sign for r in CONVENTIONS.md):
+// Physics (paper eq. 1 and 3, our sign for r in docs/conventions.md):
 //   gyroscope      y_w = w_S + b_w(t) + e_w,    b_w a random walk from b_w(0)
 //   accelerometer  y_a = R_SG (a_S - g_G) + b_a + e_a,   g_G = (0, 0, -9.81)
 //   sensor position p_S = p_jc - R_GS r,  so  a_S = a_jc - R_GS ([dw x] + [w x]^2) r
@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "jointkin/io/json.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/math/quaternion.hpp"
 #include "jointkin/model/imu_trial.hpp"
 
@@ -65,8 +65,8 @@ struct Simulation {
 
   /// The true joint orientation q_S1S2 = q_GS1* q_GS2 at sample k.
   Quat q_S1S2(std::size_t k) const { return q_GS1[k].conjugate() * q_GS2[k]; }
-  /// The sidecar JSON (CONVENTIONS.md).
-  json::Value metadata() const;
+  /// The sidecar JSON (docs/conventions.md).
+  Json metadata() const;
 };
 
 Simulation simulate(const SimulationOptions& options);

@@ -1,0 +1,93 @@
+#include "jointkin/io/json_file.hpp"
+
+#include <algorithm>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "jointkin/error.hpp"
+
+namespace jointkin::json {
+
+namespace {
+
+// 1-based line and column of byte offset `pos` (nlohmann reports bytes read,
+// the offending one included).
+void lineColumn(const std::string& text, std::size_t pos, long& line, long& col) {
+  pos = std::min(pos, text.size());
+  const auto begin = text.begin(), at = text.begin() + static_cast<std::ptrdiff_t>(pos);
+  line = 1 + static_cast<long>(std::count(begin, at, '\n'));
+  const auto nl = pos == 0 ? std::string::npos : text.rfind('\n', pos - 1);
+  col = static_cast<long>(pos - (nl == std::string::npos ? 0 : nl + 1)) + 1;
+}
+
+// nlohmann's what(): "[json.exception.parse_error.101] parse error at line 3,
+// column 7: syntax error while parsing object separator - ..."; keep the reason.
+std::string reason(const std::string& what) {
+  const auto p = what.find(": ");
+  std::string r = p == std::string::npos ? what : what.substr(p + 2);
+  const auto q = r.find(" - ");
+  if (q != std::string::npos) r = r.substr(q + 3);
+  return r;
+}
+
+}  // namespace
+
+Json parse(const std::string& text, const std::string& source) {
+  try {
+    return Json::parse(text, nullptr, /*allow_exceptions=*/true, /*ignore_comments=*/false);
+  } catch (const Json::parse_error& e) {
+    long line = 0, col = 0;
+    lineColumn(text, e.byte > 0 ? e.byte - 1 : 0, line, col);
+    throw InputError(source, line, col, "invalid JSON: " + reason(e.what()));
+  }
+}
+
+Json parseFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return parse(ss.str(), path);
+}
+
+std::string dump(const Json& value, int indent) {
+  return value.dump(indent, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace);
+}
+
+Json quat(const Quat& q) {
+  Json a = Json::array();
+  for (double d : quatToWxyz(q)) a.push_back(d);
+  return a;
+}
+
+namespace {
+template <int N>
+Eigen::Matrix<double, N, 1> numbers(const Json& v, const std::string& what) {
+  if (!v.is_array() || v.size() != N) {
+    throw InputError("", 0, 0, what + ": expected an array of " + std::to_string(N) + " numbers");
+  }
+  Eigen::Matrix<double, N, 1> out;
+  for (int i = 0; i < N; ++i) {
+    if (!v[i].is_number()) throw InputError("", 0, 0, what + ": element " + std::to_string(i) + " is not a number");
+    out[i] = v[i].get<double>();
+  }
+  return out;
+}
+}  // namespace
+
+Quat toQuat(const Json& value, const std::string& what) {
+  const Eigen::Vector4d w = numbers<4>(value, what);
+  return Quat(w[0], w[1], w[2], w[3]);
+}
+
+Vec3 toVec3(const Json& value, const std::string& what) { return numbers<3>(value, what); }
+
+double numberOr(const Json& object, const std::string& key) {
+  if (!object.is_object()) return std::numeric_limits<double>::quiet_NaN();
+  const auto it = object.find(key);
+  return it != object.end() && it->is_number() ? it->get<double>()
+                                               : std::numeric_limits<double>::quiet_NaN();
+}
+
+}  // namespace jointkin::json
