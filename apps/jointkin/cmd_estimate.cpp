@@ -8,7 +8,7 @@
 
 #include "common.hpp"
 #include "jointkin/error.hpp"
-#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/jointkin.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/text_file.hpp"
@@ -39,7 +39,8 @@ std::string defaultOutput(const std::string& trial, const std::string& method) {
 }
 
 /// filter --online: trial CSV on stdin, angles CSV on stdout, row by row.
-int runOnline(const EstimateOpts& o) {
+/// `p` holds the given r and biases (checked by runEstimate).
+int runOnline(const EstimateOpts& o, const PipelineOptions& p) {
   if (!o.in.path.empty() && o.in.path != "-") {
     throw InputError(o.in.path, 0, 0, "--online reads standard input; give no TRIAL (or '-')");
   }
@@ -47,65 +48,22 @@ int runOnline(const EstimateOpts& o) {
     throw InputError(o.out, 0, 0, "--online writes standard output; leave out -o");
   }
   const EulerSequence seq = EulerSequence::parse(o.euler);
-  StreamFilterOptions so = o.p.stream;
+  StreamFilterOptions so = p.streamOptions();
   if (so.calib_s <= 0.0) so.calib_s = 20.0;  // a stream has no "whole trial"
-  so.align_window_s = o.p.align_window_s;
-  so.r1 = vec3(o.r1);
-  so.r2 = vec3(o.r2);
-  if (so.r1.has_value() != so.r2.has_value()) {
-    throw InputError(so.r1 ? "--r2" : "--r1", 0, 0, "give both --r1 and --r2, or neither");
-  }
-  so.joint_center = o.p.joint_center;
-  so.derivative = o.p.derivative;
-  so.filter = o.p.filter;
-  if (!o.b1.empty() && !o.b2.empty()) {
-    so.acc_bias1 = *vec3(o.b1);
-    so.acc_bias2 = *vec3(o.b2);
-    so.acc_bias_given = true;
-  }
-  so.static_s = o.in.static_seconds;
-  so.time_tolerance = o.in.time_tolerance;
   const std::string name = "<stdin>";
-  std::vector<AngleRow> rows;
-  std::string text;
-  auto flush = [&]() {
-    for (const auto& r : rows) {
-      if (!r.q_S1S2.coeffs().allFinite() || !r.sigma_rad.allFinite()) {
-        std::fwrite(text.data(), 1, text.size(), stdout);  // the good rows before it
-        std::fflush(stdout);
-        throw EstimationError("the filter diverged (NaN) at t = " + shortNumber(r.t) +
-                              " s; the stream ends here");
-      }
-      appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
-    }
-    rows.clear();
+  std::string text = anglesCsvHeader(seq, true);
+  auto write = [&]() {
     std::fwrite(text.data(), 1, text.size(), stdout);
     std::fflush(stdout);
     text.clear();
   };
+  write();
   TrialStreamReader reader(std::cin, name, o.in.readOptions());
   StreamFilter sf(so, name);
-  text = anglesCsvHeader(seq, true);
-  flush();
-  TrialRow row;
-  try {
-    while (reader.next(row)) {
-      sf.push(row, rows);
-      if (!rows.empty()) flush();
-    }
-  } catch (const InputError&) {
-    // Everything before the bad row is written (the last two rows with the
-    // end-of-stream differences), then the error ends the stream.
-    try {
-      sf.finish(rows);
-    } catch (const EstimationError&) {
-      // too short to calibrate: nothing to write
-    }
-    flush();
-    throw;
-  }
-  sf.finish(rows);
-  flush();
+  filterStream(reader, sf, [&](const std::vector<AngleRow>& rows) {
+    for (const auto& r : rows) appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
+    write();
+  });
   return 0;
 }
 
@@ -143,9 +101,30 @@ void checkEstimateOptions(const EstimateOpts& o) {
   }
 }
 
+/// The estimate's options from the flags: given r and biases (both or
+/// neither), the still start and timing tolerance for the filter's start-up.
+PipelineOptions pipelineOptions(const EstimateOpts& o) {
+  PipelineOptions p = o.p;
+  p.stream.static_s = o.in.static_seconds;  // the filter's own start-up, offline too
+  p.stream.time_tolerance = o.in.time_tolerance;
+  p.r1 = vec3(o.r1);
+  p.r2 = vec3(o.r2);
+  if (p.r1.has_value() != p.r2.has_value()) {
+    throw InputError(p.r1 ? "--r2" : "--r1", 0, 0, "give both --r1 and --r2, or neither");
+  }
+  p.acc_bias1 = vec3(o.b1);
+  p.acc_bias2 = vec3(o.b2);
+  if (p.acc_bias1.has_value() != p.acc_bias2.has_value()) {
+    throw InputError(p.acc_bias1 ? "--acc-bias2" : "--acc-bias1", 0, 0,
+                     "give both --acc-bias1 and --acc-bias2, or neither");
+  }
+  return p;
+}
+
 int runEstimate(const EstimateOpts& o) {
   checkEstimateOptions(o);
-  if (o.online) return runOnline(o);
+  const PipelineOptions p = pipelineOptions(o);
+  if (o.online) return runOnline(o, p);
   if (o.in.path.empty() && o.in.imu1.empty()) {
     throw InputError("TRIAL", 0, 0, "no trial given (TRIAL, --imu1/--imu2, or --online)");
   }
@@ -161,20 +140,6 @@ int runEstimate(const EstimateOpts& o) {
                      "the still start (" + shortNumber(o.in.static_seconds) +
                          " s) must be shorter than the trial (" + shortNumber(trial.duration()) +
                          " s)");
-  }
-  PipelineOptions p = o.p;
-  p.stream.static_s = o.in.static_seconds;  // the filter's own start-up, offline too
-  p.stream.time_tolerance = o.in.time_tolerance;
-  p.r1 = vec3(o.r1);
-  p.r2 = vec3(o.r2);
-  if (p.r1.has_value() != p.r2.has_value()) {
-    throw InputError(p.r1 ? "--r2" : "--r1", 0, 0, "give both --r1 and --r2, or neither");
-  }
-  p.acc_bias1 = vec3(o.b1);
-  p.acc_bias2 = vec3(o.b2);
-  if (p.acc_bias1.has_value() != p.acc_bias2.has_value()) {
-    throw InputError(p.acc_bias1 ? "--acc-bias2" : "--acc-bias1", 0, 0,
-                     "give both --acc-bias1 and --acc-bias2, or neither");
   }
   PipelineResult res = estimateJointAngles(trial, check, p);
   res.times.read = read_s;

@@ -28,18 +28,7 @@ void checkFinite(const std::vector<Quat>& q, const char* what) {
 /// the same code as `filter --online`.
 PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt) {
   const auto t0 = Clock::now();
-  StreamFilterOptions so = opt.stream;
-  so.align_window_s = opt.align_window_s;
-  so.r1 = opt.r1;
-  so.r2 = opt.r2;
-  if (opt.acc_bias1 && opt.acc_bias2) {
-    so.acc_bias1 = *opt.acc_bias1;
-    so.acc_bias2 = *opt.acc_bias2;
-    so.acc_bias_given = true;
-  }
-  so.joint_center = opt.joint_center;
-  so.derivative = opt.derivative;
-  so.filter = opt.filter;
+  const StreamFilterOptions so = opt.streamOptions();
   StreamFilter sf(so, trial.source);
   if (so.calib_s <= 0.0 || !(so.r1 && so.r2)) sf.reserve(trial.size());
   std::vector<AngleRow> rows;
@@ -87,6 +76,22 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   checkFinite(res.q_GS2, "the filter");
   res.times.solve = since(t0);
   return res;
+}
+
+StreamFilterOptions PipelineOptions::streamOptions() const {
+  StreamFilterOptions so = stream;
+  so.align_window_s = align_window_s;
+  so.r1 = r1;
+  so.r2 = r2;
+  if (acc_bias1 && acc_bias2) {
+    so.acc_bias1 = *acc_bias1;
+    so.acc_bias2 = *acc_bias2;
+    so.acc_bias_given = true;
+  }
+  so.joint_center = joint_center;
+  so.derivative = derivative;
+  so.filter = filter;
+  return so;
 }
 
 std::vector<Quat> PipelineResult::relative() const {

@@ -38,6 +38,11 @@ struct PipelineOptions {
   }
   SmootherOptions smoother;
   double align_window_s = 30.0;  ///< motion used for the initial relative heading [s]
+
+  /// The filter's stream options: `stream` with r, the biases, the
+  /// joint-centre, derivative and filter options and the alignment window
+  /// taken from the fields above (one place for offline and online runs).
+  StreamFilterOptions streamOptions() const;
 };
 
 struct StageTimes {

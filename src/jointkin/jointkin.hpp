@@ -1,0 +1,87 @@
+// jointkin: the public C++ API (`#include <jointkin/jointkin.hpp>`, link
+// `jointkin::jointkin`). docs/library.md has a complete example.
+//
+//   ImuTrial trial = readTrialCsv("trial.csv");            // or trialFromArrays(...)
+//   JointAngles a = smooth(trial);                         // or filter(trial, options)
+//   a.q_S1S2[k], a.angles_deg[k], a.calibration.r1, a.report
+//
+// Everything these declarations reach is installed, but only this header,
+// error.hpp and the types it names are the stable interface; the rest of the
+// headers are the implementation's. Errors are thrown as InputError (bad
+// input or settings; exit 2 in the CLI) and EstimationError (no trustworthy
+// result; exit 1), both jointkin::Error, whose setting() names the library
+// setting that bears on the problem.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "jointkin/error.hpp"
+#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/estimation/stream_filter.hpp"
+#include "jointkin/io/angles_csv.hpp"
+#include "jointkin/io/json_file.hpp"
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/math/euler.hpp"
+
+namespace jointkin {
+
+/// The library's version, "MAJOR.MINOR.PATCH".
+const char* version();
+
+/// A trial from arrays. Each of acc1, gyr1, acc2, gyr2 holds n samples of
+/// (x, y, z) one after another (row-major n x 3, as a C-contiguous numpy
+/// array), in m/s^2 and rad/s, in the sensor's own frame; sensor 1 is on the
+/// proximal segment. `t` holds n time stamps [s] (strictly increasing,
+/// uniform within read.time_tolerance, or read.resample), or is null for
+/// samples at t0 + k / rate_hz. Values are checked as the CSV reader checks
+/// them (finite, within the sensors' physical range) and units converted
+/// from read.acc_unit / read.gyr_unit. Throws InputError naming `source`, the
+/// sample (as "line" k + 1) and the array.
+ImuTrial trialFromArrays(const double* acc1, const double* gyr1, const double* acc2,
+                         const double* gyr2, std::size_t n, double rate_hz,
+                         const double* t = nullptr, double t0 = 0.0,
+                         const std::string& source = "<arrays>",
+                         const TrialReadOptions& read = {});
+
+/// What smooth() and filter() return.
+struct JointAngles {
+  std::string method;                  ///< "smooth" or "filter"
+  std::vector<double> t;               ///< time [s], one per sample
+  std::vector<Quat> q_GS1, q_GS2;      ///< sensor orientations in one common frame G
+  std::vector<Quat> q_S1S2;            ///< relative orientation, q_GS1* q_GS2 (paper eq. 10)
+  EulerSequence euler;                 ///< the sequence of angles_deg
+  std::vector<Vec3> angles_deg;        ///< intrinsic Euler angles of q_S1S2 [deg]
+  std::vector<Vec3> sigma_rad;         ///< filter: 1-sigma of q_S1S2 about S1's axes [rad]
+  LinkCalibration calibration;         ///< r1, r2 [m] and accelerometer biases b1, b2 [m/s^2]
+  std::string calibration_source;      ///< "smoother", "joint-centre fit", "given", ...
+  Eigen::MatrixXd calibration_covariance;  ///< 12x12 (r1, r2, b1, b2) when known, else 0x0
+  std::vector<std::string> warnings;   ///< about the input (units, still start, saturation)
+  Json report;                         ///< the report of docs/conventions.md, as `--report`
+};
+
+/// Everything the estimators can be told; PipelineOptions::method is set by
+/// smooth() and filter(). `still_s` is the still start's length (0 = detect).
+struct EstimateOptions {
+  PipelineOptions pipeline;
+  EulerSequence euler;  ///< default xyz
+  double still_s = 0.0;
+};
+
+/// Opt.-algorithm 2 of Weygers et al. 2020: both orientations over all
+/// samples at once (Ceres), r and biases from the data unless given.
+JointAngles smooth(const ImuTrial& trial, const EstimateOptions& options = {});
+/// Filt.-algorithm 1: the causal multiplicative EKF, as `filter --online`.
+JointAngles filter(const ImuTrial& trial, const EstimateOptions& options = {});
+/// smooth() or filter() by options.pipeline.method.
+JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options);
+
+/// Runs a StreamFilter over rows read one by one: `emit` gets each batch of
+/// angle rows as soon as they are ready (at most two samples behind). A bad
+/// row ends the stream after everything before it has been emitted, then its
+/// InputError is rethrown; a NaN estimate ends it with EstimationError.
+void filterStream(TrialStreamReader& reader, StreamFilter& filter,
+                  const std::function<void(const std::vector<AngleRow>&)>& emit);
+
+}  // namespace jointkin

@@ -1,0 +1,115 @@
+// The public API (jointkin/jointkin.hpp): trials from arrays, smooth(),
+// filter(), filterStream() -- the same numbers as the CLI's code path.
+#include <sstream>
+
+#include "jointkin/jointkin.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+struct Arrays {
+  std::vector<double> t, acc1, gyr1, acc2, gyr2;
+};
+
+Arrays toArrays(const ImuTrial& tr) {
+  Arrays a;
+  a.t = tr.t;
+  for (std::size_t k = 0; k < tr.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    for (int i = 0; i < 3; ++i) {
+      a.acc1.push_back(tr.acc1(i, c));
+      a.gyr1.push_back(tr.gyr1(i, c));
+      a.acc2.push_back(tr.acc2(i, c));
+      a.gyr2.push_back(tr.gyr2(i, c));
+    }
+  }
+  return a;
+}
+
+ImuTrial fromArrays(const Arrays& a, bool with_t, double rate = 100.0) {
+  return trialFromArrays(a.acc1.data(), a.gyr1.data(), a.acc2.data(), a.gyr2.data(), a.t.size(),
+                         rate, with_t ? a.t.data() : nullptr, a.t.front());
+}
+
+TEST(Api, ArraysGiveTheSameTrialAndAnglesAsTheCsv) {
+  const ImuTrial csv = readTrialCsv(test::sourcePath("sample_data/sim_gait.csv"));
+  const Arrays a = toArrays(csv);
+  const ImuTrial arr = fromArrays(a, true);
+  EXPECT_EQ(arr.acc1, csv.acc1);
+  EXPECT_EQ(arr.gyr2, csv.gyr2);
+  EXPECT_DOUBLE_EQ(arr.rate_hz, csv.rate_hz);
+  for (const char* method : {"smooth", "filter"}) {
+    EstimateOptions o;
+    o.pipeline.method = method;
+    const JointAngles x = estimate(csv, o), y = estimate(arr, o);
+    ASSERT_EQ(x.q_S1S2.size(), csv.size());
+    for (std::size_t k = 0; k < x.q_S1S2.size(); ++k) {
+      ASSERT_EQ(x.q_S1S2[k].coeffs(), y.q_S1S2[k].coeffs()) << method << " sample " << k;
+    }
+    EXPECT_EQ(x.calibration.r1, y.calibration.r1);
+    EXPECT_EQ(x.report.at("method"), method);
+    EXPECT_EQ(x.angles_deg.size(), csv.size());
+    EXPECT_EQ(x.sigma_rad.empty(), std::string(method) == "smooth");
+  }
+  // Without a time column: t0 + k / rate.
+  const ImuTrial gen = fromArrays(a, false);
+  EXPECT_NEAR(gen.t.back(), csv.t.back(), 1e-9);
+}
+
+TEST(Api, BadArraysNameTheSample) {
+  const ImuTrial csv = readTrialCsv(test::sourcePath("sample_data/sim_gait.csv"));
+  Arrays a = toArrays(csv);
+  a.gyr2[3 * 41 + 2] = std::nan("");
+  test::expectInputError([&] { fromArrays(a, true); }, "<arrays>", 42, 0, "'gyr2_z': non-finite");
+  a = toArrays(csv);
+  a.acc1[3 * 7] = 1e4;
+  test::expectInputError([&] { fromArrays(a, true); }, "<arrays>", 8, 0, "accelerometer's range");
+  a = toArrays(csv);
+  a.t[100] = a.t[99];
+  EXPECT_THROW(fromArrays(a, true), InputError);
+  a = toArrays(csv);
+  EXPECT_THROW(fromArrays(a, false, 0.0), InputError);
+  a.t.resize(5);
+  EXPECT_THROW(fromArrays(a, false), InputError);
+}
+
+TEST(Api, StreamGivesTheOfflineFilterAngles) {
+  const std::string path = test::sourcePath("sample_data/sim_gait.csv");
+  const ImuTrial trial = readTrialCsv(path);
+  // Given r and biases: the same start-up offline and online (without them
+  // offline fits the biases on the whole trial, which a stream cannot).
+  EstimateOptions o;
+  o.pipeline.r1 = Vec3(0.01, 0.07, 0.2);
+  o.pipeline.r2 = Vec3(0.02, -0.06, -0.14);
+  o.pipeline.acc_bias1 = Vec3(0.01, 0, -0.02);
+  o.pipeline.acc_bias2 = Vec3(0, 0.02, 0);
+  const JointAngles offline = filter(trial, o);
+  std::istringstream in(test::readText(path));
+  TrialStreamReader reader(in, "<test>", {});
+  StreamFilter sf(o.pipeline.streamOptions(), "<test>");
+  std::vector<AngleRow> rows;
+  filterStream(reader, sf, [&](const std::vector<AngleRow>& r) {
+    rows.insert(rows.end(), r.begin(), r.end());
+  });
+  ASSERT_EQ(rows.size(), offline.q_S1S2.size());
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    ASSERT_EQ(rows[k].q_S1S2.coeffs(), offline.q_S1S2[k].coeffs()) << k;
+  }
+}
+
+TEST(Api, AStillStartLongerThanTheTrialIsABadSetting) {
+  const ImuTrial trial = readTrialCsv(test::sourcePath("sample_data/sim_gait.csv"));
+  EstimateOptions o;
+  o.still_s = 1000.0;
+  try {
+    smooth(trial, o);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_TRUE(e.isBadSetting());
+    EXPECT_EQ(e.setting(), Setting::StaticSeconds);
+  }
+}
+
+}  // namespace
+}  // namespace jointkin
