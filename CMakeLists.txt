@@ -13,6 +13,9 @@ option(JOINTKIN_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(JOINTKIN_BUILD_BENCH "Build the Google Benchmark target jointkin_bench" ON)
 option(JOINTKIN_NATIVE "Optimise for the build machine (-march=native)" OFF)
 
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
@@ -40,9 +43,16 @@ if(JOINTKIN_NATIVE)
 endif()
 
 file(GLOB_RECURSE JOINTKIN_CORE_SOURCES CONFIGURE_DEPENDS src/jointkin/*.cpp)
+# The library: libjointkin.a, exported as jointkin::jointkin (public API:
+# src/jointkin/jointkin.hpp). Position-independent so the Python module can
+# link it.
 add_library(jointkin_core STATIC ${JOINTKIN_CORE_SOURCES})
 add_library(jointkin::core ALIAS jointkin_core)
-target_include_directories(jointkin_core PUBLIC src)
+add_library(jointkin::jointkin ALIAS jointkin_core)
+set_target_properties(jointkin_core PROPERTIES OUTPUT_NAME jointkin EXPORT_NAME jointkin
+                      POSITION_INDEPENDENT_CODE ON)
+target_include_directories(jointkin_core PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_include_directories(jointkin_core SYSTEM PRIVATE ${FCCP_INCLUDE_DIR})
 target_compile_definitions(jointkin_core PUBLIC JOINTKIN_VERSION="${PROJECT_VERSION}")
 target_link_libraries(jointkin_core PUBLIC Eigen3::Eigen Ceres::ceres spdlog::spdlog
@@ -58,8 +68,9 @@ set_source_files_properties(src/jointkin/estimation/filter.cpp PROPERTIES COMPIL
 file(GLOB JOINTKIN_APP_SOURCES CONFIGURE_DEPENDS apps/jointkin/*.cpp)
 add_executable(jointkin ${JOINTKIN_APP_SOURCES})
 target_link_libraries(jointkin PRIVATE jointkin::core CLI11::CLI11)
-# --plot runs scripts/plot.py from the source tree (or $JOINTKIN_PLOT_SCRIPT).
-target_compile_definitions(jointkin PRIVATE JOINTKIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# --plot runs share/jointkin/plot.py beside the binary's folder, as installed;
+# the build tree gets the same layout (build/share/jointkin/plot.py).
+configure_file(scripts/plot.py ${PROJECT_BINARY_DIR}/share/jointkin/plot.py COPYONLY)
 
 if(JOINTKIN_BUILD_TESTS)
   enable_testing()
@@ -73,6 +84,10 @@ if(JOINTKIN_BUILD_TESTS)
     JOINTKIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(jointkin_tests jointkin)
   gtest_discover_tests(jointkin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # Install, CMake package, example consumer and .deb (tests/package_test.sh).
+  add_test(NAME Package.InstallConsumerDeb
+           COMMAND ${PROJECT_SOURCE_DIR}/tests/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  set_tests_properties(Package.InstallConsumerDeb PROPERTIES TIMEOUT 600)
 endif()
 
 # libFuzzer targets for the readers (clang only; scripts/fuzz.sh builds and runs them).
@@ -107,3 +122,62 @@ if(JOINTKIN_BUILD_BENCH)
     message(STATUS "Google Benchmark not found: jointkin_bench is not built")
   endif()
 endif()
+
+# Install: bin/jointkin, lib/libjointkin.a, include/jointkin/**.hpp,
+# share/jointkin/plot.py, the man page, and the CMake package
+# (find_package(jointkin) -> jointkin::jointkin).
+install(TARGETS jointkin_core EXPORT jointkinTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS jointkin RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY src/jointkin DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
+install(FILES scripts/plot.py DESTINATION ${CMAKE_INSTALL_DATADIR}/jointkin)
+install(EXPORT jointkinTargets NAMESPACE jointkin:: FILE jointkinTargets.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/jointkin)
+# (The template is written here: the top level holds no cmake/ folder.)
+file(WRITE ${PROJECT_BINARY_DIR}/jointkinConfig.cmake.in [=[
+# find_package(jointkin): the imported target jointkin::jointkin (a static
+# library; its dependencies come from the Debian packages listed in README).
+@PACKAGE_INIT@
+
+include(CMakeFindDependencyMacro)
+find_dependency(Threads)
+find_dependency(Eigen3 3.3 NO_MODULE)
+find_dependency(Ceres 2.1)
+find_dependency(spdlog)
+find_dependency(nlohmann_json 3.10)
+
+include("${CMAKE_CURRENT_LIST_DIR}/jointkinTargets.cmake")
+check_required_components(jointkin)
+]=])
+configure_package_config_file(${PROJECT_BINARY_DIR}/jointkinConfig.cmake.in
+  ${PROJECT_BINARY_DIR}/jointkinConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/jointkin)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/jointkinConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/jointkinConfig.cmake ${PROJECT_BINARY_DIR}/jointkinConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/jointkin)
+
+# The man page, from --help and --version (help2man, when installed).
+find_program(HELP2MAN help2man)
+if(HELP2MAN)
+  add_custom_command(OUTPUT ${PROJECT_BINARY_DIR}/jointkin.1
+    COMMAND ${HELP2MAN} --no-info --no-discard-stderr --help-option=--help-all
+            --name "drift-free 3-D joint angles from two body-worn IMUs"
+            --output ${PROJECT_BINARY_DIR}/jointkin.1 $<TARGET_FILE:jointkin>
+    DEPENDS jointkin VERBATIM)
+  add_custom_target(jointkin_man ALL DEPENDS ${PROJECT_BINARY_DIR}/jointkin.1)
+  install(FILES ${PROJECT_BINARY_DIR}/jointkin.1 DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+else()
+  message(STATUS "help2man not found: no man page")
+endif()
+
+# cpack -G DEB: one package with the tool, the library and its headers.
+set(CPACK_PACKAGE_NAME jointkin)
+set(CPACK_PACKAGE_VENDOR "jointkin")
+set(CPACK_PACKAGE_CONTACT "jointkin developers <jointkin@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Drift-free 3-D joint angles from two body-worn IMUs")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+# For find_package(jointkin): the libraries its CMake package links.
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libceres-dev, libeigen3-dev, libspdlog-dev, nlohmann-json3-dev, python3-matplotlib")
+include(CPack)

@@ -4,7 +4,9 @@
 set -euo pipefail
 
 packages=(cmake g++ make libeigen3-dev libceres-dev libcli11-dev libspdlog-dev libfccp-dev
-          libgtest-dev libbenchmark-dev nlohmann-json3-dev time python3-numpy python3-scipy python3-matplotlib)
+          libgtest-dev libbenchmark-dev nlohmann-json3-dev time python3-numpy python3-scipy
+          python3-matplotlib python3-dev pybind11-dev python3-pybind11 python3-pytest help2man
+          dpkg-dev file)
 # `setup.sh fuzz`: also what scripts/fuzz.sh needs (clang with libFuzzer).
 if [ "${1:-}" = fuzz ]; then packages+=(clang libfuzzer-14-dev); fi
 missing=()

@@ -198,7 +198,7 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--ref", o->ref,
                   "Reference CSV to score against (metrics in the log and the --report JSON)");
   addEvaluationOptions(cmd, o->eval);
-  cmd->add_option("--plot", o->plot, "With --ref: folder for PNG plots (scripts/plot.py)");
+  cmd->add_option("--plot", o->plot, "With --ref: folder for PNG plots (share/jointkin/plot.py, matplotlib)");
   cmd->add_option("--markdown", o->markdown, "With --ref: the metrics as a Markdown report");
   addJointCenterOptions(cmd, o->p.joint_center);
   addDerivativeOptions(cmd, o->p.derivative);

@@ -49,6 +49,25 @@ Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
   return v;
 }
 
+/// The plot script: share/jointkin/plot.py beside the folder of the running
+/// binary (installed: PREFIX/bin/jointkin -> PREFIX/share/jointkin/plot.py;
+/// the build tree mirrors it), then $JOINTKIN_PLOT_SCRIPT.
+std::string plotScript() {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    for (const fs::path& p : {exe.parent_path().parent_path() / "share/jointkin/plot.py",
+                              exe.parent_path() / "share/jointkin/plot.py"}) {
+      if (fs::is_regular_file(p, ec)) return p.string();
+    }
+  }
+  if (const char* env = std::getenv("JOINTKIN_PLOT_SCRIPT")) return env;
+  throw InputError("--plot", 0, 0,
+                   "the plot script is missing: share/jointkin/plot.py beside the jointkin "
+                   "binary's folder (reinstall), or set JOINTKIN_PLOT_SCRIPT");
+}
+
 Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
                            const std::string& name) {
   namespace fs = std::filesystem;
@@ -57,9 +76,7 @@ Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::
   if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
   const std::string csv = (fs::path(dir) / (name + "_evaluation.csv")).string();
   writeFileAtomically(csv, evaluationCsv(e, euler));
-  // scripts/plot.py beside the sources (or $JOINTKIN_PLOT_SCRIPT).
-  const char* env = std::getenv("JOINTKIN_PLOT_SCRIPT");
-  const std::string script = env ? env : std::string(JOINTKIN_SOURCE_DIR) + "/scripts/plot.py";
+  const std::string script = plotScript();
   const std::vector<std::string> argv = {"/usr/bin/python3", script, csv, "--out", dir,
                                          "--name", name};
   spdlog::info("plots: {} {} into {}", argv[0], script, dir);
@@ -90,7 +107,7 @@ Runner addEvaluateCommand(CLI::App& app) {
   cmd->add_option("--euler", o->euler, "Euler sequence for the per-axis metrics")
       ->capture_default_str();
   addEvaluationOptions(cmd, o->e);
-  cmd->add_option("--plot", o->plot, "Folder for PNG plots (scripts/plot.py, matplotlib)");
+  cmd->add_option("--plot", o->plot, "Folder for PNG plots (share/jointkin/plot.py, matplotlib)");
   cmd->add_option("--markdown", o->markdown, "Also write the metrics as a Markdown report");
   return [o]() {
     checkOutputs({{"--report", o->report}, {"--markdown", o->markdown}}, {o->angles, o->ref});

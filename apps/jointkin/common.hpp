@@ -65,7 +65,7 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
 Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
                           const EvaluationOptions& options, const std::string& plot_dir = "",
                           const std::string& name = "", const std::string& markdown = "");
-/// Writes NAME_evaluation.csv into `dir` and runs scripts/plot.py on it.
+/// Writes NAME_evaluation.csv into `dir` and runs the plot script on it.
 Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
                            const std::string& name);
 

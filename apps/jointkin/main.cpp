@@ -22,6 +22,7 @@
 #include "common.hpp"
 #include "wording.hpp"
 #include "jointkin/error.hpp"
+#include "jointkin/log.hpp"
 #include "jointkin/io/output_file.hpp"
 
 namespace {
@@ -72,6 +73,7 @@ int main(int argc, char** argv) {
       "gyroscope) on adjacent segments, after Weygers et al., IEEE Sensors J. 2020.",
       "jointkin"};
   app.set_version_flag("--version", std::string("jointkin ") + JOINTKIN_VERSION);
+  app.set_help_all_flag("--help-all", "Print the help of every subcommand and exit");
   int verbosity = 0;
   bool quiet = false;
   app.add_flag("-v,--verbose", verbosity, "More log output on stderr (-vv: trace)");
@@ -106,6 +108,7 @@ int main(int argc, char** argv) {
   auto logger = std::make_shared<spdlog::logger>(
       "jointkin", cli::wordingSink(std::make_shared<spdlog::sinks::stderr_color_sink_mt>()));
   spdlog::register_logger(logger);
+  setLogger(logger);  // the library's messages too
   logger->set_pattern("jointkin: %^%l%$: %v");
   spdlog::set_default_logger(logger);
   spdlog::set_level(quiet            ? spdlog::level::err

@@ -91,6 +91,15 @@ JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
   return a;
 }
 
+AnglesTable anglesTable(const JointAngles& a) {
+  AnglesTable table;
+  table.t = a.t;
+  table.q_S1S2 = a.q_S1S2;
+  table.sigma_rad = a.sigma_rad;
+  table.euler = a.euler;
+  return table;
+}
+
 JointAngles smooth(const ImuTrial& trial, const EstimateOptions& options) {
   EstimateOptions o = options;
   o.pipeline.method = "smooth";

@@ -61,6 +61,9 @@ struct JointAngles {
   Json report;                         ///< the report of docs/conventions.md, as `--report`
 };
 
+/// The angles as the table writeAnglesCsv() writes (the CLI's output).
+AnglesTable anglesTable(const JointAngles& angles);
+
 /// Everything the estimators can be told; PipelineOptions::method is set by
 /// smooth() and filter(). `still_s` is the still start's length (0 = detect).
 struct EstimateOptions {

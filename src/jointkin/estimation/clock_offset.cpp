@@ -1,6 +1,6 @@
 #include "jointkin/estimation/clock_offset.hpp"
 
-#include <spdlog/spdlog.h>
+#include "jointkin/log.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -103,7 +103,7 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   for (double x = nominal - S; x <= nominal + S + 1e-9; x += h) curve.push_back({x, 0.0});
   scoreAll(curve);
   for (const Point& p : curve) {
-    spdlog::trace("clock offset candidate {:.4f} s: joint-centre residual {:.4f} m/s^2", p.offset,
+    logger().trace("clock offset candidate {:.4f} s: joint-centre residual {:.4f} m/s^2", p.offset,
                   p.residual);
   }
   auto best = *std::min_element(curve.begin(), curve.end(), [](const Point& p, const Point& q) {
@@ -130,7 +130,7 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   scoreAll(finest);
   for (const auto* pts : {&fine, &finest}) {
     for (const Point& p : *pts) {
-      spdlog::trace("clock offset {:.5f} s: joint-centre residual {:.5f} m/s^2", p.offset,
+      logger().trace("clock offset {:.5f} s: joint-centre residual {:.5f} m/s^2", p.offset,
                     p.residual);
     }
   }

@@ -1,7 +1,7 @@
 #include "jointkin/estimation/joint_center.hpp"
 
 #include <ceres/ceres.h>
-#include <spdlog/spdlog.h>
+#include "jointkin/log.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -205,7 +205,7 @@ Fit robustFit(const std::vector<Sample>& samples, const JointCenterOptions& opt,
   });
   for (int s = 0; s < n_starts; ++s) {
     const Fit& f = fits[static_cast<std::size_t>(s)];
-    spdlog::debug("joint centre start {}: cost {:.6g} after {} iterations", s, f.final_cost,
+    logger().debug("joint centre start {}: cost {:.6g} after {} iterations", s, f.final_cost,
                   f.iterations);
     if (f.final_cost < best.final_cost) best = f;
   }
@@ -284,7 +284,7 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
     for (std::size_t k = 0; k < cands.size(); ++k) {
       if (scores[k] < 0.0) continue;
       res.lowpass_scores.emplace_back(cands[k], scores[k]);
-      spdlog::debug("joint centre: low-pass {} Hz: spread {:.4f} m/s^2", cands[k], scores[k]);
+      logger().debug("joint centre: low-pass {} Hz: spread {:.4f} m/s^2", cands[k], scores[k]);
       best_score = std::min(best_score, scores[k]);
     }
     for (const auto& [c, score] : res.lowpass_scores) {

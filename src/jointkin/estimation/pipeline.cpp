@@ -1,6 +1,6 @@
 #include "jointkin/estimation/pipeline.hpp"
 
-#include <spdlog/spdlog.h>
+#include "jointkin/log.hpp"
 
 #include <chrono>
 
@@ -111,7 +111,7 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   auto t = Clock::now();
   PreparedTrial prep = prepareTrial(trial, check.initial, opt.derivative);
   for (const auto* lp : {&prep.lowpass1, &prep.lowpass2}) {
-    spdlog::info("{}: angular acceleration of sensor {}: {}", trial.source,
+    logger().info("{}: angular acceleration of sensor {}: {}", trial.source,
                  lp == &prep.lowpass1 ? 1 : 2,
                  lp->cutoff_hz > 0.0 ? "low-pass " + shortNumber(lp->cutoff_hz) + " Hz (" +
                                            lp->rule + ", signal band to " +
@@ -142,7 +142,7 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   res.r1 = res.joint_center->r1;
   res.r2 = res.joint_center->r2;
   for (const auto& w : res.joint_center->warnings) {
-    spdlog::warn("{}: joint centre: {}", trial.source, w);
+    logger().warn("{}: joint centre: {}", trial.source, w);
   }
   res.times.joint_center = since(t);
 
@@ -190,7 +190,7 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     checkFinite(sm.q_GS2, "the smoother");
     res.times.solve = since(t);
     if (!sm.converged) {
-      spdlog::warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
+      logger().warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
                    sm.message);
     }
     res.q_GS1 = std::move(sm.q_GS1);

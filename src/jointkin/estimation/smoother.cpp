@@ -1,7 +1,7 @@
 #include "jointkin/estimation/smoother.hpp"
 
 #include <ceres/ceres.h>
-#include <spdlog/spdlog.h>
+#include "jointkin/log.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -60,7 +60,7 @@ class ProgressMonitor final : public ceres::IterationCallback {
       }
       last_change_deg_ = change / kRadPerDeg;
     }
-    spdlog::info(
+    logger().info(
         "smoother{}: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, angle change "
         "rms {:.4f} max {:.4f} deg, {:.3f} s",
         label_, s.iteration, s.cost, -s.cost_change, s.step_norm, rms_change_deg_,
@@ -137,7 +137,7 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   res.link_sigma = std::max(res.link_sigma, 1e-3);
   res.gyr_sigma1 = std::max(gyr_noise1, 1e-5);
   res.gyr_sigma2 = std::max(gyr_noise2, 1e-5);
-  spdlog::info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s", n,
+  logger().info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s", n,
                res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
 
   // All quaternions in one array: sample t holds q_GS1 at 8t, q_GS2 at 8t+4.
@@ -307,11 +307,11 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     res.message = "stopped after " + std::to_string(res.iterations) +
                   " iterations; the last changed no angle by more than " +
                   shortNumber(res.last_angle_change_deg) + " deg";
-    spdlog::warn("smoother{}: {}", opt.log_label, res.message);
+    logger().warn("smoother{}: {}", opt.log_label, res.message);
     res.converged = true;
   }
-  spdlog::debug("{}", summary.BriefReport());
-  spdlog::info("smoother{}: {} after {} iterations, cost {:.6e} -> {:.6e}, {:.3f} s", opt.log_label,
+  logger().debug("{}", summary.BriefReport());
+  logger().info("smoother{}: {} after {} iterations, cost {:.6e} -> {:.6e}, {:.3f} s", opt.log_label,
                res.termination, res.iterations, res.initial_cost, res.final_cost,
                res.time_setup_s + res.time_solve_s);
   if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
@@ -342,10 +342,10 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
         cov.GetCovarianceBlock(calib.data(), calib.data(), C.data());
         res.calibration_covariance = C;
       } else {
-        spdlog::warn("smoother{}: the calibration's covariance could not be computed",
+        logger().warn("smoother{}: the calibration's covariance could not be computed",
                      opt.log_label);
       }
-      spdlog::info("smoother{}: calibration covariance in {:.3f} s", opt.log_label,
+      logger().info("smoother{}: calibration covariance in {:.3f} s", opt.log_label,
                    seconds(tc));
     }
   }
@@ -643,7 +643,7 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
     w.w0 = w.c0 > margin ? w.c0 - margin : 0;
     w.w1 = std::min(n, w.c1 + margin);
   }
-  spdlog::info("smoother: {} windows of ~{:.0f} s (+{:.0f} s margins), {} at a time", n_win,
+  logger().info("smoother: {} windows of ~{:.0f} s (+{:.0f} s margins), {} at a time", n_win,
                static_cast<double>(n) / static_cast<double>(n_win) * in.dt, opt.margin_s, workers);
   parallelFor(n_win, workers, [&](std::size_t i) {
     Window& w = wins[i];

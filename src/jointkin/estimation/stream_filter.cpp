@@ -1,6 +1,6 @@
 #include "jointkin/estimation/stream_filter.hpp"
 
-#include <spdlog/spdlog.h>
+#include "jointkin/log.hpp"
 
 #include <algorithm>
 #include <Eigen/Geometry>
@@ -177,8 +177,8 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   cal_.prep = std::move(prep);
   cal_.buffered = buffer_.size();
   cal_.done = true;
-  for (const auto& w : cal_.warnings) spdlog::warn("{}: {}", source_, w);
-  spdlog::info(
+  for (const auto& w : cal_.warnings) logger().warn("{}: {}", source_, w);
+  logger().info(
       "{}: calibrated on the first {} samples: r1 = [{:.4f}, {:.4f}, {:.4f}] m, "
       "r2 = [{:.4f}, {:.4f}, {:.4f}] m",
       source_, buffer_.size(), cal_.r1.x(), cal_.r1.y(), cal_.r1.z(), cal_.r2.x(), cal_.r2.y(),
@@ -237,7 +237,7 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
     const Mat3 C = *relock;
     filter_->relock(C);
     relock_times_.push_back(r.t);
-    spdlog::warn("{}: the filter lost its lock at t = {} s (innovations {:.0f} x the expected over "
+    logger().warn("{}: the filter lost its lock at t = {} s (innovations {:.0f} x the expected over "
                  "{} s): re-locked sensor 2 by {:.1f} deg from the link",
                  source_, shortNumber(r.t), lock_->lastWindowNis() / 3.0, 2,
                  Eigen::AngleAxisd(C).angle() / kRadPerDeg);
