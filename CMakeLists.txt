@@ -72,6 +72,28 @@ target_link_libraries(jointkin PRIVATE jointkin::core CLI11::CLI11)
 # the build tree gets the same layout (build/share/jointkin/plot.py).
 configure_file(scripts/plot.py ${PROJECT_BINARY_DIR}/share/jointkin/plot.py COPYONLY)
 
+# The Python module `jointkin` (pybind11; on when pybind11 is found).
+# The Debian Python (numpy from python3-numpy) unless told otherwise.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 CONFIG QUIET)
+option(JOINTKIN_PYTHON "Build the Python module (needs pybind11-dev)" ${pybind11_FOUND})
+if(JOINTKIN_PYTHON)
+  if(NOT pybind11_FOUND)
+    message(FATAL_ERROR "JOINTKIN_PYTHON needs pybind11 (pybind11-dev, python3-pybind11)")
+  endif()
+  pybind11_add_module(jointkin_python NO_EXTRAS src/python/jointkin_module.cpp)
+  set_target_properties(jointkin_python PROPERTIES OUTPUT_NAME jointkin
+                        LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
+  target_link_libraries(jointkin_python PRIVATE jointkin::core)
+  # Debian's layout: PREFIX/lib/python3/dist-packages (on sys.path for /usr).
+  set(JOINTKIN_PYTHON_INSTALL_DIR lib/python3/dist-packages
+      CACHE STRING "Where the Python module is installed, relative to the prefix")
+  install(TARGETS jointkin_python LIBRARY DESTINATION ${JOINTKIN_PYTHON_INSTALL_DIR})
+endif()
+
 if(JOINTKIN_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
@@ -86,8 +108,15 @@ if(JOINTKIN_BUILD_TESTS)
   gtest_discover_tests(jointkin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
   # Install, CMake package, example consumer and .deb (tests/package_test.sh).
   add_test(NAME Package.InstallConsumerDeb
-           COMMAND ${PROJECT_SOURCE_DIR}/tests/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+           COMMAND ${PROJECT_SOURCE_DIR}/tests/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
+                   "$<$<BOOL:${JOINTKIN_PYTHON}>:${Python3_EXECUTABLE}>")
   set_tests_properties(Package.InstallConsumerDeb PROPERTIES TIMEOUT 600)
+  if(JOINTKIN_PYTHON)
+    add_test(NAME Python.pytest
+             COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python)
+    set_tests_properties(Python.pytest PROPERTIES TIMEOUT 300 ENVIRONMENT
+      "PYTHONPATH=${PROJECT_BINARY_DIR}/python;JOINTKIN_EXE=$<TARGET_FILE:jointkin>")
+  endif()
 endif()
 
 # libFuzzer targets for the readers (clang only; scripts/fuzz.sh builds and runs them).
@@ -179,5 +208,7 @@ set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 # For find_package(jointkin): the libraries its CMake package links.
-set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libceres-dev, libeigen3-dev, libspdlog-dev, nlohmann-json3-dev, python3-matplotlib")
+# The Python module needs numpy; plots need matplotlib.
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS
+    "libceres-dev, libeigen3-dev, libspdlog-dev, nlohmann-json3-dev, python3-numpy, python3-matplotlib")
 include(CPack)

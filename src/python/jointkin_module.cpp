@@ -1,0 +1,444 @@
+// The Python module `jointkin` (pybind11): the public C++ API on numpy
+// arrays. docs/python.md has the reference and a worked example.
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <sstream>
+
+#include "jointkin/evaluation/evaluate.hpp"
+#include "jointkin/io/reference_csv.hpp"
+#include "jointkin/jointkin.hpp"
+
+namespace py = pybind11;
+using namespace jointkin;
+
+namespace {
+
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+/// An (n, 3) array (or (3,) for n = 1) of `what`; throws ValueError.
+Array rows3(const py::handle& obj, const char* what, std::size_t* n) {
+  Array a = Array::ensure(obj);
+  if (!a) throw py::value_error(std::string(what) + ": not an array of numbers");
+  if (a.ndim() == 1 && a.shape(0) == 3) a = a.reshape({py::ssize_t(1), py::ssize_t(3)});
+  if (a.ndim() != 2 || a.shape(1) != 3) {
+    throw py::value_error(std::string(what) + ": expected shape (n, 3)");
+  }
+  if (*n == 0) *n = static_cast<std::size_t>(a.shape(0));
+  if (static_cast<std::size_t>(a.shape(0)) != *n) {
+    throw py::value_error(std::string(what) + ": " + std::to_string(a.shape(0)) +
+                          " rows, the other arrays have " + std::to_string(*n));
+  }
+  return a;
+}
+
+std::optional<Vec3> vec3(const py::object& obj, const char* what) {
+  if (obj.is_none()) return std::nullopt;
+  Array a = Array::ensure(obj);
+  if (!a || a.size() != 3) throw py::value_error(std::string(what) + ": expected 3 numbers");
+  const Vec3 v(a.data()[0], a.data()[1], a.data()[2]);
+  if (!v.allFinite()) throw py::value_error(std::string(what) + ": not finite");
+  return v;
+}
+
+py::array_t<double> matrix(const std::vector<Quat>& q) {
+  py::array_t<double> out({static_cast<py::ssize_t>(q.size()), py::ssize_t(4)});
+  auto m = out.mutable_unchecked<2>();
+  for (std::size_t k = 0; k < q.size(); ++k) {
+    const auto w = quatToWxyz(q[k]);
+    for (int i = 0; i < 4; ++i) m(static_cast<py::ssize_t>(k), i) = w[static_cast<std::size_t>(i)];
+  }
+  return out;
+}
+
+py::array_t<double> matrix(const std::vector<Vec3>& v, double scale = 1.0) {
+  py::array_t<double> out({static_cast<py::ssize_t>(v.size()), py::ssize_t(3)});
+  auto m = out.mutable_unchecked<2>();
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    for (int i = 0; i < 3; ++i) m(static_cast<py::ssize_t>(k), i) = scale * v[k][i];
+  }
+  return out;
+}
+
+py::array_t<double> vector(const Vec3& v) { return py::array_t<double>(3, v.data()); }
+
+py::object pyJson(const Json& j) {
+  return py::module_::import("json").attr("loads")(json::dump(j, -1));
+}
+
+TrialReadOptions readOptions(const std::string& acc_unit, const std::string& gyr_unit,
+                             bool resample, double time_tolerance) {
+  TrialReadOptions r;
+  r.acc_unit = parseAccUnit(acc_unit);
+  r.gyr_unit = parseGyrUnit(gyr_unit);
+  r.acc_unit_given = r.gyr_unit_given = true;
+  r.resample = resample;
+  r.time_tolerance = time_tolerance;
+  return r;
+}
+
+double asCutoff(const py::handle& v, const char* what) {
+  if (py::isinstance<py::str>(v)) {
+    const std::string s = v.cast<std::string>();
+    if (s == "auto") return -1.0;
+    if (s == "off") return 0.0;
+    throw py::value_error(std::string(what) + ": 'auto', 'off' or a cut-off in Hz");
+  }
+  const double x = v.cast<double>();
+  if (!(x >= 0.0) || !std::isfinite(x)) throw py::value_error(std::string(what) + ": >= 0 Hz");
+  return x;
+}
+
+/// The estimators' keyword options (docs/python.md lists them).
+void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
+  PipelineOptions& p = o.pipeline;
+  for (const auto& item : kw) {
+    const std::string k = item.first.cast<std::string>();
+    const py::handle v = item.second;
+    if (k == "euler") o.euler = EulerSequence::parse(v.cast<std::string>());
+    else if (k == "still_s") o.still_s = v.cast<double>();
+    else if (k == "lowpass") p.derivative.lowpass_hz = asCutoff(v, "lowpass");
+    else if (k == "jc_lowpass") p.joint_center.lowpass_hz = asCutoff(v, "jc_lowpass");
+    else if (k == "jc_acc_bias") p.joint_center.acc_bias_sigma = v.cast<double>();
+    else if (k == "align_window_s") p.align_window_s = v.cast<double>();
+    else if (k == "link_sigma") p.smoother.link_sigma = v.cast<double>();
+    else if (k == "loss") p.smoother.loss = v.cast<std::string>();
+    else if (k == "loss_scale") p.smoother.loss_scale = v.cast<double>();
+    else if (k == "bias_segment_s") p.smoother.bias_segment_s = v.cast<double>();
+    else if (k == "max_iterations") p.smoother.max_iterations = v.cast<int>();
+    else if (k == "threads") p.smoother.threads = v.cast<int>();
+    else if (k == "calibrate") {
+      const std::string c = v.cast<std::string>();
+      if (c != "none" && c != "r" && c != "b" && c != "rb") {
+        throw py::value_error("calibrate: 'none', 'r', 'b' or 'rb'");
+      }
+      p.smoother.calibrate = c != "none";
+      p.smoother.fix_r = c == "b";
+      p.smoother.fix_bias = c == "r";
+    } else if (k == "filter_link_sigma") p.filter.link_sigma = v.cast<double>();
+    else if (k == "calib_s") p.stream.calib_s = v.cast<double>();
+    else if (k == "estimate_bias") p.filter.estimate_bias = v.cast<bool>();
+    else if (k == "bias_rw") p.filter.bias_random_walk = v.cast<double>();
+    else {
+      throw py::type_error("unknown option '" + k +
+                           "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
+                           "align_window_s, link_sigma, loss, loss_scale, bias_segment_s, "
+                           "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
+                           "estimate_bias, bias_rw)");
+    }
+  }
+  if (!(p.smoother.link_sigma >= 0.0) || !(p.filter.link_sigma > 0.0) || !(o.still_s >= 0.0) ||
+      !(p.smoother.max_iterations > 0)) {
+    throw py::value_error("link_sigma, filter_link_sigma, still_s, max_iterations out of range");
+  }
+}
+
+py::dict resultDict(const JointAngles& a) {
+  py::dict d;
+  d["method"] = a.method;
+  d["t"] = py::array_t<double>(static_cast<py::ssize_t>(a.t.size()), a.t.data());
+  d["q_GS1"] = matrix(a.q_GS1);
+  d["q_GS2"] = matrix(a.q_GS2);
+  d["q_S1S2"] = matrix(a.q_S1S2);
+  d["euler"] = a.euler.name();
+  d["angles_deg"] = matrix(a.angles_deg);
+  d["sigma_deg"] = a.sigma_rad.empty() ? py::object(py::none())
+                                       : py::object(matrix(a.sigma_rad, kDegPerRad));
+  d["r1"] = vector(a.calibration.r1);
+  d["r2"] = vector(a.calibration.r2);
+  d["acc_bias1"] = vector(a.calibration.b1);
+  d["acc_bias2"] = vector(a.calibration.b2);
+  d["calibration_source"] = a.calibration_source;
+  if (a.calibration_covariance.size() == 144) {
+    py::array_t<double> c({12, 12});
+    auto m = c.mutable_unchecked<2>();
+    for (int i = 0; i < 12; ++i)
+      for (int j = 0; j < 12; ++j) m(i, j) = a.calibration_covariance(i, j);
+    d["calibration_covariance"] = c;
+  } else {
+    d["calibration_covariance"] = py::none();
+  }
+  d["warnings"] = a.warnings;
+  d["report"] = pyJson(a.report);
+  return d;
+}
+
+ImuTrial trialOf(const py::object& acc1, const py::object& gyr1, const py::object& acc2,
+                 const py::object& gyr2, double rate_hz, const py::object& t, double t0,
+                 const TrialReadOptions& read) {
+  std::size_t n = 0;
+  const Array a1 = rows3(acc1, "acc1", &n), g1 = rows3(gyr1, "gyr1", &n),
+              a2 = rows3(acc2, "acc2", &n), g2 = rows3(gyr2, "gyr2", &n);
+  Array tt;
+  if (!t.is_none()) {
+    tt = Array::ensure(t);
+    if (!tt || tt.ndim() != 1 || static_cast<std::size_t>(tt.shape(0)) != n) {
+      throw py::value_error("t: expected shape (n,) with n the rows of the sensor arrays");
+    }
+  }
+  py::gil_scoped_release release;
+  return trialFromArrays(a1.data(), g1.data(), a2.data(), g2.data(), n, rate_hz,
+                         t.is_none() ? nullptr : tt.data(), t0, "<arrays>", read);
+}
+
+py::dict run(const char* method, const py::object& acc1, const py::object& gyr1,
+             const py::object& acc2, const py::object& gyr2, double rate_hz, const py::object& r1,
+             const py::object& r2, const py::object& acc_bias1, const py::object& acc_bias2,
+             const py::object& t, double t0, const std::string& acc_unit,
+             const std::string& gyr_unit, const py::kwargs& kw) {
+  EstimateOptions o;
+  o.pipeline.method = method;
+  o.pipeline.r1 = vec3(r1, "r1");
+  o.pipeline.r2 = vec3(r2, "r2");
+  o.pipeline.acc_bias1 = vec3(acc_bias1, "acc_bias1");
+  o.pipeline.acc_bias2 = vec3(acc_bias2, "acc_bias2");
+  if (o.pipeline.r1.has_value() != o.pipeline.r2.has_value()) {
+    throw py::value_error("give both r1 and r2, or neither");
+  }
+  if (o.pipeline.acc_bias1.has_value() != o.pipeline.acc_bias2.has_value()) {
+    throw py::value_error("give both acc_bias1 and acc_bias2, or neither");
+  }
+  applyOptions(o, kw);
+  const ImuTrial trial =
+      trialOf(acc1, gyr1, acc2, gyr2, rate_hz, t, t0, readOptions(acc_unit, gyr_unit, false, 0.25));
+  JointAngles a;
+  {
+    py::gil_scoped_release release;
+    a = estimate(trial, o);
+  }
+  return resultDict(a);
+}
+
+/// jointkin.StreamFilter: rows in, angle rows out, as `filter --online`.
+class PyStreamFilter {
+ public:
+  PyStreamFilter(const py::object& r1, const py::object& r2, const py::object& acc_bias1,
+                 const py::object& acc_bias2, const std::string& euler, const py::kwargs& kw)
+      : euler_(EulerSequence::parse(euler)) {
+    EstimateOptions o;
+    o.pipeline.r1 = vec3(r1, "r1");
+    o.pipeline.r2 = vec3(r2, "r2");
+    o.pipeline.acc_bias1 = vec3(acc_bias1, "acc_bias1");
+    o.pipeline.acc_bias2 = vec3(acc_bias2, "acc_bias2");
+    if (o.pipeline.r1.has_value() != o.pipeline.r2.has_value()) {
+      throw py::value_error("give both r1 and r2, or neither");
+    }
+    o.pipeline.stream.calib_s = 20.0;
+    applyOptions(o, kw);
+    o.pipeline.stream.static_s = o.still_s;
+    StreamFilterOptions so = o.pipeline.streamOptions();
+    if (so.calib_s <= 0.0) so.calib_s = 20.0;  // a stream has no "whole trial"
+    filter_ = std::make_unique<StreamFilter>(so, "<stream>");
+  }
+
+  py::dict push(const py::object& t, const py::object& acc1, const py::object& gyr1,
+                const py::object& acc2, const py::object& gyr2) {
+    std::size_t n = 0;
+    const Array a1 = rows3(acc1, "acc1", &n), g1 = rows3(gyr1, "gyr1", &n),
+                a2 = rows3(acc2, "acc2", &n), g2 = rows3(gyr2, "gyr2", &n);
+    Array tt = Array::ensure(t);
+    if (!tt || static_cast<std::size_t>(tt.size()) != n) {
+      throw py::value_error("t: one time stamp per row");
+    }
+    std::vector<AngleRow> out;
+    {
+      py::gil_scoped_release release;
+      TrialRow row;
+      for (std::size_t k = 0; k < n; ++k) {
+        row.t = tt.data()[k];
+        row.acc1 = Eigen::Map<const Vec3>(a1.data() + 3 * k);
+        row.gyr1 = Eigen::Map<const Vec3>(g1.data() + 3 * k);
+        row.acc2 = Eigen::Map<const Vec3>(a2.data() + 3 * k);
+        row.gyr2 = Eigen::Map<const Vec3>(g2.data() + 3 * k);
+        row.line = ++rows_;
+        if (!std::isfinite(row.t) || !row.acc1.allFinite() || !row.gyr1.allFinite() ||
+            !row.acc2.allFinite() || !row.gyr2.allFinite()) {
+          throw InputError("<stream>", row.line, 0, "row " + std::to_string(row.line) +
+                                                        ": non-finite value (NaN/inf are not allowed)");
+        }
+        filter_->push(row, out);
+      }
+    }
+    return rowsDict(out);
+  }
+
+  py::dict finish() {
+    std::vector<AngleRow> out;
+    {
+      py::gil_scoped_release release;
+      filter_->finish(out);
+    }
+    return rowsDict(out);
+  }
+
+ private:
+  py::dict rowsDict(const std::vector<AngleRow>& rows) const {
+    std::vector<double> t;
+    std::vector<Quat> q;
+    std::vector<Vec3> e, s;
+    for (const auto& r : rows) {
+      if (!r.q_S1S2.coeffs().allFinite()) {
+        throw EstimationError("the filter diverged (NaN) at t = " + std::to_string(r.t) + " s");
+      }
+      t.push_back(r.t);
+      q.push_back(r.q_S1S2);
+      e.push_back(eulerFromRotation(r.q_S1S2.toRotationMatrix(), euler_) * kDegPerRad);
+      s.push_back(r.sigma_rad);
+    }
+    py::dict d;
+    d["t"] = py::array_t<double>(static_cast<py::ssize_t>(t.size()), t.data());
+    d["q_S1S2"] = matrix(q);
+    d["angles_deg"] = matrix(e);
+    d["sigma_deg"] = matrix(s, kDegPerRad);
+    return d;
+  }
+
+  EulerSequence euler_;
+  std::unique_ptr<StreamFilter> filter_;
+  long rows_ = 0;
+};
+
+py::dict readTrial(const std::string& path, const std::string& acc_unit,
+                   const std::string& gyr_unit, bool resample, double time_tolerance) {
+  ImuTrial tr;
+  {
+    py::gil_scoped_release release;
+    tr = readTrialCsv(path, readOptions(acc_unit, gyr_unit, resample, time_tolerance));
+  }
+  auto cols = [](const Eigen::Matrix3Xd& m) {
+    py::array_t<double> out({static_cast<py::ssize_t>(m.cols()), py::ssize_t(3)});
+    std::copy(m.data(), m.data() + m.size(), out.mutable_data());  // column-major 3xN = (N,3)
+    return out;
+  };
+  py::dict d;
+  d["t"] = py::array_t<double>(static_cast<py::ssize_t>(tr.t.size()), tr.t.data());
+  d["acc1"] = cols(tr.acc1);
+  d["gyr1"] = cols(tr.gyr1);
+  d["acc2"] = cols(tr.acc2);
+  d["gyr2"] = cols(tr.gyr2);
+  d["rate_hz"] = tr.rate_hz;
+  d["source"] = tr.source;
+  return d;
+}
+
+std::vector<Quat> quats(const py::object& obj) {
+  Array a = Array::ensure(obj);
+  if (!a || a.ndim() != 2 || a.shape(1) != 4) throw py::value_error("q_S1S2: expected (n, 4)");
+  std::vector<Quat> q(static_cast<std::size_t>(a.shape(0)));
+  for (std::size_t k = 0; k < q.size(); ++k) {
+    const double* w = a.data() + 4 * k;
+    q[k] = Quat(w[0], w[1], w[2], w[3]).normalized();
+  }
+  return q;
+}
+
+py::object evaluate(const py::object& t, const py::object& q, const std::string& ref,
+                    bool align, int max_shift, const std::string& euler) {
+  AnglesTable est;
+  Array tt = Array::ensure(t);
+  if (!tt || tt.ndim() != 1) throw py::value_error("t: expected shape (n,)");
+  est.t.assign(tt.data(), tt.data() + tt.size());
+  est.q_S1S2 = quats(q);
+  if (est.q_S1S2.size() != est.t.size()) throw py::value_error("t and q_S1S2 differ in length");
+  EvaluationOptions o;
+  o.align = align;
+  o.max_shift = max_shift;
+  o.euler = EulerSequence::parse(euler);
+  est.euler = o.euler;
+  Evaluation e;
+  {
+    py::gil_scoped_release release;
+    e = evaluateAngles(est, readReferenceCsv(ref), o);
+  }
+  return pyJson(evaluationJson(e, o.euler));
+}
+
+void writeAngles(const std::string& path, const py::dict& result) {
+  AnglesTable table;
+  Array tt = Array::ensure(result["t"]);
+  table.t.assign(tt.data(), tt.data() + tt.size());
+  table.q_S1S2 = quats(result["q_S1S2"]);
+  table.euler = EulerSequence::parse(result.contains("euler") ? result["euler"].cast<std::string>()
+                                                              : std::string("xyz"));
+  if (result.contains("sigma_deg") && !result["sigma_deg"].is_none()) {
+    std::size_t n = table.t.size();
+    const Array s = rows3(result["sigma_deg"], "sigma_deg", &n);
+    for (std::size_t k = 0; k < n; ++k) {
+      table.sigma_rad.push_back(Vec3(s.data()[3 * k], s.data()[3 * k + 1], s.data()[3 * k + 2]) /
+                                kDegPerRad);
+    }
+  }
+  if (table.q_S1S2.size() != table.t.size()) throw py::value_error("t and q_S1S2 differ in length");
+  writeAnglesCsv(path, table);
+}
+
+}  // namespace
+
+PYBIND11_MODULE(jointkin, m) {
+  m.doc() =
+      "jointkin: drift-free 3-D joint angles from two body-worn IMUs (Weygers et al. 2020). "
+      "See docs/python.md.";
+  m.attr("__version__") = version();
+  static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
+  static py::exception<EstimationError> estimation_error(m, "EstimationError", PyExc_RuntimeError);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const InputError& e) {
+      input_error(e.what());
+    } catch (const EstimationError& e) {
+      estimation_error(e.what());
+    }
+  });
+
+  const char* estimate_doc =
+      "(acc1, gyr1, acc2, gyr2, rate_hz, r1=None, r2=None, acc_bias1=None, acc_bias2=None, "
+      "t=None, t0=0.0, acc_unit='m/s2', gyr_unit='rad/s', **options) -> dict. Arrays (n, 3) "
+      "in the sensors' frames; returns t, q_GS1, q_GS2, q_S1S2 ((n, 4), w first), angles_deg, "
+      "sigma_deg (filter), r1, r2, acc_bias1, acc_bias2, calibration_covariance, warnings, "
+      "report.";
+  for (const char* method : {"smooth", "filter"}) {
+    m.def(
+        method,
+        [method](const py::object& acc1, const py::object& gyr1, const py::object& acc2,
+                 const py::object& gyr2, double rate_hz, const py::object& r1, const py::object& r2,
+                 const py::object& b1, const py::object& b2, const py::object& t, double t0,
+                 const std::string& acc_unit, const std::string& gyr_unit, const py::kwargs& kw) {
+          return run(method, acc1, gyr1, acc2, gyr2, rate_hz, r1, r2, b1, b2, t, t0, acc_unit,
+                     gyr_unit, kw);
+        },
+        py::arg("acc1"), py::arg("gyr1"), py::arg("acc2"), py::arg("gyr2"), py::arg("rate_hz"),
+        py::arg("r1") = py::none(), py::arg("r2") = py::none(), py::arg("acc_bias1") = py::none(),
+        py::arg("acc_bias2") = py::none(), py::arg("t") = py::none(), py::arg("t0") = 0.0,
+        py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s",
+        (std::string(method == std::string("smooth") ? "Opt.-algorithm 2 (smoother)"
+                                                     : "Filt.-algorithm 1 (causal EKF)") +
+         estimate_doc)
+            .c_str());
+  }
+  m.def("read_trial", &readTrial, py::arg("path"), py::arg("acc_unit") = "m/s2",
+        py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
+        py::arg("time_tolerance") = 0.25,
+        "A trial CSV (docs/conventions.md) as a dict: t, acc1, gyr1, acc2, gyr2 ((n, 3), SI "
+        "units), rate_hz, source.");
+  m.def("evaluate", &evaluate, py::arg("t"), py::arg("q_S1S2"), py::arg("ref"),
+        py::arg("align") = true, py::arg("max_shift") = 5, py::arg("euler") = "xyz",
+        "Scores angles against a reference CSV (as `jointkin evaluate`): dict of metrics.");
+  m.def("write_angles_csv", &writeAngles, py::arg("path"), py::arg("result"),
+        "Writes a result of smooth()/filter() as the CLI's angles CSV ('-' = stdout).");
+  py::class_<PyStreamFilter>(m, "StreamFilter",
+                             "The filter as a stream (as `filter --online`): push rows, get the "
+                             "angle rows that are ready (at most two samples behind).")
+      .def(py::init<const py::object&, const py::object&, const py::object&, const py::object&,
+                    const std::string&, const py::kwargs&>(),
+           py::arg("r1") = py::none(), py::arg("r2") = py::none(),
+           py::arg("acc_bias1") = py::none(), py::arg("acc_bias2") = py::none(),
+           py::arg("euler") = "xyz")
+      .def("push", &PyStreamFilter::push, py::arg("t"), py::arg("acc1"), py::arg("gyr1"),
+           py::arg("acc2"), py::arg("gyr2"),
+           "Rows (t (k,), arrays (k, 3) or (3,)); returns the ready rows: t, q_S1S2, "
+           "angles_deg, sigma_deg.")
+      .def("finish", &PyStreamFilter::finish, "Ends the stream; returns the last rows.");
+}

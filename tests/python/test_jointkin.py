@@ -1,0 +1,132 @@
+"""The Python module against the CLI: the same numbers, the same errors.
+
+Run by ctest (Python.pytest) with PYTHONPATH at the built module and
+JOINTKIN_EXE naming the CLI.
+"""
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jointkin
+
+ROOT = Path(__file__).resolve().parents[2]
+TRIAL = ROOT / "sample_data" / "sim_gait.csv"
+REF = ROOT / "sample_data" / "sim_gait_ref.csv"
+EXE = os.environ.get("JOINTKIN_EXE", "jointkin")
+# The simulated set-up of sim_gait (its sidecar sim_gait.json), as given values.
+_META = json.loads((ROOT / "sample_data" / "sim_gait.json").read_text())
+GIVEN = {k: _META[k] for k in ("r1", "r2", "acc_bias1", "acc_bias2")}
+
+
+def cli(*args, stdin=None):
+    with open(stdin, "rb") if stdin else open(os.devnull, "rb") as f:
+        return subprocess.run([EXE, "-q", *args], stdin=f, capture_output=True, check=True).stdout
+
+
+def flags(given):
+    return [x for k, v in given.items()
+            for x in ("--" + k.replace("_", "-"), ",".join(str(c) for c in v))]
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return jointkin.read_trial(str(TRIAL))
+
+
+@pytest.mark.parametrize("method", ["smooth", "filter"])
+def test_same_angles_as_the_cli_byte_for_byte(trial, method, tmp_path):
+    r = getattr(jointkin, method)(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"],
+                                  trial["rate_hz"], t=trial["t"])
+    out = tmp_path / "py.csv"
+    jointkin.write_angles_csv(str(out), r)
+    assert out.read_bytes() == cli(method, str(TRIAL), "-o", "-")
+    assert r["method"] == method and r["report"]["samples"] == 3000
+    assert r["q_S1S2"].shape == (3000, 4) and r["angles_deg"].shape == (3000, 3)
+    assert (r["sigma_deg"] is None) == (method == "smooth")
+    np.testing.assert_allclose(np.linalg.norm(r["q_S1S2"], axis=1), 1.0, atol=1e-12)
+
+
+def test_numpy_arrays_read_by_numpy_give_the_same_result(trial):
+    data = np.loadtxt(TRIAL, delimiter=",", skiprows=1)
+    a = jointkin.smooth(data[:, 1:4], data[:, 4:7], data[:, 7:10], data[:, 10:13], 100.0,
+                        t=data[:, 0])
+    b = jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        t=trial["t"])
+    assert np.array_equal(a["q_S1S2"], b["q_S1S2"])
+    # q_S1S2 = q_GS1* q_GS2 (w first).
+    w1, v1 = a["q_GS1"][:, 0], -a["q_GS1"][:, 1:]
+    w2, v2 = a["q_GS2"][:, 0], a["q_GS2"][:, 1:]
+    w = w1 * w2 - np.sum(v1 * v2, axis=1)
+    v = w1[:, None] * v2 + w2[:, None] * v1 + np.cross(v1, v2)
+    np.testing.assert_allclose(np.column_stack([w, v]), a["q_S1S2"], atol=1e-12)
+
+
+def test_options_and_given_calibration_reach_the_estimator(trial):
+    args = (trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0)
+    r = jointkin.smooth(*args, calibrate="rb", max_iterations=60)
+    assert r["calibration_source"] == "smoother"
+    assert r["calibration_covariance"].shape == (12, 12)
+    np.testing.assert_allclose(r["r1"], GIVEN["r1"], atol=0.02)
+    g = jointkin.smooth(*args, **GIVEN)
+    assert g["report"]["r_source"] == "given" and g["report"]["acc_bias_source"] == "given"
+    np.testing.assert_array_equal(g["r1"], GIVEN["r1"])
+    np.testing.assert_array_equal(g["acc_bias2"], GIVEN["acc_bias2"])
+
+
+def test_stream_filter_matches_filter_online(trial):
+    sf = jointkin.StreamFilter(**GIVEN)
+    parts = [sf.push(trial["t"][k:k + 500], trial["acc1"][k:k + 500], trial["gyr1"][k:k + 500],
+                     trial["acc2"][k:k + 500], trial["gyr2"][k:k + 500])
+             for k in range(0, 3000, 500)]
+    parts.append(sf.finish())
+    q = np.vstack([p["q_S1S2"] for p in parts])
+    online = np.loadtxt(cli("filter", "--online", *flags(GIVEN), stdin=TRIAL).decode().splitlines(),
+                        delimiter=",", skiprows=1)
+    assert q.shape == (3000, 4)
+    np.testing.assert_allclose(q, online[:, 1:5], atol=1e-9)
+
+
+def test_evaluate_gives_the_cli_metrics(trial, tmp_path):
+    r = jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        t=trial["t"])
+    e = jointkin.evaluate(r["t"], r["q_S1S2"], str(REF))
+    angles = tmp_path / "a.csv"
+    jointkin.write_angles_csv(str(angles), r)
+    c = json.loads(cli("evaluate", str(angles), "--ref", str(REF)))
+    assert e["error_angle_deg"]["rms"] == pytest.approx(c["error_angle_deg"]["rms"], abs=1e-8)
+    assert e["error_angle_deg"]["rms"] < 1.0
+
+
+def test_bad_input_raises_with_the_sample(trial):
+    acc1 = trial["acc1"].copy()
+    acc1[41, 2] = np.nan
+    with pytest.raises(jointkin.InputError, match=r"<arrays>:42: column 'acc1_z': non-finite"):
+        jointkin.smooth(acc1, trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0)
+    assert issubclass(jointkin.InputError, ValueError)
+    with pytest.raises(ValueError, match="shape"):
+        jointkin.filter(trial["acc1"][:, :2], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0)
+    with pytest.raises(ValueError, match="rows"):
+        jointkin.filter(trial["acc1"][:-1], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0)
+    with pytest.raises(TypeError, match="unknown option 'maxiter'"):
+        jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        maxiter=3)
+    with pytest.raises(ValueError, match="both r1 and r2"):
+        jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        r1=[0, 0, 0.1])
+    with pytest.raises(jointkin.InputError, match="gyr_unit"):
+        jointkin.read_trial(str(TRIAL), gyr_unit="rpm")
+    with pytest.raises(jointkin.InputError, match="cannot open"):
+        jointkin.read_trial(str(TRIAL) + ".missing")
+
+
+def test_not_enough_motion_is_an_estimation_error():
+    n = 2000
+    still = np.tile([0.0, 0.0, 9.81], (n, 1))
+    zero = np.zeros((n, 3))
+    with pytest.raises(jointkin.EstimationError):
+        jointkin.smooth(still, zero, still, zero, 100.0)
+    assert issubclass(jointkin.EstimationError, RuntimeError)
