@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "jointkin/error.hpp"
-#include "jointkin/estimation/clock_offset.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/imu_csv.hpp"
 #include "jointkin/io/json_file.hpp"

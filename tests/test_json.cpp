@@ -68,7 +68,7 @@ TEST(Json, StrictNumbersAndStrings) {
   EXPECT_EQ(json::parse("\"a\\u00e9\\ud83d\\ude00\\/\"").get<std::string>(),
             "a\xc3\xa9\xf0\x9f\x98\x80/");
   for (const char* bad : {"nan", "NaN", "+1", "0x10", "01", "1.", "[1,]", "{\"a\":1,}",
-                          "// c\n1", "\"\\u00zz\"", "\"\\u12\"", "\"\\ud83d\"", "\"\\udc00\"",
+                          "// c\n1", "2E444", "[-1e999]", "\"\\u00zz\"", "\"\\u12\"", "\"\\ud83d\"", "\"\\udc00\"",
                           "\"\\ud83d\\u0041\"", "\"\\q\"", "\"a\tb\"", "", "1 2"}) {
     EXPECT_THROW(json::parse(bad), InputError) << bad;
   }

@@ -15,7 +15,7 @@ TEST(LibraryMessages, NoStringLiteralNamesACommandLineFlag) {
   // A string literal holding "--word" (comments are not string literals).
   const std::regex flag(R"re("[^"\n]*--[a-z][a-z0-9-]+)re");
   int files = 0;
-  for (const auto& e : fs::recursive_directory_iterator(test::sourcePath("src"))) {
+  for (const auto& e : fs::recursive_directory_iterator(test::sourcePath("src/jointkin"))) {
     const auto ext = e.path().extension();
     if (ext != ".cpp" && ext != ".hpp") continue;
     ++files;

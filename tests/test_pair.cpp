@@ -2,7 +2,7 @@
 // offset, dropouts, different rates, split at gaps, the CLI.
 #include "jointkin/error.hpp"
 #include "jointkin/io/angles_csv.hpp"
-#include "jointkin/io/imu_csv.hpp"
+#include "jointkin/pairing/pair.hpp"
 #include "jointkin/io/json_file.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "test_util.hpp"

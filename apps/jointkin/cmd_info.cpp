@@ -1,6 +1,7 @@
 // jointkin info TRIAL.csv: validate a trial and print its JSON summary.
 #include "common.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/io/trial_summary.hpp"
 
 namespace jointkin::cli {
 

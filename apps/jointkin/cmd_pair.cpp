@@ -7,6 +7,7 @@
 #include "common.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/io/trial_writer.hpp"
 
 namespace jointkin::cli {
 

@@ -5,6 +5,7 @@
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/simulate/motion.hpp"
 #include "jointkin/simulate/simulator.hpp"
+#include "jointkin/io/trial_writer.hpp"
 
 namespace jointkin::cli {
 

@@ -13,7 +13,7 @@
 #include <map>
 
 #include "jointkin/error.hpp"
-#include "jointkin/estimation/clock_offset.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
 #include "jointkin/io/text_file.hpp"
 
 namespace jointkin::cli {

@@ -10,7 +10,7 @@
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/angles_csv.hpp"
-#include "jointkin/io/imu_csv.hpp"
+#include "jointkin/pairing/pair.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/trial_check.hpp"
 

@@ -23,6 +23,8 @@
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/json_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
+#include "jointkin/io/trial_stream.hpp"
+#include "jointkin/io/trial_writer.hpp"
 #include "jointkin/math/euler.hpp"
 
 namespace jointkin {

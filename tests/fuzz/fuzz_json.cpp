@@ -11,7 +11,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   fuzz::expectOnlyJointkinErrors([&] {
     const Json v = json::parse(text, "<fuzz>");
     const std::string once = json::dump(v, 1);
-    if (json::parse(once, "<dump>").dump(1) != once) std::abort();
+    if (json::dump(json::parse(once, "<dump>"), 1) != once) std::abort();
   });
   return 0;
 }

@@ -1,7 +1,6 @@
 #include "jointkin/estimation/joint_center.hpp"
 
 #include <ceres/ceres.h>
-#include "jointkin/log.hpp"
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -14,6 +13,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center_residuals.hpp"
 #include "jointkin/estimation/vector_priors.hpp"
+#include "jointkin/log.hpp"
 #include "jointkin/math/stats.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/parallel.hpp"

@@ -1,11 +1,10 @@
 #include "jointkin/estimation/pipeline.hpp"
 
-#include "jointkin/log.hpp"
-
 #include <chrono>
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/log.hpp"
 
 namespace jointkin {
 

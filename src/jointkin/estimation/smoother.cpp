@@ -1,7 +1,6 @@
 #include "jointkin/estimation/smoother.hpp"
 
 #include <ceres/ceres.h>
-#include "jointkin/log.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -12,6 +11,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/smoother_residuals.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/log.hpp"
 #include "jointkin/math/stats.hpp"
 #include "jointkin/parallel.hpp"
 

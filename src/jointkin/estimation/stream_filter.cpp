@@ -1,7 +1,5 @@
 #include "jointkin/estimation/stream_filter.hpp"
 
-#include "jointkin/log.hpp"
-
 #include <algorithm>
 #include <Eigen/Geometry>
 #include <cmath>
@@ -11,6 +9,7 @@
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/link_model.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/log.hpp"
 
 namespace jointkin {
 

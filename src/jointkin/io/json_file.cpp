@@ -24,8 +24,11 @@ void lineColumn(const std::string& text, std::size_t pos, long& line, long& col)
 // nlohmann's what(): "[json.exception.parse_error.101] parse error at line 3,
 // column 7: syntax error while parsing object separator - ..."; keep the reason.
 std::string reason(const std::string& what) {
-  const auto p = what.find(": ");
-  std::string r = p == std::string::npos ? what : what.substr(p + 2);
+  std::string r = what;
+  if (const auto b = r.find("] "); b != std::string::npos) r = r.substr(b + 2);
+  if (r.rfind("parse error", 0) == 0) {
+    if (const auto p = r.find(": "); p != std::string::npos) r = r.substr(p + 2);
+  }
   const auto q = r.find(" - ");
   if (q != std::string::npos) r = r.substr(q + 3);
   return r;
@@ -40,6 +43,10 @@ Json parse(const std::string& text, const std::string& source) {
     long line = 0, col = 0;
     lineColumn(text, e.byte > 0 ? e.byte - 1 : 0, line, col);
     throw InputError(source, line, col, "invalid JSON: " + reason(e.what()));
+  } catch (const Json::exception& e) {
+    // out_of_range 406: a number beyond double's range (found by fuzz_json);
+    // nlohmann gives no position for it.
+    throw InputError(source, 0, 0, "invalid JSON: " + reason(e.what()));
   }
 }
 

@@ -15,13 +15,12 @@
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/io/trial_stream.hpp"
 #include "jointkin/math/quaternion.hpp"
 
 namespace jointkin {
 
 namespace {
-
-constexpr int kNumColumns = 13;
 
 /// Comment lines as nextContentLine has them: blank, or '#' after spaces and tabs
 /// (fast-cpp-csv-parser's own policy takes '#' in the first column only).
@@ -32,7 +31,7 @@ struct IndentedHashComment {
   }
 };
 
-using TrialReader = io::CSVReader<kNumColumns, io::trim_chars<' ', '\t'>, io::no_quote_escape<','>,
+using TrialReader = io::CSVReader<kTrialColumns, io::trim_chars<' ', '\t'>, io::no_quote_escape<','>,
                                   io::throw_on_overflow, IndentedHashComment>;
 
 /// The header as the file has it: the first line that is not a comment or blank.
@@ -57,53 +56,6 @@ const std::vector<std::string>& trialColumns() {
                                                 "gyr1_y", "gyr1_z", "acc2_x", "acc2_y", "acc2_z",
                                                 "gyr2_x", "gyr2_y", "gyr2_z"};
   return cols;
-}
-
-namespace {
-
-/// CSV rows: t + offset, then the columns of each matrix in turn.
-std::string formatRows(const ImuTrial& tr, const std::string& header, double time_offset,
-                       std::initializer_list<const Eigen::Matrix3Xd*> blocks) {
-  std::string csv;
-  csv.reserve(tr.size() * (16 + 45 * blocks.size()) + header.size());
-  csv = header;
-  for (std::size_t k = 0; k < tr.size(); ++k) {
-    const auto c = static_cast<Eigen::Index>(k);
-    appendNumber(csv, tr.t[k] + time_offset, 12);
-    for (const Eigen::Matrix3Xd* m : blocks) {
-      for (int a = 0; a < 3; ++a) {
-        csv += ',';
-        appendNumber(csv, (*m)(a, c), 10);
-      }
-    }
-    csv += '\n';
-  }
-  return csv;
-}
-
-}  // namespace
-
-std::string formatTrialCsv(const ImuTrial& tr) {
-  return formatRows(
-      tr, "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n",
-      0.0, {&tr.acc1, &tr.gyr1, &tr.acc2, &tr.gyr2});
-}
-
-std::string formatImuCsv(const ImuTrial& tr, int sensor, double time_offset_s) {
-  return formatRows(tr, "t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n", time_offset_s,
-                    {sensor == 1 ? &tr.acc1 : &tr.acc2, sensor == 1 ? &tr.gyr1 : &tr.gyr2});
-}
-
-AccUnit parseAccUnit(const std::string& s) {
-  if (s == "m/s2" || s == "m/s^2" || s == "mps2") return AccUnit::MetersPerSecond2;
-  if (s == "g") return AccUnit::G;
-  throw InputError::badSetting(Setting::AccUnit, "unknown accelerometer unit '" + s + "' (use m/s2 or g)");
-}
-
-GyrUnit parseGyrUnit(const std::string& s) {
-  if (s == "rad/s") return GyrUnit::RadPerSecond;
-  if (s == "deg/s" || s == "dps") return GyrUnit::DegPerSecond;
-  throw InputError::badSetting(Setting::GyrUnit, "unknown gyroscope unit '" + s + "' (use rad/s or deg/s)");
 }
 
 namespace {
@@ -139,8 +91,8 @@ std::string headerHint(const std::vector<std::string>& names) {
 std::vector<long> mapTrialHeader(const std::vector<std::string>& names, const std::string& path,
                                  long line) {
   const auto& cols = trialColumns();
-  std::vector<long> file_col(kNumColumns, 0);
-  for (int k = 0; k < kNumColumns; ++k) {
+  std::vector<long> file_col(kTrialColumns, 0);
+  for (int k = 0; k < kTrialColumns; ++k) {
     const auto it = std::find(names.begin(), names.end(), cols[k]);
     if (it == names.end()) {
       // A header that is all numbers is data without a header.
@@ -180,62 +132,6 @@ void checkRowWidth(std::size_t have, std::size_t want, const std::string& path, 
 double parseTrialCell(const char* b, const char* e, int k, const std::string& path, long line,
                       long column) {
   return parseFiniteCell(b, e, trialColumns()[static_cast<std::size_t>(k)], path, line, column);
-}
-
-TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
-                                     const TrialReadOptions& options)
-    : in_(in), name_(std::move(name)) {
-  acc_scale_ = unitScale(options.acc_unit);
-  gyr_scale_ = unitScale(options.gyr_unit);
-  names_ = readHeaderFields(in_, line_, name_);
-  if (names_.empty()) throw InputError(name_, 0, 0, "empty input: no header");
-  file_col_ = mapTrialHeader(names_, name_, line_);
-}
-
-bool TrialStreamReader::next(TrialRow& row) {
-  std::string text;
-  std::vector<std::string_view> f;
-  while (nextContentLine(in_, text, line_, name_)) {
-    splitFieldViews(text, ',', f);
-    checkRowWidth(f.size(), names_.size(), name_, line_);
-    double v[kNumColumns];
-    for (int k = 0; k < kNumColumns; ++k) {
-      const std::string_view cell =
-          f[static_cast<std::size_t>(file_col_[static_cast<std::size_t>(k)] - 1)];
-      const long col = file_col_[static_cast<std::size_t>(k)];
-      v[k] = parseTrialCell(cell.data(), cell.data() + cell.size(), k, name_, line_, col);
-      if (k > 0) {
-        const bool gyro = (k - 1) % 6 >= 3;
-        v[k] = sensorValue(v[k], gyro ? gyr_scale_ : acc_scale_, gyro,
-                           trialColumns()[static_cast<std::size_t>(k)], name_, line_, col);
-      }
-    }
-    row.t = v[0];
-    row.acc1 = Vec3(v[1], v[2], v[3]);
-    row.gyr1 = Vec3(v[4], v[5], v[6]);
-    row.acc2 = Vec3(v[7], v[8], v[9]);
-    row.gyr2 = Vec3(v[10], v[11], v[12]);
-    row.line = line_;
-    return true;
-  }
-  return false;
-}
-
-ImuTrial trialFromRows(const std::vector<TrialRow>& rows, const std::string& source,
-                       double rate_hz) {
-  ImuTrial tr;
-  tr.source = source;
-  tr.resize(rows.size());
-  tr.rate_hz = rate_hz;
-  for (std::size_t k = 0; k < rows.size(); ++k) {
-    const auto c = static_cast<Eigen::Index>(k);
-    tr.t[k] = rows[k].t;
-    tr.acc1.col(c) = rows[k].acc1;
-    tr.gyr1.col(c) = rows[k].gyr1;
-    tr.acc2.col(c) = rows[k].acc2;
-    tr.gyr2.col(c) = rows[k].gyr2;
-  }
-  return tr;
 }
 
 namespace {
@@ -322,11 +218,11 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
     reader.read_header(io::ignore_extra_column, "t", "acc1_x", "acc1_y", "acc1_z", "gyr1_x",
                        "gyr1_y", "gyr1_z", "acc2_x", "acc2_y", "acc2_z", "gyr2_x", "gyr2_y",
                        "gyr2_z");
-    char* cell[kNumColumns];
+    char* cell[kTrialColumns];
     while (reader.read_row(cell[0], cell[1], cell[2], cell[3], cell[4], cell[5], cell[6], cell[7],
                            cell[8], cell[9], cell[10], cell[11], cell[12])) {
       const long line = static_cast<long>(reader.get_file_line());
-      for (int k = 0; k < kNumColumns; ++k) {
+      for (int k = 0; k < kTrialColumns; ++k) {
         const char* b = cell[k];
         const double v = parseTrialCell(b, b + std::strlen(b), k, path, line, file_col[k]);
         const bool gyro = (k - 1) % 6 >= 3;

@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "jointkin/math/quaternion.hpp"
+
 namespace jointkin {
 
 /// Two IMUs sampled together at a uniform rate. Sensor 1 is on the proximal
@@ -44,5 +46,23 @@ struct ImuTrial {
     gyr2.resize(3, static_cast<Eigen::Index>(n));
   }
 };
+
+/// What a reader noticed without failing (e.g. the number of samples
+/// filled in by resampling).
+struct TrialReadInfo {
+  std::size_t resampled_gaps = 0;  ///< time steps outside tolerance that were resampled
+  std::size_t comment_lines = 0;
+};
+
+/// One row of a trial, in SI units.
+struct TrialRow {
+  double t = 0.0;
+  Vec3 acc1, gyr1, acc2, gyr2;
+  long line = 0;  ///< line in the input
+};
+
+/// The rows as a trial (rate_hz as given; 0 = not known yet).
+ImuTrial trialFromRows(const std::vector<TrialRow>& rows, const std::string& source,
+                       double rate_hz = 0.0);
 
 }  // namespace jointkin

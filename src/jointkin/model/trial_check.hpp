@@ -1,13 +1,12 @@
-// jointkin: the checks every estimation runs on a trial before it starts,
-// and the summary `jointkin info` prints.
+// jointkin: the checks every estimation runs on a trial before it starts
+// (`jointkin info` prints them: io/trial_summary.hpp).
 #pragma once
 
 #include <optional>
 #include <string>
 #include <vector>
 
-#include "jointkin/io/json_file.hpp"
-#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/model/imu_trial.hpp"
 #include "jointkin/model/preprocess.hpp"
 
 namespace jointkin {
@@ -28,8 +27,5 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds = 0.0,
 /// at least twice, far from the signal's median), isolated one-sample spikes,
 /// and a sampling rate below 20 Hz.
 std::vector<std::string> sensorWarnings(const ImuTrial& trial);
-
-/// The JSON summary of `jointkin info`.
-Json trialSummaryJson(const ImuTrial& trial, const TrialCheck& check);
 
 }  // namespace jointkin

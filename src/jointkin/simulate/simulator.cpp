@@ -7,6 +7,7 @@
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/simulate/motion.hpp"
+#include "jointkin/io/trial_writer.hpp"
 
 namespace jointkin::sim {
 

@@ -16,7 +16,7 @@
 // simulated gait, robot and arbitrary motion.)
 #pragma once
 
-#include "jointkin/io/imu_csv.hpp"
+#include "jointkin/pairing/pair.hpp"
 
 namespace jointkin {
 

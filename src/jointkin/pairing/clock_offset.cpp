@@ -1,6 +1,4 @@
-#include "jointkin/estimation/clock_offset.hpp"
-
-#include "jointkin/log.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -9,6 +7,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/log.hpp"
 #include "jointkin/parallel.hpp"
 
 namespace jointkin {

@@ -1,0 +1,45 @@
+#include "jointkin/io/trial_writer.hpp"
+
+#include <initializer_list>
+
+#include "jointkin/io/output_file.hpp"
+#include "jointkin/io/trial_csv.hpp"
+
+namespace jointkin {
+
+namespace {
+
+/// CSV rows: t + offset, then the columns of each matrix in turn.
+std::string formatRows(const ImuTrial& tr, const std::string& header, double time_offset,
+                       std::initializer_list<const Eigen::Matrix3Xd*> blocks) {
+  std::string csv;
+  csv.reserve(tr.size() * (16 + 45 * blocks.size()) + header.size());
+  csv = header;
+  for (std::size_t k = 0; k < tr.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    appendNumber(csv, tr.t[k] + time_offset, 12);
+    for (const Eigen::Matrix3Xd* m : blocks) {
+      for (int a = 0; a < 3; ++a) {
+        csv += ',';
+        appendNumber(csv, (*m)(a, c), 10);
+      }
+    }
+    csv += '\n';
+  }
+  return csv;
+}
+
+}  // namespace
+
+std::string formatTrialCsv(const ImuTrial& tr) {
+  return formatRows(
+      tr, "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n",
+      0.0, {&tr.acc1, &tr.gyr1, &tr.acc2, &tr.gyr2});
+}
+
+std::string formatImuCsv(const ImuTrial& tr, int sensor, double time_offset_s) {
+  return formatRows(tr, "t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n", time_offset_s,
+                    {sensor == 1 ? &tr.acc1 : &tr.acc2, sensor == 1 ? &tr.gyr1 : &tr.gyr2});
+}
+
+}  // namespace jointkin
