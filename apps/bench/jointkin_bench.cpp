@@ -5,13 +5,16 @@
 #include <malloc.h>
 #include <spdlog/spdlog.h>
 
+#include <charconv>
 #include <filesystem>
+#include <random>
 
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/estimation/smoother.hpp"
+#include "jointkin/io/output_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
 #include "jointkin/model/trial_check.hpp"
@@ -57,6 +60,49 @@ void BM_ReadTrialCsv(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
 }
 BENCHMARK(BM_ReadTrialCsv)->Unit(benchmark::kMillisecond);
+
+/// The numbers of an angles CSV (quaternion components, angles in degrees,
+/// times): jointkin's formatter against std::to_chars, both 10 significant
+/// digits (what writeAnglesCsv prints).
+std::vector<double> csvNumbers() {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> q(-1.0, 1.0), deg(-180.0, 180.0), t(0.0, 3600.0);
+  std::vector<double> v;
+  for (int i = 0; i < 100000; ++i) v.insert(v.end(), {q(rng), deg(rng), t(rng)});
+  return v;
+}
+
+void BM_FormatNumber(benchmark::State& state) {
+  const std::vector<double> v = csvNumbers();
+  std::string out;
+  for (auto _ : state) {
+    out.clear();
+    for (double x : v) {
+      appendNumber(out, x, 10);
+      out += ',';
+    }
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(v.size()));
+}
+BENCHMARK(BM_FormatNumber)->Unit(benchmark::kMillisecond);
+
+void BM_FormatNumberToChars(benchmark::State& state) {
+  const std::vector<double> v = csvNumbers();
+  std::string out;
+  char buf[40];
+  for (auto _ : state) {
+    out.clear();
+    for (double x : v) {
+      const auto r = std::to_chars(buf, buf + sizeof buf, x, std::chars_format::general, 10);
+      out.append(buf, r.ptr);
+      out += ',';
+    }
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(v.size()));
+}
+BENCHMARK(BM_FormatNumberToChars)->Unit(benchmark::kMillisecond);
 
 void BM_JointCenter(benchmark::State& state) {
   const auto& f = fixture();

@@ -141,8 +141,12 @@ void appendNumber(std::string& out, double v, int digits) {
   }
   // Fast path: |v| in [1e-3, 1e6) printed with `digits` significant digits
   // by integer arithmetic (the common case for angles, quaternions, times
-  // and IMU samples); the same text as to_chars' general format would give
-  // up to trailing zeros, which are dropped. Everything else: to_chars.
+  // and IMU samples); everything else: to_chars. Not byte-identical to
+  // to_chars' general format: a * 10^k is rounded in binary, so a value
+  // within an ulp of a decimal tie may round the other way in the last digit
+  // (measured: 2 of 4 million angles-CSV numbers differ, by one unit in the
+  // 10th digit). Worth it: BM_FormatNumber 33 M numbers/s against
+  // BM_FormatNumberToChars 16 M/s (docs/performance.md).
   const double a = std::abs(v);
   if (a >= 1e-3 && a < 1e6 && digits >= 1 && digits <= 15) {
     static constexpr double kPow10[] = {1e0, 1e1, 1e2,  1e3,  1e4,  1e5,  1e6,  1e7,

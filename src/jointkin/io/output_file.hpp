@@ -21,8 +21,9 @@ void writeFileAtomically(const std::string& path, const std::string& text);
 /// signal. For programs (the CLI); a library user may have handlers of its own.
 void removeTempFilesOnSignals();
 
-/// Appends v formatted with `digits` significant digits (shortest general
-/// form, locale independent) to out.
+/// Appends v formatted with `digits` significant digits (general form,
+/// trailing zeros dropped, locale independent) to out. The last digit may
+/// differ by one from std::to_chars near decimal ties (output_file.cpp).
 void appendNumber(std::string& out, double v, int digits = 10);
 
 }  // namespace jointkin
