@@ -126,86 +126,107 @@ double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,
   return 1.4826 * median(std::move(comps));
 }
 
-SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                           const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
-                           const SmootherOptions& opt) {
-  const auto t0 = std::chrono::steady_clock::now();
-  const std::size_t n = in.size();
-  SmootherResult res;
-  res.link_sigma = opt.link_sigma > 0.0 ? opt.link_sigma : robustLinkSigma(in, q1_0, q2_0);
-  // A floor keeps a noise-free (simulated) trial well conditioned.
-  res.link_sigma = std::max(res.link_sigma, 1e-3);
-  res.gyr_sigma1 = std::max(gyr_noise1, 1e-5);
-  res.gyr_sigma2 = std::max(gyr_noise2, 1e-5);
-  logger().info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s", n,
-               res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
+namespace {
 
-  // All quaternions in one array: sample t holds q_GS1 at 8t, q_GS2 at 8t+4.
-  std::vector<double> x(8 * n);
-  for (std::size_t k = 0; k < n; ++k) {
-    quatToWxyz(q1_0[k].normalized(), &x[8 * k]);
-    quatToWxyz(q2_0[k].normalized(), &x[8 * k + 4]);
-  }
-  auto q1p = [&](std::size_t k) { return &x[8 * k]; };
-  auto q2p = [&](std::size_t k) { return &x[8 * k + 4]; };
-
-  // Cost functions live in deques (stable addresses, few allocations) that
-  // the problem does not own.
+/// Opt.-algorithm 2 as one Ceres problem, and everything it points into:
+/// the quaternions (sample t: q_GS1 at 8t, q_GS2 at 8t + 4), the gyro-bias
+/// segments, the calibration block and the cost functions (in deques: stable
+/// addresses, few allocations; the problem does not own them).
+struct SmootherProblem {
+  const LinkInputs& in;
+  const SmootherOptions& opt;
+  std::size_t n;
+  std::vector<double> x;
+  // Gyro-bias corrections: segment j covers samples [j L, (j+1) L);
+  // segment j: sensor 1 at 6j, sensor 2 at 6j+3.
+  bool with_bias;
+  std::size_t seg_len, n_seg;
+  std::vector<double> bias;
+  // The calibration block c = [r1; r2; b1; b2] (unless all of it is held).
+  bool calibrate;
+  Eigen::Matrix<double, 12, 1> calib;
+  std::optional<ceres::SubsetManifold> held;
+  std::optional<CalibrationPriorCost> calib_prior;
   std::deque<LinkCost> links;
   std::deque<CalibratedLinkCost> calib_links;
   std::deque<DynamicsCost> dyn;
   std::deque<RandomWalkStep> bias_steps;
   std::deque<ZeroMeanPrior> bias_priors;
-  // Gyro-bias corrections: segment j covers samples [j L, (j+1) L).
-  const bool with_bias = opt.bias_segment_s > 0.0;
-  const std::size_t seg_len =
-      with_bias ? std::max<std::size_t>(1, static_cast<std::size_t>(opt.bias_segment_s / in.dt))
-                : n;
-  const std::size_t n_seg = with_bias ? (n + seg_len - 1) / seg_len : 1;
-  std::vector<double> bias(6 * n_seg, 0.0);  // segment j: sensor 1 at 6j, sensor 2 at 6j+3
-  auto bp = [&](int sensor, std::size_t k) { return &bias[6 * (k / seg_len) + 3 * sensor]; };
-  const double s_link = 1.0 / res.link_sigma;
-  const double s_w1 = 1.0 / (res.gyr_sigma1 * in.dt), s_w2 = 1.0 / (res.gyr_sigma2 * in.dt);
-  OrientationPriorCost prior(q1_0.front().normalized(), 1.0 / opt.init_sigma);
+  OrientationPriorCost prior;
   ceres::QuaternionManifold manifold;
-  const auto loss = makeLoss(opt.loss, opt.loss_scale);
+  std::unique_ptr<ceres::LossFunction> loss;
+  ceres::Problem problem;
 
-  ceres::Problem::Options po;
-  po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  po.disable_all_safety_checks = true;
-  ceres::Problem problem(po);
-  for (std::size_t k = 0; k < n; ++k) {
-    problem.AddParameterBlock(q1p(k), 4, &manifold);
-    problem.AddParameterBlock(q2p(k), 4, &manifold);
+  static ceres::Problem::Options problemOptions() {
+    ceres::Problem::Options po;
+    po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    po.disable_all_safety_checks = true;
+    return po;
   }
-  for (std::size_t j = 0; j < n_seg; ++j) {
-    problem.AddParameterBlock(&bias[6 * j], 3);
-    problem.AddParameterBlock(&bias[6 * j + 3], 3);
-  }
-  if (with_bias) {
-    bias_priors.emplace_back(opt.bias_prior_sigma);
-    problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[0]);
-    problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[3]);
-    bias_steps.emplace_back(opt.bias_random_walk * std::sqrt(static_cast<double>(seg_len) * in.dt));
-    for (std::size_t j = 1; j < n_seg; ++j) {
-      problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1)], &bias[6 * j]);
-      problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1) + 3],
-                               &bias[6 * j + 3]);
+
+  SmootherProblem(const LinkInputs& inputs, const std::vector<Quat>& q1_0,
+                  const std::vector<Quat>& q2_0, const SmootherOptions& options)
+      : in(inputs),
+        opt(options),
+        n(inputs.size()),
+        x(8 * n),
+        with_bias(options.bias_segment_s > 0.0),
+        seg_len(with_bias ? std::max<std::size_t>(
+                                1, static_cast<std::size_t>(options.bias_segment_s / inputs.dt))
+                          : n),
+        n_seg(with_bias ? (n + seg_len - 1) / seg_len : 1),
+        bias(6 * n_seg, 0.0),
+        calibrate(options.calibrate && !(options.fix_r && options.fix_bias) && !inputs.K1.empty()),
+        calib(inputs.calibration.stacked()),
+        prior(q1_0.front().normalized(), 1.0 / options.init_sigma),
+        loss(makeLoss(options.loss, options.loss_scale)),
+        problem(problemOptions()) {
+    for (std::size_t k = 0; k < n; ++k) {
+      quatToWxyz(q1_0[k].normalized(), &x[8 * k]);
+      quatToWxyz(q2_0[k].normalized(), &x[8 * k + 4]);
     }
-  } else {
-    problem.SetParameterBlockConstant(&bias[0]);
-    problem.SetParameterBlockConstant(&bias[3]);
   }
-  problem.AddResidualBlock(&prior, nullptr, q1p(0));
 
-  // The calibration block c = [r1; r2; b1; b2] (unless all of it is held).
-  const bool calibrate = opt.calibrate && !(opt.fix_r && opt.fix_bias) && !in.K1.empty();
-  Eigen::Matrix<double, 12, 1> calib = in.calibration.stacked();
-  std::optional<ceres::SubsetManifold> held;
-  std::optional<CalibrationPriorCost> calib_prior;
-  if (calibrate) {
+  double* q1p(std::size_t k) { return &x[8 * k]; }
+  double* q2p(std::size_t k) { return &x[8 * k + 4]; }
+  double* bp(int sensor, std::size_t k) { return &bias[6 * (k / seg_len) + 3 * sensor]; }
+
+  /// The orientations on their manifold and the gyro-bias segments: a
+  /// zero-mean prior on the first, a random walk between neighbours (or held
+  /// at zero without segments).
+  void addStateBlocks() {
+    for (std::size_t k = 0; k < n; ++k) {
+      problem.AddParameterBlock(q1p(k), 4, &manifold);
+      problem.AddParameterBlock(q2p(k), 4, &manifold);
+    }
+    for (std::size_t j = 0; j < n_seg; ++j) {
+      problem.AddParameterBlock(&bias[6 * j], 3);
+      problem.AddParameterBlock(&bias[6 * j + 3], 3);
+    }
+    if (with_bias) {
+      bias_priors.emplace_back(opt.bias_prior_sigma);
+      problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[0]);
+      problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[3]);
+      bias_steps.emplace_back(opt.bias_random_walk *
+                              std::sqrt(static_cast<double>(seg_len) * in.dt));
+      for (std::size_t j = 1; j < n_seg; ++j) {
+        problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1)], &bias[6 * j]);
+        problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1) + 3],
+                                 &bias[6 * j + 3]);
+      }
+    } else {
+      problem.SetParameterBlockConstant(&bias[0]);
+      problem.SetParameterBlockConstant(&bias[3]);
+    }
+    problem.AddResidualBlock(&prior, nullptr, q1p(0));
+  }
+
+  /// The calibration block with its prior: zero-mean r (weak) and biases; a
+  /// hinge's unobservable direction of (r1, r2) held at its start value.
+  void addCalibrationBlock() {
+    if (!calibrate) return;
     if (opt.fix_r || opt.fix_bias) {
       std::vector<int> constant;
       for (int i = 0; i < 6; ++i) constant.push_back(opt.fix_r ? i : i + 6);
@@ -214,8 +235,6 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     } else {
       problem.AddParameterBlock(calib.data(), 12);
     }
-    // Prior information: zero-mean r (weak) and biases; a hinge's
-    // unobservable direction of (r1, r2) held at its start value.
     Eigen::Matrix<double, 12, 12> info = Eigen::Matrix<double, 12, 12>::Zero();
     info.diagonal().head<6>().setConstant(1.0 / (opt.r_prior_sigma * opt.r_prior_sigma));
     info.diagonal().tail<6>().setConstant(1.0 /
@@ -231,63 +250,128 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     calib_prior.emplace(c0, L);
     problem.AddResidualBlock(&*calib_prior, nullptr, calib.data());
   }
-  for (std::size_t k = 0; k < n; ++k) {
-    const auto c = static_cast<Eigen::Index>(k);
-    if (calibrate) {
-      calib_links.emplace_back(in.y1.col(c), in.K1[k], in.y2.col(c), in.K2[k], s_link);
-      problem.AddResidualBlock(&calib_links.back(), loss.get(), q1p(k), q2p(k), calib.data());
-    } else {
-      links.emplace_back(in.a1.col(c), in.a2.col(c), s_link);
-      problem.AddResidualBlock(&links.back(), loss.get(), q1p(k), q2p(k));
-    }
-    if (k > 0) {
-      dyn.emplace_back(in.phi1[k], in.dt, s_w1);
-      problem.AddResidualBlock(&dyn.back(), nullptr, q1p(k - 1), q1p(k), bp(0, k));
-      dyn.emplace_back(in.phi2[k], in.dt, s_w2);
-      problem.AddResidualBlock(&dyn.back(), nullptr, q2p(k - 1), q2p(k), bp(1, k));
-    }
-  }
 
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  so.sparse_linear_algebra_library_type = opt.sparse_library == "eigen"      ? ceres::EIGEN_SPARSE
-                                          : opt.sparse_library == "cxsparse" ? ceres::CX_SPARSE
-                                                                             : ceres::SUITE_SPARSE;
-  if (opt.banded_ordering) {
-    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+  /// Per sample: the link (paper eq. 4-5; robust loss) and the gyro dynamics
+  /// of both sensors between neighbours.
+  void addSampleResiduals(double link_sigma, double gyr_sigma1, double gyr_sigma2) {
+    const double s_link = 1.0 / link_sigma;
+    const double s_w1 = 1.0 / (gyr_sigma1 * in.dt), s_w2 = 1.0 / (gyr_sigma2 * in.dt);
     for (std::size_t k = 0; k < n; ++k) {
-      ordering->AddElementToGroup(q1p(k), static_cast<int>(k));
-      ordering->AddElementToGroup(q2p(k), static_cast<int>(k));
+      const auto c = static_cast<Eigen::Index>(k);
+      if (calibrate) {
+        calib_links.emplace_back(in.y1.col(c), in.K1[k], in.y2.col(c), in.K2[k], s_link);
+        problem.AddResidualBlock(&calib_links.back(), loss.get(), q1p(k), q2p(k), calib.data());
+      } else {
+        links.emplace_back(in.a1.col(c), in.a2.col(c), s_link);
+        problem.AddResidualBlock(&links.back(), loss.get(), q1p(k), q2p(k));
+      }
+      if (k > 0) {
+        dyn.emplace_back(in.phi1[k], in.dt, s_w1);
+        problem.AddResidualBlock(&dyn.back(), nullptr, q1p(k - 1), q1p(k), bp(0, k));
+        dyn.emplace_back(in.phi2[k], in.dt, s_w2);
+        problem.AddResidualBlock(&dyn.back(), nullptr, q2p(k - 1), q2p(k), bp(1, k));
+      }
     }
-    // A segment's bias blocks right after the segment's last sample.
-    for (std::size_t j = 0; j < n_seg; ++j) {
-      const int g = static_cast<int>(std::min(n - 1, (j + 1) * seg_len - 1));
-      ordering->AddElementToGroup(&bias[6 * j], g);
-      ordering->AddElementToGroup(&bias[6 * j + 3], g);
-    }
-    // The calibration touches every sample: last, so the factor stays banded
-    // with one dense border.
-    if (calibrate) ordering->AddElementToGroup(calib.data(), static_cast<int>(n));
-    so.linear_solver_ordering = ordering;
   }
-  so.num_threads =
-      opt.threads > 0 ? opt.threads : std::max(1u, std::thread::hardware_concurrency());
-  so.max_num_iterations = opt.max_iterations;
-  // Start as Gauss-Newton (the paper's Opt.-algorithm 2): from the filter's
-  // estimate the full step is good; LM's damping only returns if a step fails.
-  so.initial_trust_region_radius = opt.initial_trust_radius;
-  so.function_tolerance = opt.function_tolerance;
-  so.gradient_tolerance = 1e-12;
-  so.parameter_tolerance = 1e-10;
-  so.logging_type = ceres::SILENT;
-  so.update_state_every_iteration = true;  // the monitor reads the state
-  ProgressMonitor progress(x, calibrate ? calib.data() : nullptr, opt.min_cost_decrease,
-                           opt.max_angle_change_deg, opt.log_label);
-  so.callbacks.push_back(&progress);
-  res.time_setup_s = seconds(t0);
 
-  ceres::Solver::Summary summary;
-  ceres::Solve(so, &problem, &summary);
+  ceres::Solver::Options solverOptions() {
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+    so.sparse_linear_algebra_library_type = opt.sparse_library == "eigen" ? ceres::EIGEN_SPARSE
+                                            : opt.sparse_library == "cxsparse"
+                                                ? ceres::CX_SPARSE
+                                                : ceres::SUITE_SPARSE;
+    if (opt.banded_ordering) {
+      auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+      for (std::size_t k = 0; k < n; ++k) {
+        ordering->AddElementToGroup(q1p(k), static_cast<int>(k));
+        ordering->AddElementToGroup(q2p(k), static_cast<int>(k));
+      }
+      // A segment's bias blocks right after the segment's last sample.
+      for (std::size_t j = 0; j < n_seg; ++j) {
+        const int g = static_cast<int>(std::min(n - 1, (j + 1) * seg_len - 1));
+        ordering->AddElementToGroup(&bias[6 * j], g);
+        ordering->AddElementToGroup(&bias[6 * j + 3], g);
+      }
+      // The calibration touches every sample: last, so the factor stays
+      // banded with one dense border.
+      if (calibrate) ordering->AddElementToGroup(calib.data(), static_cast<int>(n));
+      so.linear_solver_ordering = ordering;
+    }
+    so.num_threads =
+        opt.threads > 0 ? opt.threads : std::max(1u, std::thread::hardware_concurrency());
+    so.max_num_iterations = opt.max_iterations;
+    // Start as Gauss-Newton (the paper's Opt.-algorithm 2): from the filter's
+    // estimate the full step is good; LM's damping only returns if a step fails.
+    so.initial_trust_region_radius = opt.initial_trust_radius;
+    so.function_tolerance = opt.function_tolerance;
+    so.gradient_tolerance = 1e-12;
+    so.parameter_tolerance = 1e-10;
+    so.logging_type = ceres::SILENT;
+    so.update_state_every_iteration = true;  // the monitor reads the state
+    return so;
+  }
+
+  /// Gauss-Newton covariance of the calibration block at the solution
+  /// (robustified, whitened Jacobian; the held coordinates of a
+  /// SubsetManifold get zero rows). Empty when Ceres cannot compute it.
+  Eigen::MatrixXd calibrationCovariance(int threads) {
+    const auto tc = std::chrono::steady_clock::now();
+    ceres::Covariance::Options co;
+    co.num_threads = threads;
+    co.algorithm_type = ceres::SPARSE_QR;
+    ceres::Covariance cov(co);
+    const std::vector<std::pair<const double*, const double*>> blocks = {
+        {calib.data(), calib.data()}};
+    Eigen::MatrixXd out;
+    if (cov.Compute(blocks, &problem)) {
+      Eigen::Matrix<double, 12, 12, Eigen::RowMajor> C;
+      cov.GetCovarianceBlock(calib.data(), calib.data(), C.data());
+      out = C;
+    } else {
+      logger().warn("smoother{}: the calibration's covariance could not be computed",
+                    opt.log_label);
+    }
+    logger().info("smoother{}: calibration covariance in {:.3f} s", opt.log_label, seconds(tc));
+    return out;
+  }
+
+  /// The solution into `res`: orientations, bias corrections, calibration,
+  /// and the count of link residuals beyond the loss scale.
+  void extract(SmootherResult& res) {
+    res.calibration = in.calibration;
+    if (calibrate) {
+      res.calibration = LinkCalibration::fromStacked(calib.data());
+      res.calibrated = true;
+    }
+    if (with_bias) {
+      for (std::size_t j = 0; j < n_seg; ++j) {
+        res.bias_correction1.emplace_back(bias[6 * j], bias[6 * j + 1], bias[6 * j + 2]);
+        res.bias_correction2.emplace_back(bias[6 * j + 3], bias[6 * j + 4], bias[6 * j + 5]);
+      }
+    }
+    res.q_GS1.resize(n);
+    res.q_GS2.resize(n);
+    const double thr = opt.loss_scale * res.link_sigma;
+    const LinkCalibration& cal = res.calibration;
+    for (std::size_t k = 0; k < n; ++k) {
+      res.q_GS1[k] = quatFromWxyz(q1p(k)).normalized();
+      res.q_GS2[k] = quatFromWxyz(q2p(k)).normalized();
+      const auto c = static_cast<Eigen::Index>(k);
+      const Vec3 a1 = calibrate ? Vec3(in.y1.col(c) - cal.b1 + in.K1[k] * cal.r1) : in.a1.col(c);
+      const Vec3 a2 = calibrate ? Vec3(in.y2.col(c) - cal.b2 + in.K2[k] * cal.r2) : in.a2.col(c);
+      const Vec3 e = res.q_GS1[k] * a1 - res.q_GS2[k] * a2;
+      if (e.norm() > thr) ++res.outliers;
+    }
+  }
+};
+
+/// The solver's summary into `res`, and the decision "converged": Ceres
+/// converged, the monitor stopped on the angle change, or the iteration
+/// limit came while the last iteration moved no angle by what matters.
+/// Throws EstimationError otherwise.
+void judgeSolve(const ceres::Solver::Summary& summary, const ProgressMonitor& progress,
+                const SmootherOptions& opt, SmootherResult& res) {
   res.time_solve_s = summary.total_time_in_seconds;
   res.time_linear_solver_s = summary.linear_solver_time_in_seconds;
   res.time_jacobian_s = summary.jacobian_evaluation_time_in_seconds;
@@ -311,63 +395,50 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
     res.converged = true;
   }
   logger().debug("{}", summary.BriefReport());
-  logger().info("smoother{}: {} after {} iterations, cost {:.6e} -> {:.6e}, {:.3f} s", opt.log_label,
-               res.termination, res.iterations, res.initial_cost, res.final_cost,
-               res.time_setup_s + res.time_solve_s);
+  logger().info("smoother{}: {} after {} iterations, cost {:.6e} -> {:.6e}, {:.3f} s",
+                opt.log_label, res.termination, res.iterations, res.initial_cost, res.final_cost,
+                res.time_setup_s + res.time_solve_s);
   if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
     throw EstimationError("the smoother failed: " + summary.message);
   }
   if (!res.converged) {
     throw EstimationError("the smoother did not converge in " + std::to_string(res.iterations) +
-                          " iterations (" + summary.message +
-                          "); allow more iterations (max_iterations), or check the input",
+                              " iterations (" + summary.message +
+                              "); allow more iterations (max_iterations), or check the input",
                           Setting::MaxIterations);
   }
-  res.calibration = in.calibration;
-  if (calibrate) {
-    res.calibration = LinkCalibration::fromStacked(calib.data());
-    res.calibrated = true;
-    if (opt.covariance) {
-      const auto tc = std::chrono::steady_clock::now();
-      // Gauss-Newton covariance at the solution (robustified, whitened
-      // Jacobian; the held coordinates of a SubsetManifold get zero rows).
-      ceres::Covariance::Options co;
-      co.num_threads = so.num_threads;
-      co.algorithm_type = ceres::SPARSE_QR;
-      ceres::Covariance cov(co);
-      const std::vector<std::pair<const double*, const double*>> blocks = {
-          {calib.data(), calib.data()}};
-      if (cov.Compute(blocks, &problem)) {
-        Eigen::Matrix<double, 12, 12, Eigen::RowMajor> C;
-        cov.GetCovarianceBlock(calib.data(), calib.data(), C.data());
-        res.calibration_covariance = C;
-      } else {
-        logger().warn("smoother{}: the calibration's covariance could not be computed",
-                     opt.log_label);
-      }
-      logger().info("smoother{}: calibration covariance in {:.3f} s", opt.log_label,
-                   seconds(tc));
-    }
-  }
-  if (with_bias) {
-    for (std::size_t j = 0; j < n_seg; ++j) {
-      res.bias_correction1.emplace_back(bias[6 * j], bias[6 * j + 1], bias[6 * j + 2]);
-      res.bias_correction2.emplace_back(bias[6 * j + 3], bias[6 * j + 4], bias[6 * j + 5]);
-    }
-  }
-  res.q_GS1.resize(n);
-  res.q_GS2.resize(n);
-  const double thr = opt.loss_scale * res.link_sigma;
-  const LinkCalibration& cal = res.calibration;
-  for (std::size_t k = 0; k < n; ++k) {
-    res.q_GS1[k] = quatFromWxyz(q1p(k)).normalized();
-    res.q_GS2[k] = quatFromWxyz(q2p(k)).normalized();
-    const auto c = static_cast<Eigen::Index>(k);
-    const Vec3 a1 = calibrate ? Vec3(in.y1.col(c) - cal.b1 + in.K1[k] * cal.r1) : in.a1.col(c);
-    const Vec3 a2 = calibrate ? Vec3(in.y2.col(c) - cal.b2 + in.K2[k] * cal.r2) : in.a2.col(c);
-    const Vec3 e = res.q_GS1[k] * a1 - res.q_GS2[k] * a2;
-    if (e.norm() > thr) ++res.outliers;
-  }
+}
+
+}  // namespace
+
+SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
+                           const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+                           const SmootherOptions& opt) {
+  const auto t0 = std::chrono::steady_clock::now();
+  SmootherResult res;
+  res.link_sigma = opt.link_sigma > 0.0 ? opt.link_sigma : robustLinkSigma(in, q1_0, q2_0);
+  // A floor keeps a noise-free (simulated) trial well conditioned.
+  res.link_sigma = std::max(res.link_sigma, 1e-3);
+  res.gyr_sigma1 = std::max(gyr_noise1, 1e-5);
+  res.gyr_sigma2 = std::max(gyr_noise2, 1e-5);
+  logger().info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s",
+                in.size(), res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
+
+  SmootherProblem p(in, q1_0, q2_0, opt);
+  p.addStateBlocks();
+  p.addCalibrationBlock();
+  p.addSampleResiduals(res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
+  ceres::Solver::Options so = p.solverOptions();
+  ProgressMonitor progress(p.x, p.calibrate ? p.calib.data() : nullptr, opt.min_cost_decrease,
+                           opt.max_angle_change_deg, opt.log_label);
+  so.callbacks.push_back(&progress);
+  res.time_setup_s = seconds(t0);
+
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &p.problem, &summary);
+  judgeSolve(summary, progress, opt, res);
+  if (p.calibrate && opt.covariance) res.calibration_covariance = p.calibrationCovariance(so.num_threads);
+  p.extract(res);
   return res;
 }
 
