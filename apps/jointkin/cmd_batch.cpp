@@ -8,12 +8,12 @@
 #include <atomic>
 #include <filesystem>
 #include <mutex>
+#include <thread>
 
 #include "common.hpp"
 #include "jointkin/batch/study.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
-#include "jointkin/parallel.hpp"
 
 namespace jointkin::cli {
 
@@ -42,20 +42,24 @@ std::string selfExe() {
   return ec ? std::string("jointkin") : p.string();
 }
 
-std::string lastLine(const fs::path& log) {
-  std::ifstream in(log);
-  std::string line, last;
-  while (std::getline(in, line)) {
-    if (!line.empty()) last = line;
+/// The command line that runs one trial: `exe -q METHOD ...` with its
+/// outputs, reference and plots (one Ceres thread each when trials run in
+/// parallel).
+std::vector<std::string> trialCommand(const std::string& exe, const StudyTrial& t,
+                                      const TrialOutputs& to, const StudyRunOptions& o) {
+  std::vector<std::string> argv = {exe, "-q", o.method};
+  if (t.imu2.empty()) {
+    argv.push_back(t.csv.string());
+  } else {
+    argv.insert(argv.end(), {"--imu1", t.csv.string(), "--imu2", t.imu2.string()});
   }
-  const auto p = last.find("error: ");
-  return p == std::string::npos ? last : last.substr(p + 7);
-}
-
-bool newer(const fs::path& a, const fs::path& b) {
-  std::error_code ea, eb;
-  const auto ta = fs::last_write_time(a, ea), tb = fs::last_write_time(b, eb);
-  return !ea && !eb && ta >= tb;
+  argv.insert(argv.end(), {"-o", to.angles.string(), "--report", to.report.string()});
+  if (!t.ref.empty()) {
+    argv.insert(argv.end(), {"--ref", t.ref.string()});
+    if (o.plot) argv.insert(argv.end(), {"--plot", to.plots.string()});
+  }
+  if (o.jobs > 1 && o.method == "smooth") argv.insert(argv.end(), {"--threads", "1"});
+  return argv;
 }
 
 }  // namespace
@@ -119,11 +123,15 @@ Runner addBatchCommand(CLI::App& app) {
                        paired ? "no file with '" + o->tag1 + "' in its name below this folder"
                               : std::string("no trial CSV below this folder"));
     }
-    std::vector<SummaryRow> rows(trials.size());
+    std::vector<SummaryRow> rows;
     if (o->summarize.empty()) {
       const std::string exe = selfExe();
-      const unsigned jobs = std::min<unsigned>(std::min<unsigned>(o->jobs, kMaxJobs),
-                                               static_cast<unsigned>(trials.size()));
+      StudyRunOptions ro;
+      ro.method = o->method;
+      ro.jobs = std::min<unsigned>(std::min<unsigned>(o->jobs, kMaxJobs),
+                                   static_cast<unsigned>(trials.size()));
+      ro.force = o->force;
+      ro.plot = o->plot;
       for (auto& c : g_children) c.store(0);
       for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
         struct sigaction sa {};
@@ -131,102 +139,50 @@ Runner addBatchCommand(CLI::App& app) {
         sigemptyset(&sa.sa_mask);
         ::sigaction(sig, &sa, nullptr);
       }
-      const bool tty = isatty(STDERR_FILENO);
-      std::atomic<std::size_t> done{0}, failed{0};
-      std::mutex io;
-      parallelFor(trials.size(), jobs, [&](std::size_t i) {
-        {
-          const StudyTrial& t = trials[i];
-          const TrialOutputs to = trialOutputs(t, out, o->method);
-          std::error_code ec;
-          fs::create_directories(to.report.parent_path(), ec);
-          std::string why;
-          // Up to date: outputs newer than the inputs and a readable report
-          // (an unreadable one is redone).
-          bool fresh = t.problem.empty() && !o->force && fs::exists(to.report) &&
-                       fs::exists(to.angles) && newer(to.report, t.csv) &&
-                       (t.imu2.empty() || newer(to.report, t.imu2)) &&
-                       (t.ref.empty() || newer(to.report, t.ref));
-          if (fresh) {
-            reportRow(t, o->method, to.report, &why);
-            fresh = why.empty();
-          }
-          int status = 0;
-          bool stopped = false;
-          if (!fresh) {
-            // A run that fails must not leave the outputs of an earlier one.
-            fs::remove(to.angles, ec);
-            fs::remove(to.report, ec);
-          }
-          if (!t.problem.empty()) {
-            status = 2;
-            writeFileAtomically(to.log.string(), "jointkin: error: " + t.problem + "\n");
-          } else if (!fresh) {
-            std::vector<std::string> argv = {exe, "-q", o->method};
-            if (t.imu2.empty()) {
-              argv.push_back(t.csv.string());
-            } else {
-              argv.insert(argv.end(), {"--imu1", t.csv.string(), "--imu2", t.imu2.string()});
-            }
-            argv.insert(argv.end(), {"-o", to.angles.string(), "--report", to.report.string()});
-            if (!t.ref.empty()) {
-              argv.insert(argv.end(), {"--ref", t.ref.string()});
-              if (o->plot) argv.insert(argv.end(), {"--plot", to.plots.string()});
-            }
-            if (jobs > 1 && o->method == "smooth") argv.insert(argv.end(), {"--threads", "1"});
-            if (g_stop_signal.load()) {
-              stopped = true;
-            } else {
-              std::atomic<int>* slot = nullptr;  // a free pid slot for the signal handler
-              for (auto& c : g_children) {
-                int expected = 0;
-                if (c.compare_exchange_strong(expected, -1)) {
-                  slot = &c;
-                  break;
-                }
-              }
-              const ProcessStatus ps = runProcess(argv, to.log.string(), slot);  // frees the slot
-              status = ps.signal ? 128 + ps.signal : ps.exit_code;
-              stopped = ps.signal != 0 && g_stop_signal.load() != 0;
-            }
-          }
-          SummaryRow row;
-          why.clear();
-          if (stopped) {
-            why = "interrupted (signal " + std::to_string(g_stop_signal.load()) + ")";
-            fs::remove(to.log, ec);
-          } else if (status == 0 && fs::exists(to.report)) {
-            row = reportRow(t, o->method, to.report, &why);
-            if (why.empty()) fs::remove(to.log, ec);
-          } else {
-            why = lastLine(to.log);
-          }
-          if (!why.empty()) {
-            row = failedRow(t, o->method, why);
-            ++failed;
-          }
-          rows[i] = row;
-          const std::size_t d = ++done;
-          std::lock_guard<std::mutex> lock(io);
-          if (tty) {
-            const int w = 30, fill = static_cast<int>(w * d / trials.size());
-            std::fprintf(stderr, "\r[%s%s] %zu/%zu trials (%zu failed)%s",
-                         std::string(static_cast<std::size_t>(fill), '#').c_str(),
-                         std::string(static_cast<std::size_t>(w - fill), ' ').c_str(), d,
-                         trials.size(), failed.load(), d == trials.size() ? "\n" : "");
-          } else {
-            spdlog::info("batch: {}/{} {}: {}{}", d, trials.size(), t.relative.string(), row.status,
-                         fresh ? " (up to date)" : "");
+      // Each trial as its own process; a signal to the batch reaches the
+      // running ones through their pid slots.
+      auto run = [&](const StudyTrial& t, const TrialOutputs& to) {
+        TrialRun r;
+        auto interrupted = [] {
+          return "interrupted (signal " + std::to_string(g_stop_signal.load()) + ")";
+        };
+        if (g_stop_signal.load()) {
+          r.stopped = interrupted();
+          return r;
+        }
+        std::atomic<int>* slot = nullptr;  // a free pid slot for the signal handler
+        for (auto& c : g_children) {
+          int expected = 0;
+          if (c.compare_exchange_strong(expected, -1)) {
+            slot = &c;
+            break;
           }
         }
-      });
+        const ProcessStatus ps =
+            runProcess(trialCommand(exe, t, to, ro), to.log.string(), slot);  // frees the slot
+        r.status = ps.signal ? 128 + ps.signal : ps.exit_code;
+        if (ps.signal != 0 && g_stop_signal.load() != 0) r.stopped = interrupted();
+        return r;
+      };
+      const bool tty = isatty(STDERR_FILENO);
+      std::mutex io;
+      auto progress = [&](std::size_t d, std::size_t failed, const StudyTrial& t,
+                          const SummaryRow& row, bool fresh) {
+        std::lock_guard<std::mutex> lock(io);
+        if (tty) {
+          const int w = 30, fill = static_cast<int>(w * d / trials.size());
+          std::fprintf(stderr, "\r[%s%s] %zu/%zu trials (%zu failed)%s",
+                       std::string(static_cast<std::size_t>(fill), '#').c_str(),
+                       std::string(static_cast<std::size_t>(w - fill), ' ').c_str(), d,
+                       trials.size(), failed, d == trials.size() ? "\n" : "");
+        } else {
+          spdlog::info("batch: {}/{} {}: {}{}", d, trials.size(), t.relative.string(), row.status,
+                       fresh ? " (up to date)" : "");
+        }
+      };
+      rows = runStudy(trials, out, ro, run, progress);
     } else {
-      for (std::size_t i = 0; i < trials.size(); ++i) {
-        const TrialOutputs to = trialOutputs(trials[i], out, o->method);
-        std::string why = "no report " + to.report.string();
-        if (fs::exists(to.report)) rows[i] = reportRow(trials[i], o->method, to.report, &why);
-        if (!why.empty()) rows[i] = failedRow(trials[i], o->method, why);
-      }
+      rows = summarizeStudy(trials, out, o->method);
     }
     std::error_code ec;
     fs::create_directories(out, ec);

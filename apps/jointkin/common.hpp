@@ -53,7 +53,6 @@ void addPairOptions(CLI::App* cmd, PairOptions& options);
 PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
                      const PairOptions& pair);
 /// The pairing facts for reports (`pair --report`, "pairing" in smooth/filter reports).
-Json pairJson(const PairResult& result, const std::string& imu1, const std::string& imu2);
 /// --acc-unit, --gyr-unit into `in` ("" = the format's own unit).
 void addUnitOptions(CLI::App* app, TrialInput& in);
 

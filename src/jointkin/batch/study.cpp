@@ -6,8 +6,10 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <atomic>
 
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/parallel.hpp"
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 
@@ -301,6 +303,98 @@ std::string summaryMarkdown(const std::vector<SummaryRow>& rows) {
     }
   }
   return out;
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+
+/// The last non-empty line of a trial's log, without the "error: " prefix.
+std::string lastLogLine(const fs::path& log) {
+  std::ifstream in(log);
+  std::string line, last;
+  while (std::getline(in, line)) {
+    if (!line.empty()) last = line;
+  }
+  const auto p = last.find("error: ");
+  return p == std::string::npos ? last : last.substr(p + 7);
+}
+
+bool newer(const fs::path& a, const fs::path& b) {
+  std::error_code ea, eb;
+  const auto ta = fs::last_write_time(a, ea), tb = fs::last_write_time(b, eb);
+  return !ea && !eb && ta >= tb;
+}
+
+}  // namespace
+
+bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method) {
+  if (!t.problem.empty() || !fs::exists(to.report) || !fs::exists(to.angles)) return false;
+  for (const fs::path& in : {t.csv, t.imu2, t.ref}) {
+    if (!in.empty() && !newer(to.report, in)) return false;
+  }
+  std::string why;
+  reportRow(t, method, to.report, &why);  // an unreadable report is redone
+  return why.empty();
+}
+
+std::vector<SummaryRow> runStudy(
+    const std::vector<StudyTrial>& trials, const fs::path& out, const StudyRunOptions& o,
+    const std::function<TrialRun(const StudyTrial&, const TrialOutputs&)>& run,
+    const std::function<void(std::size_t, std::size_t, const StudyTrial&, const SummaryRow&, bool)>&
+        progress) {
+  std::vector<SummaryRow> rows(trials.size());
+  std::atomic<std::size_t> done{0}, failed{0};
+  parallelFor(trials.size(), o.jobs, [&](std::size_t i) {
+    const StudyTrial& t = trials[i];
+    const TrialOutputs to = trialOutputs(t, out, o.method);
+    std::error_code ec;
+    fs::create_directories(to.report.parent_path(), ec);
+    const bool fresh = !o.force && trialUpToDate(t, to, o.method);
+    TrialRun r;
+    if (!fresh) {
+      // A run that fails must not leave the outputs of an earlier one.
+      fs::remove(to.angles, ec);
+      fs::remove(to.report, ec);
+      if (!t.problem.empty()) {
+        r.status = 2;
+        writeFileAtomically(to.log.string(), "jointkin: error: " + t.problem + "\n");
+      } else {
+        r = run(t, to);
+      }
+    }
+    std::string why;
+    SummaryRow row;
+    if (!r.stopped.empty()) {
+      why = r.stopped;
+      fs::remove(to.log, ec);
+    } else if (r.status == 0 && fs::exists(to.report)) {
+      row = reportRow(t, o.method, to.report, &why);
+      if (why.empty()) fs::remove(to.log, ec);
+    } else {
+      why = lastLogLine(to.log);
+    }
+    if (!why.empty()) {
+      row = failedRow(t, o.method, why);
+      ++failed;
+    }
+    rows[i] = row;
+    const std::size_t d = ++done;
+    if (progress) progress(d, failed.load(), t, row, fresh);
+  });
+  return rows;
+}
+
+std::vector<SummaryRow> summarizeStudy(const std::vector<StudyTrial>& trials, const fs::path& out,
+                                       const std::string& method) {
+  std::vector<SummaryRow> rows(trials.size());
+  for (std::size_t i = 0; i < trials.size(); ++i) {
+    const TrialOutputs to = trialOutputs(trials[i], out, method);
+    std::string why = "no report " + to.report.string();
+    if (fs::exists(to.report)) rows[i] = reportRow(trials[i], method, to.report, &why);
+    if (!why.empty()) rows[i] = failedRow(trials[i], method, why);
+  }
+  return rows;
 }
 
 }  // namespace jointkin

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -61,5 +62,41 @@ SummaryRow reportRow(const StudyTrial& t, const std::string& method,
 /// summary.csv and summary.md texts.
 std::string summaryCsv(const std::vector<SummaryRow>& rows);
 std::string summaryMarkdown(const std::vector<SummaryRow>& rows);
+
+/// How a study is run.
+struct StudyRunOptions {
+  std::string method = "smooth";  ///< smooth | filter
+  unsigned jobs = 1;              ///< trials at a time
+  bool force = false;             ///< redo trials that are up to date
+  bool plot = false;              ///< plots for trials with a reference
+};
+
+/// How one trial's run ended. The front end runs it (the CLI: a process of
+/// its own, so a crash stays with its trial, with its log beside the outputs).
+struct TrialRun {
+  int status = 0;       ///< exit status (0: ok; 128 + signal when killed)
+  std::string stopped;  ///< why the study was stopped before or during this trial, or empty
+};
+
+/// Whether a trial's outputs are up to date: newer than all its inputs and
+/// a readable report of the method.
+bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method);
+
+/// Runs the study: every trial that is not up to date (or all, with force)
+/// is handed to `run`, o.jobs at a time (a trial that cannot run gets a log
+/// saying why, and a run that fails first loses the outputs of an earlier
+/// one); `progress(done, failed, trial, row, up_to_date)` after each. The
+/// rows are in the trials' order: from the report, or "failed: " with the
+/// last line of the trial's log.
+std::vector<SummaryRow> runStudy(
+    const std::vector<StudyTrial>& trials, const std::filesystem::path& out,
+    const StudyRunOptions& o,
+    const std::function<TrialRun(const StudyTrial&, const TrialOutputs&)>& run,
+    const std::function<void(std::size_t, std::size_t, const StudyTrial&, const SummaryRow&, bool)>&
+        progress);
+
+/// The rows from the reports already under `out` (`batch --summarize`).
+std::vector<SummaryRow> summarizeStudy(const std::vector<StudyTrial>& trials,
+                                       const std::filesystem::path& out, const std::string& method);
 
 }  // namespace jointkin

@@ -222,94 +222,84 @@ Fit robustFit(const std::vector<Sample>& samples, const JointCenterOptions& opt,
   return solve(samples, best, opt.loss, scale, opt.acc_bias_sigma, fixed);
 }
 
-JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial& prep,
-                                      const JointCenterOptions& opt) {
-  const auto t_start = std::chrono::steady_clock::now();
-  JointCenterResult res;
-  const bool fixed = opt.fixed_r1.has_value() && opt.fixed_r2.has_value();
+namespace {
 
-  // The low-pass: given, off, or chosen from the data. Each candidate
-  // cut-off's fit (on its own filtered signals) is scored on one common
-  // yardstick: the robust spread (1.4826 x median |e|) of the norm residuals
-  // of samples formed at a light low-pass, a quarter of the rate, the same
-  // for every candidate. Scoring each candidate on its own filtered residuals
-  // would favour the lowest cut-off (it removes noise from the score itself);
-  // on the common yardstick, too low a cut-off shows as distortion of K r and
-  // too high as the noise-driven shrinkage of r (errors in variables).
-  double cutoff = opt.lowpass_hz;
-  std::optional<Fit> warm;
-  if (cutoff < 0.0) {
-    // Enough excitation at all? Tested at 10 Hz (the former fixed cut-off),
-    // where gyro noise alone does not pass the excitation floor; throws.
-    // The multi-start search runs once, here; every candidate starts from
-    // its result (the cut-off moves the minimum, not the basin).
-    std::size_t n_check = 0;
-    const std::vector<Sample> s10 = selectSamples(signalsAt(trial, prep, 10.0), opt, &n_check);
-    Fit first10;
-    double sc10 = 0.0;
-    if (!fixed) warm = robustFit(s10, opt, opt.starts, &first10, &sc10);
-    // At most 20 Hz: the low-pass also keeps gyro noise out of the excitation
-    // test and out of the hinge test's weakest direction (measured: with
-    // unfiltered 100 Hz gait the hinge goes undetected).
-    const double kCandidates[] = {3.0, 4.5, 6.0, 8.0, 11.0, 15.0, 20.0};
-    std::size_t n_eval = 0;
-    std::vector<Sample> eval;
-    try {
-      eval = selectSamples(signalsAt(trial, prep, 0.25 * trial.rate_hz), opt, &n_eval);
-    } catch (const EstimationError&) {
-      // not enough excitation: the fit below says so
-    }
-    // The candidates are independent: fitted in parallel, scored in order.
-    std::vector<double> cands;
-    for (double c : kCandidates) {
-      if (!eval.empty() && c < 0.4 * trial.rate_hz) cands.push_back(c);
-    }
-    std::vector<double> scores(cands.size(), -1.0);
-    parallelFor(cands.size(), 0, [&](std::size_t k) {
-      std::size_t nc = 0;
-      std::vector<Sample> train;
-      try {
-        train = selectSamples(signalsAt(trial, prep, cands[k]), opt, &nc);
-      } catch (const EstimationError&) {
-        return;  // too little excitation at this cut-off: not a candidate
-      }
-      Fit first;
-      double sc = 0.0;
-      const Fit f = robustFit(train, opt, 1, &first, &sc, warm ? &*warm : nullptr);
-      std::vector<double> e = normResiduals(eval, f);
-      for (double& v : e) v = std::abs(v);
-      scores[k] = 1.4826 * median(e);
-    });
-    double best_score = std::numeric_limits<double>::infinity();
-    for (std::size_t k = 0; k < cands.size(); ++k) {
-      if (scores[k] < 0.0) continue;
-      res.lowpass_scores.emplace_back(cands[k], scores[k]);
-      logger().debug("joint centre: low-pass {} Hz: spread {:.4f} m/s^2", cands[k], scores[k]);
-      best_score = std::min(best_score, scores[k]);
-    }
-    for (const auto& [c, score] : res.lowpass_scores) {
-      if (score <= best_score && cutoff < 0.0) cutoff = c;
-    }
-    // Too few excited samples at the light low-pass: 10 Hz (the former fixed
-    // cut-off), at which the fit below reports the lack of excitation.
-    if (cutoff < 0.0) cutoff = 10.0;
+/// The joint-centre fit's low-pass chosen from the data. Each candidate
+/// cut-off's fit (on its own filtered signals) is scored on one common
+/// yardstick: the robust spread (1.4826 x median |e|) of the norm residuals
+/// of samples formed at a light low-pass, a quarter of the rate, the same
+/// for every candidate. Scoring each candidate on its own filtered residuals
+/// would favour the lowest cut-off (it removes noise from the score itself);
+/// on the common yardstick, too low a cut-off shows as distortion of K r and
+/// too high as the noise-driven shrinkage of r (errors in variables).
+/// Records the scores in res.lowpass_scores; `warm` gets the multi-start
+/// search's result (unless r is held) for the final fit to start from.
+double chooseLowpass(const ImuTrial& trial, const PreparedTrial& prep, const JointCenterOptions& opt,
+                     bool fixed, std::optional<Fit>& warm, JointCenterResult& res) {
+  double cutoff = -1.0;
+  // Enough excitation at all? Tested at 10 Hz (the former fixed cut-off),
+  // where gyro noise alone does not pass the excitation floor; throws.
+  // The multi-start search runs once, here; every candidate starts from
+  // its result (the cut-off moves the minimum, not the basin).
+  std::size_t n_check = 0;
+  const std::vector<Sample> s10 = selectSamples(signalsAt(trial, prep, 10.0), opt, &n_check);
+  Fit first10;
+  double sc10 = 0.0;
+  if (!fixed) warm = robustFit(s10, opt, opt.starts, &first10, &sc10);
+  // At most 20 Hz: the low-pass also keeps gyro noise out of the excitation
+  // test and out of the hinge test's weakest direction (measured: with
+  // unfiltered 100 Hz gait the hinge goes undetected).
+  const double kCandidates[] = {3.0, 4.5, 6.0, 8.0, 11.0, 15.0, 20.0};
+  std::size_t n_eval = 0;
+  std::vector<Sample> eval;
+  try {
+    eval = selectSamples(signalsAt(trial, prep, 0.25 * trial.rate_hz), opt, &n_eval);
+  } catch (const EstimationError&) {
+    // not enough excitation: the fit below says so
   }
-  res.lowpass_hz = cutoff;
-  const Signals sig = signalsAt(trial, prep, cutoff);
-  std::vector<Sample> samples = selectSamples(sig, opt, &res.candidates);
-  res.samples_used = samples.size();
-  Fit best;
-  double scale = 0.0;
-  Fit fit = robustFit(samples, opt, opt.starts, &best, &scale, warm ? &*warm : nullptr);
-  res.loss_scale = scale;
-  auto residualsAt = [&](const Fit& f) { return normResiduals(samples, f); };
-  res.initial_cost = best.initial_cost;
-  res.final_cost = fit.final_cost;
-  res.iterations = best.iterations + fit.iterations;
+  // The candidates are independent: fitted in parallel, scored in order.
+  std::vector<double> cands;
+  for (double c : kCandidates) {
+    if (!eval.empty() && c < 0.4 * trial.rate_hz) cands.push_back(c);
+  }
+  std::vector<double> scores(cands.size(), -1.0);
+  parallelFor(cands.size(), 0, [&](std::size_t k) {
+    std::size_t nc = 0;
+    std::vector<Sample> train;
+    try {
+      train = selectSamples(signalsAt(trial, prep, cands[k]), opt, &nc);
+    } catch (const EstimationError&) {
+      return;  // too little excitation at this cut-off: not a candidate
+    }
+    Fit first;
+    double sc = 0.0;
+    const Fit f = robustFit(train, opt, 1, &first, &sc, warm ? &*warm : nullptr);
+    std::vector<double> e = normResiduals(eval, f);
+    for (double& v : e) v = std::abs(v);
+    scores[k] = 1.4826 * median(e);
+  });
+  double best_score = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < cands.size(); ++k) {
+    if (scores[k] < 0.0) continue;
+    res.lowpass_scores.emplace_back(cands[k], scores[k]);
+    logger().debug("joint centre: low-pass {} Hz: spread {:.4f} m/s^2", cands[k], scores[k]);
+    best_score = std::min(best_score, scores[k]);
+  }
+  for (const auto& [c, score] : res.lowpass_scores) {
+    if (score <= best_score && cutoff < 0.0) cutoff = c;
+  }
+  // Too few excited samples at the light low-pass: 10 Hz (the former fixed
+  // cut-off), at which the fit below reports the lack of excitation.
+  if (cutoff < 0.0) cutoff = 10.0;
+  return cutoff;
+}
 
-  // Conditioning of r: the information matrix J^T J of the residuals (plus
-  // the bias priors), with the biases marginalised out (Schur complement),
-  // as "singular values" sqrt(eig).
+/// Conditioning of r: the information matrix J^T J of the norm residuals
+/// (plus the bias priors), with the biases marginalised out (Schur
+/// complement); its eigen-decomposition, largest "singular value" sqrt(eig)
+/// first, into res.singular_values and res.weakest_direction.
+void rConditioning(const std::vector<Sample>& samples, const Fit& fit,
+                   const JointCenterOptions& opt, JointCenterResult& res) {
   const bool with_bias = opt.acc_bias_sigma > 0.0;
   Eigen::Matrix<double, 12, 12> H = Eigen::Matrix<double, 12, 12>::Zero();
   for (const Sample& q : samples) {
@@ -330,12 +320,40 @@ JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial
   Vec6 sv;
   for (int i = 0; i < 6; ++i) sv[i] = std::sqrt(std::max(0.0, eig.eigenvalues()[5 - i]));
   res.singular_values = sv;
+  res.weakest_direction = eig.eigenvectors().col(0);
+}
+
+}  // namespace
+
+JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial& prep,
+                                      const JointCenterOptions& opt) {
+  const auto t_start = std::chrono::steady_clock::now();
+  JointCenterResult res;
+  const bool fixed = opt.fixed_r1.has_value() && opt.fixed_r2.has_value();
+
+  // The low-pass: given, off, or chosen from the data (chooseLowpass).
+  double cutoff = opt.lowpass_hz;
+  std::optional<Fit> warm;
+  if (cutoff < 0.0) cutoff = chooseLowpass(trial, prep, opt, fixed, warm, res);
+  res.lowpass_hz = cutoff;
+  const Signals sig = signalsAt(trial, prep, cutoff);
+  std::vector<Sample> samples = selectSamples(sig, opt, &res.candidates);
+  res.samples_used = samples.size();
+  Fit best;
+  double scale = 0.0;
+  Fit fit = robustFit(samples, opt, opt.starts, &best, &scale, warm ? &*warm : nullptr);
+  res.loss_scale = scale;
+  auto residualsAt = [&](const Fit& f) { return normResiduals(samples, f); };
+  res.initial_cost = best.initial_cost;
+  res.final_cost = fit.final_cost;
+  res.iterations = best.iterations + fit.iterations;
+
+  rConditioning(samples, fit, opt, res);
   res.acc_bias1 = fit.b1;
   res.acc_bias2 = fit.b2;
   const double s1 = res.singular_values[0], s5 = res.singular_values[4],
                s6 = res.singular_values[5];
   res.condition_number = s6 > 0.0 ? s1 / s6 : std::numeric_limits<double>::infinity();
-  res.weakest_direction = eig.eigenvectors().col(0);
   constexpr double kUnobservable = 0.01;  // sigma_5 below 1 % of sigma_1
   if (!fixed && s5 < kUnobservable * s1) {
     throw EstimationError(

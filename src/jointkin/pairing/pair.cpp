@@ -153,4 +153,27 @@ PairResult pairImus(const SingleImu& a_in, const SingleImu& b, const PairOptions
   return res;
 }
 
+Json pairJson(const PairResult& pr, const std::string& imu1, const std::string& imu2) {
+  Json v = Json::object();
+  v["imu1"] = imu1;
+  v["imu2"] = imu2;
+  v["paired_by"] = pr.paired_by;
+  v["clock_offset_s"] = pr.clock_offset_s;
+  const ClockOffsetCheck& c = pr.offset_check;
+  if (c.estimated) {
+    Json& e = v["clock_offset_estimate"];
+    e["estimate_s"] = c.estimate_s;
+    e["nominal_s"] = c.nominal_s;
+    e["applied"] = c.applied;
+    e["residual_m_s2"] = c.residual;
+    e["sharpness"] = c.sharpness;
+    e["reliable"] = c.reliable;
+  }
+  v["interpolated_samples1"] = pr.interpolated1;
+  v["interpolated_samples2"] = pr.interpolated2;
+  v["rate_hz"] = pr.trials.front().rate_hz;
+  v["warnings"] = pr.warnings;
+  return v;
+}
+
 }  // namespace jointkin

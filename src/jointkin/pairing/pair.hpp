@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "jointkin/io/imu_csv.hpp"
+#include "jointkin/io/json_file.hpp"
 #include "jointkin/model/imu_trial.hpp"
 
 namespace jointkin {
@@ -70,5 +71,9 @@ struct PairResult {
 bool pairsByCounter(const SingleImu& imu1, const SingleImu& imu2, const PairOptions& options);
 
 PairResult pairImus(const SingleImu& imu1, const SingleImu& imu2, const PairOptions& options = {});
+
+/// The pairing's report (docs/conventions.md): the files, how they were
+/// matched, the clock offset and its estimate, the interpolated samples.
+Json pairJson(const PairResult& result, const std::string& imu1, const std::string& imu2);
 
 }  // namespace jointkin
