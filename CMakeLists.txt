@@ -127,7 +127,8 @@ if(JOINTKIN_FUZZ)
   endif()
   # The readers alone (io/ and the Euler sequences they name), instrumented.
   file(GLOB JOINTKIN_IO_SOURCES CONFIGURE_DEPENDS src/jointkin/io/*.cpp)
-  add_library(jointkin_io_fuzz STATIC ${JOINTKIN_IO_SOURCES} src/jointkin/math/euler.cpp)
+  add_library(jointkin_io_fuzz STATIC ${JOINTKIN_IO_SOURCES} src/jointkin/math/euler.cpp
+              src/jointkin/model/imu_trial.cpp)
   target_include_directories(jointkin_io_fuzz PUBLIC src)
   target_include_directories(jointkin_io_fuzz SYSTEM PRIVATE ${FCCP_INCLUDE_DIR})
   target_link_libraries(jointkin_io_fuzz PUBLIC Eigen3::Eigen spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads)

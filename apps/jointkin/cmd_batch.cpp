@@ -62,6 +62,42 @@ std::vector<std::string> trialCommand(const std::string& exe, const StudyTrial& 
   return argv;
 }
 
+/// One trial as its own process (a crash stays with its trial); a signal to
+/// the batch reaches it through its pid slot.
+TrialRun runTrialProcess(const std::vector<std::string>& argv, const TrialOutputs& to) {
+  TrialRun r;
+  auto interrupted = [] {
+    return "interrupted (signal " + std::to_string(g_stop_signal.load()) + ")";
+  };
+  if (g_stop_signal.load()) {
+    r.stopped = interrupted();
+    return r;
+  }
+  std::atomic<int>* slot = nullptr;  // a free pid slot for the signal handler
+  for (auto& c : g_children) {
+    int expected = 0;
+    if (c.compare_exchange_strong(expected, -1)) {
+      slot = &c;
+      break;
+    }
+  }
+  const ProcessStatus ps = runProcess(argv, to.log.string(), slot);  // frees the slot
+  r.status = ps.signal ? 128 + ps.signal : ps.exit_code;
+  if (ps.signal != 0 && g_stop_signal.load() != 0) r.stopped = interrupted();
+  return r;
+}
+
+/// Stops starting trials and stops the running ones on SIGINT, SIGTERM, SIGHUP.
+void installBatchSignals() {
+  for (auto& c : g_children) c.store(0);
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
+    struct sigaction sa {};
+    sa.sa_handler = onBatchSignal;
+    sigemptyset(&sa.sa_mask);
+    ::sigaction(sig, &sa, nullptr);
+  }
+}
+
 }  // namespace
 
 Runner addBatchCommand(CLI::App& app) {
@@ -132,37 +168,9 @@ Runner addBatchCommand(CLI::App& app) {
                                    static_cast<unsigned>(trials.size()));
       ro.force = o->force;
       ro.plot = o->plot;
-      for (auto& c : g_children) c.store(0);
-      for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
-        struct sigaction sa {};
-        sa.sa_handler = onBatchSignal;
-        sigemptyset(&sa.sa_mask);
-        ::sigaction(sig, &sa, nullptr);
-      }
-      // Each trial as its own process; a signal to the batch reaches the
-      // running ones through their pid slots.
+      installBatchSignals();
       auto run = [&](const StudyTrial& t, const TrialOutputs& to) {
-        TrialRun r;
-        auto interrupted = [] {
-          return "interrupted (signal " + std::to_string(g_stop_signal.load()) + ")";
-        };
-        if (g_stop_signal.load()) {
-          r.stopped = interrupted();
-          return r;
-        }
-        std::atomic<int>* slot = nullptr;  // a free pid slot for the signal handler
-        for (auto& c : g_children) {
-          int expected = 0;
-          if (c.compare_exchange_strong(expected, -1)) {
-            slot = &c;
-            break;
-          }
-        }
-        const ProcessStatus ps =
-            runProcess(trialCommand(exe, t, to, ro), to.log.string(), slot);  // frees the slot
-        r.status = ps.signal ? 128 + ps.signal : ps.exit_code;
-        if (ps.signal != 0 && g_stop_signal.load() != 0) r.stopped = interrupted();
-        return r;
+        return runTrialProcess(trialCommand(exe, t, to, ro), to);
       };
       const bool tty = isatty(STDERR_FILENO);
       std::mutex io;

@@ -2,6 +2,7 @@
 #include <sstream>
 
 #include "fuzz_common.hpp"
+#include "jointkin/io/trial_stream.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace jointkin;

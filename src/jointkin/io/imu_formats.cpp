@@ -99,16 +99,16 @@ class Unwrapper {
   bool started_ = false;
 };
 
-SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec& spec,
-                     const TrialReadOptions& opt) {
-  SingleImu imu;
-  imu.source = path;
-  imu.format = spec.format;
-  // Metadata up to the header.
+/// The header line of a vendor export and the separator it uses, after the
+/// metadata lines (which give the stated rate, into imu.header_rate_hz).
+/// `line` ends at the header's line. Throws InputError for an export without
+/// the raw signals or without a header.
+std::vector<std::string> readVendorHeader(std::istream& in, const std::string& path,
+                                          const VendorSpec& spec, long& line, char& sep,
+                                          SingleImu& imu) {
   std::string text;
-  long line = 0;
   std::vector<std::string> names;
-  char sep = spec.sep;
+  sep = spec.sep;
   while (readLineLimited(in, text, line + 1, path)) {
     ++line;
     if (line == 1) stripBom(text);
@@ -142,8 +142,19 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
                      std::string("no ") + formatName(spec.format) +
                          " header line (with Acc_X and PacketCounter or SampleTimeFine) found");
   }
-  const long header_line = line;
-  long col[6];
+  return names;
+}
+
+/// The columns a vendor export's rows are read from (0-based; -1: absent).
+struct VendorColumns {
+  long inertial[6];            ///< Acc_X .. Gyr_Z
+  long sample_time_fine = -1;  ///< SampleTimeFine
+  long packet_counter = -1;    ///< PacketCounter (or the older "Counter")
+};
+
+VendorColumns vendorColumns(const std::vector<std::string>& names, const std::string& path,
+                            const VendorSpec& spec, long header_line) {
+  VendorColumns vc;
   for (int k = 0; k < 6; ++k) {
     const auto it = std::find(names.begin(), names.end(), kInertial[k]);
     if (it == names.end()) {
@@ -153,15 +164,31 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
                            " header: export the calibrated inertial data (Acc_X..Acc_Z, "
                            "Gyr_X..Gyr_Z); free acceleration and orientation are not enough");
     }
-    col[k] = it - names.begin();
+    vc.inertial[k] = it - names.begin();
   }
   const auto find = [&](const char* n) -> long {
     const auto it = std::find(names.begin(), names.end(), n);
     return it == names.end() ? -1 : static_cast<long>(it - names.begin());
   };
   // "Counter" is the older MT Manager name of the packet counter (MTw Awinda manual).
-  const long c_stf = find("SampleTimeFine"),
-             c_pc = find("PacketCounter") >= 0 ? find("PacketCounter") : find("Counter");
+  vc.sample_time_fine = find("SampleTimeFine");
+  vc.packet_counter = find("PacketCounter") >= 0 ? find("PacketCounter") : find("Counter");
+  return vc;
+}
+
+SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec& spec,
+                     const TrialReadOptions& opt) {
+  SingleImu imu;
+  imu.source = path;
+  imu.format = spec.format;
+  long line = 0;
+  char sep = spec.sep;
+  const std::vector<std::string> names = readVendorHeader(in, path, spec, line, sep, imu);
+  const long header_line = line;
+  const VendorColumns vc = vendorColumns(names, path, spec, header_line);
+  const long* col = vc.inertial;
+  const long c_stf = vc.sample_time_fine, c_pc = vc.packet_counter;
+  std::string text;
   const double as = opt.acc_unit_given ? unitScale(opt.acc_unit) : unitScale(spec.acc);
   const double gs = opt.gyr_unit_given ? unitScale(opt.gyr_unit) : unitScale(spec.gyr);
 
