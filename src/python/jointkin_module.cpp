@@ -183,13 +183,10 @@ ImuTrial trialOf(const py::object& acc1, const py::object& gyr1, const py::objec
                          t.is_none() ? nullptr : tt.data(), t0, "<arrays>", read);
 }
 
-py::dict run(const char* method, const py::object& acc1, const py::object& gyr1,
-             const py::object& acc2, const py::object& gyr2, double rate_hz, const py::object& r1,
-             const py::object& r2, const py::object& acc_bias1, const py::object& acc_bias2,
-             const py::object& t, double t0, const std::string& acc_unit,
-             const std::string& gyr_unit, const py::kwargs& kw) {
+/// Options with the given r and biases (both of a pair, or neither).
+EstimateOptions givenCalibration(const py::object& r1, const py::object& r2,
+                                 const py::object& acc_bias1, const py::object& acc_bias2) {
   EstimateOptions o;
-  o.pipeline.method = method;
   o.pipeline.r1 = vec3(r1, "r1");
   o.pipeline.r2 = vec3(r2, "r2");
   o.pipeline.acc_bias1 = vec3(acc_bias1, "acc_bias1");
@@ -200,6 +197,16 @@ py::dict run(const char* method, const py::object& acc1, const py::object& gyr1,
   if (o.pipeline.acc_bias1.has_value() != o.pipeline.acc_bias2.has_value()) {
     throw py::value_error("give both acc_bias1 and acc_bias2, or neither");
   }
+  return o;
+}
+
+py::dict run(const char* method, const py::object& acc1, const py::object& gyr1,
+             const py::object& acc2, const py::object& gyr2, double rate_hz, const py::object& r1,
+             const py::object& r2, const py::object& acc_bias1, const py::object& acc_bias2,
+             const py::object& t, double t0, const std::string& acc_unit,
+             const std::string& gyr_unit, const py::kwargs& kw) {
+  EstimateOptions o = givenCalibration(r1, r2, acc_bias1, acc_bias2);
+  o.pipeline.method = method;
   applyOptions(o, kw);
   const ImuTrial trial =
       trialOf(acc1, gyr1, acc2, gyr2, rate_hz, t, t0, readOptions(acc_unit, gyr_unit, false, 0.25));
@@ -217,14 +224,7 @@ class PyStreamFilter {
   PyStreamFilter(const py::object& r1, const py::object& r2, const py::object& acc_bias1,
                  const py::object& acc_bias2, const std::string& euler, const py::kwargs& kw)
       : euler_(EulerSequence::parse(euler)) {
-    EstimateOptions o;
-    o.pipeline.r1 = vec3(r1, "r1");
-    o.pipeline.r2 = vec3(r2, "r2");
-    o.pipeline.acc_bias1 = vec3(acc_bias1, "acc_bias1");
-    o.pipeline.acc_bias2 = vec3(acc_bias2, "acc_bias2");
-    if (o.pipeline.r1.has_value() != o.pipeline.r2.has_value()) {
-      throw py::value_error("give both r1 and r2, or neither");
-    }
+    EstimateOptions o = givenCalibration(r1, r2, acc_bias1, acc_bias2);
     o.pipeline.stream.calib_s = 20.0;
     applyOptions(o, kw);
     o.pipeline.stream.static_s = o.still_s;
