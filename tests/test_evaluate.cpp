@@ -129,6 +129,16 @@ TEST(EvaluateCli, ReportAndErrors) {
     EXPECT_TRUE(j.contains(k)) << k;
   }
   EXPECT_LT(test::angleDeg(json::toQuat(j.at("q_S1R1")), s.q_S1R1), kTolMisalignmentDeg);
+  // Angles and reference from pipes (read once, row by row: the readers
+  // other than the trial CSV's are on the shared line splitter for this).
+  auto piped = test::runJointkin("-q evaluate /dev/stdin --ref '" + d.file("a_ref.csv") + "'",
+                                 d.file("a_truth.csv"));
+  EXPECT_EQ(piped.exit_code, 0) << piped.err;
+  EXPECT_EQ(json::parse(piped.out).at("error_angle_deg"), j.at("error_angle_deg")) << piped.out;
+  piped = test::runJointkin("-q evaluate '" + d.file("a_truth.csv") + "' --ref /dev/stdin",
+                            d.file("a_ref.csv"));
+  EXPECT_EQ(piped.exit_code, 0) << piped.err;
+  EXPECT_EQ(json::parse(piped.out).at("error_angle_deg"), j.at("error_angle_deg")) << piped.out;
   r = test::runJointkin("evaluate '" + d.file("a_truth.csv") + "' --ref /nonexistent.csv");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("/nonexistent.csv: cannot open file"), std::string::npos) << r.err;
