@@ -106,11 +106,14 @@ if(JOINTKIN_BUILD_TESTS)
     JOINTKIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(jointkin_tests jointkin)
   gtest_discover_tests(jointkin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
-  # Install, CMake package, example consumer and .deb (tests/package_test.sh).
-  add_test(NAME Package.InstallConsumerDeb
-           COMMAND ${PROJECT_SOURCE_DIR}/tests/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
-                   "$<$<BOOL:${JOINTKIN_PYTHON}>:${Python3_EXECUTABLE}>")
-  set_tests_properties(Package.InstallConsumerDeb PROPERTIES TIMEOUT 600)
+  # Install, CMake package, example consumer and .deb (tests/package_test.sh);
+  # not for the sanitized build (the consumer would need the sanitizer runtime).
+  if(NOT JOINTKIN_SANITIZE)
+    add_test(NAME Package.InstallConsumerDeb
+             COMMAND ${PROJECT_SOURCE_DIR}/tests/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
+                     "$<$<BOOL:${JOINTKIN_PYTHON}>:${Python3_EXECUTABLE}>")
+    set_tests_properties(Package.InstallConsumerDeb PROPERTIES TIMEOUT 600)
+  endif()
   if(JOINTKIN_PYTHON)
     add_test(NAME Python.pytest
              COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python)

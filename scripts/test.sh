@@ -8,7 +8,8 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 if [ "${1:-}" = --sanitize ]; then
   shift
   export JOINTKIN_BUILD_DIR="${JOINTKIN_BUILD_DIR:-$root/build-asan}"
-  export JOINTKIN_CMAKE_ARGS="-DJOINTKIN_SANITIZE=ON -DJOINTKIN_BUILD_BENCH=OFF"
+  # (no Python module: python3 would need the ASan runtime preloaded)
+  export JOINTKIN_CMAKE_ARGS="-DJOINTKIN_SANITIZE=ON -DJOINTKIN_BUILD_BENCH=OFF -DJOINTKIN_PYTHON=OFF"
   export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1"
   export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 fi
