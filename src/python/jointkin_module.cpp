@@ -5,11 +5,15 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <spdlog/sinks/base_sink.h>
+
+#include <mutex>
 #include <sstream>
 
 #include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/reference_csv.hpp"
 #include "jointkin/jointkin.hpp"
+#include "jointkin/log.hpp"
 
 namespace py = pybind11;
 using namespace jointkin;
@@ -374,9 +378,40 @@ void writeAngles(const std::string& path, const py::dict& result) {
   writeAnglesCsv(path, table);
 }
 
+/// The library's log messages into Python's `logging` (logger "jointkin"):
+/// warnings show as Python shows warnings (stderr by default), info and
+/// debug when the program asks for them.
+class PythonLoggingSink : public spdlog::sinks::base_sink<std::mutex> {
+ protected:
+  void sink_it_(const spdlog::details::log_msg& msg) override {
+    const std::string text(msg.payload.data(), msg.payload.size());
+    int level = 20;  // logging.INFO
+    switch (msg.level) {
+      case spdlog::level::trace:
+      case spdlog::level::debug: level = 10; break;
+      case spdlog::level::info: level = 20; break;
+      case spdlog::level::warn: level = 30; break;
+      default: level = 40; break;
+    }
+    if (!Py_IsInitialized()) return;
+    py::gil_scoped_acquire gil;
+    try {
+      py::module_::import("logging").attr("getLogger")("jointkin").attr("log")(level, text);
+    } catch (const py::error_already_set&) {
+      // a logging handler that fails must not end the estimation
+    }
+  }
+  void flush_() override {}
+};
+
 }  // namespace
 
 PYBIND11_MODULE(jointkin, m) {
+  {
+    auto log = std::make_shared<spdlog::logger>("jointkin", std::make_shared<PythonLoggingSink>());
+    log->set_level(spdlog::level::debug);  // Python's logging filters by its own level
+    setLogger(log);
+  }
   m.doc() =
       "jointkin: drift-free 3-D joint angles from two body-worn IMUs (Weygers et al. 2020). "
       "See docs/python.md.";

@@ -130,3 +130,10 @@ def test_not_enough_motion_is_an_estimation_error():
     with pytest.raises(jointkin.EstimationError):
         jointkin.smooth(still, zero, still, zero, 100.0)
     assert issubclass(jointkin.EstimationError, RuntimeError)
+
+
+def test_library_messages_go_to_python_logging(trial, caplog):
+    caplog.set_level("INFO", logger="jointkin")
+    jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0)
+    messages = [r.getMessage() for r in caplog.records if r.name == "jointkin"]
+    assert any(m.startswith("smoother:") for m in messages), messages
