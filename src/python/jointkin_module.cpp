@@ -5,6 +5,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <spdlog/details/null_mutex.h>
 #include <spdlog/sinks/base_sink.h>
 
 #include <mutex>
@@ -381,7 +382,9 @@ void writeAngles(const std::string& path, const py::dict& result) {
 /// The library's log messages into Python's `logging` (logger "jointkin"):
 /// warnings show as Python shows warnings (stderr by default), info and
 /// debug when the program asks for them.
-class PythonLoggingSink : public spdlog::sinks::base_sink<std::mutex> {
+// No sink mutex: the GIL serialises the calls (a mutex taken before the GIL
+// could deadlock against a thread that holds the GIL and logs).
+class PythonLoggingSink : public spdlog::sinks::base_sink<spdlog::details::null_mutex> {
  protected:
   void sink_it_(const spdlog::details::log_msg& msg) override {
     const std::string text(msg.payload.data(), msg.payload.size());
