@@ -80,7 +80,7 @@ JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
   a.euler = options.euler;
   a.angles_deg.reserve(a.q_S1S2.size());
   for (const Quat& q : a.q_S1S2) {
-    a.angles_deg.push_back(eulerFromRotation(q.toRotationMatrix(), a.euler) * kDegPerRad);
+    a.angles_deg.push_back(eulerDegrees(q, a.euler));
   }
   a.sigma_rad = res.sigma_rel;
   a.calibration = res.calibration;

@@ -289,7 +289,7 @@ class PyStreamFilter {
       }
       t.push_back(r.t);
       q.push_back(r.q_S1S2);
-      e.push_back(eulerFromRotation(r.q_S1S2.toRotationMatrix(), euler_) * kDegPerRad);
+      e.push_back(eulerDegrees(r.q_S1S2, euler_));
       s.push_back(r.sigma_rad);
     }
     py::dict d;

@@ -18,7 +18,7 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
   // Euler angles, unwrapped along time so that a crossing of +-180 is no jump.
   std::vector<Vec3> e(n);
   for (std::size_t k = 0; k < n; ++k) {
-    e[k] = eulerFromRotation(angles.q_S1S2[k0 + k].toRotationMatrix(), angles.euler) * kDegPerRad;
+    e[k] = eulerDegrees(angles.q_S1S2[k0 + k], angles.euler);
     if (k > 0) {
       for (int a = 0; a < 3; ++a) {
         while (e[k][a] - e[k - 1][a] > 180.0) e[k][a] -= 360.0;

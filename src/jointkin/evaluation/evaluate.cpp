@@ -155,8 +155,8 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
       e.est_S1S2.push_back(b[k]);
       e.ref_S1S2.push_back(ref_s);
       sum += err * err;
-      ea.col(c) = eulerFromRotation(b[k].toRotationMatrix(), opt.euler) * kDegPerRad;
-      er.col(c) = eulerFromRotation(ref_s.toRotationMatrix(), opt.euler) * kDegPerRad;
+      ea.col(c) = eulerDegrees(b[k], opt.euler);
+      er.col(c) = eulerDegrees(ref_s, opt.euler);
       ++c;
     }
     e.error_rms_deg = std::sqrt(sum / static_cast<double>(used));
@@ -211,7 +211,7 @@ std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler) {
   for (std::size_t k = 0; k < e.t.size(); ++k) {
     appendNumber(out, e.t[k], 12);
     for (const Quat* q : {&e.ref_S1S2[k], &e.est_S1S2[k]}) {
-      const Vec3 a = eulerFromRotation(q->toRotationMatrix(), euler) * kDegPerRad;
+      const Vec3 a = eulerDegrees(*q, euler);
       for (int i = 0; i < 3; ++i) {
         out += ',';
         appendNumber(out, a[i], 8);

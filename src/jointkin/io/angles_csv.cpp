@@ -21,7 +21,7 @@ std::string anglesCsvHeader(const EulerSequence& euler, bool sigma) {
 void appendAnglesCsvRow(std::string& out, double t, const Quat& q_S1S2, const EulerSequence& euler,
                         const Vec3* sigma_rad) {
   const Quat q = positiveW(q_S1S2.normalized());
-  const Vec3 e = eulerFromRotation(q.toRotationMatrix(), euler) * kDegPerRad;
+  const Vec3 e = eulerDegrees(q, euler);
   appendNumber(out, t, 12);
   for (double c : quatToWxyz(q)) {
     out += ',';

@@ -25,6 +25,11 @@ struct EulerSequence {
 /// Angles (a, b, c) [rad] of R = R_i(a) R_j(b) R_k(c); b in [-pi/2, pi/2].
 Vec3 eulerFromRotation(const Mat3& R, const EulerSequence& seq = {});
 
+/// The angles of a unit quaternion's rotation, in degrees.
+inline Vec3 eulerDegrees(const Quat& q, const EulerSequence& seq = {}) {
+  return eulerFromRotation(q.toRotationMatrix(), seq) * kDegPerRad;
+}
+
 /// The rotation R_i(a) R_j(b) R_k(c) for angles [rad].
 Mat3 rotationFromEuler(const Vec3& angles, const EulerSequence& seq = {});
 
