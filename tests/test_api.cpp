@@ -111,5 +111,52 @@ TEST(Api, AStillStartLongerThanTheTrialIsABadSetting) {
   }
 }
 
+TEST(Api, SettingsAreCheckedBeforeAnyComputation) {
+  const ImuTrial trial = readTrialCsv(test::sourcePath("sample_data/sim_gait.csv"));
+  auto rejects = [&](const EstimateOptions& o, const std::string& what) {
+    try {
+      smooth(trial, o);
+      ADD_FAILURE() << "accepted: " << what;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  auto with = [](auto set) {
+    EstimateOptions o;
+    set(o);
+    return o;
+  };
+  EXPECT_NO_THROW(checkEstimateOptions(EstimateOptions{}));  // the defaults
+  rejects(with([](EstimateOptions& o) { o.pipeline.r1 = Vec3(0.1, 0, 0); }), "give both r1 and r2");
+  rejects(with([](EstimateOptions& o) {
+            o.pipeline.r1 = Vec3(0.1, 0, 0);
+            o.pipeline.r2 = Vec3(3.0, 0, 0);
+          }),
+          "r2: must be three finite numbers of length at most 2 m");
+  rejects(with([](EstimateOptions& o) { o.pipeline.acc_bias1 = o.pipeline.acc_bias2 = Vec3(0, 0, NAN); }),
+          "acc_bias1: must be three finite numbers");
+  rejects(with([](EstimateOptions& o) { o.pipeline.smoother.loss = "l1"; }), "loss: unknown loss 'l1'");
+  rejects(with([](EstimateOptions& o) { o.pipeline.smoother.max_iterations = 0; }),
+          "max_iterations: must be positive");
+  rejects(with([](EstimateOptions& o) { o.pipeline.filter.link_sigma = -1.0; }),
+          "filter_link_sigma: must be positive");
+  rejects(with([](EstimateOptions& o) { o.pipeline.derivative.lowpass_hz = -3.0; }),
+          "lowpass: auto (-1), off (0)");
+  rejects(with([](EstimateOptions& o) { o.still_s = -1.0; }), "static_s: must be >= 0 s");
+}
+
+TEST(Api, RowsFromArraysAreCheckedLikeTheReaders) {
+  const double ok[3] = {0.0, 0.0, 9.81}, bad[3] = {0.0, 1e4, 0.0}, nan[3] = {0.0, NAN, 0.0};
+  const TrialRow r = rowFromArrays(0.5, ok, ok, ok, ok, 7, "<s>");
+  EXPECT_EQ(r.acc2, Vec3(0.0, 0.0, 9.81));
+  EXPECT_EQ(r.line, 7);
+  test::expectInputError([&] { rowFromArrays(0.5, ok, bad, ok, ok, 7, "<s>"); }, "<s>", 7, 0,
+                         "'gyr1_y': 10000 is beyond any gyroscope's range");
+  test::expectInputError([&] { rowFromArrays(0.5, ok, ok, ok, nan, 7, "<s>"); }, "<s>", 7, 0,
+                         "'gyr2_y': non-finite");
+  test::expectInputError([&] { rowFromArrays(NAN, ok, ok, ok, ok, 7, "<s>"); }, "<s>", 7, 0,
+                         "time stamp is not finite");
+}
+
 }  // namespace
 }  // namespace jointkin

@@ -48,8 +48,7 @@ int runOnline(const EstimateOpts& o, const PipelineOptions& p) {
     throw InputError(o.out, 0, 0, "--online writes standard output; leave out -o");
   }
   const EulerSequence seq = EulerSequence::parse(o.euler);
-  StreamFilterOptions so = p.streamOptions();
-  if (so.calib_s <= 0.0) so.calib_s = 20.0;  // a stream has no "whole trial"
+  const StreamFilterOptions so = p.onlineStreamOptions();
   const std::string name = "<stdin>";
   std::string text = anglesCsvHeader(seq, true);
   auto write = [&]() {
@@ -67,17 +66,11 @@ int runOnline(const EstimateOpts& o, const PipelineOptions& p) {
   return 0;
 }
 
-/// A given vector: three finite components, |v| at most `max_norm`.
+/// A given vector of the command line (empty: not given), checked as the
+/// library checks it, named by its flag.
 void checkGivenVector(const std::vector<double>& v, const char* option, double max_norm,
                       const char* unit) {
-  if (v.empty()) return;
-  const Vec3 x(v[0], v[1], v[2]);
-  if (!x.allFinite() || x.norm() > max_norm) {
-    throw InputError(option, 0, 0,
-                     "must be three finite numbers of length at most " + shortNumber(max_norm) +
-                         " " + unit + " (got " + shortNumber(v[0]) + "," + shortNumber(v[1]) +
-                         "," + shortNumber(v[2]) + ")");
-  }
+  if (!v.empty()) jointkin::checkGivenVector(Vec3(v[0], v[1], v[2]), option, max_norm, unit);
 }
 
 /// Everything that can be checked before reading or computing: option
@@ -135,12 +128,7 @@ int runEstimate(const EstimateOpts& o) {
   const ImuTrial trial = o.in.load(&check, &pairing);
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   const EulerSequence seq = EulerSequence::parse(o.euler);
-  if (o.in.static_seconds > 0.0 && o.in.static_seconds >= trial.duration()) {
-    throw InputError("--static-seconds", 0, 0,
-                     "the still start (" + shortNumber(o.in.static_seconds) +
-                         " s) must be shorter than the trial (" + shortNumber(trial.duration()) +
-                         " s)");
-  }
+  checkStillStart(o.in.static_seconds, trial);
   PipelineResult res = estimateJointAngles(trial, check, p);
   res.times.read = read_s;
 

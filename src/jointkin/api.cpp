@@ -9,6 +9,44 @@ namespace jointkin {
 
 const char* version() { return JOINTKIN_VERSION; }
 
+namespace {
+
+/// The channel names of the arrays, as the trial CSV's columns.
+const std::string& channelName(int sensor_array, int axis) {
+  static const std::string names[4][3] = {{"acc1_x", "acc1_y", "acc1_z"},
+                                          {"gyr1_x", "gyr1_y", "gyr1_z"},
+                                          {"acc2_x", "acc2_y", "acc2_z"},
+                                          {"gyr2_x", "gyr2_y", "gyr2_z"}};
+  return names[sensor_array][axis];
+}
+
+}  // namespace
+
+TrialRow rowFromArrays(double t, const double* acc1, const double* gyr1, const double* acc2,
+                       const double* gyr2, long line, const std::string& source,
+                       const TrialReadOptions& read) {
+  if (!std::isfinite(t)) throw InputError(source, line, 0, "t: time stamp is not finite");
+  TrialRow row;
+  row.t = t;
+  row.line = line;
+  const double* in[4] = {acc1, gyr1, acc2, gyr2};
+  Vec3* out[4] = {&row.acc1, &row.gyr1, &row.acc2, &row.gyr2};
+  for (int a = 0; a < 4; ++a) {
+    const bool gyro = a % 2 == 1;
+    const double scale = gyro ? unitScale(read.gyr_unit) : unitScale(read.acc_unit);
+    for (int i = 0; i < 3; ++i) {
+      const double v = in[a][i];
+      const std::string& name = channelName(a, i);
+      if (!std::isfinite(v)) {
+        throw InputError(source, line, 0,
+                         "column '" + name + "': non-finite value (NaN/inf are not allowed)");
+      }
+      (*out[a])[i] = sensorValue(v, scale, gyro, name, source, line, 0);
+    }
+  }
+  return row;
+}
+
 ImuTrial trialFromArrays(const double* acc1, const double* gyr1, const double* acc2,
                          const double* gyr2, std::size_t n, double rate_hz, const double* t,
                          double t0, const std::string& source, const TrialReadOptions& read) {
@@ -25,49 +63,100 @@ ImuTrial trialFromArrays(const double* acc1, const double* gyr1, const double* a
   ImuTrial trial;
   trial.source = source;
   trial.resize(n);
-  const double acc_scale = unitScale(read.acc_unit), gyr_scale = unitScale(read.gyr_unit);
-  const struct {
-    const double* data;
-    Eigen::Matrix3Xd* out;
-    const char* name;
-    bool gyro;
-  } arrays[4] = {{acc1, &trial.acc1, "acc1", false},
-                 {gyr1, &trial.gyr1, "gyr1", true},
-                 {acc2, &trial.acc2, "acc2", false},
-                 {gyr2, &trial.gyr2, "gyr2", true}};
-  static const char* axes[3] = {"_x", "_y", "_z"};
   std::vector<long> lines(n);
   for (std::size_t k = 0; k < n; ++k) {
     lines[k] = static_cast<long>(k) + 1;
-    trial.t[k] = t ? t[k] : t0 + static_cast<double>(k) / rate_hz;
-    if (!std::isfinite(trial.t[k])) {
-      throw InputError(source, lines[k], 0, "t: time stamp is not finite");
-    }
-    for (const auto& a : arrays) {
-      for (int i = 0; i < 3; ++i) {
-        const double v = a.data[3 * k + static_cast<std::size_t>(i)];
-        const std::string name = std::string(a.name) + axes[i];
-        if (!std::isfinite(v)) {
-          throw InputError(source, lines[k], 0,
-                           "column '" + name + "': non-finite value (NaN/inf are not allowed)");
-        }
-        (*a.out)(i, static_cast<Eigen::Index>(k)) =
-            sensorValue(v, a.gyro ? gyr_scale : acc_scale, a.gyro, name, source, lines[k], 0);
-      }
-    }
+    const TrialRow r =
+        rowFromArrays(t ? t[k] : t0 + static_cast<double>(k) / rate_hz, acc1 + 3 * k,
+                      gyr1 + 3 * k, acc2 + 3 * k, gyr2 + 3 * k, lines[k], source, read);
+    const auto c = static_cast<Eigen::Index>(k);
+    trial.t[k] = r.t;
+    trial.acc1.col(c) = r.acc1;
+    trial.gyr1.col(c) = r.gyr1;
+    trial.acc2.col(c) = r.acc2;
+    trial.gyr2.col(c) = r.gyr2;
   }
   validateTiming(trial, lines, read, nullptr, 0);
   return trial;
 }
 
-JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
-  PipelineOptions p = options.pipeline;
-  if (options.still_s > 0.0 && options.still_s >= trial.duration()) {
+void checkGivenVector(const Vec3& v, const std::string& what, double max_norm, const char* unit) {
+  if (!v.allFinite() || v.norm() > max_norm) {
+    throw InputError(what, 0, 0,
+                     "must be three finite numbers of length at most " + shortNumber(max_norm) +
+                         " " + unit + " (got " + shortNumber(v[0]) + "," + shortNumber(v[1]) +
+                         "," + shortNumber(v[2]) + ")");
+  }
+}
+
+void checkStillStart(double still_s, const ImuTrial& trial) {
+  if (still_s > 0.0 && still_s >= trial.duration()) {
     throw InputError::badSetting(Setting::StaticSeconds,
-                                 "the still start (" + shortNumber(options.still_s) +
+                                 "the still start (" + shortNumber(still_s) +
                                      " s) must be shorter than the trial (" +
                                      shortNumber(trial.duration()) + " s)");
   }
+}
+
+namespace {
+
+/// Throws InputError naming `what` unless `ok`.
+void require(bool ok, const std::string& what, const std::string& rule) {
+  if (!ok) throw InputError(what, 0, 0, rule);
+}
+
+bool isLoss(const std::string& name) {
+  return name == "huber" || name == "cauchy" || name == "none";
+}
+
+/// A cut-off: -1 (auto), 0 (off) or a positive frequency.
+bool isCutoff(double hz) { return hz == -1.0 || (hz >= 0.0 && std::isfinite(hz)); }
+
+}  // namespace
+
+void checkEstimateOptions(const EstimateOptions& o) {
+  const PipelineOptions& p = o.pipeline;
+  if (p.r1.has_value() != p.r2.has_value()) {
+    throw InputError::badSetting(Setting::JointCenterVectors, "give both r1 and r2, or neither");
+  }
+  require(p.acc_bias1.has_value() == p.acc_bias2.has_value(), "acc_bias1,acc_bias2",
+          "give both acc_bias1 and acc_bias2, or neither");
+  if (p.r1) checkGivenVector(*p.r1, "r1", 2.0, "m");
+  if (p.r2) checkGivenVector(*p.r2, "r2", 2.0, "m");
+  if (p.acc_bias1) checkGivenVector(*p.acc_bias1, "acc_bias1", 5.0, "m/s^2");
+  if (p.acc_bias2) checkGivenVector(*p.acc_bias2, "acc_bias2", 5.0, "m/s^2");
+  require(o.still_s >= 0.0 && std::isfinite(o.still_s), settingName(Setting::StaticSeconds),
+          "must be >= 0 s");
+  require(p.align_window_s > 0.0, "align_window_s", "must be positive");
+  require(isCutoff(p.derivative.lowpass_hz), "lowpass", "auto (-1), off (0) or a cut-off [Hz]");
+  require(isCutoff(p.joint_center.lowpass_hz), "jc_lowpass", "auto (-1), off (0) or a cut-off [Hz]");
+  require(p.joint_center.acc_bias_sigma >= 0.0, "jc_acc_bias", "must be >= 0 m/s^2");
+  if (!isLoss(p.joint_center.loss)) {
+    throw InputError::badSetting(Setting::Loss, "unknown loss '" + p.joint_center.loss +
+                                                    "' (use huber, cauchy or none)");
+  }
+  const SmootherOptions& s = p.smoother;
+  require(s.link_sigma >= 0.0, "link_sigma", "must be >= 0 m/s^2 (0 = from the residuals)");
+  if (!isLoss(s.loss)) {
+    throw InputError::badSetting(Setting::Loss,
+                                 "unknown loss '" + s.loss + "' (use huber, cauchy or none)");
+  }
+  require(s.loss_scale > 0.0, "loss_scale", "must be positive");
+  require(s.bias_segment_s >= 0.0, "bias_segment_s", "must be >= 0 s");
+  if (!(s.max_iterations > 0)) {
+    throw InputError::badSetting(Setting::MaxIterations, "must be positive");
+  }
+  require(s.threads >= 0, "threads", "must be >= 0 (0 = all cores)");
+  require(p.filter.link_sigma > 0.0, "filter_link_sigma", "must be positive");
+  require(p.filter.bias_random_walk > 0.0, "bias_rw", "must be positive");
+  require(p.stream.calib_s >= 0.0 && p.stream.calib_s <= 3600.0, "calib_s",
+          "must be in [0, 3600] s");
+}
+
+JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
+  checkEstimateOptions(options);
+  checkStillStart(options.still_s, trial);
+  PipelineOptions p = options.pipeline;
   p.stream.static_s = options.still_s;
   const TrialCheck check = checkTrial(trial, options.still_s);
   const PipelineResult res = estimateJointAngles(trial, check, p);

@@ -47,6 +47,12 @@ ImuTrial trialFromArrays(const double* acc1, const double* gyr1, const double* a
                          const std::string& source = "<arrays>",
                          const TrialReadOptions& read = {});
 
+/// One sample from arrays of (x, y, z) each, checked and converted as
+/// trialFromArrays does; `line` names the sample in messages.
+TrialRow rowFromArrays(double t, const double* acc1, const double* gyr1, const double* acc2,
+                       const double* gyr2, long line, const std::string& source = "<arrays>",
+                       const TrialReadOptions& read = {});
+
 /// What smooth() and filter() return.
 struct JointAngles {
   std::string method;                  ///< "smooth" or "filter"
@@ -73,6 +79,20 @@ struct EstimateOptions {
   EulerSequence euler;  ///< default xyz
   double still_s = 0.0;
 };
+
+/// A given vector (r or an accelerometer bias): three finite components of
+/// length at most `max_norm`; throws InputError naming `what` otherwise.
+void checkGivenVector(const Vec3& v, const std::string& what, double max_norm, const char* unit);
+
+/// A given still start (`still_s` > 0) must be shorter than the trial;
+/// throws InputError (Setting::StaticSeconds) otherwise.
+void checkStillStart(double still_s, const ImuTrial& trial);
+
+/// Checks every setting before anything is computed: given r (|r| <= 2 m)
+/// and biases (<= 5 m/s^2), both of a pair or neither; the still start, the
+/// noise levels, losses, cut-offs, iterations and windows in range. Throws
+/// InputError naming the setting. smooth(), filter() and estimate() call it.
+void checkEstimateOptions(const EstimateOptions& options);
 
 /// Opt.-algorithm 2 of Weygers et al. 2020: both orientations over all
 /// samples at once (Ceres), r and biases from the data unless given.

@@ -134,10 +134,7 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
                            "estimate_bias, bias_rw)");
     }
   }
-  if (!(p.smoother.link_sigma >= 0.0) || !(p.filter.link_sigma > 0.0) || !(o.still_s >= 0.0) ||
-      !(p.smoother.max_iterations > 0)) {
-    throw py::value_error("link_sigma, filter_link_sigma, still_s, max_iterations out of range");
-  }
+  checkEstimateOptions(o);  // before any array is converted
 }
 
 py::dict resultDict(const JointAngles& a) {
@@ -188,7 +185,7 @@ ImuTrial trialOf(const py::object& acc1, const py::object& gyr1, const py::objec
                          t.is_none() ? nullptr : tt.data(), t0, "<arrays>", read);
 }
 
-/// Options with the given r and biases (both of a pair, or neither).
+/// Options with the given r and biases (applyOptions checks them).
 EstimateOptions givenCalibration(const py::object& r1, const py::object& r2,
                                  const py::object& acc_bias1, const py::object& acc_bias2) {
   EstimateOptions o;
@@ -196,12 +193,6 @@ EstimateOptions givenCalibration(const py::object& r1, const py::object& r2,
   o.pipeline.r2 = vec3(r2, "r2");
   o.pipeline.acc_bias1 = vec3(acc_bias1, "acc_bias1");
   o.pipeline.acc_bias2 = vec3(acc_bias2, "acc_bias2");
-  if (o.pipeline.r1.has_value() != o.pipeline.r2.has_value()) {
-    throw py::value_error("give both r1 and r2, or neither");
-  }
-  if (o.pipeline.acc_bias1.has_value() != o.pipeline.acc_bias2.has_value()) {
-    throw py::value_error("give both acc_bias1 and acc_bias2, or neither");
-  }
   return o;
 }
 
@@ -213,8 +204,9 @@ py::dict run(const char* method, const py::object& acc1, const py::object& gyr1,
   EstimateOptions o = givenCalibration(r1, r2, acc_bias1, acc_bias2);
   o.pipeline.method = method;
   applyOptions(o, kw);
-  const ImuTrial trial =
-      trialOf(acc1, gyr1, acc2, gyr2, rate_hz, t, t0, readOptions(acc_unit, gyr_unit, false, 0.25));
+  const ImuTrial trial = trialOf(acc1, gyr1, acc2, gyr2, rate_hz, t, t0,
+                                 readOptions(acc_unit, gyr_unit, false,
+                                             TrialReadOptions().time_tolerance));
   JointAngles a;
   {
     py::gil_scoped_release release;
@@ -230,12 +222,10 @@ class PyStreamFilter {
                  const py::object& acc_bias2, const std::string& euler, const py::kwargs& kw)
       : euler_(EulerSequence::parse(euler)) {
     EstimateOptions o = givenCalibration(r1, r2, acc_bias1, acc_bias2);
-    o.pipeline.stream.calib_s = 20.0;
+    o.pipeline.stream.calib_s = 0.0;  // the stream's default, 20 s (onlineStreamOptions)
     applyOptions(o, kw);
     o.pipeline.stream.static_s = o.still_s;
-    StreamFilterOptions so = o.pipeline.streamOptions();
-    if (so.calib_s <= 0.0) so.calib_s = 20.0;  // a stream has no "whole trial"
-    filter_ = std::make_unique<StreamFilter>(so, "<stream>");
+    filter_ = std::make_unique<StreamFilter>(o.pipeline.onlineStreamOptions(), "<stream>");
   }
 
   py::dict push(const py::object& t, const py::object& acc1, const py::object& gyr1,
@@ -250,19 +240,10 @@ class PyStreamFilter {
     std::vector<AngleRow> out;
     {
       py::gil_scoped_release release;
-      TrialRow row;
       for (std::size_t k = 0; k < n; ++k) {
-        row.t = tt.data()[k];
-        row.acc1 = Eigen::Map<const Vec3>(a1.data() + 3 * k);
-        row.gyr1 = Eigen::Map<const Vec3>(g1.data() + 3 * k);
-        row.acc2 = Eigen::Map<const Vec3>(a2.data() + 3 * k);
-        row.gyr2 = Eigen::Map<const Vec3>(g2.data() + 3 * k);
-        row.line = ++rows_;
-        if (!std::isfinite(row.t) || !row.acc1.allFinite() || !row.gyr1.allFinite() ||
-            !row.acc2.allFinite() || !row.gyr2.allFinite()) {
-          throw InputError("<stream>", row.line, 0, "row " + std::to_string(row.line) +
-                                                        ": non-finite value (NaN/inf are not allowed)");
-        }
+        const TrialRow row = rowFromArrays(tt.data()[k], a1.data() + 3 * k, g1.data() + 3 * k,
+                                           a2.data() + 3 * k, g2.data() + 3 * k, ++rows_,
+                                           "<stream>");
         filter_->push(row, out);
       }
     }

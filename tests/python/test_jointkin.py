@@ -117,6 +117,16 @@ def test_bad_input_raises_with_the_sample(trial):
     with pytest.raises(ValueError, match="both r1 and r2"):
         jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
                         r1=[0, 0, 0.1])
+    with pytest.raises(jointkin.InputError, match="r1: must be three finite numbers of length at most 2 m"):
+        jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        r1=[5, 0, 0], r2=[0, 0, 0.1])
+    with pytest.raises(jointkin.InputError, match="loss_scale: must be positive"):
+        jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        loss_scale=0)
+    sf = jointkin.StreamFilter()
+    with pytest.raises(jointkin.InputError, match=r"<stream>:2: column 'acc1_x': 1e\+06 is beyond"):
+        sf.push([0.0, 0.01], [[0, 0, 9.81], [1e6, 0, 0]], np.zeros((2, 3)),
+                [[0, 0, 9.81], [0, 0, 9.81]], np.zeros((2, 3)))
     with pytest.raises(jointkin.InputError, match="gyr_unit"):
         jointkin.read_trial(str(TRIAL), gyr_unit="rpm")
     with pytest.raises(jointkin.InputError, match="cannot open"):

@@ -93,6 +93,12 @@ StreamFilterOptions PipelineOptions::streamOptions() const {
   return so;
 }
 
+StreamFilterOptions PipelineOptions::onlineStreamOptions() const {
+  StreamFilterOptions so = streamOptions();
+  if (so.calib_s <= 0.0) so.calib_s = 20.0;
+  return so;
+}
+
 std::vector<Quat> PipelineResult::relative() const {
   std::vector<Quat> out(q_GS1.size());
   for (std::size_t k = 0; k < out.size(); ++k) out[k] = q_GS1[k].conjugate() * q_GS2[k];

@@ -43,6 +43,9 @@ struct PipelineOptions {
   /// joint-centre, derivative and filter options and the alignment window
   /// taken from the fields above (one place for offline and online runs).
   StreamFilterOptions streamOptions() const;
+  /// The same for a stream that has no "whole trial": a calibration buffer
+  /// of stream.calib_s, or 20 s when that is 0 (`filter --online`).
+  StreamFilterOptions onlineStreamOptions() const;
 };
 
 struct StageTimes {
