@@ -126,7 +126,8 @@ TEST(Api, SettingsAreCheckedBeforeAnyComputation) {
     set(o);
     return o;
   };
-  EXPECT_NO_THROW(checkEstimateOptions(EstimateOptions{}));  // the defaults
+  const EstimateOptions defaults;
+  EXPECT_NO_THROW(checkEstimateOptions(defaults));
   rejects(with([](EstimateOptions& o) { o.pipeline.r1 = Vec3(0.1, 0, 0); }), "give both r1 and r2");
   rejects(with([](EstimateOptions& o) {
             o.pipeline.r1 = Vec3(0.1, 0, 0);

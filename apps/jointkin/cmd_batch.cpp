@@ -36,12 +36,6 @@ extern "C" void onBatchSignal(int sig) {
   }
 }
 
-std::string selfExe() {
-  std::error_code ec;
-  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? std::string("jointkin") : p.string();
-}
-
 /// The command line that runs one trial: `exe -q METHOD ...` with its
 /// outputs, reference and plots (one Ceres thread each when trials run in
 /// parallel).
@@ -161,7 +155,8 @@ Runner addBatchCommand(CLI::App& app) {
     }
     std::vector<SummaryRow> rows;
     if (o->summarize.empty()) {
-      const std::string exe = selfExe();
+      const std::filesystem::path self = selfExe();
+      const std::string exe = self.empty() ? std::string("jointkin") : self.string();
       StudyRunOptions ro;
       ro.method = o->method;
       ro.jobs = std::min<unsigned>(std::min<unsigned>(o->jobs, kMaxJobs),

@@ -55,8 +55,7 @@ Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
 std::string plotScript() {
   namespace fs = std::filesystem;
   std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
+  if (const fs::path exe = selfExe(); !exe.empty()) {
     for (const fs::path& p : {exe.parent_path().parent_path() / "share/jointkin/plot.py",
                               exe.parent_path() / "share/jointkin/plot.py"}) {
       if (fs::is_regular_file(p, ec)) return p.string();

@@ -190,6 +190,12 @@ void checkOutputs(const std::vector<std::pair<std::string, std::string>>& output
   }
 }
 
+std::filesystem::path selfExe() {
+  std::error_code ec;
+  const std::filesystem::path p = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::filesystem::path() : p;
+}
+
 ProcessStatus runProcess(const std::vector<std::string>& argv, const std::string& output,
                          std::atomic<int>* pid_out) {
   std::vector<char*> args;

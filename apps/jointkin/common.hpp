@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <filesystem>
 #include <functional>
 #include <string>
 #include <vector>
@@ -82,6 +83,9 @@ JointCenterResult runJointCenter(const ImuTrial& trial, const TrialCheck& check,
 /// are (option, path) pairs; empty paths and "-" are skipped.
 void checkOutputs(const std::vector<std::pair<std::string, std::string>>& outputs,
                   const std::vector<std::string>& inputs);
+
+/// The running binary's path (/proc/self/exe); empty when it cannot be read.
+std::filesystem::path selfExe();
 
 /// How a child process ended: its exit status, or the signal that ended it.
 struct ProcessStatus {

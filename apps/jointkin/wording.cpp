@@ -33,12 +33,6 @@ const char* flagOf(Setting s) {
   return "";
 }
 
-constexpr Setting kAll[] = {
-    Setting::AccUnit,       Setting::GyrUnit,     Setting::StaticSeconds, Setting::EulerSequence,
-    Setting::SensorGrade,   Setting::Rate,        Setting::Duration,      Setting::Motion,
-    Setting::ClockOffset,   Setting::Loss,        Setting::MaxIterations, Setting::JointCenterVectors,
-    Setting::MaxGap,        Setting::SplitAtGaps, Setting::SensorFiles,   Setting::Resample};
-
 bool endsToken(std::string_view text, std::size_t at) {
   return at == text.size() || text[at] == ' ' || text[at] == ')' || text[at] == ':';
 }
@@ -55,7 +49,8 @@ std::string cliWording(std::string_view text) {
                        (i >= 2 && text[i - 1] == ' ' && text[i - 2] == '/');
     bool replaced = false;
     if (start) {
-      for (Setting s : kAll) {
+      for (int k = 1; k <= static_cast<int>(Setting::Resample); ++k) {  // every setting
+        const Setting s = static_cast<Setting>(k);
         const std::string_view name = settingName(s);
         if (text.compare(i, name.size(), name) == 0 && endsToken(text, i + name.size()) &&
             (i > 0 || (i + name.size() < text.size() && text[i + name.size()] == ':'))) {

@@ -32,7 +32,7 @@ enum class Setting {
   MaxGap,              ///< PairOptions::max_gap
   SplitAtGaps,         ///< PairOptions::split_at_gaps
   SensorFiles,         ///< one file per sensor (a vendor export)
-  Resample,            ///< TrialFormat::resample
+  Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
 
 /// The setting's name in the library ("gyr_unit", "r1,r2", ...).
