@@ -328,13 +328,15 @@ bool newer(const fs::path& a, const fs::path& b) {
 
 }  // namespace
 
-bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method) {
+bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method,
+                   SummaryRow* row) {
   if (!t.problem.empty() || !fs::exists(to.report) || !fs::exists(to.angles)) return false;
   for (const fs::path& in : {t.csv, t.imu2, t.ref}) {
     if (!in.empty() && !newer(to.report, in)) return false;
   }
   std::string why;
-  reportRow(t, method, to.report, &why);  // an unreadable report is redone
+  const SummaryRow r = reportRow(t, method, to.report, &why);  // an unreadable one is redone
+  if (why.empty() && row) *row = r;
   return why.empty();
 }
 
@@ -350,7 +352,8 @@ std::vector<SummaryRow> runStudy(
     const TrialOutputs to = trialOutputs(t, out, o.method);
     std::error_code ec;
     fs::create_directories(to.report.parent_path(), ec);
-    const bool fresh = !o.force && trialUpToDate(t, to, o.method);
+    SummaryRow row;
+    const bool fresh = !o.force && trialUpToDate(t, to, o.method, &row);
     TrialRun r;
     if (!fresh) {
       // A run that fails must not leave the outputs of an earlier one.
@@ -364,8 +367,9 @@ std::vector<SummaryRow> runStudy(
       }
     }
     std::string why;
-    SummaryRow row;
-    if (!r.stopped.empty()) {
+    if (fresh) {
+      fs::remove(to.log, ec);  // the row is the report's, read once above
+    } else if (!r.stopped.empty()) {
       why = r.stopped;
       fs::remove(to.log, ec);
     } else if (r.status == 0 && fs::exists(to.report)) {

@@ -79,8 +79,9 @@ struct TrialRun {
 };
 
 /// Whether a trial's outputs are up to date: newer than all its inputs and
-/// a readable report of the method.
-bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method);
+/// a readable report of the method (then `row`, if given, is its row).
+bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method,
+                   SummaryRow* row = nullptr);
 
 /// Runs the study: every trial that is not up to date (or all, with force)
 /// is handed to `run`, o.jobs at a time (a trial that cannot run gets a log
