@@ -24,6 +24,15 @@ done
 "$jk" smooth --imu1 "$out/pair_sim_imu1.csv" --imu2 "$out/pair_sim_imu2.csv" \
   -o "$out/pair_sim_smooth.csv" --report "$out/pair_sim_smooth.json"
 
+# Anatomical knee angles of the simulated (left) knee, scored against its
+# anatomical truth, with gait cycles and the OpenSim files.
+"$jk" smooth "$root/sample_data/sim_gait.csv" --anatomical --side left --gait \
+  -o "$out/sim_gait_anatomical.csv" --report "$out/sim_gait_anatomical.json"
+"$jk" -q evaluate --anatomical "$out/sim_gait_anatomical.csv" \
+  --ref "$root/sample_data/sim_gait_truth.csv" -o "$out/sim_gait_anatomical_eval.json"
+"$jk" -q smooth "$root/sample_data/sim_gait.csv" --anatomical --side left --format opensim \
+  -o "$out/sim_gait.mot"
+
 # Accuracy of the simulated trial against its known truth.
 /usr/bin/python3 - "$out" "$root/sample_data" <<'PY'
 import sys, numpy as np
@@ -37,6 +46,10 @@ for method in ("smooth", "filter"):
     err = np.degrees(2 * np.arccos(np.abs(np.sum(est * truth, 1)).clip(0, 1)))[t >= 5.0]
     print("sim_gait %s: error against the truth %.2f deg RMS, %.2f deg max" %
           (method, np.sqrt(np.mean(err ** 2)), err.max()))
+import json
+a = json.load(open(out + "/sim_gait_anatomical_eval.json"))["anatomical"]["rmse_deg"]
+print("sim_gait anatomical (smooth): RMSE flexion %.2f, adduction %.2f, rotation %.2f deg" %
+      (a["flexion"], a["adduction"], a["rotation"]))
 PY
 echo "results in $out:"
 ls -1 "$out"

@@ -1,7 +1,12 @@
 #!/usr/bin/python3
-"""Plots of an evaluation (jointkin evaluate --plot DIR, or smooth/filter --ref R --plot DIR).
+"""Plots of an evaluation (jointkin evaluate --plot DIR, or smooth/filter --ref R --plot DIR),
+or of gait cycles (jointkin cycles --gait ... --plot DIR).
 
   scripts/plot.py NAME_evaluation.csv --out DIR [--name NAME]
+  scripts/plot.py NAME_gait.json --out DIR [--name NAME]
+
+The gait form reads the JSON of `jointkin cycles --gait` and writes NAME_gait.png: the mean
++- SD of flexion, adduction and rotation over the normalised gait cycle (0-100 %).
 
 Reads the per-sample evaluation CSV (t, ref_angle_*_deg, est_angle_*_deg, error_deg) and
 writes three PNGs: NAME_angles.png (the three joint angles over time, estimate and aligned
@@ -20,12 +25,42 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+def plot_gait(a):
+    import json
+    with open(a.csv, encoding="utf-8") as f:
+        g = json.load(f)
+    name = a.name or os.path.basename(a.csv).replace(".json", "")
+    mean = np.array(g["mean_cycle_deg"], dtype=float)
+    sd = np.array(g["sd_cycle_deg"], dtype=float)
+    x = np.linspace(0.0, 100.0, len(mean))
+    os.makedirs(a.out, exist_ok=True)
+    fig, ax = plt.subplots(3, 1, sharex=True, figsize=(7, 8))
+    labels = ["flexion (+) / extension", "adduction (+) / abduction", "internal (+) / external rotation"]
+    for i in range(3):
+        ax[i].fill_between(x, mean[:, i] - sd[:, i], mean[:, i] + sd[:, i], color="tab:blue", alpha=0.25,
+                           lw=0, label="± 1 SD")
+        ax[i].plot(x, mean[:, i], color="tab:blue", lw=1.5, label="mean")
+        ax[i].set_ylabel("%s [deg]" % labels[i], fontsize=8)
+        ax[i].grid(alpha=0.3)
+    ax[0].legend(loc="upper left", fontsize=8)
+    ax[-1].set_xlabel("gait cycle [%%] (from %s)" % g.get("boundary", "?"))
+    fig.suptitle("%s: %d cycles, cadence %.1f steps/min" % (name, g["cycles"], g["cadence_steps_per_min"]))
+    fig.tight_layout()
+    out = os.path.join(a.out, name + "_gait.png")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    print(out)
+    return 0
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("csv")
     ap.add_argument("--out", required=True)
     ap.add_argument("--name", default=None)
     a = ap.parse_args()
+    if a.csv.endswith(".json"):
+        return plot_gait(a)
     d = np.genfromtxt(a.csv, delimiter=",", names=True)
     if d.size < 2:
         sys.exit("plot.py: %s has no samples" % a.csv)

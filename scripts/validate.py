@@ -2,6 +2,8 @@
 """Produces docs/validation.md: jointkin against ground truth.
 
   scripts/validate.py [--shared ../shared/data/dfjimu] [--out docs/validation.md] [--quick]
+  scripts/validate.py --only-anatomical    regenerates the "Anatomical knee angles" section of
+                                           --out in place (the rest is left as it is)
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -380,6 +382,243 @@ def bias_prior_table(shared, tmp, lines, seeds, duration):
     lines.append("")
 
 
+def axis_err(u, v):
+    u, v = np.asarray(u, float), np.asarray(v, float)
+    return float(np.degrees(np.arccos(np.clip(abs(u @ v) / np.linalg.norm(u) / np.linalg.norm(v), 0, 1))))
+
+
+def standing_window(truth, static_s):
+    """A standing window of a chair-rise trial, as a lab protocol would mark
+    it: the middle 60 % of the first stretch after the still start where the
+    true flexion stays under 10 degrees for at least 2 s."""
+    t, f = truth["t"], truth["flexion_deg"]
+    low = (f < 10.0) & (t > static_s)
+    k = 0
+    while k < len(t):
+        if low[k]:
+            j = k
+            while j + 1 < len(t) and low[j + 1]:
+                j += 1
+            if t[j] - t[k] >= 2.0:
+                a, b = t[k], t[j]
+                return "%.2f:%.2f" % (a + 0.2 * (b - a), b - 0.2 * (b - a))
+            k = j + 1
+        else:
+            k += 1
+    return None
+
+
+def anatomical_trial(tmp, seed, grade, duration, motion="gait", vary=True):
+    """simulate MOTION [--vary]; smooth and filter with --anatomical --side left
+    (the simulated leg is a left one) --gait; errors against the truth."""
+    pre = os.path.join(tmp, "a_%s_%s_%d_%d" % (motion, grade, seed, vary))
+    run(["simulate", motion, "--seed", str(seed), "--grade", grade, "--duration",
+         "%g" % duration, "-o", pre] + (["--vary"] if vary else []))
+    meta = json.load(open(pre + ".json"))
+    truth = np.genfromtxt(pre + "_truth.csv", delimiter=",", names=True)
+    tru = np.stack([truth["flexion_deg"], truth["adduction_deg"], truth["rotation_deg"]], 1)
+    flags = ["--gait"]
+    if motion == "chair":
+        pose = standing_window(truth, meta["static_s"])
+        if pose is None:
+            return {m: dict(fail="no standing window") for m in ("smooth", "filter")}
+        flags = ["--calib-pose", pose]
+        # The truth is 0 with segments straight; the standing pose is a few
+        # degrees flexed: compare with the truth relative to the pose.
+        t = truth["t"]
+        a, b = (float(x) for x in pose.split(":"))
+        tru = tru - tru[(t >= a) & (t <= b)].mean(0)
+    out = {}
+    for method in ("smooth", "filter"):
+        csv, rep = pre + "_" + method + ".csv", pre + "_" + method + ".json"
+        try:
+            run([method, pre + ".csv", "--anatomical", "--side", "left", "-o", csv,
+                 "--report", rep] + flags)
+        except RuntimeError as e:
+            out[method] = dict(fail=str(e).splitlines()[-1][-160:])
+            continue
+        d = np.genfromtxt(csv, delimiter=",", names=True)
+        est = np.stack([d["flexion_deg"], d["adduction_deg"], d["rotation_deg"]], 1)
+        t = d["t"]
+        use = t >= meta["static_s"] + (0.0 if method == "smooth" else 10.0)
+        err = (est - tru + 180.0) % 360.0 - 180.0
+        rmse = np.sqrt(np.mean(err[use] ** 2, 0))
+        r = json.load(open(rep))
+        an = r["anatomical"]
+        res = dict(rmse=rmse, j1=axis_err(an["j1"], meta["anatomical"]["j1"]),
+                   j2=axis_err(an["j2"], meta["anatomical"]["j2"]),
+                   amp=float(np.max(np.abs(tru[:, 1]))))
+        g = r.get("gait", {})
+        if "heel_strikes_s" in g:
+            hs = np.array(meta["anatomical"]["heel_strikes_s"])
+            amp = np.array(meta["anatomical"]["heel_strike_amplitude"])
+            # Full strides, not within 0.5 s of the trial's end (no impact can
+            # be told there: the detector leaves out its last 0.2 s).
+            full = hs[(amp >= 0.95) & (hs <= t[-1] - 0.5)]
+            det = np.array(g["heel_strikes_s"])
+            rate = meta["rate_hz"]
+            dev = np.array([np.min(np.abs(det - h)) for h in full]) * rate if len(det) else np.array([np.inf])
+            # Extra strikes: detections that match no true strike within 2 samples.
+            extra = int(np.sum([np.min(np.abs(hs - x)) * rate > 2 for x in det]))
+            res.update(strikes=len(full), found=int(np.sum(dev <= 2)), dev_max=float(dev.max()),
+                       extra=extra, boundary=g["boundary"])
+        out[method] = res
+    return out
+
+
+def anatomical_tables(shared, tmp, lines, seeds, duration):
+    lines += ["## Anatomical knee angles (`--anatomical`, issue 14)", "",
+              "Simulated: `jointkin simulate gait --vary --seed S --grade G --duration %g` (the "
+              "simulated leg is a left leg: `--side left`), calibration from the data only (r, "
+              "axes, pose: the still start), errors against the simulator's `flexion_deg, "
+              "adduction_deg, rotation_deg` truth, from the first movement (filter: 10 s after "
+              "it). j1/j2: angle between the estimated and true flexion axis in S1/S2. Seeds "
+              "%d–%d; p50 / p90 / max." % (duration, seeds[0], seeds[-1]), "",
+              "Chair rises (`--vary`): the pose is a standing window (`--calib-pose`, the middle "
+              "of the first stretch of 2 s or more with the true flexion under 10°, as a lab "
+              "protocol marks it); errors against the truth relative to that pose. The fixed "
+              "set-up: `simulate gait` without `--vary` (ab/adduction 2°, rotation 5.7°).", "",
+              "| set-up | method | flexion RMSE ° | adduction RMSE ° | rotation RMSE ° | j1 error ° "
+              "| j2 error ° | failures |", "|---|---|---|---|---|---|---|---|"]
+    targets = {"good": (1.0, 1.5, 2.0), "consumer": (2.0, 3.0, 4.0)}
+    gait_rows = []
+    per = {}
+    setups = [("good", "gait", True, seeds), ("consumer", "gait", True, seeds),
+              ("good", "gait", False, seeds[:10]), ("good", "chair", True, seeds[:10])]
+    for grade, motion, vary, ss in setups:
+        trials = [anatomical_trial(tmp, s, grade, duration, motion, vary) for s in ss]
+        label = grade if (motion, vary) == ("gait", True) else "%s, %s%s" % (
+            grade, motion, " --vary" if vary else " (fixed set-up)")
+        if (motion, vary) == ("gait", True):
+            per[grade] = trials
+        for method in ("smooth", "filter"):
+            ok = [t[method] for t in trials if "fail" not in t[method]]
+            fails = [t[method]["fail"] for t in trials if "fail" in t[method]]
+            cells = []
+            for i in range(3):
+                v = [o["rmse"][i] for o in ok]
+                p90 = np.percentile(v, 90) if v else float("nan")
+                mark = "✓" if p90 <= targets[grade][i] else "✗"
+                cells.append("%s / **%s** %s / %s" % (dist(v)[0], dist(v)[1], mark, dist(v)[2]))
+            for key in ("j1", "j2"):
+                v = [o[key] for o in ok]
+                cells.append(" / ".join(dist(v)))
+            lines.append("| %s | %s | %s | %d |" % (label, method, " | ".join(cells), len(fails)))
+            for o in ok:
+                if "strikes" in o and method == "smooth" and vary and motion == "gait":
+                    gait_rows.append((grade, o))
+    amps = [(t["smooth"]["amp"], t["smooth"]["j1"]) for t in per["good"] if "fail" not in t["smooth"]]
+    if amps:
+        a = np.array(amps)
+        small = a[a[:, 0] <= 5.0][:, 1]
+        large = a[a[:, 0] > 5.0][:, 1]
+        lines += ["", "Targets (p90): good ≤ 1.0 / 1.5 / 2.0°, consumer ≤ 2 / 3 / 4°; j1, j2 within 2°. "
+                  "The flexion axis is the principal axis of the relative angular velocity; "
+                  "ab/adduction that is correlated with flexion (the simulator draws 2–10° "
+                  "amplitudes in phase with the stride) tilts it within the transverse plane. "
+                  "Good grade, smoother: j1 error median %.2f° where the true ab/adduction "
+                  "amplitude is ≤ 5° (%d seeds), %.2f° where it is larger (%d seeds)." % (
+                      np.median(small) if len(small) else float("nan"), len(small),
+                      np.median(large) if len(large) else float("nan"), len(large))]
+    lines += ["", "Gait events (`--gait`, the smoother's run; heel strikes on the shank sensor): "
+              "true heel strikes of full strides (stride amplitude ≥ 0.95, up to 0.5 s before "
+              "the end) found within 2 samples, the largest deviation of those [samples], and "
+              "detections that match no true strike (of any amplitude) within 2 samples.", "",
+              "| grade | seeds | true strikes | found within 2 samples | max deviation | extra | boundary |",
+              "|---|---|---|---|---|---|---|"]
+    for grade in ("good", "consumer"):
+        rows = [o for g, o in gait_rows if g == grade]
+        if not rows:
+            continue
+        lines.append("| %s | %d | %d | %d | %.2f | %d | %s |" % (
+            grade, len(rows), sum(o["strikes"] for o in rows), sum(o["found"] for o in rows),
+            max(o["dev_max"] for o in rows), sum(o["extra"] for o in rows),
+            ", ".join(sorted(set(o["boundary"] for o in rows)))))
+    if os.path.isdir(shared):
+        lines += ["", "Recorded dfjimu sets (`--anatomical --side right --any-pose`: the rig's "
+                  "still start is not an upright stand): on the 1-DoF sets the estimated flexion "
+                  "against the reference's rotation angle about its own hinge axis (principal "
+                  "axis of the reference's relative rotation), after removing a constant offset "
+                  "(and the reference axis's arbitrary sign), estimate shifted by one sample as "
+                  "the data's package scores. 2-/3-DoF sets: the flexion axis found and how well "
+                  "it is determined.", "",
+                  "| set | smooth flexion RMSE ° | filter flexion RMSE ° | reference range ° | "
+                  "axis spread ° | split-half ° | j1 (S1) |", "|---|---|---|---|---|---|---|"]
+        for name in SETS:
+            cells = []
+            rng = None
+            axis = None
+            for method in ("smooth", "filter"):
+                csv, rep = os.path.join(tmp, name + "_anat_" + method + ".csv"), os.path.join(
+                    tmp, name + "_anat_" + method + ".json")
+                try:
+                    run([method, os.path.join(shared, name + ".csv"), "--anatomical", "--side",
+                         "right", "--any-pose", "-o", csv, "--report", rep])
+                except RuntimeError as e:
+                    cells.append("failed")
+                    continue
+                an = json.load(open(rep))["anatomical"]
+                if method == "smooth":
+                    axis = an
+                if name.startswith("1D"):
+                    rm, rng = hinge_flexion_rmse(os.path.join(shared, name + "_ref.csv"), csv)
+                    cells.append("%.2f" % rm)
+                else:
+                    cells.append("–")
+            fa = axis["flexion_axis"] if axis else {}
+            lines.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+                name, cells[0], cells[1], "%.0f" % rng if rng else "–",
+                "%.1f" % fa.get("spread_deg", float("nan")), "%.2f" % fa.get("split_half_deg", float("nan")),
+                "[%s]" % ", ".join("%.3f" % c for c in axis["j1"]) if axis else "–"))
+    lines.append("")
+
+
+def hinge_flexion_rmse(ref_path, est_path):
+    """RMSE of the flexion against the reference's angle about its own hinge
+    axis (offset and sign free, estimate[t+1] against reference[t]); also the
+    reference's range."""
+    r = np.genfromtxt(ref_path, delimiter=",", names=True)
+    q1 = np.stack([r["q1_" + c] for c in "wxyz"], 1)
+    q2 = np.stack([r["q2_" + c] for c in "wxyz"], 1)
+    ok = np.all(np.isfinite(q1), 1) & np.all(np.isfinite(q2), 1)
+    conj = np.array([1.0, -1.0, -1.0, -1.0])
+    qr = qmul(q1 * conj, q2)
+    for k in range(1, len(qr)):
+        if np.dot(qr[k], qr[k - 1]) < 0:
+            qr[k] = -qr[k]
+    k0 = int(np.argmax(ok))
+    dq = qmul(qr, np.repeat(qr[k0:k0 + 1] * conj, len(qr), 0))
+    v = dq[ok, 1:]
+    axis = np.linalg.eigh(v.T @ v)[1][:, 2]
+    th = np.full(len(dq), np.nan)
+    th[ok] = np.degrees(np.unwrap(2 * np.arctan2(dq[ok, 1:] @ axis, dq[ok, 0])))
+    e = np.genfromtxt(est_path, delimiter=",", names=True)
+    f = np.degrees(np.unwrap(np.radians(e["flexion_deg"])))
+    n = min(len(f), len(th))
+    idx = np.arange(n - 1)
+    good = ok[idx]
+    best = np.inf
+    for sign in (1.0, -1.0):
+        d = sign * f[idx[good] + 1] - th[idx[good]]
+        best = min(best, float(np.sqrt(np.mean((d - d.mean()) ** 2))))
+    return best, float(np.nanmax(th) - np.nanmin(th))
+
+
+def replace_section(path, title_prefix, new_lines):
+    """Replaces the section whose title starts with title_prefix (up to the
+    next '## ' title) by new_lines; appends it when there is none."""
+    text = open(path).read().split("\n")
+    start = next((i for i, l in enumerate(text) if l.startswith(title_prefix)), None)
+    if start is None:
+        text = text + new_lines
+    else:
+        end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")), len(text))
+        text = text[:start] + new_lines + text[end:]
+    with open(path + ".tmp", "w") as f:
+        f.write("\n".join(text).rstrip("\n") + "\n")
+    os.replace(path + ".tmp", path)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--shared", default=os.path.join(ROOT, "..", "shared", "data", "dfjimu"))
@@ -390,9 +629,23 @@ def main():
     ap.add_argument("--duration", type=float, default=180.0, help="randomised trials [s]")
     ap.add_argument("--only-randomised", action="store_true",
                     help="only the randomised families (a separate file, --out)")
+    ap.add_argument("--only-anatomical", action="store_true",
+                    help="only the anatomical section, replaced in place in --out")
+    ap.add_argument("--anatomical-duration", type=float, default=180.0,
+                    help="simulated gait trials of the anatomical section [s]")
     a = ap.parse_args()
     if not os.path.exists(EXE):
         sys.exit("build first: scripts/build.sh")
+    if a.only_anatomical:
+        new = []
+        with tempfile.TemporaryDirectory() as tmp:
+            anatomical_tables(a.shared, tmp, new, list(range(1, a.seeds + 1)), a.anatomical_duration)
+        new.insert(2, "(This section: `scripts/validate.py --only-anatomical`, %s, %s.)" % (
+            time.strftime("%Y-%m-%d"), run(["--version"]).strip()))
+        new.insert(3, "")
+        replace_section(a.out, "## Anatomical knee angles", new)
+        print("updated", a.out)
+        return
     lines = ["# Validation", "",
              "Produced by `scripts/validate.py` (%s, %s). Regenerate after any change "
              "to the estimators." % (time.strftime("%Y-%m-%d"), run(["--version"]).strip()), ""]
@@ -411,6 +664,8 @@ def main():
                 randomised_tables(tmp, lines, list(range(1, a.seeds + 1)),
                                   list(range(1, a.rate_seeds + 1)), a.duration)
                 bias_prior_table(a.shared, tmp, lines, list(range(1, 6)), 120.0)
+                anatomical_tables(a.shared, tmp, lines, list(range(1, a.seeds + 1)),
+                                  a.anatomical_duration)
     with open(a.out + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(a.out + ".tmp", a.out)

@@ -277,7 +277,7 @@ TEST(Simulator, WritesAllFilesReadableByTheTrialReader) {
   EXPECT_EQ(meta.at("samples").get<double>(), 500);
   EXPECT_TRUE(test::fs::exists(d.file("x_ref.csv")));
   const std::string truth = test::readText(d.file("x_truth.csv"));
-  EXPECT_EQ(truth.substr(0, truth.find('\n')), "t,q_w,q_x,q_y,q_z");
+  EXPECT_EQ(truth.substr(0, truth.find('\n')), "t,q_w,q_x,q_y,q_z,flexion_deg,adduction_deg,rotation_deg");
 }
 
 }  // namespace

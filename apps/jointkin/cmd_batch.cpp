@@ -53,6 +53,10 @@ std::vector<std::string> trialCommand(const std::string& exe, const StudyTrial& 
     if (o.plot) argv.insert(argv.end(), {"--plot", to.plots.string()});
   }
   if (o.jobs > 1 && o.method == "smooth") argv.insert(argv.end(), {"--threads", "1"});
+  if (!o.side.empty()) {
+    argv.insert(argv.end(), {"--anatomical", "--side", o.side, "--gait"});
+    if (!o.calib_pose.empty()) argv.insert(argv.end(), {"--calib-pose", o.calib_pose});
+  }
   return argv;
 }
 
@@ -102,7 +106,8 @@ Runner addBatchCommand(CLI::App& app) {
   struct Opts {
     std::string study, out, method = "smooth", summarize, tag1, tag2;
     unsigned jobs = std::max(1u, std::thread::hardware_concurrency());
-    bool force = false, list = false, plot = false;
+    bool force = false, list = false, plot = false, anatomical = false;
+    std::string side, calib_pose;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("study", o->study, "Study folder (subject folders with trial CSVs)")->required();
@@ -122,6 +127,13 @@ Runner addBatchCommand(CLI::App& app) {
   cmd->add_flag("--force", o->force, "Redo trials whose outputs are newer than their inputs");
   cmd->add_flag("--plot", o->plot, "Plots for trials with a reference");
   cmd->add_flag("--list", o->list, "Only print the trials, one per line");
+  cmd->add_flag("--anatomical", o->anatomical,
+                "Anatomical knee angles and gait cycles for every trial (needs --side); the "
+                "summary gets the cycle count and the flexion's range and peak");
+  cmd->add_option("--side", o->side, "With --anatomical: left or right knee")
+      ->check(CLI::IsMember({"left", "right"}));
+  cmd->add_option("--calib-pose", o->calib_pose,
+                  "With --anatomical: START:END [s] of the standing pose in every trial");
   cmd->add_option("--summarize", o->summarize,
                   "Only rebuild summary.csv/summary.md from the per-trial reports in this folder");
   return [o]() {
@@ -132,6 +144,12 @@ Runner addBatchCommand(CLI::App& app) {
                                                : fs::path(o->out);
     if (o->tag1.empty() != o->tag2.empty() || (!o->tag1.empty() && o->tag1 == o->tag2)) {
       throw InputError("--imu1-tag", 0, 0, "give two different tags, --imu1-tag and --imu2-tag");
+    }
+    if (o->anatomical && o->side.empty()) {
+      throw InputError("--side", 0, 0, "--anatomical needs --side left or right");
+    }
+    if (!o->anatomical && (!o->side.empty() || !o->calib_pose.empty())) {
+      throw InputError(o->side.empty() ? "--calib-pose" : "--side", 0, 0, "needs --anatomical");
     }
     const bool paired = !o->tag1.empty();
     const auto trials =
@@ -163,6 +181,10 @@ Runner addBatchCommand(CLI::App& app) {
                                    static_cast<unsigned>(trials.size()));
       ro.force = o->force;
       ro.plot = o->plot;
+      if (o->anatomical) {
+        ro.side = o->side;
+        ro.calib_pose = o->calib_pose;
+      }
       installBatchSignals();
       auto run = [&](const StudyTrial& t, const TrialOutputs& to) {
         return runTrialProcess(trialCommand(exe, t, to, ro), to);

@@ -1,11 +1,64 @@
-// jointkin cycles ANGLES.csv: consistency of a repetitive movement (Table I).
+// jointkin cycles ANGLES.csv: consistency of a repetitive movement (Table I);
+// with --gait --trial TRIAL.csv: gait cycles of the anatomical knee angles.
 #include <spdlog/spdlog.h>
 
+#include <filesystem>
+
 #include "common.hpp"
+#include "jointkin/anatomy/gait_cycles.hpp"
+#include "jointkin/error.hpp"
 #include "jointkin/evaluation/cycles.hpp"
 #include "jointkin/io/output_file.hpp"
 
 namespace jointkin::cli {
+
+namespace {
+
+template <class Opts>
+int runGait(const Opts& o) {
+  if (o.trial.path.empty()) throw InputError("--trial", 0, 0, "--gait needs --trial TRIAL.csv (the shank sensor's signals)");
+  checkOutputs({{"-o", o.out}}, {o.angles, o.trial.path});
+  const AnglesTable table = readAnglesCsv(o.angles);
+  if (table.anatomical_deg.empty()) {
+    throw InputError(o.angles, 1, 0,
+                     "no flexion_deg, adduction_deg, rotation_deg columns: write the angles with "
+                     "smooth --anatomical (or filter --anatomical)");
+  }
+  const ImuTrial trial = o.trial.load();
+  if (trial.size() != table.t.size() ||
+      std::abs(trial.t.front() - table.t.front()) > 0.5 / trial.rate_hz ||
+      std::abs(trial.t.back() - table.t.back()) > 0.5 / trial.rate_hz) {
+    throw InputError(o.angles, 0, 0,
+                     "the angles (" + std::to_string(table.t.size()) + " rows) are not those of " +
+                         o.trial.path + " (" + std::to_string(trial.size()) + " samples)");
+  }
+  const GaitCycles gc = gaitCycles(trial, table.anatomical_deg);
+  spdlog::info("gait: {} cycles from {}s, stride {:.3f} +- {:.3f} s, cadence {:.1f} steps/min; "
+               "flexion {:.1f} +- {:.1f} deg range, peak {:.1f} deg",
+               gc.begin.size(), gc.events.boundary, gc.stride_mean_s, gc.stride_sd_s,
+               gc.cadence_steps_min, gc.rom_mean_deg[0], gc.rom_sd_deg[0], gc.flexion_max_mean_deg);
+  Json v = Json::object();
+  v["input"] = o.angles;
+  v["trial"] = o.trial.path;
+  v.update(gaitCyclesJson(gc, trial.t));
+  const std::string text = json::dump(v, 1) + "\n";
+  if (!o.plot.empty()) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    fs::create_directories(o.plot, ec);
+    if (ec) throw InputError(o.plot, 0, 0, "cannot create the plot folder: " + ec.message());
+    const std::string name = fs::path(o.angles).stem().string();
+    const std::string json_path = (fs::path(o.plot) / (name + "_gait.json")).string();
+    writeFileAtomically(json_path, text);
+    const std::vector<std::string> argv = {"/usr/bin/python3", plotScript(), json_path, "--out",
+                                           o.plot, "--name", name};
+    if (!runProcess(argv).ok()) throw EstimationError("plotting failed (needs python3-matplotlib)");
+  }
+  writeFileAtomically(o.out, text);
+  return 0;
+}
+
+}  // namespace
 
 Runner addCyclesCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
@@ -13,8 +66,10 @@ Runner addCyclesCommand(CLI::App& app) {
       "Split a repetitive movement into cycles at its peaks and report the mean cycle and the "
       "standard deviation across cycles per axis (drift check without a reference)");
   struct Opts {
-    std::string angles, out = "-", euler = "xyz", axis;
+    std::string angles, out = "-", euler = "xyz", axis, plot;
     CycleOptions c;
+    bool gait = false;
+    TrialInput trial;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("angles", o->angles, "Angles CSV (output of smooth or filter)")->required();
@@ -28,7 +83,18 @@ Runner addCyclesCommand(CLI::App& app) {
   cmd->add_option("--skip", o->c.skip_s, "Ignore the first seconds [s]")->capture_default_str();
   cmd->add_option("--min-period", o->c.min_period_s, "Shortest cycle [s]")->capture_default_str();
   cmd->add_option("--max-period", o->c.max_period_s, "Longest cycle [s]")->capture_default_str();
+  cmd->add_flag("--gait", o->gait,
+                "Gait cycles from heel strike to heel strike (found on the shank sensor of "
+                "--trial) of the anatomical angles (an angles CSV written with --anatomical): "
+                "mean +- SD curves, cadence, ranges of motion");
+  cmd->add_option("--trial", o->trial.path, "With --gait: the trial CSV the angles come from");
+  addUnitOptions(cmd, o->trial);
+  cmd->add_option("--plot", o->plot, "With --gait: folder for NAME_gait.png (mean +- SD over the cycle)");
   return [o]() {
+    if (o->gait) return runGait(*o);
+    if (!o->trial.path.empty() || !o->plot.empty()) {
+      throw InputError(o->trial.path.empty() ? "--plot" : "--trial", 0, 0, "needs --gait");
+    }
     checkOutputs({{"-o", o->out}}, {o->angles});
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);

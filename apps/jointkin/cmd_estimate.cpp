@@ -9,7 +9,9 @@
 #include "common.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/jointkin.hpp"
+#include "jointkin/anatomy/gait_cycles.hpp"
 #include "jointkin/io/angles_csv.hpp"
+#include "jointkin/io/opensim.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/text_file.hpp"
 
@@ -24,6 +26,8 @@ struct EstimateOpts {
   std::string out, report, euler = "xyz", ref, plot, markdown;
   EvaluationOptions eval;
   bool online = false;
+  bool anatomical = false, gait = false, any_pose = false;
+  std::string side, calib_pose, format = "csv";
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -31,11 +35,50 @@ std::optional<Vec3> vec3(const std::vector<double>& v) {
   return Vec3(v[0], v[1], v[2]);
 }
 
-/// Default output: NAME_METHOD.csv beside the trial.
-std::string defaultOutput(const std::string& trial, const std::string& method) {
+/// Default output: NAME_METHOD.csv (.mot for OpenSim) beside the trial.
+std::string defaultOutput(const std::string& trial, const std::string& method,
+                          const std::string& ext = ".csv") {
   namespace fs = std::filesystem;
   const fs::path p(trial);
-  return (p.parent_path() / (p.stem().string() + "_" + method + ".csv")).string();
+  return (p.parent_path() / (p.stem().string() + "_" + method + ext)).string();
+}
+
+/// The angles output: -o, or the default beside the trial.
+std::string outputPath(const EstimateOpts& o) {
+  if (!o.out.empty()) return o.out;
+  return defaultOutput(o.in.path.empty() ? o.in.imu1 : o.in.path, o.p.method,
+                       o.format == "opensim" ? ".mot" : ".csv");
+}
+
+/// --format opensim: the orientations file beside the .mot (NAME_orientations.sto).
+std::string orientationsPath(const std::string& mot) {
+  namespace fs = std::filesystem;
+  const fs::path p(mot);
+  return (p.parent_path() / (p.stem().string() + "_orientations.sto")).string();
+}
+
+/// --calib-pose START:END [s].
+std::optional<std::pair<double, double>> parsePose(const std::string& v) {
+  if (v.empty()) return std::nullopt;
+  const auto colon = v.find(':');
+  double a = 0, b = 0;
+  if (colon == std::string::npos || !parseDouble(v.data(), v.data() + colon, a) ||
+      !parseDouble(v.data() + colon + 1, v.data() + v.size(), b) || !std::isfinite(a) ||
+      !std::isfinite(b) || !(a < b) || a < 0) {
+    throw InputError("--calib-pose", 0, 0,
+                     "'" + v + "': give START:END in seconds of the trial's time, START < END");
+  }
+  return std::make_pair(a, b);
+}
+
+/// The knee calibration's options from the flags (checked before reading).
+KneeCalibrationOptions kneeOptions(const EstimateOpts& o) {
+  KneeCalibrationOptions k;
+  k.side = parseSide(o.side);
+  k.pose = parsePose(o.calib_pose);
+  k.still_s = o.in.static_seconds;
+  k.require_upright = !o.any_pose;
+  return k;
 }
 
 /// filter --online: trial CSV on stdin, angles CSV on stdout, row by row.
@@ -83,11 +126,36 @@ void checkEstimateOptions(const EstimateOpts& o) {
   if (o.out == "-" && o.report == "-") {
     throw InputError("--report", 0, 0, "-o - and --report - would mix CSV and JSON on stdout");
   }
+  if (o.anatomical) {
+    if (o.side.empty()) {
+      throw InputError("--side", 0, 0,
+                       "--anatomical needs --side left or right (ab/adduction and rotation change "
+                       "sign between the knees)");
+    }
+    if (o.online) {
+      throw InputError("--anatomical", 0, 0,
+                       "--anatomical calibrates on the whole trial; it does not work with --online");
+    }
+    kneeOptions(o);  // --side and --calib-pose
+  } else {
+    for (const auto& [flag, given] :
+         {std::pair<const char*, bool>{"--side", !o.side.empty()}, {"--calib-pose", !o.calib_pose.empty()},
+          {"--gait", o.gait}, {"--any-pose", o.any_pose}, {"--format opensim", o.format == "opensim"}}) {
+      if (given) throw InputError(flag, 0, 0, std::string(flag) + " needs --anatomical");
+    }
+  }
+  if (o.format == "opensim" && o.out == "-") {
+    throw InputError("-o", 0, 0, "--format opensim writes two files; -o - is not possible");
+  }
   checkGivenVector(o.r1, "--r1", 2.0, "m");
   checkGivenVector(o.r2, "--r2", 2.0, "m");
   checkGivenVector(o.b1, "--acc-bias1", 5.0, "m/s^2");
   checkGivenVector(o.b2, "--acc-bias2", 5.0, "m/s^2");
-  checkOutputs({{"-o", o.out}, {"--report", o.report}, {"--markdown", o.markdown}},
+  const std::string sto = o.format == "opensim" && (!o.in.path.empty() || !o.in.imu1.empty())
+                              ? orientationsPath(outputPath(o))
+                              : "";
+  checkOutputs({{"-o", o.out}, {"--report", o.report}, {"--markdown", o.markdown},
+                {"--format opensim", sto}},
                {o.in.path, o.in.imu1, o.in.imu2, o.ref});
   if (!o.ref.empty() && !std::filesystem::is_regular_file(o.ref)) {
     throw InputError(o.ref, 0, 0, "--ref: no such file");
@@ -114,6 +182,42 @@ PipelineOptions pipelineOptions(const EstimateOpts& o) {
   return p;
 }
 
+/// --format opensim: the knee angles as a .mot with the coordinates of
+/// OpenSim's Rajagopal et al. 2015 lower-limb model (knee_angle_r/_l, flexion
+/// positive), and the levelled sensor orientations as OpenSense's .sto.
+/// Both texts are made before either file is written.
+Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const AnglesTable& table,
+                  Side side, const std::string& mot_path) {
+  const std::string s = side == Side::Left ? "_l" : "_r";
+  std::vector<std::vector<double>> cols(3, std::vector<double>(table.t.size()));
+  for (std::size_t k = 0; k < table.t.size(); ++k) {
+    for (int j = 0; j < 3; ++j) cols[static_cast<std::size_t>(j)][k] = table.anatomical_deg[k][j];
+  }
+  const std::vector<std::string> coords = {"knee_angle" + s, "knee_adduction" + s, "knee_rotation" + s};
+  const std::string mot = formatOpenSimMotion("jointkin knee angles", table.t, coords, cols);
+  const Quat q_LG = levellingRotation(trial, res.q_GS1, res.q_GS2);
+  std::vector<std::vector<Quat>> q(2);
+  for (std::size_t k = 0; k < res.q_GS1.size(); ++k) {
+    q[0].push_back(q_LG * res.q_GS1[k]);
+    q[1].push_back(q_LG * res.q_GS2[k]);
+  }
+  const std::vector<std::string> imus = {"femur" + s + "_imu", "tibia" + s + "_imu"};
+  const std::string sto = formatOpenSenseOrientations(trial.rate_hz, table.t, imus, q);
+  const std::string sto_path = orientationsPath(mot_path);
+  writeFileAtomically(mot_path, mot);
+  writeFileAtomically(sto_path, sto);
+  Json v = Json::object();
+  v["motion"] = mot_path;
+  v["orientations"] = sto_path;
+  v["coordinates"] = coords;
+  v["model"] = "Rajagopal et al. 2015 (knee_angle flexion positive); knee_adduction and "
+               "knee_rotation for models with a 3-DoF knee";
+  v["imus"] = imus;
+  v["q_LG"] = json::quat(positiveW(q_LG));
+  v["frame"] = "levelled: z up (OpenSense: sensor_to_opensim_rotations -1.5707963 0 0)";
+  return v;
+}
+
 int runEstimate(const EstimateOpts& o) {
   checkEstimateOptions(o);
   const PipelineOptions p = pipelineOptions(o);
@@ -138,19 +242,51 @@ int runEstimate(const EstimateOpts& o) {
   table.q_S1S2 = res.relative();
   table.euler = seq;
   table.sigma_rad = res.sigma_rel;
-  const std::string out =
-      o.out.empty() ? defaultOutput(o.in.path.empty() ? o.in.imu1 : o.in.path, p.method) : o.out;
+  const std::string out = outputPath(o);
+  Json anatomical, gait;
+  if (o.anatomical) {
+    const AnatomicalAngles an = anatomicalAngles(trial, res, kneeOptions(o));
+    table.anatomical_deg = an.angles_deg;
+    table.anatomical_sigma_deg = an.sigma_deg;
+    anatomical = kneeCalibrationJson(an.calibration);
+    const KneeCalibration& kc = an.calibration;
+    spdlog::info("knee ({}): flexion axis j1 = [{:.3f}, {:.3f}, {:.3f}] in S1 (spread {:.1f} deg, "
+                 "halves {:.2f} deg apart); pose {:.2f}-{:.2f} s ({})",
+                 sideName(kc.side), kc.j1.x(), kc.j1.y(), kc.j1.z(), kc.axis_spread_deg,
+                 kc.axis_split_half_deg, kc.pose_begin_s, kc.pose_end_s, kc.pose_source);
+    if (o.gait) {
+      std::string warning;
+      gait = gaitReport(trial, an.angles_deg, &warning);
+      if (!warning.empty()) {
+        spdlog::warn("{}: {}", trial.source, warning);
+      } else {
+        spdlog::info("gait: {} cycles ({}), cadence {:.1f} steps/min, flexion range {:.1f} +- {:.1f} deg",
+                     json::numberOr(gait, "cycles"), gait.at("boundary").get<std::string>(),
+                     json::numberOr(gait, "cadence_steps_per_min"),
+                     json::numberOr(gait.at("range_of_motion_deg").at("flexion"), "mean"),
+                     json::numberOr(gait.at("range_of_motion_deg").at("flexion"), "sd"));
+      }
+    }
+  }
   // The evaluation first: a reference that does not fit leaves no angles behind.
   Json evaluation;
   if (!o.ref.empty()) {
     evaluation = runEvaluation(table, o.ref, o.eval, o.plot,
                                std::filesystem::path(out).stem().string(), o.markdown);
   }
-  writeAnglesCsv(out, table);
+  Json opensim;
+  if (o.format == "opensim") {
+    opensim = writeOpenSim(trial, res, table, kneeOptions(o).side, out);
+  } else {
+    writeAnglesCsv(out, table);
+  }
   res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
   Json report = pipelineReport(trial, check, p, res);
   if (!pairing.is_null()) report["pairing"] = pairing;
   if (!o.ref.empty()) report["evaluation"] = evaluation;
+  if (!anatomical.is_null()) report["anatomical"] = anatomical;
+  if (!gait.is_null()) report["gait"] = gait;
+  if (!opensim.is_null()) report["opensim"] = opensim;
   if (!o.report.empty()) writeFileAtomically(o.report, json::dump(report, 2) + "\n");
   const double total = res.times.read + res.times.preprocess + res.times.joint_center +
                        res.times.initialise + res.times.solve + res.times.write;
@@ -188,6 +324,24 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   addEvaluationOptions(cmd, o->eval);
   cmd->add_option("--plot", o->plot, "With --ref: folder for PNG plots (share/jointkin/plot.py, matplotlib)");
   cmd->add_option("--markdown", o->markdown, "With --ref: the metrics as a Markdown report");
+  cmd->add_flag("--anatomical", o->anatomical,
+                "Also the knee's anatomical angles (Grood & Suntay / ISB): flexion_deg, "
+                "adduction_deg, rotation_deg, from a functional calibration (needs --side)");
+  cmd->add_option("--side", o->side, "With --anatomical: left or right knee (signs mirrored)")
+      ->check(CLI::IsMember({"left", "right"}));
+  cmd->add_option("--calib-pose", o->calib_pose,
+                  "With --anatomical: START:END [s] of an upright standing pose (default: the "
+                  "still start)");
+  cmd->add_flag("--any-pose", o->any_pose,
+                "With --anatomical: the pose need not be an upright stand (a mechanism, a robot, "
+                "an elbow held otherwise): zero is that pose");
+  cmd->add_flag("--gait", o->gait,
+                "With --anatomical: gait cycles (heel strikes on the shank sensor) in the report");
+  cmd->add_option("--format", o->format,
+                  "csv (angles CSV) or opensim (with --anatomical: NAME.mot of the knee "
+                  "angles and NAME_orientations.sto for OpenSense)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"csv", "opensim"}));
   addJointCenterOptions(cmd, o->p.joint_center);
   addDerivativeOptions(cmd, o->p.derivative);
   if (method == "filter") {

@@ -96,6 +96,7 @@ Runner addEvaluateCommand(CLI::App& app) {
   struct Opts {
     std::string angles, ref, report = "-", euler = "xyz", plot, markdown;
     EvaluationOptions e;
+    bool anatomical = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("angles", o->angles, "Angles CSV (output of smooth or filter)")->required();
@@ -108,8 +109,34 @@ Runner addEvaluateCommand(CLI::App& app) {
   addEvaluationOptions(cmd, o->e);
   cmd->add_option("--plot", o->plot, "Folder for PNG plots (share/jointkin/plot.py, matplotlib)");
   cmd->add_option("--markdown", o->markdown, "Also write the metrics as a Markdown report");
+  cmd->add_flag("--anatomical", o->anatomical,
+                "Score the anatomical columns (flexion_deg, adduction_deg, rotation_deg) against "
+                "a --ref with the same columns (e.g. simulate's PREFIX_truth.csv)");
   return [o]() {
     checkOutputs({{"--report", o->report}, {"--markdown", o->markdown}}, {o->angles, o->ref});
+    if (o->anatomical) {
+      if (!o->plot.empty() || !o->markdown.empty()) {
+        throw InputError(o->plot.empty() ? "--markdown" : "--plot", 0, 0,
+                         "not with --anatomical (the anatomical metrics are JSON only)");
+      }
+      const AnglesTable table = readAnglesCsv(o->angles);
+      if (table.anatomical_deg.empty()) {
+        throw InputError(o->angles, 1, 0,
+                         "no flexion_deg, adduction_deg, rotation_deg columns: write the angles "
+                         "with smooth --anatomical (or filter --anatomical)");
+      }
+      const AnatomicalEvaluation e = evaluateAnatomical(table, readAnatomicalCsv(o->ref));
+      spdlog::info("anatomical against {}: RMSE flexion {:.3f}, adduction {:.3f}, rotation {:.3f} "
+                   "deg ({:.3f}/{:.3f}/{:.3f} after a constant offset), {} samples",
+                   o->ref, e.rmse_deg[0], e.rmse_deg[1], e.rmse_deg[2], e.rmse_offset_removed_deg[0],
+                   e.rmse_offset_removed_deg[1], e.rmse_offset_removed_deg[2], e.used);
+      Json v = Json::object();
+      v["input"] = o->angles;
+      v["reference"] = o->ref;
+      v["anatomical"] = anatomicalEvaluationJson(e);
+      writeFileAtomically(o->report, json::dump(v, 2) + "\n");
+      return 0;
+    }
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
     Json v = Json::object();

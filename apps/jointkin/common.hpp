@@ -65,6 +65,9 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
 Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
                           const EvaluationOptions& options, const std::string& plot_dir = "",
                           const std::string& name = "", const std::string& markdown = "");
+/// The plot script's path (share/jointkin/plot.py beside the binary's
+/// folder, then $JOINTKIN_PLOT_SCRIPT); throws InputError when missing.
+std::string plotScript();
 /// Writes NAME_evaluation.csv into `dir` and runs the plot script on it.
 Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
                            const std::string& name);

@@ -28,6 +28,8 @@ const char* flagOf(Setting s) {
     case Setting::MaxGap: return "--max-gap";
     case Setting::SplitAtGaps: return "--split-at-gaps";
     case Setting::SensorFiles: return "--imu1, --imu2";
+    case Setting::Side: return "--side";
+    case Setting::CalibPose: return "--calib-pose";
     case Setting::Resample: return "--resample";
   }
   return "";

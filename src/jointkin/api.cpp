@@ -2,7 +2,9 @@
 
 #include <cmath>
 
+#include "jointkin/anatomy/gait_cycles.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/log.hpp"
 #include "jointkin/model/trial_check.hpp"
 
 namespace jointkin {
@@ -177,7 +179,47 @@ JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
   a.calibration_covariance = res.calibration_covariance;
   a.warnings = check.warnings;
   a.report = pipelineReport(trial, check, p, res);
+  if (options.anatomical) {
+    KneeCalibrationOptions ko = *options.anatomical;
+    ko.still_s = options.still_s;
+    a.anatomical = anatomicalAngles(trial, res, ko);
+    a.report["anatomical"] = kneeCalibrationJson(a.anatomical->calibration);
+    for (const auto& w : a.anatomical->calibration.warnings) a.warnings.push_back(w);
+    if (options.gait) {
+      std::string warning;
+      a.report["gait"] = gaitReport(trial, a.anatomical->angles_deg, &warning);
+      if (!warning.empty()) {
+        logger().warn("{}: {}", trial.source, warning);
+        a.warnings.push_back(warning);
+      }
+    }
+  }
   return a;
+}
+
+AnatomicalAngles anatomicalAngles(const ImuTrial& trial, const PipelineResult& res,
+                                  const KneeCalibrationOptions& options) {
+  KneeCalibrationInput in;
+  in.q_S1S2 = res.relative();
+  in.r1 = res.calibration.r1;
+  in.r2 = res.calibration.r2;
+  in.acc_bias1 = res.calibration.b1;
+  in.acc_bias2 = res.calibration.b2;
+  in.gyr_bias1 = res.prep.gyr_bias1;
+  in.gyr_bias2 = res.prep.gyr_bias2;
+  in.pose_orientation_reliable = res.method != "filter";
+  AnatomicalAngles out;
+  out.calibration = calibrateKnee(trial, in, options);
+  for (const auto& w : out.calibration.warnings) logger().warn("{}: {}", trial.source, w);
+  out.angles_deg.reserve(in.q_S1S2.size());
+  for (const Quat& q : in.q_S1S2) out.angles_deg.push_back(kneeAnglesDeg(q, out.calibration));
+  if (!res.sigma_rel.empty()) {
+    out.sigma_deg.reserve(in.q_S1S2.size());
+    for (std::size_t k = 0; k < in.q_S1S2.size(); ++k) {
+      out.sigma_deg.push_back(kneeAngleSigmaDeg(in.q_S1S2[k], res.sigma_rel[k], out.calibration));
+    }
+  }
+  return out;
 }
 
 AnglesTable anglesTable(const JointAngles& a) {
@@ -186,6 +228,10 @@ AnglesTable anglesTable(const JointAngles& a) {
   table.q_S1S2 = a.q_S1S2;
   table.sigma_rad = a.sigma_rad;
   table.euler = a.euler;
+  if (a.anatomical) {
+    table.anatomical_deg = a.anatomical->angles_deg;
+    table.anatomical_sigma_deg = a.anatomical->sigma_deg;
+  }
   return table;
 }
 

@@ -32,6 +32,8 @@ enum class Setting {
   MaxGap,              ///< PairOptions::max_gap
   SplitAtGaps,         ///< PairOptions::split_at_gaps
   SensorFiles,         ///< one file per sensor (a vendor export)
+  Side,                ///< KneeCalibrationOptions::side
+  CalibPose,           ///< KneeCalibrationOptions::pose
   Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
 
@@ -54,6 +56,8 @@ inline const char* settingName(Setting s) {
     case Setting::MaxGap: return "max_gap";
     case Setting::SplitAtGaps: return "split_at_gaps";
     case Setting::SensorFiles: return "imu1,imu2";
+    case Setting::Side: return "side";
+    case Setting::CalibPose: return "calib_pose";
     case Setting::Resample: return "resample";
   }
   return "";

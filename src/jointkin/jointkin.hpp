@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "jointkin/anatomy/knee.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/estimation/stream_filter.hpp"
@@ -53,6 +54,20 @@ TrialRow rowFromArrays(double t, const double* acc1, const double* gyr1, const d
                        const double* gyr2, long line, const std::string& source = "<arrays>",
                        const TrialReadOptions& read = {});
 
+/// Anatomical knee angles of an estimate (anatomy/knee.hpp): the functional
+/// calibration and per sample (flexion, adduction, internal rotation) [deg];
+/// for the filter also their 1-sigma [deg].
+struct AnatomicalAngles {
+  KneeCalibration calibration;
+  std::vector<Vec3> angles_deg, sigma_deg;
+};
+
+/// Calibrates the knee from the trial and the estimate (its relative
+/// orientation, r, accelerometer and gyro biases) and computes the angles.
+/// Throws EstimationError (no standing pose, not upright, no knee motion).
+AnatomicalAngles anatomicalAngles(const ImuTrial& trial, const PipelineResult& result,
+                                  const KneeCalibrationOptions& options);
+
 /// What smooth() and filter() return.
 struct JointAngles {
   std::string method;                  ///< "smooth" or "filter"
@@ -67,6 +82,7 @@ struct JointAngles {
   Eigen::MatrixXd calibration_covariance;  ///< 12x12 (r1, r2, b1, b2) when known, else 0x0
   std::vector<std::string> warnings;   ///< about the input (units, still start, saturation)
   Json report;                         ///< the report of docs/conventions.md, as `--report`
+  std::optional<AnatomicalAngles> anatomical;  ///< with EstimateOptions::anatomical
 };
 
 /// The angles as the table writeAnglesCsv() writes (the CLI's output).
@@ -78,6 +94,10 @@ struct EstimateOptions {
   PipelineOptions pipeline;
   EulerSequence euler;  ///< default xyz
   double still_s = 0.0;
+  /// Also the anatomical knee angles (side, pose); still_s is taken from above.
+  std::optional<KneeCalibrationOptions> anatomical;
+  /// With `anatomical`: gait cycles into the report's `gait` (anatomy/gait_cycles.hpp).
+  bool gait = false;
 };
 
 /// A given vector (r or an accelerometer bias): three finite components of

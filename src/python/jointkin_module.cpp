@@ -99,6 +99,8 @@ double asCutoff(const py::handle& v, const char* what) {
 /// The estimators' keyword options (docs/python.md lists them).
 void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
   PipelineOptions& p = o.pipeline;
+  std::optional<std::pair<double, double>> calib_pose;
+  bool any_pose = false;
   for (const auto& item : kw) {
     const std::string k = item.first.cast<std::string>();
     const py::handle v = item.second;
@@ -126,13 +128,32 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else if (k == "calib_s") p.stream.calib_s = v.cast<double>();
     else if (k == "estimate_bias") p.filter.estimate_bias = v.cast<bool>();
     else if (k == "bias_rw") p.filter.bias_random_walk = v.cast<double>();
+    else if (k == "side") {
+      if (!o.anatomical) o.anatomical = KneeCalibrationOptions{};
+      o.anatomical->side = parseSide(v.cast<std::string>());
+    } else if (k == "calib_pose") {
+      const auto pose = v.cast<std::pair<double, double>>();
+      if (!(pose.first < pose.second) || !std::isfinite(pose.first) || !std::isfinite(pose.second)) {
+        throw InputError::badSetting(Setting::CalibPose, "calib_pose: (start, end) in seconds, start < end");
+      }
+      calib_pose = pose;
+    } else if (k == "any_pose") any_pose = v.cast<bool>();
+    else if (k == "gait") o.gait = v.cast<bool>();
     else {
       throw py::type_error("unknown option '" + k +
                            "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
                            "align_window_s, link_sigma, loss, loss_scale, bias_segment_s, "
                            "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
-                           "estimate_bias, bias_rw)");
+                           "estimate_bias, bias_rw, side, calib_pose, any_pose, gait)");
     }
+  }
+  if (o.anatomical) {
+    o.anatomical->pose = calib_pose;
+    o.anatomical->require_upright = !any_pose;
+  } else if (calib_pose || any_pose || o.gait) {
+    throw InputError::badSetting(Setting::Side,
+                                 "calib_pose, any_pose and gait need side='left' or 'right' "
+                                 "(the anatomical angles)");
   }
   checkEstimateOptions(o);  // before any array is converted
 }
@@ -161,6 +182,12 @@ py::dict resultDict(const JointAngles& a) {
     d["calibration_covariance"] = c;
   } else {
     d["calibration_covariance"] = py::none();
+  }
+  if (a.anatomical) {
+    d["anatomical_deg"] = matrix(a.anatomical->angles_deg);
+    d["anatomical_sigma_deg"] = a.anatomical->sigma_deg.empty()
+                                    ? py::object(py::none())
+                                    : py::object(matrix(a.anatomical->sigma_deg));
   }
   d["warnings"] = a.warnings;
   d["report"] = pyJson(a.report);
@@ -354,6 +381,15 @@ void writeAngles(const std::string& path, const py::dict& result) {
     for (std::size_t k = 0; k < n; ++k) {
       table.sigma_rad.push_back(Vec3(s.data()[3 * k], s.data()[3 * k + 1], s.data()[3 * k + 2]) /
                                 kDegPerRad);
+    }
+  }
+  for (const char* key : {"anatomical_deg", "anatomical_sigma_deg"}) {
+    if (!result.contains(key) || result[key].is_none()) continue;
+    std::size_t n = table.t.size();
+    const Array s = rows3(result[key], key, &n);
+    auto& dst = std::string(key) == "anatomical_deg" ? table.anatomical_deg : table.anatomical_sigma_deg;
+    for (std::size_t k = 0; k < n; ++k) {
+      dst.push_back(Vec3(s.data()[3 * k], s.data()[3 * k + 1], s.data()[3 * k + 2]));
     }
   }
   if (table.q_S1S2.size() != table.t.size()) throw py::value_error("t and q_S1S2 differ in length");

@@ -147,3 +147,22 @@ def test_library_messages_go_to_python_logging(trial, caplog):
     jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0)
     messages = [r.getMessage() for r in caplog.records if r.name == "jointkin"]
     assert any(m.startswith("smoother:") for m in messages), messages
+
+
+@pytest.mark.parametrize("method", ["smooth", "filter"])
+def test_anatomical_angles_as_the_cli(trial, method, tmp_path):
+    r = getattr(jointkin, method)(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"],
+                                  trial["rate_hz"], t=trial["t"], side="left", gait=True)
+    assert r["anatomical_deg"].shape == (3000, 3)
+    assert (r["anatomical_sigma_deg"] is None) == (method == "smooth")
+    assert r["report"]["anatomical"]["side"] == "left"
+    assert "gait" in r["report"]
+    out = tmp_path / "py.csv"
+    jointkin.write_angles_csv(str(out), r)
+    assert out.read_bytes() == cli(method, str(TRIAL), "--anatomical", "--side", "left", "-o", "-")
+    with pytest.raises(jointkin.InputError, match="side"):
+        jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        any_pose=True)
+    with pytest.raises(jointkin.InputError, match="side"):
+        jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        side="middle")

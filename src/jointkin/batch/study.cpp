@@ -180,6 +180,10 @@ SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const Json
   row.rmse_z = numberOr(member(e, "rmse_deg"), "z");
   row.err_rms = numberOr(member(e, "error_angle_deg"), "rms");
   row.err_max = numberOr(member(e, "error_angle_deg"), "max");
+  const Json& g = member(r, "gait");
+  row.gait_cycles = numberOr(g, "cycles");
+  row.flexion_rom = numberOr(member(member(g, "range_of_motion_deg"), "flexion"), "mean");
+  row.flexion_peak = numberOr(member(g, "flexion_max_deg"), "mean");
   return row;
 }
 
@@ -239,7 +243,7 @@ void num(std::string& out, double v) {
 std::string summaryCsv(const std::vector<SummaryRow>& rows) {
   std::string out =
       "subject,trial,samples,duration_s,method,wall_s,rmse_x_deg,rmse_y_deg,rmse_z_deg,"
-      "error_rms_deg,error_max_deg,status\n";
+      "error_rms_deg,error_max_deg,status,gait_cycles,flexion_rom_deg,flexion_peak_deg\n";
   for (const auto& r : rows) {
     out += csvField(r.subject) + "," + csvField(r.trial) + ",";
     num(out, r.samples);
@@ -251,7 +255,12 @@ std::string summaryCsv(const std::vector<SummaryRow>& rows) {
       out += ",";
       num(out, v);
     }
-    out += "," + csvField(r.status) + "\n";
+    out += "," + csvField(r.status);
+    for (double v : {r.gait_cycles, r.flexion_rom, r.flexion_peak}) {
+      out += ",";
+      num(out, v);
+    }
+    out += "\n";
   }
   return out;
 }

@@ -49,6 +49,9 @@ struct SummaryRow {
   std::string subject, trial, method, status = "ok";
   double samples = 0, duration_s = 0, wall_s = 0;
   double rmse_x = NAN, rmse_y = NAN, rmse_z = NAN, err_rms = NAN, err_max = NAN;
+  /// With anatomical angles and gait cycles in the report: the cycle count,
+  /// the flexion's range of motion and peak (means over the cycles) [deg].
+  double gait_cycles = NAN, flexion_rom = NAN, flexion_peak = NAN;
 };
 SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const Json& report);
 /// A failed row: status "failed: why".
@@ -69,6 +72,9 @@ struct StudyRunOptions {
   unsigned jobs = 1;              ///< trials at a time
   bool force = false;             ///< redo trials that are up to date
   bool plot = false;              ///< plots for trials with a reference
+  /// Anatomical knee angles (and gait cycles) for every trial: the side
+  /// ("left" / "right"; empty = none) and the standing pose ("" = still start).
+  std::string side, calib_pose;
 };
 
 /// How one trial's run ended. The front end runs it (the CLI: a process of

@@ -5,6 +5,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
+#include "jointkin/math/periodicity.hpp"
 
 namespace jointkin {
 
@@ -38,30 +39,8 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
   std::vector<double> s(n);
   for (std::size_t k = 0; k < n; ++k) s[k] = e[k][ax] - mean[ax];
   const auto lag0 = static_cast<std::size_t>(opt.min_period_s / dt);
-  const auto lag1 = std::min(n / 2, static_cast<std::size_t>(opt.max_period_s / dt));
-  std::vector<double> acf(lag1 + 2, 0.0);
-  for (std::size_t L = 0; L <= lag1 + 1 && L < n; ++L) {  // from 0: edges need neighbours
-    double sum = 0;
-    for (std::size_t k = 0; k + L < n; ++k) sum += s[k] * s[k + L];
-    acf[L] = sum / static_cast<double>(n - L);
-  }
-  // Multiples of the period peak almost as high: take the first local
-  // maximum within 90 % of the largest one.
-  std::vector<std::size_t> maxima;
-  double top = 0.0;
-  for (std::size_t L = std::max<std::size_t>(lag0, 1); L <= lag1 && L + 1 < acf.size(); ++L) {
-    if (acf[L] > acf[L - 1] && acf[L] >= acf[L + 1] && acf[L] > 0) {
-      maxima.push_back(L);
-      top = std::max(top, acf[L]);
-    }
-  }
-  std::size_t best = 0;
-  for (std::size_t L : maxima) {
-    if (acf[L] >= 0.9 * top) {
-      best = L;
-      break;
-    }
-  }
+  const auto lag1 = static_cast<std::size_t>(opt.max_period_s / dt);
+  const std::size_t best = repetitionPeriod(s, lag0, lag1);
   if (best == 0)
     throw EstimationError("no repetition found: the movement has no cycle period in " +
                           std::to_string(opt.min_period_s) + ".." +

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
@@ -279,6 +280,95 @@ Json evaluationJson(const Evaluation& e, const EulerSequence& euler) {
   v["reference_samples_used"] = e.used;
   v["reference_samples_skipped"] = e.occluded;
   v["reference_jumps"] = e.reference_jumps;
+  return v;
+}
+
+AnatomicalReference readAnatomicalCsv(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  long n = 0;
+  const std::vector<std::string> names = readHeaderFields(in, n, path);
+  if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
+  const char* need[] = {"t", "flexion_deg", "adduction_deg", "rotation_deg"};
+  std::size_t idx[4];
+  for (int k = 0; k < 4; ++k) {
+    const auto it = std::find(names.begin(), names.end(), need[k]);
+    if (it == names.end()) {
+      throw InputError(path, n, 0, std::string("missing column '") + need[k] + "' in the header");
+    }
+    idx[k] = static_cast<std::size_t>(it - names.begin());
+  }
+  AnatomicalReference ref;
+  std::string line;
+  std::vector<std::string_view> f;
+  while (nextContentLine(in, line, n, path)) {
+    splitFieldViews(line, ',', f);
+    double v[4];
+    for (int k = 0; k < 4; ++k) {
+      if (idx[k] >= f.size()) throw InputError(path, n, static_cast<long>(f.size()) + 1, "truncated row");
+      const auto& c = f[idx[k]];
+      v[k] = parseFiniteCell(c.data(), c.data() + c.size(), need[k], path, n,
+                             static_cast<long>(idx[k]) + 1);
+    }
+    ref.t.push_back(v[0]);
+    ref.angles_deg.emplace_back(v[1], v[2], v[3]);
+  }
+  if (ref.t.empty()) throw InputError(path, n, 0, "no data rows after the header");
+  return ref;
+}
+
+AnatomicalEvaluation evaluateAnatomical(const AnglesTable& est, const AnatomicalReference& ref) {
+  if (est.anatomical_deg.empty()) {
+    throw EstimationError("the angles have no anatomical columns (flexion_deg, adduction_deg, rotation_deg)");
+  }
+  AnatomicalEvaluation e;
+  const double dt = est.t.size() > 1 ? (est.t.back() - est.t.front()) / static_cast<double>(est.t.size() - 1) : 1.0;
+  std::vector<Vec3> d;
+  Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
+  std::size_t j = 0;
+  for (std::size_t k = 0; k < ref.t.size(); ++k) {
+    while (j + 1 < est.t.size() && std::abs(est.t[j + 1] - ref.t[k]) <= std::abs(est.t[j] - ref.t[k])) ++j;
+    if (std::abs(est.t[j] - ref.t[k]) > 0.5 * dt + 1e-9) continue;
+    Vec3 diff = est.anatomical_deg[j] - ref.angles_deg[k];
+    for (int a = 0; a < 3; ++a) diff[a] = std::remainder(diff[a], 360.0);
+    d.push_back(diff);
+    lo = lo.cwiseMin(ref.angles_deg[k]);
+    hi = hi.cwiseMax(ref.angles_deg[k]);
+  }
+  e.used = d.size();
+  if (e.used < 10) {
+    throw EstimationError("anatomical evaluation: only " + std::to_string(e.used) +
+                          " samples of the reference match the angles in time");
+  }
+  Vec3 sum = Vec3::Zero(), sq = Vec3::Zero();
+  for (const auto& v : d) {
+    sum += v;
+    sq += v.cwiseAbs2();
+    e.max_abs_deg = e.max_abs_deg.cwiseMax(v.cwiseAbs());
+  }
+  const double m = static_cast<double>(e.used);
+  e.offset_deg = sum / m;
+  e.rmse_deg = (sq / m).cwiseSqrt();
+  e.rmse_offset_removed_deg = (sq / m - e.offset_deg.cwiseAbs2()).cwiseMax(0.0).cwiseSqrt();
+  e.reference_range_deg = hi - lo;
+  return e;
+}
+
+Json anatomicalEvaluationJson(const AnatomicalEvaluation& e) {
+  auto three = [](const Vec3& v) {
+    Json o = Json::object();
+    o["flexion"] = v[0];
+    o["adduction"] = v[1];
+    o["rotation"] = v[2];
+    return o;
+  };
+  Json v = Json::object();
+  v["rmse_deg"] = three(e.rmse_deg);
+  v["offset_deg"] = three(e.offset_deg);
+  v["rmse_offset_removed_deg"] = three(e.rmse_offset_removed_deg);
+  v["max_abs_error_deg"] = three(e.max_abs_deg);
+  v["reference_range_deg"] = three(e.reference_range_deg);
+  v["samples"] = e.used;
   return v;
 }
 

@@ -77,4 +77,28 @@ std::string evaluationMarkdown(const Evaluation& e, const EulerSequence& euler,
 /// r2_coefficient, q_S1R1, q_S2R2, reference samples used, ...).
 Json evaluationJson(const Evaluation& e, const EulerSequence& euler);
 
+/// Anatomical angles (flexion, adduction, rotation) against a reference of
+/// the same angles, matched by time (nearest sample within half a step).
+struct AnatomicalEvaluation {
+  Vec3 rmse_deg = Vec3::Zero();            ///< as they are
+  Vec3 offset_deg = Vec3::Zero();          ///< mean of estimate - reference
+  Vec3 rmse_offset_removed_deg = Vec3::Zero();  ///< after removing that constant offset
+  Vec3 max_abs_deg = Vec3::Zero();
+  Vec3 reference_range_deg = Vec3::Zero();  ///< max - min of the reference
+  std::size_t used = 0;
+};
+
+/// A reference of anatomical angles: t, flexion_deg, adduction_deg,
+/// rotation_deg (by name; e.g. `jointkin simulate`'s PREFIX_truth.csv).
+struct AnatomicalReference {
+  std::vector<double> t;
+  std::vector<Vec3> angles_deg;
+};
+AnatomicalReference readAnatomicalCsv(const std::string& path);
+
+/// Throws EstimationError when the angles table has no anatomical columns or
+/// fewer than 10 samples match.
+AnatomicalEvaluation evaluateAnatomical(const AnglesTable& est, const AnatomicalReference& ref);
+Json anatomicalEvaluationJson(const AnatomicalEvaluation& e);
+
 }  // namespace jointkin

@@ -9,17 +9,29 @@
 
 namespace jointkin {
 
-std::string anglesCsvHeader(const EulerSequence& euler, bool sigma) {
+namespace {
+const char* const kAnatomical[3] = {"flexion_deg", "adduction_deg", "rotation_deg"};
+}
+
+std::string anglesCsvHeader(const EulerSequence& euler, bool sigma, bool anatomical,
+                            bool anatomical_sigma) {
   std::string out = "t,q_w,q_x,q_y,q_z";
   for (int a : euler.axes) out += std::string(",angle_") + char('x' + a) + "_deg";
   if (sigma) {
     for (int a : euler.axes) out += std::string(",sigma_") + char('x' + a) + "_deg";
   }
+  if (anatomical) {
+    for (const char* c : kAnatomical) out += std::string(",") + c;
+    if (anatomical_sigma) {
+      for (const char* c : kAnatomical) out += std::string(",sigma_") + c;
+    }
+  }
   return out + '\n';
 }
 
 void appendAnglesCsvRow(std::string& out, double t, const Quat& q_S1S2, const EulerSequence& euler,
-                        const Vec3* sigma_rad) {
+                        const Vec3* sigma_rad, const Vec3* anatomical_deg,
+                        const Vec3* anatomical_sigma_deg) {
   const Quat q = positiveW(q_S1S2.normalized());
   const Vec3 e = eulerDegrees(q, euler);
   appendNumber(out, t, 12);
@@ -38,6 +50,13 @@ void appendAnglesCsvRow(std::string& out, double t, const Quat& q_S1S2, const Eu
       appendNumber(out, (*sigma_rad)[a] * kDegPerRad, 6);
     }
   }
+  for (const Vec3* v : {anatomical_deg, anatomical_sigma_deg}) {
+    if (!v) continue;
+    for (int k = 0; k < 3; ++k) {
+      out += ',';
+      appendNumber(out, (*v)[k] + 0.0, v == anatomical_deg ? 10 : 6);
+    }
+  }
   out += '\n';
 }
 
@@ -45,10 +64,13 @@ std::string formatAnglesCsv(const AnglesTable& table) {
   std::string out;
   out.reserve(table.t.size() * 130 + 128);
   const bool sigma = !table.sigma_rad.empty();
-  out += anglesCsvHeader(table.euler, sigma);
+  const bool anat = !table.anatomical_deg.empty(), anat_sigma = !table.anatomical_sigma_deg.empty();
+  out += anglesCsvHeader(table.euler, sigma, anat, anat && anat_sigma);
   for (std::size_t i = 0; i < table.t.size(); ++i) {
     appendAnglesCsvRow(out, table.t[i], table.q_S1S2[i], table.euler,
-                       sigma ? &table.sigma_rad[i] : nullptr);
+                       sigma ? &table.sigma_rad[i] : nullptr,
+                       anat ? &table.anatomical_deg[i] : nullptr,
+                       anat && anat_sigma ? &table.anatomical_sigma_deg[i] : nullptr);
   }
   return out;
 }
@@ -75,6 +97,13 @@ AnglesTable readAnglesCsv(const std::string& path) {
       throw InputError(path, n, 0, std::string("missing column '") + need[k] + "' in the header");
     }
   }
+  int anat[3] = {-1, -1, -1};
+  for (int k = 0; k < 3; ++k) {
+    for (std::size_t j = 0; j < names.size(); ++j) {
+      if (names[j] == kAnatomical[k]) anat[k] = static_cast<int>(j);
+    }
+  }
+  const bool has_anat = anat[0] >= 0 && anat[1] >= 0 && anat[2] >= 0;
   AnglesTable table;
   std::vector<std::string_view> f;
   while (nextContentLine(in, line, n, path)) {
@@ -90,6 +119,16 @@ AnglesTable readAnglesCsv(const std::string& path) {
     }
     table.t.push_back(v[0]);
     table.q_S1S2.push_back(Quat(v[1], v[2], v[3], v[4]).normalized());
+    if (has_anat) {
+      Vec3 a;
+      for (int k = 0; k < 3; ++k) {
+        const auto j = static_cast<std::size_t>(anat[k]);
+        if (j >= f.size()) throw InputError(path, n, static_cast<long>(f.size()) + 1, "truncated row");
+        a[k] = parseFiniteCell(f[j].data(), f[j].data() + f[j].size(), kAnatomical[k], path, n,
+                               static_cast<long>(j) + 1);
+      }
+      table.anatomical_deg.push_back(a);
+    }
   }
   if (table.t.empty()) throw InputError(path, n, 0, "no data rows after the header");
   return table;

@@ -1,6 +1,8 @@
 #include "jointkin/io/json_file.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -58,8 +60,25 @@ Json parseFile(const std::string& path) {
   return parse(ss.str(), path);
 }
 
+namespace {
+/// Whole numbers held as doubles become integers, so they are written
+/// without a decimal point (docs/conventions.md: "100", not "100.0").
+void integralNumbers(Json& v) {
+  if (v.is_number_float()) {
+    const double d = v.get<double>();
+    if (std::isfinite(d) && d == std::floor(d) && std::abs(d) < 9007199254740992.0) {
+      v = static_cast<std::int64_t>(d);
+    }
+  } else if (v.is_structured()) {
+    for (auto& e : v) integralNumbers(e);
+  }
+}
+}  // namespace
+
 std::string dump(const Json& value, int indent) {
-  return value.dump(indent, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace);
+  Json v = value;
+  integralNumbers(v);
+  return v.dump(indent, ' ', /*ensure_ascii=*/false, Json::error_handler_t::replace);
 }
 
 Json quat(const Quat& q) {

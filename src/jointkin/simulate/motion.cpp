@@ -174,6 +174,8 @@ class GaitMotion : public Motion {
     const Jet2 sx = -1.0 * sway * sin(psi), sy = sway * cos(psi);
     const Vec3 a_hip(vx.d + sx.dd, vy.d + sy.dd, bounce.dd + a_impact.v);
     s.a_jc_G = a_hip + leverAcceleration(s.seg1, Vec3(0.0, 0.0, -kThighLength));
+    s.gait_cycles = cycles.v;
+    s.gait_amplitude = e.v;
     return s;
   }
 

@@ -3,9 +3,15 @@
 // exact body rates and accelerations, and the joint centre's acceleration.
 //
 // Segment frames: z along the segment; segment 1 lies above the joint centre
-// (+z), segment 2 below it (-z); x forward, y left (gait).
+// (+z), segment 2 below it (-z); x forward, y left (gait). The sensors sit on
+// the +y side, so the simulated leg is a LEFT leg with its sensors lateral.
+// The knee's rotations Ry(flexion) Rx(var) Rz(rot) from segment 1 to 2 are
+// the joint coordinate system of Grood & Suntay (docs/conventions.md): all
+// angles are 0 in the still start's upright stand (gait), and for a left leg
+// adduction = -var, internal rotation = -rot.
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -18,6 +24,11 @@ struct MotionState {
   ChainKinematics seg1;        ///< R_G_seg1, body rate and acceleration of segment 1
   ChainKinematics seg2;        ///< the same for segment 2
   Vec3 a_jc_G = Vec3::Zero();  ///< joint-centre acceleration in G [m/s^2] (gravity excluded)
+  /// Gait only: strides since the start (a heel strike of this leg at every
+  /// integer) and the stride amplitude (1 = walking, 0 = standing); NaN and 0
+  /// for the other motions.
+  double gait_cycles = std::numeric_limits<double>::quiet_NaN();
+  double gait_amplitude = 0.0;
 };
 
 struct MotionParams {

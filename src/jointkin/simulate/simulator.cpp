@@ -1,8 +1,10 @@
 #include "jointkin/simulate/simulator.hpp"
 
 #include <cmath>
+#include <limits>
 #include <random>
 
+#include "jointkin/anatomy/knee.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
@@ -129,6 +131,10 @@ Simulation simulate(const SimulationOptions& o) {
   sim.q_GS2.resize(n);
   sim.q_BR1.resize(n);
   sim.q_BR2.resize(n);
+  sim.anatomical_deg.resize(n);
+  sim.q_S1F = Quat(R_seg1_S1.transpose()).normalized();
+  sim.q_S2T = Quat(R_seg2_S2.transpose()).normalized();
+  double last_cycles = std::numeric_limits<double>::quiet_NaN(), last_t = 0.0;
   const Vec3 g_G(0.0, 0.0, -kGravity);
   const double rw = g.gyr_bias_rw * std::sqrt(dt);
   auto noise3 = [&](double s) { return Vec3(s * N(rng), s * N(rng), s * N(rng)); };
@@ -154,6 +160,17 @@ Simulation simulate(const SimulationOptions& o) {
     sim.q_GS2[k] = Quat(R_GS2).normalized();
     sim.q_BR1[k] = sim.q_BG * sim.q_GS1[k] * sim.q_S1R1;
     sim.q_BR2[k] = sim.q_BG * sim.q_GS2[k] * sim.q_S2R2;
+    sim.anatomical_deg[k] = kneeAngles(ms.seg1.R.transpose() * ms.seg2.R, Side::Left) * kDegPerRad;
+    // A heel strike where the stride count passes an integer (interpolated).
+    if (std::isfinite(ms.gait_cycles) && std::isfinite(last_cycles) &&
+        std::floor(ms.gait_cycles) > std::floor(last_cycles) && ms.gait_amplitude > 0.05) {
+      const double whole = std::floor(ms.gait_cycles);
+      const double w = (whole - last_cycles) / (ms.gait_cycles - last_cycles);
+      sim.heel_strikes_s.push_back(last_t + w * (t - last_t));
+      sim.heel_strike_amplitude.push_back(ms.gait_amplitude);
+    }
+    last_cycles = ms.gait_cycles;
+    last_t = t;
   }
   sim.gyr_bias1_end = b1;
   sim.gyr_bias2_end = b2;
@@ -196,6 +213,17 @@ Json Simulation::metadata() const {
   m["q_S2R2"] = json::quat(positiveW(q_S2R2));
   m["q_BG"] = json::quat(positiveW(q_BG));
   m["reference"] = "q1/q2 = q_BR1/q_BR2 = q_BG q_GSi q_SiRi";
+  Value& a = m["anatomical"];
+  a["side"] = "left";
+  a["q_S1F"] = json::quat(positiveW(q_S1F));
+  a["q_S2T"] = json::quat(positiveW(q_S2T));
+  a["j1"] = Vec3(q_S1F * Vec3::UnitY());
+  a["j2"] = Vec3(q_S2T * Vec3::UnitY());
+  a["frames"] = "x anterior, y left, z up; angles 0 in the still start's stand (gait)";
+  if (!heel_strikes_s.empty()) {
+    a["heel_strikes_s"] = heel_strikes_s;
+    a["heel_strike_amplitude"] = heel_strike_amplitude;
+  }
   return m;
 }
 
@@ -206,7 +234,7 @@ void writeSimulation(const Simulation& sim, const std::string& prefix) {
   ref.reserve(n * 110);
   truth.reserve(n * 60);
   ref = "t,q1_w,q1_x,q1_y,q1_z,q2_w,q2_x,q2_y,q2_z\n";
-  truth = "t,q_w,q_x,q_y,q_z\n";
+  truth = "t,q_w,q_x,q_y,q_z,flexion_deg,adduction_deg,rotation_deg\n";
   auto addQuat = [](std::string& out, const Quat& q) {
     for (double c : quatToWxyz(positiveW(q))) {
       out += ',';
@@ -220,6 +248,10 @@ void writeSimulation(const Simulation& sim, const std::string& prefix) {
     ref += '\n';
     appendNumber(truth, tr.t[k], 12);
     addQuat(truth, sim.q_S1S2(k));
+    for (int i = 0; i < 3; ++i) {
+      truth += ',';
+      appendNumber(truth, sim.anatomical_deg[k][i] + 0.0, 12);  // no "-0"
+    }
     truth += '\n';
   }
   const std::string csv = formatTrialCsv(tr);

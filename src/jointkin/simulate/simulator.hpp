@@ -62,6 +62,15 @@ struct Simulation {
   Vec3 gyr_bias1_start, gyr_bias2_start;      ///< gyro bias at t = 0 [rad/s]
   Vec3 gyr_bias1_end, gyr_bias2_end;          ///< gyro bias at the end [rad/s]
   Vec3 acc_bias1, acc_bias2;                  ///< accelerometer biases [m/s^2]
+  /// Anatomical truth (motion.hpp): the segment frames in the sensor frames
+  /// (x anterior, y left, z up; the simulated leg is a left leg) and per
+  /// sample the knee's flexion, adduction and internal rotation [deg] with a
+  /// left knee's signs.
+  Quat q_S1F, q_S2T;
+  std::vector<Vec3> anatomical_deg;
+  /// Gait: the heel strikes [s] (stride phase 0) and the stride amplitude at
+  /// each (1 = walking; less during a pause's ramps and turning on the spot).
+  std::vector<double> heel_strikes_s, heel_strike_amplitude;
 
   /// The true joint orientation q_S1S2 = q_GS1* q_GS2 at sample k.
   Quat q_S1S2(std::size_t k) const { return q_GS1[k].conjugate() * q_GS2[k]; }

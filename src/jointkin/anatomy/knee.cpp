@@ -1,0 +1,373 @@
+#include "jointkin/anatomy/knee.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+
+#include "jointkin/error.hpp"
+#include "jointkin/math/euler.hpp"
+#include "jointkin/model/preprocess.hpp"
+
+namespace jointkin {
+
+namespace {
+
+const EulerSequence kJcs = EulerSequence::parse("yxz");
+
+std::string fmt1(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f", v);
+  return b;
+}
+
+/// Principal axis of sum w w^T: the unit eigenvector of the largest
+/// eigenvalue, and the eigenvalues (ascending).
+struct Principal {
+  Vec3 axis = Vec3::UnitY();
+  Vec3 eigenvalues = Vec3::Zero();
+};
+Principal principalAxis(const Mat3& M) {
+  const Eigen::SelfAdjointEigenSolver<Mat3> es(M);
+  return {es.eigenvectors().col(2).normalized(), es.eigenvalues()};
+}
+
+double angleBetweenAxesDeg(const Vec3& a, const Vec3& b) {
+  return std::acos(std::clamp(std::abs(a.normalized().dot(b.normalized())), 0.0, 1.0)) *
+         kDegPerRad;
+}
+
+/// The mean of unit quaternions over [begin, end) (signs made consistent).
+Quat meanQuat(const std::vector<Quat>& q, std::size_t begin, std::size_t end) {
+  Eigen::Vector4d s = Eigen::Vector4d::Zero();
+  for (std::size_t k = begin; k < end; ++k) {
+    Eigen::Vector4d v = q[k].coeffs();
+    if (v.dot(q[begin].coeffs()) < 0) v = -v;
+    s += v;
+  }
+  Quat m;
+  m.coeffs() = s.normalized();
+  return m;
+}
+
+/// The femur frame in S1: z from the pose's gravity, y from j1 made normal to it.
+Mat3 femurFrame(const Vec3& z_F, const Vec3& j1) {
+  const Vec3 y = (j1 - j1.dot(z_F) * z_F).normalized();
+  Mat3 R;
+  R.col(0) = y.cross(z_F);
+  R.col(1) = y;
+  R.col(2) = z_F;
+  return R;
+}
+
+/// Angle [deg] of v's sagittal (x-z) projection from the direction (0, 0, sz).
+double sagittalAngleDeg(const Vec3& v, double sz) {
+  return std::abs(std::atan2(v.x(), sz * v.z())) * kDegPerRad;
+}
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  const auto k = static_cast<std::size_t>(p * static_cast<double>(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+}  // namespace
+
+Side parseSide(const std::string& name) {
+  std::string s = name;
+  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (s == "right") return Side::Right;
+  if (s == "left") return Side::Left;
+  throw InputError::badSetting(Setting::Side, "unknown side '" + name + "' (use left or right)");
+}
+
+const char* sideName(Side side) { return side == Side::Left ? "left" : "right"; }
+
+Vec3 kneeAngles(const Mat3& R_FT, Side side) {
+  Vec3 a = eulerFromRotation(R_FT, kJcs);  // (flexion, b, c) of Ry Rx Rz
+  if (side == Side::Left) {
+    a[1] = -a[1];
+    a[2] = -a[2];
+  }
+  return a;
+}
+
+Vec3 kneeAnglesDeg(const Quat& q_S1S2, const KneeCalibration& c) {
+  const Mat3 R_FT =
+      c.q_S1F.toRotationMatrix().transpose() * q_S1S2.toRotationMatrix() * c.q_S2T.toRotationMatrix();
+  return kneeAngles(R_FT, c.side) * kDegPerRad;
+}
+
+Vec3 kneeAngleSigmaDeg(const Quat& q_S1S2, const Vec3& sigma_rel_rad, const KneeCalibration& c) {
+  // Numerical Jacobian of the angles with respect to a small rotation of
+  // q_S1S2 about S1's axes (left perturbation, as the filter's sigma).
+  const double h = 1e-6;
+  const Vec3 a0 = kneeAnglesDeg(q_S1S2, c);
+  Vec3 var = Vec3::Zero();
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 d = h * Vec3::Unit(i);
+    Vec3 da = kneeAnglesDeg((quatExp(d) * q_S1S2).normalized(), c) - a0;
+    for (int j = 0; j < 3; ++j) {
+      if (da[j] > 180.0) da[j] -= 360.0;
+      if (da[j] < -180.0) da[j] += 360.0;
+    }
+    var += (da / h * sigma_rel_rad[i]).cwiseAbs2();
+  }
+  return var.cwiseSqrt();
+}
+
+KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput& in,
+                              const KneeCalibrationOptions& o) {
+  const std::size_t n = trial.size();
+  if (in.q_S1S2.size() != n) {
+    throw EstimationError("knee calibration: " + std::to_string(in.q_S1S2.size()) +
+                          " orientations for " + std::to_string(n) + " samples");
+  }
+  KneeCalibration c;
+  c.side = o.side;
+  c.upright_required = o.require_upright;
+  // The pose window.
+  std::size_t p0 = 0, p1 = 0;
+  if (o.pose) {
+    const auto [b, e] = *o.pose;
+    if (!(std::isfinite(b) && std::isfinite(e) && b < e)) {
+      throw InputError::badSetting(Setting::CalibPose, "the pose must be START:END with START < END [s]");
+    }
+    while (p0 < n && trial.t[p0] < b) ++p0;
+    p1 = p0;
+    while (p1 < n && trial.t[p1] <= e) ++p1;
+    if (p1 - p0 < 10) {
+      throw InputError::badSetting(
+          Setting::CalibPose, "the pose " + fmt1(b) + ":" + fmt1(e) + " s holds " +
+                                  std::to_string(p1 - p0) + " samples of the trial (" +
+                                  fmt1(trial.t.front()) + " to " + fmt1(trial.t.back()) +
+                                  " s); at least 10 needed");
+    }
+    c.pose_source = "given";
+  } else {
+    const auto still = initialStill(trial, o.still_s);
+    if (!still || still->period.end - still->period.begin < 10) {
+      throw EstimationError(
+          "knee calibration: no still start to serve as the standing pose (calib_pose START:END)",
+          Setting::CalibPose);
+    }
+    p0 = still->period.begin;
+    p1 = still->period.end;
+    c.pose_source = "still start";
+  }
+  c.pose_begin_s = trial.t[p0];
+  c.pose_end_s = trial.t[p1 - 1];
+
+  // Gravity in each sensor during the pose: the segments' long axes.
+  Vec3 a1 = Vec3::Zero(), a2 = Vec3::Zero();
+  double rate2 = 0.0;
+  for (std::size_t k = p0; k < p1; ++k) {
+    const auto i = static_cast<Eigen::Index>(k);
+    a1 += trial.acc1.col(i);
+    a2 += trial.acc2.col(i);
+    rate2 += (trial.gyr1.col(i) - in.gyr_bias1).squaredNorm() +
+             (trial.gyr2.col(i) - in.gyr_bias2).squaredNorm();
+  }
+  const double np = static_cast<double>(p1 - p0);
+  const Vec3 z_F = (a1 / np - in.acc_bias1).normalized();
+  const Vec3 z_T_gravity = (a2 / np - in.acc_bias2).normalized();
+  c.pose_rate_deg_s = std::sqrt(rate2 / (2.0 * np)) * kDegPerRad;
+
+  // The flexion axis: principal axis of the relative angular velocity.
+  std::vector<Vec3> w_rel;
+  std::vector<std::size_t> at;
+  w_rel.reserve(n);
+  const double min_rate = o.min_rate_deg_s * kRadPerDeg;
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto i = static_cast<Eigen::Index>(k);
+    const Vec3 w = in.q_S1S2[k] * Vec3(trial.gyr2.col(i) - in.gyr_bias2) -
+                   Vec3(trial.gyr1.col(i) - in.gyr_bias1);
+    if (w.allFinite() && w.norm() >= min_rate) {
+      w_rel.push_back(w);
+      at.push_back(k);
+    }
+  }
+  c.axis_samples = w_rel.size();
+  if (w_rel.size() < 50) {
+    throw EstimationError("knee calibration: the knee barely moves (" +
+                          std::to_string(w_rel.size()) + " samples turn faster than " +
+                          fmt1(o.min_rate_deg_s) + " deg/s): its flexion axis cannot be found");
+  }
+  Mat3 M = Mat3::Zero(), M_a = Mat3::Zero(), M_b = Mat3::Zero(), M2 = Mat3::Zero();
+  for (std::size_t s = 0; s < w_rel.size(); ++s) {
+    const Mat3 ww = w_rel[s] * w_rel[s].transpose();
+    M += ww;
+    (s < w_rel.size() / 2 ? M_a : M_b) += ww;
+    const Vec3 w2 = in.q_S1S2[at[s]].conjugate() * w_rel[s];
+    M2 += w2 * w2.transpose();
+  }
+  const Principal pa = principalAxis(M);
+  Vec3 j1 = pa.axis;
+  c.axis_spread_deg =
+      std::atan(std::sqrt(std::max(0.0, pa.eigenvalues[0] + pa.eigenvalues[1]) /
+                          std::max(pa.eigenvalues[2], 1e-300))) *
+      kDegPerRad;
+  c.axis_excitation_deg_s =
+      std::sqrt(pa.eigenvalues[2] / static_cast<double>(w_rel.size())) * kDegPerRad;
+  c.axis_split_half_deg =
+      angleBetweenAxesDeg(principalAxis(M_a).axis, principalAxis(M_b).axis);
+  c.axis_tilt_deg = std::asin(std::min(1.0, std::abs(j1.dot(z_F)))) * kDegPerRad;
+  Vec3 j2 = principalAxis(M2).axis;
+
+  const Quat q_pose = meanQuat(in.q_S1S2, p0, p1);
+  // j2's sign: along j1 carried into S2 (over the whole trial: the mean of
+  // the carried axis, so a filter's start-up does not decide it).
+  Vec3 j1_in_S2 = Vec3::Zero();
+  for (std::size_t s = 0; s < at.size(); s += std::max<std::size_t>(1, at.size() / 2000)) {
+    j1_in_S2 += in.q_S1S2[at[s]].conjugate() * j1;
+  }
+  if (j2.dot(j1_in_S2) < 0) j2 = -j2;
+  // Where q_S1S2 in the pose is not to be trusted (a filter's start-up),
+  // the same posture later on: still periods 10 s or more after the pose
+  // whose gravity directions in both sensors are within 3 deg of the pose's.
+  Quat q_carry = q_pose;
+  bool carry = in.pose_orientation_reliable;
+  c.tibia_frame = "carried through the pose";
+  if (!carry) {
+    Eigen::Vector4d sum = Eigen::Vector4d::Zero();
+    std::size_t used = 0;
+    double first = 0, last = 0;
+    for (const StillPeriod& sp : findStillPeriods(trial)) {
+      if (sp.t_begin < c.pose_end_s + 10.0) continue;
+      Vec3 g1 = Vec3::Zero(), g2 = Vec3::Zero();
+      for (std::size_t k = sp.begin; k < sp.end; ++k) {
+        g1 += trial.acc1.col(static_cast<Eigen::Index>(k));
+        g2 += trial.acc2.col(static_cast<Eigen::Index>(k));
+      }
+      const double m = static_cast<double>(sp.end - sp.begin);
+      if (angleBetweenAxesDeg(g1 / m - in.acc_bias1, z_F) > 3.0 ||
+          angleBetweenAxesDeg(g2 / m - in.acc_bias2, z_T_gravity) > 3.0 ||
+          (g1 / m - in.acc_bias1).dot(z_F) < 0) {
+        continue;
+      }
+      for (std::size_t k = sp.begin; k < sp.end; ++k) {
+        Eigen::Vector4d v = in.q_S1S2[k].coeffs();
+        if (used > 0 && v.dot(sum) < 0) v = -v;
+        sum += v;
+        if (used++ == 0) first = sp.t_begin;
+      }
+      last = sp.t_end;
+    }
+    if (used >= 50) {
+      q_carry.coeffs() = sum.normalized();
+      carry = true;
+      c.tibia_frame = "carried through the pose's posture at " + fmt1(first) + "-" + fmt1(last) + " s";
+    } else {
+      c.tibia_frame = "gravity and axis in S2";
+    }
+  }
+  auto build = [&](const Vec3& axis1, const Vec3& axis2) {
+    c.q_S1F = Quat(femurFrame(z_F, axis1)).normalized();
+    c.q_S2T = carry ? (q_carry.conjugate() * c.q_S1F).normalized()
+                    : Quat(femurFrame(z_T_gravity, axis2)).normalized();
+  };
+  build(j1, j2);
+  // The sign: the knee flexes from the pose (flexion mostly above 0).
+  std::vector<double> flex;
+  const std::size_t step = std::max<std::size_t>(1, n / 20000);
+  for (std::size_t k = 0; k < n; k += step) flex.push_back(kneeAnglesDeg(in.q_S1S2[k], c)[0]);
+  if (std::abs(percentile(flex, 0.05)) > std::abs(percentile(flex, 0.95))) {
+    j1 = -j1;
+    j2 = -j2;
+    build(j1, j2);
+  }
+  c.j1_principal = j1;
+  c.j2_principal = j2;
+  c.j1 = c.q_S1F * Vec3::UnitY();
+  c.j2 = c.q_S2T * Vec3::UnitY();
+
+  // Is the pose an upright stand? The sensor-to-knee vectors point along
+  // the segments: r1 down the thigh, r2 up the shank.
+  const Vec3 r1_F = c.q_S1F.conjugate() * in.r1, r2_T = c.q_S2T.conjugate() * in.r2;
+  c.thigh_vector_deg = sagittalAngleDeg(r1_F, -1.0);
+  c.shank_vector_deg = sagittalAngleDeg(r2_T, 1.0);
+  const double lim = 45.0;
+  const bool r1_ok = std::hypot(r1_F.x(), r1_F.z()) >= 0.03;
+  const bool r2_ok = std::hypot(r2_T.x(), r2_T.z()) >= 0.03;
+  if ((r1_ok && c.thigh_vector_deg > lim) || (r2_ok && c.shank_vector_deg > lim)) {
+    const std::string what =
+        "knee calibration: the pose " + fmt1(c.pose_begin_s) + ":" + fmt1(c.pose_end_s) +
+        " s is not an upright stand (the sensor-to-knee vector is " +
+        fmt1(r1_ok && c.thigh_vector_deg > lim ? c.thigh_vector_deg : c.shank_vector_deg) +
+        " deg from the " + (r1_ok && c.thigh_vector_deg > lim ? "thigh" : "shank") +
+        "'s long axis; 45 at most)";
+    if (o.require_upright) {
+      throw EstimationError(what + ": give a standing window (calib_pose START:END)",
+                            Setting::CalibPose);
+    }
+    c.warnings.push_back(what + "; taken as the zero pose as asked (any_pose)");
+  }
+  if (!r1_ok || !r2_ok) {
+    c.warnings.push_back(
+        "knee calibration: a sensor sits within 3 cm of the knee's axis; the pose could not be "
+        "checked against the sensor-to-knee vectors");
+  }
+  if (c.pose_rate_deg_s > 10.0) {
+    c.warnings.push_back("knee calibration: the sensors turn at " + fmt1(c.pose_rate_deg_s) +
+                         " deg/s RMS in the pose; it should be still (calib_pose START:END)");
+  }
+  if (c.axis_tilt_deg > 20.0) {
+    c.warnings.push_back("knee calibration: the flexion axis is " + fmt1(c.axis_tilt_deg) +
+                         " deg from horizontal in the pose; is it an upright stand?");
+  }
+  if (c.axis_split_half_deg > 5.0) {
+    c.warnings.push_back("knee calibration: the flexion axis from each half of the trial differs by " +
+                         fmt1(c.axis_split_half_deg) + " deg; it is poorly determined");
+  }
+  const double long_axis_deg = angleBetweenAxesDeg(c.q_S2T * Vec3::UnitZ(), z_T_gravity);
+  if (long_axis_deg > 5.0) {
+    c.warnings.push_back("knee calibration: gravity in sensor 2 is " + fmt1(long_axis_deg) +
+                         " deg from the tibia axis carried through the pose's orientation");
+  }
+  return c;
+}
+
+Json kneeCalibrationJson(const KneeCalibration& c) {
+  Json v = Json::object();
+  v["joint_coordinate_system"] =
+      "Grood & Suntay 1983 (ISB): flexion about the femur's medio-lateral axis, adduction about "
+      "the floating axis, internal rotation about the tibia's long axis; zero in the pose";
+  v["side"] = sideName(c.side);
+  v["j1"] = c.j1;
+  v["j2"] = c.j2;
+  v["q_S1F"] = json::quat(positiveW(c.q_S1F));
+  v["q_S2T"] = json::quat(positiveW(c.q_S2T));
+  auto axes = [](const Quat& q) {
+    const Mat3 R = q.toRotationMatrix();
+    Json a = Json::object();
+    a["anterior"] = Vec3(R.col(0));
+    a["left"] = Vec3(R.col(1));
+    a["up"] = Vec3(R.col(2));
+    return a;
+  };
+  v["femur_axes_in_S1"] = axes(c.q_S1F);
+  v["tibia_axes_in_S2"] = axes(c.q_S2T);
+  v["tibia_frame"] = c.tibia_frame;
+  Json& p = v["pose"];
+  p["source"] = c.pose_source;
+  p["upright_required"] = c.upright_required;
+  p["begin_s"] = c.pose_begin_s;
+  p["end_s"] = c.pose_end_s;
+  p["rate_rms_deg_s"] = c.pose_rate_deg_s;
+  p["thigh_vector_deg"] = c.thigh_vector_deg;
+  p["shank_vector_deg"] = c.shank_vector_deg;
+  Json& a = v["flexion_axis"];
+  a["method"] = "principal axis of the relative angular velocity in S1 (samples faster than the threshold)";
+  a["principal_axis_S1"] = c.j1_principal;
+  a["principal_axis_S2"] = c.j2_principal;
+  a["samples"] = c.axis_samples;
+  a["spread_deg"] = c.axis_spread_deg;
+  a["split_half_deg"] = c.axis_split_half_deg;
+  a["excitation_rms_deg_s"] = c.axis_excitation_deg_s;
+  a["tilt_in_pose_deg"] = c.axis_tilt_deg;
+  a["sign_rule"] = "flexion mostly positive: |95th percentile| >= |5th percentile|";
+  v["warnings"] = c.warnings;
+  return v;
+}
+
+}  // namespace jointkin

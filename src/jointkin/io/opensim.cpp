@@ -1,0 +1,161 @@
+#include "jointkin/io/opensim.hpp"
+
+#include <cmath>
+#include <fstream>
+
+#include "jointkin/error.hpp"
+#include "jointkin/io/output_file.hpp"
+#include "jointkin/io/text_file.hpp"
+
+namespace jointkin {
+
+std::string formatOpenSimMotion(const std::string& name, const std::vector<double>& t,
+                                const std::vector<std::string>& names,
+                                const std::vector<std::vector<double>>& columns) {
+  std::string out = name + "\nversion=1\nnRows=" + std::to_string(t.size()) +
+                    "\nnColumns=" + std::to_string(names.size() + 1) +
+                    "\ninDegrees=yes\nendheader\ntime";
+  for (const auto& n : names) out += "\t" + n;
+  out += '\n';
+  out.reserve(out.size() + t.size() * (16 + 16 * names.size()));
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    appendNumber(out, t[k], 12);
+    for (const auto& c : columns) {
+      out += '\t';
+      appendNumber(out, c[k] + 0.0, 12);
+    }
+    out += '\n';
+  }
+  return out;
+}
+
+std::string formatOpenSenseOrientations(double rate_hz, const std::vector<double>& t,
+                                        const std::vector<std::string>& names,
+                                        const std::vector<std::vector<Quat>>& q) {
+  char rate[64];
+  std::snprintf(rate, sizeof rate, "%.6f", rate_hz);
+  std::string out = std::string("DataRate=") + rate +
+                    "\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.1\nendheader\ntime";
+  for (const auto& n : names) out += "\t" + n;
+  out += '\n';
+  out.reserve(out.size() + t.size() * (16 + 64 * names.size()));
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    appendNumber(out, t[k], 12);
+    for (const auto& col : q) {
+      out += '\t';
+      const auto c = quatToWxyz(positiveW(col[k].normalized()));
+      for (int i = 0; i < 4; ++i) {
+        if (i > 0) out += ',';
+        appendNumber(out, c[static_cast<std::size_t>(i)] + 0.0, 15);
+      }
+    }
+    out += '\n';
+  }
+  return out;
+}
+
+OpenSimTable readOpenSimTable(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  OpenSimTable tab;
+  tab.path = path;
+  std::string line;
+  long n = 0;
+  bool ended = false;
+  while (readLineLimited(in, line, n + 1, path)) {
+    ++n;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line == "endheader") {
+      ended = true;
+      break;
+    }
+    const auto eq = line.find('=');
+    if (eq == std::string::npos) {
+      if (n == 1) tab.name = line;
+      continue;
+    }
+    tab.header[line.substr(0, eq)] = line.substr(eq + 1);
+  }
+  if (!ended) throw InputError(path, n, 0, "no 'endheader' line");
+  if (!readLineLimited(in, line, n + 1, path)) throw InputError(path, n, 0, "no column labels after 'endheader'");
+  ++n;
+  tab.labels = splitFields(line, '\t');
+  if (tab.labels.empty() || tab.labels[0] != "time") {
+    throw InputError(path, n, 1, "the first column label must be 'time'");
+  }
+  while (readLineLimited(in, line, n + 1, path)) {
+    ++n;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    auto f = splitFields(line, '\t');
+    if (f.size() != tab.labels.size()) {
+      throw InputError(path, n, 0,
+                       std::to_string(f.size()) + " cells for " + std::to_string(tab.labels.size()) +
+                           " column labels");
+    }
+    tab.rows.push_back(std::move(f));
+    tab.row_lines.push_back(n);
+  }
+  const auto it = tab.header.find("nRows");
+  if (it != tab.header.end() && it->second != std::to_string(tab.rows.size())) {
+    throw InputError(path, 0, 0, "nRows=" + it->second + " but " + std::to_string(tab.rows.size()) + " rows");
+  }
+  return tab;
+}
+
+namespace {
+
+std::size_t column(const OpenSimTable& tab, const std::string& label) {
+  for (std::size_t j = 0; j < tab.labels.size(); ++j) {
+    if (tab.labels[j] == label) return j;
+  }
+  throw InputError(tab.path, 0, 0, "no column '" + label + "'");
+}
+
+}  // namespace
+
+std::vector<double> OpenSimTable::numbers(const std::string& label) const {
+  const std::size_t j = column(*this, label);
+  std::vector<double> v;
+  v.reserve(rows.size());
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    const std::string& c = rows[r][j];
+    v.push_back(parseFiniteCell(c.data(), c.data() + c.size(), label, path,
+                                row_lines[r], static_cast<long>(j) + 1));
+  }
+  return v;
+}
+
+std::vector<Quat> OpenSimTable::quaternions(const std::string& label) const {
+  const std::size_t j = column(*this, label);
+  std::vector<Quat> v;
+  v.reserve(rows.size());
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    const auto parts = splitFields(rows[r][j], ',');
+    if (parts.size() != 4) {
+      throw InputError(path, row_lines[r], static_cast<long>(j) + 1,
+                       "a quaternion cell needs w,x,y,z");
+    }
+    double w[4];
+    for (int i = 0; i < 4; ++i) {
+      const std::string& p = parts[static_cast<std::size_t>(i)];
+      w[i] = parseFiniteCell(p.data(), p.data() + p.size(), label, path, row_lines[r],
+                             static_cast<long>(j) + 1);
+    }
+    v.push_back(quatFromWxyz(w));
+  }
+  return v;
+}
+
+Quat levellingRotation(const ImuTrial& trial, const std::vector<Quat>& q_GS1,
+                       const std::vector<Quat>& q_GS2) {
+  Vec3 up = Vec3::Zero();
+  for (std::size_t k = 0; k < trial.size() && k < q_GS1.size() && k < q_GS2.size(); ++k) {
+    const auto i = static_cast<Eigen::Index>(k);
+    up += q_GS1[k] * Vec3(trial.acc1.col(i)) + q_GS2[k] * Vec3(trial.acc2.col(i));
+  }
+  if (!(up.norm() > 0) || !up.allFinite()) return Quat::Identity();
+  return Quat::FromTwoVectors(up.normalized(), Vec3::UnitZ()).normalized();
+}
+
+}  // namespace jointkin
