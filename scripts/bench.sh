@@ -24,18 +24,19 @@ echo "## End to end (best of 3; wall s / peak RSS MB)"
 echo
 echo "| command | 7 min (42,000 samples) | 1 hour (360,000 samples) |"
 echo "|---|---|---|"
-for cmd in info joint-center filter smooth; do
+for cmd in info joint-center filter smooth "smooth --anatomical --side left --gait"; do
   row="| \`jointkin $cmd\` |"
   for trial in g7 g60; do
     best=""
     for i in 1 2 3; do
       case $cmd in
         info|joint-center) args=("$cmd" "$tmp/$trial.csv" -o "$tmp/out.json") ;;
+        smooth\ --anatomical*) args=(smooth "$tmp/$trial.csv" --anatomical --side left --gait -o "$tmp/out.csv") ;;
         *) args=("$cmd" "$tmp/$trial.csv" -o "$tmp/out.csv") ;;
       esac
       line=$( { /usr/bin/time -f "%e %M" "$jk" -q "${args[@]}" >/dev/null; } 2>&1 | tail -1)
       if [ -z "$best" ] || awk -v a="${line% *}" -v b="${best% *}" 'BEGIN{exit !(a<b)}'; then best="$line"; fi
-      if [ "$trial" = g60 ] && [ "$cmd" = smooth ]; then break; fi  # one run of the longest
+      if [ "$trial" = g60 ] && [ "${cmd%% *}" = smooth ]; then break; fi  # one run of the longest
     done
     row="$row ${best% *} s / $(( ${best#* } / 1024 )) MB |"
   done

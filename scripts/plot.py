@@ -5,8 +5,8 @@ or of gait cycles (jointkin cycles --gait ... --plot DIR).
   scripts/plot.py NAME_evaluation.csv --out DIR [--name NAME]
   scripts/plot.py NAME_gait.json --out DIR [--name NAME]
 
-The gait form reads the JSON of `jointkin cycles --gait` and writes NAME_gait.png: the mean
-+- SD of flexion, adduction and rotation over the normalised gait cycle (0-100 %).
+The JSON form reads the JSON of `jointkin cycles --gait` (or `cycles --anatomical`) and writes
+NAME.png: the mean +- SD of flexion, adduction and rotation over the normalised cycle (0-100 %).
 
 Reads the per-sample evaluation CSV (t, ref_angle_*_deg, est_angle_*_deg, error_deg) and
 writes three PNGs: NAME_angles.png (the three joint angles over time, estimate and aligned
@@ -31,7 +31,8 @@ def plot_gait(a):
         g = json.load(f)
     name = a.name or os.path.basename(a.csv).replace(".json", "")
     mean = np.array(g["mean_cycle_deg"], dtype=float)
-    sd = np.array(g["sd_cycle_deg"], dtype=float)
+    sd = np.array(g["sd_cycle_deg"] if "sd_cycle_deg" in g else g["sigma_cycle_deg"], dtype=float)
+    gait = "boundary" in g
     x = np.linspace(0.0, 100.0, len(mean))
     os.makedirs(a.out, exist_ok=True)
     fig, ax = plt.subplots(3, 1, sharex=True, figsize=(7, 8))
@@ -43,10 +44,14 @@ def plot_gait(a):
         ax[i].set_ylabel("%s [deg]" % labels[i], fontsize=8)
         ax[i].grid(alpha=0.3)
     ax[0].legend(loc="upper left", fontsize=8)
-    ax[-1].set_xlabel("gait cycle [%%] (from %s)" % g.get("boundary", "?"))
-    fig.suptitle("%s: %d cycles, cadence %.1f steps/min" % (name, g["cycles"], g["cadence_steps_per_min"]))
+    if gait:
+        ax[-1].set_xlabel("gait cycle [%%] (from %s)" % g["boundary"])
+        fig.suptitle("%s: %d cycles, cadence %.1f steps/min" % (name, g["cycles"], g["cadence_steps_per_min"]))
+    else:
+        ax[-1].set_xlabel("cycle [%%] (from %s peaks)" % g.get("peak_axis", "?"))
+        fig.suptitle("%s: %d cycles of %.2f s" % (name, g["cycles"], g["period_s"]))
     fig.tight_layout()
-    out = os.path.join(a.out, name + "_gait.png")
+    out = os.path.join(a.out, name + ".png")
     fig.savefig(out, dpi=110)
     plt.close(fig)
     print(out)

@@ -541,9 +541,14 @@ def anatomical_tables(shared, tmp, lines, seeds, duration):
                   "axis of the reference's relative rotation), after removing a constant offset "
                   "(and the reference axis's arbitrary sign), estimate shifted by one sample as "
                   "the data's package scores. 2-/3-DoF sets: the flexion axis found and how well "
-                  "it is determined.", "",
+                  "it is determined. Cycles: `jointkin cycles --anatomical --skip 2` on the "
+                  "smoother's angles (split at the flexion's peaks; the SD across cycles, averaged "
+                  "over the cycle, measures how alike the repetitions are: the sets are free movement "
+                  "about the hinge, not a fixed exercise); the plot of 1D_05 is "
+                  "[validation_plots/1D_05_anat_smooth_cycles.png](validation_plots/1D_05_anat_smooth_cycles.png).", "",
                   "| set | smooth flexion RMSE ° | filter flexion RMSE ° | reference range ° | "
-                  "axis spread ° | split-half ° | j1 (S1) |", "|---|---|---|---|---|---|---|"]
+                  "axis spread ° | split-half ° | j1 (S1) | cycles (period s, flexion SD °) |",
+                  "|---|---|---|---|---|---|---|---|"]
         for name in SETS:
             cells = []
             rng = None
@@ -566,10 +571,22 @@ def anatomical_tables(shared, tmp, lines, seeds, duration):
                 else:
                     cells.append("–")
             fa = axis["flexion_axis"] if axis else {}
-            lines.append("| %s | %s | %s | %s | %s | %s | %s |" % (
+            cyc = "–"
+            if name.startswith("1D") and axis:
+                # The repetitive movement's cycles of the anatomical flexion
+                # (`cycles --anatomical`), the plot of one set in docs/.
+                args = ["cycles", "--anatomical", "--skip", "2", os.path.join(tmp, name + "_anat_smooth.csv")]
+                if name == "1D_05":
+                    args += ["--plot", os.path.join(ROOT, "docs", "validation_plots")]
+                try:
+                    c = json.loads(run(args))
+                    cyc = "%d (%.2f, %.1f)" % (c["cycles"], c["period_s"], c["mean_sigma_deg"]["flexion"])
+                except RuntimeError as e:
+                    cyc = "none (%s)" % str(e).splitlines()[-1].split("estimation failed: ")[-1][:60]
+            lines.append("| %s | %s | %s | %s | %s | %s | %s | %s |" % (
                 name, cells[0], cells[1], "%.0f" % rng if rng else "–",
                 "%.1f" % fa.get("spread_deg", float("nan")), "%.2f" % fa.get("split_half_deg", float("nan")),
-                "[%s]" % ", ".join("%.3f" % c for c in axis["j1"]) if axis else "–"))
+                "[%s]" % ", ".join("%.3f" % c for c in axis["j1"]) if axis else "–", cyc))
     lines.append("")
 
 

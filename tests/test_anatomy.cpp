@@ -419,6 +419,18 @@ TEST_F(AnatomyCli, SmoothAnatomicalAgainstTruthAndOpenSimExport) {
   r = runJointkin("-q cycles --gait " + quoted(out));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--trial"), std::string::npos) << r.err;
+  // cycles --anatomical: the repetitions of the flexion, without the trial.
+  r = runJointkin("-q cycles --anatomical --skip 6 " + quoted(out));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Json cyc = json::parse(r.out);
+  EXPECT_EQ(cyc.at("peak_axis").get<std::string>(), "flexion");
+  EXPECT_GT(cyc.at("cycles").get<double>(), 30);
+  EXPECT_TRUE(cyc.at("mean_sigma_deg").contains("adduction"));
+  r = runJointkin("-q cycles --anatomical --axis x " + quoted(out));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("flexion, adduction or rotation"), std::string::npos) << r.err;
+  r = runJointkin("-q cycles --anatomical " + quoted(dir_->file("g_truth.csv")));
+  EXPECT_EQ(r.exit_code, 0) << "the truth CSV carries the anatomical columns too: " << r.err;
   // OpenSim: the .sto's orientations give the angles CSV's q_S1S2.
   const std::string mot = dir_->file("g.mot");
   r = runJointkin("-q smooth " + trial + " --anatomical --side left --format opensim -o " + quoted(mot));

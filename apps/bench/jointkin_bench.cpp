@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <random>
 
+#include "jointkin/anatomy/gait_cycles.hpp"
+#include "jointkin/anatomy/knee.hpp"
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
@@ -31,6 +33,7 @@ struct Fixture {
   PreparedTrial prep;
   std::optional<StillStats> still;
   LinkInputs in;
+  KneeCalibrationInput knee;  ///< the true relative orientation and calibration
   Fixture() {
     sim::SimulationOptions o;
     o.motion = "gait";
@@ -43,6 +46,11 @@ struct Fixture {
     still = initialStill(trial);
     prep = prepareTrial(trial, still);
     in = makeLinkInputs(trial, prep, s.r1, s.r2);
+    for (std::size_t k = 0; k < s.trial.size(); ++k) knee.q_S1S2.push_back(s.q_S1S2(k));
+    knee.r1 = s.r1;
+    knee.r2 = s.r2;
+    knee.acc_bias1 = s.acc_bias1;
+    knee.acc_bias2 = s.acc_bias2;
   }
 };
 
@@ -144,6 +152,39 @@ BENCHMARK_CAPTURE(BM_Estimate, filter, std::string("filter"))->Unit(benchmark::k
 BENCHMARK_CAPTURE(BM_Estimate, smooth, std::string("smooth"))
     ->Unit(benchmark::kMillisecond)
     ->Iterations(3);
+
+/// --anatomical after the estimate: the knee's functional calibration and
+/// the anatomical angles of every sample (with the filter's sigma).
+void BM_AnatomicalAngles(benchmark::State& state) {
+  const auto& f = fixture();
+  KneeCalibrationOptions o;
+  o.side = Side::Left;
+  const Vec3 sigma(0.01, 0.01, 0.01);
+  for (auto _ : state) {
+    const KneeCalibration c = calibrateKnee(f.trial, f.knee, o);
+    Vec3 sum = Vec3::Zero();
+    for (const Quat& q : f.knee.q_S1S2) sum += kneeAnglesDeg(q, c) + kneeAngleSigmaDeg(q, sigma, c);
+    benchmark::DoNotOptimize(sum);
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
+}
+BENCHMARK(BM_AnatomicalAngles)->Unit(benchmark::kMillisecond);
+
+/// --gait: heel strikes on the shank sensor and the cycles' statistics.
+void BM_GaitCycles(benchmark::State& state) {
+  const auto& f = fixture();
+  KneeCalibrationOptions o;
+  o.side = Side::Left;
+  const KneeCalibration c = calibrateKnee(f.trial, f.knee, o);
+  std::vector<Vec3> angles;
+  for (const Quat& q : f.knee.q_S1S2) angles.push_back(kneeAnglesDeg(q, c));
+  for (auto _ : state) {
+    const GaitCycles g = gaitCycles(f.trial, angles);
+    benchmark::DoNotOptimize(g.begin.size());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
+}
+BENCHMARK(BM_GaitCycles)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -14,6 +14,19 @@ namespace jointkin::cli {
 
 namespace {
 
+/// Writes DIR/NAME.json (the cycles) and runs the plot script on it (NAME.png).
+void plotCycles(const std::string& dir, const std::string& name, const std::string& json_text) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
+  const std::string json_path = (fs::path(dir) / (name + ".json")).string();
+  writeFileAtomically(json_path, json_text);
+  const std::vector<std::string> argv = {"/usr/bin/python3", plotScript(), json_path, "--out", dir,
+                                         "--name", name};
+  if (!runProcess(argv).ok()) throw EstimationError("plotting failed (needs python3-matplotlib)");
+}
+
 template <class Opts>
 int runGait(const Opts& o) {
   if (o.trial.path.empty()) throw InputError("--trial", 0, 0, "--gait needs --trial TRIAL.csv (the shank sensor's signals)");
@@ -42,18 +55,7 @@ int runGait(const Opts& o) {
   v["trial"] = o.trial.path;
   v.update(gaitCyclesJson(gc, trial.t));
   const std::string text = json::dump(v, 1) + "\n";
-  if (!o.plot.empty()) {
-    namespace fs = std::filesystem;
-    std::error_code ec;
-    fs::create_directories(o.plot, ec);
-    if (ec) throw InputError(o.plot, 0, 0, "cannot create the plot folder: " + ec.message());
-    const std::string name = fs::path(o.angles).stem().string();
-    const std::string json_path = (fs::path(o.plot) / (name + "_gait.json")).string();
-    writeFileAtomically(json_path, text);
-    const std::vector<std::string> argv = {"/usr/bin/python3", plotScript(), json_path, "--out",
-                                           o.plot, "--name", name};
-    if (!runProcess(argv).ok()) throw EstimationError("plotting failed (needs python3-matplotlib)");
-  }
+  if (!o.plot.empty()) plotCycles(o.plot, std::filesystem::path(o.angles).stem().string() + "_gait", text);
   writeFileAtomically(o.out, text);
   return 0;
 }
@@ -68,7 +70,7 @@ Runner addCyclesCommand(CLI::App& app) {
   struct Opts {
     std::string angles, out = "-", euler = "xyz", axis, plot;
     CycleOptions c;
-    bool gait = false;
+    bool gait = false, anatomical = false;
     TrialInput trial;
   };
   auto o = std::make_shared<Opts>();
@@ -79,7 +81,7 @@ Runner addCyclesCommand(CLI::App& app) {
   cmd->add_option("--axis", o->axis,
                   "Axis whose peaks split the cycles: x, y or z (default: the "
                   "one that varies most)")
-      ->check(CLI::IsMember({"x", "y", "z"}));
+      ->check(CLI::IsMember({"x", "y", "z", "flexion", "adduction", "rotation"}));
   cmd->add_option("--skip", o->c.skip_s, "Ignore the first seconds [s]")->capture_default_str();
   cmd->add_option("--min-period", o->c.min_period_s, "Shortest cycle [s]")->capture_default_str();
   cmd->add_option("--max-period", o->c.max_period_s, "Longest cycle [s]")->capture_default_str();
@@ -87,22 +89,43 @@ Runner addCyclesCommand(CLI::App& app) {
                 "Gait cycles from heel strike to heel strike (found on the shank sensor of "
                 "--trial) of the anatomical angles (an angles CSV written with --anatomical): "
                 "mean +- SD curves, cadence, ranges of motion");
+  cmd->add_flag("--anatomical", o->anatomical,
+                "Cycles of the anatomical angles (flexion_deg, adduction_deg, rotation_deg of an "
+                "angles CSV written with --anatomical) instead of the Euler angles; --axis "
+                "flexion|adduction|rotation");
   cmd->add_option("--trial", o->trial.path, "With --gait: the trial CSV the angles come from");
   addUnitOptions(cmd, o->trial);
-  cmd->add_option("--plot", o->plot, "With --gait: folder for NAME_gait.png (mean +- SD over the cycle)");
+  cmd->add_option("--plot", o->plot,
+                  "With --gait or --anatomical: folder for NAME_gait.png / NAME_cycles.png (mean "
+                  "+- SD over the cycle)");
   return [o]() {
     if (o->gait) return runGait(*o);
-    if (!o->trial.path.empty() || !o->plot.empty()) {
-      throw InputError(o->trial.path.empty() ? "--plot" : "--trial", 0, 0, "needs --gait");
-    }
+    if (!o->trial.path.empty()) throw InputError("--trial", 0, 0, "needs --gait");
+    if (!o->plot.empty() && !o->anatomical) throw InputError("--plot", 0, 0, "needs --gait or --anatomical");
     checkOutputs({{"-o", o->out}}, {o->angles});
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
     CycleOptions c = o->c;
+    c.anatomical = o->anatomical;
+    if (o->anatomical && table.anatomical_deg.empty()) {
+      throw InputError(o->angles, 1, 0,
+                       "no flexion_deg, adduction_deg, rotation_deg columns: write the angles with "
+                       "smooth --anatomical (or filter --anatomical)");
+    }
     if (!o->axis.empty()) {
-      const int want = o->axis[0] - 'x';
-      for (int k = 0; k < 3; ++k) {
-        if (table.euler.axes[k] == want) c.axis = k;
+      const bool named = o->axis.size() > 1;
+      if (named != o->anatomical) {
+        throw InputError("--axis", 0, 0,
+                         o->anatomical ? "with --anatomical: flexion, adduction or rotation"
+                                       : "x, y or z (flexion, adduction, rotation need --anatomical)");
+      }
+      if (named) {
+        c.axis = o->axis == "flexion" ? 0 : o->axis == "adduction" ? 1 : 2;
+      } else {
+        const int want = o->axis[0] - 'x';
+        for (int k = 0; k < 3; ++k) {
+          if (table.euler.axes[k] == want) c.axis = k;
+        }
       }
     }
     const CycleStats s = analyseCycles(table, c);
@@ -113,8 +136,10 @@ Runner addCyclesCommand(CLI::App& app) {
         s.max_sigma_deg[0], s.max_sigma_deg[1], s.max_sigma_deg[2]);
     Json v = Json::object();
     v["input"] = o->angles;
-    v.update(cyclesJson(s, table.euler));
-    writeFileAtomically(o->out, json::dump(v, 1) + "\n");
+    v.update(cyclesJson(s, table.euler, o->anatomical));
+    const std::string text = json::dump(v, 1) + "\n";
+    if (!o->plot.empty()) plotCycles(o->plot, std::filesystem::path(o->angles).stem().string() + "_cycles", text);
+    writeFileAtomically(o->out, text);
     return 0;
   };
 }

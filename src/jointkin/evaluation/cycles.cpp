@@ -16,10 +16,13 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
   std::size_t k0 = 0;
   while (k0 < n_all && angles.t[k0] < angles.t.front() + opt.skip_s) ++k0;
   const std::size_t n = n_all - k0;
-  // Euler angles, unwrapped along time so that a crossing of +-180 is no jump.
+  if (opt.anatomical && angles.anatomical_deg.size() != n_all) {
+    throw EstimationError("the angles have no anatomical columns (flexion_deg, adduction_deg, rotation_deg)");
+  }
+  // The angles, unwrapped along time so that a crossing of +-180 is no jump.
   std::vector<Vec3> e(n);
   for (std::size_t k = 0; k < n; ++k) {
-    e[k] = eulerDegrees(angles.q_S1S2[k0 + k], angles.euler);
+    e[k] = opt.anatomical ? angles.anatomical_deg[k0 + k] : eulerDegrees(angles.q_S1S2[k0 + k], angles.euler);
     if (k > 0) {
       for (int a = 0; a < 3; ++a) {
         while (e[k][a] - e[k - 1][a] > 180.0) e[k][a] -= 360.0;
@@ -90,13 +93,21 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
   return c;
 }
 
-Json cyclesJson(const CycleStats& c, const EulerSequence& euler) {
+Json cyclesJson(const CycleStats& c, const EulerSequence& euler, bool anatomical) {
+  static const char* const kNames[3] = {"flexion", "adduction", "rotation"};
+  auto axes = [&](const Vec3& x) {
+    if (!anatomical) return axesJson(x, euler);
+    Json o = Json::object();
+    for (int k = 0; k < 3; ++k) o[kNames[k]] = x[k];
+    return o;
+  };
   Json v = Json::object();
-  v["peak_axis"] = std::string(1, static_cast<char>('x' + euler.axes[c.axis]));
+  v["peak_axis"] = anatomical ? std::string(kNames[c.axis])
+                              : std::string(1, static_cast<char>('x' + euler.axes[c.axis]));
   v["period_s"] = c.period_s;
   v["cycles"] = c.cycles;
-  v["mean_sigma_deg"] = axesJson(c.mean_sigma_deg, euler);
-  v["max_sigma_deg"] = axesJson(c.max_sigma_deg, euler);
+  v["mean_sigma_deg"] = axes(c.mean_sigma_deg);
+  v["max_sigma_deg"] = axes(c.max_sigma_deg);
   Json& mc = v["mean_cycle_deg"] = Json::array();
   Json& sc = v["sigma_cycle_deg"] = Json::array();
   for (std::size_t p = 0; p < c.mean_cycle_deg.size(); ++p) {

@@ -18,6 +18,9 @@ struct CycleOptions {
   int points = 101;  ///< samples per normalised cycle
   double min_period_s = 0.3, max_period_s = 30.0;  ///< search range of the period [s]
   double skip_s = 0.0;  ///< ignore the first seconds (e.g. the still start)
+  /// The table's anatomical angles (flexion, adduction, rotation) instead of
+  /// the Euler angles of q_S1S2; `axis` then indexes them.
+  bool anatomical = false;
 };
 
 struct CycleStats {
@@ -33,6 +36,7 @@ struct CycleStats {
 /// Throws EstimationError when fewer than 3 cycles are found.
 CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& options = {});
 
-Json cyclesJson(const CycleStats& c, const EulerSequence& euler);
+/// With `anatomical` the axes are named flexion, adduction, rotation.
+Json cyclesJson(const CycleStats& c, const EulerSequence& euler, bool anatomical = false);
 
 }  // namespace jointkin
