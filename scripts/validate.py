@@ -408,6 +408,25 @@ def standing_window(truth, static_s):
     return None
 
 
+def quat_matrix(q):
+    w, x, y, z = q.T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+
+
+def jcs_left(q_S1S2, q_S1F, q_S2T):
+    """Flexion, adduction, rotation [deg] of a left knee (docs/conventions.md)
+    in the given segment frames: R_FT = R_S1F^T R_S1S2 R_S2T = Ry(a) Rx(b) Rz(c)."""
+    F = quat_matrix(np.array([q_S1F], float))[0]
+    T = quat_matrix(np.array([q_S2T], float))[0]
+    M = np.einsum("ji,njk,kl->nil", F, quat_matrix(q_S1S2), T)
+    a = np.arctan2(M[:, 0, 2], M[:, 2, 2])
+    b = np.arcsin(np.clip(-M[:, 1, 2], -1, 1))
+    c = np.arctan2(M[:, 1, 0], M[:, 1, 1])
+    return np.degrees(np.stack([a, -b, -c], 1))
+
+
 def anatomical_trial(tmp, seed, grade, duration, motion="gait", vary=True):
     """simulate MOTION [--vary]; smooth and filter with --anatomical --side left
     (the simulated leg is a left one) --gait; errors against the truth."""
@@ -427,7 +446,8 @@ def anatomical_trial(tmp, seed, grade, duration, motion="gait", vary=True):
         # degrees flexed: compare with the truth relative to the pose.
         t = truth["t"]
         a, b = (float(x) for x in pose.split(":"))
-        tru = tru - tru[(t >= a) & (t <= b)].mean(0)
+        in_pose = (t >= a) & (t <= b)
+        tru = tru - tru[in_pose].mean(0)
     out = {}
     for method in ("smooth", "filter"):
         csv, rep = pre + "_" + method + ".csv", pre + "_" + method + ".json"
@@ -445,7 +465,15 @@ def anatomical_trial(tmp, seed, grade, duration, motion="gait", vary=True):
         rmse = np.sqrt(np.mean(err[use] ** 2, 0))
         r = json.load(open(rep))
         an = r["anatomical"]
-        res = dict(rmse=rmse, j1=axis_err(an["j1"], meta["anatomical"]["j1"]),
+        # The same estimate in the TRUE segment frames: what the estimator
+        # leaves, apart from the calibration.
+        q = np.stack([d["q_w"], d["q_x"], d["q_y"], d["q_z"]], 1)
+        true_frames = jcs_left(q, meta["anatomical"]["q_S1F"], meta["anatomical"]["q_S2T"])
+        if motion == "chair":  # relative to the pose, as the truth here
+            true_frames = true_frames - true_frames[in_pose].mean(0)
+        err_t = (true_frames - tru + 180.0) % 360.0 - 180.0
+        rmse_true = np.sqrt(np.mean(err_t[use] ** 2, 0))
+        res = dict(rmse=rmse, rmse_true=rmse_true, j1=axis_err(an["j1"], meta["anatomical"]["j1"]),
                    j2=axis_err(an["j2"], meta["anatomical"]["j2"]),
                    amp=float(np.max(np.abs(tru[:, 1]))))
         g = r.get("gait", {})
@@ -477,7 +505,10 @@ def anatomical_tables(shared, tmp, lines, seeds, duration):
               "Chair rises (`--vary`): the pose is a standing window (`--calib-pose`, the middle "
               "of the first stretch of 2 s or more with the true flexion under 10°, as a lab "
               "protocol marks it); errors against the truth relative to that pose. The fixed "
-              "set-up: `simulate gait` without `--vary` (ab/adduction 2°, rotation 5.7°).", "",
+              "set-up: `simulate gait` without `--vary` (ab/adduction 2°, rotation 5.7°). "
+              "\"smooth in the true frames\": the smoother's relative orientation with the "
+              "simulator's segment frames instead of the calibrated ones — the estimator's share "
+              "of the error; the rest is the calibration's.", "",
               "| set-up | method | flexion RMSE ° | adduction RMSE ° | rotation RMSE ° | j1 error ° "
               "| j2 error ° | failures |", "|---|---|---|---|---|---|---|---|"]
     targets = {"good": (1.0, 1.5, 2.0), "consumer": (2.0, 3.0, 4.0)}
@@ -504,6 +535,10 @@ def anatomical_tables(shared, tmp, lines, seeds, duration):
                 v = [o[key] for o in ok]
                 cells.append(" / ".join(dist(v)))
             lines.append("| %s | %s | %s | %d |" % (label, method, " | ".join(cells), len(fails)))
+            if method == "smooth":
+                # The estimator alone: the same angles in the true segment frames.
+                tcells = [" / ".join(dist([o["rmse_true"][i] for o in ok])) for i in range(3)]
+                lines.append("| %s | smooth in the true frames | %s | – | – | – |" % (label, " | ".join(tcells)))
             for o in ok:
                 if "strikes" in o and method == "smooth" and vary and motion == "gait":
                     gait_rows.append((grade, o))

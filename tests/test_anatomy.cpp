@@ -451,6 +451,36 @@ TEST_F(AnatomyCli, SmoothAnatomicalAgainstTruthAndOpenSimExport) {
   }
 }
 
+TEST_F(AnatomyCli, AKneeCalibrationIsReusedFromAReport) {
+  const std::string trial = quoted(dir_->file("g.csv"));
+  const std::string a = dir_->file("kc_a.csv"), rep = dir_->file("kc_a.json"), b = dir_->file("kc_b.csv");
+  ASSERT_EQ(runJointkin("-q smooth " + trial + " --anatomical --side left -o " + quoted(a) +
+                        " --report " + quoted(rep)).exit_code, 0);
+  auto r = runJointkin("-q smooth " + trial + " --anatomical --side left --knee-calibration " +
+                       quoted(rep) + " -o " + quoted(b) + " --report " + quoted(dir_->file("kc_b.json")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(test::readText(a), test::readText(b)) << "the same frames give the same angles";
+  const Json rb = json::parseFile(dir_->file("kc_b.json"));
+  EXPECT_EQ(rb.at("anatomical").at("pose").at("source").get<std::string>(), "given: " + rep);
+  // The wrong knee, a file that is no calibration, the calibration as an output.
+  r = runJointkin("smooth " + trial + " --anatomical --side right --knee-calibration " + quoted(rep) +
+                  " -o " + quoted(dir_->file("kc_c.csv")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("left knee, not a right one"), std::string::npos) << r.err;
+  test::writeText(dir_->file("no.json"), "{\"anatomical\": {\"side\": \"left\"}}\n");
+  r = runJointkin("smooth " + trial + " --anatomical --side left --knee-calibration " +
+                  quoted(dir_->file("no.json")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("not a knee calibration: no \"q_S1F\""), std::string::npos) << r.err;
+  r = runJointkin("smooth " + trial + " --anatomical --side left --knee-calibration " + quoted(rep) +
+                  " --report " + quoted(rep));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("refusing to overwrite"), std::string::npos) << r.err;
+  r = runJointkin("smooth " + trial + " --knee-calibration " + quoted(rep));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_FALSE(test::fs::exists(dir_->file("kc_c.csv")));
+}
+
 TEST_F(AnatomyCli, SeatedStartIsExitCode1WithNoOutput) {
   const std::string pre = dir_->file("chair");
   ASSERT_EQ(runJointkin("-q simulate chair --duration 40 -o " + quoted(pre)).exit_code, 0);

@@ -27,7 +27,7 @@ struct EstimateOpts {
   EvaluationOptions eval;
   bool online = false;
   bool anatomical = false, gait = false, any_pose = false;
-  std::string side, calib_pose, format = "csv";
+  std::string side, calib_pose, format = "csv", knee_calibration;
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -78,6 +78,14 @@ KneeCalibrationOptions kneeOptions(const EstimateOpts& o) {
   k.pose = parsePose(o.calib_pose);
   k.still_s = o.in.static_seconds;
   k.require_upright = !o.any_pose;
+  if (!o.knee_calibration.empty()) {
+    if (!o.calib_pose.empty() || o.any_pose) {
+      throw InputError("--knee-calibration", 0, 0,
+                       "a given calibration has its pose already: not with --calib-pose or --any-pose");
+    }
+    k.given = kneeCalibrationFromJson(json::parseFile(o.knee_calibration), o.knee_calibration);
+  }
+  checkKneeCalibrationOptions(k);
   return k;
 }
 
@@ -140,7 +148,8 @@ void checkEstimateOptions(const EstimateOpts& o) {
   } else {
     for (const auto& [flag, given] :
          {std::pair<const char*, bool>{"--side", !o.side.empty()}, {"--calib-pose", !o.calib_pose.empty()},
-          {"--gait", o.gait}, {"--any-pose", o.any_pose}, {"--format opensim", o.format == "opensim"}}) {
+          {"--gait", o.gait}, {"--any-pose", o.any_pose}, {"--format opensim", o.format == "opensim"},
+          {"--knee-calibration", !o.knee_calibration.empty()}}) {
       if (given) throw InputError(flag, 0, 0, std::string(flag) + " needs --anatomical");
     }
   }
@@ -156,7 +165,7 @@ void checkEstimateOptions(const EstimateOpts& o) {
                               : "";
   checkOutputs({{"-o", o.out}, {"--report", o.report}, {"--markdown", o.markdown},
                 {"--format opensim", sto}},
-               {o.in.path, o.in.imu1, o.in.imu2, o.ref});
+               {o.in.path, o.in.imu1, o.in.imu2, o.ref, o.knee_calibration});
   if (!o.ref.empty() && !std::filesystem::is_regular_file(o.ref)) {
     throw InputError(o.ref, 0, 0, "--ref: no such file");
   }
@@ -335,6 +344,10 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_flag("--any-pose", o->any_pose,
                 "With --anatomical: the pose need not be an upright stand (a mechanism, a robot, "
                 "an elbow held otherwise): zero is that pose");
+  cmd->add_option("--knee-calibration", o->knee_calibration,
+                  "With --anatomical: use the knee calibration of this report (smooth/filter "
+                  "--anatomical --report of a calibration trial, sensors not moved since) "
+                  "instead of calibrating on this trial");
   cmd->add_flag("--gait", o->gait,
                 "With --anatomical: gait cycles (heel strikes on the shank sensor) in the report");
   cmd->add_option("--format", o->format,

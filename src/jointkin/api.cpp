@@ -153,6 +153,7 @@ void checkEstimateOptions(const EstimateOptions& o) {
   require(p.filter.bias_random_walk > 0.0, "bias_rw", "must be positive");
   require(p.stream.calib_s >= 0.0 && p.stream.calib_s <= 3600.0, "calib_s",
           "must be in [0, 3600] s");
+  if (o.anatomical) checkKneeCalibrationOptions(*o.anatomical);
 }
 
 JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {

@@ -100,6 +100,7 @@ double asCutoff(const py::handle& v, const char* what) {
 void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
   PipelineOptions& p = o.pipeline;
   std::optional<std::pair<double, double>> calib_pose;
+  std::optional<KneeCalibration> given;
   bool any_pose = false;
   for (const auto& item : kw) {
     const std::string k = item.first.cast<std::string>();
@@ -138,21 +139,33 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
       }
       calib_pose = pose;
     } else if (k == "any_pose") any_pose = v.cast<bool>();
+    else if (k == "knee_calibration") {
+      // A report (dict) of an earlier --anatomical run, its "anatomical", or a report's path.
+      if (py::isinstance<py::str>(v)) {
+        const std::string path = v.cast<std::string>();
+        given = kneeCalibrationFromJson(json::parseFile(path), path);
+      } else {
+        const std::string text = py::module_::import("json").attr("dumps")(v).cast<std::string>();
+        given = kneeCalibrationFromJson(json::parse(text), "knee_calibration");
+      }
+    }
     else if (k == "gait") o.gait = v.cast<bool>();
     else {
       throw py::type_error("unknown option '" + k +
                            "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
                            "align_window_s, link_sigma, loss, loss_scale, bias_segment_s, "
                            "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
-                           "estimate_bias, bias_rw, side, calib_pose, any_pose, gait)");
+                           "estimate_bias, bias_rw, side, calib_pose, any_pose, gait, "
+                           "knee_calibration)");
     }
   }
   if (o.anatomical) {
     o.anatomical->pose = calib_pose;
     o.anatomical->require_upright = !any_pose;
-  } else if (calib_pose || any_pose || o.gait) {
+    o.anatomical->given = given;
+  } else if (calib_pose || any_pose || o.gait || given) {
     throw InputError::badSetting(Setting::Side,
-                                 "calib_pose, any_pose and gait need side='left' or 'right' "
+                                 "calib_pose, any_pose, gait and knee_calibration need side='left' or 'right' "
                                  "(the anatomical angles)");
   }
   checkEstimateOptions(o);  // before any array is converted

@@ -166,3 +166,13 @@ def test_anatomical_angles_as_the_cli(trial, method, tmp_path):
     with pytest.raises(jointkin.InputError, match="side"):
         jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
                         side="middle")
+
+
+def test_a_knee_calibration_is_reused(trial):
+    args = (trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], trial["rate_hz"])
+    a = jointkin.smooth(*args, t=trial["t"], side="left")
+    b = jointkin.smooth(*args, t=trial["t"], side="left", knee_calibration=a["report"])
+    assert np.array_equal(a["anatomical_deg"], b["anatomical_deg"])
+    assert b["report"]["anatomical"]["tibia_frame"] == "given"
+    with pytest.raises(jointkin.InputError, match="not a right one"):
+        jointkin.smooth(*args, side="right", knee_calibration=a["report"]["anatomical"])

@@ -116,8 +116,26 @@ Vec3 kneeAngleSigmaDeg(const Quat& q_S1S2, const Vec3& sigma_rel_rad, const Knee
   return var.cwiseSqrt();
 }
 
+void checkKneeCalibrationOptions(const KneeCalibrationOptions& o) {
+  if (o.given && o.given->side != o.side) {
+    throw InputError::badSetting(Setting::Side, std::string("the given knee calibration is of a ") +
+                                                    sideName(o.given->side) + " knee, not a " +
+                                                    sideName(o.side) + " one");
+  }
+  if (o.given && o.pose) {
+    throw InputError::badSetting(Setting::CalibPose, "a given knee calibration has its pose already");
+  }
+  if (o.pose && !(std::isfinite(o.pose->first) && std::isfinite(o.pose->second) &&
+                  o.pose->first < o.pose->second)) {
+    throw InputError::badSetting(Setting::CalibPose, "the pose must be START:END with START < END [s]");
+  }
+  if (!(o.min_rate_deg_s > 0.0)) throw InputError("min_rate_deg_s", 0, 0, "must be positive");
+}
+
 KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput& in,
                               const KneeCalibrationOptions& o) {
+  checkKneeCalibrationOptions(o);
+  if (o.given) return *o.given;
   const std::size_t n = trial.size();
   if (in.q_S1S2.size() != n) {
     throw EstimationError("knee calibration: " + std::to_string(in.q_S1S2.size()) +
@@ -130,9 +148,6 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
   std::size_t p0 = 0, p1 = 0;
   if (o.pose) {
     const auto [b, e] = *o.pose;
-    if (!(std::isfinite(b) && std::isfinite(e) && b < e)) {
-      throw InputError::badSetting(Setting::CalibPose, "the pose must be START:END with START < END [s]");
-    }
     while (p0 < n && trial.t[p0] < b) ++p0;
     p1 = p0;
     while (p1 < n && trial.t[p1] <= e) ++p1;
@@ -368,6 +383,41 @@ Json kneeCalibrationJson(const KneeCalibration& c) {
   a["sign_rule"] = "flexion mostly positive: |95th percentile| >= |5th percentile|";
   v["warnings"] = c.warnings;
   return v;
+}
+
+KneeCalibration kneeCalibrationFromJson(const Json& root, const std::string& source) {
+  const Json& v = root.is_object() && root.contains("anatomical") ? root.at("anatomical") : root;
+  auto fail = [&](const std::string& why) -> void {
+    throw InputError(source, 0, 0, "not a knee calibration: " + why +
+                                       " (a report with the anatomical calibration, or its \"anatomical\" object)");
+  };
+  if (!v.is_object()) fail("no \"anatomical\" object");
+  for (const char* key : {"side", "q_S1F", "q_S2T"}) {
+    if (!v.contains(key)) fail(std::string("no \"") + key + "\"");
+  }
+  if (!v.at("side").is_string()) fail("\"side\" is not a string");
+  KneeCalibration c;
+  try {
+    c.side = parseSide(v.at("side").get<std::string>());
+    c.q_S1F = json::toQuat(v.at("q_S1F"), "q_S1F");
+    c.q_S2T = json::toQuat(v.at("q_S2T"), "q_S2T");
+  } catch (const InputError& e) {
+    fail(e.message());
+  }
+  for (const Quat* q : {&c.q_S1F, &c.q_S2T}) {
+    if (!q->coeffs().allFinite() || std::abs(q->norm() - 1.0) > 1e-6) fail("a quaternion is not of unit length");
+  }
+  c.q_S1F.normalize();
+  c.q_S2T.normalize();
+  c.j1 = c.j1_principal = c.q_S1F * Vec3::UnitY();
+  c.j2 = c.j2_principal = c.q_S2T * Vec3::UnitY();
+  c.pose_source = "given: " + source;
+  c.tibia_frame = "given";
+  if (v.contains("pose") && v.at("pose").is_object()) {
+    c.pose_begin_s = json::numberOr(v.at("pose"), "begin_s");
+    c.pose_end_s = json::numberOr(v.at("pose"), "end_s");
+  }
+  return c;
 }
 
 }  // namespace jointkin

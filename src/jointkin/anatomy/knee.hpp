@@ -52,32 +52,6 @@ const char* sideName(Side side);
 /// rotation R_FT in the frames above, with the signs of `side`.
 Vec3 kneeAngles(const Mat3& R_FT, Side side);
 
-struct KneeCalibrationOptions {
-  Side side = Side::Right;
-  /// The upright standing pose [s] (start, end); nullopt = the still start.
-  std::optional<std::pair<double, double>> pose;
-  double still_s = 0.0;         ///< length of the still start when `pose` is not given; 0 = detect
-  double min_rate_deg_s = 20.0; ///< samples with a slower relative rotation do not fit the axis
-  /// The pose must be an upright stand (checked by the sensor-to-knee
-  /// vectors). false: any still pose (a mechanism, a robot, a reference pose
-  /// of one's choosing); zero is then that pose, and the "long axes" are
-  /// gravity's direction in it (a failed check becomes a warning).
-  bool require_upright = true;
-};
-
-/// What the calibration needs besides the trial.
-struct KneeCalibrationInput {
-  std::vector<Quat> q_S1S2;  ///< estimated relative orientation per sample
-  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();          ///< joint-centre vectors [m]
-  Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();  ///< [m/s^2]
-  Vec3 gyr_bias1 = Vec3::Zero(), gyr_bias2 = Vec3::Zero();  ///< [rad/s]
-  /// Whether q_S1S2 in the pose is as good as anywhere (a smoother's). A
-  /// causal filter's is its least certain (the start-up): the tibia frame
-  /// then comes from the pose's gravity in S2 and the flexion axis's
-  /// principal direction in S2 instead of being carried through the pose.
-  bool pose_orientation_reliable = true;
-};
-
 struct KneeCalibration {
   Side side = Side::Right;
   /// The flexion axis in S1 and S2 (unit, left-pointing): the femur's and
@@ -105,11 +79,48 @@ struct KneeCalibration {
   std::vector<std::string> warnings;
 };
 
-/// The functional calibration above. Throws EstimationError when the pose is
-/// missing or is not an upright stand (a sensor-to-knee vector more than 45°
-/// from its segment's long axis), or when the knee barely moves.
+struct KneeCalibrationOptions {
+  Side side = Side::Right;
+  /// The upright standing pose [s] (start, end); nullopt = the still start.
+  std::optional<std::pair<double, double>> pose;
+  double still_s = 0.0;         ///< length of the still start when `pose` is not given; 0 = detect
+  double min_rate_deg_s = 20.0; ///< samples with a slower relative rotation do not fit the axis
+  /// The pose must be an upright stand (checked by the sensor-to-knee
+  /// vectors). false: any still pose (a mechanism, a robot, a reference pose
+  /// of one's choosing); zero is then that pose, and the "long axes" are
+  /// gravity's direction in it (a failed check becomes a warning).
+  bool require_upright = true;
+  /// A calibration made before (e.g. on a functional calibration trial of
+  /// the same session, the sensors not moved): used as it is, nothing is
+  /// estimated. Its side must be `side`.
+  std::optional<KneeCalibration> given;
+};
+
+/// What the calibration needs besides the trial.
+struct KneeCalibrationInput {
+  std::vector<Quat> q_S1S2;  ///< estimated relative orientation per sample
+  Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();          ///< joint-centre vectors [m]
+  Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();  ///< [m/s^2]
+  Vec3 gyr_bias1 = Vec3::Zero(), gyr_bias2 = Vec3::Zero();  ///< [rad/s]
+  /// Whether q_S1S2 in the pose is as good as anywhere (a smoother's). A
+  /// causal filter's is its least certain (the start-up): the tibia frame
+  /// then comes from the pose's gravity in S2 and the flexion axis's
+  /// principal direction in S2 instead of being carried through the pose.
+  bool pose_orientation_reliable = true;
+};
+
+
+/// The functional calibration above (or options.given, its side checked).
+/// Throws EstimationError when the pose is missing or is not an upright
+/// stand (a sensor-to-knee vector more than 45° from its segment's long
+/// axis), or when the knee barely moves.
 KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput& in,
                               const KneeCalibrationOptions& options);
+
+/// The options on their own (before any data is read): a given calibration
+/// of the other knee, or with a pose, a pose that is no START < END. Throws
+/// InputError (Setting::Side / Setting::CalibPose).
+void checkKneeCalibrationOptions(const KneeCalibrationOptions& options);
 
 /// Anatomical angles [deg] of one relative orientation.
 Vec3 kneeAnglesDeg(const Quat& q_S1S2, const KneeCalibration& c);
@@ -121,5 +132,11 @@ Vec3 kneeAngleSigmaDeg(const Quat& q_S1S2, const Vec3& sigma_rel_rad, const Knee
 
 /// The report's `anatomical` object (docs/conventions.md).
 Json kneeCalibrationJson(const KneeCalibration& c);
+
+/// A calibration from a report (`--report` of smooth/filter with
+/// --anatomical) or from its `anatomical` object: side, q_S1F, q_S2T. Throws
+/// InputError naming `source` when they are missing or not unit quaternions.
+KneeCalibration kneeCalibrationFromJson(const Json& v, const std::string& source);
+
 
 }  // namespace jointkin
