@@ -289,15 +289,8 @@ AnatomicalReference readAnatomicalCsv(const std::string& path) {
   long n = 0;
   const std::vector<std::string> names = readHeaderFields(in, n, path);
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
-  const char* need[] = {"t", "flexion_deg", "adduction_deg", "rotation_deg"};
-  std::size_t idx[4];
-  for (int k = 0; k < 4; ++k) {
-    const auto it = std::find(names.begin(), names.end(), need[k]);
-    if (it == names.end()) {
-      throw InputError(path, n, 0, std::string("missing column '") + need[k] + "' in the header");
-    }
-    idx[k] = static_cast<std::size_t>(it - names.begin());
-  }
+  const std::vector<const char*> need = {"t", "flexion_deg", "adduction_deg", "rotation_deg"};
+  const std::vector<std::size_t> idx = requiredColumns(names, need, path, n);
   AnatomicalReference ref;
   std::string line;
   std::vector<std::string_view> f;

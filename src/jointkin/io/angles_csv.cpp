@@ -86,17 +86,8 @@ AnglesTable readAnglesCsv(const std::string& path) {
   const std::vector<std::string> names = readHeaderFields(in, n, path);
   std::string line;
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
-  const char* need[] = {"t", "q_w", "q_x", "q_y", "q_z"};
-  int idx[5];
-  for (int k = 0; k < 5; ++k) {
-    idx[k] = -1;
-    for (std::size_t j = 0; j < names.size(); ++j) {
-      if (names[j] == need[k]) idx[k] = static_cast<int>(j);
-    }
-    if (idx[k] < 0) {
-      throw InputError(path, n, 0, std::string("missing column '") + need[k] + "' in the header");
-    }
-  }
+  const std::vector<const char*> need = {"t", "q_w", "q_x", "q_y", "q_z"};
+  const std::vector<std::size_t> idx = requiredColumns(names, need, path, n);
   int anat[3] = {-1, -1, -1};
   for (int k = 0; k < 3; ++k) {
     for (std::size_t j = 0; j < names.size(); ++j) {

@@ -18,14 +18,8 @@ Reference readReferenceCsv(const std::string& path) {
   const std::vector<std::string> names = readHeaderFields(in, n, path);
   std::string line;
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
-  std::size_t col[9];
-  for (int k = 0; k < 9; ++k) {
-    const auto it = std::find(names.begin(), names.end(), kCols[k]);
-    if (it == names.end()) {
-      throw InputError(path, n, 0, std::string("missing column '") + kCols[k] + "' in the header");
-    }
-    col[k] = static_cast<std::size_t>(it - names.begin());
-  }
+  const std::vector<std::size_t> col =
+      requiredColumns(names, {std::begin(kCols), std::end(kCols)}, path, n);
   Reference ref;
   ref.source = path;
   std::vector<std::string_view> f;

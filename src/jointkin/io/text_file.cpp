@@ -150,4 +150,19 @@ double sensorValue(double value, double scale, bool gyro, const std::string& nam
   return v;
 }
 
+std::vector<std::size_t> requiredColumns(const std::vector<std::string>& names,
+                                         const std::vector<const char*>& need,
+                                         const std::string& path, long line) {
+  std::vector<std::size_t> idx;
+  idx.reserve(need.size());
+  for (const char* c : need) {
+    const auto it = std::find(names.begin(), names.end(), c);
+    if (it == names.end()) {
+      throw InputError(path, line, 0, std::string("missing column '") + c + "' in the header");
+    }
+    idx.push_back(static_cast<std::size_t>(it - names.begin()));
+  }
+  return idx;
+}
+
 }  // namespace jointkin

@@ -31,6 +31,13 @@ bool readLineLimited(std::istream& in, std::string& text, long line, const std::
 std::vector<std::string> readHeaderFields(std::istream& in, long& line,
                                           const std::string& name = "");
 
+/// The positions of the columns `need` among the header's `names`; throws
+/// InputError(path, line) "missing column 'X' in the header" for the first
+/// one that is not there.
+std::vector<std::size_t> requiredColumns(const std::vector<std::string>& names,
+                                         const std::vector<const char*>& need,
+                                         const std::string& path, long line);
+
 /// Splits on `sep`, trimming spaces, tabs and a trailing '\r' from each field.
 std::vector<std::string> splitFields(const std::string& line, char sep = ',');
 
