@@ -389,6 +389,10 @@ TEST_F(AnatomyCli, OptionsAreChecked) {
   r = runJointkin("smooth " + trial + " --anatomical --side left --calib-pose 3:1");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--calib-pose"), std::string::npos) << r.err;
+  r = runJointkin("smooth " + trial + " --anatomical --side left --calib-pose 500:501 -o " +
+                  quoted(dir_->file("x.csv")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--calib-pose: the pose 500.0:501.0 s holds 0 samples"), std::string::npos) << r.err;
   r = runJointkin("filter --online --anatomical --side left", dir_->file("g.csv"));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("does not work with --online"), std::string::npos) << r.err;

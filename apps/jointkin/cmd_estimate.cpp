@@ -242,6 +242,7 @@ int runEstimate(const EstimateOpts& o) {
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   const EulerSequence seq = EulerSequence::parse(o.euler);
   checkStillStart(o.in.static_seconds, trial);
+  if (o.anatomical) poseSamples(trial, kneeOptions(o));  // a --calib-pose outside the trial
   PipelineResult res = estimateJointAngles(trial, check, p);
   res.times.read = read_s;
 

@@ -161,6 +161,7 @@ JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
   checkStillStart(options.still_s, trial);
   PipelineOptions p = options.pipeline;
   p.stream.static_s = options.still_s;
+  if (options.anatomical) poseSamples(trial, *options.anatomical);  // before the estimate
   const TrialCheck check = checkTrial(trial, options.still_s);
   const PipelineResult res = estimateJointAngles(trial, check, p);
   JointAngles a;

@@ -3,6 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 
 #include "jointkin/error.hpp"
 #include "jointkin/math/euler.hpp"
@@ -116,6 +117,24 @@ Vec3 kneeAngleSigmaDeg(const Quat& q_S1S2, const Vec3& sigma_rel_rad, const Knee
   return var.cwiseSqrt();
 }
 
+std::pair<std::size_t, std::size_t> poseSamples(const ImuTrial& trial, const KneeCalibrationOptions& o) {
+  if (!o.pose) return {0, 0};
+  const std::size_t n = trial.size();
+  const auto [b, e] = *o.pose;
+  std::size_t p0 = 0;
+  while (p0 < n && trial.t[p0] < b) ++p0;
+  std::size_t p1 = p0;
+  while (p1 < n && trial.t[p1] <= e) ++p1;
+  if (p1 - p0 < 10) {
+    throw InputError::badSetting(
+        Setting::CalibPose, "the pose " + fmt1(b) + ":" + fmt1(e) + " s holds " +
+                                std::to_string(p1 - p0) + " samples of the trial (" +
+                                fmt1(n ? trial.t.front() : 0.0) + " to " +
+                                fmt1(n ? trial.t.back() : 0.0) + " s); at least 10 needed");
+  }
+  return {p0, p1};
+}
+
 void checkKneeCalibrationOptions(const KneeCalibrationOptions& o) {
   if (o.given && o.given->side != o.side) {
     throw InputError::badSetting(Setting::Side, std::string("the given knee calibration is of a ") +
@@ -147,17 +166,7 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
   // The pose window.
   std::size_t p0 = 0, p1 = 0;
   if (o.pose) {
-    const auto [b, e] = *o.pose;
-    while (p0 < n && trial.t[p0] < b) ++p0;
-    p1 = p0;
-    while (p1 < n && trial.t[p1] <= e) ++p1;
-    if (p1 - p0 < 10) {
-      throw InputError::badSetting(
-          Setting::CalibPose, "the pose " + fmt1(b) + ":" + fmt1(e) + " s holds " +
-                                  std::to_string(p1 - p0) + " samples of the trial (" +
-                                  fmt1(trial.t.front()) + " to " + fmt1(trial.t.back()) +
-                                  " s); at least 10 needed");
-    }
+    std::tie(p0, p1) = poseSamples(trial, o);
     c.pose_source = "given";
   } else {
     const auto still = initialStill(trial, o.still_s);

@@ -122,6 +122,12 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
 /// InputError (Setting::Side / Setting::CalibPose).
 void checkKneeCalibrationOptions(const KneeCalibrationOptions& options);
 
+/// The samples [begin, end) of options.pose in the trial ({0, 0} without a
+/// pose); throws InputError (Setting::CalibPose) when it holds fewer than 10.
+/// Callers check it before estimating.
+std::pair<std::size_t, std::size_t> poseSamples(const ImuTrial& trial,
+                                                const KneeCalibrationOptions& options);
+
 /// Anatomical angles [deg] of one relative orientation.
 Vec3 kneeAnglesDeg(const Quat& q_S1S2, const KneeCalibration& c);
 
