@@ -14,29 +14,12 @@ namespace jointkin::cli {
 
 namespace {
 
-/// Writes DIR/NAME.json (the cycles) and runs the plot script on it (NAME.png).
-void plotCycles(const std::string& dir, const std::string& name, const std::string& json_text) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
-  const std::string json_path = (fs::path(dir) / (name + ".json")).string();
-  writeFileAtomically(json_path, json_text);
-  const std::vector<std::string> argv = {"/usr/bin/python3", plotScript(), json_path, "--out", dir,
-                                         "--name", name};
-  if (!runProcess(argv).ok()) throw EstimationError("plotting failed (needs python3-matplotlib)");
-}
-
 template <class Opts>
 int runGait(const Opts& o) {
   if (o.trial.path.empty()) throw InputError("--trial", 0, 0, "--gait needs --trial TRIAL.csv (the shank sensor's signals)");
   checkOutputs({{"-o", o.out}}, {o.angles, o.trial.path});
   const AnglesTable table = readAnglesCsv(o.angles);
-  if (table.anatomical_deg.empty()) {
-    throw InputError(o.angles, 1, 0,
-                     "no flexion_deg, adduction_deg, rotation_deg columns: write the angles with "
-                     "smooth --anatomical (or filter --anatomical)");
-  }
+  requireAnatomicalColumns(table, o.angles);
   const ImuTrial trial = o.trial.load();
   if (trial.size() != table.t.size() ||
       std::abs(trial.t.front() - table.t.front()) > 0.5 / trial.rate_hz ||
@@ -55,7 +38,10 @@ int runGait(const Opts& o) {
   v["trial"] = o.trial.path;
   v.update(gaitCyclesJson(gc, trial.t));
   const std::string text = json::dump(v, 1) + "\n";
-  if (!o.plot.empty()) plotCycles(o.plot, std::filesystem::path(o.angles).stem().string() + "_gait", text);
+  if (!o.plot.empty()) {
+    const std::string name = std::filesystem::path(o.angles).stem().string() + "_gait";
+    plotData(o.plot, name + ".json", text, name);
+  }
   writeFileAtomically(o.out, text);
   return 0;
 }
@@ -107,11 +93,7 @@ Runner addCyclesCommand(CLI::App& app) {
     table.euler = EulerSequence::parse(o->euler);
     CycleOptions c = o->c;
     c.anatomical = o->anatomical;
-    if (o->anatomical && table.anatomical_deg.empty()) {
-      throw InputError(o->angles, 1, 0,
-                       "no flexion_deg, adduction_deg, rotation_deg columns: write the angles with "
-                       "smooth --anatomical (or filter --anatomical)");
-    }
+    if (o->anatomical) requireAnatomicalColumns(table, o->angles);
     if (!o->axis.empty()) {
       const bool named = o->axis.size() > 1;
       if (named != o->anatomical) {
@@ -120,7 +102,9 @@ Runner addCyclesCommand(CLI::App& app) {
                                        : "x, y or z (flexion, adduction, rotation need --anatomical)");
       }
       if (named) {
-        c.axis = o->axis == "flexion" ? 0 : o->axis == "adduction" ? 1 : 2;
+        for (int k = 0; k < 3; ++k) {
+          if (o->axis == kAnatomicalAxes[k]) c.axis = k;
+        }
       } else {
         const int want = o->axis[0] - 'x';
         for (int k = 0; k < 3; ++k) {
@@ -138,7 +122,10 @@ Runner addCyclesCommand(CLI::App& app) {
     v["input"] = o->angles;
     v.update(cyclesJson(s, table.euler, o->anatomical));
     const std::string text = json::dump(v, 1) + "\n";
-    if (!o->plot.empty()) plotCycles(o->plot, std::filesystem::path(o->angles).stem().string() + "_cycles", text);
+    if (!o->plot.empty()) {
+      const std::string name = std::filesystem::path(o->angles).stem().string() + "_cycles";
+      plotData(o->plot, name + ".json", text, name);
+    }
     writeFileAtomically(o->out, text);
     return 0;
   };

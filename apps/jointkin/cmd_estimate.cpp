@@ -71,7 +71,7 @@ std::optional<std::pair<double, double>> parsePose(const std::string& v) {
   return std::make_pair(a, b);
 }
 
-/// The knee calibration's options from the flags (checked before reading).
+/// The knee calibration's options from the flags (checked; before reading the trial).
 KneeCalibrationOptions kneeOptions(const EstimateOpts& o) {
   KneeCalibrationOptions k;
   k.side = parseSide(o.side);
@@ -79,10 +79,6 @@ KneeCalibrationOptions kneeOptions(const EstimateOpts& o) {
   k.still_s = o.in.static_seconds;
   k.require_upright = !o.any_pose;
   if (!o.knee_calibration.empty()) {
-    if (!o.calib_pose.empty() || o.any_pose) {
-      throw InputError("--knee-calibration", 0, 0,
-                       "a given calibration has its pose already: not with --calib-pose or --any-pose");
-    }
     k.given = kneeCalibrationFromJson(json::parseFile(o.knee_calibration), o.knee_calibration);
   }
   checkKneeCalibrationOptions(k);
@@ -144,7 +140,6 @@ void checkEstimateOptions(const EstimateOpts& o) {
       throw InputError("--anatomical", 0, 0,
                        "--anatomical calibrates on the whole trial; it does not work with --online");
     }
-    kneeOptions(o);  // --side and --calib-pose
   } else {
     for (const auto& [flag, given] :
          {std::pair<const char*, bool>{"--side", !o.side.empty()}, {"--calib-pose", !o.calib_pose.empty()},
@@ -229,6 +224,9 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
 
 int runEstimate(const EstimateOpts& o) {
   checkEstimateOptions(o);
+  // --side, --calib-pose, --knee-calibration: read and checked once, before the trial.
+  const std::optional<KneeCalibrationOptions> knee =
+      o.anatomical ? std::optional<KneeCalibrationOptions>(kneeOptions(o)) : std::nullopt;
   const PipelineOptions p = pipelineOptions(o);
   if (o.online) return runOnline(o, p);
   if (o.in.path.empty() && o.in.imu1.empty()) {
@@ -242,7 +240,7 @@ int runEstimate(const EstimateOpts& o) {
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   const EulerSequence seq = EulerSequence::parse(o.euler);
   checkStillStart(o.in.static_seconds, trial);
-  if (o.anatomical) poseSamples(trial, kneeOptions(o));  // a --calib-pose outside the trial
+  if (knee) poseSamples(trial, *knee);  // a --calib-pose outside the trial
   PipelineResult res = estimateJointAngles(trial, check, p);
   res.times.read = read_s;
 
@@ -254,8 +252,8 @@ int runEstimate(const EstimateOpts& o) {
   table.sigma_rad = res.sigma_rel;
   const std::string out = outputPath(o);
   Json anatomical, gait;
-  if (o.anatomical) {
-    const AnatomicalAngles an = anatomicalAngles(trial, res, kneeOptions(o));
+  if (knee) {
+    const AnatomicalAngles an = anatomicalAngles(trial, res, *knee);
     table.anatomical_deg = an.angles_deg;
     table.anatomical_sigma_deg = an.sigma_deg;
     anatomical = kneeCalibrationJson(an.calibration);
@@ -286,7 +284,7 @@ int runEstimate(const EstimateOpts& o) {
   }
   Json opensim;
   if (o.format == "opensim") {
-    opensim = writeOpenSim(trial, res, table, kneeOptions(o).side, out);
+    opensim = writeOpenSim(trial, res, table, knee->side, out);
   } else {
     writeAnglesCsv(out, table);
   }

@@ -67,23 +67,36 @@ std::string plotScript() {
                    "binary's folder (reinstall), or set JOINTKIN_PLOT_SCRIPT");
 }
 
-Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
-                           const std::string& name) {
+std::string plotData(const std::string& dir, const std::string& file, const std::string& text,
+                     const std::string& name) {
   namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
-  const std::string csv = (fs::path(dir) / (name + "_evaluation.csv")).string();
-  writeFileAtomically(csv, evaluationCsv(e, euler));
+  const std::string data = (fs::path(dir) / file).string();
+  writeFileAtomically(data, text);
   const std::string script = plotScript();
-  const std::vector<std::string> argv = {"/usr/bin/python3", script, csv, "--out", dir,
+  const std::vector<std::string> argv = {"/usr/bin/python3", script, data, "--out", dir,
                                          "--name", name};
   spdlog::info("plots: {} {} into {}", argv[0], script, dir);
   if (!runProcess(argv).ok()) {
     throw EstimationError("plotting failed (" + script + "; needs python3-matplotlib)");
   }
+  return data;
+}
+
+void requireAnatomicalColumns(const AnglesTable& table, const std::string& path) {
+  if (table.anatomical_deg.empty()) {
+    throw InputError(path, 1, 0,
+                     "no flexion_deg, adduction_deg, rotation_deg columns: write the angles with "
+                     "smooth --anatomical (or filter --anatomical)");
+  }
+}
+
+Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
+                           const std::string& name) {
   Json v = Json::object();
-  v["data"] = csv;
+  v["data"] = plotData(dir, name + "_evaluation.csv", evaluationCsv(e, euler), name);
   v["folder"] = dir;
   return v;
 }
@@ -120,11 +133,7 @@ Runner addEvaluateCommand(CLI::App& app) {
                          "not with --anatomical (the anatomical metrics are JSON only)");
       }
       const AnglesTable table = readAnglesCsv(o->angles);
-      if (table.anatomical_deg.empty()) {
-        throw InputError(o->angles, 1, 0,
-                         "no flexion_deg, adduction_deg, rotation_deg columns: write the angles "
-                         "with smooth --anatomical (or filter --anatomical)");
-      }
+      requireAnatomicalColumns(table, o->angles);
       const AnatomicalEvaluation e = evaluateAnatomical(table, readAnatomicalCsv(o->ref));
       spdlog::info("anatomical against {}: RMSE flexion {:.3f}, adduction {:.3f}, rotation {:.3f} "
                    "deg ({:.3f}/{:.3f}/{:.3f} after a constant offset), {} samples",

@@ -68,6 +68,13 @@ Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
 /// The plot script's path (share/jointkin/plot.py beside the binary's
 /// folder, then $JOINTKIN_PLOT_SCRIPT); throws InputError when missing.
 std::string plotScript();
+/// Creates `dir`, writes `text` to DIR/FILE and runs the plot script on it
+/// (its PNGs named after `name`); the data file's path. Throws InputError
+/// (no folder, no script) or EstimationError (the script failed).
+std::string plotData(const std::string& dir, const std::string& file, const std::string& text,
+                     const std::string& name);
+/// The angles CSV must have the anatomical columns; InputError naming it otherwise.
+void requireAnatomicalColumns(const AnglesTable& table, const std::string& path);
 /// Writes NAME_evaluation.csv into `dir` and runs the plot script on it.
 Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::string& dir,
                            const std::string& name);

@@ -133,11 +133,7 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
       if (!o.anatomical) o.anatomical = KneeCalibrationOptions{};
       o.anatomical->side = parseSide(v.cast<std::string>());
     } else if (k == "calib_pose") {
-      const auto pose = v.cast<std::pair<double, double>>();
-      if (!(pose.first < pose.second) || !std::isfinite(pose.first) || !std::isfinite(pose.second)) {
-        throw InputError::badSetting(Setting::CalibPose, "calib_pose: (start, end) in seconds, start < end");
-      }
-      calib_pose = pose;
+      calib_pose = v.cast<std::pair<double, double>>();  // checked by checkEstimateOptions
     } else if (k == "any_pose") any_pose = v.cast<bool>();
     else if (k == "knee_calibration") {
       // A report (dict) of an earlier --anatomical run, its "anatomical", or a report's path.

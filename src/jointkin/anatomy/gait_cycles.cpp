@@ -5,19 +5,14 @@
 #include <cmath>
 
 #include "jointkin/error.hpp"
+#include "jointkin/io/angles_csv.hpp"
 #include "jointkin/math/periodicity.hpp"
+#include "jointkin/math/stats.hpp"
 #include "jointkin/model/preprocess.hpp"
 
 namespace jointkin {
 
 namespace {
-
-double quantile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  const auto k = static_cast<std::size_t>(p * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
 
 /// Zero-phase low-pass of one signal.
 std::vector<double> lowpass(const std::vector<double>& x, double cutoff_hz, double rate_hz) {
@@ -244,9 +239,7 @@ Json gaitCyclesJson(const GaitCycles& c, const std::vector<double>& t) {
   v["shank_axis_S2"] = c.events.axis_S2;
   auto ms = [](double m, double s) { return Json{{"mean", m}, {"sd", s}}; };
   Json& r = v["range_of_motion_deg"];
-  r["flexion"] = ms(c.rom_mean_deg[0], c.rom_sd_deg[0]);
-  r["adduction"] = ms(c.rom_mean_deg[1], c.rom_sd_deg[1]);
-  r["rotation"] = ms(c.rom_mean_deg[2], c.rom_sd_deg[2]);
+  for (int k = 0; k < 3; ++k) r[kAnatomicalAxes[k]] = ms(c.rom_mean_deg[k], c.rom_sd_deg[k]);
   v["flexion_max_deg"] = ms(c.flexion_max_mean_deg, c.flexion_max_sd_deg);
   v["flexion_min_deg"] = ms(c.flexion_min_mean_deg, c.flexion_min_sd_deg);
   v["stance_peak_flexion_deg"] = ms(c.stance_peak_mean_deg, c.stance_peak_sd_deg);
@@ -262,7 +255,7 @@ Json gaitCyclesJson(const GaitCycles& c, const std::vector<double>& t) {
     mc.push_back({c.mean_deg[p][0], c.mean_deg[p][1], c.mean_deg[p][2]});
     sc.push_back({c.sd_deg[p][0], c.sd_deg[p][1], c.sd_deg[p][2]});
   }
-  v["columns"] = {"flexion", "adduction", "rotation"};
+  v["columns"] = {kAnatomicalAxes[0], kAnatomicalAxes[1], kAnatomicalAxes[2]};
   return v;
 }
 

@@ -7,6 +7,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/math/euler.hpp"
+#include "jointkin/math/stats.hpp"
 #include "jointkin/model/preprocess.hpp"
 
 namespace jointkin {
@@ -37,18 +38,21 @@ double angleBetweenAxesDeg(const Vec3& a, const Vec3& b) {
          kDegPerRad;
 }
 
-/// The mean of unit quaternions over [begin, end) (signs made consistent).
-Quat meanQuat(const std::vector<Quat>& q, std::size_t begin, std::size_t end) {
-  Eigen::Vector4d s = Eigen::Vector4d::Zero();
-  for (std::size_t k = begin; k < end; ++k) {
-    Eigen::Vector4d v = q[k].coeffs();
-    if (v.dot(q[begin].coeffs()) < 0) v = -v;
-    s += v;
+/// The mean of unit quaternions, each added with the sign that agrees with
+/// the sum so far (q and -q are one rotation).
+struct QuatMean {
+  Eigen::Vector4d sum = Eigen::Vector4d::Zero();
+  std::size_t count = 0;
+  void add(const Quat& q) {
+    const Eigen::Vector4d v = q.coeffs();
+    sum += count++ > 0 && v.dot(sum) < 0 ? Eigen::Vector4d(-v) : v;
   }
-  Quat m;
-  m.coeffs() = s.normalized();
-  return m;
-}
+  Quat mean() const {
+    Quat m;
+    m.coeffs() = sum.normalized();
+    return m;
+  }
+};
 
 /// The femur frame in S1: z from the pose's gravity, y from j1 made normal to it.
 Mat3 femurFrame(const Vec3& z_F, const Vec3& j1) {
@@ -63,13 +67,6 @@ Mat3 femurFrame(const Vec3& z_F, const Vec3& j1) {
 /// Angle [deg] of v's sagittal (x-z) projection from the direction (0, 0, sz).
 double sagittalAngleDeg(const Vec3& v, double sz) {
   return std::abs(std::atan2(v.x(), sz * v.z())) * kDegPerRad;
-}
-
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  const auto k = static_cast<std::size_t>(p * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
 }
 
 }  // namespace
@@ -141,8 +138,10 @@ void checkKneeCalibrationOptions(const KneeCalibrationOptions& o) {
                                                     sideName(o.given->side) + " knee, not a " +
                                                     sideName(o.side) + " one");
   }
-  if (o.given && o.pose) {
-    throw InputError::badSetting(Setting::CalibPose, "a given knee calibration has its pose already");
+  if (o.given && (o.pose || !o.require_upright)) {
+    throw InputError::badSetting(Setting::CalibPose,
+                                 "a given knee calibration has its pose already: not with a pose "
+                                 "(calib_pose) or any pose");
   }
   if (o.pose && !(std::isfinite(o.pose->first) && std::isfinite(o.pose->second) &&
                   o.pose->first < o.pose->second)) {
@@ -238,7 +237,9 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
   c.axis_tilt_deg = std::asin(std::min(1.0, std::abs(j1.dot(z_F)))) * kDegPerRad;
   Vec3 j2 = principalAxis(M2).axis;
 
-  const Quat q_pose = meanQuat(in.q_S1S2, p0, p1);
+  QuatMean pose_mean;
+  for (std::size_t k = p0; k < p1; ++k) pose_mean.add(in.q_S1S2[k]);
+  const Quat q_pose = pose_mean.mean();
   // j2's sign: along j1 carried into S2 (over the whole trial: the mean of
   // the carried axis, so a filter's start-up does not decide it).
   Vec3 j1_in_S2 = Vec3::Zero();
@@ -253,32 +254,22 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
   bool carry = in.pose_orientation_reliable;
   c.tibia_frame = "carried through the pose";
   if (!carry) {
-    Eigen::Vector4d sum = Eigen::Vector4d::Zero();
-    std::size_t used = 0;
+    QuatMean later;
     double first = 0, last = 0;
     for (const StillPeriod& sp : findStillPeriods(trial)) {
       if (sp.t_begin < c.pose_end_s + 10.0) continue;
-      Vec3 g1 = Vec3::Zero(), g2 = Vec3::Zero();
-      for (std::size_t k = sp.begin; k < sp.end; ++k) {
-        g1 += trial.acc1.col(static_cast<Eigen::Index>(k));
-        g2 += trial.acc2.col(static_cast<Eigen::Index>(k));
-      }
-      const double m = static_cast<double>(sp.end - sp.begin);
-      if (angleBetweenAxesDeg(g1 / m - in.acc_bias1, z_F) > 3.0 ||
-          angleBetweenAxesDeg(g2 / m - in.acc_bias2, z_T_gravity) > 3.0 ||
-          (g1 / m - in.acc_bias1).dot(z_F) < 0) {
+      const StillStats st = stillStats(trial, sp.begin, sp.end);
+      const Vec3 g1 = st.s1.acc_mean - in.acc_bias1, g2 = st.s2.acc_mean - in.acc_bias2;
+      if (angleBetweenAxesDeg(g1, z_F) > 3.0 || angleBetweenAxesDeg(g2, z_T_gravity) > 3.0 ||
+          g1.dot(z_F) < 0) {
         continue;
       }
-      for (std::size_t k = sp.begin; k < sp.end; ++k) {
-        Eigen::Vector4d v = in.q_S1S2[k].coeffs();
-        if (used > 0 && v.dot(sum) < 0) v = -v;
-        sum += v;
-        if (used++ == 0) first = sp.t_begin;
-      }
+      if (later.count == 0) first = sp.t_begin;
+      for (std::size_t k = sp.begin; k < sp.end; ++k) later.add(in.q_S1S2[k]);
       last = sp.t_end;
     }
-    if (used >= 50) {
-      q_carry.coeffs() = sum.normalized();
+    if (later.count >= 50) {
+      q_carry = later.mean();
       carry = true;
       c.tibia_frame = "carried through the pose's posture at " + fmt1(first) + "-" + fmt1(last) + " s";
     } else {
@@ -295,7 +286,7 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
   std::vector<double> flex;
   const std::size_t step = std::max<std::size_t>(1, n / 20000);
   for (std::size_t k = 0; k < n; k += step) flex.push_back(kneeAnglesDeg(in.q_S1S2[k], c)[0]);
-  if (std::abs(percentile(flex, 0.05)) > std::abs(percentile(flex, 0.95))) {
+  if (std::abs(quantile(flex, 0.05)) > std::abs(quantile(flex, 0.95))) {
     j1 = -j1;
     j2 = -j2;
     build(j1, j2);

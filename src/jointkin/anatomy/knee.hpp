@@ -118,7 +118,8 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
                               const KneeCalibrationOptions& options);
 
 /// The options on their own (before any data is read): a given calibration
-/// of the other knee, or with a pose, a pose that is no START < END. Throws
+/// of the other knee, or with a pose or require_upright off, a pose that is
+/// no START < END. Throws
 /// InputError (Setting::Side / Setting::CalibPose).
 void checkKneeCalibrationOptions(const KneeCalibrationOptions& options);
 

@@ -94,15 +94,9 @@ CycleStats analyseCycles(const AnglesTable& angles, const CycleOptions& opt) {
 }
 
 Json cyclesJson(const CycleStats& c, const EulerSequence& euler, bool anatomical) {
-  static const char* const kNames[3] = {"flexion", "adduction", "rotation"};
-  auto axes = [&](const Vec3& x) {
-    if (!anatomical) return axesJson(x, euler);
-    Json o = Json::object();
-    for (int k = 0; k < 3; ++k) o[kNames[k]] = x[k];
-    return o;
-  };
+  auto axes = [&](const Vec3& x) { return anatomical ? anatomicalAxesJson(x) : axesJson(x, euler); };
   Json v = Json::object();
-  v["peak_axis"] = anatomical ? std::string(kNames[c.axis])
+  v["peak_axis"] = anatomical ? std::string(kAnatomicalAxes[c.axis])
                               : std::string(1, static_cast<char>('x' + euler.axes[c.axis]));
   v["period_s"] = c.period_s;
   v["cycles"] = c.cycles;

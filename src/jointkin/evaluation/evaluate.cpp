@@ -203,6 +203,12 @@ Json axesJson(const Vec3& x, const EulerSequence& euler) {
   return o;
 }
 
+Json anatomicalAxesJson(const Vec3& x) {
+  Json o = Json::object();
+  for (int k = 0; k < 3; ++k) o[kAnatomicalAxes[k]] = x[k];
+  return o;
+}
+
 std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler) {
   std::string out = "t";
   for (const char* who : {"ref", "est"}) {
@@ -348,13 +354,7 @@ AnatomicalEvaluation evaluateAnatomical(const AnglesTable& est, const Anatomical
 }
 
 Json anatomicalEvaluationJson(const AnatomicalEvaluation& e) {
-  auto three = [](const Vec3& v) {
-    Json o = Json::object();
-    o["flexion"] = v[0];
-    o["adduction"] = v[1];
-    o["rotation"] = v[2];
-    return o;
-  };
+  const auto three = anatomicalAxesJson;
   Json v = Json::object();
   v["rmse_deg"] = three(e.rmse_deg);
   v["offset_deg"] = three(e.offset_deg);

@@ -65,6 +65,9 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
 /// {"x": v[0], "y": v[1], "z": v[2]} with the keys in the sequence's axis order.
 Json axesJson(const Vec3& v, const EulerSequence& euler);
 
+/// {"flexion": v[0], "adduction": v[1], "rotation": v[2]} (kAnatomicalAxes).
+Json anatomicalAxesJson(const Vec3& v);
+
 /// Per-sample CSV for plots: t, the Euler angles of the aligned reference and
 /// of the estimate, and the error angle [deg].
 std::string evaluationCsv(const Evaluation& e, const EulerSequence& euler);

@@ -10,7 +10,7 @@
 namespace jointkin {
 
 namespace {
-const char* const kAnatomical[3] = {"flexion_deg", "adduction_deg", "rotation_deg"};
+std::string anatomicalColumn(int k) { return std::string(kAnatomicalAxes[k]) + "_deg"; }
 }
 
 std::string anglesCsvHeader(const EulerSequence& euler, bool sigma, bool anatomical,
@@ -21,9 +21,9 @@ std::string anglesCsvHeader(const EulerSequence& euler, bool sigma, bool anatomi
     for (int a : euler.axes) out += std::string(",sigma_") + char('x' + a) + "_deg";
   }
   if (anatomical) {
-    for (const char* c : kAnatomical) out += std::string(",") + c;
+    for (int k = 0; k < 3; ++k) out += "," + anatomicalColumn(k);
     if (anatomical_sigma) {
-      for (const char* c : kAnatomical) out += std::string(",sigma_") + c;
+      for (int k = 0; k < 3; ++k) out += ",sigma_" + anatomicalColumn(k);
     }
   }
   return out + '\n';
@@ -88,10 +88,11 @@ AnglesTable readAnglesCsv(const std::string& path) {
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");
   const std::vector<const char*> need = {"t", "q_w", "q_x", "q_y", "q_z"};
   const std::vector<std::size_t> idx = requiredColumns(names, need, path, n);
+  const std::string anat_names[3] = {anatomicalColumn(0), anatomicalColumn(1), anatomicalColumn(2)};
   int anat[3] = {-1, -1, -1};
   for (int k = 0; k < 3; ++k) {
     for (std::size_t j = 0; j < names.size(); ++j) {
-      if (names[j] == kAnatomical[k]) anat[k] = static_cast<int>(j);
+      if (names[j] == anat_names[k]) anat[k] = static_cast<int>(j);
     }
   }
   const bool has_anat = anat[0] >= 0 && anat[1] >= 0 && anat[2] >= 0;
@@ -115,7 +116,7 @@ AnglesTable readAnglesCsv(const std::string& path) {
       for (int k = 0; k < 3; ++k) {
         const auto j = static_cast<std::size_t>(anat[k]);
         if (j >= f.size()) throw InputError(path, n, static_cast<long>(f.size()) + 1, "truncated row");
-        a[k] = parseFiniteCell(f[j].data(), f[j].data() + f[j].size(), kAnatomical[k], path, n,
+        a[k] = parseFiniteCell(f[j].data(), f[j].data() + f[j].size(), anat_names[k], path, n,
                                static_cast<long>(j) + 1);
       }
       table.anatomical_deg.push_back(a);

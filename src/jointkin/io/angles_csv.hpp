@@ -16,6 +16,9 @@
 
 namespace jointkin {
 
+/// The anatomical angles' names in their order; the columns are NAME_deg.
+inline constexpr const char* kAnatomicalAxes[3] = {"flexion", "adduction", "rotation"};
+
 struct AnglesTable {
   std::vector<double> t;        ///< time [s]
   std::vector<Quat> q_S1S2;     ///< relative orientation per sample
