@@ -506,6 +506,10 @@ TEST_F(AnatomyCli, BatchSummaryCarriesGaitCyclesAndRange) {
   auto r = runJointkin("batch " + quoted(study) + " --anatomical");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--side"), std::string::npos) << r.err;
+  r = runJointkin("batch " + quoted(study) + " --anatomical --side left --calib-pose 5-8");
+  EXPECT_EQ(r.exit_code, 2) << "a bad pose fails before any trial runs";
+  EXPECT_NE(r.err.find("--calib-pose: '5-8'"), std::string::npos) << r.err;
+  EXPECT_FALSE(test::fs::exists(study + "/jointkin_smooth"));
   r = runJointkin("-q batch " + quoted(study) + " --anatomical --side left -j 1");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string csv = test::readText(study + "/jointkin_smooth/summary.csv");

@@ -151,6 +151,7 @@ Runner addBatchCommand(CLI::App& app) {
     if (!o->anatomical && (!o->side.empty() || !o->calib_pose.empty())) {
       throw InputError(o->side.empty() ? "--calib-pose" : "--side", 0, 0, "needs --anatomical");
     }
+    parseCalibPose(o->calib_pose);  // a bad value fails here, not in every trial
     const bool paired = !o->tag1.empty();
     const auto trials =
         paired ? findStudyPairs(study, o->tag1, o->tag2, out) : findStudyTrials(study, out);

@@ -57,25 +57,11 @@ std::string orientationsPath(const std::string& mot) {
   return (p.parent_path() / (p.stem().string() + "_orientations.sto")).string();
 }
 
-/// --calib-pose START:END [s].
-std::optional<std::pair<double, double>> parsePose(const std::string& v) {
-  if (v.empty()) return std::nullopt;
-  const auto colon = v.find(':');
-  double a = 0, b = 0;
-  if (colon == std::string::npos || !parseDouble(v.data(), v.data() + colon, a) ||
-      !parseDouble(v.data() + colon + 1, v.data() + v.size(), b) || !std::isfinite(a) ||
-      !std::isfinite(b) || !(a < b) || a < 0) {
-    throw InputError("--calib-pose", 0, 0,
-                     "'" + v + "': give START:END in seconds of the trial's time, START < END");
-  }
-  return std::make_pair(a, b);
-}
-
 /// The knee calibration's options from the flags (checked; before reading the trial).
 KneeCalibrationOptions kneeOptions(const EstimateOpts& o) {
   KneeCalibrationOptions k;
   k.side = parseSide(o.side);
-  k.pose = parsePose(o.calib_pose);
+  k.pose = parseCalibPose(o.calib_pose);
   k.still_s = o.in.static_seconds;
   k.require_upright = !o.any_pose;
   if (!o.knee_calibration.empty()) {

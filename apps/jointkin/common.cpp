@@ -232,4 +232,18 @@ ProcessStatus runProcess(const std::vector<std::string>& argv, const std::string
   return ps;
 }
 
+/// --calib-pose START:END [s].
+std::optional<std::pair<double, double>> parseCalibPose(const std::string& v) {
+  if (v.empty()) return std::nullopt;
+  const auto colon = v.find(':');
+  double a = 0, b = 0;
+  if (colon == std::string::npos || !parseDouble(v.data(), v.data() + colon, a) ||
+      !parseDouble(v.data() + colon + 1, v.data() + v.size(), b) || !std::isfinite(a) ||
+      !std::isfinite(b) || !(a < b) || a < 0) {
+    throw InputError("--calib-pose", 0, 0,
+                     "'" + v + "': give START:END in seconds of the trial's time, START < END");
+  }
+  return std::make_pair(a, b);
+}
+
 }  // namespace jointkin::cli

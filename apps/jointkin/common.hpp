@@ -5,6 +5,7 @@
 #include <atomic>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -73,6 +74,9 @@ std::string plotScript();
 /// (no folder, no script) or EstimationError (the script failed).
 std::string plotData(const std::string& dir, const std::string& file, const std::string& text,
                      const std::string& name);
+/// --calib-pose START:END [s] (smooth, filter, batch); nullopt for "".
+/// Throws InputError naming the option for anything else.
+std::optional<std::pair<double, double>> parseCalibPose(const std::string& value);
 /// The angles CSV must have the anatomical columns; InputError naming it otherwise.
 void requireAnatomicalColumns(const AnglesTable& table, const std::string& path);
 /// Writes NAME_evaluation.csv into `dir` and runs the plot script on it.
