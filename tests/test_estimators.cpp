@@ -100,13 +100,14 @@ TEST(SmootherResiduals, JacobiansMatchNumericDifferentiation) {
     const double* pb[2] = {b0, db};
     EXPECT_TRUE(jacobiansMatch(walk, {nullptr, nullptr}, pb));
 
-    // The link with the calibration block c = [r1; r2; b1; b2].
+    // The link with the calibration blocks r = [r1; r2], b1, b2.
     const Mat3 K1 = leverMatrix(Vec3(1.0, -2.0, 0.5), Vec3(10.0, 3.0, -7.0));
     const Mat3 K2 = leverMatrix(Vec3(-0.5, 1.5, 2.0), Vec3(-4.0, 8.0, 2.0));
     const CalibratedLinkCost clink(Vec3(1.0, 9.5, -2.0), K1, Vec3(-0.5, 8.8, 3.0), K2, 10.0);
-    const double c[12] = {0.1, -0.05, 0.2, -0.12, 0.03, -0.15, 0.02, -0.01, 0.03, 0.0, 0.04, -0.02};
-    const std::vector<const ceres::Manifold*> mc = {&qm, &qm, nullptr};
-    const double* pc[3] = {q1, q2, c};
+    const double r[6] = {0.1, -0.05, 0.2, -0.12, 0.03, -0.15};
+    const double ba[3] = {0.02, -0.01, 0.03}, bb[3] = {0.0, 0.04, -0.02};
+    const std::vector<const ceres::Manifold*> mc = {&qm, &qm, nullptr, nullptr, nullptr};
+    const double* pc[5] = {q1, q2, r, ba, bb};
     EXPECT_TRUE(jacobiansMatch(clink, mc, pc));
   }
 }
@@ -129,7 +130,7 @@ TEST(SmootherResiduals, CalibratedLinkIsThePlainLinkAtTheCalibration) {
   const CalibratedLinkCost clink(y1, K1, y2, K2, 5.0);
   const LinkCost link(y1 - cal.b1 + K1 * cal.r1, y2 - cal.b2 + K2 * cal.r2, 5.0);
   double e1[3], e2[3];
-  const double* pc[3] = {q1, q2, c.data()};
+  const double* pc[5] = {q1, q2, c.data(), c.data() + 6, c.data() + 9};
   const double* pl[2] = {q1, q2};
   ASSERT_TRUE(clink.Evaluate(pc, e1, nullptr));
   ASSERT_TRUE(link.Evaluate(pl, e2, nullptr));

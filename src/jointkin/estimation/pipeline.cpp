@@ -152,8 +152,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   res.times.joint_center = since(t);
 
   t = Clock::now();
-  const LinkInputs in = makeLinkInputs(trial, prep, res.r1, res.r2, res.joint_center->acc_bias1,
-                                       res.joint_center->acc_bias2);
+  LinkInputs in = makeLinkInputs(trial, prep, res.r1, res.r2, res.joint_center->acc_bias1,
+                                 res.joint_center->acc_bias2);
   res.alignment = initialAlignment(trial, in, check.initial, opt.align_window_s);
   FilterOptions fo = opt.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
@@ -188,25 +188,28 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     SmootherOptions so = opt.smoother;
     so.fix_r = so.fix_r || (opt.r1 && opt.r2);
     so.fix_bias = so.fix_bias || given_bias;
-    if (res.joint_center->hinge) so.hinge_direction = res.joint_center->weakest_direction;
-    SmootherResult sm = runSmootherWindowed(in, prep.gyr_noise1, prep.gyr_noise2, bwd.q_GS1,
-                                            bwd.q_GS2, so);
-    checkFinite(sm.q_GS1, "the smoother");
-    checkFinite(sm.q_GS2, "the smoother");
+    ChainInputs chain = chainFromLink(std::move(in));
+    if (res.joint_center->hinge) chain.joints[0].hinge_direction = res.joint_center->weakest_direction;
+    std::vector<std::vector<Quat>> start(2);
+    start[0] = std::move(bwd.q_GS1);
+    start[1] = std::move(bwd.q_GS2);
+    SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, start, so);
+    start.clear();
+    checkFinite(sm.q_GS[0], "the smoother");
+    checkFinite(sm.q_GS[1], "the smoother");
     res.times.solve = since(t);
     if (!sm.converged) {
       logger().warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
                    sm.message);
     }
-    res.q_GS1 = std::move(sm.q_GS1);
-    res.q_GS2 = std::move(sm.q_GS2);
-    res.calibration = sm.calibration;
+    res.q_GS1 = std::move(sm.q_GS[0]);
+    res.q_GS2 = std::move(sm.q_GS[1]);
+    res.calibration = jointCalibration(sm.calibration, 0, chain.joints[0]);
     res.calibration_covariance = sm.calibration_covariance;
     res.calibration_source = sm.calibrated ? "smoother" : "joint-centre fit";
-    res.r1 = sm.calibration.r1;
-    res.r2 = sm.calibration.r2;
-    sm.q_GS1.clear();
-    sm.q_GS2.clear();
+    res.r1 = res.calibration.r1;
+    res.r2 = res.calibration.r2;
+    sm.q_GS.clear();
     res.smoother = std::move(sm);
   }
   // Keep the scalars of the preparation only.
@@ -298,9 +301,9 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     sv["termination"] = s.termination;
     sv["converged"] = s.converged;
     sv["message"] = s.message;
-    sv["link_sigma_m_s2"] = s.link_sigma;
-    sv["gyr_sigma1_rad_s"] = s.gyr_sigma1;
-    sv["gyr_sigma2_rad_s"] = s.gyr_sigma2;
+    sv["link_sigma_m_s2"] = s.link_sigma.at(0);
+    sv["gyr_sigma1_rad_s"] = s.gyr_sigma.at(0);
+    sv["gyr_sigma2_rad_s"] = s.gyr_sigma.at(1);
     sv["loss"] = opt.smoother.loss;
     sv["loss_scale_sigma"] = opt.smoother.loss_scale;
     sv["outliers"] = s.outliers;

@@ -30,15 +30,21 @@ namespace {
 /// Needs Solver::Options::update_state_every_iteration (it reads the state).
 class ProgressMonitor final : public ceres::IterationCallback {
  public:
-  ProgressMonitor(const std::vector<double>& x, const double* calib, double min_decrease,
-                  double max_angle_deg, std::string label)
+  /// x: the orientations (sample k, sensor i at 4 (N k + i)); calib: the
+  /// calibration (6J r then 3N b) or null.
+  ProgressMonitor(const std::vector<double>& x, const ChainInputs& in, const double* calib,
+                  double min_decrease, double max_angle_deg, std::string label)
       : x_(x),
+        joints_(in.joints),
+        n_sensors_(in.sensors.size()),
         calib_(calib),
+        calib_dim_(in.calibration.dim()),
+        r_dim_(6 * in.joints.size()),
         min_decrease_(min_decrease),
         max_angle_deg_(max_angle_deg),
         label_(std::move(label)),
         prev_(relative()) {
-    if (calib_) prev_calib_.assign(calib_, calib_ + 12);
+    if (calib_) prev_calib_.assign(calib_, calib_ + calib_dim_);
   }
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
     double change = 0.0, sum2 = 0.0, dr = 0.0, db = 0.0;
@@ -54,9 +60,11 @@ class ProgressMonitor final : public ceres::IterationCallback {
                         kRadPerDeg;
       prev_ = std::move(now);
       if (calib_) {
-        for (int i = 0; i < 6; ++i) dr = std::max(dr, std::abs(calib_[i] - prev_calib_[i]));
-        for (int i = 6; i < 12; ++i) db = std::max(db, std::abs(calib_[i] - prev_calib_[i]));
-        prev_calib_.assign(calib_, calib_ + 12);
+        for (std::size_t i = 0; i < calib_dim_; ++i) {
+          double& d = i < r_dim_ ? dr : db;
+          d = std::max(d, std::abs(calib_[i] - prev_calib_[i]));
+        }
+        prev_calib_.assign(calib_, calib_ + calib_dim_);
       }
       last_change_deg_ = change / kRadPerDeg;
     }
@@ -84,15 +92,24 @@ class ProgressMonitor final : public ceres::IterationCallback {
   double lastChangeDeg() const { return last_change_deg_; }
 
  private:
+  /// Every joint's relative orientation at every sample.
   std::vector<Quat> relative() const {
-    std::vector<Quat> out(x_.size() / 8);
-    for (std::size_t k = 0; k < out.size(); ++k) {
-      out[k] = quatFromWxyz(&x_[8 * k]).conjugate() * quatFromWxyz(&x_[8 * k + 4]);
+    const std::size_t n = x_.size() / (4 * n_sensors_);
+    std::vector<Quat> out(n * joints_.size());
+    for (std::size_t k = 0; k < n; ++k) {
+      for (std::size_t j = 0; j < joints_.size(); ++j) {
+        const double* base = &x_[4 * n_sensors_ * k];
+        out[k * joints_.size() + j] = quatFromWxyz(base + 4 * joints_[j].parent).conjugate() *
+                                      quatFromWxyz(base + 4 * joints_[j].child);
+      }
     }
     return out;
   }
   const std::vector<double>& x_;
+  const std::vector<ChainJoint>& joints_;
+  const std::size_t n_sensors_;
   const double* calib_;
+  const std::size_t calib_dim_, r_dim_;
   const double min_decrease_, max_angle_deg_;
   const std::string label_;
   std::vector<Quat> prev_;
@@ -114,13 +131,15 @@ double seconds(std::chrono::steady_clock::time_point since) {
 
 }  // namespace
 
-double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,
-                       const std::vector<Quat>& q2) {
+double robustLinkSigma(const ChainInputs& in, std::size_t j,
+                       const std::vector<std::vector<Quat>>& q) {
+  const ChainJoint& jt = in.joints[j];
+  const std::vector<Quat>&qp = q[jt.parent], &qc = q[jt.child];
   std::vector<double> comps;
   comps.reserve(3 * in.size());
   for (std::size_t k = 0; k < in.size(); ++k) {
     const auto c = static_cast<Eigen::Index>(k);
-    const Vec3 e = q1[k] * Vec3(in.a1.col(c)) - q2[k] * Vec3(in.a2.col(c));
+    const Vec3 e = qp[k] * Vec3(jt.a_parent.col(c)) - qc[k] * Vec3(jt.a_child.col(c));
     for (int a = 0; a < 3; ++a) comps.push_back(std::abs(e[a]));
   }
   return 1.4826 * median(std::move(comps));
@@ -129,24 +148,25 @@ double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,
 namespace {
 
 /// Opt.-algorithm 2 as one Ceres problem, and everything it points into:
-/// the quaternions (sample t: q_GS1 at 8t, q_GS2 at 8t + 4), the gyro-bias
-/// segments, the calibration block and the cost functions (in deques: stable
-/// addresses, few allocations; the problem does not own them).
+/// the quaternions (sample k, sensor i at 4 (N k + i)), the gyro-bias
+/// segments, the calibration blocks and the cost functions (in deques:
+/// stable addresses, few allocations; the problem does not own them).
 struct SmootherProblem {
-  const LinkInputs& in;
+  const ChainInputs& in;
   const SmootherOptions& opt;
-  std::size_t n;
+  std::size_t n, N, J;
   std::vector<double> x;
-  // Gyro-bias corrections: segment j covers samples [j L, (j+1) L);
-  // segment j: sensor 1 at 6j, sensor 2 at 6j+3.
+  // Gyro-bias corrections: segment s covers samples [s L, (s+1) L);
+  // sensor i's block of segment s at 3 (N s + i).
   bool with_bias;
   std::size_t seg_len, n_seg;
   std::vector<double> bias;
-  // The calibration block c = [r1; r2; b1; b2] (unless all of it is held).
+  // The calibration (unless all of it is held), ChainCalibration::stacked()
+  // order: joint j's r = [r_p; r_c] at 6 j, sensor i's b at 6 J + 3 i.
   bool calibrate;
-  Eigen::Matrix<double, 12, 1> calib;
-  std::optional<ceres::SubsetManifold> held;
-  std::optional<CalibrationPriorCost> calib_prior;
+  Eigen::VectorXd calib;
+  std::deque<GaussianPriorCost<6>> r_priors;
+  std::deque<ZeroMeanPrior> acc_bias_priors;
   std::deque<LinkCost> links;
   std::deque<CalibratedLinkCost> calib_links;
   std::deque<DynamicsCost> dyn;
@@ -166,110 +186,122 @@ struct SmootherProblem {
     return po;
   }
 
-  SmootherProblem(const LinkInputs& inputs, const std::vector<Quat>& q1_0,
-                  const std::vector<Quat>& q2_0, const SmootherOptions& options)
+  static bool canCalibrate(const ChainInputs& in) {
+    return std::all_of(in.sensors.begin(), in.sensors.end(),
+                       [](const SensorSteps& s) { return !s.K.empty(); });
+  }
+
+  SmootherProblem(const ChainInputs& inputs, const std::vector<std::vector<Quat>>& q0,
+                  const SmootherOptions& options)
       : in(inputs),
         opt(options),
         n(inputs.size()),
-        x(8 * n),
+        N(inputs.sensors.size()),
+        J(inputs.joints.size()),
+        x(4 * N * n),
         with_bias(options.bias_segment_s > 0.0),
         seg_len(with_bias ? std::max<std::size_t>(
                                 1, static_cast<std::size_t>(options.bias_segment_s / inputs.dt))
                           : n),
         n_seg(with_bias ? (n + seg_len - 1) / seg_len : 1),
-        bias(6 * n_seg, 0.0),
-        calibrate(options.calibrate && !(options.fix_r && options.fix_bias) && !inputs.K1.empty()),
+        bias(3 * N * n_seg, 0.0),
+        calibrate(options.calibrate && !(options.fix_r && options.fix_bias) && canCalibrate(inputs)),
         calib(inputs.calibration.stacked()),
-        prior(q1_0.front().normalized(), 1.0 / options.init_sigma),
+        prior(q0.front().front().normalized(), 1.0 / options.init_sigma),
         loss(makeLoss(options.loss, options.loss_scale)),
         problem(problemOptions()) {
     for (std::size_t k = 0; k < n; ++k) {
-      quatToWxyz(q1_0[k].normalized(), &x[8 * k]);
-      quatToWxyz(q2_0[k].normalized(), &x[8 * k + 4]);
+      for (std::size_t i = 0; i < N; ++i) quatToWxyz(q0[i][k].normalized(), qp(i, k));
     }
   }
 
-  double* q1p(std::size_t k) { return &x[8 * k]; }
-  double* q2p(std::size_t k) { return &x[8 * k + 4]; }
-  double* bp(int sensor, std::size_t k) { return &bias[6 * (k / seg_len) + 3 * sensor]; }
+  double* qp(std::size_t sensor, std::size_t k) { return &x[4 * (N * k + sensor)]; }
+  double* bp(std::size_t sensor, std::size_t k) { return &bias[3 * (N * (k / seg_len) + sensor)]; }
+  double* rp(std::size_t joint) { return calib.data() + 6 * joint; }
+  double* abp(std::size_t sensor) { return calib.data() + 6 * J + 3 * sensor; }
 
   /// The orientations on their manifold and the gyro-bias segments: a
   /// zero-mean prior on the first, a random walk between neighbours (or held
   /// at zero without segments).
   void addStateBlocks() {
     for (std::size_t k = 0; k < n; ++k) {
-      problem.AddParameterBlock(q1p(k), 4, &manifold);
-      problem.AddParameterBlock(q2p(k), 4, &manifold);
+      for (std::size_t i = 0; i < N; ++i) problem.AddParameterBlock(qp(i, k), 4, &manifold);
     }
-    for (std::size_t j = 0; j < n_seg; ++j) {
-      problem.AddParameterBlock(&bias[6 * j], 3);
-      problem.AddParameterBlock(&bias[6 * j + 3], 3);
-    }
+    for (std::size_t j = 0; j < n_seg * N; ++j) problem.AddParameterBlock(&bias[3 * j], 3);
     if (with_bias) {
       bias_priors.emplace_back(opt.bias_prior_sigma);
-      problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[0]);
-      problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[3]);
+      for (std::size_t i = 0; i < N; ++i) {
+        problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[3 * i]);
+      }
       bias_steps.emplace_back(opt.bias_random_walk *
                               std::sqrt(static_cast<double>(seg_len) * in.dt));
       for (std::size_t j = 1; j < n_seg; ++j) {
-        problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1)], &bias[6 * j]);
-        problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[6 * (j - 1) + 3],
-                                 &bias[6 * j + 3]);
+        for (std::size_t i = 0; i < N; ++i) {
+          problem.AddResidualBlock(&bias_steps.back(), nullptr, &bias[3 * (N * (j - 1) + i)],
+                                   &bias[3 * (N * j + i)]);
+        }
       }
     } else {
-      problem.SetParameterBlockConstant(&bias[0]);
-      problem.SetParameterBlockConstant(&bias[3]);
+      for (std::size_t i = 0; i < N; ++i) problem.SetParameterBlockConstant(&bias[3 * i]);
     }
-    problem.AddResidualBlock(&prior, nullptr, q1p(0));
+    problem.AddResidualBlock(&prior, nullptr, qp(0, 0));
   }
 
-  /// The calibration block with its prior: zero-mean r (weak) and biases; a
-  /// hinge's unobservable direction of (r1, r2) held at its start value.
-  void addCalibrationBlock() {
+  /// The calibration blocks with their priors: zero-mean r (weak) and
+  /// biases; a hinge's unobservable direction of a joint's r held at its
+  /// start value. Held parts are constant blocks.
+  void addCalibrationBlocks() {
     if (!calibrate) return;
-    if (opt.fix_r || opt.fix_bias) {
-      std::vector<int> constant;
-      for (int i = 0; i < 6; ++i) constant.push_back(opt.fix_r ? i : i + 6);
-      held.emplace(12, constant);
-      problem.AddParameterBlock(calib.data(), 12, &*held);
-    } else {
-      problem.AddParameterBlock(calib.data(), 12);
+    for (std::size_t j = 0; j < J; ++j) {
+      problem.AddParameterBlock(rp(j), 6);
+      Eigen::Matrix<double, 6, 6> info = Eigen::Matrix<double, 6, 6>::Identity() /
+                                         (opt.r_prior_sigma * opt.r_prior_sigma);
+      Eigen::Matrix<double, 6, 1> c0 = Eigen::Matrix<double, 6, 1>::Zero();
+      const auto& hinge = in.joints[j].hinge_direction;
+      if (hinge && !opt.fix_r) {
+        const Eigen::Matrix<double, 6, 1> v = hinge->normalized();
+        info += v * v.transpose() / (opt.hinge_sigma * opt.hinge_sigma);
+        // The prior's mean: zero across the axis, the start along it.
+        c0 = v * v.dot(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(rp(j)));
+      }
+      r_priors.emplace_back(c0, Eigen::Matrix<double, 6, 6>(info.llt().matrixU()));
+      problem.AddResidualBlock(&r_priors.back(), nullptr, rp(j));
+      if (opt.fix_r) problem.SetParameterBlockConstant(rp(j));
     }
-    Eigen::Matrix<double, 12, 12> info = Eigen::Matrix<double, 12, 12>::Zero();
-    info.diagonal().head<6>().setConstant(1.0 / (opt.r_prior_sigma * opt.r_prior_sigma));
-    info.diagonal().tail<6>().setConstant(1.0 /
-                                          (opt.acc_bias_prior_sigma * opt.acc_bias_prior_sigma));
-    Eigen::Matrix<double, 12, 1> c0 = Eigen::Matrix<double, 12, 1>::Zero();
-    if (opt.hinge_direction && !opt.fix_r) {
-      const Eigen::Matrix<double, 6, 1> v = opt.hinge_direction->normalized();
-      info.topLeftCorner<6, 6>() += v * v.transpose() / (opt.hinge_sigma * opt.hinge_sigma);
-      // The prior's mean: zero across the axis, the start along it.
-      c0.head<6>() = v * v.dot(calib.head<6>());
+    acc_bias_priors.emplace_back(opt.acc_bias_prior_sigma);
+    for (std::size_t i = 0; i < N; ++i) {
+      problem.AddParameterBlock(abp(i), 3);
+      problem.AddResidualBlock(&acc_bias_priors.back(), nullptr, abp(i));
+      if (opt.fix_bias) problem.SetParameterBlockConstant(abp(i));
     }
-    const Eigen::Matrix<double, 12, 12> L = info.llt().matrixU();
-    calib_prior.emplace(c0, L);
-    problem.AddResidualBlock(&*calib_prior, nullptr, calib.data());
   }
 
-  /// Per sample: the link (paper eq. 4-5; robust loss) and the gyro dynamics
-  /// of both sensors between neighbours.
-  void addSampleResiduals(double link_sigma, double gyr_sigma1, double gyr_sigma2) {
-    const double s_link = 1.0 / link_sigma;
-    const double s_w1 = 1.0 / (gyr_sigma1 * in.dt), s_w2 = 1.0 / (gyr_sigma2 * in.dt);
+  /// Per sample: every joint's link (paper eq. 4-5; robust loss) and every
+  /// sensor's gyro dynamics between neighbours.
+  void addSampleResiduals(const std::vector<double>& link_sigma,
+                          const std::vector<double>& gyr_sigma) {
+    std::vector<double> s_w(N);
+    for (std::size_t i = 0; i < N; ++i) s_w[i] = 1.0 / (gyr_sigma[i] * in.dt);
     for (std::size_t k = 0; k < n; ++k) {
       const auto c = static_cast<Eigen::Index>(k);
-      if (calibrate) {
-        calib_links.emplace_back(in.y1.col(c), in.K1[k], in.y2.col(c), in.K2[k], s_link);
-        problem.AddResidualBlock(&calib_links.back(), loss.get(), q1p(k), q2p(k), calib.data());
-      } else {
-        links.emplace_back(in.a1.col(c), in.a2.col(c), s_link);
-        problem.AddResidualBlock(&links.back(), loss.get(), q1p(k), q2p(k));
+      for (std::size_t j = 0; j < J; ++j) {
+        const ChainJoint& jt = in.joints[j];
+        const double s_link = 1.0 / link_sigma[j];
+        if (calibrate) {
+          const SensorSteps &p = in.sensors[jt.parent], &ch = in.sensors[jt.child];
+          calib_links.emplace_back(p.y.col(c), p.K[k], ch.y.col(c), ch.K[k], s_link);
+          problem.AddResidualBlock(&calib_links.back(), loss.get(), qp(jt.parent, k),
+                                   qp(jt.child, k), rp(j), abp(jt.parent), abp(jt.child));
+        } else {
+          links.emplace_back(jt.a_parent.col(c), jt.a_child.col(c), s_link);
+          problem.AddResidualBlock(&links.back(), loss.get(), qp(jt.parent, k), qp(jt.child, k));
+        }
       }
       if (k > 0) {
-        dyn.emplace_back(in.phi1[k], in.dt, s_w1);
-        problem.AddResidualBlock(&dyn.back(), nullptr, q1p(k - 1), q1p(k), bp(0, k));
-        dyn.emplace_back(in.phi2[k], in.dt, s_w2);
-        problem.AddResidualBlock(&dyn.back(), nullptr, q2p(k - 1), q2p(k), bp(1, k));
+        for (std::size_t i = 0; i < N; ++i) {
+          dyn.emplace_back(in.sensors[i].phi[k], in.dt, s_w[i]);
+          problem.AddResidualBlock(&dyn.back(), nullptr, qp(i, k - 1), qp(i, k), bp(i, k));
+        }
       }
     }
   }
@@ -284,18 +316,19 @@ struct SmootherProblem {
     if (opt.banded_ordering) {
       auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
       for (std::size_t k = 0; k < n; ++k) {
-        ordering->AddElementToGroup(q1p(k), static_cast<int>(k));
-        ordering->AddElementToGroup(q2p(k), static_cast<int>(k));
+        for (std::size_t i = 0; i < N; ++i) ordering->AddElementToGroup(qp(i, k), static_cast<int>(k));
       }
       // A segment's bias blocks right after the segment's last sample.
       for (std::size_t j = 0; j < n_seg; ++j) {
         const int g = static_cast<int>(std::min(n - 1, (j + 1) * seg_len - 1));
-        ordering->AddElementToGroup(&bias[6 * j], g);
-        ordering->AddElementToGroup(&bias[6 * j + 3], g);
+        for (std::size_t i = 0; i < N; ++i) ordering->AddElementToGroup(&bias[3 * (N * j + i)], g);
       }
       // The calibration touches every sample: last, so the factor stays
       // banded with one dense border.
-      if (calibrate) ordering->AddElementToGroup(calib.data(), static_cast<int>(n));
+      if (calibrate) {
+        for (std::size_t j = 0; j < J; ++j) ordering->AddElementToGroup(rp(j), static_cast<int>(n));
+        for (std::size_t i = 0; i < N; ++i) ordering->AddElementToGroup(abp(i), static_cast<int>(n));
+      }
       so.linear_solver_ordering = ordering;
     }
     so.num_threads =
@@ -312,22 +345,42 @@ struct SmootherProblem {
     return so;
   }
 
-  /// Gauss-Newton covariance of the calibration block at the solution
-  /// (robustified, whitened Jacobian; the held coordinates of a
-  /// SubsetManifold get zero rows). Empty when Ceres cannot compute it.
+  /// Gauss-Newton covariance of the calibration at the solution (robustified,
+  /// whitened Jacobian), in stacked order; held blocks get zero rows. Empty
+  /// when Ceres cannot compute it.
   Eigen::MatrixXd calibrationCovariance(int threads) {
     const auto tc = std::chrono::steady_clock::now();
     ceres::Covariance::Options co;
     co.num_threads = threads;
     co.algorithm_type = ceres::SPARSE_QR;
     ceres::Covariance cov(co);
-    const std::vector<std::pair<const double*, const double*>> blocks = {
-        {calib.data(), calib.data()}};
+    struct Block {
+      double* p;
+      int size;
+      Eigen::Index offset;
+    };
+    std::vector<Block> free;
+    for (std::size_t j = 0; j < J && !opt.fix_r; ++j) free.push_back({rp(j), 6, static_cast<Eigen::Index>(6 * j)});
+    for (std::size_t i = 0; i < N && !opt.fix_bias; ++i) {
+      free.push_back({abp(i), 3, static_cast<Eigen::Index>(6 * J + 3 * i)});
+    }
+    std::vector<std::pair<const double*, const double*>> pairs;
+    for (std::size_t a = 0; a < free.size(); ++a) {
+      for (std::size_t b = a; b < free.size(); ++b) pairs.emplace_back(free[a].p, free[b].p);
+    }
     Eigen::MatrixXd out;
-    if (cov.Compute(blocks, &problem)) {
-      Eigen::Matrix<double, 12, 12, Eigen::RowMajor> C;
-      cov.GetCovarianceBlock(calib.data(), calib.data(), C.data());
-      out = C;
+    if (cov.Compute(pairs, &problem)) {
+      const auto M = calib.size();
+      out = Eigen::MatrixXd::Zero(M, M);
+      for (std::size_t a = 0; a < free.size(); ++a) {
+        for (std::size_t b = a; b < free.size(); ++b) {
+          Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> C(free[a].size,
+                                                                                   free[b].size);
+          cov.GetCovarianceBlock(free[a].p, free[b].p, C.data());
+          out.block(free[a].offset, free[b].offset, free[a].size, free[b].size) = C;
+          out.block(free[b].offset, free[a].offset, free[b].size, free[a].size) = C.transpose();
+        }
+      }
     } else {
       logger().warn("smoother{}: the calibration's covariance could not be computed",
                     opt.log_label);
@@ -341,27 +394,36 @@ struct SmootherProblem {
   void extract(SmootherResult& res) {
     res.calibration = in.calibration;
     if (calibrate) {
-      res.calibration = LinkCalibration::fromStacked(calib.data());
+      res.calibration.setStacked(calib.data());
       res.calibrated = true;
     }
+    res.bias_correction.assign(N, {});
     if (with_bias) {
       for (std::size_t j = 0; j < n_seg; ++j) {
-        res.bias_correction1.emplace_back(bias[6 * j], bias[6 * j + 1], bias[6 * j + 2]);
-        res.bias_correction2.emplace_back(bias[6 * j + 3], bias[6 * j + 4], bias[6 * j + 5]);
+        for (std::size_t i = 0; i < N; ++i) {
+          const double* b = &bias[3 * (N * j + i)];
+          res.bias_correction[i].emplace_back(b[0], b[1], b[2]);
+        }
       }
     }
-    res.q_GS1.resize(n);
-    res.q_GS2.resize(n);
-    const double thr = opt.loss_scale * res.link_sigma;
-    const LinkCalibration& cal = res.calibration;
+    res.q_GS.assign(N, std::vector<Quat>(n));
     for (std::size_t k = 0; k < n; ++k) {
-      res.q_GS1[k] = quatFromWxyz(q1p(k)).normalized();
-      res.q_GS2[k] = quatFromWxyz(q2p(k)).normalized();
-      const auto c = static_cast<Eigen::Index>(k);
-      const Vec3 a1 = calibrate ? Vec3(in.y1.col(c) - cal.b1 + in.K1[k] * cal.r1) : in.a1.col(c);
-      const Vec3 a2 = calibrate ? Vec3(in.y2.col(c) - cal.b2 + in.K2[k] * cal.r2) : in.a2.col(c);
-      const Vec3 e = res.q_GS1[k] * a1 - res.q_GS2[k] * a2;
-      if (e.norm() > thr) ++res.outliers;
+      for (std::size_t i = 0; i < N; ++i) res.q_GS[i][k] = quatFromWxyz(qp(i, k)).normalized();
+    }
+    const ChainCalibration& cal = res.calibration;
+    for (std::size_t j = 0; j < J; ++j) {
+      const ChainJoint& jt = in.joints[j];
+      const SensorSteps &p = in.sensors[jt.parent], &ch = in.sensors[jt.child];
+      const double thr = opt.loss_scale * res.link_sigma[j];
+      for (std::size_t k = 0; k < n; ++k) {
+        const auto c = static_cast<Eigen::Index>(k);
+        const Vec3 a1 = calibrate ? Vec3(p.y.col(c) - cal.acc_bias[jt.parent] + p.K[k] * cal.r_parent[j])
+                                  : Vec3(jt.a_parent.col(c));
+        const Vec3 a2 = calibrate ? Vec3(ch.y.col(c) - cal.acc_bias[jt.child] + ch.K[k] * cal.r_child[j])
+                                  : Vec3(jt.a_child.col(c));
+        const Vec3 e = res.q_GS[jt.parent][k] * a1 - res.q_GS[jt.child][k] * a2;
+        if (e.norm() > thr) ++res.outliers;
+      }
     }
   }
 };
@@ -411,25 +473,30 @@ void judgeSolve(const ceres::Solver::Summary& summary, const ProgressMonitor& pr
 
 }  // namespace
 
-SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                           const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
-                           const SmootherOptions& opt) {
+SmootherResult runSmoother(const ChainInputs& in, const std::vector<double>& gyr_noise,
+                           const std::vector<std::vector<Quat>>& q0, const SmootherOptions& opt) {
   const auto t0 = std::chrono::steady_clock::now();
   SmootherResult res;
-  res.link_sigma = opt.link_sigma > 0.0 ? opt.link_sigma : robustLinkSigma(in, q1_0, q2_0);
-  // A floor keeps a noise-free (simulated) trial well conditioned.
-  res.link_sigma = std::max(res.link_sigma, 1e-3);
-  res.gyr_sigma1 = std::max(gyr_noise1, 1e-5);
-  res.gyr_sigma2 = std::max(gyr_noise2, 1e-5);
-  logger().info("smoother: {} samples, link sigma {:.4f} m/s^2, gyro sigma {:.4g}/{:.4g} rad/s",
-                in.size(), res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
+  for (std::size_t j = 0; j < in.joints.size(); ++j) {
+    double s = !opt.link_sigmas.empty() ? opt.link_sigmas[j]
+               : opt.link_sigma > 0.0   ? opt.link_sigma
+                                        : robustLinkSigma(in, j, q0);
+    // A floor keeps a noise-free (simulated) trial well conditioned.
+    res.link_sigma.push_back(std::max(s, 1e-3));
+  }
+  for (double g : gyr_noise) res.gyr_sigma.push_back(std::max(g, 1e-5));
+  std::string sig_link, sig_gyr;
+  for (double s : res.link_sigma) sig_link += fmt::format("{}{:.4f}", sig_link.empty() ? "" : "/", s);
+  for (double s : res.gyr_sigma) sig_gyr += fmt::format("{}{:.4g}", sig_gyr.empty() ? "" : "/", s);
+  logger().info("smoother: {} samples, {} sensors, link sigma {} m/s^2, gyro sigma {} rad/s",
+                in.size(), in.sensors.size(), sig_link, sig_gyr);
 
-  SmootherProblem p(in, q1_0, q2_0, opt);
+  SmootherProblem p(in, q0, opt);
   p.addStateBlocks();
-  p.addCalibrationBlock();
-  p.addSampleResiduals(res.link_sigma, res.gyr_sigma1, res.gyr_sigma2);
+  p.addCalibrationBlocks();
+  p.addSampleResiduals(res.link_sigma, res.gyr_sigma);
   ceres::Solver::Options so = p.solverOptions();
-  ProgressMonitor progress(p.x, p.calibrate ? p.calib.data() : nullptr, opt.min_cost_decrease,
+  ProgressMonitor progress(p.x, in, p.calibrate ? p.calib.data() : nullptr, opt.min_cost_decrease,
                            opt.max_angle_change_deg, opt.log_label);
   so.callbacks.push_back(&progress);
   res.time_setup_s = seconds(t0);
@@ -442,116 +509,115 @@ SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_n
   return res;
 }
 
-void combineCalibrations(const std::vector<LinkCalibration>& cals,
-                         const std::vector<Eigen::MatrixXd>& covs, LinkCalibration* out,
+void combineCalibrations(const std::vector<ChainCalibration>& cals,
+                         const std::vector<Eigen::MatrixXd>& covs, ChainCalibration* out,
                          Eigen::MatrixXd* out_cov) {
-  using Mat12d = Eigen::Matrix<double, 12, 12>;
-  using Vec12d = Eigen::Matrix<double, 12, 1>;
-  const bool weighted = std::all_of(covs.begin(), covs.end(), [](const Eigen::MatrixXd& c) {
-    return c.rows() == 12 && c.cols() == 12 && c.allFinite();
+  *out = cals.front();
+  const auto M = static_cast<Eigen::Index>(out->dim());
+  const bool weighted = std::all_of(covs.begin(), covs.end(), [M](const Eigen::MatrixXd& c) {
+    return c.rows() == M && c.cols() == M && c.allFinite();
   });
-  Vec12d mean = Vec12d::Zero();
+  Eigen::VectorXd plain = Eigen::VectorXd::Zero(M);
+  for (const auto& c : cals) plain += c.stacked() / static_cast<double>(cals.size());
   if (!weighted) {
-    for (const auto& c : cals) mean += c.stacked() / static_cast<double>(cals.size());
-    *out = LinkCalibration::fromStacked(mean.data());
+    out->setStacked(plain.data());
     out_cov->resize(0, 0);
     return;
   }
   // Information-weighted mean: sum L_i c_i / sum L_i with L_i the
   // (pseudo-)inverse of window i's covariance (held parts have no
   // information). Overlapping margins count twice: slightly optimistic.
-  auto pinv = [](const Mat12d& C) {
-    const Eigen::SelfAdjointEigenSolver<Mat12d> eig(C);
+  auto pinv = [M](const Eigen::MatrixXd& C) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(C);
     const double top = eig.eigenvalues().maxCoeff();
-    Vec12d inv = Vec12d::Zero();
-    for (int i = 0; i < 12; ++i) {
+    Eigen::VectorXd inv = Eigen::VectorXd::Zero(M);
+    for (Eigen::Index i = 0; i < M; ++i) {
       if (eig.eigenvalues()[i] > 1e-12 * top) inv[i] = 1.0 / eig.eigenvalues()[i];
     }
-    return Mat12d(eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose());
+    return Eigen::MatrixXd(eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose());
   };
-  Mat12d info = Mat12d::Zero();
-  Vec12d weighted_sum = Vec12d::Zero();
+  Eigen::MatrixXd info = Eigen::MatrixXd::Zero(M, M);
+  Eigen::VectorXd weighted_sum = Eigen::VectorXd::Zero(M);
   for (std::size_t i = 0; i < cals.size(); ++i) {
-    const Mat12d L = pinv(covs[i]);
+    const Eigen::MatrixXd L = pinv(covs[i]);
     info += L;
     weighted_sum += L * cals[i].stacked();
   }
-  const Mat12d C = pinv(info);
-  mean = C * weighted_sum;
+  const Eigen::MatrixXd C = pinv(info);
+  Eigen::VectorXd mean = C * weighted_sum;
   // Held parts (no information anywhere): the plain mean.
-  for (int i = 0; i < 12; ++i) {
-    if (info(i, i) <= 0.0) {
-      mean[i] = 0.0;
-      for (const auto& c : cals) mean[i] += c.stacked()[i] / static_cast<double>(cals.size());
-    }
+  for (Eigen::Index i = 0; i < M; ++i) {
+    if (info(i, i) <= 0.0) mean[i] = plain[i];
   }
-  *out = LinkCalibration::fromStacked(mean.data());
+  out->setStacked(mean.data());
   *out_cov = C;
 }
 
-LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t end) {
-  LinkInputs out;
+ChainInputs sliceChainInputs(const ChainInputs& in, std::size_t begin, std::size_t end) {
+  ChainInputs out;
   out.dt = in.dt;
-  const auto b = static_cast<Eigen::Index>(begin), m = static_cast<Eigen::Index>(end - begin);
-  out.a1 = in.a1.middleCols(b, m);
-  out.a2 = in.a2.middleCols(b, m);
-  out.y1 = in.y1.middleCols(b, m);
-  out.y2 = in.y2.middleCols(b, m);
   out.calibration = in.calibration;
+  const auto b = static_cast<Eigen::Index>(begin), m = static_cast<Eigen::Index>(end - begin);
   auto cut = [&](const auto& v) {
     return std::decay_t<decltype(v)>(v.begin() + b, v.begin() + b + m);
   };
-  out.phi1 = cut(in.phi1);
-  out.phi2 = cut(in.phi2);
-  out.dq1 = cut(in.dq1);
-  out.dq2 = cut(in.dq2);
-  if (!in.K1.empty()) {
-    out.K1 = cut(in.K1);
-    out.K2 = cut(in.K2);
+  for (const SensorSteps& s : in.sensors) {
+    SensorSteps o;
+    o.y = s.y.middleCols(b, m);
+    if (!s.K.empty()) o.K = cut(s.K);
+    o.phi = cut(s.phi);
+    o.dq = cut(s.dq);
+    // The first sample of a slice has no step into it.
+    o.phi[0] = Vec3::Zero();
+    o.dq[0] = Quat::Identity();
+    out.sensors.push_back(std::move(o));
   }
-  // The first sample of a slice has no step into it.
-  out.phi1[0] = out.phi2[0] = Vec3::Zero();
-  out.dq1[0] = out.dq2[0] = Quat::Identity();
+  for (const ChainJoint& j : in.joints) {
+    ChainJoint o = j;
+    o.a_parent = j.a_parent.middleCols(b, m);
+    o.a_child = j.a_child.middleCols(b, m);
+    out.joints.push_back(std::move(o));
+  }
   return out;
 }
 
-LinkInputs decimateLinkInputs(const LinkInputs& in, std::size_t m) {
-  LinkInputs out;
+ChainInputs decimateChainInputs(const ChainInputs& in, std::size_t m) {
+  ChainInputs out;
   const std::size_t n = in.size();
   const std::size_t nd = m > 0 ? (n + m - 1) / m : 0;
+  const auto ndc = static_cast<Eigen::Index>(nd);
   out.dt = in.dt * static_cast<double>(m);
   out.calibration = in.calibration;
-  out.a1.resize(3, static_cast<Eigen::Index>(nd));
-  out.a2.resize(3, static_cast<Eigen::Index>(nd));
-  out.y1.resize(3, static_cast<Eigen::Index>(nd));
-  out.y2.resize(3, static_cast<Eigen::Index>(nd));
-  out.K1.resize(nd);
-  out.K2.resize(nd);
-  out.phi1.assign(nd, Vec3::Zero());
-  out.phi2.assign(nd, Vec3::Zero());
-  out.dq1.assign(nd, Quat::Identity());
-  out.dq2.assign(nd, Quat::Identity());
-  for (std::size_t j = 0; j < nd; ++j) {
-    const std::size_t k = j * m;
-    const auto c = static_cast<Eigen::Index>(k), cj = static_cast<Eigen::Index>(j);
-    out.a1.col(cj) = in.a1.col(c);
-    out.a2.col(cj) = in.a2.col(c);
-    out.y1.col(cj) = in.y1.col(c);
-    out.y2.col(cj) = in.y2.col(c);
-    out.K1[j] = in.K1[k];
-    out.K2[j] = in.K2[k];
-    if (j > 0) {
-      // The m steps (k - m, k] composed: q_k = q_{k-m} dq_{k-m+1} ... dq_k.
-      Quat d1 = Quat::Identity(), d2 = Quat::Identity();
-      for (std::size_t i = k - m + 1; i <= k; ++i) {
-        d1 = d1 * in.dq1[i];
-        d2 = d2 * in.dq2[i];
+  for (const SensorSteps& s : in.sensors) {
+    SensorSteps o;
+    o.y.resize(3, ndc);
+    if (!s.K.empty()) o.K.resize(nd);
+    o.phi.assign(nd, Vec3::Zero());
+    o.dq.assign(nd, Quat::Identity());
+    for (std::size_t j = 0; j < nd; ++j) {
+      const std::size_t k = j * m;
+      o.y.col(static_cast<Eigen::Index>(j)) = s.y.col(static_cast<Eigen::Index>(k));
+      if (!s.K.empty()) o.K[j] = s.K[k];
+      if (j > 0) {
+        // The m steps (k - m, k] composed: q_k = q_{k-m} dq_{k-m+1} ... dq_k.
+        Quat d = Quat::Identity();
+        for (std::size_t i = k - m + 1; i <= k; ++i) d = d * s.dq[i];
+        o.dq[j] = d.normalized();
+        o.phi[j] = quatLog(o.dq[j]);
       }
-      out.dq1[j] = d1.normalized();
-      out.dq2[j] = d2.normalized();
-      out.phi1[j] = quatLog(out.dq1[j]);
-      out.phi2[j] = quatLog(out.dq2[j]);
     }
+    out.sensors.push_back(std::move(o));
+  }
+  for (const ChainJoint& jt : in.joints) {
+    ChainJoint o = jt;
+    o.a_parent.resize(3, ndc);
+    o.a_child.resize(3, ndc);
+    for (std::size_t j = 0; j < nd; ++j) {
+      const auto c = static_cast<Eigen::Index>(j * m), cj = static_cast<Eigen::Index>(j);
+      o.a_parent.col(cj) = jt.a_parent.col(c);
+      o.a_child.col(cj) = jt.a_child.col(c);
+    }
+    out.joints.push_back(std::move(o));
   }
   return out;
 }
@@ -561,64 +627,51 @@ namespace {
 /// Full rate from a solution at every m-th sample: between two reduced
 /// samples, the orientation carried forward from the earlier one and
 /// backward from the later one along the gyro steps, blended in proportion
-/// to the distance (slerp), so the two meet without a jump.
-void interpolateAlongGyro(const LinkInputs& in, std::size_t m, const std::vector<Quat>& r1,
-                          const std::vector<Quat>& r2, std::vector<Quat>* o1,
-                          std::vector<Quat>* o2) {
-  const std::size_t n = in.size();
-  std::vector<Quat>& s1 = *o1;
-  std::vector<Quat>& s2 = *o2;
-  s1.assign(n, Quat::Identity());
-  s2.assign(n, Quat::Identity());
-  const std::size_t nd = r1.size();
+/// to the distance (slerp), so the two meet without a jump. One sensor.
+std::vector<Quat> interpolateAlongGyro(const std::vector<Quat>& dq, std::size_t m,
+                                       const std::vector<Quat>& red) {
+  const std::size_t n = dq.size();
+  std::vector<Quat> s(n, Quat::Identity());
+  const std::size_t nd = red.size();
   for (std::size_t j = 0; j < nd; ++j) {
     const std::size_t k0 = j * m, k1 = std::min(n - 1, (j + 1) * m);
-    s1[k0] = r1[j];
-    s2[k0] = r2[j];
+    s[k0] = red[j];
     if (j + 1 >= nd) {  // the tail after the last reduced sample: carried forward
-      for (std::size_t k = k0 + 1; k < n; ++k) {
-        s1[k] = (s1[k - 1] * in.dq1[k]).normalized();
-        s2[k] = (s2[k - 1] * in.dq2[k]).normalized();
-      }
+      for (std::size_t k = k0 + 1; k < n; ++k) s[k] = (s[k - 1] * dq[k]).normalized();
       break;
     }
-    Quat f1 = s1[k0], f2 = s2[k0];
-    std::vector<Quat> b1(k1 - k0 + 1), b2(k1 - k0 + 1);
-    b1.back() = r1[j + 1];
-    b2.back() = r2[j + 1];
-    for (std::size_t k = k1; k > k0 + 1; --k) {
-      b1[k - 1 - k0] = (b1[k - k0] * in.dq1[k].conjugate()).normalized();
-      b2[k - 1 - k0] = (b2[k - k0] * in.dq2[k].conjugate()).normalized();
-    }
+    Quat f = s[k0];
+    std::vector<Quat> b(k1 - k0 + 1);
+    b.back() = red[j + 1];
+    for (std::size_t k = k1; k > k0 + 1; --k) b[k - 1 - k0] = (b[k - k0] * dq[k].conjugate()).normalized();
     for (std::size_t k = k0 + 1; k < k1; ++k) {
-      f1 = (f1 * in.dq1[k]).normalized();
-      f2 = (f2 * in.dq2[k]).normalized();
+      f = (f * dq[k]).normalized();
       const double w = static_cast<double>(k - k0) / static_cast<double>(k1 - k0);
-      s1[k] = f1.slerp(w, b1[k - k0]).normalized();
-      s2[k] = f2.slerp(w, b2[k - k0]).normalized();
+      s[k] = f.slerp(w, b[k - k0]).normalized();
     }
   }
+  return s;
 }
 
 /// The smoother on every m-th sample of `in` (the gyro steps between composed:
 /// their noise adds up, sigma sqrt(m) per composed step), its solution then
 /// interpolated along the gyro to every sample. `ro` is solved as it is.
-SmootherResult solveReduced(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                            const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
-                            SmootherOptions ro, std::size_t m, const std::string& what) {
-  const LinkInputs dec = decimateLinkInputs(in, m);
-  std::vector<Quat> a(dec.size()), b(dec.size());
-  for (std::size_t j = 0; j < dec.size(); ++j) {
-    a[j] = q1_0[j * m];
-    b[j] = q2_0[j * m];
+SmootherResult solveReduced(const ChainInputs& in, const std::vector<double>& gyr_noise,
+                            const std::vector<std::vector<Quat>>& q0, SmootherOptions ro,
+                            std::size_t m, const std::string& what) {
+  const ChainInputs dec = decimateChainInputs(in, m);
+  std::vector<std::vector<Quat>> start(q0.size(), std::vector<Quat>(dec.size()));
+  for (std::size_t i = 0; i < q0.size(); ++i) {
+    for (std::size_t j = 0; j < dec.size(); ++j) start[i][j] = q0[i][j * m];
   }
   ro.log_label += " [" + what + " " + shortNumber(1.0 / dec.dt) + " Hz]";
   const double sm = std::sqrt(static_cast<double>(m));
-  SmootherResult red = runSmootherWindowed(dec, gyr_noise1 * sm, gyr_noise2 * sm, a, b, ro);
-  std::vector<Quat> s1, s2;
-  interpolateAlongGyro(in, m, red.q_GS1, red.q_GS2, &s1, &s2);
-  red.q_GS1 = std::move(s1);
-  red.q_GS2 = std::move(s2);
+  std::vector<double> noise = gyr_noise;
+  for (double& g : noise) g *= sm;
+  SmootherResult red = runSmootherWindowed(dec, noise, start, ro);
+  for (std::size_t i = 0; i < red.q_GS.size(); ++i) {
+    red.q_GS[i] = interpolateAlongGyro(in.sensors[i].dq, m, red.q_GS[i]);
+  }
   return red;
 }
 
@@ -627,12 +680,12 @@ SmootherResult solveReduced(const LinkInputs& in, double gyr_noise1, double gyr_
 /// then interpolated along the gyro. At 1 kHz the link's samples are a
 /// tenfold oversampling of what body motion holds, and a full-rate problem
 /// costs ten times the time and memory.
-SmootherResult smoothDecimated(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                               const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
-                               const SmootherOptions& opt, std::size_t m) {
+SmootherResult smoothDecimated(const ChainInputs& in, const std::vector<double>& gyr_noise,
+                               const std::vector<std::vector<Quat>>& q0, const SmootherOptions& opt,
+                               std::size_t m) {
   SmootherOptions ro = opt;
   ro.max_rate_hz = 0.0;
-  SmootherResult red = solveReduced(in, gyr_noise1, gyr_noise2, q1_0, q2_0, ro, m, "at");
+  SmootherResult red = solveReduced(in, gyr_noise, q0, ro, m, "at");
   red.solved_rate_hz = 1.0 / (in.dt * static_cast<double>(m));
   return red;
 }
@@ -641,23 +694,23 @@ SmootherResult smoothDecimated(const LinkInputs& in, double gyr_noise1, double g
 /// link, the gyro steps between composed (their noise adds up: sigma sqrt(m)
 /// per composed step). Then the full-rate smoother with the calibration held,
 /// started from the reduced solution carried along the gyro steps.
-/// The calibration's border in the normal equations (12 columns touching
+/// The calibration's border in the normal equations (columns touching
 /// every sample) makes each factorisation several times dearer; at 25 Hz
 /// the constants r and b are still determined by thousands of samples.
-SmootherResult calibrateReduced(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                                const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+SmootherResult calibrateReduced(const ChainInputs& in, const std::vector<double>& gyr_noise,
+                                const std::vector<std::vector<Quat>>& q0,
                                 const SmootherOptions& opt, std::size_t m) {
   SmootherOptions ro = opt;
   ro.calibration_rate_hz = 0.0;  // solve this one as it is
-  SmootherResult red = solveReduced(in, gyr_noise1, gyr_noise2, q1_0, q2_0, ro, m, "calibration at");
+  SmootherResult red = solveReduced(in, gyr_noise, q0, ro, m, "calibration at");
   red.calibration_iterations = red.iterations;
   red.calibration_rate_hz = 1.0 / (in.dt * static_cast<double>(m));
   if (!opt.refine_full_rate) return red;
-  LinkInputs full = in;
+  ChainInputs full = in;
   full.recalibrate(red.calibration);
   SmootherOptions fo = opt;
   fo.calibrate = false;
-  SmootherResult res = runSmootherWindowed(full, gyr_noise1, gyr_noise2, red.q_GS1, red.q_GS2, fo);
+  SmootherResult res = runSmootherWindowed(full, gyr_noise, red.q_GS, fo);
   res.calibration = red.calibration;
   res.calibration_covariance = red.calibration_covariance;
   res.calibrated = true;
@@ -668,18 +721,18 @@ SmootherResult calibrateReduced(const LinkInputs& in, double gyr_noise1, double 
 
 }  // namespace
 
-SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                                   const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+SmootherResult runSmootherWindowed(const ChainInputs& in, const std::vector<double>& gyr_noise,
+                                   const std::vector<std::vector<Quat>>& q0,
                                    const SmootherOptions& opt) {
   const std::size_t n = in.size();
   if (opt.max_rate_hz > 0.0 && 1.0 / in.dt > opt.max_rate_hz * (1.0 + 1e-9)) {
     const auto m = static_cast<std::size_t>(std::ceil(1.0 / (in.dt * opt.max_rate_hz) - 1e-9));
-    if (m >= 2) return smoothDecimated(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt, m);
+    if (m >= 2) return smoothDecimated(in, gyr_noise, q0, opt, m);
   }
   if (opt.calibrate && !(opt.fix_r && opt.fix_bias) && opt.calibration_rate_hz > 0.0 &&
-      !in.K1.empty()) {
+      SmootherProblem::canCalibrate(in)) {
     const auto m = static_cast<std::size_t>(std::floor(1.0 / (in.dt * opt.calibration_rate_hz)));
-    if (m >= 2) return calibrateReduced(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt, m);
+    if (m >= 2) return calibrateReduced(in, gyr_noise, q0, opt, m);
   }
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
   const unsigned workers_max = opt.threads > 0 ? static_cast<unsigned>(opt.threads) : cores;
@@ -695,11 +748,16 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
       n_win = std::max<std::size_t>(n_win, std::min<std::size_t>(workers_max, n / core_min));
     }
   }
-  if (n_win <= 1) return runSmoother(in, gyr_noise1, gyr_noise2, q1_0, q2_0, opt);
+  if (n_win <= 1) return runSmoother(in, gyr_noise, q0, opt);
 
-  // One link sigma for the whole trial, from the starting point.
+  // One link sigma per joint for the whole trial, from the starting point.
   SmootherOptions wopt = opt;
-  if (wopt.link_sigma <= 0.0) wopt.link_sigma = std::max(robustLinkSigma(in, q1_0, q2_0), 1e-3);
+  if (wopt.link_sigmas.empty()) {
+    for (std::size_t j = 0; j < in.joints.size(); ++j) {
+      wopt.link_sigmas.push_back(wopt.link_sigma > 0.0 ? wopt.link_sigma
+                                                       : std::max(robustLinkSigma(in, j, q0), 1e-3));
+    }
+  }
   const unsigned workers = static_cast<unsigned>(std::min<std::size_t>(workers_max, n_win));
   wopt.threads = std::max(1u, workers_max / workers);
   struct Window {
@@ -716,30 +774,34 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
   }
   logger().info("smoother: {} windows of ~{:.0f} s (+{:.0f} s margins), {} at a time", n_win,
                static_cast<double>(n) / static_cast<double>(n_win) * in.dt, opt.margin_s, workers);
+  const std::size_t N = in.sensors.size();
   parallelFor(n_win, workers, [&](std::size_t i) {
     Window& w = wins[i];
     SmootherOptions o = wopt;
     o.log_label = " [window " + std::to_string(i + 1) + "/" + std::to_string(n_win) + "]";
-    const std::vector<Quat> a(q1_0.begin() + static_cast<long>(w.w0),
-                              q1_0.begin() + static_cast<long>(w.w1));
-    const std::vector<Quat> b(q2_0.begin() + static_cast<long>(w.w0),
-                              q2_0.begin() + static_cast<long>(w.w1));
-    w.r = runSmoother(sliceLinkInputs(in, w.w0, w.w1), gyr_noise1, gyr_noise2, a, b, o);
+    std::vector<std::vector<Quat>> start(N);
+    for (std::size_t s = 0; s < N; ++s) {
+      start[s].assign(q0[s].begin() + static_cast<long>(w.w0), q0[s].begin() + static_cast<long>(w.w1));
+    }
+    w.r = runSmoother(sliceChainInputs(in, w.w0, w.w1), gyr_noise, start, o);
   });
 
   SmootherResult total;
-  total.q_GS1.resize(n);
-  total.q_GS2.resize(n);
+  total.q_GS.assign(N, std::vector<Quat>(n));
+  total.bias_correction.assign(N, {});
   total.windows = static_cast<int>(n_win);
   total.converged = true;
   for (std::size_t i = 0; i < n_win; ++i) {
     const Window& w = wins[i];
     // Match this window's global frame to the previous one at the join.
     Quat C = Quat::Identity();
-    if (i > 0) C = total.q_GS1[w.c0 - 1] * w.r.q_GS1[w.c0 - 1 - w.w0].conjugate();
-    for (std::size_t k = w.c0; k < w.c1; ++k) {
-      total.q_GS1[k] = (C * w.r.q_GS1[k - w.w0]).normalized();
-      total.q_GS2[k] = (C * w.r.q_GS2[k - w.w0]).normalized();
+    if (i > 0) C = total.q_GS[0][w.c0 - 1] * w.r.q_GS[0][w.c0 - 1 - w.w0].conjugate();
+    for (std::size_t s = 0; s < N; ++s) {
+      for (std::size_t k = w.c0; k < w.c1; ++k) {
+        total.q_GS[s][k] = (C * w.r.q_GS[s][k - w.w0]).normalized();
+      }
+      total.bias_correction[s].insert(total.bias_correction[s].end(),
+                                      w.r.bias_correction[s].begin(), w.r.bias_correction[s].end());
     }
     total.iterations += w.r.iterations;
     total.initial_cost += w.r.initial_cost;
@@ -748,23 +810,18 @@ SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, doub
     total.termination = w.r.termination;
     total.message = w.r.message;
     total.link_sigma = w.r.link_sigma;
-    total.gyr_sigma1 = w.r.gyr_sigma1;
-    total.gyr_sigma2 = w.r.gyr_sigma2;
+    total.gyr_sigma = w.r.gyr_sigma;
     total.outliers += w.r.outliers;
     total.time_setup_s += w.r.time_setup_s;
     total.time_solve_s += w.r.time_solve_s;
     total.time_linear_solver_s += w.r.time_linear_solver_s;
     total.time_jacobian_s += w.r.time_jacobian_s;
     total.time_preprocessor_s += w.r.time_preprocessor_s;
-    total.bias_correction1.insert(total.bias_correction1.end(), w.r.bias_correction1.begin(),
-                                  w.r.bias_correction1.end());
-    total.bias_correction2.insert(total.bias_correction2.end(), w.r.bias_correction2.begin(),
-                                  w.r.bias_correction2.end());
     total.last_angle_change_deg = std::max(total.last_angle_change_deg, w.r.last_angle_change_deg);
   }
   total.calibration = in.calibration;
   if (wins.front().r.calibrated) {
-    std::vector<LinkCalibration> cals;
+    std::vector<ChainCalibration> cals;
     std::vector<Eigen::MatrixXd> covs;
     for (const auto& w : wins) {
       cals.push_back(w.r.calibration);

@@ -1,12 +1,16 @@
 // jointkin: Opt.-algorithm 2 of the paper, optimisation-based smoothing over
 // all samples, as one Ceres problem:
 //
-//   min  sum_i |e_init,i|^2 + sum_i sum_t |e_w,i,t|^2 + sum_t rho(|e_link,t|^2)     (eq. 8)
+//   min  sum_i |e_init,i|^2 + sum_i sum_t |e_w,i,t|^2 + sum_j sum_t rho(|e_link,j,t|^2)   (eq. 8)
 //
-// over q_GS1[t], q_GS2[t] (ceres::QuaternionManifold, w-first), residuals in
-// smoother_residuals.hpp, rho a robust loss on the link only. The prior sits
-// on q_GS1[0] alone: it fixes the free global rotation (gauge) without
-// pulling the relative orientation, which is what is estimated.
+// over the orientations q_GSi[t] of every sensor i (ceres::QuaternionManifold,
+// w-first), one link residual per joint j (eq. 4 between its parent and
+// child sensor), residuals in smoother_residuals.hpp, rho a robust loss on
+// the links only. Two sensors and one joint are the paper's problem; a chain
+// or tree of N sensors adds a link per joint ("the model can easily be
+// scaled", paper sec. VI). The prior sits on the first sensor's q[0] alone:
+// it fixes the free global rotation (gauge) without pulling the relative
+// orientations, which are what is estimated.
 // The normal equations are block-banded in time; the parameter blocks are
 // handed to the sparse Cholesky in time order (one ordering group per
 // sample), which keeps the factor banded.
@@ -16,14 +20,18 @@
 #include <string>
 #include <vector>
 
-#include "jointkin/estimation/link_model.hpp"
+#include "jointkin/estimation/chain_inputs.hpp"
 
 namespace jointkin {
 
 struct SmootherOptions {
-  /// Link noise std [m/s^2]; 0 = estimate it from the link residuals at the
-  /// starting point (1.4826 x their median absolute value, per component).
+  /// Link noise std [m/s^2]; 0 = estimate it per joint from the link
+  /// residuals at the starting point (1.4826 x their median absolute value,
+  /// per component).
   double link_sigma = 0.0;
+  /// Per joint, overriding link_sigma when not empty (the windowed solve
+  /// estimates them once on the whole trial).
+  std::vector<double> link_sigmas;
   std::string loss = "huber";  ///< huber | cauchy | none (on the link residuals)
   /// Robust scale in units of sigma_link: a link residual beyond 3 sigma
   /// (3 % of Gaussian 3-D residuals) is down-weighted as an outlier.
@@ -36,9 +44,10 @@ struct SmootherOptions {
   double bias_prior_sigma = 0.0175;
   /// Gyro bias random walk between segments [rad/s/sqrt(s)].
   double bias_random_walk = 1e-4;
-  /// Estimate the calibration (r1, r2, accelerometer biases b1, b2) with the
-  /// orientations: one 12-vector parameter block in every link residual,
-  /// started from the inputs' calibration (the joint-centre fit). false =
+  /// Estimate the calibration (every joint's r, every sensor's accelerometer
+  /// bias) with the orientations: a 6-vector block per joint and a 3-vector
+  /// per sensor in the link residuals, started from the inputs' calibration
+  /// (the joint-centre fit). false =
   /// keep the inputs' calibration fixed. Off by default: over the simulated
   /// families it did not improve the angles on fast motion (gait, jogging,
   /// cycling: within 0.03 deg of the fit's r) and made them worse on slow
@@ -60,9 +69,9 @@ struct SmootherOptions {
   /// combinations that the motion leaves unobserved (the relative
   /// orientation must vary for b1 and b2 to separate) rest on it.
   double acc_bias_prior_sigma = 0.2;
-  /// Near-hinge motion: the unobservable direction of (r1, r2) (unit, r1
-  /// then r2), held at the inputs' value by a prior of hinge_sigma [m].
-  std::optional<Eigen::Matrix<double, 6, 1>> hinge_direction;
+  /// Near-hinge motion (ChainJoint::hinge_direction): the unobservable
+  /// direction of a joint's r is held at the inputs' value by a prior of
+  /// hinge_sigma [m].
   double hinge_sigma = 1e-3;
   /// Stop once the relative orientations changed by less than this RMS over
   /// the samples in an iteration, none by more than ten times it (and r by
@@ -113,25 +122,25 @@ struct SmootherOptions {
 };
 
 struct SmootherResult {
-  std::vector<Quat> q_GS1, q_GS2;
+  std::vector<std::vector<Quat>> q_GS;  ///< per sensor, per sample
   int iterations = 0;
   double initial_cost = 0.0, final_cost = 0.0;
   std::string termination;  ///< Ceres' termination type
   std::string message;      ///< Ceres' message
   bool converged = false;
-  double link_sigma = 0.0;                    ///< used [m/s^2]
-  double gyr_sigma1 = 0.0, gyr_sigma2 = 0.0;  ///< used [rad/s]
-  /// Estimated bias corrections per segment (empty when off) [rad/s].
-  std::vector<Vec3> bias_correction1, bias_correction2;
-  std::size_t outliers = 0;  ///< link residuals beyond the loss scale at the end
+  std::vector<double> link_sigma;  ///< used, per joint [m/s^2]
+  std::vector<double> gyr_sigma;   ///< used, per sensor [rad/s]
+  /// Estimated gyro-bias corrections per sensor and segment (empty when off) [rad/s].
+  std::vector<std::vector<Vec3>> bias_correction;
+  std::size_t outliers = 0;  ///< link residuals beyond the loss scale at the end (all joints)
   /// The calibration at the end (the inputs' when not estimated).
-  LinkCalibration calibration;
+  ChainCalibration calibration;
   bool calibrated = false;  ///< estimated by the smoother
   int calibration_iterations = 0;    ///< of the reduced-rate calibration solve
   double calibration_rate_hz = 0.0;  ///< its rate (0: estimated at the full rate)
   double solved_rate_hz = 0.0;       ///< the rate solved at when decimated (max_rate_hz), else 0
-  /// Its covariance (r1, r2, b1, b2), zero rows for held parts; empty
-  /// (0x0) when not computed.
+  /// Its covariance in ChainCalibration::stacked() order (two sensors: r1,
+  /// r2, b1, b2), zero rows for held parts; empty (0x0) when not computed.
   Eigen::MatrixXd calibration_covariance;
   /// Largest change of a relative orientation in the last iteration [deg].
   double last_angle_change_deg = 0.0;
@@ -140,38 +149,32 @@ struct SmootherResult {
   double time_linear_solver_s = 0.0, time_jacobian_s = 0.0, time_preprocessor_s = 0.0;
 };
 
-/// Smooths from the starting orientations q1_0, q2_0 (one per sample).
-/// gyr_noise_i: gyro noise std per sensor [rad/s]. Throws EstimationError
-/// when Ceres fails or the result is not finite.
-SmootherResult runSmoother(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                           const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+/// Smooths from the starting orientations q0[i] of every sensor (one per
+/// sample). gyr_noise[i]: sensor i's gyro noise std [rad/s]. Throws
+/// EstimationError when Ceres fails or the result is not finite.
+SmootherResult runSmoother(const ChainInputs& in, const std::vector<double>& gyr_noise,
+                           const std::vector<std::vector<Quat>>& q0,
                            const SmootherOptions& options = {});
 
 /// runSmoother over overlapping windows when the trial is longer than
 /// options.window_s + 2 options.margin_s, or long enough to give every core
-/// options.min_parallel_core_s (else one solve). Windows are solved in
-/// parallel; their free global rotations are matched at each join, so
-/// q_GS1/q_GS2 stay continuous (the relative orientation does not depend on
-/// them).
-SmootherResult runSmootherWindowed(const LinkInputs& in, double gyr_noise1, double gyr_noise2,
-                                   const std::vector<Quat>& q1_0, const std::vector<Quat>& q2_0,
+/// options.min_parallel_core_s (else one solve); at a reduced rate first
+/// when options.max_rate_hz or the calibration's rate ask for it. Windows are
+/// solved in parallel; their free global rotations are matched at each
+/// join, so the orientations stay continuous (the relative orientations do
+/// not depend on them).
+SmootherResult runSmootherWindowed(const ChainInputs& in, const std::vector<double>& gyr_noise,
+                                   const std::vector<std::vector<Quat>>& q0,
                                    const SmootherOptions& options = {});
 
 /// One calibration from several windows' estimates: information-weighted
-/// by their covariances when all have one (12x12), else the mean.
-void combineCalibrations(const std::vector<LinkCalibration>& cals,
-                         const std::vector<Eigen::MatrixXd>& covs, LinkCalibration* out,
+/// by their covariances when all have one, else the mean.
+void combineCalibrations(const std::vector<ChainCalibration>& cals,
+                         const std::vector<Eigen::MatrixXd>& covs, ChainCalibration* out,
                          Eigen::MatrixXd* out_cov);
 
-/// Every m-th sample of the link inputs with the m gyro steps between
-/// composed (a smoother at a reduced rate).
-LinkInputs decimateLinkInputs(const LinkInputs& in, std::size_t m);
-
-/// Samples [begin, end) of the link inputs.
-LinkInputs sliceLinkInputs(const LinkInputs& in, std::size_t begin, std::size_t end);
-
-/// 1.4826 x the median absolute link residual component at (q1, q2) [m/s^2].
-double robustLinkSigma(const LinkInputs& in, const std::vector<Quat>& q1,
-                       const std::vector<Quat>& q2);
+/// 1.4826 x the median absolute link residual component of joint j at the
+/// orientations q [m/s^2].
+double robustLinkSigma(const ChainInputs& in, std::size_t j, const std::vector<std::vector<Quat>>& q);
 
 }  // namespace jointkin

@@ -44,11 +44,13 @@ class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
 };
 
 // The link with the calibration as unknowns (paper eq. 4 with eq. 5 written
-// out): c = [r1; r2; b1; b2] is one parameter block shared by all samples,
-//   e = s (R_GS1 (y1 - b1 + K1 r1) - R_GS2 (y2 - b2 + K2 r2))   [unitless]
-// linear in c:  de/dc = s [R1 K1, -R2 K2, -R1, R2];  in the orientations as
-// LinkCost with u_i = R_GSi a_jc,i. Parameters: q_GS1[t], q_GS2[t], c.
-class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 12> {
+// out): the joint's r = [r_p; r_c] (shared by all samples) and the two
+// sensors' accelerometer biases b_p, b_c (each shared by all its joints),
+//   e = s (R_GSp (y_p - b_p + K_p r_p) - R_GSc (y_c - b_c + K_c r_c))   [unitless]
+// linear in them:  de/dr = s [R_p K_p, -R_c K_c],  de/db_p = -s R_p,
+// de/db_c = s R_c;  in the orientations as LinkCost with u_i = R_GSi a_jc,i.
+// Parameters: q_GSp[t], q_GSc[t], r, b_p, b_c.
+class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 6, 3, 3> {
  public:
   CalibratedLinkCost(const Vec3& y1, const Mat3& K1, const Vec3& y2, const Mat3& K2,
                      double sqrt_info)
@@ -56,22 +58,23 @@ class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 12> {
 
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     const Quat q1 = quatFromParams(p[0]), q2 = quatFromParams(p[1]);
-    const Eigen::Map<const Vec3> r1(p[2]), r2(p[2] + 3), b1(p[2] + 6), b2(p[2] + 9);
+    const Eigen::Map<const Vec3> r1(p[2]), r2(p[2] + 3), b1(p[3]), b2(p[4]);
     const Vec3 a1 = y1_ - b1 + K1_ * r1, a2 = y2_ - b2 + K2_ * r2;
     const Mat3 R1 = q1.toRotationMatrix(), R2 = q2.toRotationMatrix();
     Mat3 J1, J2;
     const Vec3 e = linkResidual(R1, a1, R2, a2, &J1, &J2);
     Eigen::Map<Vec3>{residuals} = s_ * e;
     if (jacobians) {
+      using Map3 = Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
       if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * J1, q1, jacobians[0]);
       if (jacobians[1]) ambientFromLeftJacobian<3>(s_ * J2, q2, jacobians[1]);
       if (jacobians[2]) {
-        Eigen::Map<Eigen::Matrix<double, 3, 12, Eigen::RowMajor>> Jc(jacobians[2]);
-        Jc.block<3, 3>(0, 0) = s_ * R1 * K1_;
-        Jc.block<3, 3>(0, 3) = -s_ * R2 * K2_;
-        Jc.block<3, 3>(0, 6) = -s_ * R1;
-        Jc.block<3, 3>(0, 9) = s_ * R2;
+        Eigen::Map<Eigen::Matrix<double, 3, 6, Eigen::RowMajor>> Jr(jacobians[2]);
+        Jr.leftCols<3>() = s_ * R1 * K1_;
+        Jr.rightCols<3>() = -s_ * R2 * K2_;
       }
+      if (jacobians[3]) Map3{jacobians[3]} = -s_ * R1;
+      if (jacobians[4]) Map3{jacobians[4]} = s_ * R2;
     }
     return true;
   }
@@ -82,27 +85,28 @@ class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 12> {
   const double s_;
 };
 
-// Gaussian prior on the calibration block: e = L (c - c0), L^T L = the prior
-// information (weak on r, per-grade on the biases, strong along a hinge's
-// unobservable direction).                                     [unitless]
-class CalibrationPriorCost final : public ceres::SizedCostFunction<12, 12> {
+// Gaussian prior on an N-vector block: e = L (c - c0), L^T L = the prior
+// information (on a joint's r: weak, strong along a hinge's unobservable
+// direction).                                                  [unitless]
+template <int N>
+class GaussianPriorCost final : public ceres::SizedCostFunction<N, N> {
  public:
-  using Mat12 = Eigen::Matrix<double, 12, 12>;
-  using Vec12 = Eigen::Matrix<double, 12, 1>;
-  CalibrationPriorCost(const Vec12& c0, const Mat12& sqrt_info) : c0_(c0), L_(sqrt_info) {}
+  using MatN = Eigen::Matrix<double, N, N>;
+  using VecN = Eigen::Matrix<double, N, 1>;
+  GaussianPriorCost(const VecN& c0, const MatN& sqrt_info) : c0_(c0), L_(sqrt_info) {}
 
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
-    const Eigen::Map<const Vec12> c(p[0]);
-    Eigen::Map<Vec12>{residuals} = L_ * (c - c0_);
+    const Eigen::Map<const VecN> c(p[0]);
+    Eigen::Map<VecN>{residuals} = L_ * (c - c0_);
     if (jacobians && jacobians[0]) {
-      Eigen::Map<Eigen::Matrix<double, 12, 12, Eigen::RowMajor>>{jacobians[0]} = L_;
+      Eigen::Map<Eigen::Matrix<double, N, N, Eigen::RowMajor>>{jacobians[0]} = L_;
     }
     return true;
   }
 
  private:
-  const Vec12 c0_;
-  const Mat12 L_;
+  const VecN c0_;
+  const MatN L_;
 };
 
 // Gyroscope dynamics of one sensor between t-1 and t (paper eq. 2 with the
