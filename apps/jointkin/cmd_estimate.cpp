@@ -10,6 +10,8 @@
 #include "jointkin/error.hpp"
 #include "jointkin/jointkin.hpp"
 #include "jointkin/anatomy/gait_cycles.hpp"
+#include "jointkin/chain/chain_estimator.hpp"
+#include "jointkin/io/chain_csv.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/opensim.hpp"
 #include "jointkin/io/output_file.hpp"
@@ -28,6 +30,8 @@ struct EstimateOpts {
   bool online = false;
   bool anatomical = false, gait = false, any_pose = false;
   std::string side, calib_pose, format = "csv", knee_calibration;
+  std::string chain, tree;  ///< smooth over N sensors: --chain a,b,c or --tree FILE
+  std::string calibrate;    ///< --calibrate as given ("" = the default)
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -208,7 +212,103 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   return v;
 }
 
+/// The chain's outputs: PREFIX_JOINT.csv per joint and PREFIX_orientations.csv.
+std::string chainPrefix(const EstimateOpts& o) {
+  if (o.out.empty()) {
+    const std::string d = defaultOutput(o.in.path, o.p.method);
+    return d.substr(0, d.size() - 4);
+  }
+  const std::string& x = o.out;
+  return x.size() > 4 && x.compare(x.size() - 4, 4, ".csv") == 0 ? x.substr(0, x.size() - 4) : x;
+}
+
+/// smooth CHAIN.csv: N sensors on a chain or tree of segments, one smoother.
+int runChain(const EstimateOpts& o) {
+  if (o.p.method != "smooth") {
+    throw InputError("--chain", 0, 0, "chains are smoothed (smooth); the chain filter is not built yet");
+  }
+  const std::vector<std::pair<const char*, bool>> refused = {
+      {"--imu1/--imu2", !o.in.imu1.empty() || !o.in.imu2.empty()},
+      {"--r1/--r2", !o.r1.empty() || !o.r2.empty()},
+      {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty()},
+      {"--ref", !o.ref.empty()},
+      {"--anatomical", o.anatomical},
+      {"--format opensim", o.format != "csv"},
+      {"-o -", o.out == "-"}};
+  for (const auto& [flag, set] : refused) {
+    if (set) throw InputError(flag, 0, 0, std::string(flag) + " is for two sensors, not a chain trial");
+  }
+  if (o.in.path.empty()) throw InputError("TRIAL", 0, 0, "no chain trial given");
+  if (!o.chain.empty() && !o.tree.empty()) {
+    throw InputError("--tree", 0, 0, "give --chain or --tree, not both");
+  }
+  using Clock = std::chrono::steady_clock;
+  const auto t_read = Clock::now();
+  const ChainTrial trial = readChainCsv(o.in.path, o.in.readOptions());
+  const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
+  std::string order;
+  for (const auto& n : trial.names) order += (order.empty() ? "" : ",") + n;
+  const ChainSpec spec = !o.tree.empty()   ? readTreeFile(o.tree, trial.names)
+                         : !o.chain.empty() ? parseChain(o.chain, trial.names, "--chain")
+                                            : parseChain(order, trial.names, "the trial's sensor order");
+  const std::string prefix = chainPrefix(o);
+  std::vector<std::pair<std::string, std::string>> outs = {{"--report", o.report},
+                                                           {"-o", prefix + "_orientations.csv"}};
+  for (const auto& l : spec.joints) outs.push_back({"-o", prefix + "_" + ChainSpec::jointName(trial.names, l) + ".csv"});
+  checkOutputs(outs, {o.in.path, o.tree});
+  std::string joints;
+  for (const auto& l : spec.joints) joints += (joints.empty() ? "" : ", ") + ChainSpec::jointName(trial.names, l);
+  spdlog::info("{}: {} sensors, {} samples at {} Hz; joints {}", trial.source, trial.sensors(),
+               trial.size(), trial.rate_hz, joints);
+  ChainOptions co;
+  co.pipeline = pipelineOptions(o);
+  if (!o.calibrate.empty()) co.calibrate = o.calibrate;
+  co.static_s = o.in.static_seconds;
+  ChainResult res = estimateChain(trial, spec, co);
+  res.times.read = read_s;
+
+  const auto t_write = Clock::now();
+  const EulerSequence seq = EulerSequence::parse(o.euler);
+  std::vector<std::pair<std::string, std::string>> files;  // made first, then written
+  for (const auto& je : res.joints) {
+    AnglesTable table;
+    table.t = trial.t;
+    table.q_S1S2 = je.q_rel;
+    table.euler = seq;
+    files.emplace_back(prefix + "_" + je.name + ".csv", formatAnglesCsv(table));
+  }
+  std::string orient = "t";
+  for (const auto& n : trial.names) {
+    for (const char* c : {"_q_w", "_q_x", "_q_y", "_q_z"}) orient += "," + n + c;
+  }
+  orient += '\n';
+  for (std::size_t k = 0; k < trial.size(); ++k) {
+    appendNumber(orient, trial.t[k], 12);
+    for (const auto& q : res.q_GS) {
+      for (double c : quatToWxyz(positiveW(q[k]))) {
+        orient += ',';
+        appendNumber(orient, c, 10);
+      }
+    }
+    orient += '\n';
+  }
+  files.emplace_back(prefix + "_orientations.csv", std::move(orient));
+  for (const auto& [path, text] : files) writeFileAtomically(path, text);
+  res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
+  Json report = chainReport(trial, spec, co, res);
+  Json written = Json::array();
+  for (const auto& f : files) written.push_back(f.first);
+  report["outputs"] = written;
+  if (!o.report.empty()) writeFileAtomically(o.report, json::dump(report, 2) + "\n");
+  spdlog::info("smooth: {} sensors, {} joints, {} samples in {:.3f} s -> {}_*.csv", trial.sensors(),
+               spec.joints.size(), trial.size(), json::numberOr(report.at("time_s"), "total"), prefix);
+  return 0;
+}
+
 int runEstimate(const EstimateOpts& o) {
+  if (!o.chain.empty() || !o.tree.empty() || (!o.in.path.empty() && isChainCsv(o.in.path))) {
+    return runChain(o);
+  }
   checkEstimateOptions(o);
   // --side, --calib-pose, --knee-calibration: read and checked once, before the trial.
   const std::optional<KneeCalibrationOptions> knee =
@@ -367,6 +467,13 @@ Runner addSmoothCommand(CLI::App& app) {
       app, "smooth",
       "Joint angles by optimisation-based smoothing over all samples (Opt.-algorithm 2, Ceres)", o);
   SmootherOptions& s = o->p.smoother;
+  cmd->add_option("--chain", o->chain,
+                  "A chain trial (acc_NAME_x ... gyr_NAME_z per sensor): the sensors from the root "
+                  "down, NAME,NAME,... (default: the file's order); writes PREFIX_PARENT-CHILD.csv "
+                  "per joint and PREFIX_orientations.csv (PREFIX from -o, default TRIAL_smooth)");
+  cmd->add_option("--tree", o->tree,
+                  "A chain trial's joints as a tree: a text file of 'parent child' lines (both legs "
+                  "from the pelvis)");
   cmd->add_option("--link-sigma", s.link_sigma,
                   "Link noise std [m/s^2]; 0 = from the residuals at the start point")
       ->capture_default_str()
@@ -405,13 +512,15 @@ Runner addSmoothCommand(CLI::App& app) {
                 "interpolated along the gyro, is the answer");
   cmd->add_option_function<std::string>(
          "--calibrate",
-         [&s](const std::string& v) {
+         [&s, o](const std::string& v) {
            s.calibrate = v != "none";
            s.fix_r = v == "b";
            s.fix_bias = v == "r";
+           o->calibrate = v;
          },
          "Estimate with the orientations (one Ceres block, 3-D link, 1-sigma in the report): "
-         "r, b (accelerometer biases), rb; none (default) keeps the joint-centre fit's")
+         "r, b (accelerometer biases), rb; none (default for two sensors; a chain's default is r) "
+         "keeps the joint-centre fit's")
       ->check(CLI::IsMember({"r", "b", "rb", "none"}));
   cmd->add_option("--threads", s.threads, "Threads for Ceres; 0 = all cores")
       ->capture_default_str();

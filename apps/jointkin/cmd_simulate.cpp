@@ -2,6 +2,7 @@
 #include <spdlog/spdlog.h>
 
 #include "common.hpp"
+#include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/simulate/motion.hpp"
 #include "jointkin/simulate/simulator.hpp"
@@ -18,7 +19,7 @@ Runner addSimulateCommand(CLI::App& app) {
     sim::SimulationOptions s;
     std::string prefix;
     double gyr_noise = -1, acc_noise = -1, gyr_bias = -1, gyr_bias_rw = -1, acc_bias = -1;
-    bool per_sensor = false;
+    bool per_sensor = false, limb = false;
     double imu2_clock = 0.0;
   };
   auto o = std::make_shared<Opts>();
@@ -64,6 +65,10 @@ Runner addSimulateCommand(CLI::App& app) {
                 "5-20 s, knee ab/adduction and rotation 2-10 deg, heel-strike impacts), |r| "
                 "5-30 cm, biases up to the grade's maxima (good 0.05 m/s^2, 1 deg/s; consumer "
                 "0.3 m/s^2, 3 deg/s)");
+  cmd->add_flag("--limb", o->limb,
+                "A lower limb of four sensors instead of two: pelvis, thigh_l, shank_l, foot_l "
+                "(gait or jog; the thigh and shank move as in the two-segment trial); writes the "
+                "chain CSV PREFIX.csv, PREFIX_truth.csv (per joint PARENT-CHILD_q_w..z) and PREFIX.json");
   cmd->add_flag("--per-sensor", o->per_sensor,
                 "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "
                 "per-sensor CSV, for --imu1/--imu2 and jointkin pair)");
@@ -78,6 +83,16 @@ Runner addSimulateCommand(CLI::App& app) {
     if (o->gyr_bias >= 0) s.grade.gyr_bias = o->gyr_bias;
     if (o->gyr_bias_rw >= 0) s.grade.gyr_bias_rw = o->gyr_bias_rw;
     if (o->acc_bias >= 0) s.grade.acc_bias = o->acc_bias;
+    if (o->limb) {
+      if (o->per_sensor) throw InputError("--per-sensor", 0, 0, "--per-sensor is for two sensors, not --limb");
+      const sim::LimbSimulation limb = sim::simulateLimb(s);
+      sim::writeLimbSimulation(limb, o->prefix);
+      spdlog::info("simulated {} s of {} on a lower limb ({} sensors, {} samples at {} Hz, grade {})",
+                   s.duration_s, s.motion, limb.trial.sensors(), limb.trial.size(), s.rate_hz,
+                   s.grade_name);
+      spdlog::info("wrote {0}.csv, {0}_truth.csv, {0}.json", o->prefix);
+      return 0;
+    }
     const sim::Simulation result = sim::simulate(s);
     sim::writeSimulation(result, o->prefix);
     spdlog::info("simulated {} s of {} ({} samples at {} Hz, grade {})", s.duration_s, s.motion,

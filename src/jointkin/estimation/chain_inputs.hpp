@@ -30,6 +30,12 @@ struct SensorSteps {
 struct ChainJoint {
   std::size_t parent = 0, child = 1;   ///< sensor indices
   Eigen::Matrix3Xd a_parent, a_child;  ///< a_jc at the chain's calibration [m/s^2]
+  /// This joint's own part of its sensors' accelerometer biases, added to
+  /// the sensors' shared ones (ChainCalibration::acc_bias): a chain holds
+  /// each joint's fit here, so every link starts as its two-sensor fit and
+  /// the shared blocks, when estimated, are corrections with a zero-mean
+  /// prior. Zero for two sensors [m/s^2].
+  Vec3 acc_offset_parent = Vec3::Zero(), acc_offset_child = Vec3::Zero();
   /// Near-hinge motion: the unobservable direction of (r_parent, r_child)
   /// (unit, 6-vector), held at its start value by a strong prior.
   std::optional<Eigen::Matrix<double, 6, 1>> hinge_direction;
@@ -89,8 +95,10 @@ struct ChainInputs {
       jt.a_child.resize(3, n);
       for (Eigen::Index k = 0; k < n; ++k) {
         const auto i = static_cast<std::size_t>(k);
-        jt.a_parent.col(k) = p.y.col(k) - c.acc_bias[jt.parent] + p.K[i] * c.r_parent[j];
-        jt.a_child.col(k) = ch.y.col(k) - c.acc_bias[jt.child] + ch.K[i] * c.r_child[j];
+        jt.a_parent.col(k) =
+            p.y.col(k) - c.acc_bias[jt.parent] - jt.acc_offset_parent + p.K[i] * c.r_parent[j];
+        jt.a_child.col(k) =
+            ch.y.col(k) - c.acc_bias[jt.child] - jt.acc_offset_child + ch.K[i] * c.r_child[j];
       }
     }
   }
@@ -114,14 +122,15 @@ inline ChainInputs chainFromLink(LinkInputs&& in) {
   return ch;
 }
 
-/// Joint j's calibration in the two-sensor form (its parent as sensor 1).
+/// Joint j's calibration in the two-sensor form (its parent as sensor 1;
+/// the biases with the joint's own parts).
 inline LinkCalibration jointCalibration(const ChainCalibration& c, std::size_t j,
                                         const ChainJoint& joint) {
   LinkCalibration k;
   k.r1 = c.r_parent[j];
   k.r2 = c.r_child[j];
-  k.b1 = c.acc_bias[joint.parent];
-  k.b2 = c.acc_bias[joint.child];
+  k.b1 = c.acc_bias[joint.parent] + joint.acc_offset_parent;
+  k.b2 = c.acc_bias[joint.child] + joint.acc_offset_child;
   return k;
 }
 

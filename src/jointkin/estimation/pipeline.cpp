@@ -105,16 +105,12 @@ std::vector<Quat> PipelineResult::relative() const {
   return out;
 }
 
-PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
-                                   const PipelineOptions& opt) {
-  if (opt.method != "smooth" && opt.method != "filter") {
-    throw InputError("method", 0, 0, "unknown method '" + opt.method + "'");
-  }
-  PipelineResult res;
-  res.method = opt.method;
-  if (opt.method == "filter") return runStreamFilter(trial, opt);
+SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
+                           const PipelineOptions& opt, PipelineResult& res) {
+  SmootherStart st;
   auto t = Clock::now();
-  PreparedTrial prep = prepareTrial(trial, check.initial, opt.derivative);
+  st.prep = prepareTrial(trial, check.initial, opt.derivative);
+  const PreparedTrial& prep = st.prep;
   for (const auto* lp : {&prep.lowpass1, &prep.lowpass2}) {
     logger().info("{}: angular acceleration of sensor {}: {}", trial.source,
                  lp == &prep.lowpass1 ? 1 : 2,
@@ -152,66 +148,74 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   res.times.joint_center = since(t);
 
   t = Clock::now();
-  LinkInputs in = makeLinkInputs(trial, prep, res.r1, res.r2, res.joint_center->acc_bias1,
-                                 res.joint_center->acc_bias2);
-  res.alignment = initialAlignment(trial, in, check.initial, opt.align_window_s);
+  st.in = makeLinkInputs(trial, prep, res.r1, res.r2, res.joint_center->acc_bias1,
+                         res.joint_center->acc_bias2);
+  res.alignment = initialAlignment(trial, st.in, check.initial, opt.align_window_s);
   FilterOptions fo = opt.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
   const Mat12 P0 = initialCovariance(fo);
-  FilterRun fwd = runFilter(in, fo, res.alignment.q_GS1, res.alignment.q_GS2, P0);
+  FilterRun fwd = runFilter(st.in, fo, res.alignment.q_GS1, res.alignment.q_GS2, P0);
   checkFinite(fwd.q_GS1, "the filter");
   checkFinite(fwd.q_GS2, "the filter");
   res.filter_mean_nis = fwd.mean_nis;
   res.filter_downweighted = fwd.downweighted;
-  if (opt.method == "filter") {
-    res.times.solve = since(t);
-    res.q_GS1 = std::move(fwd.q_GS1);
-    res.q_GS2 = std::move(fwd.q_GS2);
-    res.sigma_rel = std::move(fwd.sigma_rel);
-  } else {
-    // Backward pass from the forward filter's (converged) end state: every
-    // sample then has an estimate that has seen enough motion.
-    // Its covariance: the forward end state's bias covariance, orientations
-    // reset to the gauge-fixing prior on sensor 1 and a small one on sensor 2.
-    Mat12 Pend = fwd.final_covariance;
-    Pend.topRows<6>().setZero();
-    Pend.leftCols<6>().setZero();
-    Pend.block<3, 3>(0, 0).diagonal().setConstant(fo.init_sigma1 * fo.init_sigma1);
-    Pend.block<3, 3>(3, 3).diagonal().setConstant(0.02 * 0.02);
-    FilterRun bwd = runFilter(in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true,
-                              fwd.bias_correction1, fwd.bias_correction2);
-    checkFinite(bwd.q_GS1, "the backward filter");
-    checkFinite(bwd.q_GS2, "the backward filter");
-    res.times.initialise = since(t);
-    t = Clock::now();
-    SmootherOptions so = opt.smoother;
-    so.fix_r = so.fix_r || (opt.r1 && opt.r2);
-    so.fix_bias = so.fix_bias || given_bias;
-    ChainInputs chain = chainFromLink(std::move(in));
-    if (res.joint_center->hinge) chain.joints[0].hinge_direction = res.joint_center->weakest_direction;
-    std::vector<std::vector<Quat>> start(2);
-    start[0] = std::move(bwd.q_GS1);
-    start[1] = std::move(bwd.q_GS2);
-    SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, start, so);
-    start.clear();
-    checkFinite(sm.q_GS[0], "the smoother");
-    checkFinite(sm.q_GS[1], "the smoother");
-    res.times.solve = since(t);
-    if (!sm.converged) {
-      logger().warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
-                   sm.message);
-    }
-    res.q_GS1 = std::move(sm.q_GS[0]);
-    res.q_GS2 = std::move(sm.q_GS[1]);
-    res.calibration = jointCalibration(sm.calibration, 0, chain.joints[0]);
-    res.calibration_covariance = sm.calibration_covariance;
-    res.calibration_source = sm.calibrated ? "smoother" : "joint-centre fit";
-    res.r1 = res.calibration.r1;
-    res.r2 = res.calibration.r2;
-    sm.q_GS.clear();
-    res.smoother = std::move(sm);
+  // Backward pass from the forward filter's (converged) end state: every
+  // sample then has an estimate that has seen enough motion.
+  // Its covariance: the forward end state's bias covariance, orientations
+  // reset to the gauge-fixing prior on sensor 1 and a small one on sensor 2.
+  Mat12 Pend = fwd.final_covariance;
+  Pend.topRows<6>().setZero();
+  Pend.leftCols<6>().setZero();
+  Pend.block<3, 3>(0, 0).diagonal().setConstant(fo.init_sigma1 * fo.init_sigma1);
+  Pend.block<3, 3>(3, 3).diagonal().setConstant(0.02 * 0.02);
+  FilterRun bwd = runFilter(st.in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true,
+                            fwd.bias_correction1, fwd.bias_correction2);
+  checkFinite(bwd.q_GS1, "the backward filter");
+  checkFinite(bwd.q_GS2, "the backward filter");
+  st.q_GS1 = std::move(bwd.q_GS1);
+  st.q_GS2 = std::move(bwd.q_GS2);
+  res.times.initialise = since(t);
+  return st;
+}
+
+PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
+                                   const PipelineOptions& opt) {
+  if (opt.method != "smooth" && opt.method != "filter") {
+    throw InputError("method", 0, 0, "unknown method '" + opt.method + "'");
   }
+  if (opt.method == "filter") return runStreamFilter(trial, opt);
+  PipelineResult res;
+  res.method = opt.method;
+  SmootherStart st = startSmoother(trial, check, opt, res);
+  PreparedTrial& prep = st.prep;
+  auto t = Clock::now();
+  SmootherOptions so = opt.smoother;
+  so.fix_r = so.fix_r || (opt.r1 && opt.r2);
+  so.fix_bias = so.fix_bias || (opt.acc_bias1 && opt.acc_bias2);
+  ChainInputs chain = chainFromLink(std::move(st.in));
+  if (res.joint_center->hinge) chain.joints[0].hinge_direction = res.joint_center->weakest_direction;
+  std::vector<std::vector<Quat>> start(2);
+  start[0] = std::move(st.q_GS1);
+  start[1] = std::move(st.q_GS2);
+  SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, start, so);
+  start.clear();
+  checkFinite(sm.q_GS[0], "the smoother");
+  checkFinite(sm.q_GS[1], "the smoother");
+  res.times.solve = since(t);
+  if (!sm.converged) {
+    logger().warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
+                 sm.message);
+  }
+  res.q_GS1 = std::move(sm.q_GS[0]);
+  res.q_GS2 = std::move(sm.q_GS[1]);
+  res.calibration = jointCalibration(sm.calibration, 0, chain.joints[0]);
+  res.calibration_covariance = sm.calibration_covariance;
+  res.calibration_source = sm.calibrated ? "smoother" : "joint-centre fit";
+  res.r1 = res.calibration.r1;
+  res.r2 = res.calibration.r2;
+  sm.q_GS.clear();
+  res.smoother = std::move(sm);
   // Keep the scalars of the preparation only.
   prep.gyr1.resize(3, 0);
   prep.gyr2.resize(3, 0);

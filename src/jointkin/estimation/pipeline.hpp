@@ -79,6 +79,18 @@ struct PipelineResult {
   std::vector<Quat> relative() const;
 };
 
+/// The smoother's starting point for a pair of sensors: the inputs at the
+/// joint-centre fit's calibration and the backward filter pass's
+/// orientations. Fills res's joint_center, alignment, filter statistics and
+/// the times up to "initialise". The chain estimator starts each joint so.
+struct SmootherStart {
+  PreparedTrial prep;
+  LinkInputs in;
+  std::vector<Quat> q_GS1, q_GS2;
+};
+SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
+                            const PipelineOptions& options, PipelineResult& res);
+
 /// Runs the whole estimation. Throws EstimationError when it fails.
 PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
                                    const PipelineOptions& options);

@@ -289,7 +289,8 @@ struct SmootherProblem {
         const double s_link = 1.0 / link_sigma[j];
         if (calibrate) {
           const SensorSteps &p = in.sensors[jt.parent], &ch = in.sensors[jt.child];
-          calib_links.emplace_back(p.y.col(c), p.K[k], ch.y.col(c), ch.K[k], s_link);
+          calib_links.emplace_back(p.y.col(c) - jt.acc_offset_parent, p.K[k],
+                                   ch.y.col(c) - jt.acc_offset_child, ch.K[k], s_link);
           problem.AddResidualBlock(&calib_links.back(), loss.get(), qp(jt.parent, k),
                                    qp(jt.child, k), rp(j), abp(jt.parent), abp(jt.child));
         } else {
@@ -417,9 +418,11 @@ struct SmootherProblem {
       const double thr = opt.loss_scale * res.link_sigma[j];
       for (std::size_t k = 0; k < n; ++k) {
         const auto c = static_cast<Eigen::Index>(k);
-        const Vec3 a1 = calibrate ? Vec3(p.y.col(c) - cal.acc_bias[jt.parent] + p.K[k] * cal.r_parent[j])
+        const Vec3 a1 = calibrate ? Vec3(p.y.col(c) - cal.acc_bias[jt.parent] -
+                                         jt.acc_offset_parent + p.K[k] * cal.r_parent[j])
                                   : Vec3(jt.a_parent.col(c));
-        const Vec3 a2 = calibrate ? Vec3(ch.y.col(c) - cal.acc_bias[jt.child] + ch.K[k] * cal.r_child[j])
+        const Vec3 a2 = calibrate ? Vec3(ch.y.col(c) - cal.acc_bias[jt.child] -
+                                         jt.acc_offset_child + ch.K[k] * cal.r_child[j])
                                   : Vec3(jt.a_child.col(c));
         const Vec3 e = res.q_GS[jt.parent][k] * a1 - res.q_GS[jt.child][k] * a2;
         if (e.norm() > thr) ++res.outliers;

@@ -1,6 +1,6 @@
 #include "jointkin/io/trial_writer.hpp"
 
-#include <initializer_list>
+#include <vector>
 
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
@@ -10,14 +10,14 @@ namespace jointkin {
 namespace {
 
 /// CSV rows: t + offset, then the columns of each matrix in turn.
-std::string formatRows(const ImuTrial& tr, const std::string& header, double time_offset,
-                       std::initializer_list<const Eigen::Matrix3Xd*> blocks) {
+std::string formatRows(const std::vector<double>& t, const std::string& header, double time_offset,
+                       const std::vector<const Eigen::Matrix3Xd*>& blocks) {
   std::string csv;
-  csv.reserve(tr.size() * (16 + 45 * blocks.size()) + header.size());
+  csv.reserve(t.size() * (16 + 45 * blocks.size()) + header.size());
   csv = header;
-  for (std::size_t k = 0; k < tr.size(); ++k) {
+  for (std::size_t k = 0; k < t.size(); ++k) {
     const auto c = static_cast<Eigen::Index>(k);
-    appendNumber(csv, tr.t[k] + time_offset, 12);
+    appendNumber(csv, t[k] + time_offset, 12);
     for (const Eigen::Matrix3Xd* m : blocks) {
       for (int a = 0; a < 3; ++a) {
         csv += ',';
@@ -33,13 +33,26 @@ std::string formatRows(const ImuTrial& tr, const std::string& header, double tim
 
 std::string formatTrialCsv(const ImuTrial& tr) {
   return formatRows(
-      tr, "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n",
+      tr.t, "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n",
       0.0, {&tr.acc1, &tr.gyr1, &tr.acc2, &tr.gyr2});
 }
 
 std::string formatImuCsv(const ImuTrial& tr, int sensor, double time_offset_s) {
-  return formatRows(tr, "t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n", time_offset_s,
+  return formatRows(tr.t, "t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n", time_offset_s,
                     {sensor == 1 ? &tr.acc1 : &tr.acc2, sensor == 1 ? &tr.gyr1 : &tr.gyr2});
+}
+
+std::string formatChainCsv(const ChainTrial& tr) {
+  std::string header = "t";
+  std::vector<const Eigen::Matrix3Xd*> blocks;
+  for (std::size_t i = 0; i < tr.sensors(); ++i) {
+    for (const char* kind : {"acc_", "gyr_"}) {
+      for (const char* axis : {"_x", "_y", "_z"}) header += "," + (kind + tr.names[i]) + axis;
+    }
+    blocks.push_back(&tr.acc[i]);
+    blocks.push_back(&tr.gyr[i]);
+  }
+  return formatRows(tr.t, header + "\n", 0.0, blocks);
 }
 
 }  // namespace jointkin

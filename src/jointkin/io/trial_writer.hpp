@@ -4,6 +4,7 @@
 
 #include <string>
 
+#include "jointkin/model/chain_trial.hpp"
 #include "jointkin/model/imu_trial.hpp"
 
 namespace jointkin {
@@ -13,5 +14,9 @@ std::string formatTrialCsv(const ImuTrial& trial);
 /// Sensor 1 or 2 of a trial as a generic per-sensor CSV (t, acc_x, ..., gyr_z),
 /// with `time_offset_s` added to the times (a clock of its own).
 std::string formatImuCsv(const ImuTrial& trial, int sensor, double time_offset_s = 0.0);
+
+/// A chain trial as the wide chain CSV: t, then acc_NAME_x .. gyr_NAME_z
+/// for each sensor in order.
+std::string formatChainCsv(const ChainTrial& trial);
 
 }  // namespace jointkin

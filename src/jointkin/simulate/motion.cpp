@@ -125,10 +125,21 @@ class GaitMotion : public Motion {
       }
       t += u(6.0, 16.0);
     }
+    drawLimb(p);
   }
   std::string name() const override { return jog_ ? "jog" : "gait"; }
 
-  MotionState at(double tv) const override {
+  MotionState at(double tv) const override { return evaluate(tv, nullptr); }
+  bool hasLimb() const override { return true; }
+  LimbState limbAt(double tv) const override {
+    LimbState l;
+    evaluate(tv, &l);
+    return l;
+  }
+
+ private:
+  /// The two segments at tv; with `limb`, also the pelvis and the foot.
+  MotionState evaluate(double tv, LimbState* limb) const {
     const Jet2 t = Jet2::time(tv);
     Jet2 e = smoothstep((t - Jet2(start_)) / 1.5);
     for (const auto& s : envelope_) e += s.at(t);
@@ -163,6 +174,27 @@ class GaitMotion : public Motion {
     std::vector<ElementaryRotation> chain = {
         {kZ, psi}, {kY, -hip_flex}, {kX, hip_add}, {kZ, hip_rot}};
     MotionState s;
+    if (limb) {
+      // Pelvis: the heading with rotation, obliquity and tilt over the
+      // stride (Perry & Burnfield, Gait Analysis, ch. 8: about +-4, +-4 and
+      // +-2 deg), the thigh keeping the two-segment motion's orientation.
+      const Jet2 p_rot = pelvis_rot_ * A * sin(phi + Jet2(0.3));
+      const Jet2 p_obl = pelvis_obl_ * A * sin(2.0 * phi + Jet2(1.2));
+      const Jet2 p_tilt = pelvis_tilt_ * A * sin(2.0 * phi - Jet2(0.6));
+      limb->seg[0] = evalChain({{kZ, psi}, {kZ, p_rot}, {kX, p_obl}, {kY, p_tilt}});
+      // Ankle: dorsiflexion over the stride (plantarflexion at push-off) and
+      // a little inversion; the foot follows the shank.
+      const Jet2 dorsi = ankle_amp_ * A *
+                         (Jet2(0.03) + 0.13 * sin(phi + Jet2(0.9)) + 0.07 * sin(2.0 * phi - Jet2(0.3)));
+      const Jet2 inv = ankle_inv_ * A * sin(phi + Jet2(1.5));
+      std::vector<ElementaryRotation> foot = chain;
+      foot.push_back({kY, knee_flex});
+      if (dof_ >= 3) foot.push_back({kX, knee_var});
+      if (dof_ >= 2) foot.push_back({kZ, knee_rot});
+      foot.push_back({kY, -dorsi});
+      foot.push_back({kX, inv});
+      limb->seg[3] = evalChain(foot);
+    }
     kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
 
     // Hip: forward velocity along the heading (acceleration = its first
@@ -176,18 +208,36 @@ class GaitMotion : public Motion {
     s.a_jc_G = a_hip + leverAcceleration(s.seg1, Vec3(0.0, 0.0, -kThighLength));
     s.gait_cycles = cycles.v;
     s.gait_amplitude = e.v;
+    if (limb) {
+      limb->seg[1] = s.seg1;
+      limb->seg[2] = s.seg2;
+      limb->a_origin_G[0] = a_hip;
+      limb->a_origin_G[1] = a_hip;
+      limb->a_origin_G[2] = s.a_jc_G;
+      limb->a_origin_G[3] = s.a_jc_G + leverAcceleration(s.seg2, limb_distal_joint[2]);
+    }
     return s;
   }
 
- private:
   double cadenceSum() const {
     double s = 0.0;
     for (const auto& c : cadence_) s += c.height;
     return s;
   }
   static constexpr double kThighLength = 0.44;  // hip to knee [m]
+  /// The limb's pelvis and ankle amplitudes [rad; ankle: a scale], drawn
+  /// from their own stream so the two-segment motion stays as it was.
+  void drawLimb(const MotionParams& p) {
+    ParamDraw d(p, 104729ULL);
+    pelvis_rot_ = d(2.0, 6.0) * kRadPerDeg;
+    pelvis_obl_ = d(2.0, 6.0) * kRadPerDeg;
+    pelvis_tilt_ = d(1.0, 3.0) * kRadPerDeg;
+    ankle_amp_ = d(0.8, 1.2);
+    ankle_inv_ = d(2.0, 6.0) * kRadPerDeg;
+  }
   MotionParams p_;
   bool jog_ = false;
+  double pelvis_rot_ = 0.0, pelvis_obl_ = 0.0, pelvis_tilt_ = 0.0, ankle_amp_ = 1.0, ankle_inv_ = 0.0;
   int dof_ = 3;
   double start_ = 0.0, heading0_ = 0.0, f0_ = 0.9, f_ref_ = 0.9;
   double stride_ = 1.4;                             // forward speed per stride frequency [m]
@@ -410,6 +460,11 @@ class ArbitraryMotion : public Motion {
 };
 
 }  // namespace
+
+LimbState Motion::limbAt(double) const {
+  throw InputError::badSetting(Setting::Motion, "motion '" + name() +
+                                                    "' has no four-segment limb (use gait or jog)");
+}
 
 const std::vector<std::string>& motionNames() {
   static const std::vector<std::string> names = {"gait",    "jog",   "chair",

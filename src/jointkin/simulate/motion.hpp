@@ -45,10 +45,35 @@ struct MotionParams {
   bool vary = false;
 };
 
+/// A lower limb of four segments, pelvis - thigh - shank - foot, joined at
+/// the hip, knee and ankle (jointkin simulate MOTION --limb). Per segment
+/// its kinematics and the acceleration in G of its origin: the pelvis's and
+/// the thigh's is the hip centre, the shank's the knee centre (the two-
+/// segment MotionState's joint centre), the foot's the ankle centre. The
+/// thigh and shank are the two-segment motion's seg1 and seg2 exactly.
+struct LimbState {
+  static constexpr int kSegments = 4;
+  ChainKinematics seg[kSegments];
+  Vec3 a_origin_G[kSegments];
+};
+
 class Motion {
  public:
   virtual ~Motion() = default;
   virtual MotionState at(double t) const = 0;
+  /// Whether limbAt() is available for this motion.
+  virtual bool hasLimb() const { return false; }
+  /// The four-segment limb at time t (hasLimb() motions only).
+  virtual LimbState limbAt(double t) const;
+  /// Nominal sensor positions of the limb's segments relative to their
+  /// origins, in the segment frames [m]: sacrum (on the midline, behind and
+  /// above the left hip), lateral thigh, latero-cranial shank, foot dorsum.
+  Vec3 limb_sensor_from_origin[LimbState::kSegments] = {
+      {-0.12, -0.09, 0.08}, {0.0, 0.075, -0.24}, {0.02, 0.055, -0.14}, {0.08, 0.0, -0.04}};
+  /// Each segment's distal joint in its frame, relative to its origin
+  /// (pelvis: the hip is its origin; foot: none) [m].
+  Vec3 limb_distal_joint[LimbState::kSegments] = {
+      {0.0, 0.0, 0.0}, {0.0, 0.0, -0.44}, {0.0, 0.0, -0.42}, {0.0, 0.0, 0.0}};
   virtual std::string name() const = 0;
   /// Nominal sensor positions relative to the joint centre, in the segment
   /// frames [m]; the simulator perturbs them per seed.

@@ -177,6 +177,168 @@ Simulation simulate(const SimulationOptions& o) {
   return sim;
 }
 
+LimbSimulation simulateLimb(const SimulationOptions& o) {
+  if (!(o.rate_hz > 0.0)) throw InputError::badSetting(Setting::Rate, "rate must be positive");
+  if (!(o.duration_s > 0.0)) throw InputError::badSetting(Setting::Duration, "duration must be positive");
+  if (o.static_s < 0.0 || o.static_s >= o.duration_s) {
+    throw InputError::badSetting(Setting::StaticSeconds, "still start must be in [0, duration)");
+  }
+  MotionParams mp;
+  mp.duration_s = o.duration_s;
+  mp.static_s = o.static_s;
+  mp.speed = o.speed;
+  mp.dof = o.dof;
+  mp.seed = o.seed;
+  mp.vary = o.vary;
+  const auto motion = makeMotion(o.motion, mp);
+  if (!motion->hasLimb()) {
+    throw InputError::badSetting(Setting::Motion, "motion '" + o.motion +
+                                                      "' has no four-segment limb (use gait or jog)");
+  }
+  constexpr int S = LimbState::kSegments;
+  std::mt19937_64 rng(o.seed * 2654435761ULL + 11ULL);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  std::normal_distribution<double> N(0.0, 1.0);
+
+  LimbSimulation sim;
+  sim.options = o;
+  ChainTrial& tr = sim.trial;
+  tr.source = "simulate:" + o.motion + " (limb)";
+  tr.names = {"pelvis", "thigh_l", "shank_l", "foot_l"};
+  for (std::size_t j = 1; j < S; ++j) sim.spec.joints.push_back({j - 1, j});
+  // Mounting and position of each sensor on its segment (relative to the
+  // segment's origin, segment frame); with vary, the thigh and shank
+  // sensors anywhere over the middle of the segment.
+  Mat3 R_seg_S[S];
+  Vec3 c[S];
+  for (int i = 0; i < S; ++i) {
+    R_seg_S[i] = randomRotation(rng).toRotationMatrix();
+    c[i] = motion->limb_sensor_from_origin[i] +
+           Vec3(0.02 * U(rng), 0.02 * U(rng), 0.03 * U(rng));
+  }
+  if (o.vary) {
+    std::uniform_real_distribution<double> along(0.2, 0.8);
+    for (int i : {1, 2}) c[i].z() = along(rng) * motion->limb_distal_joint[i].z();
+  }
+  // r to the proximal joint (the origin) and to the distal one.
+  for (std::size_t j = 0; j + 1 < S; ++j) {
+    sim.r_parent.push_back(R_seg_S[j].transpose() * (motion->limb_distal_joint[j] - c[j]));
+    sim.r_child.push_back(R_seg_S[j + 1].transpose() * (-c[j + 1]));
+  }
+  const SensorGrade& g = o.grade;
+  std::vector<Vec3> b(S);
+  for (int i = 0; i < S; ++i) {
+    if (o.vary) {
+      auto uniform3 = [&](double m) { return Vec3(m * U(rng), m * U(rng), m * U(rng)); };
+      b[i] = uniform3(g.gyr_bias_max);
+      sim.acc_bias.push_back(uniform3(g.acc_bias_max));
+    } else {
+      b[i] = randomSigns(rng, g.gyr_bias);
+      sim.acc_bias.push_back(randomSigns(rng, g.acc_bias));
+    }
+  }
+  sim.gyr_bias_start = b;
+
+  const double dt = 1.0 / o.rate_hz;
+  const auto n = static_cast<std::size_t>(std::floor(o.duration_s * o.rate_hz + 1e-9));
+  const auto nc = static_cast<Eigen::Index>(n);
+  tr.rate_hz = o.rate_hz;
+  tr.t.resize(n);
+  tr.acc.assign(S, Eigen::Matrix3Xd(3, nc));
+  tr.gyr.assign(S, Eigen::Matrix3Xd(3, nc));
+  sim.q_GS.assign(S, std::vector<Quat>(n));
+  const Vec3 g_G(0.0, 0.0, -kGravity);
+  const double rw = g.gyr_bias_rw * std::sqrt(dt);
+  auto noise3 = [&](double s) { return Vec3(s * N(rng), s * N(rng), s * N(rng)); };
+  for (std::size_t k = 0; k < n; ++k) {
+    const double t = static_cast<double>(k) * dt;
+    const LimbState ls = motion->limbAt(t);
+    const auto col = static_cast<Eigen::Index>(k);
+    tr.t[k] = t;
+    for (int i = 0; i < S; ++i) {
+      const ChainKinematics& seg = ls.seg[i];
+      const Mat3 R_GS = seg.R * R_seg_S[i];
+      const Vec3 w = R_seg_S[i].transpose() * seg.w;
+      // The sensor at c in the segment: a_S = a_origin + R (dw x c + w x (w x c)).
+      const Vec3 a_S = ls.a_origin_G[i] + seg.R * (seg.dw.cross(c[i]) + seg.w.cross(seg.w.cross(c[i])));
+      tr.gyr[static_cast<std::size_t>(i)].col(col) = w + b[i] + noise3(g.gyr_noise);
+      tr.acc[static_cast<std::size_t>(i)].col(col) =
+          R_GS.transpose() * (a_S - g_G) + sim.acc_bias[i] + noise3(g.acc_noise);
+      b[i] += noise3(rw);
+      sim.q_GS[i][k] = Quat(R_GS).normalized();
+    }
+  }
+  sim.gyr_bias_end = b;
+  return sim;
+}
+
+Json LimbSimulation::metadata() const {
+  using Value = Json;
+  const SimulationOptions& o = options;
+  Value m = Value::object();
+  m["source"] = "jointkin simulate --limb";
+  m["version"] = JOINTKIN_VERSION;
+  m["motion"] = o.motion;
+  m["seed"] = static_cast<double>(o.seed);
+  m["rate_hz"] = o.rate_hz;
+  m["samples"] = trial.size();
+  m["duration_s"] = static_cast<double>(trial.size()) / o.rate_hz;
+  m["static_s"] = o.static_s;
+  m["speed"] = o.speed;
+  m["vary"] = o.vary;
+  m["sensors"] = trial.names;
+  Value& s = m["sensor_errors"];
+  s["grade"] = o.grade_name;
+  s["gyr_noise_rad_s"] = o.grade.gyr_noise;
+  s["acc_noise_m_s2"] = o.grade.acc_noise;
+  s["gyr_bias_rw_rad_s_sqrt_s"] = o.grade.gyr_bias_rw;
+  m["gravity_m_s2"] = kGravity;
+  Value& b = m["sensor_biases"];
+  for (std::size_t i = 0; i < trial.sensors(); ++i) {
+    Value& e = b[trial.names[i]];
+    e["acc_bias"] = acc_bias[i];
+    e["gyr_bias_start"] = gyr_bias_start[i];
+    e["gyr_bias_end"] = gyr_bias_end[i];
+  }
+  Value joints = Value::array();
+  for (std::size_t j = 0; j < spec.joints.size(); ++j) {
+    Value e = Value::object();
+    e["name"] = ChainSpec::jointName(trial.names, spec.joints[j]);
+    e["parent"] = trial.names[spec.joints[j].parent];
+    e["child"] = trial.names[spec.joints[j].child];
+    e["r_parent"] = r_parent[j];
+    e["r_child"] = r_child[j];
+    joints.push_back(e);
+  }
+  m["joints"] = joints;
+  m["truth"] = "PREFIX_truth.csv: per joint q = q_GSparent* q_GSchild";
+  return m;
+}
+
+void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
+  const std::size_t n = sim.trial.size();
+  std::string truth = "t";
+  for (const auto& l : sim.spec.joints) {
+    const std::string name = ChainSpec::jointName(sim.trial.names, l);
+    for (const char* c : {"_q_w", "_q_x", "_q_y", "_q_z"}) truth += "," + name + c;
+  }
+  truth += '\n';
+  truth.reserve(n * (14 + 60 * sim.spec.joints.size()));
+  for (std::size_t k = 0; k < n; ++k) {
+    appendNumber(truth, sim.trial.t[k], 12);
+    for (std::size_t j = 0; j < sim.spec.joints.size(); ++j) {
+      for (double c : quatToWxyz(positiveW(sim.relative(j, k)))) {
+        truth += ',';
+        appendNumber(truth, c, 12);
+      }
+    }
+    truth += '\n';
+  }
+  writeFileAtomically(prefix + ".csv", formatChainCsv(sim.trial));
+  writeFileAtomically(prefix + "_truth.csv", truth);
+  writeFileAtomically(prefix + ".json", json::dump(sim.metadata(), 1) + "\n");
+}
+
 Json Simulation::metadata() const {
   using Value = Json;
   const SimulationOptions& o = options;

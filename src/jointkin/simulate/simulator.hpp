@@ -12,6 +12,7 @@
 
 #include "jointkin/io/json_file.hpp"
 #include "jointkin/math/quaternion.hpp"
+#include "jointkin/model/chain_trial.hpp"
 #include "jointkin/model/imu_trial.hpp"
 
 namespace jointkin::sim {
@@ -79,6 +80,34 @@ struct Simulation {
 };
 
 Simulation simulate(const SimulationOptions& options);
+
+/// A lower limb with one sensor per segment: pelvis (sacrum), thigh_l,
+/// shank_l, foot_l (a left leg, as the two-segment simulation), joined at
+/// the hip, knee and ankle (motion.hpp LimbState). The thigh and shank move
+/// exactly as in the two-segment simulation of the same options.
+struct LimbSimulation {
+  SimulationOptions options;
+  ChainTrial trial;                       ///< what the sensors measure
+  ChainSpec spec;                         ///< pelvis-thigh_l, thigh_l-shank_l, shank_l-foot_l
+  std::vector<std::vector<Quat>> q_GS;    ///< true sensor orientations, per sensor
+  std::vector<Vec3> r_parent, r_child;    ///< per joint: sensor -> joint centre [m], sensor frames
+  std::vector<Vec3> acc_bias;             ///< per sensor [m/s^2]
+  std::vector<Vec3> gyr_bias_start, gyr_bias_end;  ///< per sensor [rad/s]
+
+  /// Joint j's true relative orientation q_SpSc at sample k.
+  Quat relative(std::size_t j, std::size_t k) const {
+    const ChainLink& l = spec.joints[j];
+    return q_GS[l.parent][k].conjugate() * q_GS[l.child][k];
+  }
+  Json metadata() const;
+};
+
+/// The limb for options.motion (gait or jog); throws InputError otherwise.
+LimbSimulation simulateLimb(const SimulationOptions& options);
+
+/// Writes PREFIX.csv (the chain CSV), PREFIX_truth.csv (t, then per joint
+/// PARENT-CHILD_q_w..z) and PREFIX.json, each atomically.
+void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix);
 
 /// Writes PREFIX.csv, PREFIX_ref.csv, PREFIX_truth.csv and PREFIX.json,
 /// each atomically.

@@ -1,0 +1,196 @@
+#include "jointkin/chain/chain_estimator.hpp"
+
+#include <chrono>
+
+#include "jointkin/error.hpp"
+#include "jointkin/log.hpp"
+
+namespace jointkin {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+/// Sensor 1 (parent) or 2 (child) of a pair's inputs as the chain's sensor steps.
+SensorSteps sensorSteps(const LinkInputs& in, bool parent) {
+  if (parent) return {in.y1, in.K1, in.phi1, in.dq1};
+  return {in.y2, in.K2, in.phi2, in.dq2};
+}
+
+}  // namespace
+
+ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
+                          const ChainOptions& options) {
+  const PipelineOptions& opt = options.pipeline;
+  if (opt.r1 || opt.r2 || opt.acc_bias1 || opt.acc_bias2) {
+    throw InputError::badSetting(Setting::JointCenterVectors,
+                                 "a chain estimates r and the accelerometer biases per joint; "
+                                 "given values are for two sensors");
+  }
+  if (options.calibrate != "none" && options.calibrate != "r" && options.calibrate != "b" &&
+      options.calibrate != "rb") {
+    throw InputError("calibrate", 0, 0, "unknown chain calibration '" + options.calibrate +
+                                            "' (use r, b, rb or none)");
+  }
+  const std::size_t N = trial.sensors(), J = spec.joints.size();
+  ChainResult res;
+  ChainInputs chain;
+  chain.dt = trial.dt();
+  chain.sensors.resize(N);
+  chain.joints.resize(J);
+  chain.calibration.r_parent.resize(J);
+  chain.calibration.r_child.resize(J);
+  chain.calibration.acc_bias.assign(N, Vec3::Zero());
+  std::vector<char> have(N, 0);
+  res.gyr_noise.assign(N, 0.0);
+  res.gyr_bias.assign(N, Vec3::Zero());
+  res.q_GS.assign(N, {});
+  res.joints.resize(J);
+
+  for (std::size_t j = 0; j < J; ++j) {
+    const ChainLink& l = spec.joints[j];
+    ChainJointEstimate& je = res.joints[j];
+    je.name = ChainSpec::jointName(trial.names, l);
+    je.link = l;
+    logger().info("{}: joint {} ({}/{}): start", trial.source, je.name, j + 1, J);
+    const ImuTrial pair = trial.pair(l.parent, l.child);
+    const TrialCheck check = checkTrial(pair, options.static_s);
+    PipelineResult pr;
+    SmootherStart st = startSmoother(pair, check, opt, pr);
+    res.times.preprocess += pr.times.preprocess;
+    res.times.joint_center += pr.times.joint_center;
+    res.times.initialise += pr.times.initialise;
+    je.joint_center = *pr.joint_center;
+    je.filter_mean_nis = pr.filter_mean_nis;
+    chain.calibration.r_parent[j] = pr.joint_center->r1;
+    chain.calibration.r_child[j] = pr.joint_center->r2;
+    // The joint's own fit of its sensors' biases (ChainJoint::acc_offset_*),
+    // held: a sensor's biases from two joints' fits differ by more than the
+    // link tolerates (averaged, or weighed by the fits' information, the
+    // knee lost 0.05-0.1 deg on simulated gait against per-joint values).
+    chain.joints[j].acc_offset_parent = pr.joint_center->acc_bias1;
+    chain.joints[j].acc_offset_child = pr.joint_center->acc_bias2;
+    chain.joints[j].parent = l.parent;
+    chain.joints[j].child = l.child;
+    if (pr.joint_center->hinge) chain.joints[j].hinge_direction = pr.joint_center->weakest_direction;
+    // A sensor's steps and noise from its first joint.
+    for (const bool parent : {true, false}) {
+      const std::size_t i = parent ? l.parent : l.child;
+      if (have[i]) continue;
+      have[i] = 1;
+      chain.sensors[i] = sensorSteps(st.in, parent);
+      res.gyr_noise[i] = parent ? st.prep.gyr_noise1 : st.prep.gyr_noise2;
+      res.gyr_bias[i] = parent ? st.prep.gyr_bias1 : st.prep.gyr_bias2;
+    }
+    // Starting orientations composed down the tree: the root's from its
+    // first joint, each child's = its parent's x the joint's relative one.
+    if (res.q_GS[l.parent].empty()) res.q_GS[l.parent] = st.q_GS1;
+    std::vector<Quat>& qc = res.q_GS[l.child];
+    const std::vector<Quat>& qp = res.q_GS[l.parent];
+    qc.resize(qp.size());
+    for (std::size_t k = 0; k < qp.size(); ++k) {
+      qc[k] = (qp[k] * st.q_GS1[k].conjugate() * st.q_GS2[k]).normalized();
+    }
+  }
+  chain.recalibrate(chain.calibration);
+
+  auto t = Clock::now();
+  SmootherOptions so = opt.smoother;
+  so.log_label += " [chain]";
+  so.calibrate = options.calibrate != "none";
+  so.fix_r = options.calibrate == "b";
+  so.fix_bias = options.calibrate == "r";
+  // The chain report has no calibration sigmas (yet): not worth the
+  // covariance's 1-2 s on a 7-min trial.
+  so.covariance = false;
+  res.smoother = runSmootherWindowed(chain, res.gyr_noise, res.q_GS, so);
+  res.times.solve = since(t);
+  for (const auto& q : res.smoother.q_GS) {
+    for (const auto& x : q) {
+      if (!x.coeffs().allFinite()) throw EstimationError("the chain smoother diverged (NaN)");
+    }
+  }
+  res.q_GS = std::move(res.smoother.q_GS);
+  res.smoother.q_GS.clear();
+  for (std::size_t j = 0; j < J; ++j) {
+    ChainJointEstimate& je = res.joints[j];
+    je.calibration = jointCalibration(res.smoother.calibration, j, chain.joints[j]);
+    const auto& qp = res.q_GS[je.link.parent];
+    const auto& qc = res.q_GS[je.link.child];
+    je.q_rel.resize(qp.size());
+    for (std::size_t k = 0; k < qp.size(); ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
+  }
+  return res;
+}
+
+Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                 const ChainResult& r) {
+  using Value = Json;
+  Value v = Value::object();
+  v["method"] = "smooth";
+  v["input"] = trial.source;
+  v["version"] = JOINTKIN_VERSION;
+  v["samples"] = trial.size();
+  v["rate_hz"] = trial.rate_hz;
+  v["duration_s"] = trial.size() * trial.dt();
+  v["sensors"] = trial.names;
+  v["root"] = trial.names[spec.root];
+  Value joints = Value::array();
+  for (const auto& je : r.joints) {
+    Value e = Value::object();
+    e["name"] = je.name;
+    e["parent"] = trial.names[je.link.parent];
+    e["child"] = trial.names[je.link.child];
+    e["r_parent"] = je.calibration.r1;
+    e["r_child"] = je.calibration.r2;
+    e["start_filter_mean_nis"] = je.filter_mean_nis;
+    e["joint_center"] = jointCenterJson(je.joint_center);
+    joints.push_back(e);
+  }
+  v["joints"] = joints;
+  Value& sensors = v["sensor_calibration"];
+  for (std::size_t i = 0; i < trial.sensors(); ++i) {
+    Value& e = sensors[trial.names[i]];
+    e["acc_bias"] = r.smoother.calibration.acc_bias[i];
+    e["gyr_bias"] = r.gyr_bias[i];
+    e["gyr_noise_rad_s"] = r.gyr_noise[i];
+  }
+  v["calibration_source"] = r.smoother.calibrated ? "smoother" : "joint-centre fits";
+  const SmootherResult& s = r.smoother;
+  Value& sv = v["solver"];
+  sv["iterations"] = s.iterations;
+  sv["initial_cost"] = s.initial_cost;
+  sv["final_cost"] = s.final_cost;
+  sv["termination"] = s.termination;
+  sv["converged"] = s.converged;
+  sv["message"] = s.message;
+  sv["link_sigma_m_s2"] = s.link_sigma;
+  sv["loss"] = options.pipeline.smoother.loss;
+  sv["outliers"] = s.outliers;
+  sv["windows"] = s.windows;
+  sv["last_angle_change_deg"] = s.last_angle_change_deg;
+  if (s.calibrated) {
+    sv["calibration_rate_hz"] = s.calibration_rate_hz > 0.0 ? s.calibration_rate_hz : trial.rate_hz;
+    sv["calibration_iterations"] = s.calibration_iterations;
+  }
+  sv["time_setup_s"] = s.time_setup_s;
+  sv["time_ceres_s"] = s.time_solve_s;
+  sv["time_linear_solver_s"] = s.time_linear_solver_s;
+  sv["time_jacobian_s"] = s.time_jacobian_s;
+  sv["time_preprocessor_s"] = s.time_preprocessor_s;
+  Value& t = v["time_s"];
+  t["read"] = r.times.read;
+  t["preprocess"] = r.times.preprocess;
+  t["joint_center"] = r.times.joint_center;
+  t["initialise"] = r.times.initialise;
+  t["solve"] = r.times.solve;
+  t["write"] = r.times.write;
+  t["total"] = r.times.read + r.times.preprocess + r.times.joint_center + r.times.initialise +
+               r.times.solve + r.times.write;
+  return v;
+}
+
+}  // namespace jointkin

@@ -1,0 +1,61 @@
+// jointkin: joint angles over a chain or tree of N sensors, one per segment
+// (pelvis - thigh - shank - foot; both legs from the pelvis), solved as one
+// smoother: every sensor's orientation, one link per joint (the paper's
+// eq. 4 between the joint's two sensors), so a middle segment is held from
+// both sides and all joints share one heading.
+//
+// Steps: each joint is started as a two-sensor trial (startSmoother:
+// preprocessing, its joint-centre fit, forward and backward filter); a
+// sensor's accelerometer bias is the mean of its joints' fits; the starting
+// orientations are composed down the tree from the root along the joints'
+// relative orientations; then one runSmootherWindowed over the chain.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/model/chain_trial.hpp"
+
+namespace jointkin {
+
+struct ChainJointEstimate {
+  std::string name;  ///< "parent-child"
+  ChainLink link;
+  JointCenterResult joint_center;  ///< the joint's own fit (the smoother's start)
+  LinkCalibration calibration;     ///< final: r (parent as 1, child as 2) and the sensors' biases
+  std::vector<Quat> q_rel;         ///< q_SparentSchild per sample
+  double filter_mean_nis = 0.0;    ///< of the joint's start-up filter
+};
+
+struct ChainResult {
+  std::vector<std::vector<Quat>> q_GS;  ///< per sensor, in the common frame G
+  std::vector<ChainJointEstimate> joints;
+  SmootherResult smoother;  ///< its summary (orientations moved to q_GS)
+  std::vector<double> gyr_noise;  ///< per sensor [rad/s]
+  std::vector<Vec3> gyr_bias;     ///< per sensor, from preprocessing [rad/s]
+  StageTimes times;
+};
+
+struct ChainOptions {
+  PipelineOptions pipeline;  ///< per-joint start and the smoother's options (r, biases estimated)
+  double static_s = 0.0;     ///< still start [s]; 0 = detect it per joint
+  /// What the chain smoother estimates with the orientations: "r" (every
+  /// joint's r; the accelerometer biases held at each joint's fit), "b",
+  /// "rb" or "none" (the fits' r and biases held). pipeline.smoother's own
+  /// calibrate/fix_r/fix_bias are not used. On simulated gait "none" left
+  /// the hip 0.8-6.5 deg off (the pelvis-thigh norm fit's r is 1-2 cm out),
+  /// "r" 0.1-0.4 deg; "rb" traded the biases against the knee's tilt.
+  std::string calibrate = "r";
+};
+
+/// Throws InputError for options a chain does not take (given r or
+/// biases: they are per joint) and EstimationError when a step fails.
+ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
+                          const ChainOptions& options = {});
+
+/// The report JSON of a chain run (docs/conventions.md "Chain report").
+Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                 const ChainResult& result);
+
+}  // namespace jointkin

@@ -1,0 +1,28 @@
+// jointkin: reading the chain CSV of docs/conventions.md: one row per
+// sample, a time column t and six columns per sensor,
+//   t, acc_<name>_x, acc_<name>_y, acc_<name>_z, gyr_<name>_x, gyr_<name>_y, gyr_<name>_z, ...
+// in any order (the sensors in the order of their first column); extra
+// columns are ignored, '#' lines and blank lines skipped. Every problem is
+// an InputError naming the file, the line and the column.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/model/chain_trial.hpp"
+
+namespace jointkin {
+
+/// The sensor names of a chain header (acc_<name>_x columns); empty when it
+/// has none (e.g. a two-sensor trial's acc1_x ...).
+std::vector<std::string> chainSensorNames(const std::vector<std::string>& header);
+
+/// Whether the file's header is a chain header (false when it cannot be read).
+bool isChainCsv(const std::string& path);
+
+/// Reads and validates a chain trial (timing as readTrialCsv, resampling
+/// included); throws InputError.
+ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options = {});
+
+}  // namespace jointkin
