@@ -276,7 +276,7 @@ Json LimbSimulation::metadata() const {
   using Value = Json;
   const SimulationOptions& o = options;
   Value m = Value::object();
-  m["source"] = "jointkin simulate --limb";
+  m["source"] = "jointkin simulate (lower limb)";
   m["version"] = JOINTKIN_VERSION;
   m["motion"] = o.motion;
   m["seed"] = static_cast<double>(o.seed);
