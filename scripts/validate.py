@@ -4,6 +4,7 @@
   scripts/validate.py [--shared ../shared/data/dfjimu] [--out docs/validation.md] [--quick]
   scripts/validate.py --only-anatomical    regenerates the "Anatomical knee angles" section of
                                            --out in place (the rest is left as it is)
+  scripts/validate.py --only-chain         the same for the "Lower limb" (four-sensor chain) section
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -656,6 +657,92 @@ def hinge_flexion_rmse(ref_path, est_path):
     return best, float(np.nanmax(th) - np.nanmin(th))
 
 
+LIMB_JOINTS = ["pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"]
+
+
+def limb_trial(tmp, motion, seed, grade, duration, vary=True):
+    """One lower-limb trial (simulate --limb): per joint the chain smoother's
+    RMS angle error and r error, the knee solved with its two sensors alone,
+    and the wall time; or the failure."""
+    pre = os.path.join(tmp, "limb_%s_%s_%d_%g" % (motion, grade, seed, duration))
+    run(["simulate", motion, "--limb", "--seed", str(seed), "--grade", grade, "--duration",
+         "%g" % duration, "-o", pre] + (["--vary"] if vary else []))
+    meta = json.load(open(pre + ".json"))
+    truth = np.genfromtxt(pre + "_truth.csv", delimiter=",", names=True, deletechars="")
+    t = truth["t"]
+    keep = t >= meta["static_s"]
+    def q_of(table, p):
+        return np.stack([table[p + c] for c in ("w", "x", "y", "z")], 1)
+    res = dict(rms={}, dr={})
+    try:
+        t0 = time.time()
+        run(["smooth", pre + ".csv", "-o", pre + "_c", "--report", pre + "_c.json"])
+        res["wall"] = time.time() - t0
+    except RuntimeError as e:
+        res["fail"] = str(e).splitlines()[-1][-160:]
+        return res
+    rep = json.load(open(pre + "_c.json"))
+    for j, jm in zip(rep["joints"], meta["joints"]):
+        n = j["name"]
+        _, q = quats(pre + "_c_%s.csv" % n, "q_")
+        res["rms"][n] = float(np.sqrt(np.mean(angle_deg(q, q_of(truth, n + "_q_"))[keep] ** 2)))
+        res["dr"][n] = 100 * max(np.linalg.norm(np.subtract(j["r_parent"], jm["r_parent"])),
+                                 np.linalg.norm(np.subtract(j["r_child"], jm["r_child"])))
+    # The knee with its two sensors alone: the thigh and shank columns as a trial.
+    d = np.genfromtxt(pre + ".csv", delimiter=",", names=True)
+    cols = ["t"] + ["%s_%s_%s" % (k, s, a) for s in ("thigh_l", "shank_l") for k in ("acc", "gyr")
+                    for a in "xyz"]
+    with open(pre + "_knee.csv", "w") as f:
+        f.write("t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n")
+        np.savetxt(f, np.stack([d[c] for c in cols], 1), delimiter=",", fmt="%.10g")
+    try:
+        run(["smooth", pre + "_knee.csv", "-o", pre + "_knee_s.csv"])
+        _, q = quats(pre + "_knee_s.csv", "q_")
+        res["knee_pair"] = float(np.sqrt(np.mean(angle_deg(q, q_of(truth, "thigh_l-shank_l_q_"))[keep] ** 2)))
+    except RuntimeError as e:
+        res["knee_pair_fail"] = str(e).splitlines()[-1][-160:]
+    return res
+
+
+def chain_tables(tmp, lines, seeds, duration):
+    lines += ["## Lower limb: four sensors as one chain (`smooth` on a chain trial, issue 15)", "",
+              "`jointkin simulate gait|jog --limb --vary`: pelvis (sacrum), thigh, shank and foot "
+              "sensors of a left leg (the thigh and shank move as in the two-segment simulation), "
+              "hip 3-DoF, knee, ankle (dorsiflexion and inversion), per-seed motion, mounting, "
+              "sensor positions and biases as in the randomised families. `smooth` with its chain "
+              "defaults (every joint started as a pair, r re-estimated by the chain smoother, each "
+              "joint's fitted accelerometer biases held). RMS angle error of each joint's relative "
+              "orientation against the truth from the first movement: median / 90th percentile / "
+              "max over the seeds; r error = the larger of the joint's two; \"knee vs pair\" = the "
+              "same knee solved with its two sensors alone (`smooth` on the thigh and shank columns): "
+              "median of (chain - pair) and the seeds where the chain's knee is worse by more than "
+              "0.01 deg.", ""]
+    lines += ["| motion | grade | seeds | s | hip ° | knee ° | ankle ° | knee alone ° | knee chain - alone ° (worse) | r cm p90 hip / knee / ankle | failed | wall s (median) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    setups = [("gait", "good", seeds, duration), ("gait", "consumer", seeds, duration),
+              ("jog", "good", seeds, duration), ("jog", "consumer", seeds, duration),
+              ("gait", "good", seeds[:5], 420.0)]
+    failures = []
+    for motion, grade, ss, dur in setups:
+        rows = [limb_trial(tmp, motion, s, grade, dur) for s in ss]
+        failures += ["%s %s seed %d (%g s): %s" % (motion, grade, s, dur, r["fail"])
+                     for s, r in zip(ss, rows) if "fail" in r]
+        ok = [r for r in rows if "fail" not in r]
+        cell = lambda n: " / ".join(dist([r["rms"][n] for r in ok]))
+        pair = [r for r in ok if "knee_pair" in r]
+        diff = [r["rms"][LIMB_JOINTS[1]] - r["knee_pair"] for r in pair]
+        worse = sum(1 for d in diff if d > 0.01)
+        dr = " / ".join("%.2f" % np.percentile([r["dr"][n] for r in ok], 90) for n in LIMB_JOINTS) if ok else "–"
+        lines.append("| %s | %s | %d | %g | %s | %s | %s | %s | %+.3f (%d) | %s | %d | %.2f |" % (
+            motion, grade, len(ss), dur, cell(LIMB_JOINTS[0]), cell(LIMB_JOINTS[1]), cell(LIMB_JOINTS[2]),
+            " / ".join(dist([r["knee_pair"] for r in pair])), float(np.median(diff)) if diff else 0.0,
+            worse, dr, len(rows) - len(ok), float(np.median([r["wall"] for r in ok])) if ok else 0.0))
+        print(lines[-1], flush=True)
+    lines.append("")
+    if failures:
+        lines += ["Failed runs (exit status not 0):", ""] + ["- " + f for f in failures] + [""]
+
+
 def replace_section(path, title_prefix, new_lines):
     """Replaces the section whose title starts with title_prefix (up to the
     next '## ' title) by new_lines; appends it when there is none."""
@@ -683,11 +770,23 @@ def main():
                     help="only the randomised families (a separate file, --out)")
     ap.add_argument("--only-anatomical", action="store_true",
                     help="only the anatomical section, replaced in place in --out")
+    ap.add_argument("--only-chain", action="store_true",
+                    help="only the lower-limb chain section, replaced in place in --out")
     ap.add_argument("--anatomical-duration", type=float, default=180.0,
                     help="simulated gait trials of the anatomical section [s]")
     a = ap.parse_args()
     if not os.path.exists(EXE):
         sys.exit("build first: scripts/build.sh")
+    if a.only_chain:
+        new = []
+        with tempfile.TemporaryDirectory() as tmp:
+            chain_tables(tmp, new, list(range(1, a.seeds + 1)), a.duration)
+        new.insert(2, "(This section: `scripts/validate.py --only-chain`, %s, %s.)" % (
+            time.strftime("%Y-%m-%d"), run(["--version"]).strip()))
+        new.insert(3, "")
+        replace_section(a.out, "## Lower limb", new)
+        print("updated", a.out)
+        return
     if a.only_anatomical:
         new = []
         with tempfile.TemporaryDirectory() as tmp:
@@ -718,6 +817,7 @@ def main():
                 bias_prior_table(a.shared, tmp, lines, list(range(1, 6)), 120.0)
                 anatomical_tables(a.shared, tmp, lines, list(range(1, a.seeds + 1)),
                                   a.anatomical_duration)
+                chain_tables(tmp, lines, list(range(1, a.seeds + 1)), a.duration)
     with open(a.out + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(a.out + ".tmp", a.out)

@@ -244,7 +244,15 @@ int runChain(const EstimateOpts& o) {
   }
   using Clock = std::chrono::steady_clock;
   const auto t_read = Clock::now();
-  const ChainTrial trial = readChainCsv(o.in.path, o.in.readOptions());
+  ChainTrial trial = readChainCsv(o.in.path, o.in.readOptions());
+  if (!o.chain.empty()) {
+    // --chain may name a part of the trial's sensors: the others are left out.
+    const std::vector<std::string> named = splitFields(o.chain, ',');
+    if (named.size() < trial.sensors() && named.size() >= 2) {
+      trial = selectSensors(trial, named, "--chain");
+      spdlog::info("{}: --chain uses {} of the trial's sensors", trial.source, trial.sensors());
+    }
+  }
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   std::string order;
   for (const auto& n : trial.names) order += (order.empty() ? "" : ",") + n;
@@ -264,18 +272,19 @@ int runChain(const EstimateOpts& o) {
   co.pipeline = pipelineOptions(o);
   if (!o.calibrate.empty()) co.calibrate = o.calibrate;
   co.static_s = o.in.static_seconds;
-  ChainResult res = estimateChain(trial, spec, co);
-  res.times.read = read_s;
+  const EulerSequence seq = EulerSequence::parse(o.euler);
+  const auto t_solve = Clock::now();
+  const ChainAngles res = smoothChain(trial, spec, co, seq);
+  const double solve_s = std::chrono::duration<double>(Clock::now() - t_solve).count();
 
   const auto t_write = Clock::now();
-  const EulerSequence seq = EulerSequence::parse(o.euler);
   std::vector<std::pair<std::string, std::string>> files;  // made first, then written
-  for (const auto& je : res.joints) {
+  for (const auto& j : res.joints) {
     AnglesTable table;
     table.t = trial.t;
-    table.q_S1S2 = je.q_rel;
+    table.q_S1S2 = j.q;
     table.euler = seq;
-    files.emplace_back(prefix + "_" + je.name + ".csv", formatAnglesCsv(table));
+    files.emplace_back(prefix + "_" + j.name + ".csv", formatAnglesCsv(table));
   }
   std::string orient = "t";
   for (const auto& n : trial.names) {
@@ -294,8 +303,11 @@ int runChain(const EstimateOpts& o) {
   }
   files.emplace_back(prefix + "_orientations.csv", std::move(orient));
   for (const auto& [path, text] : files) writeFileAtomically(path, text);
-  res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
-  Json report = chainReport(trial, spec, co, res);
+  const double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
+  Json report = res.report;
+  report["time_s"]["read"] = read_s;
+  report["time_s"]["write"] = write_s;
+  report["time_s"]["total"] = read_s + solve_s + write_s;
   Json written = Json::array();
   for (const auto& f : files) written.push_back(f.first);
   report["outputs"] = written;

@@ -286,4 +286,27 @@ void filterStream(TrialStreamReader& reader, StreamFilter& filter,
   hand_on();
 }
 
+ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                        const EulerSequence& euler) {
+  ChainResult res = estimateChain(trial, spec, options);
+  ChainAngles out;
+  out.t = trial.t;
+  out.sensors = trial.names;
+  out.euler = euler;
+  out.report = chainReport(trial, spec, options, res);
+  for (ChainJointEstimate& je : res.joints) {
+    ChainJointAngles j;
+    j.name = je.name;
+    j.parent = trial.names[je.link.parent];
+    j.child = trial.names[je.link.child];
+    j.calibration = je.calibration;
+    j.angles_deg.reserve(je.q_rel.size());
+    for (const Quat& q : je.q_rel) j.angles_deg.push_back(eulerDegrees(q, euler));
+    j.q = std::move(je.q_rel);
+    out.joints.push_back(std::move(j));
+  }
+  out.q_GS = std::move(res.q_GS);
+  return out;
+}
+
 }  // namespace jointkin

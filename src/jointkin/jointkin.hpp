@@ -18,6 +18,8 @@
 #include <vector>
 
 #include "jointkin/anatomy/knee.hpp"
+#include "jointkin/chain/chain_estimator.hpp"
+#include "jointkin/io/chain_csv.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/estimation/stream_filter.hpp"
@@ -121,6 +123,30 @@ JointAngles smooth(const ImuTrial& trial, const EstimateOptions& options = {});
 JointAngles filter(const ImuTrial& trial, const EstimateOptions& options = {});
 /// smooth() or filter() by options.pipeline.method.
 JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options);
+
+/// One joint of a chain's result.
+struct ChainJointAngles {
+  std::string name, parent, child;  ///< name = "parent-child" (sensor names)
+  std::vector<Quat> q;              ///< q_SparentSchild per sample (the parent as sensor 1)
+  std::vector<Vec3> angles_deg;     ///< intrinsic Euler angles of q [deg]
+  LinkCalibration calibration;      ///< r (parent as r1) and the accelerometer biases its link used
+};
+
+/// What smoothChain() returns.
+struct ChainAngles {
+  std::vector<double> t;                 ///< time [s], one per sample
+  std::vector<std::string> sensors;      ///< the trial's sensor names
+  std::vector<std::vector<Quat>> q_GS;   ///< per sensor, in one common frame G
+  EulerSequence euler;                   ///< the sequence of angles_deg
+  std::vector<ChainJointAngles> joints;  ///< in the spec's order (parents first)
+  Json report;                           ///< as `smooth CHAIN.csv --report`
+};
+
+/// A chain or tree of N sensors, one per segment, smoothed as one problem
+/// (chain/chain_estimator.hpp). The trial from readChainCsv(), the joints
+/// from parseChain(), readTreeFile() or orderTree().
+ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec,
+                        const ChainOptions& options = {}, const EulerSequence& euler = {});
 
 /// Runs a StreamFilter over rows read one by one: `emit` gets each batch of
 /// angle rows as soon as they are ready (at most two samples behind). A bad

@@ -8,6 +8,7 @@
 #include <spdlog/details/null_mutex.h>
 #include <spdlog/sinks/base_sink.h>
 
+#include <algorithm>
 #include <mutex>
 #include <sstream>
 
@@ -322,6 +323,62 @@ class PyStreamFilter {
   long rows_ = 0;
 };
 
+/// jointkin.smooth_chain: a chain CSV of N sensors, one smoother over all.
+py::dict smoothChainFile(const std::string& path, const py::object& chain, const py::object& tree,
+                         const std::string& calibrate, const std::string& euler,
+                         const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+  if (!chain.is_none() && !tree.is_none()) throw py::value_error("give chain or tree, not both");
+  ChainOptions co;
+  co.calibrate = calibrate;
+  const EulerSequence seq = EulerSequence::parse(euler);
+  ChainTrial trial = readChainCsv(path, readOptions(acc_unit, gyr_unit, resample,
+                                                     TrialReadOptions().time_tolerance));
+  ChainSpec spec;
+  if (!tree.is_none()) {
+    std::vector<ChainLink> links;
+    for (const auto& pc : tree.cast<std::vector<std::pair<std::string, std::string>>>()) {
+      auto index = [&](const std::string& n) {
+        const auto it = std::find(trial.names.begin(), trial.names.end(), n);
+        if (it == trial.names.end()) throw InputError("tree", 0, 0, "unknown sensor '" + n + "'");
+        return static_cast<std::size_t>(it - trial.names.begin());
+      };
+      links.push_back({index(pc.first), index(pc.second)});
+    }
+    spec = orderTree(std::move(links), trial.sensors(), trial.names, "tree");
+  } else {
+    std::vector<std::string> names = chain.is_none() ? trial.names
+                                                     : chain.cast<std::vector<std::string>>();
+    if (names.size() < trial.sensors() && names.size() >= 2) trial = selectSensors(trial, names, "chain");
+    std::string text;
+    for (const auto& n : names) text += (text.empty() ? "" : ",") + n;
+    spec = parseChain(text, trial.names, "chain");
+  }
+  ChainAngles a;
+  {
+    py::gil_scoped_release release;
+    a = smoothChain(trial, spec, co, seq);
+  }
+  py::dict d;
+  d["t"] = py::array_t<double>(static_cast<py::ssize_t>(a.t.size()), a.t.data());
+  py::dict q_GS;
+  for (std::size_t i = 0; i < a.sensors.size(); ++i) q_GS[py::str(a.sensors[i])] = matrix(a.q_GS[i]);
+  d["q_GS"] = q_GS;
+  py::dict joints;
+  for (const auto& j : a.joints) {
+    py::dict e;
+    e["parent"] = j.parent;
+    e["child"] = j.child;
+    e["q"] = matrix(j.q);
+    e["angles_deg"] = matrix(j.angles_deg);
+    e["r_parent"] = vector(j.calibration.r1);
+    e["r_child"] = vector(j.calibration.r2);
+    joints[py::str(j.name)] = e;
+  }
+  d["joints"] = joints;
+  d["report"] = pyJson(a.report);
+  return d;
+}
+
 py::dict readTrial(const std::string& path, const std::string& acc_unit,
                    const std::string& gyr_unit, bool resample, double time_tolerance) {
   ImuTrial tr;
@@ -482,6 +539,15 @@ PYBIND11_MODULE(jointkin, m) {
          estimate_doc)
             .c_str());
   }
+  m.def("smooth_chain", &smoothChainFile, py::arg("path"), py::arg("chain") = py::none(),
+        py::arg("tree") = py::none(), py::arg("calibrate") = "r", py::arg("euler") = "xyz",
+        py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
+        "(path, chain=None, tree=None, calibrate='r', euler='xyz', acc_unit='m/s2', "
+        "gyr_unit='rad/s', resample=False) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
+        "per sensor) smoothed as one chain: chain = the sensor names from the root down "
+        "(default the file's order; a part of the sensors may be named), or tree = [(parent, "
+        "child), ...]. Returns t, q_GS {name: (n, 4)}, joints {'parent-child': {parent, child, "
+        "q (n, 4), angles_deg (n, 3), r_parent, r_child}}, report.");
   m.def("read_trial", &readTrial, py::arg("path"), py::arg("acc_unit") = "m/s2",
         py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         py::arg("time_tolerance") = 0.25,

@@ -176,3 +176,24 @@ def test_a_knee_calibration_is_reused(trial):
     assert b["report"]["anatomical"]["tibia_frame"] == "given"
     with pytest.raises(jointkin.InputError, match="not a right one"):
         jointkin.smooth(*args, side="right", knee_calibration=a["report"]["anatomical"])
+
+
+def test_smooth_chain_matches_the_cli(tmp_path):
+    """A four-sensor chain trial: the module's joints are the CLI's files."""
+    pre = str(tmp_path / "leg")
+    cli("simulate", "gait", "--limb", "--duration", "40", "-o", pre)
+    r = jointkin.smooth_chain(pre + ".csv")
+    assert list(r["q_GS"]) == ["pelvis", "thigh_l", "shank_l", "foot_l"]
+    assert list(r["joints"]) == ["pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"]
+    cli("smooth", pre + ".csv", "-o", pre + "_cli")
+    for name, j in r["joints"].items():
+        d = np.genfromtxt(pre + "_cli_" + name + ".csv", delimiter=",", names=True)
+        q = np.stack([d["q_w"], d["q_x"], d["q_y"], d["q_z"]], 1)
+        assert j["q"].shape == (len(r["t"]), 4)
+        # the CLI writes 10 significant digits, w >= 0
+        qq = j["q"] * np.sign(j["q"][:, :1])
+        assert np.abs(qq - q).max() < 1e-8, name
+    with pytest.raises(jointkin.InputError):
+        jointkin.smooth_chain(pre + ".csv", chain=["pelvis", "thigh_l", "knee"])
+    part = jointkin.smooth_chain(pre + ".csv", chain=["thigh_l", "shank_l"], calibrate="none")
+    assert list(part["joints"]) == ["thigh_l-shank_l"]

@@ -87,12 +87,17 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     }
     // Starting orientations composed down the tree: the root's from its
     // first joint, each child's = its parent's x the joint's relative one.
-    if (res.q_GS[l.parent].empty()) res.q_GS[l.parent] = st.q_GS1;
-    std::vector<Quat>& qc = res.q_GS[l.child];
-    const std::vector<Quat>& qp = res.q_GS[l.parent];
-    qc.resize(qp.size());
-    for (std::size_t k = 0; k < qp.size(); ++k) {
-      qc[k] = (qp[k] * st.q_GS1[k].conjugate() * st.q_GS2[k]).normalized();
+    // (The root's first joint keeps its pair's orientations as they are.)
+    if (res.q_GS[l.parent].empty()) {
+      res.q_GS[l.parent] = st.q_GS1;
+      res.q_GS[l.child] = st.q_GS2;
+    } else {
+      std::vector<Quat>& qc = res.q_GS[l.child];
+      const std::vector<Quat>& qp = res.q_GS[l.parent];
+      qc.resize(qp.size());
+      for (std::size_t k = 0; k < qp.size(); ++k) {
+        qc[k] = (qp[k] * st.q_GS1[k].conjugate() * st.q_GS2[k]).normalized();
+      }
     }
   }
   chain.recalibrate(chain.calibration);

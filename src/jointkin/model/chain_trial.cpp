@@ -23,6 +23,22 @@ std::size_t sensorIndex(const std::string& name, const std::vector<std::string>&
 
 }  // namespace
 
+ChainTrial selectSensors(const ChainTrial& trial, const std::vector<std::string>& keep,
+                         const std::string& what) {
+  for (const auto& k : keep) sensorIndex(k, trial.names, what, 0);
+  ChainTrial out;
+  out.source = trial.source;
+  out.t = trial.t;
+  out.rate_hz = trial.rate_hz;
+  for (std::size_t i = 0; i < trial.sensors(); ++i) {
+    if (std::find(keep.begin(), keep.end(), trial.names[i]) == keep.end()) continue;
+    out.names.push_back(trial.names[i]);
+    out.acc.push_back(trial.acc[i]);
+    out.gyr.push_back(trial.gyr[i]);
+  }
+  return out;
+}
+
 ChainSpec orderTree(std::vector<ChainLink> links, std::size_t n,
                     const std::vector<std::string>& names, const std::string& what) {
   if (n < 2) throw InputError(what, 0, 0, "a chain needs at least two sensors");

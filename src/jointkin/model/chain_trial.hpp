@@ -38,6 +38,11 @@ struct ChainTrial {
   }
 };
 
+/// The trial with only the sensors `keep` (names, in the trial's order);
+/// throws InputError naming `what` for a name the trial does not have.
+ChainTrial selectSensors(const ChainTrial& trial, const std::vector<std::string>& keep,
+                         const std::string& what);
+
 /// One joint: the parent (proximal) and the child (distal) sensor.
 struct ChainLink {
   std::size_t parent = 0, child = 1;
@@ -55,8 +60,10 @@ struct ChainSpec {
 };
 
 /// A chain in the order given: "pelvis,thigh_r,shank_r,foot_r" joins each
-/// name to the next. Throws InputError (unknown or repeated name, fewer than
-/// two) naming `what` (the option or file the text came from).
+/// name to the next; every sensor of `names` must be in it (selectSensors
+/// first for a part of a trial). Throws InputError (unknown or repeated
+/// name, fewer than two, a sensor left out) naming `what` (the option or
+/// file the text came from).
 ChainSpec parseChain(const std::string& text, const std::vector<std::string>& names,
                      const std::string& what);
 

@@ -1,0 +1,226 @@
+// jointkin tests: chains of N sensors (issue 15): the chain CSV, chain and
+// tree specs, the lower-limb simulator, the chain smoother (two sensors as
+// its special case) and the CLI.
+#include <gtest/gtest.h>
+
+#include "jointkin/chain/chain_estimator.hpp"
+#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/io/chain_csv.hpp"
+#include "jointkin/io/trial_writer.hpp"
+#include "jointkin/model/joint_center_accel.hpp"
+#include "jointkin/simulate/motion.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+using test::TempDir;
+
+/// The angle between two orientations [deg] (from the vector part: acos
+/// near 1 would lose half the digits).
+double angleDeg(const Quat& a, const Quat& b) {
+  return 2.0 * std::asin(std::min(1.0, (a.conjugate() * b).vec().norm())) * kDegPerRad;
+}
+
+double rmsDeg(const std::vector<Quat>& est, const sim::LimbSimulation& s, std::size_t j,
+              std::size_t from) {
+  double sum = 0.0;
+  for (std::size_t k = from; k < est.size(); ++k) {
+    const double e = angleDeg(est[k], s.relative(j, k));
+    sum += e * e;
+  }
+  return std::sqrt(sum / static_cast<double>(est.size() - from));
+}
+
+ChainTrial twoSensorChain(const ImuTrial& t) {
+  ChainTrial c;
+  c.source = t.source;
+  c.names = {"thigh", "shank"};
+  c.t = t.t;
+  c.rate_hz = t.rate_hz;
+  c.acc = {t.acc1, t.acc2};
+  c.gyr = {t.gyr1, t.gyr2};
+  return c;
+}
+
+TEST(ChainSpec, ChainAndTreeAreCheckedAndOrderedParentsFirst) {
+  const std::vector<std::string> names = {"pelvis", "thigh_l", "thigh_r", "shank_l", "shank_r"};
+  const ChainSpec tree = orderTree({{1, 3}, {0, 2}, {2, 4}, {0, 1}}, 5, names, "tree");
+  ASSERT_EQ(tree.joints.size(), 4u);
+  EXPECT_EQ(tree.root, 0u);
+  // Every parent is the root or an earlier joint's child.
+  std::vector<std::size_t> known = {tree.root};
+  for (const auto& j : tree.joints) {
+    EXPECT_NE(std::find(known.begin(), known.end(), j.parent), known.end());
+    known.push_back(j.child);
+  }
+  EXPECT_THROW(parseChain("pelvis,thigh_l", names, "--chain"), InputError);  // leaves sensors out
+  EXPECT_THROW(parseChain("pelvis,knee", {"pelvis", "thigh"}, "--chain"), InputError);
+  EXPECT_THROW(parseChain("pelvis,pelvis", {"pelvis", "thigh"}, "--chain"), InputError);
+  EXPECT_THROW(orderTree({{0, 1}, {2, 1}}, 3, {"a", "b", "c"}, "t"), InputError);  // two parents
+  EXPECT_THROW(orderTree({{0, 1}, {1, 0}}, 2, {"a", "b"}, "t"), InputError);      // no root
+  EXPECT_THROW(orderTree({{0, 1}}, 3, {"a", "b", "c"}, "t"), InputError);         // c loose
+}
+
+TEST(ChainSpec, TreeFileErrorsNameTheLine) {
+  TempDir tmp;
+  const std::vector<std::string> names = {"pelvis", "thigh", "shank"};
+  test::writeText(tmp.file("ok.txt"), "# leg\npelvis thigh\n\nthigh\tshank\n");
+  EXPECT_EQ(readTreeFile(tmp.file("ok.txt"), names).joints.size(), 2u);
+  test::writeText(tmp.file("bad.txt"), "pelvis thigh\nthigh shank foot\n");
+  try {
+    readTreeFile(tmp.file("bad.txt"), names);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 2);
+  }
+  test::writeText(tmp.file("unknown.txt"), "pelvis thigh\nthigh ankle\n");
+  try {
+    readTreeFile(tmp.file("unknown.txt"), names);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 2);
+    EXPECT_NE(std::string(e.what()).find("ankle"), std::string::npos);
+  }
+}
+
+TEST(ChainCsv, RoundTripsAndNamesBadCells) {
+  TempDir tmp;
+  sim::SimulationOptions o = test::simOptions("gait", 10.0);
+  const sim::LimbSimulation s = sim::simulateLimb(o);
+  const std::string path = tmp.file("limb.csv");
+  test::writeText(path, formatChainCsv(s.trial));
+  ASSERT_TRUE(isChainCsv(path));
+  const ChainTrial back = readChainCsv(path);
+  ASSERT_EQ(back.names, s.trial.names);
+  ASSERT_EQ(back.size(), s.trial.size());
+  EXPECT_NEAR(back.rate_hz, 100.0, 1e-6);
+  for (std::size_t i = 0; i < back.sensors(); ++i) {
+    EXPECT_LT((back.acc[i] - s.trial.acc[i]).cwiseAbs().maxCoeff(), 1e-6);
+    EXPECT_LT((back.gyr[i] - s.trial.gyr[i]).cwiseAbs().maxCoeff(), 1e-8);
+  }
+  // A text cell: file, line and column.
+  std::string text = test::readText(path);
+  const std::size_t line3 = text.find('\n', text.find('\n') + 1) + 1;
+  const std::size_t comma = text.find(',', text.find(',', line3) + 1);
+  text.replace(comma + 1, text.find(',', comma + 1) - comma - 1, "oops");
+  test::writeText(tmp.file("bad.csv"), text);
+  try {
+    readChainCsv(tmp.file("bad.csv"));
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 3);
+    EXPECT_EQ(e.column(), 3);
+    EXPECT_NE(std::string(e.what()).find("acc_pelvis_y"), std::string::npos);
+  }
+  // A sensor with its gyro columns missing.
+  test::writeText(tmp.file("half.csv"),
+                  "t,acc_a_x,acc_a_y,acc_a_z,gyr_a_x,gyr_a_y,gyr_a_z,acc_b_x,acc_b_y,acc_b_z\n0,0,0,9.8,0,0,0,0,0,9.8\n");
+  EXPECT_THROW(readChainCsv(tmp.file("half.csv")), InputError);
+  // A two-sensor trial is not a chain trial.
+  test::writeText(tmp.file("pair.csv"), "t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n");
+  EXPECT_FALSE(isChainCsv(tmp.file("pair.csv")));
+}
+
+// The limb's sensors measure what the model says: at the true orientations,
+// r and biases every joint's link (paper eq. 4-5) holds to the noise, and
+// the thigh and shank move exactly as in the two-segment motion.
+TEST(LimbSimulator, LinksHoldAtTheTruthAndTheKneeIsTheTwoSegmentOne) {
+  sim::SimulationOptions o = test::simOptions("gait", 20.0, "ideal", 4);
+  const sim::LimbSimulation s = sim::simulateLimb(o);
+  const ChainTrial& tr = s.trial;
+  const double dt = tr.dt();
+  for (std::size_t j = 0; j < s.spec.joints.size(); ++j) {
+    const ChainLink& l = s.spec.joints[j];
+    double worst = 0.0;
+    for (std::size_t k = 2; k + 2 < tr.size(); ++k) {
+      const auto c = static_cast<Eigen::Index>(k);
+      auto ajc = [&](std::size_t i, const Vec3& r) {
+        const Vec3 w = tr.gyr[i].col(c);
+        const Vec3 dw = (tr.gyr[i].col(c + 1) - tr.gyr[i].col(c - 1)) / (2.0 * dt);
+        return Vec3(s.q_GS[i][k] * (Vec3(tr.acc[i].col(c)) - s.acc_bias[i] + leverMatrix(w, dw) * r));
+      };
+      worst = std::max(worst, (ajc(l.parent, s.r_parent[j]) - ajc(l.child, s.r_child[j])).norm());
+    }
+    // Central differences of the rate: O(dt^2) of the angular jerk.
+    EXPECT_LT(worst, 0.05) << "joint " << j;
+  }
+  sim::MotionParams mp;
+  mp.duration_s = 20.0;
+  mp.seed = 4;
+  const auto motion = sim::makeMotion("gait", mp);
+  for (double t : {3.0, 7.5, 12.25}) {
+    const sim::MotionState a = motion->at(t);
+    const sim::LimbState b = motion->limbAt(t);
+    EXPECT_LT((a.seg1.R - b.seg[1].R).norm(), 1e-12);
+    EXPECT_LT((a.seg2.R - b.seg[2].R).norm(), 1e-12);
+    EXPECT_LT((a.a_jc_G - b.a_origin_G[2]).norm(), 1e-12);
+  }
+  EXPECT_THROW(sim::simulateLimb(test::simOptions("robot", 10.0)), InputError);
+}
+
+// Two sensors are the chain's special case: the same code path gives the
+// same numbers as the two-sensor smoother.
+TEST(ChainSmoother, TwoSensorsAreThePairSmoother) {
+  const sim::Simulation s = sim::simulate(test::simOptions("gait", 40.0, "good", 2));
+  const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), {});
+  const ChainTrial chain = twoSensorChain(s.trial);
+  ChainOptions co;
+  co.calibrate = "none";  // the pair smoother's default
+  const ChainResult res = estimateChain(chain, parseChain("thigh,shank", chain.names, "test"), co);
+  ASSERT_EQ(res.joints.size(), 1u);
+  const std::vector<Quat> rel = pair.relative();
+  ASSERT_EQ(res.joints[0].q_rel.size(), rel.size());
+  double worst = 0.0;
+  for (std::size_t k = 0; k < rel.size(); ++k) {
+    worst = std::max(worst, (positiveW(rel[k]).coeffs() - positiveW(res.joints[0].q_rel[k]).coeffs())
+                                .cwiseAbs()
+                                .maxCoeff());
+  }
+  EXPECT_LT(worst, 1e-12);
+}
+
+// Four sensors on simulated gait (good grade, r and biases estimated), 90 s:
+// knee and ankle within the two-sensor smoother's target of 0.3 deg, the
+// hip (the pelvis barely tilts: its bias rests on the pelvis-thigh fit)
+// within 0.6 deg; r within 1 cm. (Measured over seeds: docs/validation.md.)
+TEST(ChainSmoother, LowerLimbGaitWithinTheTarget) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 90.0, "good", 2));
+  const ChainResult res = estimateChain(s.trial, s.spec);
+  ASSERT_EQ(res.joints.size(), 3u);
+  const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
+  for (std::size_t j = 0; j < 3; ++j) {
+    const double e = rmsDeg(res.joints[j].q_rel, s, j, from);
+    EXPECT_LT(e, j == 0 ? 0.6 : 0.3) << res.joints[j].name;
+    // r within 1 cm of the truth.
+    EXPECT_LT((res.joints[j].calibration.r1 - s.r_parent[j]).norm(), 0.01) << res.joints[j].name;
+    EXPECT_LT((res.joints[j].calibration.r2 - s.r_child[j]).norm(), 0.01) << res.joints[j].name;
+  }
+  EXPECT_TRUE(res.smoother.converged);
+}
+
+TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
+  TempDir tmp;
+  const std::string p = tmp.file("limb");
+  ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 40 -o '" + p + "'").exit_code, 0);
+  const auto r = test::runJointkin("-q smooth '" + p + ".csv' --report '" + p + "_rep.json'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* j : {"pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"}) {
+    EXPECT_TRUE(test::fs::exists(p + "_smooth_" + std::string(j) + ".csv")) << j;
+  }
+  EXPECT_TRUE(test::fs::exists(p + "_smooth_orientations.csv"));
+  const std::string rep = test::readText(p + "_rep.json");
+  EXPECT_NE(rep.find("\"joints\""), std::string::npos);
+  // Options of the two-sensor problem are refused before any work.
+  const auto bad = test::runJointkin("-q smooth '" + p + ".csv' --anatomical --side left -o '" +
+                                     tmp.file("x") + "'");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--anatomical"), std::string::npos);
+  EXPECT_FALSE(test::fs::exists(tmp.file("x_pelvis-thigh_l.csv")));
+  const auto unknown = test::runJointkin("-q smooth '" + p + ".csv' --chain pelvis,thigh_l,knee,foot_l");
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_NE(unknown.err.find("knee"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace jointkin
