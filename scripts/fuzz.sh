@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Fuzzes the readers with libFuzzer (clang, AddressSanitizer + UBSan): the
-# trial CSV, the per-sensor/vendor formats, the reference/angles CSV and JSON.
-#   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     (default 600, all four)
+# trial CSV, the per-sensor/vendor formats, the reference/angles CSV, JSON and
+# the chain CSV with its tree file.
+#   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     (default 600, all five)
 # Seed corpus: the repository's fixtures. Findings (crash-*, leak-*, timeout-*)
 # go to build-fuzz/findings/TARGET/; the exit status is non-zero if any.
 # JOINTKIN_FUZZ_SEED=N makes a run reproducible (libFuzzer -seed=N).
@@ -10,7 +11,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 secs="${1:-600}"
 shift || true
 targets=("$@")
-((${#targets[@]})) || targets=(fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json)
+((${#targets[@]})) || targets=(fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json fuzz_chain_csv)
 "$root/scripts/setup.sh" fuzz
 build="$root/build-fuzz"
 CXX=clang++ cmake -S "$root" -B "$build" -DJOINTKIN_FUZZ=ON -DJOINTKIN_BUILD_TESTS=OFF \
@@ -23,6 +24,7 @@ seeds() {  # the fixtures each target starts from
     fuzz_imu_formats) find "$root/tests/data/formats" -type f ! -name '*.md' ;;
     fuzz_reference) find "$root/sample_data" "$root/tests/data" -name '*_ref.csv' ;;
     fuzz_json) find "$root/sample_data" "$root/tests/data" -name '*.json' ;;
+    fuzz_chain_csv) find "$root/tests/data/chain" -type f ;;
   esac
 }
 status=0
@@ -33,7 +35,7 @@ for t in "${targets[@]}"; do
   seeds "$t" | while read -r f; do [ -f "$f" ] && head -c 65536 "$f" > "$corpus/seed_$(basename "$f")"; done
   echo "fuzz: $t for $secs s" >&2
   # Trials parse slowly under the sanitizers: shorter inputs, more of them.
-  max_len=65536; [ "$t" = fuzz_trial_csv ] && max_len=8192
+  max_len=65536; [ "$t" = fuzz_trial_csv ] || [ "$t" = fuzz_chain_csv ] && max_len=8192
   if ! ASAN_OPTIONS=detect_leaks=1 "$build/$t" "$corpus" -max_total_time="$secs" -max_len="$max_len" \
       -timeout=10 -rss_limit_mb=2048 -artifact_prefix="$findings/" -print_final_stats=1 \
       ${JOINTKIN_FUZZ_SEED:+-seed=$JOINTKIN_FUZZ_SEED} \

@@ -20,6 +20,7 @@
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
 #include "jointkin/model/trial_check.hpp"
+#include "jointkin/chain/chain_estimator.hpp"
 #include "jointkin/simulate/simulator.hpp"
 
 namespace {
@@ -185,6 +186,30 @@ void BM_GaitCycles(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
 }
 BENCHMARK(BM_GaitCycles)->Unit(benchmark::kMillisecond);
+
+/// The chain smoother end to end after reading, on a 7-minute 100 Hz lower
+/// limb (simulate gait --limb): the first `range(0)` sensors of pelvis,
+/// thigh_l, shank_l, foot_l as a chain (2, 3 or 4), the chain defaults.
+void BM_ChainSmoother(benchmark::State& state) {
+  static const sim::LimbSimulation limb = [] {
+    sim::SimulationOptions o;
+    o.motion = "gait";
+    o.duration_s = 420.0;
+    return sim::simulateLimb(o);
+  }();
+  const auto n = static_cast<std::size_t>(state.range(0));
+  const std::vector<std::string> keep(limb.trial.names.begin(), limb.trial.names.begin() + static_cast<long>(n));
+  const ChainTrial trial = selectSensors(limb.trial, keep, "bench");
+  std::string order;
+  for (const auto& k : keep) order += (order.empty() ? "" : ",") + k;
+  const ChainSpec spec = parseChain(order, trial.names, "bench");
+  for (auto _ : state) {
+    const ChainResult r = estimateChain(trial, spec);
+    benchmark::DoNotOptimize(r.q_GS.back().back());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(trial.size()));
+}
+BENCHMARK(BM_ChainSmoother)->Arg(2)->Arg(3)->Arg(4)->Unit(benchmark::kMillisecond)->Iterations(2);
 
 }  // namespace
 

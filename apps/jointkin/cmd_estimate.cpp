@@ -32,6 +32,7 @@ struct EstimateOpts {
   std::string side, calib_pose, format = "csv", knee_calibration;
   std::string chain, tree;  ///< smooth over N sensors: --chain a,b,c or --tree FILE
   std::string calibrate;    ///< --calibrate as given ("" = the default)
+  bool max_rate_given = false;  ///< --max-rate given (a chain's default is 50 Hz)
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -271,6 +272,7 @@ int runChain(const EstimateOpts& o) {
   ChainOptions co;
   co.pipeline = pipelineOptions(o);
   if (!o.calibrate.empty()) co.calibrate = o.calibrate;
+  if (o.max_rate_given) co.max_rate_hz = o.p.smoother.max_rate_hz;
   co.static_s = o.in.static_seconds;
   const EulerSequence seq = EulerSequence::parse(o.euler);
   const auto t_solve = Clock::now();
@@ -514,6 +516,16 @@ Runner addSmoothCommand(CLI::App& app) {
   cmd->add_option("--max-iterations", s.max_iterations, "Gauss-Newton/LM iterations at most")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option_function<double>(
+         "--max-rate",
+         [&s, o](double v) {
+           s.max_rate_hz = v;
+           o->max_rate_given = true;
+         },
+         "Trials sampled faster are smoothed at every m-th sample (the smallest m that brings "
+         "the rate to this or below), interpolated along the gyro [Hz]; 0 = never (default 200; "
+         "a chain's 50)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--calib-rate", s.calibration_rate_hz,
                   "Rate of the smoother that estimates r and the accelerometer biases [Hz]; 0 = "
                   "the trial's rate")

@@ -4,6 +4,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/log.hpp"
+#include "jointkin/parallel.hpp"
 
 namespace jointkin {
 
@@ -50,16 +51,27 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   res.q_GS.assign(N, {});
   res.joints.resize(J);
 
+  // Every joint started as a pair, the joints in parallel (one core each).
+  std::vector<PipelineResult> prs(J);
+  std::vector<SmootherStart> sts(J);
+  parallelFor(J, options.pipeline.smoother.threads > 0
+                     ? static_cast<unsigned>(options.pipeline.smoother.threads)
+                     : 0u,
+              [&](std::size_t j) {
+                const ChainLink& l = spec.joints[j];
+                logger().info("{}: joint {} ({}/{}): start", trial.source,
+                              ChainSpec::jointName(trial.names, l), j + 1, J);
+                const ImuTrial pair = trial.pair(l.parent, l.child);
+                const TrialCheck check = checkTrial(pair, options.static_s);
+                sts[j] = startSmoother(pair, check, opt, prs[j]);
+              });
   for (std::size_t j = 0; j < J; ++j) {
     const ChainLink& l = spec.joints[j];
     ChainJointEstimate& je = res.joints[j];
     je.name = ChainSpec::jointName(trial.names, l);
     je.link = l;
-    logger().info("{}: joint {} ({}/{}): start", trial.source, je.name, j + 1, J);
-    const ImuTrial pair = trial.pair(l.parent, l.child);
-    const TrialCheck check = checkTrial(pair, options.static_s);
-    PipelineResult pr;
-    SmootherStart st = startSmoother(pair, check, opt, pr);
+    const PipelineResult& pr = prs[j];
+    SmootherStart& st = sts[j];
     res.times.preprocess += pr.times.preprocess;
     res.times.joint_center += pr.times.joint_center;
     res.times.initialise += pr.times.initialise;
@@ -99,6 +111,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
         qc[k] = (qp[k] * st.q_GS1[k].conjugate() * st.q_GS2[k]).normalized();
       }
     }
+    st = SmootherStart{};  // its arrays are no longer needed
   }
   chain.recalibrate(chain.calibration);
 
@@ -111,6 +124,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   // The chain report has no calibration sigmas (yet): not worth the
   // covariance's 1-2 s on a 7-min trial.
   so.covariance = false;
+  if (options.max_rate_hz > 0.0) so.max_rate_hz = options.max_rate_hz;
   res.smoother = runSmootherWindowed(chain, res.gyr_noise, res.q_GS, so);
   res.times.solve = since(t);
   for (const auto& q : res.smoother.q_GS) {

@@ -47,6 +47,14 @@ struct ChainOptions {
   /// the hip 0.8-6.5 deg off (the pelvis-thigh norm fit's r is 1-2 cm out),
   /// "r" 0.1-0.4 deg; "rb" traded the biases against the knee's tilt.
   std::string calibrate = "r";
+  /// The chain is smoothed at every m-th sample (the smallest m that brings
+  /// the rate to this or below; SmootherOptions::max_rate_hz), interpolated
+  /// along the gyro [Hz]; 0 = pipeline.smoother.max_rate_hz. The per-sample
+  /// block grows with N (12 unknowns for four sensors, 6 for two) and the
+  /// banded factorisation with its cube: on 7-min simulated gait 50 Hz
+  /// changed the joints by at most 0.012 deg against 100 Hz (3 seeds) and
+  /// took 2.6 s instead of 4.5 s.
+  double max_rate_hz = 50.0;
 };
 
 /// Throws InputError for options a chain does not take (given r or

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "jointkin/error.hpp"
+#include "jointkin/io/chain_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/io/trial_stream.hpp"
@@ -79,6 +80,10 @@ std::string headerHint(const std::vector<std::string>& names) {
   for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   if (lower != all && lower.find("acc1_x") != std::string::npos) {
     return " (column names are case-sensitive: t, acc1_x, ... in lower case)";
+  }
+  if (const auto chain = chainSensorNames(names); chain.size() >= 2) {
+    return " (a chain trial of " + std::to_string(chain.size()) +
+           " sensors: smooth reads it as one chain, docs/chain.md; filter and batch do not yet)";
   }
   if (has("Acc_X") || has("PacketCounter") || has("SampleTimeFine") || has("Quat_")) {
     return " (a vendor export: give the sensors' files one per sensor (imu1,imu2), docs/formats.md)";
