@@ -166,7 +166,10 @@ TEST(ChainSmoother, TwoSensorsAreThePairSmoother) {
   const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), {});
   const ChainTrial chain = twoSensorChain(s.trial);
   ChainOptions co;
-  co.calibrate = "none";  // the pair smoother's default
+  // The pair smoother's defaults (a chain's own: r re-estimated, 50 Hz, 300-s windows).
+  co.calibrate = "none";
+  co.max_rate_hz = 0.0;
+  co.window_s = 0.0;
   const ChainResult res = estimateChain(chain, parseChain("thigh,shank", chain.names, "test"), co);
   ASSERT_EQ(res.joints.size(), 1u);
   const std::vector<Quat> rel = pair.relative();

@@ -33,6 +33,7 @@ struct EstimateOpts {
   std::string chain, tree;  ///< smooth over N sensors: --chain a,b,c or --tree FILE
   std::string calibrate;    ///< --calibrate as given ("" = the default)
   bool max_rate_given = false;  ///< --max-rate given (a chain's default is 50 Hz)
+  bool window_given = false;    ///< --window given (a chain's default is 300 s)
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -273,6 +274,7 @@ int runChain(const EstimateOpts& o) {
   co.pipeline = pipelineOptions(o);
   if (!o.calibrate.empty()) co.calibrate = o.calibrate;
   if (o.max_rate_given) co.max_rate_hz = o.p.smoother.max_rate_hz;
+  if (o.window_given) co.window_s = o.p.smoother.window_s;
   co.static_s = o.in.static_seconds;
   const EulerSequence seq = EulerSequence::parse(o.euler);
   const auto t_solve = Clock::now();
@@ -403,6 +405,20 @@ int runEstimate(const EstimateOpts& o) {
   return 0;
 }
 
+/// A non-negative option whose default differs for chain trials: sets
+/// `value` and records that it was given.
+void addGivenOption(CLI::App* cmd, const std::string& name, double& value, bool& given,
+                    const std::string& help) {
+  cmd->add_option_function<double>(
+         name,
+         [&value, &given](double v) {
+           value = v;
+           given = true;
+         },
+         help)
+      ->check(CLI::NonNegativeNumber);
+}
+
 CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std::string& help,
                              std::shared_ptr<EstimateOpts> o) {
   auto* cmd = app.add_subcommand(method, help);
@@ -506,26 +522,19 @@ Runner addSmoothCommand(CLI::App& app) {
                   "Gyro-bias random walk between segments [rad/s/sqrt(s)]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--window", s.window_s,
-                  "Trials longer than this (+ margins) are smoothed in windows [s]; 0 = never")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+  addGivenOption(cmd, "--window", s.window_s, o->window_given,
+                 "Trials longer than this (+ margins) are smoothed in windows [s]; 0 = never "
+                 "(default 600; a chain's 300)");
   cmd->add_option("--margin", s.margin_s, "Data on each side of a window [s]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   cmd->add_option("--max-iterations", s.max_iterations, "Gauss-Newton/LM iterations at most")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->add_option_function<double>(
-         "--max-rate",
-         [&s, o](double v) {
-           s.max_rate_hz = v;
-           o->max_rate_given = true;
-         },
-         "Trials sampled faster are smoothed at every m-th sample (the smallest m that brings "
-         "the rate to this or below), interpolated along the gyro [Hz]; 0 = never (default 200; "
-         "a chain's 50)")
-      ->check(CLI::NonNegativeNumber);
+  addGivenOption(cmd, "--max-rate", s.max_rate_hz, o->max_rate_given,
+                 "Trials sampled faster are smoothed at every m-th sample (the smallest m that "
+                 "brings the rate to this or below), interpolated along the gyro [Hz]; 0 = never "
+                 "(default 200; a chain's 50)");
   cmd->add_option("--calib-rate", s.calibration_rate_hz,
                   "Rate of the smoother that estimates r and the accelerometer biases [Hz]; 0 = "
                   "the trial's rate")

@@ -15,10 +15,11 @@ double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-/// Sensor 1 (parent) or 2 (child) of a pair's inputs as the chain's sensor steps.
-SensorSteps sensorSteps(const LinkInputs& in, bool parent) {
-  if (parent) return {in.y1, in.K1, in.phi1, in.dq1};
-  return {in.y2, in.K2, in.phi2, in.dq2};
+/// Sensor 1 (parent) or 2 (child) of a pair's inputs as the chain's sensor
+/// steps (moved out of `in`: only that sensor's are taken).
+SensorSteps sensorSteps(LinkInputs&& in, bool parent) {
+  if (parent) return {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1)};
+  return {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2)};
 }
 
 }  // namespace
@@ -45,12 +46,17 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   chain.calibration.r_parent.resize(J);
   chain.calibration.r_child.resize(J);
   chain.calibration.acc_bias.assign(N, Vec3::Zero());
-  std::vector<char> have(N, 0);
   res.gyr_noise.assign(N, 0.0);
   res.gyr_bias.assign(N, Vec3::Zero());
   res.q_GS.assign(N, {});
   res.joints.resize(J);
 
+  // Each sensor's steps come from the first joint it is in.
+  std::vector<std::size_t> owner(N, J);
+  for (std::size_t j = J; j-- > 0;) {
+    owner[spec.joints[j].parent] = j;
+    owner[spec.joints[j].child] = j;
+  }
   // Every joint started as a pair, the joints in parallel (one core each).
   std::vector<PipelineResult> prs(J);
   std::vector<SmootherStart> sts(J);
@@ -63,7 +69,29 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
                               ChainSpec::jointName(trial.names, l), j + 1, J);
                 const ImuTrial pair = trial.pair(l.parent, l.child);
                 const TrialCheck check = checkTrial(pair, options.static_s);
-                sts[j] = startSmoother(pair, check, opt, prs[j]);
+                SmootherStart st = startSmoother(pair, check, opt, prs[j]);
+                // Keep what the chain takes (memory: 1 h of four sensors): the
+                // steps of the sensors this joint is the first of; the a_jc
+                // are formed anew.
+                st.prep.gyr1.resize(3, 0);
+                st.prep.gyr2.resize(3, 0);
+                st.prep.dgyr1.resize(3, 0);
+                st.prep.dgyr2.resize(3, 0);
+                st.in.a1.resize(3, 0);
+                st.in.a2.resize(3, 0);
+                if (owner[l.parent] != j) {
+                  st.in.y1.resize(3, 0);
+                  st.in.K1 = {};
+                  st.in.phi1 = {};
+                  st.in.dq1 = {};
+                }
+                if (owner[l.child] != j) {
+                  st.in.y2.resize(3, 0);
+                  st.in.K2 = {};
+                  st.in.phi2 = {};
+                  st.in.dq2 = {};
+                }
+                sts[j] = std::move(st);
               });
   for (std::size_t j = 0; j < J; ++j) {
     const ChainLink& l = spec.joints[j];
@@ -91,9 +119,8 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     // A sensor's steps and noise from its first joint.
     for (const bool parent : {true, false}) {
       const std::size_t i = parent ? l.parent : l.child;
-      if (have[i]) continue;
-      have[i] = 1;
-      chain.sensors[i] = sensorSteps(st.in, parent);
+      if (owner[i] != j) continue;
+      chain.sensors[i] = sensorSteps(std::move(st.in), parent);
       res.gyr_noise[i] = parent ? st.prep.gyr_noise1 : st.prep.gyr_noise2;
       res.gyr_bias[i] = parent ? st.prep.gyr_bias1 : st.prep.gyr_bias2;
     }
@@ -125,6 +152,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   // covariance's 1-2 s on a 7-min trial.
   so.covariance = false;
   if (options.max_rate_hz > 0.0) so.max_rate_hz = options.max_rate_hz;
+  if (options.window_s > 0.0) so.window_s = options.window_s;
   res.smoother = runSmootherWindowed(chain, res.gyr_noise, res.q_GS, so);
   res.times.solve = since(t);
   for (const auto& q : res.smoother.q_GS) {
@@ -178,37 +206,8 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     e["gyr_noise_rad_s"] = r.gyr_noise[i];
   }
   v["calibration_source"] = r.smoother.calibrated ? "smoother" : "joint-centre fits";
-  const SmootherResult& s = r.smoother;
-  Value& sv = v["solver"];
-  sv["iterations"] = s.iterations;
-  sv["initial_cost"] = s.initial_cost;
-  sv["final_cost"] = s.final_cost;
-  sv["termination"] = s.termination;
-  sv["converged"] = s.converged;
-  sv["message"] = s.message;
-  sv["link_sigma_m_s2"] = s.link_sigma;
-  sv["loss"] = options.pipeline.smoother.loss;
-  sv["outliers"] = s.outliers;
-  sv["windows"] = s.windows;
-  sv["last_angle_change_deg"] = s.last_angle_change_deg;
-  if (s.calibrated) {
-    sv["calibration_rate_hz"] = s.calibration_rate_hz > 0.0 ? s.calibration_rate_hz : trial.rate_hz;
-    sv["calibration_iterations"] = s.calibration_iterations;
-  }
-  sv["time_setup_s"] = s.time_setup_s;
-  sv["time_ceres_s"] = s.time_solve_s;
-  sv["time_linear_solver_s"] = s.time_linear_solver_s;
-  sv["time_jacobian_s"] = s.time_jacobian_s;
-  sv["time_preprocessor_s"] = s.time_preprocessor_s;
-  Value& t = v["time_s"];
-  t["read"] = r.times.read;
-  t["preprocess"] = r.times.preprocess;
-  t["joint_center"] = r.times.joint_center;
-  t["initialise"] = r.times.initialise;
-  t["solve"] = r.times.solve;
-  t["write"] = r.times.write;
-  t["total"] = r.times.read + r.times.preprocess + r.times.joint_center + r.times.initialise +
-               r.times.solve + r.times.write;
+  v["solver"] = smootherJson(r.smoother, options.pipeline.smoother, trial.rate_hz);
+  v["time_s"] = stageTimesJson(r.times);
   return v;
 }
 

@@ -55,6 +55,11 @@ struct ChainOptions {
   /// changed the joints by at most 0.012 deg against 100 Hz (3 seeds) and
   /// took 2.6 s instead of 4.5 s.
   double max_rate_hz = 50.0;
+  /// Window length of long trials [s] (SmootherOptions::window_s; 0 =
+  /// pipeline.smoother's). Half the two-sensor one: a window's problem holds
+  /// four sensors (1 h of four sensors: 1.6 GB peak with 300 s, 2.1 GB with
+  /// 600 s, 40 s and 38 s).
+  double window_s = 300.0;
 };
 
 /// Throws InputError for options a chain does not take (given r or

@@ -225,6 +225,52 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   return res;
 }
 
+Json smootherJson(const SmootherResult& s, const SmootherOptions& opt, double trial_rate_hz) {
+  Json sv = Json::object();
+  sv["iterations"] = s.iterations;
+  sv["initial_cost"] = s.initial_cost;
+  sv["final_cost"] = s.final_cost;
+  sv["termination"] = s.termination;
+  sv["converged"] = s.converged;
+  sv["message"] = s.message;
+  if (s.link_sigma.size() == 1 && s.gyr_sigma.size() == 2) {
+    sv["link_sigma_m_s2"] = s.link_sigma[0];
+    sv["gyr_sigma1_rad_s"] = s.gyr_sigma[0];
+    sv["gyr_sigma2_rad_s"] = s.gyr_sigma[1];
+  } else {
+    sv["link_sigma_m_s2"] = s.link_sigma;  // per joint
+    sv["gyr_sigma_rad_s"] = s.gyr_sigma;   // per sensor
+  }
+  sv["loss"] = opt.loss;
+  sv["loss_scale_sigma"] = opt.loss_scale;
+  sv["outliers"] = s.outliers;
+  sv["windows"] = s.windows;
+  sv["solved_rate_hz"] = s.solved_rate_hz > 0.0 ? s.solved_rate_hz : trial_rate_hz;
+  if (s.calibrated) {
+    sv["calibration_rate_hz"] = s.calibration_rate_hz > 0.0 ? s.calibration_rate_hz : trial_rate_hz;
+    sv["calibration_iterations"] = s.calibration_iterations;
+  }
+  sv["last_angle_change_deg"] = s.last_angle_change_deg;
+  sv["time_setup_s"] = s.time_setup_s;
+  sv["time_ceres_s"] = s.time_solve_s;
+  sv["time_linear_solver_s"] = s.time_linear_solver_s;
+  sv["time_jacobian_s"] = s.time_jacobian_s;
+  sv["time_preprocessor_s"] = s.time_preprocessor_s;
+  return sv;
+}
+
+Json stageTimesJson(const StageTimes& t) {
+  Json v = Json::object();
+  v["read"] = t.read;
+  v["preprocess"] = t.preprocess;
+  v["joint_center"] = t.joint_center;
+  v["initialise"] = t.initialise;
+  v["solve"] = t.solve;
+  v["write"] = t.write;
+  v["total"] = t.read + t.preprocess + t.joint_center + t.initialise + t.solve + t.write;
+  return v;
+}
+
 Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
                            const PipelineOptions& opt, const PipelineResult& r) {
   using Value = Json;
@@ -297,42 +343,9 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   f["relocks"] = r.filter_relock_times.size();
   f["relock_times_s"] = r.filter_relock_times;
   if (r.smoother) {
-    const SmootherResult& s = *r.smoother;
-    Value& sv = v["solver"];
-    sv["iterations"] = s.iterations;
-    sv["initial_cost"] = s.initial_cost;
-    sv["final_cost"] = s.final_cost;
-    sv["termination"] = s.termination;
-    sv["converged"] = s.converged;
-    sv["message"] = s.message;
-    sv["link_sigma_m_s2"] = s.link_sigma.at(0);
-    sv["gyr_sigma1_rad_s"] = s.gyr_sigma.at(0);
-    sv["gyr_sigma2_rad_s"] = s.gyr_sigma.at(1);
-    sv["loss"] = opt.smoother.loss;
-    sv["loss_scale_sigma"] = opt.smoother.loss_scale;
-    sv["outliers"] = s.outliers;
-    sv["windows"] = s.windows;
-    sv["solved_rate_hz"] = s.solved_rate_hz > 0.0 ? s.solved_rate_hz : trial.rate_hz;
-    if (s.calibrated) {
-      sv["calibration_rate_hz"] = s.calibration_rate_hz > 0.0 ? s.calibration_rate_hz : trial.rate_hz;
-      sv["calibration_iterations"] = s.calibration_iterations;
-    }
-    sv["last_angle_change_deg"] = s.last_angle_change_deg;
-    sv["time_setup_s"] = s.time_setup_s;
-    sv["time_ceres_s"] = s.time_solve_s;
-    sv["time_linear_solver_s"] = s.time_linear_solver_s;
-    sv["time_jacobian_s"] = s.time_jacobian_s;
-    sv["time_preprocessor_s"] = s.time_preprocessor_s;
+    v["solver"] = smootherJson(*r.smoother, opt.smoother, trial.rate_hz);
   }
-  Value& t = v["time_s"];
-  t["read"] = r.times.read;
-  t["preprocess"] = r.times.preprocess;
-  t["joint_center"] = r.times.joint_center;
-  t["initialise"] = r.times.initialise;
-  t["solve"] = r.times.solve;
-  t["write"] = r.times.write;
-  t["total"] = r.times.read + r.times.preprocess + r.times.joint_center + r.times.initialise +
-               r.times.solve + r.times.write;
+  v["time_s"] = stageTimesJson(r.times);
   v["warnings"] = check.warnings;
   return v;
 }

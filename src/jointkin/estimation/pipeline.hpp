@@ -95,6 +95,13 @@ SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
 PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
                                    const PipelineOptions& options);
 
+/// The smoother's summary for reports ("solver"): iterations, costs,
+/// termination, sigmas (two sensors: link_sigma_m_s2, gyr_sigma1/2_rad_s;
+/// a chain: per joint and per sensor lists), loss, rates, times.
+Json smootherJson(const SmootherResult& s, const SmootherOptions& options, double trial_rate_hz);
+/// The stage times for reports ("time_s", with their total).
+Json stageTimesJson(const StageTimes& times);
+
 /// The report JSON of docs/conventions.md (without reference metrics).
 Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
                            const PipelineOptions& options, const PipelineResult& result);

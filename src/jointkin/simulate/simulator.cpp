@@ -60,9 +60,36 @@ Vec3 randomSigns(std::mt19937_64& rng, double magnitude) {
               B(rng) ? magnitude : -magnitude);
 }
 
-}  // namespace
+/// The sidecar's opening keys: what was simulated, how long, how fast.
+Json simulationJson(const SimulationOptions& o, std::size_t samples, const char* source) {
+  Json m = Json::object();
+  m["source"] = source;
+  m["version"] = JOINTKIN_VERSION;
+  m["motion"] = o.motion;
+  m["seed"] = static_cast<double>(o.seed);
+  m["rate_hz"] = o.rate_hz;
+  m["samples"] = samples;
+  m["duration_s"] = static_cast<double>(samples) / o.rate_hz;
+  m["static_s"] = o.static_s;
+  m["speed"] = o.speed;
+  m["vary"] = o.vary;
+  return m;
+}
 
-Simulation simulate(const SimulationOptions& o) {
+/// The grade's error levels (nominal; with vary the biases are drawn up to its maxima).
+Json sensorErrorsJson(const SimulationOptions& o) {
+  Json s = Json::object();
+  s["grade"] = o.grade_name;
+  s["gyr_noise_rad_s"] = o.grade.gyr_noise;
+  s["acc_noise_m_s2"] = o.grade.acc_noise;
+  s["gyr_bias_rad_s"] = o.grade.gyr_bias;
+  s["gyr_bias_rw_rad_s_sqrt_s"] = o.grade.gyr_bias_rw;
+  s["acc_bias_m_s2"] = o.grade.acc_bias;
+  return s;
+}
+
+/// The options checked and the motion they name.
+std::unique_ptr<Motion> checkedMotion(const SimulationOptions& o) {
   if (!(o.rate_hz > 0.0)) throw InputError::badSetting(Setting::Rate, "rate must be positive");
   if (!(o.duration_s > 0.0)) throw InputError::badSetting(Setting::Duration, "duration must be positive");
   if (o.static_s < 0.0 || o.static_s >= o.duration_s) {
@@ -75,7 +102,14 @@ Simulation simulate(const SimulationOptions& o) {
   mp.dof = o.dof;
   mp.seed = o.seed;
   mp.vary = o.vary;
-  const auto motion = makeMotion(o.motion, mp);
+  auto motion = makeMotion(o.motion, mp);
+  return motion;
+}
+
+}  // namespace
+
+Simulation simulate(const SimulationOptions& o) {
+  const auto motion = checkedMotion(o);
 
   std::mt19937_64 rng(o.seed);
   std::uniform_real_distribution<double> U(-1.0, 1.0);
@@ -178,19 +212,7 @@ Simulation simulate(const SimulationOptions& o) {
 }
 
 LimbSimulation simulateLimb(const SimulationOptions& o) {
-  if (!(o.rate_hz > 0.0)) throw InputError::badSetting(Setting::Rate, "rate must be positive");
-  if (!(o.duration_s > 0.0)) throw InputError::badSetting(Setting::Duration, "duration must be positive");
-  if (o.static_s < 0.0 || o.static_s >= o.duration_s) {
-    throw InputError::badSetting(Setting::StaticSeconds, "still start must be in [0, duration)");
-  }
-  MotionParams mp;
-  mp.duration_s = o.duration_s;
-  mp.static_s = o.static_s;
-  mp.speed = o.speed;
-  mp.dof = o.dof;
-  mp.seed = o.seed;
-  mp.vary = o.vary;
-  const auto motion = makeMotion(o.motion, mp);
+  const auto motion = checkedMotion(o);
   if (!motion->hasLimb()) {
     throw InputError::badSetting(Setting::Motion, "motion '" + o.motion +
                                                       "' has no four-segment limb (use gait or jog)");
@@ -275,23 +297,9 @@ LimbSimulation simulateLimb(const SimulationOptions& o) {
 Json LimbSimulation::metadata() const {
   using Value = Json;
   const SimulationOptions& o = options;
-  Value m = Value::object();
-  m["source"] = "jointkin simulate (lower limb)";
-  m["version"] = JOINTKIN_VERSION;
-  m["motion"] = o.motion;
-  m["seed"] = static_cast<double>(o.seed);
-  m["rate_hz"] = o.rate_hz;
-  m["samples"] = trial.size();
-  m["duration_s"] = static_cast<double>(trial.size()) / o.rate_hz;
-  m["static_s"] = o.static_s;
-  m["speed"] = o.speed;
-  m["vary"] = o.vary;
+  Value m = simulationJson(o, trial.size(), "jointkin simulate (lower limb)");
   m["sensors"] = trial.names;
-  Value& s = m["sensor_errors"];
-  s["grade"] = o.grade_name;
-  s["gyr_noise_rad_s"] = o.grade.gyr_noise;
-  s["acc_noise_m_s2"] = o.grade.acc_noise;
-  s["gyr_bias_rw_rad_s_sqrt_s"] = o.grade.gyr_bias_rw;
+  m["sensor_errors"] = sensorErrorsJson(o);
   m["gravity_m_s2"] = kGravity;
   Value& b = m["sensor_biases"];
   for (std::size_t i = 0; i < trial.sensors(); ++i) {
@@ -342,27 +350,11 @@ void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
 Json Simulation::metadata() const {
   using Value = Json;
   const SimulationOptions& o = options;
-  Value m = Value::object();
-  m["source"] = "jointkin simulate";
-  m["version"] = JOINTKIN_VERSION;
-  m["motion"] = o.motion;
-  m["seed"] = static_cast<double>(o.seed);
-  m["rate_hz"] = o.rate_hz;
-  m["samples"] = trial.size();
-  m["duration_s"] = static_cast<double>(trial.size()) / o.rate_hz;
-  m["static_s"] = o.static_s;
-  m["speed"] = o.speed;
-  m["vary"] = o.vary;
+  Value m = simulationJson(o, trial.size(), "jointkin simulate");
   m["joint_dof"] = o.dof > 0 ? o.dof : (o.motion == "robot" ? 2 : 3);
   m["r1"] = r1;
   m["r2"] = r2;
-  Value& s = m["sensor_errors"];
-  s["grade"] = o.grade_name;
-  s["gyr_noise_rad_s"] = o.grade.gyr_noise;
-  s["acc_noise_m_s2"] = o.grade.acc_noise;
-  s["gyr_bias_rad_s"] = o.grade.gyr_bias;
-  s["gyr_bias_rw_rad_s_sqrt_s"] = o.grade.gyr_bias_rw;
-  s["acc_bias_m_s2"] = o.grade.acc_bias;
+  m["sensor_errors"] = sensorErrorsJson(o);
   m["gyr_bias1_start"] = gyr_bias1_start;
   m["gyr_bias2_start"] = gyr_bias2_start;
   m["gyr_bias1_end"] = gyr_bias1_end;
