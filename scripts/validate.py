@@ -658,6 +658,9 @@ def hinge_flexion_rmse(ref_path, est_path):
 
 
 LIMB_JOINTS = ["pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"]
+CHAIN_RECORDED = ("Recorded: no multi-segment recording with an optical reference is available "
+                  "offline (the shared data holds the two-sensor dfjimu sets only), so the chain "
+                  "is validated on simulation only.")
 
 
 def limb_trial(tmp, motion, seed, grade, duration, vary=True):
@@ -679,7 +682,8 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True):
         run(["smooth", pre + ".csv", "-o", pre + "_c", "--report", pre + "_c.json"])
         res["wall"] = time.time() - t0
     except RuntimeError as e:
-        res["fail"] = str(e).splitlines()[-1][-160:]
+        msg = str(e).splitlines()[-1]
+        res["fail"] = msg[msg.find("error:") + 7:][:220] if "error:" in msg else msg[-220:]
         return res
     rep = json.load(open(pre + "_c.json"))
     for j, jm in zip(rep["joints"], meta["joints"]):
@@ -741,6 +745,7 @@ def chain_tables(tmp, lines, seeds, duration):
     lines.append("")
     if failures:
         lines += ["Failed runs (exit status not 0):", ""] + ["- " + f for f in failures] + [""]
+    lines += [CHAIN_RECORDED, ""]
 
 
 def replace_section(path, title_prefix, new_lines):
