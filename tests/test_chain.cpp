@@ -3,6 +3,7 @@
 // its special case) and the CLI.
 #include <gtest/gtest.h>
 
+#include "jointkin/batch/study.hpp"
 #include "jointkin/chain/chain_estimator.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/io/chain_csv.hpp"
@@ -223,6 +224,17 @@ TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
   const auto unknown = test::runJointkin("-q smooth '" + p + ".csv' --chain pelvis,thigh_l,knee,foot_l");
   EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_NE(unknown.err.find("knee"), std::string::npos);
+}
+
+// A chain trial in a study folder is a failed row that says why, not a silent skip.
+TEST(ChainCli, BatchNamesChainTrialsItDoesNotRun) {
+  TempDir tmp;
+  test::fs::create_directories(tmp.path() / "study" / "s1");
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 8.0));
+  test::writeText((tmp.path() / "study" / "s1" / "walk.csv").string(), formatChainCsv(s.trial));
+  const std::vector<StudyTrial> trials = findStudyTrials(tmp.path() / "study");
+  ASSERT_EQ(trials.size(), 1u);
+  EXPECT_NE(trials[0].problem.find("chain trial of 4 sensors"), std::string::npos) << trials[0].problem;
 }
 
 }  // namespace

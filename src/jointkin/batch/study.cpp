@@ -8,6 +8,7 @@
 #include <map>
 #include <atomic>
 
+#include "jointkin/io/chain_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/parallel.hpp"
 #include "jointkin/io/text_file.hpp"
@@ -38,6 +39,11 @@ std::string trialProblem(const fs::path& p) {
     return p.string() + ": " + e.what();
   }
   if (names.empty()) return p.string() + ": empty file: no header";
+  if (const auto chain = chainSensorNames(names);
+      chain.size() >= 2 && std::find(names.begin(), names.end(), "acc1_x") == names.end()) {
+    return p.string() + ": a chain trial of " + std::to_string(chain.size()) +
+           " sensors: batch does not run chains yet (smooth it on its own, docs/chain.md)";
+  }
   auto lower = [](std::string s) {
     for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
     return s;
