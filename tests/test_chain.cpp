@@ -226,6 +226,23 @@ TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
   EXPECT_NE(unknown.err.find("knee"), std::string::npos);
 }
 
+// A joint that cannot be started (a sensor that never moves) is exit 1
+// naming the joint, without a two-sensor option to try, and nothing written.
+TEST(ChainCli, AJointWithoutExcitationNamesTheJoint) {
+  TempDir tmp;
+  sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 30.0));
+  for (auto* m : {&s.trial.acc[3], &s.trial.gyr[3]}) {
+    for (Eigen::Index k = 1; k < m->cols(); ++k) m->col(k) = m->col(0);
+  }
+  test::writeText(tmp.file("frozen.csv"), formatChainCsv(s.trial));
+  const auto r = test::runJointkin("-q smooth '" + tmp.file("frozen.csv") + "' -o '" + tmp.file("out") + "'");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("joint shank_l-foot_l"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("--r1"), std::string::npos) << r.err;
+  EXPECT_FALSE(test::fs::exists(tmp.file("out_pelvis-thigh_l.csv")));
+  EXPECT_FALSE(test::fs::exists(tmp.file("out_orientations.csv")));
+}
+
 // A chain trial in a study folder is a failed row that says why, not a silent skip.
 TEST(ChainCli, BatchNamesChainTrialsItDoesNotRun) {
   TempDir tmp;

@@ -69,7 +69,17 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
                               ChainSpec::jointName(trial.names, l), j + 1, J);
                 const ImuTrial pair = trial.pair(l.parent, l.child);
                 const TrialCheck check = checkTrial(pair, options.static_s);
-                SmootherStart st = startSmoother(pair, check, opt, prs[j]);
+                SmootherStart st;
+                try {
+                  st = startSmoother(pair, check, opt, prs[j]);
+                } catch (const EstimationError& e) {
+                  // Which joint: the two-sensor message names neither sensor. The
+                  // two-sensor settings it may suggest (given r) are not a chain's.
+                  std::string m = e.what();
+                  const std::string given = ", or give the vectors (r1,r2)";
+                  if (const auto at = m.find(given); at != std::string::npos) m.erase(at, given.size());
+                  throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + m);
+                }
                 // Keep what the chain takes (memory: 1 h of four sensors): the
                 // steps of the sensors this joint is the first of; the a_jc
                 // are formed anew.
