@@ -243,6 +243,16 @@ TEST(ChainCli, AJointWithoutExcitationNamesTheJoint) {
   EXPECT_FALSE(test::fs::exists(tmp.file("out_orientations.csv")));
 }
 
+// The check for a chain header must not read a piped trial's header away
+// (the chain work broke `smooth /dev/stdin` until this was seen).
+TEST(ChainCli, APipedTwoSensorTrialStillSmooths) {
+  TempDir tmp;
+  const auto r = test::runJointkin("-q smooth /dev/stdin -o '" + tmp.file("out.csv") + "'",
+                                   test::sourcePath("sample_data/sim_gait.csv"));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(test::fs::exists(tmp.file("out.csv")));
+}
+
 // A chain trial in a study folder is a failed row that says why, not a silent skip.
 TEST(ChainCli, BatchNamesChainTrialsItDoesNotRun) {
   TempDir tmp;

@@ -39,8 +39,7 @@ std::string trialProblem(const fs::path& p) {
     return p.string() + ": " + e.what();
   }
   if (names.empty()) return p.string() + ": empty file: no header";
-  if (const auto chain = chainSensorNames(names);
-      chain.size() >= 2 && std::find(names.begin(), names.end(), "acc1_x") == names.end()) {
+  if (const auto chain = chainSensorNames(names); chain.size() >= 2 && isChainHeader(names)) {
     return p.string() + ": a chain trial of " + std::to_string(chain.size()) +
            " sensors: batch does not run chains yet (smooth it on its own, docs/chain.md)";
   }

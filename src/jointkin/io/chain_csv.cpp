@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 
 #include "jointkin/error.hpp"
@@ -35,13 +36,21 @@ std::vector<std::string> chainSensorNames(const std::vector<std::string>& header
   return names;
 }
 
+bool isChainHeader(const std::vector<std::string>& header) {
+  return !chainSensorNames(header).empty() &&
+         std::find(header.begin(), header.end(), "acc1_x") == header.end();
+}
+
 bool isChainCsv(const std::string& path) {
+  // Regular files only: a pipe or FIFO is read once, and peeking at its
+  // header would take it from the reader.
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return false;
   std::ifstream in(path, std::ios::binary);
   if (!in) return false;
   long line = 0;
   try {
-    const std::vector<std::string> h = readHeaderFields(in, line, path);
-    return !chainSensorNames(h).empty() && std::find(h.begin(), h.end(), "acc1_x") == h.end();
+    return isChainHeader(readHeaderFields(in, line, path));
   } catch (const InputError&) {
     return false;
   }

@@ -18,7 +18,11 @@ namespace jointkin {
 /// has none (e.g. a two-sensor trial's acc1_x ...).
 std::vector<std::string> chainSensorNames(const std::vector<std::string>& header);
 
-/// Whether the file's header is a chain header (false when it cannot be read).
+/// Whether a header is a chain trial's: acc_NAME_x columns and no acc1_x.
+bool isChainHeader(const std::vector<std::string>& header);
+
+/// Whether the file's header is a chain header (false when it cannot be
+/// read, and for a pipe or FIFO, which is not peeked at).
 bool isChainCsv(const std::string& path);
 
 /// Reads and validates a chain trial (timing as readTrialCsv, resampling
