@@ -247,20 +247,15 @@ int runChain(const EstimateOpts& o) {
   using Clock = std::chrono::steady_clock;
   const auto t_read = Clock::now();
   ChainTrial trial = readChainCsv(o.in.path, o.in.readOptions());
-  if (!o.chain.empty()) {
-    // --chain may name a part of the trial's sensors: the others are left out.
-    const std::vector<std::string> named = splitFields(o.chain, ',');
-    if (named.size() < trial.sensors() && named.size() >= 2) {
-      trial = selectSensors(trial, named, "--chain");
-      spdlog::info("{}: --chain uses {} of the trial's sensors", trial.source, trial.sensors());
-    }
-  }
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
-  std::string order;
-  for (const auto& n : trial.names) order += (order.empty() ? "" : ",") + n;
-  const ChainSpec spec = !o.tree.empty()   ? readTreeFile(o.tree, trial.names)
-                         : !o.chain.empty() ? parseChain(o.chain, trial.names, "--chain")
-                                            : parseChain(order, trial.names, "the trial's sensor order");
+  const std::size_t in_file = trial.sensors();
+  const ChainSpec spec =
+      !o.tree.empty()   ? readTreeFile(o.tree, trial.names)
+      : o.chain.empty() ? chainOf(trial, {}, "the trial's sensor order")
+                        : chainOf(trial, splitFields(o.chain, ','), "--chain");
+  if (trial.sensors() < in_file) {
+    spdlog::info("{}: --chain uses {} of the trial's {} sensors", trial.source, trial.sensors(), in_file);
+  }
   const std::string prefix = chainPrefix(o);
   std::vector<std::pair<std::string, std::string>> outs = {{"--report", o.report},
                                                            {"-o", prefix + "_orientations.csv"}};

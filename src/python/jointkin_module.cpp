@@ -8,7 +8,6 @@
 #include <spdlog/details/null_mutex.h>
 #include <spdlog/sinks/base_sink.h>
 
-#include <algorithm>
 #include <mutex>
 #include <sstream>
 
@@ -333,26 +332,12 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
   const EulerSequence seq = EulerSequence::parse(euler);
   ChainTrial trial = readChainCsv(path, readOptions(acc_unit, gyr_unit, resample,
                                                      TrialReadOptions().time_tolerance));
-  ChainSpec spec;
-  if (!tree.is_none()) {
-    std::vector<ChainLink> links;
-    for (const auto& pc : tree.cast<std::vector<std::pair<std::string, std::string>>>()) {
-      auto index = [&](const std::string& n) {
-        const auto it = std::find(trial.names.begin(), trial.names.end(), n);
-        if (it == trial.names.end()) throw InputError("tree", 0, 0, "unknown sensor '" + n + "'");
-        return static_cast<std::size_t>(it - trial.names.begin());
-      };
-      links.push_back({index(pc.first), index(pc.second)});
-    }
-    spec = orderTree(std::move(links), trial.sensors(), trial.names, "tree");
-  } else {
-    std::vector<std::string> names = chain.is_none() ? trial.names
-                                                     : chain.cast<std::vector<std::string>>();
-    if (names.size() < trial.sensors() && names.size() >= 2) trial = selectSensors(trial, names, "chain");
-    std::string text;
-    for (const auto& n : names) text += (text.empty() ? "" : ",") + n;
-    spec = parseChain(text, trial.names, "chain");
-  }
+  const ChainSpec spec =
+      !tree.is_none()
+          ? treeOf(tree.cast<std::vector<std::pair<std::string, std::string>>>(), trial.names, "tree")
+          : chainOf(trial, chain.is_none() ? std::vector<std::string>{}
+                                           : chain.cast<std::vector<std::string>>(),
+                    "chain");
   ChainAngles a;
   {
     py::gil_scoped_release release;

@@ -97,7 +97,26 @@ ChainSpec orderTree(std::vector<ChainLink> links, std::size_t n,
 
 ChainSpec parseChain(const std::string& text, const std::vector<std::string>& names,
                      const std::string& what) {
-  const std::vector<std::string> parts = splitFields(text, ',');
+  return chainFromNames(splitFields(text, ','), names, what);
+}
+
+ChainSpec chainOf(ChainTrial& trial, std::vector<std::string> order, const std::string& what) {
+  if (order.empty()) order = trial.names;
+  if (order.size() >= 2 && order.size() < trial.sensors()) trial = selectSensors(trial, order, what);
+  return chainFromNames(order, trial.names, what);
+}
+
+ChainSpec treeOf(const std::vector<std::pair<std::string, std::string>>& links,
+                 const std::vector<std::string>& names, const std::string& what) {
+  std::vector<ChainLink> idx;
+  for (const auto& [parent, child] : links) {
+    idx.push_back({sensorIndex(parent, names, what, 0), sensorIndex(child, names, what, 0)});
+  }
+  return orderTree(std::move(idx), names.size(), names, what);
+}
+
+ChainSpec chainFromNames(const std::vector<std::string>& parts, const std::vector<std::string>& names,
+                         const std::string& what) {
   std::vector<std::size_t> idx;
   for (const auto& p : parts) {
     const std::size_t i = sensorIndex(p, names, what, 0);

@@ -67,6 +67,19 @@ struct ChainSpec {
 ChainSpec parseChain(const std::string& text, const std::vector<std::string>& names,
                      const std::string& what);
 
+/// The same from the names one by one.
+ChainSpec chainFromNames(const std::vector<std::string>& order, const std::vector<std::string>& names,
+                         const std::string& what);
+
+/// The chain of `order` (sensor names from the root down; empty = the
+/// trial's own order). Naming fewer sensors than the trial has (at least
+/// two) leaves the others out of `trial`.
+ChainSpec chainOf(ChainTrial& trial, std::vector<std::string> order, const std::string& what);
+
+/// A tree from (parent, child) sensor names, checked as orderTree checks it.
+ChainSpec treeOf(const std::vector<std::pair<std::string, std::string>>& links,
+                 const std::vector<std::string>& names, const std::string& what);
+
 /// A tree from "parent child" lines ('#' comments, blank lines skipped):
 /// one root, every other sensor the child of exactly one joint, no cycles,
 /// every sensor of the trial in it. Throws InputError naming path and line.
