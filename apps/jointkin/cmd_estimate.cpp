@@ -541,9 +541,7 @@ Runner addSmoothCommand(CLI::App& app) {
   cmd->add_option_function<std::string>(
          "--calibrate",
          [&s, o](const std::string& v) {
-           s.calibrate = v != "none";
-           s.fix_r = v == "b";
-           s.fix_bias = v == "r";
+           setCalibrationMode(s, v);
            o->calibrate = v;
          },
          "Estimate with the orientations (one Ceres block, 3-D link, 1-sigma in the report): "

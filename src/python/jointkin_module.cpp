@@ -117,15 +117,8 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else if (k == "bias_segment_s") p.smoother.bias_segment_s = v.cast<double>();
     else if (k == "max_iterations") p.smoother.max_iterations = v.cast<int>();
     else if (k == "threads") p.smoother.threads = v.cast<int>();
-    else if (k == "calibrate") {
-      const std::string c = v.cast<std::string>();
-      if (c != "none" && c != "r" && c != "b" && c != "rb") {
-        throw py::value_error("calibrate: 'none', 'r', 'b' or 'rb'");
-      }
-      p.smoother.calibrate = c != "none";
-      p.smoother.fix_r = c == "b";
-      p.smoother.fix_bias = c == "r";
-    } else if (k == "filter_link_sigma") p.filter.link_sigma = v.cast<double>();
+    else if (k == "calibrate") setCalibrationMode(p.smoother, v.cast<std::string>());
+    else if (k == "filter_link_sigma") p.filter.link_sigma = v.cast<double>();
     else if (k == "calib_s") p.stream.calib_s = v.cast<double>();
     else if (k == "estimate_bias") p.filter.estimate_bias = v.cast<bool>();
     else if (k == "bias_rw") p.filter.bias_random_walk = v.cast<double>();
@@ -329,6 +322,7 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
   if (!chain.is_none() && !tree.is_none()) throw py::value_error("give chain or tree, not both");
   ChainOptions co;
   co.calibrate = calibrate;
+  setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
   const EulerSequence seq = EulerSequence::parse(euler);
   ChainTrial trial = readChainCsv(path, readOptions(acc_unit, gyr_unit, resample,
                                                      TrialReadOptions().time_tolerance));

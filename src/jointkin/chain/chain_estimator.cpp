@@ -32,11 +32,9 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
                                  "a chain estimates r and the accelerometer biases per joint; "
                                  "given values are for two sensors");
   }
-  if (options.calibrate != "none" && options.calibrate != "r" && options.calibrate != "b" &&
-      options.calibrate != "rb") {
-    throw InputError("calibrate", 0, 0, "unknown chain calibration '" + options.calibrate +
-                                            "' (use r, b, rb or none)");
-  }
+  // The chain smoother's options, checked before any work.
+  SmootherOptions so = opt.smoother;
+  setCalibrationMode(so, options.calibrate);
   const std::size_t N = trial.sensors(), J = spec.joints.size();
   ChainResult res;
   ChainInputs chain;
@@ -153,11 +151,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   chain.recalibrate(chain.calibration);
 
   auto t = Clock::now();
-  SmootherOptions so = opt.smoother;
   so.log_label += " [chain]";
-  so.calibrate = options.calibrate != "none";
-  so.fix_r = options.calibrate == "b";
-  so.fix_bias = options.calibrate == "r";
   // The chain report has no calibration sigmas (yet): not worth the
   // covariance's 1-2 s on a 7-min trial.
   so.covariance = false;

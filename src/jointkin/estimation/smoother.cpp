@@ -131,6 +131,16 @@ double seconds(std::chrono::steady_clock::time_point since) {
 
 }  // namespace
 
+void setCalibrationMode(SmootherOptions& o, const std::string& mode) {
+  if (mode != "none" && mode != "r" && mode != "b" && mode != "rb") {
+    throw InputError("calibrate", 0, 0,
+                     "unknown calibration '" + mode + "' (use none, r, b or rb)");
+  }
+  o.calibrate = mode != "none";
+  o.fix_r = mode == "b";
+  o.fix_bias = mode == "r";
+}
+
 double robustLinkSigma(const ChainInputs& in, std::size_t j,
                        const std::vector<std::vector<Quat>>& q) {
   const ChainJoint& jt = in.joints[j];

@@ -121,6 +121,11 @@ struct SmootherOptions {
   std::string log_label;  ///< prefix of the progress log lines
 };
 
+/// What the smoother estimates with the orientations: "none" (the inputs'
+/// calibration held), "r", "b" (accelerometer biases) or "rb", into
+/// calibrate, fix_r and fix_bias. Throws InputError for another value.
+void setCalibrationMode(SmootherOptions& options, const std::string& mode);
+
 struct SmootherResult {
   std::vector<std::vector<Quat>> q_GS;  ///< per sensor, per sample
   int iterations = 0;
