@@ -285,22 +285,8 @@ int runChain(const EstimateOpts& o) {
     table.euler = seq;
     files.emplace_back(prefix + "_" + j.name + ".csv", formatAnglesCsv(table));
   }
-  std::string orient = "t";
-  for (const auto& n : trial.names) {
-    for (const char* c : {"_q_w", "_q_x", "_q_y", "_q_z"}) orient += "," + n + c;
-  }
-  orient += '\n';
-  for (std::size_t k = 0; k < trial.size(); ++k) {
-    appendNumber(orient, trial.t[k], 12);
-    for (const auto& q : res.q_GS) {
-      for (double c : quatToWxyz(positiveW(q[k]))) {
-        orient += ',';
-        appendNumber(orient, c, 10);
-      }
-    }
-    orient += '\n';
-  }
-  files.emplace_back(prefix + "_orientations.csv", std::move(orient));
+  files.emplace_back(prefix + "_orientations.csv",
+                     formatQuaternionTable(trial.t, trial.names, res.q_GS, 10));
   for (const auto& [path, text] : files) writeFileAtomically(path, text);
   const double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
   Json report = res.report;

@@ -5,8 +5,8 @@
 // both sides and all joints share one heading.
 //
 // Steps: each joint is started as a two-sensor trial (startSmoother:
-// preprocessing, its joint-centre fit, forward and backward filter); a
-// sensor's accelerometer bias is the mean of its joints' fits; the starting
+// preprocessing, its joint-centre fit, forward and backward filter); each
+// link keeps its own fit's accelerometer biases; the starting
 // orientations are composed down the tree from the root along the joints'
 // relative orientations; then one runSmootherWindowed over the chain.
 #pragma once

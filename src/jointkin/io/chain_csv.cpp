@@ -11,16 +11,13 @@
 
 namespace jointkin {
 
-namespace {
-
-const char* const kChannels[6] = {"acc_%_x", "acc_%_y", "acc_%_z", "gyr_%_x", "gyr_%_y", "gyr_%_z"};
-
-std::string channelName(int c, const std::string& sensor) {
-  std::string s = kChannels[c];
-  return s.replace(s.find('%'), 1, sensor);
+std::vector<std::string> chainColumns(const std::string& sensor) {
+  std::vector<std::string> c;
+  for (const char* kind : {"acc_", "gyr_"}) {
+    for (const char* axis : {"_x", "_y", "_z"}) c.push_back(kind + sensor + axis);
+  }
+  return c;
 }
-
-}  // namespace
 
 std::vector<std::string> chainSensorNames(const std::vector<std::string>& header) {
   std::vector<std::string> names;
@@ -88,9 +85,9 @@ ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options
   std::vector<std::size_t> cols;
   std::vector<std::string> col_names;
   for (const auto& n : tr.names) {
-    for (int c = 0; c < 6; ++c) {
-      col_names.push_back(channelName(c, n));
-      cols.push_back(column(col_names.back()));
+    for (const std::string& c : chainColumns(n)) {
+      col_names.push_back(c);
+      cols.push_back(column(c));
     }
   }
   const double acc_scale = unitScale(options.acc_unit), gyr_scale = unitScale(options.gyr_unit);

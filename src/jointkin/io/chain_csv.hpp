@@ -14,6 +14,10 @@
 
 namespace jointkin {
 
+/// A sensor's six columns: acc_NAME_x, acc_NAME_y, acc_NAME_z, gyr_NAME_x,
+/// gyr_NAME_y, gyr_NAME_z (the reader's and the writer's one rule).
+std::vector<std::string> chainColumns(const std::string& sensor);
+
 /// The sensor names of a chain header (acc_<name>_x columns); empty when it
 /// has none (e.g. a two-sensor trial's acc1_x ...).
 std::vector<std::string> chainSensorNames(const std::vector<std::string>& header);

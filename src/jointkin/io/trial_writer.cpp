@@ -2,6 +2,7 @@
 
 #include <vector>
 
+#include "jointkin/io/chain_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 
@@ -42,13 +43,32 @@ std::string formatImuCsv(const ImuTrial& tr, int sensor, double time_offset_s) {
                     {sensor == 1 ? &tr.acc1 : &tr.acc2, sensor == 1 ? &tr.gyr1 : &tr.gyr2});
 }
 
+std::string formatQuaternionTable(const std::vector<double>& t, const std::vector<std::string>& names,
+                                  const std::vector<std::vector<Quat>>& q, int digits) {
+  std::string out = "t";
+  for (const auto& n : names) {
+    for (const char* c : {"_q_w", "_q_x", "_q_y", "_q_z"}) out += "," + n + c;
+  }
+  out += '\n';
+  out.reserve(out.size() + t.size() * (14 + 4 * (digits + 4) * names.size()));
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    appendNumber(out, t[k], 12);
+    for (const auto& col : q) {
+      for (double c : quatToWxyz(positiveW(col[k]))) {
+        out += ',';
+        appendNumber(out, c, digits);
+      }
+    }
+    out += '\n';
+  }
+  return out;
+}
+
 std::string formatChainCsv(const ChainTrial& tr) {
   std::string header = "t";
   std::vector<const Eigen::Matrix3Xd*> blocks;
   for (std::size_t i = 0; i < tr.sensors(); ++i) {
-    for (const char* kind : {"acc_", "gyr_"}) {
-      for (const char* axis : {"_x", "_y", "_z"}) header += "," + (kind + tr.names[i]) + axis;
-    }
+    for (const std::string& c : chainColumns(tr.names[i])) header += "," + c;
     blocks.push_back(&tr.acc[i]);
     blocks.push_back(&tr.gyr[i]);
   }

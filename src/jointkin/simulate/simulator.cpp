@@ -324,24 +324,13 @@ Json LimbSimulation::metadata() const {
 }
 
 void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
-  const std::size_t n = sim.trial.size();
-  std::string truth = "t";
-  for (const auto& l : sim.spec.joints) {
-    const std::string name = ChainSpec::jointName(sim.trial.names, l);
-    for (const char* c : {"_q_w", "_q_x", "_q_y", "_q_z"}) truth += "," + name + c;
+  std::vector<std::string> joints;
+  std::vector<std::vector<Quat>> q(sim.spec.joints.size(), std::vector<Quat>(sim.trial.size()));
+  for (std::size_t j = 0; j < sim.spec.joints.size(); ++j) {
+    joints.push_back(ChainSpec::jointName(sim.trial.names, sim.spec.joints[j]));
+    for (std::size_t k = 0; k < sim.trial.size(); ++k) q[j][k] = sim.relative(j, k);
   }
-  truth += '\n';
-  truth.reserve(n * (14 + 60 * sim.spec.joints.size()));
-  for (std::size_t k = 0; k < n; ++k) {
-    appendNumber(truth, sim.trial.t[k], 12);
-    for (std::size_t j = 0; j < sim.spec.joints.size(); ++j) {
-      for (double c : quatToWxyz(positiveW(sim.relative(j, k)))) {
-        truth += ',';
-        appendNumber(truth, c, 12);
-      }
-    }
-    truth += '\n';
-  }
+  const std::string truth = formatQuaternionTable(sim.trial.t, joints, q, 12);
   writeFileAtomically(prefix + ".csv", formatChainCsv(sim.trial));
   writeFileAtomically(prefix + "_truth.csv", truth);
   writeFileAtomically(prefix + ".json", json::dump(sim.metadata(), 1) + "\n");
