@@ -130,20 +130,13 @@ ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options
     tr.gyr.push_back(std::move(g));
   }
   data.clear();
-  // Timing as for two sensors (one checker): each pair of sensors through
-  // validateTiming; all get the same grid when it resamples.
-  for (std::size_t i = 0; i < N; i += 2) {
-    const std::size_t j = std::min(i + 1, N - 1);
-    ImuTrial p = tr.pair(i, j);
-    p.source = path;
-    validateTiming(p, lines, options, nullptr, static_cast<long>(t_col) + 1);
-    tr.rate_hz = p.rate_hz;
-    tr.acc[i] = std::move(p.acc1);
-    tr.gyr[i] = std::move(p.gyr1);
-    tr.acc[j] = std::move(p.acc2);
-    tr.gyr[j] = std::move(p.gyr2);
-    if (i + 2 >= N) tr.t = std::move(p.t);
+  // Timing as for two sensors (one checker, every sensor resampled with t).
+  std::vector<Eigen::Matrix3Xd*> channels;
+  for (std::size_t i = 0; i < N; ++i) {
+    channels.push_back(&tr.acc[i]);
+    channels.push_back(&tr.gyr[i]);
   }
+  tr.rate_hz = validateTiming(tr.t, channels, path, lines, options, nullptr, static_cast<long>(t_col) + 1);
   return tr;
 }
 

@@ -288,47 +288,53 @@ ImuTrial readTrialCsv(const std::string& path, const TrialReadOptions& options,
 
 namespace {
 
-/// Linear interpolation of all channels onto a uniform grid with step dt.
-void resampleUniform(ImuTrial& trial, double dt) {
-  const std::size_t n_old = trial.size();
-  const double t0 = trial.t.front();
-  const auto n_new = static_cast<std::size_t>(std::floor((trial.t.back() - t0) / dt + 1e-9)) + 1;
-  ImuTrial out;
-  out.source = trial.source;
-  out.resize(n_new);
+/// Linear interpolation of the time stamps and all channels onto a uniform
+/// grid with step dt.
+void resampleUniform(std::vector<double>& t, const std::vector<Eigen::Matrix3Xd*>& channels,
+                     double dt) {
+  const std::size_t n_old = t.size();
+  const double t0 = t.front();
+  const auto n_new = static_cast<std::size_t>(std::floor((t.back() - t0) / dt + 1e-9)) + 1;
+  std::vector<double> t_new(n_new);
+  std::vector<Eigen::Matrix3Xd> out(channels.size(), Eigen::Matrix3Xd(3, static_cast<Eigen::Index>(n_new)));
   std::size_t j = 0;
   for (std::size_t i = 0; i < n_new; ++i) {
     const double ti = t0 + static_cast<double>(i) * dt;
-    while (j + 2 < n_old && trial.t[j + 1] <= ti) ++j;
-    const double w = std::clamp((ti - trial.t[j]) / (trial.t[j + 1] - trial.t[j]), 0.0, 1.0);
+    while (j + 2 < n_old && t[j + 1] <= ti) ++j;
+    const double w = std::clamp((ti - t[j]) / (t[j + 1] - t[j]), 0.0, 1.0);
     const auto a = static_cast<Eigen::Index>(j), b = a + 1, c = static_cast<Eigen::Index>(i);
-    out.t[i] = ti;
-    out.acc1.col(c) = (1 - w) * trial.acc1.col(a) + w * trial.acc1.col(b);
-    out.gyr1.col(c) = (1 - w) * trial.gyr1.col(a) + w * trial.gyr1.col(b);
-    out.acc2.col(c) = (1 - w) * trial.acc2.col(a) + w * trial.acc2.col(b);
-    out.gyr2.col(c) = (1 - w) * trial.gyr2.col(a) + w * trial.gyr2.col(b);
+    t_new[i] = ti;
+    for (std::size_t m = 0; m < channels.size(); ++m) {
+      out[m].col(c) = (1 - w) * channels[m]->col(a) + w * channels[m]->col(b);
+    }
   }
-  out.rate_hz = 1.0 / dt;
-  trial = std::move(out);
+  t = std::move(t_new);
+  for (std::size_t m = 0; m < channels.size(); ++m) *channels[m] = std::move(out[m]);
 }
 
 }  // namespace
 
 void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
                     const TrialReadOptions& options, TrialReadInfo* info, long time_column) {
-  const std::string& path = trial.source;
-  const std::size_t n = trial.size();
+  trial.rate_hz = validateTiming(trial.t, {&trial.acc1, &trial.gyr1, &trial.acc2, &trial.gyr2},
+                                 trial.source, lines, options, info, time_column);
+}
+
+double validateTiming(std::vector<double>& t, const std::vector<Eigen::Matrix3Xd*>& channels,
+                      const std::string& path, const std::vector<long>& lines,
+                      const TrialReadOptions& options, TrialReadInfo* info, long time_column) {
+  const std::size_t n = t.size();
   auto lineOf = [&](std::size_t i) { return i < lines.size() ? lines[i] : 0L; };
   for (std::size_t i = 1; i < n; ++i) {
-    if (!(trial.t[i] > trial.t[i - 1])) {
+    if (!(t[i] > t[i - 1])) {
       throw InputError(path, lineOf(i), time_column,
-                       "time is not strictly increasing: t = " + shortNumber(trial.t[i]) +
-                           " s after t = " + shortNumber(trial.t[i - 1]) + " s (line " +
+                       "time is not strictly increasing: t = " + shortNumber(t[i]) +
+                           " s after t = " + shortNumber(t[i - 1]) + " s (line " +
                            std::to_string(lineOf(i - 1)) + ")");
     }
   }
   std::vector<double> dts(n - 1);
-  for (std::size_t i = 1; i < n; ++i) dts[i - 1] = trial.t[i] - trial.t[i - 1];
+  for (std::size_t i = 1; i < n; ++i) dts[i - 1] = t[i] - t[i - 1];
   std::vector<double> sorted = dts;
   std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
   // Nominal step: the mean of the steps near the median (robust to gaps, and
@@ -343,10 +349,10 @@ void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
     }
   }
   const double dt = count > 0 ? sum / static_cast<double>(count) : median;
-  trial.rate_hz = 1.0 / dt;
+  const double rate_hz = 1.0 / dt;
   if (dt > 1.0) {
     throw InputError(path, lineOf(1), time_column,
-                     "the time steps give " + shortNumber(trial.rate_hz) +
+                     "the time steps give " + shortNumber(rate_hz) +
                          " Hz, implausible for an IMU: the time column must be in seconds "
                          "(milliseconds or microseconds?)");
   }
@@ -361,21 +367,21 @@ void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
     if (options.resample && step > std::max(1.0, 100.0 * dt)) {
       throw InputError(path, lineOf(i), time_column,
                        "gap in time of " + shortNumber(step) + " s after t = " +
-                           shortNumber(trial.t[i - 1]) + " s (line " +
+                           shortNumber(t[i - 1]) + " s (line " +
                            std::to_string(lineOf(i - 1)) +
                            "): too long to interpolate (at most 1 s or 100 samples); split the "
                            "trial there");
     }
     if (options.resample) continue;
-    const std::string where = " between t = " + shortNumber(trial.t[i - 1]) + " s (line " +
+    const std::string where = " between t = " + shortNumber(t[i - 1]) + " s (line " +
                               std::to_string(lineOf(i - 1)) +
-                              ") and t = " + shortNumber(trial.t[i]) + " s";
+                              ") and t = " + shortNumber(t[i]) + " s";
     if (step > dt) {
       const long missing = std::lround(step / dt) - 1;
       throw InputError(path, lineOf(i), time_column,
                        "gap in time of " + shortNumber(step) + " s (about " +
                            std::to_string(std::max(1L, missing)) + " samples missing at " +
-                           shortNumber(trial.rate_hz) + " Hz)" + where +
+                           shortNumber(rate_hz) + " Hz)" + where +
                            "; interpolate onto a regular grid (resample)",
                        Setting::Resample);
     }
@@ -387,7 +393,8 @@ void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
                      Setting::Resample);
   }
   if (info) info->resampled_gaps = bad;
-  if (options.resample && bad > 0) resampleUniform(trial, dt);
+  if (options.resample && bad > 0) resampleUniform(t, channels, dt);
+  return rate_hz;
 }
 
 }  // namespace jointkin

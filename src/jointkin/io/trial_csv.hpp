@@ -61,4 +61,10 @@ double parseTrialCell(const char* begin, const char* end, int k, const std::stri
 void validateTiming(ImuTrial& trial, const std::vector<long>& lines,
                     const TrialReadOptions& options, TrialReadInfo* info, long time_column = 1);
 
+/// The same for time stamps `t` (of file `path`) and any number of 3 x n
+/// channels resampled with them; returns the rate [Hz].
+double validateTiming(std::vector<double>& t, const std::vector<Eigen::Matrix3Xd*>& channels,
+                      const std::string& path, const std::vector<long>& lines,
+                      const TrialReadOptions& options, TrialReadInfo* info, long time_column = 1);
+
 }  // namespace jointkin
