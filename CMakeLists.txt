@@ -63,7 +63,8 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set_source_files_properties(src/jointkin/io/trial_csv.cpp PROPERTIES COMPILE_OPTIONS -Wno-stringop-truncation)
 endif()
 # The filter pass: sqrt and friends need not set errno (no branch per call).
-set_source_files_properties(src/jointkin/estimation/filter.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+set_source_files_properties(src/jointkin/estimation/filter.cpp src/jointkin/estimation/chain_filter.cpp
+                            PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 
 file(GLOB JOINTKIN_APP_SOURCES CONFIGURE_DEPENDS apps/jointkin/*.cpp)
 add_executable(jointkin ${JOINTKIN_APP_SOURCES})

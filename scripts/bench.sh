@@ -94,17 +94,19 @@ done
 echo
 echo "## Chains: N sensors, 100 Hz gait (best of 2 at 7 min, one run at 1 hour; wall s / peak RSS MB)"
 echo
-echo "\`jointkin simulate gait --limb\` (pelvis, thigh_l, shank_l, foot_l), \`smooth\` with the chain"
-echo "defaults on the first N sensors (\`--chain\`)."
+echo "\`jointkin simulate gait --limb\` (pelvis, thigh_l, shank_l, foot_l), \`smooth\` and \`filter\`"
+echo "with their chain defaults on the first N sensors (\`--chain\`)."
 echo
-echo "| sensors (joints) | 7 min (42,000 samples) | 1 hour (360,000 samples) |"
-echo "|---|---|---|"
+echo "| sensors (joints) | \`smooth\` 7 min (42,000 samples) | \`smooth\` 1 hour (360,000 samples) | \`filter\` 7 min | \`filter\` 1 hour |"
+echo "|---|---|---|---|---|"
 "$jk" -q simulate gait --limb --duration 420 --seed 1 -o "$tmp/l7"
 "$jk" -q simulate gait --limb --duration 3600 --seed 5 -o "$tmp/l60"
 for chain in pelvis,thigh_l pelvis,thigh_l,shank_l pelvis,thigh_l,shank_l,foot_l; do
   n=$(( $(tr -cd , <<<"$chain" | wc -c) + 1 ))
   a=$(best_of 2 "$jk" -q smooth "$tmp/l7.csv" --chain "$chain" -o "$tmp/lo")
   b=$(best_of 1 "$jk" -q smooth "$tmp/l60.csv" --chain "$chain" -o "$tmp/lo")
-  echo "| $n ($((n - 1))) | ${a% *} s / $(( ${a#* } / 1024 )) MB | ${b% *} s / $(( ${b#* } / 1024 )) MB |"
+  c=$(best_of 2 "$jk" -q filter "$tmp/l7.csv" --chain "$chain" -o "$tmp/lo")
+  d=$(best_of 1 "$jk" -q filter "$tmp/l60.csv" --chain "$chain" -o "$tmp/lo")
+  echo "| $n ($((n - 1))) | ${a% *} s / $(( ${a#* } / 1024 )) MB | ${b% *} s / $(( ${b#* } / 1024 )) MB | ${c% *} s / $(( ${c#* } / 1024 )) MB | ${d% *} s / $(( ${d#* } / 1024 )) MB |"
 done
 

@@ -663,13 +663,14 @@ CHAIN_RECORDED = ("Recorded: no multi-segment recording with an optical referenc
                   "is validated on simulation only.")
 
 
-def limb_trial(tmp, motion, seed, grade, duration, vary=True):
+def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth"):
     """One lower-limb trial (simulate --limb): per joint the chain smoother's
-    RMS angle error and r error, the knee solved with its two sensors alone,
-    and the wall time; or the failure."""
+    (or filter's) RMS angle error and r error, the knee solved with its two
+    sensors alone by the same method, and the wall time; or the failure."""
     pre = os.path.join(tmp, "limb_%s_%s_%d_%g" % (motion, grade, seed, duration))
-    run(["simulate", motion, "--limb", "--seed", str(seed), "--grade", grade, "--duration",
-         "%g" % duration, "-o", pre] + (["--vary"] if vary else []))
+    if not os.path.exists(pre + "_truth.csv"):
+        run(["simulate", motion, "--limb", "--seed", str(seed), "--grade", grade, "--duration",
+             "%g" % duration, "-o", pre] + (["--vary"] if vary else []))
     meta = json.load(open(pre + ".json"))
     truth = np.genfromtxt(pre + "_truth.csv", delimiter=",", names=True, deletechars="")
     t = truth["t"]
@@ -679,7 +680,7 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True):
     res = dict(rms={}, dr={})
     try:
         t0 = time.time()
-        run(["smooth", pre + ".csv", "-o", pre + "_c", "--report", pre + "_c.json"])
+        run([method, pre + ".csv", "-o", pre + "_c", "--report", pre + "_c.json"])
         res["wall"] = time.time() - t0
     except RuntimeError as e:
         msg = str(e).splitlines()[-1]
@@ -693,14 +694,15 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True):
         res["dr"][n] = 100 * max(np.linalg.norm(np.subtract(j["r_parent"], jm["r_parent"])),
                                  np.linalg.norm(np.subtract(j["r_child"], jm["r_child"])))
     # The knee with its two sensors alone: the thigh and shank columns as a trial.
-    d = np.genfromtxt(pre + ".csv", delimiter=",", names=True)
-    cols = ["t"] + ["%s_%s_%s" % (k, s, a) for s in ("thigh_l", "shank_l") for k in ("acc", "gyr")
-                    for a in "xyz"]
-    with open(pre + "_knee.csv", "w") as f:
-        f.write("t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n")
-        np.savetxt(f, np.stack([d[c] for c in cols], 1), delimiter=",", fmt="%.10g")
+    if not os.path.exists(pre + "_knee.csv"):
+        d = np.genfromtxt(pre + ".csv", delimiter=",", names=True)
+        cols = ["t"] + ["%s_%s_%s" % (k, s, a) for s in ("thigh_l", "shank_l")
+                        for k in ("acc", "gyr") for a in "xyz"]
+        with open(pre + "_knee.csv", "w") as f:
+            f.write("t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n")
+            np.savetxt(f, np.stack([d[c] for c in cols], 1), delimiter=",", fmt="%.10g")
     try:
-        run(["smooth", pre + "_knee.csv", "-o", pre + "_knee_s.csv"])
+        run([method, pre + "_knee.csv", "-o", pre + "_knee_s.csv"])
         _, q = quats(pre + "_knee_s.csv", "q_")
         res["knee_pair"] = float(np.sqrt(np.mean(angle_deg(q, q_of(truth, "thigh_l-shank_l_q_"))[keep] ** 2)))
     except RuntimeError as e:
@@ -709,40 +711,44 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True):
 
 
 def chain_tables(tmp, lines, seeds, duration):
-    lines += ["## Lower limb: four sensors as one chain (`smooth` on a chain trial, issue 15)", "",
+    lines += ["## Lower limb: four sensors as one chain (`smooth` and `filter` on a chain trial, issue 15)", "",
               "`jointkin simulate gait|jog --limb --vary`: pelvis (sacrum), thigh, shank and foot "
               "sensors of a left leg (the thigh and shank move as in the two-segment simulation), "
               "hip 3-DoF, knee, ankle (dorsiflexion and inversion), per-seed motion, mounting, "
-              "sensor positions and biases as in the randomised families. `smooth` with its chain "
-              "defaults (every joint started as a pair, r re-estimated by the chain smoother, each "
-              "joint's fitted accelerometer biases held). RMS angle error of each joint's relative "
-              "orientation against the truth from the first movement: median / 90th percentile / "
-              "max over the seeds; r error = the larger of the joint's two; \"knee vs pair\" = the "
-              "same knee solved with its two sensors alone (`smooth` on the thigh and shank columns): "
-              "median of (chain - pair) and the seeds where the chain's knee is worse by more than "
-              "0.01 deg.", ""]
-    lines += ["| motion | grade | seeds | s | hip ° | knee ° | ankle ° | knee alone ° | knee chain - alone ° (worse) | r cm p90 hip / knee / ankle | failed | wall s (median) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "sensor positions and biases as in the randomised families. Every joint is started as "
+              "a pair and keeps its fit's accelerometer biases. `smooth` with its chain defaults (r "
+              "re-estimated by the chain smoother); `filter` offline with its defaults (one filter "
+              "over the four sensors, r refitted with the filter's orientations until no r moves by "
+              "0.2 mm, at most 8 times). RMS angle error of each joint's relative orientation "
+              "against the truth from the first movement: median / 90th percentile / max over the "
+              "seeds; r error = the larger of the joint's two; \"knee alone\" = the same knee "
+              "solved with its two sensors alone by the same method (`smooth`/`filter` on the "
+              "thigh and shank columns): median of (chain - alone) and the seeds where the chain's "
+              "knee is worse by more than 0.01 deg.", ""]
     setups = [("gait", "good", seeds, duration), ("gait", "consumer", seeds, duration),
               ("jog", "good", seeds, duration), ("jog", "consumer", seeds, duration),
               ("gait", "good", seeds[:5], 420.0)]
     failures = []
-    for motion, grade, ss, dur in setups:
-        rows = [limb_trial(tmp, motion, s, grade, dur) for s in ss]
-        failures += ["%s %s seed %d (%g s): %s" % (motion, grade, s, dur, r["fail"])
-                     for s, r in zip(ss, rows) if "fail" in r]
-        ok = [r for r in rows if "fail" not in r]
-        cell = lambda n: " / ".join(dist([r["rms"][n] for r in ok]))
-        pair = [r for r in ok if "knee_pair" in r]
-        diff = [r["rms"][LIMB_JOINTS[1]] - r["knee_pair"] for r in pair]
-        worse = sum(1 for d in diff if d > 0.01)
-        dr = " / ".join("%.2f" % np.percentile([r["dr"][n] for r in ok], 90) for n in LIMB_JOINTS) if ok else "–"
-        lines.append("| %s | %s | %d | %g | %s | %s | %s | %s | %+.3f (%d) | %s | %d | %.2f |" % (
-            motion, grade, len(ss), dur, cell(LIMB_JOINTS[0]), cell(LIMB_JOINTS[1]), cell(LIMB_JOINTS[2]),
-            " / ".join(dist([r["knee_pair"] for r in pair])), float(np.median(diff)) if diff else 0.0,
-            worse, dr, len(rows) - len(ok), float(np.median([r["wall"] for r in ok])) if ok else 0.0))
-        print(lines[-1], flush=True)
-    lines.append("")
+    for method in ("smooth", "filter"):
+        lines += ["`%s`:" % method, "",
+                  "| motion | grade | seeds | s | hip ° | knee ° | ankle ° | knee alone ° | knee chain - alone ° (worse) | r cm p90 hip / knee / ankle | failed | wall s (median) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for motion, grade, ss, dur in setups:
+            rows = [limb_trial(tmp, motion, s, grade, dur, method=method) for s in ss]
+            failures += ["`%s` %s %s seed %d (%g s): %s" % (method, motion, grade, s, dur, r["fail"])
+                         for s, r in zip(ss, rows) if "fail" in r]
+            ok = [r for r in rows if "fail" not in r]
+            cell = lambda n: " / ".join(dist([r["rms"][n] for r in ok]))
+            pair = [r for r in ok if "knee_pair" in r]
+            diff = [r["rms"][LIMB_JOINTS[1]] - r["knee_pair"] for r in pair]
+            worse = sum(1 for d in diff if d > 0.01)
+            dr = " / ".join("%.2f" % np.percentile([r["dr"][n] for r in ok], 90) for n in LIMB_JOINTS) if ok else "–"
+            lines.append("| %s | %s | %d | %g | %s | %s | %s | %s | %+.3f (%d) | %s | %d | %.2f |" % (
+                motion, grade, len(ss), dur, cell(LIMB_JOINTS[0]), cell(LIMB_JOINTS[1]), cell(LIMB_JOINTS[2]),
+                " / ".join(dist([r["knee_pair"] for r in pair])), float(np.median(diff)) if diff else 0.0,
+                worse, dr, len(rows) - len(ok), float(np.median([r["wall"] for r in ok])) if ok else 0.0))
+            print(lines[-1], flush=True)
+        lines.append("")
     if failures:
         lines += ["Failed runs (exit status not 0):", ""] + ["- " + f for f in failures] + [""]
     lines += [CHAIN_RECORDED, ""]

@@ -10,39 +10,13 @@
 #include "jointkin/io/trial_writer.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/simulate/motion.hpp"
-#include "test_util.hpp"
+#include "chain_test_util.hpp"
 
 namespace jointkin {
 namespace {
 
 using test::TempDir;
 
-/// The angle between two orientations [deg] (from the vector part: acos
-/// near 1 would lose half the digits).
-double angleDeg(const Quat& a, const Quat& b) {
-  return 2.0 * std::asin(std::min(1.0, (a.conjugate() * b).vec().norm())) * kDegPerRad;
-}
-
-double rmsDeg(const std::vector<Quat>& est, const sim::LimbSimulation& s, std::size_t j,
-              std::size_t from) {
-  double sum = 0.0;
-  for (std::size_t k = from; k < est.size(); ++k) {
-    const double e = angleDeg(est[k], s.relative(j, k));
-    sum += e * e;
-  }
-  return std::sqrt(sum / static_cast<double>(est.size() - from));
-}
-
-ChainTrial twoSensorChain(const ImuTrial& t) {
-  ChainTrial c;
-  c.source = t.source;
-  c.names = {"thigh", "shank"};
-  c.t = t.t;
-  c.rate_hz = t.rate_hz;
-  c.acc = {t.acc1, t.acc2};
-  c.gyr = {t.gyr1, t.gyr2};
-  return c;
-}
 
 TEST(ChainSpec, ChainAndTreeAreCheckedAndOrderedParentsFirst) {
   const std::vector<std::string> names = {"pelvis", "thigh_l", "thigh_r", "shank_l", "shank_r"};
@@ -165,7 +139,7 @@ TEST(LimbSimulator, LinksHoldAtTheTruthAndTheKneeIsTheTwoSegmentOne) {
 TEST(ChainSmoother, TwoSensorsAreThePairSmoother) {
   const sim::Simulation s = sim::simulate(test::simOptions("gait", 40.0, "good", 2));
   const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), {});
-  const ChainTrial chain = twoSensorChain(s.trial);
+  const ChainTrial chain = test::twoSensorChain(s.trial);
   ChainOptions co;
   // The pair smoother's defaults (a chain's own: r re-estimated, 50 Hz, 300-s windows).
   co.calibrate = "none";
@@ -194,7 +168,7 @@ TEST(ChainSmoother, LowerLimbGaitWithinTheTarget) {
   ASSERT_EQ(res.joints.size(), 3u);
   const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
   for (std::size_t j = 0; j < 3; ++j) {
-    const double e = rmsDeg(res.joints[j].q_rel, s, j, from);
+    const double e = test::rmsDeg(res.joints[j].q_rel, s, j, from);
     EXPECT_LT(e, j == 0 ? 0.6 : 0.3) << res.joints[j].name;
     // r within 1 cm of the truth.
     EXPECT_LT((res.joints[j].calibration.r1 - s.r_parent[j]).norm(), 0.01) << res.joints[j].name;

@@ -187,22 +187,27 @@ void BM_GaitCycles(benchmark::State& state) {
 }
 BENCHMARK(BM_GaitCycles)->Unit(benchmark::kMillisecond);
 
-/// The chain smoother end to end after reading, on a 7-minute 100 Hz lower
-/// limb (simulate gait --limb): the first `range(0)` sensors of pelvis,
-/// thigh_l, shank_l, foot_l as a chain (2, 3 or 4), the chain defaults.
-void BM_ChainSmoother(benchmark::State& state) {
+/// A 7-minute 100 Hz lower limb (simulate gait --limb) as a chain of its
+/// first n sensors (pelvis, thigh_l, shank_l, foot_l).
+std::pair<ChainTrial, ChainSpec> benchLimb(std::size_t n) {
   static const sim::LimbSimulation limb = [] {
     sim::SimulationOptions o;
     o.motion = "gait";
     o.duration_s = 420.0;
     return sim::simulateLimb(o);
   }();
-  const auto n = static_cast<std::size_t>(state.range(0));
   const std::vector<std::string> keep(limb.trial.names.begin(), limb.trial.names.begin() + static_cast<long>(n));
-  const ChainTrial trial = selectSensors(limb.trial, keep, "bench");
+  ChainTrial trial = selectSensors(limb.trial, keep, "bench");
   std::string order;
   for (const auto& k : keep) order += (order.empty() ? "" : ",") + k;
-  const ChainSpec spec = parseChain(order, trial.names, "bench");
+  ChainSpec spec = parseChain(order, trial.names, "bench");
+  return {std::move(trial), std::move(spec)};
+}
+
+/// The chain smoother end to end after reading: the first `range(0)`
+/// sensors as a chain (2, 3 or 4), the chain defaults.
+void BM_ChainSmoother(benchmark::State& state) {
+  const auto [trial, spec] = benchLimb(static_cast<std::size_t>(state.range(0)));
   for (auto _ : state) {
     const ChainResult r = estimateChain(trial, spec);
     benchmark::DoNotOptimize(r.q_GS.back().back());
@@ -210,6 +215,39 @@ void BM_ChainSmoother(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<long>(trial.size()));
 }
 BENCHMARK(BM_ChainSmoother)->Arg(2)->Arg(3)->Arg(4)->Unit(benchmark::kMillisecond)->Iterations(2);
+
+/// The chain filter's pass over all samples (ChainOrientationFilter: time
+/// and link updates of every sensor and joint, lock monitors, orientations
+/// and sigmas stored), timed alone: the start-up (per-joint joint-centre
+/// fits and alignment) is not counted (manual time = the run's solve time,
+/// one pass without r refits). Items: samples (time steps of all sensors).
+void BM_ChainFilterPass(benchmark::State& state) {
+  const auto [trial, spec] = benchLimb(static_cast<std::size_t>(state.range(0)));
+  ChainOptions o;
+  o.method = "filter";
+  o.filter_refits = 0;
+  for (auto _ : state) {
+    const ChainResult r = estimateChain(trial, spec, o);
+    benchmark::DoNotOptimize(r.q_GS.back().back());
+    state.SetIterationTime(r.times.solve);
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(trial.size()));
+}
+BENCHMARK(BM_ChainFilterPass)->Arg(2)->Arg(3)->Arg(4)->Unit(benchmark::kMillisecond)->UseManualTime()->Iterations(5);
+
+/// The chain filter end to end after reading, offline defaults (start-up,
+/// passes with r refits).
+void BM_ChainFilter(benchmark::State& state) {
+  const auto [trial, spec] = benchLimb(static_cast<std::size_t>(state.range(0)));
+  ChainOptions o;
+  o.method = "filter";
+  for (auto _ : state) {
+    const ChainResult r = estimateChain(trial, spec, o);
+    benchmark::DoNotOptimize(r.q_GS.back().back());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(trial.size()));
+}
+BENCHMARK(BM_ChainFilter)->Arg(2)->Arg(4)->Unit(benchmark::kMillisecond)->Iterations(2);
 
 }  // namespace
 

@@ -2,9 +2,12 @@
 // Filt.-algorithm 1), written as the angles CSV of docs/conventions.md.
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <iostream>
+#include <optional>
+#include <tuple>
 
 #include "common.hpp"
 #include "jointkin/error.hpp"
@@ -12,6 +15,8 @@
 #include "jointkin/anatomy/gait_cycles.hpp"
 #include "jointkin/chain/chain_estimator.hpp"
 #include "jointkin/io/chain_csv.hpp"
+#include "jointkin/io/imu_csv.hpp"
+#include "jointkin/pairing/chain_pairing.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/opensim.hpp"
 #include "jointkin/io/output_file.hpp"
@@ -34,6 +39,8 @@ struct EstimateOpts {
   std::string calibrate;    ///< --calibrate as given ("" = the default)
   bool max_rate_given = false;  ///< --max-rate given (a chain's default is 50 Hz)
   bool window_given = false;    ///< --window given (a chain's default is 300 s)
+  int chain_refits = ChainOptions{}.filter_refits;  ///< filter --refits (chains)
+  std::vector<std::string> imus;  ///< --imu NAME=FILE per sensor (a chain from per-sensor files)
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -215,65 +222,135 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
 }
 
 /// The chain's outputs: PREFIX_JOINT.csv per joint and PREFIX_orientations.csv.
-std::string chainPrefix(const EstimateOpts& o) {
+std::string chainPrefix(const EstimateOpts& o, const std::vector<std::string>& files) {
   if (o.out.empty()) {
-    const std::string d = defaultOutput(o.in.path, o.p.method);
+    const std::string d = defaultOutput(o.in.path.empty() ? files.front() : o.in.path, o.p.method);
     return d.substr(0, d.size() - 4);
   }
   const std::string& x = o.out;
   return x.size() > 4 && x.compare(x.size() - 4, 4, ".csv") == 0 ? x.substr(0, x.size() - 4) : x;
 }
 
-/// smooth CHAIN.csv: N sensors on a chain or tree of segments, one smoother.
+/// "a,b,c" from {a, b, c}.
+std::string joined(const std::vector<std::string>& names) {
+  std::string out;
+  for (const auto& n : names) out += (out.empty() ? "" : ",") + n;
+  return out;
+}
+
+/// smooth|filter CHAIN.csv: N sensors on a chain or tree of segments, one
+/// smoother or one filter over all of them.
 int runChain(const EstimateOpts& o) {
-  if (o.p.method != "smooth") {
-    throw InputError("--chain", 0, 0, "chains are smoothed (smooth); the chain filter is not built yet");
+  const bool filter = o.p.method == "filter";
+  const char* two = "is for two sensors, not a chain trial";
+  const std::vector<std::tuple<const char*, bool, const char*>> refused = {
+      {"--imu1/--imu2", !o.in.imu1.empty() || !o.in.imu2.empty(), two},
+      {"--r1/--r2", !o.r1.empty() || !o.r2.empty(), two},
+      {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty(), two},
+      {"--ref", !o.ref.empty(), two},
+      {"--anatomical", o.anatomical, two},
+      {"--format opensim", o.format != "csv", two},
+      {"-o -", o.out == "-", two}};
+  for (const auto& [flag, set, why] : refused) {
+    if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
   }
-  const std::vector<std::pair<const char*, bool>> refused = {
-      {"--imu1/--imu2", !o.in.imu1.empty() || !o.in.imu2.empty()},
-      {"--r1/--r2", !o.r1.empty() || !o.r2.empty()},
-      {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty()},
-      {"--ref", !o.ref.empty()},
-      {"--anatomical", o.anatomical},
-      {"--format opensim", o.format != "csv"},
-      {"-o -", o.out == "-"}};
-  for (const auto& [flag, set] : refused) {
-    if (set) throw InputError(flag, 0, 0, std::string(flag) + " is for two sensors, not a chain trial");
+  if (!o.imus.empty() && !o.in.path.empty()) {
+    throw InputError("--imu", 0, 0, "give a chain TRIAL or its sensors' files (--imu NAME=FILE), not both");
   }
-  if (o.in.path.empty()) throw InputError("TRIAL", 0, 0, "no chain trial given");
+  if (o.imus.empty() && (o.in.path.empty() || o.in.path == "-")) {
+    throw InputError("TRIAL", 0, 0,
+                     o.online ? "--online streams two sensors from standard input; a chain is read "
+                                "from its file (filter --online CHAIN.csv calibrates on the first "
+                                "--calib-seconds, default 20, as a live run would)"
+                              : "no chain trial given");
+  }
   if (!o.chain.empty() && !o.tree.empty()) {
     throw InputError("--tree", 0, 0, "give --chain or --tree, not both");
   }
   using Clock = std::chrono::steady_clock;
   const auto t_read = Clock::now();
-  ChainTrial trial = readChainCsv(o.in.path, o.in.readOptions());
+  ChainTrial trial;
+  std::optional<ChainSpec> given_spec;
+  Json pairing;
+  std::vector<std::string> inputs;  // not to be overwritten
+  if (o.imus.empty()) {
+    inputs.push_back(o.in.path);
+    trial = readChainCsv(o.in.path, o.in.readOptions());
+  } else {
+    std::vector<std::string> names;
+    for (const std::string& a : o.imus) {
+      const auto eq = a.find('=');
+      const std::string name = a.substr(0, eq == std::string::npos ? 0 : eq);
+      if (eq == std::string::npos || name.empty() || eq + 1 == a.size() ||
+          name.find_first_of(", \t=") != std::string::npos) {
+        throw InputError("--imu", 0, 0, "expected NAME=FILE (a sensor name without spaces, commas or '='), got '" + a + "'");
+      }
+      if (std::find(names.begin(), names.end(), name) != names.end()) {
+        throw InputError("--imu", 0, 0, "sensor '" + name + "' is given twice");
+      }
+      names.push_back(name);
+      inputs.push_back(a.substr(eq + 1));
+    }
+    if (names.size() < 2) throw InputError("--imu", 0, 0, "a chain needs at least two sensors (--imu NAME=FILE each)");
+    checkDistinctInputs(inputs, "--imu");
+    given_spec = !o.tree.empty()   ? readTreeFile(o.tree, names)
+                 : o.chain.empty() ? parseChain(joined(names), names, "the --imu order")
+                                   : parseChain(o.chain, names, "--chain");
+    std::vector<SingleImu> imus;
+    const TrialReadOptions read = o.in.readOptions();
+    for (std::size_t i = 0; i < inputs.size(); ++i) {
+      imus.push_back(readImuFile(inputs[i], read));
+      const SingleImu& s = imus.back();
+      spdlog::info("{}: {} ({}), {} samples at {:.4g} Hz (time from {})", s.source, names[i],
+                   formatName(s.format), s.size(), s.rate_hz, s.time_source);
+    }
+    ChainPairResult pr = pairChainRecordings(imus, names, *given_spec, o.in.pair);
+    for (const auto& w : pr.warnings) spdlog::warn("{}", w);
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      spdlog::info("{}: clock offset {:.4f} s, {} samples interpolated", names[i],
+                   pr.clock_offsets_s[i], pr.interpolated[i]);
+    }
+    if (pr.trials.size() != 1) {
+      throw InputError(inputs.front(), 0, 0,
+                       "the recordings split into pieces at long dropouts; cut them at the gaps "
+                       "first (a chain trial is one piece)");
+    }
+    pairing = chainPairJson(pr, names, inputs);
+    trial = std::move(pr.trials.front());
+  }
   const double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
   const std::size_t in_file = trial.sensors();
   const ChainSpec spec =
-      !o.tree.empty()   ? readTreeFile(o.tree, trial.names)
+      given_spec        ? *given_spec
+      : !o.tree.empty() ? readTreeFile(o.tree, trial.names)
       : o.chain.empty() ? chainOf(trial, {}, "the trial's sensor order")
                         : chainOf(trial, splitFields(o.chain, ','), "--chain");
   if (trial.sensors() < in_file) {
     spdlog::info("{}: --chain uses {} of the trial's {} sensors", trial.source, trial.sensors(), in_file);
   }
-  const std::string prefix = chainPrefix(o);
+  const std::string prefix = chainPrefix(o, inputs);
   std::vector<std::pair<std::string, std::string>> outs = {{"--report", o.report},
                                                            {"-o", prefix + "_orientations.csv"}};
   for (const auto& l : spec.joints) outs.push_back({"-o", prefix + "_" + ChainSpec::jointName(trial.names, l) + ".csv"});
-  checkOutputs(outs, {o.in.path, o.tree});
+  std::vector<std::string> not_outputs = inputs;
+  not_outputs.push_back(o.tree);
+  checkOutputs(outs, not_outputs);
   std::string joints;
   for (const auto& l : spec.joints) joints += (joints.empty() ? "" : ", ") + ChainSpec::jointName(trial.names, l);
   spdlog::info("{}: {} sensors, {} samples at {} Hz; joints {}", trial.source, trial.sensors(),
                trial.size(), trial.rate_hz, joints);
   ChainOptions co;
+  co.method = o.p.method;
   co.pipeline = pipelineOptions(o);
+  co.filter_refits = o.chain_refits;
+  co.calib_s = o.online ? co.pipeline.onlineStreamOptions().calib_s : co.pipeline.stream.calib_s;
   if (!o.calibrate.empty()) co.calibrate = o.calibrate;
   if (o.max_rate_given) co.max_rate_hz = o.p.smoother.max_rate_hz;
   if (o.window_given) co.window_s = o.p.smoother.window_s;
   co.static_s = o.in.static_seconds;
   const EulerSequence seq = EulerSequence::parse(o.euler);
   const auto t_solve = Clock::now();
-  const ChainAngles res = smoothChain(trial, spec, co, seq);
+  const ChainAngles res = filter ? filterChain(trial, spec, co, seq) : smoothChain(trial, spec, co, seq);
   const double solve_s = std::chrono::duration<double>(Clock::now() - t_solve).count();
 
   const auto t_write = Clock::now();
@@ -282,6 +359,7 @@ int runChain(const EstimateOpts& o) {
     AnglesTable table;
     table.t = trial.t;
     table.q_S1S2 = j.q;
+    table.sigma_rad = j.sigma_rad;
     table.euler = seq;
     files.emplace_back(prefix + "_" + j.name + ".csv", formatAnglesCsv(table));
   }
@@ -296,14 +374,16 @@ int runChain(const EstimateOpts& o) {
   Json written = Json::array();
   for (const auto& f : files) written.push_back(f.first);
   report["outputs"] = written;
+  if (!pairing.is_null()) report["pairing"] = pairing;
   if (!o.report.empty()) writeFileAtomically(o.report, json::dump(report, 2) + "\n");
-  spdlog::info("smooth: {} sensors, {} joints, {} samples in {:.3f} s -> {}_*.csv", trial.sensors(),
+  spdlog::info("{}: {} sensors, {} joints, {} samples in {:.3f} s -> {}_*.csv", o.p.method, trial.sensors(),
                spec.joints.size(), trial.size(), json::numberOr(report.at("time_s"), "total"), prefix);
   return 0;
 }
 
 int runEstimate(const EstimateOpts& o) {
-  if (!o.chain.empty() || !o.tree.empty() || (!o.in.path.empty() && isChainCsv(o.in.path))) {
+  if (!o.chain.empty() || !o.tree.empty() || !o.imus.empty() ||
+      (!o.in.path.empty() && isChainCsv(o.in.path))) {
     return runChain(o);
   }
   checkEstimateOptions(o);
@@ -463,6 +543,18 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
   }
+  cmd->add_option("--chain", o->chain,
+                  "A chain trial (acc_NAME_x ... gyr_NAME_z per sensor): the sensors from the root "
+                  "down, NAME,NAME,... (default: the file's order); writes PREFIX_PARENT-CHILD.csv "
+                  "per joint and PREFIX_orientations.csv (PREFIX from -o, default TRIAL_" + method + ")");
+  cmd->add_option("--tree", o->tree,
+                  "A chain trial's joints as a tree: a text file of 'parent child' lines (both legs "
+                  "from the pelvis)");
+  cmd->add_option("--imu", o->imus,
+                  "Instead of a chain TRIAL: one sensor's own file, NAME=FILE (repeat per sensor; "
+                  "any per-sensor format of --imu1); the files are paired as --imu1/--imu2 are, "
+                  "each child's clock offset against its parent's; the chain is the --imu order "
+                  "unless --chain/--tree say otherwise");
   cmd->add_option("--align-window", o->p.align_window_s,
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
@@ -478,13 +570,6 @@ Runner addSmoothCommand(CLI::App& app) {
       app, "smooth",
       "Joint angles by optimisation-based smoothing over all samples (Opt.-algorithm 2, Ceres)", o);
   SmootherOptions& s = o->p.smoother;
-  cmd->add_option("--chain", o->chain,
-                  "A chain trial (acc_NAME_x ... gyr_NAME_z per sensor): the sensors from the root "
-                  "down, NAME,NAME,... (default: the file's order); writes PREFIX_PARENT-CHILD.csv "
-                  "per joint and PREFIX_orientations.csv (PREFIX from -o, default TRIAL_smooth)");
-  cmd->add_option("--tree", o->tree,
-                  "A chain trial's joints as a tree: a text file of 'parent child' lines (both legs "
-                  "from the pelvis)");
   cmd->add_option("--link-sigma", s.link_sigma,
                   "Link noise std [m/s^2]; 0 = from the residuals at the start point")
       ->capture_default_str()
@@ -548,17 +633,25 @@ Runner addFilterCommand(CLI::App& app) {
   auto o = std::make_shared<EstimateOpts>();
   auto* cmd = addEstimateCommand(
       app, "filter",
-      "Joint angles by the multiplicative EKF over both sensors' orientations (Filt.-algorithm 1); "
-      "causal: the same angles offline and --online",
+      "Joint angles by the multiplicative EKF over both sensors' orientations (Filt.-algorithm 1; "
+      "a chain trial: over all its sensors); causal: the same angles offline and --online",
       o);
   cmd->add_flag("--online", o->online,
                 "Read the trial CSV from standard input and write an angles row to standard "
-                "output for every input row, flushed as it goes (2 samples behind)");
+                "output for every input row, flushed as it goes (2 samples behind); a chain "
+                "trial is read from its file, calibrated on its first --calib-seconds (default "
+                "20) as a live run would be");
   cmd->add_option("--calib-seconds", o->p.stream.calib_s,
                   "Without --r1/--r2: seconds at the start that give r and the accelerometer "
                   "biases (0 = the whole trial; --online: default 20)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 3600.0));
+  cmd->add_option("--refits", o->chain_refits,
+                  "A chain trial, offline: at most this many passes of 'refit every joint's r with "
+                  "the filter's orientations, filter again' (until no r moves by 0.2 mm); 0 = keep "
+                  "the joint-centre fits' r")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100));
   cmd->add_flag("!--no-bias", o->p.filter.estimate_bias,
                 "Do not estimate gyro-bias corrections (keep the still-start bias)");
   cmd->add_option("--bias-rw", o->p.filter.bias_random_walk,

@@ -71,9 +71,11 @@ Runner addSimulateCommand(CLI::App& app) {
                 "chain CSV PREFIX.csv, PREFIX_truth.csv (per joint PARENT-CHILD_q_w..z) and PREFIX.json");
   cmd->add_flag("--per-sensor", o->per_sensor,
                 "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "
-                "per-sensor CSV, for --imu1/--imu2 and jointkin pair)");
+                "per-sensor CSV, for --imu1/--imu2 and jointkin pair); with --limb "
+                "PREFIX_NAME.csv per sensor (for smooth/filter --imu NAME=FILE)");
   cmd->add_option("--imu2-clock", o->imu2_clock,
-                  "With --per-sensor: seconds added to sensor 2's time stamps (a clock of its own)")
+                  "With --per-sensor: seconds added to sensor 2's time stamps (a clock of its "
+                  "own); with --limb, the k-th sensor's clock is k times this ahead of the first's")
       ->capture_default_str();
   return [o]() {
     sim::SimulationOptions s = o->s;
@@ -84,9 +86,20 @@ Runner addSimulateCommand(CLI::App& app) {
     if (o->gyr_bias_rw >= 0) s.grade.gyr_bias_rw = o->gyr_bias_rw;
     if (o->acc_bias >= 0) s.grade.acc_bias = o->acc_bias;
     if (o->limb) {
-      if (o->per_sensor) throw InputError("--per-sensor", 0, 0, "--per-sensor is for two sensors, not --limb");
       const sim::LimbSimulation limb = sim::simulateLimb(s);
+      // Made before any is written (as the simulation's own files).
+      std::vector<std::pair<std::string, std::string>> own;
+      if (o->per_sensor) {
+        for (std::size_t k = 0; k < limb.trial.sensors(); ++k) {
+          own.emplace_back(o->prefix + "_" + limb.trial.names[k] + ".csv",
+                           formatImuCsv(limb.trial.pair(k, k), 1, static_cast<double>(k) * o->imu2_clock));
+        }
+      }
       sim::writeLimbSimulation(limb, o->prefix);
+      for (const auto& [path, text] : own) writeFileAtomically(path, text);
+      if (o->per_sensor) {
+        spdlog::info("wrote {}_NAME.csv per sensor (sensor k's clock k x {} s ahead)", o->prefix, o->imu2_clock);
+      }
       spdlog::info("simulated {} s of {} on a lower limb ({} sensors, {} samples at {} Hz, grade {})",
                    s.duration_s, s.motion, limb.trial.sensors(), limb.trial.size(), s.rate_hz,
                    s.grade_name);

@@ -113,6 +113,16 @@ bool sameFile(const std::string& a, const std::string& b) {
 
 }  // namespace
 
+void checkDistinctInputs(const std::vector<std::string>& files, const std::string& flag) {
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      if (files[i] == files[j] || sameFile(files[i], files[j])) {
+        throw InputError(files[i], 0, 0, flag + " names this file twice (also as " + files[j] + ")");
+      }
+    }
+  }
+}
+
 PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
                      const PairOptions& pair) {
   if (sameFile(imu1, imu2)) {

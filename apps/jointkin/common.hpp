@@ -51,6 +51,8 @@ Runner addPairCommand(CLI::App& app);
 
 /// --rate, --max-gap (pair, and every command with --imu1/--imu2).
 void addPairOptions(CLI::App* cmd, PairOptions& options);
+/// Throws InputError naming the file when two of `files` are one file.
+void checkDistinctInputs(const std::vector<std::string>& files, const std::string& flag);
 /// Reads and pairs two per-sensor files (any format), logging what it found.
 PairResult pairFiles(const std::string& imu1, const std::string& imu2, const TrialReadOptions& read,
                      const PairOptions& pair);

@@ -286,7 +286,9 @@ void filterStream(TrialStreamReader& reader, StreamFilter& filter,
   hand_on();
 }
 
-ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+namespace {
+
+ChainAngles chainAngles(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
                         const EulerSequence& euler) {
   ChainResult res = estimateChain(trial, spec, options);
   ChainAngles out;
@@ -303,10 +305,27 @@ ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec, const Ch
     j.angles_deg.reserve(je.q_rel.size());
     for (const Quat& q : je.q_rel) j.angles_deg.push_back(eulerDegrees(q, euler));
     j.q = std::move(je.q_rel);
+    j.sigma_rad = std::move(je.sigma_rel);
     out.joints.push_back(std::move(j));
   }
   out.q_GS = std::move(res.q_GS);
   return out;
+}
+
+}  // namespace
+
+ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                        const EulerSequence& euler) {
+  ChainOptions o = options;
+  o.method = "smooth";
+  return chainAngles(trial, spec, o, euler);
+}
+
+ChainAngles filterChain(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                        const EulerSequence& euler) {
+  ChainOptions o = options;
+  o.method = "filter";
+  return chainAngles(trial, spec, o, euler);
 }
 
 }  // namespace jointkin

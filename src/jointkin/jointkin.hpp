@@ -130,22 +130,29 @@ struct ChainJointAngles {
   std::vector<Quat> q;              ///< q_SparentSchild per sample (the parent as sensor 1)
   std::vector<Vec3> angles_deg;     ///< intrinsic Euler angles of q [deg]
   LinkCalibration calibration;      ///< r (parent as r1) and the accelerometer biases its link used
+  std::vector<Vec3> sigma_rad;      ///< filter: 1-sigma of q about the parent's axes [rad]; smoother: empty
 };
 
-/// What smoothChain() returns.
+/// What smoothChain() and filterChain() return.
 struct ChainAngles {
   std::vector<double> t;                 ///< time [s], one per sample
   std::vector<std::string> sensors;      ///< the trial's sensor names
   std::vector<std::vector<Quat>> q_GS;   ///< per sensor, in one common frame G
   EulerSequence euler;                   ///< the sequence of angles_deg
   std::vector<ChainJointAngles> joints;  ///< in the spec's order (parents first)
-  Json report;                           ///< as `smooth CHAIN.csv --report`
+  Json report;                           ///< as `smooth|filter CHAIN.csv --report`
 };
 
 /// A chain or tree of N sensors, one per segment, smoothed as one problem
 /// (chain/chain_estimator.hpp). The trial from readChainCsv(), the joints
 /// from parseChain(), readTreeFile() or orderTree().
 ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec,
+                        const ChainOptions& options = {}, const EulerSequence& euler = {});
+
+/// The same with the chain filter (one causal filter over all sensors;
+/// options.calib_s > 0 calibrates on the trial's first seconds only, as
+/// `filter --online`). Two sensors give the two-sensor filter's angles.
+ChainAngles filterChain(const ChainTrial& trial, const ChainSpec& spec,
                         const ChainOptions& options = {}, const EulerSequence& euler = {});
 
 /// Runs a StreamFilter over rows read one by one: `emit` gets each batch of

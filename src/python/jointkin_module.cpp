@@ -315,28 +315,25 @@ class PyStreamFilter {
   long rows_ = 0;
 };
 
-/// jointkin.smooth_chain: a chain CSV of N sensors, one smoother over all.
-py::dict smoothChainFile(const std::string& path, const py::object& chain, const py::object& tree,
-                         const std::string& calibrate, const std::string& euler,
-                         const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+/// A chain CSV and its joints (chain = names from the root down, or tree =
+/// (parent, child) pairs; neither: the file's order).
+std::pair<ChainTrial, ChainSpec> readChain(const std::string& path, const py::object& chain,
+                                           const py::object& tree, const std::string& acc_unit,
+                                           const std::string& gyr_unit, bool resample) {
   if (!chain.is_none() && !tree.is_none()) throw py::value_error("give chain or tree, not both");
-  ChainOptions co;
-  co.calibrate = calibrate;
-  setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
-  const EulerSequence seq = EulerSequence::parse(euler);
   ChainTrial trial = readChainCsv(path, readOptions(acc_unit, gyr_unit, resample,
                                                      TrialReadOptions().time_tolerance));
-  const ChainSpec spec =
+  ChainSpec spec =
       !tree.is_none()
           ? treeOf(tree.cast<std::vector<std::pair<std::string, std::string>>>(), trial.names, "tree")
           : chainOf(trial, chain.is_none() ? std::vector<std::string>{}
                                            : chain.cast<std::vector<std::string>>(),
                     "chain");
-  ChainAngles a;
-  {
-    py::gil_scoped_release release;
-    a = smoothChain(trial, spec, co, seq);
-  }
+  return {std::move(trial), std::move(spec)};
+}
+
+/// A chain run as the dict of smooth_chain/filter_chain.
+py::dict chainDict(const ChainAngles& a) {
   py::dict d;
   d["t"] = py::array_t<double>(static_cast<py::ssize_t>(a.t.size()), a.t.data());
   py::dict q_GS;
@@ -349,6 +346,7 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
     e["child"] = j.child;
     e["q"] = matrix(j.q);
     e["angles_deg"] = matrix(j.angles_deg);
+    if (!j.sigma_rad.empty()) e["sigma_deg"] = matrix(j.sigma_rad, kDegPerRad);
     e["r_parent"] = vector(j.calibration.r1);
     e["r_child"] = vector(j.calibration.r2);
     joints[py::str(j.name)] = e;
@@ -356,6 +354,43 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
   d["joints"] = joints;
   d["report"] = pyJson(a.report);
   return d;
+}
+
+/// A chain CSV read and estimated (options.method), the GIL released.
+py::dict runChainFile(const std::string& path, const py::object& chain, const py::object& tree,
+                      ChainOptions co, const std::string& method, const std::string& euler,
+                      const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+  co.method = method;
+  const EulerSequence seq = EulerSequence::parse(euler);
+  const auto [trial, spec] = readChain(path, chain, tree, acc_unit, gyr_unit, resample);
+  ChainAngles a;
+  {
+    py::gil_scoped_release release;
+    a = method == "filter" ? filterChain(trial, spec, co, seq) : smoothChain(trial, spec, co, seq);
+  }
+  return chainDict(a);
+}
+
+/// jointkin.smooth_chain: a chain CSV of N sensors, one smoother over all.
+py::dict smoothChainFile(const std::string& path, const py::object& chain, const py::object& tree,
+                         const std::string& calibrate, const std::string& euler,
+                         const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+  ChainOptions co;
+  co.calibrate = calibrate;
+  setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
+  return runChainFile(path, chain, tree, co, "smooth", euler, acc_unit, gyr_unit, resample);
+}
+
+/// jointkin.filter_chain: the same with one filter over all sensors.
+py::dict filterChainFile(const std::string& path, const py::object& chain, const py::object& tree,
+                         double calib_seconds, int refits, const std::string& euler,
+                         const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+  if (!(calib_seconds >= 0.0)) throw py::value_error("calib_seconds must be >= 0");
+  if (refits < 0) throw py::value_error("refits must be >= 0");
+  ChainOptions co;
+  co.calib_s = calib_seconds;
+  co.filter_refits = refits;
+  return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample);
 }
 
 py::dict readTrial(const std::string& path, const std::string& acc_unit,
@@ -527,6 +562,15 @@ PYBIND11_MODULE(jointkin, m) {
         "(default the file's order; a part of the sensors may be named), or tree = [(parent, "
         "child), ...]. Returns t, q_GS {name: (n, 4)}, joints {'parent-child': {parent, child, "
         "q (n, 4), angles_deg (n, 3), r_parent, r_child}}, report.");
+  m.def("filter_chain", &filterChainFile, py::arg("path"), py::arg("chain") = py::none(),
+        py::arg("tree") = py::none(), py::arg("calib_seconds") = 0.0,
+        py::arg("refits") = ChainOptions{}.filter_refits, py::arg("euler") = "xyz",
+        py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
+        "(path, chain=None, tree=None, calib_seconds=0, refits=8, euler='xyz', acc_unit='m/s2', "
+        "gyr_unit='rad/s', resample=False) -> dict. A chain CSV filtered as one chain (as "
+        "`jointkin filter CHAIN.csv`): calib_seconds > 0 calibrates every joint on the first "
+        "seconds only (as `filter --online`, no refits), else on the whole trial with up to "
+        "`refits` r refits. Returns smooth_chain's dict; each joint also has sigma_deg (n, 3).");
   m.def("read_trial", &readTrial, py::arg("path"), py::arg("acc_unit") = "m/s2",
         py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         py::arg("time_tolerance") = 0.25,

@@ -197,3 +197,26 @@ def test_smooth_chain_matches_the_cli(tmp_path):
         jointkin.smooth_chain(pre + ".csv", chain=["pelvis", "thigh_l", "knee"])
     part = jointkin.smooth_chain(pre + ".csv", chain=["thigh_l", "shank_l"], calibrate="none")
     assert list(part["joints"]) == ["thigh_l-shank_l"]
+
+
+def test_filter_chain_matches_the_cli(tmp_path):
+    """The chain filter: the module's joints and sigmas are the CLI's files;
+    calib_seconds is the CLI's --online."""
+    pre = str(tmp_path / "leg")
+    cli("simulate", "gait", "--limb", "--duration", "40", "-o", pre)
+    r = jointkin.filter_chain(pre + ".csv")
+    assert r["report"]["method"] == "filter"
+    cli("filter", pre + ".csv", "-o", pre + "_cli")
+    for name, j in r["joints"].items():
+        d = np.genfromtxt(pre + "_cli_" + name + ".csv", delimiter=",", names=True)
+        q = np.stack([d["q_w"], d["q_x"], d["q_y"], d["q_z"]], 1)
+        qq = j["q"] * np.sign(j["q"][:, :1])
+        assert np.abs(qq - q).max() < 1e-8, name
+        s = np.stack([d["sigma_x_deg"], d["sigma_y_deg"], d["sigma_z_deg"]], 1)
+        assert j["sigma_deg"].shape == (len(r["t"]), 3)
+        assert np.abs(j["sigma_deg"] - s).max() < 1e-5 * max(1.0, s.max()), name
+    online = jointkin.filter_chain(pre + ".csv", calib_seconds=20)
+    assert online["report"]["filter"]["calibration_window_s"] == 20
+    assert online["report"]["filter"]["r_refits"] == 0
+    with pytest.raises(ValueError):
+        jointkin.filter_chain(pre + ".csv", refits=-1)

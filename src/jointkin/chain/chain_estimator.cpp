@@ -24,14 +24,37 @@ SensorSteps sensorSteps(LinkInputs&& in, bool parent) {
 
 }  // namespace
 
-ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
-                          const ChainOptions& options) {
+void checkChainOptions(const ChainOptions& options) {
   const PipelineOptions& opt = options.pipeline;
   if (opt.r1 || opt.r2 || opt.acc_bias1 || opt.acc_bias2) {
     throw InputError::badSetting(Setting::JointCenterVectors,
                                  "a chain estimates r and the accelerometer biases per joint; "
                                  "given values are for two sensors");
   }
+  if (options.method != "smooth" && options.method != "filter") {
+    throw InputError("method", 0, 0,
+                     "unknown chain method '" + options.method + "' (use smooth or filter)");
+  }
+}
+
+void forEachJointPair(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                      const char* stage,
+                      const std::function<void(std::size_t, ImuTrial&&)>& start) {
+  const std::size_t J = spec.joints.size();
+  const int threads = options.pipeline.smoother.threads;
+  parallelFor(J, threads > 0 ? static_cast<unsigned>(threads) : 0u, [&](std::size_t j) {
+    const ChainLink& l = spec.joints[j];
+    logger().info("{}: joint {} ({}/{}): {}", trial.source, ChainSpec::jointName(trial.names, l),
+                  j + 1, J, stage);
+    start(j, trial.pair(l.parent, l.child));
+  });
+}
+
+ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
+                          const ChainOptions& options) {
+  checkChainOptions(options);
+  if (options.method == "filter") return runChainFilter(trial, spec, options);
+  const PipelineOptions& opt = options.pipeline;
   // The chain smoother's options, checked before any work.
   SmootherOptions so = opt.smoother;
   setCalibrationMode(so, options.calibrate);
@@ -58,49 +81,43 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   // Every joint started as a pair, the joints in parallel (one core each).
   std::vector<PipelineResult> prs(J);
   std::vector<SmootherStart> sts(J);
-  parallelFor(J, options.pipeline.smoother.threads > 0
-                     ? static_cast<unsigned>(options.pipeline.smoother.threads)
-                     : 0u,
-              [&](std::size_t j) {
-                const ChainLink& l = spec.joints[j];
-                logger().info("{}: joint {} ({}/{}): start", trial.source,
-                              ChainSpec::jointName(trial.names, l), j + 1, J);
-                const ImuTrial pair = trial.pair(l.parent, l.child);
-                const TrialCheck check = checkTrial(pair, options.static_s);
-                SmootherStart st;
-                try {
-                  st = startSmoother(pair, check, opt, prs[j]);
-                } catch (const EstimationError& e) {
-                  // Which joint: the two-sensor message names neither sensor. The
-                  // two-sensor settings it may suggest (given r) are not a chain's.
-                  std::string m = e.what();
-                  const std::string given = ", or give the vectors (r1,r2)";
-                  if (const auto at = m.find(given); at != std::string::npos) m.erase(at, given.size());
-                  throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + m);
-                }
-                // Keep what the chain takes (memory: 1 h of four sensors): the
-                // steps of the sensors this joint is the first of; the a_jc
-                // are formed anew.
-                st.prep.gyr1.resize(3, 0);
-                st.prep.gyr2.resize(3, 0);
-                st.prep.dgyr1.resize(3, 0);
-                st.prep.dgyr2.resize(3, 0);
-                st.in.a1.resize(3, 0);
-                st.in.a2.resize(3, 0);
-                if (owner[l.parent] != j) {
-                  st.in.y1.resize(3, 0);
-                  st.in.K1 = {};
-                  st.in.phi1 = {};
-                  st.in.dq1 = {};
-                }
-                if (owner[l.child] != j) {
-                  st.in.y2.resize(3, 0);
-                  st.in.K2 = {};
-                  st.in.phi2 = {};
-                  st.in.dq2 = {};
-                }
-                sts[j] = std::move(st);
-              });
+  forEachJointPair(trial, spec, options, "start", [&](std::size_t j, ImuTrial&& pair) {
+    const ChainLink& l = spec.joints[j];
+    const TrialCheck check = checkTrial(pair, options.static_s);
+    SmootherStart st;
+    try {
+      st = startSmoother(pair, check, opt, prs[j]);
+    } catch (const EstimationError& e) {
+      // Which joint: the two-sensor message names neither sensor. The
+      // two-sensor settings it may suggest (given r) are not a chain's.
+      std::string m = e.what();
+      const std::string given = ", or give the vectors (r1,r2)";
+      if (const auto at = m.find(given); at != std::string::npos) m.erase(at, given.size());
+      throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + m);
+    }
+    // Keep what the chain takes (memory: 1 h of four sensors): the
+    // steps of the sensors this joint is the first of; the a_jc
+    // are formed anew.
+    st.prep.gyr1.resize(3, 0);
+    st.prep.gyr2.resize(3, 0);
+    st.prep.dgyr1.resize(3, 0);
+    st.prep.dgyr2.resize(3, 0);
+    st.in.a1.resize(3, 0);
+    st.in.a2.resize(3, 0);
+    if (owner[l.parent] != j) {
+      st.in.y1.resize(3, 0);
+      st.in.K1 = {};
+      st.in.phi1 = {};
+      st.in.dq1 = {};
+    }
+    if (owner[l.child] != j) {
+      st.in.y2.resize(3, 0);
+      st.in.K2 = {};
+      st.in.phi2 = {};
+      st.in.dq2 = {};
+    }
+    sts[j] = std::move(st);
+  });
   for (std::size_t j = 0; j < J; ++j) {
     const ChainLink& l = spec.joints[j];
     ChainJointEstimate& je = res.joints[j];
@@ -181,7 +198,8 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
                  const ChainResult& r) {
   using Value = Json;
   Value v = Value::object();
-  v["method"] = "smooth";
+  const bool filter = r.method == "filter";
+  v["method"] = r.method;
   v["input"] = trial.source;
   v["version"] = JOINTKIN_VERSION;
   v["samples"] = trial.size();
@@ -197,7 +215,16 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     e["child"] = trial.names[je.link.child];
     e["r_parent"] = je.calibration.r1;
     e["r_child"] = je.calibration.r2;
-    e["start_filter_mean_nis"] = je.filter_mean_nis;
+    if (filter) {
+      e["acc_bias_parent"] = je.calibration.b1;
+      e["acc_bias_child"] = je.calibration.b2;
+      e["mean_nis"] = je.filter_mean_nis;
+      e["link_sigma_used_m_s2"] = je.link_sigma;
+      e["relocks"] = je.relock_times.size();
+      e["relock_times_s"] = je.relock_times;
+    } else {
+      e["start_filter_mean_nis"] = je.filter_mean_nis;
+    }
     e["joint_center"] = jointCenterJson(je.joint_center);
     joints.push_back(e);
   }
@@ -205,12 +232,31 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
   Value& sensors = v["sensor_calibration"];
   for (std::size_t i = 0; i < trial.sensors(); ++i) {
     Value& e = sensors[trial.names[i]];
-    e["acc_bias"] = r.smoother.calibration.acc_bias[i];
+    if (!filter) e["acc_bias"] = r.smoother.calibration.acc_bias[i];
     e["gyr_bias"] = r.gyr_bias[i];
     e["gyr_noise_rad_s"] = r.gyr_noise[i];
   }
-  v["calibration_source"] = r.smoother.calibrated ? "smoother" : "joint-centre fits";
-  v["solver"] = smootherJson(r.smoother, options.pipeline.smoother, trial.rate_hz);
+  if (filter) {
+    // Each joint's link holds its own fit's biases (acc_bias_parent/child)
+    // and r refitted with the filter's orientations (offline).
+    v["calibration_source"] = r.filter_refits > 0 ? "joint-centre fits; r refitted with the filter's orientations" : "joint-centre fits";
+    Value& f = v["filter"];
+    const FilterOptions& fo = options.pipeline.filter;
+    f["link_sigma_m_s2"] = fo.link_sigma;
+    f["huber_k"] = fo.huber_k;
+    f["init_sigma_root_rad"] = fo.init_sigma1;
+    f["init_sigma_rad"] = fo.init_sigma2;
+    f["update_rate_hz"] = r.filter_update_hz;
+    f["calibration_window_s"] = options.calib_s > 0.0 ? Value(options.calib_s) : Value("whole trial");
+    f["calibration_samples"] = r.joints.empty() ? 0 : r.joints[0].calibration_samples;
+    f["downweighted_updates"] = r.filter_downweighted;
+    f["r_refits"] = r.filter_refits;
+    f["r_refit_last_change_m"] = r.filter_refit_change_m;
+    f["r_refit_undone"] = r.filter_refit_undone;
+  } else {
+    v["calibration_source"] = r.smoother.calibrated ? "smoother" : "joint-centre fits";
+    v["solver"] = smootherJson(r.smoother, options.pipeline.smoother, trial.rate_hz);
+  }
   v["time_s"] = stageTimesJson(r.times);
   return v;
 }

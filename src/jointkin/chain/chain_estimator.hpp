@@ -11,6 +11,7 @@
 // relative orientations; then one runSmootherWindowed over the chain.
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -25,19 +26,35 @@ struct ChainJointEstimate {
   JointCenterResult joint_center;  ///< the joint's own fit (the smoother's start)
   LinkCalibration calibration;     ///< final: r (parent as 1, child as 2) and the sensors' biases
   std::vector<Quat> q_rel;         ///< q_SparentSchild per sample
-  double filter_mean_nis = 0.0;    ///< of the joint's start-up filter
+  /// Smoother: of the joint's start-up filter; filter: of the chain filter's
+  /// updates of this joint's link (expect ~3).
+  double filter_mean_nis = 0.0;
+  // The chain filter's only:
+  std::vector<Vec3> sigma_rel;       ///< 1-sigma of q_rel about the parent's axes [rad]
+  double link_sigma = 0.0;           ///< link std with the lever-noise term [m/s^2]
+  std::vector<double> relock_times;  ///< [s] where the lock was found lost and re-made
+  std::size_t calibration_samples = 0;  ///< rows the start-up calibrated on
 };
 
 struct ChainResult {
+  std::string method = "smooth";  ///< "smooth" or "filter"
   std::vector<std::vector<Quat>> q_GS;  ///< per sensor, in the common frame G
   std::vector<ChainJointEstimate> joints;
   SmootherResult smoother;  ///< its summary (orientations moved to q_GS)
   std::vector<double> gyr_noise;  ///< per sensor [rad/s]
   std::vector<Vec3> gyr_bias;     ///< per sensor, from preprocessing [rad/s]
   StageTimes times;
+  std::size_t filter_downweighted = 0;  ///< filter: down-weighted link updates (all joints)
+  double filter_update_hz = 0.0;        ///< filter: link update rate [Hz]
+  int filter_refits = 0;                ///< filter: r refits made
+  double filter_refit_change_m = 0.0;   ///< filter: the last refit's largest change of an r [m]
+  bool filter_refit_undone = false;     ///< filter: the last refit made the pass worse and was undone
 };
 
 struct ChainOptions {
+  /// "smooth" (one smoother over the chain) or "filter" (one causal filter,
+  /// chain_filter.hpp, started per joint as the two-sensor filter).
+  std::string method = "smooth";
   PipelineOptions pipeline;  ///< per-joint start and the smoother's options (r, biases estimated)
   double static_s = 0.0;     ///< still start [s]; 0 = detect it per joint
   /// What the chain smoother estimates with the orientations: "r" (every
@@ -60,12 +77,61 @@ struct ChainOptions {
   /// four sensors (1 h of four sensors: 1.6 GB peak with 300 s, 2.1 GB with
   /// 600 s, 40 s and 38 s).
   double window_s = 300.0;
+  /// Filter: the start-up calibrates each joint on the first calib_s
+  /// seconds (`filter --online`: what a live run would know), <= 0: on the
+  /// whole trial (offline, as the two-sensor filter).
+  double calib_s = 0.0;
+  /// Filter, offline: at most this many passes of "refit every joint's r
+  /// given the filter's orientations (3-D link, least squares), filter
+  /// again" after the first, until no r changes by more than
+  /// filter_refit_tolerance_m. The filter's orientations take up part of
+  /// an r error, so each refit removes only part of it (simulated gait,
+  /// the hip's r error: 0.39 / 0.20 / 0.13 / 0.09 cm after 0-3 refits; the
+  /// hip's angle 1.38 / 0.84 / 0.49 / 0.27 deg). 7-min gait, 5 seeds: a
+  /// 1 mm tolerance stopped at hip errors of 0.6-1.1 deg, 0.2 mm at 0.18-0.50.
+  int filter_refits = 8;
+  double filter_refit_tolerance_m = 2e-4;
+  /// Filter: the link updates run at every m-th sample, m the smallest that
+  /// brings the rate to this or below (StreamFilterOptions::max_update_hz,
+  /// the two-sensor filter's 200 Hz; 0 = that) [Hz]; the time updates run
+  /// at every sample. 120-s simulated gait, 2 seeds, hip / knee / ankle RMS
+  /// with 200 Hz: at 200 Hz 2.82 / 0.17 / 0.33 and 0.87 / 1.02 / 0.39 deg,
+  /// at 1 kHz 1.09 / 0.29 / 0.77 and 0.88 / 1.61 / 1.00; with 100 Hz: 0.79 /
+  /// 0.15 / 0.20, 0.34 / 0.32 / 0.16 and 0.84 / 0.19 / 0.67, 0.44 / 0.30 /
+  /// 0.20 (at 100 Hz: 0.55 / 0.10 / 0.19, 0.34 / 0.46 / 0.13). The 5-point
+  /// angular acceleration of samples 1 or 5 ms apart brings its gyro noise
+  /// into the link, and the hip, whose pelvis barely moves, feels it most.
+  double filter_max_update_hz = 100.0;
+  /// Filter: the joints' start-up (joint-centre fit, still start, initial
+  /// alignment) reads the samples the link updates use; the time updates
+  /// run at every sample. (A 60-s 1-kHz gait started on every sample: hip
+  /// 7.9 deg.)
+  bool filter_decimated_start = true;
 };
 
+/// Throws InputError for settings a chain does not take.
+void checkChainOptions(const ChainOptions& options);
+
+/// Runs start(j, pair) for every joint j, the joints in parallel (one core
+/// each; options.pipeline.smoother.threads), `pair` its two sensors as a
+/// two-sensor trial (the parent as sensor 1); logs "joint NAME (j/J): stage".
+void forEachJointPair(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                      const char* stage,
+                      const std::function<void(std::size_t, ImuTrial&&)>& start);
+
+/// Runs options.method over the chain.
 /// Throws InputError for options a chain does not take (given r or
 /// biases: they are per joint) and EstimationError when a step fails.
 ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
                           const ChainOptions& options = {});
+
+/// The chain filter (estimateChain with method "filter"): every joint's
+/// start-up as the two-sensor filter's (startFilter: still start, joint-centre
+/// fit, initial alignment), the joints in parallel; the starting orientations
+/// composed down the tree; then one ChainOrientationFilter over all sensors,
+/// causal, with a LockMonitor per joint. Two sensors give `jointkin filter`'s
+/// angles.
+ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options);
 
 /// The report JSON of a chain run (docs/conventions.md "Chain report").
 Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,

@@ -93,62 +93,63 @@ void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
   if (k >= lag) emit(k - lag, out, false);
 }
 
-void StreamFilter::calibrate(std::vector<AngleRow>& out) {
-  cal_.rate_hz = 1.0 / dt_;
-  const ImuTrial tr = trialFromRows(buffer_, source_, cal_.rate_hz);
-  cal_.still = initialStill(tr, opt_.static_s);
-  if (!cal_.still) {
-    cal_.warnings.push_back("no still period at the start: gyro bias assumed 0");
+FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, double dt) {
+  FilterStart start;
+  StreamCalibration& cal = start.cal;
+  cal.rate_hz = 1.0 / dt;
+  cal.still = initialStill(tr, opt.static_s);
+  if (!cal.still) {
+    cal.warnings.push_back("no still period at the start: gyro bias assumed 0");
   }
-  PreparedTrial prep = prepareTrial(tr, cal_.still, opt_.derivative);
-  if (opt_.r1 && opt_.r2) {
-    cal_.r1 = *opt_.r1;
-    cal_.r2 = *opt_.r2;
-    cal_.acc_bias1 = opt_.acc_bias1;
-    cal_.acc_bias2 = opt_.acc_bias2;
-    if (!opt_.acc_bias_given && opt_.calib_s <= 0.0) {
+  PreparedTrial prep = prepareTrial(tr, cal.still, opt.derivative);
+  if (opt.r1 && opt.r2) {
+    cal.r1 = *opt.r1;
+    cal.r2 = *opt.r2;
+    cal.acc_bias1 = opt.acc_bias1;
+    cal.acc_bias2 = opt.acc_bias2;
+    if (!opt.acc_bias_given && opt.calib_s <= 0.0) {
       // Offline: the biases from the whole trial, r held (as the smoother).
-      JointCenterOptions jo = opt_.joint_center;
-      jo.fixed_r1 = opt_.r1;
-      jo.fixed_r2 = opt_.r2;
-      cal_.joint_center = estimateJointCenter(tr, prep, jo);
-      cal_.acc_bias1 = cal_.joint_center->acc_bias1;
-      cal_.acc_bias2 = cal_.joint_center->acc_bias2;
+      JointCenterOptions jo = opt.joint_center;
+      jo.fixed_r1 = opt.r1;
+      jo.fixed_r2 = opt.r2;
+      cal.joint_center = estimateJointCenter(tr, prep, jo);
+      cal.acc_bias1 = cal.joint_center->acc_bias1;
+      cal.acc_bias2 = cal.joint_center->acc_bias2;
     }
-  } else if (opt_.acc_bias_given) {
+  } else if (opt.acc_bias_given) {
     // The fit sees the specific force less the given biases and fits none.
     ImuTrial unbiased = tr;
-    unbiased.acc1.colwise() -= opt_.acc_bias1;
-    unbiased.acc2.colwise() -= opt_.acc_bias2;
-    JointCenterOptions jo = opt_.joint_center;
+    unbiased.acc1.colwise() -= opt.acc_bias1;
+    unbiased.acc2.colwise() -= opt.acc_bias2;
+    JointCenterOptions jo = opt.joint_center;
     jo.acc_bias_sigma = 0.0;
-    cal_.joint_center = estimateJointCenter(unbiased, prep, jo);
-    cal_.joint_center->acc_bias1 = opt_.acc_bias1;
-    cal_.joint_center->acc_bias2 = opt_.acc_bias2;
-    cal_.r1 = cal_.joint_center->r1;
-    cal_.r2 = cal_.joint_center->r2;
-    cal_.acc_bias1 = opt_.acc_bias1;
-    cal_.acc_bias2 = opt_.acc_bias2;
+    cal.joint_center = estimateJointCenter(unbiased, prep, jo);
+    cal.joint_center->acc_bias1 = opt.acc_bias1;
+    cal.joint_center->acc_bias2 = opt.acc_bias2;
+    cal.r1 = cal.joint_center->r1;
+    cal.r2 = cal.joint_center->r2;
+    cal.acc_bias1 = opt.acc_bias1;
+    cal.acc_bias2 = opt.acc_bias2;
   } else {
-    cal_.joint_center = estimateJointCenter(tr, prep, opt_.joint_center);
-    cal_.r1 = cal_.joint_center->r1;
-    cal_.r2 = cal_.joint_center->r2;
-    cal_.acc_bias1 = cal_.joint_center->acc_bias1;
-    cal_.acc_bias2 = cal_.joint_center->acc_bias2;
-    for (const auto& w : cal_.joint_center->warnings) cal_.warnings.push_back("joint centre: " + w);
+    cal.joint_center = estimateJointCenter(tr, prep, opt.joint_center);
+    cal.r1 = cal.joint_center->r1;
+    cal.r2 = cal.joint_center->r2;
+    cal.acc_bias1 = cal.joint_center->acc_bias1;
+    cal.acc_bias2 = cal.joint_center->acc_bias2;
+    for (const auto& w : cal.joint_center->warnings) cal.warnings.push_back("joint centre: " + w);
   }
   const double window =
-      opt_.calib_s > 0.0 ? std::min(opt_.calib_s, opt_.align_window_s) : opt_.align_window_s;
+      opt.calib_s > 0.0 ? std::min(opt.calib_s, opt.align_window_s) : opt.align_window_s;
   // The alignment reads the still start and `window` seconds of motion only.
   const std::size_t need =
-      std::min(tr.size(), (cal_.still ? cal_.still->period.end : 0) +
-                              static_cast<std::size_t>(std::lround(window * cal_.rate_hz)) + 1);
+      std::min(tr.size(), (cal.still ? cal.still->period.end : 0) +
+                              static_cast<std::size_t>(std::lround(window * cal.rate_hz)) + 1);
   const ImuTrial head = need < tr.size() ? tr.slice(0, need) : tr;
-  const PreparedTrial head_prep = need < tr.size() ? prepareTrial(head, cal_.still) : prep;
+  const PreparedTrial head_prep = need < tr.size() ? prepareTrial(head, cal.still) : prep;
   const LinkInputs in =
-      makeLinkInputs(head, head_prep, cal_.r1, cal_.r2, cal_.acc_bias1, cal_.acc_bias2);
-  const InitialAlignment align = initialAlignment(head, in, cal_.still, window);
-  FilterOptions fo = opt_.filter;
+      makeLinkInputs(head, head_prep, cal.r1, cal.r2, cal.acc_bias1, cal.acc_bias2);
+  const InitialAlignment align = initialAlignment(head, in, cal.still, window);
+  FilterOptions fo = opt.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
   // The stream's angular acceleration is the plain 5-point difference (a
@@ -157,23 +158,34 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   // (sigma_dw |r|)^2. Added to the link variance, so the filter does not
   // trust the link beyond its noise at high rates (at 100 Hz with good
   // sensors it adds ~5 %; at 1 kHz it triples sigma).
-  stride_ = opt_.max_update_hz > 0.0
+  start.stride = opt.max_update_hz > 0.0
                 ? std::max<std::size_t>(
-                      1, static_cast<std::size_t>(std::ceil(cal_.rate_hz / opt_.max_update_hz - 1e-9)))
+                      1, static_cast<std::size_t>(std::ceil(cal.rate_hz / opt.max_update_hz - 1e-9)))
                 : 1;
-  const double c5 = std::sqrt(130.0) / 12.0 / (dt_ * static_cast<double>(stride_));
+  const double c5 = std::sqrt(130.0) / 12.0 / (dt * static_cast<double>(start.stride));
   const double lever_var = 2.0 / 3.0 * c5 * c5 *
-                           (std::pow(fo.gyr_noise1 * cal_.r1.norm(), 2) +
-                            std::pow(fo.gyr_noise2 * cal_.r2.norm(), 2));
+                           (std::pow(fo.gyr_noise1 * cal.r1.norm(), 2) +
+                            std::pow(fo.gyr_noise2 * cal.r2.norm(), 2));
   fo.link_sigma = std::sqrt(fo.link_sigma * fo.link_sigma + lever_var);
-  cal_.link_sigma = fo.link_sigma;
-  filter_.emplace(fo, dt_, align.q_GS1, align.q_GS2, initialCovariance(fo));
-  lock_.emplace(dt_ * static_cast<double>(stride_));
+  cal.link_sigma = fo.link_sigma;
+  start.q_GS1 = align.q_GS1;
+  start.q_GS2 = align.q_GS2;
+  start.filter = fo;
   prep.gyr1.resize(3, 0);
   prep.gyr2.resize(3, 0);
   prep.dgyr1.resize(3, 0);
   prep.dgyr2.resize(3, 0);
-  cal_.prep = std::move(prep);
+  cal.prep = std::move(prep);
+  return start;
+}
+
+void StreamFilter::calibrate(std::vector<AngleRow>& out) {
+  const ImuTrial tr = trialFromRows(buffer_, source_, 1.0 / dt_);
+  FilterStart start = startFilter(tr, opt_, dt_);
+  stride_ = start.stride;
+  filter_.emplace(start.filter, dt_, start.q_GS1, start.q_GS2, initialCovariance(start.filter));
+  lock_.emplace(dt_ * static_cast<double>(stride_));
+  cal_ = std::move(start.cal);
   cal_.buffered = buffer_.size();
   cal_.done = true;
   for (const auto& w : cal_.warnings) logger().warn("{}: {}", source_, w);
@@ -207,15 +219,9 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
   // samples `h` apart (h = stride_: the update rate's spacing).
   const std::size_t h = stride_;
   const double T = dt_ * static_cast<double>(h);
-  auto dw = [&](int s) -> Vec3 {
-    if (k >= 2 * h && k + 2 * h <= last) {
-      return (w(k - 2 * h, s) - 8.0 * w(k - h, s) + 8.0 * w(k + h, s) - w(k + 2 * h, s)) /
-             (12.0 * T);
-    }
-    if (last == 0) return Vec3::Zero();
-    if (k < h) return (w(std::min(last, k + h), s) - w(k, s)) / T;
-    if (k + h > last) return (w(k, s) - w(k - h, s)) / T;
-    return (w(k + h, s) - w(k - h, s)) / (2.0 * T);  // near an end
+  auto dw = [&](int s) {
+    return streamAngularAcceleration([&](std::size_t j) -> const Vec3& { return w(j, s); }, k,
+                                     last, h, T);
   };
   const TrialRow& r = recent_[k - recent_first_];
   if (k > 0) {

@@ -14,6 +14,7 @@
 // Offline and online runs are the same code, so they give identical angles.
 #pragma once
 
+#include <algorithm>
 #include <deque>
 #include <optional>
 #include <string>
@@ -71,6 +72,38 @@ struct StreamCalibration {
   double link_sigma = 0.0;  ///< the filter's link std with the lever-noise term [m/s^2]
   std::vector<std::string> warnings;
 };
+
+/// What the filter starts from: StreamFilter's start-up on the rows it
+/// buffered (or the whole trial offline), and the chain filter's per joint.
+struct FilterStart {
+  StreamCalibration cal;  ///< r, biases, still start, noise (prep: scalars only)
+  Quat q_GS1 = Quat::Identity(), q_GS2 = Quat::Identity();  ///< initial alignment
+  /// The filter's options with the trial's gyro noise and the link std
+  /// with the lever-noise term (cal.link_sigma).
+  FilterOptions filter;
+  std::size_t stride = 1;  ///< link updates at every stride-th sample (max_update_hz)
+};
+
+/// The start-up of a trial's first rows `tr` at the step dt [s]: still
+/// start, joint-centre fit (or the given r and biases), initial alignment.
+FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& options, double dt);
+
+/// The stream's angular acceleration at sample k from the bias-corrected
+/// rates w(j) of samples h apart (T = h dt), samples up to `last` known:
+/// angularAcceleration() (preprocess.hpp) at that spacing, the 5-point
+/// difference where two neighbours on each side are known, 3-point or
+/// one-sided near the ends. w(j) is called for j in [k - 2h, k + 2h].
+template <typename Rates>
+Vec3 streamAngularAcceleration(const Rates& w, std::size_t k, std::size_t last, std::size_t h,
+                               double T) {
+  if (k >= 2 * h && k + 2 * h <= last) {
+    return (w(k - 2 * h) - 8.0 * w(k - h) + 8.0 * w(k + h) - w(k + 2 * h)) / (12.0 * T);
+  }
+  if (last == 0) return Vec3::Zero();
+  if (k < h) return (w(std::min(last, k + h)) - w(k)) / T;
+  if (k + h > last) return (w(k) - w(k - h)) / T;
+  return (w(k + h) - w(k - h)) / (2.0 * T);  // near an end
+}
 
 class StreamFilter {
  public:

@@ -37,6 +37,24 @@ struct ImuTrial {
     return out;
   }
 
+  /// Every m-th sample (from the first), at rate / m; no low-pass.
+  ImuTrial everyNth(std::size_t m) const {
+    ImuTrial out;
+    out.source = source;
+    out.rate_hz = rate_hz / static_cast<double>(m);
+    const std::size_t n = m == 0 ? 0 : (t.size() + m - 1) / m;
+    out.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      const auto i = static_cast<Eigen::Index>(k * m), c = static_cast<Eigen::Index>(k);
+      out.t[k] = t[k * m];
+      out.acc1.col(c) = acc1.col(i);
+      out.gyr1.col(c) = gyr1.col(i);
+      out.acc2.col(c) = acc2.col(i);
+      out.gyr2.col(c) = gyr2.col(i);
+    }
+    return out;
+  }
+
   /// Sets the number of samples; the contents are undefined afterwards.
   void resize(std::size_t n) {
     t.resize(n);

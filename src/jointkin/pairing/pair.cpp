@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/text_file.hpp"
@@ -32,53 +33,54 @@ bool sharedCounter(const SingleImu& a, const SingleImu& b) {
          std::min(a.counter.back(), b.counter.back());
 }
 
-/// Times from the packet counter: counter / rate, the rate stated in the
-/// metadata or else the one of the time stamps.
-void timesFromCounter(SingleImu& s, double rate) {
-  for (std::size_t k = 0; k < s.size(); ++k) s.t[k] = static_cast<double>(s.counter[k]) / rate;
-  s.rate_hz = rate;
-}
-
 }  // namespace
+
+void timesFromCounters(const std::vector<SingleImu*>& imus) {
+  for (const SingleImu* s : imus) {
+    if (s->counter.empty()) {
+      throw InputError(s->source, 0, 0, "pairing by packet counter, but the file has none");
+    }
+  }
+  const auto rate_of = [](const SingleImu& s) {
+    return s.header_rate_hz > 0.0 ? s.header_rate_hz : s.rate_hz;
+  };
+  const double r1 = rate_of(*imus[0]);
+  for (std::size_t i = 1; i < imus.size(); ++i) {
+    const double r2 = rate_of(*imus[i]);
+    if (std::abs(r1 / r2 - 1.0) > 0.01) {
+      throw InputError(imus[i]->source, 0, 0,
+                       "pairing by packet counter needs one rate: " + shortNumber(r1) + " Hz and " +
+                           shortNumber(r2) + " Hz (pair by time stamps instead)");
+    }
+  }
+  // Times from the packet counter: counter / rate, the rate stated in the
+  // metadata or else the one of the time stamps.
+  for (SingleImu* s : imus) {
+    for (std::size_t k = 0; k < s->size(); ++k) s->t[k] = static_cast<double>(s->counter[k]) / r1;
+    s->rate_hz = r1;
+  }
+}
 
 bool pairsByCounter(const SingleImu& a, const SingleImu& b, const PairOptions& opt) {
   return opt.pair_by == PairBy::Counter || (opt.pair_by == PairBy::Auto && sharedCounter(a, b));
 }
 
-PairResult pairImus(const SingleImu& a_in, const SingleImu& b, const PairOptions& opt) {
-  PairResult res;
-  const SingleImu* pa = &a_in;
-  SingleImu a_counted;
-  SingleImu b2 = b;
-  const bool by_counter = pairsByCounter(a_in, b, opt);
-  if (by_counter) {
-    for (const SingleImu* s : {&a_in, &b}) {
-      if (s->counter.empty()) {
-        throw InputError(s->source, 0, 0, "pairing by packet counter, but the file has none");
-      }
-    }
-    const auto rate_of = [](const SingleImu& s) {
-      return s.header_rate_hz > 0.0 ? s.header_rate_hz : s.rate_hz;
-    };
-    const double r1 = rate_of(a_in), r2 = rate_of(b);
-    if (std::abs(r1 / r2 - 1.0) > 0.01) {
-      throw InputError(b.source, 0, 0,
-                       "pairing by packet counter needs one rate: " + shortNumber(r1) + " Hz and " +
-                           shortNumber(r2) + " Hz (pair by time stamps instead)");
-    }
-    a_counted = a_in;
-    timesFromCounter(a_counted, r1);
-    timesFromCounter(b2, r1);
-    pa = &a_counted;
-    res.paired_by = "packet counter";
-    if (opt.clock_offset_s != 0.0) {
-      res.warnings.push_back("a clock offset does not apply when pairing by packet counter");
-    }
+std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& imus,
+                                           const std::vector<double>& offsets,
+                                           const std::vector<std::string>& names,
+                                           const PairOptions& opt,
+                                           std::vector<std::size_t>& interpolated) {
+  const std::size_t S = imus.size();
+  double rate = opt.rate_hz;
+  if (!(rate > 0.0)) {
+    rate = imus[0]->rate_hz;
+    for (const SingleImu* s : imus) rate = std::min(rate, s->rate_hz);
   }
-  const SingleImu& a = *pa;
-  const double dt1 = 1.0 / a.rate_hz, dt2 = 1.0 / b2.rate_hz;
-  const double rate = opt.rate_hz > 0 ? opt.rate_hz : std::min(a.rate_hz, b2.rate_hz);
   const double dt = 1.0 / rate;
+  interpolated.assign(S, 0);
+  // The recordings on the common clock: their times plus their offsets.
+  std::vector<SingleImu> shifted;
+  shifted.reserve(S);
   // Dropouts: steps of more than 1.5 nominal steps.
   struct Gap {
     double t0, t1;
@@ -104,18 +106,32 @@ PairResult pairImus(const SingleImu& a_in, const SingleImu& b, const PairOptions
       long_gaps.push_back({s.t[k - 1], s.t[k]});
     }
   };
-  scan(a, dt1, res.interpolated1);
-  // Clock offset of sensor 2 (given or estimated; 0 when both files share a clock).
-  res.clock_offset_s = by_counter ? 0.0 : opt.clock_offset_s;
-  for (double& x : b2.t) x += res.clock_offset_s;
-  scan(b2, dt2, res.interpolated2);
+  double t0 = -std::numeric_limits<double>::infinity(), t1 = std::numeric_limits<double>::infinity();
+  std::size_t first_end = 0;
+  for (std::size_t i = 0; i < S; ++i) {
+    shifted.push_back(*imus[i]);
+    SingleImu& s = shifted.back();
+    if (offsets[i] != 0.0) {
+      for (double& x : s.t) x += offsets[i];
+    }
+    scan(s, 1.0 / s.rate_hz, interpolated[i]);
+    t0 = std::max(t0, s.t.front());
+    if (s.t.back() < t1) {
+      t1 = s.t.back();
+      first_end = i;
+    }
+  }
   // Overlap, then pieces between long gaps.
-  const double t0 = std::max(a.t.front(), b2.t.front()), t1 = std::min(a.t.back(), b2.t.back());
   if (!(t1 - t0 > 20 * dt)) {
-    throw InputError(b.source, 0, 0,
-                     "the two recordings do not overlap in time (after a clock "
-                     "offset of " +
-                         shortNumber(res.clock_offset_s) + " s)");
+    if (S == 2) {
+      throw InputError(imus[1]->source, 0, 0,
+                       "the two recordings do not overlap in time (after a clock "
+                       "offset of " +
+                           shortNumber(offsets[1]) + " s)");
+    }
+    throw InputError(imus[first_end]->source, 0, 0,
+                     "the recordings do not overlap in time: this one ends before another "
+                     "begins (after the clock offsets)");
   }
   std::sort(long_gaps.begin(), long_gaps.end(),
             [](const Gap& x, const Gap& y) { return x.t0 < y.t0; });
@@ -127,30 +143,86 @@ PairResult pairImus(const SingleImu& a_in, const SingleImu& b, const PairOptions
     s0 = std::max(s0, g.t1);
   }
   if (t1 > s0) spans.emplace_back(s0, t1);
-  for (const SingleImu* s : {&a, &b}) {
-    for (const auto& w : s->warnings) res.warnings.push_back(w);
-  }
+  std::string source;
+  for (const SingleImu* s : imus) source += (source.empty() ? "" : " + ") + s->source;
+  std::vector<ChainTrial> pieces;
   for (const auto& [u0, u1] : spans) {
     const auto n = static_cast<std::size_t>(std::floor((u1 - u0) / dt + 1e-6)) + 1;
     if (n < 20) continue;
-    ImuTrial tr;
-    tr.source = a.source + " + " + b.source;
-    tr.resize(n);
+    ChainTrial tr;
+    tr.source = source;
+    tr.names = names;
     tr.rate_hz = rate;
-    std::size_t j1 = 0, j2 = 0, k1 = 0, k2 = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const double x = u0 + static_cast<double>(i) * dt;
-      const auto c = static_cast<Eigen::Index>(i);
-      tr.t[i] = x - t0;
-      tr.acc1.col(c) = interp(a.t, a.acc, x, j1);
-      tr.gyr1.col(c) = interp(a.t, a.gyr, x, k1);
-      tr.acc2.col(c) = interp(b2.t, b2.acc, x, j2);
-      tr.gyr2.col(c) = interp(b2.t, b2.gyr, x, k2);
+    tr.t.resize(n);
+    tr.acc.assign(S, Eigen::Matrix3Xd(3, static_cast<Eigen::Index>(n)));
+    tr.gyr.assign(S, Eigen::Matrix3Xd(3, static_cast<Eigen::Index>(n)));
+    for (std::size_t i = 0; i < n; ++i) tr.t[i] = u0 + static_cast<double>(i) * dt - t0;
+    for (std::size_t k = 0; k < S; ++k) {
+      const SingleImu& s = shifted[k];
+      std::size_t j = 0, l = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        const double x = u0 + static_cast<double>(i) * dt;
+        const auto c = static_cast<Eigen::Index>(i);
+        tr.acc[k].col(c) = interp(s.t, s.acc, x, j);
+        tr.gyr[k].col(c) = interp(s.t, s.gyr, x, l);
+      }
     }
+    pieces.push_back(std::move(tr));
+  }
+  if (pieces.empty()) throw InputError(imus[0]->source, 0, 0, "no piece of at least 20 samples");
+  return pieces;
+}
+
+PairResult pairImus(const SingleImu& a_in, const SingleImu& b, const PairOptions& opt) {
+  PairResult res;
+  const SingleImu* pa = &a_in;
+  const SingleImu* pb = &b;
+  SingleImu a_counted, b_counted;
+  const bool by_counter = pairsByCounter(a_in, b, opt);
+  if (by_counter) {
+    a_counted = a_in;
+    b_counted = b;
+    timesFromCounters({&a_counted, &b_counted});
+    pa = &a_counted;
+    pb = &b_counted;
+    res.paired_by = "packet counter";
+    if (opt.clock_offset_s != 0.0) {
+      res.warnings.push_back("a clock offset does not apply when pairing by packet counter");
+    }
+  }
+  // Clock offset of sensor 2 (given or estimated; 0 when both files share a clock).
+  res.clock_offset_s = by_counter ? 0.0 : opt.clock_offset_s;
+  std::vector<std::size_t> filled;
+  std::vector<ChainTrial> pieces =
+      resampleOnOneClock({pa, pb}, {0.0, res.clock_offset_s}, {"1", "2"}, opt, filled);
+  res.interpolated1 = filled[0];
+  res.interpolated2 = filled[1];
+  for (const SingleImu* s : {&a_in, &b}) {
+    for (const auto& w : s->warnings) res.warnings.push_back(w);
+  }
+  for (ChainTrial& c : pieces) {
+    ImuTrial tr;
+    tr.source = c.source;
+    tr.t = std::move(c.t);
+    tr.rate_hz = c.rate_hz;
+    tr.acc1 = std::move(c.acc[0]);
+    tr.gyr1 = std::move(c.gyr[0]);
+    tr.acc2 = std::move(c.acc[1]);
+    tr.gyr2 = std::move(c.gyr[1]);
     res.trials.push_back(std::move(tr));
   }
-  if (res.trials.empty()) throw InputError(a.source, 0, 0, "no piece of at least 20 samples");
   return res;
+}
+
+Json clockOffsetJson(const ClockOffsetCheck& c) {
+  Json e = Json::object();
+  e["estimate_s"] = c.estimate_s;
+  e["nominal_s"] = c.nominal_s;
+  e["applied"] = c.applied;
+  e["residual_m_s2"] = c.residual;
+  e["sharpness"] = c.sharpness;
+  e["reliable"] = c.reliable;
+  return e;
 }
 
 Json pairJson(const PairResult& pr, const std::string& imu1, const std::string& imu2) {
@@ -159,16 +231,7 @@ Json pairJson(const PairResult& pr, const std::string& imu1, const std::string& 
   v["imu2"] = imu2;
   v["paired_by"] = pr.paired_by;
   v["clock_offset_s"] = pr.clock_offset_s;
-  const ClockOffsetCheck& c = pr.offset_check;
-  if (c.estimated) {
-    Json& e = v["clock_offset_estimate"];
-    e["estimate_s"] = c.estimate_s;
-    e["nominal_s"] = c.nominal_s;
-    e["applied"] = c.applied;
-    e["residual_m_s2"] = c.residual;
-    e["sharpness"] = c.sharpness;
-    e["reliable"] = c.reliable;
-  }
+  if (pr.offset_check.estimated) v["clock_offset_estimate"] = clockOffsetJson(pr.offset_check);
   v["interpolated_samples1"] = pr.interpolated1;
   v["interpolated_samples2"] = pr.interpolated2;
   v["rate_hz"] = pr.trials.front().rate_hz;

@@ -15,6 +15,7 @@
 
 #include "jointkin/io/imu_csv.hpp"
 #include "jointkin/io/json_file.hpp"
+#include "jointkin/model/chain_trial.hpp"
 #include "jointkin/model/imu_trial.hpp"
 
 namespace jointkin {
@@ -72,6 +73,26 @@ bool pairsByCounter(const SingleImu& imu1, const SingleImu& imu2, const PairOpti
 
 PairResult pairImus(const SingleImu& imu1, const SingleImu& imu2, const PairOptions& options = {});
 
+/// Replaces the recordings' times by counter / rate (one rate for all: the
+/// stated or the time stamps'; InputError when they differ by more than 1 %
+/// or a file has no counter).
+void timesFromCounters(const std::vector<SingleImu*>& imus);
+
+/// The resampling of pairImus for any number of recordings: recording i's
+/// times plus offsets[i] on one clock; dropouts of at most max_gap samples
+/// interpolated (counted in `interpolated`, per recording), longer ones an
+/// error naming the file and line or, with split_at_gaps, piece boundaries;
+/// the span all of them cover, at options.rate_hz (0 = the lowest rate),
+/// linear interpolation; times from 0 at the span's start. One ChainTrial
+/// (sensors `names`) per piece of at least 20 samples.
+std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& imus,
+                                           const std::vector<double>& offsets,
+                                           const std::vector<std::string>& names,
+                                           const PairOptions& options,
+                                           std::vector<std::size_t>& interpolated);
+
+/// A clock-offset estimate for reports ("clock_offset_estimate").
+Json clockOffsetJson(const ClockOffsetCheck& check);
 /// The pairing's report (docs/conventions.md): the files, how they were
 /// matched, the clock offset and its estimate, the interpolated samples.
 Json pairJson(const PairResult& result, const std::string& imu1, const std::string& imu2);

@@ -1,0 +1,72 @@
+#include "jointkin/pairing/chain_pairing.hpp"
+
+#include "jointkin/error.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
+
+namespace jointkin {
+
+ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
+                                    const std::vector<std::string>& names, const ChainSpec& spec,
+                                    const PairOptions& options) {
+  const std::size_t S = imus.size();
+  if (names.size() != S || spec.joints.size() + 1 != S) {
+    throw std::invalid_argument("pairChainRecordings: one name per recording, a tree over them");
+  }
+  if (options.offset_mode == OffsetMode::Given && options.clock_offset_s != 0.0) {
+    throw InputError::badSetting(Setting::ClockOffset,
+                                 "a chain's clock offsets are found per joint; a given offset is "
+                                 "for two files (give 0 for recordings on one clock, or estimate)");
+  }
+  ChainPairResult res;
+  res.clock_offsets_s.assign(S, 0.0);
+  res.offset_checks.assign(S, ClockOffsetCheck{});
+  std::vector<SingleImu> counted;
+  std::vector<const SingleImu*> use;
+  for (const auto& s : imus) use.push_back(&s);
+  bool by_counter = true;
+  for (const auto& l : spec.joints)
+    by_counter = by_counter && pairsByCounter(imus[l.parent], imus[l.child], options);
+  if (by_counter) {
+    counted = imus;
+    std::vector<SingleImu*> all;
+    for (auto& s : counted) all.push_back(&s);
+    timesFromCounters(all);
+    for (std::size_t i = 0; i < S; ++i) use[i] = &counted[i];
+    res.paired_by = "packet counter";
+  } else if (options.offset_mode != OffsetMode::Given) {
+    // Each child against its parent, as two files (parents first: the
+    // parent's offset to the root's clock is known).
+    for (const auto& l : spec.joints) {
+      PairOptions po = options;
+      po.pair_by = PairBy::Time;
+      const PairResult pr = pairRecordings(imus[l.parent], imus[l.child], po);
+      res.clock_offsets_s[l.child] = res.clock_offsets_s[l.parent] + pr.clock_offset_s;
+      res.offset_checks[l.child] = pr.offset_check;
+      for (const auto& w : pr.warnings) {
+        res.warnings.push_back(names[l.parent] + "-" + names[l.child] + ": " + w);
+      }
+    }
+  }
+  res.trials = resampleOnOneClock(use, res.clock_offsets_s, names, options, res.interpolated);
+  return res;
+}
+
+Json chainPairJson(const ChainPairResult& r, const std::vector<std::string>& names,
+                   const std::vector<std::string>& files) {
+  Json v = Json::object();
+  v["paired_by"] = r.paired_by;
+  Json& sensors = v["sensors"];
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    Json& e = sensors[names[i]];
+    e["file"] = files[i];
+    e["clock_offset_s"] = r.clock_offsets_s[i];
+    if (r.offset_checks[i].estimated)
+      e["clock_offset_estimate"] = clockOffsetJson(r.offset_checks[i]);
+    e["interpolated_samples"] = r.interpolated[i];
+  }
+  v["rate_hz"] = r.trials.front().rate_hz;
+  v["warnings"] = r.warnings;
+  return v;
+}
+
+}  // namespace jointkin

@@ -1,0 +1,214 @@
+// jointkin tests: the chain filter (issue 15): one MEKF over N sensors, two
+// sensors as the pair filter, causality, relocks of a subtree, accuracy on
+// the simulated lower limb, and the CLI.
+#include <gtest/gtest.h>
+
+#include "jointkin/chain/chain_estimator.hpp"
+#include "jointkin/estimation/chain_filter.hpp"
+#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/io/angles_csv.hpp"
+#include "jointkin/io/chain_csv.hpp"
+#include "jointkin/simulate/motion.hpp"
+#include "chain_test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+using test::TempDir;
+
+
+ChainOptions filterOptions() {
+  ChainOptions co;
+  co.method = "filter";
+  return co;
+}
+
+// Two sensors are the chain filter's special case: without the offline r
+// refits it gives `jointkin filter`'s angles and sigmas.
+TEST(ChainFilter, TwoSensorsAreThePairFilter) {
+  const sim::Simulation s = sim::simulate(test::simOptions("gait", 40.0, "good", 2));
+  PipelineOptions po;
+  po.method = "filter";
+  const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), po);
+  const ChainTrial chain = test::twoSensorChain(s.trial);
+  ChainOptions co = filterOptions();
+  co.filter_refits = 0;
+  const ChainResult res = estimateChain(chain, parseChain("thigh,shank", chain.names, "test"), co);
+  ASSERT_EQ(res.joints.size(), 1u);
+  const std::vector<Quat> rel = pair.relative();
+  ASSERT_EQ(res.joints[0].q_rel.size(), rel.size());
+  double worst = 0.0, worst_sigma = 0.0;
+  for (std::size_t k = 0; k < rel.size(); ++k) {
+    worst =
+        std::max(worst, (positiveW(rel[k]).coeffs() - positiveW(res.joints[0].q_rel[k]).coeffs())
+                            .cwiseAbs()
+                            .maxCoeff());
+    worst_sigma = std::max(worst_sigma,
+                           (pair.sigma_rel[k] - res.joints[0].sigma_rel[k]).cwiseAbs().maxCoeff());
+  }
+  // The pair's stream takes its step from the time stamps' median, the
+  // chain from the rate: the last digits differ.
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_LT(worst_sigma, 1e-9);
+  EXPECT_EQ(res.joints[0].calibration.r1, pair.r1);
+}
+
+// The fixed-size filter and the dynamic one are the same filter; a relock
+// of a joint turns its child's whole subtree, not the parent's side.
+TEST(ChainFilter, FixedAndDynamicSizesAgreeAndRelockTurnsTheSubtree) {
+  FilterOptions o;
+  const std::vector<FilterLink> links = {{0, 1, 0.2}, {1, 2, 0.3}, {1, 3, 0.25}};
+  const std::vector<double> noise = {0.003, 0.004, 0.003, 0.005};
+  std::vector<Quat> q0;
+  for (int i = 0; i < 4; ++i) q0.push_back(quatExp(Vec3(0.1 * i, -0.2, 0.3 + 0.05 * i)));
+  const Eigen::MatrixXd P0 = initialChainCovariance(o, 4);
+  ChainOrientationFilter<4> f4(o, 0.01, links, noise, q0, P0);
+  ChainOrientationFilter<Eigen::Dynamic> fd(o, 0.01, links, noise, q0, P0);
+  for (int k = 0; k < 200; ++k) {
+    std::vector<Vec3> phi, a;
+    for (int i = 0; i < 4; ++i)
+      phi.push_back(0.01 * Vec3(std::sin(0.1 * k + i), 0.3, std::cos(0.07 * k)));
+    for (int j = 0; j < 6; ++j) a.push_back(Vec3(0.5 * j, 9.81, std::sin(0.05 * k * (j + 1))));
+    f4.predict(phi.data());
+    fd.predict(phi.data());
+    f4.update(a.data());
+    fd.update(a.data());
+  }
+  for (std::size_t i = 0; i < 4; ++i) {
+    EXPECT_LT((f4.q(i).coeffs() - fd.q(i).coeffs()).norm(), 1e-12) << i;
+  }
+  EXPECT_LT((Eigen::MatrixXd(f4.covariance()) - fd.covariance()).cwiseAbs().maxCoeff(), 1e-12);
+  const Quat before0 = fd.q(0), before1 = fd.q(1), before2 = fd.q(2), before3 = fd.q(3);
+  const Mat3 C = quatExp(Vec3(0, 0, 0.5)).toRotationMatrix();
+  fd.relock(0, C);  // joint 0: sensor 1 and below (2, 3)
+  EXPECT_LT((fd.q(0).coeffs() - before0.coeffs()).norm(), 1e-15);
+  for (const auto& [now, was] :
+       {std::pair{fd.q(1), before1}, {fd.q(2), before2}, {fd.q(3), before3}}) {
+    EXPECT_LT(test::angleDeg(now, Quat(C) * was), 1e-9);
+  }
+  // Their deviations reset (uncorrelated with the root's).
+  EXPECT_EQ((fd.covariance().block<3, 3>(0, 3).norm()), 0.0);
+  EXPECT_NEAR(fd.covariance()(3, 3), 0.3 * 0.3, 1e-15);
+}
+
+// With the calibration window of `filter --online` the chain filter is
+// causal: cutting the trial off leaves every earlier row as it was (up to
+// the angular acceleration's two samples ahead).
+TEST(ChainFilter, OnlineIsCausal) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 45.0, "good", 4));
+  ChainOptions co = filterOptions();
+  co.calib_s = 20.0;
+  const ChainResult full = estimateChain(s.trial, s.spec, co);
+  const std::size_t m = 3500;
+  ChainTrial cut = s.trial;
+  cut.t.resize(m);
+  for (auto* v : {&cut.acc, &cut.gyr}) {
+    for (auto& x : *v) x = Eigen::Matrix3Xd(x.leftCols(static_cast<Eigen::Index>(m)));
+  }
+  const ChainResult part = estimateChain(cut, s.spec, co);
+  EXPECT_EQ(part.joints[0].calibration_samples, 2001u);
+  EXPECT_EQ(full.filter_refits, 0);
+  for (std::size_t j = 0; j < 3; ++j) {
+    for (std::size_t k = 0; k + 3 < m; ++k) {
+      ASSERT_EQ(full.joints[j].q_rel[k].coeffs(), part.joints[j].q_rel[k].coeffs())
+          << j << " " << k;
+    }
+  }
+}
+
+// Four sensors on simulated gait (good grade, r and biases estimated), 90 s,
+// offline: knee and ankle within the two-sensor filter's target of 0.5 deg,
+// the hip (whose pelvis barely moves) within 1 deg. (Over seeds:
+// docs/validation.md.)
+TEST(ChainFilter, LowerLimbGaitWithinTheTarget) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 90.0, "good", 2));
+  const ChainResult res = estimateChain(s.trial, s.spec, filterOptions());
+  ASSERT_EQ(res.joints.size(), 3u);
+  EXPECT_GT(res.filter_refits, 0);
+  const auto from = static_cast<std::size_t>(10.0 * s.trial.rate_hz);
+  for (std::size_t j = 0; j < 3; ++j) {
+    const double e = test::rmsDeg(res.joints[j].q_rel, s, j, from);
+    EXPECT_LT(e, j == 0 ? 1.0 : 0.5) << res.joints[j].name;
+    EXPECT_LT((res.joints[j].calibration.r1 - s.r_parent[j]).norm(), 0.01) << res.joints[j].name;
+    EXPECT_LT((res.joints[j].calibration.r2 - s.r_child[j]).norm(), 0.01) << res.joints[j].name;
+    EXPECT_TRUE(res.joints[j].relock_times.empty()) << res.joints[j].name;
+  }
+}
+
+TEST(ChainCli, FilterWritesEveryJointWithSigmasAndRefusesPairOptions) {
+  TempDir tmp;
+  const std::string p = tmp.file("limb");
+  ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 40 -o '" + p + "'").exit_code, 0);
+  const auto r = test::runJointkin("-q filter '" + p + ".csv' --report '" + p + "_rep.json'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* j : {"pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"}) {
+    const std::string f = p + "_filter_" + std::string(j) + ".csv";
+    ASSERT_TRUE(test::fs::exists(f)) << j;
+    const std::string text = test::readText(f);
+    EXPECT_EQ(text.substr(0, text.find('\n')),
+              "t,q_w,q_x,q_y,q_z,angle_x_deg,angle_y_deg,angle_z_deg,sigma_x_deg,sigma_y_deg,"
+              "sigma_z_deg");
+  }
+  const auto rep = json::parseFile(p + "_rep.json");
+  EXPECT_EQ(rep.at("method"), "filter");
+  EXPECT_TRUE(rep.at("filter").contains("r_refits"));
+  const auto bad = test::runJointkin("-q filter '" + p + ".csv' --r1 0.1,0,0 --r2 0,0.1,0 -o '" +
+                                     tmp.file("x") + "'");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("two sensors"), std::string::npos) << bad.err;
+  EXPECT_FALSE(test::fs::exists(tmp.file("x_pelvis-thigh_l.csv")));
+  const auto online = test::runJointkin("-q filter --online --chain pelvis,thigh_l", "");
+  EXPECT_EQ(online.exit_code, 2);
+  EXPECT_NE(online.err.find("--calib-seconds"), std::string::npos) << online.err;
+  const auto causal = test::runJointkin("-q filter --online '" + p + ".csv' -o '" + tmp.file("on") +
+                                        "' --report '" + tmp.file("on.json") + "'");
+  ASSERT_EQ(causal.exit_code, 0) << causal.err;
+  EXPECT_EQ(json::parseFile(tmp.file("on.json")).at("filter").at("calibration_window_s"), 20.0);
+}
+
+// One file per sensor (--imu NAME=FILE), each on a clock of its own: the
+// offsets are found joint by joint down the chain, the trial is the chain
+// CSV's to within the resampling.
+TEST(ChainCli, PerSensorFilesArePairedDownTheChain) {
+  TempDir tmp;
+  const std::string p = tmp.file("leg");
+  ASSERT_EQ(
+      test::runJointkin(
+          "-q simulate gait --limb --duration 60 --per-sensor --imu2-clock 0.25 -o '" + p + "'")
+          .exit_code,
+      0);
+  std::string imus;
+  for (const char* n : {"pelvis", "thigh_l", "shank_l", "foot_l"}) {
+    imus += std::string(" --imu ") + n + "='" + p + "_" + n + ".csv'";
+  }
+  const auto r = test::runJointkin("-q filter" + imus + " -o '" + tmp.file("f") + "' --report '" +
+                                   tmp.file("f.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto rep = json::parseFile(tmp.file("f.json"));
+  const auto& sensors = rep.at("pairing").at("sensors");
+  const char* names[4] = {"pelvis", "thigh_l", "shank_l", "foot_l"};
+  for (int k = 0; k < 4; ++k) {
+    // Sensor k's clock is k x 0.25 s ahead: its offset to the root's -k x 0.25 s.
+    EXPECT_NEAR(sensors.at(names[k]).at("clock_offset_s").get<double>(), -0.25 * k, 0.004)
+        << names[k];
+  }
+  EXPECT_TRUE(test::fs::exists(tmp.file("f_thigh_l-shank_l.csv")));
+  const AnglesTable knee = readAnglesCsv(tmp.file("f_thigh_l-shank_l.csv"));
+  EXPECT_GT(knee.t.size(), 5000u);  // the common span: 60 s less the largest offset
+  // Malformed and conflicting inputs are refused before any work.
+  const std::vector<std::string> bads = {
+      " --imu pelvis '" + p + "_pelvis.csv'",                            // no NAME=
+      " --imu =x.csv --imu a=y.csv",                                     // no name
+      " --imu a='" + p + "_pelvis.csv' --imu a='" + p + "_foot_l.csv'",  // a name twice
+      " --imu a='" + p + "_pelvis.csv' --imu b='" + p + "_pelvis.csv'",  // a file twice
+      " '" + p + ".csv' --imu a='" + p + "_pelvis.csv' --imu b='" + p +
+          "_foot_l.csv'"};  // and TRIAL
+  for (const std::string& bad : bads) {
+    const auto e = test::runJointkin("-q smooth" + bad + " -o '" + tmp.file("x") + "'");
+    EXPECT_EQ(e.exit_code, 2) << bad << "\n" << e.err;
+    EXPECT_FALSE(test::fs::exists(tmp.file("x_orientations.csv"))) << bad;
+  }
+}
+
+}  // namespace
+}  // namespace jointkin
