@@ -106,7 +106,7 @@ TEST(ChainFilter, OnlineIsCausal) {
     for (auto& x : *v) x = Eigen::Matrix3Xd(x.leftCols(static_cast<Eigen::Index>(m)));
   }
   const ChainResult part = estimateChain(cut, s.spec, co);
-  EXPECT_EQ(part.joints[0].calibration_samples, 2001u);
+  EXPECT_EQ(part.filter_calibration_samples, 2001u);
   EXPECT_EQ(full.filter_refits, 0);
   for (std::size_t j = 0; j < 3; ++j) {
     for (std::size_t k = 0; k + 3 < m; ++k) {

@@ -39,7 +39,7 @@ struct EstimateOpts {
   std::string calibrate;    ///< --calibrate as given ("" = the default)
   bool max_rate_given = false;  ///< --max-rate given (a chain's default is 50 Hz)
   bool window_given = false;    ///< --window given (a chain's default is 300 s)
-  int chain_refits = ChainOptions{}.filter_refits;  ///< filter --refits (chains)
+  int chain_refits = ChainOptions::kFilterRefits;  ///< filter --refits (chains)
   std::vector<std::string> imus;  ///< --imu NAME=FILE per sensor (a chain from per-sensor files)
 };
 

@@ -564,7 +564,7 @@ PYBIND11_MODULE(jointkin, m) {
         "q (n, 4), angles_deg (n, 3), r_parent, r_child}}, report.");
   m.def("filter_chain", &filterChainFile, py::arg("path"), py::arg("chain") = py::none(),
         py::arg("tree") = py::none(), py::arg("calib_seconds") = 0.0,
-        py::arg("refits") = ChainOptions{}.filter_refits, py::arg("euler") = "xyz",
+        py::arg("refits") = ChainOptions::kFilterRefits, py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         "(path, chain=None, tree=None, calib_seconds=0, refits=8, euler='xyz', acc_unit='m/s2', "
         "gyr_unit='rad/s', resample=False) -> dict. A chain CSV filtered as one chain (as "

@@ -248,7 +248,7 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     f["init_sigma_rad"] = fo.init_sigma2;
     f["update_rate_hz"] = r.filter_update_hz;
     f["calibration_window_s"] = options.calib_s > 0.0 ? Value(options.calib_s) : Value("whole trial");
-    f["calibration_samples"] = r.joints.empty() ? 0 : r.joints[0].calibration_samples;
+    f["calibration_samples"] = r.filter_calibration_samples;
     f["downweighted_updates"] = r.filter_downweighted;
     f["r_refits"] = r.filter_refits;
     f["r_refit_last_change_m"] = r.filter_refit_change_m;

@@ -33,7 +33,6 @@ struct ChainJointEstimate {
   std::vector<Vec3> sigma_rel;       ///< 1-sigma of q_rel about the parent's axes [rad]
   double link_sigma = 0.0;           ///< link std with the lever-noise term [m/s^2]
   std::vector<double> relock_times;  ///< [s] where the lock was found lost and re-made
-  std::size_t calibration_samples = 0;  ///< rows the start-up calibrated on
 };
 
 struct ChainResult {
@@ -46,6 +45,7 @@ struct ChainResult {
   StageTimes times;
   std::size_t filter_downweighted = 0;  ///< filter: down-weighted link updates (all joints)
   double filter_update_hz = 0.0;        ///< filter: link update rate [Hz]
+  std::size_t filter_calibration_samples = 0;  ///< filter: rows the joints' start-up calibrated on
   int filter_refits = 0;                ///< filter: r refits made
   double filter_refit_change_m = 0.0;   ///< filter: the last refit's largest change of an r [m]
   bool filter_refit_undone = false;     ///< filter: the last refit made the pass worse and was undone
@@ -89,7 +89,8 @@ struct ChainOptions {
   /// the hip's r error: 0.39 / 0.20 / 0.13 / 0.09 cm after 0-3 refits; the
   /// hip's angle 1.38 / 0.84 / 0.49 / 0.27 deg). 7-min gait, 5 seeds: a
   /// 1 mm tolerance stopped at hip errors of 0.6-1.1 deg, 0.2 mm at 0.18-0.50.
-  int filter_refits = 8;
+  static constexpr int kFilterRefits = 8;
+  int filter_refits = kFilterRefits;
   double filter_refit_tolerance_m = 2e-4;
   /// Filter: the link updates run at every m-th sample, m the smallest that
   /// brings the rate to this or below (StreamFilterOptions::max_update_hz,

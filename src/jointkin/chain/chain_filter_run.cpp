@@ -31,7 +31,12 @@ struct ChainFilterData {
   std::vector<Eigen::Matrix3Xd> w;  // per sensor: bias-corrected rates [rad/s]
   const std::vector<Eigen::Matrix3Xd>* acc = nullptr;
   std::vector<FilterLink> links;
-  std::vector<Vec3> r_parent, r_child, b_parent, b_child;  // per joint
+  /// Every joint's r, stacked [r_parent,0; r_child,0; r_parent,1; ...] (the
+  /// refits' vector; ChainCalibration's order) [m].
+  Eigen::VectorXd r;
+  std::vector<Vec3> b_parent, b_child;  // per joint
+  Vec3 rParent(std::size_t j) const { return r.segment<3>(6 * static_cast<Eigen::Index>(j)); }
+  Vec3 rChild(std::size_t j) const { return r.segment<3>(6 * static_cast<Eigen::Index>(j) + 3); }
   std::vector<double> gyr_noise;
   std::vector<Quat> q0;
   std::size_t root = 0;
@@ -73,9 +78,9 @@ void runLoop(const ChainFilterData& d, const std::vector<double>& t, ChainResult
       for (std::size_t j = 0; j < J; ++j) {
         const std::size_t p = d.links[j].parent, ch = d.links[j].child;
         a[2 * j] =
-            (*d.acc)[p].col(c) - d.b_parent[j] + leverTerm(d.w[p].col(c), dw[p], d.r_parent[j]);
+            (*d.acc)[p].col(c) - d.b_parent[j] + leverTerm(d.w[p].col(c), dw[p], d.rParent(j));
         a[2 * j + 1] =
-            (*d.acc)[ch].col(c) - d.b_child[j] + leverTerm(d.w[ch].col(c), dw[ch], d.r_child[j]);
+            (*d.acc)[ch].col(c) - d.b_child[j] + leverTerm(d.w[ch].col(c), dw[ch], d.rChild(j));
       }
       f.update(a.data());
       ++updates;
@@ -115,7 +120,7 @@ void runLoop(const ChainFilterData& d, const std::vector<double>& t, ChainResult
 /// K from the rates low-passed by the pair's rule (errors in variables:
 /// noise in K shrinks r).
 double refitJointCentres(ChainFilterData& d, const std::vector<Eigen::Matrix3Xd>& dgyr,
-                         const ChainResult& res, const std::vector<JointCenterResult>& fits,
+                         const ChainResult& res,
                          const SmootherOptions& so) {
   using Vec6 = Eigen::Matrix<double, 6, 1>;
   using Mat6 = Eigen::Matrix<double, 6, 6>;
@@ -125,26 +130,34 @@ double refitJointCentres(ChainFilterData& d, const std::vector<Eigen::Matrix3Xd>
   parallelFor(J, 0u, [&](std::size_t j) {
     const std::size_t p = d.links[j].parent, c = d.links[j].child;
     Vec6 x;
-    x << d.r_parent[j], d.r_child[j];
+    x = d.r.segment<6>(6 * static_cast<Eigen::Index>(j));
     const Vec6 x_fit = x;
     const double sigma = d.links[j].link_sigma, k = 3.0;
+    // Per sample the equations M x = y do not depend on x: formed once (M's
+    // 18 entries column by column, then y), then reweighted.
+    Eigen::Matrix<double, 21, Eigen::Dynamic> My(21, n);
+    for (Eigen::Index t = 0; t < n; ++t) {
+      const auto i = static_cast<std::size_t>(t);
+      const Mat3 Rp = res.q_GS[p][i].toRotationMatrix(), Rc = res.q_GS[c][i].toRotationMatrix();
+      Eigen::Map<Eigen::Matrix<double, 3, 6>> M(My.col(t).data());
+      M.leftCols<3>() = Rp * leverMatrix(d.w[p].col(t), dgyr[p].col(t));
+      M.rightCols<3>() = -Rc * leverMatrix(d.w[c].col(t), dgyr[c].col(t));
+      My.col(t).tail<3>() =
+          Rc * ((*d.acc)[c].col(t) - d.b_child[j]) - Rp * ((*d.acc)[p].col(t) - d.b_parent[j]);
+    }
     for (int it = 0; it < 5; ++it) {
       Mat6 A = Mat6::Identity() / (so.r_prior_sigma * so.r_prior_sigma);
       Vec6 g = Vec6::Zero();
-      if (fits[j].hinge) {
-        const Vec6& u = fits[j].weakest_direction;
+      const JointCenterResult& fit = res.joints[j].joint_center;
+      if (fit.hinge) {
+        const Vec6& u = fit.weakest_direction;
         const double w = 1.0 / (so.hinge_sigma * so.hinge_sigma);
         A += w * u * u.transpose();
         g += w * u * u.dot(x_fit);
       }
       for (Eigen::Index t = 0; t < n; ++t) {
-        const auto i = static_cast<std::size_t>(t);
-        const Mat3 Rp = res.q_GS[p][i].toRotationMatrix(), Rc = res.q_GS[c][i].toRotationMatrix();
-        Eigen::Matrix<double, 3, 6> M;
-        M.leftCols<3>() = Rp * leverMatrix(d.w[p].col(t), dgyr[p].col(t));
-        M.rightCols<3>() = -Rc * leverMatrix(d.w[c].col(t), dgyr[c].col(t));
-        const Vec3 y =
-            Rc * ((*d.acc)[c].col(t) - d.b_child[j]) - Rp * ((*d.acc)[p].col(t) - d.b_parent[j]);
+        const Eigen::Map<const Eigen::Matrix<double, 3, 6>> M(My.col(t).data());
+        const Vec3 y = My.col(t).tail<3>();
         const double e = (M * x - y).norm();
         const double w = e <= k * sigma ? 1.0 : k * sigma / e;
         A.noalias() += w * M.transpose() * M;
@@ -152,9 +165,8 @@ double refitJointCentres(ChainFilterData& d, const std::vector<Eigen::Matrix3Xd>
       }
       x = A.ldlt().solve(g);
     }
-    change[j] = std::max((x.head<3>() - d.r_parent[j]).norm(), (x.tail<3>() - d.r_child[j]).norm());
-    d.r_parent[j] = x.head<3>();
-    d.r_child[j] = x.tail<3>();
+    change[j] = std::max((x.head<3>() - d.rParent(j)).norm(), (x.tail<3>() - d.rChild(j)).norm());
+    d.r.segment<6>(6 * static_cast<Eigen::Index>(j)) = x;
   });
   return J ? *std::max_element(change.begin(), change.end()) : 0.0;
 }
@@ -216,6 +228,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
   d.options = starts.empty() ? so.filter : starts[0].filter;
   d.gyr_noise.assign(S, 0.0);
   d.q0.assign(S, Quat::Identity());
+  d.r.resize(6 * static_cast<Eigen::Index>(J));
   std::vector<bool> seen(S, false);
   for (std::size_t j = 0; j < J; ++j) {
     const ChainLink& l = spec.joints[j];
@@ -229,12 +242,11 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     je.calibration.b1 = st.cal.acc_bias1;
     je.calibration.b2 = st.cal.acc_bias2;
     je.link_sigma = st.cal.link_sigma;
-    je.calibration_samples = head;
     for (const auto& w : st.cal.warnings)
       logger().warn("{}: joint {}: {}", trial.source, je.name, w);
     d.links.push_back({l.parent, l.child, st.cal.link_sigma});
-    d.r_parent.push_back(st.cal.r1);
-    d.r_child.push_back(st.cal.r2);
+    d.r.segment<3>(6 * static_cast<Eigen::Index>(j)) = st.cal.r1;
+    d.r.segment<3>(6 * static_cast<Eigen::Index>(j) + 3) = st.cal.r2;
     d.b_parent.push_back(st.cal.acc_bias1);
     d.b_child.push_back(st.cal.acc_bias2);
     // A sensor's gyro bias and noise from its first joint; the starting
@@ -251,6 +263,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
   d.gyr_noise = res.gyr_noise;
   d.w.resize(S);
   for (std::size_t i = 0; i < S; ++i) d.w[i] = trial.gyr[i].colwise() - res.gyr_bias[i];
+  res.filter_calibration_samples = head;
   res.filter_update_hz = trial.rate_hz / static_cast<double>(d.stride);
 
   auto pass = [&]() {
@@ -288,22 +301,6 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
         dgyr[i] = angularAcceleration(lowpassZeroPhase(d.w[i], lp.cutoff_hz, trial.rate_hz), dt);
       }
     }
-    std::vector<JointCenterResult> fits(J);
-    for (std::size_t j = 0; j < J; ++j) fits[j] = res.joints[j].joint_center;
-    auto stacked = [&]() {
-      Eigen::VectorXd x(6 * static_cast<Eigen::Index>(J));
-      for (std::size_t j = 0; j < J; ++j) {
-        x.segment<3>(6 * static_cast<Eigen::Index>(j)) = d.r_parent[j];
-        x.segment<3>(6 * static_cast<Eigen::Index>(j) + 3) = d.r_child[j];
-      }
-      return x;
-    };
-    auto setStacked = [&](const Eigen::VectorXd& x) {
-      for (std::size_t j = 0; j < J; ++j) {
-        d.r_parent[j] = x.segment<3>(6 * static_cast<Eigen::Index>(j));
-        d.r_child[j] = x.segment<3>(6 * static_cast<Eigen::Index>(j) + 3);
-      }
-    };
     // A refit whose pass loses the lock more often than the one before is
     // undone, and the refits stop: on consumer-grade gait an r refitted with
     // poorly held orientations ran away and made the filter lose its lock
@@ -311,17 +308,17 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     // NIS instead stopped good refits too: 7-min good-grade gait, hip 0.84
     // and 1.81 deg instead of 0.23 and 0.63.)
     auto relocks = [&]() {
-      std::size_t n = 0;
-      for (const auto& je : res.joints) n += je.relock_times.size();
-      return n;
+      std::size_t count = 0;
+      for (const auto& je : res.joints) count += je.relock_times.size();
+      return count;
     };
     std::size_t best = relocks();
-    Eigen::VectorXd best_r = stacked();
+    Eigen::VectorXd best_r = d.r;
     Eigen::VectorXd x_prev, f_prev;
     for (int it = 0; it < refits; ++it) {
-      const Eigen::VectorXd x = stacked();
-      const double change = refitJointCentres(d, dgyr, res, fits, options.pipeline.smoother);
-      const Eigen::VectorXd f = stacked();
+      const Eigen::VectorXd x = d.r;
+      const double change = refitJointCentres(d, dgyr, res, options.pipeline.smoother);
+      const Eigen::VectorXd f = d.r;
       res.filter_refits = it + 1;
       res.filter_refit_change_m = change;
       logger().info("{}: chain filter: r refitted ({}), largest change {:.2f} mm", trial.source,
@@ -343,7 +340,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
       }
       x_prev = x;
       f_prev = f;
-      setStacked(next);
+      d.r = next;
       for (auto& je : res.joints) je.relock_times.clear();
       pass();
       const std::size_t now = relocks();
@@ -353,7 +350,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
             "(before: {}); the refit is undone",
             trial.source, now, best);
         res.filter_refit_undone = true;
-        setStacked(best_r);
+        d.r = best_r;
         for (auto& je : res.joints) je.relock_times.clear();
         pass();
         break;
@@ -362,8 +359,8 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
       best_r = next;
     }
     for (std::size_t j = 0; j < J; ++j) {
-      res.joints[j].calibration.r1 = d.r_parent[j];
-      res.joints[j].calibration.r2 = d.r_child[j];
+      res.joints[j].calibration.r1 = d.rParent(j);
+      res.joints[j].calibration.r2 = d.rChild(j);
     }
   }
   res.times.solve = since(t0);

@@ -37,15 +37,16 @@ ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
     // Each child against its parent, as two files (parents first: the
     // parent's offset to the root's clock is known).
     for (const auto& l : spec.joints) {
-      PairOptions po = options;
-      po.pair_by = PairBy::Time;
-      const PairResult pr = pairRecordings(imus[l.parent], imus[l.child], po);
-      res.clock_offsets_s[l.child] = res.clock_offsets_s[l.parent] + pr.clock_offset_s;
-      res.offset_checks[l.child] = pr.offset_check;
-      for (const auto& w : pr.warnings) {
+      const ClockOffsetDecision dc = decideClockOffset(imus[l.parent], imus[l.child], options);
+      res.clock_offsets_s[l.child] = res.clock_offsets_s[l.parent] + dc.offset_s;
+      res.offset_checks[l.child] = dc.check;
+      for (const auto& w : dc.warnings) {
         res.warnings.push_back(names[l.parent] + "-" + names[l.child] + ": " + w);
       }
     }
+  }
+  for (const auto& s : imus) {
+    for (const auto& w : s.warnings) res.warnings.push_back(w);
   }
   res.trials = resampleOnOneClock(use, res.clock_offsets_s, names, options, res.interpolated);
   return res;

@@ -151,11 +151,10 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   return res;
 }
 
-PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOptions& opt) {
-  if (pairsByCounter(a, b, opt) || opt.offset_mode == OffsetMode::Given) {
-    return pairImus(a, b, opt);
-  }
-  PairOptions po = opt;
+ClockOffsetDecision decideClockOffset(const SingleImu& a, const SingleImu& b,
+                                      const PairOptions& opt) {
+  ClockOffsetDecision d;
+  d.offset_s = opt.clock_offset_s;
   // Time stamps. Files whose spans overlap by half the shorter are probably on
   // one clock (nominal offset 0); the offset that aligns their first samples
   // is searched too (recordings started together on separate clocks), and
@@ -170,7 +169,7 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
   std::vector<double> nominals;
   if (shared) nominals.push_back(0.0);
   if (!shared || std::abs(aligned) > co.search_s) nominals.push_back(aligned);
-  ClockOffsetCheck check;
+  ClockOffsetCheck& check = d.check;
   std::string failure;
   for (double nominal : nominals) {
     try {
@@ -192,27 +191,36 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
   if (!failure.empty()) {
     if (must) throw EstimationError(failure + "; give the offset (clock_offset_s)", Setting::ClockOffset);
     // Files on one clock, and the check failed: go on with offset 0.
-    PairResult res = pairImus(a, b, po);
-    res.warnings.push_back("clock offset not checked: " + failure +
-                           "; paired with offset 0 (give the offset if the clocks differ: clock_offset_s)");
-    res.offset_check = check;
-    return res;
+    d.warnings.push_back("clock offset not checked: " + failure +
+                         "; paired with offset 0 (give the offset if the clocks differ: clock_offset_s)");
+    return d;
   }
   // Apply the estimate unless the files share a clock and it agrees with 0
   // within its accuracy (measured: up to 0.62 samples; docs/formats.md), so
   // that a shared clock is not resampled by a fraction of a sample.
   const double dt = 1.0 / std::min(a.rate_hz, b.rate_hz);
   const bool apply = must || std::abs(check.estimate_s) > 1.5 * dt;
-  po.clock_offset_s = apply ? check.estimate_s : 0.0;
-  PairResult res = pairImus(a, b, po);
+  d.offset_s = apply ? check.estimate_s : 0.0;
   check.applied = apply;
   if (apply && shared) {
-    res.warnings.push_back(
+    d.warnings.push_back(
         "the files overlap in time but their clocks differ: sensor 2's clock "
         "offset is estimated at " +
         shortNumber(check.estimate_s) + " s and applied");
   }
-  res.offset_check = check;
+  return d;
+}
+
+PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOptions& opt) {
+  if (pairsByCounter(a, b, opt) || opt.offset_mode == OffsetMode::Given) {
+    return pairImus(a, b, opt);
+  }
+  const ClockOffsetDecision d = decideClockOffset(a, b, opt);
+  PairOptions po = opt;
+  po.clock_offset_s = d.offset_s;
+  PairResult res = pairImus(a, b, po);
+  for (const auto& w : d.warnings) res.warnings.push_back(w);
+  res.offset_check = d.check;
   return res;
 }
 

@@ -31,6 +31,19 @@ struct ClockOffsetOptions {
 ClockOffsetCheck estimateClockOffset(const SingleImu& imu1, const SingleImu& imu2, double nominal_s,
                                      const ClockOffsetOptions& options = {});
 
+/// Sensor 2's clock offset as time-stamp pairing chooses it (offset_mode
+/// Auto or Estimate): the estimate, or clock_offset_s when the files share a
+/// clock and the estimate is within 1.5 samples of it or not distinct (Auto;
+/// a warning says which); EstimationError when it must be estimated and
+/// cannot be. `check` is the estimate made.
+struct ClockOffsetDecision {
+  double offset_s = 0.0;  ///< to add to sensor 2's times
+  ClockOffsetCheck check;
+  std::vector<std::string> warnings;
+};
+ClockOffsetDecision decideClockOffset(const SingleImu& imu1, const SingleImu& imu2,
+                                      const PairOptions& options);
+
 /// Pairs the two recordings as `options` say (pair_by, offset_mode): by
 /// packet counter, or by time stamps with the given or estimated offset.
 PairResult pairRecordings(const SingleImu& imu1, const SingleImu& imu2, const PairOptions& options);

@@ -78,9 +78,11 @@ std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& 
   }
   const double dt = 1.0 / rate;
   interpolated.assign(S, 0);
-  // The recordings on the common clock: their times plus their offsets.
-  std::vector<SingleImu> shifted;
-  shifted.reserve(S);
+  // The recordings on the common clock: their times plus their offsets (a
+  // copy only of those whose clock moves).
+  std::vector<SingleImu> moved;
+  moved.reserve(S);
+  std::vector<const SingleImu*> on_clock(S);
   // Dropouts: steps of more than 1.5 nominal steps.
   struct Gap {
     double t0, t1;
@@ -109,11 +111,13 @@ std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& 
   double t0 = -std::numeric_limits<double>::infinity(), t1 = std::numeric_limits<double>::infinity();
   std::size_t first_end = 0;
   for (std::size_t i = 0; i < S; ++i) {
-    shifted.push_back(*imus[i]);
-    SingleImu& s = shifted.back();
+    on_clock[i] = imus[i];
     if (offsets[i] != 0.0) {
-      for (double& x : s.t) x += offsets[i];
+      moved.push_back(*imus[i]);
+      for (double& x : moved.back().t) x += offsets[i];
+      on_clock[i] = &moved.back();
     }
+    const SingleImu& s = *on_clock[i];
     scan(s, 1.0 / s.rate_hz, interpolated[i]);
     t0 = std::max(t0, s.t.front());
     if (s.t.back() < t1) {
@@ -158,7 +162,7 @@ std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& 
     tr.gyr.assign(S, Eigen::Matrix3Xd(3, static_cast<Eigen::Index>(n)));
     for (std::size_t i = 0; i < n; ++i) tr.t[i] = u0 + static_cast<double>(i) * dt - t0;
     for (std::size_t k = 0; k < S; ++k) {
-      const SingleImu& s = shifted[k];
+      const SingleImu& s = *on_clock[k];
       std::size_t j = 0, l = 0;
       for (std::size_t i = 0; i < n; ++i) {
         const double x = u0 + static_cast<double>(i) * dt;
