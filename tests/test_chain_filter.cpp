@@ -202,7 +202,9 @@ TEST(ChainCli, PerSensorFilesArePairedDownTheChain) {
       " --imu a='" + p + "_pelvis.csv' --imu a='" + p + "_foot_l.csv'",  // a name twice
       " --imu a='" + p + "_pelvis.csv' --imu b='" + p + "_pelvis.csv'",  // a file twice
       " '" + p + ".csv' --imu a='" + p + "_pelvis.csv' --imu b='" + p +
-          "_foot_l.csv'"};  // and TRIAL
+          "_foot_l.csv'",  // and TRIAL
+      // a given clock offset (a chain's are per joint), refused before any file is read
+      " --imu a=missing.csv --imu b='" + p + "_foot_l.csv' --clock-offset 0.3"};
   for (const std::string& bad : bads) {
     const auto e = test::runJointkin("-q smooth" + bad + " -o '" + tmp.file("x") + "'");
     EXPECT_EQ(e.exit_code, 2) << bad << "\n" << e.err;

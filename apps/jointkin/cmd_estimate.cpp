@@ -293,6 +293,7 @@ int runChain(const EstimateOpts& o) {
     }
     if (names.size() < 2) throw InputError("--imu", 0, 0, "a chain needs at least two sensors (--imu NAME=FILE each)");
     checkDistinctInputs(inputs, "--imu");
+    checkChainPairOptions(o.in.pair);  // before any file is read
     given_spec = !o.tree.empty()   ? readTreeFile(o.tree, names)
                  : o.chain.empty() ? parseChain(joined(names), names, "the --imu order")
                                    : parseChain(o.chain, names, "--chain");

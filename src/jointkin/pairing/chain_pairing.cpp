@@ -5,6 +5,14 @@
 
 namespace jointkin {
 
+void checkChainPairOptions(const PairOptions& options) {
+  if (options.offset_mode == OffsetMode::Given && options.clock_offset_s != 0.0) {
+    throw InputError::badSetting(Setting::ClockOffset,
+                                 "a chain's clock offsets are found per joint; a given offset is "
+                                 "for two files (give 0 for recordings on one clock, or estimate)");
+  }
+}
+
 ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
                                     const std::vector<std::string>& names, const ChainSpec& spec,
                                     const PairOptions& options) {
@@ -12,11 +20,7 @@ ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
   if (names.size() != S || spec.joints.size() + 1 != S) {
     throw std::invalid_argument("pairChainRecordings: one name per recording, a tree over them");
   }
-  if (options.offset_mode == OffsetMode::Given && options.clock_offset_s != 0.0) {
-    throw InputError::badSetting(Setting::ClockOffset,
-                                 "a chain's clock offsets are found per joint; a given offset is "
-                                 "for two files (give 0 for recordings on one clock, or estimate)");
-  }
+  checkChainPairOptions(options);
   ChainPairResult res;
   res.clock_offsets_s.assign(S, 0.0);
   res.offset_checks.assign(S, ClockOffsetCheck{});

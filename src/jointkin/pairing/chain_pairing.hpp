@@ -30,6 +30,10 @@ struct ChainPairResult {
   std::vector<std::string> warnings;
 };
 
+/// Throws InputError for pairing options a chain does not take (a given
+/// clock offset other than 0); pairChainRecordings checks them too.
+void checkChainPairOptions(const PairOptions& options);
+
 /// `imus` and `names` per sensor; `spec` the joints (parents first; a
 /// ChainSpec over `names`). A given clock offset (OffsetMode::Given) other
 /// than 0 is refused: a chain's offsets are per joint.
