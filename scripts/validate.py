@@ -717,7 +717,7 @@ def chain_tables(tmp, lines, seeds, duration):
               "hip 3-DoF, knee, ankle (dorsiflexion and inversion), per-seed motion, mounting, "
               "sensor positions and biases as in the randomised families. Every joint is started as "
               "a pair and keeps its fit's accelerometer biases. `smooth` with its chain defaults (r "
-              "re-estimated by the chain smoother); `filter` offline with its defaults (one filter "
+              "and a bias correction per sensor re-estimated by the chain smoother); `filter` offline with its defaults (one filter "
               "over the four sensors, r refitted with the filter's orientations until no r moves by "
               "0.2 mm, at most 8 times). RMS angle error of each joint's relative orientation "
               "against the truth from the first movement: median / 90th percentile / max over the "

@@ -138,10 +138,14 @@ TEST(LimbSimulator, LinksHoldAtTheTruthAndTheKneeIsTheTwoSegmentOne) {
 // same numbers as the two-sensor smoother.
 TEST(ChainSmoother, TwoSensorsAreThePairSmoother) {
   const sim::Simulation s = sim::simulate(test::simOptions("gait", 40.0, "good", 2));
-  const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), {});
+  // The calibration held: a chain's own biases are a per-joint part plus a
+  // shared correction per sensor, so only the held case is the same problem.
+  PipelineOptions po;
+  setCalibrationMode(po.smoother, "none");
+  const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), po);
   const ChainTrial chain = test::twoSensorChain(s.trial);
   ChainOptions co;
-  // The pair smoother's defaults (a chain's own: r re-estimated, 50 Hz, 300-s windows).
+  // The pair smoother's settings (a chain's own: r re-estimated, 50 Hz, 300-s windows).
   co.calibrate = "none";
   co.max_rate_hz = 0.0;
   co.window_s = 0.0;

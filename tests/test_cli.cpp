@@ -138,13 +138,24 @@ TEST(Cli, CalibrationOptionsAndReport) {
   EXPECT_EQ(j.at("calibration").at("acc_bias1_sigma_m_s2").get<Vec3>().norm(), 0.0);  // held
   EXPECT_TRUE(j.at("preprocess").at("dgyr_lowpass1").is_object());
   EXPECT_GT(j.at("joint_center").at("lowpass_hz").get<double>(), 0.0);
-  // Default: the joint-centre fit's calibration, no sigma.
+  // Default (rb): r and the biases with their sigma, and the biases'
+  // directions from the link (none held on gait).
   r = runJointkin("-q smooth " + trial + " -o " + quoted(d.file("b.csv")) + " --report " +
                   quoted(d.file("b.json")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   j = json::parseFile(d.file("b.json"));
+  EXPECT_EQ(j.at("calibration").at("source").get<std::string>(), "smoother");
+  EXPECT_GT(j.at("calibration").at("acc_bias2_sigma_m_s2").get<Vec3>().minCoeff(), 0.0);
+  EXPECT_EQ(j.at("solver").at("bias_directions").at("sigma_m_s2").size(), 6u);
+  EXPECT_EQ(j.at("solver").at("bias_directions").at("held").get<int>(), 0);
+  // none: the joint-centre fit's calibration, no sigma.
+  r = runJointkin("-q smooth " + trial + " -o " + quoted(d.file("b2.csv")) + " --report " +
+                  quoted(d.file("b2.json")) + " --calibrate none");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = json::parseFile(d.file("b2.json"));
   EXPECT_EQ(j.at("calibration").at("source").get<std::string>(), "joint-centre fit");
   EXPECT_FALSE(j.contains("r1_sigma_m"));
+  EXPECT_FALSE(j.at("solver").contains("bias_directions"));
   // Given biases are held and reported as given.
   r = runJointkin("-q filter " + trial + " -o " + quoted(d.file("c.csv")) + " --report " +
                   quoted(d.file("c.json")) + " --acc-bias1 0.01,0,0 --acc-bias2 0,0,0.02");

@@ -19,6 +19,21 @@
 namespace jointkin {
 namespace {
 
+/// A randomised simulation (simulate --vary) of one motion.
+sim::Simulation variedSimulation(const std::string& motion, double duration_s,
+                                 const std::string& grade, unsigned seed, double rate_hz = 100.0) {
+  sim::SimulationOptions o = test::simOptions(motion, duration_s, grade, seed, rate_hz);
+  o.vary = true;
+  return sim::simulate(o);
+}
+
+/// RMS angle between estimated and true q_S1S2 from sample k0 on [deg].
+double rmsFrom(const std::vector<Quat>& q, const sim::Simulation& s, std::size_t k0) {
+  double sum = 0.0;
+  for (std::size_t k = k0; k < q.size(); ++k) sum += std::pow(test::angleDeg(q[k], s.q_S1S2(k)), 2);
+  return std::sqrt(sum / static_cast<double>(q.size() - k0));
+}
+
 constexpr double kTolJacobian = 1e-6;  // relative, against numeric differentiation
 
 Quat randomQuat(std::mt19937& rng) {
@@ -235,11 +250,7 @@ TEST(Smoother, RobustLossesRejectImpacts) {
   auto rms = [](const sim::Simulation& s, const std::string& loss) {
     PipelineOptions p;
     p.smoother.loss = loss;
-    const auto q = estimateJointAngles(s.trial, checkTrial(s.trial), p).relative();
-    double sum = 0;
-    for (std::size_t k = 600; k < q.size(); ++k)
-      sum += std::pow(test::angleDeg(q[k], s.q_S1S2(k)), 2);
-    return std::sqrt(sum / static_cast<double>(q.size() - 600));
+    return rmsFrom(estimateJointAngles(s.trial, checkTrial(s.trial), p).relative(), s, 600);
   };
   const double base = rms(clean, "huber"), huber = rms(hit, "huber"), none = rms(hit, "none");
   EXPECT_LT(huber, base + 0.5) << "clean " << base << ", impacts " << huber;
@@ -317,9 +328,7 @@ TEST(Filter, NoRelockWhenTracking) {
 // orientations lands within 1 cm on fast motion, and its reported 1-sigma is
 // finite and small; with r and biases held it reports what it was given.
 TEST(Smoother, CalibratesRWithTheOrientations) {
-  sim::SimulationOptions o = test::simOptions("jog", 120, "good", 33);
-  o.vary = true;
-  const auto s = sim::simulate(o);
+  const auto s = variedSimulation("jog", 120, "good", 33);
   const TrialCheck check = checkTrial(s.trial);
   PipelineOptions p;
   p.smoother.calibrate = true;
@@ -336,12 +345,81 @@ TEST(Smoother, CalibratesRWithTheOrientations) {
   const double held_norm = res.calibration_covariance.block<6, 6>(6, 6).norm();
   EXPECT_EQ(held_norm, 0.0);
   const auto q = res.relative();
-  double sum = 0.0;
-  for (std::size_t k = 500; k < q.size(); ++k) {
-    const double e = rotationAngle(q[k], s.q_S1S2(k)) / kRadPerDeg;
-    sum += e * e;
+  EXPECT_LT(rmsFrom(q, s, 500), 0.3);
+}
+
+// The default calibration (r and biases with the orientations) on jogging
+// with heel strikes: with each link sample's noise including the angular
+// acceleration's error, the angles are right; with equal weights the
+// strikes' lever-term errors pull the biases away and the angles with them.
+TEST(Smoother, DerivativeNoiseKeepsTheBiasesOnJogging) {
+  const auto s = variedSimulation("jog", 90, "good", 8);
+  const TrialCheck check = checkTrial(s.trial);
+  auto run = [&](bool derivative_noise) {
+    PipelineOptions p;
+    p.smoother.link_derivative_noise = derivative_noise;
+    const PipelineResult res = estimateJointAngles(s.trial, check, p);
+    EXPECT_EQ(res.calibration_source, "smoother");
+    const double db = std::max((res.calibration.b1 - s.acc_bias1).norm(),
+                               (res.calibration.b2 - s.acc_bias2).norm());
+    const auto q = res.relative();
+    return std::make_pair(db, rmsFrom(q, s, 500));
+  };
+  const auto [db, rms] = run(true);
+  const auto [db_flat, rms_flat] = run(false);
+  // Measured: b off by 0.14 against 0.62 m/s^2 (the rest of 0.14 lies in
+  // directions the angles barely depend on), 0.06 against 0.33 deg.
+  EXPECT_LT(rms, 0.15);
+  EXPECT_GT(db_flat, 2.0 * db);
+  EXPECT_GT(rms_flat, 2.0 * rms);
+}
+
+// Chair rises: the biases trade against the relative orientation in the
+// quasi-static poses. The directions the link leaves open are found and
+// held at the joint-centre fit's values; fast 3-D motion holds none.
+TEST(Smoother, HoldsTheBiasDirectionsTheLinkLeavesOpen) {
+  for (const char* motion : {"chair", "arbitrary"}) {
+    const auto s = variedSimulation(motion, 90, "good", 3);
+    const PipelineResult res = estimateJointAngles(s.trial, checkTrial(s.trial), {});
+    ASSERT_TRUE(res.smoother && res.joint_center);
+    ASSERT_EQ(res.smoother->weak_bias.size(), 1u);
+    const WeakBiasAnalysis& w = res.smoother->weak_bias[0];
+    for (int i = 1; i < 6; ++i) EXPECT_LE(w.sigma(i - 1), w.sigma(i)) << motion;
+    if (std::string(motion) == "arbitrary") {
+      EXPECT_EQ(w.held, 0);
+      continue;
+    }
+    ASSERT_GE(w.held, 1);
+    Vec6 moved;
+    moved << res.calibration.b1 - res.joint_center->acc_bias1,
+        res.calibration.b2 - res.joint_center->acc_bias2;
+    const Eigen::MatrixXd V = w.directions.rightCols(w.held);
+    EXPECT_LT((V.transpose() * moved).cwiseAbs().maxCoeff(), 2e-3);
+    EXPECT_GT(moved.norm(), 1e-3);  // the other directions were estimated
   }
-  EXPECT_LT(std::sqrt(sum / static_cast<double>(q.size() - 500)), 0.3);
+}
+
+// The calibration's covariance by block elimination in time order equals
+// ceres::Covariance's (sparse QR of the Jacobian) on the same problem.
+TEST(Smoother, CalibrationCovarianceMatchesCeres) {
+  const auto s = variedSimulation("arbitrary", 40, "good", 12);
+  const TrialCheck check = checkTrial(s.trial);
+  PipelineOptions p;
+  p.smoother.threads = 1;
+  p.smoother.calibration_rate_hz = 0.0;  // one problem, at the full rate
+  const PipelineResult a = estimateJointAngles(s.trial, check, p);
+  p.smoother.covariance_by_ceres = true;
+  const PipelineResult b = estimateJointAngles(s.trial, check, p);
+  ASSERT_EQ(a.calibration_covariance.rows(), 12);
+  ASSERT_EQ(b.calibration_covariance.rows(), 12);
+  for (Eigen::Index i = 0; i < 12; ++i) {
+    const double sa = std::sqrt(a.calibration_covariance(i, i));
+    const double sb = std::sqrt(b.calibration_covariance(i, i));
+    EXPECT_GT(sa, 0.0);
+    EXPECT_NEAR(sa / sb, 1.0, 1e-6) << i;
+  }
+  const Eigen::MatrixXd d = a.calibration_covariance - b.calibration_covariance;
+  EXPECT_LT(d.cwiseAbs().maxCoeff(), 1e-6 * b.calibration_covariance.cwiseAbs().maxCoeff());
 }
 
 // Any rate: at 1 kHz the smoother solves at 200 Hz (every 5th link, gyro
@@ -349,9 +427,7 @@ TEST(Smoother, CalibratesRWithTheOrientations) {
 // link at 200 Hz with the angular acceleration over 5-sample spacing. Both
 // as accurate as at 100 Hz (0.1-0.2 deg on this gait).
 TEST(AnyRate, OneKilohertzGait) {
-  sim::SimulationOptions o = test::simOptions("gait", 40, "good", 35, 1000.0);
-  o.vary = true;
-  const auto s = sim::simulate(o);
+  const auto s = variedSimulation("gait", 40, "good", 35, 1000.0);
   const TrialCheck check = checkTrial(s.trial);
   for (const char* method : {"smooth", "filter"}) {
     PipelineOptions p;
@@ -362,13 +438,8 @@ TEST(AnyRate, OneKilohertzGait) {
     }
     const auto q = res.relative();
     ASSERT_EQ(q.size(), s.trial.size());
-    const std::size_t k0 = static_cast<std::size_t>((o.static_s + 10.0) * 1000.0);
-    double sum = 0.0;
-    for (std::size_t k = k0; k < q.size(); ++k) {
-      const double e = rotationAngle(q[k], s.q_S1S2(k)) / kRadPerDeg;
-      sum += e * e;
-    }
-    EXPECT_LT(std::sqrt(sum / static_cast<double>(q.size() - k0)), 0.4) << method;
+    const std::size_t k0 = static_cast<std::size_t>((s.options.static_s + 10.0) * 1000.0);
+    EXPECT_LT(rmsFrom(q, s, k0), 0.4) << method;
   }
 }
 

@@ -182,6 +182,40 @@ TEST(JointCenter, LowpassFollowsTheData) {
   EXPECT_EQ(r10.lowpass_hz, 10.0);
 }
 
+// The angular acceleration's error estimate (5- minus 3-point difference):
+// the 3-point stencil's leading error term -dt^2/6 w''' on a smooth signal,
+// exact zero on a quadratic, and large only at a transient the sampling
+// does not resolve.
+TEST(Preprocess, AngularAccelerationErrorEstimate) {
+  const double rate = 100.0, dt = 1.0 / rate, f = 2.0, om = 2 * kPi * f;
+  const Eigen::Index n = 400;
+  Eigen::Matrix3Xd w(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double t = static_cast<double>(k) * dt;
+    w.col(k) = Vec3(std::sin(om * t), 0.5 * t * t - t, 0.0);
+  }
+  const Eigen::Matrix3Xd e = angularAccelerationError(w, dt);
+  for (Eigen::Index k = 2; k + 2 < n; ++k) {
+    const double t = static_cast<double>(k) * dt;
+    const double third = -om * om * om * std::cos(om * t);  // w'''
+    EXPECT_NEAR(e(0, k), -dt * dt / 6.0 * third, 0.02 * om * om * om * dt * dt / 6.0);
+    EXPECT_NEAR(e(1, k), 0.0, 1e-9);
+  }
+  EXPECT_EQ(e.col(0).norm(), 0.0);
+  EXPECT_EQ(e.col(n - 1).norm(), 0.0);
+  // A 15-ms kink (a heel strike's) between samples: the estimate rises by
+  // orders of magnitude where it is and stays as it was elsewhere.
+  Eigen::Matrix3Xd kink = w;
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double x = (static_cast<double>(k) * dt - 2.003) / 0.015;
+    kink(0, k) += -x / 0.015 * 0.05 * std::exp(-0.5 * x * x);
+  }
+  const Eigen::Matrix3Xd ek = angularAccelerationError(kink, dt);
+  EXPECT_GT(ek.row(0).segment(195, 10).cwiseAbs().maxCoeff(),
+            100.0 * e.row(0).cwiseAbs().maxCoeff());
+  EXPECT_NEAR(ek(0, 300), e(0, 300), 1e-9);
+}
+
 // The spectral rule for the link's angular acceleration: the cut-off sits
 // above the signal band (2.5 x its edge), none for broadband signals, and
 // the floor comes from the still start's noise.

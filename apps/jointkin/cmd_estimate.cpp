@@ -39,6 +39,7 @@ struct EstimateOpts {
   std::string calibrate;    ///< --calibrate as given ("" = the default)
   bool max_rate_given = false;  ///< --max-rate given (a chain's default is 50 Hz)
   bool window_given = false;    ///< --window given (a chain's default is 300 s)
+  bool calib_rate_given = false;  ///< --calib-rate given (a chain's default is 25 Hz)
   int chain_refits = ChainOptions::kFilterRefits;  ///< filter --refits (chains)
   std::vector<std::string> imus;  ///< --imu NAME=FILE per sensor (a chain from per-sensor files)
 };
@@ -348,6 +349,7 @@ int runChain(const EstimateOpts& o) {
   if (!o.calibrate.empty()) co.calibrate = o.calibrate;
   if (o.max_rate_given) co.max_rate_hz = o.p.smoother.max_rate_hz;
   if (o.window_given) co.window_s = o.p.smoother.window_s;
+  if (o.calib_rate_given) co.calibration_rate_hz = o.p.smoother.calibration_rate_hz;
   co.static_s = o.in.static_seconds;
   const EulerSequence seq = EulerSequence::parse(o.euler);
   const auto t_solve = Clock::now();
@@ -602,11 +604,9 @@ Runner addSmoothCommand(CLI::App& app) {
                  "Trials sampled faster are smoothed at every m-th sample (the smallest m that "
                  "brings the rate to this or below), interpolated along the gyro [Hz]; 0 = never "
                  "(default 200; a chain's 50)");
-  cmd->add_option("--calib-rate", s.calibration_rate_hz,
-                  "Rate of the smoother that estimates r and the accelerometer biases [Hz]; 0 = "
-                  "the trial's rate")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+  addGivenOption(cmd, "--calib-rate", s.calibration_rate_hz, o->calib_rate_given,
+                 "Rate of the smoother that estimates r and the accelerometer biases (then held "
+                 "at the full rate) [Hz]; 0 = the trial's rate (default 50; a chain's 25)");
   cmd->add_flag("!--no-full-rate", s.refine_full_rate,
                 "Skip the full-rate pass after the calibration: the reduced-rate solution, "
                 "interpolated along the gyro, is the answer");
@@ -617,8 +617,8 @@ Runner addSmoothCommand(CLI::App& app) {
            o->calibrate = v;
          },
          "Estimate with the orientations (one Ceres block, 3-D link, 1-sigma in the report): "
-         "r, b (accelerometer biases), rb; none (default for two sensors; a chain's default is r) "
-         "keeps the joint-centre fit's")
+         "rb (the default: r and the accelerometer biases), r, b; none keeps the "
+         "joint-centre fit's")
       ->check(CLI::IsMember({"r", "b", "rb", "none"}));
   cmd->add_option("--threads", s.threads, "Threads for Ceres; 0 = all cores")
       ->capture_default_str();

@@ -554,9 +554,9 @@ PYBIND11_MODULE(jointkin, m) {
             .c_str());
   }
   m.def("smooth_chain", &smoothChainFile, py::arg("path"), py::arg("chain") = py::none(),
-        py::arg("tree") = py::none(), py::arg("calibrate") = "r", py::arg("euler") = "xyz",
+        py::arg("tree") = py::none(), py::arg("calibrate") = "rb", py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
-        "(path, chain=None, tree=None, calibrate='r', euler='xyz', acc_unit='m/s2', "
+        "(path, chain=None, tree=None, calibrate='rb', euler='xyz', acc_unit='m/s2', "
         "gyr_unit='rad/s', resample=False) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
         "per sensor) smoothed as one chain: chain = the sensor names from the root down "
         "(default the file's order; a part of the sensors may be named), or tree = [(parent, "

@@ -18,8 +18,12 @@ double since(Clock::time_point t) {
 /// Sensor 1 (parent) or 2 (child) of a pair's inputs as the chain's sensor
 /// steps (moved out of `in`: only that sensor's are taken).
 SensorSteps sensorSteps(LinkInputs&& in, bool parent) {
-  if (parent) return {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1)};
-  return {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2)};
+  if (parent) {
+    return {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
+            std::move(in.dw_err1)};
+  }
+  return {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
+          std::move(in.dw_err2)};
 }
 
 }  // namespace
@@ -102,6 +106,8 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     st.prep.gyr2.resize(3, 0);
     st.prep.dgyr1.resize(3, 0);
     st.prep.dgyr2.resize(3, 0);
+    st.prep.dgyr_err1.resize(3, 0);
+    st.prep.dgyr_err2.resize(3, 0);
     st.in.a1.resize(3, 0);
     st.in.a2.resize(3, 0);
     if (owner[l.parent] != j) {
@@ -109,10 +115,12 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
       st.in.K1 = {};
       st.in.phi1 = {};
       st.in.dq1 = {};
+      st.in.dw_err1.resize(3, 0);
     }
     if (owner[l.child] != j) {
       st.in.y2.resize(3, 0);
       st.in.K2 = {};
+      st.in.dw_err2.resize(3, 0);
       st.in.phi2 = {};
       st.in.dq2 = {};
     }
@@ -173,6 +181,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   // covariance's 1-2 s on a 7-min trial.
   so.covariance = false;
   if (options.max_rate_hz > 0.0) so.max_rate_hz = options.max_rate_hz;
+  if (options.calibration_rate_hz > 0.0) so.calibration_rate_hz = options.calibration_rate_hz;
   if (options.window_s > 0.0) so.window_s = options.window_s;
   res.smoother = runSmootherWindowed(chain, res.gyr_noise, res.q_GS, so);
   res.times.solve = since(t);

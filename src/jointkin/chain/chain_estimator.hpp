@@ -57,13 +57,19 @@ struct ChainOptions {
   std::string method = "smooth";
   PipelineOptions pipeline;  ///< per-joint start and the smoother's options (r, biases estimated)
   double static_s = 0.0;     ///< still start [s]; 0 = detect it per joint
-  /// What the chain smoother estimates with the orientations: "r" (every
-  /// joint's r; the accelerometer biases held at each joint's fit), "b",
-  /// "rb" or "none" (the fits' r and biases held). pipeline.smoother's own
+  /// What the chain smoother estimates with the orientations: "rb" (every
+  /// joint's r and a bias correction per sensor, added to each joint's
+  /// fitted biases), "r" (the biases held at each joint's fit), "b" or
+  /// "none" (the fits' r and biases held). pipeline.smoother's own
   /// calibrate/fix_r/fix_bias are not used. On simulated gait "none" left
-  /// the hip 0.8-6.5 deg off (the pelvis-thigh norm fit's r is 1-2 cm out),
-  /// "r" 0.1-0.4 deg; "rb" traded the biases against the knee's tilt.
-  std::string calibrate = "r";
+  /// the hip 0.8-6.5 deg off (the pelvis-thigh norm fit's r is 1-2 cm out);
+  /// with the link's derivative noise (SmootherOptions::link_derivative_noise)
+  /// "rb" beat "r" on every joint (180-s gait, 5 seeds, median hip / knee /
+  /// ankle 0.13 / 0.07 / 0.04 deg against 0.19 / 0.11 / 0.09; jogging 0.09 /
+  /// 0.06 / 0.03 against 0.11 / 0.20 / 0.12; consumer-grade gait 0.79 /
+  /// 0.49 / 0.17 against 1.18 / 0.54 / 0.35). Before it, "rb" traded the
+  /// biases against the knee's tilt.
+  std::string calibrate = "rb";
   /// The chain is smoothed at every m-th sample (the smallest m that brings
   /// the rate to this or below; SmootherOptions::max_rate_hz), interpolated
   /// along the gyro [Hz]; 0 = pipeline.smoother.max_rate_hz. The per-sample
@@ -72,6 +78,13 @@ struct ChainOptions {
   /// changed the joints by at most 0.012 deg against 100 Hz (3 seeds) and
   /// took 2.6 s instead of 4.5 s.
   double max_rate_hz = 50.0;
+  /// The calibration's reduced-rate solve (SmootherOptions::
+  /// calibration_rate_hz; 0 = pipeline.smoother's) [Hz]: half the chain's
+  /// rate, as the two-sensor smoother's is half of 100 Hz. At the chain's
+  /// 50 Hz (calibration in the one solve) a 7-min 100 Hz trial of four
+  /// sensors took 3.9 s instead of 2.6 s; the joints moved by -0.02 to
+  /// +0.02 deg (median over 5 seeds of 180-s gait and jogging).
+  double calibration_rate_hz = 25.0;
   /// Window length of long trials [s] (SmootherOptions::window_s; 0 =
   /// pipeline.smoother's). Half the two-sensor one: a window's problem holds
   /// four sensors (1 h of four sensors: 1.6 GB peak with 300 s, 2.1 GB with

@@ -24,6 +24,8 @@ struct SensorSteps {
   std::vector<Mat3> K;    ///< [w x]^2 + [dw x] (empty: the calibration cannot be estimated)
   std::vector<Vec3> phi;  ///< step rotation of t-1 -> t (phi[0] = 0) [rad]
   std::vector<Quat> dq;   ///< exp(phi) (dq[0] = identity)
+  /// The error estimate of K's dw (LinkInputs::dw_err1) [rad/s^2]; empty = none.
+  Eigen::Matrix3Xd dw_err;
 };
 
 /// One joint: the link between a parent and a child sensor.
@@ -110,8 +112,10 @@ inline ChainInputs chainFromLink(LinkInputs&& in) {
   ChainInputs ch;
   ch.dt = in.dt;
   ch.sensors.resize(2);
-  ch.sensors[0] = {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1)};
-  ch.sensors[1] = {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2)};
+  ch.sensors[0] = {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
+                   std::move(in.dw_err1)};
+  ch.sensors[1] = {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
+                   std::move(in.dw_err2)};
   ChainJoint j;
   j.a_parent = std::move(in.a1);
   j.a_child = std::move(in.a2);

@@ -53,6 +53,10 @@ struct LinkInputs {
   Eigen::Matrix3Xd a1, a2;       ///< joint-centre specific force a_jc,i at `calibration` [m/s^2]
   Eigen::Matrix3Xd y1, y2;       ///< measured specific force y_a,i [m/s^2]
   std::vector<Mat3> K1, K2;      ///< K_i = [w x]^2 + [dw x] (a_jc,i = y_a,i - b_i + K_i r_i)
+  /// The error estimate of K_i's dw (PreparedTrial::dgyr_err1/2) [rad/s^2]:
+  /// a_jc,i is uncertain by about dw_err x r_i where the sampling does not
+  /// resolve the rates (linkDerivativeVariance).
+  Eigen::Matrix3Xd dw_err1, dw_err2;
   std::vector<Vec3> phi1, phi2;  ///< step rotation phi_t of t-1 -> t (phi[0] = 0) [rad]
   std::vector<Quat> dq1, dq2;    ///< exp(phi_t) (dq[0] = identity)
   double dt = 0.0;               ///< [s]
@@ -81,6 +85,8 @@ inline LinkInputs makeLinkInputs(const ImuTrial& trial, const PreparedTrial& pre
   const std::size_t n = trial.size();
   in.y1 = trial.acc1;
   in.y2 = trial.acc2;
+  in.dw_err1 = prep.dgyr_err1;
+  in.dw_err2 = prep.dgyr_err2;
   in.a1.resize(3, static_cast<Eigen::Index>(n));
   in.a2.resize(3, static_cast<Eigen::Index>(n));
   in.K1.resize(n);
@@ -108,6 +114,19 @@ inline LinkInputs makeLinkInputs(const ImuTrial& trial, const PreparedTrial& pre
     in.dq2[k] = quatExp(in.phi2[k]);
   }
   return in;
+}
+
+/// The variance the angular acceleration's error adds to one sample's link
+/// residual, |dw_err_p x r_p|^2 + |dw_err_c x r_c|^2 [(m/s^2)^2]: the
+/// lever term [dw x] r of each a_jc (eq. 5) carries dw's error times r.
+/// Zero where the error estimates are empty.
+inline double linkDerivativeVariance(const Eigen::Matrix3Xd& err_p, const Vec3& r_p,
+                                     const Eigen::Matrix3Xd& err_c, const Vec3& r_c,
+                                     Eigen::Index k) {
+  double v = 0.0;
+  if (err_p.cols() > k) v += Vec3(err_p.col(k)).cross(r_p).squaredNorm();
+  if (err_c.cols() > k) v += Vec3(err_c.col(k)).cross(r_c).squaredNorm();
+  return v;
 }
 
 /// e_link and its left-perturbation Jacobians (may be null).

@@ -221,6 +221,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   prep.gyr2.resize(3, 0);
   prep.dgyr1.resize(3, 0);
   prep.dgyr2.resize(3, 0);
+  prep.dgyr_err1.resize(3, 0);
+  prep.dgyr_err2.resize(3, 0);
   res.prep = std::move(prep);
   return res;
 }
@@ -249,6 +251,18 @@ Json smootherJson(const SmootherResult& s, const SmootherOptions& opt, double tr
   if (s.calibrated) {
     sv["calibration_rate_hz"] = s.calibration_rate_hz > 0.0 ? s.calibration_rate_hz : trial_rate_hz;
     sv["calibration_iterations"] = s.calibration_iterations;
+  }
+  if (!s.weak_bias.empty()) {
+    // Per joint: the 1-sigma of each direction of (b_parent, b_child) from
+    // the link, strongest first, and how many of the weakest were held.
+    Json wb = Json::array();
+    for (const WeakBiasAnalysis& w : s.weak_bias) {
+      Json o = Json::object();
+      o["sigma_m_s2"] = std::vector<double>(w.sigma.data(), w.sigma.data() + 6);
+      o["held"] = w.held;
+      wb.push_back(std::move(o));
+    }
+    sv["bias_directions"] = s.weak_bias.size() == 1 ? wb[0] : wb;
   }
   sv["last_angle_change_deg"] = s.last_angle_change_deg;
   sv["time_setup_s"] = s.time_setup_s;

@@ -141,6 +141,43 @@ void setCalibrationMode(SmootherOptions& o, const std::string& mode) {
   o.fix_bias = mode == "r";
 }
 
+WeakBiasAnalysis weakBiasDirections(const ChainInputs& in, std::size_t j,
+                                    const std::vector<std::vector<Quat>>& q,
+                                    const std::vector<double>& weight, double info_scale,
+                                    double max_sigma) {
+  // Unknowns x = [b_p; b_c; delta]: the two biases (sensor frames) and a
+  // constant rotation delta of the child's orientation in its own frame,
+  // R_GSc exp([delta x]). With e = R_p a_p - R_c a_c (eq. 4):
+  //   de/db_p = -R_p,  de/db_c = R_c,  de/ddelta = R_c [a_c x].
+  // delta is what the smoother can trade a bias against almost for free
+  // when the child turns about one axis (a constant flexion offset costs the
+  // gyro dynamics nothing about that axis), so it is marginalised (Schur
+  // complement) before the biases' directions are judged.
+  const ChainJoint& jt = in.joints[j];
+  Eigen::Matrix<double, 9, 9> H = Eigen::Matrix<double, 9, 9>::Zero();
+  Eigen::Matrix<double, 3, 9> A;
+  for (std::size_t k = 0; k < in.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    const Mat3 Rp = q[jt.parent][k].toRotationMatrix(), Rc = q[jt.child][k].toRotationMatrix();
+    A << -Rp, Rc, Rc * skew(Vec3(jt.a_child.col(c)));
+    H.noalias() += (weight[k] * weight[k]) * (A.transpose() * A);
+  }
+  H *= info_scale;
+  const Mat6 S = H.topLeftCorner<6, 6>() -
+                 H.topRightCorner<6, 3>() *
+                     H.bottomRightCorner<3, 3>().ldlt().solve(H.bottomLeftCorner<3, 6>());
+  Eigen::SelfAdjointEigenSolver<Mat6> es(S);
+  WeakBiasAnalysis w;
+  // Eigen sorts ascending: reversed, the weakest direction is the last column.
+  for (int i = 0; i < 6; ++i) {
+    w.directions.col(i) = es.eigenvectors().col(5 - i);
+    const double lam = es.eigenvalues()(5 - i);
+    w.sigma(i) = lam > 0.0 ? 1.0 / std::sqrt(lam) : std::numeric_limits<double>::infinity();
+    if (w.sigma(i) > max_sigma) ++w.held;
+  }
+  return w;
+}
+
 double robustLinkSigma(const ChainInputs& in, std::size_t j,
                        const std::vector<std::vector<Quat>>& q) {
   const ChainJoint& jt = in.joints[j];
@@ -177,6 +214,13 @@ struct SmootherProblem {
   Eigen::VectorXd calib;
   std::deque<GaussianPriorCost<6>> r_priors;
   std::deque<ZeroMeanPrior> acc_bias_priors;
+  std::deque<SubspacePriorCost> weak_bias_priors;
+  /// Per joint and sample: the link residual's weight 1/sigma_k
+  /// (linkWeights).
+  std::vector<std::vector<double>> link_weight;
+  /// Per joint: the biases' directions and their 1-sigma from the link
+  /// (weakBiasDirections), and how many of them are held.
+  std::vector<WeakBiasAnalysis> weak_bias;
   std::deque<LinkCost> links;
   std::deque<CalibratedLinkCost> calib_links;
   std::deque<DynamicsCost> dyn;
@@ -257,9 +301,31 @@ struct SmootherProblem {
     problem.AddResidualBlock(&prior, nullptr, qp(0, 0));
   }
 
+  /// Every link residual's weight: 1 / sqrt(sigma_j^2 + the variance the
+  /// angular acceleration's error adds at that sample), the latter from the
+  /// start calibration's r (linkDerivativeVariance) unless switched off.
+  void linkWeights(const std::vector<double>& link_sigma) {
+    link_weight.assign(J, std::vector<double>(n));
+    for (std::size_t j = 0; j < J; ++j) {
+      const ChainJoint& jt = in.joints[j];
+      const SensorSteps &p = in.sensors[jt.parent], &ch = in.sensors[jt.child];
+      const double s2 = link_sigma[j] * link_sigma[j];
+      for (std::size_t k = 0; k < n; ++k) {
+        const double v = opt.link_derivative_noise
+                             ? linkDerivativeVariance(p.dw_err, in.calibration.r_parent[j],
+                                                      ch.dw_err, in.calibration.r_child[j],
+                                                      static_cast<Eigen::Index>(k))
+                             : 0.0;
+        link_weight[j][k] = 1.0 / std::sqrt(s2 + v);
+      }
+    }
+  }
+
   /// The calibration blocks with their priors: zero-mean r (weak) and
   /// biases; a hinge's unobservable direction of a joint's r held at its
-  /// start value. Held parts are constant blocks.
+  /// start value; the directions of a joint's two biases that its link
+  /// leaves undetermined (weakBiasDirections) held at their start values.
+  /// Held parts are constant blocks.
   void addCalibrationBlocks() {
     if (!calibrate) return;
     for (std::size_t j = 0; j < J; ++j) {
@@ -284,19 +350,40 @@ struct SmootherProblem {
       problem.AddResidualBlock(&acc_bias_priors.back(), nullptr, abp(i));
       if (opt.fix_bias) problem.SetParameterBlockConstant(abp(i));
     }
+    if (opt.fix_bias || opt.weak_bias_sigma <= 0.0) return;
+    std::vector<std::vector<Quat>> q(N, std::vector<Quat>(n));
+    for (std::size_t k = 0; k < n; ++k) {
+      for (std::size_t i = 0; i < N; ++i) q[i][k] = quatFromWxyz(qp(i, k)).normalized();
+    }
+    weak_bias.resize(J);
+    for (std::size_t j = 0; j < J; ++j) {
+      const ChainJoint& jt = in.joints[j];
+      // Judged on the information of one minute at 100 Hz (6000 average
+      // samples), so the rule moves neither with the rate (a reduced-rate
+      // calibration solve sees every m-th link) nor with the trial's length
+      // (the link's errors are correlated in time: more of the same motion
+      // does not resolve a trade that the motion leaves open).
+      weak_bias[j] = weakBiasDirections(in, j, q, link_weight[j],
+                                        6000.0 / static_cast<double>(n), opt.weak_bias_sigma);
+      if (weak_bias[j].held == 0) continue;
+      Vec6 b0;
+      b0 << Eigen::Map<const Vec3>(abp(jt.parent)), Eigen::Map<const Vec3>(abp(jt.child));
+      const auto V = weak_bias[j].directions.rightCols(weak_bias[j].held);
+      weak_bias_priors.emplace_back(b0, Mat6(V * V.transpose() / opt.weak_bias_hold_sigma));
+      problem.AddResidualBlock(&weak_bias_priors.back(), nullptr, abp(jt.parent), abp(jt.child));
+    }
   }
 
   /// Per sample: every joint's link (paper eq. 4-5; robust loss) and every
   /// sensor's gyro dynamics between neighbours.
-  void addSampleResiduals(const std::vector<double>& link_sigma,
-                          const std::vector<double>& gyr_sigma) {
+  void addSampleResiduals(const std::vector<double>& gyr_sigma) {
     std::vector<double> s_w(N);
     for (std::size_t i = 0; i < N; ++i) s_w[i] = 1.0 / (gyr_sigma[i] * in.dt);
     for (std::size_t k = 0; k < n; ++k) {
       const auto c = static_cast<Eigen::Index>(k);
       for (std::size_t j = 0; j < J; ++j) {
         const ChainJoint& jt = in.joints[j];
-        const double s_link = 1.0 / link_sigma[j];
+        const double s_link = link_weight[j][k];
         if (calibrate) {
           const SensorSteps &p = in.sensors[jt.parent], &ch = in.sensors[jt.child];
           calib_links.emplace_back(p.y.col(c) - jt.acc_offset_parent, p.K[k],
@@ -356,10 +443,125 @@ struct SmootherProblem {
     return so;
   }
 
-  /// Gauss-Newton covariance of the calibration at the solution (robustified,
-  /// whitened Jacobian), in stacked order; held blocks get zero rows. Empty
-  /// when Ceres cannot compute it.
-  Eigen::MatrixXd calibrationCovariance(int threads) {
+  /// Gauss-Newton covariance of the calibration at the solution,
+  /// [(J^T J)^-1]_cc (the whitened Jacobian in the manifolds' tangent
+  /// spaces, the robust loss's reweighting included, as Ceres evaluates
+  /// it), in stacked order; held blocks get zero rows. Empty when it cannot
+  /// be computed. J^T J is block-tridiagonal in time plus a border (gyro-bias
+  /// segments, calibration): eliminating the samples in time order leaves
+  /// the border's Schur complement, whose inverse holds the calibration's
+  /// block. Equal to ceres::Covariance's sparse QR of J (tested) in under
+  /// half its time (7-min gait, two windows at 50 Hz: 0.11-0.24 s against
+  /// 0.51-0.60 s per window).
+  Eigen::MatrixXd calibrationCovariance() {
+    const auto tc = std::chrono::steady_clock::now();
+    struct Block {
+      double* p;
+      int size;
+      Eigen::Index offset;
+    };
+    std::vector<double*> blocks;
+    for (std::size_t k = 0; k < n; ++k) {
+      for (std::size_t i = 0; i < N; ++i) blocks.push_back(qp(i, k));
+    }
+    for (std::size_t j = 0; j < n_seg * N; ++j) {
+      if (!problem.IsParameterBlockConstant(&bias[3 * j])) blocks.push_back(&bias[3 * j]);
+    }
+    std::vector<Block> free;
+    for (std::size_t j = 0; j < J && !opt.fix_r; ++j) free.push_back({rp(j), 6, static_cast<Eigen::Index>(6 * j)});
+    for (std::size_t i = 0; i < N && !opt.fix_bias; ++i) {
+      free.push_back({abp(i), 3, static_cast<Eigen::Index>(6 * J + 3 * i)});
+    }
+    for (const Block& b : free) blocks.push_back(b.p);
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = blocks;
+    eo.apply_loss_function = true;
+    ceres::CRSMatrix crs;
+    Eigen::MatrixXd out;
+    if (!problem.Evaluate(eo, nullptr, nullptr, nullptr, &crs)) {
+      logger().warn("smoother{}: the calibration's covariance could not be computed",
+                    opt.log_label);
+      return out;
+    }
+    // J^T J in its structure: per sample a block of the N orientations
+    // (3N tangent columns), coupled only to the neighbouring sample (the
+    // gyro dynamics), and a border (gyro-bias segments, the calibration).
+    const Eigen::Index w = static_cast<Eigen::Index>(3 * N), nx = w * static_cast<Eigen::Index>(n);
+    const Eigen::Index B = crs.num_cols - nx;
+    Eigen::Index m = 0;
+    for (const Block& b : free) m += b.size;
+    std::vector<Eigen::MatrixXd> D(n, Eigen::MatrixXd::Zero(w, w)), L(n, Eigen::MatrixXd::Zero(w, w)),
+        Y(n, Eigen::MatrixXd::Zero(w, B));
+    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(B, B);
+    for (int r = 0; r < crs.num_rows; ++r) {
+      const auto r0 = static_cast<std::size_t>(crs.rows[static_cast<std::size_t>(r)]);
+      const auto r1 = static_cast<std::size_t>(crs.rows[static_cast<std::size_t>(r) + 1]);
+      for (std::size_t a = r0; a < r1; ++a) {
+        const Eigen::Index ca = crs.cols[a];
+        const double va = crs.values[a];
+        for (std::size_t b = r0; b < r1; ++b) {
+          const Eigen::Index cb = crs.cols[b];
+          const double v = va * crs.values[b];
+          if (ca < nx && cb < nx) {
+            const Eigen::Index ka = ca / w, kb = cb / w;
+            if (ka == kb) {
+              D[static_cast<std::size_t>(ka)](ca % w, cb % w) += v;
+            } else if (ka == kb + 1) {
+              L[static_cast<std::size_t>(ka)](ca % w, cb % w) += v;  // block (k, k-1)
+            }
+          } else if (ca < nx) {
+            Y[static_cast<std::size_t>(ca / w)](ca % w, cb - nx) += v;
+          } else if (cb >= nx) {
+            S(ca - nx, cb - nx) += v;
+          }
+        }
+      }
+    }
+    // Block elimination of the samples in time order (block-tridiagonal
+    // LDL^T): what remains on the border is its Schur complement, the
+    // border's information with every orientation marginalised.
+    Eigen::LLT<Eigen::MatrixXd> piv;
+    bool ok = true;
+    for (std::size_t k = 0; k < n && ok; ++k) {
+      piv.compute(D[k]);
+      ok = piv.info() == Eigen::Success;
+      if (!ok) break;
+      const Eigen::MatrixXd PiY = piv.solve(Y[k]);
+      S.noalias() -= Y[k].transpose() * PiY;
+      if (k + 1 < n) {
+        const Eigen::MatrixXd PiLt = piv.solve(L[k + 1].transpose());
+        D[k + 1].noalias() -= L[k + 1] * PiLt;
+        Y[k + 1].noalias() -= L[k + 1] * PiY;
+      }
+    }
+    Eigen::MatrixXd X;
+    if (ok) {
+      Eigen::LDLT<Eigen::MatrixXd> border(S);
+      if (border.info() == Eigen::Success) X = border.solve(Eigen::MatrixXd::Identity(B, B));
+    }
+    if (X.size() == 0 || !X.allFinite()) {
+      logger().warn("smoother{}: the calibration's covariance could not be computed",
+                    opt.log_label);
+      return out;
+    }
+    const Eigen::MatrixXd Ccal = X.bottomRightCorner(m, m);
+    out = Eigen::MatrixXd::Zero(calib.size(), calib.size());
+    Eigen::Index at = 0;
+    for (const Block& a : free) {
+      Eigen::Index bt = 0;
+      for (const Block& b : free) {
+        out.block(a.offset, b.offset, a.size, b.size) = Ccal.block(at, bt, a.size, b.size);
+        bt += b.size;
+      }
+      at += a.size;
+    }
+    logger().info("smoother{}: calibration covariance in {:.3f} s", opt.log_label, seconds(tc));
+    return out;
+  }
+
+  /// The same by ceres::Covariance (sparse QR of J): the reference the
+  /// tests hold calibrationCovariance() to (SmootherOptions::covariance_by_ceres).
+  Eigen::MatrixXd calibrationCovarianceCeres(int threads) {
     const auto tc = std::chrono::steady_clock::now();
     ceres::Covariance::Options co;
     co.num_threads = threads;
@@ -417,6 +619,7 @@ struct SmootherProblem {
         }
       }
     }
+    res.weak_bias = weak_bias;
     res.q_GS.assign(N, std::vector<Quat>(n));
     for (std::size_t k = 0; k < n; ++k) {
       for (std::size_t i = 0; i < N; ++i) res.q_GS[i][k] = quatFromWxyz(qp(i, k)).normalized();
@@ -506,8 +709,9 @@ SmootherResult runSmoother(const ChainInputs& in, const std::vector<double>& gyr
 
   SmootherProblem p(in, q0, opt);
   p.addStateBlocks();
+  p.linkWeights(res.link_sigma);
   p.addCalibrationBlocks();
-  p.addSampleResiduals(res.link_sigma, res.gyr_sigma);
+  p.addSampleResiduals(res.gyr_sigma);
   ceres::Solver::Options so = p.solverOptions();
   ProgressMonitor progress(p.x, in, p.calibrate ? p.calib.data() : nullptr, opt.min_cost_decrease,
                            opt.max_angle_change_deg, opt.log_label);
@@ -517,7 +721,10 @@ SmootherResult runSmoother(const ChainInputs& in, const std::vector<double>& gyr
   ceres::Solver::Summary summary;
   ceres::Solve(so, &p.problem, &summary);
   judgeSolve(summary, progress, opt, res);
-  if (p.calibrate && opt.covariance) res.calibration_covariance = p.calibrationCovariance(so.num_threads);
+  if (p.calibrate && opt.covariance) {
+    res.calibration_covariance = opt.covariance_by_ceres ? p.calibrationCovarianceCeres(so.num_threads)
+                                                         : p.calibrationCovariance();
+  }
   p.extract(res);
   return res;
 }
@@ -578,6 +785,7 @@ ChainInputs sliceChainInputs(const ChainInputs& in, std::size_t begin, std::size
     SensorSteps o;
     o.y = s.y.middleCols(b, m);
     if (!s.K.empty()) o.K = cut(s.K);
+    if (s.dw_err.cols() > 0) o.dw_err = s.dw_err.middleCols(b, m);
     o.phi = cut(s.phi);
     o.dq = cut(s.dq);
     // The first sample of a slice has no step into it.
@@ -605,12 +813,16 @@ ChainInputs decimateChainInputs(const ChainInputs& in, std::size_t m) {
     SensorSteps o;
     o.y.resize(3, ndc);
     if (!s.K.empty()) o.K.resize(nd);
+    if (s.dw_err.cols() > 0) o.dw_err.resize(3, ndc);
     o.phi.assign(nd, Vec3::Zero());
     o.dq.assign(nd, Quat::Identity());
     for (std::size_t j = 0; j < nd; ++j) {
       const std::size_t k = j * m;
       o.y.col(static_cast<Eigen::Index>(j)) = s.y.col(static_cast<Eigen::Index>(k));
       if (!s.K.empty()) o.K[j] = s.K[k];
+      if (s.dw_err.cols() > 0) {
+        o.dw_err.col(static_cast<Eigen::Index>(j)) = s.dw_err.col(static_cast<Eigen::Index>(k));
+      }
       if (j > 0) {
         // The m steps (k - m, k] composed: q_k = q_{k-m} dq_{k-m+1} ... dq_k.
         Quat d = Quat::Identity();
@@ -726,6 +938,7 @@ SmootherResult calibrateReduced(const ChainInputs& in, const std::vector<double>
   SmootherResult res = runSmootherWindowed(full, gyr_noise, red.q_GS, fo);
   res.calibration = red.calibration;
   res.calibration_covariance = red.calibration_covariance;
+  res.weak_bias = red.weak_bias;
   res.calibrated = true;
   res.calibration_iterations = red.iterations;
   res.calibration_rate_hz = red.calibration_rate_hz;
@@ -825,6 +1038,11 @@ SmootherResult runSmootherWindowed(const ChainInputs& in, const std::vector<doub
     total.link_sigma = w.r.link_sigma;
     total.gyr_sigma = w.r.gyr_sigma;
     total.outliers += w.r.outliers;
+    // Per joint, the window that held the most bias directions.
+    if (total.weak_bias.empty()) total.weak_bias = w.r.weak_bias;
+    for (std::size_t j = 0; j < std::min(total.weak_bias.size(), w.r.weak_bias.size()); ++j) {
+      if (w.r.weak_bias[j].held > total.weak_bias[j].held) total.weak_bias[j] = w.r.weak_bias[j];
+    }
     total.time_setup_s += w.r.time_setup_s;
     total.time_solve_s += w.r.time_solve_s;
     total.time_linear_solver_s += w.r.time_linear_solver_s;

@@ -24,6 +24,9 @@
 
 namespace jointkin {
 
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+
 struct SmootherOptions {
   /// Link noise std [m/s^2]; 0 = estimate it per joint from the link
   /// residuals at the starting point (1.4826 x their median absolute value,
@@ -46,20 +49,22 @@ struct SmootherOptions {
   double bias_random_walk = 1e-4;
   /// Estimate the calibration (every joint's r, every sensor's accelerometer
   /// bias) with the orientations: a 6-vector block per joint and a 3-vector
-  /// per sensor in the link residuals, started from the inputs' calibration
-  /// (the joint-centre fit). false =
-  /// keep the inputs' calibration fixed. Off by default: over the simulated
-  /// families it did not improve the angles on fast motion (gait, jogging,
-  /// cycling: within 0.03 deg of the fit's r) and made them worse on slow
-  /// motion (half-speed robot 0.58 -> 1.66 deg, r off by 5.6 cm), see
-  /// docs/algorithms.md. `jointkin smooth --calibrate r|b|rb`.
-  bool calibrate = false;
+  /// per sensor in the link residuals (the full 3-D link, eq. 4), started
+  /// from the inputs' calibration (the joint-centre fit). false = keep the
+  /// inputs' calibration fixed. On by default: over the randomised simulated
+  /// families (docs/validation.md, 20 seeds) it took the 90th percentile of
+  /// gait from 0.23 to 0.08 deg, cycling from 0.96 to 0.22, consumer-grade
+  /// gait from 1.36 to 0.44; it needs link_derivative_noise (without it the
+  /// biases settled 0.1-0.6 m/s^2 off on gait and jogging) and
+  /// weak_bias_sigma (without it consumer-grade chair rises went from 3.4
+  /// to 13 deg, 10 seeds).
+  /// `jointkin smooth --calibrate rb|r|b|none`.
+  bool calibrate = true;
   bool fix_r = false;  ///< hold r1, r2 (given by the user)
-  /// Hold b1, b2 at the inputs' values (the joint-centre fit's). Estimated
-  /// with the orientations, the biases trade against a constant tilt of the
-  /// relative orientation: on simulated gait with gyro noise (good grade) the
-  /// joint estimate settled 0.05-0.2 m/s^2 from the truth with a 0.25-0.6 deg
-  /// offset, while the orientation-free norm fit gave 0.03 m/s^2, 0.06 deg.
+  /// Hold b1, b2 at the inputs' values (the joint-centre fit's, or given).
+  /// Estimated with the orientations, the biases can trade against a
+  /// constant offset of the relative orientation; link_derivative_noise and
+  /// weak_bias_sigma keep that trade out (docs/algorithms.md).
   bool fix_bias = false;
   /// Zero-mean prior std of r_i [m]: weak, a sensor sits within about half a
   /// metre of the joint.
@@ -73,6 +78,33 @@ struct SmootherOptions {
   /// direction of a joint's r is held at the inputs' value by a prior of
   /// hinge_sigma [m].
   double hinge_sigma = 1e-3;
+  /// The link's noise includes the angular acceleration's error: each
+  /// sample's sigma^2 is sigma_link^2 + |dw_err_p x r_p|^2 + |dw_err_c x
+  /// r_c|^2 (linkDerivativeVariance, the 5- minus the 3-point difference as
+  /// dw's error estimate). Where the sampling does not resolve the rates
+  /// (heel strikes, impacts) the lever term [dw x] r is wrong by metres per
+  /// second squared, always in the same sense at the same gait phase; with
+  /// equal weights those samples pulled the estimated biases 0.1-0.6 m/s^2
+  /// off on simulated gait and jogging (docs/algorithms.md).
+  bool link_derivative_noise = true;
+  /// A direction of a joint's two accelerometer biases (b_parent, b_child)
+  /// that its link determines worse than this (1-sigma [m/s^2] from one
+  /// minute of the trial's average link information at 100 Hz, white link
+  /// noise, a constant offset of the child's orientation free:
+  /// weakBiasDirections) is held at its start value (the joint-centre
+  /// fit's) with a prior of weak_bias_hold_sigma. Quasi-static motion (chair
+  /// rises) leaves such directions: there the biases trade against the
+  /// relative orientation and the link cannot tell them apart. Measured
+  /// (simulated families, 180 s, seeds 1-10): chair rises' weakest
+  /// direction 0.07-0.15 and their next 0.036-0.064, cycling's weakest
+  /// 0.018-0.038, gait and jogging below 0.02, robot and arbitrary motion
+  /// below 0.01, the recorded 1-DoF sets' hinge combination 0.17-0.25.
+  /// Over 20 seeds per family (p90), 0.04 against 0.03: chair rises 0.51
+  /// against 0.59 deg, cycling 0.22 against 0.24, consumer-grade gait 0.44
+  /// against 0.54, consumer-grade chair rises 4.6 against 4.1 (3.7 with the
+  /// fit's biases held throughout; 13 with no hold, 10 seeds). 0 = hold none.
+  double weak_bias_sigma = 0.04;
+  double weak_bias_hold_sigma = 1e-3;
   /// Stop once the relative orientations changed by less than this RMS over
   /// the samples in an iteration, none by more than ten times it (and r by
   /// < 0.1 mm, b by < 1e-3 m/s^2) [deg].
@@ -80,12 +112,20 @@ struct SmootherOptions {
   /// Reaching max_iterations is accepted (with a warning) when the last
   /// iteration changed no angle by more than this [deg]; else the smoother fails.
   double accept_angle_change_deg = 0.1;
-  /// 1-sigma uncertainties of the calibration (ceres::Covariance).
+  /// 1-sigma uncertainties of the calibration: the Gauss-Newton information
+  /// at the solution marginalised onto the calibration blocks (a block
+  /// elimination in time order).
   bool covariance = true;
+  /// Compute them with ceres::Covariance (sparse QR of the Jacobian)
+  /// instead: the same numbers in more than twice the time; the tests'
+  /// reference.
+  bool covariance_by_ceres = false;
   /// The calibration is estimated by a smoother at about this rate (every
   /// m-th sample's link, the gyro steps between composed), then the full-rate
-  /// smoother runs with it held; 0 = estimate it at the full rate.
-  double calibration_rate_hz = 25.0;
+  /// smoother runs with it held; 0 = estimate it at the full rate. 50 Hz:
+  /// at 25 Hz cycling's 90th percentile was 0.27 deg against 0.10 (10 seeds),
+  /// at the full rate no better than 50 Hz in twice the time.
+  double calibration_rate_hz = 50.0;
   /// Trials sampled faster are smoothed at every m-th sample (the smallest m
   /// that brings the rate to this or below; the gyro steps between composed)
   /// and interpolated along the gyro to every sample [Hz]; 0 = never.
@@ -121,6 +161,24 @@ struct SmootherOptions {
   std::string log_label;  ///< prefix of the progress log lines
 };
 
+/// The directions of one joint's biases (b_parent; b_child), strongest
+/// first (columns), their 1-sigma from the link alone, and how many of the
+/// weakest are held (sigma above the limit).
+struct WeakBiasAnalysis {
+  Mat6 directions = Mat6::Identity();
+  Vec6 sigma = Vec6::Zero();  ///< [m/s^2]
+  int held = 0;
+};
+
+/// Joint j's bias directions from its link at the orientations q (per
+/// sensor, per sample), each sample weighted by weight[k]^2 (1/sigma_k^2),
+/// the information multiplied by info_scale; directions with sigma >
+/// max_sigma are counted as held. See SmootherOptions::weak_bias_sigma.
+WeakBiasAnalysis weakBiasDirections(const ChainInputs& in, std::size_t j,
+                                    const std::vector<std::vector<Quat>>& q,
+                                    const std::vector<double>& weight, double info_scale,
+                                    double max_sigma);
+
 /// What the smoother estimates with the orientations: "none" (the inputs'
 /// calibration held), "r", "b" (accelerometer biases) or "rb", into
 /// calibrate, fix_r and fix_bias. Throws InputError for another value.
@@ -147,6 +205,9 @@ struct SmootherResult {
   /// Its covariance in ChainCalibration::stacked() order (two sensors: r1,
   /// r2, b1, b2), zero rows for held parts; empty (0x0) when not computed.
   Eigen::MatrixXd calibration_covariance;
+  /// Per joint: its biases' directions from the link and those held
+  /// (empty when the biases were not estimated).
+  std::vector<WeakBiasAnalysis> weak_bias;
   /// Largest change of a relative orientation in the last iteration [deg].
   double last_angle_change_deg = 0.0;
   int windows = 1;           ///< solves the trial was split into

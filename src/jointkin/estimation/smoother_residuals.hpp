@@ -109,6 +109,30 @@ class GaussianPriorCost final : public ceres::SizedCostFunction<N, N> {
   const MatN L_;
 };
 
+// Gaussian prior on two 3-vector blocks together (a joint's two biases):
+// e = L ([x1; x2] - c0); L may be rank-deficient (a prior on some
+// directions only).                                            [unitless]
+class SubspacePriorCost final : public ceres::SizedCostFunction<6, 3, 3> {
+ public:
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  SubspacePriorCost(const Vec6& c0, const Mat6& L) : c0_(c0), L_(L) {}
+
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    Vec6 c;
+    c << Eigen::Map<const Eigen::Vector3d>(p[0]), Eigen::Map<const Eigen::Vector3d>(p[1]);
+    Eigen::Map<Vec6>{residuals} = L_ * (c - c0_);
+    using M = Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>>;
+    if (jacobians && jacobians[0]) M{jacobians[0]} = L_.leftCols<3>();
+    if (jacobians && jacobians[1]) M{jacobians[1]} = L_.rightCols<3>();
+    return true;
+  }
+
+ private:
+  const Vec6 c0_;
+  const Mat6 L_;
+};
+
 // Gyroscope dynamics of one sensor between t-1 and t (paper eq. 2 with the
 // rates at both ends; Kok et al. 2017, sec. 4), with a correction db of the
 // gyro bias removed in preprocessing:

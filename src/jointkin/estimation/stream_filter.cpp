@@ -175,6 +175,8 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
   prep.gyr2.resize(3, 0);
   prep.dgyr1.resize(3, 0);
   prep.dgyr2.resize(3, 0);
+  prep.dgyr_err1.resize(3, 0);
+  prep.dgyr_err2.resize(3, 0);
   cal.prep = std::move(prep);
   return start;
 }

@@ -154,6 +154,18 @@ Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt) {
   return dw;
 }
 
+Eigen::Matrix3Xd angularAccelerationError(const Eigen::Matrix3Xd& gyr, double dt) {
+  const Eigen::Index n = gyr.cols();
+  Eigen::Matrix3Xd err = Eigen::Matrix3Xd::Zero(3, n);
+  const double k5 = 1.0 / (12.0 * dt), k3 = 0.5 / dt;
+  for (Eigen::Index k = 2; k + 2 < n; ++k) {
+    const Vec3 d5 =
+        (gyr.col(k - 2) - 8.0 * gyr.col(k - 1) + 8.0 * gyr.col(k + 1) - gyr.col(k + 2)) * k5;
+    err.col(k) = d5 - (gyr.col(k + 1) - gyr.col(k - 1)) * k3;
+  }
+  return err;
+}
+
 LowpassChoice chooseLowpass(const Eigen::Matrix3Xd& gyr, double rate_hz,
                             const std::optional<Vec3>& noise_std, std::size_t begin,
                             const DerivativeOptions& opt) {
@@ -249,10 +261,12 @@ PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats
   }
   p.lowpass1 = chooseLowpass(p.gyr1, trial.rate_hz, noise1, begin, derivative);
   p.lowpass2 = chooseLowpass(p.gyr2, trial.rate_hz, noise2, begin, derivative);
-  p.dgyr1 = angularAcceleration(lowpassZeroPhase(p.gyr1, p.lowpass1.cutoff_hz, trial.rate_hz),
-                                trial.dt());
-  p.dgyr2 = angularAcceleration(lowpassZeroPhase(p.gyr2, p.lowpass2.cutoff_hz, trial.rate_hz),
-                                trial.dt());
+  const Eigen::Matrix3Xd w1 = lowpassZeroPhase(p.gyr1, p.lowpass1.cutoff_hz, trial.rate_hz);
+  const Eigen::Matrix3Xd w2 = lowpassZeroPhase(p.gyr2, p.lowpass2.cutoff_hz, trial.rate_hz);
+  p.dgyr1 = angularAcceleration(w1, trial.dt());
+  p.dgyr2 = angularAcceleration(w2, trial.dt());
+  p.dgyr_err1 = angularAccelerationError(w1, trial.dt());
+  p.dgyr_err2 = angularAccelerationError(w2, trial.dt());
   return p;
 }
 

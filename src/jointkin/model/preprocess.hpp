@@ -66,6 +66,16 @@ std::optional<StillStats> initialStill(const ImuTrial& trial,
 /// 3-point central one sample from the ends and one-sided at the ends.
 Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt);
 
+/// An estimate of the angular acceleration's truncation error per sample:
+/// the 5-point difference minus the 3-point one (w[k+1] - w[k-1]) / (2 dt)
+/// [rad/s^2]. Their gap is the 3-point stencil's leading error term
+/// (dt^2/6 w''' against the 5-point one's dt^4/30 w^(5)), so it is large
+/// only where the rates change faster than the sampling resolves (impacts,
+/// heel strikes) and bounds the error of the 5-point value there
+/// (Richardson's error estimate for two stencils). Zero at the two
+/// samples next to each end.
+Eigen::Matrix3Xd angularAccelerationError(const Eigen::Matrix3Xd& gyr, double dt);
+
 /// How the angular acceleration is formed: each sensor's rates are
 /// low-passed (zero-phase Butterworth) before the 5-point difference, at a
 /// cut-off that follows the data unless one is given.
@@ -112,6 +122,8 @@ struct PreparedTrial {
   /// Angular acceleration [rad/s^2]: the 5-point difference of the rates
   /// low-passed as `lowpass1`, `lowpass2` say.
   Eigen::Matrix3Xd dgyr1, dgyr2;
+  /// Their truncation error estimate (angularAccelerationError) [rad/s^2].
+  Eigen::Matrix3Xd dgyr_err1, dgyr_err2;
   LowpassChoice lowpass1, lowpass2;
   Vec3 gyr_bias1 = Vec3::Zero(), gyr_bias2 = Vec3::Zero();  ///< removed bias [rad/s]
   double gyr_noise1 = 0.0, gyr_noise2 = 0.0;  ///< white gyro noise std, mean over axes [rad/s]
