@@ -24,15 +24,17 @@ ChainOptions filterOptions() {
 }
 
 // Two sensors are the chain filter's special case: without the offline r
-// refits it gives `jointkin filter`'s angles and sigmas.
+// refits it gives the angles and sigmas of `jointkin filter --calibrate none`.
 TEST(ChainFilter, TwoSensorsAreThePairFilter) {
   const sim::Simulation s = sim::simulate(test::simOptions("gait", 40.0, "good", 2));
   PipelineOptions po;
   po.method = "filter";
+  po.smoother.calibrate = false;  // the chain filter refines r by its refits instead
   const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), po);
   const ChainTrial chain = test::twoSensorChain(s.trial);
   ChainOptions co = filterOptions();
   co.filter_refits = 0;
+  co.calibrate = "none";  // the joint-centre fit's calibration, as the pair's above
   const ChainResult res = estimateChain(chain, parseChain("thigh,shank", chain.names, "test"), co);
   ASSERT_EQ(res.joints.size(), 1u);
   const std::vector<Quat> rel = pair.relative();
@@ -120,18 +122,26 @@ TEST(ChainFilter, OnlineIsCausal) {
 // offline: knee and ankle within the two-sensor filter's target of 0.5 deg,
 // the hip (whose pelvis barely moves) within 1 deg. (Over seeds:
 // docs/validation.md.)
+// Offline the chain smoother's calibration solve calibrates the chain filter
+// (no refits); with --calibrate none the joint-centre fits and the r refits.
 TEST(ChainFilter, LowerLimbGaitWithinTheTarget) {
   const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 90.0, "good", 2));
-  const ChainResult res = estimateChain(s.trial, s.spec, filterOptions());
-  ASSERT_EQ(res.joints.size(), 3u);
-  EXPECT_GT(res.filter_refits, 0);
-  const auto from = static_cast<std::size_t>(10.0 * s.trial.rate_hz);
-  for (std::size_t j = 0; j < 3; ++j) {
-    const double e = test::rmsDeg(res.joints[j].q_rel, s, j, from);
-    EXPECT_LT(e, j == 0 ? 1.0 : 0.5) << res.joints[j].name;
-    EXPECT_LT((res.joints[j].calibration.r1 - s.r_parent[j]).norm(), 0.01) << res.joints[j].name;
-    EXPECT_LT((res.joints[j].calibration.r2 - s.r_child[j]).norm(), 0.01) << res.joints[j].name;
-    EXPECT_TRUE(res.joints[j].relock_times.empty()) << res.joints[j].name;
+  for (const char* calibrate : {"rb", "none"}) {
+    ChainOptions co = filterOptions();
+    co.calibrate = calibrate;
+    const ChainResult res = estimateChain(s.trial, s.spec, co);
+    ASSERT_EQ(res.joints.size(), 3u);
+    const bool smoother = std::string(calibrate) == "rb";
+    EXPECT_EQ(res.filter_refits > 0, !smoother) << calibrate;
+    EXPECT_EQ(res.filter_smoother_iterations > 0, smoother) << calibrate;
+    const auto from = static_cast<std::size_t>(10.0 * s.trial.rate_hz);
+    for (std::size_t j = 0; j < 3; ++j) {
+      const double e = test::rmsDeg(res.joints[j].q_rel, s, j, from);
+      EXPECT_LT(e, j == 0 && !smoother ? 1.0 : 0.5) << res.joints[j].name << " " << calibrate;
+      EXPECT_LT((res.joints[j].calibration.r1 - s.r_parent[j]).norm(), 0.01) << res.joints[j].name;
+      EXPECT_LT((res.joints[j].calibration.r2 - s.r_child[j]).norm(), 0.01) << res.joints[j].name;
+      EXPECT_TRUE(res.joints[j].relock_times.empty()) << res.joints[j].name;
+    }
   }
 }
 

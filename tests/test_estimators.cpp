@@ -4,6 +4,7 @@
 #include <ceres/gradient_checker.h>
 #include <ceres/manifold.h>
 
+#include <array>
 #include <random>
 
 #include "jointkin/error.hpp"
@@ -124,6 +125,42 @@ TEST(SmootherResiduals, JacobiansMatchNumericDifferentiation) {
     const std::vector<const ceres::Manifold*> mc = {&qm, &qm, nullptr, nullptr, nullptr};
     const double* pc[5] = {q1, q2, r, ba, bb};
     EXPECT_TRUE(jacobiansMatch(clink, mc, pc));
+  }
+}
+
+// The link and dynamics residuals are taken in a sensor's frame: a common
+// rotation of all orientations (the free global frame) leaves them
+// unchanged, and their norms are the G-frame residuals' (the cost is the
+// paper's eq. 8 either way).
+TEST(SmootherResiduals, InvariantToTheCommonRotation) {
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 5; ++trial) {
+    const Quat q1 = randomQuat(rng), q2 = randomQuat(rng), C = randomQuat(rng);
+    const Quat q1n = q1 * quatExp(Vec3(0.02, -0.01, 0.03)) * quatExp(Vec3(1e-3, 2e-3, -1e-3));
+    const Vec3 a1(1.0, 9.5, -2.0), a2(-0.5, 8.8, 3.0), phi(0.02, -0.01, 0.03);
+    const double db[3] = {0.01, -0.02, 0.005};
+    auto eval = [](const ceres::CostFunction& f, std::vector<Quat> qs, const double* extra) {
+      std::vector<std::array<double, 4>> w(qs.size());
+      std::vector<const double*> p;
+      for (std::size_t i = 0; i < qs.size(); ++i) {
+        quatToWxyz(qs[i], w[i].data());
+        p.push_back(w[i].data());
+      }
+      if (extra) p.push_back(extra);
+      Vec3 e;
+      EXPECT_TRUE(f.Evaluate(p.data(), e.data(), nullptr));
+      return e;
+    };
+    const LinkCost link(a1, a2, 10.0);
+    const Vec3 e = eval(link, {q1, q2}, nullptr);
+    EXPECT_LT((eval(link, {C * q1, C * q2}, nullptr) - e).norm(), 1e-12);
+    EXPECT_NEAR(e.norm(), 10.0 * linkResidual(q1.toRotationMatrix(), a1, q2.toRotationMatrix(), a2).norm(),
+                1e-10);
+    const DynamicsCost dyn(phi, 0.01, 300.0);
+    const Vec3 d = eval(dyn, {q1, q1n}, db);
+    EXPECT_LT((eval(dyn, {C * q1, C * q1n}, db) - d).norm(), 1e-9);
+    const Vec3 phi_b = phi - 0.01 * Eigen::Map<const Vec3>(db);
+    EXPECT_NEAR(d.norm(), 300.0 * dynamicsResidual(q1, q1n, quatExp(phi_b)).norm(), 1e-9);
   }
 }
 
@@ -372,6 +409,59 @@ TEST(Smoother, DerivativeNoiseKeepsTheBiasesOnJogging) {
   EXPECT_LT(rms, 0.15);
   EXPECT_GT(db_flat, 2.0 * db);
   EXPECT_GT(rms_flat, 2.0 * rms);
+}
+
+// Slow robot motion (one 180-s randomised set-up, good grade): with the
+// residuals in the global frame the calibration solve crept (Ceres' step
+// ratio near 2 for every iteration: a curvature along near-common rotations
+// that the cost lacks) and stopped 0.5 deg off; in the sensors' frames it
+// converges.
+TEST(Smoother, ConvergesOnSlowMotion) {
+  const auto s = variedSimulation("robot", 180, "good", 9);
+  const TrialCheck check = checkTrial(s.trial);
+  PipelineOptions p;
+  const PipelineResult sm = estimateJointAngles(s.trial, check, p);
+  p.method = "filter";
+  const PipelineResult fi = estimateJointAngles(s.trial, check, p);
+  ASSERT_TRUE(sm.smoother);
+  EXPECT_TRUE(sm.smoother->converged);
+  EXPECT_LE(sm.smoother->calibration_iterations, 20);
+  const double e_sm = rmsFrom(sm.relative(), s, 1500), e_fi = rmsFrom(fi.relative(), s, 1500);
+  // Measured: 0.10 deg in 10 calibration iterations (before: 0.52 in 4, then
+  // stopped; the filter 0.27, with that calibration), the filter 0.17.
+  EXPECT_LT(e_sm, 0.2);
+  EXPECT_LT(e_sm, e_fi);
+}
+
+// The filter's calibration refined by the smoother's calibration solve
+// (offline): on ergometer cycling the joint-centre fit leaves r centimetres
+// off and the filter follows it. A calibration buffer (--online) keeps the
+// fit's unless asked.
+TEST(Filter, SmootherRefinesItsCalibrationOffline) {
+  const auto s = variedSimulation("cycling", 90, "good", 4);
+  const TrialCheck check = checkTrial(s.trial);
+  auto run = [&](bool refine, double calib_s) {
+    PipelineOptions p;
+    p.method = "filter";
+    p.smoother.calibrate = refine;
+    p.stream.calib_s = calib_s;
+    const PipelineResult res = estimateJointAngles(s.trial, check, p);
+    const double dr = std::max((res.calibration.r1 - s.r1).norm(), (res.calibration.r2 - s.r2).norm());
+    return std::make_tuple(res.calibration_source, dr, rmsFrom(res.relative(), s, 1500),
+                           res.calibration_covariance.rows());
+  };
+  const auto [src, dr, rms, cov_rows] = run(true, 0.0);
+  const auto [src_fit, dr_fit, rms_fit, cov_rows_fit] = run(false, 0.0);
+  // Measured: 0.17 against 0.60 deg, r off by 0.14 against 0.94 cm.
+  EXPECT_EQ(src, "smoother");
+  EXPECT_EQ(cov_rows, 12);
+  EXPECT_EQ(src_fit, "joint-centre fit");
+  EXPECT_EQ(cov_rows_fit, 0);
+  EXPECT_LT(rms, 0.3);
+  EXPECT_LT(rms, 0.5 * rms_fit);
+  EXPECT_LT(dr, 0.5 * dr_fit);
+  const auto [src_window, dr_window, rms_window, cov_window] = run(true, 20.0);
+  EXPECT_EQ(src_window, "joint-centre fit");
 }
 
 // Chair rises: the biases trade against the relative orientation in the

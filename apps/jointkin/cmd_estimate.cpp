@@ -172,6 +172,9 @@ PipelineOptions pipelineOptions(const EstimateOpts& o) {
   PipelineOptions p = o.p;
   p.stream.static_s = o.in.static_seconds;  // the filter's own start-up, offline too
   p.stream.time_tolerance = o.in.time_tolerance;
+  // The filter's calibration buffer (--online, --calib-seconds) is refined
+  // by the smoother only when asked.
+  p.stream.refine_in_window = !o.calibrate.empty();
   p.r1 = vec3(o.r1);
   p.r2 = vec3(o.r2);
   if (p.r1.has_value() != p.r2.has_value()) {
@@ -558,6 +561,23 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                   "any per-sensor format of --imu1); the files are paired as --imu1/--imu2 are, "
                   "each child's clock offset against its parent's; the chain is the --imu order "
                   "unless --chain/--tree say otherwise");
+  SmootherOptions& so = o->p.smoother;
+  cmd->add_option_function<std::string>(
+         "--calibrate",
+         [&so, o](const std::string& v) {
+           setCalibrationMode(so, v);
+           o->calibrate = v;
+         },
+         method == "filter"
+             ? "Refine the joint-centre fit's calibration by the smoother's calibration solve "
+               "before filtering (a chain trial: the chain smoother's, then no --refits): rb "
+               "(offline the default: r and the accelerometer biases), r, b; none keeps the "
+               "fit's. Two sensors with --online or --calib-seconds: the fit's is kept unless "
+               "this is given (then solved on the calibration seconds)"
+             : "Estimate with the orientations (one Ceres block, 3-D link, 1-sigma in the "
+               "report): rb (the default: r and the accelerometer biases), r, b; none keeps the "
+               "joint-centre fit's")
+      ->check(CLI::IsMember({"r", "b", "rb", "none"}));
   cmd->add_option("--align-window", o->p.align_window_s,
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
@@ -610,16 +630,6 @@ Runner addSmoothCommand(CLI::App& app) {
   cmd->add_flag("!--no-full-rate", s.refine_full_rate,
                 "Skip the full-rate pass after the calibration: the reduced-rate solution, "
                 "interpolated along the gyro, is the answer");
-  cmd->add_option_function<std::string>(
-         "--calibrate",
-         [&s, o](const std::string& v) {
-           setCalibrationMode(s, v);
-           o->calibrate = v;
-         },
-         "Estimate with the orientations (one Ceres block, 3-D link, 1-sigma in the report): "
-         "rb (the default: r and the accelerometer biases), r, b; none keeps the "
-         "joint-centre fit's")
-      ->check(CLI::IsMember({"r", "b", "rb", "none"}));
   cmd->add_option("--threads", s.threads, "Threads for Ceres; 0 = all cores")
       ->capture_default_str();
   cmd->add_option("--sparse", s.sparse_library, "Sparse Cholesky: suitesparse | cxsparse | eigen")
@@ -648,9 +658,9 @@ Runner addFilterCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 3600.0));
   cmd->add_option("--refits", o->chain_refits,
-                  "A chain trial, offline: at most this many passes of 'refit every joint's r with "
-                  "the filter's orientations, filter again' (until no r moves by 0.2 mm); 0 = keep "
-                  "the joint-centre fits' r")
+                  "A chain trial, offline with --calibrate none: at most this many passes of "
+                  "'refit every joint's r with the filter's orientations, filter again' (until no "
+                  "r moves by 0.2 mm); 0 = keep the joint-centre fits' r")
       ->capture_default_str()
       ->check(CLI::Range(0, 100));
   cmd->add_flag("!--no-bias", o->p.filter.estimate_bias,

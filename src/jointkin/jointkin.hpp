@@ -119,7 +119,9 @@ void checkEstimateOptions(const EstimateOptions& options);
 /// Opt.-algorithm 2 of Weygers et al. 2020: both orientations over all
 /// samples at once (Ceres), r and biases from the data unless given.
 JointAngles smooth(const ImuTrial& trial, const EstimateOptions& options = {});
-/// Filt.-algorithm 1: the causal multiplicative EKF, as `filter --online`.
+/// Filt.-algorithm 1: the causal multiplicative EKF, as `filter --online`;
+/// on the whole trial (the default) its calibration is first refined by the
+/// smoother's calibration solve (StreamFilterOptions::smoother).
 JointAngles filter(const ImuTrial& trial, const EstimateOptions& options = {});
 /// smooth() or filter() by options.pipeline.method.
 JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options);

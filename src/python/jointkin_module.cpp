@@ -117,7 +117,11 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else if (k == "bias_segment_s") p.smoother.bias_segment_s = v.cast<double>();
     else if (k == "max_iterations") p.smoother.max_iterations = v.cast<int>();
     else if (k == "threads") p.smoother.threads = v.cast<int>();
-    else if (k == "calibrate") setCalibrationMode(p.smoother, v.cast<std::string>());
+    else if (k == "calibrate") {
+      // The filter too (as `filter --calibrate`: also on a calibration buffer).
+      setCalibrationMode(p.smoother, v.cast<std::string>());
+      p.stream.refine_in_window = true;
+    }
     else if (k == "filter_link_sigma") p.filter.link_sigma = v.cast<double>();
     else if (k == "calib_s") p.stream.calib_s = v.cast<double>();
     else if (k == "estimate_bias") p.filter.estimate_bias = v.cast<bool>();
@@ -384,12 +388,15 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
 /// jointkin.filter_chain: the same with one filter over all sensors.
 py::dict filterChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                          double calib_seconds, int refits, const std::string& euler,
-                         const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+                         const std::string& acc_unit, const std::string& gyr_unit, bool resample,
+                         const std::string& calibrate) {
   if (!(calib_seconds >= 0.0)) throw py::value_error("calib_seconds must be >= 0");
   if (refits < 0) throw py::value_error("refits must be >= 0");
   ChainOptions co;
   co.calib_s = calib_seconds;
   co.filter_refits = refits;
+  co.calibrate = calibrate;
+  setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
   return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample);
 }
 
@@ -566,11 +573,14 @@ PYBIND11_MODULE(jointkin, m) {
         py::arg("tree") = py::none(), py::arg("calib_seconds") = 0.0,
         py::arg("refits") = ChainOptions::kFilterRefits, py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
+        py::arg("calibrate") = "rb",
         "(path, chain=None, tree=None, calib_seconds=0, refits=8, euler='xyz', acc_unit='m/s2', "
-        "gyr_unit='rad/s', resample=False) -> dict. A chain CSV filtered as one chain (as "
-        "`jointkin filter CHAIN.csv`): calib_seconds > 0 calibrates every joint on the first "
-        "seconds only (as `filter --online`, no refits), else on the whole trial with up to "
-        "`refits` r refits. Returns smooth_chain's dict; each joint also has sigma_deg (n, 3).");
+        "gyr_unit='rad/s', resample=False, calibrate='rb') -> dict. A chain CSV filtered as one "
+        "chain (as `jointkin filter CHAIN.csv`): calib_seconds > 0 calibrates every joint on the "
+        "first seconds only (as `filter --online`, no refits); else on the whole trial by the "
+        "chain smoother's calibration solve (calibrate 'rb', 'r' or 'b'), or with "
+        "calibrate='none' by the joint-centre fits and up to `refits` r refits. Returns "
+        "smooth_chain's dict; each joint also has sigma_deg (n, 3).");
   m.def("read_trial", &readTrial, py::arg("path"), py::arg("acc_unit") = "m/s2",
         py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         py::arg("time_tolerance") = 0.25,

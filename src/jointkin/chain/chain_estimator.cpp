@@ -57,7 +57,30 @@ void forEachJointPair(const ChainTrial& trial, const ChainSpec& spec, const Chai
 ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
                           const ChainOptions& options) {
   checkChainOptions(options);
-  if (options.method == "filter") return runChainFilter(trial, spec, options);
+  if (options.method == "filter") {
+    if (options.calib_s > 0.0 || options.calibrate == "none" || !options.filter_smoother_calibration) {
+      return runChainFilter(trial, spec, options);
+    }
+    // Offline: the chain smoother's calibration solve, then the filter with it.
+    ChainOptions co = options;
+    co.method = "smooth";
+    co.pipeline.smoother.refine_full_rate = false;
+    co.pipeline.smoother.log_label += " [filter calibration]";
+    const ChainResult cal = estimateChain(trial, spec, co);
+    ChainFilterStart start;
+    for (const ChainJointEstimate& je : cal.joints) {
+      start.joints.push_back(je.calibration);
+      start.joint_centers.push_back(je.joint_center);
+    }
+    for (const auto& q : cal.q_GS) start.q0.push_back(q.front());
+    ChainResult res = runChainFilter(trial, spec, options, &start);
+    res.filter_smoother_iterations = cal.smoother.calibration_iterations > 0
+                                         ? cal.smoother.calibration_iterations
+                                         : cal.smoother.iterations;
+    res.times.initialise += cal.times.preprocess + cal.times.joint_center + cal.times.initialise +
+                            cal.times.solve;
+    return res;
+  }
   const PipelineOptions& opt = options.pipeline;
   // The chain smoother's options, checked before any work.
   SmootherOptions so = opt.smoother;
@@ -248,7 +271,10 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
   if (filter) {
     // Each joint's link holds its own fit's biases (acc_bias_parent/child)
     // and r refitted with the filter's orientations (offline).
-    v["calibration_source"] = r.filter_refits > 0 ? "joint-centre fits; r refitted with the filter's orientations" : "joint-centre fits";
+    v["calibration_source"] =
+        r.filter_smoother_iterations > 0 ? "chain smoother"
+        : r.filter_refits > 0            ? "joint-centre fits; r refitted with the filter's orientations"
+                                         : "joint-centre fits";
     Value& f = v["filter"];
     const FilterOptions& fo = options.pipeline.filter;
     f["link_sigma_m_s2"] = fo.link_sigma;
@@ -262,6 +288,7 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     f["r_refits"] = r.filter_refits;
     f["r_refit_last_change_m"] = r.filter_refit_change_m;
     f["r_refit_undone"] = r.filter_refit_undone;
+    f["calibration_solve_iterations"] = r.filter_smoother_iterations;
   } else {
     v["calibration_source"] = r.smoother.calibrated ? "smoother" : "joint-centre fits";
     v["solver"] = smootherJson(r.smoother, options.pipeline.smoother, trial.rate_hz);

@@ -49,6 +49,7 @@ struct ChainResult {
   int filter_refits = 0;                ///< filter: r refits made
   double filter_refit_change_m = 0.0;   ///< filter: the last refit's largest change of an r [m]
   bool filter_refit_undone = false;     ///< filter: the last refit made the pass worse and was undone
+  int filter_smoother_iterations = 0;   ///< filter: the chain smoother's calibration solve (0: none)
 };
 
 struct ChainOptions {
@@ -121,6 +122,22 @@ struct ChainOptions {
   /// run at every sample. (A 60-s 1-kHz gait started on every sample: hip
   /// 7.9 deg.)
   bool filter_decimated_start = true;
+  /// Filter, offline (calib_s <= 0) and calibrate not "none": the chain
+  /// smoother's calibration solve (at calibration_rate_hz, no full-rate
+  /// pass) gives every joint's r and biases and every sensor's start, then
+  /// the chain filter runs with them (no refits), as the two-sensor filter
+  /// refines its calibration (StreamFilterOptions::smoother). false: the
+  /// joint-centre fits and the r refits.
+  bool filter_smoother_calibration = true;
+};
+
+/// What the chain filter starts from when the chain smoother calibrated it:
+/// per joint its r and biases (parent as 1), per sensor its orientation at
+/// the first sample.
+struct ChainFilterStart {
+  std::vector<LinkCalibration> joints;
+  std::vector<JointCenterResult> joint_centers;  ///< the joints' fits (for the report)
+  std::vector<Quat> q0;
 };
 
 /// Throws InputError for settings a chain does not take.
@@ -145,7 +162,10 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
 /// composed down the tree; then one ChainOrientationFilter over all sensors,
 /// causal, with a LockMonitor per joint. Two sensors give `jointkin filter`'s
 /// angles.
-ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options);
+/// `given`: the calibration and start to use instead of the joints' own
+/// start-ups' (then no refits).
+ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
+                           const ChainFilterStart* given = nullptr);
 
 /// The report JSON of a chain run (docs/conventions.md "Chain report").
 Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,

@@ -174,12 +174,16 @@ double refitJointCentres(ChainFilterData& d, const std::vector<Eigen::Matrix3Xd>
 }  // namespace
 
 ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
-                           const ChainOptions& options) {
+                           const ChainOptions& options, const ChainFilterStart* given) {
   checkChainOptions(options);
   const std::size_t S = trial.sensors(), J = spec.joints.size(), n = trial.size();
   StreamFilterOptions so = options.pipeline.streamOptions();
   so.calib_s = options.calib_s;
   so.static_s = options.static_s;
+  // Per joint the joint-centre fit's calibration (or the chain smoother's,
+  // `given`), not a two-sensor smoother's: the chain's is refined over the
+  // whole chain (estimateChain) or by the r refits (filter_refits).
+  so.smoother.calibrate = false;
   if (options.filter_max_update_hz > 0.0) so.max_update_hz = options.filter_max_update_hz;
   ChainResult res;
   res.method = "filter";
@@ -211,8 +215,18 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     const ChainLink& l = spec.joints[j];
     if (head < n) pair = pair.slice(0, head);
     if (start_every > 1) pair = pair.everyNth(start_every);
+    StreamFilterOptions sj = so;
+    if (given) {
+      // The chain smoother's calibration, held.
+      const LinkCalibration& c = given->joints[j];
+      sj.r1 = c.r1;
+      sj.r2 = c.r2;
+      sj.acc_bias1 = c.b1;
+      sj.acc_bias2 = c.b2;
+      sj.acc_bias_given = true;
+    }
     try {
-      starts[j] = startFilter(pair, so, dt * static_cast<double>(start_every));
+      starts[j] = startFilter(pair, sj, dt * static_cast<double>(start_every));
     } catch (const EstimationError& e) {
       throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + e.what());
     }
@@ -237,6 +251,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     je.name = ChainSpec::jointName(trial.names, l);
     je.link = l;
     if (st.cal.joint_center) je.joint_center = *st.cal.joint_center;
+    if (given) je.joint_center = given->joint_centers[j];
     je.calibration.r1 = st.cal.r1;
     je.calibration.r2 = st.cal.r2;
     je.calibration.b1 = st.cal.acc_bias1;
@@ -260,6 +275,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
       d.q0[i] = parent ? st.q_GS1 : (d.q0[l.parent] * st.q_GS1.conjugate() * st.q_GS2).normalized();
     }
   }
+  if (given) d.q0 = given->q0;
   d.gyr_noise = res.gyr_noise;
   d.w.resize(S);
   for (std::size_t i = 0; i < S; ++i) d.w[i] = trial.gyr[i].colwise() - res.gyr_bias[i];
@@ -288,7 +304,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
   t0 = Clock::now();
   pass();
   // Offline: r refitted with the orientations, then the filter again.
-  const int refits = options.calib_s > 0.0 ? 0 : options.filter_refits;
+  const int refits = options.calib_s > 0.0 || given ? 0 : options.filter_refits;
   if (refits > 0) {
     std::vector<Eigen::Matrix3Xd> dgyr(S);
     for (std::size_t j = 0; j < J; ++j) {

@@ -138,6 +138,38 @@ inline Vec3 linkResidual(const Mat3& R_GS1, const Vec3& a1, const Mat3& R_GS2, c
   return u1 - u2;
 }
 
+/// The link in sensor 1's frame, e = R_GS1^T (R_GS1 a1 - R_GS2 a2) = a1 -
+/// R_S1S2 a2 (the same norm as linkResidual), and its left-perturbation
+/// Jacobians: -R_GS1^T [u2 x] and R_GS1^T [u2 x], u2 = R_GS2 a2. A common
+/// rotation of both sensors (the free global frame) leaves it unchanged;
+/// the G-frame vector turns with it, and Gauss-Newton then sees a curvature
+/// |e|^2 along such rotations that the cost does not have.
+inline Vec3 linkResidualInS1(const Mat3& R_GS1, const Vec3& a1, const Mat3& R_GS2, const Vec3& a2,
+                             Mat3* J1 = nullptr, Mat3* J2 = nullptr) {
+  const Vec3 u2 = R_GS2 * a2;
+  if (J1 || J2) {
+    const Mat3 S = R_GS1.transpose() * skew(u2);
+    if (J1) *J1 = -S;
+    if (J2) *J2 = S;
+  }
+  return a1 - R_GS1.transpose() * u2;
+}
+
+/// The same in the body frame of the predicted orientation P = R_prev Exp(phi):
+/// e_b = Log(P^T R_t) = P^T e_w (the same norm), and its left-perturbation
+/// Jacobians: d/d(eta_t) = Jr^-1(e_b) R_t^T, d/d(eta_prev) = -Jr^-1(e_b) R_t^T.
+/// Invariant to a common rotation of the two orientations, as linkResidualInS1.
+inline Vec3 dynamicsResidualInBody(const Quat& q_prev, const Quat& q_t, const Quat& dq,
+                                   Mat3* J_prev = nullptr, Mat3* J_t = nullptr) {
+  const Vec3 e = quatLog(dq.conjugate() * q_prev.conjugate() * q_t);
+  if (J_prev || J_t) {
+    const Mat3 J = rightJacobianInverse(e) * q_t.toRotationMatrix().transpose();
+    if (J_t) *J_t = J;
+    if (J_prev) *J_prev = -J;
+  }
+  return e;
+}
+
 /// e_w = Log(q_t (x) dq* (x) q_prev*) [rad] and its Jacobians (may be null).
 inline Vec3 dynamicsResidual(const Quat& q_prev, const Quat& q_t, const Quat& dq,
                              Mat3* J_prev = nullptr, Mat3* J_t = nullptr) {

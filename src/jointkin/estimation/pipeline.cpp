@@ -53,9 +53,15 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.calibration.r2 = cal.r2;
   res.calibration.b1 = cal.acc_bias1;
   res.calibration.b2 = cal.acc_bias2;
-  res.calibration_source = !opt.r1            ? "joint-centre fit"
-                           : cal.joint_center ? "given r; biases by the joint-centre fit"
-                                              : "given";
+  if (cal.smoother) {
+    res.calibration_source = opt.r1 ? "given r; biases by the smoother" : "smoother";
+    res.calibration_covariance = cal.smoother->covariance;
+    res.filter_calibration = cal.smoother;
+  } else {
+    res.calibration_source = !opt.r1            ? "joint-centre fit"
+                             : cal.joint_center ? "given r; biases by the joint-centre fit"
+                                                : "given";
+  }
   res.joint_center = cal.joint_center;
   res.prep = cal.prep;
   res.buffered = cal.buffered;
@@ -90,6 +96,7 @@ StreamFilterOptions PipelineOptions::streamOptions() const {
   so.joint_center = joint_center;
   so.derivative = derivative;
   so.filter = filter;
+  so.smoother = smoother;
   return so;
 }
 
@@ -150,31 +157,13 @@ SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
   t = Clock::now();
   st.in = makeLinkInputs(trial, prep, res.r1, res.r2, res.joint_center->acc_bias1,
                          res.joint_center->acc_bias2);
-  res.alignment = initialAlignment(trial, st.in, check.initial, opt.align_window_s);
-  FilterOptions fo = opt.filter;
-  if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
-  if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
-  const Mat12 P0 = initialCovariance(fo);
-  FilterRun fwd = runFilter(st.in, fo, res.alignment.q_GS1, res.alignment.q_GS2, P0);
-  checkFinite(fwd.q_GS1, "the filter");
-  checkFinite(fwd.q_GS2, "the filter");
-  res.filter_mean_nis = fwd.mean_nis;
-  res.filter_downweighted = fwd.downweighted;
-  // Backward pass from the forward filter's (converged) end state: every
-  // sample then has an estimate that has seen enough motion.
-  // Its covariance: the forward end state's bias covariance, orientations
-  // reset to the gauge-fixing prior on sensor 1 and a small one on sensor 2.
-  Mat12 Pend = fwd.final_covariance;
-  Pend.topRows<6>().setZero();
-  Pend.leftCols<6>().setZero();
-  Pend.block<3, 3>(0, 0).diagonal().setConstant(fo.init_sigma1 * fo.init_sigma1);
-  Pend.block<3, 3>(3, 3).diagonal().setConstant(0.02 * 0.02);
-  FilterRun bwd = runFilter(st.in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true,
-                            fwd.bias_correction1, fwd.bias_correction2);
-  checkFinite(bwd.q_GS1, "the backward filter");
-  checkFinite(bwd.q_GS2, "the backward filter");
-  st.q_GS1 = std::move(bwd.q_GS1);
-  st.q_GS2 = std::move(bwd.q_GS2);
+  SmootherSeed seed =
+      seedSmoother(trial, st.in, check.initial, prep, opt.filter, opt.align_window_s);
+  res.alignment = seed.alignment;
+  res.filter_mean_nis = seed.forward_mean_nis;
+  res.filter_downweighted = seed.forward_downweighted;
+  st.q_GS1 = std::move(seed.q_GS1);
+  st.q_GS2 = std::move(seed.q_GS2);
   res.times.initialise = since(t);
   return st;
 }
@@ -227,6 +216,20 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   return res;
 }
 
+/// Per joint: the 1-sigma of each direction of (b_parent, b_child) from the
+/// link, strongest first, and how many of the weakest were held (one joint:
+/// the object itself).
+static Json weakBiasJson(const std::vector<WeakBiasAnalysis>& weak) {
+  Json wb = Json::array();
+  for (const WeakBiasAnalysis& w : weak) {
+    Json o = Json::object();
+    o["sigma_m_s2"] = std::vector<double>(w.sigma.data(), w.sigma.data() + 6);
+    o["held"] = w.held;
+    wb.push_back(std::move(o));
+  }
+  return weak.size() == 1 ? wb[0] : wb;
+}
+
 Json smootherJson(const SmootherResult& s, const SmootherOptions& opt, double trial_rate_hz) {
   Json sv = Json::object();
   sv["iterations"] = s.iterations;
@@ -252,18 +255,7 @@ Json smootherJson(const SmootherResult& s, const SmootherOptions& opt, double tr
     sv["calibration_rate_hz"] = s.calibration_rate_hz > 0.0 ? s.calibration_rate_hz : trial_rate_hz;
     sv["calibration_iterations"] = s.calibration_iterations;
   }
-  if (!s.weak_bias.empty()) {
-    // Per joint: the 1-sigma of each direction of (b_parent, b_child) from
-    // the link, strongest first, and how many of the weakest were held.
-    Json wb = Json::array();
-    for (const WeakBiasAnalysis& w : s.weak_bias) {
-      Json o = Json::object();
-      o["sigma_m_s2"] = std::vector<double>(w.sigma.data(), w.sigma.data() + 6);
-      o["held"] = w.held;
-      wb.push_back(std::move(o));
-    }
-    sv["bias_directions"] = s.weak_bias.size() == 1 ? wb[0] : wb;
-  }
+  if (!s.weak_bias.empty()) sv["bias_directions"] = weakBiasJson(s.weak_bias);
   sv["last_angle_change_deg"] = s.last_angle_change_deg;
   sv["time_setup_s"] = s.time_setup_s;
   sv["time_ceres_s"] = s.time_solve_s;
@@ -317,6 +309,14 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
         c[names[i]] = Vec3(sd.segment<3>(3 * i));
         if (i < 2) v[names[i]] = Vec3(sd.segment<3>(3 * i));
       }
+    }
+    if (r.filter_calibration) {
+      const SmootherCalibration& fc = *r.filter_calibration;
+      Json& sc = c["smoother_solve"];
+      sc["rate_hz"] = fc.rate_hz;
+      sc["iterations"] = fc.iterations;
+      sc["converged"] = fc.converged;
+      if (!fc.weak_bias.empty()) sc["bias_directions"] = weakBiasJson(fc.weak_bias);
     }
     if (r.joint_center && r.joint_center->hinge) {
       c["hinge"] = true;

@@ -73,6 +73,8 @@ struct PipelineResult {
   std::vector<double> filter_relock_times;  ///< [s], when the filter re-locked
   std::size_t filter_downweighted = 0;
   std::optional<SmootherResult> smoother;
+  /// The filter: the smoother's refinement of its calibration, when made.
+  std::optional<SmootherCalibration> filter_calibration;
   StageTimes times;
 
   /// q_S1S2[t] = q_GS1[t]* q_GS2[t] (paper eq. 10).

@@ -957,7 +957,10 @@ SmootherResult runSmootherWindowed(const ChainInputs& in, const std::vector<doub
   }
   if (opt.calibrate && !(opt.fix_r && opt.fix_bias) && opt.calibration_rate_hz > 0.0 &&
       SmootherProblem::canCalibrate(in)) {
-    const auto m = static_cast<std::size_t>(std::floor(1.0 / (in.dt * opt.calibration_rate_hz)));
+    // (A step from time stamps can be a hair above the nominal one: 100 Hz
+    // must still give every second sample for 50 Hz.)
+    const auto m =
+        static_cast<std::size_t>(std::floor(1.0 / (in.dt * opt.calibration_rate_hz) + 1e-6));
     if (m >= 2) return calibrateReduced(in, gyr_noise, q0, opt, m);
   }
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());

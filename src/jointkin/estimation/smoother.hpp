@@ -101,7 +101,8 @@ struct SmootherOptions {
   /// below 0.01, the recorded 1-DoF sets' hinge combination 0.17-0.25.
   /// Over 20 seeds per family (p90), 0.04 against 0.03: chair rises 0.51
   /// against 0.59 deg, cycling 0.22 against 0.24, consumer-grade gait 0.44
-  /// against 0.54, consumer-grade chair rises 4.6 against 4.1 (3.7 with the
+  /// against 0.54, consumer-grade chair rises 4.6 against 4.1 (measured with
+  /// the G-frame residuals, before linkResidualInS1; 3.7 with the
   /// fit's biases held throughout; 13 with no hold, 10 seeds). 0 = hold none.
   double weak_bias_sigma = 0.04;
   double weak_bias_hold_sigma = 1e-3;

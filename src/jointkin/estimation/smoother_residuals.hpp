@@ -18,8 +18,10 @@ namespace jointkin {
 
 inline Quat quatFromParams(const double* p) { return Quat(p[0], p[1], p[2], p[3]); }
 
-// Link between the sensors at one sample (paper eq. 4, a_jc from eq. 5):
-//   e = s (R_GS1 a_jc,1 - R_GS2 a_jc,2)                      [unitless]
+// Link between the sensors at one sample (paper eq. 4, a_jc from eq. 5),
+// in sensor 1's frame (linkResidualInS1: the same norm, so the same cost and
+// robust loss, but invariant to the free common rotation):
+//   e = s R_GS1^T (R_GS1 a_jc,1 - R_GS2 a_jc,2)              [unitless]
 // s = 1 / sigma_link [s^2/m] (square-root information, isotropic).
 // Parameters: q_GS1[t], q_GS2[t]. The robust loss is set on this block.
 class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
@@ -29,7 +31,8 @@ class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
     const Quat q1 = quatFromParams(p[0]), q2 = quatFromParams(p[1]);
     Mat3 J1, J2;
-    const Vec3 e = linkResidual(q1.toRotationMatrix(), a1_, q2.toRotationMatrix(), a2_, &J1, &J2);
+    const Vec3 e =
+        linkResidualInS1(q1.toRotationMatrix(), a1_, q2.toRotationMatrix(), a2_, &J1, &J2);
     Eigen::Map<Vec3>{residuals} = s_ * e;
     if (jacobians) {
       if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * J1, q1, jacobians[0]);
@@ -46,9 +49,10 @@ class LinkCost final : public ceres::SizedCostFunction<3, 4, 4> {
 // The link with the calibration as unknowns (paper eq. 4 with eq. 5 written
 // out): the joint's r = [r_p; r_c] (shared by all samples) and the two
 // sensors' accelerometer biases b_p, b_c (each shared by all its joints),
-//   e = s (R_GSp (y_p - b_p + K_p r_p) - R_GSc (y_c - b_c + K_c r_c))   [unitless]
-// linear in them:  de/dr = s [R_p K_p, -R_c K_c],  de/db_p = -s R_p,
-// de/db_c = s R_c;  in the orientations as LinkCost with u_i = R_GSi a_jc,i.
+//   e = s R_GSp^T (R_GSp (y_p - b_p + K_p r_p) - R_GSc (y_c - b_c + K_c r_c))   [unitless]
+// (in the parent's frame, as LinkCost), linear in them:  de/dr = s [K_p,
+// -R_pc K_c],  de/db_p = -s I,  de/db_c = s R_pc  (R_pc = R_GSp^T R_GSc);
+// in the orientations as LinkCost with u_c = R_GSc a_jc,c.
 // Parameters: q_GSp[t], q_GSc[t], r, b_p, b_c.
 class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 6, 3, 3> {
  public:
@@ -62,19 +66,20 @@ class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 6, 3, 
     const Vec3 a1 = y1_ - b1 + K1_ * r1, a2 = y2_ - b2 + K2_ * r2;
     const Mat3 R1 = q1.toRotationMatrix(), R2 = q2.toRotationMatrix();
     Mat3 J1, J2;
-    const Vec3 e = linkResidual(R1, a1, R2, a2, &J1, &J2);
+    const Vec3 e = linkResidualInS1(R1, a1, R2, a2, &J1, &J2);
     Eigen::Map<Vec3>{residuals} = s_ * e;
     if (jacobians) {
       using Map3 = Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
       if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * J1, q1, jacobians[0]);
       if (jacobians[1]) ambientFromLeftJacobian<3>(s_ * J2, q2, jacobians[1]);
+      const Mat3 R12 = R1.transpose() * R2;
       if (jacobians[2]) {
         Eigen::Map<Eigen::Matrix<double, 3, 6, Eigen::RowMajor>> Jr(jacobians[2]);
-        Jr.leftCols<3>() = s_ * R1 * K1_;
-        Jr.rightCols<3>() = -s_ * R2 * K2_;
+        Jr.leftCols<3>() = s_ * K1_;
+        Jr.rightCols<3>() = -s_ * R12 * K2_;
       }
-      if (jacobians[3]) Map3{jacobians[3]} = -s_ * R1;
-      if (jacobians[4]) Map3{jacobians[4]} = s_ * R2;
+      if (jacobians[3]) Map3{jacobians[3]} = -s_ * Mat3::Identity();
+      if (jacobians[4]) Map3{jacobians[4]} = s_ * R12;
     }
     return true;
   }
@@ -136,11 +141,14 @@ class SubspacePriorCost final : public ceres::SizedCostFunction<6, 3, 3> {
 // Gyroscope dynamics of one sensor between t-1 and t (paper eq. 2 with the
 // rates at both ends; Kok et al. 2017, sec. 4), with a correction db of the
 // gyro bias removed in preprocessing:
-//   phi' = phi - T db,   e = s Log(R_t Exp(phi')^T R_t-1^T)   [unitless]
-// s = 1 / (sigma_w T) [1/rad]: the rotation over one step carries the gyro
-// noise integrated over T. Parameters: q_GSi[t-1], q_GSi[t], db_i [rad/s]
-// (S_i frame). Jacobian in db (Exp(-phi + T db) ~ Exp(-phi) Exp(Jr(-phi) T db)):
-//   de/d(db) = s Jr^-1(e) R_t-1 Jr(-phi) T.
+//   phi' = phi - T db,   e = s Log((R_t-1 Exp(phi'))^T R_t)   [unitless]
+// in the body frame of the predicted orientation (dynamicsResidualInBody:
+// the norm of the G-frame Log(R_t Exp(phi')^T R_t-1^T), invariant to the
+// free common rotation). s = 1 / (sigma_w T) [1/rad]: the rotation over one
+// step carries the gyro noise integrated over T. Parameters: q_GSi[t-1],
+// q_GSi[t], db_i [rad/s] (S_i frame). Jacobian in db (Exp(phi' + d) ~
+// Exp(phi') Exp(Jr(phi') d), d = -T db, then Log(Exp(x) Exp(e)) ~ e + Jl^-1(e) x):
+//   de/d(db) = s T Jl^-1(e) Jr(phi').
 class DynamicsCost final : public ceres::SizedCostFunction<3, 4, 4, 3> {
  public:
   DynamicsCost(const Vec3& phi, double dt, double sqrt_info) : phi_(phi), dt_(dt), s_(sqrt_info) {}
@@ -151,15 +159,15 @@ class DynamicsCost final : public ceres::SizedCostFunction<3, 4, 4, 3> {
     const Vec3 phi = phi_ - dt_ * db;
     Mat3 Jp, Jt;
     const bool want = jacobians != nullptr;
-    const Vec3 e =
-        dynamicsResidual(q_prev, q_t, quatExp(phi), want ? &Jp : nullptr, want ? &Jt : nullptr);
+    const Vec3 e = dynamicsResidualInBody(q_prev, q_t, quatExp(phi), want ? &Jp : nullptr,
+                                          want ? &Jt : nullptr);
     Eigen::Map<Vec3>{residuals} = s_ * e;
     if (want) {
       if (jacobians[0]) ambientFromLeftJacobian<3>(Mat3(s_ * Jp), q_prev, jacobians[0]);
       if (jacobians[1]) ambientFromLeftJacobian<3>(Mat3(s_ * Jt), q_t, jacobians[1]);
       if (jacobians[2]) {
         Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> Jb(jacobians[2]);
-        Jb = (s_ * dt_) * rightJacobianInverse(e) * q_prev.toRotationMatrix() * rightJacobian(-phi);
+        Jb = (s_ * dt_) * leftJacobianInverse(e) * rightJacobian(phi);
       }
     }
     return true;

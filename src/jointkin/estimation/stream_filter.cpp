@@ -140,6 +140,42 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
   }
   const double window =
       opt.calib_s > 0.0 ? std::min(opt.calib_s, opt.align_window_s) : opt.align_window_s;
+  // The smoother's refinement of what was estimated (r unless given; the
+  // biases unless given, and with r given only offline, where they were fitted).
+  const bool given_r = opt.r1 && opt.r2;
+  const bool estimate_r = !given_r && !opt.smoother.fix_r;
+  const bool estimate_b =
+      !opt.acc_bias_given && !opt.smoother.fix_bias && (!given_r || opt.calib_s <= 0.0);
+  if (opt.smoother.calibrate && (estimate_r || estimate_b) &&
+      (opt.calib_s <= 0.0 || opt.refine_in_window)) {
+    SmootherOptions so = opt.smoother;
+    so.fix_r = !estimate_r;
+    so.fix_bias = !estimate_b;
+    so.log_label += " [filter calibration]";
+    std::optional<Vec6> hinge;
+    if (cal.joint_center && cal.joint_center->hinge) hinge = cal.joint_center->weakest_direction;
+    LinkCalibration start_cal;
+    start_cal.r1 = cal.r1;
+    start_cal.r2 = cal.r2;
+    start_cal.b1 = cal.acc_bias1;
+    start_cal.b2 = cal.acc_bias2;
+    try {
+      cal.smoother = calibrateBySmoother(tr, prep, cal.still, start_cal, hinge, opt.filter, so,
+                                         window);
+      const LinkCalibration& c = cal.smoother->calibration;
+      cal.r1 = c.r1;
+      cal.r2 = c.r2;
+      cal.acc_bias1 = c.b1;
+      cal.acc_bias2 = c.b2;
+    } catch (const EstimationError& e) {
+      // The filter does not need the refinement to run (e.g. a given r the
+      // data contradict): it keeps the fit's and says so.
+      std::string why = e.what();
+      why = why.substr(0, why.find(';'));  // without the smoother's advice
+      cal.warnings.push_back("the smoother's refinement of the calibration failed (" + why +
+                             "): the joint-centre fit's is kept");
+    }
+  }
   // The alignment reads the still start and `window` seconds of motion only.
   const std::size_t need =
       std::min(tr.size(), (cal.still ? cal.still->period.end : 0) +
@@ -170,6 +206,15 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
   cal.link_sigma = fo.link_sigma;
   start.q_GS1 = align.q_GS1;
   start.q_GS2 = align.q_GS2;
+  if (cal.smoother) {
+    // The smoother's start has seen the whole buffer both ways in time: in
+    // chair rises the shank stays near vertical, its heading relative to
+    // the thigh shows only while rising, and the alignment's first seconds
+    // of motion left consumer-grade trials up to 120 deg off (20 seeds:
+    // worst 80 deg RMS from the alignment, 8.1 from this start).
+    start.q_GS1 = cal.smoother->q_GS1_0;
+    start.q_GS2 = cal.smoother->q_GS2_0;
+  }
   start.filter = fo;
   prep.gyr1.resize(3, 0);
   prep.gyr2.resize(3, 0);

@@ -10,7 +10,11 @@
 //   - without r1, r2: the first calib_s seconds give r1, r2, the accelerometer
 //     biases (joint-centre fit) and the initial relative heading (alignment);
 //   - with r1, r2 given: only the still start is buffered; the accelerometer
-//     biases are taken as given (default 0) and the heading starts from tilt.
+//     biases are taken as given (default 0) and the heading starts from tilt;
+//   - what is estimated of r and the biases is then refined by the smoother's
+//     calibration solve on the buffered rows (calibrateBySmoother, unless
+//     smoother.calibrate is off): offline on the whole trial; online on the
+//     first calib_s seconds only when asked (refine_in_window).
 // Offline and online runs are the same code, so they give identical angles.
 #pragma once
 
@@ -22,6 +26,7 @@
 
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/joint_center.hpp"
+#include "jointkin/estimation/smoother_start.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
 
@@ -50,6 +55,20 @@ struct StreamFilterOptions {
   JointCenterOptions joint_center;
   DerivativeOptions derivative;  ///< for the calibration's joint-centre fit
   FilterOptions filter;
+  /// The calibration's refinement: r and the biases that are not given are
+  /// estimated with the orientations by the smoother (its calibration solve
+  /// alone, at smoother.calibration_rate_hz) from the joint-centre fit's,
+  /// over the buffered rows; smoother.calibrate = false keeps the fit's
+  /// (fix_r, fix_bias: hold those). The joint-centre fit's norm-based link
+  /// trades r and the biases against each other where the motion leaves
+  /// them weakly determined; the filter cannot refine them itself.
+  SmootherOptions smoother;
+  /// With a calibration buffer (calib_s > 0, `filter --online`) the
+  /// refinement runs only when this is set: over 20 s of gait or cycling it
+  /// made good-grade sensors worse (10 seeds, p90: gait 0.27 -> 0.32,
+  /// cycling 0.56 -> 1.25 deg) while helping consumer-grade ones
+  /// (docs/algorithms.md). The CLI sets it when --calibrate is given.
+  bool refine_in_window = false;
 };
 
 struct AngleRow {
@@ -67,6 +86,8 @@ struct StreamCalibration {
   Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();
   Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();
   std::optional<JointCenterResult> joint_center;  ///< when r was estimated
+  /// The smoother's refinement of r and the biases, when made.
+  std::optional<SmootherCalibration> smoother;
   PreparedTrial prep;                             ///< scalars only
   std::size_t buffered = 0;                       ///< rows held back at the start
   double link_sigma = 0.0;  ///< the filter's link std with the lever-noise term [m/s^2]

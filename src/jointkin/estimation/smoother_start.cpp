@@ -1,0 +1,74 @@
+#include "jointkin/estimation/smoother_start.hpp"
+
+#include "jointkin/error.hpp"
+#include "jointkin/estimation/chain_inputs.hpp"
+
+namespace jointkin {
+
+namespace {
+
+void checkFinite(const std::vector<Quat>& q, const char* what) {
+  for (const auto& x : q) {
+    if (!x.coeffs().allFinite()) throw EstimationError(std::string(what) + " diverged (NaN)");
+  }
+}
+
+}  // namespace
+
+SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
+                          const std::optional<StillStats>& still, const PreparedTrial& prep,
+                          FilterOptions fo, double align_window_s) {
+  SmootherSeed seed;
+  seed.alignment = initialAlignment(trial, in, still, align_window_s);
+  if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
+  if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
+  const Mat12 P0 = initialCovariance(fo);
+  FilterRun fwd = runFilter(in, fo, seed.alignment.q_GS1, seed.alignment.q_GS2, P0);
+  checkFinite(fwd.q_GS1, "the filter");
+  checkFinite(fwd.q_GS2, "the filter");
+  seed.forward_mean_nis = fwd.mean_nis;
+  seed.forward_downweighted = fwd.downweighted;
+  Mat12 Pend = fwd.final_covariance;
+  Pend.topRows<6>().setZero();
+  Pend.leftCols<6>().setZero();
+  Pend.block<3, 3>(0, 0).diagonal().setConstant(fo.init_sigma1 * fo.init_sigma1);
+  Pend.block<3, 3>(3, 3).diagonal().setConstant(0.02 * 0.02);
+  FilterRun bwd = runFilter(in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true,
+                            fwd.bias_correction1, fwd.bias_correction2);
+  checkFinite(bwd.q_GS1, "the backward filter");
+  checkFinite(bwd.q_GS2, "the backward filter");
+  seed.q_GS1 = std::move(bwd.q_GS1);
+  seed.q_GS2 = std::move(bwd.q_GS2);
+  return seed;
+}
+
+SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTrial& prep,
+                                        const std::optional<StillStats>& still,
+                                        const LinkCalibration& start,
+                                        const std::optional<Vec6>& hinge_direction,
+                                        const FilterOptions& fo, SmootherOptions so,
+                                        double align_window_s) {
+  LinkInputs in = makeLinkInputs(trial, prep, start.r1, start.r2, start.b1, start.b2);
+  SmootherSeed seed = seedSmoother(trial, in, still, prep, fo, align_window_s);
+  ChainInputs chain = chainFromLink(std::move(in));
+  if (hinge_direction) chain.joints[0].hinge_direction = *hinge_direction;
+  std::vector<std::vector<Quat>> q0(2);
+  q0[0] = std::move(seed.q_GS1);
+  q0[1] = std::move(seed.q_GS2);
+  so.calibrate = true;
+  so.refine_full_rate = false;
+  so.covariance = true;
+  SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, q0, so);
+  SmootherCalibration out;
+  out.calibration = jointCalibration(sm.calibration, 0, chain.joints[0]);
+  out.covariance = std::move(sm.calibration_covariance);
+  out.q_GS1_0 = sm.q_GS[0].front();
+  out.q_GS2_0 = sm.q_GS[1].front();
+  out.weak_bias = std::move(sm.weak_bias);
+  out.iterations = sm.calibration_iterations > 0 ? sm.calibration_iterations : sm.iterations;
+  out.rate_hz = sm.calibration_rate_hz > 0.0 ? sm.calibration_rate_hz : 1.0 / trial.dt();
+  out.converged = sm.converged;
+  return out;
+}
+
+}  // namespace jointkin

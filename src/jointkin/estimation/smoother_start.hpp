@@ -1,0 +1,59 @@
+// jointkin: what the smoother starts from, shared by `smooth` and by the
+// filter's calibration: the forward filter from the initial alignment, then a
+// backward pass from its converged end state, so that every sample starts
+// from an estimate that has seen enough motion; and the calibration (r and
+// the accelerometer biases) from the smoother alone, at its calibration rate.
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "jointkin/estimation/filter.hpp"
+#include "jointkin/estimation/initial_alignment.hpp"
+#include "jointkin/estimation/smoother.hpp"
+#include "jointkin/model/preprocess.hpp"
+
+namespace jointkin {
+
+struct SmootherSeed {
+  InitialAlignment alignment;
+  std::vector<Quat> q_GS1, q_GS2;  ///< the backward pass's orientations, per sample
+  double forward_mean_nis = 0.0;
+  std::size_t forward_downweighted = 0;
+};
+
+/// The forward filter over `in` from the initial alignment (the still start
+/// `still`, align_window_s of motion), then the backward pass from its end
+/// state: the end's bias covariance kept, the orientations reset to the
+/// gauge prior on sensor 1 and a small one on sensor 2. `fo`'s gyro noise
+/// (when 0) from `prep`. Throws EstimationError when a pass diverges.
+SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
+                          const std::optional<StillStats>& still, const PreparedTrial& prep,
+                          FilterOptions fo, double align_window_s);
+
+/// The smoother's calibration of one joint, without the full-rate pass.
+struct SmootherCalibration {
+  LinkCalibration calibration;
+  Eigen::MatrixXd covariance;  ///< 12x12 (r1, r2, b1, b2), or 0x0
+  std::vector<WeakBiasAnalysis> weak_bias;
+  /// The solve's orientations at sample 0: a start that has seen the whole
+  /// buffer, both ways in time.
+  Quat q_GS1_0 = Quat::Identity(), q_GS2_0 = Quat::Identity();
+  int iterations = 0;
+  double rate_hz = 0.0;  ///< solved at
+  bool converged = false;
+};
+
+/// r and the accelerometer biases estimated with the orientations by the
+/// smoother (`so`: its calibration mode, rate and priors) from the start
+/// `start` (r, biases; typically the joint-centre fit's), near-hinge motion's
+/// unobservable direction of r held when `hinge_direction` is given. The
+/// orientations of that solve are not kept: the full-rate pass is skipped.
+SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTrial& prep,
+                                        const std::optional<StillStats>& still,
+                                        const LinkCalibration& start,
+                                        const std::optional<Vec6>& hinge_direction,
+                                        const FilterOptions& fo, SmootherOptions so,
+                                        double align_window_s);
+
+}  // namespace jointkin
