@@ -74,9 +74,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     }
     for (const auto& q : cal.q_GS) start.q0.push_back(q.front());
     ChainResult res = runChainFilter(trial, spec, options, &start);
-    res.filter_smoother_iterations = cal.smoother.calibration_iterations > 0
-                                         ? cal.smoother.calibration_iterations
-                                         : cal.smoother.iterations;
+    res.filter_smoother_iterations = cal.smoother.calibrationSolveIterations();
     res.times.initialise += cal.times.preprocess + cal.times.joint_center + cal.times.initialise +
                             cal.times.solve;
     return res;

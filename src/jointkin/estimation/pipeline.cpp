@@ -15,11 +15,6 @@ double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-void checkFinite(const std::vector<Quat>& q, const char* what) {
-  for (const auto& x : q) {
-    if (!x.coeffs().allFinite()) throw EstimationError(std::string(what) + " diverged (NaN)");
-  }
-}
 
 }  // namespace
 
@@ -77,8 +72,8 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
     res.q_GS2.push_back(r.q_GS2);
     res.sigma_rel.push_back(r.sigma_rad);
   }
-  checkFinite(res.q_GS1, "the filter");
-  checkFinite(res.q_GS2, "the filter");
+  checkFiniteOrientations(res.q_GS1, "the filter");
+  checkFiniteOrientations(res.q_GS2, "the filter");
   res.times.solve = since(t0);
   return res;
 }
@@ -189,8 +184,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   start[1] = std::move(st.q_GS2);
   SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, start, so);
   start.clear();
-  checkFinite(sm.q_GS[0], "the smoother");
-  checkFinite(sm.q_GS[1], "the smoother");
+  checkFiniteOrientations(sm.q_GS[0], "the smoother");
+  checkFiniteOrientations(sm.q_GS[1], "the smoother");
   res.times.solve = since(t);
   if (!sm.converged) {
     logger().warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,

@@ -212,6 +212,11 @@ struct SmootherResult {
   /// Largest change of a relative orientation in the last iteration [deg].
   double last_angle_change_deg = 0.0;
   int windows = 1;           ///< solves the trial was split into
+  /// Iterations of the solve that estimated the calibration: the
+  /// reduced-rate one's, or this solve's when it was at the full rate.
+  int calibrationSolveIterations() const {
+    return calibration_iterations > 0 ? calibration_iterations : iterations;
+  }
   double time_setup_s = 0.0, time_solve_s = 0.0;
   double time_linear_solver_s = 0.0, time_jacobian_s = 0.0, time_preprocessor_s = 0.0;
 };

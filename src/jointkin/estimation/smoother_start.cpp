@@ -5,15 +5,11 @@
 
 namespace jointkin {
 
-namespace {
-
-void checkFinite(const std::vector<Quat>& q, const char* what) {
+void checkFiniteOrientations(const std::vector<Quat>& q, const char* what) {
   for (const auto& x : q) {
     if (!x.coeffs().allFinite()) throw EstimationError(std::string(what) + " diverged (NaN)");
   }
 }
-
-}  // namespace
 
 SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
                           const std::optional<StillStats>& still, const PreparedTrial& prep,
@@ -24,8 +20,8 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
   const Mat12 P0 = initialCovariance(fo);
   FilterRun fwd = runFilter(in, fo, seed.alignment.q_GS1, seed.alignment.q_GS2, P0);
-  checkFinite(fwd.q_GS1, "the filter");
-  checkFinite(fwd.q_GS2, "the filter");
+  checkFiniteOrientations(fwd.q_GS1, "the filter");
+  checkFiniteOrientations(fwd.q_GS2, "the filter");
   seed.forward_mean_nis = fwd.mean_nis;
   seed.forward_downweighted = fwd.downweighted;
   Mat12 Pend = fwd.final_covariance;
@@ -35,8 +31,8 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
   Pend.block<3, 3>(3, 3).diagonal().setConstant(0.02 * 0.02);
   FilterRun bwd = runFilter(in, fo, fwd.q_GS1.back(), fwd.q_GS2.back(), Pend, true,
                             fwd.bias_correction1, fwd.bias_correction2);
-  checkFinite(bwd.q_GS1, "the backward filter");
-  checkFinite(bwd.q_GS2, "the backward filter");
+  checkFiniteOrientations(bwd.q_GS1, "the backward filter");
+  checkFiniteOrientations(bwd.q_GS2, "the backward filter");
   seed.q_GS1 = std::move(bwd.q_GS1);
   seed.q_GS2 = std::move(bwd.q_GS2);
   return seed;
@@ -65,7 +61,7 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
   out.q_GS1_0 = sm.q_GS[0].front();
   out.q_GS2_0 = sm.q_GS[1].front();
   out.weak_bias = std::move(sm.weak_bias);
-  out.iterations = sm.calibration_iterations > 0 ? sm.calibration_iterations : sm.iterations;
+  out.iterations = sm.calibrationSolveIterations();
   out.rate_hz = sm.calibration_rate_hz > 0.0 ? sm.calibration_rate_hz : 1.0 / trial.dt();
   out.converged = sm.converged;
   return out;

@@ -15,6 +15,9 @@
 
 namespace jointkin {
 
+/// Throws EstimationError "<what> diverged (NaN)" when an orientation is not finite.
+void checkFiniteOrientations(const std::vector<Quat>& q, const char* what);
+
 struct SmootherSeed {
   InitialAlignment alignment;
   std::vector<Quat> q_GS1, q_GS2;  ///< the backward pass's orientations, per sample

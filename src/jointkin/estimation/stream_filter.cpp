@@ -176,15 +176,27 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
                              "): the joint-centre fit's is kept");
     }
   }
-  // The alignment reads the still start and `window` seconds of motion only.
-  const std::size_t need =
-      std::min(tr.size(), (cal.still ? cal.still->period.end : 0) +
-                              static_cast<std::size_t>(std::lround(window * cal.rate_hz)) + 1);
-  const ImuTrial head = need < tr.size() ? tr.slice(0, need) : tr;
-  const PreparedTrial head_prep = need < tr.size() ? prepareTrial(head, cal.still) : prep;
-  const LinkInputs in =
-      makeLinkInputs(head, head_prep, cal.r1, cal.r2, cal.acc_bias1, cal.acc_bias2);
-  const InitialAlignment align = initialAlignment(head, in, cal.still, window);
+  if (cal.smoother) {
+    // The smoother's start has seen the whole buffer both ways in time: in
+    // chair rises the shank stays near vertical, its heading relative to
+    // the thigh shows only while rising, and the alignment's first seconds
+    // of motion left consumer-grade trials up to 120 deg off (20 seeds:
+    // worst 80 deg RMS from the alignment, 8.1 from this start).
+    start.q_GS1 = cal.smoother->q_GS1_0;
+    start.q_GS2 = cal.smoother->q_GS2_0;
+  } else {
+    // The alignment reads the still start and `window` seconds of motion only.
+    const std::size_t need =
+        std::min(tr.size(), (cal.still ? cal.still->period.end : 0) +
+                                static_cast<std::size_t>(std::lround(window * cal.rate_hz)) + 1);
+    const ImuTrial head = need < tr.size() ? tr.slice(0, need) : tr;
+    const PreparedTrial head_prep = need < tr.size() ? prepareTrial(head, cal.still) : prep;
+    const LinkInputs in =
+        makeLinkInputs(head, head_prep, cal.r1, cal.r2, cal.acc_bias1, cal.acc_bias2);
+    const InitialAlignment align = initialAlignment(head, in, cal.still, window);
+    start.q_GS1 = align.q_GS1;
+    start.q_GS2 = align.q_GS2;
+  }
   FilterOptions fo = opt.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
@@ -204,17 +216,6 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
                             std::pow(fo.gyr_noise2 * cal.r2.norm(), 2));
   fo.link_sigma = std::sqrt(fo.link_sigma * fo.link_sigma + lever_var);
   cal.link_sigma = fo.link_sigma;
-  start.q_GS1 = align.q_GS1;
-  start.q_GS2 = align.q_GS2;
-  if (cal.smoother) {
-    // The smoother's start has seen the whole buffer both ways in time: in
-    // chair rises the shank stays near vertical, its heading relative to
-    // the thigh shows only while rising, and the alignment's first seconds
-    // of motion left consumer-grade trials up to 120 deg off (20 seeds:
-    // worst 80 deg RMS from the alignment, 8.1 from this start).
-    start.q_GS1 = cal.smoother->q_GS1_0;
-    start.q_GS2 = cal.smoother->q_GS2_0;
-  }
   start.filter = fo;
   prep.gyr1.resize(3, 0);
   prep.gyr2.resize(3, 0);
