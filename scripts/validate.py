@@ -267,11 +267,45 @@ def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), m
             v = np.array(jc["conditioning"]["weakest_direction"])
             e = e - e.dot(v) * v  # across the hinge's unobservable direction
         dr = 100 * max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:]))
-        db = max(np.linalg.norm(np.subtract(cal["acc_bias1"], meta["acc_bias1"])),
-                 np.linalg.norm(np.subtract(cal["acc_bias2"], meta["acc_bias2"])))
+        eb = np.concatenate([np.subtract(cal["acc_bias1"], meta["acc_bias1"]),
+                             np.subtract(cal["acc_bias2"], meta["acc_bias2"])])
+        db = max(np.linalg.norm(eb[:3]), np.linalg.norm(eb[3:]))
         res[method] = dict(rms=rms, dr=dr, db=db, wall=r["time_s"]["total"],
                            relocks=r["filter"].get("relocks", 0) if method == "filter" else 0)
+        u = axis_combination(meta, q_truth)
+        if u is not None:
+            # Across what a hinge leaves unobservable: the joint centre's shift
+            # along the flexion axis (r1 + c j1, r2 + c j2) and the biases'
+            # common component along it (b1 = c j1, b2 = c j2: R1 b1 = R2 b2).
+            er = np.concatenate([np.subtract(cal["r1"], meta["r1"]), np.subtract(cal["r2"], meta["r2"])])
+            er, ebp = er - er.dot(u) * u, eb - eb.dot(u) * u
+            res[method]["dr_axis"] = 100 * max(np.linalg.norm(er[:3]), np.linalg.norm(er[3:]))
+            res[method]["db_axis"] = max(np.linalg.norm(ebp[:3]), np.linalg.norm(ebp[3:]))
+        sol = r.get("solver", {}) if method == "smooth" else r["calibration"].get("smoother_solve", {})
+        bd = sol.get("bias_directions")
+        if bd is not None:
+            # The angle offset the report's held directions predict from the
+            # biases' true error along them (offsets are per 0.1 m/s^2).
+            res[method]["held"] = bd["held"]
+            res[method]["predicted"] = sum(
+                abs(np.dot(v, eb)) * 10 * off for v, off in
+                zip(bd["held_directions"], bd["offset_deg_per_0.1_m_s2"][6 - bd["held"]:]))
     return res
+
+
+def axis_combination(meta, q_truth):
+    """The unit 6-vector (j1; j2) of the simulated knee's flexion axis in
+    both sensors' frames, j2's sign that of R_S1S2^T j1; None without it."""
+    an = meta.get("anatomical")
+    if not an or "j1" not in an:
+        return None
+    j1, j2 = np.array(an["j1"]), np.array(an["j2"])
+    w, x = q_truth[:, 0], q_truth[:, 1:]
+    # R^T j1 per sample (the conjugate rotation: t = 2 x × j1, j1 - w t + x × t)
+    t = 2 * np.cross(x, j1)
+    rt = j1 - w[:, None] * t + np.cross(x, t)
+    u = np.concatenate([j1, np.sign(rt.mean(0).dot(j2)) * j2])
+    return u / np.linalg.norm(u)
 
 
 def dist(v):
@@ -294,11 +328,15 @@ def randomised_tables(tmp, lines, seeds, rate_seeds, duration):
               "against the truth (smoother from the first movement, filter from 10 s after it): "
               "median / 90th percentile / max over the seeds; r error = the larger of |Δr1|, "
               "|Δr2| (across the unobservable direction when the fit reports near-hinge motion); "
-              "b error = the larger of |Δb1|, |Δb2|. Failed = exit status not 0." % duration, "",
+              "b error = the larger of |Δb1|, |Δb2|; \"⊥ axis\": the same errors without "
+              "what a hinge leaves unobservable (the joint centre's shift along the knee's true "
+              "flexion axis j, and the biases' common component along it, b1 = c j1 with "
+              "b2 = c j2, which gives R1 b1 = R2 b2). Failed = exit status not 0." % duration, "",
               "| motion | grade | seeds | smoother ° med / p90 / max | filter ° med / p90 / max | "
-              "r cm med / p90 / max | b m/s² med / p90 / max | failed | filter re-locks | "
-              "smoother s (median) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "r cm med / p90 / max | r ⊥ axis cm | b m/s² med / p90 / max | b ⊥ axis m/s² | "
+              "failed | filter re-locks | smoother s (median) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    held_cases = []
     for motion in FAMILIES:
         for grade in ["good", "consumer"]:
             per = [run_trial(tmp, motion, s, grade, 100, duration) for s in seeds]
@@ -306,14 +344,19 @@ def randomised_tables(tmp, lines, seeds, rate_seeds, duration):
             fi = [p["filter"] for p in per if "rms" in p["filter"]]
             failed = sum("fail" in p[m] for p in per for m in ("smooth", "filter"))
             reasons = sorted({p[m]["fail"] for p in per for m in ("smooth", "filter") if "fail" in p[m]})
-            lines.append("| %s | %s | %d | %s | %s | %s | %s | %d%s | %d | %.2f |" % (
+            if any(x.get("held", 0) > 0 for x in sm):
+                held_cases.append((motion, grade))
+            lines.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %d%s | %d | %.2f |" % (
                 motion, grade, len(seeds), " / ".join(dist([x["rms"] for x in sm])),
                 " / ".join(dist([x["rms"] for x in fi])), " / ".join(dist([x["dr"] for x in sm])),
-                " / ".join(dist([x["db"] for x in sm])), failed,
+                " / ".join(dist([x["dr_axis"] for x in sm if "dr_axis" in x])),
+                " / ".join(dist([x["db"] for x in sm])),
+                " / ".join(dist([x["db_axis"] for x in sm if "db_axis" in x])), failed,
                 (" (" + "; ".join(reasons)[:200] + ")") if reasons else "",
                 sum(x["relocks"] for x in fi), np.median([x["wall"] for x in sm]) if sm else 0))
             print(motion, grade, "done", file=sys.stderr, flush=True)
     lines.append("")
+    open_bias_table(tmp, lines, seeds, duration, held_cases)
     lines += ["### With the true r given (good grade)", "",
               "The smoother should never lose to the filter: trials where its RMS error exceeds "
               "the filter's by more than 0.01°.", "",
@@ -343,6 +386,40 @@ def randomised_tables(tmp, lines, seeds, rate_seeds, duration):
             " / ".join(dist([x["rms"] for x in fi])), failed,
             np.median([x["wall"] for x in sm]) if sm else 0))
         print("rate", rate, "done", file=sys.stderr, flush=True)
+    lines.append("")
+
+
+def open_bias_table(tmp, lines, seeds, duration, cases):
+    """Where the smoother held bias directions: how much of its error they
+    explain (the report's offsets times the true biases' error along them)
+    and what it is with the true biases given."""
+    lines += ["### Bias directions the motion leaves open (smoother)", "",
+              "Families where the smoother held bias directions (`solver.bias_directions`, "
+              "and a warning in the log and the report). Predicted = the angle offset that the "
+              "report's held directions give for the biases' true error along them "
+              "(Σ |vᵀ(b − b_true)| × `offset_deg_per_0.1_m_s2` / 0.1); r = its correlation with "
+              "the RMS error over the seeds that held any; \"true b given\": the same trials "
+              "with `--acc-bias1/2` set to the truth (r estimated).", "",
+              "| motion | grade | seeds that held | smoother ° med / p90 / max | "
+              "predicted ° med / p90 / max | r | true b given ° med / p90 / max |",
+              "|---|---|---|---|---|---|---|"]
+    for motion, grade in cases:
+        per = [run_trial(tmp, motion, s, grade, 100, duration, methods=("smooth",))["smooth"]
+               for s in seeds]
+        held = [p for p in per if p.get("held", 0) > 0]
+        oracle = []
+        for s in seeds:
+            meta = json.load(open(os.path.join(tmp, "v_%s_%s_%d_100.json" % (motion, grade, s))))
+            extra = ("--acc-bias1=" + ",".join("%.9g" % v for v in meta["acc_bias1"]),
+                     "--acc-bias2=" + ",".join("%.9g" % v for v in meta["acc_bias2"]))
+            o = run_trial(tmp, motion, s, grade, 100, duration, extra=extra, methods=("smooth",))
+            if "rms" in o["smooth"]:
+                oracle.append(o["smooth"]["rms"])
+        corr = (np.corrcoef([p["predicted"] for p in held], [p["rms"] for p in held])[0, 1]
+                if len(held) > 2 else float("nan"))
+        lines.append("| %s | %s | %d / %d | %s | %s | %.2f | %s |" % (
+            motion, grade, len(held), len(seeds), " / ".join(dist([p["rms"] for p in per if "rms" in p])),
+            " / ".join(dist([p["predicted"] for p in held])), corr, " / ".join(dist(oracle))))
     lines.append("")
 
 

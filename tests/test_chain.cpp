@@ -231,15 +231,50 @@ TEST(ChainCli, APipedTwoSensorTrialStillSmooths) {
   EXPECT_TRUE(test::fs::exists(tmp.file("out.csv")));
 }
 
-// A chain trial in a study folder is a failed row that says why, not a silent skip.
-TEST(ChainCli, BatchNamesChainTrialsItDoesNotRun) {
+// A chain trial in a study folder runs as a chain: one angles file per
+// joint, one summary row per joint; a re-run leaves it alone, a forced one
+// that fails leaves none of its earlier files.
+TEST(ChainCli, BatchRunsChainTrialsWithARowPerJoint) {
   TempDir tmp;
-  test::fs::create_directories(tmp.path() / "study" / "s1");
-  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 8.0));
-  test::writeText((tmp.path() / "study" / "s1" / "walk.csv").string(), formatChainCsv(s.trial));
-  const std::vector<StudyTrial> trials = findStudyTrials(tmp.path() / "study");
-  ASSERT_EQ(trials.size(), 1u);
-  EXPECT_NE(trials[0].problem.find("chain trial of 4 sensors"), std::string::npos) << trials[0].problem;
+  const auto study = tmp.path() / "study";
+  test::fs::create_directories(study / "s1");
+  test::fs::create_directories(study / "s2");
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 12.0));
+  test::writeText((study / "s1" / "walk.csv").string(), formatChainCsv(s.trial));
+  sim::writeSimulation(sim::simulate(test::simOptions("gait", 12.0)), (study / "s2" / "knee").string());
+  const std::vector<StudyTrial> trials = findStudyTrials(study);
+  ASSERT_EQ(trials.size(), 2u);
+  EXPECT_TRUE(trials[0].problem.empty()) << trials[0].problem;
+  EXPECT_EQ(trials[0].chain.size(), 4u);
+  EXPECT_TRUE(trials[1].chain.empty());
+  const std::string out = tmp.file("out");
+  auto r = test::runJointkin("batch '" + study.string() + "' -o '" + out + "' --jobs 2");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string csv = test::readText(out + "/summary.csv");
+  for (const char* joint : {"pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"}) {
+    EXPECT_NE(csv.find("s1,walk,1200,12,smooth,"), std::string::npos) << csv;
+    EXPECT_NE(csv.find("," + std::string(joint) + "\n"), std::string::npos) << csv;
+    EXPECT_TRUE(test::fs::exists(out + "/s1/walk_smooth_" + joint + ".csv")) << joint;
+  }
+  EXPECT_NE(csv.find("s2,knee,1200,12,smooth,"), std::string::npos) << csv;
+  EXPECT_TRUE(test::fs::exists(out + "/s1/walk_smooth_orientations.csv"));
+  const std::string md = test::readText(out + "/summary.md");
+  EXPECT_NE(md.find("2 trials: 2 ok, 0 failed"), std::string::npos) << md;
+  EXPECT_NE(md.find("3 joint rows"), std::string::npos) << md;
+  // Up to date: left alone.
+  const auto before = test::fs::last_write_time(out + "/s1/walk_smooth_thigh_l-shank_l.csv");
+  r = test::runJointkin("batch '" + study.string() + "' -o '" + out + "'");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(test::fs::last_write_time(out + "/s1/walk_smooth_thigh_l-shank_l.csv"), before);
+  // The chain trial broken, forced: a failed row and none of the old files.
+  test::writeText((study / "s1" / "walk.csv").string(),
+                  formatChainCsv(s.trial).substr(0, 2000) + "\n1,2\n");
+  r = test::runJointkin("batch '" + study.string() + "' -o '" + out + "' --force");
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_FALSE(test::fs::exists(out + "/s1/walk_smooth_thigh_l-shank_l.csv"));
+  EXPECT_FALSE(test::fs::exists(out + "/s1/walk_smooth_orientations.csv"));
+  EXPECT_NE(test::readText(out + "/summary.csv").find("s1,walk,0,0,smooth,0,,,,,,failed: "),
+            std::string::npos);
 }
 
 }  // namespace

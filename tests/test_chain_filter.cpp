@@ -145,6 +145,32 @@ TEST(ChainFilter, LowerLimbGaitWithinTheTarget) {
   }
 }
 
+// When the chain smoother's calibration solve fails (here: one iteration
+// allowed and no creep accepted), the filter runs with the joint-centre
+// fits, as `--calibrate none` does, and the report says why.
+TEST(ChainFilter, FailedCalibrationSolveFallsBackToTheFits) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 40.0, "good", 3));
+  ChainOptions co = filterOptions();
+  co.pipeline.smoother.max_iterations = 1;
+  co.pipeline.smoother.accept_angle_change_deg = 0.0;
+  const ChainResult res = estimateChain(s.trial, s.spec, co);
+  EXPECT_NE(res.calibration_fallback.find("did not converge"), std::string::npos)
+      << res.calibration_fallback;
+  EXPECT_EQ(res.filter_smoother_iterations, 0);
+  ChainOptions none = filterOptions();
+  none.calibrate = "none";
+  const ChainResult fits = estimateChain(s.trial, s.spec, none);
+  ASSERT_EQ(res.joints.size(), fits.joints.size());
+  for (std::size_t j = 0; j < res.joints.size(); ++j) {
+    EXPECT_LT(test::rmsDeg(res.joints[j].q_rel, s, j, 1000), 1.0) << res.joints[j].name;
+    EXPECT_EQ(res.joints[j].calibration.r1, fits.joints[j].calibration.r1) << res.joints[j].name;
+  }
+  ChainSpec spec = s.spec;
+  const Json report = chainReport(s.trial, spec, co, res);
+  EXPECT_NE(report.at("filter").at("calibration_solve_failed").get<std::string>().find("converge"),
+            std::string::npos);
+}
+
 TEST(ChainCli, FilterWritesEveryJointWithSigmasAndRefusesPairOptions) {
   TempDir tmp;
   const std::string p = tmp.file("limb");

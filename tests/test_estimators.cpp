@@ -447,6 +447,10 @@ TEST(Filter, SmootherRefinesItsCalibrationOffline) {
     p.stream.calib_s = calib_s;
     const PipelineResult res = estimateJointAngles(s.trial, check, p);
     const double dr = std::max((res.calibration.r1 - s.r1).norm(), (res.calibration.r2 - s.r2).norm());
+    // The smoother's solve gives the start; else the alignment does (with its window).
+    const Json al = pipelineReport(s.trial, check, p, res).at("initial_alignment");
+    EXPECT_EQ(al.at("source"), res.filter_calibration ? "smoother" : "alignment");
+    EXPECT_EQ(al.contains("window_end_s"), !res.filter_calibration);
     return std::make_tuple(res.calibration_source, dr, rmsFrom(res.relative(), s, 1500),
                            res.calibration_covariance.rows());
   };
@@ -487,6 +491,44 @@ TEST(Smoother, HoldsTheBiasDirectionsTheLinkLeavesOpen) {
     EXPECT_LT((V.transpose() * moved).cwiseAbs().maxCoeff(), 2e-3);
     EXPECT_GT(moved.norm(), 1e-3);  // the other directions were estimated
   }
+}
+
+// What a held direction's offset says: give the biases, then the same plus
+// 0.1 m/s^2 along the held direction of the largest offset; the two answers differ by
+// about a constant rotation of the reported size (the link absorbs the bias
+// error by turning the child), and the report warns of the direction.
+TEST(Smoother, HeldBiasDirectionPredictsTheAngleOffset) {
+  const auto s = variedSimulation("chair", 90, "consumer", 1);
+  const TrialCheck check = checkTrial(s.trial);
+  const PipelineResult res = estimateJointAngles(s.trial, check, {});
+  ASSERT_TRUE(res.smoother);
+  const WeakBiasAnalysis& w = res.smoother->weak_bias.at(0);
+  ASSERT_GE(w.held, 2);
+  int i = 5;
+  for (int c = 6 - w.held; c < 6; ++c) {
+    if (w.offset_deg(c) > w.offset_deg(i)) i = c;
+  }
+  const Json report = pipelineReport(s.trial, check, {}, res);
+  ASSERT_EQ(report.at("warnings").size(), 1u);
+  EXPECT_NE(report.at("warnings")[0].get<std::string>().find("undetermined"), std::string::npos);
+  EXPECT_EQ(report.at("solver").at("bias_directions").at("held_directions").size(),
+            static_cast<std::size_t>(w.held));
+  const Vec6 v = w.directions.col(i);
+  PipelineOptions a;
+  a.acc_bias1 = res.calibration.b1;
+  a.acc_bias2 = res.calibration.b2;
+  PipelineOptions b = a;
+  *b.acc_bias1 += 0.1 * v.head<3>();
+  *b.acc_bias2 += 0.1 * v.tail<3>();
+  const std::vector<Quat> qa = estimateJointAngles(s.trial, check, a).relative();
+  const std::vector<Quat> qb = estimateJointAngles(s.trial, check, b).relative();
+  double sum = 0.0;
+  const std::size_t k0 = qa.size() / 10;
+  for (std::size_t k = k0; k < qa.size(); ++k) sum += test::angleDeg(qa[k], qb[k]);
+  const double mean = sum / static_cast<double>(qa.size() - k0);
+  // Measured: 2 held, 0.81 deg reported, the answers 0.83 deg apart.
+  EXPECT_GT(w.offset_deg(i), 0.3);
+  EXPECT_NEAR(mean, w.offset_deg(i), 0.3 * w.offset_deg(i));
 }
 
 // The calibration's covariance by block elimination in time order equals

@@ -47,8 +47,8 @@ std::vector<std::string> trialCommand(const std::string& exe, const StudyTrial& 
   } else {
     argv.insert(argv.end(), {"--imu1", t.csv.string(), "--imu2", t.imu2.string()});
   }
-  argv.insert(argv.end(), {"-o", to.angles.string(), "--report", to.report.string()});
-  if (!t.ref.empty()) {
+  argv.insert(argv.end(), {"-o", to.prefix.string(), "--report", to.report.string()});
+  if (!t.ref.empty() && t.chain.empty()) {  // (a chain trial has no reference scoring)
     argv.insert(argv.end(), {"--ref", t.ref.string()});
     if (o.plot) argv.insert(argv.end(), {"--plot", to.plots.string()});
   }
@@ -101,8 +101,9 @@ void installBatchSignals() {
 Runner addBatchCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "batch",
-      "Run smooth or filter on every trial below a study folder (NAME.csv, with NAME_ref.csv when "
-      "present), in parallel, mirroring the folders in the output, with summary.csv/summary.md");
+      "Run smooth or filter on every trial below a study folder (NAME.csv of two sensors, with "
+      "NAME_ref.csv when present, or of a chain: a summary row per joint), in parallel, "
+      "mirroring the folders in the output, with summary.csv/summary.md");
   struct Opts {
     std::string study, out, method = "smooth", summarize, tag1, tag2;
     unsigned jobs = std::max(1u, std::thread::hardware_concurrency());
@@ -216,7 +217,7 @@ Runner addBatchCommand(CLI::App& app) {
     writeFileAtomically((out / "summary.md").string(), summaryMarkdown(rows));
     std::size_t n_failed = 0;
     for (const auto& r : rows) n_failed += r.status != "ok";
-    spdlog::info("batch: {} trials, {} failed; summary in {}", rows.size(), n_failed,
+    spdlog::info("batch: {} trials, {} failed; summary in {}", trials.size(), n_failed,
                  (out / "summary.csv").string());
     if (const int sig = g_stop_signal.load()) {
       spdlog::error("batch interrupted (signal {}): the summary lists what ran", sig);

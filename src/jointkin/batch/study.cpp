@@ -29,7 +29,7 @@ bool endsWith(const std::string& s, const std::string& suffix) {
 /// why it looks like one but is not complete (a failed row, not a silent skip):
 /// an empty file, a header with t and some acc/gyr columns but not all, or
 /// the columns in another case.
-std::string trialProblem(const fs::path& p) {
+std::string trialProblem(const fs::path& p, std::vector<std::string>* chain) {
   std::ifstream in(p, std::ios::binary);
   long line = 0;
   std::vector<std::string> names;
@@ -39,9 +39,9 @@ std::string trialProblem(const fs::path& p) {
     return p.string() + ": " + e.what();
   }
   if (names.empty()) return p.string() + ": empty file: no header";
-  if (const auto chain = chainSensorNames(names); chain.size() >= 2 && isChainHeader(names)) {
-    return p.string() + ": a chain trial of " + std::to_string(chain.size()) +
-           " sensors: batch does not run chains yet (smooth it on its own, docs/chain.md)";
+  if (auto sensors = chainSensorNames(names); sensors.size() >= 2 && isChainHeader(names)) {
+    *chain = std::move(sensors);
+    return "";
   }
   auto lower = [](std::string s) {
     for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -107,13 +107,14 @@ std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& e
     if (path.extension() != ".csv") return;
     const std::string stem = path.stem().string();
     bool skip = false;
-    for (const char* s : {"_ref", "_truth", "_smooth", "_filter", "_evaluation", "_angles"}) {
+    for (const char* s : {"_ref", "_truth", "_smooth", "_filter", "_evaluation", "_angles",
+                          "_orientations"}) {
       skip = skip || endsWith(stem, s);
     }
     if (skip || stem == "summary") return;
-    const std::string problem = trialProblem(path);
-    if (problem == "-") return;
     StudyTrial t;
+    const std::string problem = trialProblem(path, &t.chain);
+    if (problem == "-") return;
     t.csv = path;
     t.problem = problem;
     t.name = stem;
@@ -160,13 +161,19 @@ TrialOutputs trialOutputs(const StudyTrial& t, const fs::path& out, const std::s
   const fs::path dir = out / t.relative.parent_path();
   TrialOutputs o;
   o.angles = dir / (t.name + "_" + method + ".csv");
+  o.prefix = o.angles;
+  if (!t.chain.empty()) {
+    o.prefix = dir / (t.name + "_" + method);
+    o.angles = dir / (t.name + "_" + method + "_orientations.csv");
+  }
   o.report = dir / (t.name + "_" + method + ".json");
   o.log = dir / (t.name + "_" + method + ".log");
   o.plots = dir / (t.name + "_" + method + "_plots");
   return o;
 }
 
-SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const Json& r) {
+std::vector<SummaryRow> summaryRows(const StudyTrial& t, const std::string& method,
+                                    const Json& r) {
   SummaryRow row;
   row.subject = t.subject;
   row.trial = t.name;
@@ -189,7 +196,16 @@ SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const Json
   row.gait_cycles = numberOr(g, "cycles");
   row.flexion_rom = numberOr(member(member(g, "range_of_motion_deg"), "flexion"), "mean");
   row.flexion_peak = numberOr(member(g, "flexion_max_deg"), "mean");
-  return row;
+  if (t.chain.empty()) return {row};
+  // A chain: the trial's row once per joint.
+  std::vector<SummaryRow> rows;
+  const Json& joints = member(r, "joints");
+  for (const Json& j : joints.is_array() ? joints : Json::array()) {
+    const Json& name = member(j, "name");
+    rows.push_back(row);
+    rows.back().joint = name.is_string() ? name.get<std::string>() : "";
+  }
+  return rows;
 }
 
 SummaryRow failedRow(const StudyTrial& t, const std::string& method, const std::string& why) {
@@ -201,8 +217,8 @@ SummaryRow failedRow(const StudyTrial& t, const std::string& method, const std::
   return row;
 }
 
-SummaryRow reportRow(const StudyTrial& t, const std::string& method,
-                     const std::filesystem::path& report, std::string* why) {
+std::vector<SummaryRow> reportRows(const StudyTrial& t, const std::string& method,
+                                   const std::filesystem::path& report, std::string* why) {
   namespace fs = std::filesystem;
   why->clear();
   std::error_code ea;
@@ -223,7 +239,9 @@ SummaryRow reportRow(const StudyTrial& t, const std::string& method,
       *why = "not a '" + method + "' report: " + report.string();
       return {};
     }
-    return summaryRow(t, method, r);
+    std::vector<SummaryRow> rows = summaryRows(t, method, r);
+    if (rows.empty()) *why = "a chain trial's report without joints: " + report.string();
+    return rows;
   } catch (const std::exception& e) {
     *why = std::string("unreadable report: ") + e.what();
     return {};
@@ -248,7 +266,7 @@ void num(std::string& out, double v) {
 std::string summaryCsv(const std::vector<SummaryRow>& rows) {
   std::string out =
       "subject,trial,samples,duration_s,method,wall_s,rmse_x_deg,rmse_y_deg,rmse_z_deg,"
-      "error_rms_deg,error_max_deg,status,gait_cycles,flexion_rom_deg,flexion_peak_deg\n";
+      "error_rms_deg,error_max_deg,status,gait_cycles,flexion_rom_deg,flexion_peak_deg,joint\n";
   for (const auto& r : rows) {
     out += csvField(r.subject) + "," + csvField(r.trial) + ",";
     num(out, r.samples);
@@ -265,17 +283,28 @@ std::string summaryCsv(const std::vector<SummaryRow>& rows) {
       out += ",";
       num(out, v);
     }
-    out += "\n";
+    out += "," + csvField(r.joint) + "\n";
   }
   return out;
 }
 
 std::string summaryMarkdown(const std::vector<SummaryRow>& rows) {
+  // Trials, not rows: a chain trial has a row per joint.
+  std::map<std::pair<std::string, std::string>, bool> trial_ok;
+  std::size_t joint_rows = 0;
+  for (const auto& r : rows) {
+    trial_ok[{r.subject, r.trial}] = r.status == "ok";
+    if (!r.joint.empty()) ++joint_rows;
+  }
   std::size_t ok = 0, failed = 0;
-  for (const auto& r : rows) (r.status == "ok" ? ok : failed)++;
-  std::string out = "# Study summary\n\n" + std::to_string(rows.size()) +
+  for (const auto& [key, good] : trial_ok) (good ? ok : failed)++;
+  std::string out = "# Study summary\n\n" + std::to_string(trial_ok.size()) +
                     " trials: " + std::to_string(ok) + " ok, " + std::to_string(failed) +
                     " failed.\n\n";
+  if (joint_rows) {
+    out += "Chain trials give a row per joint in summary.csv (" + std::to_string(joint_rows) +
+           " joint rows).\n\n";
+  }
   // Mean and max of each metric across the trials that have it, overall and per subject.
   struct Acc {
     std::vector<double> v[5];
@@ -334,6 +363,37 @@ std::string lastLogLine(const fs::path& log) {
   return p == std::string::npos ? last : last.substr(p + 7);
 }
 
+std::vector<SummaryRow> flatten(const std::vector<std::vector<SummaryRow>>& per_trial) {
+  std::vector<SummaryRow> out;
+  for (const auto& rows : per_trial) out.insert(out.end(), rows.begin(), rows.end());
+  return out;
+}
+
+/// The files a chain trial's report lists in `outputs` (its per-joint
+/// angles), only those named PREFIX_*.csv beside the prefix; none when it
+/// cannot be read.
+std::vector<fs::path> reportedOutputs(const fs::path& report, const fs::path& prefix) {
+  std::vector<fs::path> files;
+  if (!fs::exists(report)) return files;
+  const std::string head = prefix.filename().string() + "_";
+  try {
+    const Json r = json::parseFile(report.string());
+    if (r.is_object() && r.contains("outputs") && r["outputs"].is_array()) {
+      for (const Json& f : r["outputs"]) {
+        if (!f.is_string()) continue;
+        const fs::path p(f.get<std::string>());
+        const std::string name = p.filename().string();
+        if (p.parent_path() == prefix.parent_path() && name.rfind(head, 0) == 0 &&
+            p.extension() == ".csv") {
+          files.push_back(p);
+        }
+      }
+    }
+  } catch (const std::exception&) {
+  }
+  return files;
+}
+
 bool newer(const fs::path& a, const fs::path& b) {
   std::error_code ea, eb;
   const auto ta = fs::last_write_time(a, ea), tb = fs::last_write_time(b, eb);
@@ -343,14 +403,14 @@ bool newer(const fs::path& a, const fs::path& b) {
 }  // namespace
 
 bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method,
-                   SummaryRow* row) {
+                   std::vector<SummaryRow>* rows) {
   if (!t.problem.empty() || !fs::exists(to.report) || !fs::exists(to.angles)) return false;
   for (const fs::path& in : {t.csv, t.imu2, t.ref}) {
     if (!in.empty() && !newer(to.report, in)) return false;
   }
   std::string why;
-  const SummaryRow r = reportRow(t, method, to.report, &why);  // an unreadable one is redone
-  if (why.empty() && row) *row = r;
+  std::vector<SummaryRow> r = reportRows(t, method, to.report, &why);  // an unreadable one is redone
+  if (why.empty() && rows) *rows = std::move(r);
   return why.empty();
 }
 
@@ -359,18 +419,22 @@ std::vector<SummaryRow> runStudy(
     const std::function<TrialRun(const StudyTrial&, const TrialOutputs&)>& run,
     const std::function<void(std::size_t, std::size_t, const StudyTrial&, const SummaryRow&, bool)>&
         progress) {
-  std::vector<SummaryRow> rows(trials.size());
+  std::vector<std::vector<SummaryRow>> rows(trials.size());
   std::atomic<std::size_t> done{0}, failed{0};
   parallelFor(trials.size(), o.jobs, [&](std::size_t i) {
     const StudyTrial& t = trials[i];
     const TrialOutputs to = trialOutputs(t, out, o.method);
     std::error_code ec;
     fs::create_directories(to.report.parent_path(), ec);
-    SummaryRow row;
+    std::vector<SummaryRow> row;
     const bool fresh = !o.force && trialUpToDate(t, to, o.method, &row);
     TrialRun r;
     if (!fresh) {
-      // A run that fails must not leave the outputs of an earlier one.
+      // A run that fails must not leave the outputs of an earlier one (a
+      // chain's: the files its report lists).
+      if (!t.chain.empty()) {
+        for (const fs::path& f : reportedOutputs(to.report, to.prefix)) fs::remove(f, ec);
+      }
       fs::remove(to.angles, ec);
       fs::remove(to.report, ec);
       if (!t.problem.empty()) {
@@ -387,32 +451,32 @@ std::vector<SummaryRow> runStudy(
       why = r.stopped;
       fs::remove(to.log, ec);
     } else if (r.status == 0 && fs::exists(to.report)) {
-      row = reportRow(t, o.method, to.report, &why);
+      row = reportRows(t, o.method, to.report, &why);
       if (why.empty()) fs::remove(to.log, ec);
     } else {
       why = lastLogLine(to.log);
     }
     if (!why.empty()) {
-      row = failedRow(t, o.method, why);
+      row = {failedRow(t, o.method, why)};
       ++failed;
     }
     rows[i] = row;
     const std::size_t d = ++done;
-    if (progress) progress(d, failed.load(), t, row, fresh);
+    if (progress) progress(d, failed.load(), t, row.front(), fresh);
   });
-  return rows;
+  return flatten(rows);
 }
 
 std::vector<SummaryRow> summarizeStudy(const std::vector<StudyTrial>& trials, const fs::path& out,
                                        const std::string& method) {
-  std::vector<SummaryRow> rows(trials.size());
+  std::vector<std::vector<SummaryRow>> rows(trials.size());
   for (std::size_t i = 0; i < trials.size(); ++i) {
     const TrialOutputs to = trialOutputs(trials[i], out, method);
     std::string why = "no report " + to.report.string();
-    if (fs::exists(to.report)) rows[i] = reportRow(trials[i], method, to.report, &why);
-    if (!why.empty()) rows[i] = failedRow(trials[i], method, why);
+    if (fs::exists(to.report)) rows[i] = reportRows(trials[i], method, to.report, &why);
+    if (!why.empty()) rows[i] = {failedRow(trials[i], method, why)};
   }
-  return rows;
+  return flatten(rows);
 }
 
 }  // namespace jointkin

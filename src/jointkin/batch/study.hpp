@@ -19,6 +19,10 @@ struct StudyTrial {
   std::string subject;             ///< first folder below the study folder ("" at the top)
   std::string name;                ///< file stem (paired: the stem without the sensor tag)
   std::string problem;             ///< why it cannot run (e.g. no partner file), or empty
+  /// A chain trial (acc_NAME_x ... per sensor, docs/chain.md): the sensors'
+  /// names; its outputs are one angles file per joint, its summary one row
+  /// per joint. Empty for two sensors.
+  std::vector<std::string> chain;
 };
 
 /// Every trial below `study`: NAME.csv files whose header has the trial
@@ -40,27 +44,34 @@ std::vector<StudyTrial> findStudyPairs(const std::filesystem::path& study, const
 /// Output paths of a trial under `out`, mirroring the study's folders.
 struct TrialOutputs {
   std::filesystem::path angles, report, log, plots;
+  /// What `-o` gets: the angles file, or for a chain trial the prefix of
+  /// its files (PREFIX_PARENT-CHILD.csv per joint; `angles` is then
+  /// PREFIX_orientations.csv).
+  std::filesystem::path prefix;
 };
 TrialOutputs trialOutputs(const StudyTrial& t, const std::filesystem::path& out,
                           const std::string& method);
 
-/// One summary row from a trial's report (status "ok"), or a failure.
+/// One summary row from a trial's report (status "ok"), or a failure; a
+/// chain trial has one per joint.
 struct SummaryRow {
   std::string subject, trial, method, status = "ok";
+  std::string joint;  ///< a chain trial's joint ("parent-child"), else empty
   double samples = 0, duration_s = 0, wall_s = 0;
   double rmse_x = NAN, rmse_y = NAN, rmse_z = NAN, err_rms = NAN, err_max = NAN;
   /// With anatomical angles and gait cycles in the report: the cycle count,
   /// the flexion's range of motion and peak (means over the cycles) [deg].
   double gait_cycles = NAN, flexion_rom = NAN, flexion_peak = NAN;
 };
-SummaryRow summaryRow(const StudyTrial& t, const std::string& method, const Json& report);
+std::vector<SummaryRow> summaryRows(const StudyTrial& t, const std::string& method,
+                                    const Json& report);
 /// A failed row: status "failed: why".
 SummaryRow failedRow(const StudyTrial& t, const std::string& method, const std::string& why);
-/// The row of the report file at `report`; when it cannot be read, is not a
-/// report of `method`, or is older than the trial's inputs (stale), *why says
-/// so and the row is not to be used.
-SummaryRow reportRow(const StudyTrial& t, const std::string& method,
-                     const std::filesystem::path& report, std::string* why);
+/// The rows of the report file at `report`; when it cannot be read, is not a
+/// report of `method` (or, for a chain trial, names no joints), or is older
+/// than the trial's inputs (stale), *why says so and the rows are not to be used.
+std::vector<SummaryRow> reportRows(const StudyTrial& t, const std::string& method,
+                                   const std::filesystem::path& report, std::string* why);
 
 /// summary.csv and summary.md texts.
 std::string summaryCsv(const std::vector<SummaryRow>& rows);
@@ -87,7 +98,7 @@ struct TrialRun {
 /// Whether a trial's outputs are up to date: newer than all its inputs and
 /// a readable report of the method (then `row`, if given, is its row).
 bool trialUpToDate(const StudyTrial& t, const TrialOutputs& to, const std::string& method,
-                   SummaryRow* row = nullptr);
+                   std::vector<SummaryRow>* rows = nullptr);
 
 /// Runs the study: every trial that is not up to date (or all, with force)
 /// is handed to `run`, o.jobs at a time (a trial that cannot run gets a log

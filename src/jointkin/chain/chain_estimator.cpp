@@ -66,7 +66,22 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     co.method = "smooth";
     co.pipeline.smoother.refine_full_rate = false;
     co.pipeline.smoother.log_label += " [filter calibration]";
-    const ChainResult cal = estimateChain(trial, spec, co);
+    ChainResult cal;
+    try {
+      cal = estimateChain(trial, spec, co);
+    } catch (const EstimationError& e) {
+      // The filter does not need the chain smoother's calibration to run: it
+      // keeps the joint-centre fits (and their refits), as the two-sensor
+      // filter keeps the fit's, and says so.
+      std::string why = e.what();
+      why = why.substr(0, why.find(';'));  // without the smoother's advice
+      logger().warn("{}: the chain smoother's calibration failed ({}): filtering with the "
+                    "joint-centre fits",
+                    trial.source, why);
+      ChainResult res = runChainFilter(trial, spec, options);
+      res.calibration_fallback = why;
+      return res;
+    }
     ChainFilterStart start;
     for (const ChainJointEstimate& je : cal.joints) {
       start.joints.push_back(je.calibration);
@@ -216,6 +231,10 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   for (std::size_t j = 0; j < J; ++j) {
     ChainJointEstimate& je = res.joints[j];
     je.calibration = jointCalibration(res.smoother.calibration, j, chain.joints[j]);
+    if (j < res.smoother.weak_bias.size() && res.smoother.weak_bias[j].held > 0) {
+      logger().warn("{}: smoother: {}", trial.source,
+                    weakBiasWarning(res.smoother.weak_bias[j], je.name));
+    }
     const auto& qp = res.q_GS[je.link.parent];
     const auto& qc = res.q_GS[je.link.child];
     je.q_rel.resize(qp.size());
@@ -287,6 +306,9 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     f["r_refit_last_change_m"] = r.filter_refit_change_m;
     f["r_refit_undone"] = r.filter_refit_undone;
     f["calibration_solve_iterations"] = r.filter_smoother_iterations;
+    if (!r.calibration_fallback.empty()) {
+      f["calibration_solve_failed"] = r.calibration_fallback;
+    }
   } else {
     v["calibration_source"] = r.smoother.calibrated ? "smoother" : "joint-centre fits";
     v["solver"] = smootherJson(r.smoother, options.pipeline.smoother, trial.rate_hz);

@@ -49,6 +49,9 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.calibration.b1 = cal.acc_bias1;
   res.calibration.b2 = cal.acc_bias2;
   if (cal.smoother) {
+    for (const WeakBiasAnalysis& w : cal.smoother->weak_bias) {
+      if (w.held > 0) logger().warn("{}: filter calibration: {}", trial.source, weakBiasWarning(w));
+    }
     res.calibration_source = opt.r1 ? "given r; biases by the smoother" : "smoother";
     res.calibration_covariance = cal.smoother->covariance;
     res.filter_calibration = cal.smoother;
@@ -58,6 +61,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
                                                 : "given";
   }
   res.joint_center = cal.joint_center;
+  res.alignment = cal.alignment;
   res.prep = cal.prep;
   res.buffered = cal.buffered;
   res.filter_downweighted = sf.downweighted();
@@ -187,6 +191,9 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   checkFiniteOrientations(sm.q_GS[0], "the smoother");
   checkFiniteOrientations(sm.q_GS[1], "the smoother");
   res.times.solve = since(t);
+  for (const WeakBiasAnalysis& w : sm.weak_bias) {
+    if (w.held > 0) logger().warn("{}: smoother: {}", trial.source, weakBiasWarning(w));
+  }
   if (!sm.converged) {
     logger().warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
                  sm.message);
@@ -219,7 +226,15 @@ static Json weakBiasJson(const std::vector<WeakBiasAnalysis>& weak) {
   for (const WeakBiasAnalysis& w : weak) {
     Json o = Json::object();
     o["sigma_m_s2"] = std::vector<double>(w.sigma.data(), w.sigma.data() + 6);
+    o["offset_deg_per_0.1_m_s2"] = std::vector<double>(w.offset_deg.data(), w.offset_deg.data() + 6);
     o["held"] = w.held;
+    // The held directions themselves, [b_parent; b_child] (sensor frames).
+    Json held = Json::array();
+    for (int i = 6 - w.held; i < 6; ++i) {
+      const Vec6 d = w.directions.col(i);
+      held.push_back(std::vector<double>(d.data(), d.data() + 6));
+    }
+    o["held_directions"] = std::move(held);
     wb.push_back(std::move(o));
   }
   return weak.size() == 1 ? wb[0] : wb;
@@ -338,9 +353,14 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     l["noise_floor_rad2_s2_hz"] = lp.noise_floor;
   }
   Value& al = v["initial_alignment"];
-  al["window_start_s"] = trial.t[std::min(r.alignment.first_sample, trial.size() - 1)];
-  al["window_end_s"] = trial.t[std::min(r.alignment.last_sample, trial.size() - 1)];
-  al["link_residual_rms_m_s2"] = r.alignment.residual_rms;
+  if (r.alignment) {
+    al["source"] = "alignment";
+    al["window_start_s"] = trial.t[std::min(r.alignment->first_sample, trial.size() - 1)];
+    al["window_end_s"] = trial.t[std::min(r.alignment->last_sample, trial.size() - 1)];
+    al["link_residual_rms_m_s2"] = r.alignment->residual_rms;
+  } else {
+    al["source"] = "smoother";  // the filter started from its calibration solve's orientations
+  }
   Value& f = v["filter"];
   f["link_sigma_m_s2"] = opt.filter.link_sigma;
   if (r.method == "filter") f["link_sigma_used_m_s2"] = r.filter_link_sigma;
@@ -355,7 +375,18 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     v["solver"] = smootherJson(*r.smoother, opt.smoother, trial.rate_hz);
   }
   v["time_s"] = stageTimesJson(r.times);
-  v["warnings"] = check.warnings;
+  // The trial's warnings and the calibration's (bias directions the motion
+  // left open).
+  std::vector<std::string> warnings = check.warnings;
+  const std::vector<WeakBiasAnalysis>* weak =
+      r.smoother ? &r.smoother->weak_bias
+                 : r.filter_calibration ? &r.filter_calibration->weak_bias : nullptr;
+  if (weak) {
+    for (const WeakBiasAnalysis& w : *weak) {
+      if (w.held > 0) warnings.push_back(weakBiasWarning(w));
+    }
+  }
+  v["warnings"] = warnings;
   return v;
 }
 

@@ -66,7 +66,9 @@ struct PipelineResult {
   Eigen::MatrixXd calibration_covariance;
   std::optional<JointCenterResult> joint_center;  ///< when estimated
   PreparedTrial prep;                             ///< without the big arrays
-  InitialAlignment alignment;
+  /// The initial relative heading's alignment; empty when the filter
+  /// started from its smoother solve's orientations instead.
+  std::optional<InitialAlignment> alignment;
   std::size_t buffered = 0;  ///< filter: rows held back for the start-up
   double filter_mean_nis = 0.0;
   double filter_link_sigma = 0.0;  ///< used by the filter [m/s^2]

@@ -167,15 +167,34 @@ WeakBiasAnalysis weakBiasDirections(const ChainInputs& in, std::size_t j,
                  H.topRightCorner<6, 3>() *
                      H.bottomRightCorner<3, 3>().ldlt().solve(H.bottomLeftCorner<3, 6>());
   Eigen::SelfAdjointEigenSolver<Mat6> es(S);
+  // The offset that absorbs a bias error e: delta = -H_dd^-1 H_db e (the
+  // least-squares delta at fixed biases).
+  const Eigen::Matrix<double, 3, 6> absorb =
+      -H.bottomRightCorner<3, 3>().ldlt().solve(H.bottomLeftCorner<3, 6>());
   WeakBiasAnalysis w;
   // Eigen sorts ascending: reversed, the weakest direction is the last column.
   for (int i = 0; i < 6; ++i) {
     w.directions.col(i) = es.eigenvectors().col(5 - i);
     const double lam = es.eigenvalues()(5 - i);
     w.sigma(i) = lam > 0.0 ? 1.0 / std::sqrt(lam) : std::numeric_limits<double>::infinity();
+    w.offset_deg(i) = (absorb * (0.1 * w.directions.col(i))).norm() / kRadPerDeg;
     if (w.sigma(i) > max_sigma) ++w.held;
   }
   return w;
+}
+
+std::string weakBiasWarning(const WeakBiasAnalysis& w, const std::string& joint) {
+  if (w.held == 0) return "";
+  const double sigma = w.sigma(5 - w.held + 1);  // the best determined of the held
+  const double offset = w.offset_deg.tail(w.held).maxCoeff();
+  return fmt::format(
+      "{}the motion leaves {} combination{} of the two accelerometer biases undetermined (the "
+      "link's 1-sigma over a minute of it: {} m/s^2 or more), held at the joint-centre fit's; "
+      "a bias error of 0.1 m/s^2 along {} would offset the joint angles by up to {} deg "
+      "(segments that turn or take varied orientations determine {}, or give the biases from "
+      "a calibration)",
+      joint.empty() ? "" : joint + ": ", w.held, w.held == 1 ? "" : "s", fmt::format("{:.2g}", sigma),
+      w.held == 1 ? "it" : "them", fmt::format("{:.2f}", offset), w.held == 1 ? "it" : "them");
 }
 
 double robustLinkSigma(const ChainInputs& in, std::size_t j,

@@ -168,8 +168,18 @@ struct SmootherOptions {
 struct WeakBiasAnalysis {
   Mat6 directions = Mat6::Identity();
   Vec6 sigma = Vec6::Zero();  ///< [m/s^2]
+  /// Per direction: the constant offset of the child's orientation [deg]
+  /// that best absorbs a bias error of 0.1 m/s^2 along it (what such an
+  /// error does to the joint angles where the link cannot tell them apart).
+  Vec6 offset_deg = Vec6::Zero();
   int held = 0;
 };
+
+/// One sentence for the log and the report when the motion left bias
+/// directions of a joint undetermined (held): how many, how well the link
+/// saw them and what an error along them does to the angles; empty when
+/// none is held. joint: a name for chains, empty for two sensors.
+std::string weakBiasWarning(const WeakBiasAnalysis& w, const std::string& joint = "");
 
 /// Joint j's bias directions from its link at the orientations q (per
 /// sensor, per sample), each sample weighted by weight[k]^2 (1/sigma_k^2),

@@ -193,9 +193,9 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     const PreparedTrial head_prep = need < tr.size() ? prepareTrial(head, cal.still) : prep;
     const LinkInputs in =
         makeLinkInputs(head, head_prep, cal.r1, cal.r2, cal.acc_bias1, cal.acc_bias2);
-    const InitialAlignment align = initialAlignment(head, in, cal.still, window);
-    start.q_GS1 = align.q_GS1;
-    start.q_GS2 = align.q_GS2;
+    cal.alignment = initialAlignment(head, in, cal.still, window);
+    start.q_GS1 = cal.alignment->q_GS1;
+    start.q_GS2 = cal.alignment->q_GS2;
   }
   FilterOptions fo = opt.filter;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;

@@ -21,6 +21,7 @@
 #include <algorithm>
 #include <deque>
 #include <optional>
+
 #include <string>
 #include <vector>
 
@@ -92,6 +93,9 @@ struct StreamCalibration {
   std::size_t buffered = 0;                       ///< rows held back at the start
   double link_sigma = 0.0;  ///< the filter's link std with the lever-noise term [m/s^2]
   std::vector<std::string> warnings;
+  /// The initial alignment that started the filter; empty when the
+  /// smoother's solve gave the start.
+  std::optional<InitialAlignment> alignment;
 };
 
 /// What the filter starts from: StreamFilter's start-up on the rows it
