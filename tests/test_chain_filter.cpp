@@ -169,6 +169,8 @@ TEST(ChainFilter, FailedCalibrationSolveFallsBackToTheFits) {
   const Json report = chainReport(s.trial, spec, co, res);
   EXPECT_NE(report.at("filter").at("calibration_solve_failed").get<std::string>().find("converge"),
             std::string::npos);
+  ASSERT_EQ(report.at("warnings").size(), 1u);
+  EXPECT_NE(report.at("warnings")[0].get<std::string>().find("joint-centre fits"), std::string::npos);
 }
 
 TEST(ChainCli, FilterWritesEveryJointWithSigmasAndRefusesPairOptions) {

@@ -314,6 +314,19 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     v["solver"] = smootherJson(r.smoother, options.pipeline.smoother, trial.rate_hz);
   }
   v["time_s"] = stageTimesJson(r.times);
+  // What the log warned of: bias directions a joint's motion left open, a
+  // failed calibration solve.
+  std::vector<std::string> warnings;
+  for (std::size_t j = 0; j < std::min(r.smoother.weak_bias.size(), r.joints.size()); ++j) {
+    if (r.smoother.weak_bias[j].held > 0) {
+      warnings.push_back(weakBiasWarning(r.smoother.weak_bias[j], r.joints[j].name));
+    }
+  }
+  if (!r.calibration_fallback.empty()) {
+    warnings.push_back("the chain smoother's calibration failed (" + r.calibration_fallback +
+                       "): filtered with the joint-centre fits");
+  }
+  v["warnings"] = warnings;
   return v;
 }
 
