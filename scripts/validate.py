@@ -242,6 +242,7 @@ def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), m
              "%g" % rate, "--duration", "%g" % duration, "-o", pre])
     meta = json.load(open(pre + ".json"))
     _, q_truth = quats(pre + "_truth.csv", "q_")
+    u = axis_combination(meta, q_truth)
     res = {}
     for method in methods:
         out = pre + "_%s%s%s.csv" % (method, "_given" if given else "", "_".join(extra))
@@ -272,7 +273,6 @@ def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), m
         db = max(np.linalg.norm(eb[:3]), np.linalg.norm(eb[3:]))
         res[method] = dict(rms=rms, dr=dr, db=db, wall=r["time_s"]["total"],
                            relocks=r["filter"].get("relocks", 0) if method == "filter" else 0)
-        u = axis_combination(meta, q_truth)
         if u is not None:
             # Across what a hinge leaves unobservable: the joint centre's shift
             # along the flexion axis (r1 + c j1, r2 + c j2) and the biases'

@@ -126,6 +126,12 @@ class InputError : public Error {
 class EstimationError : public Error {
  public:
   using Error::Error;
+  /// The message without its advice (the part after the first ';'), for
+  /// a caller that recovers and reports why.
+  std::string withoutAdvice() const {
+    const std::string m = what();
+    return m.substr(0, m.find(';'));
+  }
 };
 
 }  // namespace jointkin

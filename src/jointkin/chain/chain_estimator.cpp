@@ -10,6 +10,13 @@ namespace jointkin {
 
 namespace {
 
+/// The joints' names ("parent-child"), in the result's order.
+std::vector<std::string> jointNames(const ChainResult& r) {
+  std::vector<std::string> names;
+  for (const ChainJointEstimate& je : r.joints) names.push_back(je.name);
+  return names;
+}
+
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
@@ -73,8 +80,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
       // The filter does not need the chain smoother's calibration to run: it
       // keeps the joint-centre fits (and their refits), as the two-sensor
       // filter keeps the fit's, and says so.
-      std::string why = e.what();
-      why = why.substr(0, why.find(';'));  // without the smoother's advice
+      const std::string why = e.withoutAdvice();
       logger().warn("{}: the chain smoother's calibration failed ({}): filtering with the "
                     "joint-centre fits",
                     trial.source, why);
@@ -231,14 +237,13 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   for (std::size_t j = 0; j < J; ++j) {
     ChainJointEstimate& je = res.joints[j];
     je.calibration = jointCalibration(res.smoother.calibration, j, chain.joints[j]);
-    if (j < res.smoother.weak_bias.size() && res.smoother.weak_bias[j].held > 0) {
-      logger().warn("{}: smoother: {}", trial.source,
-                    weakBiasWarning(res.smoother.weak_bias[j], je.name));
-    }
     const auto& qp = res.q_GS[je.link.parent];
     const auto& qc = res.q_GS[je.link.child];
     je.q_rel.resize(qp.size());
     for (std::size_t k = 0; k < qp.size(); ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
+  }
+  for (const std::string& w : weakBiasWarnings(res.smoother.weak_bias, jointNames(res))) {
+    logger().warn("{}: smoother: {}", trial.source, w);
   }
   return res;
 }
@@ -316,12 +321,7 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
   v["time_s"] = stageTimesJson(r.times);
   // What the log warned of: bias directions a joint's motion left open, a
   // failed calibration solve.
-  std::vector<std::string> warnings;
-  for (std::size_t j = 0; j < std::min(r.smoother.weak_bias.size(), r.joints.size()); ++j) {
-    if (r.smoother.weak_bias[j].held > 0) {
-      warnings.push_back(weakBiasWarning(r.smoother.weak_bias[j], r.joints[j].name));
-    }
-  }
+  std::vector<std::string> warnings = weakBiasWarnings(r.smoother.weak_bias, jointNames(r));
   if (!r.calibration_fallback.empty()) {
     warnings.push_back("the chain smoother's calibration failed (" + r.calibration_fallback +
                        "): filtered with the joint-centre fits");

@@ -49,8 +49,8 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.calibration.b1 = cal.acc_bias1;
   res.calibration.b2 = cal.acc_bias2;
   if (cal.smoother) {
-    for (const WeakBiasAnalysis& w : cal.smoother->weak_bias) {
-      if (w.held > 0) logger().warn("{}: filter calibration: {}", trial.source, weakBiasWarning(w));
+    for (const std::string& w : weakBiasWarnings(cal.smoother->weak_bias)) {
+      logger().warn("{}: filter calibration: {}", trial.source, w);
     }
     res.calibration_source = opt.r1 ? "given r; biases by the smoother" : "smoother";
     res.calibration_covariance = cal.smoother->covariance;
@@ -191,8 +191,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   checkFiniteOrientations(sm.q_GS[0], "the smoother");
   checkFiniteOrientations(sm.q_GS[1], "the smoother");
   res.times.solve = since(t);
-  for (const WeakBiasAnalysis& w : sm.weak_bias) {
-    if (w.held > 0) logger().warn("{}: smoother: {}", trial.source, weakBiasWarning(w));
+  for (const std::string& w : weakBiasWarnings(sm.weak_bias)) {
+    logger().warn("{}: smoother: {}", trial.source, w);
   }
   if (!sm.converged) {
     logger().warn("smoother: {} after {} iterations ({})", sm.termination, sm.iterations,
@@ -382,9 +382,7 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
       r.smoother ? &r.smoother->weak_bias
                  : r.filter_calibration ? &r.filter_calibration->weak_bias : nullptr;
   if (weak) {
-    for (const WeakBiasAnalysis& w : *weak) {
-      if (w.held > 0) warnings.push_back(weakBiasWarning(w));
-    }
+    for (std::string& w : weakBiasWarnings(*weak)) warnings.push_back(std::move(w));
   }
   v["warnings"] = warnings;
   return v;

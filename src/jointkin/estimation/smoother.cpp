@@ -163,14 +163,12 @@ WeakBiasAnalysis weakBiasDirections(const ChainInputs& in, std::size_t j,
     H.noalias() += (weight[k] * weight[k]) * (A.transpose() * A);
   }
   H *= info_scale;
-  const Mat6 S = H.topLeftCorner<6, 6>() -
-                 H.topRightCorner<6, 3>() *
-                     H.bottomRightCorner<3, 3>().ldlt().solve(H.bottomLeftCorner<3, 6>());
-  Eigen::SelfAdjointEigenSolver<Mat6> es(S);
   // The offset that absorbs a bias error e: delta = -H_dd^-1 H_db e (the
-  // least-squares delta at fixed biases).
+  // least-squares delta at fixed biases); with it the Schur complement.
   const Eigen::Matrix<double, 3, 6> absorb =
       -H.bottomRightCorner<3, 3>().ldlt().solve(H.bottomLeftCorner<3, 6>());
+  const Mat6 S = H.topLeftCorner<6, 6>() + H.topRightCorner<6, 3>() * absorb;
+  Eigen::SelfAdjointEigenSolver<Mat6> es(S);
   WeakBiasAnalysis w;
   // Eigen sorts ascending: reversed, the weakest direction is the last column.
   for (int i = 0; i < 6; ++i) {
@@ -183,18 +181,25 @@ WeakBiasAnalysis weakBiasDirections(const ChainInputs& in, std::size_t j,
   return w;
 }
 
-std::string weakBiasWarning(const WeakBiasAnalysis& w, const std::string& joint) {
-  if (w.held == 0) return "";
-  const double sigma = w.sigma(5 - w.held + 1);  // the best determined of the held
-  const double offset = w.offset_deg.tail(w.held).maxCoeff();
-  return fmt::format(
-      "{}the motion leaves {} combination{} of the two accelerometer biases undetermined (the "
-      "link's 1-sigma over a minute of it: {} m/s^2 or more), held at the joint-centre fit's; "
-      "a bias error of 0.1 m/s^2 along {} would offset the joint angles by up to {} deg "
-      "(segments that turn or take varied orientations determine {}, or give the biases from "
-      "a calibration)",
-      joint.empty() ? "" : joint + ": ", w.held, w.held == 1 ? "" : "s", fmt::format("{:.2g}", sigma),
-      w.held == 1 ? "it" : "them", fmt::format("{:.2f}", offset), w.held == 1 ? "it" : "them");
+std::vector<std::string> weakBiasWarnings(const std::vector<WeakBiasAnalysis>& weak,
+                                          const std::vector<std::string>& joint_names) {
+  std::vector<std::string> out;
+  for (std::size_t j = 0; j < weak.size(); ++j) {
+    const WeakBiasAnalysis& w = weak[j];
+    if (w.held == 0) continue;
+    const double sigma = w.sigma(5 - w.held + 1);  // the best determined of the held
+    const double offset = w.offset_deg.tail(w.held).maxCoeff();
+    const char* them = w.held == 1 ? "it" : "them";
+    out.push_back(fmt::format(
+        "{}the motion leaves {} combination{} of the two accelerometer biases undetermined (the "
+        "link's 1-sigma over a minute of it: {:.2g} m/s^2 or more), held at the joint-centre "
+        "fit's; a bias error of 0.1 m/s^2 along {} would offset the joint angles by up to "
+        "{:.2f} deg (segments that turn or take varied orientations determine {}, or give the "
+        "biases from a calibration)",
+        j < joint_names.size() ? joint_names[j] + ": " : "", w.held, w.held == 1 ? "" : "s",
+        sigma, them, offset, them));
+  }
+  return out;
 }
 
 double robustLinkSigma(const ChainInputs& in, std::size_t j,

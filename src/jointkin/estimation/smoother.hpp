@@ -175,11 +175,12 @@ struct WeakBiasAnalysis {
   int held = 0;
 };
 
-/// One sentence for the log and the report when the motion left bias
-/// directions of a joint undetermined (held): how many, how well the link
-/// saw them and what an error along them does to the angles; empty when
-/// none is held. joint: a name for chains, empty for two sensors.
-std::string weakBiasWarning(const WeakBiasAnalysis& w, const std::string& joint = "");
+/// For the log and the report, one sentence per joint whose motion left
+/// bias directions undetermined (held): how many, how well the link saw
+/// them and what an error along them does to the angles; joints with none
+/// held give none. joint_names (chains) prefix each; empty for two sensors.
+std::vector<std::string> weakBiasWarnings(const std::vector<WeakBiasAnalysis>& weak,
+                                          const std::vector<std::string>& joint_names = {});
 
 /// Joint j's bias directions from its link at the orientations q (per
 /// sensor, per sample), each sample weighted by weight[k]^2 (1/sigma_k^2),

@@ -170,8 +170,7 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     } catch (const EstimationError& e) {
       // The filter does not need the refinement to run (e.g. a given r the
       // data contradict): it keeps the fit's and says so.
-      std::string why = e.what();
-      why = why.substr(0, why.find(';'));  // without the smoother's advice
+      const std::string why = e.withoutAdvice();
       cal.warnings.push_back("the smoother's refinement of the calibration failed (" + why +
                              "): the joint-centre fit's is kept");
     }

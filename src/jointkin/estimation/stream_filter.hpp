@@ -21,7 +21,6 @@
 #include <algorithm>
 #include <deque>
 #include <optional>
-
 #include <string>
 #include <vector>
 
