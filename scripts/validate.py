@@ -742,10 +742,11 @@ CHAIN_RECORDED = ("Recorded: no multi-segment recording with an optical referenc
                   "is validated on simulation only.")
 
 
-def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth"):
+def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", chain=None):
     """One lower-limb trial (simulate --limb): per joint the chain smoother's
     (or filter's) RMS angle error and r error, the knee solved with its two
-    sensors alone by the same method, and the wall time; or the failure."""
+    sensors alone by the same method, and the wall time; or the failure.
+    `chain`: the sensors to solve (--chain), all four when None."""
     pre = os.path.join(tmp, "limb_%s_%s_%d_%g" % (motion, grade, seed, duration))
     if not os.path.exists(pre + "_truth.csv"):
         run(["simulate", motion, "--limb", "--seed", str(seed), "--grade", grade, "--duration",
@@ -759,15 +760,18 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth"):
     res = dict(rms={}, dr={})
     try:
         t0 = time.time()
-        run([method, pre + ".csv", "-o", pre + "_c", "--report", pre + "_c.json"])
+        run([method, pre + ".csv", "-o", pre + "_c", "--report", pre + "_c.json"] +
+            (["--chain", chain] if chain else []))
         res["wall"] = time.time() - t0
     except RuntimeError as e:
         msg = str(e).splitlines()[-1]
         res["fail"] = msg[msg.find("error:") + 7:][:220] if "error:" in msg else msg[-220:]
         return res
     rep = json.load(open(pre + "_c.json"))
-    for j, jm in zip(rep["joints"], meta["joints"]):
+    truth_joints = {jm["name"]: jm for jm in meta["joints"]}
+    for j in rep["joints"]:
         n = j["name"]
+        jm = truth_joints[n]
         _, q = quats(pre + "_c_%s.csv" % n, "q_")
         res["rms"][n] = float(np.sqrt(np.mean(angle_deg(q, q_of(truth, n + "_q_"))[keep] ** 2)))
         res["dr"][n] = 100 * max(np.linalg.norm(np.subtract(j["r_parent"], jm["r_parent"])),
@@ -789,15 +793,28 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth"):
     return res
 
 
+LIMB_CHAIN_SUBSETS = {
+    # The joint whose centre stays put leaves its sensors' relative heading
+    # unobservable, and the full chain is refused (exit 1): chair rises keep
+    # the foot on the floor (the ankle), the ergometer holds the hip.
+    "chair": "pelvis,thigh_l,shank_l",
+    "cycling": "thigh_l,shank_l,foot_l",
+}
+
+
 def chain_tables(tmp, lines, seeds, duration):
     lines += ["## Lower limb: four sensors as one chain (`smooth` and `filter` on a chain trial, issue 15)", "",
-              "`jointkin simulate gait|jog --limb --vary`: pelvis (sacrum), thigh, shank and foot "
+              "`jointkin simulate gait|jog|chair|cycling --limb --vary`: pelvis (sacrum), thigh, shank and foot "
               "sensors of a left leg (the thigh and shank move as in the two-segment simulation), "
               "hip 3-DoF, knee, ankle (dorsiflexion and inversion), per-seed motion, mounting, "
-              "sensor positions and biases as in the randomised families. Every joint is started as "
+              "sensor positions and biases as in the randomised families. Chair rises keep the foot "
+              "flat on the floor (the ankle's centre stays put) and the ergometer holds the hip, so "
+              "those trials run without the joint whose relative heading no motion shows "
+              "(`--chain pelvis,thigh_l,shank_l` and `--chain thigh_l,shank_l,foot_l`; the full chain "
+              "on the same trials in the last table). Every joint is started as "
               "a pair and keeps its fit's accelerometer biases. `smooth` with its chain defaults (r "
               "and a bias correction per sensor re-estimated by the chain smoother); `filter` offline with its defaults (one filter "
-              "over the four sensors, calibrated by the chain smoother's calibration solve: every "
+              "over the sensors, calibrated by the chain smoother's calibration solve: every "
               "joint's r and biases and every sensor's start). RMS angle error of each joint's relative orientation "
               "against the truth from the first movement: median / 90th percentile / max over the "
               "seeds; r error = the larger of the joint's two; \"knee alone\" = the same knee "
@@ -806,6 +823,8 @@ def chain_tables(tmp, lines, seeds, duration):
               "knee is worse by more than 0.01 deg.", ""]
     setups = [("gait", "good", seeds, duration), ("gait", "consumer", seeds, duration),
               ("jog", "good", seeds, duration), ("jog", "consumer", seeds, duration),
+              ("chair", "good", seeds, duration), ("chair", "consumer", seeds, duration),
+              ("cycling", "good", seeds, duration), ("cycling", "consumer", seeds, duration),
               ("gait", "good", seeds[:5], 420.0)]
     failures = []
     for method in ("smooth", "filter"):
@@ -813,24 +832,48 @@ def chain_tables(tmp, lines, seeds, duration):
                   "| motion | grade | seeds | s | hip ° | knee ° | ankle ° | knee alone ° | knee chain - alone ° (worse) | r cm p90 hip / knee / ankle | failed | wall s (median) |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for motion, grade, ss, dur in setups:
-            rows = [limb_trial(tmp, motion, s, grade, dur, method=method) for s in ss]
+            chain = LIMB_CHAIN_SUBSETS.get(motion)
+            rows = [limb_trial(tmp, motion, s, grade, dur, method=method, chain=chain) for s in ss]
             failures += ["`%s` %s %s seed %d (%g s): %s" % (method, motion, grade, s, dur, r["fail"])
                          for s, r in zip(ss, rows) if "fail" in r]
             ok = [r for r in rows if "fail" not in r]
-            cell = lambda n: " / ".join(dist([r["rms"][n] for r in ok]))
+            def cell(n):
+                v = [r["rms"][n] for r in ok if n in r["rms"]]
+                return " / ".join(dist(v)) if v else "–"
+            def dr90(n):
+                v = [r["dr"][n] for r in ok if n in r["dr"]]
+                return "%.2f" % np.percentile(v, 90) if v else "–"
             pair = [r for r in ok if "knee_pair" in r]
             diff = [r["rms"][LIMB_JOINTS[1]] - r["knee_pair"] for r in pair]
             worse = sum(1 for d in diff if d > 0.01)
-            dr = " / ".join("%.2f" % np.percentile([r["dr"][n] for r in ok], 90) for n in LIMB_JOINTS) if ok else "–"
             lines.append("| %s | %s | %d | %g | %s | %s | %s | %s | %+.3f (%d) | %s | %d | %.2f |" % (
                 motion, grade, len(ss), dur, cell(LIMB_JOINTS[0]), cell(LIMB_JOINTS[1]), cell(LIMB_JOINTS[2]),
                 " / ".join(dist([r["knee_pair"] for r in pair])), float(np.median(diff)) if diff else 0.0,
-                worse, dr, len(rows) - len(ok), float(np.median([r["wall"] for r in ok])) if ok else 0.0))
+                worse, " / ".join(dr90(n) for n in LIMB_JOINTS), len(rows) - len(ok),
+                float(np.median([r["wall"] for r in ok])) if ok else 0.0))
             print(lines[-1], flush=True)
         lines.append("")
     if failures:
         lines += ["Failed runs (exit status not 0):", ""] + ["- " + f for f in failures] + [""]
-    lines += [CHAIN_RECORDED, ""]
+    # The full four-sensor chain where one joint's centre stays put.
+    lines += ["The full chain (all four sensors, `smooth`) on the chair-rise and ergometer trials "
+              "above: the joint whose centre stays put (chair rises: the ankle, the foot on the "
+              "floor; ergometer: the hip on the saddle) has no observable relative heading about "
+              "gravity. RMS error of every joint, median / 90th percentile / max, and the runs "
+              "that failed with the first reason.", "",
+              "| motion | grade | seeds | hip ° | knee ° | ankle ° | failed | reason (first) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for motion in sorted(LIMB_CHAIN_SUBSETS):
+        for grade in ("good", "consumer"):
+            rows = [limb_trial(tmp, motion, s, grade, duration) for s in seeds]
+            ok = [r for r in rows if "fail" not in r]
+            failed = [r["fail"] for r in rows if "fail" in r]
+            cells = [" / ".join(dist([r["rms"][n] for r in ok])) if ok else "–" for n in LIMB_JOINTS]
+            lines.append("| %s | %s | %d | %s | %s | %s | %d | %s |" % (
+                motion, grade, len(seeds), cells[0], cells[1], cells[2], len(failed),
+                failed[0][:160] if failed else "–"))
+            print(lines[-1], flush=True)
+    lines += ["", CHAIN_RECORDED, ""]
 
 
 def replace_section(path, title_prefix, new_lines):

@@ -99,10 +99,14 @@ TEST(ChainCsv, RoundTripsAndNamesBadCells) {
 
 // The limb's sensors measure what the model says: at the true orientations,
 // r and biases every joint's link (paper eq. 4-5) holds to the noise, and
-// the thigh and shank move exactly as in the two-segment motion.
-TEST(LimbSimulator, LinksHoldAtTheTruthAndTheKneeIsTheTwoSegmentOne) {
-  sim::SimulationOptions o = test::simOptions("gait", 20.0, "ideal", 4);
-  const sim::LimbSimulation s = sim::simulateLimb(o);
+// the thigh and shank move exactly as in the two-segment motion; for every
+// motion with a limb (gait, chair rises with the foot on the floor, the
+// ergometer with the hip held).
+class LimbSimulator : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(LimbSimulator, LinksHoldAtTheTruthAndTheKneeIsTheTwoSegmentOne) {
+  const std::string motion_name = GetParam();
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions(motion_name, 20.0, "ideal", 4));
   const ChainTrial& tr = s.trial;
   const double dt = tr.dt();
   for (std::size_t j = 0; j < s.spec.joints.size(); ++j) {
@@ -118,12 +122,12 @@ TEST(LimbSimulator, LinksHoldAtTheTruthAndTheKneeIsTheTwoSegmentOne) {
       worst = std::max(worst, (ajc(l.parent, s.r_parent[j]) - ajc(l.child, s.r_child[j])).norm());
     }
     // Central differences of the rate: O(dt^2) of the angular jerk.
-    EXPECT_LT(worst, 0.05) << "joint " << j;
+    EXPECT_LT(worst, 0.05) << motion_name << " joint " << j;
   }
   sim::MotionParams mp;
   mp.duration_s = 20.0;
   mp.seed = 4;
-  const auto motion = sim::makeMotion("gait", mp);
+  const auto motion = sim::makeMotion(motion_name, mp);
   for (double t : {3.0, 7.5, 12.25}) {
     const sim::MotionState a = motion->at(t);
     const sim::LimbState b = motion->limbAt(t);
@@ -131,7 +135,13 @@ TEST(LimbSimulator, LinksHoldAtTheTruthAndTheKneeIsTheTwoSegmentOne) {
     EXPECT_LT((a.seg2.R - b.seg[2].R).norm(), 1e-12);
     EXPECT_LT((a.a_jc_G - b.a_origin_G[2]).norm(), 1e-12);
   }
+}
+
+INSTANTIATE_TEST_SUITE_P(Motions, LimbSimulator, ::testing::Values("gait", "chair", "cycling"));
+
+TEST(LimbSimulatorMotions, RobotAndArbitraryHaveNoLimb) {
   EXPECT_THROW(sim::simulateLimb(test::simOptions("robot", 10.0)), InputError);
+  EXPECT_THROW(sim::simulateLimb(test::simOptions("arbitrary", 10.0)), InputError);
 }
 
 // Two sensors are the chain's special case: the same code path gives the
@@ -179,6 +189,38 @@ TEST(ChainSmoother, LowerLimbGaitWithinTheTarget) {
     EXPECT_LT((res.joints[j].calibration.r2 - s.r_child[j]).norm(), 0.01) << res.joints[j].name;
   }
   EXPECT_TRUE(res.smoother.converged);
+}
+
+// The ergometer's limb without the pelvis (the hip's centre stays put on the
+// saddle, so the link shows no relative heading of pelvis and thigh; chain.md,
+// "Limits"): knee and ankle as one chain within the two-sensor target.
+TEST(ChainSmoother, ErgometerKneeAndAnkle) {
+  sim::SimulationOptions o = test::simOptions("cycling", 180.0, "good", 3);
+  o.vary = true;
+  const sim::LimbSimulation s = sim::simulateLimb(o);
+  const ChainTrial leg = selectSensors(s.trial, {"thigh_l", "shank_l", "foot_l"}, "test");
+  const ChainResult res = estimateChain(leg, parseChain("thigh_l,shank_l,foot_l", leg.names, "test"));
+  ASSERT_EQ(res.joints.size(), 2u);
+  const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
+  for (std::size_t j = 0; j < 2; ++j) {
+    // Measured: knee 0.09, ankle 0.09 deg.
+    EXPECT_LT(test::rmsDeg(res.joints[j].q_rel, s, j + 1, from), 0.3) << res.joints[j].name;
+  }
+}
+
+// One sensor pair whose start filter had trusted the link too much
+// (consumer grade, rates differentiated unfiltered, r 0.3 m: it locked
+// 120 deg away and the smoother did not converge) now starts right.
+TEST(ChainSmoother, ConsumerGradeFootPairStartsRight) {
+  sim::SimulationOptions o = test::simOptions("gait", 180.0, "consumer", 17);
+  o.vary = true;
+  const sim::LimbSimulation s = sim::simulateLimb(o);
+  const ImuTrial ankle = s.trial.pair(2, 3);
+  const PipelineResult res = estimateJointAngles(ankle, checkTrial(ankle), PipelineOptions{});
+  ASSERT_TRUE(res.smoother);
+  EXPECT_TRUE(res.smoother->converged);
+  // Measured: 0.14 deg (before: no convergence from a start 5e11 in cost).
+  EXPECT_LT(test::rmsDeg(res.relative(), s, 2, static_cast<std::size_t>(5.0 * ankle.rate_hz)), 0.4);
 }
 
 TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {

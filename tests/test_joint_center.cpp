@@ -216,6 +216,26 @@ TEST(Preprocess, AngularAccelerationErrorEstimate) {
   EXPECT_NEAR(ek(0, 300), e(0, 300), 1e-9);
 }
 
+// How much gyro noise reaches the angular acceleration: without a low-pass
+// the 5-point stencil's sqrt(130) / 12 per dt; with one, what white noise
+// through the same steps shows.
+TEST(Preprocess, AngularAccelerationNoiseGain) {
+  const double rate = 100.0, dt = 1.0 / rate;
+  EXPECT_NEAR(angularAccelerationNoiseGain(0.0, rate), std::sqrt(130.0) / 12.0 / dt, 1e-9);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> N(0.0, 1.0);
+  Eigen::Matrix3Xd w(3, 200000);
+  for (Eigen::Index k = 0; k < w.cols(); ++k) w.col(k) = Vec3(N(rng), N(rng), N(rng));
+  for (double fc : {5.0, 10.0, 20.0}) {
+    const Eigen::Matrix3Xd dw = angularAcceleration(lowpassZeroPhase(w, fc, rate), dt);
+    const double measured = std::sqrt(dw.middleCols(100, w.cols() - 200).squaredNorm() /
+                                      (3.0 * static_cast<double>(w.cols() - 200)));
+    const double gain = angularAccelerationNoiseGain(fc, rate);
+    EXPECT_NEAR(measured, gain, 0.01 * gain) << fc << " Hz";
+    EXPECT_LT(gain, angularAccelerationNoiseGain(0.0, rate));
+  }
+}
+
 // The spectral rule for the link's angular acceleration: the cut-off sits
 // above the signal band (2.5 x its edge), none for broadband signals, and
 // the floor comes from the still start's noise.

@@ -67,7 +67,8 @@ Runner addSimulateCommand(CLI::App& app) {
                 "0.3 m/s^2, 3 deg/s)");
   cmd->add_flag("--limb", o->limb,
                 "A lower limb of four sensors instead of two: pelvis, thigh_l, shank_l, foot_l "
-                "(gait or jog; the thigh and shank move as in the two-segment trial); writes the "
+                "(gait, jog, chair, cycling; the thigh and shank move as in the two-segment trial; chair "
+                "rises keep the foot on the floor, the ergometer holds the hip); writes the "
                 "chain CSV PREFIX.csv, PREFIX_truth.csv (per joint PARENT-CHILD_q_w..z) and PREFIX.json");
   cmd->add_flag("--per-sensor", o->per_sensor,
                 "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "

@@ -116,6 +116,15 @@ inline LinkInputs makeLinkInputs(const ImuTrial& trial, const PreparedTrial& pre
   return in;
 }
 
+/// The variance per axis that gyro noise adds to the link residual through
+/// the lever term [dw x] r of each a_jc (eq. 5): dw's noise is isotropic
+/// with std sdw_i (angularAccelerationNoiseGain times the gyro noise), and
+/// [dw x] r spreads |r|^2 sdw^2 over the two axes across r: per axis
+/// 2/3 (sdw_1^2 |r_1|^2 + sdw_2^2 |r_2|^2) [(m/s^2)^2].
+inline double leverNoiseVariance(double sdw1, const Vec3& r1, double sdw2, const Vec3& r2) {
+  return 2.0 / 3.0 * (sdw1 * sdw1 * r1.squaredNorm() + sdw2 * sdw2 * r2.squaredNorm());
+}
+
 /// The variance the angular acceleration's error adds to one sample's link
 /// residual, |dw_err_p x r_p|^2 + |dw_err_c x r_c|^2 [(m/s^2)^2]: the
 /// lever term [dw x] r of each a_jc (eq. 5) carries dw's error times r.

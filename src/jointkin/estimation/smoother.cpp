@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <limits>
 #include <deque>
 #include <Eigen/Eigenvalues>
 #include <thread>
@@ -72,7 +74,7 @@ class ProgressMonitor final : public ceres::IterationCallback {
         "smoother{}: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, angle change "
         "rms {:.4f} max {:.4f} deg, {:.3f} s",
         label_, s.iteration, s.cost, -s.cost_change, s.step_norm, rms_change_deg_,
-        last_change_deg_, s.cumulative_time_in_seconds);
+        std::isfinite(last_change_deg_) ? last_change_deg_ : 0.0, s.cumulative_time_in_seconds);
     if (s.iteration > 0 && s.step_is_successful) {
       if (rms_change_deg_ < max_angle_deg_ && last_change_deg_ < 10.0 * max_angle_deg_ &&
           dr < 1e-4 && db < 1e-3) {
@@ -89,6 +91,8 @@ class ProgressMonitor final : public ceres::IterationCallback {
     return ceres::SOLVER_CONTINUE;
   }
   const std::string& reason() const { return reason_; }
+  /// The largest angle change of the last successful step [deg]; infinite
+  /// when no step succeeded.
   double lastChangeDeg() const { return last_change_deg_; }
 
  private:
@@ -114,7 +118,9 @@ class ProgressMonitor final : public ceres::IterationCallback {
   const std::string label_;
   std::vector<Quat> prev_;
   std::vector<double> prev_calib_;
-  double last_change_deg_ = 0.0, rms_change_deg_ = 0.0;
+  // Infinite until a step is taken: a solve whose every step was rejected
+  // (a start far from any solution) has not stopped moving, it never moved.
+  double last_change_deg_ = std::numeric_limits<double>::infinity(), rms_change_deg_ = 0.0;
   std::string reason_;
 };
 
@@ -685,10 +691,11 @@ void judgeSolve(const ceres::Solver::Summary& summary, const ProgressMonitor& pr
   res.message = summary.message;
   res.converged = summary.termination_type == ceres::CONVERGENCE ||
                   summary.termination_type == ceres::USER_SUCCESS;
-  res.last_angle_change_deg = progress.lastChangeDeg();
+  const double last_change = progress.lastChangeDeg();  // infinite: no step taken
+  res.last_angle_change_deg = std::isfinite(last_change) ? last_change : 0.0;
   if (summary.termination_type == ceres::USER_SUCCESS) res.message = progress.reason();
   if (!res.converged && summary.termination_type == ceres::NO_CONVERGENCE &&
-      res.last_angle_change_deg < opt.accept_angle_change_deg) {
+      last_change < opt.accept_angle_change_deg) {
     // The cost still creeps, but the angles no longer move by what matters.
     res.message = "stopped after " + std::to_string(res.iterations) +
                   " iterations; the last changed no angle by more than " +

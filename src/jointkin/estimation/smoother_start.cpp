@@ -1,5 +1,7 @@
 #include "jointkin/estimation/smoother_start.hpp"
 
+#include <cmath>
+
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/chain_inputs.hpp"
 
@@ -11,6 +13,15 @@ void checkFiniteOrientations(const std::vector<Quat>& q, const char* what) {
   }
 }
 
+double seedLinkSigma(const ImuTrial& trial, const PreparedTrial& prep, const FilterOptions& fo,
+                     const Vec3& r1, const Vec3& r2) {
+  const double sdw1 =
+      angularAccelerationNoiseGain(prep.lowpass1.cutoff_hz, trial.rate_hz) * fo.gyr_noise1;
+  const double sdw2 =
+      angularAccelerationNoiseGain(prep.lowpass2.cutoff_hz, trial.rate_hz) * fo.gyr_noise2;
+  return std::sqrt(fo.link_sigma * fo.link_sigma + leverNoiseVariance(sdw1, r1, sdw2, r2));
+}
+
 SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
                           const std::optional<StillStats>& still, const PreparedTrial& prep,
                           FilterOptions fo, double align_window_s) {
@@ -18,6 +29,7 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
   seed.alignment = initialAlignment(trial, in, still, align_window_s);
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
   if (fo.gyr_noise2 <= 0.0) fo.gyr_noise2 = prep.gyr_noise2;
+  fo.link_sigma = seedLinkSigma(trial, prep, fo, in.calibration.r1, in.calibration.r2);
   const Mat12 P0 = initialCovariance(fo);
   FilterRun fwd = runFilter(in, fo, seed.alignment.q_GS1, seed.alignment.q_GS2, P0);
   checkFiniteOrientations(fwd.q_GS1, "the filter");

@@ -209,10 +209,9 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
                 ? std::max<std::size_t>(
                       1, static_cast<std::size_t>(std::ceil(cal.rate_hz / opt.max_update_hz - 1e-9)))
                 : 1;
-  const double c5 = std::sqrt(130.0) / 12.0 / (dt * static_cast<double>(start.stride));
-  const double lever_var = 2.0 / 3.0 * c5 * c5 *
-                           (std::pow(fo.gyr_noise1 * cal.r1.norm(), 2) +
-                            std::pow(fo.gyr_noise2 * cal.r2.norm(), 2));
+  const double c5 = angularAccelerationNoiseGain(0.0, 1.0 / (dt * static_cast<double>(start.stride)));
+  const double lever_var =
+      leverNoiseVariance(c5 * fo.gyr_noise1, cal.r1, c5 * fo.gyr_noise2, cal.r2);
   fo.link_sigma = std::sqrt(fo.link_sigma * fo.link_sigma + lever_var);
   cal.link_sigma = fo.link_sigma;
   start.filter = fo;

@@ -166,6 +166,19 @@ Eigen::Matrix3Xd angularAccelerationError(const Eigen::Matrix3Xd& gyr, double dt
   return err;
 }
 
+double angularAccelerationNoiseGain(double cutoff_hz, double rate_hz) {
+  // An impulse in the middle of a stretch long enough for the low-pass's
+  // response to die out (a 2nd-order Butterworth decays by e within about
+  // 1 / (pi sqrt(2) fc) seconds) on both sides, through the same steps as
+  // prepareTrial.
+  const double decay_samples = cutoff_hz > 0.0 ? rate_hz / cutoff_hz : 1.0;
+  const auto half = static_cast<Eigen::Index>(std::ceil(std::min(20.0 * decay_samples, 1e5))) + 8;
+  Eigen::Matrix3Xd x = Eigen::Matrix3Xd::Zero(3, 2 * half + 1);
+  x(0, half) = 1.0;
+  const Eigen::Matrix3Xd dw = angularAcceleration(lowpassZeroPhase(x, cutoff_hz, rate_hz), 1.0 / rate_hz);
+  return dw.row(0).norm();
+}
+
 LowpassChoice chooseLowpass(const Eigen::Matrix3Xd& gyr, double rate_hz,
                             const std::optional<Vec3>& noise_std, std::size_t begin,
                             const DerivativeOptions& opt) {

@@ -76,6 +76,13 @@ Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt);
 /// samples next to each end.
 Eigen::Matrix3Xd angularAccelerationError(const Eigen::Matrix3Xd& gyr, double dt);
 
+/// How much of a gyro's white noise reaches its angular acceleration: the
+/// std of dw per axis for a unit noise std [1/s], for the zero-phase
+/// low-pass at cutoff_hz (0 = none) followed by the 5-point difference at
+/// rate_hz. The root sum of squares of that processing's impulse response
+/// (without a low-pass sqrt(130) / (12 dt): 95/s at 100 Hz).
+double angularAccelerationNoiseGain(double cutoff_hz, double rate_hz);
+
 /// How the angular acceleration is formed: each sensor's rates are
 /// low-passed (zero-phase Butterworth) before the 5-point difference, at a
 /// cut-off that follows the data unless one is given.

@@ -65,6 +65,35 @@ Jet2 wrapPhase(Jet2 x) {
   return x - Jet2(2.0 * kPi * std::floor((x.v + kPi) / (2.0 * kPi)));
 }
 
+/// The foot below the knee of `chain` (the rotations down to the thigh):
+/// the knee's rotations as kneeSegments adds them, then the ankle's
+/// dorsiflexion (about y, the foot's toes up) and inversion (about x).
+ChainKinematics footSegment(std::vector<ElementaryRotation> chain, const Jet2& flex, const Jet2& var,
+                            const Jet2& rot, int dof, const Jet2& dorsi, const Jet2& inv) {
+  chain.push_back({kY, flex});
+  if (dof >= 3) chain.push_back({kX, var});
+  if (dof >= 2) chain.push_back({kZ, rot});
+  chain.push_back({kY, -dorsi});
+  chain.push_back({kX, inv});
+  return evalChain(chain);
+}
+
+/// A motion with a four-segment limb: both forms from one evaluation.
+class LimbMotion : public Motion {
+ public:
+  MotionState at(double tv) const override { return evaluate(tv, nullptr); }
+  bool hasLimb() const override { return true; }
+  LimbState limbAt(double tv) const override {
+    LimbState l;
+    evaluate(tv, &l);
+    return l;
+  }
+
+ protected:
+  /// The two segments at tv; with `limb`, also the pelvis and the foot.
+  virtual MotionState evaluate(double tv, LimbState* limb) const = 0;
+};
+
 // ---------------------------------------------------------------------------
 // Gait: walking (or jogging) with turns, cadence changes, standing pauses and
 // turning on the spot. Segment 1 = thigh (hip above), segment 2 = shank; the
@@ -74,7 +103,7 @@ Jet2 wrapPhase(Jet2 x) {
 // the hip (second derivative of a Gaussian, 8-15 ms) and a quick knee-flexion
 // kink (1-3 deg over 15-30 ms), so the signals have content well above 10 Hz
 // as recorded gait does.
-class GaitMotion : public Motion {
+class GaitMotion : public LimbMotion {
  public:
   GaitMotion(const MotionParams& p, bool jog)
       : p_(p), jog_(jog), dof_(p.dof > 0 ? p.dof : 3) {
@@ -129,17 +158,8 @@ class GaitMotion : public Motion {
   }
   std::string name() const override { return jog_ ? "jog" : "gait"; }
 
-  MotionState at(double tv) const override { return evaluate(tv, nullptr); }
-  bool hasLimb() const override { return true; }
-  LimbState limbAt(double tv) const override {
-    LimbState l;
-    evaluate(tv, &l);
-    return l;
-  }
-
  private:
-  /// The two segments at tv; with `limb`, also the pelvis and the foot.
-  MotionState evaluate(double tv, LimbState* limb) const {
+  MotionState evaluate(double tv, LimbState* limb) const override {
     const Jet2 t = Jet2::time(tv);
     Jet2 e = smoothstep((t - Jet2(start_)) / 1.5);
     for (const auto& s : envelope_) e += s.at(t);
@@ -187,13 +207,7 @@ class GaitMotion : public Motion {
       const Jet2 dorsi = ankle_amp_ * A *
                          (Jet2(0.03) + 0.13 * sin(phi + Jet2(0.9)) + 0.07 * sin(2.0 * phi - Jet2(0.3)));
       const Jet2 inv = ankle_inv_ * A * sin(phi + Jet2(1.5));
-      std::vector<ElementaryRotation> foot = chain;
-      foot.push_back({kY, knee_flex});
-      if (dof_ >= 3) foot.push_back({kX, knee_var});
-      if (dof_ >= 2) foot.push_back({kZ, knee_rot});
-      foot.push_back({kY, -dorsi});
-      foot.push_back({kX, inv});
-      limb->seg[3] = evalChain(foot);
+      limb->seg[3] = footSegment(chain, knee_flex, knee_var, knee_rot, dof_, dorsi, inv);
     }
     kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
 
@@ -254,7 +268,7 @@ class GaitMotion : public Motion {
 // trial starts seated. The foot stays on the floor: the ankle is fixed, so the
 // knee (joint centre) moves with the shank about it. While seated and
 // standing, a little postural sway (under 1 deg). Segment 1 = thigh, 2 = shank.
-class ChairMotion : public Motion {
+class ChairMotion : public LimbMotion {
  public:
   explicit ChairMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
     sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);
@@ -274,10 +288,12 @@ class ChairMotion : public Motion {
       rises_.push_back({t + rise + stand, sit, -1.0});
       t += rise + stand + sit + u(4.0, 6.0) * sp;
     }
+    drawLimb(p);
   }
   std::string name() const override { return "chair"; }
 
-  MotionState at(double tv) const override {
+ private:
+  MotionState evaluate(double tv, LimbState* limb) const override {
     const Jet2 t = Jet2::time(tv);
     Jet2 up(0.0), lean(0.0);  // standing fraction; the shank's forward lean
     for (const auto& s : rises_) {
@@ -294,20 +310,50 @@ class ChairMotion : public Motion {
     // Screw-home: internal rotation grows with flexion; a little varus sway.
     const Jet2 knee_rot = knee_rot_ * (knee_flex / sit_knee_);
     const Jet2 knee_var = knee_var_ * (Jet2(0.5) * lean + 10.0 * sway);
-    std::vector<ElementaryRotation> chain = {{kZ, Jet2(heading_) + 0.5 * sway}, {kY, -hip_flex}};
+    const Jet2 heading = Jet2(heading_) + 0.5 * sway;
+    std::vector<ElementaryRotation> chain = {{kZ, heading}, {kY, -hip_flex}};
     MotionState s;
     kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
     // The ankle is fixed: the knee is at R_seg2 (0, 0, L) from it.
     s.a_jc_G = leverAcceleration(s.seg2, Vec3(0.0, 0.0, kShankLength));
+    if (limb) {
+      // Pelvis: tilted back while seated, forward with the trunk's lean
+      // while rising and sitting down (the lean's bump), a little obliquity
+      // and rotation with it and the sway; its origin is the hip.
+      const Jet2 tilt = pelvis_sit_tilt_ * (Jet2(1.0) - up) + pelvis_lean_ * lean + 0.3 * sway;
+      limb->seg[0] = evalChain({{kZ, heading + pelvis_rot_ * lean},
+                                {kY, tilt},
+                                {kX, pelvis_obl_ * lean + 0.5 * sway}});
+      // The foot stays flat on the floor (toe-out from the heading): still.
+      limb->seg[3] = evalChain({{kZ, Jet2(heading_ + toe_out_)}});
+      limb->seg[1] = s.seg1;
+      limb->seg[2] = s.seg2;
+      // The hip is the thigh's origin; the knee sits at limb_distal_joint[1].
+      limb->a_origin_G[0] = limb->a_origin_G[1] =
+          s.a_jc_G - leverAcceleration(s.seg1, limb_distal_joint[1]);
+      limb->a_origin_G[2] = s.a_jc_G;
+      limb->a_origin_G[3] = Vec3::Zero();
+    }
     return s;
   }
 
- private:
+  /// The limb's pelvis and foot, drawn from their own stream so the
+  /// two-segment motion stays as it was.
+  void drawLimb(const MotionParams& p) {
+    ParamDraw d(p, 7877ULL);
+    pelvis_sit_tilt_ = -d(5.0, 15.0) * kRadPerDeg;
+    pelvis_lean_ = d(15.0, 30.0) * kRadPerDeg;
+    pelvis_obl_ = d(-3.0, 3.0) * kRadPerDeg;
+    pelvis_rot_ = d(-3.0, 3.0) * kRadPerDeg;
+    toe_out_ = d(0.0, 15.0) * kRadPerDeg;
+  }
   static constexpr double kShankLength = 0.42;  // knee to ankle [m]
   MotionParams p_;
   int dof_ = 3;
   double heading_ = 0.0, sit_knee_ = 1.6, sit_hip_ = 1.5, shank_lean_ = 0.26;
   double knee_var_ = 0.04, knee_rot_ = 0.09;
+  double pelvis_sit_tilt_ = 0.0, pelvis_lean_ = 0.0, pelvis_obl_ = 0.0, pelvis_rot_ = 0.0,
+         toe_out_ = 0.0;
   std::vector<Step> rises_;
 };
 
@@ -315,7 +361,7 @@ class ChairMotion : public Motion {
 // Ergometer cycling: the hip is fixed on the saddle, the crank turns at
 // 55-85 rpm (speed 1: 70); thigh and shank swing in the sagittal plane with a
 // little knee ab/adduction and rotation; the heading barely changes.
-class CyclingMotion : public Motion {
+class CyclingMotion : public LimbMotion {
  public:
   explicit CyclingMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
     sensor1_from_jc_seg1 = Vec3(0.0, 0.075, 0.20);
@@ -330,10 +376,12 @@ class CyclingMotion : public Motion {
     knee_var_ = u(1.0, 4.0) * kRadPerDeg;
     knee_rot_ = u(2.0, 6.0) * kRadPerDeg;
     hip_add_ = u(1.0, 4.0) * kRadPerDeg;
+    drawLimb(p);
   }
   std::string name() const override { return "cycling"; }
 
-  MotionState at(double tv) const override {
+ private:
+  MotionState evaluate(double tv, LimbState* limb) const override {
     const Jet2 t = Jet2::time(tv);
     const Jet2 tm = t - Jet2(p_.static_s);
     const Jet2 e = smoothstep(tm / 2.0);
@@ -345,20 +393,51 @@ class CyclingMotion : public Motion {
     const Jet2 hip_add = hip_add_ * e * sin(phi + Jet2(1.2));
     const Jet2 knee_var = knee_var_ * e * sin(phi + Jet2(0.7));
     const Jet2 knee_rot = knee_rot_ * e * sin(phi - Jet2(1.0));
-    std::vector<ElementaryRotation> chain = {
-        {kZ, Jet2(heading_) + 0.01 * e * sin(0.31 * t)}, {kY, -hip_flex}, {kX, hip_add}};
+    const Jet2 heading = Jet2(heading_) + 0.01 * e * sin(0.31 * t);
+    std::vector<ElementaryRotation> chain = {{kZ, heading}, {kY, -hip_flex}, {kX, hip_add}};
     MotionState s;
+    if (limb) {
+      // Pelvis: leaning forward on the saddle, rocking a little with each
+      // pedal stroke (obliquity and rotation at the crank's rate); its origin,
+      // the hip, stays put.
+      limb->seg[0] = evalChain({{kZ, heading + pelvis_rot_ * e * sin(phi + Jet2(0.6))},
+                                {kY, Jet2(pelvis_tilt_)},
+                                {kX, pelvis_obl_ * e * sin(phi - Jet2(0.3))}});
+      // Ankle: plantarflexed on the pedal, "ankling" over the stroke.
+      const Jet2 dorsi = ankle_mean_ + ankle_amp_ * e * sin(phi + Jet2(2.2));
+      const Jet2 inv = ankle_inv_ * e * sin(phi + Jet2(0.4));
+      limb->seg[3] = footSegment(chain, knee_flex, knee_var, knee_rot, dof_, dorsi, inv);
+    }
     kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
     s.a_jc_G = leverAcceleration(s.seg1, Vec3(0.0, 0.0, -kThighLength));
+    if (limb) {
+      limb->seg[1] = s.seg1;
+      limb->seg[2] = s.seg2;
+      limb->a_origin_G[0] = limb->a_origin_G[1] = Vec3::Zero();
+      limb->a_origin_G[2] = s.a_jc_G;
+      limb->a_origin_G[3] = s.a_jc_G + leverAcceleration(s.seg2, limb_distal_joint[2]);
+    }
     return s;
   }
 
- private:
+  /// The limb's pelvis and ankle, drawn from their own stream so the
+  /// two-segment motion stays as it was.
+  void drawLimb(const MotionParams& p) {
+    ParamDraw d(p, 8081ULL);
+    pelvis_tilt_ = d(15.0, 30.0) * kRadPerDeg;
+    pelvis_obl_ = d(1.0, 3.0) * kRadPerDeg;
+    pelvis_rot_ = d(1.0, 3.0) * kRadPerDeg;
+    ankle_mean_ = -d(5.0, 20.0) * kRadPerDeg;
+    ankle_amp_ = d(8.0, 15.0) * kRadPerDeg;
+    ankle_inv_ = d(1.0, 4.0) * kRadPerDeg;
+  }
   static constexpr double kThighLength = 0.44;
   MotionParams p_;
   int dof_ = 3;
   double heading_ = 0.0, f_ = 70.0 / 60.0, hip_mean_ = 0.8, hip_amp_ = 0.32;
   double knee_mean_ = 1.35, knee_amp_ = 0.56, knee_var_ = 0.04, knee_rot_ = 0.07, hip_add_ = 0.04;
+  double pelvis_tilt_ = 0.0, pelvis_obl_ = 0.0, pelvis_rot_ = 0.0, ankle_mean_ = 0.0, ankle_amp_ = 0.0,
+         ankle_inv_ = 0.0;
 };
 
 // ---------------------------------------------------------------------------
@@ -463,7 +542,7 @@ class ArbitraryMotion : public Motion {
 
 LimbState Motion::limbAt(double) const {
   throw InputError::badSetting(Setting::Motion, "motion '" + name() +
-                                                    "' has no four-segment limb (use gait or jog)");
+                                                    "' has no four-segment limb (use gait, jog, chair or cycling)");
 }
 
 const std::vector<std::string>& motionNames() {

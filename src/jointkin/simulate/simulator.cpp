@@ -215,7 +215,7 @@ LimbSimulation simulateLimb(const SimulationOptions& o) {
   const auto motion = checkedMotion(o);
   if (!motion->hasLimb()) {
     throw InputError::badSetting(Setting::Motion, "motion '" + o.motion +
-                                                      "' has no four-segment limb (use gait or jog)");
+                                                      "' has no four-segment limb (use gait, jog, chair or cycling)");
   }
   constexpr int S = LimbState::kSegments;
   std::mt19937_64 rng(o.seed * 2654435761ULL + 11ULL);
