@@ -742,11 +742,13 @@ CHAIN_RECORDED = ("Recorded: no multi-segment recording with an optical referenc
                   "is validated on simulation only.")
 
 
-def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", chain=None):
+def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", chain=None,
+               knee_alone=True):
     """One lower-limb trial (simulate --limb): per joint the chain smoother's
     (or filter's) RMS angle error and r error, the knee solved with its two
-    sensors alone by the same method, and the wall time; or the failure.
-    `chain`: the sensors to solve (--chain), all four when None."""
+    sensors alone by the same method (unless knee_alone is False), and the
+    wall time; or the failure. `chain`: the sensors to solve (--chain), all
+    four when None."""
     pre = os.path.join(tmp, "limb_%s_%s_%d_%g" % (motion, grade, seed, duration))
     if not os.path.exists(pre + "_truth.csv"):
         run(["simulate", motion, "--limb", "--seed", str(seed), "--grade", grade, "--duration",
@@ -776,6 +778,8 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", c
         res["rms"][n] = float(np.sqrt(np.mean(angle_deg(q, q_of(truth, n + "_q_"))[keep] ** 2)))
         res["dr"][n] = 100 * max(np.linalg.norm(np.subtract(j["r_parent"], jm["r_parent"])),
                                  np.linalg.norm(np.subtract(j["r_child"], jm["r_child"])))
+    if not knee_alone:
+        return res
     # The knee with its two sensors alone: the thigh and shank columns as a trial.
     if not os.path.exists(pre + "_knee.csv"):
         d = np.genfromtxt(pre + ".csv", delimiter=",", names=True)
@@ -795,8 +799,8 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", c
 
 LIMB_CHAIN_SUBSETS = {
     # The joint whose centre stays put leaves its sensors' relative heading
-    # unobservable, and the full chain is refused (exit 1): chair rises keep
-    # the foot on the floor (the ankle), the ergometer holds the hip.
+    # unobservable (chair rises keep the foot on the floor: the ankle; the
+    # ergometer holds the hip): solved without it; the full chain apart.
     "chair": "pelvis,thigh_l,shank_l",
     "cycling": "thigh_l,shank_l,foot_l",
 }
@@ -865,7 +869,7 @@ def chain_tables(tmp, lines, seeds, duration):
               "|---|---|---|---|---|---|---|---|"]
     for motion in sorted(LIMB_CHAIN_SUBSETS):
         for grade in ("good", "consumer"):
-            rows = [limb_trial(tmp, motion, s, grade, duration) for s in seeds]
+            rows = [limb_trial(tmp, motion, s, grade, duration, knee_alone=False) for s in seeds]
             ok = [r for r in rows if "fail" not in r]
             failed = [r["fail"] for r in rows if "fail" in r]
             cells = [" / ".join(dist([r["rms"][n] for r in ok])) if ok else "–" for n in LIMB_JOINTS]

@@ -13,6 +13,17 @@ void checkFiniteOrientations(const std::vector<Quat>& q, const char* what) {
   }
 }
 
+namespace {
+
+/// The link sigma of the smoother's starting filter: fo.link_sigma and the
+/// gyro noise (fo's, resolved) that the angular acceleration carries through
+/// the lever term, for prep's low-pass (or none) and the 5-point difference
+/// (leverNoiseVariance). With consumer-grade rates differentiated
+/// unfiltered (content up to the Nyquist band) and r = 0.3 m that is
+/// 0.4 m/s^2 per axis; told 0.2, the filter trusted the link twice too much
+/// while its start was still tens of degrees off and locked 120 deg away for
+/// the whole trial (the shank-foot pair of a simulated consumer-grade gait,
+/// seed 17): the smoother started 1e11 in cost and did not converge.
 double seedLinkSigma(const ImuTrial& trial, const PreparedTrial& prep, const FilterOptions& fo,
                      const Vec3& r1, const Vec3& r2) {
   const double sdw1 =
@@ -21,6 +32,8 @@ double seedLinkSigma(const ImuTrial& trial, const PreparedTrial& prep, const Fil
       angularAccelerationNoiseGain(prep.lowpass2.cutoff_hz, trial.rate_hz) * fo.gyr_noise2;
   return std::sqrt(fo.link_sigma * fo.link_sigma + leverNoiseVariance(sdw1, r1, sdw2, r2));
 }
+
+}  // namespace
 
 SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
                           const std::optional<StillStats>& still, const PreparedTrial& prep,

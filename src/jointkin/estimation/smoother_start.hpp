@@ -25,24 +25,13 @@ struct SmootherSeed {
   std::size_t forward_downweighted = 0;
 };
 
-/// The link sigma of the smoother's starting filter: fo.link_sigma and the
-/// gyro noise (fo's, resolved) that the angular acceleration carries through
-/// the lever term, for prep's low-pass (or none) and the 5-point difference
-/// (leverNoiseVariance). With consumer-grade rates differentiated
-/// unfiltered (content up to the Nyquist band) and r = 0.3 m that is
-/// 0.4 m/s^2 per axis; told 0.2, the filter trusted the link twice too much
-/// while its start was still tens of degrees off and locked 120 deg away for
-/// the whole trial (the shank-foot pair of a simulated consumer-grade gait,
-/// seed 17): the smoother started 1e11 in cost and did not converge.
-double seedLinkSigma(const ImuTrial& trial, const PreparedTrial& prep, const FilterOptions& fo,
-                     const Vec3& r1, const Vec3& r2);
-
 /// The forward filter over `in` from the initial alignment (the still start
 /// `still`, align_window_s of motion), then the backward pass from its end
 /// state: the end's bias covariance kept, the orientations reset to the
 /// gauge prior on sensor 1 and a small one on sensor 2. `fo`'s gyro noise
-/// (when 0) from `prep`, its link sigma seedLinkSigma. Throws
-/// EstimationError when a pass diverges.
+/// (when 0) from `prep`, its link sigma fo's and the gyro noise that the
+/// angular acceleration carries through the lever term (smoother_start.cpp).
+/// Throws EstimationError when a pass diverges.
 SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
                           const std::optional<StillStats>& still, const PreparedTrial& prep,
                           FilterOptions fo, double align_window_s);

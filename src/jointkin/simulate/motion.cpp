@@ -1,6 +1,7 @@
 #include "jointkin/simulate/motion.hpp"
 
 #include <random>
+#include <stdexcept>
 
 #include "jointkin/error.hpp"
 
@@ -35,12 +36,17 @@ Jet2 bump(Jet2 s) {
 /// Segment 1 from `chain` (the rotations down to the thigh), segment 2 with
 /// the knee added: flexion about y, ab/adduction about x (3 DoF), rotation
 /// about z (2 or more DoF).
-void kneeSegments(std::vector<ElementaryRotation> chain, const Jet2& flex, const Jet2& var,
-                  const Jet2& rot, int dof, MotionState* s) {
-  s->seg1 = evalChain(chain);
+void addKnee(std::vector<ElementaryRotation>& chain, const Jet2& flex, const Jet2& var,
+             const Jet2& rot, int dof) {
   chain.push_back({kY, flex});
   if (dof >= 3) chain.push_back({kX, var});
   if (dof >= 2) chain.push_back({kZ, rot});
+}
+
+void kneeSegments(std::vector<ElementaryRotation> chain, const Jet2& flex, const Jet2& var,
+                  const Jet2& rot, int dof, MotionState* s) {
+  s->seg1 = evalChain(chain);
+  addKnee(chain, flex, var, rot, dof);
   s->seg2 = evalChain(chain);
 }
 
@@ -66,31 +72,35 @@ Jet2 wrapPhase(Jet2 x) {
 }
 
 /// The foot below the knee of `chain` (the rotations down to the thigh):
-/// the knee's rotations as kneeSegments adds them, then the ankle's
-/// dorsiflexion (about y, the foot's toes up) and inversion (about x).
+/// the knee's rotations (addKnee), then the ankle's dorsiflexion (about y,
+/// the foot's toes up) and inversion (about x).
 ChainKinematics footSegment(std::vector<ElementaryRotation> chain, const Jet2& flex, const Jet2& var,
                             const Jet2& rot, int dof, const Jet2& dorsi, const Jet2& inv) {
-  chain.push_back({kY, flex});
-  if (dof >= 3) chain.push_back({kX, var});
-  if (dof >= 2) chain.push_back({kZ, rot});
+  addKnee(chain, flex, var, rot, dof);
   chain.push_back({kY, -dorsi});
   chain.push_back({kX, inv});
   return evalChain(chain);
 }
 
-/// A motion with a four-segment limb: both forms from one evaluation.
+/// A motion with a four-segment limb: both forms from one evaluation; the
+/// limb's thigh and shank are the two segments, its knee centre their joint
+/// centre.
 class LimbMotion : public Motion {
  public:
   MotionState at(double tv) const override { return evaluate(tv, nullptr); }
   bool hasLimb() const override { return true; }
   LimbState limbAt(double tv) const override {
     LimbState l;
-    evaluate(tv, &l);
+    const MotionState s = evaluate(tv, &l);
+    l.seg[1] = s.seg1;
+    l.seg[2] = s.seg2;
+    l.a_origin_G[2] = s.a_jc_G;
     return l;
   }
 
  protected:
-  /// The two segments at tv; with `limb`, also the pelvis and the foot.
+  /// The two segments at tv; with `limb`, also the pelvis, the foot and the
+  /// hip's and the ankle's accelerations (a_origin_G[0, 1, 3]).
   virtual MotionState evaluate(double tv, LimbState* limb) const = 0;
 };
 
@@ -223,11 +233,8 @@ class GaitMotion : public LimbMotion {
     s.gait_cycles = cycles.v;
     s.gait_amplitude = e.v;
     if (limb) {
-      limb->seg[1] = s.seg1;
-      limb->seg[2] = s.seg2;
       limb->a_origin_G[0] = a_hip;
       limb->a_origin_G[1] = a_hip;
-      limb->a_origin_G[2] = s.a_jc_G;
       limb->a_origin_G[3] = s.a_jc_G + leverAcceleration(s.seg2, limb_distal_joint[2]);
     }
     return s;
@@ -326,12 +333,9 @@ class ChairMotion : public LimbMotion {
                                 {kX, pelvis_obl_ * lean + 0.5 * sway}});
       // The foot stays flat on the floor (toe-out from the heading): still.
       limb->seg[3] = evalChain({{kZ, Jet2(heading_ + toe_out_)}});
-      limb->seg[1] = s.seg1;
-      limb->seg[2] = s.seg2;
       // The hip is the thigh's origin; the knee sits at limb_distal_joint[1].
       limb->a_origin_G[0] = limb->a_origin_G[1] =
           s.a_jc_G - leverAcceleration(s.seg1, limb_distal_joint[1]);
-      limb->a_origin_G[2] = s.a_jc_G;
       limb->a_origin_G[3] = Vec3::Zero();
     }
     return s;
@@ -411,10 +415,7 @@ class CyclingMotion : public LimbMotion {
     kneeSegments(std::move(chain), knee_flex, knee_var, knee_rot, dof_, &s);
     s.a_jc_G = leverAcceleration(s.seg1, Vec3(0.0, 0.0, -kThighLength));
     if (limb) {
-      limb->seg[1] = s.seg1;
-      limb->seg[2] = s.seg2;
       limb->a_origin_G[0] = limb->a_origin_G[1] = Vec3::Zero();
-      limb->a_origin_G[2] = s.a_jc_G;
       limb->a_origin_G[3] = s.a_jc_G + leverAcceleration(s.seg2, limb_distal_joint[2]);
     }
     return s;
@@ -541,8 +542,15 @@ class ArbitraryMotion : public Motion {
 }  // namespace
 
 LimbState Motion::limbAt(double) const {
-  throw InputError::badSetting(Setting::Motion, "motion '" + name() +
-                                                    "' has no four-segment limb (use gait, jog, chair or cycling)");
+  requireLimb();
+  throw std::logic_error("limbAt of a motion that claims a limb but does not override it");
+}
+
+void Motion::requireLimb() const {
+  if (!hasLimb()) {
+    throw InputError::badSetting(Setting::Motion, "motion '" + name() +
+                                                      "' has no four-segment limb (use gait, jog, chair or cycling)");
+  }
 }
 
 const std::vector<std::string>& motionNames() {

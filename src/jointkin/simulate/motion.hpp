@@ -65,6 +65,8 @@ class Motion {
   virtual bool hasLimb() const { return false; }
   /// The four-segment limb at time t (hasLimb() motions only).
   virtual LimbState limbAt(double t) const;
+  /// Throws InputError (naming the motions that have one) unless hasLimb().
+  void requireLimb() const;
   /// Nominal sensor positions of the limb's segments relative to their
   /// origins, in the segment frames [m]: sacrum (on the midline, behind and
   /// above the left hip), lateral thigh, latero-cranial shank, foot dorsum.

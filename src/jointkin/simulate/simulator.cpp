@@ -213,10 +213,7 @@ Simulation simulate(const SimulationOptions& o) {
 
 LimbSimulation simulateLimb(const SimulationOptions& o) {
   const auto motion = checkedMotion(o);
-  if (!motion->hasLimb()) {
-    throw InputError::badSetting(Setting::Motion, "motion '" + o.motion +
-                                                      "' has no four-segment limb (use gait, jog, chair or cycling)");
-  }
+  motion->requireLimb();
   constexpr int S = LimbState::kSegments;
   std::mt19937_64 rng(o.seed * 2654435761ULL + 11ULL);
   std::uniform_real_distribution<double> U(-1.0, 1.0);
