@@ -10,7 +10,7 @@ Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
 output is measured by this run with the binary in build/.
 """
-import argparse, glob, json, os, subprocess, sys, tempfile, time
+import argparse, glob, json, os, re, subprocess, sys, tempfile, time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -767,7 +767,7 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", c
         res["wall"] = time.time() - t0
     except RuntimeError as e:
         msg = str(e).splitlines()[-1]
-        res["fail"] = msg[msg.find("error:") + 7:][:220] if "error:" in msg else msg[-220:]
+        res["fail"] = msg[msg.find("error:") + 7:][:400] if "error:" in msg else msg[-220:]
         return res
     rep = json.load(open(pre + "_c.json"))
     truth_joints = {jm["name"]: jm for jm in meta["joints"]}
@@ -859,25 +859,36 @@ def chain_tables(tmp, lines, seeds, duration):
         lines.append("")
     if failures:
         lines += ["Failed runs (exit status not 0):", ""] + ["- " + f for f in failures] + [""]
-    # The full four-sensor chain where one joint's centre stays put.
+    full_chain_table(tmp, lines, seeds, duration)
+    lines += ["", CHAIN_RECORDED, ""]
+
+
+def full_chain_table(tmp, lines, seeds, duration):
+    """The full four-sensor chain where one joint's centre stays put."""
     lines += ["The full chain (all four sensors, `smooth`) on the chair-rise and ergometer trials "
               "above: the joint whose centre stays put (chair rises: the ankle, the foot on the "
               "floor; ergometer: the hip on the saddle) has no observable relative heading about "
-              "gravity. RMS error of every joint, median / 90th percentile / max, and the runs "
-              "that failed with the first reason.", "",
-              "| motion | grade | seeds | hip ° | knee ° | ankle ° | failed | reason (first) |",
-              "|---|---|---|---|---|---|---|---|"]
+              "gravity, and the run is expected to stop (exit 1) at that joint's heading-excitation "
+              "check (docs/algorithms.md, Pipeline step 2) or at its joint-centre fit. RMS error of "
+              "every joint of the runs that went through, median / 90th percentile / max; the runs "
+              "that stopped, how many at the heading check, the largest heading excitation "
+              "those reported (the larger of the joint's two sensors; the check needs 0.1) and "
+              "the first reason.", "",
+              "| motion | grade | seeds | hip ° | knee ° | ankle ° | stopped | at the heading check | largest excitation there | reason (first) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for motion in sorted(LIMB_CHAIN_SUBSETS):
         for grade in ("good", "consumer"):
             rows = [limb_trial(tmp, motion, s, grade, duration, knee_alone=False) for s in seeds]
             ok = [r for r in rows if "fail" not in r]
             failed = [r["fail"] for r in rows if "fail" in r]
+            heading = [re.search(r"heading excitation ([0-9.]+) from sensor 1, ([0-9.]+) from sensor 2", f)
+                       for f in failed]
+            heading = [max(float(m.group(1)), float(m.group(2))) for m in heading if m]
             cells = [" / ".join(dist([r["rms"][n] for r in ok])) if ok else "–" for n in LIMB_JOINTS]
-            lines.append("| %s | %s | %d | %s | %s | %s | %d | %s |" % (
-                motion, grade, len(seeds), cells[0], cells[1], cells[2], len(failed),
-                failed[0][:160] if failed else "–"))
+            lines.append("| %s | %s | %d | %s | %s | %s | %d | %d | %s | %s |" % (
+                motion, grade, len(seeds), cells[0], cells[1], cells[2], len(failed), len(heading),
+                "%.3f" % max(heading) if heading else "–", failed[0][:160] if failed else "–"))
             print(lines[-1], flush=True)
-    lines += ["", CHAIN_RECORDED, ""]
 
 
 def replace_section(path, title_prefix, new_lines):

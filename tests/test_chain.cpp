@@ -194,18 +194,41 @@ TEST(ChainSmoother, LowerLimbGaitWithinTheTarget) {
 // The ergometer's limb without the pelvis (the hip's centre stays put on the
 // saddle, so the link shows no relative heading of pelvis and thigh; chain.md,
 // "Limits"): knee and ankle as one chain within the two-sensor target.
-TEST(ChainSmoother, ErgometerKneeAndAnkle) {
-  sim::SimulationOptions o = test::simOptions("cycling", 180.0, "good", 3);
+/// An ergometer limb (--vary) without the pelvis, smoothed as one chain.
+struct ErgometerLeg {
+  sim::LimbSimulation s;
+  ChainResult res;
+};
+ErgometerLeg ergometerLeg(double duration_s, const std::string& grade, unsigned seed) {
+  sim::SimulationOptions o = test::simOptions("cycling", duration_s, grade, seed);
   o.vary = true;
-  const sim::LimbSimulation s = sim::simulateLimb(o);
-  const ChainTrial leg = selectSensors(s.trial, {"thigh_l", "shank_l", "foot_l"}, "test");
-  const ChainResult res = estimateChain(leg, parseChain("thigh_l,shank_l,foot_l", leg.names, "test"));
+  ErgometerLeg e{sim::simulateLimb(o), {}};
+  const ChainTrial leg = selectSensors(e.s.trial, {"thigh_l", "shank_l", "foot_l"}, "test");
+  e.res = estimateChain(leg, parseChain("thigh_l,shank_l,foot_l", leg.names, "test"));
+  return e;
+}
+
+TEST(ChainSmoother, ErgometerKneeAndAnkle) {
+  const auto [s, res] = ergometerLeg(180.0, "good", 3);
   ASSERT_EQ(res.joints.size(), 2u);
   const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
   for (std::size_t j = 0; j < 2; ++j) {
     // Measured: knee 0.09, ankle 0.09 deg.
     EXPECT_LT(test::rmsDeg(res.joints[j].q_rel, s, j + 1, from), 0.3) << res.joints[j].name;
   }
+}
+
+// A middle sensor's two links each correct their own bias of it: with one
+// correction per sensor shared by both, the shank's knee and ankle links
+// pulled it apart and, through directions the planar pedalling leaves weak,
+// the thigh's correction went to -1.3 m/s^2 (this trial: knee 4.2 deg; 180 s:
+// 10.4). Measured now: 0.17 deg.
+TEST(ChainSmoother, ConsumerErgometerKneeKeepsItsOwnBiases) {
+  const auto [s, res] = ergometerLeg(60.0, "consumer", 2);
+  ASSERT_EQ(res.joints.size(), 2u);
+  EXPECT_LT(test::rmsDeg(res.joints[0].q_rel, s, 1, static_cast<std::size_t>(5.0 * s.trial.rate_hz)), 1.0);
+  // Every joint has its own correction blocks: 2 per joint.
+  EXPECT_EQ(res.smoother.calibration.biasBlocks(), 4u);
 }
 
 // One sensor pair whose start filter had trusted the link too much

@@ -12,6 +12,7 @@
 #include "jointkin/anatomy/gait_cycles.hpp"
 #include "jointkin/anatomy/knee.hpp"
 #include "jointkin/estimation/filter.hpp"
+#include "jointkin/estimation/heading_excitation.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/pipeline.hpp"
@@ -121,6 +122,14 @@ void BM_JointCenter(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_JointCenter)->Unit(benchmark::kMillisecond);
+
+/// The relative-heading check of every offline run (both sensors).
+void BM_HeadingExcitation(benchmark::State& state) {
+  const auto& f = fixture();
+  for (auto _ : state) benchmark::DoNotOptimize(headingExcitation(f.trial, f.prep).best());
+  state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
+}
+BENCHMARK(BM_HeadingExcitation)->Unit(benchmark::kMillisecond);
 
 void BM_FilterPass(benchmark::State& state) {
   const auto& f = fixture();

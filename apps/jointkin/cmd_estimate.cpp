@@ -582,6 +582,13 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--min-heading-excitation", o->p.min_heading_excitation,
+                  "Refuse a joint whose centre stays put or moves only up and down: the least "
+                  "slow horizontal acceleration (a fraction of its noise) either sensor must "
+                  "show, or the relative heading is not determined (docs/algorithms.md); 0: no "
+                  "check. Offline runs only")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   return cmd;
 }
 

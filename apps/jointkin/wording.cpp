@@ -30,6 +30,7 @@ const char* flagOf(Setting s) {
     case Setting::SensorFiles: return "--imu1, --imu2";
     case Setting::Side: return "--side";
     case Setting::CalibPose: return "--calib-pose";
+    case Setting::MinHeadingExcitation: return "--min-heading-excitation";
     case Setting::Resample: return "--resample";
   }
   return "";

@@ -34,6 +34,7 @@ enum class Setting {
   SensorFiles,         ///< one file per sensor (a vendor export)
   Side,                ///< KneeCalibrationOptions::side
   CalibPose,           ///< KneeCalibrationOptions::pose
+  MinHeadingExcitation,  ///< PipelineOptions::min_heading_excitation
   Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
 
@@ -58,6 +59,7 @@ inline const char* settingName(Setting s) {
     case Setting::SensorFiles: return "imu1,imu2";
     case Setting::Side: return "side";
     case Setting::CalibPose: return "calib_pose";
+    case Setting::MinHeadingExcitation: return "min_heading_excitation";
     case Setting::Resample: return "resample";
   }
   return "";

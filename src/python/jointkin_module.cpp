@@ -111,6 +111,7 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else if (k == "jc_lowpass") p.joint_center.lowpass_hz = asCutoff(v, "jc_lowpass");
     else if (k == "jc_acc_bias") p.joint_center.acc_bias_sigma = v.cast<double>();
     else if (k == "align_window_s") p.align_window_s = v.cast<double>();
+    else if (k == "min_heading_excitation") p.min_heading_excitation = v.cast<double>();
     else if (k == "link_sigma") p.smoother.link_sigma = v.cast<double>();
     else if (k == "loss") p.smoother.loss = v.cast<std::string>();
     else if (k == "loss_scale") p.smoother.loss_scale = v.cast<double>();
@@ -146,7 +147,7 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else {
       throw py::type_error("unknown option '" + k +
                            "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
-                           "align_window_s, link_sigma, loss, loss_scale, bias_segment_s, "
+                           "align_window_s, min_heading_excitation, link_sigma, loss, loss_scale, bias_segment_s, "
                            "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
                            "estimate_bias, bias_rw, side, calib_pose, any_pose, gait, "
                            "knee_calibration)");
@@ -360,6 +361,13 @@ py::dict chainDict(const ChainAngles& a) {
   return d;
 }
 
+/// The chain functions' min_heading_excitation (the two-sensor ones check
+/// theirs with the other options).
+double checkedMinHeadingExcitation(double v) {
+  if (!(v >= 0.0) || !std::isfinite(v)) throw py::value_error("min_heading_excitation must be >= 0");
+  return v;
+}
+
 /// A chain CSV read and estimated (options.method), the GIL released.
 py::dict runChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                       ChainOptions co, const std::string& method, const std::string& euler,
@@ -378,9 +386,11 @@ py::dict runChainFile(const std::string& path, const py::object& chain, const py
 /// jointkin.smooth_chain: a chain CSV of N sensors, one smoother over all.
 py::dict smoothChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                          const std::string& calibrate, const std::string& euler,
-                         const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+                         const std::string& acc_unit, const std::string& gyr_unit, bool resample,
+                         double min_heading_excitation) {
   ChainOptions co;
   co.calibrate = calibrate;
+  co.pipeline.min_heading_excitation = checkedMinHeadingExcitation(min_heading_excitation);
   setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
   return runChainFile(path, chain, tree, co, "smooth", euler, acc_unit, gyr_unit, resample);
 }
@@ -389,13 +399,14 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
 py::dict filterChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                          double calib_seconds, int refits, const std::string& euler,
                          const std::string& acc_unit, const std::string& gyr_unit, bool resample,
-                         const std::string& calibrate) {
+                         const std::string& calibrate, double min_heading_excitation) {
   if (!(calib_seconds >= 0.0)) throw py::value_error("calib_seconds must be >= 0");
   if (refits < 0) throw py::value_error("refits must be >= 0");
   ChainOptions co;
   co.calib_s = calib_seconds;
   co.filter_refits = refits;
   co.calibrate = calibrate;
+  co.pipeline.min_heading_excitation = checkedMinHeadingExcitation(min_heading_excitation);
   setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
   return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample);
 }
@@ -563,8 +574,9 @@ PYBIND11_MODULE(jointkin, m) {
   m.def("smooth_chain", &smoothChainFile, py::arg("path"), py::arg("chain") = py::none(),
         py::arg("tree") = py::none(), py::arg("calibrate") = "rb", py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
+        py::arg("min_heading_excitation") = kMinHeadingExcitation,
         "(path, chain=None, tree=None, calibrate='rb', euler='xyz', acc_unit='m/s2', "
-        "gyr_unit='rad/s', resample=False) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
+        "gyr_unit='rad/s', resample=False, min_heading_excitation=0.1) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
         "per sensor) smoothed as one chain: chain = the sensor names from the root down "
         "(default the file's order; a part of the sensors may be named), or tree = [(parent, "
         "child), ...]. Returns t, q_GS {name: (n, 4)}, joints {'parent-child': {parent, child, "
@@ -573,11 +585,11 @@ PYBIND11_MODULE(jointkin, m) {
         py::arg("tree") = py::none(), py::arg("calib_seconds") = 0.0,
         py::arg("refits") = ChainOptions::kFilterRefits, py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
-        py::arg("calibrate") = "rb",
+        py::arg("calibrate") = "rb", py::arg("min_heading_excitation") = kMinHeadingExcitation,
         "(path, chain=None, tree=None, calib_seconds=0, refits=8, euler='xyz', acc_unit='m/s2', "
-        "gyr_unit='rad/s', resample=False, calibrate='rb') -> dict. A chain CSV filtered as one "
+        "gyr_unit='rad/s', resample=False, calibrate='rb', min_heading_excitation=0.1) -> dict. A chain CSV filtered as one "
         "chain (as `jointkin filter CHAIN.csv`): calib_seconds > 0 calibrates every joint on the "
-        "first seconds only (as `filter --online`, no refits); else on the whole trial by the "
+        "first seconds only (as `filter --online`, no refits, no heading check); else on the whole trial by the "
         "chain smoother's calibration solve (calibrate 'rb', 'r' or 'b'), or with "
         "calibrate='none' by the joint-centre fits and up to `refits` r refits. Returns "
         "smooth_chain's dict; each joint also has sigma_deg (n, 3).");

@@ -142,6 +142,16 @@ def test_not_enough_motion_is_an_estimation_error():
     assert issubclass(jointkin.EstimationError, RuntimeError)
 
 
+def test_a_joint_centre_that_stays_put_is_refused(tmp_path):
+    """The ergometer's hip: no relative heading; refused unless the check is off."""
+    pre = str(tmp_path / "bike")
+    cli("simulate", "cycling", "--limb", "--duration", "40", "-o", pre)
+    with pytest.raises(jointkin.EstimationError, match="joint pelvis-thigh_l: .*relative heading"):
+        jointkin.smooth_chain(pre + ".csv")
+    r = jointkin.smooth_chain(pre + ".csv", chain=["pelvis", "thigh_l"], min_heading_excitation=0)
+    assert r["report"]["joints"][0]["heading_excitation"]["child"] < 0.05
+
+
 def test_library_messages_go_to_python_logging(trial, caplog):
     caplog.set_level("INFO", logger="jointkin")
     jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0)

@@ -112,7 +112,12 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   chain.joints.resize(J);
   chain.calibration.r_parent.resize(J);
   chain.calibration.r_child.resize(J);
-  chain.calibration.acc_bias.assign(N, Vec3::Zero());
+  // Every joint its own bias correction per sensor (ChainJoint::bias_parent,
+  // bias_child = 2j, 2j + 1), as each pair re-estimates its two: one
+  // correction per sensor shared by its joints let the conflict between a
+  // middle sensor's two links drive the corrections to 0.5-1.3 m/s^2 on a
+  // consumer-grade ergometer (knee 10 deg against 0.5 solved as a pair).
+  chain.calibration.acc_bias.assign(2 * J, Vec3::Zero());
   res.gyr_noise.assign(N, 0.0);
   res.gyr_bias.assign(N, Vec3::Zero());
   res.q_GS.assign(N, {});
@@ -179,6 +184,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     res.times.joint_center += pr.times.joint_center;
     res.times.initialise += pr.times.initialise;
     je.joint_center = *pr.joint_center;
+    je.heading = pr.heading;
     je.filter_mean_nis = pr.filter_mean_nis;
     chain.calibration.r_parent[j] = pr.joint_center->r1;
     chain.calibration.r_child[j] = pr.joint_center->r2;
@@ -190,6 +196,8 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     chain.joints[j].acc_offset_child = pr.joint_center->acc_bias2;
     chain.joints[j].parent = l.parent;
     chain.joints[j].child = l.child;
+    chain.joints[j].bias_parent = 2 * j;
+    chain.joints[j].bias_child = 2 * j + 1;
     if (pr.joint_center->hinge) chain.joints[j].hinge_direction = pr.joint_center->weakest_direction;
     // A sensor's steps and noise from its first joint.
     for (const bool parent : {true, false}) {
@@ -269,9 +277,9 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     e["child"] = trial.names[je.link.child];
     e["r_parent"] = je.calibration.r1;
     e["r_child"] = je.calibration.r2;
+    e["acc_bias_parent"] = je.calibration.b1;
+    e["acc_bias_child"] = je.calibration.b2;
     if (filter) {
-      e["acc_bias_parent"] = je.calibration.b1;
-      e["acc_bias_child"] = je.calibration.b2;
       e["mean_nis"] = je.filter_mean_nis;
       e["link_sigma_used_m_s2"] = je.link_sigma;
       e["relocks"] = je.relock_times.size();
@@ -280,13 +288,16 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
       e["start_filter_mean_nis"] = je.filter_mean_nis;
     }
     e["joint_center"] = jointCenterJson(je.joint_center);
+    if (je.heading) {
+      e["heading_excitation"] =
+          headingExcitationJson(*je.heading, options.pipeline.min_heading_excitation, "parent", "child");
+    }
     joints.push_back(e);
   }
   v["joints"] = joints;
   Value& sensors = v["sensor_calibration"];
   for (std::size_t i = 0; i < trial.sensors(); ++i) {
     Value& e = sensors[trial.names[i]];
-    if (!filter) e["acc_bias"] = r.smoother.calibration.acc_bias[i];
     e["gyr_bias"] = r.gyr_bias[i];
     e["gyr_noise_rad_s"] = r.gyr_noise[i];
   }

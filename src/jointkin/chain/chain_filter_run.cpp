@@ -251,6 +251,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     je.name = ChainSpec::jointName(trial.names, l);
     je.link = l;
     if (st.cal.joint_center) je.joint_center = *st.cal.joint_center;
+    je.heading = st.cal.heading;
     if (given) je.joint_center = given->joint_centers[j];
     je.calibration.r1 = st.cal.r1;
     je.calibration.r2 = st.cal.r2;

@@ -7,8 +7,10 @@
 // a child c: the joint centre's specific force seen from each,
 //   a_jc,p = y_p - b_p + K_p r_p,j     a_jc,c = y_c - b_c + K_c r_c,j   (paper eq. 5)
 // with r the vectors from the two sensors to THIS joint's centre (a middle
-// segment's sensor has one per joint it takes part in) and b the sensor's
-// accelerometer bias (one per sensor, shared by its joints).
+// segment's sensor has one per joint it takes part in) and b the
+// accelerometer bias block the joint uses for that sensor (ChainJoint::
+// bias_parent/bias_child: one per sensor shared by its joints, or one per
+// joint and side).
 #pragma once
 
 #include <optional>
@@ -41,18 +43,23 @@ struct ChainJoint {
   /// Near-hinge motion: the unobservable direction of (r_parent, r_child)
   /// (unit, 6-vector), held at its start value by a strong prior.
   std::optional<Eigen::Matrix<double, 6, 1>> hinge_direction;
+  /// The indices of the bias blocks (ChainCalibration::acc_bias) of this
+  /// joint's parent and child: the sensor indices when the sensors' biases
+  /// are shared by their joints, 2j and 2j + 1 when every joint has its own.
+  std::size_t bias_parent = 0, bias_child = 1;
 };
 
 /// The calibration of all links, stacked [r_p,0; r_c,0; r_p,1; r_c,1; ...;
-/// b_0; b_1; ...] (6J + 3N): for two sensors [r1; r2; b1; b2], the
-/// LinkCalibration's order.
+/// b_0; b_1; ...] (6J + 3B, B bias blocks): for two sensors [r1; r2; b1;
+/// b2], the LinkCalibration's order.
 struct ChainCalibration {
   std::vector<Vec3> r_parent, r_child;  ///< per joint, sensor frames [m]
-  std::vector<Vec3> acc_bias;           ///< per sensor [m/s^2]
+  /// Per bias block (ChainJoint::bias_parent/bias_child) [m/s^2].
+  std::vector<Vec3> acc_bias;
 
   std::size_t joints() const { return r_parent.size(); }
-  std::size_t sensors() const { return acc_bias.size(); }
-  std::size_t dim() const { return 6 * joints() + 3 * sensors(); }
+  std::size_t biasBlocks() const { return acc_bias.size(); }
+  std::size_t dim() const { return 6 * joints() + 3 * biasBlocks(); }
   Eigen::VectorXd stacked() const {
     Eigen::VectorXd c(static_cast<Eigen::Index>(dim()));
     const auto J = static_cast<Eigen::Index>(joints());
@@ -60,7 +67,7 @@ struct ChainCalibration {
       c.segment<3>(6 * j) = r_parent[static_cast<std::size_t>(j)];
       c.segment<3>(6 * j + 3) = r_child[static_cast<std::size_t>(j)];
     }
-    for (std::size_t i = 0; i < sensors(); ++i) {
+    for (std::size_t i = 0; i < biasBlocks(); ++i) {
       c.segment<3>(6 * J + 3 * static_cast<Eigen::Index>(i)) = acc_bias[i];
     }
     return c;
@@ -72,7 +79,7 @@ struct ChainCalibration {
       r_parent[j] = Vec3(c[6 * j], c[6 * j + 1], c[6 * j + 2]);
       r_child[j] = Vec3(c[6 * j + 3], c[6 * j + 4], c[6 * j + 5]);
     }
-    for (std::size_t i = 0; i < sensors(); ++i) {
+    for (std::size_t i = 0; i < biasBlocks(); ++i) {
       const double* b = c + 6 * J + 3 * i;
       acc_bias[i] = Vec3(b[0], b[1], b[2]);
     }
@@ -98,9 +105,9 @@ struct ChainInputs {
       for (Eigen::Index k = 0; k < n; ++k) {
         const auto i = static_cast<std::size_t>(k);
         jt.a_parent.col(k) =
-            p.y.col(k) - c.acc_bias[jt.parent] - jt.acc_offset_parent + p.K[i] * c.r_parent[j];
+            p.y.col(k) - c.acc_bias[jt.bias_parent] - jt.acc_offset_parent + p.K[i] * c.r_parent[j];
         jt.a_child.col(k) =
-            ch.y.col(k) - c.acc_bias[jt.child] - jt.acc_offset_child + ch.K[i] * c.r_child[j];
+            ch.y.col(k) - c.acc_bias[jt.bias_child] - jt.acc_offset_child + ch.K[i] * c.r_child[j];
       }
     }
   }
@@ -133,8 +140,8 @@ inline LinkCalibration jointCalibration(const ChainCalibration& c, std::size_t j
   LinkCalibration k;
   k.r1 = c.r_parent[j];
   k.r2 = c.r_child[j];
-  k.b1 = c.acc_bias[joint.parent] + joint.acc_offset_parent;
-  k.b2 = c.acc_bias[joint.child] + joint.acc_offset_child;
+  k.b1 = c.acc_bias[joint.bias_parent] + joint.acc_offset_parent;
+  k.b2 = c.acc_bias[joint.bias_child] + joint.acc_offset_child;
   return k;
 }
 

@@ -23,6 +23,14 @@ double since(Clock::time_point t) {
 PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt) {
   const auto t0 = Clock::now();
   const StreamFilterOptions so = opt.streamOptions();
+  std::optional<HeadingExcitation> heading;
+  if (so.calib_s <= 0.0 && so.r1 && so.r2 && so.acc_bias_given) {
+    // Nothing is fitted, so the stream starts early and never sees the
+    // whole trial: the check (startFilter's otherwise) here.
+    heading = headingExcitation(
+        trial, prepareTrial(trial, initialStill(trial, so.static_s), so.derivative));
+    checkHeadingExcitation(*heading, so.min_heading_excitation);
+  }
   StreamFilter sf(so, trial.source);
   if (so.calib_s <= 0.0 || !(so.r1 && so.r2)) sf.reserve(trial.size());
   std::vector<AngleRow> rows;
@@ -61,6 +69,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
                                                 : "given";
   }
   res.joint_center = cal.joint_center;
+  res.heading = heading ? heading : cal.heading;
   res.alignment = cal.alignment;
   res.prep = cal.prep;
   res.buffered = cal.buffered;
@@ -85,6 +94,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
 StreamFilterOptions PipelineOptions::streamOptions() const {
   StreamFilterOptions so = stream;
   so.align_window_s = align_window_s;
+  so.min_heading_excitation = min_heading_excitation;
   so.r1 = r1;
   so.r2 = r2;
   if (acc_bias1 && acc_bias2) {
@@ -151,6 +161,9 @@ SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
   for (const auto& w : res.joint_center->warnings) {
     logger().warn("{}: joint centre: {}", trial.source, w);
   }
+  // After the fit: a trial without motion is told so ("not enough excitation").
+  res.heading = headingExcitation(trial, prep);
+  checkHeadingExcitation(*res.heading, opt.min_heading_excitation);
   res.times.joint_center = since(t);
 
   t = Clock::now();
@@ -275,6 +288,15 @@ Json smootherJson(const SmootherResult& s, const SmootherOptions& opt, double tr
   return sv;
 }
 
+Json headingExcitationJson(const HeadingExcitation& h, double min_needed, const char* key1,
+                           const char* key2) {
+  Json v = Json::object();
+  v[key1] = h.sensor1;
+  v[key2] = h.sensor2;
+  v["min_needed"] = min_needed;
+  return v;
+}
+
 Json stageTimesJson(const StageTimes& t) {
   Json v = Json::object();
   v["read"] = t.read;
@@ -303,6 +325,7 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   v["acc_bias_source"] = opt.acc_bias1 ? "given" : "estimated";
   if (r.method == "filter") v["buffered_samples"] = r.buffered;
   if (r.joint_center) v["joint_center"] = jointCenterJson(*r.joint_center);
+  if (r.heading) v["heading_excitation"] = headingExcitationJson(*r.heading, opt.min_heading_excitation);
   {
     Value& c = v["calibration"];
     c["source"] = r.calibration_source;

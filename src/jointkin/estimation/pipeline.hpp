@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "jointkin/estimation/heading_excitation.hpp"
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
@@ -38,6 +39,9 @@ struct PipelineOptions {
   }
   SmootherOptions smoother;
   double align_window_s = 30.0;  ///< motion used for the initial relative heading [s]
+  /// The least heading excitation (heading_excitation.hpp) either sensor
+  /// must show before the angles are estimated; 0: no check.
+  double min_heading_excitation = kMinHeadingExcitation;
 
   /// The filter's stream options: `stream` with r, the biases, the
   /// joint-centre, derivative and filter options and the alignment window
@@ -54,6 +58,9 @@ struct StageTimes {
 
 struct PipelineResult {
   std::string method;
+  /// How well the motion determines the relative heading (not computed by
+  /// a filter with a calibration window).
+  std::optional<HeadingExcitation> heading;
   std::vector<Quat> q_GS1, q_GS2;  ///< estimated sensor orientations in G
   std::vector<Vec3> sigma_rel;     ///< filter: 1-sigma of q_S1S2 about S1 axes [rad]
   Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();
@@ -105,6 +112,10 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
 Json smootherJson(const SmootherResult& s, const SmootherOptions& options, double trial_rate_hz);
 /// The stage times for reports ("time_s", with their total).
 Json stageTimesJson(const StageTimes& times);
+/// The report's "heading_excitation": both sensors' (under the keys given)
+/// and the least needed.
+Json headingExcitationJson(const HeadingExcitation& h, double min_needed,
+                           const char* key1 = "sensor1", const char* key2 = "sensor2");
 
 /// The report JSON of docs/conventions.md (without reference metrics).
 Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,

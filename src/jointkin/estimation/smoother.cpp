@@ -33,7 +33,7 @@ namespace {
 class ProgressMonitor final : public ceres::IterationCallback {
  public:
   /// x: the orientations (sample k, sensor i at 4 (N k + i)); calib: the
-  /// calibration (6J r then 3N b) or null.
+  /// calibration (6J r then 3B b) or null.
   ProgressMonitor(const std::vector<double>& x, const ChainInputs& in, const double* calib,
                   double min_decrease, double max_angle_deg, std::string label)
       : x_(x),
@@ -232,6 +232,7 @@ struct SmootherProblem {
   const ChainInputs& in;
   const SmootherOptions& opt;
   std::size_t n, N, J;
+  std::size_t B;  ///< accelerometer-bias blocks (ChainJoint::bias_parent/bias_child)
   std::vector<double> x;
   // Gyro-bias corrections: segment s covers samples [s L, (s+1) L);
   // sensor i's block of segment s at 3 (N s + i).
@@ -282,6 +283,7 @@ struct SmootherProblem {
         n(inputs.size()),
         N(inputs.sensors.size()),
         J(inputs.joints.size()),
+        B(inputs.calibration.biasBlocks()),
         x(4 * N * n),
         with_bias(options.bias_segment_s > 0.0),
         seg_len(with_bias ? std::max<std::size_t>(
@@ -302,7 +304,8 @@ struct SmootherProblem {
   double* qp(std::size_t sensor, std::size_t k) { return &x[4 * (N * k + sensor)]; }
   double* bp(std::size_t sensor, std::size_t k) { return &bias[3 * (N * (k / seg_len) + sensor)]; }
   double* rp(std::size_t joint) { return calib.data() + 6 * joint; }
-  double* abp(std::size_t sensor) { return calib.data() + 6 * J + 3 * sensor; }
+  /// Bias block b (ChainJoint::bias_parent/bias_child).
+  double* abp(std::size_t b) { return calib.data() + 6 * J + 3 * b; }
 
   /// The orientations on their manifold and the gyro-bias segments: a
   /// zero-mean prior on the first, a random walk between neighbours (or held
@@ -375,7 +378,7 @@ struct SmootherProblem {
       if (opt.fix_r) problem.SetParameterBlockConstant(rp(j));
     }
     acc_bias_priors.emplace_back(opt.acc_bias_prior_sigma);
-    for (std::size_t i = 0; i < N; ++i) {
+    for (std::size_t i = 0; i < B; ++i) {
       problem.AddParameterBlock(abp(i), 3);
       problem.AddResidualBlock(&acc_bias_priors.back(), nullptr, abp(i));
       if (opt.fix_bias) problem.SetParameterBlockConstant(abp(i));
@@ -397,10 +400,11 @@ struct SmootherProblem {
                                         6000.0 / static_cast<double>(n), opt.weak_bias_sigma);
       if (weak_bias[j].held == 0) continue;
       Vec6 b0;
-      b0 << Eigen::Map<const Vec3>(abp(jt.parent)), Eigen::Map<const Vec3>(abp(jt.child));
+      b0 << Eigen::Map<const Vec3>(abp(jt.bias_parent)), Eigen::Map<const Vec3>(abp(jt.bias_child));
       const auto V = weak_bias[j].directions.rightCols(weak_bias[j].held);
       weak_bias_priors.emplace_back(b0, Mat6(V * V.transpose() / opt.weak_bias_hold_sigma));
-      problem.AddResidualBlock(&weak_bias_priors.back(), nullptr, abp(jt.parent), abp(jt.child));
+      problem.AddResidualBlock(&weak_bias_priors.back(), nullptr, abp(jt.bias_parent),
+                               abp(jt.bias_child));
     }
   }
 
@@ -419,7 +423,7 @@ struct SmootherProblem {
           calib_links.emplace_back(p.y.col(c) - jt.acc_offset_parent, p.K[k],
                                    ch.y.col(c) - jt.acc_offset_child, ch.K[k], s_link);
           problem.AddResidualBlock(&calib_links.back(), loss.get(), qp(jt.parent, k),
-                                   qp(jt.child, k), rp(j), abp(jt.parent), abp(jt.child));
+                                   qp(jt.child, k), rp(j), abp(jt.bias_parent), abp(jt.bias_child));
         } else {
           links.emplace_back(jt.a_parent.col(c), jt.a_child.col(c), s_link);
           problem.AddResidualBlock(&links.back(), loss.get(), qp(jt.parent, k), qp(jt.child, k));
@@ -455,7 +459,7 @@ struct SmootherProblem {
       // banded with one dense border.
       if (calibrate) {
         for (std::size_t j = 0; j < J; ++j) ordering->AddElementToGroup(rp(j), static_cast<int>(n));
-        for (std::size_t i = 0; i < N; ++i) ordering->AddElementToGroup(abp(i), static_cast<int>(n));
+        for (std::size_t i = 0; i < B; ++i) ordering->AddElementToGroup(abp(i), static_cast<int>(n));
       }
       so.linear_solver_ordering = ordering;
     }
@@ -499,7 +503,7 @@ struct SmootherProblem {
     }
     std::vector<Block> free;
     for (std::size_t j = 0; j < J && !opt.fix_r; ++j) free.push_back({rp(j), 6, static_cast<Eigen::Index>(6 * j)});
-    for (std::size_t i = 0; i < N && !opt.fix_bias; ++i) {
+    for (std::size_t i = 0; i < B && !opt.fix_bias; ++i) {
       free.push_back({abp(i), 3, static_cast<Eigen::Index>(6 * J + 3 * i)});
     }
     for (const Block& b : free) blocks.push_back(b.p);
@@ -604,7 +608,7 @@ struct SmootherProblem {
     };
     std::vector<Block> free;
     for (std::size_t j = 0; j < J && !opt.fix_r; ++j) free.push_back({rp(j), 6, static_cast<Eigen::Index>(6 * j)});
-    for (std::size_t i = 0; i < N && !opt.fix_bias; ++i) {
+    for (std::size_t i = 0; i < B && !opt.fix_bias; ++i) {
       free.push_back({abp(i), 3, static_cast<Eigen::Index>(6 * J + 3 * i)});
     }
     std::vector<std::pair<const double*, const double*>> pairs;
@@ -661,10 +665,10 @@ struct SmootherProblem {
       const double thr = opt.loss_scale * res.link_sigma[j];
       for (std::size_t k = 0; k < n; ++k) {
         const auto c = static_cast<Eigen::Index>(k);
-        const Vec3 a1 = calibrate ? Vec3(p.y.col(c) - cal.acc_bias[jt.parent] -
+        const Vec3 a1 = calibrate ? Vec3(p.y.col(c) - cal.acc_bias[jt.bias_parent] -
                                          jt.acc_offset_parent + p.K[k] * cal.r_parent[j])
                                   : Vec3(jt.a_parent.col(c));
-        const Vec3 a2 = calibrate ? Vec3(ch.y.col(c) - cal.acc_bias[jt.child] -
+        const Vec3 a2 = calibrate ? Vec3(ch.y.col(c) - cal.acc_bias[jt.bias_child] -
                                          jt.acc_offset_child + ch.K[k] * cal.r_child[j])
                                   : Vec3(jt.a_child.col(c));
         const Vec3 e = res.q_GS[jt.parent][k] * a1 - res.q_GS[jt.child][k] * a2;

@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "jointkin/estimation/heading_excitation.hpp"
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/smoother_start.hpp"
@@ -42,6 +43,9 @@ struct StreamFilterOptions {
   /// Calibration buffer without r [s]; <= 0: the whole input (offline).
   double calib_s = 20.0;
   double align_window_s = 30.0;  ///< motion used for the initial heading, at most [s]
+  /// PipelineOptions::min_heading_excitation; checked offline only (a
+  /// calibration window does not show the whole trial's motion).
+  double min_heading_excitation = kMinHeadingExcitation;
   double static_s = 0.0;         ///< still start [s]; 0 = detect
   double max_static_s = 5.0;     ///< detection stops waiting for motion after this [s]
   double time_tolerance = 0.25;  ///< allowed step deviation, fraction of the nominal step
@@ -86,6 +90,7 @@ struct StreamCalibration {
   Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();
   Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();
   std::optional<JointCenterResult> joint_center;  ///< when r was estimated
+  std::optional<HeadingExcitation> heading;       ///< offline only
   /// The smoother's refinement of r and the biases, when made.
   std::optional<SmootherCalibration> smoother;
   PreparedTrial prep;                             ///< scalars only
