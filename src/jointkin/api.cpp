@@ -130,8 +130,7 @@ void checkEstimateOptions(const EstimateOptions& o) {
   require(o.still_s >= 0.0 && std::isfinite(o.still_s), settingName(Setting::StaticSeconds),
           "must be >= 0 s");
   require(p.align_window_s > 0.0, "align_window_s", "must be positive");
-  require(p.min_heading_excitation >= 0.0 && std::isfinite(p.min_heading_excitation),
-          settingName(Setting::MinHeadingExcitation), "must be >= 0 (0: no check)");
+  checkMinHeadingExcitation(p.min_heading_excitation);
   require(isCutoff(p.derivative.lowpass_hz), "lowpass", "auto (-1), off (0) or a cut-off [Hz]");
   require(isCutoff(p.joint_center.lowpass_hz), "jc_lowpass", "auto (-1), off (0) or a cut-off [Hz]");
   require(p.joint_center.acc_bias_sigma >= 0.0, "jc_acc_bias", "must be >= 0 m/s^2");

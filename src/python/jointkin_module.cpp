@@ -361,18 +361,12 @@ py::dict chainDict(const ChainAngles& a) {
   return d;
 }
 
-/// The chain functions' min_heading_excitation (the two-sensor ones check
-/// theirs with the other options).
-double checkedMinHeadingExcitation(double v) {
-  if (!(v >= 0.0) || !std::isfinite(v)) throw py::value_error("min_heading_excitation must be >= 0");
-  return v;
-}
-
 /// A chain CSV read and estimated (options.method), the GIL released.
 py::dict runChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                       ChainOptions co, const std::string& method, const std::string& euler,
                       const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
   co.method = method;
+  checkChainOptions(co);  // before the file is read
   const EulerSequence seq = EulerSequence::parse(euler);
   const auto [trial, spec] = readChain(path, chain, tree, acc_unit, gyr_unit, resample);
   ChainAngles a;
@@ -390,7 +384,7 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
                          double min_heading_excitation) {
   ChainOptions co;
   co.calibrate = calibrate;
-  co.pipeline.min_heading_excitation = checkedMinHeadingExcitation(min_heading_excitation);
+  co.pipeline.min_heading_excitation = min_heading_excitation;
   setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
   return runChainFile(path, chain, tree, co, "smooth", euler, acc_unit, gyr_unit, resample);
 }
@@ -406,7 +400,7 @@ py::dict filterChainFile(const std::string& path, const py::object& chain, const
   co.calib_s = calib_seconds;
   co.filter_refits = refits;
   co.calibrate = calibrate;
-  co.pipeline.min_heading_excitation = checkedMinHeadingExcitation(min_heading_excitation);
+  co.pipeline.min_heading_excitation = min_heading_excitation;
   setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
   return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample);
 }

@@ -37,6 +37,7 @@ SensorSteps sensorSteps(LinkInputs&& in, bool parent) {
 
 void checkChainOptions(const ChainOptions& options) {
   const PipelineOptions& opt = options.pipeline;
+  checkMinHeadingExcitation(opt.min_heading_excitation);
   if (opt.r1 || opt.r2 || opt.acc_bias1 || opt.acc_bias2) {
     throw InputError::badSetting(Setting::JointCenterVectors,
                                  "a chain estimates r and the accelerometer biases per joint; "

@@ -84,14 +84,15 @@ double sensorHeadingExcitation(const Eigen::Matrix3Xd& acc, const Eigen::Matrix3
   // what 0.001 m/s^2 of slow acceleration does, far below any noise).
   const auto dim = static_cast<Eigen::Index>(6 + 3 * n_seg);
   Eigen::VectorXd x = Eigen::VectorXd::Zero(dim);
-  auto horizontal = [&](const Block& b) {
-    return Vec3(b.d + b.A * x.head<6>() + b.G * x.segment<3>(6 + 3 * static_cast<Eigen::Index>(b.segment)));
+  // The point's specific force at x (a sample's or a block's terms).
+  auto force = [&](const Vec3& d, const Mat36& A, const Mat3& G, std::size_t segment) {
+    return Vec3(d + A * x.head<6>() + G * x.segment<3>(6 + 3 * static_cast<Eigen::Index>(segment)));
   };
   std::vector<Mat3> P(n_win, Mat3::Identity());
   auto verticals = [&]() {
     for (std::size_t w = 0; w < n_win; ++w) {
       Vec3 m = Vec3::Zero();
-      for (std::size_t i = w * per_window; i < (w + 1) * per_window; ++i) m += horizontal(blocks[i]);
+      for (std::size_t i = w * per_window; i < (w + 1) * per_window; ++i) m += force(blocks[i].d, blocks[i].A, blocks[i].G, blocks[i].segment);
       const Vec3 up = m.norm() > 0.0 ? Vec3(m.normalized()) : Vec3::UnitZ();
       P[w] = Mat3::Identity() - up * up.transpose();
     }
@@ -130,8 +131,7 @@ double sensorHeadingExcitation(const Eigen::Matrix3Xd& acc, const Eigen::Matrix3
   verticals();
   double e_all = 0.0;
   forEachSample([&](std::size_t w, std::size_t, const Mat36& A, const Mat3& G, const Vec3& d) {
-    const Vec3 h = d + A * x.head<6>() + G * x.segment<3>(6 + 3 * static_cast<Eigen::Index>(w / seg_windows));
-    e_all += (P[w] * h).squaredNorm();
+    e_all += (P[w] * force(d, A, G, w / seg_windows)).squaredNorm();
   });
   if (!(e_all > 0.0)) return 0.0;
   return std::max(0.0, e_slow / e_all - 1.0 / static_cast<double>(B));
@@ -142,6 +142,12 @@ HeadingExcitation headingExcitation(const ImuTrial& trial, const PreparedTrial& 
   h.sensor1 = sensorHeadingExcitation(trial.acc1, prep.gyr1, prep.dgyr1, trial.dt());
   h.sensor2 = sensorHeadingExcitation(trial.acc2, prep.gyr2, prep.dgyr2, trial.dt());
   return h;
+}
+
+void checkMinHeadingExcitation(double min_excitation) {
+  if (!(min_excitation >= 0.0) || !std::isfinite(min_excitation)) {
+    throw InputError::badSetting(Setting::MinHeadingExcitation, "must be >= 0 (0: no check)");
+  }
 }
 
 void checkHeadingExcitation(const HeadingExcitation& h, double min_excitation) {

@@ -68,6 +68,10 @@ struct HeadingExcitation {
 /// Both sensors' excitation of a prepared two-sensor trial.
 HeadingExcitation headingExcitation(const ImuTrial& trial, const PreparedTrial& prep);
 
+/// Throws InputError (Setting::MinHeadingExcitation) unless min_excitation
+/// is finite and >= 0 (the option's check, before any computation).
+void checkMinHeadingExcitation(double min_excitation);
+
 /// Throws EstimationError (Setting::MinHeadingExcitation) when neither
 /// sensor reaches `min_excitation`; min_excitation <= 0 checks nothing.
 void checkHeadingExcitation(const HeadingExcitation& h, double min_excitation);

@@ -24,9 +24,9 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   const auto t0 = Clock::now();
   const StreamFilterOptions so = opt.streamOptions();
   std::optional<HeadingExcitation> heading;
-  if (so.calib_s <= 0.0 && so.r1 && so.r2 && so.acc_bias_given) {
-    // Nothing is fitted, so the stream starts early and never sees the
-    // whole trial: the check (startFilter's otherwise) here.
+  if (so.calib_s <= 0.0 && !so.startsOnWholeInput()) {
+    // Offline with nothing to fit the stream starts on the first rows and
+    // never sees the whole trial: the check (startFilter's otherwise) here.
     heading = headingExcitation(
         trial, prepareTrial(trial, initialStill(trial, so.static_s), so.derivative));
     checkHeadingExcitation(*heading, so.min_heading_excitation);

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "jointkin/estimation/heading_excitation.hpp"
 #include "jointkin/estimation/filter.hpp"
+#include "jointkin/estimation/heading_excitation.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/smoother.hpp"

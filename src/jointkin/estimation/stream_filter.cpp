@@ -138,9 +138,8 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     cal.acc_bias2 = cal.joint_center->acc_bias2;
     for (const auto& w : cal.joint_center->warnings) cal.warnings.push_back("joint centre: " + w);
   }
-  if (opt.calib_s <= 0.0 && !(opt.r1 && opt.r2 && opt.acc_bias_given)) {
-    // Offline with something fitted, `tr` is the whole input (with r and
-    // the biases given the stream starts early: runStreamFilter checks).
+  if (opt.startsOnWholeInput()) {
+    // `tr` is the whole input (otherwise runStreamFilter checks).
     cal.heading = headingExcitation(tr, prep);
     checkHeadingExcitation(*cal.heading, opt.min_heading_excitation);
   }

@@ -73,6 +73,11 @@ struct StreamFilterOptions {
   /// cycling 0.56 -> 1.25 deg) while helping consumer-grade ones
   /// (docs/algorithms.md). The CLI sets it when --calibrate is given.
   bool refine_in_window = false;
+
+  /// Offline with something to fit (r, or the biases with r given): the
+  /// start-up waits for and sees the whole input. Otherwise it starts on
+  /// the first rows.
+  bool startsOnWholeInput() const { return calib_s <= 0.0 && !(r1 && r2 && acc_bias_given); }
 };
 
 struct AngleRow {
