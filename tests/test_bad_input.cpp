@@ -281,6 +281,14 @@ TEST(BadInput, OptionsStreamsRatesAndOddNames) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("is a folder"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(d.file("a.csv")));
+  // "nan" for a number: CLI11's ranges let it through (NaN fails no
+  // comparison); refused before anything is read.
+  for (const char* opt : {"--align-window nan", "--min-heading-excitation NaN", "--jc-acc-bias -nan"}) {
+    r = runJointkin("-q smooth " + q(src) + " -o " + q(d.file("a.csv")) + " " + opt);
+    EXPECT_EQ(r.exit_code, 2) << opt;
+    EXPECT_NE(r.err.find("is not a number"), std::string::npos) << opt << ": " << r.err;
+    EXPECT_FALSE(fs::exists(d.file("a.csv"))) << opt;
+  }
   // 2 MiB of zeros without a line break on the online stream: an error, not memory.
   test::writeText(d.file("zeros"), std::string(2 << 20, '\0'));
   r = runJointkin("-q filter --online", d.file("zeros"));

@@ -483,7 +483,7 @@ void addGivenOption(CLI::App* cmd, const std::string& name, double& value, bool&
            given = true;
          },
          help)
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
 }
 
 CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std::string& help,
@@ -542,12 +542,12 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   if (method == "filter") {
     cmd->add_option("--link-sigma", o->p.filter.link_sigma, "Link noise std [m/s^2]")
         ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+        ->check(kPositive);
   } else {
     cmd->add_option("--filter-link-sigma", o->p.filter.link_sigma,
                     "Link noise std of the filter that gives the start [m/s^2]")
         ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+        ->check(kPositive);
   }
   cmd->add_option("--chain", o->chain,
                   "A chain trial (acc_NAME_x ... gyr_NAME_z per sensor): the sensors from the root "
@@ -581,14 +581,14 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--align-window", o->p.align_window_s,
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   cmd->add_option("--min-heading-excitation", o->p.min_heading_excitation,
                   "Refuse a joint whose centre stays put or moves only up and down: the least "
                   "slow horizontal acceleration (a fraction of its noise) either sensor must "
                   "show, or the relative heading is not determined (docs/algorithms.md); 0: no "
                   "check. Offline runs only")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   return cmd;
 }
 
@@ -603,30 +603,30 @@ Runner addSmoothCommand(CLI::App& app) {
   cmd->add_option("--link-sigma", s.link_sigma,
                   "Link noise std [m/s^2]; 0 = from the residuals at the start point")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   cmd->add_option("--loss", s.loss, "Robust loss on the link: huber | cauchy | none")
       ->capture_default_str()
       ->check(CLI::IsMember({"huber", "cauchy", "none"}));
   cmd->add_option("--loss-scale", s.loss_scale, "Robust loss scale, in link sigmas")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   cmd->add_option("--bias-segment", s.bias_segment_s,
                   "Gyro-bias correction: segment length [s]; 0 = keep the still-start bias")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   cmd->add_option("--bias-rw", s.bias_random_walk,
                   "Gyro-bias random walk between segments [rad/s/sqrt(s)]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   addGivenOption(cmd, "--window", s.window_s, o->window_given,
                  "Trials longer than this (+ margins) are smoothed in windows [s]; 0 = never "
                  "(default 600; a chain's 300)");
   cmd->add_option("--margin", s.margin_s, "Data on each side of a window [s]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   cmd->add_option("--max-iterations", s.max_iterations, "Gauss-Newton/LM iterations at most")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   addGivenOption(cmd, "--max-rate", s.max_rate_hz, o->max_rate_given,
                  "Trials sampled faster are smoothed at every m-th sample (the smallest m that "
                  "brings the rate to this or below), interpolated along the gyro [Hz]; 0 = never "
@@ -675,7 +675,7 @@ Runner addFilterCommand(CLI::App& app) {
   cmd->add_option("--bias-rw", o->p.filter.bias_random_walk,
                   "Gyro-bias random walk of the filter's bias states [rad/s/sqrt(s)]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   return [o]() { return runEstimate(*o); };
 }
 

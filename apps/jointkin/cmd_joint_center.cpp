@@ -60,7 +60,7 @@ void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& o) {
   cmd->add_option("--jc-acc-bias", o.acc_bias_sigma,
                   "Estimate accelerometer biases with a prior of this std [m/s^2]; 0 = off")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   cmd->add_option("--jc-hinge-ratio", o.hinge_ratio,
                   "Near-hinge test: weakest / next singular value below this")
       ->capture_default_str()
@@ -69,7 +69,7 @@ void addJointCenterOptions(CLI::App* cmd, JointCenterOptions& o) {
                   "Robust loss scale [m/s^2]; 0 = 2.385 (Cauchy) or 1.345 (Huber) x the robust "
                   "spread of a first fit")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
 }
 
 JointCenterResult runJointCenter(const ImuTrial& trial, const TrialCheck& check,

@@ -37,7 +37,7 @@ Runner addSimulateCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--static-seconds", o->s.static_s, "Still start [s]")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
   cmd->add_option("--speed", o->s.speed, "Speed factor of the motion")
       ->capture_default_str()
       ->check(CLI::Range(0.05, 10.0));

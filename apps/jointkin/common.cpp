@@ -18,6 +18,26 @@
 
 namespace jointkin::cli {
 
+namespace {
+
+/// `base` with "nan" (any case, signed) refused before it is asked.
+CLI::Validator withoutNan(const CLI::Validator& base) {
+  return CLI::Validator(
+      [base](std::string& v) {
+        double x = 0.0;
+        if (parseDouble(v.data(), v.data() + v.size(), x) && std::isnan(x)) {
+          return "'" + v + "' is not a number";
+        }
+        return base(v);
+      },
+      base.get_description());
+}
+
+}  // namespace
+
+const CLI::Validator kNonNegative = withoutNan(CLI::NonNegativeNumber);
+const CLI::Validator kPositive = withoutNan(CLI::PositiveNumber);
+
 void TrialInput::addOptions(CLI::App* app, bool trial_required) {
   app->add_option("trial", path,
                   "Trial CSV (docs/conventions.md): t, acc1_*, gyr1_*, acc2_*, gyr2_*" +
@@ -36,7 +56,7 @@ void TrialInput::addOptions(CLI::App* app, bool trial_required) {
   app->add_option("--static-seconds", static_seconds,
                   "Length of the still start [s]; 0 = detect it")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(kNonNegative);
 }
 
 TrialReadOptions TrialInput::readOptions() const {
@@ -95,7 +115,7 @@ void addPairOptions(CLI::App* cmd, PairOptions& o) {
   cmd->add_option("--max-offset", o.max_offset_s,
                   "Paired files: the estimate searches +- this many seconds [s]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   cmd->add_option("--max-gap", o.max_gap,
                   "Paired files: dropouts of at most this many samples are interpolated")
       ->capture_default_str()

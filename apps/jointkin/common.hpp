@@ -38,6 +38,11 @@ struct TrialInput {
 };
 
 /// A subcommand: registers itself and returns the function that runs it.
+/// CLI11's NonNegativeNumber and PositiveNumber with "nan" refused too (a
+/// NaN fails none of their comparisons, so they let it through: "--align-window
+/// nan" ran). Same help text.
+extern const CLI::Validator kNonNegative, kPositive;
+
 using Runner = std::function<int()>;
 Runner addInfoCommand(CLI::App& app);
 Runner addSimulateCommand(CLI::App& app);
