@@ -742,6 +742,17 @@ CHAIN_RECORDED = ("Recorded: no multi-segment recording with an optical referenc
                   "is validated on simulation only.")
 
 
+def knee_pair_csv(pre):
+    """PREFIX_knee.csv: the limb's thigh and shank columns as a two-sensor trial."""
+    if not os.path.exists(pre + "_knee.csv"):
+        d = np.genfromtxt(pre + ".csv", delimiter=",", names=True)
+        cols = ["t"] + ["%s_%s_%s" % (k, s, a) for s in ("thigh_l", "shank_l")
+                        for k in ("acc", "gyr") for a in "xyz"]
+        with open(pre + "_knee.csv", "w") as f:
+            f.write("t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n")
+            np.savetxt(f, np.stack([d[c] for c in cols], 1), delimiter=",", fmt="%.10g")
+
+
 def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", chain=None,
                knee_alone=True):
     """One lower-limb trial (simulate --limb): per joint the chain smoother's
@@ -780,14 +791,7 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", c
                                  np.linalg.norm(np.subtract(j["r_child"], jm["r_child"])))
     if not knee_alone:
         return res
-    # The knee with its two sensors alone: the thigh and shank columns as a trial.
-    if not os.path.exists(pre + "_knee.csv"):
-        d = np.genfromtxt(pre + ".csv", delimiter=",", names=True)
-        cols = ["t"] + ["%s_%s_%s" % (k, s, a) for s in ("thigh_l", "shank_l")
-                        for k in ("acc", "gyr") for a in "xyz"]
-        with open(pre + "_knee.csv", "w") as f:
-            f.write("t,acc1_x,acc1_y,acc1_z,gyr1_x,gyr1_y,gyr1_z,acc2_x,acc2_y,acc2_z,gyr2_x,gyr2_y,gyr2_z\n")
-            np.savetxt(f, np.stack([d[c] for c in cols], 1), delimiter=",", fmt="%.10g")
+    knee_pair_csv(pre)
     try:
         run([method, pre + "_knee.csv", "-o", pre + "_knee_s.csv"])
         _, q = quats(pre + "_knee_s.csv", "q_")
@@ -860,7 +864,59 @@ def chain_tables(tmp, lines, seeds, duration):
     if failures:
         lines += ["Failed runs (exit status not 0):", ""] + ["- " + f for f in failures] + [""]
     full_chain_table(tmp, lines, seeds, duration)
+    chain_knee_table(tmp, lines, seeds, duration)
     lines += ["", CHAIN_RECORDED, ""]
+
+
+def chain_knee_table(tmp, lines, seeds, duration):
+    """The chain's knee with --anatomical against the truth and the knee alone."""
+    lines += ["", "Anatomical knee angles of the chain's knee (`smooth|filter leg.csv --anatomical`: "
+              "the knee found by its sensors' names, the side from `_l`) on the gait trials above, "
+              "against the simulator's truth (`thigh_l-shank_l_flexion_deg` ... of "
+              "`PREFIX_truth.csv`) from the first movement (filter: 10 s after it); \"alone\" = "
+              "`smooth|filter knee.csv --anatomical --side left` on the thigh and shank columns. RMS "
+              "error median / 90th percentile / max; chain - alone: the median difference and the "
+              "seeds where the chain's is worse by more than 0.01 deg (targets of the anatomical "
+              "issue, p90: good 1.0 / 1.5 / 2.0, consumer 2 / 3 / 4 deg).", "",
+              "| grade | method | flexion ° chain | alone | adduction ° chain | alone | rotation ° chain | alone | chain - alone ° (worse) flexion / adduction / rotation | failed |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    axes = ("flexion_deg", "adduction_deg", "rotation_deg")
+    def read(path):
+        head = open(path).readline().strip().split(",")
+        d = np.loadtxt(path, delimiter=",", skiprows=1)
+        return {k: d[:, i] for i, k in enumerate(head)}
+    for grade in ("good", "consumer"):
+        for method in ("smooth", "filter"):
+            rows, failed = [], 0
+            for s in seeds:
+                pre = os.path.join(tmp, "limb_gait_%s_%d_%g" % (grade, s, duration))
+                if not os.path.exists(pre + "_truth.csv"):
+                    run(["simulate", "gait", "--limb", "--vary", "--seed", str(s), "--grade", grade,
+                         "--duration", "%g" % duration, "-o", pre])
+                knee_pair_csv(pre)
+                meta = json.load(open(pre + ".json"))
+                truth = read(pre + "_truth.csv")
+                keep = truth["t"] >= meta["static_s"] + (10.0 if method == "filter" else 0.0)
+                try:
+                    run([method, pre + ".csv", "--anatomical", "-o", pre + "_a"])
+                    run([method, pre + "_knee.csv", "--anatomical", "--side", "left", "-o", pre + "_ka.csv"])
+                except RuntimeError:
+                    failed += 1
+                    continue
+                c, k = read(pre + "_a_thigh_l-shank_l.csv"), read(pre + "_ka.csv")
+                rms = lambda e: [float(np.sqrt(np.mean((e[a][keep] - truth["thigh_l-shank_l_" + a][keep]) ** 2)))
+                                 for a in axes]
+                rows.append((rms(c), rms(k)))
+            r = np.array(rows)
+            d = r[:, 0, :] - r[:, 1, :]
+            cells = []
+            for a in range(3):
+                cells += [" / ".join(dist(r[:, 0, a])), " / ".join(dist(r[:, 1, a]))]
+            lines.append("| %s | %s | %s | %s | %d |" % (
+                grade, method, " | ".join(cells),
+                " / ".join("%+.3f (%d)" % (np.median(d[:, a]), (d[:, a] > 0.01).sum()) for a in range(3)),
+                failed))
+            print(lines[-1], flush=True)
 
 
 def full_chain_table(tmp, lines, seeds, duration):

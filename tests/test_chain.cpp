@@ -6,7 +6,11 @@
 #include "jointkin/batch/study.hpp"
 #include "jointkin/chain/chain_estimator.hpp"
 #include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/chain_csv.hpp"
+#include "jointkin/io/opensim.hpp"
+#include "jointkin/io/text_file.hpp"
+#include "jointkin/jointkin.hpp"
 #include "jointkin/io/trial_writer.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/simulate/motion.hpp"
@@ -259,14 +263,100 @@ TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
   const std::string rep = test::readText(p + "_rep.json");
   EXPECT_NE(rep.find("\"joints\""), std::string::npos);
   // Options of the two-sensor problem are refused before any work.
-  const auto bad = test::runJointkin("-q smooth '" + p + ".csv' --anatomical --side left -o '" +
-                                     tmp.file("x") + "'");
-  EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.err.find("--anatomical"), std::string::npos);
-  EXPECT_FALSE(test::fs::exists(tmp.file("x_pelvis-thigh_l.csv")));
+  for (const char* flag : {"--gait", "--r1 0 0 0.1 --r2 0 0 -0.1"}) {
+    const auto bad = test::runJointkin("-q smooth '" + p + ".csv' --anatomical " + flag + " -o '" +
+                                       tmp.file("x") + "'");
+    EXPECT_EQ(bad.exit_code, 2) << flag;
+    EXPECT_NE(bad.err.find(std::string(flag).substr(0, 4)), std::string::npos) << bad.err;
+    EXPECT_FALSE(test::fs::exists(tmp.file("x_pelvis-thigh_l.csv")));
+  }
   const auto unknown = test::runJointkin("-q smooth '" + p + ".csv' --chain pelvis,thigh_l,knee,foot_l");
   EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_NE(unknown.err.find("knee"), std::string::npos);
+}
+
+// The chain's knee gets the two-sensor anatomical angles (issue 15, outputs
+// "with the anatomical issue"): the same functional calibration on the
+// chain's estimate of the joint, within the anatomical issue's targets
+// against the simulator's truth and within 0.1 deg of the knee solved alone.
+TEST(ChainAnatomy, KneeAnglesMatchTheTruthAndTheKneeAlone) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 60.0, "good", 3));
+  KneeCalibrationOptions k;
+  k.side = Side::Left;
+  const std::vector<ChainKnee> knee = {{"thigh_l-shank_l", k}};
+  const ChainAngles chain = smoothChain(s.trial, s.spec, {}, {}, knee);
+  const ChainTrial pair = selectSensors(s.trial, {"thigh_l", "shank_l"}, "test");
+  const ChainAngles alone = smoothChain(pair, parseChain("thigh_l,shank_l", pair.names, "test"), {}, {}, knee);
+  ASSERT_TRUE(chain.joints[1].anatomical && alone.joints[0].anatomical);
+  EXPECT_FALSE(chain.joints[0].anatomical || chain.joints[2].anatomical);
+  const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
+  const double target[3] = {1.0, 1.5, 2.0};  // flexion, adduction, rotation [deg]
+  for (int a = 0; a < 3; ++a) {
+    double e2 = 0.0, d2 = 0.0;
+    for (std::size_t i = from; i < s.trial.size(); ++i) {
+      const double c = chain.joints[1].anatomical->angles_deg[i][a];
+      e2 += std::pow(c - s.knee_deg[i][a], 2);
+      d2 += std::pow(c - alone.joints[0].anatomical->angles_deg[i][a], 2);
+    }
+    const double n = static_cast<double>(s.trial.size() - from);
+    EXPECT_LT(std::sqrt(e2 / n), target[a]) << kAnatomicalAxes[a];
+    EXPECT_LT(std::sqrt(d2 / n), 0.1) << kAnatomicalAxes[a];
+  }
+  const Json& rep = chain.report.at("joints").at(1).at("anatomical");
+  EXPECT_EQ(rep.at("side"), "left");
+  EXPECT_TRUE(chain.report.at("joints").at(0).find("anatomical") == chain.report.at("joints").at(0).end());
+  // A knee that is not a joint of the chain, or named twice, is refused
+  // before any work, naming the chain's joints.
+  try {
+    smoothChain(s.trial, s.spec, {}, {}, {{"thigh_l-foot_l", k}});
+    ADD_FAILURE() << "not refused";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.setting(), Setting::Knees);
+    EXPECT_NE(std::string(e.what()).find("pelvis-thigh_l, thigh_l-shank_l, shank_l-foot_l"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(smoothChain(s.trial, s.spec, {}, {}, {knee[0], knee[0]}), InputError);
+}
+
+// smooth CHAIN --anatomical --format opensim: the knee's file gets the
+// anatomical columns (the side from the names), the .mot holds them as
+// knee_angle_l..., the .sto every sensor as OpenSense's IMU (thigh_l ->
+// femur_l_imu), levelled by the report's q_LG, to 1e-9 of the orientations CSV.
+TEST(ChainCli, AnatomicalKneeAndOpenSimFiles) {
+  TempDir tmp;
+  const std::string p = tmp.file("limb");
+  ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 40 -o '" + p + "'").exit_code, 0);
+  const auto r = test::runJointkin("-q smooth '" + p + ".csv' --anatomical --format opensim -o '" +
+                                   tmp.file("out") + "' --report '" + tmp.file("rep.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const AnglesTable knee = readAnglesCsv(tmp.file("out_thigh_l-shank_l.csv"));
+  ASSERT_EQ(knee.anatomical_deg.size(), knee.t.size());
+  EXPECT_TRUE(readAnglesCsv(tmp.file("out_pelvis-thigh_l.csv")).anatomical_deg.empty());
+  const OpenSimTable mot = readOpenSimTable(tmp.file("out.mot"));
+  ASSERT_EQ(mot.labels, (std::vector<std::string>{"time", "knee_angle_l", "knee_adduction_l", "knee_rotation_l"}));
+  const std::vector<double> flex = mot.numbers("knee_angle_l");
+  ASSERT_EQ(flex.size(), knee.t.size());
+  for (std::size_t k = 0; k < flex.size(); k += 97) EXPECT_NEAR(flex[k], knee.anatomical_deg[k][0], 1e-6);
+  const OpenSimTable sto = readOpenSimTable(tmp.file("out_orientations.sto"));
+  ASSERT_EQ(sto.labels, (std::vector<std::string>{"time", "pelvis_imu", "femur_l_imu", "tibia_l_imu", "calcn_l_imu"}));
+  const Json rep = json::parseFile(tmp.file("rep.json"));
+  const Quat q_LG = json::toQuat(rep.at("opensim").at("q_LG"));
+  const std::string orient = test::readText(tmp.file("out_orientations.csv"));
+  const std::vector<std::string> rows = splitFields(orient, '\n');
+  for (std::size_t k = 0; k < flex.size(); k += 211) {
+    const std::vector<std::string> c = splitFields(rows[k + 1], ',');
+    for (std::size_t i = 0; i < 4; ++i) {
+      const Quat q(std::stod(c[1 + 4 * i]), std::stod(c[2 + 4 * i]), std::stod(c[3 + 4 * i]), std::stod(c[4 + 4 * i]));
+      const Quat d = sto.quaternions(sto.labels[i + 1])[k].conjugate() * (q_LG * q.normalized());
+      EXPECT_LT(2.0 * std::asin(std::min(1.0, d.vec().norm())), 1e-8) << i << " " << k;  // [rad]
+    }
+  }
+  // --knee without --anatomical, a --knee that is no joint, no side: exit 2, nothing written.
+  for (const char* bad : {"--knee thigh_l-shank_l", "--anatomical --knee thigh_l-foot_l",
+                          "--anatomical --knee pelvis-thigh_l --calib-pose 1:x"}) {
+    const auto b = test::runJointkin("-q smooth '" + p + ".csv' " + bad + " -o '" + tmp.file("bad") + "'");
+    EXPECT_EQ(b.exit_code, 2) << bad << ": " << b.err;
+    EXPECT_FALSE(test::fs::exists(tmp.file("bad_thigh_l-shank_l.csv"))) << bad;
+  }
 }
 
 // A joint that cannot be started (a sensor that never moves) is exit 1

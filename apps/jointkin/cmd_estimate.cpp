@@ -42,6 +42,7 @@ struct EstimateOpts {
   bool calib_rate_given = false;  ///< --calib-rate given (a chain's default is 25 Hz)
   int chain_refits = ChainOptions::kFilterRefits;  ///< filter --refits (chains)
   std::vector<std::string> imus;  ///< --imu NAME=FILE per sensor (a chain from per-sensor files)
+  std::vector<std::string> knees;  ///< --knee PARENT-CHILD: a chain's joints with anatomical angles
 };
 
 std::optional<Vec3> vec3(const std::vector<double>& v) {
@@ -71,10 +72,11 @@ std::string orientationsPath(const std::string& mot) {
   return (p.parent_path() / (p.stem().string() + "_orientations.sto")).string();
 }
 
-/// The knee calibration's options from the flags (checked; before reading the trial).
-KneeCalibrationOptions kneeOptions(const EstimateOpts& o) {
+/// The knee calibration's options from the flags (checked; before reading
+/// the trial). `side`: the knee's (a chain's knee may take it from its name).
+KneeCalibrationOptions kneeOptions(const EstimateOpts& o, const std::string& side) {
   KneeCalibrationOptions k;
-  k.side = parseSide(o.side);
+  k.side = parseSide(side);
   k.pose = parseCalibPose(o.calib_pose);
   k.still_s = o.in.static_seconds;
   k.require_upright = !o.any_pose;
@@ -151,6 +153,9 @@ void checkEstimateOptions(const EstimateOpts& o) {
   if (o.format == "opensim" && o.out == "-") {
     throw InputError("-o", 0, 0, "--format opensim writes two files; -o - is not possible");
   }
+  if (!o.knees.empty()) {
+    throw InputError("--knee", 0, 0, "--knee names a joint of a chain trial; two sensors are one knee (--anatomical)");
+  }
   checkGivenVector(o.r1, "--r1", 2.0, "m");
   checkGivenVector(o.r2, "--r2", 2.0, "m");
   checkGivenVector(o.b1, "--acc-bias1", 5.0, "m/s^2");
@@ -189,19 +194,37 @@ PipelineOptions pipelineOptions(const EstimateOpts& o) {
   return p;
 }
 
-/// --format opensim: the knee angles as a .mot with the coordinates of
-/// OpenSim's Rajagopal et al. 2015 lower-limb model (knee_angle_r/_l, flexion
-/// positive), and the levelled sensor orientations as OpenSense's .sto.
-/// Both texts are made before either file is written.
+/// The .mot's coordinates of a knee: those of OpenSim's Rajagopal et al.
+/// 2015 lower-limb model (knee_angle_r/_l, flexion positive) and two for
+/// models with a 3-DoF knee.
+std::vector<std::string> kneeCoordinates(Side side) {
+  const std::string s = side == Side::Left ? "_l" : "_r";
+  return {"knee_angle" + s, "knee_adduction" + s, "knee_rotation" + s};
+}
+constexpr const char* kKneeModel =
+    "Rajagopal et al. 2015 (knee_angle flexion positive); knee_adduction and knee_rotation for "
+    "models with a 3-DoF knee";
+constexpr const char* kOpenSenseFrame =
+    "levelled: z up (OpenSense: sensor_to_opensim_rotations -1.5707963 0 0)";
+
+/// Columns j of rows (n x 3) as three columns.
+std::vector<std::vector<double>> columnsOf(const std::vector<Vec3>& rows) {
+  std::vector<std::vector<double>> cols(3, std::vector<double>(rows.size()));
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    for (int j = 0; j < 3; ++j) cols[static_cast<std::size_t>(j)][k] = rows[k][j];
+  }
+  return cols;
+}
+
+/// --format opensim: the knee angles as a .mot (kneeCoordinates), and the
+/// levelled sensor orientations as OpenSense's .sto. Both texts are made
+/// before either file is written.
 Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const AnglesTable& table,
                   Side side, const std::string& mot_path) {
   const std::string s = side == Side::Left ? "_l" : "_r";
-  std::vector<std::vector<double>> cols(3, std::vector<double>(table.t.size()));
-  for (std::size_t k = 0; k < table.t.size(); ++k) {
-    for (int j = 0; j < 3; ++j) cols[static_cast<std::size_t>(j)][k] = table.anatomical_deg[k][j];
-  }
-  const std::vector<std::string> coords = {"knee_angle" + s, "knee_adduction" + s, "knee_rotation" + s};
-  const std::string mot = formatOpenSimMotion("jointkin knee angles", table.t, coords, cols);
+  const std::vector<std::string> coords = kneeCoordinates(side);
+  const std::string mot =
+      formatOpenSimMotion("jointkin knee angles", table.t, coords, columnsOf(table.anatomical_deg));
   const Quat q_LG = levellingRotation(trial, res.q_GS1, res.q_GS2);
   std::vector<std::vector<Quat>> q(2);
   for (std::size_t k = 0; k < res.q_GS1.size(); ++k) {
@@ -217,11 +240,10 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   v["motion"] = mot_path;
   v["orientations"] = sto_path;
   v["coordinates"] = coords;
-  v["model"] = "Rajagopal et al. 2015 (knee_angle flexion positive); knee_adduction and "
-               "knee_rotation for models with a 3-DoF knee";
+  v["model"] = kKneeModel;
   v["imus"] = imus;
   v["q_LG"] = json::quat(positiveW(q_LG));
-  v["frame"] = "levelled: z up (OpenSense: sensor_to_opensim_rotations -1.5707963 0 0)";
+  v["frame"] = kOpenSenseFrame;
   return v;
 }
 
@@ -242,6 +264,121 @@ std::string joined(const std::vector<std::string>& names) {
   return out;
 }
 
+/// "left" / "right" from a sensor name's suffix (_l, _left, _r, _right), or "".
+std::string sideOfName(const std::string& name) {
+  auto ends = [&](const std::string& x) {
+    return name.size() > x.size() && name.compare(name.size() - x.size(), x.size(), x) == 0;
+  };
+  if (ends("_l") || ends("_left")) return "left";
+  if (ends("_r") || ends("_right")) return "right";
+  return "";
+}
+
+/// A chain's knees for --anatomical: the --knee joints, or else every joint
+/// from a thigh* (femur*) to a shank* (tibia*) sensor; each knee's side from
+/// --side, or else from its sensors' names (thigh_l-shank_l: left).
+std::vector<ChainKnee> chainKnees(const EstimateOpts& o, const std::vector<std::string>& names,
+                                  const ChainSpec& spec) {
+  std::vector<std::string> joints = o.knees;
+  if (joints.empty()) {
+    auto starts = [](const std::string& n, std::initializer_list<const char*> words) {
+      for (const char* w : words) {
+        if (n.rfind(w, 0) == 0) return true;
+      }
+      return false;
+    };
+    for (const ChainLink& l : spec.joints) {
+      if (starts(names[l.parent], {"thigh", "femur"}) && starts(names[l.child], {"shank", "tibia"})) {
+        joints.push_back(ChainSpec::jointName(names, l));
+      }
+    }
+    if (joints.empty()) {
+      throw InputError("--knee", 0, 0,
+                       "--anatomical on a chain: no joint from a thigh* to a shank* sensor; name "
+                       "the knees with --knee PARENT-CHILD");
+    }
+  }
+  std::vector<ChainKnee> knees;
+  for (const std::string& j : joints) {
+    std::string side = o.side;
+    if (side.empty()) {
+      const auto dash = j.find('-');
+      const std::string a = sideOfName(j.substr(0, dash)),
+                        b = dash == std::string::npos ? "" : sideOfName(j.substr(dash + 1));
+      side = a == b ? a : "";
+      if (side.empty()) {
+        throw InputError("--side", 0, 0,
+                         "knee '" + j + "': its sensor names do not say the side (_l or _r); give --side left or right");
+      }
+    }
+    knees.push_back({j, kneeOptions(o, side)});
+  }
+  return knees;
+}
+
+/// A chain's OpenSim columns: the .sto's IMU per sensor and the .mot's
+/// coordinates per knee; throws InputError (before the solve) when two
+/// would share a name.
+struct ChainOpenSimNames {
+  std::vector<std::string> imus, coordinates;
+};
+ChainOpenSimNames chainOpenSimNames(const std::vector<std::string>& sensors,
+                                    const std::vector<ChainKnee>& knees) {
+  ChainOpenSimNames n;
+  auto add = [](std::vector<std::string>& to, std::string name, const std::string& why) {
+    if (std::find(to.begin(), to.end(), name) != to.end()) {
+      throw InputError("--format opensim", 0, 0, why + " '" + name + "'");
+    }
+    to.push_back(std::move(name));
+  };
+  for (const std::string& s : sensors) add(n.imus, openSimImuName(s), "two sensors would both be the IMU (rename one)");
+  for (const ChainKnee& k : knees) {
+    for (std::string c : kneeCoordinates(k.options.side)) add(n.coordinates, c, "two knees of one side: the .mot has one");
+  }
+  return n;
+}
+
+/// --format opensim on a chain: PREFIX_orientations.sto (every sensor,
+/// levelled, in OpenSense's layout) and, with anatomical knees, PREFIX.mot
+/// of their angles; added to `files` (made before any is written).
+Json chainOpenSimFiles(const ChainTrial& trial, const ChainAngles& res, const std::vector<ChainKnee>& knees,
+                       const std::string& prefix, std::vector<std::pair<std::string, std::string>>& files) {
+  const ChainOpenSimNames names = chainOpenSimNames(trial.names, knees);
+  std::vector<const Eigen::Matrix3Xd*> acc;
+  std::vector<const std::vector<Quat>*> q_GS;
+  for (std::size_t i = 0; i < trial.sensors(); ++i) {
+    acc.push_back(&trial.acc[i]);
+    q_GS.push_back(&res.q_GS[i]);
+  }
+  const Quat q_LG = levellingRotation(acc, q_GS);
+  std::vector<std::vector<Quat>> q(trial.sensors());
+  for (std::size_t i = 0; i < trial.sensors(); ++i) {
+    q[i].reserve(res.q_GS[i].size());
+    for (const Quat& x : res.q_GS[i]) q[i].push_back(q_LG * x);
+  }
+  Json v = Json::object();
+  const std::string sto = prefix + "_orientations.sto";
+  files.emplace_back(sto, formatOpenSenseOrientations(trial.rate_hz, trial.t, names.imus, q));
+  v["orientations"] = sto;
+  v["imus"] = names.imus;
+  if (!knees.empty()) {
+    std::vector<std::vector<double>> cols;
+    for (const ChainKnee& k : knees) {  // the order of names.coordinates
+      const auto j = std::find_if(res.joints.begin(), res.joints.end(),
+                                  [&](const ChainJointAngles& x) { return x.name == k.joint; });
+      for (auto& c : columnsOf(j->anatomical->angles_deg)) cols.push_back(std::move(c));
+    }
+    const std::string mot = prefix + ".mot";
+    files.emplace_back(mot, formatOpenSimMotion("jointkin knee angles", trial.t, names.coordinates, cols));
+    v["motion"] = mot;
+    v["coordinates"] = names.coordinates;
+    v["model"] = kKneeModel;
+  }
+  v["q_LG"] = json::quat(positiveW(q_LG));
+  v["frame"] = kOpenSenseFrame;
+  return v;
+}
+
 /// smooth|filter CHAIN.csv: N sensors on a chain or tree of segments, one
 /// smoother or one filter over all of them.
 int runChain(const EstimateOpts& o) {
@@ -252,12 +389,24 @@ int runChain(const EstimateOpts& o) {
       {"--r1/--r2", !o.r1.empty() || !o.r2.empty(), two},
       {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty(), two},
       {"--ref", !o.ref.empty(), two},
-      {"--anatomical", o.anatomical, two},
-      {"--format opensim", o.format != "csv", two},
+      {"--knee-calibration", !o.knee_calibration.empty(), two},
+      {"--gait", o.gait, two},
       {"-o -", o.out == "-", two}};
   for (const auto& [flag, set, why] : refused) {
     if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
   }
+  if (!o.anatomical) {
+    for (const auto& [flag, given] :
+         {std::pair<const char*, bool>{"--side", !o.side.empty()}, {"--calib-pose", !o.calib_pose.empty()},
+          {"--any-pose", o.any_pose}, {"--knee", !o.knees.empty()}}) {
+      if (given) throw InputError(flag, 0, 0, std::string(flag) + " needs --anatomical");
+    }
+  }
+  if (o.anatomical && o.online) {
+    throw InputError("--anatomical", 0, 0,
+                     "--anatomical calibrates on the whole trial; it does not work with --online");
+  }
+  if (o.anatomical) parseCalibPose(o.calib_pose);  // before anything is read
   if (!o.imus.empty() && !o.in.path.empty()) {
     throw InputError("--imu", 0, 0, "give a chain TRIAL or its sensors' files (--imu NAME=FILE), not both");
   }
@@ -333,9 +482,15 @@ int runChain(const EstimateOpts& o) {
   if (trial.sensors() < in_file) {
     spdlog::info("{}: --chain uses {} of the trial's {} sensors", trial.source, trial.sensors(), in_file);
   }
+  const std::vector<ChainKnee> knees = o.anatomical ? chainKnees(o, trial.names, spec) : std::vector<ChainKnee>{};
   const std::string prefix = chainPrefix(o, inputs);
   std::vector<std::pair<std::string, std::string>> outs = {{"--report", o.report},
                                                            {"-o", prefix + "_orientations.csv"}};
+  if (o.format == "opensim") {
+    chainOpenSimNames(trial.names, knees);  // the names checked before the solve
+    outs.push_back({"--format opensim", prefix + "_orientations.sto"});
+    if (!knees.empty()) outs.push_back({"--format opensim", prefix + ".mot"});
+  }
   for (const auto& l : spec.joints) outs.push_back({"-o", prefix + "_" + ChainSpec::jointName(trial.names, l) + ".csv"});
   std::vector<std::string> not_outputs = inputs;
   not_outputs.push_back(o.tree);
@@ -356,7 +511,8 @@ int runChain(const EstimateOpts& o) {
   co.static_s = o.in.static_seconds;
   const EulerSequence seq = EulerSequence::parse(o.euler);
   const auto t_solve = Clock::now();
-  const ChainAngles res = filter ? filterChain(trial, spec, co, seq) : smoothChain(trial, spec, co, seq);
+  const ChainAngles res =
+      filter ? filterChain(trial, spec, co, seq, knees) : smoothChain(trial, spec, co, seq, knees);
   const double solve_s = std::chrono::duration<double>(Clock::now() - t_solve).count();
 
   const auto t_write = Clock::now();
@@ -367,10 +523,16 @@ int runChain(const EstimateOpts& o) {
     table.q_S1S2 = j.q;
     table.sigma_rad = j.sigma_rad;
     table.euler = seq;
+    if (j.anatomical) {
+      table.anatomical_deg = j.anatomical->angles_deg;
+      table.anatomical_sigma_deg = j.anatomical->sigma_deg;
+    }
     files.emplace_back(prefix + "_" + j.name + ".csv", formatAnglesCsv(table));
   }
   files.emplace_back(prefix + "_orientations.csv",
                      formatQuaternionTable(trial.t, trial.names, res.q_GS, 10));
+  Json opensim;
+  if (o.format == "opensim") opensim = chainOpenSimFiles(trial, res, knees, prefix, files);
   for (const auto& [path, text] : files) writeFileAtomically(path, text);
   const double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
   Json report = res.report;
@@ -381,6 +543,7 @@ int runChain(const EstimateOpts& o) {
   for (const auto& f : files) written.push_back(f.first);
   report["outputs"] = written;
   if (!pairing.is_null()) report["pairing"] = pairing;
+  if (!opensim.is_null()) report["opensim"] = opensim;
   if (!o.report.empty()) writeFileAtomically(o.report, json::dump(report, 2) + "\n");
   spdlog::info("{}: {} sensors, {} joints, {} samples in {:.3f} s -> {}_*.csv", o.p.method, trial.sensors(),
                spec.joints.size(), trial.size(), json::numberOr(report.at("time_s"), "total"), prefix);
@@ -395,7 +558,7 @@ int runEstimate(const EstimateOpts& o) {
   checkEstimateOptions(o);
   // --side, --calib-pose, --knee-calibration: read and checked once, before the trial.
   const std::optional<KneeCalibrationOptions> knee =
-      o.anatomical ? std::optional<KneeCalibrationOptions>(kneeOptions(o)) : std::nullopt;
+      o.anatomical ? std::optional<KneeCalibrationOptions>(kneeOptions(o, o.side)) : std::nullopt;
   const PipelineOptions p = pipelineOptions(o);
   if (o.online) return runOnline(o, p);
   if (o.in.path.empty() && o.in.imu1.empty()) {
@@ -517,7 +680,8 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--markdown", o->markdown, "With --ref: the metrics as a Markdown report");
   cmd->add_flag("--anatomical", o->anatomical,
                 "Also the knee's anatomical angles (Grood & Suntay / ISB): flexion_deg, "
-                "adduction_deg, rotation_deg, from a functional calibration (needs --side)");
+                "adduction_deg, rotation_deg, from a functional calibration (needs --side; a "
+                "chain trial: each knee's, the side from --side or the sensor names' _l/_r)");
   cmd->add_option("--side", o->side, "With --anatomical: left or right knee (signs mirrored)")
       ->check(CLI::IsMember({"left", "right"}));
   cmd->add_option("--calib-pose", o->calib_pose,
@@ -534,7 +698,8 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                 "With --anatomical: gait cycles (heel strikes on the shank sensor) in the report");
   cmd->add_option("--format", o->format,
                   "csv (angles CSV) or opensim (with --anatomical: NAME.mot of the knee "
-                  "angles and NAME_orientations.sto for OpenSense)")
+                  "angles and NAME_orientations.sto for OpenSense; a chain trial: also "
+                  "PREFIX_orientations.sto of every sensor, with --anatomical PREFIX.mot)")
       ->capture_default_str()
       ->check(CLI::IsMember({"csv", "opensim"}));
   addJointCenterOptions(cmd, o->p.joint_center);
@@ -556,6 +721,10 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--tree", o->tree,
                   "A chain trial's joints as a tree: a text file of 'parent child' lines (both legs "
                   "from the pelvis)");
+  cmd->add_option("--knee", o->knees,
+                  "With --anatomical on a chain trial: a joint PARENT-CHILD to give knee angles "
+                  "(repeat per knee; default: every thigh*-shank* joint; the side from --side or "
+                  "the names' _l/_r)");
   cmd->add_option("--imu", o->imus,
                   "Instead of a chain TRIAL: one sensor's own file, NAME=FILE (repeat per sensor; "
                   "any per-sensor format of --imu1); the files are paired as --imu1/--imu2 are, "

@@ -1,5 +1,6 @@
 #include "jointkin/jointkin.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "jointkin/anatomy/gait_cycles.hpp"
@@ -200,6 +201,29 @@ JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
   return a;
 }
 
+namespace {
+
+/// The knee's calibration and angles from `in`; `sigma_rel` (the filter's
+/// 1-sigma of q_S1S2, or empty) gives the angles' sigma.
+AnatomicalAngles kneeAnglesOf(const ImuTrial& trial, const KneeCalibrationInput& in,
+                              const std::vector<Vec3>& sigma_rel,
+                              const KneeCalibrationOptions& options) {
+  AnatomicalAngles out;
+  out.calibration = calibrateKnee(trial, in, options);
+  for (const auto& w : out.calibration.warnings) logger().warn("{}: {}", trial.source, w);
+  out.angles_deg.reserve(in.q_S1S2.size());
+  for (const Quat& q : in.q_S1S2) out.angles_deg.push_back(kneeAnglesDeg(q, out.calibration));
+  if (!sigma_rel.empty()) {
+    out.sigma_deg.reserve(in.q_S1S2.size());
+    for (std::size_t k = 0; k < in.q_S1S2.size(); ++k) {
+      out.sigma_deg.push_back(kneeAngleSigmaDeg(in.q_S1S2[k], sigma_rel[k], out.calibration));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 AnatomicalAngles anatomicalAngles(const ImuTrial& trial, const PipelineResult& res,
                                   const KneeCalibrationOptions& options) {
   KneeCalibrationInput in;
@@ -211,18 +235,7 @@ AnatomicalAngles anatomicalAngles(const ImuTrial& trial, const PipelineResult& r
   in.gyr_bias1 = res.prep.gyr_bias1;
   in.gyr_bias2 = res.prep.gyr_bias2;
   in.pose_orientation_reliable = res.method != "filter";
-  AnatomicalAngles out;
-  out.calibration = calibrateKnee(trial, in, options);
-  for (const auto& w : out.calibration.warnings) logger().warn("{}: {}", trial.source, w);
-  out.angles_deg.reserve(in.q_S1S2.size());
-  for (const Quat& q : in.q_S1S2) out.angles_deg.push_back(kneeAnglesDeg(q, out.calibration));
-  if (!res.sigma_rel.empty()) {
-    out.sigma_deg.reserve(in.q_S1S2.size());
-    for (std::size_t k = 0; k < in.q_S1S2.size(); ++k) {
-      out.sigma_deg.push_back(kneeAngleSigmaDeg(in.q_S1S2[k], res.sigma_rel[k], out.calibration));
-    }
-  }
-  return out;
+  return kneeAnglesOf(trial, in, res.sigma_rel, options);
 }
 
 AnglesTable anglesTable(const JointAngles& a) {
@@ -289,8 +302,36 @@ void filterStream(TrialStreamReader& reader, StreamFilter& filter,
 
 namespace {
 
+/// The joint index of each knee, checked before anything is estimated: a
+/// joint of the spec, named once, its options valid, its pose in the trial.
+std::vector<std::size_t> kneeJoints(const ChainTrial& trial, const ChainSpec& spec,
+                                    const std::vector<ChainKnee>& knees) {
+  std::vector<std::size_t> index;
+  std::string names;
+  for (const ChainLink& l : spec.joints) {
+    names += (names.empty() ? "" : ", ") + ChainSpec::jointName(trial.names, l);
+  }
+  for (const ChainKnee& k : knees) {
+    std::size_t j = 0;
+    while (j < spec.joints.size() && ChainSpec::jointName(trial.names, spec.joints[j]) != k.joint) ++j;
+    if (j == spec.joints.size()) {
+      throw InputError::badSetting(Setting::Knees, "'" + k.joint +
+                                                       "' is not a joint of the chain (its joints: " +
+                                                       names + ")");
+    }
+    if (std::find(index.begin(), index.end(), j) != index.end()) {
+      throw InputError::badSetting(Setting::Knees, "knee '" + k.joint + "' is given twice");
+    }
+    checkKneeCalibrationOptions(k.options);
+    poseSamples(trial.pair(spec.joints[j].parent, spec.joints[j].child), k.options);
+    index.push_back(j);
+  }
+  return index;
+}
+
 ChainAngles chainAngles(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
-                        const EulerSequence& euler) {
+                        const EulerSequence& euler, const std::vector<ChainKnee>& knees) {
+  const std::vector<std::size_t> knee_joint = kneeJoints(trial, spec, knees);
   ChainResult res = estimateChain(trial, spec, options);
   ChainAngles out;
   out.t = trial.t;
@@ -309,6 +350,27 @@ ChainAngles chainAngles(const ChainTrial& trial, const ChainSpec& spec, const Ch
     j.sigma_rad = std::move(je.sigma_rel);
     out.joints.push_back(std::move(j));
   }
+  // Each knee as the two-sensor anatomicalAngles(): the joint's relative
+  // orientation, r and biases, its sensors' gyro biases.
+  for (std::size_t i = 0; i < knees.size(); ++i) {
+    ChainJointAngles& j = out.joints[knee_joint[i]];
+    const ChainLink& l = spec.joints[knee_joint[i]];
+    KneeCalibrationInput in;
+    in.q_S1S2 = j.q;
+    in.r1 = j.calibration.r1;
+    in.r2 = j.calibration.r2;
+    in.acc_bias1 = j.calibration.b1;
+    in.acc_bias2 = j.calibration.b2;
+    in.gyr_bias1 = res.gyr_bias[l.parent];
+    in.gyr_bias2 = res.gyr_bias[l.child];
+    in.pose_orientation_reliable = options.method != "filter";
+    try {
+      j.anatomical = kneeAnglesOf(trial.pair(l.parent, l.child), in, j.sigma_rad, knees[i].options);
+    } catch (const EstimationError& e) {
+      throw EstimationError("knee " + j.name + ": " + e.what(), e.setting(), e.settingValue());
+    }
+    out.report["joints"][knee_joint[i]]["anatomical"] = kneeCalibrationJson(j.anatomical->calibration);
+  }
   out.q_GS = std::move(res.q_GS);
   return out;
 }
@@ -316,17 +378,17 @@ ChainAngles chainAngles(const ChainTrial& trial, const ChainSpec& spec, const Ch
 }  // namespace
 
 ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
-                        const EulerSequence& euler) {
+                        const EulerSequence& euler, const std::vector<ChainKnee>& knees) {
   ChainOptions o = options;
   o.method = "smooth";
-  return chainAngles(trial, spec, o, euler);
+  return chainAngles(trial, spec, o, euler, knees);
 }
 
 ChainAngles filterChain(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
-                        const EulerSequence& euler) {
+                        const EulerSequence& euler, const std::vector<ChainKnee>& knees) {
   ChainOptions o = options;
   o.method = "filter";
-  return chainAngles(trial, spec, o, euler);
+  return chainAngles(trial, spec, o, euler, knees);
 }
 
 }  // namespace jointkin

@@ -35,6 +35,7 @@ enum class Setting {
   Side,                ///< KneeCalibrationOptions::side
   CalibPose,           ///< KneeCalibrationOptions::pose
   MinHeadingExcitation,  ///< PipelineOptions::min_heading_excitation
+  Knees,               ///< ChainKnee::joint (the joints given anatomical angles)
   Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
 
@@ -58,6 +59,7 @@ inline const char* settingName(Setting s) {
     case Setting::SplitAtGaps: return "split_at_gaps";
     case Setting::SensorFiles: return "imu1,imu2";
     case Setting::Side: return "side";
+    case Setting::Knees: return "knees";
     case Setting::CalibPose: return "calib_pose";
     case Setting::MinHeadingExcitation: return "min_heading_excitation";
     case Setting::Resample: return "resample";

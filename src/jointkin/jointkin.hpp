@@ -14,6 +14,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -133,6 +134,17 @@ struct ChainJointAngles {
   std::vector<Vec3> angles_deg;     ///< intrinsic Euler angles of q [deg]
   LinkCalibration calibration;      ///< r (parent as r1) and the accelerometer biases its link used
   std::vector<Vec3> sigma_rad;      ///< filter: 1-sigma of q about the parent's axes [rad]; smoother: empty
+  /// A knee of ChainKnee: its functional calibration and anatomical angles
+  /// (the parent as the femur's sensor, the child as the tibia's).
+  std::optional<AnatomicalAngles> anatomical;
+};
+
+/// A joint of a chain to give anatomical knee angles (anatomy/knee.hpp): a
+/// hinge-like joint whose parent is the proximal segment (a knee: thigh to
+/// shank; an elbow: upper arm to forearm).
+struct ChainKnee {
+  std::string joint;               ///< "parent-child" (sensor names)
+  KneeCalibrationOptions options;  ///< side, pose, a given calibration
 };
 
 /// What smoothChain() and filterChain() return.
@@ -148,14 +160,18 @@ struct ChainAngles {
 /// A chain or tree of N sensors, one per segment, smoothed as one problem
 /// (chain/chain_estimator.hpp). The trial from readChainCsv(), the joints
 /// from parseChain(), readTreeFile() or orderTree().
+/// `knees`: joints that also get anatomical angles (each name a joint of
+/// `spec`, its options checked before the solve; InputError otherwise).
 ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec,
-                        const ChainOptions& options = {}, const EulerSequence& euler = {});
+                        const ChainOptions& options = {}, const EulerSequence& euler = {},
+                        const std::vector<ChainKnee>& knees = {});
 
 /// The same with the chain filter (one causal filter over all sensors;
 /// options.calib_s > 0 calibrates on the trial's first seconds only, as
 /// `filter --online`). Two sensors give the two-sensor filter's angles.
 ChainAngles filterChain(const ChainTrial& trial, const ChainSpec& spec,
-                        const ChainOptions& options = {}, const EulerSequence& euler = {});
+                        const ChainOptions& options = {}, const EulerSequence& euler = {},
+                        const std::vector<ChainKnee>& knees = {});
 
 /// Runs a StreamFilter over rows read one by one: `emit` gets each batch of
 /// angle rows as soon as they are ready (at most two samples behind). A bad

@@ -354,6 +354,10 @@ py::dict chainDict(const ChainAngles& a) {
     if (!j.sigma_rad.empty()) e["sigma_deg"] = matrix(j.sigma_rad, kDegPerRad);
     e["r_parent"] = vector(j.calibration.r1);
     e["r_child"] = vector(j.calibration.r2);
+    if (j.anatomical) {
+      e["anatomical_deg"] = matrix(j.anatomical->angles_deg);
+      if (!j.anatomical->sigma_deg.empty()) e["anatomical_sigma_deg"] = matrix(j.anatomical->sigma_deg);
+    }
     joints[py::str(j.name)] = e;
   }
   d["joints"] = joints;
@@ -362,17 +366,33 @@ py::dict chainDict(const ChainAngles& a) {
 }
 
 /// A chain CSV read and estimated (options.method), the GIL released.
+/// knees = {"parent-child": "left" | "right", ...}: the joints given
+/// anatomical knee angles (the pose: the still start, an upright stand).
+std::vector<ChainKnee> chainKnees(const py::object& knees) {
+  std::vector<ChainKnee> out;
+  if (knees.is_none()) return out;
+  for (const auto& [joint, side] : knees.cast<std::map<std::string, std::string>>()) {
+    ChainKnee k;
+    k.joint = joint;
+    k.options.side = parseSide(side);
+    out.push_back(k);
+  }
+  return out;
+}
+
 py::dict runChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                       ChainOptions co, const std::string& method, const std::string& euler,
-                      const std::string& acc_unit, const std::string& gyr_unit, bool resample) {
+                      const std::string& acc_unit, const std::string& gyr_unit, bool resample,
+                      const py::object& knees) {
   co.method = method;
   checkChainOptions(co);  // before the file is read
+  const std::vector<ChainKnee> kn = chainKnees(knees);
   const EulerSequence seq = EulerSequence::parse(euler);
   const auto [trial, spec] = readChain(path, chain, tree, acc_unit, gyr_unit, resample);
   ChainAngles a;
   {
     py::gil_scoped_release release;
-    a = method == "filter" ? filterChain(trial, spec, co, seq) : smoothChain(trial, spec, co, seq);
+    a = method == "filter" ? filterChain(trial, spec, co, seq, kn) : smoothChain(trial, spec, co, seq, kn);
   }
   return chainDict(a);
 }
@@ -381,19 +401,20 @@ py::dict runChainFile(const std::string& path, const py::object& chain, const py
 py::dict smoothChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                          const std::string& calibrate, const std::string& euler,
                          const std::string& acc_unit, const std::string& gyr_unit, bool resample,
-                         double min_heading_excitation) {
+                         double min_heading_excitation, const py::object& knees) {
   ChainOptions co;
   co.calibrate = calibrate;
   co.pipeline.min_heading_excitation = min_heading_excitation;
   setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
-  return runChainFile(path, chain, tree, co, "smooth", euler, acc_unit, gyr_unit, resample);
+  return runChainFile(path, chain, tree, co, "smooth", euler, acc_unit, gyr_unit, resample, knees);
 }
 
 /// jointkin.filter_chain: the same with one filter over all sensors.
 py::dict filterChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                          double calib_seconds, int refits, const std::string& euler,
                          const std::string& acc_unit, const std::string& gyr_unit, bool resample,
-                         const std::string& calibrate, double min_heading_excitation) {
+                         const std::string& calibrate, double min_heading_excitation,
+                         const py::object& knees) {
   if (!(calib_seconds >= 0.0)) throw py::value_error("calib_seconds must be >= 0");
   if (refits < 0) throw py::value_error("refits must be >= 0");
   ChainOptions co;
@@ -402,7 +423,7 @@ py::dict filterChainFile(const std::string& path, const py::object& chain, const
   co.calibrate = calibrate;
   co.pipeline.min_heading_excitation = min_heading_excitation;
   setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
-  return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample);
+  return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample, knees);
 }
 
 py::dict readTrial(const std::string& path, const std::string& acc_unit,
@@ -568,25 +589,28 @@ PYBIND11_MODULE(jointkin, m) {
   m.def("smooth_chain", &smoothChainFile, py::arg("path"), py::arg("chain") = py::none(),
         py::arg("tree") = py::none(), py::arg("calibrate") = "rb", py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
-        py::arg("min_heading_excitation") = kMinHeadingExcitation,
+        py::arg("min_heading_excitation") = kMinHeadingExcitation, py::arg("knees") = py::none(),
         "(path, chain=None, tree=None, calibrate='rb', euler='xyz', acc_unit='m/s2', "
-        "gyr_unit='rad/s', resample=False, min_heading_excitation=0.1) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
+        "gyr_unit='rad/s', resample=False, min_heading_excitation=0.1, knees=None) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
         "per sensor) smoothed as one chain: chain = the sensor names from the root down "
         "(default the file's order; a part of the sensors may be named), or tree = [(parent, "
-        "child), ...]. Returns t, q_GS {name: (n, 4)}, joints {'parent-child': {parent, child, "
-        "q (n, 4), angles_deg (n, 3), r_parent, r_child}}, report.");
+        "child), ...]. knees = {'thigh_l-shank_l': 'left', ...}: joints that also get "
+        "anatomical knee angles (calibrated on the still start, an upright stand). Returns t, "
+        "q_GS {name: (n, 4)}, joints {'parent-child': {parent, child, q (n, 4), angles_deg (n, 3), "
+        "r_parent, r_child, and for a knee anatomical_deg (n, 3): flexion, adduction, rotation}}, report.");
   m.def("filter_chain", &filterChainFile, py::arg("path"), py::arg("chain") = py::none(),
         py::arg("tree") = py::none(), py::arg("calib_seconds") = 0.0,
         py::arg("refits") = ChainOptions::kFilterRefits, py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         py::arg("calibrate") = "rb", py::arg("min_heading_excitation") = kMinHeadingExcitation,
+        py::arg("knees") = py::none(),
         "(path, chain=None, tree=None, calib_seconds=0, refits=8, euler='xyz', acc_unit='m/s2', "
-        "gyr_unit='rad/s', resample=False, calibrate='rb', min_heading_excitation=0.1) -> dict. A chain CSV filtered as one "
+        "gyr_unit='rad/s', resample=False, calibrate='rb', min_heading_excitation=0.1, knees=None) -> dict. A chain CSV filtered as one "
         "chain (as `jointkin filter CHAIN.csv`): calib_seconds > 0 calibrates every joint on the "
         "first seconds only (as `filter --online`, no refits, no heading check); else on the whole trial by the "
         "chain smoother's calibration solve (calibrate 'rb', 'r' or 'b'), or with "
         "calibrate='none' by the joint-centre fits and up to `refits` r refits. Returns "
-        "smooth_chain's dict; each joint also has sigma_deg (n, 3).");
+        "smooth_chain's dict; each joint also has sigma_deg (n, 3), a knee anatomical_sigma_deg.");
   m.def("read_trial", &readTrial, py::arg("path"), py::arg("acc_unit") = "m/s2",
         py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         py::arg("time_tolerance") = 0.25,

@@ -209,6 +209,26 @@ def test_smooth_chain_matches_the_cli(tmp_path):
     assert list(part["joints"]) == ["thigh_l-shank_l"]
 
 
+def test_a_chain_knee_has_the_clis_anatomical_angles(tmp_path):
+    """knees={joint: side}: the knee's anatomical angles are the CLI's
+    --anatomical columns; a knee that is no joint is an InputError."""
+    pre = str(tmp_path / "leg")
+    cli("simulate", "gait", "--limb", "--duration", "40", "-o", pre)
+    r = jointkin.smooth_chain(pre + ".csv", knees={"thigh_l-shank_l": "left"})
+    assert "anatomical_deg" not in r["joints"]["pelvis-thigh_l"]
+    a = r["joints"]["thigh_l-shank_l"]["anatomical_deg"]
+    cli("smooth", pre + ".csv", "--anatomical", "-o", pre + "_cli")
+    d = np.genfromtxt(pre + "_cli_thigh_l-shank_l.csv", delimiter=",", names=True)
+    cols = np.stack([d["flexion_deg"], d["adduction_deg"], d["rotation_deg"]], 1)
+    assert a.shape == cols.shape
+    assert np.abs(a - cols).max() < 1e-6
+    truth = np.genfromtxt(pre + "_truth.csv", delimiter=",", names=True)
+    moving = truth["t"] >= 5.0
+    assert np.sqrt(np.mean((a[moving, 0] - truth["thigh_lshank_l_flexion_deg"][moving]) ** 2)) < 1.0
+    with pytest.raises(jointkin.InputError, match="not a joint"):
+        jointkin.smooth_chain(pre + ".csv", knees={"thigh_l-foot_l": "left"})
+
+
 def test_filter_chain_matches_the_cli(tmp_path):
     """The chain filter: the module's joints and sigmas are the CLI's files;
     calib_seconds is the CLI's --online."""

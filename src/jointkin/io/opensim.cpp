@@ -1,5 +1,6 @@
 #include "jointkin/io/opensim.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -147,15 +148,34 @@ std::vector<Quat> OpenSimTable::quaternions(const std::string& label) const {
   return v;
 }
 
-Quat levellingRotation(const ImuTrial& trial, const std::vector<Quat>& q_GS1,
-                       const std::vector<Quat>& q_GS2) {
+Quat levellingRotation(const std::vector<const Eigen::Matrix3Xd*>& acc,
+                       const std::vector<const std::vector<Quat>*>& q_GS) {
   Vec3 up = Vec3::Zero();
-  for (std::size_t k = 0; k < trial.size() && k < q_GS1.size() && k < q_GS2.size(); ++k) {
-    const auto i = static_cast<Eigen::Index>(k);
-    up += q_GS1[k] * Vec3(trial.acc1.col(i)) + q_GS2[k] * Vec3(trial.acc2.col(i));
+  for (std::size_t i = 0; i < acc.size() && i < q_GS.size(); ++i) {
+    const std::size_t n = std::min(static_cast<std::size_t>(acc[i]->cols()), q_GS[i]->size());
+    for (std::size_t k = 0; k < n; ++k) {
+      up += (*q_GS[i])[k] * Vec3(acc[i]->col(static_cast<Eigen::Index>(k)));
+    }
   }
   if (!(up.norm() > 0) || !up.allFinite()) return Quat::Identity();
   return Quat::FromTwoVectors(up.normalized(), Vec3::UnitZ()).normalized();
+}
+
+Quat levellingRotation(const ImuTrial& trial, const std::vector<Quat>& q_GS1,
+                       const std::vector<Quat>& q_GS2) {
+  return levellingRotation({&trial.acc1, &trial.acc2}, {&q_GS1, &q_GS2});
+}
+
+std::string openSimImuName(const std::string& sensor) {
+  // The segment words of jointkin's limb and common names, mapped to the
+  // bodies of OpenSim's lower-limb models (Rajagopal et al. 2015).
+  static const std::pair<const char*, const char*> kBodies[] = {
+      {"thigh", "femur"}, {"shank", "tibia"}, {"foot", "calcn"}};
+  for (const auto& [word, body] : kBodies) {
+    const std::string w = word;
+    if (sensor.compare(0, w.size(), w) == 0) return body + sensor.substr(w.size()) + "_imu";
+  }
+  return sensor + "_imu";
 }
 
 }  // namespace jointkin

@@ -57,5 +57,15 @@ OpenSimTable readOpenSimTable(const std::string& path);
 /// as far as possible (the smallest rotation).
 Quat levellingRotation(const ImuTrial& trial, const std::vector<Quat>& q_GS1,
                        const std::vector<Quat>& q_GS2);
+/// The same over any number of sensors: acc[i] and q_GS[i] are sensor i's
+/// specific force (3 x n) and orientations in G.
+Quat levellingRotation(const std::vector<const Eigen::Matrix3Xd*>& acc,
+                       const std::vector<const std::vector<Quat>*>& q_GS);
+
+/// The orientations file's column of a chain's sensor: BODY_imu, the names
+/// of jointkin's limb mapped to the bodies of OpenSim's lower-limb models
+/// (thigh* -> femur*, shank* -> tibia*, foot* -> calcn*: thigh_l ->
+/// femur_l_imu), any other name kept (pelvis -> pelvis_imu).
+std::string openSimImuName(const std::string& sensor);
 
 }  // namespace jointkin

@@ -43,12 +43,15 @@ std::string formatImuCsv(const ImuTrial& tr, int sensor, double time_offset_s) {
                     {sensor == 1 ? &tr.acc1 : &tr.acc2, sensor == 1 ? &tr.gyr1 : &tr.gyr2});
 }
 
-std::string formatQuaternionTable(const std::vector<double>& t, const std::vector<std::string>& names,
-                                  const std::vector<std::vector<Quat>>& q, int digits) {
+std::string formatQuaternionTable(
+    const std::vector<double>& t, const std::vector<std::string>& names,
+    const std::vector<std::vector<Quat>>& q, int digits,
+    const std::vector<std::pair<std::string, std::vector<double>>>& extra) {
   std::string out = "t";
   for (const auto& n : names) {
     for (const char* c : {"_q_w", "_q_x", "_q_y", "_q_z"}) out += "," + n + c;
   }
+  for (const auto& e : extra) out += "," + e.first;
   out += '\n';
   out.reserve(out.size() + t.size() * (14 + 4 * (digits + 4) * names.size()));
   for (std::size_t k = 0; k < t.size(); ++k) {
@@ -58,6 +61,10 @@ std::string formatQuaternionTable(const std::vector<double>& t, const std::vecto
         out += ',';
         appendNumber(out, c, digits);
       }
+    }
+    for (const auto& e : extra) {
+      out += ',';
+      appendNumber(out, e.second[k] + 0.0, digits);  // no "-0"
     }
     out += '\n';
   }

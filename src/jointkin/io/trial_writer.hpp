@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "jointkin/model/chain_trial.hpp"
@@ -19,8 +20,12 @@ std::string formatImuCsv(const ImuTrial& trial, int sensor, double time_offset_s
 /// A table of unit quaternions: t, then NAME_q_w, NAME_q_x, NAME_q_y,
 /// NAME_q_z for each name (w >= 0), `digits` significant digits; q[i][k] is
 /// name i's at sample k (the chain's orientations, the limb's truth).
-std::string formatQuaternionTable(const std::vector<double>& t, const std::vector<std::string>& names,
-                                  const std::vector<std::vector<Quat>>& q, int digits);
+/// `extra`: further columns (name, one value per sample) after the
+/// quaternions (the limb truth's knee angles).
+std::string formatQuaternionTable(
+    const std::vector<double>& t, const std::vector<std::string>& names,
+    const std::vector<std::vector<Quat>>& q, int digits,
+    const std::vector<std::pair<std::string, std::vector<double>>>& extra = {});
 
 /// A chain trial as the wide chain CSV: t, then acc_NAME_x .. gyr_NAME_z
 /// for each sensor in order.

@@ -266,6 +266,9 @@ LimbSimulation simulateLimb(const SimulationOptions& o) {
   tr.acc.assign(S, Eigen::Matrix3Xd(3, nc));
   tr.gyr.assign(S, Eigen::Matrix3Xd(3, nc));
   sim.q_GS.assign(S, std::vector<Quat>(n));
+  sim.knee_deg.resize(n);
+  sim.q_S1F = Quat(R_seg_S[1].transpose()).normalized();
+  sim.q_S2T = Quat(R_seg_S[2].transpose()).normalized();
   const Vec3 g_G(0.0, 0.0, -kGravity);
   const double rw = g.gyr_bias_rw * std::sqrt(dt);
   auto noise3 = [&](double s) { return Vec3(s * N(rng), s * N(rng), s * N(rng)); };
@@ -286,6 +289,8 @@ LimbSimulation simulateLimb(const SimulationOptions& o) {
       b[i] += noise3(rw);
       sim.q_GS[i][k] = Quat(R_GS).normalized();
     }
+    // The thigh and shank are the two-segment motion's (LimbMotion::limbAt).
+    sim.knee_deg[k] = kneeAngles(ls.seg[1].R.transpose() * ls.seg[2].R, Side::Left) * kDegPerRad;
   }
   sim.gyr_bias_end = b;
   return sim;
@@ -316,7 +321,14 @@ Json LimbSimulation::metadata() const {
     joints.push_back(e);
   }
   m["joints"] = joints;
-  m["truth"] = "PREFIX_truth.csv: per joint q = q_GSparent* q_GSchild";
+  m["truth"] = "PREFIX_truth.csv: per joint q = q_GSparent* q_GSchild; the knee's anatomical angles";
+  Value& a = m["anatomical"];
+  a["side"] = "left";
+  a["joint"] = ChainSpec::jointName(trial.names, spec.joints[1]);
+  a["q_S1F"] = json::quat(positiveW(q_S1F));
+  a["q_S2T"] = json::quat(positiveW(q_S2T));
+  a["j1"] = Vec3(q_S1F * Vec3::UnitY());
+  a["j2"] = Vec3(q_S2T * Vec3::UnitY());
   return m;
 }
 
@@ -327,7 +339,14 @@ void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
     joints.push_back(ChainSpec::jointName(sim.trial.names, sim.spec.joints[j]));
     for (std::size_t k = 0; k < sim.trial.size(); ++k) q[j][k] = sim.relative(j, k);
   }
-  const std::string truth = formatQuaternionTable(sim.trial.t, joints, q, 12);
+  std::vector<std::pair<std::string, std::vector<double>>> knee;
+  const std::string& kj = joints[1];  // thigh_l-shank_l
+  for (int a = 0; a < 3; ++a) {
+    knee.emplace_back(kj + (a == 0 ? "_flexion_deg" : a == 1 ? "_adduction_deg" : "_rotation_deg"),
+                      std::vector<double>());
+    for (const Vec3& x : sim.knee_deg) knee.back().second.push_back(x[a]);
+  }
+  const std::string truth = formatQuaternionTable(sim.trial.t, joints, q, 12, knee);
   writeFileAtomically(prefix + ".csv", formatChainCsv(sim.trial));
   writeFileAtomically(prefix + "_truth.csv", truth);
   writeFileAtomically(prefix + ".json", json::dump(sim.metadata(), 1) + "\n");

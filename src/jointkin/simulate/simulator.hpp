@@ -93,6 +93,11 @@ struct LimbSimulation {
   std::vector<Vec3> r_parent, r_child;    ///< per joint: sensor -> joint centre [m], sensor frames
   std::vector<Vec3> acc_bias;             ///< per sensor [m/s^2]
   std::vector<Vec3> gyr_bias_start, gyr_bias_end;  ///< per sensor [rad/s]
+  /// The knee (thigh_l-shank_l): true anatomical angles per sample (flexion,
+  /// adduction, rotation of the left knee) [deg] and the thigh's and shank's
+  /// segment frames in their sensors, as Simulation's.
+  std::vector<Vec3> knee_deg;
+  Quat q_S1F = Quat::Identity(), q_S2T = Quat::Identity();
 
   /// Joint j's true relative orientation q_SpSc at sample k.
   Quat relative(std::size_t j, std::size_t k) const {
@@ -106,7 +111,8 @@ struct LimbSimulation {
 LimbSimulation simulateLimb(const SimulationOptions& options);
 
 /// Writes PREFIX.csv (the chain CSV), PREFIX_truth.csv (t, then per joint
-/// PARENT-CHILD_q_w..z) and PREFIX.json, each atomically.
+/// PARENT-CHILD_q_w..z, then the knee's thigh_l-shank_l_flexion_deg,
+/// _adduction_deg, _rotation_deg) and PREFIX.json, each atomically.
 void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix);
 
 /// Writes PREFIX.csv, PREFIX_ref.csv, PREFIX_truth.csv and PREFIX.json,
