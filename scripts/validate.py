@@ -47,14 +47,23 @@ def angle_deg(a, b):
     return np.degrees(2 * np.arccos(d.clip(0, 1)))
 
 
-def dfjimu_score(est, ref_path, shift):
-    """RMS angle between estimate[t+shift] and conj(q1) q2 of the reference [deg]."""
-    _, q1 = quats(ref_path, "q1_")
+def dfjimu_score(est, ref_path, shift, exclude_t=()):
+    """RMS angle between estimate[t+shift] and conj(q1) q2 of the reference [deg];
+    reference samples at the times `exclude_t` left out."""
+    t, q1 = quats(ref_path, "q1_")
     _, q2 = quats(ref_path, "q2_")
     qr = qmul(q1 * np.array([1, -1, -1, -1]), q2)
+    keep = ~np.isin(np.round(t, 6), np.round(np.asarray(exclude_t, float), 6))
     a = est[shift:]
     b = qr[: len(qr) - shift] if shift else qr
-    return float(np.sqrt(np.mean(angle_deg(a, b) ** 2)))
+    keep = keep[: len(b)]
+    return float(np.sqrt(np.mean(angle_deg(a[keep], b[keep]) ** 2)))
+
+
+def glitch_times(report_path):
+    """The reference samples a --ref run found its gyros contradict (tracking glitches)."""
+    g = json.load(open(report_path)).get("evaluation", {}).get("reference_glitches", {})
+    return g.get("t_s", [])
 
 
 def perp(err, axis):
@@ -110,13 +119,15 @@ def recorded_angle_tables(shared, tmp, lines):
               "shifted by one sample (estimate[t+1] against reference[t]); shift 0 beside it. "
               "r estimated by jointkin. Peer: the public dfjimu implementation (Gauss-Newton "
               "smoother, 10 iterations / MEKF, given r).", "",
-              "| set | smooth (shift 1) | smooth (shift 0) | peer smoother | filter (shift 1) | filter (shift 0) | peer filter |",
-              "|---|---|---|---|---|---|---|"]
+              "| set | smooth (shift 1) | smooth (shift 0) | peer smoother | filter (shift 1) | filter (shift 0) | peer filter | reference glitches | smooth / filter (shift 1) without them |",
+              "|---|---|---|---|---|---|---|---|---|"]
     sm, fi = [], []
     aligned = []
+    clean = []
     for i, s in enumerate(SETS):
         row = [s]
         arow = [s]
+        cl = []
         for method, peer in [("smooth", PEER_SMOOTH[i]), ("filter", PEER_FILTER[i])]:
             out = os.path.join(tmp, "%s_%s.csv" % (s, method))
             ref = os.path.join(shared, s + "_ref.csv")
@@ -128,25 +139,37 @@ def recorded_angle_tables(shared, tmp, lines):
                      "%.3f" % min(ev["r2_coefficient"][k] for k in "xyz")]
             _, q = quats(out, "q_")
             s1, s0 = dfjimu_score(q, ref, 1), dfjimu_score(q, ref, 0)
+            glitches = glitch_times(rep)
+            cl.append(dfjimu_score(q, ref, 1, glitches))
             (sm if method == "smooth" else fi).append((s1, s0, peer))
             row += ["%.2f%s" % (s1, " (worse)" if s1 > peer else ""), "%.2f" % s0, "%.2f" % peer]
+        clean.append(cl)
+        row += ["%d" % len(glitches), "%.2f / %.2f" % tuple(cl)]
         lines.append("| " + " | ".join(row) + " |")
         aligned.append("| " + " | ".join(arow) + " |")
     sm, fi = np.array(sm), np.array(fi)
-    lines.append("| **mean** | **%.2f** | %.2f | %.2f | **%.2f** | %.2f | %.2f |" % (
-        *sm.mean(0), *fi.mean(0)))
+    lines.append("| **mean** | **%.2f** | %.2f | %.2f | **%.2f** | %.2f | %.2f | | %.2f / %.2f |" % (
+        *sm.mean(0), *fi.mean(0), *np.mean(clean, 0)))
+    lines += ["", "Reference glitches: samples where a reference body turns by an angle that its "
+              "sensor's gyro does not (`smooth|filter --ref` finds them: the rotation angle since the "
+              "last good sample against the angle the rates integrate to, more than 5° apart at the "
+              "scoring's time shift; frame-free, so the sensor-to-marker misalignment does not "
+              "enter). On the clean sets the two differ by at most 3.7° over one step; the glitches "
+              "of 1D_01, 2D_05 and 3D_04 turn a marker body by 30-176° between two samples and "
+              "back a few samples later. The package's scoring (first columns) keeps "
+              "them; the last column leaves those samples out (`--ref` does by default, "
+              "`--keep-reference-glitches` keeps them)."]
     lines += ["", "Paper-style metrics (sections IV-B, V-C): after removing the constant "
               "misalignments of the reference bodies (eq. 11) and the best time shift "
-              "(`jointkin evaluate`), per intrinsic X-Y'-Z'' axis.", "",
+              "(`--ref`: `jointkin evaluate`'s metrics, the reference glitches above left out), "
+              "per intrinsic X-Y'-Z'' axis.", "",
               "| set | smooth RMSE x/y/z ° | smooth error ° | smooth min R² | filter RMSE x/y/z ° | "
               "filter error ° | filter min R² |", "|---|---|---|---|---|---|---|"] + aligned
     lines += ["", "Reading this table: on the 1-DoF sets the joint turns about one axis, so rotating both "
               "misalignments about it leaves eq. 11 unchanged; the fit is free along that direction "
               "and the Euler x and z errors, large and opposite, largely cancel (compare the error "
               "angle). On the 2-DoF sets one Euler axis barely moves, so its R² (1 − residual / "
-              "variance) is meaningless; the least R² is shown to make that visible. 1D_01 has an "
-              "optical-tracking glitch at t ≈ 14.9 s (q1 jumps by ~100° between two samples), which "
-              "sets its maximum error."]
+              "variance) is meaningless; the least R² is shown to make that visible."]
     lines.append("")
 
 
@@ -650,69 +673,79 @@ def anatomical_tables(shared, tmp, lines, seeds, duration):
             max(o["dev_max"] for o in rows), sum(o["extra"] for o in rows),
             ", ".join(sorted(set(o["boundary"] for o in rows)))))
     if os.path.isdir(shared):
-        lines += ["", "Recorded dfjimu sets (`--anatomical --side right --any-pose`: the rig's "
-                  "still start is not an upright stand): on the 1-DoF sets the estimated flexion "
-                  "against the reference's rotation angle about its own hinge axis (principal "
-                  "axis of the reference's relative rotation), after removing a constant offset "
-                  "(and the reference axis's arbitrary sign), estimate shifted by one sample as "
-                  "the data's package scores. 2-/3-DoF sets: the flexion axis found and how well "
-                  "it is determined. Cycles: `jointkin cycles --anatomical --skip 2` on the "
-                  "smoother's angles (split at the flexion's peaks; the SD across cycles, averaged "
-                  "over the cycle, measures how alike the repetitions are: the sets are free movement "
-                  "about the hinge, not a fixed exercise); the plot of 1D_05 is "
-                  "[validation_plots/1D_05_anat_smooth_cycles.png](validation_plots/1D_05_anat_smooth_cycles.png).", "",
-                  "| set | smooth flexion RMSE ° | filter flexion RMSE ° | reference range ° | "
-                  "axis spread ° | split-half ° | j1 (S1) | cycles (period s, flexion SD °) |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for name in SETS:
-            cells = []
-            rng = None
-            axis = None
-            for method in ("smooth", "filter"):
-                csv, rep = os.path.join(tmp, name + "_anat_" + method + ".csv"), os.path.join(
-                    tmp, name + "_anat_" + method + ".json")
-                try:
-                    run([method, os.path.join(shared, name + ".csv"), "--anatomical", "--side",
-                         "right", "--any-pose", "-o", csv, "--report", rep])
-                except RuntimeError as e:
-                    cells.append("failed")
-                    continue
-                an = json.load(open(rep))["anatomical"]
-                if method == "smooth":
-                    axis = an
-                if name.startswith("1D"):
-                    rm, rng = hinge_flexion_rmse(os.path.join(shared, name + "_ref.csv"), csv)
-                    cells.append("%.2f" % rm)
-                else:
-                    cells.append("–")
-            fa = axis["flexion_axis"] if axis else {}
-            cyc = "–"
-            if name.startswith("1D") and axis:
-                # The repetitive movement's cycles of the anatomical flexion
-                # (`cycles --anatomical`), the plot of one set in docs/.
-                args = ["cycles", "--anatomical", "--skip", "2", os.path.join(tmp, name + "_anat_smooth.csv")]
-                if name == "1D_05":
-                    args += ["--plot", os.path.join(ROOT, "docs", "validation_plots")]
-                try:
-                    c = json.loads(run(args))
-                    cyc = "%d (%.2f, %.1f)" % (c["cycles"], c["period_s"], c["mean_sigma_deg"]["flexion"])
-                except RuntimeError as e:
-                    cyc = "none (%s)" % str(e).splitlines()[-1].split("estimation failed: ")[-1][:60]
-            lines.append("| %s | %s | %s | %s | %s | %s | %s | %s |" % (
-                name, cells[0], cells[1], "%.0f" % rng if rng else "–",
-                "%.1f" % fa.get("spread_deg", float("nan")), "%.2f" % fa.get("split_half_deg", float("nan")),
-                "[%s]" % ", ".join("%.3f" % c for c in axis["j1"]) if axis else "–", cyc))
+        anatomical_recorded_table(shared, tmp, lines)
     lines.append("")
 
 
-def hinge_flexion_rmse(ref_path, est_path):
+def anatomical_recorded_table(shared, tmp, lines):
+    """The anatomical angles on the recorded dfjimu sets (1-DoF: flexion against the reference)."""
+    lines += ["", "Recorded dfjimu sets (`--anatomical --side right --any-pose`: the rig's "
+              "still start is not an upright stand): on the 1-DoF sets the estimated flexion "
+              "against the reference's rotation angle about its own hinge axis (principal "
+              "axis of the reference's relative rotation), after removing a constant offset "
+              "(and the reference axis's arbitrary sign), estimate shifted by one sample as "
+              "the data's package scores. 2-/3-DoF sets: the flexion axis found and how well "
+              "it is determined. Cycles: `jointkin cycles --anatomical --skip 2` on the "
+              "smoother's angles (split at the flexion's peaks; the SD across cycles, averaged "
+              "over the cycle, measures how alike the repetitions are: the sets are free movement "
+              "about the hinge, not a fixed exercise); the plot of 1D_05 is "
+              "[validation_plots/1D_05_anat_smooth_cycles.png](validation_plots/1D_05_anat_smooth_cycles.png).", "",
+              "| set | smooth flexion RMSE ° | filter flexion RMSE ° | reference range ° | "
+              "axis spread ° | split-half ° | j1 (S1) | cycles (period s, flexion SD °) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name in SETS:
+        cells = []
+        rng = None
+        axis = None
+        for method in ("smooth", "filter"):
+            csv, rep = os.path.join(tmp, name + "_anat_" + method + ".csv"), os.path.join(
+                tmp, name + "_anat_" + method + ".json")
+            try:
+                run([method, os.path.join(shared, name + ".csv"), "--anatomical", "--side",
+                     "right", "--any-pose", "-o", csv, "--report", rep,
+                     "--ref", os.path.join(shared, name + "_ref.csv")])
+            except RuntimeError as e:
+                cells.append("failed")
+                continue
+            an = json.load(open(rep))["anatomical"]
+            if method == "smooth":
+                axis = an
+            if name.startswith("1D"):
+                ref_csv = os.path.join(shared, name + "_ref.csv")
+                rm, rng = hinge_flexion_rmse(ref_csv, csv)
+                g = glitch_times(rep)
+                cells.append("%.2f" % rm if not g else "%.2f (%.2f without the reference's %d glitches)" % (
+                    rm, hinge_flexion_rmse(ref_csv, csv, g)[0], len(g)))
+            else:
+                cells.append("–")
+        fa = axis["flexion_axis"] if axis else {}
+        cyc = "–"
+        if name.startswith("1D") and axis:
+            # The repetitive movement's cycles of the anatomical flexion
+            # (`cycles --anatomical`), the plot of one set in docs/.
+            args = ["cycles", "--anatomical", "--skip", "2", os.path.join(tmp, name + "_anat_smooth.csv")]
+            if name == "1D_05":
+                args += ["--plot", os.path.join(ROOT, "docs", "validation_plots")]
+            try:
+                c = json.loads(run(args))
+                cyc = "%d (%.2f, %.1f)" % (c["cycles"], c["period_s"], c["mean_sigma_deg"]["flexion"])
+            except RuntimeError as e:
+                cyc = "none (%s)" % str(e).splitlines()[-1].split("estimation failed: ")[-1][:60]
+        lines.append("| %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            name, cells[0], cells[1], "%.0f" % rng if rng else "–",
+            "%.1f" % fa.get("spread_deg", float("nan")), "%.2f" % fa.get("split_half_deg", float("nan")),
+            "[%s]" % ", ".join("%.3f" % c for c in axis["j1"]) if axis else "–", cyc))
+
+
+def hinge_flexion_rmse(ref_path, est_path, exclude_t=()):
     """RMSE of the flexion against the reference's angle about its own hinge
     axis (offset and sign free, estimate[t+1] against reference[t]); also the
-    reference's range."""
+    reference's range. Reference samples at the times `exclude_t` left out."""
     r = np.genfromtxt(ref_path, delimiter=",", names=True)
     q1 = np.stack([r["q1_" + c] for c in "wxyz"], 1)
     q2 = np.stack([r["q2_" + c] for c in "wxyz"], 1)
     ok = np.all(np.isfinite(q1), 1) & np.all(np.isfinite(q2), 1)
+    ok &= ~np.isin(np.round(r["t"], 6), np.round(np.asarray(exclude_t, float), 6))
     conj = np.array([1.0, -1.0, -1.0, -1.0])
     qr = qmul(q1 * conj, q2)
     for k in range(1, len(qr)):

@@ -82,6 +82,28 @@ TEST(Evaluate, ReferenceGlitchesAreCounted) {
   EXPECT_EQ(evaluateAngles(c.truth, c.ref).reference_jumps, 2u);     // into it and out of it
 }
 
+// A marker swap turns a reference body by tens of degrees for a few
+// samples; the sensor's gyro does not: findReferenceGlitches finds exactly
+// those samples, and none on a clean reference (good and consumer-grade
+// gyros, their biases uncorrected).
+TEST(Evaluate, ReferenceGlitchesAreWhatTheGyroContradicts) {
+  Case c = makeCase();
+  EXPECT_TRUE(findReferenceGlitches(c.ref, c.sim.trial).samples.empty());
+  const auto consumer = sim::simulate(test::simOptions("gait", 120, "consumer", 6));
+  Reference cr;
+  cr.t = consumer.trial.t;
+  cr.q_BR1 = consumer.q_BR1;
+  cr.q_BR2 = consumer.q_BR2;
+  cr.valid.assign(cr.t.size(), 1);
+  EXPECT_TRUE(findReferenceGlitches(cr, consumer.trial).samples.empty());
+  for (std::size_t k = 5000; k < 5005; ++k) c.ref.q_BR2[k] = quatExp(Vec3(0, 0.6, 0)) * c.ref.q_BR2[k];
+  c.ref.valid[7000] = 0;  // an occlusion starts the comparison again after it
+  const ReferenceGlitches g = findReferenceGlitches(c.ref, c.sim.trial);
+  EXPECT_EQ(g.samples, (std::vector<std::size_t>{5000, 5001, 5002, 5003, 5004}));
+  ASSERT_EQ(g.t.size(), 5u);
+  EXPECT_DOUBLE_EQ(g.t[0], c.ref.t[5000]);
+}
+
 TEST(Evaluate, NoAlignScoresTheRawReference) {
   const Case c = makeCase();
   EvaluationOptions o;
@@ -202,6 +224,35 @@ TEST(EvaluateCli, SmoothWithReferenceAndPlots) {
     EXPECT_GT(test::fs::file_size(d.path() / "plots" / png), 10000u) << png;
   }
   EXPECT_EQ(test::runJointkin("smooth '" + base + ".csv' -o - --plot /tmp/x").exit_code, 2);
+}
+
+// smooth --ref leaves the reference's glitches out of the metrics and says
+// so; --keep-reference-glitches keeps them (the error then grows).
+TEST(EvaluateCli, ReferenceGlitchesAreLeftOut) {
+  test::TempDir d;
+  sim::Simulation s = sim::simulate(test::simOptions("gait", 60, "good", 8));
+  for (std::size_t k = 3000; k < 3004; ++k) s.q_BR1[k] = quatExp(Vec3(1.2, 0, 0)) * s.q_BR1[k];
+  sim::writeSimulation(s, d.file("g"));
+  const std::string run = "smooth '" + d.file("g.csv") + "' -o '" + d.file("a.csv") + "' --ref '" +
+                          d.file("g_ref.csv") + "' --report '" + d.file("r.json") + "'";
+  const auto r = test::runJointkin(run);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("4 reference samples"), std::string::npos) << r.err;
+  const Json ev = json::parseFile(d.file("r.json")).at("evaluation");
+  EXPECT_EQ(ev.at("reference_glitches").at("samples"), 4);
+  EXPECT_EQ(ev.at("reference_glitches").at("dropped"), true);
+  EXPECT_DOUBLE_EQ(ev.at("reference_glitches").at("t_s").at(0).get<double>(), s.trial.t[3000]);
+  const double dropped = ev.at("error_angle_deg").at("rms").get<double>();
+  EXPECT_LT(dropped, 0.3);
+  ASSERT_EQ(test::runJointkin("-q " + run + " --keep-reference-glitches").exit_code, 0);
+  const Json kept = json::parseFile(d.file("r.json")).at("evaluation");
+  EXPECT_EQ(kept.at("reference_glitches").at("dropped"), false);
+  EXPECT_GT(kept.at("error_angle_deg").at("rms").get<double>(), 5.0 * dropped);
+  // evaluate --trial finds them too.
+  const auto e = test::runJointkin("-q evaluate '" + d.file("a.csv") + "' --ref '" + d.file("g_ref.csv") +
+                                   "' --trial '" + d.file("g.csv") + "'");
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_EQ(json::parse(e.out).at("reference_glitches").at("samples"), 4);
 }
 
 }  // namespace

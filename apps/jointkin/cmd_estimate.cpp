@@ -612,7 +612,7 @@ int runEstimate(const EstimateOpts& o) {
   Json evaluation;
   if (!o.ref.empty()) {
     evaluation = runEvaluation(table, o.ref, o.eval, o.plot,
-                               std::filesystem::path(out).stem().string(), o.markdown);
+                               std::filesystem::path(out).stem().string(), o.markdown, &trial);
   }
   Json opensim;
   if (o.format == "opensim") {

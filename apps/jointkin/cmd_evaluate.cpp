@@ -3,11 +3,14 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <optional>
 
 #include "common.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/io/text_file.hpp"
+#include "jointkin/io/trial_csv.hpp"
 
 namespace jointkin::cli {
 
@@ -18,14 +21,41 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
                   "Search the time shift estimate[t+s] vs reference[t] over |s| <= this [samples]")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000));
+  cmd->add_flag("!--keep-reference-glitches", o.drop_reference_glitches,
+                "Keep the reference samples that the sensors' gyros contradict (tracking "
+                "glitches; by default left out of the metrics when the trial is at hand)");
 }
 
 Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
-                          const EvaluationOptions& opt, const std::string& plot_dir,
-                          const std::string& name, const std::string& markdown) {
-  const Reference ref = readReferenceCsv(ref_path);
+                   const EvaluationOptions& opt, const std::string& plot_dir,
+                   const std::string& name, const std::string& markdown, const ImuTrial* trial) {
+  Reference ref = readReferenceCsv(ref_path);
   EvaluationOptions o = opt;
   o.euler = table.euler;
+  Json glitches;
+  if (trial) {
+    // At the time shift the scoring finds (a first evaluation with every sample).
+    const double dt = table.t.size() > 1 ? (table.t.back() - table.t.front()) / static_cast<double>(table.t.size() - 1) : 0.0;
+    const ReferenceGlitches g = findReferenceGlitches(ref, *trial, evaluateAngles(table, ref, o).shift * dt);
+    glitches["samples"] = g.samples.size();
+    glitches["t_s"] = g.t;
+    glitches["dropped"] = o.drop_reference_glitches;
+    glitches["tolerance_deg"] = kReferenceGlitchDeg;
+    if (!g.samples.empty()) {
+      std::string when;
+      for (std::size_t i = 0; i < g.t.size() && i < 5; ++i) {
+        when += (i ? ", " : "") + shortNumber(g.t[i]);
+      }
+      spdlog::warn("{}: {} reference samples turn a body by more than the sensor's gyro turned "
+                   "(tracking glitches; t = {}{} s): {}",
+                   ref_path, g.samples.size(), when, g.t.size() > 5 ? ", ..." : "",
+                   o.drop_reference_glitches ? "left out of the metrics (--keep-reference-glitches keeps them)"
+                                             : "kept in the metrics");
+    }
+    if (o.drop_reference_glitches) {
+      for (const std::size_t k : g.samples) ref.valid[k] = 0;
+    }
+  }
   const Evaluation e = evaluateAngles(table, ref, o);
   spdlog::info(
       "evaluation against {}: error angle {:.3f} deg RMS ({:.3f} max), RMSE per axis "
@@ -34,14 +64,16 @@ Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
       ref_path, e.error_rms_deg, e.error_max_deg, e.rmse_deg[0], e.rmse_deg[1], e.rmse_deg[2],
       e.shift, rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
       rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad, e.used, e.occluded);
-  if (e.reference_jumps > 0) {
+  if (e.reference_jumps > 0 && !trial) {
     spdlog::warn(
         "{}: {} reference samples jump by more than {:.0f} deg from the previous one "
-        "(tracking glitches?); they are kept in the metrics",
+        "(tracking glitches?); they are kept in the metrics (with --trial, the samples its "
+        "gyros contradict are left out)",
         ref_path, e.reference_jumps, kReferenceJumpDeg);
   }
   Json v = evaluationJson(e, o.euler);
   v["reference"] = ref_path;
+  if (!glitches.is_null()) v["reference_glitches"] = glitches;
   if (!plot_dir.empty()) v["plots"] = plotEvaluation(e, o.euler, plot_dir, name);
   if (!markdown.empty()) {
     writeFileAtomically(markdown, evaluationMarkdown(e, o.euler, name + " against " + ref_path));
@@ -107,7 +139,7 @@ Runner addEvaluateCommand(CLI::App& app) {
       "Score an angles CSV against a reference CSV: constant misalignments (paper eq. 11), "
       "RMSE per axis, error angle, R^2, least-products regression, time shift");
   struct Opts {
-    std::string angles, ref, report = "-", euler = "xyz", plot, markdown;
+    std::string angles, ref, report = "-", euler = "xyz", plot, markdown, trial;
     EvaluationOptions e;
     bool anatomical = false;
   };
@@ -120,6 +152,9 @@ Runner addEvaluateCommand(CLI::App& app) {
   cmd->add_option("--euler", o->euler, "Euler sequence for the per-axis metrics")
       ->capture_default_str();
   addEvaluationOptions(cmd, o->e);
+  cmd->add_option("--trial", o->trial,
+                  "The trial CSV the angles came from: reference samples its gyros contradict "
+                  "(tracking glitches) are found and left out");
   cmd->add_option("--plot", o->plot, "Folder for PNG plots (share/jointkin/plot.py, matplotlib)");
   cmd->add_option("--markdown", o->markdown, "Also write the metrics as a Markdown report");
   cmd->add_flag("--anatomical", o->anatomical,
@@ -148,11 +183,14 @@ Runner addEvaluateCommand(CLI::App& app) {
     }
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
+    std::optional<ImuTrial> trial;
+    if (!o->trial.empty()) trial = readTrialCsv(o->trial);
     Json v = Json::object();
     v["input"] = o->angles;
     v["samples"] = table.t.size();
     v.update(runEvaluation(table, o->ref, o->e, o->plot,
-                          std::filesystem::path(o->angles).stem().string(), o->markdown));
+                           std::filesystem::path(o->angles).stem().string(), o->markdown,
+                           trial ? &*trial : nullptr));
     writeFileAtomically(o->report, json::dump(v, 2) + "\n");
     return 0;
   };

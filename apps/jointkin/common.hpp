@@ -70,9 +70,13 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
 /// Reads the reference, scores the table, logs a summary; the metrics JSON.
 /// With a plot folder, also the evaluation CSV and PNGs named after `name`.
 /// With a Markdown path, also the Markdown report.
+/// With the trial the angles came from, the reference's glitches
+/// (findReferenceGlitches) are found and, unless the options keep them,
+/// left out; the JSON's `reference_glitches` says which.
 Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
-                          const EvaluationOptions& options, const std::string& plot_dir = "",
-                          const std::string& name = "", const std::string& markdown = "");
+                   const EvaluationOptions& options, const std::string& plot_dir = "",
+                   const std::string& name = "", const std::string& markdown = "",
+                   const ImuTrial* trial = nullptr);
 /// The plot script's path (share/jointkin/plot.py beside the binary's
 /// folder, then $JOINTKIN_PLOT_SCRIPT); throws InputError when missing.
 std::string plotScript();

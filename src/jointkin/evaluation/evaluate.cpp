@@ -197,6 +197,60 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
   return best;
 }
 
+ReferenceGlitches findReferenceGlitches(const Reference& ref, const ImuTrial& trial,
+                                        double time_offset_s, double tol_deg, double drift_deg_s) {
+  ReferenceGlitches out;
+  const std::size_t n = trial.size();
+  if (n < 2 || ref.size() < 2) return out;
+  std::vector<char> bad(ref.size(), 0);
+  for (int body = 0; body < 2; ++body) {
+    const std::vector<Quat>& q = body == 0 ? ref.q_BR1 : ref.q_BR2;
+    const Eigen::Matrix3Xd& gyr = body == 0 ? trial.gyr1 : trial.gyr2;
+    std::size_t anchor = ref.size();  // last good sample (none yet)
+    Quat turned = Quat::Identity();   // the gyro's rotation since the anchor
+    std::size_t i = 0;                // trial sample at or before the reference time
+    double t_prev = 0.0;
+    for (std::size_t k = 0; k < ref.size(); ++k) {
+      const double tk = ref.t[k] + time_offset_s;
+      if (!ref.valid[k] || tk < trial.t.front() || tk > trial.t.back()) {
+        anchor = ref.size();  // an occlusion or no data: start again after it
+        continue;
+      }
+      if (anchor == ref.size()) {
+        anchor = k;
+        turned = Quat::Identity();
+        t_prev = tk;
+        while (i + 1 < n && trial.t[i + 1] <= tk) ++i;
+        continue;
+      }
+      // The rates from t_prev to tk, piecewise constant per trial sample.
+      double t = t_prev;
+      while (t < tk) {
+        while (i + 1 < n && trial.t[i + 1] <= t) ++i;
+        const double t_end = i + 1 < n ? std::min(tk, trial.t[i + 1]) : tk;
+        turned = (turned * quatExp(Vec3(gyr.col(static_cast<Eigen::Index>(i))) * (t_end - t))).normalized();
+        if (t_end <= t) break;
+        t = t_end;
+      }
+      t_prev = tk;
+      const double body_deg = rotationAngle(q[anchor], q[k]) * kDegPerRad;
+      const double gyro_deg = rotationAngle(turned, Quat::Identity()) * kDegPerRad;
+      if (std::abs(body_deg - gyro_deg) > tol_deg + drift_deg_s * (ref.t[k] - ref.t[anchor])) {
+        bad[k] = 1;
+      } else {
+        anchor = k;
+        turned = Quat::Identity();
+      }
+    }
+  }
+  for (std::size_t k = 0; k < bad.size(); ++k) {
+    if (!bad[k]) continue;
+    out.samples.push_back(k);
+    out.t.push_back(ref.t[k]);
+  }
+  return out;
+}
+
 Json axesJson(const Vec3& x, const EulerSequence& euler) {
   Json o = Json::object();
   for (int k = 0; k < 3; ++k) o[std::string(1, static_cast<char>('x' + euler.axes[k]))] = x[k];

@@ -18,6 +18,7 @@
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/json_file.hpp"
 #include "jointkin/io/reference_csv.hpp"
+#include "jointkin/model/imu_trial.hpp"
 
 namespace jointkin {
 
@@ -33,8 +34,36 @@ Misalignment estimateMisalignment(const std::vector<Quat>& q_R1R2, const std::ve
 /// A reference body turning this much between two samples is a glitch [deg].
 inline constexpr double kReferenceJumpDeg = 30.0;
 
+/// Reference samples where a body's orientation disagrees with its sensor's
+/// gyro: since the last sample found good, the body turned by an angle that
+/// differs from the angle the sensor's rates integrate to by more than
+/// tol_deg + drift_deg_s x the time since (the rotation angle does not
+/// depend on the frame, so the unknown sensor-to-body misalignment does not
+/// enter; drift_deg_s allows for an uncorrected gyro bias). Optical tracking
+/// glitches (marker swaps) turn a body by tens of degrees between two
+/// samples where the gyro saw a fraction of a degree. Measured on the
+/// dfjimu sets (50 Hz): on a good reference the angles of one step differ
+/// by at most 1.8 deg, a glitch step by 30-176 deg (docs/validation.md).
+struct ReferenceGlitches {
+  std::vector<std::size_t> samples;  ///< reference sample indices, ascending
+  std::vector<double> t;             ///< their times [s]
+};
+inline constexpr double kReferenceGlitchDeg = 5.0;
+/// `time_offset_s`: the trial's time of the reference's t is t + this (the
+/// evaluation's time shift: estimate[k + s] against reference[k]). At the
+/// wrong shift a quick start or stop of the rotation differs by its rate
+/// change x one step (up to 4-5 deg on dfjimu 3D_01 against 2.5 at the
+/// shift the scoring finds).
+ReferenceGlitches findReferenceGlitches(const Reference& ref, const ImuTrial& trial,
+                                        double time_offset_s = 0.0,
+                                        double tol_deg = kReferenceGlitchDeg,
+                                        double drift_deg_s = 1.0);
+
 struct EvaluationOptions {
   bool align = true;  ///< false: score against conj(q1) q2 of the reference as it is
+  /// With the trial at hand (smooth/filter --ref, evaluate --trial): leave
+  /// the reference's glitches (findReferenceGlitches) out of the metrics.
+  bool drop_reference_glitches = true;
   int max_shift = 5;  ///< search estimate[t + s] against reference[t], |s| <= max_shift
   EulerSequence euler;
 };
