@@ -29,34 +29,20 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
 Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
                    const EvaluationOptions& opt, const std::string& plot_dir,
                    const std::string& name, const std::string& markdown, const ImuTrial* trial) {
-  Reference ref = readReferenceCsv(ref_path);
+  const Reference ref = readReferenceCsv(ref_path);
   EvaluationOptions o = opt;
   o.euler = table.euler;
-  Json glitches;
-  if (trial) {
-    // At the time shift the scoring finds (a first evaluation with every sample).
-    const double dt = table.t.size() > 1 ? (table.t.back() - table.t.front()) / static_cast<double>(table.t.size() - 1) : 0.0;
-    const ReferenceGlitches g = findReferenceGlitches(ref, *trial, evaluateAngles(table, ref, o).shift * dt);
-    glitches["samples"] = g.samples.size();
-    glitches["t_s"] = g.t;
-    glitches["dropped"] = o.drop_reference_glitches;
-    glitches["tolerance_deg"] = kReferenceGlitchDeg;
-    if (!g.samples.empty()) {
-      std::string when;
-      for (std::size_t i = 0; i < g.t.size() && i < 5; ++i) {
-        when += (i ? ", " : "") + shortNumber(g.t[i]);
-      }
-      spdlog::warn("{}: {} reference samples turn a body by more than the sensor's gyro turned "
-                   "(tracking glitches; t = {}{} s): {}",
-                   ref_path, g.samples.size(), when, g.t.size() > 5 ? ", ..." : "",
-                   o.drop_reference_glitches ? "left out of the metrics (--keep-reference-glitches keeps them)"
-                                             : "kept in the metrics");
-    }
-    if (o.drop_reference_glitches) {
-      for (const std::size_t k : g.samples) ref.valid[k] = 0;
-    }
+  const Evaluation e = trial ? evaluateAngles(table, ref, *trial, o) : evaluateAngles(table, ref, o);
+  if (e.glitches && !e.glitches->samples.empty()) {
+    const std::vector<double>& gt = e.glitches->t;
+    std::string when;
+    for (std::size_t i = 0; i < gt.size() && i < 5; ++i) when += (i ? ", " : "") + shortNumber(gt[i]);
+    spdlog::warn("{}: {} reference samples turn a body by more than the sensor's gyro turned "
+                 "(tracking glitches; t = {}{} s): {}",
+                 ref_path, gt.size(), when, gt.size() > 5 ? ", ..." : "",
+                 e.glitches_dropped ? "left out of the metrics (--keep-reference-glitches keeps them)"
+                                    : "kept in the metrics");
   }
-  const Evaluation e = evaluateAngles(table, ref, o);
   spdlog::info(
       "evaluation against {}: error angle {:.3f} deg RMS ({:.3f} max), RMSE per axis "
       "{:.3f}/{:.3f}/{:.3f} deg, shift {} samples, misalignments {:.2f}/{:.2f} deg, {} samples "
@@ -73,7 +59,6 @@ Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
   }
   Json v = evaluationJson(e, o.euler);
   v["reference"] = ref_path;
-  if (!glitches.is_null()) v["reference_glitches"] = glitches;
   if (!plot_dir.empty()) v["plots"] = plotEvaluation(e, o.euler, plot_dir, name);
   if (!markdown.empty()) {
     writeFileAtomically(markdown, evaluationMarkdown(e, o.euler, name + " against " + ref_path));

@@ -461,7 +461,8 @@ std::vector<Quat> quats(const py::object& obj) {
 }
 
 py::object evaluate(const py::object& t, const py::object& q, const std::string& ref,
-                    bool align, int max_shift, const std::string& euler) {
+                    bool align, int max_shift, const std::string& euler, const py::object& trial,
+                    bool keep_reference_glitches) {
   AnglesTable est;
   Array tt = Array::ensure(t);
   if (!tt || tt.ndim() != 1) throw py::value_error("t: expected shape (n,)");
@@ -473,10 +474,13 @@ py::object evaluate(const py::object& t, const py::object& q, const std::string&
   o.max_shift = max_shift;
   o.euler = EulerSequence::parse(euler);
   est.euler = o.euler;
+  o.drop_reference_glitches = !keep_reference_glitches;
+  const std::string trial_path = trial.is_none() ? std::string() : trial.cast<std::string>();
   Evaluation e;
   {
     py::gil_scoped_release release;
-    e = evaluateAngles(est, readReferenceCsv(ref), o);
+    e = trial_path.empty() ? evaluateAngles(est, readReferenceCsv(ref), o)
+                           : evaluateAngles(est, readReferenceCsv(ref), readTrialCsv(trial_path), o);
   }
   return pyJson(evaluationJson(e, o.euler));
 }
@@ -618,7 +622,11 @@ PYBIND11_MODULE(jointkin, m) {
         "units), rate_hz, source.");
   m.def("evaluate", &evaluate, py::arg("t"), py::arg("q_S1S2"), py::arg("ref"),
         py::arg("align") = true, py::arg("max_shift") = 5, py::arg("euler") = "xyz",
-        "Scores angles against a reference CSV (as `jointkin evaluate`): dict of metrics.");
+        py::arg("trial") = py::none(), py::arg("keep_reference_glitches") = false,
+        "Scores angles against a reference CSV (as `jointkin evaluate`): dict of metrics. "
+        "trial = the trial CSV the angles came from: the reference samples its gyros "
+        "contradict (tracking glitches) are left out unless keep_reference_glitches "
+        "(reference_glitches in the dict).");
   m.def("write_angles_csv", &writeAngles, py::arg("path"), py::arg("result"),
         "Writes a result of smooth()/filter() as the CLI's angles CSV ('-' = stdout).");
   py::class_<PyStreamFilter>(m, "StreamFilter",

@@ -99,6 +99,35 @@ def test_evaluate_gives_the_cli_metrics(trial, tmp_path):
     c = json.loads(cli("evaluate", str(angles), "--ref", str(REF)))
     assert e["error_angle_deg"]["rms"] == pytest.approx(c["error_angle_deg"]["rms"], abs=1e-8)
     assert e["error_angle_deg"]["rms"] < 1.0
+    # trial=: the reference's glitches; a clean simulated reference has none.
+    g = jointkin.evaluate(r["t"], r["q_S1S2"], str(REF), trial=str(TRIAL))
+    assert g["reference_glitches"]["samples"] == 0
+    assert g["error_angle_deg"]["rms"] == pytest.approx(e["error_angle_deg"]["rms"], abs=1e-12)
+
+
+def test_evaluate_leaves_out_a_reference_glitch(trial, tmp_path):
+    """A marker body turned by 60 deg for three samples: found with trial=, left out
+    of the metrics (the CLI's evaluate --trial gives the same numbers)."""
+    r = jointkin.smooth(trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"], 100.0,
+                        t=trial["t"])
+    lines = REF.read_text().splitlines()
+    bad = tmp_path / "ref.csv"
+    for k in (1001, 1002, 1003):  # rows 1000-1002: q1 turned about x
+        c = lines[k].split(",")
+        w, x, y, z = map(float, c[1:5])
+        cw, sx = np.cos(np.pi / 6), np.sin(np.pi / 6)  # 60 deg about x, applied on the left
+        c[1:5] = ["%.12g" % v for v in (cw * w - sx * x, cw * x + sx * w, cw * y - sx * z, cw * z + sx * y)]
+        lines[k] = ",".join(c)
+    bad.write_text("\n".join(lines) + "\n")
+    g = jointkin.evaluate(r["t"], r["q_S1S2"], str(bad), trial=str(TRIAL))
+    assert g["reference_glitches"]["samples"] == 3
+    kept = jointkin.evaluate(r["t"], r["q_S1S2"], str(bad), trial=str(TRIAL), keep_reference_glitches=True)
+    assert kept["error_angle_deg"]["rms"] > 3 * g["error_angle_deg"]["rms"]
+    angles = tmp_path / "a.csv"
+    jointkin.write_angles_csv(str(angles), r)
+    c = json.loads(cli("evaluate", str(angles), "--ref", str(bad), "--trial", str(TRIAL)))
+    assert c["reference_glitches"]["samples"] == 3
+    assert g["error_angle_deg"]["rms"] == pytest.approx(c["error_angle_deg"]["rms"], abs=1e-8)
 
 
 def test_bad_input_raises_with_the_sample(trial):

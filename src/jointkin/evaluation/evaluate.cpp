@@ -251,6 +251,19 @@ ReferenceGlitches findReferenceGlitches(const Reference& ref, const ImuTrial& tr
   return out;
 }
 
+Evaluation evaluateAngles(const AnglesTable& est, Reference ref, const ImuTrial& trial,
+                          const EvaluationOptions& options) {
+  const double dt = est.t.size() > 1 ? (est.t.back() - est.t.front()) / static_cast<double>(est.t.size() - 1) : 0.0;
+  ReferenceGlitches g = findReferenceGlitches(ref, trial, evaluateAngles(est, ref, options).shift * dt);
+  if (options.drop_reference_glitches) {
+    for (const std::size_t k : g.samples) ref.valid[k] = 0;
+  }
+  Evaluation e = evaluateAngles(est, ref, options);
+  e.glitches = std::move(g);
+  e.glitches_dropped = options.drop_reference_glitches;
+  return e;
+}
+
 Json axesJson(const Vec3& x, const EulerSequence& euler) {
   Json o = Json::object();
   for (int k = 0; k < 3; ++k) o[std::string(1, static_cast<char>('x' + euler.axes[k]))] = x[k];
@@ -340,6 +353,13 @@ Json evaluationJson(const Evaluation& e, const EulerSequence& euler) {
   v["reference_samples_used"] = e.used;
   v["reference_samples_skipped"] = e.occluded;
   v["reference_jumps"] = e.reference_jumps;
+  if (e.glitches) {
+    Json& g = v["reference_glitches"];
+    g["samples"] = e.glitches->samples.size();
+    g["t_s"] = e.glitches->t;
+    g["dropped"] = e.glitches_dropped;
+    g["tolerance_deg"] = kReferenceGlitchDeg;
+  }
   return v;
 }
 

@@ -12,6 +12,7 @@
 //   q_S1S2,ref[t] = q_S1R1 (x) q_R1R2[t] (x) q_R2S2.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -80,6 +81,10 @@ struct Evaluation {
   /// kReferenceJumpDeg from the previous sample (tracking glitches); counted
   /// and warned about, not removed.
   std::size_t reference_jumps = 0;
+  /// With the trial (the overload below): the reference's glitches found,
+  /// and whether they were left out (EvaluationOptions::drop_reference_glitches).
+  std::optional<ReferenceGlitches> glitches;
+  bool glitches_dropped = false;
   bool aligned = true;
   Misalignment misalignment;
   std::vector<double> t, error_deg;      ///< per used sample
@@ -89,6 +94,13 @@ struct Evaluation {
 /// Scores an angles table against a reference. Throws EstimationError when
 /// fewer than 10 samples can be matched.
 Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
+                          const EvaluationOptions& options = {});
+
+/// The same with the trial the angles came from: the reference's glitches
+/// (findReferenceGlitches at the time shift of a first scoring) are found
+/// and, unless options.drop_reference_glitches is false, left out; the
+/// result's `glitches` says which.
+Evaluation evaluateAngles(const AnglesTable& est, Reference ref, const ImuTrial& trial,
                           const EvaluationOptions& options = {});
 
 /// {"x": v[0], "y": v[1], "z": v[2]} with the keys in the sequence's axis order.
