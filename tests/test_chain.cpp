@@ -389,6 +389,19 @@ TEST(ChainCli, APipedTwoSensorTrialStillSmooths) {
 // A chain trial in a study folder runs as a chain: one angles file per
 // joint, one summary row per joint; a re-run leaves it alone, a forced one
 // that fails leaves none of its earlier files.
+// batch --anatomical: a chain trial's knee gets its angles (no gait cycles).
+TEST(ChainCli, BatchGivesAChainsKneeItsAnatomicalAngles) {
+  TempDir tmp;
+  const auto study = tmp.path() / "study";
+  test::fs::create_directories(study / "s1");
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 30.0));
+  test::writeText((study / "s1" / "walk.csv").string(), formatChainCsv(s.trial));
+  const std::string out = tmp.file("out");
+  const auto r = test::runJointkin("batch '" + study.string() + "' -o '" + out + "' --anatomical --side left");
+  ASSERT_EQ(r.exit_code, 0) << r.err << test::readText(out + "/summary.csv");
+  EXPECT_EQ(readAnglesCsv(out + "/s1/walk_smooth_thigh_l-shank_l.csv").anatomical_deg.size(), s.trial.size());
+}
+
 TEST(ChainCli, BatchRunsChainTrialsWithARowPerJoint) {
   TempDir tmp;
   const auto study = tmp.path() / "study";
