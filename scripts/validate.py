@@ -155,7 +155,7 @@ def recorded_angle_tables(shared, tmp, lines):
               "last good sample against the angle the rates integrate to, more than 5° apart at the "
               "scoring's time shift; frame-free, so the sensor-to-marker misalignment does not "
               "enter). On the clean sets the two differ by at most 3.7° over one step; the glitches "
-              "of 1D_01, 2D_05 and 3D_04 turn a marker body by 30-176° between two samples and "
+              "of 1D_01, 2D_05 and 3D_04 turn a marker body by up to 177° between two samples and "
               "back a few samples later. The package's scoring (first columns) keeps "
               "them; the last column leaves those samples out (`--ref` does by default, "
               "`--keep-reference-glitches` keeps them)."]

@@ -43,8 +43,9 @@ inline constexpr double kReferenceJumpDeg = 30.0;
 /// enter; drift_deg_s allows for an uncorrected gyro bias). Optical tracking
 /// glitches (marker swaps) turn a body by tens of degrees between two
 /// samples where the gyro saw a fraction of a degree. Measured on the
-/// dfjimu sets (50 Hz): on a good reference the angles of one step differ
-/// by at most 1.8 deg, a glitch step by 30-176 deg (docs/validation.md).
+/// dfjimu sets (50 Hz): on a good reference, at the scoring's time shift,
+/// the angles of one step differ by at most 3.7 deg; the glitch samples of
+/// 1D_01, 2D_05 and 3D_04 by 5.1-177 deg (docs/algorithms.md).
 struct ReferenceGlitches {
   std::vector<std::size_t> samples;  ///< reference sample indices, ascending
   std::vector<double> t;             ///< their times [s]
