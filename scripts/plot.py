@@ -4,6 +4,7 @@ or of gait cycles (jointkin cycles --gait ... --plot DIR).
 
   scripts/plot.py NAME_evaluation.csv --out DIR [--name NAME]
   scripts/plot.py NAME_gait.json --out DIR [--name NAME]
+  scripts/plot.py ANGLES.csv --out DIR [--name NAME]     (a chain's joint file: smooth CHAIN --plot DIR)
 
 The JSON form reads the JSON of `jointkin cycles --gait` (or `cycles --anatomical`) and writes
 NAME.png: the mean +- SD of flexion, adduction and rotation over the normalised cycle (0-100 %).
@@ -23,6 +24,16 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+
+def save(fig, out_dir, name):
+    """Writes OUT_DIR/NAME.png and prints its path."""
+    fig.tight_layout()
+    out = os.path.join(out_dir, name + ".png")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    print(out)
+    return 0
 
 
 def plot_gait(a):
@@ -50,12 +61,34 @@ def plot_gait(a):
     else:
         ax[-1].set_xlabel("cycle [%%] (from %s peaks)" % g.get("peak_axis", "?"))
         fig.suptitle("%s: %d cycles of %.2f s" % (name, g["cycles"], g["period_s"]))
-    fig.tight_layout()
-    out = os.path.join(a.out, name + ".png")
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    print(out)
-    return 0
+    return save(fig, a.out, name)
+
+
+def plot_angles(a, d):
+    """An angles CSV of smooth/filter (a chain's joint file): its Euler angles over time, and a
+    knee's anatomical angles below them."""
+    name = a.name or os.path.basename(a.csv).replace(".csv", "")
+    names = d.dtype.names
+    euler = [n for n in names if n.startswith("angle_") and n.endswith("_deg")]
+    anat = [n for n in ("flexion_deg", "adduction_deg", "rotation_deg") if n in names]
+    t = d["t"]
+    os.makedirs(a.out, exist_ok=True)
+    rows = 2 if anat else 1
+    fig, ax = plt.subplots(rows, 1, sharex=True, figsize=(11, 3.4 * rows), squeeze=False)
+    for n, c in zip(euler, ("tab:red", "tab:green", "tab:blue")):
+        ax[0, 0].plot(t, d[n], color=c, lw=0.8, label=n[len("angle_"):-len("_deg")])
+    ax[0, 0].set_ylabel("Euler angles [deg]")
+    ax[0, 0].legend(loc="upper right", fontsize=8)
+    ax[0, 0].grid(alpha=0.3)
+    if anat:
+        for n, c in zip(anat, ("tab:purple", "tab:orange", "tab:brown")):
+            ax[1, 0].plot(t, d[n], color=c, lw=0.8, label=n[:-len("_deg")])
+        ax[1, 0].set_ylabel("knee angles [deg]")
+        ax[1, 0].legend(loc="upper right", fontsize=8)
+        ax[1, 0].grid(alpha=0.3)
+    ax[-1, 0].set_xlabel("t [s]")
+    fig.suptitle("%s: joint angles" % name)
+    return save(fig, a.out, name)
 
 
 def main():
@@ -69,6 +102,8 @@ def main():
     d = np.genfromtxt(a.csv, delimiter=",", names=True)
     if d.size < 2:
         sys.exit("plot.py: %s has no samples" % a.csv)
+    if "q_w" in d.dtype.names:  # an angles CSV, not an evaluation
+        return plot_angles(a, d)
     name = a.name or os.path.basename(a.csv).replace("_evaluation.csv", "")
     axes = [n[len("ref_angle_"):-len("_deg")] for n in d.dtype.names if n.startswith("ref_angle_")]
     t = d["t"]

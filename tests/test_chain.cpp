@@ -389,6 +389,21 @@ TEST(ChainCli, APipedTwoSensorTrialStillSmooths) {
 // A chain trial in a study folder runs as a chain: one angles file per
 // joint, one summary row per joint; a re-run leaves it alone, a forced one
 // that fails leaves none of its earlier files.
+// --plot on a chain trial: one PNG per joint (it was silently ignored before).
+TEST(ChainCli, PlotsEveryJoint) {
+  TempDir tmp;
+  const std::string p = tmp.file("limb");
+  ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 20 -o '" + p + "'").exit_code, 0);
+  const auto r = test::runJointkin("-q smooth '" + p + ".csv' --anatomical -o '" + tmp.file("o") +
+                                   "' --plot '" + tmp.file("plots") + "' --report '" + tmp.file("r.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* j : {"pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"}) {
+    EXPECT_GT(test::fs::file_size(tmp.path() / "plots" / ("o_" + std::string(j) + ".png")), 10000u) << j;
+  }
+  EXPECT_EQ(json::parseFile(tmp.file("r.json")).at("plots").size(), 3u);
+  EXPECT_EQ(test::runJointkin("-q smooth '" + p + ".csv' --markdown '" + tmp.file("m.md") + "'").exit_code, 2);
+}
+
 // batch --anatomical: a chain trial's knee gets its angles (no gait cycles).
 TEST(ChainCli, BatchGivesAChainsKneeItsAnatomicalAngles) {
   TempDir tmp;

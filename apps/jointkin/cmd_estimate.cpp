@@ -390,6 +390,7 @@ int runChain(const EstimateOpts& o) {
       {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty(), two},
       {"--ref", !o.ref.empty(), two},
       {"--knee-calibration", !o.knee_calibration.empty(), two},
+      {"--markdown", !o.markdown.empty(), two},
       {"--gait", o.gait, two},
       {"-o -", o.out == "-", two}};
   for (const auto& [flag, set, why] : refused) {
@@ -534,8 +535,19 @@ int runChain(const EstimateOpts& o) {
   Json opensim;
   if (o.format == "opensim") opensim = chainOpenSimFiles(trial, res, knees, prefix, files);
   for (const auto& [path, text] : files) writeFileAtomically(path, text);
+  Json plots;
+  if (!o.plot.empty()) {
+    // One figure per joint: its Euler angles (and a knee's anatomical ones).
+    for (const auto& j : res.joints) {
+      const std::string csv = prefix + "_" + j.name + ".csv";
+      const std::string name = std::filesystem::path(csv).stem().string();
+      plotFile(o.plot, csv, name);
+      plots.push_back((std::filesystem::path(o.plot) / (name + ".png")).string());
+    }
+  }
   const double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
   Json report = res.report;
+  if (!plots.is_null()) report["plots"] = plots;
   report["time_s"]["read"] = read_s;
   report["time_s"]["write"] = write_s;
   report["time_s"]["total"] = read_s + solve_s + write_s;
@@ -676,7 +688,9 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--ref", o->ref,
                   "Reference CSV to score against (metrics in the log and the --report JSON)");
   addEvaluationOptions(cmd, o->eval);
-  cmd->add_option("--plot", o->plot, "With --ref: folder for PNG plots (share/jointkin/plot.py, matplotlib)");
+  cmd->add_option("--plot", o->plot,
+                  "With --ref: folder for PNG plots (share/jointkin/plot.py, matplotlib); a chain "
+                  "trial: one plot of each joint's angles");
   cmd->add_option("--markdown", o->markdown, "With --ref: the metrics as a Markdown report");
   cmd->add_flag("--anatomical", o->anatomical,
                 "Also the knee's anatomical angles (Grood & Suntay / ISB): flexion_deg, "

@@ -84,6 +84,20 @@ std::string plotScript() {
                    "binary's folder (reinstall), or set JOINTKIN_PLOT_SCRIPT");
 }
 
+void plotFile(const std::string& dir, const std::string& data, const std::string& name) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
+  const std::string script = plotScript();
+  const std::vector<std::string> argv = {"/usr/bin/python3", script, data, "--out", dir,
+                                         "--name", name};
+  spdlog::info("plots: {} {} into {}", argv[0], script, dir);
+  if (!runProcess(argv).ok()) {
+    throw EstimationError("plotting failed (" + script + "; needs python3-matplotlib)");
+  }
+}
+
 std::string plotData(const std::string& dir, const std::string& file, const std::string& text,
                      const std::string& name) {
   namespace fs = std::filesystem;
@@ -92,13 +106,7 @@ std::string plotData(const std::string& dir, const std::string& file, const std:
   if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
   const std::string data = (fs::path(dir) / file).string();
   writeFileAtomically(data, text);
-  const std::string script = plotScript();
-  const std::vector<std::string> argv = {"/usr/bin/python3", script, data, "--out", dir,
-                                         "--name", name};
-  spdlog::info("plots: {} {} into {}", argv[0], script, dir);
-  if (!runProcess(argv).ok()) {
-    throw EstimationError("plotting failed (" + script + "; needs python3-matplotlib)");
-  }
+  plotFile(dir, data, name);
   return data;
 }
 

@@ -85,6 +85,9 @@ std::string plotScript();
 /// (no folder, no script) or EstimationError (the script failed).
 std::string plotData(const std::string& dir, const std::string& file, const std::string& text,
                      const std::string& name);
+/// Runs the plot script on a file already written (an angles CSV: NAME.png
+/// of its angles), the PNG into `dir` (created); throws as plotData.
+void plotFile(const std::string& dir, const std::string& data, const std::string& name);
 /// --calib-pose START:END [s] (smooth, filter, batch); nullopt for "".
 /// Throws InputError naming the option for anything else.
 std::optional<std::pair<double, double>> parseCalibPose(const std::string& value);
