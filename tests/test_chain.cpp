@@ -263,7 +263,7 @@ TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
   const std::string rep = test::readText(p + "_rep.json");
   EXPECT_NE(rep.find("\"joints\""), std::string::npos);
   // Options of the two-sensor problem are refused before any work.
-  for (const char* flag : {"--gait", "--r1 0 0 0.1 --r2 0 0 -0.1"}) {
+  for (const char* flag : {"--knee-calibration k.json", "--r1 0 0 0.1 --r2 0 0 -0.1"}) {
     const auto bad = test::runJointkin("-q smooth '" + p + ".csv' --anatomical " + flag + " -o '" +
                                        tmp.file("x") + "'");
     EXPECT_EQ(bad.exit_code, 2) << flag;
@@ -325,9 +325,13 @@ TEST(ChainCli, AnatomicalKneeAndOpenSimFiles) {
   TempDir tmp;
   const std::string p = tmp.file("limb");
   ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 40 -o '" + p + "'").exit_code, 0);
-  const auto r = test::runJointkin("-q smooth '" + p + ".csv' --anatomical --format opensim -o '" +
+  const auto r = test::runJointkin("-q smooth '" + p + ".csv' --anatomical --gait --format opensim -o '" +
                                    tmp.file("out") + "' --report '" + tmp.file("rep.json") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  // --gait: the knee's gait cycles in its joint of the report (40 s of gait).
+  const Json joints = json::parseFile(tmp.file("rep.json")).at("joints");
+  EXPECT_GT(joints.at(1).at("gait").at("cycles").get<int>(), 10);
+  EXPECT_TRUE(joints.at(0).find("gait") == joints.at(0).end());
   const AnglesTable knee = readAnglesCsv(tmp.file("out_thigh_l-shank_l.csv"));
   ASSERT_EQ(knee.anatomical_deg.size(), knee.t.size());
   EXPECT_TRUE(readAnglesCsv(tmp.file("out_pelvis-thigh_l.csv")).anatomical_deg.empty());
@@ -404,7 +408,7 @@ TEST(ChainCli, PlotsEveryJoint) {
   EXPECT_EQ(test::runJointkin("-q smooth '" + p + ".csv' --markdown '" + tmp.file("m.md") + "'").exit_code, 2);
 }
 
-// batch --anatomical: a chain trial's knee gets its angles (no gait cycles).
+// batch --anatomical: a chain trial's knee gets its angles and gait cycles.
 TEST(ChainCli, BatchGivesAChainsKneeItsAnatomicalAngles) {
   TempDir tmp;
   const auto study = tmp.path() / "study";
@@ -415,6 +419,17 @@ TEST(ChainCli, BatchGivesAChainsKneeItsAnatomicalAngles) {
   const auto r = test::runJointkin("batch '" + study.string() + "' -o '" + out + "' --anatomical --side left");
   ASSERT_EQ(r.exit_code, 0) << r.err << test::readText(out + "/summary.csv");
   EXPECT_EQ(readAnglesCsv(out + "/s1/walk_smooth_thigh_l-shank_l.csv").anatomical_deg.size(), s.trial.size());
+  // The knee's row has its gait cycles (after the status), the others' rows none.
+  int knee_rows = 0;
+  for (const std::string& line : splitFields(test::readText(out + "/summary.csv"), '\n')) {
+    if (line.find(",thigh_l-shank_l") != std::string::npos) {
+      ++knee_rows;
+      EXPECT_EQ(line.find(",ok,,"), std::string::npos) << line;
+    } else if (line.find(",pelvis-thigh_l") != std::string::npos) {
+      EXPECT_NE(line.find(",ok,,,,pelvis-thigh_l"), std::string::npos) << line;
+    }
+  }
+  EXPECT_EQ(knee_rows, 1);
 }
 
 TEST(ChainCli, BatchRunsChainTrialsWithARowPerJoint) {

@@ -54,9 +54,7 @@ std::vector<std::string> trialCommand(const std::string& exe, const StudyTrial& 
   }
   if (o.jobs > 1 && o.method == "smooth") argv.insert(argv.end(), {"--threads", "1"});
   if (!o.side.empty()) {
-    // A chain trial: every knee's angles, no gait cycles (not built for chains).
-    argv.insert(argv.end(), {"--anatomical", "--side", o.side});
-    if (t.chain.empty()) argv.push_back("--gait");
+    argv.insert(argv.end(), {"--anatomical", "--side", o.side, "--gait"});
     if (!o.calib_pose.empty()) argv.insert(argv.end(), {"--calib-pose", o.calib_pose});
   }
   return argv;
@@ -132,8 +130,8 @@ Runner addBatchCommand(CLI::App& app) {
   cmd->add_flag("--list", o->list, "Only print the trials, one per line");
   cmd->add_flag("--anatomical", o->anatomical,
                 "Anatomical knee angles and gait cycles for every trial (needs --side; a chain "
-                "trial: every knee's angles, no cycles); the summary gets the cycle count and "
-                "the flexion's range and peak");
+                "trial: every knee's); the summary gets the cycle count and the flexion's range "
+                "and peak (a chain: on its knees' rows)");
   cmd->add_option("--side", o->side, "With --anatomical: left or right knee")
       ->check(CLI::IsMember({"left", "right"}));
   cmd->add_option("--calib-pose", o->calib_pose,

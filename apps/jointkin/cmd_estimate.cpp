@@ -391,7 +391,6 @@ int runChain(const EstimateOpts& o) {
       {"--ref", !o.ref.empty(), two},
       {"--knee-calibration", !o.knee_calibration.empty(), two},
       {"--markdown", !o.markdown.empty(), two},
-      {"--gait", o.gait, two},
       {"-o -", o.out == "-", two}};
   for (const auto& [flag, set, why] : refused) {
     if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
@@ -399,7 +398,7 @@ int runChain(const EstimateOpts& o) {
   if (!o.anatomical) {
     for (const auto& [flag, given] :
          {std::pair<const char*, bool>{"--side", !o.side.empty()}, {"--calib-pose", !o.calib_pose.empty()},
-          {"--any-pose", o.any_pose}, {"--knee", !o.knees.empty()}}) {
+          {"--any-pose", o.any_pose}, {"--knee", !o.knees.empty()}, {"--gait", o.gait}}) {
       if (given) throw InputError(flag, 0, 0, std::string(flag) + " needs --anatomical");
     }
   }
@@ -548,6 +547,17 @@ int runChain(const EstimateOpts& o) {
   const double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
   Json report = res.report;
   if (!plots.is_null()) report["plots"] = plots;
+  if (o.gait) {
+    // Each knee's gait cycles, as for two sensors (heel strikes on its shank sensor).
+    for (std::size_t j = 0; j < res.joints.size(); ++j) {
+      const ChainJointAngles& ja = res.joints[j];
+      if (!ja.anatomical) continue;
+      std::string warning;
+      const ChainLink& l = spec.joints[j];
+      report["joints"][j]["gait"] = gaitReport(trial.pair(l.parent, l.child), ja.anatomical->angles_deg, &warning);
+      if (!warning.empty()) spdlog::warn("{}: knee {}: {}", trial.source, ja.name, warning);
+    }
+  }
   report["time_s"]["read"] = read_s;
   report["time_s"]["write"] = write_s;
   report["time_s"]["total"] = read_s + solve_s + write_s;

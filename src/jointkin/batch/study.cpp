@@ -192,10 +192,14 @@ std::vector<SummaryRow> summaryRows(const StudyTrial& t, const std::string& meth
   row.rmse_z = numberOr(member(e, "rmse_deg"), "z");
   row.err_rms = numberOr(member(e, "error_angle_deg"), "rms");
   row.err_max = numberOr(member(e, "error_angle_deg"), "max");
-  const Json& g = member(r, "gait");
-  row.gait_cycles = numberOr(g, "cycles");
-  row.flexion_rom = numberOr(member(member(g, "range_of_motion_deg"), "flexion"), "mean");
-  row.flexion_peak = numberOr(member(g, "flexion_max_deg"), "mean");
+  // The gait cycles: the trial's, or a chain joint's (its knees').
+  auto gaitOf = [&](const Json& owner, SummaryRow& to) {
+    const Json& g = member(owner, "gait");
+    to.gait_cycles = numberOr(g, "cycles");
+    to.flexion_rom = numberOr(member(member(g, "range_of_motion_deg"), "flexion"), "mean");
+    to.flexion_peak = numberOr(member(g, "flexion_max_deg"), "mean");
+  };
+  gaitOf(r, row);
   if (t.chain.empty()) return {row};
   // A chain: the trial's row once per joint.
   std::vector<SummaryRow> rows;
@@ -204,6 +208,7 @@ std::vector<SummaryRow> summaryRows(const StudyTrial& t, const std::string& meth
     const Json& name = member(j, "name");
     rows.push_back(row);
     rows.back().joint = name.is_string() ? name.get<std::string>() : "";
+    gaitOf(j, rows.back());
   }
   return rows;
 }
