@@ -47,13 +47,18 @@ def angle_deg(a, b):
     return np.degrees(2 * np.arccos(d.clip(0, 1)))
 
 
+def not_at(t, times):
+    """Per sample of t: not one of `times` (a report's times, to the microsecond)."""
+    return ~np.isin(np.round(t, 6), np.round(np.asarray(times, float), 6))
+
+
 def dfjimu_score(est, ref_path, shift, exclude_t=()):
     """RMS angle between estimate[t+shift] and conj(q1) q2 of the reference [deg];
     reference samples at the times `exclude_t` left out."""
     t, q1 = quats(ref_path, "q1_")
     _, q2 = quats(ref_path, "q2_")
     qr = qmul(q1 * np.array([1, -1, -1, -1]), q2)
-    keep = ~np.isin(np.round(t, 6), np.round(np.asarray(exclude_t, float), 6))
+    keep = not_at(t, exclude_t)
     a = est[shift:]
     b = qr[: len(qr) - shift] if shift else qr
     keep = keep[: len(b)]
@@ -745,7 +750,7 @@ def hinge_flexion_rmse(ref_path, est_path, exclude_t=()):
     q1 = np.stack([r["q1_" + c] for c in "wxyz"], 1)
     q2 = np.stack([r["q2_" + c] for c in "wxyz"], 1)
     ok = np.all(np.isfinite(q1), 1) & np.all(np.isfinite(q2), 1)
-    ok &= ~np.isin(np.round(r["t"], 6), np.round(np.asarray(exclude_t, float), 6))
+    ok &= not_at(r["t"], exclude_t)
     conj = np.array([1.0, -1.0, -1.0, -1.0])
     qr = qmul(q1 * conj, q2)
     for k in range(1, len(qr)):
@@ -914,10 +919,7 @@ def chain_knee_table(tmp, lines, seeds, duration):
               "| grade | method | flexion ° chain | alone | adduction ° chain | alone | rotation ° chain | alone | chain - alone ° (worse) flexion / adduction / rotation | failed |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     axes = ("flexion_deg", "adduction_deg", "rotation_deg")
-    def read(path):
-        head = open(path).readline().strip().split(",")
-        d = np.loadtxt(path, delimiter=",", skiprows=1)
-        return {k: d[:, i] for i, k in enumerate(head)}
+    read = lambda path: np.genfromtxt(path, delimiter=",", names=True, deletechars="")  # keeps '-'
     for grade in ("good", "consumer"):
         for method in ("smooth", "filter"):
             rows, failed = [], 0

@@ -122,6 +122,30 @@ void checkGivenVector(const std::vector<double>& v, const char* option, double m
   if (!v.empty()) jointkin::checkGivenVector(Vec3(v[0], v[1], v[2]), option, max_norm, unit);
 }
 
+/// The anatomical flags of two sensors or a chain: --anatomical not with
+/// --online; without it, none of the flags that only work with it (a chain
+/// also has --knee; --format opensim writes a chain's orientations anyway).
+void checkAnatomicalFlags(const EstimateOpts& o, bool chain) {
+  if (o.anatomical) {
+    if (o.online) {
+      throw InputError("--anatomical", 0, 0,
+                       "--anatomical calibrates on the whole trial; it does not work with --online");
+    }
+    return;
+  }
+  const std::pair<const char*, bool> flags[] = {
+      {"--side", !o.side.empty()},
+      {"--calib-pose", !o.calib_pose.empty()},
+      {"--gait", o.gait},
+      {"--any-pose", o.any_pose},
+      {"--knee-calibration", !o.knee_calibration.empty()},
+      {"--format opensim", !chain && o.format == "opensim"},
+      {"--knee", chain && !o.knees.empty()}};
+  for (const auto& [flag, given] : flags) {
+    if (given) throw InputError(flag, 0, 0, std::string(flag) + " needs --anatomical");
+  }
+}
+
 /// Everything that can be checked before reading or computing: option
 /// combinations, given values, outputs that would overwrite an input.
 void checkEstimateOptions(const EstimateOpts& o) {
@@ -132,24 +156,12 @@ void checkEstimateOptions(const EstimateOpts& o) {
   if (o.out == "-" && o.report == "-") {
     throw InputError("--report", 0, 0, "-o - and --report - would mix CSV and JSON on stdout");
   }
-  if (o.anatomical) {
-    if (o.side.empty()) {
-      throw InputError("--side", 0, 0,
-                       "--anatomical needs --side left or right (ab/adduction and rotation change "
-                       "sign between the knees)");
-    }
-    if (o.online) {
-      throw InputError("--anatomical", 0, 0,
-                       "--anatomical calibrates on the whole trial; it does not work with --online");
-    }
-  } else {
-    for (const auto& [flag, given] :
-         {std::pair<const char*, bool>{"--side", !o.side.empty()}, {"--calib-pose", !o.calib_pose.empty()},
-          {"--gait", o.gait}, {"--any-pose", o.any_pose}, {"--format opensim", o.format == "opensim"},
-          {"--knee-calibration", !o.knee_calibration.empty()}}) {
-      if (given) throw InputError(flag, 0, 0, std::string(flag) + " needs --anatomical");
-    }
+  if (o.anatomical && o.side.empty()) {
+    throw InputError("--side", 0, 0,
+                     "--anatomical needs --side left or right (ab/adduction and rotation change "
+                     "sign between the knees)");
   }
+  checkAnatomicalFlags(o, false);
   if (o.format == "opensim" && o.out == "-") {
     throw InputError("-o", 0, 0, "--format opensim writes two files; -o - is not possible");
   }
@@ -395,17 +407,7 @@ int runChain(const EstimateOpts& o) {
   for (const auto& [flag, set, why] : refused) {
     if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
   }
-  if (!o.anatomical) {
-    for (const auto& [flag, given] :
-         {std::pair<const char*, bool>{"--side", !o.side.empty()}, {"--calib-pose", !o.calib_pose.empty()},
-          {"--any-pose", o.any_pose}, {"--knee", !o.knees.empty()}, {"--gait", o.gait}}) {
-      if (given) throw InputError(flag, 0, 0, std::string(flag) + " needs --anatomical");
-    }
-  }
-  if (o.anatomical && o.online) {
-    throw InputError("--anatomical", 0, 0,
-                     "--anatomical calibrates on the whole trial; it does not work with --online");
-  }
+  checkAnatomicalFlags(o, true);
   if (o.anatomical) parseCalibPose(o.calib_pose);  // before anything is read
   if (!o.imus.empty() && !o.in.path.empty()) {
     throw InputError("--imu", 0, 0, "give a chain TRIAL or its sensors' files (--imu NAME=FILE), not both");
@@ -495,10 +497,8 @@ int runChain(const EstimateOpts& o) {
   std::vector<std::string> not_outputs = inputs;
   not_outputs.push_back(o.tree);
   checkOutputs(outs, not_outputs);
-  std::string joints;
-  for (const auto& l : spec.joints) joints += (joints.empty() ? "" : ", ") + ChainSpec::jointName(trial.names, l);
   spdlog::info("{}: {} sensors, {} samples at {} Hz; joints {}", trial.source, trial.sensors(),
-               trial.size(), trial.rate_hz, joints);
+               trial.size(), trial.rate_hz, spec.jointList(trial.names));
   ChainOptions co;
   co.method = o.p.method;
   co.pipeline = pipelineOptions(o);

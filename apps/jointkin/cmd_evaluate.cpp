@@ -84,11 +84,16 @@ std::string plotScript() {
                    "binary's folder (reinstall), or set JOINTKIN_PLOT_SCRIPT");
 }
 
-void plotFile(const std::string& dir, const std::string& data, const std::string& name) {
-  namespace fs = std::filesystem;
+namespace {
+
+void makePlotFolder(const std::string& dir) {
   std::error_code ec;
-  fs::create_directories(dir, ec);
+  std::filesystem::create_directories(dir, ec);
   if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
+}
+
+/// The plot script on `data`, its PNGs into `dir` (made).
+void runPlotScript(const std::string& dir, const std::string& data, const std::string& name) {
   const std::string script = plotScript();
   const std::vector<std::string> argv = {"/usr/bin/python3", script, data, "--out", dir,
                                          "--name", name};
@@ -98,15 +103,19 @@ void plotFile(const std::string& dir, const std::string& data, const std::string
   }
 }
 
+}  // namespace
+
+void plotFile(const std::string& dir, const std::string& data, const std::string& name) {
+  makePlotFolder(dir);
+  runPlotScript(dir, data, name);
+}
+
 std::string plotData(const std::string& dir, const std::string& file, const std::string& text,
                      const std::string& name) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw InputError(dir, 0, 0, "cannot create the plot folder: " + ec.message());
-  const std::string data = (fs::path(dir) / file).string();
+  makePlotFolder(dir);
+  const std::string data = (std::filesystem::path(dir) / file).string();
   writeFileAtomically(data, text);
-  plotFile(dir, data, name);
+  runPlotScript(dir, data, name);
   return data;
 }
 

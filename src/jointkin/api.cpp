@@ -307,23 +307,22 @@ namespace {
 std::vector<std::size_t> kneeJoints(const ChainTrial& trial, const ChainSpec& spec,
                                     const std::vector<ChainKnee>& knees) {
   std::vector<std::size_t> index;
-  std::string names;
-  for (const ChainLink& l : spec.joints) {
-    names += (names.empty() ? "" : ", ") + ChainSpec::jointName(trial.names, l);
-  }
+  ImuTrial times;  // poseSamples reads the time stamps only
+  times.t = trial.t;
+  times.rate_hz = trial.rate_hz;
   for (const ChainKnee& k : knees) {
     std::size_t j = 0;
     while (j < spec.joints.size() && ChainSpec::jointName(trial.names, spec.joints[j]) != k.joint) ++j;
     if (j == spec.joints.size()) {
       throw InputError::badSetting(Setting::Knees, "'" + k.joint +
                                                        "' is not a joint of the chain (its joints: " +
-                                                       names + ")");
+                                                       spec.jointList(trial.names) + ")");
     }
     if (std::find(index.begin(), index.end(), j) != index.end()) {
       throw InputError::badSetting(Setting::Knees, "knee '" + k.joint + "' is given twice");
     }
     checkKneeCalibrationOptions(k.options);
-    poseSamples(trial.pair(spec.joints[j].parent, spec.joints[j].child), k.options);
+    poseSamples(times, k.options);
     index.push_back(j);
   }
   return index;

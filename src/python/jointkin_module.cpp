@@ -365,7 +365,6 @@ py::dict chainDict(const ChainAngles& a) {
   return d;
 }
 
-/// A chain CSV read and estimated (options.method), the GIL released.
 /// knees = {"parent-child": "left" | "right", ...}: the joints given
 /// anatomical knee angles (the pose: the still start, an upright stand).
 std::vector<ChainKnee> chainKnees(const py::object& knees) {
@@ -380,6 +379,7 @@ std::vector<ChainKnee> chainKnees(const py::object& knees) {
   return out;
 }
 
+/// A chain CSV read and estimated (options.method), the GIL released.
 py::dict runChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                       ChainOptions co, const std::string& method, const std::string& euler,
                       const std::string& acc_unit, const std::string& gyr_unit, bool resample,

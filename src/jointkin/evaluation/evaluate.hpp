@@ -54,8 +54,8 @@ inline constexpr double kReferenceGlitchDeg = 5.0;
 /// `time_offset_s`: the trial's time of the reference's t is t + this (the
 /// evaluation's time shift: estimate[k + s] against reference[k]). At the
 /// wrong shift a quick start or stop of the rotation differs by its rate
-/// change x one step (up to 4-5 deg on dfjimu 3D_01 against 2.5 at the
-/// shift the scoring finds).
+/// change x one step (3.8 and 4.1 deg for the two bodies of dfjimu 3D_01,
+/// against 2.0 and 2.5 at the shift the scoring finds).
 ReferenceGlitches findReferenceGlitches(const Reference& ref, const ImuTrial& trial,
                                         double time_offset_s = 0.0,
                                         double tol_deg = kReferenceGlitchDeg,

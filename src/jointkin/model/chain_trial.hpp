@@ -57,6 +57,12 @@ struct ChainSpec {
   static std::string jointName(const std::vector<std::string>& names, const ChainLink& j) {
     return names[j.parent] + "-" + names[j.child];
   }
+  /// Every joint's name, ", " between them (for messages).
+  std::string jointList(const std::vector<std::string>& names) const {
+    std::string out;
+    for (const ChainLink& l : joints) out += (out.empty() ? "" : ", ") + jointName(names, l);
+    return out;
+  }
 };
 
 /// A chain in the order given: "pelvis,thigh_r,shank_r,foot_r" joins each

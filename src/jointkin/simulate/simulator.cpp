@@ -6,6 +6,7 @@
 
 #include "jointkin/anatomy/knee.hpp"
 #include "jointkin/error.hpp"
+#include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/simulate/motion.hpp"
@@ -342,8 +343,7 @@ void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
   std::vector<std::pair<std::string, std::vector<double>>> knee;
   const std::string& kj = joints[1];  // thigh_l-shank_l
   for (int a = 0; a < 3; ++a) {
-    knee.emplace_back(kj + (a == 0 ? "_flexion_deg" : a == 1 ? "_adduction_deg" : "_rotation_deg"),
-                      std::vector<double>());
+    knee.emplace_back(kj + "_" + kAnatomicalAxes[a] + "_deg", std::vector<double>());
     for (const Vec3& x : sim.knee_deg) knee.back().second.push_back(x[a]);
   }
   const std::string truth = formatQuaternionTable(sim.trial.t, joints, q, 12, knee);
