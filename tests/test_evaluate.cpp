@@ -253,6 +253,12 @@ TEST(EvaluateCli, ReferenceGlitchesAreLeftOut) {
                                    "' --trial '" + d.file("g.csv") + "'");
   ASSERT_EQ(e.exit_code, 0) << e.err;
   EXPECT_EQ(json::parse(e.out).at("reference_glitches").at("samples"), 4);
+  // The trial is an input: never the report; not with --anatomical.
+  const std::string before = test::readText(d.file("g.csv"));
+  const std::string cmd = "-q evaluate '" + d.file("a.csv") + "' --ref '" + d.file("g_ref.csv") + "' --trial '" + d.file("g.csv") + "'";
+  EXPECT_EQ(test::runJointkin(cmd + " --report '" + d.file("g.csv") + "'").exit_code, 2);
+  EXPECT_EQ(test::readText(d.file("g.csv")), before);
+  EXPECT_EQ(test::runJointkin(cmd + " --anatomical").exit_code, 2);
 }
 
 }  // namespace

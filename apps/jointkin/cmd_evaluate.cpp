@@ -163,11 +163,15 @@ Runner addEvaluateCommand(CLI::App& app) {
                 "Score the anatomical columns (flexion_deg, adduction_deg, rotation_deg) against "
                 "a --ref with the same columns (e.g. simulate's PREFIX_truth.csv)");
   return [o]() {
-    checkOutputs({{"--report", o->report}, {"--markdown", o->markdown}}, {o->angles, o->ref});
+    checkOutputs({{"--report", o->report}, {"--markdown", o->markdown}}, {o->angles, o->ref, o->trial});
     if (o->anatomical) {
       if (!o->plot.empty() || !o->markdown.empty()) {
         throw InputError(o->plot.empty() ? "--markdown" : "--plot", 0, 0,
                          "not with --anatomical (the anatomical metrics are JSON only)");
+      }
+      if (!o->trial.empty()) {
+        throw InputError("--trial", 0, 0,
+                         "not with --anatomical (the glitch check is for a quaternion reference)");
       }
       const AnglesTable table = readAnglesCsv(o->angles);
       requireAnatomicalColumns(table, o->angles);
