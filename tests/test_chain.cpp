@@ -432,6 +432,102 @@ TEST(ChainCli, BatchGivesAChainsKneeItsAnatomicalAngles) {
   EXPECT_EQ(knee_rows, 1);
 }
 
+// --ref on a chain (one reference body per sensor, as simulate --limb
+// writes PREFIX_ref.csv): every joint scored as two sensors are (its
+// constant misalignments fitted, eq. 11), in its joint of the report; a
+// body missing leaves its joints unscored, none left is exit 2 before the
+// solve; the gyros find glitches per joint; evaluate --joint scores one
+// joint's file the same way.
+TEST(ChainCli, RefScoresEveryJoint) {
+  TempDir tmp;
+  const std::string p = tmp.file("limb");
+  const sim::SimulationOptions so = test::simOptions("gait", 40.0);
+  ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 40 -o '" + p + "'").exit_code, 0);
+  const sim::LimbSimulation s = sim::simulateLimb(so);  // the same trial
+  // The shank's body turned by 40 deg for 3 samples (a marker swap).
+  std::vector<std::string> rows = splitFields(test::readText(p + "_ref.csv"), '\n');
+  const std::vector<std::string> head = splitFields(rows[0], ',');
+  const std::size_t shank = static_cast<std::size_t>(std::find(head.begin(), head.end(), "shank_l_q_w") - head.begin());
+  ASSERT_LT(shank, head.size());
+  for (std::size_t k = 2001; k <= 2003; ++k) {
+    std::vector<std::string> c = splitFields(rows[k], ',');
+    const Quat q(std::stod(c[shank]), std::stod(c[shank + 1]), std::stod(c[shank + 2]), std::stod(c[shank + 3]));
+    const Quat g = q * Quat(Eigen::AngleAxisd(40.0 * kRadPerDeg, Vec3::UnitX()));
+    c[shank] = std::to_string(g.w()), c[shank + 1] = std::to_string(g.x());
+    c[shank + 2] = std::to_string(g.y()), c[shank + 3] = std::to_string(g.z());
+    std::string line;
+    for (const auto& f : c) line += (line.empty() ? "" : ",") + f;
+    rows[k] = line;
+  }
+  std::string ref;
+  for (const auto& r : rows) ref += r + "\n";
+  test::writeText(tmp.file("ref.csv"), ref);
+  const auto r = test::runJointkin("-q smooth '" + p + ".csv' --ref '" + tmp.file("ref.csv") + "' -o '" +
+                                   tmp.file("out") + "' --report '" + tmp.file("rep.json") + "' --markdown '" +
+                                   tmp.file("m.md") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Json joints = json::parseFile(tmp.file("rep.json")).at("joints");
+  ASSERT_EQ(joints.size(), 3u);
+  const char* names[3] = {"pelvis-thigh_l", "thigh_l-shank_l", "shank_l-foot_l"};
+  for (std::size_t j = 0; j < 3; ++j) {
+    const Json& e = joints.at(j).at("evaluation");
+    const double rms = e.at("error_angle_deg").at("rms").get<double>();
+    // Against the truth (no alignment): the scores can only be lower, by the
+    // constant part of the error the misalignment fit takes up.
+    const AnglesTable est = readAnglesCsv(tmp.file("out_" + std::string(names[j]) + ".csv"));
+    const double truth = test::rmsDeg(est.q_S1S2, s, j, 0);
+    EXPECT_GT(rms, 0.005) << names[j];
+    EXPECT_LT(rms, truth + 0.02) << names[j] << " truth " << truth;
+    EXPECT_LT(rms, 0.3) << names[j];
+    EXPECT_NEAR(e.at("misalignment_deg").at(0).get<double>(), so.misalignment_deg, 0.5) << names[j];
+    // The glitch: on the joints of the shank only.
+    EXPECT_EQ(e.at("reference_glitches").at("samples").get<int>(), j == 0 ? 0 : 3) << names[j];
+  }
+  EXPECT_EQ(splitFields(test::readText(tmp.file("m.md")), '#').size(), 4u);  // three sections
+  // evaluate on one joint's file: the joint from the file's name, the same score.
+  const auto ev = test::runJointkin("-q evaluate '" + tmp.file("out_thigh_l-shank_l.csv") + "' --ref '" +
+                                    tmp.file("ref.csv") + "' --trial '" + p + ".csv'");
+  ASSERT_EQ(ev.exit_code, 0) << ev.err;
+  const Json one = json::parse(ev.out);
+  EXPECT_EQ(one.at("joint"), "thigh_l-shank_l");
+  EXPECT_NEAR(one.at("error_angle_deg").at("rms").get<double>(),
+              joints.at(1).at("evaluation").at("error_angle_deg").at("rms").get<double>(), 1e-6);
+  EXPECT_EQ(one.at("reference_glitches").at("samples").get<int>(), 3);
+  // No foot body: the ankle is not scored (a warning), the others are.
+  std::string no_foot;
+  for (const auto& row : splitFields(test::readText(p + "_ref.csv"), '\n')) {
+    if (row.empty()) continue;
+    const std::vector<std::string> c = splitFields(row, ',');
+    std::string line;
+    for (std::size_t i = 0; i + 4 < c.size(); ++i) line += (i ? "," : "") + c[i];
+    no_foot += line + "\n";
+  }
+  test::writeText(tmp.file("no_foot.csv"), no_foot);
+  const auto nf = test::runJointkin("smooth '" + p + ".csv' --ref '" + tmp.file("no_foot.csv") + "' -o '" +
+                                    tmp.file("nf") + "' --report '" + tmp.file("nf.json") + "'");
+  ASSERT_EQ(nf.exit_code, 0) << nf.err;
+  EXPECT_NE(nf.err.find("joint shank_l-foot_l is not scored"), std::string::npos) << nf.err;
+  const Json nfj = json::parseFile(tmp.file("nf.json")).at("joints");
+  EXPECT_TRUE(nfj.at(1).contains("evaluation"));
+  EXPECT_FALSE(nfj.at(2).contains("evaluation"));
+  // References that can score no joint: exit 2 before any work, nothing written.
+  std::string foot_only;
+  for (const auto& row : splitFields(test::readText(p + "_ref.csv"), '\n')) {
+    if (row.empty()) continue;
+    const std::vector<std::string> c = splitFields(row, ',');
+    foot_only += c[0] + "," + c[13] + "," + c[14] + "," + c[15] + "," + c[16] + "\n";
+  }
+  test::writeText(tmp.file("foot_only.csv"), foot_only);
+  test::writeText(tmp.file("two.csv"), "t,q1_w,q1_x,q1_y,q1_z,q2_w,q2_x,q2_y,q2_z\n0,1,0,0,0,1,0,0,0\n");
+  for (const auto& [bad, says] : std::vector<std::pair<std::string, std::string>>{
+           {"foot_only.csv", "no joint can be scored"}, {"two.csv", "no reference body"}}) {
+    const auto b = test::runJointkin("-q smooth '" + p + ".csv' --ref '" + tmp.file(bad) + "' -o '" + tmp.file("bad") + "'");
+    EXPECT_EQ(b.exit_code, 2) << bad;
+    EXPECT_NE(b.err.find(says), std::string::npos) << b.err;
+    EXPECT_FALSE(test::fs::exists(tmp.file("bad_thigh_l-shank_l.csv"))) << bad;
+  }
+}
+
 TEST(ChainCli, BatchRunsChainTrialsWithARowPerJoint) {
   TempDir tmp;
   const auto study = tmp.path() / "study";
@@ -440,6 +536,9 @@ TEST(ChainCli, BatchRunsChainTrialsWithARowPerJoint) {
   const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 12.0));
   test::writeText((study / "s1" / "walk.csv").string(), formatChainCsv(s.trial));
   sim::writeSimulation(sim::simulate(test::simOptions("gait", 12.0)), (study / "s2" / "knee").string());
+  // The chain's reference beside it: its joints' rows get their scores.
+  sim::writeLimbSimulation(s, tmp.file("limb"));
+  test::fs::copy_file(tmp.file("limb_ref.csv"), study / "s1" / "walk_ref.csv");
   const std::vector<StudyTrial> trials = findStudyTrials(study);
   ASSERT_EQ(trials.size(), 2u);
   EXPECT_TRUE(trials[0].problem.empty()) << trials[0].problem;
@@ -455,10 +554,18 @@ TEST(ChainCli, BatchRunsChainTrialsWithARowPerJoint) {
     EXPECT_TRUE(test::fs::exists(out + "/s1/walk_smooth_" + joint + ".csv")) << joint;
   }
   EXPECT_NE(csv.find("s2,knee,1200,12,smooth,"), std::string::npos) << csv;
+  for (const std::string& line : splitFields(csv, '\n')) {
+    if (line.rfind("s1,walk,", 0) != 0) continue;
+    const std::vector<std::string> c = splitFields(line, ',');
+    ASSERT_GE(c.size(), 11u) << line;
+    EXPECT_FALSE(c[9].empty()) << line;  // error_rms_deg
+    EXPECT_LT(std::stod(c[9]), 0.5) << line;
+  }
   EXPECT_TRUE(test::fs::exists(out + "/s1/walk_smooth_orientations.csv"));
   const std::string md = test::readText(out + "/summary.md");
   EXPECT_NE(md.find("2 trials: 2 ok, 0 failed"), std::string::npos) << md;
   EXPECT_NE(md.find("3 joint rows"), std::string::npos) << md;
+  EXPECT_NE(md.find("| (all), joint thigh_l-shank_l | 1 |"), std::string::npos) << md;
   // Up to date: left alone.
   const auto before = test::fs::last_write_time(out + "/s1/walk_smooth_thigh_l-shank_l.csv");
   r = test::runJointkin("batch '" + study.string() + "' -o '" + out + "'");

@@ -138,6 +138,43 @@ TEST(Evaluate, ReferenceAtAnotherRateIsInterpolated) {
   EXPECT_LT(e.error_rms_deg, 0.2);  // slerp between samples 20 ms apart during gait
 }
 
+// A chain's reference: one body per NAME_q_w..z group (other columns
+// ignored), occlusion per body, and bad cells named by file, line, column.
+TEST(Evaluate, ChainReferenceBodiesAndBadCells) {
+  test::TempDir d;
+  const std::string good =
+      "t,a_q_w,a_q_x,a_q_y,a_q_z,note,b_q_w,b_q_x,b_q_y,b_q_z\n"
+      "0,1,0,0,0,x,1,0,0,0\n"
+      "0.01,1,0,0,0,x,,,,\n"
+      "0.02,0,0,0,2,x,0.5,0.5,0.5,0.5\n";
+  test::writeText(d.file("ref.csv"), good);
+  const ChainReference r = readChainReferenceCsv(d.file("ref.csv"));
+  ASSERT_EQ(r.names, (std::vector<std::string>{"a", "b"}));
+  EXPECT_EQ(r.valid[0], (std::vector<char>{1, 1, 1}));
+  EXPECT_EQ(r.valid[1], (std::vector<char>{1, 0, 1}));
+  EXPECT_NEAR(r.q_BR[0][2].z(), 1.0, 1e-12);  // normalised
+  EXPECT_EQ(r.find("b"), 1u);
+  EXPECT_EQ(r.find("c"), 2u);
+  const Reference ab = r.pair(0, 1);
+  EXPECT_EQ(ab.valid, (std::vector<char>{1, 0, 1}));
+  EXPECT_NEAR(ab.q_BR2[2].x(), 0.5, 1e-12);
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"t,a_q_w,a_q_x,a_q_y,a_q_z\n0,1,0,zero,0\n", "ref.csv:2:4: column 'a_q_y': not a number"},
+      {"t,a_q_w,a_q_x,a_q_z\n0,1,0,0\n", "ref.csv:1: missing column 'a_q_y'"},
+      {"t,q1_w,q1_x,q1_y,q1_z\n0,1,0,0,0\n", "ref.csv:1: no reference body in the header"},
+      {"t,a_q_w,a_q_x,a_q_y,a_q_z\n0,1,0,0,0\n0,1,0,0,0\n", "ref.csv:3:1: time is not strictly increasing"},
+      {"t,a_q_w,a_q_x,a_q_y,a_q_z\n", "no data rows"}};
+  for (const auto& [text, says] : bad) {
+    test::writeText(d.file("ref.csv"), text);
+    try {
+      readChainReferenceCsv(d.file("ref.csv"));
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(EvaluateCli, ReportAndErrors) {
   test::TempDir d;
   const auto s = sim::simulate(test::simOptions("arbitrary", 20, "good", 5));

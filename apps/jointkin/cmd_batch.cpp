@@ -48,7 +48,7 @@ std::vector<std::string> trialCommand(const std::string& exe, const StudyTrial& 
     argv.insert(argv.end(), {"--imu1", t.csv.string(), "--imu2", t.imu2.string()});
   }
   argv.insert(argv.end(), {"-o", to.prefix.string(), "--report", to.report.string()});
-  if (!t.ref.empty() && t.chain.empty()) {  // (a chain trial has no reference scoring)
+  if (!t.ref.empty()) {  // (a chain's: one body per sensor, each joint scored)
     argv.insert(argv.end(), {"--ref", t.ref.string()});
     if (o.plot) argv.insert(argv.end(), {"--plot", to.plots.string()});
   }

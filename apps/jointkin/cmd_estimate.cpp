@@ -400,9 +400,8 @@ int runChain(const EstimateOpts& o) {
       {"--imu1/--imu2", !o.in.imu1.empty() || !o.in.imu2.empty(), two},
       {"--r1/--r2", !o.r1.empty() || !o.r2.empty(), two},
       {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty(), two},
-      {"--ref", !o.ref.empty(), two},
       {"--knee-calibration", !o.knee_calibration.empty(), two},
-      {"--markdown", !o.markdown.empty(), two},
+      {"--markdown", !o.markdown.empty() && o.ref.empty(), "needs --ref (the joints' scores)"},
       {"-o -", o.out == "-", two}};
   for (const auto& [flag, set, why] : refused) {
     if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
@@ -485,6 +484,21 @@ int runChain(const EstimateOpts& o) {
     spdlog::info("{}: --chain uses {} of the trial's {} sensors", trial.source, trial.sensors(), in_file);
   }
   const std::vector<ChainKnee> knees = o.anatomical ? chainKnees(o, trial.names, spec) : std::vector<ChainKnee>{};
+  // The reference before the solve: one that cannot score any joint costs no run.
+  std::optional<ChainReference> ref;
+  if (!o.ref.empty()) {
+    ref = readChainReferenceCsv(o.ref);
+    std::vector<std::pair<std::string, std::string>> pairs;
+    for (const auto& l : spec.joints) pairs.emplace_back(trial.names[l.parent], trial.names[l.child]);
+    const std::vector<char> ok = scorableJoints(*ref, pairs);
+    for (std::size_t j = 0; j < ok.size(); ++j) {
+      if (!ok[j]) {
+        const std::string& lacking = ref->find(pairs[j].first) == ref->names.size() ? pairs[j].first : pairs[j].second;
+        spdlog::warn("{}: no reference body for sensor {} (columns {}_q_w..z): joint {}-{} is not scored",
+                     o.ref, lacking, lacking, pairs[j].first, pairs[j].second);
+      }
+    }
+  }
   const std::string prefix = chainPrefix(o, inputs);
   std::vector<std::pair<std::string, std::string>> outs = {{"--report", o.report},
                                                            {"-o", prefix + "_orientations.csv"}};
@@ -494,8 +508,10 @@ int runChain(const EstimateOpts& o) {
     if (!knees.empty()) outs.push_back({"--format opensim", prefix + ".mot"});
   }
   for (const auto& l : spec.joints) outs.push_back({"-o", prefix + "_" + ChainSpec::jointName(trial.names, l) + ".csv"});
+  if (!o.markdown.empty()) outs.push_back({"--markdown", o.markdown});
   std::vector<std::string> not_outputs = inputs;
   not_outputs.push_back(o.tree);
+  not_outputs.push_back(o.ref);
   checkOutputs(outs, not_outputs);
   spdlog::info("{}: {} sensors, {} samples at {} Hz; joints {}", trial.source, trial.sensors(),
                trial.size(), trial.rate_hz, spec.jointList(trial.names));
@@ -514,6 +530,9 @@ int runChain(const EstimateOpts& o) {
   const ChainAngles res =
       filter ? filterChain(trial, spec, co, seq, knees) : smoothChain(trial, spec, co, seq, knees);
   const double solve_s = std::chrono::duration<double>(Clock::now() - t_solve).count();
+  // Scored before anything is written: a reference that does not fit leaves no angles behind.
+  std::vector<std::optional<Evaluation>> evaluations;
+  if (ref) evaluations = evaluateChain(res, *ref, &trial, o.eval);
 
   const auto t_write = Clock::now();
   std::vector<std::pair<std::string, std::string>> files;  // made first, then written
@@ -544,8 +563,20 @@ int runChain(const EstimateOpts& o) {
       plots.push_back((std::filesystem::path(o.plot) / (name + ".png")).string());
     }
   }
-  const double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
   Json report = res.report;
+  std::string markdown;
+  for (std::size_t j = 0; j < evaluations.size(); ++j) {
+    if (!evaluations[j]) continue;
+    const Evaluation& e = *evaluations[j];
+    const std::string& name = res.joints[j].name;
+    Json v = evaluationReport(e, seq, o.ref, " (joint " + name + ")", true);
+    const std::string stem = std::filesystem::path(prefix + "_" + name + ".csv").stem().string();
+    if (!o.plot.empty()) v["plots"] = plotEvaluation(e, seq, o.plot, stem);
+    report["joints"][j]["evaluation"] = v;
+    markdown += (markdown.empty() ? "" : "\n") + evaluationMarkdown(e, seq, stem + " against " + o.ref);
+  }
+  if (!o.markdown.empty()) writeFileAtomically(o.markdown, markdown);
+  const double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
   if (!plots.is_null()) report["plots"] = plots;
   if (o.gait) {
     // Each knee's gait cycles, as for two sensors (heel strikes on its shank sensor).
@@ -633,7 +664,7 @@ int runEstimate(const EstimateOpts& o) {
   // The evaluation first: a reference that does not fit leaves no angles behind.
   Json evaluation;
   if (!o.ref.empty()) {
-    evaluation = runEvaluation(table, o.ref, o.eval, o.plot,
+    evaluation = runEvaluation(table, readReferenceCsv(o.ref), o.ref, o.eval, o.plot,
                                std::filesystem::path(out).stem().string(), o.markdown, &trial);
   }
   Json opensim;
@@ -696,7 +727,8 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--euler", o->euler, "Euler sequence of the angle columns (intrinsic)")
       ->capture_default_str();
   cmd->add_option("--ref", o->ref,
-                  "Reference CSV to score against (metrics in the log and the --report JSON)");
+                  "Reference CSV to score against (metrics in the log and the --report JSON); "
+                  "a chain's has one body per sensor (NAME_q_w..z) and scores every joint");
   addEvaluationOptions(cmd, o->eval);
   cmd->add_option("--plot", o->plot,
                   "With --ref: folder for PNG plots (share/jointkin/plot.py, matplotlib); a chain "

@@ -1,7 +1,9 @@
 // jointkin evaluate ANGLES.csv --ref REF.csv: metrics against a reference.
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cstdlib>
+#include <fstream>
 #include <filesystem>
 #include <optional>
 
@@ -11,6 +13,8 @@
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
+#include "jointkin/io/chain_csv.hpp"
+#include "jointkin/io/reference_csv.hpp"
 
 namespace jointkin::cli {
 
@@ -26,39 +30,44 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
                 "glitches; by default left out of the metrics when the trial is at hand)");
 }
 
-Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
-                   const EvaluationOptions& opt, const std::string& plot_dir,
-                   const std::string& name, const std::string& markdown, const ImuTrial* trial) {
-  const Reference ref = readReferenceCsv(ref_path);
-  EvaluationOptions o = opt;
-  o.euler = table.euler;
-  const Evaluation e = trial ? evaluateAngles(table, ref, *trial, o) : evaluateAngles(table, ref, o);
+Json evaluationReport(const Evaluation& e, const EulerSequence& euler, const std::string& ref_path,
+                      const std::string& what, bool with_trial) {
   if (e.glitches && !e.glitches->samples.empty()) {
     const std::vector<double>& gt = e.glitches->t;
     std::string when;
     for (std::size_t i = 0; i < gt.size() && i < 5; ++i) when += (i ? ", " : "") + shortNumber(gt[i]);
-    spdlog::warn("{}: {} reference samples turn a body by more than the sensor's gyro turned "
+    spdlog::warn("{}{}: {} reference samples turn a body by more than the sensor's gyro turned "
                  "(tracking glitches; t = {}{} s): {}",
-                 ref_path, gt.size(), when, gt.size() > 5 ? ", ..." : "",
+                 ref_path, what, gt.size(), when, gt.size() > 5 ? ", ..." : "",
                  e.glitches_dropped ? "left out of the metrics (--keep-reference-glitches keeps them)"
                                     : "kept in the metrics");
   }
   spdlog::info(
-      "evaluation against {}: error angle {:.3f} deg RMS ({:.3f} max), RMSE per axis "
+      "evaluation against {}{}: error angle {:.3f} deg RMS ({:.3f} max), RMSE per axis "
       "{:.3f}/{:.3f}/{:.3f} deg, shift {} samples, misalignments {:.2f}/{:.2f} deg, {} samples "
       "({} skipped)",
-      ref_path, e.error_rms_deg, e.error_max_deg, e.rmse_deg[0], e.rmse_deg[1], e.rmse_deg[2],
+      ref_path, what, e.error_rms_deg, e.error_max_deg, e.rmse_deg[0], e.rmse_deg[1], e.rmse_deg[2],
       e.shift, rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
       rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad, e.used, e.occluded);
-  if (e.reference_jumps > 0 && !trial) {
+  if (e.reference_jumps > 0 && !with_trial) {
     spdlog::warn(
-        "{}: {} reference samples jump by more than {:.0f} deg from the previous one "
+        "{}{}: {} reference samples jump by more than {:.0f} deg from the previous one "
         "(tracking glitches?); they are kept in the metrics (with --trial, the samples its "
         "gyros contradict are left out)",
-        ref_path, e.reference_jumps, kReferenceJumpDeg);
+        ref_path, what, e.reference_jumps, kReferenceJumpDeg);
   }
-  Json v = evaluationJson(e, o.euler);
+  Json v = evaluationJson(e, euler);
   v["reference"] = ref_path;
+  return v;
+}
+
+Json runEvaluation(const AnglesTable& table, const Reference& ref, const std::string& ref_path,
+                   const EvaluationOptions& opt, const std::string& plot_dir,
+                   const std::string& name, const std::string& markdown, const ImuTrial* trial) {
+  EvaluationOptions o = opt;
+  o.euler = table.euler;
+  const Evaluation e = trial ? evaluateAngles(table, ref, *trial, o) : evaluateAngles(table, ref, o);
+  Json v = evaluationReport(e, o.euler, ref_path, "", trial != nullptr);
   if (!plot_dir.empty()) v["plots"] = plotEvaluation(e, o.euler, plot_dir, name);
   if (!markdown.empty()) {
     writeFileAtomically(markdown, evaluationMarkdown(e, o.euler, name + " against " + ref_path));
@@ -135,20 +144,67 @@ Json plotEvaluation(const Evaluation& e, const EulerSequence& euler, const std::
   return v;
 }
 
+namespace {
+
+/// A chain's reference: a header with NAME_q_w columns and no q1_w.
+bool isChainReference(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  long n = 0;
+  const std::vector<std::string> h = in ? readHeaderFields(in, n, path) : std::vector<std::string>{};
+  if (std::find(h.begin(), h.end(), "q1_w") != h.end()) return false;
+  return std::any_of(h.begin(), h.end(), [](const std::string& c) {
+    return c.size() > 4 && c.compare(c.size() - 4, 4, "_q_w") == 0;
+  });
+}
+
+/// The joint of --joint PARENT-CHILD, or the one the angles file's name
+/// ends with (_PARENT-CHILD), both the reference's bodies.
+std::pair<std::string, std::string> referenceJoint(const ChainReference& ref,
+                                                   const std::string& given,
+                                                   const std::string& stem) {
+  std::vector<std::pair<std::size_t, std::size_t>> found;
+  if (!given.empty()) {
+    if (const auto j = ref.findJoint(given)) found.push_back(*j);
+  } else {
+    for (std::size_t i = stem.find('_'); i != std::string::npos; i = stem.find('_', i + 1)) {
+      if (const auto j = ref.findJoint(stem.substr(i + 1))) found.push_back(*j);
+    }
+  }
+  std::string bodies;
+  for (const std::string& n : ref.names) bodies += (bodies.empty() ? "" : ", ") + n;
+  if (found.empty()) {
+    throw InputError("--joint", 0, 0,
+                     (given.empty() ? "the angles file's name does not end with a joint of the reference's bodies"
+                                    : "'" + given + "' is not PARENT-CHILD of the reference's bodies") +
+                         std::string(" (") + bodies + "); give --joint PARENT-CHILD");
+  }
+  if (found.size() > 1) {
+    throw InputError("--joint", 0, 0, "the angles file's name fits more than one joint; give --joint PARENT-CHILD");
+  }
+  return {ref.names[found.front().first], ref.names[found.front().second]};
+}
+
+}  // namespace
+
 Runner addEvaluateCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "evaluate",
       "Score an angles CSV against a reference CSV: constant misalignments (paper eq. 11), "
       "RMSE per axis, error angle, R^2, least-products regression, time shift");
   struct Opts {
-    std::string angles, ref, report = "-", euler = "xyz", plot, markdown, trial;
+    std::string angles, ref, report = "-", euler = "xyz", plot, markdown, trial, joint;
     EvaluationOptions e;
     bool anatomical = false;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("angles", o->angles, "Angles CSV (output of smooth or filter)")->required();
-  cmd->add_option("--ref", o->ref, "Reference CSV: t, q1_w..q1_z, q2_w..q2_z (q_BR1, q_BR2)")
+  cmd->add_option("--ref", o->ref,
+                  "Reference CSV: t, q1_w..q1_z, q2_w..q2_z (q_BR1, q_BR2), or a chain's: "
+                  "NAME_q_w..NAME_q_z per sensor (with --joint)")
       ->required();
+  cmd->add_option("--joint", o->joint,
+                  "With a chain's reference: the joint PARENT-CHILD the angles are of (default: "
+                  "from the angles file's name, PREFIX_PARENT-CHILD.csv as smooth/filter write it)");
   cmd->add_option("--report,-o", o->report, "Where to write the metrics JSON ('-' = stdout)")
       ->capture_default_str();
   cmd->add_option("--euler", o->euler, "Euler sequence for the per-axis metrics")
@@ -189,12 +245,36 @@ Runner addEvaluateCommand(CLI::App& app) {
     }
     AnglesTable table = readAnglesCsv(o->angles);
     table.euler = EulerSequence::parse(o->euler);
+    const std::string stem = std::filesystem::path(o->angles).stem().string();
+    // A chain's reference: the joint's two bodies (and with --trial, its two sensors).
+    std::optional<std::pair<std::string, std::string>> joint;
+    Reference ref;
+    if (isChainReference(o->ref)) {
+      const ChainReference chain = readChainReferenceCsv(o->ref);
+      joint = referenceJoint(chain, o->joint, stem);
+      ref = chain.pair(chain.find(joint->first), chain.find(joint->second));
+    } else {
+      if (!o->joint.empty()) {
+        throw InputError("--joint", 0, 0, "--joint is for a chain's reference (NAME_q_w.. per sensor); " + o->ref + " is a two-body one");
+      }
+      ref = readReferenceCsv(o->ref);
+    }
     std::optional<ImuTrial> trial;
-    if (!o->trial.empty()) trial = readTrialCsv(o->trial);
+    if (!o->trial.empty()) {
+      if (isChainCsv(o->trial)) {
+        if (!joint) {
+          throw InputError(o->trial, 0, 0, "a chain trial: score its joints against a chain's reference (NAME_q_w.. per sensor)");
+        }
+        trial = readChainCsv(o->trial).pairNamed(joint->first, joint->second);
+      } else {
+        trial = readTrialCsv(o->trial);
+      }
+    }
     Json v = Json::object();
     v["input"] = o->angles;
     v["samples"] = table.t.size();
-    v.update(runEvaluation(table, o->ref, o->e, o->plot,
+    if (joint) v["joint"] = joint->first + "-" + joint->second;
+    v.update(runEvaluation(table, ref, o->ref, o->e, o->plot,
                            std::filesystem::path(o->angles).stem().string(), o->markdown,
                            trial ? &*trial : nullptr));
     writeFileAtomically(o->report, json::dump(v, 2) + "\n");

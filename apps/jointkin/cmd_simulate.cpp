@@ -69,7 +69,8 @@ Runner addSimulateCommand(CLI::App& app) {
                 "A lower limb of four sensors instead of two: pelvis, thigh_l, shank_l, foot_l "
                 "(gait, jog, chair, cycling; the thigh and shank move as in the two-segment trial; chair "
                 "rises keep the foot on the floor, the ergometer holds the hip); writes the "
-                "chain CSV PREFIX.csv, PREFIX_truth.csv (per joint PARENT-CHILD_q_w..z) and PREFIX.json");
+                "chain CSV PREFIX.csv, PREFIX_ref.csv (per sensor NAME_q_w..z: its reference body), "
+                "PREFIX_truth.csv (per joint PARENT-CHILD_q_w..z) and PREFIX.json");
   cmd->add_flag("--per-sensor", o->per_sensor,
                 "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "
                 "per-sensor CSV, for --imu1/--imu2 and jointkin pair); with --limb "
@@ -104,7 +105,7 @@ Runner addSimulateCommand(CLI::App& app) {
       spdlog::info("simulated {} s of {} on a lower limb ({} sensors, {} samples at {} Hz, grade {})",
                    s.duration_s, s.motion, limb.trial.sensors(), limb.trial.size(), s.rate_hz,
                    s.grade_name);
-      spdlog::info("wrote {0}.csv, {0}_truth.csv, {0}.json", o->prefix);
+      spdlog::info("wrote {0}.csv, {0}_ref.csv, {0}_truth.csv, {0}.json", o->prefix);
       return 0;
     }
     const sim::Simulation result = sim::simulate(s);

@@ -67,13 +67,18 @@ void addUnitOptions(CLI::App* app, TrialInput& in);
 
 /// --no-align, --max-shift (evaluate, and smooth/filter with --ref).
 void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& options);
-/// Reads the reference, scores the table, logs a summary; the metrics JSON.
+/// Logs an evaluation's summary and its glitches (`what` follows the
+/// reference's name, e.g. " (joint a-b)"); the metrics JSON with `reference`.
+/// `with_trial`: the glitches were looked for (no advice to give the trial).
+Json evaluationReport(const Evaluation& e, const EulerSequence& euler, const std::string& ref_path,
+                      const std::string& what, bool with_trial);
+/// Scores the table against `ref` (read from ref_path), logs a summary; the metrics JSON.
 /// With a plot folder, also the evaluation CSV and PNGs named after `name`.
 /// With a Markdown path, also the Markdown report.
 /// With the trial the angles came from, the reference's glitches
 /// (findReferenceGlitches) are found and, unless the options keep them,
 /// left out; the JSON's `reference_glitches` says which.
-Json runEvaluation(const AnglesTable& table, const std::string& ref_path,
+Json runEvaluation(const AnglesTable& table, const Reference& ref, const std::string& ref_path,
                    const EvaluationOptions& options, const std::string& plot_dir = "",
                    const std::string& name = "", const std::string& markdown = "",
                    const ImuTrial* trial = nullptr);

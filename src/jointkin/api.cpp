@@ -383,6 +383,63 @@ ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec, const Ch
   return chainAngles(trial, spec, o, euler, knees);
 }
 
+std::vector<char> scorableJoints(const ChainReference& ref,
+                                 const std::vector<std::pair<std::string, std::string>>& joints) {
+  std::vector<char> ok;
+  std::string missing;
+  for (const auto& [parent, child] : joints) {
+    ok.push_back(0);
+    for (const std::string* s : {&parent, &child}) {
+      if (ref.find(*s) == ref.names.size() && missing.find("'" + *s + "'") == std::string::npos) {
+        missing += (missing.empty() ? "'" : ", '") + *s + "'";
+      }
+    }
+    ok.back() = ref.find(parent) < ref.names.size() && ref.find(child) < ref.names.size();
+  }
+  if (std::find(ok.begin(), ok.end(), 1) == ok.end()) {
+    std::string bodies;
+    for (const std::string& n : ref.names) bodies += (bodies.empty() ? "'" : ", '") + n + "'";
+    throw InputError(ref.source, 1, 0,
+                     "no joint can be scored: the reference's bodies (" + bodies +
+                         ") lack sensor " + missing +
+                         " (a body's columns are NAME_q_w, NAME_q_x, NAME_q_y, NAME_q_z with "
+                         "its sensor's NAME)");
+  }
+  return ok;
+}
+
+std::vector<std::optional<Evaluation>> evaluateChain(const ChainAngles& angles,
+                                                     const ChainReference& ref,
+                                                     const ChainTrial* trial,
+                                                     const EvaluationOptions& options) {
+  EvaluationOptions o = options;
+  o.euler = angles.euler;
+  std::vector<std::pair<std::string, std::string>> joints;
+  for (const ChainJointAngles& j : angles.joints) joints.emplace_back(j.parent, j.child);
+  const std::vector<char> ok = scorableJoints(ref, joints);
+  std::vector<std::optional<Evaluation>> out(angles.joints.size());
+  for (std::size_t i = 0; i < angles.joints.size(); ++i) {
+    if (!ok[i]) continue;
+    const ChainJointAngles& j = angles.joints[i];
+    AnglesTable table;
+    table.t = angles.t;
+    table.q_S1S2 = j.q;
+    table.sigma_rad = j.sigma_rad;
+    table.euler = angles.euler;
+    const Reference pair = ref.pair(ref.find(j.parent), ref.find(j.child));
+    try {
+      if (trial) {
+        out[i] = evaluateAngles(table, pair, trial->pairNamed(j.parent, j.child), o);
+      } else {
+        out[i] = evaluateAngles(table, pair, o);
+      }
+    } catch (const EstimationError& e) {
+      throw EstimationError("joint " + j.name + ": " + e.what(), e.setting(), e.settingValue());
+    }
+  }
+  return out;
+}
+
 ChainAngles filterChain(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
                         const EulerSequence& euler, const std::vector<ChainKnee>& knees) {
   ChainOptions o = options;

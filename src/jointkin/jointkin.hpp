@@ -24,6 +24,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/estimation/stream_filter.hpp"
+#include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/json_file.hpp"
 #include "jointkin/io/trial_csv.hpp"
@@ -172,6 +173,27 @@ ChainAngles smoothChain(const ChainTrial& trial, const ChainSpec& spec,
 ChainAngles filterChain(const ChainTrial& trial, const ChainSpec& spec,
                         const ChainOptions& options = {}, const EulerSequence& euler = {},
                         const std::vector<ChainKnee>& knees = {});
+
+/// Scores each joint of a chain's result against a chain reference
+/// (readChainReferenceCsv: one body per sensor, named as the sensor) as
+/// evaluateAngles() scores two sensors (evaluation/evaluate.hpp): the joint's
+/// parent's body as R1, its child's as R2, the constant misalignments fitted
+/// per joint. One entry per joint, in angles.joints' order; empty where the
+/// reference has no body for one of the joint's sensors. With `trial` (the
+/// chain trial of the result) each joint's reference glitches are found
+/// from its two sensors' gyros. options.euler is taken from `angles`. Throws
+/// InputError when no joint can be scored, EstimationError when a joint's
+/// reference matches fewer than 10 samples.
+/// Which joints (parent and child sensor names) `ref` can score: both
+/// sensors have a body. Throws InputError naming the reference when none
+/// can (evaluateChain calls it; a caller may check before the solve).
+std::vector<char> scorableJoints(const ChainReference& ref,
+                                 const std::vector<std::pair<std::string, std::string>>& joints);
+
+std::vector<std::optional<Evaluation>> evaluateChain(const ChainAngles& angles,
+                                                     const ChainReference& ref,
+                                                     const ChainTrial* trial = nullptr,
+                                                     const EvaluationOptions& options = {});
 
 /// Runs a StreamFilter over rows read one by one: `emit` gets each batch of
 /// angle rows as soon as they are ready (at most two samples behind). A bad

@@ -462,7 +462,7 @@ std::vector<Quat> quats(const py::object& obj) {
 
 py::object evaluate(const py::object& t, const py::object& q, const std::string& ref,
                     bool align, int max_shift, const std::string& euler, const py::object& trial,
-                    bool keep_reference_glitches) {
+                    bool keep_reference_glitches, const py::object& joint) {
   AnglesTable est;
   Array tt = Array::ensure(t);
   if (!tt || tt.ndim() != 1) throw py::value_error("t: expected shape (n,)");
@@ -476,11 +476,29 @@ py::object evaluate(const py::object& t, const py::object& q, const std::string&
   est.euler = o.euler;
   o.drop_reference_glitches = !keep_reference_glitches;
   const std::string trial_path = trial.is_none() ? std::string() : trial.cast<std::string>();
+  const std::string joint_name = joint.is_none() ? std::string() : joint.cast<std::string>();
   Evaluation e;
   {
     py::gil_scoped_release release;
-    e = trial_path.empty() ? evaluateAngles(est, readReferenceCsv(ref), o)
-                           : evaluateAngles(est, readReferenceCsv(ref), readTrialCsv(trial_path), o);
+    Reference r;
+    std::optional<ImuTrial> tr;
+    if (joint_name.empty()) {
+      r = readReferenceCsv(ref);
+      if (!trial_path.empty()) tr = readTrialCsv(trial_path);
+    } else {
+      // A chain's reference (one body per sensor): the joint's two bodies,
+      // and of a chain trial its two sensors.
+      const ChainReference chain = readChainReferenceCsv(ref);
+      const auto j = chain.findJoint(joint_name);
+      if (!j) throw InputError(ref, 1, 0, "joint '" + joint_name + "': no PARENT-CHILD of the reference's bodies");
+      r = chain.pair(j->first, j->second);
+      if (!trial_path.empty() && isChainCsv(trial_path)) {
+        tr = readChainCsv(trial_path).pairNamed(chain.names[j->first], chain.names[j->second]);
+      } else if (!trial_path.empty()) {
+        tr = readTrialCsv(trial_path);
+      }
+    }
+    e = tr ? evaluateAngles(est, r, *tr, o) : evaluateAngles(est, r, o);
   }
   return pyJson(evaluationJson(e, o.euler));
 }
@@ -623,10 +641,13 @@ PYBIND11_MODULE(jointkin, m) {
   m.def("evaluate", &evaluate, py::arg("t"), py::arg("q_S1S2"), py::arg("ref"),
         py::arg("align") = true, py::arg("max_shift") = 5, py::arg("euler") = "xyz",
         py::arg("trial") = py::none(), py::arg("keep_reference_glitches") = false,
+        py::arg("joint") = py::none(),
         "Scores angles against a reference CSV (as `jointkin evaluate`): dict of metrics. "
         "trial = the trial CSV the angles came from: the reference samples its gyros "
         "contradict (tracking glitches) are left out unless keep_reference_glitches "
-        "(reference_glitches in the dict).");
+        "(reference_glitches in the dict). joint = 'PARENT-CHILD': ref is a chain's "
+        "reference (NAME_q_w..z per sensor) and the angles are that joint's (trial may "
+        "then be the chain trial).");
   m.def("write_angles_csv", &writeAngles, py::arg("path"), py::arg("result"),
         "Writes a result of smooth()/filter() as the CLI's angles CSV ('-' = stdout).");
   py::class_<PyStreamFilter>(m, "StreamFilter",

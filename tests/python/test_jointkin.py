@@ -258,6 +258,28 @@ def test_a_chain_knee_has_the_clis_anatomical_angles(tmp_path):
         jointkin.smooth_chain(pre + ".csv", knees={"thigh_l-foot_l": "left"})
 
 
+def test_evaluate_scores_a_chain_joint_as_the_cli(tmp_path):
+    """evaluate(..., joint=) against a chain's reference (one body per
+    sensor): the CLI's per-joint score of smooth --ref; a joint whose
+    bodies are not in the reference is an InputError."""
+    pre = str(tmp_path / "leg")
+    cli("simulate", "gait", "--limb", "--duration", "30", "-o", pre)
+    r = jointkin.smooth_chain(pre + ".csv")
+    cli("smooth", pre + ".csv", "--ref", pre + "_ref.csv", "-o", pre + "_cli",
+        "--report", pre + "_rep.json")
+    with open(pre + "_rep.json") as f:
+        rep = json.load(f)
+    for k, (name, j) in enumerate(r["joints"].items()):
+        e = jointkin.evaluate(r["t"], j["q"], pre + "_ref.csv", joint=name, trial=pre + ".csv")
+        cli_e = rep["joints"][k]["evaluation"]
+        assert rep["joints"][k]["name"] == name
+        assert abs(e["error_angle_deg"]["rms"] - cli_e["error_angle_deg"]["rms"]) < 1e-6, name
+        assert e["error_angle_deg"]["rms"] < 0.3, name
+    with pytest.raises(jointkin.InputError, match="no PARENT-CHILD"):
+        jointkin.evaluate(r["t"], r["joints"]["thigh_l-shank_l"]["q"], pre + "_ref.csv",
+                          joint="thigh_l-knee")
+
+
 def test_filter_chain_matches_the_cli(tmp_path):
     """The chain filter: the module's joints and sigmas are the CLI's files;
     calib_seconds is the CLI's --online."""

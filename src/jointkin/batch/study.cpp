@@ -186,12 +186,16 @@ std::vector<SummaryRow> summaryRows(const StudyTrial& t, const std::string& meth
   row.samples = numberOr(r, "samples");
   row.duration_s = numberOr(r, "duration_s");
   row.wall_s = numberOr(member(r, "time_s"), "total");
-  const Json& e = member(r, "evaluation");
-  row.rmse_x = numberOr(member(e, "rmse_deg"), "x");
-  row.rmse_y = numberOr(member(e, "rmse_deg"), "y");
-  row.rmse_z = numberOr(member(e, "rmse_deg"), "z");
-  row.err_rms = numberOr(member(e, "error_angle_deg"), "rms");
-  row.err_max = numberOr(member(e, "error_angle_deg"), "max");
+  // The metrics: the trial's evaluation, or a chain joint's.
+  auto metricsOf = [&](const Json& owner, SummaryRow& to) {
+    const Json& e = member(owner, "evaluation");
+    to.rmse_x = numberOr(member(e, "rmse_deg"), "x");
+    to.rmse_y = numberOr(member(e, "rmse_deg"), "y");
+    to.rmse_z = numberOr(member(e, "rmse_deg"), "z");
+    to.err_rms = numberOr(member(e, "error_angle_deg"), "rms");
+    to.err_max = numberOr(member(e, "error_angle_deg"), "max");
+  };
+  metricsOf(r, row);
   // The gait cycles: the trial's, or a chain joint's (its knees').
   auto gaitOf = [&](const Json& owner, SummaryRow& to) {
     const Json& g = member(owner, "gait");
@@ -209,6 +213,7 @@ std::vector<SummaryRow> summaryRows(const StudyTrial& t, const std::string& meth
     rows.push_back(row);
     rows.back().joint = name.is_string() ? name.get<std::string>() : "";
     gaitOf(j, rows.back());
+    metricsOf(j, rows.back());
   }
   return rows;
 }
@@ -310,7 +315,8 @@ std::string summaryMarkdown(const std::vector<SummaryRow>& rows) {
     out += "Chain trials give a row per joint in summary.csv (" + std::to_string(joint_rows) +
            " joint rows).\n\n";
   }
-  // Mean and max of each metric across the trials that have it, overall and per subject.
+  // Mean and max of each metric across the trials that have it, overall and
+  // per subject; a chain's joints each in a group of their own.
   struct Acc {
     std::vector<double> v[5];
   };
@@ -318,8 +324,9 @@ std::string summaryMarkdown(const std::vector<SummaryRow>& rows) {
   for (const auto& r : rows) {
     if (r.status != "ok") continue;
     const double m[5] = {r.rmse_x, r.rmse_y, r.rmse_z, r.err_rms, r.err_max};
+    const std::string joint = r.joint.empty() ? "" : ", joint " + r.joint;
     for (const std::string& g :
-         {std::string("(all)"), r.subject.empty() ? std::string("(top)") : r.subject}) {
+         {"(all)" + joint, (r.subject.empty() ? std::string("(top)") : r.subject) + joint}) {
       for (int i = 0; i < 5; ++i) {
         if (std::isfinite(m[i])) groups[g].v[i].push_back(m[i]);
       }

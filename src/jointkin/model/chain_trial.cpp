@@ -23,6 +23,10 @@ std::size_t sensorIndex(const std::string& name, const std::vector<std::string>&
 
 }  // namespace
 
+ImuTrial ChainTrial::pairNamed(const std::string& a, const std::string& b) const {
+  return pair(sensorIndex(a, names, source, 0), sensorIndex(b, names, source, 0));
+}
+
 ChainTrial selectSensors(const ChainTrial& trial, const std::vector<std::string>& keep,
                          const std::string& what) {
   for (const auto& k : keep) sensorIndex(k, trial.names, what, 0);

@@ -36,6 +36,9 @@ struct ChainTrial {
     p.gyr2 = gyr[b];
     return p;
   }
+  /// The same by the sensors' names; throws InputError naming the trial
+  /// for a name it does not have.
+  ImuTrial pairNamed(const std::string& a, const std::string& b) const;
 };
 
 /// The trial with only the sensors `keep` (names, in the trial's order);

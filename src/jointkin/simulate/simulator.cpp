@@ -294,6 +294,13 @@ LimbSimulation simulateLimb(const SimulationOptions& o) {
     sim.knee_deg[k] = kneeAngles(ls.seg[1].R.transpose() * ls.seg[2].R, Side::Left) * kDegPerRad;
   }
   sim.gyr_bias_end = b;
+  // The reference's misalignments from their own generator: the trial is
+  // the same as before the limb had a reference.
+  std::mt19937_64 ref_rng(o.seed * 2654435761ULL + 23ULL);
+  sim.q_BG = randomRotation(ref_rng);
+  for (int i = 0; i < S; ++i) {
+    sim.q_SR.push_back(randomRotationOfAngle(ref_rng, o.misalignment_deg * kRadPerDeg));
+  }
   return sim;
 }
 
@@ -323,6 +330,11 @@ Json LimbSimulation::metadata() const {
   }
   m["joints"] = joints;
   m["truth"] = "PREFIX_truth.csv: per joint q = q_GSparent* q_GSchild; the knee's anatomical angles";
+  m["misalignment_deg"] = o.misalignment_deg;
+  m["q_BG"] = json::quat(positiveW(q_BG));
+  Value& sr = m["q_SR"];
+  for (std::size_t i = 0; i < q_SR.size(); ++i) sr[trial.names[i]] = json::quat(positiveW(q_SR[i]));
+  m["reference"] = "PREFIX_ref.csv: NAME_q = q_BR of NAME's body = q_BG q_GS q_SR";
   Value& a = m["anatomical"];
   a["side"] = "left";
   a["joint"] = ChainSpec::jointName(trial.names, spec.joints[1]);
@@ -347,7 +359,12 @@ void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
     for (const Vec3& x : sim.knee_deg) knee.back().second.push_back(x[a]);
   }
   const std::string truth = formatQuaternionTable(sim.trial.t, joints, q, 12, knee);
+  std::vector<std::vector<Quat>> q_BR(sim.trial.sensors(), std::vector<Quat>(sim.trial.size()));
+  for (std::size_t i = 0; i < q_BR.size(); ++i) {
+    for (std::size_t k = 0; k < sim.trial.size(); ++k) q_BR[i][k] = sim.q_BG * sim.q_GS[i][k] * sim.q_SR[i];
+  }
   writeFileAtomically(prefix + ".csv", formatChainCsv(sim.trial));
+  writeFileAtomically(prefix + "_ref.csv", formatQuaternionTable(sim.trial.t, sim.trial.names, q_BR, 12));
   writeFileAtomically(prefix + "_truth.csv", truth);
   writeFileAtomically(prefix + ".json", json::dump(sim.metadata(), 1) + "\n");
 }

@@ -98,6 +98,10 @@ struct LimbSimulation {
   /// segment frames in their sensors, as Simulation's.
   std::vector<Vec3> knee_deg;
   Quat q_S1F = Quat::Identity(), q_S2T = Quat::Identity();
+  /// The reference (PREFIX_ref.csv): one body per sensor, q_BRi = q_BG q_GSi
+  /// q_SiRi, with constant misalignments of options.misalignment_deg.
+  Quat q_BG = Quat::Identity();
+  std::vector<Quat> q_SR;  ///< per sensor
 
   /// Joint j's true relative orientation q_SpSc at sample k.
   Quat relative(std::size_t j, std::size_t k) const {
@@ -110,7 +114,8 @@ struct LimbSimulation {
 /// The limb for options.motion (gait or jog); throws InputError otherwise.
 LimbSimulation simulateLimb(const SimulationOptions& options);
 
-/// Writes PREFIX.csv (the chain CSV), PREFIX_truth.csv (t, then per joint
+/// Writes PREFIX.csv (the chain CSV), PREFIX_ref.csv (t, then per sensor
+/// NAME_q_w..z of its reference body), PREFIX_truth.csv (t, then per joint
 /// PARENT-CHILD_q_w..z, then the knee's thigh_l-shank_l_flexion_deg,
 /// _adduction_deg, _rotation_deg) and PREFIX.json, each atomically.
 void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix);
