@@ -8,6 +8,7 @@
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/chain_csv.hpp"
+#include "jointkin/io/text_file.hpp"
 #include "jointkin/simulate/motion.hpp"
 #include "chain_test_util.hpp"
 
@@ -118,6 +119,58 @@ TEST(ChainFilter, OnlineIsCausal) {
   }
 }
 
+// The chain filter as a stream (filter --online on a chain from standard
+// input): row by row it gives the whole-trial online run's orientations and
+// sigmas exactly, at most two link steps behind the input; a stream shorter
+// than its calibration window is an EstimationError; a time step out of
+// line an InputError naming the line.
+TEST(ChainFilter, StreamIsTheOnlineRun) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 45.0, "good", 4));
+  ChainOptions co = filterOptions();
+  co.calib_s = 20.0;
+  const ChainResult full = estimateChain(s.trial, s.spec, co);
+  ChainStreamFilter stream(s.trial.names, s.spec, co, "test");
+  std::vector<ChainStreamRow> rows;
+  std::vector<Vec3> acc(4), gyr(4);
+  auto push = [&](ChainStreamFilter& f, std::size_t k) {
+    for (std::size_t i = 0; i < 4; ++i) {
+      acc[i] = s.trial.acc[i].col(static_cast<Eigen::Index>(k));
+      gyr[i] = s.trial.gyr[i].col(static_cast<Eigen::Index>(k));
+    }
+    f.push(s.trial.t[k], acc, gyr, static_cast<long>(k) + 2, rows);
+  };
+  std::size_t most_behind = 0;
+  for (std::size_t k = 0; k < s.trial.size(); ++k) {
+    push(stream, k);
+    if (stream.started()) most_behind = std::max(most_behind, k + 1 - rows.size());
+  }
+  EXPECT_EQ(most_behind, 2u);  // the two newest rows wait for the 5-point difference's neighbours
+  stream.finish(rows);
+  ASSERT_EQ(rows.size(), s.trial.size());
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    ASSERT_EQ(rows[k].t, s.trial.t[k]);
+    for (std::size_t i = 0; i < 4; ++i) ASSERT_EQ(rows[k].q_GS[i].coeffs(), full.q_GS[i][k].coeffs()) << k;
+    for (std::size_t j = 0; j < 3; ++j) ASSERT_EQ(rows[k].sigma_rad[j], full.joints[j].sigma_rel[k]) << k;
+  }
+  EXPECT_EQ(stream.result().joints[1].calibration.r1, full.joints[1].calibration.r1);
+  // Too short: no rows, an EstimationError at the end.
+  ChainStreamFilter short_stream(s.trial.names, s.spec, co, "test");
+  rows.clear();
+  for (std::size_t k = 0; k < 1000; ++k) push(short_stream, k);
+  EXPECT_THROW(short_stream.finish(rows), EstimationError);
+  EXPECT_TRUE(rows.empty());
+  // A gap after the start-up names its line.
+  ChainStreamFilter gap(s.trial.names, s.spec, co, "test");
+  try {
+    for (std::size_t k = 0; k < 3000; ++k) {
+      if (k != 2500) push(gap, k);
+    }
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("test:2503:1: gap in time"), std::string::npos) << e.what();
+  }
+}
+
 // Four sensors on simulated gait (good grade, r and biases estimated), 90 s,
 // offline: knee and ankle within the two-sensor filter's target of 0.5 deg,
 // the hip (whose pelvis barely moves) within 1 deg. (Over seeds:
@@ -195,13 +248,52 @@ TEST(ChainCli, FilterWritesEveryJointWithSigmasAndRefusesPairOptions) {
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("two sensors"), std::string::npos) << bad.err;
   EXPECT_FALSE(test::fs::exists(tmp.file("x_pelvis-thigh_l.csv")));
-  const auto online = test::runJointkin("-q filter --online --chain pelvis,thigh_l", "");
-  EXPECT_EQ(online.exit_code, 2);
-  EXPECT_NE(online.err.find("--calib-seconds"), std::string::npos) << online.err;
   const auto causal = test::runJointkin("-q filter --online '" + p + ".csv' -o '" + tmp.file("on") +
                                         "' --report '" + tmp.file("on.json") + "'");
   ASSERT_EQ(causal.exit_code, 0) << causal.err;
   EXPECT_EQ(json::parseFile(tmp.file("on.json")).at("filter").at("calibration_window_s"), 20.0);
+  // The chain streamed from standard input: one wide row per sample on
+  // standard output, each joint's columns those of the file's online run.
+  const std::string trial = p + ".csv";  // standard input
+  const auto streamed = test::runJointkin("-q filter --online", trial);
+  ASSERT_EQ(streamed.exit_code, 0) << streamed.err;
+  const std::vector<std::string> out = splitFields(streamed.out, '\n');
+  const std::vector<std::string> head = splitFields(out[0], ',');
+  ASSERT_EQ(head.size(), 31u);
+  EXPECT_EQ(head[11], "thigh_l-shank_l_q_w");
+  const std::vector<std::string> knee = splitFields(test::readText(tmp.file("on_thigh_l-shank_l.csv")), '\n');
+  ASSERT_EQ(out.size(), knee.size());
+  for (std::size_t k = 1; k < out.size(); k += 173) {
+    const std::vector<std::string> a = splitFields(out[k], ','), b = splitFields(knee[k], ',');
+    ASSERT_EQ(a.size(), 31u) << k;
+    EXPECT_EQ(a[0], b[0]) << k;
+    for (std::size_t c = 1; c < b.size(); ++c) EXPECT_EQ(a[10 + c], b[c]) << k << " " << c;
+  }
+  // A part of the chain; a bad row ends the stream after the rows before it.
+  const auto part = test::runJointkin("-q filter --online --chain thigh_l,shank_l", trial);
+  ASSERT_EQ(part.exit_code, 0) << part.err;
+  EXPECT_EQ(splitFields(part.out.substr(0, part.out.find('\n')), ',').size(), 11u);
+  std::vector<std::string> lines = splitFields(test::readText(trial), '\n');
+  lines[2501] = "25,1,2";
+  std::string broken;
+  for (const auto& l : lines) broken += l + "\n";
+  test::writeText(tmp.file("broken.csv"), broken);
+  const auto bad_row = test::runJointkin("-q filter --online", tmp.file("broken.csv"));
+  EXPECT_EQ(bad_row.exit_code, 2);
+  EXPECT_NE(bad_row.err.find("<stdin>:2502:"), std::string::npos) << bad_row.err;
+  EXPECT_EQ(splitFields(bad_row.out, '\n').size(), 2502u);  // the header, the 2500 rows before it, the last line end
+  for (const char* flag : {"--ref x.csv", "--report r.json", "-o x.csv"}) {
+    const auto refused = test::runJointkin("-q filter --online " + std::string(flag), trial);
+    EXPECT_EQ(refused.exit_code, 2) << flag;
+  }
+  test::writeText(tmp.file("empty.csv"), "");
+  const auto empty = test::runJointkin("-q filter --online --chain pelvis,thigh_l", tmp.file("empty.csv"));
+  EXPECT_EQ(empty.exit_code, 2);
+  EXPECT_NE(empty.err.find("empty input"), std::string::npos) << empty.err;
+  const auto two = test::runJointkin("-q filter --online --chain pelvis,thigh_l",
+                                     test::sourcePath("sample_data/sim_gait.csv"));
+  EXPECT_EQ(two.exit_code, 2);
+  EXPECT_NE(two.err.find("two-sensor trial"), std::string::npos) << two.err;
 }
 
 // One file per sensor (--imu NAME=FILE), each on a clock of its own: the

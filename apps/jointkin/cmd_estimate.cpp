@@ -89,7 +89,8 @@ KneeCalibrationOptions kneeOptions(const EstimateOpts& o, const std::string& sid
 
 /// filter --online: trial CSV on stdin, angles CSV on stdout, row by row.
 /// `p` holds the given r and biases (checked by runEstimate).
-int runOnline(const EstimateOpts& o, const PipelineOptions& p) {
+int runOnline(const EstimateOpts& o, const PipelineOptions& p, std::vector<std::string> header,
+              long header_line) {
   if (!o.in.path.empty() && o.in.path != "-") {
     throw InputError(o.in.path, 0, 0, "--online reads standard input; give no TRIAL (or '-')");
   }
@@ -106,7 +107,7 @@ int runOnline(const EstimateOpts& o, const PipelineOptions& p) {
     text.clear();
   };
   write();
-  TrialStreamReader reader(std::cin, name, o.in.readOptions());
+  TrialStreamReader reader(std::cin, name, o.in.readOptions(), std::move(header), header_line);
   StreamFilter sf(so, name);
   filterStream(reader, sf, [&](const std::vector<AngleRow>& rows) {
     for (const auto& r : rows) appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
@@ -391,21 +392,149 @@ Json chainOpenSimFiles(const ChainTrial& trial, const ChainAngles& res, const st
   return v;
 }
 
+/// A chain's options from the command line.
+ChainOptions chainOptions(const EstimateOpts& o) {
+  ChainOptions co;
+  co.method = o.p.method;
+  co.pipeline = pipelineOptions(o);
+  co.filter_refits = o.chain_refits;
+  co.calib_s = o.online ? co.pipeline.onlineStreamOptions().calib_s : co.pipeline.stream.calib_s;
+  if (!o.calibrate.empty()) co.calibrate = o.calibrate;
+  if (o.max_rate_given) co.max_rate_hz = o.p.smoother.max_rate_hz;
+  if (o.window_given) co.window_s = o.p.smoother.window_s;
+  if (o.calib_rate_given) co.calibration_rate_hz = o.p.smoother.calibration_rate_hz;
+  co.static_s = o.in.static_seconds;
+  return co;
+}
+
+/// The options of the two-sensor problem, refused for a chain (runChain,
+/// runChainStream) before any work; `extra`: the mode's own.
+void refuseForChain(const EstimateOpts& o,
+                    std::vector<std::tuple<const char*, bool, const char*>> extra = {}) {
+  const char* two = "is for two sensors, not a chain trial";
+  std::vector<std::tuple<const char*, bool, const char*>> refused = {
+      {"--imu1/--imu2", !o.in.imu1.empty() || !o.in.imu2.empty(), two},
+      {"--r1/--r2", !o.r1.empty() || !o.r2.empty(), two},
+      {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty(), two},
+      {"--knee-calibration", !o.knee_calibration.empty(), two}};
+  refused.insert(refused.end(), extra.begin(), extra.end());
+  for (const auto& [flag, set, why] : refused) {
+    if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
+  }
+}
+
+/// filter --online with a chain trial on standard input: the chain filter
+/// as a stream (ChainStreamFilter), one wide CSV row per sample on standard
+/// output (t, then per joint NAME_q_w..z, its Euler angles and sigmas).
+int runChainStream(const EstimateOpts& o, std::vector<std::string> header, long header_line) {
+  refuseForChain(o, {{"--ref", !o.ref.empty(), "scores a file; score the stream's output later with evaluate"},
+                     {"--plot", !o.plot.empty(), "draws a file's angles; not a stream's"},
+                     {"--markdown", !o.markdown.empty(), "needs --ref"},
+                     {"--report", !o.report.empty(), "is not written for a stream (its calibration is in the log)"},
+                     {"--format opensim", o.format == "opensim", "writes files; not a stream"},
+                     {"-o", !o.out.empty() && o.out != "-", "--online writes standard output; leave out -o"}});
+  if (!o.chain.empty() && !o.tree.empty()) throw InputError("--tree", 0, 0, "give --chain or --tree, not both");
+  const std::string name = "<stdin>";
+  ChainStreamReader reader(std::cin, name, o.in.readOptions(), std::move(header), header_line);
+  const std::vector<std::string>& all = reader.names();
+  // The sensors the chain uses (--chain may name a part of them), in the input's order.
+  std::vector<std::string> names = all;
+  if (!o.chain.empty()) {
+    const std::vector<std::string> order = splitFields(o.chain, ',');
+    chainFromNames(order, order, "--chain");  // names, repeats, at least two
+    for (const std::string& n : order) {
+      if (std::find(all.begin(), all.end(), n) == all.end()) {
+        throw InputError("--chain", 0, 0, "unknown sensor '" + n + "' (the input has " + joined(all) + ")");
+      }
+    }
+    names.clear();
+    for (const std::string& n : all) {
+      if (std::find(order.begin(), order.end(), n) != order.end()) names.push_back(n);
+    }
+  }
+  const ChainSpec spec = !o.tree.empty()  ? readTreeFile(o.tree, names)
+                         : o.chain.empty() ? chainFromNames(names, names, "the input's sensor order")
+                                           : parseChain(o.chain, names, "--chain");
+  std::vector<std::size_t> use;  // the input's sensor of each of `names`
+  for (const std::string& n : names) {
+    use.push_back(static_cast<std::size_t>(std::find(all.begin(), all.end(), n) - all.begin()));
+  }
+  const ChainOptions co = chainOptions(o);
+  const EulerSequence seq = EulerSequence::parse(o.euler);
+  spdlog::info("{}: a chain stream of {} sensors; joints {}; calibrated on the first {} s",
+               name, names.size(), spec.jointList(names), shortNumber(co.calib_s));
+  std::vector<std::string> joint_names;
+  for (const auto& l : spec.joints) joint_names.push_back(ChainSpec::jointName(names, l));
+  std::string text = "t";
+  std::string one = anglesCsvHeader(seq, true);
+  one.pop_back();  // '\n'
+  const std::vector<std::string> cols = splitFields(one, ',');
+  for (const std::string& j : joint_names) {
+    for (std::size_t c = 1; c < cols.size(); ++c) text += "," + j + "_" + cols[c];
+  }
+  text += '\n';
+  auto write = [&]() {
+    std::fwrite(text.data(), 1, text.size(), stdout);
+    std::fflush(stdout);
+    text.clear();
+  };
+  write();
+  ChainStreamFilter stream(names, spec, co, name);
+  std::vector<ChainStreamRow> rows;
+  std::string row;
+  auto hand_on = [&]() {
+    for (const ChainStreamRow& r : rows) {
+      appendNumber(text, r.t, 12);
+      for (std::size_t j = 0; j < spec.joints.size(); ++j) {
+        const ChainLink& l = spec.joints[j];
+        const Quat q = r.q_GS[l.parent].conjugate() * r.q_GS[l.child];
+        if (!q.coeffs().allFinite() || !r.sigma_rad[j].allFinite()) {
+          write();  // the good rows before it
+          throw EstimationError("the chain filter diverged (NaN) at t = " + shortNumber(r.t) +
+                                " s; the stream ends here");
+        }
+        row.clear();
+        appendAnglesCsvRow(row, r.t, q, seq, &r.sigma_rad[j]);
+        text.append(row, row.find(','), row.size() - row.find(',') - 1);  // without t and '\n'
+      }
+      text += '\n';
+    }
+    rows.clear();
+    write();
+  };
+  double t = 0.0;
+  long line = 0;
+  std::vector<Vec3> acc, gyr, a(names.size()), g(names.size());
+  try {
+    while (reader.next(t, acc, gyr, line)) {
+      for (std::size_t i = 0; i < use.size(); ++i) {
+        a[i] = acc[use[i]];
+        g[i] = gyr[use[i]];
+      }
+      stream.push(t, a, g, line, rows);
+      if (!rows.empty()) hand_on();
+    }
+  } catch (const InputError&) {
+    // Everything before the bad row, then the error ends the stream.
+    if (stream.started()) stream.finish(rows);
+    hand_on();
+    throw;
+  }
+  stream.finish(rows);
+  hand_on();
+  for (std::size_t j = 0; j < joint_names.size(); ++j) {
+    const auto& rt = stream.result().joints[j].relock_times;
+    if (!rt.empty()) spdlog::warn("{}: joint {} re-locked {} times", name, joint_names[j], rt.size());
+  }
+  return 0;
+}
+
 /// smooth|filter CHAIN.csv: N sensors on a chain or tree of segments, one
 /// smoother or one filter over all of them.
 int runChain(const EstimateOpts& o) {
   const bool filter = o.p.method == "filter";
-  const char* two = "is for two sensors, not a chain trial";
-  const std::vector<std::tuple<const char*, bool, const char*>> refused = {
-      {"--imu1/--imu2", !o.in.imu1.empty() || !o.in.imu2.empty(), two},
-      {"--r1/--r2", !o.r1.empty() || !o.r2.empty(), two},
-      {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty(), two},
-      {"--knee-calibration", !o.knee_calibration.empty(), two},
-      {"--markdown", !o.markdown.empty() && o.ref.empty(), "needs --ref (the joints' scores)"},
-      {"-o -", o.out == "-", two}};
-  for (const auto& [flag, set, why] : refused) {
-    if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
-  }
+  refuseForChain(o, {{"--markdown", !o.markdown.empty() && o.ref.empty(), "needs --ref (the joints' scores)"},
+                     {"-o -", o.out == "-", "is for two sensors, not a chain trial"}});
   checkAnatomicalFlags(o, true);
   if (o.anatomical) parseCalibPose(o.calib_pose);  // before anything is read
   if (!o.imus.empty() && !o.in.path.empty()) {
@@ -515,16 +644,7 @@ int runChain(const EstimateOpts& o) {
   checkOutputs(outs, not_outputs);
   spdlog::info("{}: {} sensors, {} samples at {} Hz; joints {}", trial.source, trial.sensors(),
                trial.size(), trial.rate_hz, spec.jointList(trial.names));
-  ChainOptions co;
-  co.method = o.p.method;
-  co.pipeline = pipelineOptions(o);
-  co.filter_refits = o.chain_refits;
-  co.calib_s = o.online ? co.pipeline.onlineStreamOptions().calib_s : co.pipeline.stream.calib_s;
-  if (!o.calibrate.empty()) co.calibrate = o.calibrate;
-  if (o.max_rate_given) co.max_rate_hz = o.p.smoother.max_rate_hz;
-  if (o.window_given) co.window_s = o.p.smoother.window_s;
-  if (o.calib_rate_given) co.calibration_rate_hz = o.p.smoother.calibration_rate_hz;
-  co.static_s = o.in.static_seconds;
+  const ChainOptions co = chainOptions(o);
   const EulerSequence seq = EulerSequence::parse(o.euler);
   const auto t_solve = Clock::now();
   const ChainAngles res =
@@ -604,8 +724,25 @@ int runChain(const EstimateOpts& o) {
 }
 
 int runEstimate(const EstimateOpts& o) {
-  if (!o.chain.empty() || !o.tree.empty() || !o.imus.empty() ||
-      (!o.in.path.empty() && isChainCsv(o.in.path))) {
+  std::optional<std::pair<std::vector<std::string>, long>> stdin_header;
+  if (o.online && o.imus.empty() && o.in.imu1.empty() && o.in.imu2.empty() &&
+      (o.in.path.empty() || o.in.path == "-")) {
+    // Standard input: its header says whether a chain or two sensors stream.
+    if (o.anatomical) checkAnatomicalFlags(o, false);  // before waiting for input
+    long line = 0;
+    std::vector<std::string> header = readHeaderFields(std::cin, line, "<stdin>");
+    if (header.empty()) throw InputError("<stdin>", 0, 0, "empty input: no header");
+    if (isChainHeader(header)) {
+      checkAnatomicalFlags(o, true);
+      return runChainStream(o, std::move(header), line);
+    }
+    if (!o.chain.empty() || !o.tree.empty()) {
+      throw InputError(o.chain.empty() ? "--tree" : "--chain", 0, 0,
+                       "standard input holds a two-sensor trial (acc1_x ...), not a chain's");
+    }
+    stdin_header.emplace(std::move(header), line);
+  } else if (!o.chain.empty() || !o.tree.empty() || !o.imus.empty() ||
+             (!o.in.path.empty() && isChainCsv(o.in.path))) {
     return runChain(o);
   }
   checkEstimateOptions(o);
@@ -613,7 +750,13 @@ int runEstimate(const EstimateOpts& o) {
   const std::optional<KneeCalibrationOptions> knee =
       o.anatomical ? std::optional<KneeCalibrationOptions>(kneeOptions(o, o.side)) : std::nullopt;
   const PipelineOptions p = pipelineOptions(o);
-  if (o.online) return runOnline(o, p);
+  if (o.online) {
+    if (!stdin_header) {
+      throw InputError(o.in.path.empty() ? "--online" : o.in.path, 0, 0,
+                       "--online reads standard input; give no TRIAL (or '-')");
+    }
+    return runOnline(o, p, std::move(stdin_header->first), stdin_header->second);
+  }
   if (o.in.path.empty() && o.in.imu1.empty()) {
     throw InputError("TRIAL", 0, 0, "no trial given (TRIAL, --imu1/--imu2, or --online)");
   }
@@ -882,8 +1025,9 @@ Runner addFilterCommand(CLI::App& app) {
   cmd->add_flag("--online", o->online,
                 "Read the trial CSV from standard input and write an angles row to standard "
                 "output for every input row, flushed as it goes (2 samples behind); a chain "
-                "trial is read from its file, calibrated on its first --calib-seconds (default "
-                "20) as a live run would be");
+                "trial on standard input gives one row of every joint's columns per sample; "
+                "a chain TRIAL file is filtered causally into its files; both calibrated on "
+                "the first --calib-seconds (default 20) as a live run would be");
   cmd->add_option("--calib-seconds", o->p.stream.calib_s,
                   "Without --r1/--r2: seconds at the start that give r and the accelerometer "
                   "biases (0 = the whole trial; --online: default 20)")

@@ -12,6 +12,7 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -170,6 +171,49 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
 /// start-ups' (then no refits).
 ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
                            const ChainFilterStart* given = nullptr);
+
+/// One row of the chain filter's stream.
+struct ChainStreamRow {
+  double t = 0.0;
+  std::vector<Quat> q_GS;       ///< per sensor, in the common frame G
+  std::vector<Vec3> sigma_rad;  ///< per joint: 1-sigma of q_SparentSchild about the parent's axes
+};
+
+/// The chain filter as a causal stream (`filter --online` on a chain from
+/// standard input): rows in, rows out. It buffers the first
+/// options.calib_s seconds (> 0), starts every joint on them as
+/// runChainFilter does with that calib_s, then filters each row once the
+/// rows its angular acceleration needs have arrived (two link steps
+/// behind). Its rows are runChainFilter's on the whole input with the same
+/// options (ChainFilter.StreamIsTheOnlineRun).
+class ChainStreamFilter {
+ public:
+  /// `names`: the sensors of each pushed row, in order; `spec` over them.
+  /// Throws InputError for options a stream does not take (calib_s <= 0).
+  ChainStreamFilter(std::vector<std::string> names, ChainSpec spec, ChainOptions options,
+                    std::string source);
+  ~ChainStreamFilter();
+  ChainStreamFilter(const ChainStreamFilter&) = delete;
+  ChainStreamFilter& operator=(const ChainStreamFilter&) = delete;
+  /// One sample: per sensor its specific force [m/s^2] and rate [rad/s];
+  /// `line` names it in messages. Appends the rows that are ready. Throws
+  /// InputError (time not increasing, a gap or an irregular step) and
+  /// EstimationError (a joint's start-up failed).
+  void push(double t, const std::vector<Vec3>& acc, const std::vector<Vec3>& gyr, long line,
+            std::vector<ChainStreamRow>& out);
+  /// End of the input: appends the rows left. Throws EstimationError when
+  /// the input was too short to start.
+  void finish(std::vector<ChainStreamRow>& out);
+  /// Whether the start-up has run.
+  bool started() const;
+  /// The joints' calibrations, relock times, the filter's statistics so far
+  /// (no per-sample arrays).
+  const ChainResult& result() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 /// The report JSON of a chain run (docs/conventions.md "Chain report").
 Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,

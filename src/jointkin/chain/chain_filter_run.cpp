@@ -2,6 +2,8 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
+#include <deque>
+#include <memory>
 #include <cmath>
 
 #include "jointkin/chain/chain_estimator.hpp"
@@ -45,68 +47,98 @@ struct ChainFilterData {
   const std::vector<std::string>* names = nullptr;
 };
 
-/// The loop for N sensors (fixed-size covariance for small N).
+/// The chain filter's per-sample step for N sensors (fixed-size covariance
+/// for small N): the whole trial's loop (runLoop) and the stream
+/// (ChainStreamFilter) run the same code.
+template <int N>
+class ChainFilterPass {
+ public:
+  ChainFilterPass(const ChainFilterData& d, ChainResult& res)
+      : d_(d),
+        res_(res),
+        f_(d.options, d.dt, d.links, d.gyr_noise, d.q0,
+           initialChainCovariance(d.options, d.q0.size(), d.root)),
+        locks_(d.links.size(), LockMonitor(d.dt * static_cast<double>(d.stride))),
+        nis_sum_(d.links.size(), 0.0),
+        phi_(d.q0.size()),
+        dw_(d.q0.size()),
+        a_(2 * d.links.size()) {}
+
+  /// Sample k at time t: w(i, j) is sensor i's bias-corrected rate at
+  /// sample j (asked for j in [k - 2h, k + 2h], up to `last`, the last
+  /// sample known), acc(i) its specific force at k.
+  template <typename Rates, typename Acc>
+  void step(std::size_t k, std::size_t last, double t, const Rates& w, const Acc& acc) {
+    const std::size_t S = phi_.size(), J = d_.links.size();
+    if (k > 0) {
+      for (std::size_t i = 0; i < S; ++i) phi_[i] = stepRotation(w(i, k - 1), w(i, k), d_.dt);
+      f_.predict(phi_.data());
+    }
+    // Link updates at every stride-th sample (StreamFilter's rule).
+    const std::size_t h = d_.stride;
+    if (k % h != 0) return;
+    const double T = d_.dt * static_cast<double>(h);
+    for (std::size_t i = 0; i < S; ++i) {
+      dw_[i] = streamAngularAcceleration([&](std::size_t j) { return Vec3(w(i, j)); }, k, last, h, T);
+    }
+    for (std::size_t j = 0; j < J; ++j) {
+      const std::size_t p = d_.links[j].parent, ch = d_.links[j].child;
+      a_[2 * j] = acc(p) - d_.b_parent[j] + leverTerm(w(p, k), dw_[p], d_.rParent(j));
+      a_[2 * j + 1] = acc(ch) - d_.b_child[j] + leverTerm(w(ch, k), dw_[ch], d_.rChild(j));
+    }
+    f_.update(a_.data());
+    ++updates_;
+    for (std::size_t j = 0; j < J; ++j) {
+      nis_sum_[j] += f_.lastNis(j);
+      const std::size_t p = d_.links[j].parent, ch = d_.links[j].child;
+      if (auto C = locks_[j].push(f_.lastNis(j), f_.lastR(p) * a_[2 * j], f_.lastR(ch) * a_[2 * j + 1])) {
+        f_.relock(j, *C);
+        res_.joints[j].relock_times.push_back(t);
+        logger().warn(
+            "{}: the chain filter lost joint {}'s lock at t = {} s (innovations {:.0f} "
+            "x the expected): re-locked {} and the segments below by {:.1f} deg from "
+            "the link",
+            d_.source, res_.joints[j].name, shortNumber(t), locks_[j].lastWindowNis() / 3.0,
+            (*d_.names)[ch], Eigen::AngleAxisd(*C).angle() / kRadPerDeg);
+      }
+    }
+  }
+  const ChainOrientationFilter<N>& filter() const { return f_; }
+  /// The run's statistics into the result.
+  void finish() {
+    for (std::size_t j = 0; j < d_.links.size(); ++j) {
+      res_.joints[j].filter_mean_nis = updates_ ? nis_sum_[j] / static_cast<double>(updates_) : 0.0;
+    }
+    res_.filter_downweighted = f_.downweighted();
+  }
+
+ private:
+  const ChainFilterData& d_;
+  ChainResult& res_;
+  ChainOrientationFilter<N> f_;
+  std::vector<LockMonitor> locks_;
+  std::vector<double> nis_sum_;
+  std::size_t updates_ = 0;
+  std::vector<Vec3> phi_, dw_, a_;
+};
+
+/// The whole trial's loop for N sensors.
 template <int N>
 void runLoop(const ChainFilterData& d, const std::vector<double>& t, ChainResult& res) {
   const std::size_t S = d.w.size(), J = d.links.size();
   const std::size_t n = t.size();
-  const Eigen::MatrixXd P0 = initialChainCovariance(d.options, S, d.root);
-  ChainOrientationFilter<N> f(d.options, d.dt, d.links, d.gyr_noise, d.q0, P0);
-  std::vector<LockMonitor> locks(J, LockMonitor(d.dt * static_cast<double>(d.stride)));
-  std::vector<double> nis_sum(J, 0.0);
-  std::size_t updates = 0;
+  ChainFilterPass<N> pass(d, res);
   for (std::size_t i = 0; i < S; ++i) res.q_GS[i].resize(n);
   for (auto& je : res.joints) je.sigma_rel.resize(n);
-  std::vector<Vec3> phi(S), dw(S), a(2 * J);
-  const std::size_t h = d.stride;
-  const double T = d.dt * static_cast<double>(h);
   for (std::size_t k = 0; k < n; ++k) {
     const auto c = static_cast<Eigen::Index>(k);
-    if (k > 0) {
-      for (std::size_t i = 0; i < S; ++i)
-        phi[i] = stepRotation(d.w[i].col(c - 1), d.w[i].col(c), d.dt);
-      f.predict(phi.data());
-    }
-    // Link updates at every stride-th sample (StreamFilter's rule).
-    if (k % h == 0) {
-      for (std::size_t i = 0; i < S; ++i) {
-        const Eigen::Matrix3Xd& wi = d.w[i];
-        dw[i] = streamAngularAcceleration(
-            [&](std::size_t j) { return Vec3(wi.col(static_cast<Eigen::Index>(j))); }, k, n - 1, h,
-            T);
-      }
-      for (std::size_t j = 0; j < J; ++j) {
-        const std::size_t p = d.links[j].parent, ch = d.links[j].child;
-        a[2 * j] =
-            (*d.acc)[p].col(c) - d.b_parent[j] + leverTerm(d.w[p].col(c), dw[p], d.rParent(j));
-        a[2 * j + 1] =
-            (*d.acc)[ch].col(c) - d.b_child[j] + leverTerm(d.w[ch].col(c), dw[ch], d.rChild(j));
-      }
-      f.update(a.data());
-      ++updates;
-      for (std::size_t j = 0; j < J; ++j) {
-        nis_sum[j] += f.lastNis(j);
-        const std::size_t p = d.links[j].parent, ch = d.links[j].child;
-        if (auto C =
-                locks[j].push(f.lastNis(j), f.lastR(p) * a[2 * j], f.lastR(ch) * a[2 * j + 1])) {
-          f.relock(j, *C);
-          res.joints[j].relock_times.push_back(t[k]);
-          logger().warn(
-              "{}: the chain filter lost joint {}'s lock at t = {} s (innovations {:.0f} "
-              "x the expected): re-locked {} and the segments below by {:.1f} deg from "
-              "the link",
-              d.source, res.joints[j].name, shortNumber(t[k]), locks[j].lastWindowNis() / 3.0,
-              (*d.names)[ch], Eigen::AngleAxisd(*C).angle() / kRadPerDeg);
-        }
-      }
-    }
-    for (std::size_t i = 0; i < S; ++i) res.q_GS[i][k] = f.q(i);
-    for (std::size_t j = 0; j < J; ++j) res.joints[j].sigma_rel[k] = f.relativeSigma(j);
+    pass.step(
+        k, n - 1, t[k], [&](std::size_t i, std::size_t j) { return d.w[i].col(static_cast<Eigen::Index>(j)); },
+        [&](std::size_t i) { return (*d.acc)[i].col(c); });
+    for (std::size_t i = 0; i < S; ++i) res.q_GS[i][k] = pass.filter().q(i);
+    for (std::size_t j = 0; j < J; ++j) res.joints[j].sigma_rel[k] = pass.filter().relativeSigma(j);
   }
-  for (std::size_t j = 0; j < J; ++j) {
-    res.joints[j].filter_mean_nis = updates ? nis_sum[j] / static_cast<double>(updates) : 0.0;
-  }
-  res.filter_downweighted = f.downweighted();
+  pass.finish();
 }
 
 /// Every joint's r refitted given the filter's orientations: with R_GSi
@@ -171,12 +203,8 @@ double refitJointCentres(ChainFilterData& d, const std::vector<Eigen::Matrix3Xd>
   return J ? *std::max_element(change.begin(), change.end()) : 0.0;
 }
 
-}  // namespace
-
-ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
-                           const ChainOptions& options, const ChainFilterStart* given) {
-  checkChainOptions(options);
-  const std::size_t S = trial.sensors(), J = spec.joints.size(), n = trial.size();
+/// The two-sensor stream's options for a chain's per-joint start-up.
+StreamFilterOptions chainStreamOptions(const ChainOptions& options) {
   StreamFilterOptions so = options.pipeline.streamOptions();
   so.calib_s = options.calib_s;
   so.static_s = options.static_s;
@@ -185,23 +213,30 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
   // whole chain (estimateChain) or by the r refits (filter_refits).
   so.smoother.calibrate = false;
   if (options.filter_max_update_hz > 0.0) so.max_update_hz = options.filter_max_update_hz;
+  return so;
+}
+
+/// A chain filter's result before its pass: S sensors, J joints.
+ChainResult emptyFilterResult(std::size_t S, std::size_t J) {
   ChainResult res;
   res.method = "filter";
   res.joints.resize(J);
   res.q_GS.assign(S, {});
   res.gyr_noise.assign(S, 0.0);
   res.gyr_bias.assign(S, Vec3::Zero());
+  return res;
+}
+
+/// Every joint's start-up on the trial's first `head` rows (the joints in
+/// parallel), the starting orientations composed down the tree: the
+/// filter's data without the rates and forces (w, acc), and in `res` the
+/// joints' calibrations and the sensors' gyro biases and noise.
+ChainFilterData startChainFilter(const ChainTrial& trial, std::size_t head, const ChainSpec& spec,
+                                 const ChainOptions& options, const StreamFilterOptions& so,
+                                 const ChainFilterStart* given, ChainResult& res,
+                                 std::vector<FilterStart>& starts) {
+  const std::size_t S = trial.sensors(), J = spec.joints.size(), n = trial.size();
   const double dt = trial.dt();
-  // The start-up's rows: the stream buffers until they span calib_s.
-  std::size_t head = n;
-  if (so.calib_s > 0.0) {
-    for (std::size_t k = 0; k < n; ++k) {
-      if (trial.t[k] - trial.t[0] >= so.calib_s) {
-        head = k + 1;
-        break;
-      }
-    }
-  }
   // Fast trials start on the samples the link updates use (every m-th,
   // StreamFilterOptions::max_update_hz; ChainOptions::filter_decimated_start).
   const std::size_t start_every =
@@ -210,7 +245,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
                 1, static_cast<std::size_t>(std::ceil(trial.rate_hz / so.max_update_hz - 1e-9)))
           : 1;
   auto t0 = Clock::now();
-  std::vector<FilterStart> starts(J);
+  starts.assign(J, FilterStart());
   forEachJointPair(trial, spec, options, "filter start-up", [&](std::size_t j, ImuTrial&& pair) {
     const ChainLink& l = spec.joints[j];
     if (head < n) pair = pair.slice(0, head);
@@ -235,7 +270,6 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
   ChainFilterData d;
   d.dt = dt;
   d.stride = start_every * (starts.empty() ? 1 : starts[0].stride);
-  d.acc = &trial.acc;
   d.root = spec.root;
   d.source = trial.source;
   d.names = &trial.names;
@@ -278,11 +312,35 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
   }
   if (given) d.q0 = given->q0;
   d.gyr_noise = res.gyr_noise;
-  d.w.resize(S);
-  for (std::size_t i = 0; i < S; ++i) d.w[i] = trial.gyr[i].colwise() - res.gyr_bias[i];
   res.filter_calibration_samples = head;
   res.filter_update_hz = trial.rate_hz / static_cast<double>(d.stride);
+  return d;
+}
 
+}  // namespace
+
+ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
+                           const ChainOptions& options, const ChainFilterStart* given) {
+  checkChainOptions(options);
+  const std::size_t S = trial.sensors(), J = spec.joints.size(), n = trial.size();
+  const StreamFilterOptions so = chainStreamOptions(options);
+  ChainResult res = emptyFilterResult(S, J);
+  const double dt = trial.dt();
+  // The start-up's rows: the stream buffers until they span calib_s.
+  std::size_t head = n;
+  if (so.calib_s > 0.0) {
+    for (std::size_t k = 0; k < n; ++k) {
+      if (trial.t[k] - trial.t[0] >= so.calib_s) {
+        head = k + 1;
+        break;
+      }
+    }
+  }
+  std::vector<FilterStart> starts;
+  ChainFilterData d = startChainFilter(trial, head, spec, options, so, given, res, starts);
+  d.acc = &trial.acc;
+  d.w.resize(S);
+  for (std::size_t i = 0; i < S; ++i) d.w[i] = trial.gyr[i].colwise() - res.gyr_bias[i];
   auto pass = [&]() {
     switch (S) {
       case 2:
@@ -302,7 +360,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
         break;
     }
   };
-  t0 = Clock::now();
+  const auto t0 = Clock::now();
   pass();
   // Offline: r refitted with the orientations, then the filter again.
   const int refits = options.calib_s > 0.0 || given ? 0 : options.filter_refits;
@@ -393,6 +451,205 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     for (std::size_t k = 0; k < n; ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
   }
   return res;
+}
+
+namespace {
+
+/// The stream's pass for any N: ChainFilterPass<N> over the rows kept.
+struct StreamRows {
+  std::deque<std::vector<Vec3>> w, acc;  // per row: per sensor
+  std::size_t first = 0;                 // sample index of the front row
+  const Vec3& rate(std::size_t i, std::size_t k) const { return w[k - first][i]; }
+  const Vec3& force(std::size_t i, std::size_t k) const { return acc[k - first][i]; }
+};
+
+struct StreamPassBase {
+  virtual ~StreamPassBase() = default;
+  virtual void step(std::size_t k, std::size_t last, double t, const StreamRows& rows) = 0;
+  virtual Quat q(std::size_t i) const = 0;
+  virtual Vec3 sigma(std::size_t j) const = 0;
+  virtual void finish() = 0;
+};
+
+template <int N>
+struct StreamPass final : StreamPassBase {
+  StreamPass(const ChainFilterData& d, ChainResult& res) : pass(d, res) {}
+  void step(std::size_t k, std::size_t last, double t, const StreamRows& rows) override {
+    pass.step(
+        k, last, t, [&](std::size_t i, std::size_t j) { return rows.rate(i, j); },
+        [&](std::size_t i) { return rows.force(i, k); });
+  }
+  Quat q(std::size_t i) const override { return pass.filter().q(i); }
+  Vec3 sigma(std::size_t j) const override { return pass.filter().relativeSigma(j); }
+  void finish() override { pass.finish(); }
+  ChainFilterPass<N> pass;
+};
+
+std::unique_ptr<StreamPassBase> makeStreamPass(const ChainFilterData& d, ChainResult& res) {
+  switch (d.q0.size()) {
+    case 2: return std::make_unique<StreamPass<2>>(d, res);
+    case 3: return std::make_unique<StreamPass<3>>(d, res);
+    case 4: return std::make_unique<StreamPass<4>>(d, res);
+    case 5: return std::make_unique<StreamPass<5>>(d, res);
+    default: return std::make_unique<StreamPass<Eigen::Dynamic>>(d, res);
+  }
+}
+
+}  // namespace
+
+struct ChainStreamFilter::Impl {
+  ChainSpec spec;
+  ChainOptions options;
+  StreamFilterOptions so;
+  ChainTrial head;  // the start-up's rows (names, t, acc, gyr)
+  std::vector<long> head_lines;
+  std::vector<std::vector<Vec3>> head_acc, head_gyr;  // per sensor
+  ChainResult res;
+  ChainFilterData d;
+  std::unique_ptr<StreamPassBase> pass;
+  StreamRows rows;
+  std::size_t n_in = 0, next = 0;  // rows pushed; the next sample to filter
+  double t_prev = 0.0, dt = 0.0;
+  long line_prev = 0;
+  std::deque<double> t;  // times of the rows not yet filtered (from `next` on)
+
+  void start() {
+    const std::size_t S = head.names.size(), n = head_lines.size();
+    const auto nc = static_cast<Eigen::Index>(n);
+    head.acc.clear();
+    head.gyr.clear();
+    for (std::size_t i = 0; i < S; ++i) {
+      head.acc.push_back(Eigen::Map<const Eigen::Matrix3Xd>(head_acc[i].data()->data(), 3, nc));
+      head.gyr.push_back(Eigen::Map<const Eigen::Matrix3Xd>(head_gyr[i].data()->data(), 3, nc));
+    }
+    std::vector<Eigen::Matrix3Xd*> channels;
+    for (std::size_t i = 0; i < S; ++i) {
+      channels.push_back(&head.acc[i]);
+      channels.push_back(&head.gyr[i]);
+    }
+    TrialReadOptions read;
+    read.time_tolerance = so.time_tolerance;
+    head.rate_hz = validateTiming(head.t, channels, head.source, head_lines, read, nullptr);
+    dt = head.dt();
+    std::vector<FilterStart> starts;
+    d = startChainFilter(head, n, spec, options, so, nullptr, res, starts);
+    pass = makeStreamPass(d, res);
+    for (std::size_t k = 0; k < n; ++k) {
+      std::vector<Vec3> w(S), a(S);
+      for (std::size_t i = 0; i < S; ++i) {
+        w[i] = head_gyr[i][k] - res.gyr_bias[i];
+        a[i] = head_acc[i][k];
+      }
+      rows.w.push_back(std::move(w));
+      rows.acc.push_back(std::move(a));
+    }
+    t.assign(head.t.begin(), head.t.end());
+    head_acc.clear();
+    head_gyr.clear();
+  }
+
+  /// Filters every sample whose neighbours (2 link steps ahead) are known,
+  /// or all that are left at the end.
+  void run(bool at_end, std::vector<ChainStreamRow>& out) {
+    const std::size_t last = n_in - 1, reach = 2 * d.stride;
+    while (next < n_in && (at_end || next + reach <= last)) {
+      pass->step(next, last, t.front(), rows);
+      ChainStreamRow r;
+      r.t = t.front();
+      for (std::size_t i = 0; i < head.names.size(); ++i) r.q_GS.push_back(pass->q(i));
+      for (std::size_t j = 0; j < spec.joints.size(); ++j) r.sigma_rad.push_back(pass->sigma(j));
+      out.push_back(std::move(r));
+      ++next;
+      // Keep the rows the next sample's differences reach back to.
+      while (rows.first + reach + 1 < next) {
+        rows.w.pop_front();
+        rows.acc.pop_front();
+        ++rows.first;
+      }
+      t.pop_front();
+    }
+    if (at_end) pass->finish();
+  }
+};
+
+ChainStreamFilter::ChainStreamFilter(std::vector<std::string> names, ChainSpec spec,
+                                     ChainOptions options, std::string source)
+    : impl_(std::make_unique<Impl>()) {
+  checkChainOptions(options);
+  if (options.calib_s <= 0.0) {
+    throw InputError("calib_s", 0, 0, "the chain filter's stream needs a calibration window (calib_s > 0)");
+  }
+  Impl& m = *impl_;
+  m.spec = std::move(spec);
+  m.options = std::move(options);
+  m.so = chainStreamOptions(m.options);
+  m.head.source = std::move(source);
+  m.head.names = std::move(names);
+  m.head_acc.resize(m.head.names.size());
+  m.head_gyr.resize(m.head.names.size());
+  m.res = emptyFilterResult(m.head.names.size(), m.spec.joints.size());
+}
+
+ChainStreamFilter::~ChainStreamFilter() = default;
+
+bool ChainStreamFilter::started() const { return impl_->pass != nullptr; }
+
+const ChainResult& ChainStreamFilter::result() const { return impl_->res; }
+
+void ChainStreamFilter::push(double t, const std::vector<Vec3>& acc, const std::vector<Vec3>& gyr,
+                             long line, std::vector<ChainStreamRow>& out) {
+  Impl& m = *impl_;
+  const std::size_t S = m.head.names.size();
+  if (acc.size() != S || gyr.size() != S) {
+    throw InputError(m.head.source, line, 0, "a row with " + std::to_string(acc.size()) +
+                                                 " sensors for a stream of " + std::to_string(S));
+  }
+  if (m.n_in > 0 && !(t > m.t_prev)) {
+    throw InputError(m.head.source, line, 1,
+                     "time is not strictly increasing: t = " + shortNumber(t) + " s after t = " +
+                         shortNumber(m.t_prev) + " s (line " + std::to_string(m.line_prev) + ")");
+  }
+  if (m.pass) {
+    const double step = t - m.t_prev;
+    if (std::abs(step - m.dt) > m.so.time_tolerance * m.dt) {
+      throw InputError(m.head.source, line, 1,
+                       (step > m.dt ? "gap in time of " : "irregular sampling: time step ") +
+                           shortNumber(step) + " s against the stream's " + shortNumber(m.dt) +
+                           " s after t = " + shortNumber(m.t_prev) + " s (line " +
+                           std::to_string(m.line_prev) + ")");
+    }
+  }
+  m.t_prev = t;
+  m.line_prev = line;
+  ++m.n_in;
+  if (!m.pass) {
+    m.head.t.push_back(t);
+    m.head_lines.push_back(line);
+    for (std::size_t i = 0; i < S; ++i) {
+      m.head_acc[i].push_back(acc[i]);
+      m.head_gyr[i].push_back(gyr[i]);
+    }
+    // runChainFilter's head: the rows up to the first calib_s after the first.
+    if (t - m.head.t.front() < m.options.calib_s) return;
+    m.start();
+  } else {
+    std::vector<Vec3> w(S);
+    for (std::size_t i = 0; i < S; ++i) w[i] = gyr[i] - m.res.gyr_bias[i];
+    m.rows.w.push_back(std::move(w));
+    m.rows.acc.push_back(acc);
+    m.t.push_back(t);
+  }
+  m.run(false, out);
+}
+
+void ChainStreamFilter::finish(std::vector<ChainStreamRow>& out) {
+  Impl& m = *impl_;
+  if (!m.pass) {
+    throw EstimationError("the stream ended after " + std::to_string(m.n_in) +
+                          " rows, before the chain filter's calibration window of " +
+                          shortNumber(m.options.calib_s) + " s was full");
+  }
+  m.run(true, out);
 }
 
 }  // namespace jointkin

@@ -72,9 +72,11 @@ class ProgressMonitor final : public ceres::IterationCallback {
     }
     logger().info(
         "smoother{}: iteration {:2d}: cost {:.6e}, change {:+.3e}, step {:.2e}, angle change "
-        "rms {:.4f} max {:.4f} deg, {:.3f} s",
+        "rms {:.4f} max {:.4f} deg{}, {:.3f} s",
         label_, s.iteration, s.cost, -s.cost_change, s.step_norm, rms_change_deg_,
-        std::isfinite(last_change_deg_) ? last_change_deg_ : 0.0, s.cumulative_time_in_seconds);
+        std::isfinite(last_change_deg_) ? last_change_deg_ : 0.0,
+        calib_ ? fmt::format(", r {:.3f} mm, b {:.4f} m/s^2", 1e3 * dr, db) : std::string(),
+        s.cumulative_time_in_seconds);
     if (s.iteration > 0 && s.step_is_successful) {
       if (rms_change_deg_ < max_angle_deg_ && last_change_deg_ < 10.0 * max_angle_deg_ &&
           dr < 1e-4 && db < 1e-3) {

@@ -53,65 +53,89 @@ bool isChainCsv(const std::string& path) {
   }
 }
 
+ChainStreamReader::ChainStreamReader(std::istream& in, std::string name,
+                                     const TrialReadOptions& options,
+                                     std::vector<std::string> header, long header_line)
+    : in_(in),
+      name_(std::move(name)),
+      header_(std::move(header)),
+      line_(header_line),
+      header_line_(header_line) {
+  names_ = chainSensorNames(header_);
+  if (names_.size() < 2) {
+    throw InputError(name_, header_line_, 0,
+                     "a chain trial needs columns acc_NAME_x ... gyr_NAME_z for at least two "
+                     "sensors (found " + std::to_string(names_.size()) + ")");
+  }
+  // Column of t, then of each sensor's six channels (0-based).
+  auto column = [&](const std::string& c) {
+    const auto it = std::find(header_.begin(), header_.end(), c);
+    if (it == header_.end()) {
+      throw InputError(name_, header_line_, 0, "missing column '" + c + "' in the header");
+    }
+    if (std::count(header_.begin(), header_.end(), c) > 1) {
+      throw InputError(name_, header_line_,
+                       static_cast<long>(std::find(it + 1, header_.end(), c) - header_.begin()) + 1,
+                       "column '" + c + "' appears twice in the header");
+    }
+    return static_cast<std::size_t>(it - header_.begin());
+  };
+  t_col_ = column("t");
+  for (const auto& n : names_) {
+    for (const std::string& c : chainColumns(n)) {
+      col_names_.push_back(c);
+      cols_.push_back(column(c));
+    }
+  }
+  acc_scale_ = unitScale(options.acc_unit);
+  gyr_scale_ = unitScale(options.gyr_unit);
+}
+
+bool ChainStreamReader::next(double& t, std::vector<Vec3>& acc, std::vector<Vec3>& gyr, long& line) {
+  if (!nextContentLine(in_, text_, line_, name_)) return false;
+  splitFieldViews(text_, ',', fields_);
+  checkRowWidth(fields_.size(), header_.size(), name_, line_);
+  const std::string_view tv = fields_[t_col_];
+  t = parseFiniteCell(tv.data(), tv.data() + tv.size(), "t", name_, line_, static_cast<long>(t_col_) + 1);
+  const std::size_t N = names_.size();
+  acc.resize(N);
+  gyr.resize(N);
+  for (std::size_t c = 0; c < cols_.size(); ++c) {
+    const std::string_view v = fields_[cols_[c]];
+    const long colno = static_cast<long>(cols_[c]) + 1;
+    const double x = parseFiniteCell(v.data(), v.data() + v.size(), col_names_[c], name_, line_, colno);
+    const bool gyro = (c % 6) >= 3;
+    (gyro ? gyr : acc)[c / 6][static_cast<Eigen::Index>(c % 3)] =
+        sensorValue(x, gyro ? gyr_scale_ : acc_scale_, gyro, col_names_[c], name_, line_, colno);
+  }
+  line = line_;
+  return true;
+}
+
 ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, 0, 0, std::string("cannot open file: ") + std::strerror(errno));
   long line = 0;
-  const std::vector<std::string> header = readHeaderFields(in, line, path);
+  std::vector<std::string> header = readHeaderFields(in, line, path);
   if (header.empty()) throw InputError(path, 0, 0, "empty file: no header and no data");
-  const long header_line = line;
+  ChainStreamReader reader(in, path, options, std::move(header), line);
   ChainTrial tr;
   tr.source = path;
-  tr.names = chainSensorNames(header);
-  if (tr.names.size() < 2) {
-    throw InputError(path, header_line, 0,
-                     "a chain trial needs columns acc_NAME_x ... gyr_NAME_z for at least two "
-                     "sensors (found " + std::to_string(tr.names.size()) + ")");
-  }
-  // Column of t, then of each sensor's six channels (0-based).
-  auto column = [&](const std::string& name) {
-    const auto it = std::find(header.begin(), header.end(), name);
-    if (it == header.end()) {
-      throw InputError(path, header_line, 0, "missing column '" + name + "' in the header");
-    }
-    if (std::count(header.begin(), header.end(), name) > 1) {
-      throw InputError(path, header_line,
-                       static_cast<long>(std::find(it + 1, header.end(), name) - header.begin()) + 1,
-                       "column '" + name + "' appears twice in the header");
-    }
-    return static_cast<std::size_t>(it - header.begin());
-  };
-  const std::size_t t_col = column("t");
-  std::vector<std::size_t> cols;
-  std::vector<std::string> col_names;
-  for (const auto& n : tr.names) {
-    for (const std::string& c : chainColumns(n)) {
-      col_names.push_back(c);
-      cols.push_back(column(c));
-    }
-  }
-  const double acc_scale = unitScale(options.acc_unit), gyr_scale = unitScale(options.gyr_unit);
+  tr.names = reader.names();
   const std::size_t N = tr.names.size();
-  std::vector<std::vector<double>> data(6 * N);
+  std::vector<std::vector<Vec3>> acc(N), gyr(N);
   std::vector<long> lines;
-  std::vector<std::string_view> f;
-  std::string text;
-  while (nextContentLine(in, text, line, path)) {
-    splitFieldViews(text, ',', f);
-    checkRowWidth(f.size(), header.size(), path, line);
-    const std::string_view tv = f[t_col];
-    tr.t.push_back(parseFiniteCell(tv.data(), tv.data() + tv.size(), "t", path, line,
-                                   static_cast<long>(t_col) + 1));
-    for (std::size_t c = 0; c < cols.size(); ++c) {
-      const std::string_view v = f[cols[c]];
-      const long colno = static_cast<long>(cols[c]) + 1;
-      const double x = parseFiniteCell(v.data(), v.data() + v.size(), col_names[c], path, line, colno);
-      const bool gyro = (c % 6) >= 3;
-      data[c].push_back(sensorValue(x, gyro ? gyr_scale : acc_scale, gyro, col_names[c], path, line, colno));
+  double t = 0.0;
+  std::vector<Vec3> a, g;
+  while (reader.next(t, a, g, line)) {
+    tr.t.push_back(t);
+    for (std::size_t i = 0; i < N; ++i) {
+      acc[i].push_back(a[i]);
+      gyr[i].push_back(g[i]);
     }
     lines.push_back(line);
   }
-  if (tr.t.empty()) throw InputError(path, header_line, 0, "no data rows after the header");
+  if (tr.t.empty()) throw InputError(path, reader.headerLine(), 0, "no data rows after the header");
   if (tr.t.size() < options.min_samples) {
     throw InputError(path, lines.back(), 0,
                      "too few samples: " + std::to_string(tr.t.size()) + " (at least " +
@@ -119,24 +143,18 @@ ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options
   }
   const auto n = static_cast<Eigen::Index>(tr.t.size());
   for (std::size_t i = 0; i < N; ++i) {
-    Eigen::Matrix3Xd a(3, n), g(3, n);
-    for (Eigen::Index k = 0; k < n; ++k) {
-      for (int ax = 0; ax < 3; ++ax) {
-        a(ax, k) = data[6 * i + ax][static_cast<std::size_t>(k)];
-        g(ax, k) = data[6 * i + 3 + ax][static_cast<std::size_t>(k)];
-      }
-    }
-    tr.acc.push_back(std::move(a));
-    tr.gyr.push_back(std::move(g));
+    tr.acc.push_back(Eigen::Map<const Eigen::Matrix3Xd>(acc[i].data()->data(), 3, n));
+    tr.gyr.push_back(Eigen::Map<const Eigen::Matrix3Xd>(gyr[i].data()->data(), 3, n));
+    acc[i] = {};
+    gyr[i] = {};
   }
-  data.clear();
   // Timing as for two sensors (one checker, every sensor resampled with t).
   std::vector<Eigen::Matrix3Xd*> channels;
   for (std::size_t i = 0; i < N; ++i) {
     channels.push_back(&tr.acc[i]);
     channels.push_back(&tr.gyr[i]);
   }
-  tr.rate_hz = validateTiming(tr.t, channels, path, lines, options, nullptr, static_cast<long>(t_col) + 1);
+  tr.rate_hz = validateTiming(tr.t, channels, path, lines, options, nullptr, reader.timeColumn());
   return tr;
 }
 

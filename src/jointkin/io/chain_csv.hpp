@@ -6,7 +6,9 @@
 // an InputError naming the file, the line and the column.
 #pragma once
 
+#include <istream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "jointkin/io/trial_csv.hpp"
@@ -32,5 +34,35 @@ bool isChainCsv(const std::string& path);
 /// Reads and validates a chain trial (timing as readTrialCsv, resampling
 /// included); throws InputError.
 ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options = {});
+
+/// Reads a chain CSV row by row (standard input for `filter --online`) with
+/// readChainCsv's column and cell checks; timing is the consumer's (it
+/// knows the rate). readChainCsv reads its rows with it.
+class ChainStreamReader {
+ public:
+  /// `header`: the fields of the header line, read from `in` (line number
+  /// `header_line`). Throws InputError (fewer than two sensors, a column
+  /// missing or twice).
+  ChainStreamReader(std::istream& in, std::string name, const TrialReadOptions& options,
+                    std::vector<std::string> header, long header_line);
+  /// The sensors, in the order of their first column.
+  const std::vector<std::string>& names() const { return names_; }
+  /// The next row: t, and per sensor its specific force [m/s^2] and rate
+  /// [rad/s]; `line` its line. False at the end. Throws InputError.
+  bool next(double& t, std::vector<Vec3>& acc, std::vector<Vec3>& gyr, long& line);
+  long headerLine() const { return header_line_; }
+  long timeColumn() const { return static_cast<long>(t_col_) + 1; }
+
+ private:
+  std::istream& in_;
+  std::string name_;
+  std::vector<std::string> header_, names_, col_names_;
+  std::size_t t_col_ = 0;
+  std::vector<std::size_t> cols_;
+  long line_, header_line_;
+  double acc_scale_ = 1.0, gyr_scale_ = 1.0;
+  std::string text_;
+  std::vector<std::string_view> fields_;
+};
 
 }  // namespace jointkin

@@ -15,6 +15,16 @@ TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
   file_col_ = mapTrialHeader(names_, name_, line_);
 }
 
+TrialStreamReader::TrialStreamReader(std::istream& in, std::string name,
+                                     const TrialReadOptions& options,
+                                     std::vector<std::string> header, long header_line)
+    : in_(in), name_(std::move(name)), names_(std::move(header)), line_(header_line) {
+  acc_scale_ = unitScale(options.acc_unit);
+  gyr_scale_ = unitScale(options.gyr_unit);
+  if (names_.empty()) throw InputError(name_, 0, 0, "empty input: no header");
+  file_col_ = mapTrialHeader(names_, name_, line_);
+}
+
 bool TrialStreamReader::next(TrialRow& row) {
   std::string text;
   std::vector<std::string_view> f;

@@ -17,6 +17,9 @@ class TrialStreamReader {
  public:
   /// Reads up to and including the header; throws InputError.
   TrialStreamReader(std::istream& in, std::string name, const TrialReadOptions& options);
+  /// The same when the header (fields, line number) was read from `in` already.
+  TrialStreamReader(std::istream& in, std::string name, const TrialReadOptions& options,
+                    std::vector<std::string> header, long header_line);
   /// The next row; false at the end of the input. Throws InputError.
   bool next(TrialRow& row);
   const std::string& name() const { return name_; }
