@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "jointkin/evaluation/evaluate.hpp"
+#include "jointkin/io/text_file.hpp"
 #include "jointkin/io/reference_csv.hpp"
 #include "jointkin/jointkin.hpp"
 #include "jointkin/log.hpp"
@@ -336,6 +337,103 @@ std::pair<ChainTrial, ChainSpec> readChain(const std::string& path, const py::ob
                     "chain");
   return {std::move(trial), std::move(spec)};
 }
+
+/// jointkin.ChainStreamFilter: the chain filter as a stream (as `filter
+/// --online` with a chain on standard input).
+class PyChainStreamFilter {
+ public:
+  PyChainStreamFilter(const std::vector<std::string>& sensors, const py::object& chain,
+                      const py::object& tree, double calib_seconds, const std::string& euler)
+      : names_(sensors), euler_(EulerSequence::parse(euler)) {
+    if (!(calib_seconds > 0.0)) throw py::value_error("calib_seconds must be > 0 (the calibration window)");
+    spec_ = !tree.is_none()
+                ? treeOf(tree.cast<std::vector<std::pair<std::string, std::string>>>(), names_, "tree")
+                : chainFromNames(chain.is_none() ? names_ : chain.cast<std::vector<std::string>>(),
+                                 names_, "chain");
+    ChainOptions co;
+    co.method = "filter";
+    co.calib_s = calib_seconds;
+    filter_ = std::make_unique<ChainStreamFilter>(names_, spec_, co, "<stream>");
+    for (const std::string& n : names_) columns_.push_back(chainColumns(n));
+  }
+
+  /// Rows: t (k,), acc and gyr (k, S, 3) in m/s^2 and rad/s.
+  py::dict push(const py::object& t, const py::object& acc, const py::object& gyr) {
+    Array tt = Array::ensure(t);
+    Array a = Array::ensure(acc), g = Array::ensure(gyr);
+    const auto S = static_cast<py::ssize_t>(names_.size());
+    if (!tt || tt.ndim() != 1) throw py::value_error("t: expected shape (k,)");
+    const py::ssize_t k = tt.size();
+    for (const auto* x : {&a, &g}) {
+      if (!*x || x->ndim() != 3 || x->shape(0) != k || x->shape(1) != S || x->shape(2) != 3) {
+        throw py::value_error(std::string(x == &a ? "acc" : "gyr") + ": expected shape (k, " +
+                              std::to_string(S) + ", 3) for the k time stamps");
+      }
+    }
+    std::vector<ChainStreamRow> out;
+    {
+      py::gil_scoped_release release;
+      std::vector<Vec3> av(names_.size()), gv(names_.size());
+      for (py::ssize_t r = 0; r < k; ++r) {
+        ++rows_;
+        for (std::size_t i = 0; i < names_.size(); ++i) {
+          for (int ax = 0; ax < 3; ++ax) {
+            const std::size_t off = (static_cast<std::size_t>(r) * names_.size() + i) * 3 + static_cast<std::size_t>(ax);
+            const std::vector<std::string>& cols = columns_[i];
+            av[i][ax] = sensorValue(a.data()[off], 1.0, false, cols[static_cast<std::size_t>(ax)], "<stream>", rows_, 0);
+            gv[i][ax] = sensorValue(g.data()[off], 1.0, true, cols[3 + static_cast<std::size_t>(ax)], "<stream>", rows_, 0);
+          }
+        }
+        filter_->push(tt.data()[r], av, gv, rows_, out);
+      }
+    }
+    return rowsDict(out);
+  }
+
+  py::dict finish() {
+    std::vector<ChainStreamRow> out;
+    {
+      py::gil_scoped_release release;
+      filter_->finish(out);
+    }
+    return rowsDict(out);
+  }
+
+ private:
+  py::dict rowsDict(const std::vector<ChainStreamRow>& rows) const {
+    std::vector<double> t;
+    for (const auto& r : rows) t.push_back(r.t);
+    py::dict joints;
+    for (std::size_t j = 0; j < spec_.joints.size(); ++j) {
+      const ChainLink& l = spec_.joints[j];
+      std::vector<Quat> q;
+      std::vector<Vec3> e, sig;
+      for (const auto& r : rows) {
+        q.push_back(r.q_GS[l.parent].conjugate() * r.q_GS[l.child]);
+        if (!q.back().coeffs().allFinite()) {
+          throw EstimationError("the chain filter diverged (NaN) at t = " + std::to_string(r.t) + " s");
+        }
+        e.push_back(eulerDegrees(q.back(), euler_));
+        sig.push_back(r.sigma_rad[j]);
+      }
+      py::dict d;
+      d["q"] = matrix(q);
+      d["angles_deg"] = matrix(e);
+      d["sigma_deg"] = matrix(sig, kDegPerRad);
+      joints[py::str(ChainSpec::jointName(names_, l))] = d;
+    }
+    py::dict d;
+    d["t"] = py::array_t<double>(static_cast<py::ssize_t>(t.size()), t.data());
+    d["joints"] = joints;
+    return d;
+  }
+  std::vector<std::string> names_;
+  EulerSequence euler_;
+  ChainSpec spec_;
+  std::unique_ptr<ChainStreamFilter> filter_;
+  std::vector<std::vector<std::string>> columns_;  // per sensor: acc_NAME_x .. gyr_NAME_z
+  long rows_ = 0;
+};
 
 /// A chain run as the dict of smooth_chain/filter_chain.
 py::dict chainDict(const ChainAngles& a) {
@@ -663,4 +761,17 @@ PYBIND11_MODULE(jointkin, m) {
            "Rows (t (k,), arrays (k, 3) or (3,)); returns the ready rows: t, q_S1S2, "
            "angles_deg, sigma_deg.")
       .def("finish", &PyStreamFilter::finish, "Ends the stream; returns the last rows.");
+  py::class_<PyChainStreamFilter>(m, "ChainStreamFilter",
+                                  "The chain filter as a stream (as `filter --online` with a chain "
+                                  "on standard input): push rows of every sensor, get each joint's "
+                                  "rows that are ready (at most two link steps behind); the same "
+                                  "rows as filter_chain(path, calib_seconds=...).")
+      .def(py::init<const std::vector<std::string>&, const py::object&, const py::object&, double,
+                    const std::string&>(),
+           py::arg("sensors"), py::arg("chain") = py::none(), py::arg("tree") = py::none(),
+           py::arg("calib_seconds") = 20.0, py::arg("euler") = "xyz")
+      .def("push", &PyChainStreamFilter::push, py::arg("t"), py::arg("acc"), py::arg("gyr"),
+           "Rows: t (k,), acc and gyr (k, sensors, 3) [m/s^2, rad/s]; returns the ready rows: "
+           "t, joints {'parent-child': {q (m, 4), angles_deg, sigma_deg}}.")
+      .def("finish", &PyChainStreamFilter::finish, "Ends the stream; returns the last rows.");
 }

@@ -280,6 +280,36 @@ def test_evaluate_scores_a_chain_joint_as_the_cli(tmp_path):
                           joint="thigh_l-knee")
 
 
+def test_chain_stream_filter_gives_the_online_rows(tmp_path):
+    """ChainStreamFilter: rows pushed in chunks come out as filter_chain's
+    with the same calibration window (as `filter --online` on stdin); a
+    push of the wrong shape is a ValueError, a short stream an error."""
+    pre = str(tmp_path / "leg")
+    cli("simulate", "gait", "--limb", "--duration", "40", "-o", pre)
+    ref = jointkin.filter_chain(pre + ".csv", calib_seconds=20)
+    d = np.genfromtxt(pre + ".csv", delimiter=",", names=True)
+    names = ["pelvis", "thigh_l", "shank_l", "foot_l"]
+    acc = np.stack([np.stack([d["acc_%s_%s" % (n, a)] for a in "xyz"], 1) for n in names], 1)
+    gyr = np.stack([np.stack([d["gyr_%s_%s" % (n, a)] for a in "xyz"], 1) for n in names], 1)
+    s = jointkin.ChainStreamFilter(names, calib_seconds=20)
+    parts = []
+    for k in range(0, len(d), 700):
+        parts.append(s.push(d["t"][k:k + 700], acc[k:k + 700], gyr[k:k + 700]))
+    parts.append(s.finish())
+    t = np.concatenate([p["t"] for p in parts])
+    assert np.array_equal(t, d["t"])
+    for name, j in ref["joints"].items():
+        q = np.concatenate([p["joints"][name]["q"] for p in parts])
+        qq = q * np.sign(np.sum(q * j["q"], 1))[:, None]
+        assert np.abs(qq - j["q"]).max() < 1e-12, name
+    with pytest.raises(ValueError, match="expected shape"):
+        jointkin.ChainStreamFilter(names).push(d["t"][:5], acc[:5, :2], gyr[:5, :2])
+    short = jointkin.ChainStreamFilter(names, calib_seconds=20)
+    short.push(d["t"][:100], acc[:100], gyr[:100])
+    with pytest.raises(jointkin.EstimationError):
+        short.finish()
+
+
 def test_filter_chain_matches_the_cli(tmp_path):
     """The chain filter: the module's joints and sigmas are the CLI's files;
     calib_seconds is the CLI's --online."""
