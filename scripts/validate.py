@@ -139,8 +139,12 @@ def recorded_angle_tables(shared, tmp, lines):
             rep = out + ".json"
             run([method, os.path.join(shared, s + ".csv"), "-o", out, "--ref", ref, "--report", rep])
             ev = json.load(open(rep))["evaluation"]
+            sub = json.loads(run(["evaluate", out, "--ref", ref, "--trial",
+                                  os.path.join(shared, s + ".csv"), "--sub-sample-shift"]))
             arow += ["%.2f / %.2f / %.2f" % tuple(ev["rmse_deg"][k] for k in "xyz"),
-                     "%.2f" % ev["error_angle_deg"]["rms"],
+                     "%.2f (%.2f at %.2f samples)" % (ev["error_angle_deg"]["rms"],
+                                                      sub["error_angle_deg"]["rms"],
+                                                      sub["time_shift_sub_sample"]),
                      "%.3f" % min(ev["r2_coefficient"][k] for k in "xyz")]
             _, q = quats(out, "q_")
             s1, s0 = dfjimu_score(q, ref, 1), dfjimu_score(q, ref, 0)
@@ -167,7 +171,8 @@ def recorded_angle_tables(shared, tmp, lines):
     lines += ["", "Paper-style metrics (sections IV-B, V-C): after removing the constant "
               "misalignments of the reference bodies (eq. 11) and the best time shift "
               "(`--ref`: `jointkin evaluate`'s metrics, the reference glitches above left out), "
-              "per intrinsic X-Y'-Z'' axis.", "",
+              "per intrinsic X-Y'-Z'' axis; in brackets the error angle with the time shift "
+              "refined below a sample (`evaluate --sub-sample-shift`) and that shift.", "",
               "| set | smooth RMSE x/y/z ° | smooth error ° | smooth min R² | filter RMSE x/y/z ° | "
               "filter error ° | filter min R² |", "|---|---|---|---|---|---|---|"] + aligned
     lines += ["", "Reading this table: on the 1-DoF sets the joint turns about one axis, so rotating both "
@@ -689,7 +694,11 @@ def anatomical_recorded_table(shared, tmp, lines):
               "against the reference's rotation angle about its own hinge axis (principal "
               "axis of the reference's relative rotation), after removing a constant offset "
               "(and the reference axis's arbitrary sign), estimate shifted by one sample as "
-              "the data's package scores. 2-/3-DoF sets: the flexion axis found and how well "
+              "the data's package scores; after the ';' the same with the shift fitted below a "
+              "sample (the estimate interpolated, the reference's glitches left out): the IMU "
+              "and optical clocks are 4-6 ms apart on 1D_02, 1D_04 and 1D_05, which at 100-300 "
+              "deg/s is a degree (the flexion error regressed on the reference's rate: 5.9, 4.6, "
+              "5.1 ms). 2-/3-DoF sets: the flexion axis found and how well "
               "it is determined. Cycles: `jointkin cycles --anatomical --skip 2` on the "
               "smoother's angles (split at the flexion's peaks; the SD across cycles, averaged "
               "over the cycle, measures how alike the repetitions are: the sets are free movement "
@@ -719,8 +728,10 @@ def anatomical_recorded_table(shared, tmp, lines):
                 ref_csv = os.path.join(shared, name + "_ref.csv")
                 rm, rng = hinge_flexion_rmse(ref_csv, csv)
                 g = glitch_times(rep)
-                cells.append("%.2f" % rm if not g else "%.2f (%.2f without the reference's %d glitches)" % (
-                    rm, hinge_flexion_rmse(ref_csv, csv, g)[0], len(g)))
+                cell = "%.2f" % rm if not g else "%.2f (%.2f without the reference's %d glitches)" % (
+                    rm, hinge_flexion_rmse(ref_csv, csv, g)[0], len(g))
+                sub, _, shift = hinge_flexion_rmse(ref_csv, csv, g, sub_sample=True)
+                cells.append(cell + "; %.2f at a %.2f-sample shift" % (sub, shift))
             else:
                 cells.append("–")
         fa = axis["flexion_axis"] if axis else {}
@@ -742,10 +753,12 @@ def anatomical_recorded_table(shared, tmp, lines):
             "[%s]" % ", ".join("%.3f" % c for c in axis["j1"]) if axis else "–", cyc))
 
 
-def hinge_flexion_rmse(ref_path, est_path, exclude_t=()):
+def hinge_flexion_rmse(ref_path, est_path, exclude_t=(), sub_sample=False):
     """RMSE of the flexion against the reference's angle about its own hinge
     axis (offset and sign free, estimate[t+1] against reference[t]); also the
-    reference's range. Reference samples at the times `exclude_t` left out."""
+    reference's range. Reference samples at the times `exclude_t` left out.
+    sub_sample: the estimate interpolated at t + s samples, s in [0, 2] on a
+    0.01 grid, the best s; returns (RMSE, range, s)."""
     r = np.genfromtxt(ref_path, delimiter=",", names=True)
     q1 = np.stack([r["q1_" + c] for c in "wxyz"], 1)
     q2 = np.stack([r["q2_" + c] for c in "wxyz"], 1)
@@ -767,10 +780,17 @@ def hinge_flexion_rmse(ref_path, est_path, exclude_t=()):
     n = min(len(f), len(th))
     idx = np.arange(n - 1)
     good = ok[idx]
-    best = np.inf
-    for sign in (1.0, -1.0):
-        d = sign * f[idx[good] + 1] - th[idx[good]]
-        best = min(best, float(np.sqrt(np.mean((d - d.mean()) ** 2))))
+    best, best_s = np.inf, 1.0
+    k = idx[good]
+    for shift in (np.arange(0.0, 2.0001, 0.01) if sub_sample else [1.0]):
+        fs = np.interp(k + shift, np.arange(len(f)), f)
+        for sign in (1.0, -1.0):
+            d = sign * fs - th[k]
+            r = float(np.sqrt(np.mean((d - d.mean()) ** 2)))
+            if r < best:
+                best, best_s = r, float(shift)
+    if sub_sample:
+        return best, float(np.nanmax(th) - np.nanmin(th)), best_s
     return best, float(np.nanmax(th) - np.nanmin(th))
 
 

@@ -124,6 +124,30 @@ TEST(Evaluate, FindsATimeShift) {
   EXPECT_LT(e.error_rms_deg, 1e-5);
 }
 
+// A reference on a clock of its own, 0.4 samples behind the estimate's:
+// the whole-sample search leaves the error of that offset; the sub-sample
+// search finds it (to a few hundredths of a sample) and removes most of it.
+TEST(Evaluate, SubSampleShiftFindsAnOffsetBetweenClocks) {
+  Case c = makeCase(3, 60);
+  AnglesTable est = c.truth;  // estimate[t + 2.4] = truth[t]
+  const std::size_t n = est.q_S1S2.size();
+  for (std::size_t k = n - 1; k >= 3; --k) {
+    est.q_S1S2[k] = c.truth.q_S1S2[k - 3].slerp(0.6, c.truth.q_S1S2[k - 2]);
+  }
+  const Evaluation whole = evaluateAngles(est, c.ref);
+  EvaluationOptions o;
+  o.sub_sample_shift = true;
+  const Evaluation sub = evaluateAngles(est, c.ref, o);
+  EXPECT_FALSE(whole.sub_sample);
+  EXPECT_TRUE(sub.sub_sample);
+  EXPECT_EQ(whole.shift, 2);
+  EXPECT_NEAR(sub.shift_samples, 2.4, 0.03);
+  EXPECT_GT(whole.error_rms_deg, 0.05);  // 0.4 samples of gait at 100 Hz
+  EXPECT_LT(sub.error_rms_deg, 0.25 * whole.error_rms_deg);
+  EXPECT_TRUE(evaluationJson(sub, o.euler).contains("time_shift_sub_sample"));
+  EXPECT_FALSE(evaluationJson(whole, o.euler).contains("time_shift_sub_sample"));
+}
+
 TEST(Evaluate, ReferenceAtAnotherRateIsInterpolated) {
   Case c = makeCase();
   Reference half;  // every other sample: 50 Hz against the 100 Hz estimate

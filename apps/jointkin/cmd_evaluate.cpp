@@ -25,6 +25,9 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
                   "Search the time shift estimate[t+s] vs reference[t] over |s| <= this [samples]")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000));
+  cmd->add_flag("--sub-sample-shift", o.sub_sample_shift,
+                "Refine the time shift below a sample (the estimate interpolated between its "
+                "samples): for a reference on a clock of its own");
   cmd->add_flag("!--keep-reference-glitches", o.drop_reference_glitches,
                 "Keep the reference samples that the sensors' gyros contradict (tracking "
                 "glitches; by default left out of the metrics when the trial is at hand)");

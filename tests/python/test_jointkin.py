@@ -103,6 +103,13 @@ def test_evaluate_gives_the_cli_metrics(trial, tmp_path):
     g = jointkin.evaluate(r["t"], r["q_S1S2"], str(REF), trial=str(TRIAL))
     assert g["reference_glitches"]["samples"] == 0
     assert g["error_angle_deg"]["rms"] == pytest.approx(e["error_angle_deg"]["rms"], abs=1e-12)
+    # sub_sample_shift: the CLI's --sub-sample-shift; never worse than the whole-sample shift.
+    f = jointkin.evaluate(r["t"], r["q_S1S2"], str(REF), sub_sample_shift=True)
+    cf = json.loads(cli("evaluate", str(angles), "--ref", str(REF), "--sub-sample-shift"))
+    assert "time_shift_sub_sample" in f and "time_shift_sub_sample" not in e
+    assert f["time_shift_sub_sample"] == pytest.approx(cf["time_shift_sub_sample"], abs=1e-6)
+    assert abs(f["time_shift_sub_sample"] - e["time_shift_samples"]) <= 1.0
+    assert f["error_angle_deg"]["rms"] <= e["error_angle_deg"]["rms"] + 1e-12
 
 
 def test_evaluate_leaves_out_a_reference_glitch(trial, tmp_path):

@@ -89,6 +89,79 @@ Misalignment estimateMisalignment(const std::vector<Quat>& a, const std::vector<
   return m;
 }
 
+namespace {
+
+/// The metrics with the estimate `shift` samples after the reference
+/// (estimate[k + shift] against reference[k]; a fractional shift slerps
+/// between the estimate's samples). used < 10: too few pairs.
+Evaluation scoreAtShift(const AnglesTable& est, const std::vector<Quat>& q_R1R2,
+                        const std::vector<char>& matched, double shift,
+                        const EvaluationOptions& opt) {
+  const std::size_t n = est.t.size();
+  const double whole = std::floor(shift), frac = shift - whole;
+  const long s = static_cast<long>(whole);
+  // Pairs (reference k, estimate k + shift).
+  std::vector<Quat> a, b;
+  std::vector<char> valid;
+  std::vector<double> t;
+  for (std::size_t k = 0; k < n; ++k) {
+    const long j = static_cast<long>(k) + s;
+    if (j < 0 || j >= static_cast<long>(n) || (frac > 0.0 && j + 1 >= static_cast<long>(n))) continue;
+    a.push_back(q_R1R2[k]);
+    const Quat& q0 = est.q_S1S2[static_cast<std::size_t>(j)];
+    b.push_back(frac > 0.0 ? q0.slerp(frac, est.q_S1S2[static_cast<std::size_t>(j + 1)]) : q0);
+    valid.push_back(matched[k]);
+    t.push_back(est.t[k]);
+  }
+  Evaluation e;
+  e.shift = static_cast<int>(std::lround(shift));
+  e.shift_samples = shift;
+  e.aligned = opt.align;
+  const std::size_t used = static_cast<std::size_t>(std::count(valid.begin(), valid.end(), 1));
+  e.used = used;
+  e.occluded = n - used;
+  if (used < 10) return e;
+  if (opt.align) e.misalignment = estimateMisalignment(a, b, valid);
+  const Quat x = e.misalignment.q_S1R1, y = e.misalignment.q_S2R2.conjugate();
+  double sum = 0;
+  Eigen::Matrix3Xd ea(3, static_cast<Eigen::Index>(used)), er(3, static_cast<Eigen::Index>(used));
+  Eigen::Index c = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    if (!valid[k]) continue;
+    const Quat ref_s = x * a[k] * y;  // q_S1R1 q_R1R2 q_R2S2
+    const double err = rotationAngle(ref_s, b[k]) * kDegPerRad;
+    e.error_deg.push_back(err);
+    e.t.push_back(t[k]);
+    e.est_S1S2.push_back(b[k]);
+    e.ref_S1S2.push_back(ref_s);
+    sum += err * err;
+    ea.col(c) = eulerDegrees(b[k], opt.euler);
+    er.col(c) = eulerDegrees(ref_s, opt.euler);
+    ++c;
+  }
+  e.error_rms_deg = std::sqrt(sum / static_cast<double>(used));
+  e.error_median_deg = median(e.error_deg);
+  e.error_max_deg = *std::max_element(e.error_deg.begin(), e.error_deg.end());
+  for (int ax = 0; ax < 3; ++ax) {
+    // Differences wrapped to +-180 deg; the reference's angles made
+    // continuous around the estimate's for the regression.
+    Eigen::VectorXd est_a = ea.row(ax).transpose(), ref_a = er.row(ax).transpose();
+    for (Eigen::Index i = 0; i < est_a.size(); ++i) ref_a[i] = est_a[i] - wrapDeg(est_a[i] - ref_a[i]);
+    const Eigen::VectorXd d = est_a - ref_a;
+    e.rmse_deg[ax] = std::sqrt(d.squaredNorm() / static_cast<double>(d.size()));
+    const double mr = ref_a.mean(), me = est_a.mean();
+    const double ss_tot = (ref_a.array() - mr).square().sum();
+    e.r2[ax] = ss_tot > 0 ? 1.0 - d.squaredNorm() / ss_tot : 0.0;
+    const double sr = std::sqrt(ss_tot), se = std::sqrt((est_a.array() - me).square().sum());
+    const double cov = ((ref_a.array() - mr) * (est_a.array() - me)).sum();
+    e.olp_slope[ax] = sr > 0 ? std::copysign(se / sr, cov) : 0.0;
+    e.olp_intercept[ax] = me - e.olp_slope[ax] * mr;
+  }
+  return e;
+}
+
+}  // namespace
+
 Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           const EvaluationOptions& opt) {
   // The reference must overlap the estimate in time, at a comparable rate: a
@@ -119,69 +192,40 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
   }
   std::vector<char> matched;
   const std::vector<Quat> q_R1R2 = referenceRelativeAt(ref, est.t, matched);
-  const std::size_t n = est.t.size();
   Evaluation best;
   double best_rms = std::numeric_limits<double>::infinity();
   for (int s = -opt.max_shift; s <= opt.max_shift; ++s) {
-    // Pairs (reference k, estimate k + s).
-    std::vector<Quat> a, b;
-    std::vector<char> valid;
-    std::vector<double> t;
-    for (std::size_t k = 0; k < n; ++k) {
-      const long j = static_cast<long>(k) + s;
-      if (j < 0 || j >= static_cast<long>(n)) continue;
-      a.push_back(q_R1R2[k]);
-      b.push_back(est.q_S1S2[static_cast<std::size_t>(j)]);
-      valid.push_back(matched[k]);
-      t.push_back(est.t[k]);
-    }
-    const std::size_t used = static_cast<std::size_t>(std::count(valid.begin(), valid.end(), 1));
-    if (used < 10) continue;
-    Evaluation e;
-    e.shift = s;
-    e.aligned = opt.align;
-    e.used = used;
-    e.occluded = n - used;
-    if (opt.align) e.misalignment = estimateMisalignment(a, b, valid);
-    const Quat x = e.misalignment.q_S1R1, y = e.misalignment.q_S2R2.conjugate();
-    double sum = 0;
-    Eigen::Matrix3Xd ea(3, static_cast<Eigen::Index>(used)), er(3, static_cast<Eigen::Index>(used));
-    Eigen::Index c = 0;
-    for (std::size_t k = 0; k < a.size(); ++k) {
-      if (!valid[k]) continue;
-      const Quat ref_s = x * a[k] * y;  // q_S1R1 q_R1R2 q_R2S2
-      const double err = rotationAngle(ref_s, b[k]) * kDegPerRad;
-      e.error_deg.push_back(err);
-      e.t.push_back(t[k]);
-      e.est_S1S2.push_back(b[k]);
-      e.ref_S1S2.push_back(ref_s);
-      sum += err * err;
-      ea.col(c) = eulerDegrees(b[k], opt.euler);
-      er.col(c) = eulerDegrees(ref_s, opt.euler);
-      ++c;
-    }
-    e.error_rms_deg = std::sqrt(sum / static_cast<double>(used));
-    if (e.error_rms_deg >= best_rms) continue;
+    Evaluation e = scoreAtShift(est, q_R1R2, matched, s, opt);
+    if (e.used < 10 || e.error_rms_deg >= best_rms) continue;
     best_rms = e.error_rms_deg;
-    e.error_median_deg = median(e.error_deg);
-    e.error_max_deg = *std::max_element(e.error_deg.begin(), e.error_deg.end());
-    for (int ax = 0; ax < 3; ++ax) {
-      // Differences wrapped to +-180 deg; the reference's angles made
-      // continuous around the estimate's for the regression.
-      Eigen::VectorXd est_a = ea.row(ax).transpose(), ref_a = er.row(ax).transpose();
-      for (Eigen::Index i = 0; i < est_a.size(); ++i)
-        ref_a[i] = est_a[i] - wrapDeg(est_a[i] - ref_a[i]);
-      const Eigen::VectorXd d = est_a - ref_a;
-      e.rmse_deg[ax] = std::sqrt(d.squaredNorm() / static_cast<double>(d.size()));
-      const double mr = ref_a.mean(), me = est_a.mean();
-      const double ss_tot = (ref_a.array() - mr).square().sum();
-      e.r2[ax] = ss_tot > 0 ? 1.0 - d.squaredNorm() / ss_tot : 0.0;
-      const double sr = std::sqrt(ss_tot), se = std::sqrt((est_a.array() - me).square().sum());
-      const double cov = ((ref_a.array() - mr) * (est_a.array() - me)).sum();
-      e.olp_slope[ax] = sr > 0 ? std::copysign(se / sr, cov) : 0.0;
-      e.olp_intercept[ax] = me - e.olp_slope[ax] * mr;
-    }
     best = std::move(e);
+  }
+  if (opt.sub_sample_shift && std::isfinite(best_rms)) {
+    // Golden-section search of the shift within a sample of the best whole
+    // one (the RMS error is smooth in it where the motion is): two clocks
+    // rarely tick together, and at 50 Hz a 5-ms offset costs 1.5 deg at
+    // 300 deg/s.
+    const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+    double lo = best.shift - 1.0, hi = best.shift + 1.0;
+    auto rms = [&](double x) {
+      const Evaluation e = scoreAtShift(est, q_R1R2, matched, x, opt);
+      return e.used < 10 ? std::numeric_limits<double>::infinity() : e.error_rms_deg;
+    };
+    double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = rms(x1), f2 = rms(x2);
+    for (int it = 0; it < 30 && hi - lo > 1e-3; ++it) {
+      if (f1 < f2) {
+        hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = rms(x1);
+      } else {
+        lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = rms(x2);
+      }
+    }
+    const double x = f1 < f2 ? x1 : x2;
+    Evaluation e = scoreAtShift(est, q_R1R2, matched, x, opt);
+    if (e.used >= 10 && e.error_rms_deg < best_rms) {
+      best_rms = e.error_rms_deg;
+      best = std::move(e);
+    }
+    best.sub_sample = true;
   }
   for (std::size_t k = 1; k < ref.size(); ++k) {
     if (!ref.valid[k] || !ref.valid[k - 1]) continue;
@@ -254,7 +298,7 @@ ReferenceGlitches findReferenceGlitches(const Reference& ref, const ImuTrial& tr
 Evaluation evaluateAngles(const AnglesTable& est, Reference ref, const ImuTrial& trial,
                           const EvaluationOptions& options) {
   const double dt = est.t.size() > 1 ? (est.t.back() - est.t.front()) / static_cast<double>(est.t.size() - 1) : 0.0;
-  ReferenceGlitches g = findReferenceGlitches(ref, trial, evaluateAngles(est, ref, options).shift * dt);
+  ReferenceGlitches g = findReferenceGlitches(ref, trial, evaluateAngles(est, ref, options).shift_samples * dt);
   if (options.drop_reference_glitches) {
     for (const std::size_t k : g.samples) ref.valid[k] = 0;
   }
@@ -350,6 +394,7 @@ Json evaluationJson(const Evaluation& e, const EulerSequence& euler) {
                           rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad};
   v["alignment_residual_rms_deg"] = e.misalignment.residual_rms_deg;
   v["time_shift_samples"] = e.shift;
+  if (e.sub_sample) v["time_shift_sub_sample"] = e.shift_samples;
   v["reference_samples_used"] = e.used;
   v["reference_samples_skipped"] = e.occluded;
   v["reference_jumps"] = e.reference_jumps;

@@ -67,6 +67,9 @@ struct EvaluationOptions {
   /// the reference's glitches (findReferenceGlitches) out of the metrics.
   bool drop_reference_glitches = true;
   int max_shift = 5;  ///< search estimate[t + s] against reference[t], |s| <= max_shift
+  /// Then refine s within a sample of the best whole one (the estimate
+  /// slerped between its samples): for two clocks that do not tick together.
+  bool sub_sample_shift = false;
   EulerSequence euler;
 };
 
@@ -75,7 +78,9 @@ struct Evaluation {
   double error_rms_deg = 0, error_median_deg = 0, error_max_deg = 0;  ///< error angle
   Vec3 r2 = Vec3::Zero();                                       ///< coefficient of determination
   Vec3 olp_slope = Vec3::Zero(), olp_intercept = Vec3::Zero();  ///< ordinary least products
-  int shift = 0;             ///< samples, estimate[t + shift] against reference[t]
+  int shift = 0;             ///< samples, estimate[t + shift] against reference[t] (rounded)
+  double shift_samples = 0;  ///< the same, with EvaluationOptions::sub_sample_shift a fraction
+  bool sub_sample = false;   ///< the shift was refined below a sample
   std::size_t used = 0;      ///< reference samples in the metrics
   std::size_t occluded = 0;  ///< skipped (NaN or not matched)
   /// Reference samples whose body orientation jumps by more than
