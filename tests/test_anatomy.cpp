@@ -158,6 +158,18 @@ TEST(Anatomy, TibiaFrameWithoutThePoseOrientation) {
     } else {
       EXPECT_EQ(c.tibia_frame, "gravity and axis in S2");
       EXPECT_LT(axisErrorDeg(c.j2, s.q_S2T * Vec3::UnitY()), 3.0);
+      // With the estimate's sigma (a filter's: large while it starts, small
+      // once settled): the pose's orientation carried back by the gyros from
+      // where it settled (the first sample after the 5-s pose), the tibia
+      // frame as good as through a true pose.
+      in.sigma_rel.assign(s.trial.size(), Vec3::Constant(0.002));
+      for (std::size_t k = 0; k < 300; ++k) in.sigma_rel[k] = Vec3::Constant(0.1);
+      const KneeCalibration b = calibrateKnee(s.trial, in, o);
+      EXPECT_EQ(b.tibia_frame.rfind("carried back by the gyros from 5.2 s", 0), 0u) << b.tibia_frame;
+      EXPECT_LT(axisErrorDeg(b.j2, s.q_S2T * Vec3::UnitY()), 0.5);
+      EXPECT_LT(test::angleDeg(b.q_S2T, s.q_S2T), test::angleDeg(c.q_S2T, s.q_S2T));
+      const KneeCalibration truth = calibrateKnee(s.trial, trueInput(s), o);
+      EXPECT_LT(test::angleDeg(b.q_S2T, truth.q_S2T), 0.2);
     }
     EXPECT_LT(axisErrorDeg(c.q_S2T * Vec3::UnitZ(), s.q_S2T * Vec3::UnitZ()), 0.5);
   }

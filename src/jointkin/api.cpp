@@ -206,8 +206,8 @@ namespace {
 /// The knee's calibration and angles from `in`; `sigma_rel` (the filter's
 /// 1-sigma of q_S1S2, or empty) gives the angles' sigma.
 AnatomicalAngles kneeAnglesOf(const ImuTrial& trial, const KneeCalibrationInput& in,
-                              const std::vector<Vec3>& sigma_rel,
                               const KneeCalibrationOptions& options) {
+  const std::vector<Vec3>& sigma_rel = in.sigma_rel;
   AnatomicalAngles out;
   out.calibration = calibrateKnee(trial, in, options);
   for (const auto& w : out.calibration.warnings) logger().warn("{}: {}", trial.source, w);
@@ -235,7 +235,8 @@ AnatomicalAngles anatomicalAngles(const ImuTrial& trial, const PipelineResult& r
   in.gyr_bias1 = res.prep.gyr_bias1;
   in.gyr_bias2 = res.prep.gyr_bias2;
   in.pose_orientation_reliable = res.method != "filter";
-  return kneeAnglesOf(trial, in, res.sigma_rel, options);
+  in.sigma_rel = res.sigma_rel;
+  return kneeAnglesOf(trial, in, options);
 }
 
 AnglesTable anglesTable(const JointAngles& a) {
@@ -364,7 +365,8 @@ ChainAngles chainAngles(const ChainTrial& trial, const ChainSpec& spec, const Ch
     in.gyr_bias2 = res.gyr_bias[l.child];
     in.pose_orientation_reliable = options.method != "filter";
     try {
-      j.anatomical = kneeAnglesOf(trial.pair(l.parent, l.child), in, j.sigma_rad, knees[i].options);
+      in.sigma_rel = j.sigma_rad;
+      j.anatomical = kneeAnglesOf(trial.pair(l.parent, l.child), in, knees[i].options);
     } catch (const EstimationError& e) {
       throw EstimationError("knee " + j.name + ": " + e.what(), e.setting(), e.settingValue());
     }

@@ -3,11 +3,13 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <tuple>
 
 #include "jointkin/error.hpp"
 #include "jointkin/math/euler.hpp"
 #include "jointkin/math/stats.hpp"
+#include "jointkin/model/integrate.hpp"
 #include "jointkin/model/preprocess.hpp"
 
 namespace jointkin {
@@ -150,6 +152,43 @@ void checkKneeCalibrationOptions(const KneeCalibrationOptions& o) {
   if (!(o.min_rate_deg_s > 0.0)) throw InputError("min_rate_deg_s", 0, 0, "must be positive");
 }
 
+namespace {
+
+/// The pose's relative orientation from the estimate where it has settled:
+/// the first sample T after the pose whose largest 1-sigma is within twice
+/// the median of those after the pose, and the gyros' rotations from the
+/// pose's middle m to T (q_GSi(T) = q_GSi(m) D_i, so q_S1S2(m) = D_1
+/// q_S1S2(T) D_2^*). With the biases of the still start the gyros drift by
+/// well under a tenth of a degree over the few seconds between. Nothing
+/// when there is no sigma or the estimate never settles within 30 s.
+std::optional<std::pair<Quat, double>> carriedBackByGyros(const ImuTrial& trial,
+                                                         const KneeCalibrationInput& in,
+                                                         std::size_t p0, std::size_t p1) {
+  const std::size_t n = trial.size();
+  if (in.sigma_rel.size() != n || p1 >= n) return std::nullopt;
+  std::vector<double> after;
+  for (std::size_t k = p1; k < n; ++k) after.push_back(in.sigma_rel[k].maxCoeff());
+  const double settled = 2.0 * median(after);
+  const std::size_t m = (p0 + p1) / 2;
+  const double dt = trial.dt();
+  Quat d1 = Quat::Identity(), d2 = Quat::Identity();
+  for (std::size_t k = m; k < n && trial.t[k] <= trial.t[p1 - 1] + 30.0; ++k) {
+    if (k >= p1 && in.sigma_rel[k].maxCoeff() <= settled && in.q_S1S2[k].coeffs().allFinite()) {
+      return std::make_pair((d1 * in.q_S1S2[k] * d2.conjugate()).normalized(), trial.t[k]);
+    }
+    if (k + 1 >= n) break;
+    // The estimators' own step (integrate.hpp), sample k to k + 1.
+    const auto i = static_cast<Eigen::Index>(k);
+    d1 = (d1 * quatExp(stepRotation(trial.gyr1.col(i) - in.gyr_bias1,
+                                    trial.gyr1.col(i + 1) - in.gyr_bias1, dt))).normalized();
+    d2 = (d2 * quatExp(stepRotation(trial.gyr2.col(i) - in.gyr_bias2,
+                                    trial.gyr2.col(i + 1) - in.gyr_bias2, dt))).normalized();
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput& in,
                               const KneeCalibrationOptions& o) {
   checkKneeCalibrationOptions(o);
@@ -272,6 +311,10 @@ KneeCalibration calibrateKnee(const ImuTrial& trial, const KneeCalibrationInput&
       q_carry = later.mean();
       carry = true;
       c.tibia_frame = "carried through the pose's posture at " + fmt1(first) + "-" + fmt1(last) + " s";
+    } else if (const auto back = carriedBackByGyros(trial, in, p0, p1)) {
+      q_carry = back->first;
+      carry = true;
+      c.tibia_frame = "carried back by the gyros from " + fmt1(back->second) + " s";
     } else {
       c.tibia_frame = "gravity and axis in S2";
     }

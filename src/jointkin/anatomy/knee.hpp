@@ -107,6 +107,13 @@ struct KneeCalibrationInput {
   /// then comes from the pose's gravity in S2 and the flexion axis's
   /// principal direction in S2 instead of being carried through the pose.
   bool pose_orientation_reliable = true;
+  /// The estimate's 1-sigma about S1's axes per sample [rad] (a filter's;
+  /// empty: none). Where the pose's orientation is not reliable and no later
+  /// still period repeats the pose's posture, the pose's relative
+  /// orientation is carried back by the gyros from the first sample after
+  /// the pose where the estimate has settled (its largest sigma within
+  /// twice its median after the pose).
+  std::vector<Vec3> sigma_rel;
 };
 
 
