@@ -10,6 +10,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/chain_filter.hpp"
 #include "jointkin/estimation/stream_filter.hpp"
+#include "jointkin/io/chain_csv.hpp"
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/log.hpp"
 #include "jointkin/model/integrate.hpp"
@@ -515,37 +516,25 @@ struct ChainStreamFilter::Impl {
 
   void start() {
     const std::size_t S = head.names.size(), n = head_lines.size();
-    const auto nc = static_cast<Eigen::Index>(n);
-    head.acc.clear();
-    head.gyr.clear();
-    for (std::size_t i = 0; i < S; ++i) {
-      head.acc.push_back(Eigen::Map<const Eigen::Matrix3Xd>(head_acc[i].data()->data(), 3, nc));
-      head.gyr.push_back(Eigen::Map<const Eigen::Matrix3Xd>(head_gyr[i].data()->data(), 3, nc));
-    }
-    std::vector<Eigen::Matrix3Xd*> channels;
-    for (std::size_t i = 0; i < S; ++i) {
-      channels.push_back(&head.acc[i]);
-      channels.push_back(&head.gyr[i]);
-    }
     TrialReadOptions read;
     read.time_tolerance = so.time_tolerance;
-    head.rate_hz = validateTiming(head.t, channels, head.source, head_lines, read, nullptr);
+    head = chainTrialFromSamples(head.source, head.names, head.t, std::move(head_acc),
+                                 std::move(head_gyr), head_lines, read);
     dt = head.dt();
     std::vector<FilterStart> starts;
     d = startChainFilter(head, n, spec, options, so, nullptr, res, starts);
     pass = makeStreamPass(d, res);
     for (std::size_t k = 0; k < n; ++k) {
+      const auto c = static_cast<Eigen::Index>(k);
       std::vector<Vec3> w(S), a(S);
       for (std::size_t i = 0; i < S; ++i) {
-        w[i] = head_gyr[i][k] - res.gyr_bias[i];
-        a[i] = head_acc[i][k];
+        w[i] = head.gyr[i].col(c) - res.gyr_bias[i];
+        a[i] = head.acc[i].col(c);
       }
       rows.w.push_back(std::move(w));
       rows.acc.push_back(std::move(a));
     }
     t.assign(head.t.begin(), head.t.end());
-    head_acc.clear();
-    head_gyr.clear();
   }
 
   /// Filters every sample whose neighbours (2 link steps ahead) are known,

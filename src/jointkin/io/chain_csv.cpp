@@ -141,11 +141,25 @@ ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options
                      "too few samples: " + std::to_string(tr.t.size()) + " (at least " +
                          std::to_string(options.min_samples) + " needed)");
   }
+  return chainTrialFromSamples(path, std::move(tr.names), std::move(tr.t), std::move(acc),
+                               std::move(gyr), lines, options, reader.timeColumn());
+}
+
+ChainTrial chainTrialFromSamples(std::string source, std::vector<std::string> names,
+                                 std::vector<double> t, std::vector<std::vector<Vec3>>&& acc,
+                                 std::vector<std::vector<Vec3>>&& gyr,
+                                 const std::vector<long>& lines, const TrialReadOptions& options,
+                                 long time_column) {
+  ChainTrial tr;
+  tr.source = std::move(source);
+  tr.names = std::move(names);
+  tr.t = std::move(t);
+  const std::size_t N = tr.names.size();
   const auto n = static_cast<Eigen::Index>(tr.t.size());
   for (std::size_t i = 0; i < N; ++i) {
     tr.acc.push_back(Eigen::Map<const Eigen::Matrix3Xd>(acc[i].data()->data(), 3, n));
     tr.gyr.push_back(Eigen::Map<const Eigen::Matrix3Xd>(gyr[i].data()->data(), 3, n));
-    acc[i] = {};
+    acc[i] = {};  // one copy of the samples at a time
     gyr[i] = {};
   }
   // Timing as for two sensors (one checker, every sensor resampled with t).
@@ -154,7 +168,7 @@ ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options
     channels.push_back(&tr.acc[i]);
     channels.push_back(&tr.gyr[i]);
   }
-  tr.rate_hz = validateTiming(tr.t, channels, path, lines, options, nullptr, reader.timeColumn());
+  tr.rate_hz = validateTiming(tr.t, channels, tr.source, lines, options, nullptr, time_column);
   return tr;
 }
 

@@ -35,6 +35,16 @@ bool isChainCsv(const std::string& path);
 /// included); throws InputError.
 ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options = {});
 
+/// A chain trial from samples already read: per sensor its specific
+/// forces and rates (moved from), `lines[k]` the file line of sample k;
+/// timing checked (and with options.resample resampled) as readChainCsv's.
+/// Throws InputError naming `source`.
+ChainTrial chainTrialFromSamples(std::string source, std::vector<std::string> names,
+                                 std::vector<double> t, std::vector<std::vector<Vec3>>&& acc,
+                                 std::vector<std::vector<Vec3>>&& gyr,
+                                 const std::vector<long>& lines, const TrialReadOptions& options,
+                                 long time_column = 1);
+
 /// Reads a chain CSV row by row (standard input for `filter --online`) with
 /// readChainCsv's column and cell checks; timing is the consumer's (it
 /// knows the rate). readChainCsv reads its rows with it.
