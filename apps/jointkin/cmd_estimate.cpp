@@ -486,15 +486,8 @@ int runChainStream(const EstimateOpts& o, std::vector<std::string> header, long 
     for (const ChainStreamRow& r : rows) {
       appendNumber(text, r.t, 12);
       for (std::size_t j = 0; j < spec.joints.size(); ++j) {
-        const ChainLink& l = spec.joints[j];
-        const Quat q = r.q_GS[l.parent].conjugate() * r.q_GS[l.child];
-        if (!q.coeffs().allFinite() || !r.sigma_rad[j].allFinite()) {
-          write();  // the good rows before it
-          throw EstimationError("the chain filter diverged (NaN) at t = " + shortNumber(r.t) +
-                                " s; the stream ends here");
-        }
         row.clear();
-        appendAnglesCsvRow(row, r.t, q, seq, &r.sigma_rad[j]);
+        appendAnglesCsvRow(row, r.t, r.q_rel[j], seq, &r.sigma_rad[j]);
         text.append(row, row.find(','), row.size() - row.find(',') - 1);  // without t and '\n'
       }
       text += '\n';
@@ -519,8 +512,16 @@ int runChainStream(const EstimateOpts& o, std::vector<std::string> header, long 
     if (stream.started()) stream.finish(rows);
     hand_on();
     throw;
+  } catch (const EstimationError&) {
+    hand_on();  // the rows before a diverged one
+    throw;
   }
-  stream.finish(rows);
+  try {
+    stream.finish(rows);
+  } catch (const EstimationError&) {
+    hand_on();
+    throw;
+  }
   hand_on();
   for (std::size_t j = 0; j < joint_names.size(); ++j) {
     const auto& rt = stream.result().joints[j].relock_times;

@@ -408,11 +408,8 @@ class PyChainStreamFilter {
       const ChainLink& l = spec_.joints[j];
       std::vector<Quat> q;
       std::vector<Vec3> e, sig;
-      for (const auto& r : rows) {
-        q.push_back(r.q_GS[l.parent].conjugate() * r.q_GS[l.child]);
-        if (!q.back().coeffs().allFinite()) {
-          throw EstimationError("the chain filter diverged (NaN) at t = " + std::to_string(r.t) + " s");
-        }
+      for (const auto& r : rows) {  // finite: the stream stops at a diverged row
+        q.push_back(r.q_rel[j]);
         e.push_back(eulerDegrees(q.back(), euler_));
         sig.push_back(r.sigma_rad[j]);
       }

@@ -176,6 +176,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec, const
 struct ChainStreamRow {
   double t = 0.0;
   std::vector<Quat> q_GS;       ///< per sensor, in the common frame G
+  std::vector<Quat> q_rel;      ///< per joint: q_SparentSchild
   std::vector<Vec3> sigma_rad;  ///< per joint: 1-sigma of q_SparentSchild about the parent's axes
 };
 
@@ -198,7 +199,8 @@ class ChainStreamFilter {
   /// One sample: per sensor its specific force [m/s^2] and rate [rad/s];
   /// `line` names it in messages. Appends the rows that are ready. Throws
   /// InputError (time not increasing, a gap or an irregular step) and
-  /// EstimationError (a joint's start-up failed).
+  /// EstimationError (a joint's start-up failed; the estimate diverged: the
+  /// rows before the first non-finite one are appended first, as by finish).
   void push(double t, const std::vector<Vec3>& acc, const std::vector<Vec3>& gyr, long line,
             std::vector<ChainStreamRow>& out);
   /// End of the input: appends the rows left. Throws EstimationError when

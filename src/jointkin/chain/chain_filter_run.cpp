@@ -545,8 +545,21 @@ struct ChainStreamFilter::Impl {
       pass->step(next, last, t.front(), rows);
       ChainStreamRow r;
       r.t = t.front();
-      for (std::size_t i = 0; i < head.names.size(); ++i) r.q_GS.push_back(pass->q(i));
-      for (std::size_t j = 0; j < spec.joints.size(); ++j) r.sigma_rad.push_back(pass->sigma(j));
+      bool finite = true;
+      for (std::size_t i = 0; i < head.names.size(); ++i) {
+        r.q_GS.push_back(pass->q(i));
+        finite = finite && r.q_GS.back().coeffs().allFinite();
+      }
+      for (std::size_t j = 0; j < spec.joints.size(); ++j) {
+        const ChainLink& l = spec.joints[j];
+        r.q_rel.push_back(r.q_GS[l.parent].conjugate() * r.q_GS[l.child]);
+        r.sigma_rad.push_back(pass->sigma(j));
+        finite = finite && r.sigma_rad.back().allFinite();
+      }
+      if (!finite) {
+        throw EstimationError("the chain filter diverged (NaN) at t = " + shortNumber(r.t) +
+                              " s; the stream ends here");
+      }
       out.push_back(std::move(r));
       ++next;
       // Keep the rows the next sample's differences reach back to.
