@@ -468,6 +468,34 @@ TEST(Filter, SmootherRefinesItsCalibrationOffline) {
   EXPECT_EQ(src_window, "joint-centre fit");
 }
 
+// With r and the biases all given, the filter starts from the smoother's
+// solve with them held (offline over the whole trial, online over the
+// calibration buffer), not from the still start's tilt: on consumer-grade
+// chair rises the shank stays near vertical and its heading relative to the
+// thigh shows only while rising (from the tilt: 21.6 deg on this trial).
+TEST(Filter, GivenCalibrationStartsFromTheSmoother) {
+  const auto s = variedSimulation("chair", 180, "consumer", 8);
+  const TrialCheck check = checkTrial(s.trial);
+  PipelineOptions p;
+  p.method = "filter";
+  p.r1 = s.r1;
+  p.r2 = s.r2;
+  p.acc_bias1 = s.acc_bias1;
+  p.acc_bias2 = s.acc_bias2;
+  PipelineOptions on = p;
+  on.stream.calib_s = 20.0;  // a calibration buffer, as --online
+  for (const PipelineOptions& o : {p, on}) {
+    const PipelineResult res = estimateJointAngles(s.trial, check, o);
+    EXPECT_FALSE(res.alignment);
+    EXPECT_FALSE(res.filter_calibration);  // nothing refined
+    EXPECT_EQ(res.calibration_source, "given");
+    EXPECT_EQ(pipelineReport(s.trial, check, o, res).at("initial_alignment").at("source"),
+              "smoother");
+    // Measured: 2.9 deg offline, 3.0 online.
+    EXPECT_LT(rmsFrom(res.relative(), s, 2500), 5.0) << "calib_s " << o.stream.calib_s;
+  }
+}
+
 // Chair rises: the biases trade against the relative orientation in the
 // quasi-static poses. The directions the link leaves open are found and
 // held at the joint-centre fit's values; fast 3-D motion holds none.
@@ -625,20 +653,23 @@ TEST(EstimatorCli, FilterToStdoutWithSigmaColumns) {
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3001);
 }
 
-// Offline and --online give identical angles for the same input, r and
-// accelerometer biases. (With r alone, offline fits the biases on the whole
-// trial, which a stream cannot.)
-TEST(EstimatorCli, OnlineEqualsOffline) {
+// Offline and --online read the same rows and write the same columns; with
+// r and the biases given both start from the smoother's solve, offline over
+// the whole trial, online over the first 20 s, so the angles differ slightly.
+TEST(EstimatorCli, OnlineAndOfflineWithAGivenCalibration) {
   test::TempDir d;
   const std::string trial = test::sourcePath("sample_data/sim_gait.csv");
   const std::string r =
       " --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14 --acc-bias1 0.01,0,-0.02 --acc-bias2 0,0.02,0";
-  const auto off = test::runJointkin("-q filter '" + trial + "' -o -" + r);
+  const auto off = test::runJointkin("-q filter '" + trial + "' -o - --report '" +
+                                     d.file("off.json") + "'" + r);
   const auto on = test::runJointkin("-q filter --online" + r, trial);
   ASSERT_EQ(off.exit_code, 0) << off.err;
   ASSERT_EQ(on.exit_code, 0) << on.err;
-  EXPECT_EQ(on.out.size(), off.out.size());
-  EXPECT_TRUE(on.out == off.out) << "online and offline differ";
+  EXPECT_EQ(std::count(on.out.begin(), on.out.end(), '\n'),
+            std::count(off.out.begin(), off.out.end(), '\n'));
+  EXPECT_EQ(on.out.substr(0, on.out.find('\n')), off.out.substr(0, off.out.find('\n')));
+  EXPECT_EQ(json::parseFile(d.file("off.json")).at("initial_alignment").at("source"), "smoother");
   // Without r: the stream calibrates on its first 20 s and then streams.
   const auto cal = test::runJointkin("-q filter --online", trial);
   ASSERT_EQ(cal.exit_code, 0) << cal.err;

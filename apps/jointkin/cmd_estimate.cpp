@@ -1030,8 +1030,9 @@ Runner addFilterCommand(CLI::App& app) {
                 "a chain TRIAL file is filtered causally into its files; both calibrated on "
                 "the first --calib-seconds (default 20) as a live run would be");
   cmd->add_option("--calib-seconds", o->p.stream.calib_s,
-                  "Without --r1/--r2: seconds at the start that give r and the accelerometer "
-                  "biases (0 = the whole trial; --online: default 20)")
+                  "Seconds at the start that give the filter's start: without --r1/--r2 r and "
+                  "the accelerometer biases (joint-centre fit) and the heading; with them the "
+                  "heading (0 = the whole trial; --online: default 20)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 3600.0));
   cmd->add_option("--refits", o->chain_refits,

@@ -23,14 +23,6 @@ double since(Clock::time_point t) {
 PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt) {
   const auto t0 = Clock::now();
   const StreamFilterOptions so = opt.streamOptions();
-  std::optional<HeadingExcitation> heading;
-  if (so.calib_s <= 0.0 && !so.startsOnWholeInput()) {
-    // Offline with nothing to fit the stream starts on the first rows and
-    // never sees the whole trial: the check (startFilter's otherwise) here.
-    heading = headingExcitation(
-        trial, prepareTrial(trial, initialStill(trial, so.static_s), so.derivative));
-    checkHeadingExcitation(*heading, so.min_heading_excitation);
-  }
   StreamFilter sf(so, trial.source);
   if (so.calib_s <= 0.0 || !(so.r1 && so.r2)) sf.reserve(trial.size());
   std::vector<AngleRow> rows;
@@ -69,7 +61,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
                                                 : "given";
   }
   res.joint_center = cal.joint_center;
-  res.heading = heading ? heading : cal.heading;
+  res.heading = cal.heading;
   res.alignment = cal.alignment;
   res.prep = cal.prep;
   res.buffered = cal.buffered;

@@ -46,18 +46,10 @@ void StreamFilter::checkTiming(const TrialRow& row) {
 
 bool StreamFilter::calibrationReady() const {
   if (dt_ <= 0.0 || buffer_.size() < kRateSteps + 1) return false;
-  const double span = buffer_.back().t - buffer_.front().t;
-  const bool given_r = opt_.r1 && opt_.r2;
-  // Offline with r given but not the biases: the whole input (bias fit).
-  const bool fit_biases = given_r && !opt_.acc_bias_given && opt_.calib_s <= 0.0;
-  if (!given_r || fit_biases) return opt_.calib_s > 0.0 && span >= opt_.calib_s;
-  if (opt_.static_s > 0.0) return span >= opt_.static_s;
-  if (span >= opt_.max_static_s) return true;
-  // Detected still start: done once motion has been seen after it.
-  const ImuTrial tr = trialFromRows(buffer_, source_, 1.0 / dt_);
-  const auto periods = findStillPeriods(tr);
-  if (periods.empty()) return span >= 0.5;  // no still start
-  return periods.front().end < buffer_.size();
+  // Offline: the whole input (finish() starts the filter). Online: calib_s
+  // seconds, also with r given (the heading from the buffered motion; from
+  // the still start's tilt alone chair rises ended up to 127 deg off).
+  return opt_.calib_s > 0.0 && buffer_.back().t - buffer_.front().t >= opt_.calib_s;
 }
 
 void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
@@ -92,6 +84,20 @@ void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
   const std::size_t lag = 2 * stride_;
   if (k >= lag) emit(k - lag, out, false);
 }
+
+namespace {
+
+/// r and the biases the start-up has so far (given or fitted).
+LinkCalibration calibrationSoFar(const StreamCalibration& cal) {
+  LinkCalibration c;
+  c.r1 = cal.r1;
+  c.r2 = cal.r2;
+  c.b1 = cal.acc_bias1;
+  c.b2 = cal.acc_bias2;
+  return c;
+}
+
+}  // namespace
 
 FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, double dt) {
   FilterStart start;
@@ -159,14 +165,9 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     so.log_label += " [filter calibration]";
     std::optional<Vec6> hinge;
     if (cal.joint_center && cal.joint_center->hinge) hinge = cal.joint_center->weakest_direction;
-    LinkCalibration start_cal;
-    start_cal.r1 = cal.r1;
-    start_cal.r2 = cal.r2;
-    start_cal.b1 = cal.acc_bias1;
-    start_cal.b2 = cal.acc_bias2;
     try {
-      cal.smoother = calibrateBySmoother(tr, prep, cal.still, start_cal, hinge, opt.filter, so,
-                                         window);
+      cal.smoother = calibrateBySmoother(tr, prep, cal.still, calibrationSoFar(cal), hinge,
+                                         opt.filter, so, window);
       const LinkCalibration& c = cal.smoother->calibration;
       cal.r1 = c.r1;
       cal.r2 = c.r2;
@@ -180,7 +181,27 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
                              "): the joint-centre fit's is kept");
     }
   }
-  if (cal.smoother) {
+  if (!cal.smoother && opt.smoother.calibrate && (opt.startsOnWholeInput() || (opt.r1 && opt.r2))) {
+    // Nothing refined (r and the biases given; online, r given): the same
+    // solve over the buffer with the calibration held, for its start alone.
+    // From the still start's tilt chair rises with the true r and biases
+    // ended up to 127 deg off (docs/validation.md, "The filter with r and
+    // the biases given").
+    SmootherOptions so = opt.smoother;
+    so.fix_r = true;
+    so.fix_bias = true;
+    so.log_label += " [filter start]";
+    try {
+      const SmootherCalibration sc = calibrateBySmoother(
+          tr, prep, cal.still, calibrationSoFar(cal), std::nullopt, opt.filter, so, window);
+      start.q_GS1 = sc.q_GS1_0;
+      start.q_GS2 = sc.q_GS2_0;
+      cal.start_from_smoother = true;
+    } catch (const EstimationError& e) {
+      cal.warnings.push_back("the smoother's start failed (" + e.withoutAdvice() +
+                             "): the filter starts from the alignment");
+    }
+  } else if (cal.smoother) {
     // The smoother's start has seen the whole buffer both ways in time: in
     // chair rises the shank stays near vertical, its heading relative to
     // the thigh shows only while rising, and the alignment's first seconds
@@ -188,7 +209,9 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     // worst 80 deg RMS from the alignment, 8.1 from this start).
     start.q_GS1 = cal.smoother->q_GS1_0;
     start.q_GS2 = cal.smoother->q_GS2_0;
-  } else {
+    cal.start_from_smoother = true;
+  }
+  if (!cal.start_from_smoother) {
     // The alignment reads the still start and `window` seconds of motion only.
     const std::size_t need =
         std::min(tr.size(), (cal.still ? cal.still->period.end : 0) +

@@ -6,16 +6,21 @@
 // Start-up: rows are buffered until the start is calibrated, then the buffer
 // is processed (catch-up) and the rest streams:
 //   - the still start gives the gyro bias and noise (the first --static-seconds,
-//     or detected, at most max_static_s);
-//   - without r1, r2: the first calib_s seconds give r1, r2, the accelerometer
-//     biases (joint-centre fit) and the initial relative heading (alignment);
-//   - with r1, r2 given: only the still start is buffered; the accelerometer
-//     biases are taken as given (default 0) and the heading starts from tilt;
+//     or detected);
+//   - online the first calib_s seconds are buffered; without r1, r2 they
+//     give r1, r2, the accelerometer biases (joint-centre fit) and the
+//     initial relative heading (alignment); with r1, r2 given the biases are
+//     taken as given (default 0) and the start is the smoother's solve over
+//     the buffer with the calibration held;
 //   - what is estimated of r and the biases is then refined by the smoother's
 //     calibration solve on the buffered rows (calibrateBySmoother, unless
 //     smoother.calibrate is off): offline on the whole trial; online on the
-//     first calib_s seconds only when asked (refine_in_window).
-// Offline and online runs are the same code, so they give identical angles.
+//     first calib_s seconds only when asked (refine_in_window);
+//   - offline the filter starts from the orientations of that solve at
+//     sample 0 (a start that has seen the whole trial both ways in time),
+//     with r and the biases held when nothing is left to estimate.
+// Offline and online runs are the same code after the start: a stream
+// started from the same orientations and calibration gives the same angles.
 #pragma once
 
 #include <algorithm>
@@ -47,7 +52,6 @@ struct StreamFilterOptions {
   /// calibration window does not show the whole trial's motion).
   double min_heading_excitation = kMinHeadingExcitation;
   double static_s = 0.0;         ///< still start [s]; 0 = detect
-  double max_static_s = 5.0;     ///< detection stops waiting for motion after this [s]
   double time_tolerance = 0.25;  ///< allowed step deviation, fraction of the nominal step
   /// Faster inputs get the link update at every m-th sample only (the
   /// smallest m that brings the update rate to this or below), with the
@@ -74,10 +78,11 @@ struct StreamFilterOptions {
   /// (docs/algorithms.md). The CLI sets it when --calibrate is given.
   bool refine_in_window = false;
 
-  /// Offline with something to fit (r, or the biases with r given): the
-  /// start-up waits for and sees the whole input. Otherwise it starts on
-  /// the first rows.
-  bool startsOnWholeInput() const { return calib_s <= 0.0 && !(r1 && r2 && acc_bias_given); }
+  /// Offline (no calibration buffer): the start-up waits for and sees the
+  /// whole input, also when r and the biases are all given (the start's
+  /// orientations then come from the smoother's solve with them held).
+  /// Otherwise (`filter --online`) it starts on the first rows.
+  bool startsOnWholeInput() const { return calib_s <= 0.0; }
 };
 
 struct AngleRow {
@@ -98,6 +103,9 @@ struct StreamCalibration {
   std::optional<HeadingExcitation> heading;       ///< offline only
   /// The smoother's refinement of r and the biases, when made.
   std::optional<SmootherCalibration> smoother;
+  /// The filter started from a smoother solve's orientations (the
+  /// refinement's, or one with the calibration held), not the alignment.
+  bool start_from_smoother = false;
   PreparedTrial prep;                             ///< scalars only
   std::size_t buffered = 0;                       ///< rows held back at the start
   double link_sigma = 0.0;  ///< the filter's link std with the lever-noise term [m/s^2]
