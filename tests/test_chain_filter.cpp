@@ -31,6 +31,7 @@ TEST(ChainFilter, TwoSensorsAreThePairFilter) {
   PipelineOptions po;
   po.method = "filter";
   po.smoother.calibrate = false;  // the chain filter refines r by its refits instead
+  po.filter.jacobian_lowpass = false;  // the chain's links keep the measured vectors
   const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), po);
   const ChainTrial chain = test::twoSensorChain(s.trial);
   ChainOptions co = filterOptions();

@@ -473,15 +473,21 @@ TEST(Filter, SmootherRefinesItsCalibrationOffline) {
 // calibration buffer), not from the still start's tilt: on consumer-grade
 // chair rises the shank stays near vertical and its heading relative to the
 // thigh shows only while rising (from the tilt: 21.6 deg on this trial).
-TEST(Filter, GivenCalibrationStartsFromTheSmoother) {
-  const auto s = variedSimulation("chair", 180, "consumer", 8);
-  const TrialCheck check = checkTrial(s.trial);
+/// The filter with the simulation's true r and accelerometer biases given.
+PipelineOptions filterWithTheTrueCalibration(const sim::Simulation& s) {
   PipelineOptions p;
   p.method = "filter";
   p.r1 = s.r1;
   p.r2 = s.r2;
   p.acc_bias1 = s.acc_bias1;
   p.acc_bias2 = s.acc_bias2;
+  return p;
+}
+
+TEST(Filter, GivenCalibrationStartsFromTheSmoother) {
+  const auto s = variedSimulation("chair", 180, "consumer", 8);
+  const TrialCheck check = checkTrial(s.trial);
+  const PipelineOptions p = filterWithTheTrueCalibration(s);
   PipelineOptions on = p;
   on.stream.calib_s = 20.0;  // a calibration buffer, as --online
   for (const PipelineOptions& o : {p, on}) {
@@ -491,8 +497,9 @@ TEST(Filter, GivenCalibrationStartsFromTheSmoother) {
     EXPECT_EQ(res.calibration_source, "given");
     EXPECT_EQ(pipelineReport(s.trial, check, o, res).at("initial_alignment").at("source"),
               "smoother");
-    // Measured: 2.9 deg offline, 3.0 online.
-    EXPECT_LT(rmsFrom(res.relative(), s, 2500), 5.0) << "calib_s " << o.stream.calib_s;
+    // Measured: 1.14 deg offline, 1.16 online (2.9 and 3.0 with the raw
+    // Jacobian of FilterOptions::jacobian_lowpass).
+    EXPECT_LT(rmsFrom(res.relative(), s, 2500), 3.0) << "calib_s " << o.stream.calib_s;
   }
 }
 
@@ -621,6 +628,50 @@ TEST(Filter, SigmaCoversTheError) {
     ++n;
   }
   EXPECT_GT(static_cast<double>(inside) / static_cast<double>(n), 0.95);
+}
+
+// Standing still, the relative rotation about gravity is unobservable: the
+// link's vectors are gravity on both sides. With the measured (noisy)
+// vectors in the Jacobian the filter still gains information about it
+// (FilterOptions::jacobian_lowpass); with them low-passed it gains less.
+TEST(Filter, StandingStillGivesNoHeadingInformation) {
+  auto heading_sigma = [](double lowpass_hz) {
+    FilterOptions o;
+    o.jacobian_lowpass1_hz = o.jacobian_lowpass2_hz = lowpass_hz;
+    const double dt = 0.01;
+    JointOrientationFilter f(o, dt, Quat::Identity(), Quat::Identity(), initialCovariance(o));
+    std::mt19937 rng(3);
+    std::normal_distribution<double> n(0.0, 0.25);  // m/s^2 per axis: noise and lever term
+    auto noisy = [&] { return Vec3(Vec3(0, 0, 9.81) + Vec3(n(rng), n(rng), n(rng))); };
+    for (int k = 0; k < 1000; ++k) {  // 10 s
+      if (k > 0) f.predict(Vec3::Zero(), Vec3::Zero());
+      f.update(noisy(), noisy());
+    }
+    return f.relativeSigma().z();
+  };
+  const double raw = heading_sigma(0.0), lowpassed = heading_sigma(5.0);
+  // Measured (1-sigma about gravity after 10 s, 0.30 rad at the start):
+  // 0.039 rad from the raw vectors, 0.063 low-passed at 5 Hz (0.081 at 2 Hz):
+  // less, not none, of the information that is not there.
+  EXPECT_LT(raw, 0.05);
+  EXPECT_GT(lowpassed, 1.4 * raw);
+}
+
+// Consumer-grade chair rises with the true calibration given: the relative
+// heading about the near-vertical shank wandered with the raw vectors in the
+// Jacobian (14 deg RMS on this seed).
+TEST(Filter, ConsumerChairRisesKeepTheHeading) {
+  const auto s = variedSimulation("chair", 180, "consumer", 6);
+  const TrialCheck check = checkTrial(s.trial);
+  auto rms = [&](bool lowpass) {
+    PipelineOptions p = filterWithTheTrueCalibration(s);
+    p.filter.jacobian_lowpass = lowpass;
+    return rmsFrom(estimateJointAngles(s.trial, check, p).relative(), s, 1500);
+  };
+  const double on = rms(true), off = rms(false);
+  // Measured: 4.5 against 14.3 deg.
+  EXPECT_LT(on, 6.5);
+  EXPECT_LT(on, 0.5 * off);
 }
 
 TEST(EstimatorCli, SmoothWritesAnglesAndReport) {

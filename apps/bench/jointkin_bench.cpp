@@ -136,6 +136,11 @@ void BM_FilterPass(benchmark::State& state) {
   FilterOptions fo;
   fo.gyr_noise1 = f.prep.gyr_noise1;
   fo.gyr_noise2 = f.prep.gyr_noise2;
+  // The Jacobian's low-pass as the stream sets it (startFilter: none on this
+  // gait, its shank's rates have content up to the noise floor), or (arg 1)
+  // at 5 Hz on both sides, its cost.
+  fo.jacobian_lowpass1_hz = state.range(0) ? 5.0 : f.prep.lowpass1.cutoff_hz;
+  fo.jacobian_lowpass2_hz = state.range(0) ? 5.0 : f.prep.lowpass2.cutoff_hz;
   const auto align = initialAlignment(f.trial, f.in, f.still);
   for (auto _ : state) {
     auto run = runFilter(f.in, fo, align.q_GS1, align.q_GS2, initialCovariance(fo));
@@ -143,7 +148,7 @@ void BM_FilterPass(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * static_cast<long>(f.trial.size()));
 }
-BENCHMARK(BM_FilterPass)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FilterPass)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 /// The whole estimation after reading: preprocessing, joint centre, initial
 /// alignment, filter passes and (smooth) the Ceres solve.

@@ -295,6 +295,11 @@ ChainFilterData startChainFilter(const ChainTrial& trial, std::size_t head, cons
     je.link_sigma = st.cal.link_sigma;
     for (const auto& w : st.cal.warnings)
       logger().warn("{}: joint {}: {}", trial.source, je.name, w);
+    // The Jacobian's vectors unfiltered (FilterLink::jacobian_lowpass_hz 0):
+    // low-passed as for two sensors (jacobianLowpass: on gait the hip's link
+    // only) the chain's knee got worse (20 seeds, p90: gait good 0.39 ->
+    // 0.45 deg, consumer 1.46 -> 1.65, jogging consumer 1.16 -> 1.35; chair
+    // rises good max 1.04 -> 0.66).
     d.links.push_back({l.parent, l.child, st.cal.link_sigma});
     d.r.segment<3>(6 * static_cast<Eigen::Index>(j)) = st.cal.r1;
     d.r.segment<3>(6 * static_cast<Eigen::Index>(j) + 3) = st.cal.r2;

@@ -71,6 +71,9 @@ ChainOrientationFilter<N>::ChainOrientationFilter(const FilterOptions& options, 
   if (b_.empty()) b_.assign(n, Vec3::Zero());
   for (auto& q : q_) q.normalize();
   R_.resize(n);
+  u_lp_.assign(2 * links_.size(), Vec3::Zero());
+  lp_T_.assign(links_.size(), -1.0);
+  lp_w_.assign(links_.size(), 1.0);
   q_var_.resize(n);
   for (std::size_t i = 0; i < n; ++i) q_var_[i] = dt * dt * gyr_noise[i] * gyr_noise[i];
   nis_.assign(links_.size(), 0.0);
@@ -100,6 +103,7 @@ void ChainOrientationFilter<N>::predict(const Vec3* phi, bool backward) {
     R_[i] = q_[i].toRotationMatrix();  // also the update's linearisation point
   }
   rotations_valid_ = true;
+  ++steps_since_update_;
   if (opt_.estimate_bias) {
     // P <- F P F^T with F = [I Gb; 0 I], Gb = blockdiag(G_i), G_i = -s T R_i:
     //   A += Gb B^T + B Gb^T + Gb C Gb^T,  B += Gb C   (A = P_xx, B = P_xb, C = P_bb)
@@ -139,13 +143,30 @@ void ChainOrientationFilter<N>::update(const Vec3* a) {
     for (std::size_t i = 0; i < n; ++i) R_[i] = q_[i].toRotationMatrix();
   }
   rotations_valid_ = false;  // q_ change below
+  // The Jacobian's vectors (FilterOptions::jacobian_lowpass): first-order
+  // low-pass in G over the time since the last update, per link and side.
+  const double T = dt_ * static_cast<double>(std::max<std::size_t>(1, steps_since_update_));
+  steps_since_update_ = 0;
+
   VecP dx = VecP::Zero(2 * nb);
   using MatD3 = Eigen::Matrix<double, kD, 3>;
   for (std::size_t j = 0; j < links_.size(); ++j) {
     const auto p = static_cast<Eigen::Index>(3 * links_[j].parent);
     const auto c = static_cast<Eigen::Index>(3 * links_[j].child);
-    const Vec3 u_p = R_[links_[j].parent] * a[2 * j], u_c = R_[links_[j].child] * a[2 * j + 1];
-    Vec3 e = u_p - u_c;  // linkResidual (link_model.hpp)
+    const Vec3 m_p = R_[links_[j].parent] * a[2 * j], m_c = R_[links_[j].child] * a[2 * j + 1];
+    Vec3 e = m_p - m_c;  // linkResidual (link_model.hpp), the measured vectors
+    // H's vectors.
+    Vec3 u_p = m_p, u_c = m_c;
+    if (const double hz = links_[j].jacobian_lowpass_hz; hz > 0.0) {
+      Vec3 &lp = u_lp_[2 * j], &lc = u_lp_[2 * j + 1];
+      if (T != lp_T_[j]) {  // the weight of a first-order low-pass over T
+        lp_T_[j] = T;
+        lp_w_[j] = 1.0 - std::exp(-2.0 * kPi * hz * T);
+      }
+      const double w = u_lp_valid_ ? lp_w_[j] : 1.0;
+      u_p = lp += w * (m_p - lp);
+      u_c = lc += w * (m_c - lc);
+    }
     if (j > 0) {
       // At the state the earlier joints moved: e + H dx (H: -[u_p x], [u_c x]).
       e += dx.template segment<3>(p).cross(u_p) - dx.template segment<3>(c).cross(u_c);
@@ -178,6 +199,7 @@ void ChainOrientationFilter<N>::update(const Vec3* a) {
     dx.noalias() += K * y;
     P_ -= PHt.lazyProduct(K.transpose());  // = K S K^T, as K = P H^T S^-1
   }
+  u_lp_valid_ = true;
   // Inject and reset: P <- J P J^T with J = I + M, M = 1/2 blockdiag([eta_i x], 0)
   // (Sola 2017, "Quaternion kinematics for the error-state Kalman filter",
   // eq. 287, for deviations in G).
@@ -234,6 +256,7 @@ void ChainOrientationFilter<N>::relock(std::size_t j, const Mat3& C) {
     P_.template block<3, 3>(o, o).diagonal().setConstant(s2 * s2);
   }
   rotations_valid_ = false;
+  u_lp_valid_ = false;  // the subtree's vectors in G turned with it
   if (opt_.estimate_bias) {
     const auto nb = static_cast<Eigen::Index>(3 * q_.size());
     P_.bottomRows(nb).setZero();

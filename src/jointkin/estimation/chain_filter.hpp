@@ -30,6 +30,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <vector>
 
 #include "jointkin/math/quaternion.hpp"
@@ -54,13 +55,44 @@ struct FilterOptions {
   bool estimate_bias = true;
   double init_bias_sigma = 0.005;  ///< initial std of db_i [rad/s]
   double bias_random_walk = 1e-4;  ///< [rad/s/sqrt(s)]
+  /// The measurement Jacobian's vectors u_p = R~_p a_p, u_c = R~_c a_c
+  /// (H = -[u_p x], [u_c x]) low-passed in G, first order, both at the
+  /// joint's cut-off from the rates' low-pass of its two sensors
+  /// (jacobianLowpass; PreparedTrial::lowpass1/2, `--lowpass`: auto follows
+  /// the gyro spectrum and noise); false, or a cut-off 0: the measured ones.
+  /// (The two sides at different cut-offs, e.g. 8 Hz and none on gait,
+  /// lag one against the other: gait's p90 went 0.15 -> 0.41 deg. Their
+  /// mean for both sides linearised a lost lock wrongly: it diverged.)
+  /// A measured a_jc carries the accelerometer's noise and the lever term's
+  /// (the 5-point angular acceleration times r: 0.2 m/s^2 per axis for
+  /// consumer-grade gyros at 100 Hz). In H that noise is taken for signal:
+  /// standing still, the rotation about gravity is unobservable, but a noisy
+  /// u gives H a small, random component about it, and the filter gains
+  /// information it does not have (an errors-in-variables Jacobian; H at the
+  /// noise-free vectors would be consistent). On consumer-grade chair rises
+  /// (quasi-static, the shank near vertical) the relative heading wandered
+  /// 10-17 deg over a minute while the filter's 1-sigma said 0.7-1 deg. The
+  /// innovation keeps the measured vectors. docs/algorithms.md.
+  bool jacobian_lowpass = true;
+  /// The pair's cut-offs [Hz] (set by the start-up from the trial).
+  double jacobian_lowpass1_hz = 0.0, jacobian_lowpass2_hz = 0.0;
 };
 
 /// One joint of the filter: its sensors and link noise.
 struct FilterLink {
   std::size_t parent = 0, child = 1;  ///< sensor indices
   double link_sigma = 0.2;            ///< link noise std [m/s^2]
+  /// The Jacobian's vector's low-pass [Hz], 0 = none
+  /// (FilterOptions::jacobian_lowpass, jacobianLowpass).
+  double jacobian_lowpass_hz = 0.0;
 };
+
+/// A joint's Jacobian low-pass from its two sensors' rate cut-offs [Hz]:
+/// none when either sensor's rates have content up to the noise floor
+/// (cut-off 0: impacts, fast recorded motion), else the higher of the two.
+inline double jacobianLowpass(double parent_hz, double child_hz) {
+  return parent_hz > 0.0 && child_hz > 0.0 ? std::max(parent_hz, child_hz) : 0.0;
+}
 
 /// N sensors (a compile-time N makes the covariance a fixed-size matrix:
 /// 2.2 M samples/s for two sensors; Eigen::Dynamic takes any number).
@@ -114,6 +146,10 @@ class ChainOrientationFilter {
   bool rotations_valid_ = false;  // set by predict, used and cleared by update
   std::vector<Vec3> b_;
   MatP P_;
+  std::vector<Vec3> u_lp_;         // per link: parent's, child's low-passed u (G)
+  bool u_lp_valid_ = false;        // u_lp_ holds a previous update's
+  std::vector<double> lp_T_, lp_w_;  // per link: the low-pass weight for an interval
+  std::size_t steps_since_update_ = 0;
   std::vector<double> nis_;
   std::size_t downweighted_ = 0;
 };

@@ -12,7 +12,11 @@ Mat12 initialCovariance(const FilterOptions& o) { return initialChainCovariance(
 JointOrientationFilter::JointOrientationFilter(const FilterOptions& options, double dt,
                                                const Quat& q_GS1, const Quat& q_GS2,
                                                const Mat12& P0, const Vec3& b1, const Vec3& b2)
-    : f_(options, dt, {FilterLink{0, 1, options.link_sigma}},
+    : f_(options, dt,
+         {FilterLink{0, 1, options.link_sigma,
+                     options.jacobian_lowpass ? jacobianLowpass(options.jacobian_lowpass1_hz,
+                                                                options.jacobian_lowpass2_hz)
+                                              : 0.0}},
          {options.gyr_noise1, options.gyr_noise2}, {q_GS1, q_GS2}, P0, {b1, b2}) {}
 
 LockMonitor::LockMonitor(double dt, const LockOptions& options)
