@@ -24,7 +24,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   const auto t0 = Clock::now();
   const StreamFilterOptions so = opt.streamOptions();
   StreamFilter sf(so, trial.source);
-  if (so.calib_s <= 0.0 || !(so.r1 && so.r2)) sf.reserve(trial.size());
+  if (so.calib_s <= 0.0) sf.reserve(trial.size());  // the start-up buffers the whole trial
   std::vector<AngleRow> rows;
   rows.reserve(trial.size());
   for (std::size_t k = 0; k < trial.size(); ++k) {

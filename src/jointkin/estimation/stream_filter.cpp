@@ -145,7 +145,8 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     for (const auto& w : cal.joint_center->warnings) cal.warnings.push_back("joint centre: " + w);
   }
   if (opt.startsOnWholeInput()) {
-    // `tr` is the whole input (otherwise runStreamFilter checks).
+    // `tr` is the whole input (online the buffer need not show the trial's
+    // motion: no check).
     cal.heading = headingExcitation(tr, prep);
     checkHeadingExcitation(*cal.heading, opt.min_heading_excitation);
   }
@@ -181,7 +182,10 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
                              "): the joint-centre fit's is kept");
     }
   }
-  if (!cal.smoother && opt.smoother.calibrate && (opt.startsOnWholeInput() || (opt.r1 && opt.r2))) {
+  // The filter starts from a smoother solve's orientations (the
+  // refinement's, or one with the calibration held) or else the alignment.
+  bool start_from_smoother = false;
+  if (!cal.smoother && opt.smoother.calibrate && (opt.startsOnWholeInput() || given_r)) {
     // Nothing refined (r and the biases given; online, r given): the same
     // solve over the buffer with the calibration held, for its start alone.
     // From the still start's tilt chair rises with the true r and biases
@@ -196,7 +200,7 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
           tr, prep, cal.still, calibrationSoFar(cal), std::nullopt, opt.filter, so, window);
       start.q_GS1 = sc.q_GS1_0;
       start.q_GS2 = sc.q_GS2_0;
-      cal.start_from_smoother = true;
+      start_from_smoother = true;
     } catch (const EstimationError& e) {
       cal.warnings.push_back("the smoother's start failed (" + e.withoutAdvice() +
                              "): the filter starts from the alignment");
@@ -209,9 +213,9 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     // worst 80 deg RMS from the alignment, 8.1 from this start).
     start.q_GS1 = cal.smoother->q_GS1_0;
     start.q_GS2 = cal.smoother->q_GS2_0;
-    cal.start_from_smoother = true;
+    start_from_smoother = true;
   }
-  if (!cal.start_from_smoother) {
+  if (!start_from_smoother) {
     // The alignment reads the still start and `window` seconds of motion only.
     const std::size_t need =
         std::min(tr.size(), (cal.still ? cal.still->period.end : 0) +

@@ -103,9 +103,6 @@ struct StreamCalibration {
   std::optional<HeadingExcitation> heading;       ///< offline only
   /// The smoother's refinement of r and the biases, when made.
   std::optional<SmootherCalibration> smoother;
-  /// The filter started from a smoother solve's orientations (the
-  /// refinement's, or one with the calibration held), not the alignment.
-  bool start_from_smoother = false;
   PreparedTrial prep;                             ///< scalars only
   std::size_t buffered = 0;                       ///< rows held back at the start
   double link_sigma = 0.0;  ///< the filter's link std with the lever-noise term [m/s^2]
