@@ -194,7 +194,14 @@ def simulate_and_score(tmp, args, seed):
     for method in ["smooth", "filter"]:
         out = pre + "_" + method + ".csv"
         t0 = time.time()
-        run([method, pre + ".csv", "-o", out])
+        try:
+            run([method, pre + ".csv", "-o", out])
+        except RuntimeError as e:
+            # Refused (e.g. the heading check on motion too slow to show the
+            # relative heading): a row that says so, not a crashed run.
+            why = str(e).split("estimation failed: ")[-1].split(":")[0].split(" (")[0]
+            res[method] = dict(failed="exit 1: " + why)
+            continue
         wall = time.time() - t0
         t, q = quats(out, "q_")
         err = angle_deg(q, q_truth)
@@ -237,6 +244,9 @@ def simulated_angle_tables(tmp, lines, quick):
         res = simulate_and_score(tmp, args, 21)
         for method in ["smooth", "filter"]:
             r = res[method]
+            if "failed" in r:
+                lines.append("| %s | %s | %s | | | | |" % (name, method, r["failed"]))
+                continue
             lines.append("| %s | %s | %.3f | %.3f | %+.3f | %s | %.2f |" % (
                 name, method, r["rms"], r["max"], r["growth"], r["conv"], r["wall"]))
     lines.append("")
@@ -255,10 +265,11 @@ def simulated_angle_tables(tmp, lines, quick):
     for name, args, t_smooth, t_filter in targets:
         per = [simulate_and_score(tmp, args, s) for s in seeds]
         for method, target in (("smooth", t_smooth), ("filter", t_filter)):
-            v = np.array([p[method]["rms"] for p in per])
-            above = ", ".join("seed %d: %.2f" % (s, x) for s, x in zip(seeds, v) if x > target)
+            v = np.array([p[method].get("rms", np.nan) for p in per])
+            above = ", ".join("seed %d: %s" % (s, "exit 1" if np.isnan(x) else "%.2f" % x)
+                              for s, x in zip(seeds, v) if not x <= target)
             lines.append("| %s | %s | %.1f | %.3f | %.3f | %.3f | %s |" % (
-                name, method, target, v.min(), np.median(v), v.max(), above or "none"))
+                name, method, target, np.nanmin(v), np.nanmedian(v), np.nanmax(v), above or "none"))
     lines.append("")
 
 
