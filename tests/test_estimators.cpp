@@ -433,6 +433,27 @@ TEST(Smoother, ConvergesOnSlowMotion) {
   EXPECT_LT(e_sm, e_fi);
 }
 
+// The first gyro-bias correction's prior from the still start (robot
+// motion, good grade, the true r given): with 1 deg/s the correction traded
+// against the accelerometer biases and the smoother lost to the filter.
+TEST(Smoother, FirstGyroBiasCorrectionRestsOnTheStillStart) {
+  const auto s = variedSimulation("robot", 180, "good", 8);
+  const TrialCheck check = checkTrial(s.trial);
+  PipelineOptions p;
+  p.r1 = s.r1;
+  p.r2 = s.r2;
+  auto run = [&](bool from_still) {
+    p.smoother.bias_prior_from_still = from_still;
+    return rmsFrom(estimateJointAngles(s.trial, check, p).relative(), s, 1500);
+  };
+  const double now = run(true), before = run(false);
+  p.method = "filter";
+  const double filter = rmsFrom(estimateJointAngles(s.trial, check, p).relative(), s, 1500);
+  // Measured: 0.092 against 0.151 deg, the filter 0.113.
+  EXPECT_LT(now, filter);
+  EXPECT_LT(now, 0.75 * before);
+}
+
 // The filter's calibration refined by the smoother's calibration solve
 // (offline): on ergometer cycling the joint-centre fit leaves r centimetres
 // off and the filter follows it. A calibration buffer (--online) keeps the

@@ -229,6 +229,28 @@ TEST(Simulator, NoiseLevelsMatchTheGrade) {
   }
 }
 
+// The still start's bias and its standard error: std / sqrt(n) for white
+// noise; sway (slow rotation that the mean takes for bias) raises it through
+// the batch means.
+TEST(Simulator, StillStartBiasHasItsStandardError) {
+  auto s = sim::simulate(opts("gait", 10.0, 100.0, "good"));
+  auto still = initialStill(s.trial, 4.0);
+  ASSERT_TRUE(still.has_value());
+  const double white = 0.003 / std::sqrt(400.0);
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_GE(still->s1.gyr_bias_se[a], 0.8 * white);
+    EXPECT_LT(still->s1.gyr_bias_se[a], 2.5 * white);
+  }
+  for (std::size_t k = 0; k < 400; ++k) {
+    s.trial.gyr1(0, static_cast<Eigen::Index>(k)) += 0.01 * std::sin(2.0 * kPi * 0.2 * s.trial.t[k]);
+  }
+  still = initialStill(s.trial, 4.0);
+  ASSERT_TRUE(still.has_value());
+  EXPECT_GT(still->s1.gyr_bias_se[0], 5.0 * white);
+  const PreparedTrial prep = prepareTrial(s.trial, still);
+  EXPECT_DOUBLE_EQ(prep.gyr_bias_sigma1, still->s1.gyr_bias_se.maxCoeff());
+}
+
 TEST(Simulator, GaitHasPausesAndTurns) {
   const auto s = sim::simulate(opts("gait", 180.0, 50.0, "good", 3));
   const auto periods = findStillPeriods(s.trial);

@@ -27,10 +27,10 @@ double since(Clock::time_point t) {
 SensorSteps sensorSteps(LinkInputs&& in, bool parent) {
   if (parent) {
     return {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
-            std::move(in.dw_err1)};
+            std::move(in.dw_err1), in.gyr_bias_sigma1};
   }
   return {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
-          std::move(in.dw_err2)};
+          std::move(in.dw_err2), in.gyr_bias_sigma2};
 }
 
 }  // namespace

@@ -28,6 +28,9 @@ struct SensorSteps {
   std::vector<Quat> dq;   ///< exp(phi) (dq[0] = identity)
   /// The error estimate of K's dw (LinkInputs::dw_err1) [rad/s^2]; empty = none.
   Eigen::Matrix3Xd dw_err;
+  /// The 1-sigma of the gyro bias removed from the rates (LinkInputs::
+  /// gyr_bias_sigma1) [rad/s]; 0 = not known.
+  double gyr_bias_sigma = 0.0;
 };
 
 /// One joint: the link between a parent and a child sensor.
@@ -88,6 +91,9 @@ struct ChainCalibration {
 
 struct ChainInputs {
   double dt = 0.0;  ///< [s]
+  /// Time from the trial's first sample (where the gyro bias was taken) to
+  /// this one's first: a window's offset [s].
+  double elapsed_s = 0.0;
   std::vector<SensorSteps> sensors;
   std::vector<ChainJoint> joints;
   ChainCalibration calibration;  ///< what the joints' a_jc were formed with
@@ -120,9 +126,9 @@ inline ChainInputs chainFromLink(LinkInputs&& in) {
   ch.dt = in.dt;
   ch.sensors.resize(2);
   ch.sensors[0] = {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
-                   std::move(in.dw_err1)};
+                   std::move(in.dw_err1), in.gyr_bias_sigma1};
   ch.sensors[1] = {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
-                   std::move(in.dw_err2)};
+                   std::move(in.dw_err2), in.gyr_bias_sigma2};
   ChainJoint j;
   j.a_parent = std::move(in.a1);
   j.a_child = std::move(in.a2);

@@ -59,6 +59,9 @@ struct LinkInputs {
   Eigen::Matrix3Xd dw_err1, dw_err2;
   std::vector<Vec3> phi1, phi2;  ///< step rotation phi_t of t-1 -> t (phi[0] = 0) [rad]
   std::vector<Quat> dq1, dq2;    ///< exp(phi_t) (dq[0] = identity)
+  /// The 1-sigma of the gyro bias removed from the rates (PreparedTrial::
+  /// gyr_bias_sigma1/2) [rad/s]; 0 = not known (no still start).
+  double gyr_bias_sigma1 = 0.0, gyr_bias_sigma2 = 0.0;
   double dt = 0.0;               ///< [s]
   LinkCalibration calibration;   ///< r and biases that a1, a2 were formed with
   std::size_t size() const { return static_cast<std::size_t>(a1.cols()); }
@@ -87,6 +90,8 @@ inline LinkInputs makeLinkInputs(const ImuTrial& trial, const PreparedTrial& pre
   in.y2 = trial.acc2;
   in.dw_err1 = prep.dgyr_err1;
   in.dw_err2 = prep.dgyr_err2;
+  in.gyr_bias_sigma1 = prep.gyr_bias_sigma1;
+  in.gyr_bias_sigma2 = prep.gyr_bias_sigma2;
   in.a1.resize(3, static_cast<Eigen::Index>(n));
   in.a2.resize(3, static_cast<Eigen::Index>(n));
   in.K1.resize(n);

@@ -355,6 +355,10 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   pre["still_start"] = r.prep.from_still;
   pre["gyr_bias1"] = r.prep.gyr_bias1;
   pre["gyr_bias2"] = r.prep.gyr_bias2;
+  if (r.prep.from_still) {
+    pre["gyr_bias_sigma1"] = r.prep.gyr_bias_sigma1;
+    pre["gyr_bias_sigma2"] = r.prep.gyr_bias_sigma2;
+  }
   pre["gyr_noise1"] = r.prep.gyr_noise1;
   pre["gyr_noise2"] = r.prep.gyr_noise2;
   pre["acc_noise1"] = r.prep.acc_noise1;

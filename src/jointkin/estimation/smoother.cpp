@@ -318,8 +318,21 @@ struct SmootherProblem {
     }
     for (std::size_t j = 0; j < n_seg * N; ++j) problem.AddParameterBlock(&bias[3 * j], 3);
     if (with_bias) {
-      bias_priors.emplace_back(opt.bias_prior_sigma);
+      // The first segment's correction is relative to the bias the still
+      // start measured: its error is that estimate's (SensorSteps::
+      // gyr_bias_sigma) and the random walk's since, whose mean over the
+      // segment [t0, t0 + L] (t0 this solve's offset in the trial) has
+      // variance q^2 (t0 + L / 3). Without a still start bias_prior_sigma,
+      // which also caps it.
+      const double L = static_cast<double>(seg_len) * in.dt;
+      const double q = opt.bias_random_walk;
       for (std::size_t i = 0; i < N; ++i) {
+        const double s = opt.bias_prior_from_still ? in.sensors[i].gyr_bias_sigma : 0.0;
+        const double sigma =
+            s > 0.0 ? std::min(opt.bias_prior_sigma,
+                               std::sqrt(s * s + q * q * (in.elapsed_s + L / 3.0)))
+                    : opt.bias_prior_sigma;
+        bias_priors.emplace_back(sigma);
         problem.AddResidualBlock(&bias_priors.back(), nullptr, &bias[3 * i]);
       }
       bias_steps.emplace_back(opt.bias_random_walk *
@@ -814,6 +827,7 @@ ChainInputs sliceChainInputs(const ChainInputs& in, std::size_t begin, std::size
   ChainInputs out;
   out.dt = in.dt;
   out.calibration = in.calibration;
+  out.elapsed_s = in.elapsed_s + static_cast<double>(begin) * in.dt;
   const auto b = static_cast<Eigen::Index>(begin), m = static_cast<Eigen::Index>(end - begin);
   auto cut = [&](const auto& v) {
     return std::decay_t<decltype(v)>(v.begin() + b, v.begin() + b + m);
@@ -825,6 +839,7 @@ ChainInputs sliceChainInputs(const ChainInputs& in, std::size_t begin, std::size
     if (s.dw_err.cols() > 0) o.dw_err = s.dw_err.middleCols(b, m);
     o.phi = cut(s.phi);
     o.dq = cut(s.dq);
+    o.gyr_bias_sigma = s.gyr_bias_sigma;
     // The first sample of a slice has no step into it.
     o.phi[0] = Vec3::Zero();
     o.dq[0] = Quat::Identity();
@@ -846,8 +861,10 @@ ChainInputs decimateChainInputs(const ChainInputs& in, std::size_t m) {
   const auto ndc = static_cast<Eigen::Index>(nd);
   out.dt = in.dt * static_cast<double>(m);
   out.calibration = in.calibration;
+  out.elapsed_s = in.elapsed_s;
   for (const SensorSteps& s : in.sensors) {
     SensorSteps o;
+    o.gyr_bias_sigma = s.gyr_bias_sigma;
     o.y.resize(3, ndc);
     if (!s.K.empty()) o.K.resize(nd);
     if (s.dw_err.cols() > 0) o.dw_err.resize(3, ndc);

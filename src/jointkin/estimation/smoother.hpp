@@ -43,8 +43,19 @@ struct SmootherOptions {
   /// Estimate a correction of each sensor's gyro bias, piecewise constant
   /// over segments of this length [s]; 0 = off (bias from the still start only).
   double bias_segment_s = 60.0;
-  /// Prior std of the first segment's correction [rad/s] (1 deg/s).
+  /// Prior std of the first segment's correction [rad/s] (1 deg/s) when the
+  /// still start did not measure the bias (SensorSteps::gyr_bias_sigma 0),
+  /// and its cap. With a still start the prior is what that measurement and
+  /// the random walk since leave open (sqrt(s^2 + q^2 (t0 + L/3)): 5e-4
+  /// rad/s for good-grade sensors after a 5-s start). With 1 deg/s
+  /// throughout, the first correction traded against the accelerometer
+  /// biases: simulated robot motion (20 seeds, 180 s, true r given) came out
+  /// worse than the filter on 3 seeds (0.15 against 0.11 deg); p90 with r
+  /// estimated, robot 0.219 -> 0.128, chair rises 0.498 -> 0.462 deg
+  /// (docs/validation.md).
   double bias_prior_sigma = 0.0175;
+  /// false = bias_prior_sigma also after a still start (the rule before).
+  bool bias_prior_from_still = true;
   /// Gyro bias random walk between segments [rad/s/sqrt(s)].
   double bias_random_walk = 1e-4;
   /// Estimate the calibration (every joint's r, every sensor's accelerometer

@@ -44,6 +44,20 @@ SensorStillStats sensorStats(const Eigen::Matrix3Xd& acc, const Eigen::Matrix3Xd
   st.gyr_noise_std = ((g.colwise() - st.gyr_bias).cwiseAbs2().rowwise().sum() / denom).cwiseSqrt();
   st.acc_noise_std = ((a.colwise() - st.acc_mean).cwiseAbs2().rowwise().sum() / denom).cwiseSqrt();
   st.acc_magnitude = st.acc_mean.norm();
+  st.gyr_bias_se = st.gyr_noise_std / std::sqrt(static_cast<double>(std::max<Eigen::Index>(1, n)));
+  // Batch means (the standard error of a correlated series' mean from the
+  // spread of its blocks' means).
+  constexpr Eigen::Index kBiasBatches = 5;
+  const Eigen::Index len = n / kBiasBatches;
+  if (len >= 2) {
+    Eigen::Matrix<double, 3, kBiasBatches> m;
+    for (Eigen::Index i = 0; i < kBiasBatches; ++i) m.col(i) = g.middleCols(i * len, len).rowwise().mean();
+    const Vec3 mm = m.rowwise().mean();
+    const Vec3 se = ((m.colwise() - mm).cwiseAbs2().rowwise().sum() /
+                     static_cast<double>(kBiasBatches - 1) / static_cast<double>(kBiasBatches))
+                        .cwiseSqrt();
+    st.gyr_bias_se = st.gyr_bias_se.cwiseMax(se);
+  }
   return st;
 }
 
@@ -257,6 +271,8 @@ PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats
     p.gyr_bias2 = still->s2.gyr_bias;
     p.gyr_noise1 = still->s1.gyr_noise_std.mean();
     p.gyr_noise2 = still->s2.gyr_noise_std.mean();
+    p.gyr_bias_sigma1 = still->s1.gyr_bias_se.maxCoeff();
+    p.gyr_bias_sigma2 = still->s2.gyr_bias_se.maxCoeff();
     p.acc_noise1 = still->s1.acc_noise_std.mean();
     p.acc_noise2 = still->s2.acc_noise_std.mean();
   } else {

@@ -32,6 +32,11 @@ struct StillPeriod {
 struct SensorStillStats {
   Vec3 gyr_bias = Vec3::Zero();       ///< mean gyro [rad/s], in the sensor frame
   Vec3 gyr_noise_std = Vec3::Zero();  ///< per-axis gyro std [rad/s]
+  /// Per axis: the standard error of gyr_bias, the larger of the white-noise
+  /// value std / sqrt(n) and the batch-means one (the spread of the means of
+  /// 5 consecutive blocks / sqrt(5)), which also counts
+  /// slow motion (sway) that the mean takes for bias [rad/s].
+  Vec3 gyr_bias_se = Vec3::Zero();
   Vec3 acc_mean = Vec3::Zero();       ///< mean specific force [m/s^2]
   Vec3 acc_noise_std = Vec3::Zero();  ///< per-axis accelerometer std [m/s^2]
   double acc_magnitude = 0.0;         ///< |acc_mean| [m/s^2]
@@ -136,6 +141,9 @@ struct PreparedTrial {
   double gyr_noise1 = 0.0, gyr_noise2 = 0.0;  ///< white gyro noise std, mean over axes [rad/s]
   double acc_noise1 = 0.0, acc_noise2 = 0.0;  ///< accelerometer noise std [m/s^2]
   bool from_still = false;                    ///< bias and noise come from a still period
+  /// The removed bias's 1-sigma (the largest axis of the still start's
+  /// SensorStillStats::gyr_bias_se) [rad/s]; 0 without a still start.
+  double gyr_bias_sigma1 = 0.0, gyr_bias_sigma2 = 0.0;
 };
 
 /// Used when the trial has no still start.
