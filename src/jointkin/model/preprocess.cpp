@@ -51,7 +51,9 @@ SensorStillStats sensorStats(const Eigen::Matrix3Xd& acc, const Eigen::Matrix3Xd
   const Eigen::Index len = n / kBiasBatches;
   if (len >= 2) {
     Eigen::Matrix<double, 3, kBiasBatches> m;
-    for (Eigen::Index i = 0; i < kBiasBatches; ++i) m.col(i) = g.middleCols(i * len, len).rowwise().mean();
+    for (Eigen::Index i = 0; i < kBiasBatches; ++i) {
+      m.col(i) = g.middleCols(i * len, len).rowwise().mean();
+    }
     const Vec3 mm = m.rowwise().mean();
     const Vec3 se = ((m.colwise() - mm).cwiseAbs2().rowwise().sum() /
                      static_cast<double>(kBiasBatches - 1) / static_cast<double>(kBiasBatches))

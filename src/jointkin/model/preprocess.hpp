@@ -34,8 +34,8 @@ struct SensorStillStats {
   Vec3 gyr_noise_std = Vec3::Zero();  ///< per-axis gyro std [rad/s]
   /// Per axis: the standard error of gyr_bias, the larger of the white-noise
   /// value std / sqrt(n) and the batch-means one (the spread of the means of
-  /// 5 consecutive blocks / sqrt(5)), which also counts
-  /// slow motion (sway) that the mean takes for bias [rad/s].
+  /// 5 consecutive blocks / sqrt(5)), which also counts slow motion (sway)
+  /// that the mean takes for bias [rad/s].
   Vec3 gyr_bias_se = Vec3::Zero();
   Vec3 acc_mean = Vec3::Zero();       ///< mean specific force [m/s^2]
   Vec3 acc_noise_std = Vec3::Zero();  ///< per-axis accelerometer std [m/s^2]
