@@ -22,6 +22,12 @@ PEER_SMOOTH = [4.12, 2.17, 1.70, 2.47, 3.12, 3.05, 3.17, 2.79, 4.60, 2.39, 3.55,
 PEER_FILTER = [4.15, 2.11, 1.88, 2.42, 4.68, 3.00, 9.81, 15.86, 6.17, 4.42, 4.11, 4.66, 3.71, 5.39, 3.03]
 
 
+def refusal(e):
+    """The reason of a refused run (run's RuntimeError): the clause after
+    'estimation failed: ', e.g. 'the joint centre is not determined by this motion'."""
+    return str(e).split("estimation failed: ")[-1].split(":")[0].split(" (")[0]
+
+
 def run(args):
     r = subprocess.run([EXE, "-q"] + args, capture_output=True, text=True)
     if r.returncode != 0:
@@ -199,8 +205,7 @@ def simulate_and_score(tmp, args, seed):
         except RuntimeError as e:
             # Refused (e.g. the heading check on motion too slow to show the
             # relative heading): a row that says so, not a crashed run.
-            why = str(e).split("estimation failed: ")[-1].split(":")[0].split(" (")[0]
-            res[method] = dict(failed="exit 1: " + why)
+            res[method] = dict(failed="exit 1: " + refusal(e))
             continue
         wall = time.time() - t0
         t, q = quats(out, "q_")
@@ -276,14 +281,15 @@ def simulated_angle_tables(tmp, lines, quick):
 FAMILIES = ["gait", "jog", "chair", "cycling", "robot", "arbitrary"]
 
 
-def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), methods=("smooth", "filter")):
-    """One randomised trial (simulate --vary): per method the RMS angle error
-    (from the first movement; filter from 10 s after it), r and b errors, or
-    the failure."""
-    pre = os.path.join(tmp, "v_%s_%s_%d_%g" % (motion, grade, seed, rate))
+def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), methods=("smooth", "filter"),
+              sim=()):
+    """One randomised trial (simulate --vary, and `sim`'s options): per method
+    the RMS angle error (from the first movement; filter from 10 s after it),
+    r and b errors, or the failure."""
+    pre = os.path.join(tmp, "v_%s_%s_%d_%g%s" % (motion, grade, seed, rate, "_".join(sim)))
     if not os.path.exists(pre + ".json"):
         run(["simulate", motion, "--vary", "--seed", str(seed), "--grade", grade, "--rate",
-             "%g" % rate, "--duration", "%g" % duration, "-o", pre])
+             "%g" % rate, "--duration", "%g" % duration, "-o", pre] + list(sim))
     meta = json.load(open(pre + ".json"))
     _, q_truth = quats(pre + "_truth.csv", "q_")
     u = axis_combination(meta, q_truth)
@@ -298,7 +304,7 @@ def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), m
         try:
             run(args)
         except RuntimeError as e:
-            res[method] = dict(fail=str(e).splitlines()[-1][-160:])
+            res[method] = dict(fail=str(e).splitlines()[-1][-160:], why=refusal(e))
             continue
         t, q = quats(out, "q_")
         err = angle_deg(q, q_truth)
@@ -401,6 +407,7 @@ def randomised_tables(tmp, lines, seeds, rate_seeds, duration):
             print(motion, grade, "done", file=sys.stderr, flush=True)
     lines.append("")
     open_bias_table(tmp, lines, seeds, duration, held_cases)
+    noise_limit_table(tmp, lines, seeds[:10], duration)
     lines += ["### With the true r given (good grade)", "",
               "The smoother should never lose to the filter: trials where its RMS error exceeds "
               "the filter's by more than 0.01°.", "",
@@ -465,6 +472,56 @@ def open_bias_table(tmp, lines, seeds, duration, cases):
             motion, grade, len(held), len(seeds), " / ".join(dist([p["rms"] for p in per if "rms" in p])),
             " / ".join(dist([p["predicted"] for p in held])), corr, " / ".join(dist(oracle))))
     lines.append("")
+
+
+NOISE_LEVELS = [
+    ("consumer (0.08, 0.01, 2e-4)", ()),
+    ("good (0.03, 0.003, 2e-5)", ("--acc-noise", "0.03", "--gyr-noise", "0.003", "--gyr-bias-rw", "2e-5")),
+    ("almost none (0.003, 0.0003, 1e-6)",
+     ("--acc-noise", "0.003", "--gyr-noise", "0.0003", "--gyr-bias-rw", "1e-6")),
+]
+
+
+def noise_limit_table(tmp, lines, seeds, duration):
+    """Consumer-grade chair rises with only the sensors' noise changed (the
+    same set-ups, biases up to 0.3 m/s^2): what their error follows."""
+    lines += ["### What limits consumer-grade chair rises", "",
+              "The same set-ups (`simulate chair --vary --grade consumer --seed %d…%d`, %g s: the "
+              "same motion, mounting, r and biases — up to 0.3 m/s² and 3°/s) with only the "
+              "sensors' noise changed (`--acc-noise`, `--gyr-noise`, `--gyr-bias-rw`); r and the "
+              "biases estimated (smoother, filter), or the true biases given (`--acc-bias1/2`, r "
+              "estimated); RMS error from the first movement (filter: 10 s after it); median / "
+              "p90 / max over the seeds." % (seeds[0], seeds[-1], duration), "",
+              "| noise (accelerometer m/s², gyro rad/s, gyro-bias walk rad/s/√s) | smoother ° | "
+              "filter ° | smoother, true biases given ° |",
+              "|---|---|---|---|"]
+    for name, sim in NOISE_LEVELS:
+        per = [run_trial(tmp, "chair", s, "consumer", 100, duration, sim=sim) for s in seeds]
+        oracle, refused = [], []
+        for s in seeds:
+            meta = json.load(open(os.path.join(
+                tmp, "v_chair_consumer_%d_100%s.json" % (s, "_".join(sim)))))
+            extra = ("--acc-bias1=" + ",".join("%.9g" % v for v in meta["acc_bias1"]),
+                     "--acc-bias2=" + ",".join("%.9g" % v for v in meta["acc_bias2"]))
+            o = run_trial(tmp, "chair", s, "consumer", 100, duration, extra=extra,
+                          methods=("smooth",), sim=sim)["smooth"]
+            (oracle if "rms" in o else refused).append(o.get("rms", o.get("why")))
+        failed = sum("fail" in p[m] for p in per for m in ("smooth", "filter"))
+        lines.append("| %s | %s | %s | %s%s |" % (
+            name + (" (%d runs: exit 1)" % failed if failed else ""),
+            " / ".join(dist([p["smooth"]["rms"] for p in per if "rms" in p["smooth"]])),
+            " / ".join(dist([p["filter"]["rms"] for p in per if "rms" in p["filter"]])),
+            " / ".join(dist(oracle)),
+            (" (%d of %d: exit 1, %s)" % (len(refused), len(seeds), refused[0])) if refused else ""))
+        print("noise", name, "done", file=sys.stderr, flush=True)
+    lines += ["", "The error follows the noise and the biases, not the estimator's tuning: with "
+              "the true biases given the smoother's consumer-grade p90 is within the 1.0° target; "
+              "with them estimated, consumer noise leaves them off along the direction a chair "
+              "rise barely determines (the two sensors' components across the knee against the "
+              "segments' relative tilt, seen only through the joint centre's small dynamic "
+              "acceleration), and that error scales with the noise. A consumer-grade p90 of 1.0° "
+              "on chair rises needs the biases from elsewhere (a calibration: `--acc-bias1/2`) or "
+              "motion that turns the segments.", ""]
 
 
 BIAS_PRIORS = ["0.05", "0.2", "0.5", "1.0"]
