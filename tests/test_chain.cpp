@@ -195,6 +195,31 @@ TEST(ChainSmoother, LowerLimbGaitWithinTheTarget) {
   EXPECT_TRUE(res.smoother.converged);
 }
 
+// The calibration solve of four sensors runs on Eigen's sparse Cholesky by
+// default (`--sparse auto`, for speed: docs/performance.md), the rest on
+// SuiteSparse's; either factorisation of the same normal equations gives the
+// same solution.
+TEST(ChainSmoother, SparseLibrariesGiveTheSameSolution) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 60.0, "good", 3));
+  ChainOptions o;
+  o.pipeline.smoother.sparse_library = "eigen";
+  const ChainResult by_eigen = estimateChain(s.trial, s.spec, o);
+  o.pipeline.smoother.sparse_library = "suitesparse";
+  const ChainResult by_suitesparse = estimateChain(s.trial, s.spec, o);
+  ASSERT_EQ(by_eigen.joints.size(), 3u);
+  ASSERT_EQ(by_suitesparse.joints.size(), 3u);
+  for (std::size_t j = 0; j < 3; ++j) {
+    const auto& a = by_eigen.joints[j];
+    const auto& b = by_suitesparse.joints[j];
+    ASSERT_EQ(a.q_rel.size(), b.q_rel.size());
+    double worst = 0.0;
+    for (std::size_t k = 0; k < a.q_rel.size(); ++k) worst = std::max(worst, test::angleDeg(a.q_rel[k], b.q_rel[k]));
+    EXPECT_LT(worst, 1e-4) << a.name;
+    EXPECT_LT((a.calibration.r1 - b.calibration.r1).norm(), 1e-7) << a.name;
+    EXPECT_LT((a.calibration.r2 - b.calibration.r2).norm(), 1e-7) << a.name;
+  }
+}
+
 // The ergometer's limb without the pelvis (the hip's centre stays put on the
 // saddle, so the link shows no relative heading of pelvis and thigh; chain.md,
 // "Limits"): knee and ankle as one chain within the two-sensor target.
@@ -262,6 +287,14 @@ TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
   EXPECT_TRUE(test::fs::exists(p + "_smooth_orientations.csv"));
   const std::string rep = test::readText(p + "_rep.json");
   EXPECT_NE(rep.find("\"joints\""), std::string::npos);
+  // Every sensor's gyro bias with its 1-sigma from the still start (good
+  // grade, 5 s still: a few 1e-5 rad/s).
+  const Json cal = json::parseFile(p + "_rep.json").at("sensor_calibration");
+  for (const char* s : {"pelvis", "thigh_l", "shank_l", "foot_l"}) {
+    const double sigma = cal.at(s).at("gyr_bias_sigma_rad_s").get<double>();
+    EXPECT_GT(sigma, 0.0) << s;
+    EXPECT_LT(sigma, 2e-4) << s;
+  }
   // Options of the two-sensor problem are refused before any work.
   for (const char* flag : {"--knee-calibration k.json", "--r1 0 0 0.1 --r2 0 0 -0.1"}) {
     const auto bad = test::runJointkin("-q smooth '" + p + ".csv' --anatomical " + flag + " -o '" +

@@ -243,6 +243,11 @@ TEST(ChainCli, FilterWritesEveryJointWithSigmasAndRefusesPairOptions) {
   }
   const auto rep = json::parseFile(p + "_rep.json");
   EXPECT_EQ(rep.at("method"), "filter");
+  for (const char* s : {"pelvis", "thigh_l", "shank_l", "foot_l"}) {
+    const double sigma = rep.at("sensor_calibration").at(s).at("gyr_bias_sigma_rad_s").get<double>();
+    EXPECT_GT(sigma, 0.0) << s;
+    EXPECT_LT(sigma, 2e-4) << s;
+  }
   EXPECT_TRUE(rep.at("filter").contains("r_refits"));
   const auto bad = test::runJointkin("-q filter '" + p + ".csv' --r1 0.1,0,0 --r2 0,0.1,0 -o '" +
                                      tmp.file("x") + "'");

@@ -1008,9 +1008,11 @@ Runner addSmoothCommand(CLI::App& app) {
                 "interpolated along the gyro, is the answer");
   cmd->add_option("--threads", s.threads, "Threads for Ceres; 0 = all cores")
       ->capture_default_str();
-  cmd->add_option("--sparse", s.sparse_library, "Sparse Cholesky: suitesparse | cxsparse | eigen")
+  cmd->add_option("--sparse", s.sparse_library,
+                  "Sparse Cholesky: auto (Eigen for the calibration solve of four or more "
+                  "sensors, SuiteSparse otherwise) | suitesparse | cxsparse | eigen")
       ->capture_default_str()
-      ->check(CLI::IsMember({"suitesparse", "cxsparse", "eigen"}));
+      ->check(CLI::IsMember({"auto", "suitesparse", "cxsparse", "eigen"}));
   cmd->add_flag("!--no-banded", s.banded_ordering,
                 "Let the sparse library choose the elimination order instead of time order");
   return [o]() { return runEstimate(*o); };

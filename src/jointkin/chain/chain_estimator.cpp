@@ -121,6 +121,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   chain.calibration.acc_bias.assign(2 * J, Vec3::Zero());
   res.gyr_noise.assign(N, 0.0);
   res.gyr_bias.assign(N, Vec3::Zero());
+  res.gyr_bias_sigma.assign(N, 0.0);
   res.q_GS.assign(N, {});
   res.joints.resize(J);
 
@@ -207,6 +208,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
       chain.sensors[i] = sensorSteps(std::move(st.in), parent);
       res.gyr_noise[i] = parent ? st.prep.gyr_noise1 : st.prep.gyr_noise2;
       res.gyr_bias[i] = parent ? st.prep.gyr_bias1 : st.prep.gyr_bias2;
+      res.gyr_bias_sigma[i] = parent ? st.prep.gyr_bias_sigma1 : st.prep.gyr_bias_sigma2;
     }
     // Starting orientations composed down the tree: the root's from its
     // first joint, each child's = its parent's x the joint's relative one.
@@ -301,6 +303,10 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     Value& e = sensors[trial.names[i]];
     e["gyr_bias"] = r.gyr_bias[i];
     e["gyr_noise_rad_s"] = r.gyr_noise[i];
+    // With a still start (as the two-sensor report's preprocess.gyr_bias_sigma1/2).
+    if (i < r.gyr_bias_sigma.size() && r.gyr_bias_sigma[i] > 0.0) {
+      e["gyr_bias_sigma_rad_s"] = r.gyr_bias_sigma[i];
+    }
   }
   if (filter) {
     // Each joint's link holds its own fit's biases (acc_bias_parent/child)

@@ -44,6 +44,9 @@ struct ChainResult {
   SmootherResult smoother;  ///< its summary (orientations moved to q_GS)
   std::vector<double> gyr_noise;  ///< per sensor [rad/s]
   std::vector<Vec3> gyr_bias;     ///< per sensor, from preprocessing [rad/s]
+  /// Per sensor: the 1-sigma of gyr_bias (the still start's standard error,
+  /// SensorStillStats::gyr_bias_se) [rad/s]; 0 without a still start.
+  std::vector<double> gyr_bias_sigma;
   StageTimes times;
   std::size_t filter_downweighted = 0;  ///< filter: down-weighted link updates (all joints)
   double filter_update_hz = 0.0;        ///< filter: link update rate [Hz]

@@ -225,6 +225,7 @@ ChainResult emptyFilterResult(std::size_t S, std::size_t J) {
   res.q_GS.assign(S, {});
   res.gyr_noise.assign(S, 0.0);
   res.gyr_bias.assign(S, Vec3::Zero());
+  res.gyr_bias_sigma.assign(S, 0.0);
   return res;
 }
 
@@ -312,6 +313,7 @@ ChainFilterData startChainFilter(const ChainTrial& trial, std::size_t head, cons
       if (seen[i]) continue;
       seen[i] = true;
       res.gyr_bias[i] = parent ? st.cal.prep.gyr_bias1 : st.cal.prep.gyr_bias2;
+      res.gyr_bias_sigma[i] = parent ? st.cal.prep.gyr_bias_sigma1 : st.cal.prep.gyr_bias_sigma2;
       res.gyr_noise[i] = parent ? st.filter.gyr_noise1 : st.filter.gyr_noise2;
       d.q0[i] = parent ? st.q_GS1 : (d.q0[l.parent] * st.q_GS1.conjugate() * st.q_GS2).normalized();
     }

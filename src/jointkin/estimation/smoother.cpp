@@ -226,6 +226,24 @@ double robustLinkSigma(const ChainInputs& in, std::size_t j,
 
 namespace {
 
+/// The sparse Cholesky for one solve. "auto": Eigen's simplicial
+/// factorisation for a calibration solve of four or more sensors (per sample
+/// a block of 12+ unknowns and a dense border of 6 per joint and 3 per bias
+/// correction), SuiteSparse's supernodal one otherwise. Measured on this
+/// machine (2026-12-22, docs/performance.md): the 4-sensor 7-min chain's
+/// 25-Hz calibration solve took 0.37 s per iteration with SuiteSparse and
+/// about 0.23 s with Eigen (end to end 3.6-3.8 s -> 2.5 s, the angles the
+/// same to 1e-7 deg); with 3 sensors the two were even (1.38-1.69 s), with
+/// 2 sensors SuiteSparse was faster (7-min chair rises 1.8 s against 2.0 s),
+/// and the solves without the border were faster with SuiteSparse for every N.
+ceres::SparseLinearAlgebraLibraryType sparseLibrary(const std::string& name, bool calibration,
+                                                   std::size_t sensors) {
+  if (name == "eigen") return ceres::EIGEN_SPARSE;
+  if (name == "cxsparse") return ceres::CX_SPARSE;
+  if (name == "auto" && calibration && sensors >= 4) return ceres::EIGEN_SPARSE;
+  return ceres::SUITE_SPARSE;
+}
+
 /// Opt.-algorithm 2 as one Ceres problem, and everything it points into:
 /// the quaternions (sample k, sensor i at 4 (N k + i)), the gyro-bias
 /// segments, the calibration blocks and the cost functions (in deques:
@@ -456,10 +474,7 @@ struct SmootherProblem {
   ceres::Solver::Options solverOptions() {
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-    so.sparse_linear_algebra_library_type = opt.sparse_library == "eigen" ? ceres::EIGEN_SPARSE
-                                            : opt.sparse_library == "cxsparse"
-                                                ? ceres::CX_SPARSE
-                                                : ceres::SUITE_SPARSE;
+    so.sparse_linear_algebra_library_type = sparseLibrary(opt.sparse_library, calibrate, N);
     if (opt.banded_ordering) {
       auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
       for (std::size_t k = 0; k < n; ++k) {
@@ -723,6 +738,7 @@ void judgeSolve(const ceres::Solver::Summary& summary, const ProgressMonitor& pr
     res.converged = true;
   }
   logger().debug("{}", summary.BriefReport());
+  logger().trace("{}", summary.FullReport());
   logger().info("smoother{}: {} after {} iterations, cost {:.6e} -> {:.6e}, {:.3f} s",
                 opt.log_label, res.termination, res.iterations, res.initial_cost, res.final_cost,
                 res.time_setup_s + res.time_solve_s);

@@ -160,7 +160,9 @@ struct SmootherOptions {
   double min_cost_decrease = 1.0;
   int threads = 0;                             ///< 0 = all cores
   bool banded_ordering = true;                 ///< time-ordered elimination
-  std::string sparse_library = "suitesparse";  ///< suitesparse | cxsparse | eigen
+  /// Sparse Cholesky: auto (Eigen for the calibration solve of 4+ sensors,
+  /// SuiteSparse otherwise; the same solution) | suitesparse | cxsparse | eigen
+  std::string sparse_library = "auto";
   /// Trials longer than window_s + 2 margin_s are smoothed in consecutive
   /// windows (cores of window_s, each solved with margin_s of data on both
   /// sides), so memory stays bounded and time linear; 0 = one solve always.
