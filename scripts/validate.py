@@ -880,12 +880,13 @@ def knee_pair_csv(pre):
 
 
 def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", chain=None,
-               knee_alone=True):
+               knee_alone=True, extra=(), pair_extra=(), tag=""):
     """One lower-limb trial (simulate --limb): per joint the chain smoother's
     (or filter's) RMS angle error and r error, the knee solved with its two
     sensors alone by the same method (unless knee_alone is False), and the
     wall time; or the failure. `chain`: the sensors to solve (--chain), all
-    four when None."""
+    four when None; `extra` / `pair_extra`: more options of the chain's and
+    the knee-alone run, whose outputs get `tag` in their names."""
     pre = os.path.join(tmp, "limb_%s_%s_%d_%g" % (motion, grade, seed, duration))
     if not os.path.exists(pre + "_truth.csv"):
         run(["simulate", motion, "--limb", "--seed", str(seed), "--grade", grade, "--duration",
@@ -899,19 +900,19 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", c
     res = dict(rms={}, dr={})
     try:
         t0 = time.time()
-        run([method, pre + ".csv", "-o", pre + "_c", "--report", pre + "_c.json"] +
-            (["--chain", chain] if chain else []))
+        run([method, pre + ".csv", "-o", pre + "_c" + tag, "--report", pre + "_c%s.json" % tag] +
+            (["--chain", chain] if chain else []) + list(extra))
         res["wall"] = time.time() - t0
     except RuntimeError as e:
         msg = str(e).splitlines()[-1]
         res["fail"] = msg[msg.find("error:") + 7:][:400] if "error:" in msg else msg[-220:]
         return res
-    rep = json.load(open(pre + "_c.json"))
+    rep = json.load(open(pre + "_c%s.json" % tag))
     truth_joints = {jm["name"]: jm for jm in meta["joints"]}
     for j in rep["joints"]:
         n = j["name"]
         jm = truth_joints[n]
-        _, q = quats(pre + "_c_%s.csv" % n, "q_")
+        _, q = quats(pre + "_c%s_%s.csv" % (tag, n), "q_")
         res["rms"][n] = float(np.sqrt(np.mean(angle_deg(q, q_of(truth, n + "_q_"))[keep] ** 2)))
         res["dr"][n] = 100 * max(np.linalg.norm(np.subtract(j["r_parent"], jm["r_parent"])),
                                  np.linalg.norm(np.subtract(j["r_child"], jm["r_child"])))
@@ -919,8 +920,10 @@ def limb_trial(tmp, motion, seed, grade, duration, vary=True, method="smooth", c
         return res
     knee_pair_csv(pre)
     try:
-        run([method, pre + "_knee.csv", "-o", pre + "_knee_s.csv"])
-        _, q = quats(pre + "_knee_s.csv", "q_")
+        t1 = time.time()
+        run([method, pre + "_knee.csv", "-o", pre + "_knee_s%s.csv" % tag] + list(pair_extra))
+        res["pair_wall"] = time.time() - t1
+        _, q = quats(pre + "_knee_s%s.csv" % tag, "q_")
         res["knee_pair"] = float(np.sqrt(np.mean(angle_deg(q, q_of(truth, "thigh_l-shank_l_q_"))[keep] ** 2)))
     except RuntimeError as e:
         res["knee_pair_fail"] = str(e).splitlines()[-1][-160:]
@@ -989,9 +992,40 @@ def chain_tables(tmp, lines, seeds, duration):
         lines.append("")
     if failures:
         lines += ["Failed runs (exit status not 0):", ""] + ["- " + f for f in failures] + [""]
+    chain_knee_rate_table(tmp, lines, seeds[:5])
     full_chain_table(tmp, lines, seeds, duration)
     chain_knee_table(tmp, lines, seeds, duration)
     lines += ["", CHAIN_RECORDED, ""]
+
+
+def chain_knee_rate_table(tmp, lines, seeds):
+    """The chain's knee against the knee alone, 7-min gait, at the chain's
+    and at the pair's rates (calibration solve / final solve)."""
+    lines += ["The chain's knee against the same knee alone depends on the rates of the solves: "
+              "a chain calibrates at 25 Hz and solves at 50 Hz (for speed, docs/performance.md), "
+              "two sensors at 50 and 100 Hz. 7-min `simulate gait --limb --vary`, good grade, "
+              "`smooth`; the knee's RMS error median / 90th percentile / max, chain - alone per "
+              "seed (median, and the seeds where the chain's is worse by more than 0.01 deg), wall s "
+              "(median) of the chain and of the pair.", "",
+              "| rates: calibration / solve | seeds | knee ° chain | knee ° alone | chain - alone ° (worse) | wall s chain / alone |",
+              "|---|---|---|---|---|---|"]
+    variants = [("chain's 25 / 50 Hz (chain defaults; the pair with `--calib-rate 25 --max-rate 50`)",
+                 (), ("--calib-rate", "25", "--max-rate", "50"), "_r25"),
+                ("pair's 50 / 100 Hz (pair defaults; the chain with `--calib-rate 50 --max-rate 0`)",
+                 ("--calib-rate", "50", "--max-rate", "0"), (), "_r50"),
+                ("each its defaults (chain 25 / 50, pair 50 / 100 Hz)", (), (), "")]
+    for label, extra, pair_extra, tag in variants:
+        rows = [limb_trial(tmp, "gait", s, "good", 420.0, extra=extra, pair_extra=pair_extra, tag=tag)
+                for s in seeds]
+        ok = [r for r in rows if "fail" not in r and "knee_pair" in r]
+        diff = [r["rms"][LIMB_JOINTS[1]] - r["knee_pair"] for r in ok]
+        lines.append("| %s | %d | %s | %s | %+.3f (%d) | %.2f / %.2f |" % (
+            label, len(seeds), " / ".join(dist([r["rms"][LIMB_JOINTS[1]] for r in ok])),
+            " / ".join(dist([r["knee_pair"] for r in ok])), float(np.median(diff)) if diff else 0.0,
+            sum(1 for d in diff if d > 0.01), float(np.median([r["wall"] for r in ok])) if ok else 0.0,
+            float(np.median([r["pair_wall"] for r in ok])) if ok else 0.0))
+        print(lines[-1], flush=True)
+    lines.append("")
 
 
 def chain_knee_table(tmp, lines, seeds, duration):
