@@ -680,19 +680,48 @@ TEST(Filter, StandingStillGivesNoHeadingInformation) {
 
 // Consumer-grade chair rises with the true calibration given: the relative
 // heading about the near-vertical shank wandered with the raw vectors in the
-// Jacobian (14 deg RMS on this seed).
+// Jacobian (15.2 deg RMS on this seed, 4.6 low-passed) while the filter's
+// start from the smoother had 0.3 rad of initial sigma; with the start's
+// own (FilterOptions::init_sigma_smoothed) it keeps the heading either way.
 TEST(Filter, ConsumerChairRisesKeepTheHeading) {
   const auto s = variedSimulation("chair", 180, "consumer", 6);
   const TrialCheck check = checkTrial(s.trial);
-  auto rms = [&](bool lowpass) {
+  auto rms = [&](bool lowpass, double sigma) {
     PipelineOptions p = filterWithTheTrueCalibration(s);
     p.filter.jacobian_lowpass = lowpass;
+    p.filter.init_sigma_smoothed = sigma;
     return rmsFrom(estimateJointAngles(s.trial, check, p).relative(), s, 1500);
   };
-  const double on = rms(true), off = rms(false);
-  // Measured: 4.5 against 14.3 deg.
-  EXPECT_LT(on, 6.5);
-  EXPECT_LT(on, 0.5 * off);
+  // Measured: 2.58 (low-passed) and 2.82 deg (raw); with 0.3 rad 4.62 and 15.18.
+  EXPECT_LT(rms(true, 0.02), 3.5);
+  EXPECT_LT(rms(false, 0.02), 3.5);
+  EXPECT_GT(rms(false, 0.3), 7.0);
+}
+
+// The filter's start from the smoother's solve is within a fraction of a
+// degree; with 0.3 rad of initial sigma on sensor 2 the still start's link
+// (gravity alone, the heading unobservable but given a spurious share by the
+// vectors' noise) turned the relative heading by 4.5 deg RMS in the first
+// 5 s (gait, this seed) before any motion; with the start's own sigma it
+// stays (FilterOptions::init_sigma_smoothed).
+TEST(Filter, StillStartKeepsTheSmoothersStart) {
+  const auto s = variedSimulation("gait", 40, "good", 6);
+  const TrialCheck check = checkTrial(s.trial);
+  auto still_rms = [&](double sigma) {
+    PipelineOptions p;
+    p.method = "filter";
+    p.filter.init_sigma_smoothed = sigma;
+    const PipelineResult res = estimateJointAngles(s.trial, check, p);
+    EXPECT_FALSE(res.alignment);  // started from the smoother's calibration solve
+    const auto q = res.relative();
+    double sum = 0.0;
+    const auto n = static_cast<std::size_t>(4.5 * s.trial.rate_hz);  // the still start: 5 s
+    for (std::size_t k = 0; k < n; ++k) sum += std::pow(test::angleDeg(q[k], s.q_S1S2(k)), 2);
+    return std::sqrt(sum / static_cast<double>(n));
+  };
+  // Measured: 0.13 against 4.31 deg.
+  EXPECT_LT(still_rms(0.02), 0.6);
+  EXPECT_GT(still_rms(0.3), 2.0);
 }
 
 TEST(EstimatorCli, SmoothWritesAnglesAndReport) {

@@ -320,7 +320,7 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     f["link_sigma_m_s2"] = fo.link_sigma;
     f["huber_k"] = fo.huber_k;
     f["init_sigma_root_rad"] = fo.init_sigma1;
-    f["init_sigma_rad"] = fo.init_sigma2;
+    f["init_sigma_rad"] = r.filter_init_sigma > 0.0 ? r.filter_init_sigma : fo.init_sigma2;
     f["update_rate_hz"] = r.filter_update_hz;
     f["calibration_window_s"] = options.calib_s > 0.0 ? Value(options.calib_s) : Value("whole trial");
     f["calibration_samples"] = r.filter_calibration_samples;

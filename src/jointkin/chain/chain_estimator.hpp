@@ -55,6 +55,9 @@ struct ChainResult {
   double filter_refit_change_m = 0.0;   ///< filter: the last refit's largest change of an r [m]
   bool filter_refit_undone = false;     ///< filter: the last refit made the pass worse and was undone
   int filter_smoother_iterations = 0;   ///< filter: the chain smoother's calibration solve (0: none)
+  /// filter: the initial sigma of the sensors other than the root [rad]
+  /// (FilterOptions::initSigmaOthers), 0 = not run.
+  double filter_init_sigma = 0.0;
   /// filter: why the chain smoother's calibration failed (the filter then
   /// ran with the joint-centre fits), or empty.
   std::string calibration_fallback;

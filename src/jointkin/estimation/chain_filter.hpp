@@ -50,6 +50,20 @@ struct FilterOptions {
   /// Initial std of every other sensor's deviation [rad] (the relative
   /// orientation is known to the initial alignment's accuracy only).
   double init_sigma2 = 0.3;
+  /// The same when the filter starts from a smoother solve's orientations
+  /// (offline, and online when a smoother solved the calibration seconds):
+  /// that start has seen its data both ways in time and is within a fraction
+  /// of a degree on simulated trials. With 0.3 rad there, the still start's
+  /// link (gravity alone: the heading unobservable, the Jacobian's noise
+  /// giving it a spurious share) turned the heading by noise-driven updates,
+  /// 4-9 deg during the still start of simulated gait (docs/algorithms.md).
+  /// The smaller of this and init_sigma2 is used [rad].
+  double init_sigma_smoothed = 0.02;
+  /// init_sigma2, or for a start from a smoother solve the smaller of it and
+  /// init_sigma_smoothed.
+  double initSigmaOthers(bool start_from_smoother) const {
+    return start_from_smoother ? std::min(init_sigma2, init_sigma_smoothed) : init_sigma2;
+  }
   double huber_k = 3.0;  ///< innovation gate, Mahalanobis units; <= 0 = off
   /// Estimate the gyro-bias corrections; false = keep the still-start bias.
   bool estimate_bias = true;

@@ -385,7 +385,9 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   if (r.method == "filter") f["link_sigma_used_m_s2"] = r.filter_link_sigma;
   f["huber_k"] = opt.filter.huber_k;
   f["init_sigma1_rad"] = opt.filter.init_sigma1;
-  f["init_sigma2_rad"] = opt.filter.init_sigma2;
+  // The value used: smaller when the filter started from a smoother solve.
+  f["init_sigma2_rad"] =
+      r.method == "filter" ? opt.filter.initSigmaOthers(!r.alignment) : opt.filter.init_sigma2;
   f["mean_nis"] = r.filter_mean_nis;
   f["downweighted_updates"] = r.filter_downweighted;
   f["relocks"] = r.filter_relock_times.size();

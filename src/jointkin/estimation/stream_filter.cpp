@@ -229,6 +229,8 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     start.q_GS2 = cal.alignment->q_GS2;
   }
   FilterOptions fo = opt.filter;
+  start.from_smoother = start_from_smoother;
+  fo.init_sigma2 = fo.initSigmaOthers(start_from_smoother);
   fo.jacobian_lowpass1_hz = prep.lowpass1.cutoff_hz;  // used when fo.jacobian_lowpass
   fo.jacobian_lowpass2_hz = prep.lowpass2.cutoff_hz;
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;
