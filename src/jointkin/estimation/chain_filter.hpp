@@ -51,9 +51,8 @@ struct FilterOptions {
   /// orientation is known to the initial alignment's accuracy only).
   double init_sigma2 = 0.3;
   /// The same when the filter starts from a smoother solve's orientations
-  /// (offline, and online when a smoother solved the calibration seconds):
-  /// that start has seen its data both ways in time and is within a fraction
-  /// of a degree on simulated trials. With 0.3 rad there, the still start's
+  /// over the whole trial (offline): that start has seen the data both ways
+  /// in time and is within a fraction of a degree on simulated trials. With 0.3 rad there, the still start's
   /// link (gravity alone: the heading unobservable, the Jacobian's noise
   /// giving it a spurious share) turned the heading by noise-driven updates,
   /// 4-9 deg during the still start of simulated gait (docs/algorithms.md).

@@ -68,6 +68,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   res.filter_downweighted = sf.downweighted();
   res.filter_mean_nis = sf.meanNis();
   res.filter_link_sigma = cal.link_sigma;
+  res.filter_init_sigma2 = cal.init_sigma2;
   res.filter_relock_times = sf.relockTimes();
   res.q_GS1.reserve(rows.size());
   res.q_GS2.reserve(rows.size());
@@ -386,8 +387,7 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   f["huber_k"] = opt.filter.huber_k;
   f["init_sigma1_rad"] = opt.filter.init_sigma1;
   // The value used: smaller when the filter started from a smoother solve.
-  f["init_sigma2_rad"] =
-      r.method == "filter" ? opt.filter.initSigmaOthers(!r.alignment) : opt.filter.init_sigma2;
+  f["init_sigma2_rad"] = r.filter_init_sigma2 > 0.0 ? r.filter_init_sigma2 : opt.filter.init_sigma2;
   f["mean_nis"] = r.filter_mean_nis;
   f["downweighted_updates"] = r.filter_downweighted;
   f["relocks"] = r.filter_relock_times.size();

@@ -79,6 +79,7 @@ struct PipelineResult {
   std::size_t buffered = 0;  ///< filter: rows held back for the start-up
   double filter_mean_nis = 0.0;
   double filter_link_sigma = 0.0;  ///< used by the filter [m/s^2]
+  double filter_init_sigma2 = 0.0;  ///< the filter's initial sigma of sensor 2 [rad]
   std::vector<double> filter_relock_times;  ///< [s], when the filter re-locked
   std::size_t filter_downweighted = 0;
   std::optional<SmootherResult> smoother;

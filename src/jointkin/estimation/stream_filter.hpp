@@ -106,6 +106,7 @@ struct StreamCalibration {
   PreparedTrial prep;                             ///< scalars only
   std::size_t buffered = 0;                       ///< rows held back at the start
   double link_sigma = 0.0;  ///< the filter's link std with the lever-noise term [m/s^2]
+  double init_sigma2 = 0.0;  ///< the filter's initial sigma of sensor 2 (FilterOptions::initSigmaOthers) [rad]
   std::vector<std::string> warnings;
   /// The initial alignment that started the filter; empty when the
   /// smoother's solve gave the start.
@@ -121,7 +122,8 @@ struct FilterStart {
   /// with the lever-noise term (cal.link_sigma).
   FilterOptions filter;
   std::size_t stride = 1;  ///< link updates at every stride-th sample (max_update_hz)
-  /// The start is a smoother solve's (else the initial alignment's); then
+  /// The start is a smoother solve's over the whole trial (offline; else the
+  /// initial alignment's or a solve over the calibration seconds); then
   /// filter.init_sigma2 is FilterOptions::initSigmaOthers(true).
   bool from_smoother = false;
 };
