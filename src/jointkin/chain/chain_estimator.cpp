@@ -22,17 +22,6 @@ double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-/// Sensor 1 (parent) or 2 (child) of a pair's inputs as the chain's sensor
-/// steps (moved out of `in`: only that sensor's are taken).
-SensorSteps sensorSteps(LinkInputs&& in, bool parent) {
-  if (parent) {
-    return {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
-            std::move(in.dw_err1), in.gyr_bias_sigma1};
-  }
-  return {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
-          std::move(in.dw_err2), in.gyr_bias_sigma2};
-}
-
 }  // namespace
 
 void checkChainOptions(const ChainOptions& options) {
@@ -205,7 +194,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     for (const bool parent : {true, false}) {
       const std::size_t i = parent ? l.parent : l.child;
       if (owner[i] != j) continue;
-      chain.sensors[i] = sensorSteps(std::move(st.in), parent);
+      chain.sensors[i] = sensorStepsFromLink(std::move(st.in), parent);
       res.gyr_noise[i] = parent ? st.prep.gyr_noise1 : st.prep.gyr_noise2;
       res.gyr_bias[i] = parent ? st.prep.gyr_bias1 : st.prep.gyr_bias2;
       res.gyr_bias_sigma[i] = parent ? st.prep.gyr_bias_sigma1 : st.prep.gyr_bias_sigma2;

@@ -319,12 +319,9 @@ ChainFilterData startChainFilter(const ChainTrial& trial, std::size_t head, cons
     }
   }
   if (given) d.q0 = given->q0;
-  // The other sensors' initial sigma: small when every start is a smoother
-  // solve's (FilterOptions::init_sigma_smoothed).
-  const bool smoothed = given != nullptr ||
-                        (!starts.empty() && std::all_of(starts.begin(), starts.end(),
-                                                        [](const FilterStart& s) { return s.from_smoother; }));
-  d.options.init_sigma2 = so.filter.initSigmaOthers(smoothed);
+  // The other sensors' initial sigma: the chain smoother's start has its own
+  // (FilterOptions::init_sigma_smoothed); the joints' starts carry theirs.
+  if (given) d.options.init_sigma2 = so.filter.initSigmaOthers(true);
   res.filter_init_sigma = d.options.init_sigma2;
   d.gyr_noise = res.gyr_noise;
   res.filter_calibration_samples = head;

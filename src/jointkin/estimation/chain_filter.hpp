@@ -52,11 +52,12 @@ struct FilterOptions {
   double init_sigma2 = 0.3;
   /// The same when the filter starts from a smoother solve's orientations
   /// over the whole trial (offline): that start has seen the data both ways
-  /// in time and is within a fraction of a degree on simulated trials. With 0.3 rad there, the still start's
-  /// link (gravity alone: the heading unobservable, the Jacobian's noise
-  /// giving it a spurious share) turned the heading by noise-driven updates,
-  /// 4-9 deg during the still start of simulated gait (docs/algorithms.md).
-  /// The smaller of this and init_sigma2 is used [rad].
+  /// in time and is within a fraction of a degree on simulated trials. With
+  /// 0.3 rad there, the still start's link (gravity alone: the heading
+  /// unobservable, the Jacobian's noise giving it a spurious share) turned
+  /// the heading by noise-driven updates, 4-9 deg during the still start of
+  /// simulated gait (docs/algorithms.md). The smaller of this and
+  /// init_sigma2 is used [rad].
   double init_sigma_smoothed = 0.02;
   /// init_sigma2, or for a start from a smoother solve the smaller of it and
   /// init_sigma_smoothed.

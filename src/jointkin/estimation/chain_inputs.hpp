@@ -119,16 +119,26 @@ struct ChainInputs {
   }
 };
 
+/// Sensor 1 (`first`) or sensor 2 of the two-sensor inputs as a chain's
+/// sensor steps, moved out of `in` (only that sensor's members are taken, so
+/// the other can be taken after it).
+inline SensorSteps sensorStepsFromLink(LinkInputs&& in, bool first) {
+  if (first) {
+    return {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
+            std::move(in.dw_err1), in.gyr_bias_sigma1};
+  }
+  return {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
+          std::move(in.dw_err2), in.gyr_bias_sigma2};
+}
+
 /// The two-sensor inputs as a chain: sensor 1 the parent, sensor 2 the
 /// child, one joint. The matrices are moved, not copied.
 inline ChainInputs chainFromLink(LinkInputs&& in) {
   ChainInputs ch;
   ch.dt = in.dt;
   ch.sensors.resize(2);
-  ch.sensors[0] = {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
-                   std::move(in.dw_err1), in.gyr_bias_sigma1};
-  ch.sensors[1] = {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
-                   std::move(in.dw_err2), in.gyr_bias_sigma2};
+  ch.sensors[0] = sensorStepsFromLink(std::move(in), true);
+  ch.sensors[1] = sensorStepsFromLink(std::move(in), false);
   ChainJoint j;
   j.a_parent = std::move(in.a1);
   j.a_child = std::move(in.a2);

@@ -233,8 +233,7 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
   // the calibration seconds only (20 s: with 0.02 rad there the true-r
   // chair rises' online p90 went 2.18 -> 2.53 deg, consumer gait 0.37 ->
   // 0.44; docs/validation.md), so the alignment's sigma stays.
-  start.from_smoother = start_from_smoother && opt.startsOnWholeInput();
-  fo.init_sigma2 = fo.initSigmaOthers(start.from_smoother);
+  fo.init_sigma2 = fo.initSigmaOthers(start_from_smoother && opt.startsOnWholeInput());
   cal.init_sigma2 = fo.init_sigma2;
   fo.jacobian_lowpass1_hz = prep.lowpass1.cutoff_hz;  // used when fo.jacobian_lowpass
   fo.jacobian_lowpass2_hz = prep.lowpass2.cutoff_hz;

@@ -122,10 +122,6 @@ struct FilterStart {
   /// with the lever-noise term (cal.link_sigma).
   FilterOptions filter;
   std::size_t stride = 1;  ///< link updates at every stride-th sample (max_update_hz)
-  /// The start is a smoother solve's over the whole trial (offline; else the
-  /// initial alignment's or a solve over the calibration seconds); then
-  /// filter.init_sigma2 is FilterOptions::initSigmaOthers(true).
-  bool from_smoother = false;
 };
 
 /// The start-up of a trial's first rows `tr` at the step dt [s]: still
