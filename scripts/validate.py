@@ -281,12 +281,17 @@ def simulated_angle_tables(tmp, lines, quick):
 FAMILIES = ["gait", "jog", "chair", "cycling", "robot", "arbitrary"]
 
 
+def trial_prefix(tmp, motion, seed, grade, rate, sim=()):
+    """Where run_trial keeps the simulated trial (PREFIX.csv, PREFIX.json, ...)."""
+    return os.path.join(tmp, "v_%s_%s_%d_%g%s" % (motion, grade, seed, rate, "_".join(sim)))
+
+
 def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), methods=("smooth", "filter"),
               sim=()):
     """One randomised trial (simulate --vary, and `sim`'s options): per method
     the RMS angle error (from the first movement; filter from 10 s after it),
     r and b errors, or the failure."""
-    pre = os.path.join(tmp, "v_%s_%s_%d_%g%s" % (motion, grade, seed, rate, "_".join(sim)))
+    pre = trial_prefix(tmp, motion, seed, grade, rate, sim)
     if not os.path.exists(pre + ".json"):
         run(["simulate", motion, "--vary", "--seed", str(seed), "--grade", grade, "--rate",
              "%g" % rate, "--duration", "%g" % duration, "-o", pre] + list(sim))
@@ -499,8 +504,7 @@ def noise_limit_table(tmp, lines, seeds, duration):
         per = [run_trial(tmp, "chair", s, "consumer", 100, duration, sim=sim) for s in seeds]
         oracle, refused = [], []
         for s in seeds:
-            meta = json.load(open(os.path.join(
-                tmp, "v_chair_consumer_%d_100%s.json" % (s, "_".join(sim)))))
+            meta = json.load(open(trial_prefix(tmp, "chair", s, "consumer", 100, sim) + ".json"))
             extra = ("--acc-bias1=" + ",".join("%.9g" % v for v in meta["acc_bias1"]),
                      "--acc-bias2=" + ",".join("%.9g" % v for v in meta["acc_bias2"]))
             o = run_trial(tmp, "chair", s, "consumer", 100, duration, extra=extra,
@@ -1009,14 +1013,17 @@ def chain_knee_rate_table(tmp, lines, seeds):
               "(median) of the chain and of the pair.", "",
               "| rates: calibration / solve | seeds | knee ° chain | knee ° alone | chain - alone ° (worse) | wall s chain / alone |",
               "|---|---|---|---|---|---|"]
-    variants = [("chain's 25 / 50 Hz (chain defaults; the pair with `--calib-rate 25 --max-rate 50`)",
-                 (), ("--calib-rate", "25", "--max-rate", "50"), "_r25"),
-                ("pair's 50 / 100 Hz (pair defaults; the chain with `--calib-rate 50 --max-rate 0`)",
-                 ("--calib-rate", "50", "--max-rate", "0"), (), "_r50"),
-                ("each its defaults (chain 25 / 50, pair 50 / 100 Hz)", (), (), "")]
-    for label, extra, pair_extra, tag in variants:
-        rows = [limb_trial(tmp, "gait", s, "good", 420.0, extra=extra, pair_extra=pair_extra, tag=tag)
-                for s in seeds]
+    at_chain = [limb_trial(tmp, "gait", s, "good", 420.0, extra=(),
+                           pair_extra=("--calib-rate", "25", "--max-rate", "50"), tag="_r25") for s in seeds]
+    at_pair = [limb_trial(tmp, "gait", s, "good", 420.0, extra=("--calib-rate", "50", "--max-rate", "0"),
+                          pair_extra=(), tag="_r50") for s in seeds]
+    # Each at its defaults: the chain of the first, the pair of the second.
+    defaults = [dict(c, knee_pair=p["knee_pair"], pair_wall=p["pair_wall"]) if "knee_pair" in p else c
+                for c, p in zip(at_chain, at_pair)]
+    variants = [("chain's 25 / 50 Hz (chain defaults; the pair with `--calib-rate 25 --max-rate 50`)", at_chain),
+                ("pair's 50 / 100 Hz (pair defaults; the chain with `--calib-rate 50 --max-rate 0`)", at_pair),
+                ("each its defaults (chain 25 / 50, pair 50 / 100 Hz)", defaults)]
+    for label, rows in variants:
         ok = [r for r in rows if "fail" not in r and "knee_pair" in r]
         diff = [r["rms"][LIMB_JOINTS[1]] - r["knee_pair"] for r in ok]
         lines.append("| %s | %d | %s | %s | %+.3f (%d) | %.2f / %.2f |" % (
