@@ -149,8 +149,14 @@ struct SmootherOptions {
   int max_iterations = 100;
   /// Ceres' initial trust-region radius: large = start with Gauss-Newton
   /// steps (3 iterations from the filter start on a 7-min gait trial, against
-  /// 15 with Ceres' default 1e4).
-  double initial_trust_radius = 1e8;
+  /// 15 with Ceres' default 1e4). LM's damping is diag(J^T J) / radius, and
+  /// the diagonal of the gyro and link terms is large: at 1e8 it still damped
+  /// the nearly flat directions (a heading turn of all sensors growing with
+  /// time, bias directions), whose steps then grew 3x per iteration (a
+  /// 7-min cycling window: 8 iterations, the sensors' headings turned by
+  /// up to 23 deg in one). 1e16 is Gauss-Newton until a step fails
+  /// (docs/algorithms.md).
+  double initial_trust_radius = 1e16;
   /// Ceres: stop when an iteration lowers the cost by less than this
   /// fraction (1e-6: 3-4 iterations from the filter start; the angles change
   /// by < 0.001 deg after that on simulated gait).
