@@ -448,8 +448,8 @@ TEST(Smoother, FirstGyroBiasCorrectionRestsOnTheStillStart) {
     const double now = rmsFrom(estimateJointAngles(s.trial, check, p).relative(), s, 1500);
     p.method = "filter";
     const double filter = rmsFrom(estimateJointAngles(s.trial, check, p).relative(), s, 1500);
-    // Measured: 0.105 deg, the filter 0.112 (without the still start's
-    // prior 0.079: with the true r the 1 deg/s prior is no worse).
+    // Measured: 0.105 deg, the filter 0.112 (with the 1 deg/s prior instead
+    // of the still start's: 0.079; with the true r the prior does not help).
     EXPECT_LT(now, filter);
   }
   const auto s = variedSimulation("robot", 180, "good", 4);
@@ -460,7 +460,8 @@ TEST(Smoother, FirstGyroBiasCorrectionRestsOnTheStillStart) {
     return rmsFrom(estimateJointAngles(s.trial, check, p).relative(), s, 1500);
   };
   const double now = run(true), before = run(false);
-  // Measured (scripts/validate.py's trial): 0.093 against 0.133 deg.
+  // Measured (the trial of `simulate robot --vary --seed 4`): 0.094 against
+  // 0.133 deg.
   EXPECT_LT(now, 0.8 * before);
 }
 
