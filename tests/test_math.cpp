@@ -38,6 +38,26 @@ TEST(Quaternion, ExpMatchesAngleAxis) {
   EXPECT_LT(rotationAngle(q, ref), 1e-12);
 }
 
+TEST(Quaternion, ExpSeriesMatchesSinCosToRounding) {
+  // Below 0.2 rad quatExp sums a series instead of calling sin and cos: its
+  // coefficients are checked against AngleAxis (sin, cos) on both sides of
+  // the switch, coefficient by coefficient, to a few units in the last place
+  // (a wrong fourth or fifth term shows as 1e-9 to 1e-12 at 0.2 rad).
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  double worst = 0.0;
+  for (const double angle : {1e-4, 1e-3, 0.01, 0.05, 0.1, 0.15, 0.199, 0.19999999, 0.2, 0.21}) {
+    for (int i = 0; i < 20; ++i) {
+      const Vec3 axis = Vec3(U(rng), U(rng), U(rng)).normalized();
+      const Quat q = quatExp(angle * axis);
+      const Quat ref(Eigen::AngleAxisd(angle, axis));
+      worst = std::max(worst, (q.coeffs() - ref.coeffs()).cwiseAbs().maxCoeff());
+      EXPECT_NEAR(q.norm(), 1.0, 4e-16);
+    }
+  }
+  EXPECT_LT(worst, 4e-16);
+}
+
 TEST(Quaternion, FrameConventionVAEqualsQABvB) {
   // q_AB maps B coordinates to A: a 90 deg turn about z takes x_B to y_A.
   const Quat q_AB = quatExp(Vec3(0, 0, kPi / 2));

@@ -105,27 +105,29 @@ void ChainOrientationFilter<N>::predict(const Vec3* phi, bool backward) {
   rotations_valid_ = true;
   ++steps_since_update_;
   if (opt_.estimate_bias) {
-    // P <- F P F^T with F = [I Gb; 0 I], Gb = blockdiag(G_i), G_i = -s T R_i:
-    //   A += Gb B^T + B Gb^T + Gb C Gb^T,  B += Gb C   (A = P_xx, B = P_xb, C = P_bb)
-    // Gb is applied block-wise (3 rows at a time).
+    // P <- F P F^T with F = [I Gb; 0 I], Gb = blockdiag(G_i), G_i = -s T R_i,
+    // with A = P_xx, Bt = P_bx = P_xb^T, C = P_bb (symmetric):
+    //   Bt += C Gb^T,  A += Gb Z + (Gb Z)^T  with Z = Bt + 1/2 C Gb^T (the old Bt),
+    // as Gb Bt + Bt^T Gb^T + Gb C Gb^T = Gb Z + (Gb Z)^T. C Gb^T by column
+    // blocks (C_:,i G_i^T), Gb Z by row blocks; P_xb copied from P_bx.
     using MatB = Eigen::Matrix<double, kB, kB>;
-    auto applyGb = [&](const MatB& X) {
-      MatB Y(nb, nb);
-      for (std::size_t i = 0; i < n; ++i) {
-        const Mat3 G = -sign * dt_ * R_[i];
-        const auto r = static_cast<Eigen::Index>(3 * i);
-        Y.template middleRows<3>(r) = G.lazyProduct(X.template middleRows<3>(r));
-      }
-      return Y;
-    };
-    // With D = B^T + 1/2 (Gb C)^T (C symmetric): Gb B^T + B Gb^T + Gb C Gb^T
-    // = Gb D + (Gb D)^T, two block products instead of three.
-    const MatB GC = applyGb(P_.template block<kB, kB>(nb, nb, nb, nb));
-    const MatB D = P_.template block<kB, kB>(0, nb, nb, nb).transpose() + 0.5 * GC.transpose();
-    const MatB E = applyGb(D);
+    MatB CGt(nb, nb), E(nb, nb);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto r = static_cast<Eigen::Index>(3 * i);
+      const Mat3 Gt = (-sign * dt_) * R_[i].transpose();
+      CGt.template middleCols<3>(r).noalias() =
+          P_.template block<kB, 3>(nb, nb + r, nb, 3).lazyProduct(Gt);
+    }
+    auto Bt = P_.template block<kB, kB>(nb, 0, nb, nb);
+    const MatB Z = Bt + 0.5 * CGt;
+    Bt += CGt;
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto r = static_cast<Eigen::Index>(3 * i);
+      E.template middleRows<3>(r).noalias() =
+          ((-sign * dt_) * R_[i]).lazyProduct(Z.template middleRows<3>(r));
+    }
     P_.template block<kB, kB>(0, 0, nb, nb) += E + E.transpose();
-    P_.template block<kB, kB>(0, nb, nb, nb) += GC;
-    P_.template block<kB, kB>(nb, 0, nb, nb) = P_.template block<kB, kB>(0, nb, nb, nb).transpose();
+    P_.template block<kB, kB>(0, nb, nb, nb) = Bt.transpose();
     P_.template block<kB, kB>(nb, nb, nb, nb).diagonal().array() += b_var_;
   }
   for (std::size_t i = 0; i < n; ++i) {
@@ -226,15 +228,15 @@ void ChainOrientationFilter<N>::update(const Vec3* a) {
     // J (P J^T) = P J^T + M (P J^T). The first-order form lost definiteness
     // on a poor consumer-grade start (negative innovation variances, then a
     // storm of relocks and a 130-deg answer on simulated jogging). Rows
-    // 3i..3i+2 gain 1/2 [eta_i x] times themselves, in the lower triangle
-    // (the columns up to the block's last).
+    // 3i..3i+2 gain 1/2 [eta_i x] times themselves, in the orientation
+    // columns (a fixed-size block: faster than the lower triangle's columns
+    // only, up to the block's last; the part above the diagonal is copied
+    // from below at the end).
     for (std::size_t i = 0; i < n; ++i) {
       const auto o = static_cast<Eigen::Index>(3 * i);
       const Mat3 Mi = 0.5 * skew(dx.template segment<3>(o));
-      const Eigen::Index cols = o + 3;
-      const Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, kD> rows =
-          P_.middleRows(o, 3).leftCols(cols);
-      P_.middleRows(o, 3).leftCols(cols) += Mi * rows;
+      const Eigen::Matrix<double, 3, kB> rows = P_.template block<3, kB>(o, 0, 3, nb);
+      P_.template block<3, kB>(o, 0, 3, nb) += Mi.lazyProduct(rows);
     }
   }
   symmetriseFromLower(P_);

@@ -40,14 +40,21 @@ inline void quatToWxyz(const Quat& q, double* out) {
   out[3] = q.z();
 }
 
-/// exp map: rotation vector v [rad] -> unit quaternion. Below 1e-3 rad the
-/// Taylor series (cos(th/2) = 1 - th^2/8 + th^4/384, sin(th/2)/th = 1/2 -
-/// th^2/48 + th^4/3840) is exact to double precision and avoids sin/cos.
+/// exp map: rotation vector v [rad] -> unit quaternion. Below 0.2 rad the
+/// Taylor series in th^2 to its fifth term,
+///   cos(th/2)    = sum_n (-1)^n th^2n / (4^n (2n)!)    = 1 - th^2/8 + th^4/384 - ...
+///   sin(th/2)/th = sum_n (-1)^n th^2n / (2 4^n (2n+1)!) = 1/2 - th^2/48 + th^4/3840 - ...
+/// is exact to double precision (the first term left out is below 3e-17)
+/// and a third of the time of sin and cos: one gyro step or filter
+/// correction is well below 0.2 rad.
 inline Quat quatExp(const Vec3& v) {
   const double t2 = v.squaredNorm();
-  if (t2 < 1e-6) {
-    const double k = 0.5 - t2 / 48.0 + t2 * t2 / 3840.0;
-    return Quat(1.0 - t2 / 8.0 + t2 * t2 / 384.0, k * v.x(), k * v.y(), k * v.z());
+  if (t2 < 0.04) {
+    const double c =
+        1.0 + t2 * (-1.0 / 8.0 + t2 * (1.0 / 384.0 + t2 * (-1.0 / 46080.0 + t2 / 10321920.0)));
+    const double k =
+        0.5 + t2 * (-1.0 / 48.0 + t2 * (1.0 / 3840.0 + t2 * (-1.0 / 645120.0 + t2 / 185794560.0)));
+    return Quat(c, k * v.x(), k * v.y(), k * v.z());
   }
   const double theta = std::sqrt(t2);
   const double half = 0.5 * theta;
