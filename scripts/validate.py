@@ -953,9 +953,10 @@ def chain_tables(tmp, lines, seeds, duration):
               "those trials run without the joint whose relative heading no motion shows "
               "(`--chain pelvis,thigh_l,shank_l` and `--chain thigh_l,shank_l,foot_l`; the full chain "
               "on the same trials in the last table). Every joint is started as "
-              "a pair and keeps its fit's accelerometer biases. `smooth` with its chain defaults (r "
-              "and a bias correction per sensor re-estimated by the chain smoother); `filter` offline with its defaults (one filter "
-              "over the sensors, calibrated by the chain smoother's calibration solve: every "
+              "a pair. `smooth` with its chain defaults (each joint's r and accelerometer biases "
+              "from its own two-sensor calibration solve at 50 Hz, then the chain solved at 100 Hz "
+              "with them held); `filter` offline with its defaults (one filter "
+              "over the sensors, calibrated by the chain smoother's own calibration solve at 25 Hz: every "
               "joint's r and biases and every sensor's start). RMS angle error of each joint's relative orientation "
               "against the truth from the first movement: median / 90th percentile / max over the "
               "seeds; r error = the larger of the joint's two; \"knee alone\" = the same knee "
@@ -1003,33 +1004,39 @@ def chain_tables(tmp, lines, seeds, duration):
 
 
 def chain_knee_rate_table(tmp, lines, seeds):
-    """The chain's knee against the knee alone, 7-min gait, at the chain's
-    and at the pair's rates (calibration solve / final solve)."""
-    lines += ["The chain's knee against the same knee alone depends on the rates of the solves: "
-              "a chain calibrates at 25 Hz and solves at 50 Hz (for speed, docs/performance.md), "
-              "two sensors at 50 and 100 Hz. 7-min `simulate gait --limb --vary`, good grade, "
-              "`smooth`; the knee's RMS error median / 90th percentile / max, chain - alone per "
-              "seed (median, and the seeds where the chain's is worse by more than 0.01 deg), wall s "
+    """The chain's knee against the knee alone, 7-min gait: the chain's
+    default calibration (each joint by its two-sensor calibration solve, the
+    chain at 100 Hz) and its own calibration solve (rb) at two final rates."""
+    lines += ["The chain's knee against the same knee alone, by how the chain calibrates: by default "
+              "each joint by its own two-sensor calibration solve (50 Hz, as the pair alone), then the "
+              "chain at 100 Hz with those held (`--calibrate pairs`); or in the chain's own solve "
+              "(`--calibrate rb`: every joint's r and biases with all the orientations, at 25 Hz) "
+              "with the chain at 50 Hz (the default before 2026-12-23) or 100 Hz. 7-min `simulate "
+              "gait --limb --vary`, good grade, `smooth`, the pair at its defaults (50 / 100 Hz); "
+              "the knee's RMS error median / 90th percentile / max, chain - alone per seed "
+              "(median, and the seeds where the chain's is worse by more than 0.01 deg), wall s "
               "(median) of the chain and of the pair.", "",
-              "| rates: calibration / solve | seeds | knee ° chain | knee ° alone | chain - alone ° (worse) | wall s chain / alone |",
-              "|---|---|---|---|---|---|"]
-    at_chain = [limb_trial(tmp, "gait", s, "good", 420.0, extra=(),
-                           pair_extra=("--calib-rate", "25", "--max-rate", "50"), tag="_r25") for s in seeds]
-    at_pair = [limb_trial(tmp, "gait", s, "good", 420.0, extra=("--calib-rate", "50", "--max-rate", "0"),
-                          pair_extra=(), tag="_r50") for s in seeds]
-    # Each at its defaults: the chain of the first, the pair of the second.
-    defaults = [dict(c, knee_pair=p["knee_pair"], pair_wall=p["pair_wall"]) if "knee_pair" in p else c
-                for c, p in zip(at_chain, at_pair)]
-    variants = [("chain's 25 / 50 Hz (chain defaults; the pair with `--calib-rate 25 --max-rate 50`)", at_chain),
-                ("pair's 50 / 100 Hz (pair defaults; the chain with `--calib-rate 50 --max-rate 0`)", at_pair),
-                ("each its defaults (chain 25 / 50, pair 50 / 100 Hz)", defaults)]
+              "| chain's calibration / solve | seeds | knee ° chain | knee ° alone | chain - alone ° (worse) | hip ° | ankle ° | wall s chain / alone |",
+              "|---|---|---|---|---|---|---|---|"]
+    first = [limb_trial(tmp, "gait", s, "good", 420.0, tag="_pairs") for s in seeds]
+    variants = [("pairs 50 Hz / 100 Hz (the default)", first),
+                ("rb 25 Hz / 50 Hz (`--calibrate rb --max-rate 50`)",
+                 [limb_trial(tmp, "gait", s, "good", 420.0, extra=("--calibrate", "rb", "--max-rate", "50"),
+                             knee_alone=False, tag="_rb50") for s in seeds]),
+                ("rb 25 Hz / 100 Hz (`--calibrate rb`)",
+                 [limb_trial(tmp, "gait", s, "good", 420.0, extra=("--calibrate", "rb"),
+                             knee_alone=False, tag="_rb100") for s in seeds])]
     for label, rows in variants:
-        ok = [r for r in rows if "fail" not in r and "knee_pair" in r]
+        # The knee alone from the first runs (the pair does not depend on the chain's options).
+        ok = [dict(r, knee_pair=f["knee_pair"], pair_wall=f["pair_wall"])
+              for r, f in zip(rows, first) if "fail" not in r and "knee_pair" in f]
         diff = [r["rms"][LIMB_JOINTS[1]] - r["knee_pair"] for r in ok]
-        lines.append("| %s | %d | %s | %s | %+.3f (%d) | %.2f / %.2f |" % (
+        lines.append("| %s | %d | %s | %s | %+.3f (%d) | %s | %s | %.2f / %.2f |" % (
             label, len(seeds), " / ".join(dist([r["rms"][LIMB_JOINTS[1]] for r in ok])),
             " / ".join(dist([r["knee_pair"] for r in ok])), float(np.median(diff)) if diff else 0.0,
-            sum(1 for d in diff if d > 0.01), float(np.median([r["wall"] for r in ok])) if ok else 0.0,
+            sum(1 for d in diff if d > 0.01), " / ".join(dist([r["rms"][LIMB_JOINTS[0]] for r in ok])),
+            " / ".join(dist([r["rms"][LIMB_JOINTS[2]] for r in ok])),
+            float(np.median([r["wall"] for r in ok])) if ok else 0.0,
             float(np.median([r["pair_wall"] for r in ok])) if ok else 0.0))
         print(lines[-1], flush=True)
     lines.append("")

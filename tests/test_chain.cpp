@@ -176,6 +176,35 @@ TEST(ChainSmoother, TwoSensorsAreThePairSmoother) {
   EXPECT_LT(worst, 1e-12);
 }
 
+// With the chain's default calibration ("pairs": each joint by its own
+// two-sensor calibration solve, then the chain with it held) two sensors are
+// the pair smoother with r and the biases estimated: the same calibration
+// solve, the same full-rate solve after it.
+TEST(ChainSmoother, TwoSensorsCalibratedAsAPairAreThePairSmoother) {
+  const sim::Simulation s = sim::simulate(test::simOptions("gait", 40.0, "good", 2));
+  const PipelineResult pair = estimateJointAngles(s.trial, checkTrial(s.trial), PipelineOptions{});
+  ASSERT_EQ(pair.calibration_source, "smoother");
+  const ChainTrial chain = test::twoSensorChain(s.trial);
+  ChainOptions co;
+  ASSERT_EQ(co.calibrate, "pairs");
+  co.window_s = 0.0;  // a chain's 300-s windows (none at 40 s either way)
+  const ChainResult res = estimateChain(chain, parseChain("thigh,shank", chain.names, "test"), co);
+  ASSERT_EQ(res.joints.size(), 1u);
+  EXPECT_TRUE(res.pair_calibration);
+  const LinkCalibration& c = res.joints[0].calibration;
+  EXPECT_LT((c.r1 - pair.calibration.r1).norm(), 1e-12);
+  EXPECT_LT((c.r2 - pair.calibration.r2).norm(), 1e-12);
+  EXPECT_LT((c.b1 - pair.calibration.b1).norm(), 1e-12);
+  EXPECT_LT((c.b2 - pair.calibration.b2).norm(), 1e-12);
+  const std::vector<Quat> rel = pair.relative();
+  ASSERT_EQ(res.joints[0].q_rel.size(), rel.size());
+  double worst = 0.0;
+  for (std::size_t k = 0; k < rel.size(); ++k) worst = std::max(worst, test::angleDeg(rel[k], res.joints[0].q_rel[k]));
+  // The same iterations and costs (to the log's 7 digits); the angles agree
+  // to 3e-6 deg here, not to rounding as with the calibration held above.
+  EXPECT_LT(worst, 1e-4);
+}
+
 // Four sensors on simulated gait (good grade, r and biases estimated), 90 s:
 // knee and ankle within the two-sensor smoother's target of 0.3 deg, the
 // hip (the pelvis barely tilts: its bias rests on the pelvis-thigh fit)
@@ -202,6 +231,7 @@ TEST(ChainSmoother, LowerLimbGaitWithinTheTarget) {
 TEST(ChainSmoother, SparseLibrariesGiveTheSameSolution) {
   const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 60.0, "good", 3));
   ChainOptions o;
+  o.calibrate = "rb";  // the chain's own calibration solve
   o.pipeline.smoother.sparse_library = "eigen";
   const ChainResult by_eigen = estimateChain(s.trial, s.spec, o);
   o.pipeline.smoother.sparse_library = "suitesparse";
@@ -228,12 +258,15 @@ struct ErgometerLeg {
   sim::LimbSimulation s;
   ChainResult res;
 };
-ErgometerLeg ergometerLeg(double duration_s, const std::string& grade, unsigned seed) {
+ErgometerLeg ergometerLeg(double duration_s, const std::string& grade, unsigned seed,
+                          const std::string& calibrate = "pairs") {
   sim::SimulationOptions o = test::simOptions("cycling", duration_s, grade, seed);
   o.vary = true;
   ErgometerLeg e{sim::simulateLimb(o), {}};
   const ChainTrial leg = selectSensors(e.s.trial, {"thigh_l", "shank_l", "foot_l"}, "test");
-  e.res = estimateChain(leg, parseChain("thigh_l,shank_l,foot_l", leg.names, "test"));
+  ChainOptions co;
+  co.calibrate = calibrate;
+  e.res = estimateChain(leg, parseChain("thigh_l,shank_l,foot_l", leg.names, "test"), co);
   return e;
 }
 
@@ -253,7 +286,7 @@ TEST(ChainSmoother, ErgometerKneeAndAnkle) {
 // the thigh's correction went to -1.3 m/s^2 (this trial: knee 4.2 deg; 180 s:
 // 10.4). Measured now: 0.17 deg.
 TEST(ChainSmoother, ConsumerErgometerKneeKeepsItsOwnBiases) {
-  const auto [s, res] = ergometerLeg(60.0, "consumer", 2);
+  const auto [s, res] = ergometerLeg(60.0, "consumer", 2, "rb");
   ASSERT_EQ(res.joints.size(), 2u);
   EXPECT_LT(test::rmsDeg(res.joints[0].q_rel, s, 1, static_cast<std::size_t>(5.0 * s.trial.rate_hz)), 1.0);
   // Every joint has its own correction blocks: 2 per joint.

@@ -37,9 +37,9 @@ struct EstimateOpts {
   std::string side, calib_pose, format = "csv", knee_calibration;
   std::string chain, tree;  ///< smooth over N sensors: --chain a,b,c or --tree FILE
   std::string calibrate;    ///< --calibrate as given ("" = the default)
-  bool max_rate_given = false;  ///< --max-rate given (a chain's default is 50 Hz)
+  bool max_rate_given = false;  ///< --max-rate given (a chain's default is 100 Hz)
   bool window_given = false;    ///< --window given (a chain's default is 300 s)
-  bool calib_rate_given = false;  ///< --calib-rate given (a chain's default is 25 Hz)
+  bool calib_rate_given = false;  ///< --calib-rate given (a chain's own solve: 25 Hz)
   int chain_refits = ChainOptions::kFilterRefits;  ///< filter --refits (chains)
   std::vector<std::string> imus;  ///< --imu NAME=FILE per sensor (a chain from per-sensor files)
   std::vector<std::string> knees;  ///< --knee PARENT-CHILD: a chain's joints with anatomical angles
@@ -150,6 +150,11 @@ void checkAnatomicalFlags(const EstimateOpts& o, bool chain) {
 /// Everything that can be checked before reading or computing: option
 /// combinations, given values, outputs that would overwrite an input.
 void checkEstimateOptions(const EstimateOpts& o) {
+  if (o.calibrate == "pairs") {
+    throw InputError("--calibrate", 0, 0,
+                     "--calibrate pairs is for a chain trial (each joint calibrated as a pair); "
+                     "two sensors: rb, r, b or none");
+  }
   if ((!o.plot.empty() || !o.markdown.empty()) && o.ref.empty()) {
     throw InputError(o.plot.empty() ? "--markdown" : "--plot", 0, 0,
                      "--plot and --markdown need --ref (they compare with the reference)");
@@ -934,19 +939,22 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option_function<std::string>(
          "--calibrate",
          [&so, o](const std::string& v) {
-           setCalibrationMode(so, v);
+           if (v != "pairs") setCalibrationMode(so, v);  // pairs: a chain's (ChainOptions)
            o->calibrate = v;
          },
          method == "filter"
              ? "Refine the joint-centre fit's calibration by the smoother's calibration solve "
                "before filtering (a chain trial: the chain smoother's, then no --refits): rb "
                "(offline the default: r and the accelerometer biases), r, b; none keeps the "
-               "fit's. Two sensors with --online or --calib-seconds: the fit's is kept unless "
-               "this is given (then solved on the calibration seconds)"
+               "fit's; pairs (a chain trial) is rb here. Two sensors with --online or "
+               "--calib-seconds: the fit's is kept unless this is given (then solved on the "
+               "calibration seconds)"
              : "Estimate with the orientations (one Ceres block, 3-D link, 1-sigma in the "
                "report): rb (the default: r and the accelerometer biases), r, b; none keeps the "
-               "joint-centre fit's")
-      ->check(CLI::IsMember({"r", "b", "rb", "none"}));
+               "joint-centre fit's. A chain trial: pairs (its default: each joint by its own "
+               "two-sensor calibration solve, then the chain with them held), or rb, r, b, none "
+               "in the chain's own solve")
+      ->check(CLI::IsMember({"r", "b", "rb", "none", "pairs"}));
   cmd->add_option("--align-window", o->p.align_window_s,
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
@@ -989,7 +997,7 @@ Runner addSmoothCommand(CLI::App& app) {
       ->check(kPositive);
   addGivenOption(cmd, "--window", s.window_s, o->window_given,
                  "Trials longer than this (+ margins) are smoothed in windows [s]; 0 = never "
-                 "(default 600; a chain's 300)");
+                 "(default 600; a chain's 240)");
   cmd->add_option("--margin", s.margin_s, "Data on each side of a window [s]")
       ->capture_default_str()
       ->check(kPositive);
@@ -999,10 +1007,11 @@ Runner addSmoothCommand(CLI::App& app) {
   addGivenOption(cmd, "--max-rate", s.max_rate_hz, o->max_rate_given,
                  "Trials sampled faster are smoothed at every m-th sample (the smallest m that "
                  "brings the rate to this or below), interpolated along the gyro [Hz]; 0 = never "
-                 "(default 200; a chain's 50)");
+                 "(default 200; a chain's 100)");
   addGivenOption(cmd, "--calib-rate", s.calibration_rate_hz, o->calib_rate_given,
                  "Rate of the smoother that estimates r and the accelerometer biases (then held "
-                 "at the full rate) [Hz]; 0 = the trial's rate (default 50; a chain's 25)");
+                 "at the full rate) [Hz]; 0 = the trial's rate (default 50; a chain's own "
+                 "solve, --calibrate rb/r/b, 25)");
   cmd->add_flag("!--no-full-rate", s.refine_full_rate,
                 "Skip the full-rate pass after the calibration: the reduced-rate solution, "
                 "interpolated along the gyro, is the answer");

@@ -500,7 +500,8 @@ py::dict smoothChainFile(const std::string& path, const py::object& chain, const
   ChainOptions co;
   co.calibrate = calibrate;
   co.pipeline.min_heading_excitation = min_heading_excitation;
-  setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
+  // Checked before the file is read ("pairs": the chain's own mode).
+  if (calibrate != "pairs") setCalibrationMode(co.pipeline.smoother, calibrate);
   return runChainFile(path, chain, tree, co, "smooth", euler, acc_unit, gyr_unit, resample, knees);
 }
 
@@ -517,7 +518,8 @@ py::dict filterChainFile(const std::string& path, const py::object& chain, const
   co.filter_refits = refits;
   co.calibrate = calibrate;
   co.pipeline.min_heading_excitation = min_heading_excitation;
-  setCalibrationMode(co.pipeline.smoother, calibrate);  // checked before the file is read
+  // Checked before the file is read ("pairs" is "rb" for the filter).
+  if (calibrate != "pairs") setCalibrationMode(co.pipeline.smoother, calibrate);
   return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample, knees);
 }
 
@@ -705,12 +707,14 @@ PYBIND11_MODULE(jointkin, m) {
             .c_str());
   }
   m.def("smooth_chain", &smoothChainFile, py::arg("path"), py::arg("chain") = py::none(),
-        py::arg("tree") = py::none(), py::arg("calibrate") = "rb", py::arg("euler") = "xyz",
+        py::arg("tree") = py::none(), py::arg("calibrate") = "pairs", py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         py::arg("min_heading_excitation") = kMinHeadingExcitation, py::arg("knees") = py::none(),
-        "(path, chain=None, tree=None, calibrate='rb', euler='xyz', acc_unit='m/s2', "
+        "(path, chain=None, tree=None, calibrate='pairs', euler='xyz', acc_unit='m/s2', "
         "gyr_unit='rad/s', resample=False, min_heading_excitation=0.1, knees=None) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
-        "per sensor) smoothed as one chain: chain = the sensor names from the root down "
+        "per sensor) smoothed as one chain (calibrate 'pairs': every joint by its own "
+        "two-sensor calibration solve, then the chain with them held; or 'rb', 'r', 'b', "
+        "'none' in the chain's own solve, as `smooth --calibrate`): chain = the sensor names from the root down "
         "(default the file's order; a part of the sensors may be named), or tree = [(parent, "
         "child), ...]. knees = {'thigh_l-shank_l': 'left', ...}: joints that also get "
         "anatomical knee angles (calibrated on the still start, an upright stand). Returns t, "

@@ -1,6 +1,8 @@
 #include "jointkin/chain/chain_estimator.hpp"
 
+#include <algorithm>
 #include <chrono>
+#include <thread>
 
 #include "jointkin/error.hpp"
 #include "jointkin/log.hpp"
@@ -61,6 +63,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     // Offline: the chain smoother's calibration solve, then the filter with it.
     ChainOptions co = options;
     co.method = "smooth";
+    if (co.calibrate == "pairs") co.calibrate = "rb";  // the filter's start is the chain's solve
     co.pipeline.smoother.refine_full_rate = false;
     co.pipeline.smoother.log_label += " [filter calibration]";
     ChainResult cal;
@@ -93,7 +96,8 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   const PipelineOptions& opt = options.pipeline;
   // The chain smoother's options, checked before any work.
   SmootherOptions so = opt.smoother;
-  setCalibrationMode(so, options.calibrate);
+  const bool by_pairs = options.calibrate == "pairs";
+  setCalibrationMode(so, by_pairs ? "none" : options.calibrate);
   const std::size_t N = trial.sensors(), J = spec.joints.size();
   ChainResult res;
   ChainInputs chain;
@@ -123,7 +127,11 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   // Every joint started as a pair, the joints in parallel (one core each).
   std::vector<PipelineResult> prs(J);
   std::vector<SmootherStart> sts(J);
-  forEachJointPair(trial, spec, options, "start", [&](std::size_t j, ImuTrial&& pair) {
+  std::vector<LinkCalibration> pair_cal(J);
+  std::vector<WeakBiasAnalysis> pair_weak(J);
+  std::vector<int> pair_iterations(J, 0);
+  forEachJointPair(trial, spec, options, by_pairs ? "start and calibration" : "start",
+                   [&](std::size_t j, ImuTrial&& pair) {
     const ChainLink& l = spec.joints[j];
     const TrialCheck check = checkTrial(pair, options.static_s);
     SmootherStart st;
@@ -136,6 +144,45 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
       const std::string given = ", or give the vectors (r1,r2)";
       if (const auto at = m.find(given); at != std::string::npos) m.erase(at, given.size());
       throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + m);
+    }
+    if (by_pairs) {
+      // The pair's calibration solve (its reduced rate, no full-rate pass):
+      // r, the biases and the orientations the chain starts from.
+      // (The steps are moved in and back: 1 h of four sensors peaked at
+      // 2.3 GB with a copy.)
+      ChainInputs pc = chainFromLink(std::move(st.in));
+      if (prs[j].joint_center->hinge) {
+        pc.joints[0].hinge_direction = prs[j].joint_center->weakest_direction;
+      }
+      SmootherOptions po = opt.smoother;
+      po.calibrate = true;
+      po.fix_r = po.fix_bias = false;
+      po.refine_full_rate = false;
+      po.covariance = false;
+      // The joints run in parallel: each its share of the cores.
+      const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+      if (po.threads <= 0) po.threads = static_cast<int>(std::max<std::size_t>(1, cores / J));
+      po.log_label += " [" + ChainSpec::jointName(trial.names, l) + "]";
+      // A trial the pair would solve in windows: the chain's shorter ones
+      // (the joints' solves run side by side; 1 h of four sensors peaked
+      // at 2.2 GB with the pair's 600-s windows).
+      const double length_s = static_cast<double>(pair.size()) * pair.dt();
+      if (J > 1 && options.window_s > 0.0 && po.window_s > 0.0 &&
+          length_s > po.window_s + 2.0 * po.margin_s) {
+        po.window_s = std::min(po.window_s, options.window_s);
+      }
+      std::vector<std::vector<Quat>> q0(2);
+      q0[0] = std::move(st.q_GS1);
+      q0[1] = std::move(st.q_GS2);
+      SmootherResult sm =
+          runSmootherWindowed(pc, {st.prep.gyr_noise1, st.prep.gyr_noise2}, q0, po);
+      pair_cal[j] = jointCalibration(sm.calibration, 0, pc.joints[0]);
+      sensorStepsToLink(std::move(pc.sensors[0]), st.in, true);
+      sensorStepsToLink(std::move(pc.sensors[1]), st.in, false);
+      if (!sm.weak_bias.empty()) pair_weak[j] = sm.weak_bias[0];
+      pair_iterations[j] = sm.calibrationSolveIterations();
+      st.q_GS1 = std::move(sm.q_GS[0]);
+      st.q_GS2 = std::move(sm.q_GS[1]);
     }
     // Keep what the chain takes (memory: 1 h of four sensors): the
     // steps of the sensors this joint is the first of; the a_jc
@@ -177,14 +224,14 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     je.joint_center = *pr.joint_center;
     je.heading = pr.heading;
     je.filter_mean_nis = pr.filter_mean_nis;
-    chain.calibration.r_parent[j] = pr.joint_center->r1;
-    chain.calibration.r_child[j] = pr.joint_center->r2;
+    chain.calibration.r_parent[j] = by_pairs ? pair_cal[j].r1 : pr.joint_center->r1;
+    chain.calibration.r_child[j] = by_pairs ? pair_cal[j].r2 : pr.joint_center->r2;
     // The joint's own fit of its sensors' biases (ChainJoint::acc_offset_*),
     // held: a sensor's biases from two joints' fits differ by more than the
     // link tolerates (averaged, or weighed by the fits' information, the
     // knee lost 0.05-0.1 deg on simulated gait against per-joint values).
-    chain.joints[j].acc_offset_parent = pr.joint_center->acc_bias1;
-    chain.joints[j].acc_offset_child = pr.joint_center->acc_bias2;
+    chain.joints[j].acc_offset_parent = by_pairs ? pair_cal[j].b1 : pr.joint_center->acc_bias1;
+    chain.joints[j].acc_offset_child = by_pairs ? pair_cal[j].b2 : pr.joint_center->acc_bias2;
     chain.joints[j].parent = l.parent;
     chain.joints[j].child = l.child;
     chain.joints[j].bias_parent = 2 * j;
@@ -234,6 +281,15 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   }
   res.q_GS = std::move(res.smoother.q_GS);
   res.smoother.q_GS.clear();
+  if (by_pairs) {
+    // The calibration the chain held: the pairs' (their weak bias
+    // directions, their solves' iterations).
+    res.pair_calibration = true;
+    res.smoother.calibrated = true;
+    res.smoother.weak_bias = pair_weak;
+    res.smoother.calibration_iterations = *std::max_element(pair_iterations.begin(), pair_iterations.end());
+    res.smoother.calibration_rate_hz = opt.smoother.calibration_rate_hz;
+  }
   for (std::size_t j = 0; j < J; ++j) {
     ChainJointEstimate& je = res.joints[j];
     je.calibration = jointCalibration(res.smoother.calibration, j, chain.joints[j]);
@@ -322,7 +378,9 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
       f["calibration_solve_failed"] = r.calibration_fallback;
     }
   } else {
-    v["calibration_source"] = r.smoother.calibrated ? "smoother" : "joint-centre fits";
+    v["calibration_source"] = r.pair_calibration     ? "each joint's two-sensor smoother"
+                              : r.smoother.calibrated ? "smoother"
+                                                      : "joint-centre fits";
     v["solver"] = smootherJson(r.smoother, options.pipeline.smoother, trial.rate_hz);
   }
   v["time_s"] = stageTimesJson(r.times);

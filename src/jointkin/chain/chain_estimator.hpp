@@ -61,6 +61,9 @@ struct ChainResult {
   /// filter: why the chain smoother's calibration failed (the filter then
   /// ran with the joint-centre fits), or empty.
   std::string calibration_fallback;
+  /// smooth: every joint calibrated by its own two-sensor calibration solve
+  /// (ChainOptions::calibrate "pairs").
+  bool pair_calibration = false;
 };
 
 struct ChainOptions {
@@ -69,39 +72,51 @@ struct ChainOptions {
   std::string method = "smooth";
   PipelineOptions pipeline;  ///< per-joint start and the smoother's options (r, biases estimated)
   double static_s = 0.0;     ///< still start [s]; 0 = detect it per joint
-  /// What the chain smoother estimates with the orientations: "rb" (every
-  /// joint's r and a bias correction per sensor, added to each joint's
-  /// fitted biases), "r" (the biases held at each joint's fit), "b" or
-  /// "none" (the fits' r and biases held). pipeline.smoother's own
-  /// calibrate/fix_r/fix_bias are not used. On simulated gait "none" left
-  /// the hip 0.8-6.5 deg off (the pelvis-thigh norm fit's r is 1-2 cm out);
-  /// with the link's derivative noise (SmootherOptions::link_derivative_noise)
-  /// "rb" beat "r" on every joint (180-s gait, 5 seeds, median hip / knee /
-  /// ankle 0.13 / 0.07 / 0.04 deg against 0.19 / 0.11 / 0.09; jogging 0.09 /
-  /// 0.06 / 0.03 against 0.11 / 0.20 / 0.12; consumer-grade gait 0.79 /
-  /// 0.49 / 0.17 against 1.18 / 0.54 / 0.35). Before it, "rb" traded the
-  /// biases against the knee's tilt.
-  std::string calibrate = "rb";
+  /// How the chain smoother calibrates every joint's r and accelerometer
+  /// biases. "pairs" (the default): each joint by its own two-sensor
+  /// smoother's calibration solve (the pair's: 3-D link, at
+  /// pipeline.smoother.calibration_rate_hz, 50 Hz), the joints in parallel,
+  /// then the chain solved with them held, started from the pairs'
+  /// orientations. The others calibrate inside the chain's own solve at
+  /// calibration_rate_hz: "rb" (every joint's r and a bias correction per
+  /// joint and sensor, added to each joint's fitted biases), "r" (the biases
+  /// held at each joint's fit), "b" or "none" (the fits' r and biases held).
+  /// pipeline.smoother's own calibrate/fix_r/fix_bias are not used. On
+  /// simulated gait "none" left the hip 0.8-6.5 deg off (the pelvis-thigh
+  /// norm fit's r is 1-2 cm out). "rb" at 25 Hz with the chain at 50 Hz put
+  /// the knee above the knee solved alone on every motion family (20 seeds
+  /// of 180 s, median +0.002 to +0.070 deg, chair rises worst): a pair
+  /// calibrates at 50 Hz and solves at 100, and the chain's calibration at
+  /// 50 Hz took 4.1 s for 7 minutes of four sensors (docs/validation.md).
+  /// The chain's filter (method "filter") takes its calibration from the
+  /// chain smoother's own solve: "pairs" is "rb" there.
+  std::string calibrate = "pairs";
   /// The chain is smoothed at every m-th sample (the smallest m that brings
   /// the rate to this or below; SmootherOptions::max_rate_hz), interpolated
-  /// along the gyro [Hz]; 0 = pipeline.smoother.max_rate_hz. The per-sample
-  /// block grows with N (12 unknowns for four sensors, 6 for two) and the
-  /// banded factorisation with its cube: on 7-min simulated gait 50 Hz
-  /// changed the joints by at most 0.012 deg against 100 Hz (3 seeds) and
-  /// took 2.6 s instead of 4.5 s.
-  double max_rate_hz = 50.0;
-  /// The calibration's reduced-rate solve (SmootherOptions::
-  /// calibration_rate_hz; 0 = pipeline.smoother's) [Hz]: half the chain's
+  /// along the gyro [Hz]; 0 = pipeline.smoother.max_rate_hz. 100 Hz, the
+  /// rate the pair solves a 100-Hz trial at: at 50 Hz the knee lost 0.009
+  /// deg on 7-min gait (5 seeds; the per-sample block grows with N, 12
+  /// unknowns for four sensors, and the banded factorisation with its cube:
+  /// 50 Hz took 2.6 s instead of 4.5 s before the calibration moved into
+  /// the pairs).
+  double max_rate_hz = 100.0;
+  /// The chain's own calibration solve (calibrate "rb", "r", "b"; the
+  /// filter's) at a reduced rate (SmootherOptions::calibration_rate_hz;
+  /// 0 = pipeline.smoother's; "pairs" use that) [Hz]: half the chain's
   /// rate, as the two-sensor smoother's is half of 100 Hz. At the chain's
   /// 50 Hz (calibration in the one solve) a 7-min 100 Hz trial of four
   /// sensors took 3.9 s instead of 2.6 s; the joints moved by -0.02 to
   /// +0.02 deg (median over 5 seeds of 180-s gait and jogging).
   double calibration_rate_hz = 25.0;
   /// Window length of long trials [s] (SmootherOptions::window_s; 0 =
-  /// pipeline.smoother's). Half the two-sensor one: a window's problem holds
-  /// four sensors (1 h of four sensors: 1.6 GB peak with 300 s, 2.1 GB with
-  /// 600 s, 40 s and 38 s).
-  double window_s = 300.0;
+  /// pipeline.smoother's); with "pairs" also the joints' calibration
+  /// solves' on trials the pair would solve in windows. Less than half the
+  /// two-sensor one: a window's problem holds four sensors. 1 h of four
+  /// sensors at 50 Hz peaked at 1.6 GB with 300 s and 2.1 GB with 600 s (40
+  /// s and 38 s); at 100 Hz with "pairs" at 1.97 GB with 300 s and 1.75 GB
+  /// with 240 s (23 s either way). 240 s still splits a 7-min trial into two
+  /// windows, as 300 s did.
+  double window_s = 240.0;
   /// Filter: the start-up calibrates each joint on the first calib_s
   /// seconds (`filter --online`: what a live run would know), <= 0: on the
   /// whole trial (offline, as the two-sensor filter).

@@ -131,6 +131,16 @@ inline SensorSteps sensorStepsFromLink(LinkInputs&& in, bool first) {
           std::move(in.dw_err2), in.gyr_bias_sigma2};
 }
 
+/// The inverse of sensorStepsFromLink: the steps moved back into sensor 1
+/// (`first`) or sensor 2 of the two-sensor inputs.
+inline void sensorStepsToLink(SensorSteps&& s, LinkInputs& in, bool first) {
+  (first ? in.y1 : in.y2) = std::move(s.y);
+  (first ? in.K1 : in.K2) = std::move(s.K);
+  (first ? in.phi1 : in.phi2) = std::move(s.phi);
+  (first ? in.dq1 : in.dq2) = std::move(s.dq);
+  (first ? in.dw_err1 : in.dw_err2) = std::move(s.dw_err);
+}
+
 /// The two-sensor inputs as a chain: sensor 1 the parent, sensor 2 the
 /// child, one joint. The matrices are moved, not copied.
 inline ChainInputs chainFromLink(LinkInputs&& in) {
