@@ -205,6 +205,26 @@ TEST(ChainSmoother, TwoSensorsCalibratedAsAPairAreThePairSmoother) {
   EXPECT_LT(worst, 1e-4);
 }
 
+// --no-full-rate with "pairs": no chain solve; the pairs' calibrations and
+// orientations composed down the tree are the answer.
+TEST(ChainSmoother, PairsWithoutTheChainSolveAreThePairsComposed) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 60.0, "good", 2));
+  ChainOptions o;
+  o.pipeline.smoother.refine_full_rate = false;
+  const ChainResult res = estimateChain(s.trial, s.spec, o);
+  ASSERT_EQ(res.joints.size(), 3u);
+  EXPECT_TRUE(res.pair_calibration);
+  const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
+  for (std::size_t j = 0; j < 3; ++j) {
+    EXPECT_LT(test::rmsDeg(res.joints[j].q_rel, s, j, from), j == 0 ? 0.6 : 0.3) << res.joints[j].name;
+    EXPECT_LT((res.joints[j].calibration.r1 - s.r_parent[j]).norm(), 0.01) << res.joints[j].name;
+  }
+  // The knee's calibration is its pair's.
+  const ImuTrial knee = s.trial.pair(1, 2);
+  const PipelineResult alone = estimateJointAngles(knee, checkTrial(knee), PipelineOptions{});
+  EXPECT_LT((res.joints[1].calibration.r2 - alone.calibration.r2).norm(), 1e-9);
+}
+
 // Four sensors on simulated gait (good grade, r and biases estimated), 90 s:
 // knee and ankle within the two-sensor smoother's target of 0.3 deg, the
 // hip (the pelvis barely tilts: its bias rests on the pelvis-thigh fit)

@@ -63,7 +63,10 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     // Offline: the chain smoother's calibration solve, then the filter with it.
     ChainOptions co = options;
     co.method = "smooth";
-    if (co.calibrate == "pairs") co.calibrate = "rb";  // the filter's start is the chain's solve
+    // The filter's start from the chain's own solve ("pairs" started it
+    // no better: 8 seeds of 180 s, the knee against alone +0.023 deg on good
+    // chair rises, +0.285 consumer, against +0.032 / +0.378 with rb).
+    if (co.calibrate == "pairs") co.calibrate = "rb";
     co.pipeline.smoother.refine_full_rate = false;
     co.pipeline.smoother.log_label += " [filter calibration]";
     ChainResult cal;
@@ -262,6 +265,33 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     }
     st = SmootherStart{};  // its arrays are no longer needed
   }
+  // The pairs' calibration into the result (their weak bias directions,
+  // their solves' iterations), and every joint's relative orientation.
+  auto notePairCalibration = [&]() {
+    res.pair_calibration = true;
+    res.smoother.calibrated = true;
+    res.smoother.weak_bias = pair_weak;
+    res.smoother.calibration_iterations =
+        *std::max_element(pair_iterations.begin(), pair_iterations.end());
+    res.smoother.calibration_rate_hz = opt.smoother.calibration_rate_hz;
+  };
+  auto finishJoints = [&](const std::vector<LinkCalibration>& cal) {
+    for (std::size_t j = 0; j < J; ++j) {
+      ChainJointEstimate& je = res.joints[j];
+      je.calibration = cal[j];
+      const auto& qp = res.q_GS[je.link.parent];
+      const auto& qc = res.q_GS[je.link.child];
+      je.q_rel.resize(qp.size());
+      for (std::size_t k = 0; k < qp.size(); ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
+    }
+  };
+  if (by_pairs && !so.refine_full_rate) {
+    // No chain solve: the pairs' calibrations and orientations (composed
+    // down the tree) are the answer.
+    notePairCalibration();
+    finishJoints(pair_cal);
+    return res;
+  }
   chain.recalibrate(chain.calibration);
 
   auto t = Clock::now();
@@ -281,23 +311,10 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   }
   res.q_GS = std::move(res.smoother.q_GS);
   res.smoother.q_GS.clear();
-  if (by_pairs) {
-    // The calibration the chain held: the pairs' (their weak bias
-    // directions, their solves' iterations).
-    res.pair_calibration = true;
-    res.smoother.calibrated = true;
-    res.smoother.weak_bias = pair_weak;
-    res.smoother.calibration_iterations = *std::max_element(pair_iterations.begin(), pair_iterations.end());
-    res.smoother.calibration_rate_hz = opt.smoother.calibration_rate_hz;
-  }
-  for (std::size_t j = 0; j < J; ++j) {
-    ChainJointEstimate& je = res.joints[j];
-    je.calibration = jointCalibration(res.smoother.calibration, j, chain.joints[j]);
-    const auto& qp = res.q_GS[je.link.parent];
-    const auto& qc = res.q_GS[je.link.child];
-    je.q_rel.resize(qp.size());
-    for (std::size_t k = 0; k < qp.size(); ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
-  }
+  if (by_pairs) notePairCalibration();  // the calibration the chain held
+  std::vector<LinkCalibration> held(J);
+  for (std::size_t j = 0; j < J; ++j) held[j] = jointCalibration(res.smoother.calibration, j, chain.joints[j]);
+  finishJoints(held);
   for (const std::string& w : weakBiasWarnings(res.smoother.weak_bias, jointNames(res))) {
     logger().warn("{}: smoother: {}", trial.source, w);
   }
