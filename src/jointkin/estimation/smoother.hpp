@@ -158,8 +158,10 @@ struct SmootherOptions {
   /// (docs/algorithms.md).
   double initial_trust_radius = 1e16;
   /// Ceres: stop when an iteration lowers the cost by less than this
-  /// fraction (1e-6: 3-4 iterations from the filter start; the angles change
-  /// by < 0.001 deg after that on simulated gait).
+  /// fraction: 1e-5 since the first version, whose note here said 1e-6 (3-4
+  /// iterations from the filter start, the angles changing by < 0.001 deg
+  /// after that on simulated gait; not measured again). The angle-change
+  /// rule, max_angle_change_deg, stops solves too: USER_SUCCESS in the log.
   double function_tolerance = 1e-5;
   /// Also stop when an iteration lowers the cost by less than this, in
   /// units of 1/2 chi^2 (one unit of log-likelihood).
