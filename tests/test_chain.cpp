@@ -187,7 +187,7 @@ TEST(ChainSmoother, TwoSensorsCalibratedAsAPairAreThePairSmoother) {
   const ChainTrial chain = test::twoSensorChain(s.trial);
   ChainOptions co;
   ASSERT_EQ(co.calibrate, "pairs");
-  co.window_s = 0.0;  // a chain's 300-s windows (none at 40 s either way)
+  co.window_s = 0.0;  // a chain's 240-s windows (none at 40 s either way)
   const ChainResult res = estimateChain(chain, parseChain("thigh,shank", chain.names, "test"), co);
   ASSERT_EQ(res.joints.size(), 1u);
   EXPECT_TRUE(res.pair_calibration);

@@ -38,7 +38,7 @@ struct EstimateOpts {
   std::string chain, tree;  ///< smooth over N sensors: --chain a,b,c or --tree FILE
   std::string calibrate;    ///< --calibrate as given ("" = the default)
   bool max_rate_given = false;  ///< --max-rate given (a chain's default is 100 Hz)
-  bool window_given = false;    ///< --window given (a chain's default is 300 s)
+  bool window_given = false;    ///< --window given (a chain's default is 240 s)
   bool calib_rate_given = false;  ///< --calib-rate given (a chain's own solve: 25 Hz)
   int chain_refits = ChainOptions::kFilterRefits;  ///< filter --refits (chains)
   std::vector<std::string> imus;  ///< --imu NAME=FILE per sensor (a chain from per-sensor files)
