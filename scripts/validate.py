@@ -5,6 +5,7 @@
   scripts/validate.py --only-anatomical    regenerates the "Anatomical knee angles" section of
                                            --out in place (the rest is left as it is)
   scripts/validate.py --only-chain         the same for the "Lower limb" (four-sensor chain) section
+  scripts/validate.py --only-recorded      the same for "Joint angles on the recorded sets"
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -14,7 +15,7 @@ import argparse, glob, json, os, re, subprocess, sys, tempfile, time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-EXE = os.path.join(ROOT, "build", "jointkin")
+EXE = os.environ.get("JOINTKIN_EXE", os.path.join(ROOT, "build", "jointkin"))
 SETS = ["1D_01", "1D_02", "1D_03", "1D_04", "1D_05", "2D_01", "2D_02", "2D_03", "2D_05",
         "2D_07", "3D_01", "3D_02", "3D_03", "3D_04", "3D_05"]
 # The public dfjimu package's own scores (issue 6 / 7 of jointkin), in degrees.
@@ -134,11 +135,14 @@ def recorded_angle_tables(shared, tmp, lines):
               "|---|---|---|---|---|---|---|---|---|"]
     sm, fi = [], []
     aligned = []
+    amean = {}
+    clock_rates = []
     clean = []
     for i, s in enumerate(SETS):
         row = [s]
         arow = [s]
         cl = []
+        cr = []
         for method, peer in [("smooth", PEER_SMOOTH[i]), ("filter", PEER_FILTER[i])]:
             out = os.path.join(tmp, "%s_%s.csv" % (s, method))
             ref = os.path.join(shared, s + "_ref.csv")
@@ -147,11 +151,18 @@ def recorded_angle_tables(shared, tmp, lines):
             ev = json.load(open(rep))["evaluation"]
             sub = json.loads(run(["evaluate", out, "--ref", ref, "--trial",
                                   os.path.join(shared, s + ".csv"), "--sub-sample-shift"]))
+            clk = json.loads(run(["evaluate", out, "--ref", ref, "--trial",
+                                  os.path.join(shared, s + ".csv"), "--clock-rate"]))
             arow += ["%.2f / %.2f / %.2f" % tuple(ev["rmse_deg"][k] for k in "xyz"),
                      "%.2f (%.2f at %.2f samples)" % (ev["error_angle_deg"]["rms"],
                                                       sub["error_angle_deg"]["rms"],
                                                       sub["time_shift_sub_sample"]),
+                     "%.2f (%.0f ppm)" % (clk["error_angle_deg"]["rms"], clk["clock_rate_ppm"]),
                      "%.3f" % min(ev["r2_coefficient"][k] for k in "xyz")]
+            cr.append(clk["clock_rate_ppm"])
+            amean.setdefault(method, []).append(
+                (ev["error_angle_deg"]["rms"], sub["error_angle_deg"]["rms"],
+                 clk["error_angle_deg"]["rms"]))
             _, q = quats(out, "q_")
             s1, s0 = dfjimu_score(q, ref, 1), dfjimu_score(q, ref, 0)
             glitches = glitch_times(rep)
@@ -159,6 +170,7 @@ def recorded_angle_tables(shared, tmp, lines):
             (sm if method == "smooth" else fi).append((s1, s0, peer))
             row += ["%.2f%s" % (s1, " (worse)" if s1 > peer else ""), "%.2f" % s0, "%.2f" % peer]
         clean.append(cl)
+        clock_rates.append(cr + [clk["reference_samples_used"]])
         row += ["%d" % len(glitches), "%.2f / %.2f" % tuple(cl)]
         lines.append("| " + " | ".join(row) + " |")
         aligned.append("| " + " | ".join(arow) + " |")
@@ -178,9 +190,24 @@ def recorded_angle_tables(shared, tmp, lines):
               "misalignments of the reference bodies (eq. 11) and the best time shift "
               "(`--ref`: `jointkin evaluate`'s metrics, the reference glitches above left out), "
               "per intrinsic X-Y'-Z'' axis; in brackets the error angle with the time shift "
-              "refined below a sample (`evaluate --sub-sample-shift`) and that shift.", "",
-              "| set | smooth RMSE x/y/z ° | smooth error ° | smooth min R² | filter RMSE x/y/z ° | "
-              "filter error ° | filter min R² |", "|---|---|---|---|---|---|---|"] + aligned
+              "refined below a sample (`evaluate --sub-sample-shift`) and that shift. "
+              "\"Clocks\": the error angle with the two clocks' relative rate fitted as well "
+              "(`evaluate --clock-rate`: the estimate at k + s + ρ (k − n/2) against "
+              "reference[k]) and that rate ρ.", "",
+              "| set | smooth RMSE x/y/z ° | smooth error ° | smooth clocks ° | smooth min R² | "
+              "filter RMSE x/y/z ° | filter error ° | filter clocks ° | filter min R² |",
+              "|---|---|---|---|---|---|---|---|---|"] + aligned
+    ms, mf = np.mean(amean["smooth"], 0), np.mean(amean["filter"], 0)
+    lines.append("| **mean** | | %.2f (%.2f) | %.2f | | | %.2f (%.2f) | %.2f | |" % (
+        ms[0], ms[1], ms[2], mf[0], mf[1], mf[2]))
+    rates = np.array(clock_rates)
+    lines += ["", "The clocks: the fitted rates (smoother) are %.0f to %.0f ppm, the filter's "
+              "within %.1f ppm of them: the optical system's clock and the IMUs' run apart, so "
+              "over a set the time offset moves by %.1f to %.1f samples, which a constant shift "
+              "cannot take out." % (rates[:, 0].min(), rates[:, 0].max(),
+                                    np.abs(rates[:, 0] - rates[:, 1]).max(),
+                                    np.abs(rates[:, 0] * rates[:, 2]).min() * 1e-6,
+                                    np.abs(rates[:, 0] * rates[:, 2]).max() * 1e-6)]
     lines += ["", "Reading this table: on the 1-DoF sets the joint turns about one axis, so rotating both "
               "misalignments about it leaves eq. 11 unchanged; the fit is free along that direction "
               "and the Euler x and z errors, large and opposite, largely cancel (compare the error "
@@ -740,6 +767,47 @@ def anatomical_tables(shared, tmp, lines, seeds, duration):
                   "amplitude is ≤ 5° (%d seeds), %.2f° where it is larger (%d seeds)." % (
                       np.median(small) if len(small) else float("nan"), len(small),
                       np.median(large) if len(large) else float("nan"), len(large))]
+    ident = [axis_turn(os.path.join(tmp, "a_gait_good_%d_1" % s)) for s in seeds]
+    ident = [x for x in ident if x is not None]
+    if ident:
+        v = {k: [x[k] for x in ident] for k in ident[0]}
+        lines += ["", "What the sensors cannot tell (good grade, the smoother's runs above): the "
+                  "estimated axis's error split into its turn about the femur's long axis "
+                  "(within the transverse plane) and the rest; the simulator's ab/adduction's "
+                  "correlation with flexion; the turn of both segment frames about their long "
+                  "axes at which that correlation vanishes. Turning both anatomical frames about "
+                  "their long axes changes nothing the sensors measure (the sensor data and every "
+                  "estimate stay the same), only which part of the knee's motion is called "
+                  "ab/adduction: the \"turned truth\" columns score the same estimate against "
+                  "the simulator's truth expressed in the frames turned by the estimate's own turn. p50 / p90 / "
+                  "max over %d seeds (signed values: min / median / max)." % len(ident), "",
+                  "| axis turn ° (min / median / max) | rest of the axis error ° | truth's "
+                  "corr(flexion, adduction) (min / median / max) | turn for no correlation ° "
+                  "(min / median / max) | adduction RMSE ° against the truth | against the turned "
+                  "truth | rotation RMSE ° against the truth | against the turned truth | "
+                  "adduction / rotation RMSE ° with the true frames given |",
+                  "|---|---|---|---|---|---|---|---|---|",
+                  "| %s | %s | %s | %s | %s | %s | %s | %s | %s; %s |" % (
+                      " / ".join("%+.2f" % f(v["turn"]) for f in (np.min, np.median, np.max)),
+                      " / ".join(dist(v["rest"])),
+                      " / ".join("%+.2f" % f(v["corr"]) for f in (np.min, np.median, np.max)),
+                      " / ".join("%+.2f" % f(v["turn0"]) for f in (np.min, np.median, np.max)),
+                      " / ".join(dist(v["add"])), " / ".join(dist(v["add_turned"])),
+                      " / ".join(dist(v["rot"])), " / ".join(dist(v["rot_turned"])),
+                      " / ".join(dist(v["add_given"])), " / ".join(dist(v["rot_given"])))]
+        lines += ["", "The axis error is nearly all a turn within the transverse plane; against "
+                  "the truth turned by it, what remains of the ab/adduction and rotation errors "
+                  "is the small rest of the axis error and the estimator's own (\"smooth in the "
+                  "true frames\" above). The simulator's ab/adduction moves "
+                  "with flexion (positive correlation on every seed), so its frames are not the "
+                  "ones a kinematic criterion picks: the principal axis of the relative angular "
+                  "velocity lies between them and the frames where ab/adduction and flexion are "
+                  "uncorrelated. Which turn is the anatomical one is a definition (the ISB's uses "
+                  "palpated epicondyles), not something the sensors record: the 1.5° "
+                  "ab/adduction and 2° axis targets on these trials need that anatomical "
+                  "reference. With one, `--knee-calibration` takes the segment frames (a JSON "
+                  "with `side`, `q_S1F`, `q_S2T`, docs/anatomy.md): the last column gives the "
+                  "simulator's true frames that way, the axes and the pose no longer estimated."]
     lines += ["", "Gait events (`--gait`, the smoother's run; heel strikes on the shank sensor): "
               "true heel strikes of full strides (stride amplitude ≥ 0.95, up to 0.5 s before "
               "the end) found within 2 samples, the largest deviation of those [samples], and "
@@ -759,6 +827,73 @@ def anatomical_tables(shared, tmp, lines, seeds, duration):
     lines.append("")
 
 
+def rot_z(th):
+    c, s = np.cos(th), np.sin(th)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def jcs_frames(R_S1S2, F, T):
+    """jcs_left with the segment frames as matrices (F = R_S1F, T = R_S2T)."""
+    M = np.einsum("ji,njk,kl->nil", F, R_S1S2, T)
+    a = np.arctan2(M[:, 0, 2], M[:, 2, 2])
+    b = np.arcsin(np.clip(-M[:, 1, 2], -1, 1))
+    c = np.arctan2(M[:, 1, 0], M[:, 1, 1])
+    return np.degrees(np.stack([a, -b, -c], 1))
+
+
+def axis_turn(pre):
+    """The smoother's anatomical run of the simulated trial `pre`
+    (anatomical_trial): the estimated j1's turn from the true axis about the
+    femur's long axis and the rest of its error; the truth's correlation of
+    flexion with adduction and the turn of both frames about their long axes
+    that removes it; the estimate's adduction and rotation RMSE against the
+    truth and against the truth in the frames turned by the estimate's turn.
+    None when the run failed."""
+    rep = pre + "_smooth.json"
+    if not os.path.exists(rep):
+        return None
+    meta = json.load(open(pre + ".json"))
+    an = json.load(open(rep))["anatomical"]
+    tr = np.genfromtxt(pre + "_truth.csv", delimiter=",", names=True)
+    use = tr["t"] >= meta["static_s"]
+    R = quat_matrix(np.stack([tr["q_w"], tr["q_x"], tr["q_y"], tr["q_z"]], 1))[use]
+    F = quat_matrix(np.array([meta["anatomical"]["q_S1F"]], float))[0]
+    T = quat_matrix(np.array([meta["anatomical"]["q_S2T"]], float))[0]
+    j1 = np.array(an["j1"], float)
+    y, z = F[:, 1], F[:, 2]
+    jp = j1 - j1.dot(z) * z
+    turn = np.degrees(np.arctan2(np.cross(y, jp).dot(z), y.dot(jp)))
+    rest = np.degrees(np.arcsin(np.clip(abs(j1.dot(z)), 0.0, 1.0)))
+    grid = np.radians(np.arange(-15.0, 15.001, 0.25))
+    corr = []
+    for th in grid:
+        a = jcs_frames(R, F @ rot_z(th), T @ rot_z(th))
+        corr.append(np.corrcoef(a[:, 0], a[:, 1])[0, 1])
+    corr = np.array(corr)
+    e = np.genfromtxt(pre + "_smooth.csv", delimiter=",", names=True)
+    est = np.stack([e["flexion_deg"], e["adduction_deg"], e["rotation_deg"]], 1)[use]
+    tru = np.stack([tr["flexion_deg"], tr["adduction_deg"], tr["rotation_deg"]], 1)[use]
+    th = np.radians(turn)
+    turned = jcs_frames(R, F @ rot_z(th), T @ rot_z(th))
+    rm = lambda d: np.sqrt(np.mean(((d + 180.0) % 360.0 - 180.0) ** 2, 0))
+    r0, r1 = rm(est - tru), rm(est - turned)
+    # The anatomical frames given (as a lab's reference would give them):
+    # the simulator's true q_S1F, q_S2T through --knee-calibration.
+    cal = pre + "_true_frames.json"
+    with open(cal, "w") as f:
+        json.dump({"side": "left", "q_S1F": meta["anatomical"]["q_S1F"],
+                   "q_S2T": meta["anatomical"]["q_S2T"]}, f)
+    run(["smooth", pre + ".csv", "--anatomical", "--side", "left", "--knee-calibration", cal,
+         "-o", pre + "_given.csv"])
+    g = np.genfromtxt(pre + "_given.csv", delimiter=",", names=True)
+    giv = np.stack([g["flexion_deg"], g["adduction_deg"], g["rotation_deg"]], 1)[use]
+    r2 = rm(giv - tru)
+    return dict(turn=turn, rest=rest, corr=float(corr[np.argmin(np.abs(grid))]),
+                turn0=float(np.degrees(grid[np.argmin(np.abs(corr))])),
+                add=r0[1], add_turned=r1[1], rot=r0[2], rot_turned=r1[2],
+                add_given=r2[1], rot_given=r2[2])
+
+
 def anatomical_recorded_table(shared, tmp, lines):
     """The anatomical angles on the recorded dfjimu sets (1-DoF: flexion against the reference)."""
     lines += ["", "Recorded dfjimu sets (`--anatomical --side right --any-pose`: the rig's "
@@ -767,10 +902,13 @@ def anatomical_recorded_table(shared, tmp, lines):
               "axis of the reference's relative rotation), after removing a constant offset "
               "(and the reference axis's arbitrary sign), estimate shifted by one sample as "
               "the data's package scores; after the ';' the same with the shift fitted below a "
-              "sample (the estimate interpolated, the reference's glitches left out): the IMU "
-              "and optical clocks are 4-6 ms apart on 1D_02, 1D_04 and 1D_05, which at 100-300 "
-              "deg/s is a degree (the flexion error regressed on the reference's rate: 5.9, 4.6, "
-              "5.1 ms). 2-/3-DoF sets: the flexion axis found and how well "
+              "sample (the estimate interpolated, the reference's glitches left out); last, "
+              "on the time base that `--ref --clock-rate` fits to the 3-D orientations (the "
+              "estimate at k + s + ρ (k − n/2), s and the clocks' relative rate ρ; the "
+              "flexion itself not fitted): the IMU and optical clocks run apart at the rate "
+              "given, so the offset between them moves by ρ n samples over a set (n = 3000 "
+              "to 15400 samples here), at 100-300 deg/s up to a degree at the ends that "
+              "neither a whole nor a constant sub-sample shift removes. 2-/3-DoF sets: the flexion axis found and how well "
               "it is determined. Cycles: `jointkin cycles --anatomical --skip 2` on the "
               "smoother's angles (split at the flexion's peaks; the SD across cycles, averaged "
               "over the cycle, measures how alike the repetitions are: the sets are free movement "
@@ -789,7 +927,7 @@ def anatomical_recorded_table(shared, tmp, lines):
             try:
                 run([method, os.path.join(shared, name + ".csv"), "--anatomical", "--side",
                      "right", "--any-pose", "-o", csv, "--report", rep,
-                     "--ref", os.path.join(shared, name + "_ref.csv")])
+                     "--ref", os.path.join(shared, name + "_ref.csv"), "--clock-rate"])
             except RuntimeError as e:
                 cells.append("failed")
                 continue
@@ -803,7 +941,11 @@ def anatomical_recorded_table(shared, tmp, lines):
                 cell = "%.2f" % rm if not g else "%.2f (%.2f without the reference's %d glitches)" % (
                     rm, hinge_flexion_rmse(ref_csv, csv, g)[0], len(g))
                 sub, _, shift = hinge_flexion_rmse(ref_csv, csv, g, sub_sample=True)
-                cells.append(cell + "; %.2f at a %.2f-sample shift" % (sub, shift))
+                ev = json.load(open(rep))["evaluation"]
+                clk = hinge_flexion_rmse(ref_csv, csv, g, clock=(
+                    ev["time_shift_sub_sample"], 1e-6 * ev["clock_rate_ppm"]))[0]
+                cells.append(cell + "; %.2f at a %.2f-sample shift; **%.2f** with the clocks' "
+                             "rate (%.0f ppm)" % (sub, shift, clk, ev["clock_rate_ppm"]))
             else:
                 cells.append("–")
         fa = axis["flexion_axis"] if axis else {}
@@ -825,12 +967,14 @@ def anatomical_recorded_table(shared, tmp, lines):
             "[%s]" % ", ".join("%.3f" % c for c in axis["j1"]) if axis else "–", cyc))
 
 
-def hinge_flexion_rmse(ref_path, est_path, exclude_t=(), sub_sample=False):
+def hinge_flexion_rmse(ref_path, est_path, exclude_t=(), sub_sample=False, clock=None):
     """RMSE of the flexion against the reference's angle about its own hinge
     axis (offset and sign free, estimate[t+1] against reference[t]); also the
     reference's range. Reference samples at the times `exclude_t` left out.
     sub_sample: the estimate interpolated at t + s samples, s in [0, 2] on a
-    0.01 grid, the best s; returns (RMSE, range, s)."""
+    0.01 grid, the best s; returns (RMSE, range, s). clock = (s, rate): the
+    time base `evaluate --clock-rate` fitted to the orientations (the estimate
+    at k + s + rate (k - n/2), n its length); returns (RMSE, range)."""
     r = np.genfromtxt(ref_path, delimiter=",", names=True)
     q1 = np.stack([r["q1_" + c] for c in "wxyz"], 1)
     q2 = np.stack([r["q2_" + c] for c in "wxyz"], 1)
@@ -855,7 +999,10 @@ def hinge_flexion_rmse(ref_path, est_path, exclude_t=(), sub_sample=False):
     best, best_s = np.inf, 1.0
     k = idx[good]
     for shift in (np.arange(0.0, 2.0001, 0.01) if sub_sample else [1.0]):
-        fs = np.interp(k + shift, np.arange(len(f)), f)
+        at = k + shift
+        if clock is not None:
+            at = k + clock[0] + clock[1] * (k - 0.5 * len(f))
+        fs = np.interp(at, np.arange(len(f)), f)
         for sign in (1.0, -1.0):
             d = sign * fs - th[k]
             r = float(np.sqrt(np.mean((d - d.mean()) ** 2)))
@@ -1145,6 +1292,8 @@ def main():
                     help="only the randomised families (a separate file, --out)")
     ap.add_argument("--only-anatomical", action="store_true",
                     help="only the anatomical section, replaced in place in --out")
+    ap.add_argument("--only-recorded", action="store_true",
+                    help="only the recorded sets' joint-angle section, replaced in place in --out")
     ap.add_argument("--only-chain", action="store_true",
                     help="only the lower-limb chain section, replaced in place in --out")
     ap.add_argument("--anatomical-duration", type=float, default=180.0,
@@ -1152,24 +1301,24 @@ def main():
     a = ap.parse_args()
     if not os.path.exists(EXE):
         sys.exit("build first: scripts/build.sh")
-    if a.only_chain:
+    seeds = list(range(1, a.seeds + 1))
+    only = [(a.only_recorded, "--only-recorded", "## Joint angles on the recorded sets",
+             lambda tmp, new: recorded_angle_tables(a.shared, tmp, new)),
+            (a.only_chain, "--only-chain", "## Lower limb",
+             lambda tmp, new: chain_tables(tmp, new, seeds, a.duration)),
+            (a.only_anatomical, "--only-anatomical", "## Anatomical knee angles",
+             lambda tmp, new: anatomical_tables(a.shared, tmp, new, seeds, a.anatomical_duration))]
+    for wanted, flag, title, make in only:
+        if not wanted:
+            continue
+        # One section regenerated and replaced in place.
         new = []
         with tempfile.TemporaryDirectory() as tmp:
-            chain_tables(tmp, new, list(range(1, a.seeds + 1)), a.duration)
-        new.insert(2, "(This section: `scripts/validate.py --only-chain`, %s, %s.)" % (
-            time.strftime("%Y-%m-%d"), run(["--version"]).strip()))
+            make(tmp, new)
+        new.insert(2, "(This section: `scripts/validate.py %s`, %s, %s.)" % (
+            flag, time.strftime("%Y-%m-%d"), run(["--version"]).strip()))
         new.insert(3, "")
-        replace_section(a.out, "## Lower limb", new)
-        print("updated", a.out)
-        return
-    if a.only_anatomical:
-        new = []
-        with tempfile.TemporaryDirectory() as tmp:
-            anatomical_tables(a.shared, tmp, new, list(range(1, a.seeds + 1)), a.anatomical_duration)
-        new.insert(2, "(This section: `scripts/validate.py --only-anatomical`, %s, %s.)" % (
-            time.strftime("%Y-%m-%d"), run(["--version"]).strip()))
-        new.insert(3, "")
-        replace_section(a.out, "## Anatomical knee angles", new)
+        replace_section(a.out, title, new)
         print("updated", a.out)
         return
     lines = ["# Validation", "",

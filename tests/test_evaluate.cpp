@@ -148,6 +148,44 @@ TEST(Evaluate, SubSampleShiftFindsAnOffsetBetweenClocks) {
   EXPECT_FALSE(evaluationJson(whole, o.euler).contains("time_shift_sub_sample"));
 }
 
+// Two clocks that drift apart (a reference 250 ppm slower, 1.5 samples
+// behind at the middle): a constant shift leaves the drift's error at both
+// ends; --clock-rate finds the rate (to a few ppm) and the shift, and the
+// error falls to the interpolation's.
+TEST(Evaluate, ClockRateFindsClocksThatDriftApart) {
+  Case c = makeCase(3, 120);
+  const std::size_t n = c.truth.q_S1S2.size();
+  const double rate = -250e-6, shift = 1.5, mid = 0.5 * static_cast<double>(n);
+  AnglesTable est = c.truth;  // estimate[k + shift + rate (k - mid)] = truth[k]
+  for (std::size_t j = 0; j < n; ++j) {
+    // k with k + shift + rate (k - mid) = j
+    const double k = (static_cast<double>(j) - shift + rate * mid) / (1.0 + rate);
+    const double kf = std::clamp(k, 0.0, static_cast<double>(n - 1) - 1e-9);
+    const auto k0 = static_cast<std::size_t>(std::floor(kf));
+    est.q_S1S2[j] = c.truth.q_S1S2[k0].slerp(kf - static_cast<double>(k0), c.truth.q_S1S2[k0 + 1]);
+  }
+  EvaluationOptions o;
+  o.sub_sample_shift = true;
+  const Evaluation constant = evaluateAngles(est, c.ref, o);
+  o.clock_rate = true;
+  const Evaluation fitted = evaluateAngles(est, c.ref, o);
+  EXPECT_FALSE(constant.clock_rate.has_value());
+  ASSERT_TRUE(fitted.clock_rate.has_value());
+  EXPECT_NEAR(*fitted.clock_rate, rate, 5e-6);
+  EXPECT_NEAR(fitted.shift_samples, shift, 0.03);
+  EXPECT_GT(constant.error_rms_deg, 0.1);  // up to 1.5 samples of gait at 100 Hz at the ends
+  EXPECT_LT(fitted.error_rms_deg, 0.2 * constant.error_rms_deg);
+  const Json j = evaluationJson(fitted, o.euler);
+  ASSERT_TRUE(j.contains("clock_rate_ppm"));
+  EXPECT_NEAR(j["clock_rate_ppm"].get<double>(), -250.0, 5.0);
+  EXPECT_FALSE(evaluationJson(constant, o.euler).contains("clock_rate_ppm"));
+  // Clocks that tick together: the rate found is near zero.
+  const Evaluation same = evaluateAngles(c.truth, c.ref, o);
+  ASSERT_TRUE(same.clock_rate.has_value());
+  EXPECT_LT(std::abs(*same.clock_rate), 2e-6);
+  EXPECT_LT(same.error_rms_deg, 1e-3);
+}
+
 TEST(Evaluate, ReferenceAtAnotherRateIsInterpolated) {
   Case c = makeCase();
   Reference half;  // every other sample: 50 Hz against the 100 Hz estimate

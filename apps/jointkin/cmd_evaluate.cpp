@@ -28,6 +28,9 @@ void addEvaluationOptions(CLI::App* cmd, EvaluationOptions& o) {
   cmd->add_flag("--sub-sample-shift", o.sub_sample_shift,
                 "Refine the time shift below a sample (the estimate interpolated between its "
                 "samples): for a reference on a clock of its own");
+  cmd->add_flag("--clock-rate", o.clock_rate,
+                "Also fit the two clocks' relative rate (within 1000 ppm; implies "
+                "--sub-sample-shift): for clocks that drift apart over the recording");
   cmd->add_flag("!--keep-reference-glitches", o.drop_reference_glitches,
                 "Keep the reference samples that the sensors' gyros contradict (tracking "
                 "glitches; by default left out of the metrics when the trial is at hand)");
@@ -52,6 +55,11 @@ Json evaluationReport(const Evaluation& e, const EulerSequence& euler, const std
       ref_path, what, e.error_rms_deg, e.error_max_deg, e.rmse_deg[0], e.rmse_deg[1], e.rmse_deg[2],
       e.shift, rotationAngle(e.misalignment.q_S1R1, Quat::Identity()) * kDegPerRad,
       rotationAngle(e.misalignment.q_S2R2, Quat::Identity()) * kDegPerRad, e.used, e.occluded);
+  if (e.clock_rate) {
+    spdlog::info("{}{}: the clocks' relative rate {:.1f} ppm, shift {:.3f} samples at the middle "
+                 "(--clock-rate)",
+                 ref_path, what, *e.clock_rate * 1e6, e.shift_samples);
+  }
   if (e.reference_jumps > 0 && !with_trial) {
     spdlog::warn(
         "{}{}: {} reference samples jump by more than {:.0f} deg from the previous one "

@@ -559,7 +559,8 @@ std::vector<Quat> quats(const py::object& obj) {
 
 py::object evaluate(const py::object& t, const py::object& q, const std::string& ref,
                     bool align, int max_shift, const std::string& euler, const py::object& trial,
-                    bool keep_reference_glitches, const py::object& joint, bool sub_sample_shift) {
+                    bool keep_reference_glitches, const py::object& joint, bool sub_sample_shift,
+                    bool clock_rate) {
   AnglesTable est;
   Array tt = Array::ensure(t);
   if (!tt || tt.ndim() != 1) throw py::value_error("t: expected shape (n,)");
@@ -573,6 +574,7 @@ py::object evaluate(const py::object& t, const py::object& q, const std::string&
   est.euler = o.euler;
   o.drop_reference_glitches = !keep_reference_glitches;
   o.sub_sample_shift = sub_sample_shift;
+  o.clock_rate = clock_rate;
   const std::string trial_path = trial.is_none() ? std::string() : trial.cast<std::string>();
   const std::string joint_name = joint.is_none() ? std::string() : joint.cast<std::string>();
   Evaluation e;
@@ -742,13 +744,15 @@ PYBIND11_MODULE(jointkin, m) {
         py::arg("align") = true, py::arg("max_shift") = 5, py::arg("euler") = "xyz",
         py::arg("trial") = py::none(), py::arg("keep_reference_glitches") = false,
         py::arg("joint") = py::none(), py::arg("sub_sample_shift") = false,
+        py::arg("clock_rate") = false,
         "Scores angles against a reference CSV (as `jointkin evaluate`): dict of metrics. "
         "trial = the trial CSV the angles came from: the reference samples its gyros "
         "contradict (tracking glitches) are left out unless keep_reference_glitches "
         "(reference_glitches in the dict). joint = 'PARENT-CHILD': ref is a chain's "
         "reference (NAME_q_w..z per sensor) and the angles are that joint's (trial may "
         "then be the chain trial). sub_sample_shift: the time shift refined below a sample "
-        "(time_shift_sub_sample in the dict).");
+        "(time_shift_sub_sample in the dict); clock_rate: also the clocks' relative rate "
+        "(clock_rate_ppm, as --clock-rate).");
   m.def("write_angles_csv", &writeAngles, py::arg("path"), py::arg("result"),
         "Writes a result of smooth()/filter() as the CLI's angles CSV ('-' = stdout).");
   py::class_<PyStreamFilter>(m, "StreamFilter",

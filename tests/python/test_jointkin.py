@@ -110,6 +110,13 @@ def test_evaluate_gives_the_cli_metrics(trial, tmp_path):
     assert f["time_shift_sub_sample"] == pytest.approx(cf["time_shift_sub_sample"], abs=1e-6)
     assert abs(f["time_shift_sub_sample"] - e["time_shift_samples"]) <= 1.0
     assert f["error_angle_deg"]["rms"] <= e["error_angle_deg"]["rms"] + 1e-12
+    # clock_rate: the CLI's --clock-rate; the simulated clocks tick together.
+    k = jointkin.evaluate(r["t"], r["q_S1S2"], str(REF), clock_rate=True)
+    ck = json.loads(cli("evaluate", str(angles), "--ref", str(REF), "--clock-rate"))
+    assert "clock_rate_ppm" in k and "clock_rate_ppm" not in f
+    assert k["clock_rate_ppm"] == pytest.approx(ck["clock_rate_ppm"], abs=1e-6)
+    assert abs(k["clock_rate_ppm"]) < 50.0
+    assert k["error_angle_deg"]["rms"] <= f["error_angle_deg"]["rms"] + 1e-9
 
 
 def test_evaluate_leaves_out_a_reference_glitch(trial, tmp_path):

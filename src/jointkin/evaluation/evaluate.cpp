@@ -91,21 +91,39 @@ Misalignment estimateMisalignment(const std::vector<Quat>& a, const std::vector<
 
 namespace {
 
+/// Golden-section search of a function unimodal on [lo, hi]: the argument
+/// of its least value, to within tol.
+template <class F>
+double goldenSection(F&& f, double lo, double hi, double tol) {
+  const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = f(x1), f2 = f(x2);
+  for (int it = 0; it < 60 && hi - lo > tol; ++it) {
+    if (f1 < f2) {
+      hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = f(x1);
+    } else {
+      lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = f(x2);
+    }
+  }
+  return f1 < f2 ? x1 : x2;
+}
+
 /// The metrics with the estimate `shift` samples after the reference
 /// (estimate[k + shift] against reference[k]; a fractional shift slerps
-/// between the estimate's samples). used < 10: too few pairs.
+/// between the estimate's samples); with a clock `rate`, estimate
+/// [k + shift + rate (k - n/2)]. used < 10: too few pairs.
 Evaluation scoreAtShift(const AnglesTable& est, const std::vector<Quat>& q_R1R2,
                         const std::vector<char>& matched, double shift,
-                        const EvaluationOptions& opt) {
+                        const EvaluationOptions& opt, double rate = 0.0) {
   const std::size_t n = est.t.size();
-  const double whole = std::floor(shift), frac = shift - whole;
-  const long s = static_cast<long>(whole);
+  const double mid = 0.5 * static_cast<double>(n);
   // Pairs (reference k, estimate k + shift).
   std::vector<Quat> a, b;
   std::vector<char> valid;
   std::vector<double> t;
   for (std::size_t k = 0; k < n; ++k) {
-    const long j = static_cast<long>(k) + s;
+    const double at = shift + rate * (static_cast<double>(k) - mid);
+    const double whole = std::floor(at), frac = at - whole;
+    const long j = static_cast<long>(k) + static_cast<long>(whole);
     if (j < 0 || j >= static_cast<long>(n) || (frac > 0.0 && j + 1 >= static_cast<long>(n))) continue;
     a.push_back(q_R1R2[k]);
     const Quat& q0 = est.q_S1S2[static_cast<std::size_t>(j)];
@@ -116,6 +134,7 @@ Evaluation scoreAtShift(const AnglesTable& est, const std::vector<Quat>& q_R1R2,
   Evaluation e;
   e.shift = static_cast<int>(std::lround(shift));
   e.shift_samples = shift;
+  if (rate != 0.0) e.clock_rate = rate;
   e.aligned = opt.align;
   const std::size_t used = static_cast<std::size_t>(std::count(valid.begin(), valid.end(), 1));
   e.used = used;
@@ -200,32 +219,35 @@ Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
     best_rms = e.error_rms_deg;
     best = std::move(e);
   }
-  if (opt.sub_sample_shift && std::isfinite(best_rms)) {
+  if ((opt.sub_sample_shift || opt.clock_rate) && std::isfinite(best_rms)) {
     // Golden-section search of the shift within a sample of the best whole
     // one (the RMS error is smooth in it where the motion is): two clocks
     // rarely tick together, and at 50 Hz a 5-ms offset costs 1.5 deg at
-    // 300 deg/s.
-    const double g = 0.5 * (std::sqrt(5.0) - 1.0);
-    double lo = best.shift - 1.0, hi = best.shift + 1.0;
-    auto rms = [&](double x) {
-      const Evaluation e = scoreAtShift(est, q_R1R2, matched, x, opt);
+    // 300 deg/s. With the clocks' rate: the rate and the shift at the
+    // middle (nearly independent there) by turns.
+    auto rms = [&](double shift, double rate) {
+      const Evaluation e = scoreAtShift(est, q_R1R2, matched, shift, opt, rate);
       return e.used < 10 ? std::numeric_limits<double>::infinity() : e.error_rms_deg;
     };
-    double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), f1 = rms(x1), f2 = rms(x2);
-    for (int it = 0; it < 30 && hi - lo > 1e-3; ++it) {
-      if (f1 < f2) {
-        hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = rms(x1);
-      } else {
-        lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = rms(x2);
+    double shift = best.shift, rate = 0.0;
+    shift = goldenSection([&](double x) { return rms(x, rate); }, shift - 1.0, shift + 1.0, 1e-3);
+    if (opt.clock_rate) {
+      const double m = 0.5 * static_cast<double>(est.t.size());
+      for (int round = 0; round < 4; ++round) {
+        const double r0 = rate;
+        rate = goldenSection([&](double x) { return rms(shift, x); }, -kMaxClockRate, kMaxClockRate,
+                             2e-3 / std::max(m, 1.0));
+        shift = goldenSection([&](double x) { return rms(x, rate); }, shift - 0.5, shift + 0.5, 1e-3);
+        if (std::abs(rate - r0) * m < 2e-3) break;
       }
     }
-    const double x = f1 < f2 ? x1 : x2;
-    Evaluation e = scoreAtShift(est, q_R1R2, matched, x, opt);
+    Evaluation e = scoreAtShift(est, q_R1R2, matched, shift, opt, rate);
     if (e.used >= 10 && e.error_rms_deg < best_rms) {
       best_rms = e.error_rms_deg;
       best = std::move(e);
     }
     best.sub_sample = true;
+    if (opt.clock_rate && !best.clock_rate) best.clock_rate = 0.0;
   }
   for (std::size_t k = 1; k < ref.size(); ++k) {
     if (!ref.valid[k] || !ref.valid[k - 1]) continue;
@@ -298,7 +320,11 @@ ReferenceGlitches findReferenceGlitches(const Reference& ref, const ImuTrial& tr
 Evaluation evaluateAngles(const AnglesTable& est, Reference ref, const ImuTrial& trial,
                           const EvaluationOptions& options) {
   const double dt = est.t.size() > 1 ? (est.t.back() - est.t.front()) / static_cast<double>(est.t.size() - 1) : 0.0;
-  ReferenceGlitches g = findReferenceGlitches(ref, trial, evaluateAngles(est, ref, options).shift_samples * dt);
+  // The glitches at the shift of a first scoring (without the clocks' rate:
+  // their tolerance is degrees, the drift's error a fraction of one).
+  EvaluationOptions first = options;
+  first.clock_rate = false;
+  ReferenceGlitches g = findReferenceGlitches(ref, trial, evaluateAngles(est, ref, first).shift_samples * dt);
   if (options.drop_reference_glitches) {
     for (const std::size_t k : g.samples) ref.valid[k] = 0;
   }
@@ -395,6 +421,7 @@ Json evaluationJson(const Evaluation& e, const EulerSequence& euler) {
   v["alignment_residual_rms_deg"] = e.misalignment.residual_rms_deg;
   v["time_shift_samples"] = e.shift;
   if (e.sub_sample) v["time_shift_sub_sample"] = e.shift_samples;
+  if (e.clock_rate) v["clock_rate_ppm"] = *e.clock_rate * 1e6;
   v["reference_samples_used"] = e.used;
   v["reference_samples_skipped"] = e.occluded;
   v["reference_jumps"] = e.reference_jumps;

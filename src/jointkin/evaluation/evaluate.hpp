@@ -70,8 +70,18 @@ struct EvaluationOptions {
   /// Then refine s within a sample of the best whole one (the estimate
   /// slerped between its samples): for two clocks that do not tick together.
   bool sub_sample_shift = false;
+  /// Also fit the clocks' relative rate (implies sub_sample_shift): the
+  /// estimate's sample index at reference sample k is k + s + rate (k - m),
+  /// m the middle of the estimate, |rate| <= kMaxClockRate. Two free-running
+  /// clocks drift apart by their crystals' tolerance (tens of ppm): over
+  /// minutes, milliseconds, which a constant shift cannot take out.
+  bool clock_rate = false;
   EulerSequence euler;
 };
+
+/// The largest relative clock rate EvaluationOptions::clock_rate searches
+/// (1000 ppm: ten times a common crystal's tolerance).
+inline constexpr double kMaxClockRate = 1e-3;
 
 struct Evaluation {
   Vec3 rmse_deg = Vec3::Zero();  ///< per Euler axis (sequence order)
@@ -81,6 +91,10 @@ struct Evaluation {
   int shift = 0;             ///< samples, estimate[t + shift] against reference[t] (rounded)
   double shift_samples = 0;  ///< the same, with EvaluationOptions::sub_sample_shift a fraction
   bool sub_sample = false;   ///< the shift was refined below a sample
+  /// With EvaluationOptions::clock_rate: the fitted relative rate (the
+  /// estimate's samples per reference sample, minus 1; shift_samples is the
+  /// shift at the middle of the estimate).
+  std::optional<double> clock_rate;
   std::size_t used = 0;      ///< reference samples in the metrics
   std::size_t occluded = 0;  ///< skipped (NaN or not matched)
   /// Reference samples whose body orientation jumps by more than
