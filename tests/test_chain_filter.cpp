@@ -302,21 +302,25 @@ TEST(ChainCli, FilterWritesEveryJointWithSigmasAndRefusesPairOptions) {
   EXPECT_NE(two.err.find("two-sensor trial"), std::string::npos) << two.err;
 }
 
+/// simulate gait --limb ARGS -o PREFIX, one file per sensor; the --imu
+/// NAME=FILE arguments for them.
+std::string simulatePerSensor(const std::string& args, const std::string& prefix) {
+  const auto r = test::runJointkin("-q simulate gait --limb " + args + " -o '" + prefix + "'");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  std::string imus;
+  for (const char* n : {"pelvis", "thigh_l", "shank_l", "foot_l"}) {
+    imus += std::string(" --imu ") + n + "='" + prefix + "_" + n + ".csv'";
+  }
+  return imus;
+}
+
 // One file per sensor (--imu NAME=FILE), each on a clock of its own: the
 // offsets are found joint by joint down the chain, the trial is the chain
 // CSV's to within the resampling.
 TEST(ChainCli, PerSensorFilesArePairedDownTheChain) {
   TempDir tmp;
   const std::string p = tmp.file("leg");
-  ASSERT_EQ(
-      test::runJointkin(
-          "-q simulate gait --limb --duration 60 --per-sensor --imu2-clock 0.25 -o '" + p + "'")
-          .exit_code,
-      0);
-  std::string imus;
-  for (const char* n : {"pelvis", "thigh_l", "shank_l", "foot_l"}) {
-    imus += std::string(" --imu ") + n + "='" + p + "_" + n + ".csv'";
-  }
+  const std::string imus = simulatePerSensor("--duration 60 --per-sensor --imu2-clock 0.25", p);
   const auto r = test::runJointkin("-q filter" + imus + " -o '" + tmp.file("f") + "' --report '" +
                                    tmp.file("f.json") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -346,6 +350,41 @@ TEST(ChainCli, PerSensorFilesArePairedDownTheChain) {
     EXPECT_EQ(e.exit_code, 2) << bad << "\n" << e.err;
     EXPECT_FALSE(test::fs::exists(tmp.file("x_orientations.csv"))) << bad;
   }
+}
+
+// Each sensor's clock 80 ppm faster than its parent's: every joint finds its
+// child's rate against its parent's, and the chain's knee is as good as on
+// the chain CSV the simulation writes on one clock (within a tenth of a
+// degree: each joint's rate is good to a few ppm over 160 s).
+TEST(ChainCli, PerSensorClocksThatRunApartAreCorrected) {
+  TempDir tmp;
+  const std::string p = tmp.file("leg");
+  const std::string imus = simulatePerSensor(
+      "--vary --seed 2 --duration 160 --per-sensor --imu2-clock 0.25 --imu2-drift 80", p);
+  const std::string ref = " --ref '" + p + "_ref.csv'";
+  auto r = test::runJointkin("-q filter" + imus + " -o '" + tmp.file("f") + "' --report '" +
+                             tmp.file("f.json") + "'" + ref);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto rep = json::parseFile(tmp.file("f.json"));
+  const auto& sensors = rep.at("pairing").at("sensors");
+  EXPECT_FALSE(sensors.at("pelvis").contains("clock_rate_ppm"));
+  for (const char* n : {"thigh_l", "shank_l", "foot_l"}) {
+    ASSERT_TRUE(sensors.at(n).contains("clock_rate_ppm")) << n;
+    EXPECT_NEAR(sensors.at(n).at("clock_rate_ppm").get<double>(), -80.0, 10.0) << n;
+  }
+  auto knee = [](const Json& report) {
+    for (const Json& j : report.at("joints")) {
+      if (j.at("name") == "thigh_l-shank_l") return j.at("evaluation").at("error_angle_deg").at("rms").get<double>();
+    }
+    return 1e9;
+  };
+  r = test::runJointkin("-q filter '" + p + ".csv' -o '" + tmp.file("c") + "' --report '" +
+                        tmp.file("c.json") + "'" + ref);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const double one_clock = knee(json::parseFile(tmp.file("c.json")));
+  // measured: 0.15 deg (rates -75.5 to -76.9 ppm), on one clock 0.09, kept
+  // constant (--no-clock-drift) 1.15
+  EXPECT_LT(knee(rep), std::min(0.3, one_clock + 0.15)) << one_clock;
 }
 
 }  // namespace

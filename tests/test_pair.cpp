@@ -129,6 +129,41 @@ TEST(PairCli, SimulatedPerSensorFilesWithAClockOffset) {
   EXPECT_NE(r.err.find("clocks differ"), std::string::npos) << r.err;
 }
 
+// Sensor 2's clock 100 ppm fast (20 ms over the 200 s): the offset at the
+// end differs from the start's, the pairing finds the rate and corrects it;
+// kept constant (--no-clock-drift) the smoother's error grows tenfold.
+TEST(PairCli, ClockThatRunsFastIsCorrected) {
+  test::TempDir d;
+  auto r = test::runJointkin(
+      "-q simulate gait --vary --duration 200 --seed 2 --per-sensor --imu2-clock 0.25 "
+      "--imu2-drift 100 -o '" + d.file("s") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const SingleImu b = readImuFile(d.file("s_imu2.csv"));
+  EXPECT_NEAR(b.t.back() - b.t.front(), (b.size() - 1) * 0.01 * (1.0 + 100e-6), 1e-9);
+  const std::string files = "--imu1 '" + d.file("s_imu1.csv") + "' --imu2 '" + d.file("s_imu2.csv") + "'";
+  r = test::runJointkin("smooth " + files + " -o '" + d.file("e.csv") + "' --report '" +
+                        d.file("e.json") + "' --ref '" + d.file("s_ref.csv") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("ppm against sensor 1's"), std::string::npos) << r.err;
+  const Json rep = json::parse(test::readText(d.file("e.json")));
+  const Json& pairing = rep["pairing"];
+  ASSERT_TRUE(pairing.contains("clock_rate_ppm")) << pairing.dump();
+  // t1 = t2 + offset + rate (t2 - origin) with t2 = 1.0001 t1 + 0.25:
+  // rate = -1e-4 / 1.0001.
+  // (each window's offset is good to about a millisecond: over 200 s, 8 ppm)
+  EXPECT_NEAR(pairing["clock_rate_ppm"].get<double>(), -100.0, 8.0);
+  EXPECT_GE(pairing["clock_rate_windows"].get<int>(), 3);
+  const double with = rep["evaluation"]["error_angle_deg"]["rms"].get<double>();
+  r = test::runJointkin("-q smooth " + files + " --no-clock-drift -o '" + d.file("n.csv") +
+                        "' --report '" + d.file("n.json") + "' --ref '" + d.file("s_ref.csv") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Json rep_n = json::parse(test::readText(d.file("n.json")));
+  EXPECT_FALSE(rep_n["pairing"].contains("clock_rate_ppm"));
+  const double without = rep_n["evaluation"]["error_angle_deg"]["rms"].get<double>();
+  EXPECT_LT(with, 0.25);
+  EXPECT_GT(without, 4.0 * with);
+}
+
 TEST(PairCli, SameAnglesAsTheWideCsvAndClearErrors) {
   test::TempDir d;
   const std::string wide = test::sourcePath("sample_data/sim_gait.csv");

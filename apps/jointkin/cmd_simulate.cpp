@@ -20,7 +20,7 @@ Runner addSimulateCommand(CLI::App& app) {
     std::string prefix;
     double gyr_noise = -1, acc_noise = -1, gyr_bias = -1, gyr_bias_rw = -1, acc_bias = -1;
     bool per_sensor = false, limb = false;
-    double imu2_clock = 0.0;
+    double imu2_clock = 0.0, imu2_drift_ppm = 0.0;
   };
   auto o = std::make_shared<Opts>();
   cmd->add_option("motion", o->s.motion, "gait | jog | chair | cycling | robot | arbitrary")
@@ -79,7 +79,19 @@ Runner addSimulateCommand(CLI::App& app) {
                   "With --per-sensor: seconds added to sensor 2's time stamps (a clock of its "
                   "own); with --limb, the k-th sensor's clock is k times this ahead of the first's")
       ->capture_default_str();
+  cmd->add_option("--imu2-drift", o->imu2_drift_ppm,
+                  "With --per-sensor: sensor 2's clock runs this many ppm fast (its time stamps "
+                  "t (1 + ppm 1e-6) + --imu2-clock); with --limb the k-th sensor's k times this")
+      ->capture_default_str()
+      ->check(CLI::Range(-1e4, 1e4));
   return [o]() {
+    // Sensor k's time stamps on its own clock: offset k x --imu2-clock, rate
+    // k x --imu2-drift (the samples themselves are taken on the true clock).
+    auto ownClock = [&o](ImuTrial tr, int k) {
+      const double rate = static_cast<double>(k) * o->imu2_drift_ppm * 1e-6;
+      for (double& t : tr.t) t *= 1.0 + rate;
+      return tr;
+    };
     sim::SimulationOptions s = o->s;
     s.grade = sim::SensorGrade::named(s.grade_name);
     if (o->gyr_noise >= 0) s.grade.gyr_noise = o->gyr_noise;
@@ -94,13 +106,15 @@ Runner addSimulateCommand(CLI::App& app) {
       if (o->per_sensor) {
         for (std::size_t k = 0; k < limb.trial.sensors(); ++k) {
           own.emplace_back(o->prefix + "_" + limb.trial.names[k] + ".csv",
-                           formatImuCsv(limb.trial.pair(k, k), 1, static_cast<double>(k) * o->imu2_clock));
+                           formatImuCsv(ownClock(limb.trial.pair(k, k), static_cast<int>(k)), 1,
+                                        static_cast<double>(k) * o->imu2_clock));
         }
       }
       sim::writeLimbSimulation(limb, o->prefix);
       for (const auto& [path, text] : own) writeFileAtomically(path, text);
       if (o->per_sensor) {
-        spdlog::info("wrote {}_NAME.csv per sensor (sensor k's clock k x {} s ahead)", o->prefix, o->imu2_clock);
+        spdlog::info("wrote {}_NAME.csv per sensor (sensor k's clock k x {} s ahead, k x {} ppm fast)",
+                     o->prefix, o->imu2_clock, o->imu2_drift_ppm);
       }
       spdlog::info("simulated {} s of {} on a lower limb ({} sensors, {} samples at {} Hz, grade {})",
                    s.duration_s, s.motion, limb.trial.sensors(), limb.trial.size(), s.rate_hz,
@@ -115,9 +129,10 @@ Runner addSimulateCommand(CLI::App& app) {
     spdlog::info("wrote {0}.csv, {0}_ref.csv, {0}_truth.csv, {0}.json", o->prefix);
     if (o->per_sensor) {
       writeFileAtomically(o->prefix + "_imu1.csv", formatImuCsv(result.trial, 1));
-      writeFileAtomically(o->prefix + "_imu2.csv", formatImuCsv(result.trial, 2, o->imu2_clock));
-      spdlog::info("wrote {0}_imu1.csv, {0}_imu2.csv (sensor 2's clock {1} s ahead)", o->prefix,
-                   o->imu2_clock);
+      writeFileAtomically(o->prefix + "_imu2.csv",
+                          formatImuCsv(ownClock(result.trial, 1), 2, o->imu2_clock));
+      spdlog::info("wrote {0}_imu1.csv, {0}_imu2.csv (sensor 2's clock {1} s ahead, {2} ppm fast)",
+                   o->prefix, o->imu2_clock, o->imu2_drift_ppm);
     }
     return 0;
   };

@@ -112,6 +112,9 @@ void addPairOptions(CLI::App* cmd, PairOptions& o) {
          "joint-centre constraint); 'auto': estimated, but files that overlap in time keep 0 "
          "unless the estimate differs by more than 1.5 samples")
       ->default_str("auto");
+  cmd->add_flag("!--no-clock-drift", o.clock_drift,
+                "Paired files: keep the estimated clock offset constant (by default it is "
+                "estimated again at the end and a clock that runs at another rate is corrected)");
   cmd->add_option("--max-offset", o.max_offset_s,
                   "Paired files: the estimate searches +- this many seconds [s]")
       ->capture_default_str()
@@ -162,6 +165,13 @@ PairResult pairFiles(const std::string& imu1, const std::string& imu2, const Tri
                  c.applied    ? ", applied"
                  : c.reliable ? ", not applied: within 1.5 samples of one clock"
                               : ", not distinct: not applied");
+  }
+  if (pr.drift.end.estimated) {
+    spdlog::info("clock offset at the end {:.4f} s (sharpness {:.2f}): {}", pr.drift.end.estimate_s,
+                 pr.drift.end.sharpness,
+                 pr.drift.rate != 0.0 ? "sensor 2's clock rate corrected by " +
+                                            shortNumber(pr.drift.rate * 1e6) + " ppm"
+                                      : std::string("no drift to correct"));
   }
   spdlog::info("paired by {}: clock offset {:.4f} s, {} + {} samples interpolated", pr.paired_by,
                pr.clock_offset_s, pr.interpolated1, pr.interpolated2);

@@ -37,13 +37,22 @@ ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
     timesFromCounters(all);
     for (std::size_t i = 0; i < S; ++i) use[i] = &counted[i];
     res.paired_by = "packet counter";
-  } else if (options.offset_mode != OffsetMode::Given) {
+  }
+  // Each sensor's clock on the root's: t_root = scale t + shift.
+  std::vector<double> scale(S, 1.0), shift(S, 0.0);
+  res.drifts.assign(S, ClockDrift{});
+  if (!by_counter && options.offset_mode != OffsetMode::Given) {
     // Each child against its parent, as two files (parents first: the
-    // parent's offset to the root's clock is known).
+    // parent's clock on the root's is known), the child's map composed with
+    // its parent's: t_parent = t + offset + rate (t - origin).
     for (const auto& l : spec.joints) {
       const ClockOffsetDecision dc = decideClockOffset(imus[l.parent], imus[l.child], options);
       res.clock_offsets_s[l.child] = res.clock_offsets_s[l.parent] + dc.offset_s;
       res.offset_checks[l.child] = dc.check;
+      res.drifts[l.child] = dc.drift;
+      const double rho = dc.drift.rate;
+      scale[l.child] = scale[l.parent] * (1.0 + rho);
+      shift[l.child] = scale[l.parent] * (dc.offset_s - rho * dc.drift.origin_s) + shift[l.parent];
       for (const auto& w : dc.warnings) {
         res.warnings.push_back(names[l.parent] + "-" + names[l.child] + ": " + w);
       }
@@ -52,7 +61,15 @@ ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
   for (const auto& s : imus) {
     for (const auto& w : s.warnings) res.warnings.push_back(w);
   }
-  res.trials = resampleOnOneClock(use, res.clock_offsets_s, names, options, res.interpolated);
+  std::vector<SingleImu> rated;  // the recordings whose clock runs at another rate
+  rated.reserve(S);
+  for (std::size_t i = 0; i < S; ++i) {
+    if (scale[i] == 1.0) continue;
+    rated.push_back(withClockRate(*use[i], scale[i] - 1.0, 0.0));
+    use[i] = &rated.back();
+  }
+  res.trials = resampleOnOneClock(use, by_counter ? res.clock_offsets_s : shift, names, options,
+                                  res.interpolated);
   return res;
 }
 
@@ -67,6 +84,7 @@ Json chainPairJson(const ChainPairResult& r, const std::vector<std::string>& nam
     e["clock_offset_s"] = r.clock_offsets_s[i];
     if (r.offset_checks[i].estimated)
       e["clock_offset_estimate"] = clockOffsetJson(r.offset_checks[i]);
+    if (i < r.drifts.size()) addClockDriftJson(e, r.drifts[i]);
     e["interpolated_samples"] = r.interpolated[i];
   }
   v["rate_hz"] = r.trials.front().rate_hz;

@@ -25,6 +25,9 @@ struct ChainPairResult {
   std::vector<double> clock_offsets_s;  ///< per sensor: added to its times (the root: 0)
   std::vector<ClockOffsetCheck>
       offset_checks;                      ///< per sensor: its joint's estimate (the root: none)
+  /// per sensor: its clock against its parent's (PairOptions::clock_drift;
+  /// the offset at the drift's origin is the joint's share of clock_offsets_s)
+  std::vector<ClockDrift> drifts;
   std::vector<std::size_t> interpolated;  ///< per sensor: samples filled in
   std::string paired_by = "time stamps";  ///< or "packet counter"
   std::vector<std::string> warnings;

@@ -37,8 +37,15 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   res.nominal_s = nominal;
   const double S = opt.search_s;
   // Window on sensor 1's clock where sensor 2 has data for every candidate.
-  const double w0 = std::max(a.t.front(), b.t.front() + nominal + S);
-  const double w1 = std::min({a.t.back(), b.t.back() + nominal - S, w0 + opt.window_s});
+  const double lo = std::max(a.t.front(), b.t.front() + nominal + S);
+  const double hi = std::min(a.t.back(), b.t.back() + nominal - S);
+  double w0 = opt.at_end ? std::max(lo, hi - opt.window_s) : lo;
+  double w1 = opt.at_end ? hi : std::min(hi, lo + opt.window_s);
+  if (std::isfinite(opt.center_s)) {
+    w0 = std::max(lo, std::min(opt.center_s - 0.5 * opt.window_s, hi - opt.window_s));
+    w1 = std::min(hi, w0 + opt.window_s);
+  }
+  res.window_center_s = 0.5 * (w0 + w1);
   if (!(w1 - w0 > 10.0)) {
     throw InputError(b.source, 0, 0,
                      "cannot estimate the clock offset: less than 10 s of overlap within +-" +
@@ -151,6 +158,100 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   return res;
 }
 
+namespace {
+
+/// The offset again at the end of the overlap (d.check: the start's); sets
+/// d.drift (and moves d.offset_s to the start's estimate) when the two differ
+/// by more than kClockDriftMinSamples. See kMaxClockDrift.
+void estimateDrift(const SingleImu& a, const SingleImu& b, ClockOffsetOptions co, double dt,
+                   ClockOffsetDecision& d) {
+  const ClockOffsetCheck& start = d.check;
+  if (!start.reliable) return;
+  const double overlap = std::min(a.t.back(), b.t.back() + start.estimate_s) -
+                         std::max(a.t.front(), b.t.front() + start.estimate_s);
+  if (!(overlap >= kClockDriftMinOverlapS)) return;
+  co.at_end = true;
+  co.search_s = std::max(3.0 * dt, kMaxClockDrift * overlap);
+  ClockOffsetCheck end;
+  try {
+    end = estimateClockOffset(a, b, start.estimate_s, co);
+  } catch (const std::exception& e) {
+    d.warnings.push_back(std::string("clock drift not checked: ") + e.what());
+    return;
+  }
+  d.drift.end = end;
+  if (!end.reliable) {
+    d.warnings.push_back("clock drift not checked: the offset at the recording's end (" +
+                         shortNumber(end.estimate_s) + " s) is not distinct");
+    return;
+  }
+  const double change = end.estimate_s - start.estimate_s;
+  const double span = end.window_center_s - start.window_center_s;
+  if (!(span > 0.0) || std::abs(change) <= kClockDriftMinSamples * dt) return;
+  // The offset over the whole overlap: windows spread from the first to the
+  // last, each searched near the line through the two, and the
+  // least-squares line through all (one estimate's error is a few tenths of
+  // a millisecond; the rate's is that over the span).
+  // Sensor 2's times corrected by the first two's line, the offset is
+  // estimated again in windows from the first to the last (each within 3
+  // samples of the first's: with the drift left in, a window's estimate
+  // would be the offset at its motion's middle, not its own, and a still
+  // start moves that by seconds), and the least-squares line through them
+  // refines the correction (one window's error is a few tenths of a
+  // millisecond, the rate's that over the span).
+  const double rate0 = change / span;
+  const double origin0 = start.window_center_s - start.estimate_s;  // sensor 2's clock
+  const SingleImu bw = withClockRate(b, rate0, origin0);
+  const int K = std::clamp(static_cast<int>(std::floor(overlap / co.window_s)), 3, kClockDriftWindows);
+  std::vector<double> c, o;
+  for (int i = 0; i < K; ++i) {
+    ClockOffsetOptions ci = co;
+    ci.at_end = false;
+    ci.center_s = start.window_center_s + span * i / (K - 1);
+    ci.search_s = 3.0 * dt;
+    try {
+      const ClockOffsetCheck m = estimateClockOffset(a, bw, start.estimate_s, ci);
+      c.push_back(m.window_center_s);
+      o.push_back(m.estimate_s);
+    } catch (const std::exception&) {
+      // a window without enough motion: left out of the fit
+    }
+  }
+  if (c.size() < 2) {
+    d.warnings.push_back("clock drift not corrected: too few windows with motion to fit its rate");
+    return;
+  }
+  const double n = static_cast<double>(c.size());
+  double mc = 0.0, mo = 0.0;
+  for (std::size_t i = 0; i < c.size(); ++i) mc += c[i] / n, mo += o[i] / n;
+  double scc = 0.0, sco = 0.0;
+  for (std::size_t i = 0; i < c.size(); ++i) scc += (c[i] - mc) * (c[i] - mc), sco += (c[i] - mc) * (o[i] - mo);
+  const double rate1 = sco / scc;
+  double rss = 0.0;
+  for (std::size_t i = 0; i < c.size(); ++i) rss += std::pow(o[i] - mo - rate1 * (c[i] - mc), 2);
+  d.drift.fit_rms_s = std::sqrt(rss / n);
+  d.drift.windows = static_cast<int>(c.size());
+  // The two corrections composed: t2w = (1 + rate0) t2 - rate0 origin0, then
+  // t1 = (1 + rate1) t2w + mo - rate1 (mc - mo); as t1 = t2 + offset + rate
+  // (t2 - origin) with the origin the sensor-2 time that lands on mc.
+  const double scale = (1.0 + rate1) * (1.0 + rate0);
+  const double shift = -(1.0 + rate1) * rate0 * origin0 + mo - rate1 * (mc - mo);
+  d.drift.rate = scale - 1.0;
+  d.drift.origin_s = (mc - shift) / scale;
+  d.offset_s = mc - d.drift.origin_s;
+  d.check.applied = true;
+  d.drift.end.applied = true;
+  d.warnings.push_back("sensor 2's clock runs " + shortNumber(d.drift.rate * 1e6) +
+                       " ppm against sensor 1's (its offset " + shortNumber(start.estimate_s) +
+                       " s at t = " + shortNumber(start.window_center_s) + " s, " +
+                       shortNumber(end.estimate_s) + " s at t = " +
+                       shortNumber(end.window_center_s) + " s; a line through " +
+                       std::to_string(d.drift.windows) + " windows, " +
+                       shortNumber(d.drift.fit_rms_s * 1e3) + " ms RMS off it): corrected");
+}
+
+}  // namespace
+
 ClockOffsetDecision decideClockOffset(const SingleImu& a, const SingleImu& b,
                                       const PairOptions& opt) {
   ClockOffsetDecision d;
@@ -208,6 +309,7 @@ ClockOffsetDecision decideClockOffset(const SingleImu& a, const SingleImu& b,
         "offset is estimated at " +
         shortNumber(check.estimate_s) + " s and applied");
   }
+  if (opt.clock_drift) estimateDrift(a, b, co, dt, d);
   return d;
 }
 
@@ -218,9 +320,12 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
   const ClockOffsetDecision d = decideClockOffset(a, b, opt);
   PairOptions po = opt;
   po.clock_offset_s = d.offset_s;
-  PairResult res = pairImus(a, b, po);
+  PairResult res = d.drift.rate != 0.0
+                       ? pairImus(a, withClockRate(b, d.drift.rate, d.drift.origin_s), po)
+                       : pairImus(a, b, po);
   for (const auto& w : d.warnings) res.warnings.push_back(w);
   res.offset_check = d.check;
+  res.drift = d.drift;
   return res;
 }
 

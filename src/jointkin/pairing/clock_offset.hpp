@@ -16,6 +16,8 @@
 // simulated gait, robot and arbitrary motion.)
 #pragma once
 
+#include <limits>
+
 #include "jointkin/pairing/pair.hpp"
 
 namespace jointkin {
@@ -23,7 +25,28 @@ namespace jointkin {
 struct ClockOffsetOptions {
   double search_s = 1.0;   ///< candidates: nominal +- this [s]
   double window_s = 60.0;  ///< recording used for the criterion, at most [s]
+  bool at_end = false;     ///< the window at the end of the overlap instead of its start
+  /// When finite: the window centred here (sensor 1's clock) instead
+  /// (clipped to where sensor 2 has data for every candidate).
+  double center_s = std::numeric_limits<double>::quiet_NaN();
 };
+
+/// Clock drift (PairOptions::clock_drift): the offset is estimated again in
+/// the last window of the overlap, searched within kMaxClockDrift x the
+/// windows' distance (and 3 samples) of the first estimate; when both are
+/// distinct and differ by more than kClockDriftMinSamples samples, sensor
+/// 2's times are corrected by the line through the two, the offset is
+/// estimated again in windows spread over the overlap (one per window length,
+/// at least 3, at most kClockDriftWindows; each within 3 samples) and the
+/// least-squares line through those refines the correction (offset and rate).
+/// Needs an overlap of at least kClockDriftMinOverlapS. (Measured on a simulated 7-minute gait at 100 Hz,
+/// sensor 2's clock 10 / 20 / 50 ppm fast: the smoother's error 0.83 / 1.5
+/// deg against 0.05-0.11 with one clock, and no convergence at 50 ppm,
+/// docs/formats.md.)
+inline constexpr double kMaxClockDrift = 1e-3;
+inline constexpr double kClockDriftMinSamples = 0.2;
+inline constexpr double kClockDriftMinOverlapS = 150.0;
+inline constexpr int kClockDriftWindows = 8;
 
 /// Estimates the offset to add to sensor 2's time stamps. `nominal_s`: the
 /// centre of the search. The sharpness (best residual more than 0.1 s away /
@@ -37,8 +60,9 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& imu1, const SingleImu& imu
 /// a warning says which); EstimationError when it must be estimated and
 /// cannot be. `check` is the estimate made.
 struct ClockOffsetDecision {
-  double offset_s = 0.0;  ///< to add to sensor 2's times
+  double offset_s = 0.0;  ///< to add to sensor 2's times (at drift.origin_s)
   ClockOffsetCheck check;
+  ClockDrift drift;  ///< rate 0 unless found and applied
   std::vector<std::string> warnings;
 };
 ClockOffsetDecision decideClockOffset(const SingleImu& imu1, const SingleImu& imu2,

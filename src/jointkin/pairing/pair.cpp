@@ -73,8 +73,16 @@ std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& 
   const std::size_t S = imus.size();
   double rate = opt.rate_hz;
   if (!(rate > 0.0)) {
+    // The lowest rate; the first recording's when all are within 1 % of it
+    // (one nominal rate on clocks that run a few ppm apart): its samples are
+    // then kept as they are (the grid starts on one of them, below).
     rate = imus[0]->rate_hz;
-    for (const SingleImu* s : imus) rate = std::min(rate, s->rate_hz);
+    bool one_nominal = true;
+    for (const SingleImu* s : imus) {
+      rate = std::min(rate, s->rate_hz);
+      one_nominal = one_nominal && std::abs(s->rate_hz / imus[0]->rate_hz - 1.0) < 0.01;
+    }
+    if (one_nominal) rate = imus[0]->rate_hz;
   }
   const double dt = 1.0 / rate;
   interpolated.assign(S, 0);
@@ -150,7 +158,15 @@ std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& 
   std::string source;
   for (const SingleImu* s : imus) source += (source.empty() ? "" : " + ") + s->source;
   std::vector<ChainTrial> pieces;
-  for (const auto& [u0, u1] : spans) {
+  // Each piece's grid starts on the first recording's first sample in it, so
+  // that at its rate those samples are not interpolated; times on the first
+  // recording's clock from its first sample (a reference on that clock lines
+  // up; 0 when it starts last).
+  const std::vector<double>& t_first = on_clock[0]->t;
+  const double origin = t_first.front();
+  for (auto [u0, u1] : spans) {
+    const auto at = std::lower_bound(t_first.begin(), t_first.end(), u0 - 1e-9 * dt);
+    if (at != t_first.end() && *at < u1 && *at - u0 < dt) u0 = std::max(u0, *at);
     const auto n = static_cast<std::size_t>(std::floor((u1 - u0) / dt + 1e-6)) + 1;
     if (n < 20) continue;
     ChainTrial tr;
@@ -160,7 +176,7 @@ std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& 
     tr.t.resize(n);
     tr.acc.assign(S, Eigen::Matrix3Xd(3, static_cast<Eigen::Index>(n)));
     tr.gyr.assign(S, Eigen::Matrix3Xd(3, static_cast<Eigen::Index>(n)));
-    for (std::size_t i = 0; i < n; ++i) tr.t[i] = u0 + static_cast<double>(i) * dt - t0;
+    for (std::size_t i = 0; i < n; ++i) tr.t[i] = u0 + static_cast<double>(i) * dt - origin;
     for (std::size_t k = 0; k < S; ++k) {
       const SingleImu& s = *on_clock[k];
       std::size_t j = 0, l = 0;
@@ -226,7 +242,23 @@ Json clockOffsetJson(const ClockOffsetCheck& c) {
   e["residual_m_s2"] = c.residual;
   e["sharpness"] = c.sharpness;
   e["reliable"] = c.reliable;
+  e["window_center_s"] = c.window_center_s;
   return e;
+}
+
+void addClockDriftJson(Json& v, const ClockDrift& d) {
+  if (!d.end.estimated) return;
+  v["clock_rate_ppm"] = d.rate * 1e6;
+  v["clock_rate_origin_s"] = d.origin_s;
+  v["clock_rate_windows"] = d.windows;
+  v["clock_rate_fit_rms_s"] = d.fit_rms_s;
+  v["clock_offset_end_estimate"] = clockOffsetJson(d.end);
+}
+
+SingleImu withClockRate(const SingleImu& s, double rate, double origin_s) {
+  SingleImu c = s;
+  for (double& x : c.t) x += rate * (x - origin_s);
+  return c;
 }
 
 Json pairJson(const PairResult& pr, const std::string& imu1, const std::string& imu2) {
@@ -236,6 +268,7 @@ Json pairJson(const PairResult& pr, const std::string& imu1, const std::string& 
   v["paired_by"] = pr.paired_by;
   v["clock_offset_s"] = pr.clock_offset_s;
   if (pr.offset_check.estimated) v["clock_offset_estimate"] = clockOffsetJson(pr.offset_check);
+  addClockDriftJson(v, pr.drift);
   v["interpolated_samples1"] = pr.interpolated1;
   v["interpolated_samples2"] = pr.interpolated2;
   v["rate_hz"] = pr.trials.front().rate_hz;

@@ -45,6 +45,11 @@ struct PairOptions {
   PairBy pair_by = PairBy::Auto;
   OffsetMode offset_mode = OffsetMode::Given;
   double max_offset_s = 1.0;  ///< estimation searches nominal +- this [s]
+  /// With an estimated offset: estimate it again at the recording's end and,
+  /// where the two differ, correct sensor 2's clock for the rate at which it
+  /// runs against sensor 1's (clock_offset.hpp). Two free-running clocks
+  /// drift apart by their crystals' tolerance, tens of ppm.
+  bool clock_drift = true;
 };
 
 /// The clock-offset estimate (pairing/clock_offset.hpp), when one was made.
@@ -56,6 +61,18 @@ struct ClockOffsetCheck {
   double residual = 0.0;    ///< joint-centre residual RMS at the estimate [m/s^2]
   double sharpness = 0.0;   ///< best residual away from the estimate / at it (>1)
   bool reliable = false;
+  double window_center_s = 0.0;  ///< middle of the window scored (sensor 1's clock)
+};
+
+/// Sensor 2's clock against sensor 1's: a time t2 of sensor 2 is
+/// t2 + offset + rate (t2 - origin_s) on sensor 1's clock (PairResult's
+/// clock_offset_s is the offset).
+struct ClockDrift {
+  double rate = 0.0;      ///< dimensionless (1e-6 = 1 ppm); 0 = none found or applied
+  double origin_s = 0.0;  ///< on sensor 2's clock, where the offset holds
+  ClockOffsetCheck end;   ///< the offset estimated at the recording's end
+  int windows = 0;        ///< offsets estimated for the line
+  double fit_rms_s = 0.0; ///< their RMS off it [s]
 };
 
 struct PairResult {
@@ -63,6 +80,7 @@ struct PairResult {
   double clock_offset_s = 0.0;            ///< t2 + offset = t1 on the common clock
   std::string paired_by = "time stamps";  ///< or "packet counter"
   ClockOffsetCheck offset_check;
+  ClockDrift drift;  ///< sensor 2's clock rate against sensor 1's (PairOptions::clock_drift)
   std::size_t interpolated1 = 0, interpolated2 = 0;  ///< samples filled in
   std::vector<std::string> warnings;
 };
@@ -83,7 +101,8 @@ void timesFromCounters(const std::vector<SingleImu*>& imus);
 /// interpolated (counted in `interpolated`, per recording), longer ones an
 /// error naming the file and line or, with split_at_gaps, piece boundaries;
 /// the span all of them cover, at options.rate_hz (0 = the lowest rate),
-/// linear interpolation; times from 0 at the span's start. One ChainTrial
+/// linear interpolation; times on the first recording's clock from its first
+/// sample (the grid on its samples where the rates agree). One ChainTrial
 /// (sensors `names`) per piece of at least 20 samples.
 std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& imus,
                                            const std::vector<double>& offsets,
@@ -93,6 +112,11 @@ std::vector<ChainTrial> resampleOnOneClock(const std::vector<const SingleImu*>& 
 
 /// A clock-offset estimate for reports ("clock_offset_estimate").
 Json clockOffsetJson(const ClockOffsetCheck& check);
+/// The clock-drift facts for reports: clock_rate_ppm, clock_rate_origin_s and
+/// the end's estimate ("clock_offset_end_estimate") into `v`.
+void addClockDriftJson(Json& v, const ClockDrift& drift);
+/// A copy of `s` with its times t moved to t + rate (t - origin_s).
+SingleImu withClockRate(const SingleImu& s, double rate, double origin_s);
 /// The pairing's report (docs/conventions.md): the files, how they were
 /// matched, the clock offset and its estimate, the interpolated samples.
 Json pairJson(const PairResult& result, const std::string& imu1, const std::string& imu2);
