@@ -129,19 +129,26 @@ TEST(PairCli, SimulatedPerSensorFilesWithAClockOffset) {
   EXPECT_NE(r.err.find("clocks differ"), std::string::npos) << r.err;
 }
 
+/// simulate gait --vary --duration 200 --seed 2, written per sensor with
+/// sensor 2's clock 0.25 s ahead and `ppm` fast.
+void simulateDriftingPair(const std::string& prefix, int ppm) {
+  const auto r = test::runJointkin(
+      "-q simulate gait --vary --duration 200 --seed 2 --per-sensor --imu2-clock 0.25 "
+      "--imu2-drift " + std::to_string(ppm) + " -o '" + prefix + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+}
+
 // Sensor 2's clock 100 ppm fast (20 ms over the 200 s): the offset at the
 // end differs from the start's, the pairing finds the rate and corrects it;
 // kept constant (--no-clock-drift) the smoother's error grows tenfold.
 TEST(PairCli, ClockThatRunsFastIsCorrected) {
   test::TempDir d;
-  auto r = test::runJointkin(
-      "-q simulate gait --vary --duration 200 --seed 2 --per-sensor --imu2-clock 0.25 "
-      "--imu2-drift 100 -o '" + d.file("s") + "'");
-  ASSERT_EQ(r.exit_code, 0) << r.err;
+  simulateDriftingPair(d.file("s"), 100);
+  if (HasFatalFailure()) return;
   const SingleImu b = readImuFile(d.file("s_imu2.csv"));
   EXPECT_NEAR(b.t.back() - b.t.front(), (b.size() - 1) * 0.01 * (1.0 + 100e-6), 1e-9);
   const std::string files = "--imu1 '" + d.file("s_imu1.csv") + "' --imu2 '" + d.file("s_imu2.csv") + "'";
-  r = test::runJointkin("smooth " + files + " -o '" + d.file("e.csv") + "' --report '" +
+  auto r = test::runJointkin("smooth " + files + " -o '" + d.file("e.csv") + "' --report '" +
                         d.file("e.json") + "' --ref '" + d.file("s_ref.csv") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("ppm against sensor 1's"), std::string::npos) << r.err;
@@ -162,6 +169,23 @@ TEST(PairCli, ClockThatRunsFastIsCorrected) {
   const double without = rep_n["evaluation"]["error_angle_deg"]["rms"].get<double>();
   EXPECT_LT(with, 0.25);
   EXPECT_GT(without, 4.0 * with);
+}
+
+// A trial CSV whose sensors drift apart (paired with the offset kept
+// constant, 400 ppm: 56 ms over the trial): the smoother does not converge,
+// and the error says why instead of asking for more iterations.
+TEST(PairCli, ATrialWhoseSensorsDriftApartIsExplained) {
+  test::TempDir d;
+  simulateDriftingPair(d.file("s"), 400);
+  if (HasFatalFailure()) return;
+  auto r = test::runJointkin("-q pair --imu1 '" + d.file("s_imu1.csv") + "' --imu2 '" + d.file("s_imu2.csv") +
+                        "' --no-clock-drift -o '" + d.file("p.csv") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::runJointkin("-q smooth '" + d.file("p.csv") + "' -o '" + d.file("e.csv") + "'");
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("drift apart in time"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("--max-iterations"), std::string::npos) << r.err;
+  EXPECT_FALSE(test::fs::exists(d.file("e.csv")));
 }
 
 TEST(PairCli, SameAnglesAsTheWideCsvAndClearErrors) {

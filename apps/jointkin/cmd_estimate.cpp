@@ -10,6 +10,7 @@
 #include <tuple>
 
 #include "common.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/jointkin.hpp"
 #include "jointkin/anatomy/gait_cycles.hpp"
@@ -775,7 +776,12 @@ int runEstimate(const EstimateOpts& o) {
   const EulerSequence seq = EulerSequence::parse(o.euler);
   checkStillStart(o.in.static_seconds, trial);
   if (knee) poseSamples(trial, *knee);  // a --calib-pose outside the trial
-  PipelineResult res = estimateJointAngles(trial, check, p);
+  PipelineResult res;
+  try {
+    res = estimateJointAngles(trial, check, p);
+  } catch (const EstimationError&) {
+    rethrowWithClockDriftHint(trial);
+  }
   res.times.read = read_s;
 
   const auto t_write = Clock::now();

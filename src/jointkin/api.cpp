@@ -7,6 +7,7 @@
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/log.hpp"
 #include "jointkin/model/trial_check.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
 
 namespace jointkin {
 
@@ -165,7 +166,12 @@ JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
   p.stream.static_s = options.still_s;
   if (options.anatomical) poseSamples(trial, *options.anatomical);  // before the estimate
   const TrialCheck check = checkTrial(trial, options.still_s);
-  const PipelineResult res = estimateJointAngles(trial, check, p);
+  PipelineResult res;
+  try {
+    res = estimateJointAngles(trial, check, p);
+  } catch (const EstimationError&) {
+    rethrowWithClockDriftHint(trial);
+  }
   JointAngles a;
   a.method = res.method;
   a.t = trial.t;

@@ -1,6 +1,7 @@
 #include "jointkin/pairing/clock_offset.hpp"
 
 #include <algorithm>
+#include <exception>
 #include <cmath>
 #include <limits>
 
@@ -311,6 +312,56 @@ ClockOffsetDecision decideClockOffset(const SingleImu& a, const SingleImu& b,
   }
   if (opt.clock_drift) estimateDrift(a, b, co, dt, d);
   return d;
+}
+
+void rethrowWithClockDriftHint(const ImuTrial& trial) {
+  const std::exception_ptr error = std::current_exception();
+  std::string what, hint;
+  Setting setting = Setting::None;
+  try {
+    std::rethrow_exception(error);
+  } catch (const EstimationError& e) {
+    what = e.withoutAdvice();  // more iterations would not help
+    setting = e.setting();
+  }
+  const double duration = trial.size() > 1 ? trial.t.back() - trial.t.front() : 0.0;
+  if (setting != Setting::MaxIterations || !(duration >= kClockDriftMinOverlapS)) {
+    std::rethrow_exception(error);
+  }
+  auto sensor = [&](int k) {
+    SingleImu s;
+    s.source = trial.source + (k == 1 ? " (sensor 1)" : " (sensor 2)");
+    s.t = trial.t;
+    s.lines.resize(trial.size());
+    for (std::size_t i = 0; i < trial.size(); ++i) s.lines[i] = static_cast<long>(i) + 2;
+    s.acc = k == 1 ? trial.acc1 : trial.acc2;
+    s.gyr = k == 1 ? trial.gyr1 : trial.gyr2;
+    s.rate_hz = trial.rate_hz;
+    return s;
+  };
+  try {
+    const SingleImu a = sensor(1), b = sensor(2);
+    const double dt = 1.0 / trial.rate_hz;
+    ClockOffsetOptions co;
+    co.search_s = std::max(3.0 * dt, kMaxClockDrift * duration);
+    const ClockOffsetCheck start = estimateClockOffset(a, b, 0.0, co);
+    co.at_end = true;
+    const ClockOffsetCheck end = estimateClockOffset(a, b, 0.0, co);
+    const double change = end.estimate_s - start.estimate_s;
+    if (start.reliable && end.reliable && std::abs(change) > 0.5 * dt) {
+      hint = "the two sensors' samples drift apart in time: the joint centre puts sensor 2 " +
+             shortNumber(start.estimate_s * 1e3) + " ms off sensor 1 at t = " +
+             shortNumber(start.window_center_s) + " s and " + shortNumber(end.estimate_s * 1e3) +
+             " ms at t = " + shortNumber(end.window_center_s) + " s (" +
+             shortNumber(change / (end.window_center_s - start.window_center_s) * 1e6) +
+             " ppm): they were not sampled on one clock. Pair the sensors' own recordings "
+             "instead (the pairing finds and corrects a clock drift)";
+    }
+  } catch (const std::exception&) {
+    // no hint to give
+  }
+  if (hint.empty()) std::rethrow_exception(error);
+  throw EstimationError(what + "; " + hint);
 }
 
 PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOptions& opt) {

@@ -68,6 +68,13 @@ struct ClockOffsetDecision {
 ClockOffsetDecision decideClockOffset(const SingleImu& imu1, const SingleImu& imu2,
                                       const PairOptions& options);
 
+/// Inside a catch of an EstimationError from estimating `trial`: rethrows it,
+/// for a smoother that did not converge with a hint added when the trial's
+/// two sensors drift apart in time (the offset between them estimated at its
+/// start and at its end, as the pairing does, more than half a sample
+/// apart): a trial CSV whose sensors were not sampled on one clock.
+[[noreturn]] void rethrowWithClockDriftHint(const ImuTrial& trial);
+
 /// Pairs the two recordings as `options` say (pair_by, offset_mode): by
 /// packet counter, or by time stamps with the given or estimated offset.
 PairResult pairRecordings(const SingleImu& imu1, const SingleImu& imu2, const PairOptions& options);
