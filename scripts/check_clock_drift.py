@@ -57,7 +57,8 @@ def main():
                 rc, err = run(["smooth"] + files + ["--no-clock-drift", "-o", pre + "_n.csv", "--report",
                                                     pre + "_n.json", "--ref", pre + "_ref.csv"])
                 cells.append("%.3f" % error_deg(pre + "_n.json") if rc == 0 else "exit %d (%s)" % (
-                    rc, err.strip().splitlines()[-1][-60:] if err.strip() else ""))
+                    rc, "the error names the drift" if "drift apart in time" in err else
+                    (err.strip().splitlines()[-1][-60:] if err.strip() else "")))
                 rc, err = run(["smooth", pre + ".csv", "-o", pre + "_s.csv", "--report", pre + "_s.json",
                                "--ref", pre + "_ref.csv"])
                 cells.append("%.3f" % error_deg(pre + "_s.json") if rc == 0 else "exit %d" % rc)

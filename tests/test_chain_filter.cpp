@@ -354,8 +354,8 @@ TEST(ChainCli, PerSensorFilesArePairedDownTheChain) {
 
 // Each sensor's clock 80 ppm faster than its parent's: every joint finds its
 // child's rate against its parent's, and the chain's knee is as good as on
-// the chain CSV the simulation writes on one clock (within a tenth of a
-// degree: each joint's rate is good to a few ppm over 160 s).
+// the chain CSV the simulation writes on one clock (within 0.05 deg: each
+// joint's rate is good to a few ppm over 160 s).
 TEST(ChainCli, PerSensorClocksThatRunApartAreCorrected) {
   TempDir tmp;
   const std::string p = tmp.file("leg");
@@ -382,9 +382,9 @@ TEST(ChainCli, PerSensorClocksThatRunApartAreCorrected) {
                         tmp.file("c.json") + "'" + ref);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const double one_clock = knee(json::parseFile(tmp.file("c.json")));
-  // measured: 0.15 deg (rates -75.5 to -76.9 ppm), on one clock 0.09, kept
+  // measured: 0.103 deg (rates -76.3 to -78.8 ppm), on one clock 0.090, kept
   // constant (--no-clock-drift) 1.15
-  EXPECT_LT(knee(rep), std::min(0.3, one_clock + 0.15)) << one_clock;
+  EXPECT_LT(knee(rep), one_clock + 0.05) << one_clock;
 }
 
 }  // namespace

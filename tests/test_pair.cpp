@@ -167,7 +167,7 @@ TEST(PairCli, ClockThatRunsFastIsCorrected) {
   const Json rep_n = json::parse(test::readText(d.file("n.json")));
   EXPECT_FALSE(rep_n["pairing"].contains("clock_rate_ppm"));
   const double without = rep_n["evaluation"]["error_angle_deg"]["rms"].get<double>();
-  EXPECT_LT(with, 0.25);
+  EXPECT_LT(with, 0.1);  // measured 0.056, on one clock 0.050, kept constant 1.25
   EXPECT_GT(without, 4.0 * with);
 }
 

@@ -74,25 +74,46 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   PairOptions po;
   po.max_gap = 1000;
   po.offset_mode = OffsetMode::Given;
-  JointCenterOptions jo;
-  jo.max_samples = 800;
-  jo.starts = 3;
-  jo.lowpass_hz = 0.0;  // the trials are low-passed before (below)
-  auto score = [&](double offset) {
+  // The criterion on a low-pass of rates and specific force, the joint centre
+  // fitted to a subsample: the search's grid at 10 Hz and 800 samples (a
+  // smooth residual curve over the offset); the refinement within a grid
+  // step of its best on 3000 samples, low-passed where the motion's band
+  // ends: the higher of the two sensors' automatic cut-offs for the angular
+  // acceleration (chooseLowpass: 2.5 x the gyro's signal band), within
+  // 10-20 Hz. Impacts carry the timing above 10 Hz where the gait has them;
+  // where it has none, a higher cut-off adds only noise (measured on 120-s
+  // simulated gaits, docs/formats.md: with impacts 0.02-0.36 ms off the true
+  // offset at 10 Hz / 800 samples, at most 0.05 ms at 20 Hz / 3000; without,
+  // consumer grade, 0.9 / 1.8 / 2.2 ms at 10 Hz / 800, 1.4 / 0.6 / 2.0 at
+  // this rule's 10 Hz / 3000, 4.2 ms on the first at 20 Hz).
+  struct Scoring {
+    double lowpass_hz;
+    std::size_t samples;
+  };
+  double band_hz = 0.0;
+  for (const Eigen::Matrix3Xd* g : {&ca.gyr, &cb.gyr}) {
+    const LowpassChoice c = chooseLowpass(*g, 1.0 / dt, std::nullopt, 0);
+    band_hz = std::max(band_hz, c.cutoff_hz > 0.0 ? c.cutoff_hz : std::numeric_limits<double>::infinity());
+  }
+  const Scoring coarse{10.0, 800},
+      refined{std::min({std::max(10.0, band_hz), 20.0, 0.4 / dt}), 3000};
+  logger().debug("clock offset: refined at a {:.3g} Hz low-pass", refined.lowpass_hz);
+  auto score = [&](double offset, const Scoring& sc) {
     PairOptions po_local = po;
     po_local.clock_offset_s = offset;
     try {
       const PairResult p = pairImus(ca, cb, po_local);
-      // Scored on a 10 Hz low-pass of rates and specific force: a smooth
-      // residual curve over the offset (measured: 0-1.3 ms on the recorded
-      // sets, docs/formats.md).
       ImuTrial tr = p.trials.front();
       for (Eigen::Matrix3Xd* m : {&tr.acc1, &tr.acc2, &tr.gyr1, &tr.gyr2}) {
-        *m = lowpassZeroPhase(*m, 10.0, tr.rate_hz);
+        *m = lowpassZeroPhase(*m, sc.lowpass_hz, tr.rate_hz);
       }
       DerivativeOptions none;
       none.lowpass_hz = 0.0;
       const PreparedTrial prep = prepareTrial(tr, std::nullopt, none);
+      JointCenterOptions jo;
+      jo.max_samples = sc.samples;
+      jo.starts = 3;
+      jo.lowpass_hz = 0.0;  // low-passed above
       return estimateJointCenter(tr, prep, jo).rms_residual;
     } catch (const std::exception&) {
       return std::numeric_limits<double>::infinity();
@@ -102,13 +123,13 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
     double offset, residual;
   };
   // Scores the candidates in parallel (one joint-centre fit each).
-  auto scoreAll = [&](std::vector<Point>& pts) {
-    parallelFor(pts.size(), 0, [&](std::size_t i) { pts[i].residual = score(pts[i].offset); });
+  auto scoreAll = [&](std::vector<Point>& pts, const Scoring& sc) {
+    parallelFor(pts.size(), 0, [&](std::size_t i) { pts[i].residual = score(pts[i].offset, sc); });
   };
   std::vector<Point> curve;
   const double h = std::max(dt, S / 40.0);
   for (double x = nominal - S; x <= nominal + S + 1e-9; x += h) curve.push_back({x, 0.0});
-  scoreAll(curve);
+  scoreAll(curve, coarse);
   for (const Point& p : curve) {
     logger().trace("clock offset candidate {:.4f} s: joint-centre residual {:.4f} m/s^2", p.offset,
                   p.residual);
@@ -130,11 +151,11 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   // a parabola a sample away from its minimum).
   std::vector<Point> fine;
   for (double x = best.offset - h; x <= best.offset + h + 1e-9; x += dt) fine.push_back({x, 0.0});
-  scoreAll(fine);
+  scoreAll(fine, refined);
   const double x1 = lowest(fine)->offset;
   std::vector<Point> finest;
   for (int k = -4; k <= 4; ++k) finest.push_back({x1 + 0.25 * dt * k, 0.0});
-  scoreAll(finest);
+  scoreAll(finest, refined);
   for (const auto* pts : {&fine, &finest}) {
     for (const Point& p : *pts) {
       logger().trace("clock offset {:.5f} s: joint-centre residual {:.5f} m/s^2", p.offset,
@@ -143,12 +164,14 @@ ClockOffsetCheck estimateClockOffset(const SingleImu& a, const SingleImu& b, dou
   }
   const auto it = lowest(finest);
   res.estimate_s = it->offset;
-  res.residual = it->residual;
   if (it != finest.begin() && it + 1 != finest.end()) {
     const double ym = (it - 1)->residual, y0 = it->residual, yp = (it + 1)->residual;
     const double den = ym - 2.0 * y0 + yp;
     if (den > 0.0) res.estimate_s += 0.5 * 0.25 * dt * (ym - yp) / den;
   }
+  // The residual at the estimate as the grid scored it: the sharpness
+  // compares it with the grid's away from the estimate.
+  res.residual = std::min(score(res.estimate_s, coarse), best.residual);
   double away = std::numeric_limits<double>::infinity();
   for (const Point& p : curve) {
     if (std::abs(p.offset - res.estimate_s) > 0.1) away = std::min(away, p.residual);
