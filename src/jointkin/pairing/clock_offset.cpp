@@ -212,17 +212,13 @@ void estimateDrift(const SingleImu& a, const SingleImu& b, ClockOffsetOptions co
   const double change = end.estimate_s - start.estimate_s;
   const double span = end.window_center_s - start.window_center_s;
   if (!(span > 0.0) || std::abs(change) <= kClockDriftMinSamples * dt) return;
-  // The offset over the whole overlap: windows spread from the first to the
-  // last, each searched near the line through the two, and the
-  // least-squares line through all (one estimate's error is a few tenths of
-  // a millisecond; the rate's is that over the span).
   // Sensor 2's times corrected by the first two's line, the offset is
   // estimated again in windows from the first to the last (each within 3
   // samples of the first's: with the drift left in, a window's estimate
   // would be the offset at its motion's middle, not its own, and a still
   // start moves that by seconds), and the least-squares line through them
-  // refines the correction (one window's error is a few tenths of a
-  // millisecond, the rate's that over the span).
+  // refines the correction (one window's error is at most a few tenths of a
+  // millisecond on gait, the rate's that over the span).
   const double rate0 = change / span;
   const double origin0 = start.window_center_s - start.estimate_s;  // sensor 2's clock
   const SingleImu bw = withClockRate(b, rate0, origin0);
