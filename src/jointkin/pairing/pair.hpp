@@ -1,10 +1,12 @@
 // jointkin: pairing two per-sensor recordings into one trial (`jointkin
 // pair`, `--imu1/--imu2`):
 //   - by packet counter when both files share one (pair_by), else by time
-//     stamps with a constant clock offset of sensor 2 added to its times
-//     (given, or estimated: pairing/clock_offset.hpp);
+//     stamps with a clock offset of sensor 2 added to its times (given, or
+//     estimated, and then with sensor 2's clock rate where it drifts:
+//     pairing/clock_offset.hpp);
 //   - only the overlapping span is kept, resampled (linear) to a common rate
-//     (default: the lower of the two);
+//     (default: the lower of the two; sensor 1's when they agree within 1 %,
+//     on its samples);
 //   - dropouts of at most max_gap samples are interpolated and counted;
 //     longer ones are an error naming the file and line, or, with
 //     split_at_gaps, split the output into separate trials.
