@@ -630,13 +630,8 @@ def quat_matrix(q):
 def jcs_left(q_S1S2, q_S1F, q_S2T):
     """Flexion, adduction, rotation [deg] of a left knee (docs/conventions.md)
     in the given segment frames: R_FT = R_S1F^T R_S1S2 R_S2T = Ry(a) Rx(b) Rz(c)."""
-    F = quat_matrix(np.array([q_S1F], float))[0]
-    T = quat_matrix(np.array([q_S2T], float))[0]
-    M = np.einsum("ji,njk,kl->nil", F, quat_matrix(q_S1S2), T)
-    a = np.arctan2(M[:, 0, 2], M[:, 2, 2])
-    b = np.arcsin(np.clip(-M[:, 1, 2], -1, 1))
-    c = np.arctan2(M[:, 1, 0], M[:, 1, 1])
-    return np.degrees(np.stack([a, -b, -c], 1))
+    return jcs_frames(quat_matrix(q_S1S2), quat_matrix(np.array([q_S1F], float))[0],
+                      quat_matrix(np.array([q_S2T], float))[0])
 
 
 def anatomical_trial(tmp, seed, grade, duration, motion="gait", vary=True):
@@ -833,7 +828,8 @@ def rot_z(th):
 
 
 def jcs_frames(R_S1S2, F, T):
-    """jcs_left with the segment frames as matrices (F = R_S1F, T = R_S2T)."""
+    """Flexion, adduction, rotation [deg] of a left knee (docs/conventions.md) with the
+    segment frames as matrices (F = R_S1F, T = R_S2T): R_FT = F^T R_S1S2 T = Ry(a) Rx(b) Rz(c)."""
     M = np.einsum("ji,njk,kl->nil", F, R_S1S2, T)
     a = np.arctan2(M[:, 0, 2], M[:, 2, 2])
     b = np.arcsin(np.clip(-M[:, 1, 2], -1, 1))
