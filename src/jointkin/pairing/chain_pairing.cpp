@@ -38,8 +38,8 @@ ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
     for (std::size_t i = 0; i < S; ++i) use[i] = &counted[i];
     res.paired_by = "packet counter";
   }
-  // Each sensor's clock on the root's: t_root = scale t + shift.
-  std::vector<double> scale(S, 1.0), shift(S, 0.0);
+  // Each sensor's clock on the root's.
+  std::vector<ClockMap> to_root(S);
   res.drifts.assign(S, ClockDrift{});
   if (!by_counter && options.offset_mode != OffsetMode::Given) {
     // Each child against its parent, as two files (parents first: the
@@ -50,9 +50,8 @@ ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
       res.clock_offsets_s[l.child] = res.clock_offsets_s[l.parent] + dc.offset_s;
       res.offset_checks[l.child] = dc.check;
       res.drifts[l.child] = dc.drift;
-      const double rho = dc.drift.rate;
-      scale[l.child] = scale[l.parent] * (1.0 + rho);
-      shift[l.child] = scale[l.parent] * (dc.offset_s - rho * dc.drift.origin_s) + shift[l.parent];
+      to_root[l.child] =
+          to_root[l.parent].after(ClockMap::of(dc.offset_s, dc.drift.rate, dc.drift.origin_s));
       for (const auto& w : dc.warnings) {
         res.warnings.push_back(names[l.parent] + "-" + names[l.child] + ": " + w);
       }
@@ -63,9 +62,11 @@ ChainPairResult pairChainRecordings(const std::vector<SingleImu>& imus,
   }
   std::vector<SingleImu> rated;  // the recordings whose clock runs at another rate
   rated.reserve(S);
+  std::vector<double> shift(S);
   for (std::size_t i = 0; i < S; ++i) {
-    if (scale[i] == 1.0) continue;
-    rated.push_back(withClockRate(*use[i], scale[i] - 1.0, 0.0));
+    shift[i] = to_root[i].shift;
+    if (to_root[i].scale == 1.0) continue;
+    rated.push_back(withClockRate(*use[i], to_root[i].scale - 1.0, 0.0));
     use[i] = &rated.back();
   }
   res.trials = resampleOnOneClock(use, by_counter ? res.clock_offsets_s : shift, names, options,

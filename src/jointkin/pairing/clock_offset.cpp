@@ -251,13 +251,13 @@ void estimateDrift(const SingleImu& a, const SingleImu& b, ClockOffsetOptions co
   for (std::size_t i = 0; i < c.size(); ++i) rss += std::pow(o[i] - mo - rate1 * (c[i] - mc), 2);
   d.drift.fit_rms_s = std::sqrt(rss / n);
   d.drift.windows = static_cast<int>(c.size());
-  // The two corrections composed: t2w = (1 + rate0) t2 - rate0 origin0, then
-  // t1 = (1 + rate1) t2w + mo - rate1 (mc - mo); as t1 = t2 + offset + rate
-  // (t2 - origin) with the origin the sensor-2 time that lands on mc.
-  const double scale = (1.0 + rate1) * (1.0 + rate0);
-  const double shift = -(1.0 + rate1) * rate0 * origin0 + mo - rate1 * (mc - mo);
-  d.drift.rate = scale - 1.0;
-  d.drift.origin_s = (mc - shift) / scale;
+  // The two corrections composed (t2 -> t2w -> t1: the line's offset mo at
+  // sensor 1's mc, i.e. at mc - mo on the corrected clock); as t1 = t2 +
+  // offset + rate (t2 - origin) with the origin the sensor-2 time that lands
+  // on mc.
+  const ClockMap m = ClockMap::of(mo, rate1, mc - mo).after(ClockMap::of(0.0, rate0, origin0));
+  d.drift.rate = m.scale - 1.0;
+  d.drift.origin_s = (mc - m.shift) / m.scale;
   d.offset_s = mc - d.drift.origin_s;
   d.check.applied = true;
   d.drift.end.applied = true;

@@ -66,6 +66,19 @@ struct ClockOffsetCheck {
   double window_center_s = 0.0;  ///< middle of the window scored (sensor 1's clock)
 };
 
+/// A clock on another: t -> scale t + shift.
+struct ClockMap {
+  double scale = 1.0, shift = 0.0;
+  /// t -> t + offset + rate (t - origin)
+  static ClockMap of(double offset, double rate, double origin) {
+    return {1.0 + rate, offset - rate * origin};
+  }
+  /// This map after `inner` (inner's clock -> this one's target).
+  ClockMap after(const ClockMap& inner) const {
+    return {scale * inner.scale, scale * inner.shift + shift};
+  }
+};
+
 /// Sensor 2's clock against sensor 1's: a time t2 of sensor 2 is
 /// t2 + offset + rate (t2 - origin_s) on sensor 1's clock (PairResult's
 /// clock_offset_s is the offset).
