@@ -104,6 +104,16 @@ TEST(Cli, SimulateWritesTheFourFiles) {
   ASSERT_EQ(info.exit_code, 0) << info.err;
   EXPECT_EQ(json::parse(info.out).at("samples").get<double>(), 400);
   EXPECT_EQ(runJointkin("simulate gait --grade perfect -o " + quoted(d.file("x"))).exit_code, 2);
+  // The per-sensor clocks: only with --per-sensor, and numbers (a NaN passes
+  // a range's comparisons); refused before anything is written.
+  for (const char* bad : {"--imu2-clock 0.3", "--imu2-drift 50", "--per-sensor --imu2-drift nan",
+                          "--per-sensor --imu2-clock nan", "--per-sensor --imu2-clock inf",
+                          "--per-sensor --imu2-drift 2e4"}) {
+    const auto e = runJointkin("-q simulate gait --duration 8 " + std::string(bad) + " -o " +
+                               quoted(d.file("bad")));
+    EXPECT_EQ(e.exit_code, 2) << bad << "\n" << e.err;
+    EXPECT_FALSE(test::fs::exists(d.file("bad.csv"))) << bad;
+  }
 }
 
 // The huge-page re-exec (apps/jointkin/main.cpp) changes memory only: the

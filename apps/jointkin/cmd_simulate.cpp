@@ -71,19 +71,22 @@ Runner addSimulateCommand(CLI::App& app) {
                 "rises keep the foot on the floor, the ergometer holds the hip); writes the "
                 "chain CSV PREFIX.csv, PREFIX_ref.csv (per sensor NAME_q_w..z: its reference body), "
                 "PREFIX_truth.csv (per joint PARENT-CHILD_q_w..z) and PREFIX.json");
-  cmd->add_flag("--per-sensor", o->per_sensor,
+  CLI::Option* per_sensor = cmd->add_flag("--per-sensor", o->per_sensor,
                 "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "
                 "per-sensor CSV, for --imu1/--imu2 and jointkin pair); with --limb "
                 "PREFIX_NAME.csv per sensor (for smooth/filter --imu NAME=FILE)");
   cmd->add_option("--imu2-clock", o->imu2_clock,
                   "With --per-sensor: seconds added to sensor 2's time stamps (a clock of its "
                   "own); with --limb, the k-th sensor's clock is k times this ahead of the first's")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(rangeWithoutNan(-1e6, 1e6))
+      ->needs(per_sensor);
   cmd->add_option("--imu2-drift", o->imu2_drift_ppm,
                   "With --per-sensor: sensor 2's clock runs this many ppm fast (its time stamps "
                   "t (1 + ppm 1e-6) + --imu2-clock); with --limb the k-th sensor's k times this")
       ->capture_default_str()
-      ->check(CLI::Range(-1e4, 1e4));
+      ->check(rangeWithoutNan(-1e4, 1e4))
+      ->needs(per_sensor);
   return [o]() {
     // Sensor k's time stamps on its own clock: offset k x --imu2-clock, rate
     // k x --imu2-drift (the samples themselves are taken on the true clock).

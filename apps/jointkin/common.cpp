@@ -37,6 +37,7 @@ CLI::Validator withoutNan(const CLI::Validator& base) {
 
 const CLI::Validator kNonNegative = withoutNan(CLI::NonNegativeNumber);
 const CLI::Validator kPositive = withoutNan(CLI::PositiveNumber);
+CLI::Validator rangeWithoutNan(double lo, double hi) { return withoutNan(CLI::Range(lo, hi)); }
 
 void TrialInput::addOptions(CLI::App* app, bool trial_required) {
   app->add_option("trial", path,

@@ -42,6 +42,8 @@ struct TrialInput {
 /// NaN fails none of their comparisons, so they let it through: "--align-window
 /// nan" ran). Same help text.
 extern const CLI::Validator kNonNegative, kPositive;
+/// CLI::Range(lo, hi) with "nan" refused too (a NaN passes Range's comparisons).
+CLI::Validator rangeWithoutNan(double lo, double hi);
 
 using Runner = std::function<int()>;
 Runner addInfoCommand(CLI::App& app);
