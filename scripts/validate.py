@@ -6,6 +6,8 @@
                                            --out in place (the rest is left as it is)
   scripts/validate.py --only-chain         the same for the "Lower limb" (four-sensor chain) section
   scripts/validate.py --only-recorded      the same for "Joint angles on the recorded sets"
+  scripts/validate.py --only-bound         the same for "What a trial can tell" (the
+                                           calibration's Cramér-Rao bound)
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -553,6 +555,66 @@ def noise_limit_table(tmp, lines, seeds, duration):
               "acceleration), and that error scales with the noise. A consumer-grade p90 of 1.0° "
               "on chair rises needs the biases from elsewhere (a calibration: `--acc-bias1/2`) or "
               "motion that turns the segments.", ""]
+
+
+# Issue 11's targets (90th percentile, r estimated): smoother angle [deg], r
+# across the axis [cm], b across the axis [m/s^2]; None = none set.
+BOUND_TARGETS = {("good", "chair"): (0.5, 1.0, 0.02), ("good", None): (0.3, 1.0, 0.02),
+                 ("consumer", None): (1.0, None, None)}
+
+
+def bound_tables(tmp, lines, seeds, duration):
+    """The randomised families' calibration against what their data can tell
+    at best (scripts/calibration_bound.py: a Cramér-Rao bound of an easier
+    problem) and issue 11's targets."""
+    import calibration_bound
+    lines += ["## What a trial can tell: a bound on the calibration", "",
+              "The Bayesian Cramér–Rao bound (`scripts/calibration_bound.py`) of r1, r2, b1, b2 and "
+              "a constant relative tilt γ of the two sensors' orientations from the link "
+              "(eq. 4), for a problem easier than the one the estimators face: the orientations "
+              "known up to that one constant relative rotation, the gyros noise-free, only the "
+              "accelerometers' white noise left (good 0.03, consumer 0.08 m/s² per sample at "
+              "100 Hz), the biases' prior as the simulator draws them (uniform up to 0.05 / "
+              "0.3 m/s² per axis), r's 0.3 m. Whatever the real problem adds (gyro noise in the "
+              "lever terms and the orientations, gyro biases) raises the bound: no estimator is "
+              "more accurate on average over the set-ups. The same set-ups as the randomised "
+              "families (`simulate MOTION --vary --seed %d…%d`, %g s, noise-free twins for the "
+              "truth). Bound: the 90th percentile of an efficient estimator's errors (normal "
+              "with the bound's covariance, 200 draws per seed); γ is a constant error of the "
+              "relative orientation, i.e. a lower limit of the joint-angle error. Now: the "
+              "smoother's 90th percentile on the same trials (r and b estimated, the error "
+              "definitions of the randomised families, \"⊥ axis\"). ✗: a target below the "
+              "bound, which no estimator reaches." % (seeds[0], seeds[-1], duration), "",
+              "| motion | grade | angle bound (γ) ° | smoother now ° | target ° | r ⊥ axis "
+              "bound cm | now cm | target cm | b ⊥ axis bound m/s² | now m/s² | target m/s² |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    rng = np.random.default_rng(1)
+    for motion in FAMILIES:
+        for grade in ["good", "consumer"]:
+            fb = calibration_bound.family_bound(tmp, motion, grade, seeds, duration, 200, rng)
+            per = [run_trial(tmp, motion, s, grade, 100, duration, methods=("smooth",))["smooth"]
+                   for s in seeds]
+            target = BOUND_TARGETS.get((grade, motion), BOUND_TARGETS[(grade, None)])
+            cells = []
+            for i, (bk, nk) in enumerate((("tilt", "rms"), ("r_axis", "dr_axis"), ("b_axis", "db_axis"))):
+                b = np.percentile(fb["draws"].get(bk, fb["draws"][bk.split("_")[0]]), 90)
+                now = [p.get(nk, p.get(nk.replace("_axis", ""))) for p in per if "rms" in p]
+                t = target[i]
+                cells += ["%.3f" % b, "%.3f" % np.percentile(now, 90) if now else "–",
+                          "–" if t is None else ("%g" % t + (" ✗" if b > t else ""))]
+            failed = sum("rms" not in p for p in per)
+            lines.append("| %s | %s%s | %s |" % (motion, grade, " (%d failed)" % failed if failed else "",
+                                                 " | ".join(cells)))
+            print(lines[-1], file=sys.stderr, flush=True)
+    lines += ["", "Where a target is below the bound the trial's data cannot meet it: consumer-grade "
+              "chair rises (a difference of the two sensors' biases along the knee's axis trades "
+              "against a tilt of one segment about the forward direction; with the segments "
+              "turning about one horizontal axis only the joint centre's small vertical "
+              "acceleration tells them apart) and the good-grade chair rises' biases. No "
+              "family's smoother is below its bound (a check of the bound). Where "
+              "the smoother is above a bound that is below the target, the gap is the "
+              "estimator's or what the bound leaves out (gyro noise, in the lever terms of slow "
+              "motion most of all).", ""]
 
 
 BIAS_PRIORS = ["0.05", "0.2", "0.5", "1.0"]
@@ -1261,13 +1323,15 @@ def full_chain_table(tmp, lines, seeds, duration):
             print(lines[-1], flush=True)
 
 
-def replace_section(path, title_prefix, new_lines):
+def replace_section(path, title_prefix, new_lines, before="## The accelerometer-bias prior"):
     """Replaces the section whose title starts with title_prefix (up to the
-    next '## ' title) by new_lines; appends it when there is none."""
+    next '## ' title) by new_lines; when there is none, inserts it before the
+    section titled `before` (or appends it)."""
     text = open(path).read().split("\n")
     start = next((i for i, l in enumerate(text) if l.startswith(title_prefix)), None)
     if start is None:
-        text = text + new_lines
+        at = next((i for i, l in enumerate(text) if l.startswith(before)), len(text))
+        text = text[:at] + new_lines + text[at:]
     else:
         end = next((i for i in range(start + 1, len(text)) if text[i].startswith("## ")), len(text))
         text = text[:start] + new_lines + text[end:]
@@ -1292,6 +1356,8 @@ def main():
                     help="only the recorded sets' joint-angle section, replaced in place in --out")
     ap.add_argument("--only-chain", action="store_true",
                     help="only the lower-limb chain section, replaced in place in --out")
+    ap.add_argument("--only-bound", action="store_true",
+                    help="only the calibration-bound section, replaced in place in --out")
     ap.add_argument("--anatomical-duration", type=float, default=180.0,
                     help="simulated gait trials of the anatomical section [s]")
     a = ap.parse_args()
@@ -1302,6 +1368,8 @@ def main():
              lambda tmp, new: recorded_angle_tables(a.shared, tmp, new)),
             (a.only_chain, "--only-chain", "## Lower limb",
              lambda tmp, new: chain_tables(tmp, new, seeds, a.duration)),
+            (a.only_bound, "--only-bound", "## What a trial can tell",
+             lambda tmp, new: bound_tables(tmp, new, seeds, a.duration)),
             (a.only_anatomical, "--only-anatomical", "## Anatomical knee angles",
              lambda tmp, new: anatomical_tables(a.shared, tmp, new, seeds, a.anatomical_duration))]
     for wanted, flag, title, make in only:
@@ -1334,6 +1402,7 @@ def main():
             if not a.quick:
                 randomised_tables(tmp, lines, list(range(1, a.seeds + 1)),
                                   list(range(1, a.rate_seeds + 1)), a.duration)
+                bound_tables(tmp, lines, list(range(1, a.seeds + 1)), a.duration)
                 bias_prior_table(a.shared, tmp, lines, list(range(1, 6)), 120.0)
                 anatomical_tables(a.shared, tmp, lines, list(range(1, a.seeds + 1)),
                                   a.anatomical_duration)
