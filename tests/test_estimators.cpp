@@ -560,6 +560,27 @@ TEST(Smoother, HoldsTheBiasDirectionsTheLinkLeavesOpen) {
   }
 }
 
+// Near-hinge motion that is not a hinge: an ergometer's knee (seed 1 of
+// `simulate cycling --vary`) with noise-free gyros, which the joint-centre fit
+// calls near-hinge. The closest point on the axis is not the joint centre;
+// held there (hinge_sigma 1 mm, before 2026-12-23) the biases and the relative
+// tilt took up the difference: 1.33 deg, against 0.29 with the 5-cm prior.
+TEST(Smoother, NearHingeJointCentreIsNotHeldAtTheClosestPoint) {
+  sim::SimulationOptions o = test::simOptions("cycling", 180, "good", 1);
+  o.vary = true;
+  o.grade.gyr_noise = 0.0;
+  o.grade.gyr_bias_rw = 0.0;
+  const auto s = sim::simulate(o);
+  const auto k0 = static_cast<std::size_t>(o.static_s * o.rate_hz);
+  PipelineOptions held;
+  held.smoother.hinge_sigma = 1e-3;
+  const PipelineResult a = estimateJointAngles(s.trial, checkTrial(s.trial), {});
+  const PipelineResult b = estimateJointAngles(s.trial, checkTrial(s.trial), held);
+  ASSERT_TRUE(a.joint_center && a.joint_center->hinge);  // the prior is in play
+  EXPECT_LT(rmsFrom(a.relative(), s, k0), 0.5);
+  EXPECT_GT(rmsFrom(b.relative(), s, k0), 1.0);
+}
+
 // What a held direction's offset says: give the biases, then the same plus
 // 0.1 m/s^2 along the held direction of the largest offset; the two answers differ by
 // about a constant rotation of the reported size (the link absorbs the bias

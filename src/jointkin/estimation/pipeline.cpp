@@ -347,9 +347,10 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     if (r.joint_center && r.joint_center->hinge) {
       c["hinge"] = true;
       c["note"] =
-          "near-hinge motion: r's component along the joint axis is not observable and is held "
-          "at the joint-centre fit's (the point on the axis closest to the sensors); its "
-          "sigma reflects that hold, not the data";
+          "near-hinge motion: r's component along the joint axis is barely observable (not at "
+          "all on an exact hinge) and is kept near the joint-centre fit's (the point on the "
+          "axis closest to the sensors) by a prior of 5 cm; along it, its sigma is mostly "
+          "that prior's, not the data's";
     }
   }
   Value& pre = v["preprocess"];

@@ -85,10 +85,21 @@ struct SmootherOptions {
   /// combinations that the motion leaves unobserved (the relative
   /// orientation must vary for b1 and b2 to separate) rest on it.
   double acc_bias_prior_sigma = 0.2;
-  /// Near-hinge motion (ChainJoint::hinge_direction): the unobservable
-  /// direction of a joint's r is held at the inputs' value by a prior of
-  /// hinge_sigma [m].
-  double hinge_sigma = 1e-3;
+  /// Near-hinge motion (ChainJoint::hinge_direction): the direction of a
+  /// joint's r that the joint-centre fit found (nearly) unobservable is
+  /// kept near the inputs' value (the point on the axis closest to the
+  /// sensors) by a prior of hinge_sigma [m]. Not a hold: where the motion is
+  /// near a hinge but not one, the link sees that direction weakly, and the
+  /// closest point is not the joint centre (a sensor's lateral distance from
+  /// the knee's midline, centimetres); held there at 1 mm, the biases and the
+  /// relative tilt took up the difference. Measured (simulate --vary, 20
+  /// seeds of 180 s; 1 mm against 5 cm): ergometer cycling with noise-free
+  /// gyros (the fit then calls it near-hinge) p90 0.89 against 0.20 deg;
+  /// consumer-grade chair rises median 1.37 against 1.08 deg, r p90 18 against
+  /// 3.9 cm, the filter's p90 3.9 against 3.4; every other family, an exact
+  /// hinge (--dof 1) and the recorded sets unchanged. On an exact hinge the
+  /// direction does not enter the link, so the prior alone sets it.
+  double hinge_sigma = 0.05;
   /// The link's noise includes the angular acceleration's error: each
   /// sample's sigma^2 is sigma_link^2 + |dw_err_p x r_p|^2 + |dw_err_c x
   /// r_c|^2 (linkDerivativeVariance, the 5- minus the 3-point difference as
