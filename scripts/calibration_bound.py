@@ -37,7 +37,7 @@ hinge's unobservable combination); over the seeds median and 90th percentile,
 and the 90th percentile of an efficient estimator's errors (drawn from the
 bound's normal distribution, `--draws` per trial).
 """
-import argparse, json, os, subprocess, sys, tempfile
+import argparse, json, os, sys, tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -71,6 +71,7 @@ def trial(tmp, motion, seed, grade, duration):
         validate.run(["simulate", motion, "--vary", "--seed", str(seed), "--grade", grade,
                       "--duration", "%g" % duration, "--acc-noise", "0", "--gyr-noise", "0",
                       "--gyr-bias-rw", "0", "-o", pre])
+    # the grade's accelerometer noise (SensorGrade::named; the twin's own is 0)
     sigma_a = {"good": 0.03, "consumer": 0.08}[grade]
     return pre, sigma_a
 
