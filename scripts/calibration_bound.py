@@ -41,7 +41,7 @@ import argparse, json, os, sys, tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import validate  # noqa: E402  (EXE, quats, axis_combination)
+import validate  # noqa: E402  (run, quats, quat_matrix, perp, larger_of_two, axis_combination)
 
 GRADE_BIAS_MAX = {"good": 0.05, "consumer": 0.3}   # simulate --vary: m/s^2 per axis
 R_PRIOR_STD = 0.3                                  # m per axis
@@ -51,16 +51,6 @@ def skew(v):
     z = np.zeros(len(v))
     return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
                      np.stack([-v[:, 1], v[:, 0], z], -1)], -2)
-
-
-def rotmat(q):
-    """Rotation matrices of unit quaternions (w, x, y, z), n x 3 x 3."""
-    q = np.atleast_2d(q) / np.linalg.norm(np.atleast_2d(q), axis=1)[:, None]
-    w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def trial(tmp, motion, seed, grade, duration):
@@ -91,7 +81,8 @@ def load(pre):
             f=d[:, acc] - m["acc_bias%d" % (i + 1)], w=w,
             dw=np.gradient(w, 1.0 / m["rate_hz"], axis=0, edge_order=2),
             # the sensor's orientation from its reference body's: R_BS = R_BR R_SR^T
-            R=rotmat(ref[:, q]) @ rotmat(m["q_S%dR%d" % (i + 1, i + 1)])[0].T,
+            R=validate.quat_matrix(ref[:, q]) @ validate.quat_matrix(
+                np.atleast_2d(m["q_S%dR%d" % (i + 1, i + 1)]))[0].T,
             r=np.array(m["r%d" % (i + 1)])))
     return out
 
@@ -143,12 +134,9 @@ def metrics(e, u):
     the hinge's unobservable combination u (the 6-vector (j1; j2))."""
     out = {"tilt": np.degrees(np.linalg.norm(e[:, 0:3], axis=1))}
     for name, sl, scale in (("b", slice(3, 9), 1.0), ("r", slice(9, 15), 100.0)):
-        x = e[:, sl]
-        out[name] = scale * np.maximum(np.linalg.norm(x[:, :3], axis=1), np.linalg.norm(x[:, 3:], axis=1))
+        out[name] = scale * validate.larger_of_two(e[:, sl])
         if u is not None:
-            x = x - np.outer(x @ u, u)
-            out[name + "_axis"] = scale * np.maximum(np.linalg.norm(x[:, :3], axis=1),
-                                                     np.linalg.norm(x[:, 3:], axis=1))
+            out[name + "_axis"] = scale * validate.larger_of_two(validate.perp(e[:, sl], u))
     return out
 
 

@@ -81,8 +81,15 @@ def glitch_times(report_path):
 
 
 def perp(err, axis):
+    """err (a vector, or one per row) without its component along axis."""
     axis = np.asarray(axis) / np.linalg.norm(axis)
-    return err - err.dot(axis) * axis
+    return err - np.multiply.outer(err.dot(axis), axis)
+
+
+def larger_of_two(x):
+    """The larger norm of a 6-vector's two halves (r1, r2 or b1, b2), per row."""
+    x = np.asarray(x)
+    return np.maximum(np.linalg.norm(x[..., :3], axis=-1), np.linalg.norm(x[..., 3:], axis=-1))
 
 
 def joint_center_tables(shared, tmp, lines):
@@ -336,7 +343,10 @@ def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), m
             args += ["--r1", ",".join("%.9g" % v for v in meta["r1"]),
                      "--r2", ",".join("%.9g" % v for v in meta["r2"])]
         try:
-            run(args)
+            # an identical run of this directory's trial (the same file names
+            # are the same arguments) is not made again
+            if not (os.path.exists(out) and os.path.exists(rep)):
+                run(args)
         except RuntimeError as e:
             res[method] = dict(fail=str(e).splitlines()[-1][-160:], why=refusal(e))
             continue
@@ -349,12 +359,12 @@ def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), m
         e = np.concatenate([np.subtract(cal["r1"], meta["r1"]), np.subtract(cal["r2"], meta["r2"])])
         jc = r.get("joint_center", {})
         if jc.get("conditioning", {}).get("hinge"):
-            v = np.array(jc["conditioning"]["weakest_direction"])
-            e = e - e.dot(v) * v  # across the hinge's unobservable direction
-        dr = 100 * max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:]))
+            # across the hinge's unobservable direction
+            e = perp(e, jc["conditioning"]["weakest_direction"])
+        dr = 100 * float(larger_of_two(e))
         eb = np.concatenate([np.subtract(cal["acc_bias1"], meta["acc_bias1"]),
                              np.subtract(cal["acc_bias2"], meta["acc_bias2"])])
-        db = max(np.linalg.norm(eb[:3]), np.linalg.norm(eb[3:]))
+        db = float(larger_of_two(eb))
         res[method] = dict(rms=rms, dr=dr, db=db, wall=r["time_s"]["total"],
                            relocks=r["filter"].get("relocks", 0) if method == "filter" else 0)
         if u is not None:
@@ -362,9 +372,8 @@ def run_trial(tmp, motion, seed, grade, rate, duration, given=False, extra=(), m
             # along the flexion axis (r1 + c j1, r2 + c j2) and the biases'
             # common component along it (b1 = c j1, b2 = c j2: R1 b1 = R2 b2).
             er = np.concatenate([np.subtract(cal["r1"], meta["r1"]), np.subtract(cal["r2"], meta["r2"])])
-            er, ebp = er - er.dot(u) * u, eb - eb.dot(u) * u
-            res[method]["dr_axis"] = 100 * max(np.linalg.norm(er[:3]), np.linalg.norm(er[3:]))
-            res[method]["db_axis"] = max(np.linalg.norm(ebp[:3]), np.linalg.norm(ebp[3:]))
+            res[method]["dr_axis"] = 100 * float(larger_of_two(perp(er, u)))
+            res[method]["db_axis"] = float(larger_of_two(perp(eb, u)))
         sol = r.get("solver", {}) if method == "smooth" else r["calibration"].get("smoother_solve", {})
         bd = sol.get("bias_directions")
         if bd is not None:

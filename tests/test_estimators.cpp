@@ -20,12 +20,18 @@
 namespace jointkin {
 namespace {
 
+/// The options of a randomised simulation (simulate --vary) of one motion.
+sim::SimulationOptions variedOptions(const std::string& motion, double duration_s,
+                                     const std::string& grade, unsigned seed, double rate_hz = 100.0) {
+  sim::SimulationOptions o = test::simOptions(motion, duration_s, grade, seed, rate_hz);
+  o.vary = true;
+  return o;
+}
+
 /// A randomised simulation (simulate --vary) of one motion.
 sim::Simulation variedSimulation(const std::string& motion, double duration_s,
                                  const std::string& grade, unsigned seed, double rate_hz = 100.0) {
-  sim::SimulationOptions o = test::simOptions(motion, duration_s, grade, seed, rate_hz);
-  o.vary = true;
-  return sim::simulate(o);
+  return sim::simulate(variedOptions(motion, duration_s, grade, seed, rate_hz));
 }
 
 /// RMS angle between estimated and true q_S1S2 from sample k0 on [deg].
@@ -566,8 +572,7 @@ TEST(Smoother, HoldsTheBiasDirectionsTheLinkLeavesOpen) {
 // held there (hinge_sigma 1 mm, before 2026-12-23) the biases and the relative
 // tilt took up the difference: 1.33 deg, against 0.29 with the 5-cm prior.
 TEST(Smoother, NearHingeJointCentreIsNotHeldAtTheClosestPoint) {
-  sim::SimulationOptions o = test::simOptions("cycling", 180, "good", 1);
-  o.vary = true;
+  sim::SimulationOptions o = variedOptions("cycling", 180, "good", 1);
   o.grade.gyr_noise = 0.0;
   o.grade.gyr_bias_rw = 0.0;
   const auto s = sim::simulate(o);

@@ -346,11 +346,12 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     }
     if (r.joint_center && r.joint_center->hinge) {
       c["hinge"] = true;
-      c["note"] =
+      c["note"] = fmt::format(
           "near-hinge motion: r's component along the joint axis is barely observable (not at "
           "all on an exact hinge) and is kept near the joint-centre fit's (the point on the "
-          "axis closest to the sensors) by a prior of 5 cm; along it, its sigma is mostly "
-          "that prior's, not the data's";
+          "axis closest to the sensors) by a prior of {:g} cm; along it, its sigma is mostly "
+          "that prior's, not the data's",
+          100.0 * opt.smoother.hinge_sigma);
     }
   }
   Value& pre = v["preprocess"];
