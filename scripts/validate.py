@@ -8,6 +8,7 @@
   scripts/validate.py --only-recorded      the same for "Joint angles on the recorded sets"
   scripts/validate.py --only-bound         the same for "What a trial can tell" (the
                                            calibration's Cramér-Rao bound)
+  scripts/validate.py --only-bias-prior    the same for "The accelerometer-bias prior"
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -1367,6 +1368,8 @@ def main():
                     help="only the lower-limb chain section, replaced in place in --out")
     ap.add_argument("--only-bound", action="store_true",
                     help="only the calibration-bound section, replaced in place in --out")
+    ap.add_argument("--only-bias-prior", action="store_true",
+                    help="only the accelerometer-bias prior section, replaced in place in --out")
     ap.add_argument("--anatomical-duration", type=float, default=180.0,
                     help="simulated gait trials of the anatomical section [s]")
     a = ap.parse_args()
@@ -1379,6 +1382,8 @@ def main():
              lambda tmp, new: chain_tables(tmp, new, seeds, a.duration)),
             (a.only_bound, "--only-bound", "## What a trial can tell",
              lambda tmp, new: bound_tables(tmp, new, seeds, a.duration)),
+            (a.only_bias_prior, "--only-bias-prior", "## The accelerometer-bias prior",
+             lambda tmp, new: bias_prior_table(a.shared, tmp, new, list(range(1, 6)), 120.0)),
             (a.only_anatomical, "--only-anatomical", "## Anatomical knee angles",
              lambda tmp, new: anatomical_tables(a.shared, tmp, new, seeds, a.anatomical_duration))]
     for wanted, flag, title, make in only:
