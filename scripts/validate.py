@@ -9,6 +9,8 @@
   scripts/validate.py --only-bound         the same for "What a trial can tell" (the
                                            calibration's Cramér-Rao bound)
   scripts/validate.py --only-bias-prior    the same for "The accelerometer-bias prior"
+  scripts/validate.py --only-heading       the same for "Heading observability" (which runs
+                                           the heading rule solves, flags or refuses)
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -17,62 +19,17 @@ output is measured by this run with the binary in build/.
 import argparse, glob, json, os, re, subprocess, sys, tempfile, time
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-EXE = os.environ.get("JOINTKIN_EXE", os.path.join(ROOT, "build", "jointkin"))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from validation.common import (EXE, ROOT, angle_deg, dfjimu_score, not_at, qmul,  # noqa: E402
+                               quats, refusal, run)
+from validation.heading import heading_tables  # noqa: E402
+
 SETS = ["1D_01", "1D_02", "1D_03", "1D_04", "1D_05", "2D_01", "2D_02", "2D_03", "2D_05",
         "2D_07", "3D_01", "3D_02", "3D_03", "3D_04", "3D_05"]
 # The public dfjimu package's own scores (issue 6 / 7 of jointkin), in degrees.
 PEER_SMOOTH = [4.12, 2.17, 1.70, 2.47, 3.12, 3.05, 3.17, 2.79, 4.60, 2.39, 3.55, 2.00, 2.64, 5.42, 2.38]
 PEER_FILTER = [4.15, 2.11, 1.88, 2.42, 4.68, 3.00, 9.81, 15.86, 6.17, 4.42, 4.11, 4.66, 3.71, 5.39, 3.03]
 
-
-def refusal(e):
-    """The reason of a refused run (run's RuntimeError): the clause after
-    'estimation failed: ', e.g. 'the joint centre is not determined by this motion'."""
-    return str(e).split("estimation failed: ")[-1].split(":")[0].split(" (")[0]
-
-
-def run(args):
-    r = subprocess.run([EXE, "-q"] + args, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise RuntimeError(" ".join(args) + ": " + r.stderr.strip())
-    return r.stdout
-
-
-def quats(path, prefix=""):
-    d = np.genfromtxt(path, delimiter=",", names=True)
-    return d["t"], np.stack([d[prefix + "w"], d[prefix + "x"], d[prefix + "y"], d[prefix + "z"]], 1)
-
-
-def qmul(a, b):
-    w1, x1, y1, z1 = a.T
-    w2, x2, y2, z2 = b.T
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], 1)
-
-
-def angle_deg(a, b):
-    ok = np.all(np.isfinite(a), 1) & np.all(np.isfinite(b), 1)
-    d = np.abs(np.sum(a[ok] * b[ok], 1) / np.linalg.norm(a[ok], axis=1) / np.linalg.norm(b[ok], axis=1))
-    return np.degrees(2 * np.arccos(d.clip(0, 1)))
-
-
-def not_at(t, times):
-    """Per sample of t: not one of `times` (a report's times, to the microsecond)."""
-    return ~np.isin(np.round(t, 6), np.round(np.asarray(times, float), 6))
-
-
-def dfjimu_score(est, ref_path, shift, exclude_t=()):
-    """RMS angle between estimate[t+shift] and conj(q1) q2 of the reference [deg];
-    reference samples at the times `exclude_t` left out."""
-    t, q1 = quats(ref_path, "q1_")
-    _, q2 = quats(ref_path, "q2_")
-    qr = qmul(q1 * np.array([1, -1, -1, -1]), q2)
-    keep = not_at(t, exclude_t)
-    a = est[shift:]
-    b = qr[: len(qr) - shift] if shift else qr
-    keep = keep[: len(b)]
-    return float(np.sqrt(np.mean(angle_deg(a[keep], b[keep]) ** 2)))
 
 
 def glitch_times(report_path):
@@ -1370,6 +1327,8 @@ def main():
                     help="only the calibration-bound section, replaced in place in --out")
     ap.add_argument("--only-bias-prior", action="store_true",
                     help="only the accelerometer-bias prior section, replaced in place in --out")
+    ap.add_argument("--only-heading", action="store_true",
+                    help="only the heading-observability section, replaced in place in --out")
     ap.add_argument("--anatomical-duration", type=float, default=180.0,
                     help="simulated gait trials of the anatomical section [s]")
     a = ap.parse_args()
@@ -1384,6 +1343,8 @@ def main():
              lambda tmp, new: bound_tables(tmp, new, seeds, a.duration)),
             (a.only_bias_prior, "--only-bias-prior", "## The accelerometer-bias prior",
              lambda tmp, new: bias_prior_table(a.shared, tmp, new, list(range(1, 6)), 120.0)),
+            (a.only_heading, "--only-heading", "## Heading observability",
+             lambda tmp, new: heading_tables(a.shared, tmp, new, seeds, a.duration, SETS)),
             (a.only_anatomical, "--only-anatomical", "## Anatomical knee angles",
              lambda tmp, new: anatomical_tables(a.shared, tmp, new, seeds, a.anatomical_duration))]
     for wanted, flag, title, make in only:
@@ -1421,6 +1382,8 @@ def main():
                 anatomical_tables(a.shared, tmp, lines, list(range(1, a.seeds + 1)),
                                   a.anatomical_duration)
                 chain_tables(tmp, lines, list(range(1, a.seeds + 1)), a.duration)
+                heading_tables(a.shared, tmp, lines, list(range(1, a.seeds + 1)), a.duration,
+                               SETS if os.path.isdir(a.shared) else [])
     with open(a.out + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(a.out + ".tmp", a.out)

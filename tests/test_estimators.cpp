@@ -781,14 +781,31 @@ TEST(EstimatorCli, SmoothWritesAnglesAndReport) {
   EXPECT_TRUE(rep.at("solver").contains("final_cost"));
 }
 
+// (r given as sample_data/sim_gait.json has it, rounded: a given r far off
+// leaves the angles tens of degrees off and is refused, below.)
 TEST(EstimatorCli, FilterToStdoutWithSigmaColumns) {
   const auto r = test::runJointkin("-q filter '" + test::sourcePath("sample_data/sim_gait.csv") +
-                                   "' -o - --r1 0.0,0.1,0.2 --r2 0.0,-0.1,0.15");
+                                   "' -o - --r1 0.119,0.147,0.034 --r2 -0.077,0.145,-0.019");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(r.out.substr(0, r.out.find('\n')),
             "t,q_w,q_x,q_y,q_z,angle_x_deg,angle_y_deg,angle_z_deg,sigma_x_deg,sigma_y_deg,"
             "sigma_z_deg");
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3001);
+}
+
+// A given r 10-20 cm off the truth: the smoother's angles were 24 deg RMS
+// off, the filter's 47, with exit 0. The heading's profile at such an
+// estimate is flat (another heading fits as well or better), so both are
+// refused now, and the message names the given r as a cause.
+TEST(EstimatorCli, AGivenRTheDataContradictIsRefused) {
+  for (const char* method : {"smooth", "filter"}) {
+    const auto r = test::runJointkin(std::string("-q ") + method + " '" +
+                                     test::sourcePath("sample_data/sim_gait.csv") +
+                                     "' -o - --r1 0.0,0.1,0.2 --r2 0.0,-0.1,0.15");
+    EXPECT_EQ(r.exit_code, 1) << method;
+    EXPECT_NE(r.err.find("a given r or biases the data contradict"), std::string::npos) << r.err;
+    EXPECT_EQ(r.out, "") << method;
+  }
 }
 
 // Offline and --online read the same rows and write the same columns; with

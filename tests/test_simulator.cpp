@@ -143,14 +143,16 @@ TEST_P(SimulatorMotions, ReferenceCarriesTheMisalignments) {
     // q_R1R2 = q_R1S1 q_S1S2 q_S2R2 (paper eq. 11), whatever q_BG is.
     const Quat q_R1R2 = s.q_BR1[k].conjugate() * s.q_BR2[k];
     const Quat expect = s.q_S1R1.conjugate() * s.q_S1S2(k) * s.q_S2R2;
-    EXPECT_LT(test::angleDeg(q_R1R2, expect), 1e-9);
+    // (An angle near 0 from the quaternion's scalar part resolves about
+    // 1e-6 deg: the arm's rounding showed 1.7e-6.)
+    EXPECT_LT(test::angleDeg(q_R1R2, expect), 1e-5);
   }
   EXPECT_NEAR(rotationAngle(s.q_S1R1, Quat::Identity()) * kDegPerRad, 3.0, 1e-9);
 }
 
 INSTANTIATE_TEST_SUITE_P(AllMotions, SimulatorMotions,
-                         ::testing::Values("gait", "jog", "chair", "cycling", "robot",
-                                           "arbitrary"));
+                         ::testing::Values("gait", "jog", "chair", "cycling", "robot", "arm",
+                                           "pendulum", "arbitrary"));
 
 // --vary: the set-up is drawn per seed within the documented ranges, and the
 // physics stays consistent (the link holds with the truth, noise-free).

@@ -965,11 +965,17 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
       ->check(kPositive);
+  cmd->add_option("--max-heading-sigma", o->p.max_heading_sigma_deg,
+                  "Refuse a joint whose relative heading (rotation about the vertical) the "
+                  "estimate leaves this uncertain [deg, 1-sigma from the link's cost profile; "
+                  "warned above 5]: its centre stays put or moves only up and down "
+                  "(docs/algorithms.md); 0: no check. Offline runs only")
+      ->capture_default_str()
+      ->check(kNonNegative);
   cmd->add_option("--min-heading-excitation", o->p.min_heading_excitation,
-                  "Refuse a joint whose centre stays put or moves only up and down: the least "
-                  "slow horizontal acceleration (a fraction of its noise) either sensor must "
-                  "show, or the relative heading is not determined (docs/algorithms.md); 0: no "
-                  "check. Offline runs only")
+                  "Also refuse before the solve when neither sensor shows this much slow "
+                  "horizontal acceleration (a screen, a fraction of its noise; "
+                  "docs/algorithms.md); 0: no screen. Offline runs only")
       ->capture_default_str()
       ->check(kNonNegative);
   return cmd;

@@ -21,9 +21,11 @@ Runner addSimulateCommand(CLI::App& app) {
     double gyr_noise = -1, acc_noise = -1, gyr_bias = -1, gyr_bias_rw = -1, acc_bias = -1;
     bool per_sensor = false, limb = false;
     double imu2_clock = 0.0, imu2_drift_ppm = 0.0;
+    std::vector<double> acc_lag_ms;
+    double jitter_ms = 0.0;
   };
   auto o = std::make_shared<Opts>();
-  cmd->add_option("motion", o->s.motion, "gait | jog | chair | cycling | robot | arbitrary")
+  cmd->add_option("motion", o->s.motion, "gait | jog | chair | cycling | robot | arm | pendulum | arbitrary")
       ->capture_default_str()
       ->check(CLI::IsMember(sim::motionNames()));
   cmd->add_option("-o,--output", o->prefix, "Output prefix (writes PREFIX.csv, ...)")->required();
@@ -43,7 +45,7 @@ Runner addSimulateCommand(CLI::App& app) {
       ->check(CLI::Range(0.05, 10.0));
   cmd->add_option("--dof", o->s.dof,
                   "Joint degrees of freedom: 1 (hinge), 2, 3; 0 = the motion's own (gait 3, "
-                  "robot 2, arbitrary 3)")
+                  "robot 2, arm 3, pendulum 1, arbitrary 3)")
       ->capture_default_str()
       ->check(CLI::Range(0, 3));
   cmd->add_option("--grade", o->s.grade_name,
@@ -87,7 +89,40 @@ Runner addSimulateCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(rangeWithoutNan(-1e4, 1e4))
       ->needs(per_sensor);
+  cmd->add_option("--acc-rate", o->s.acc_native_hz,
+                  "The accelerometers' native rate [Hz]: sampled there, then interpolated onto "
+                  "the trial's grid (--interp), as some exports deliver them; 0: the trial's rate")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e5));
+  cmd->add_option("--gyr-rate", o->s.gyr_native_hz, "The same for the gyros [Hz]")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e5));
+  cmd->add_option("--interp", o->s.interp,
+                  "How native samples reach the grid: linear (interpolation) or hold "
+                  "(sample-and-hold)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"linear", "hold"}));
+  cmd->add_option("--acc-lag", o->acc_lag_ms,
+                  "Each accelerometer behind its own gyro [ms]: one value for both sensors or "
+                  "two (sensor 1, sensor 2); within +-100")
+      ->delimiter(',')
+      ->expected(1, 2)
+      ->check(rangeWithoutNan(-100.0, 100.0));
+  cmd->add_option("--jitter", o->jitter_ms,
+                  "Each native sample's instant off its time stamp by this std [ms], at most 10")
+      ->capture_default_str()
+      ->check(rangeWithoutNan(0.0, 10.0));
   return [o]() {
+    if (!o->acc_lag_ms.empty()) {
+      o->s.acc_lag1_s = 1e-3 * o->acc_lag_ms.front();
+      o->s.acc_lag2_s = 1e-3 * o->acc_lag_ms.back();
+    }
+    o->s.jitter_s = 1e-3 * o->jitter_ms;
+    if (o->s.resampled() && o->limb) {
+      throw InputError("--limb", 0, 0,
+                       "--acc-rate, --gyr-rate, --acc-lag and --jitter are for two-sensor trials "
+                       "(not --limb) so far");
+    }
     // Sensor k's time stamps on its own clock: offset k x --imu2-clock, rate
     // k x --imu2-drift (the samples themselves are taken on the true clock).
     auto ownClock = [&o](ImuTrial tr, int k) {

@@ -31,6 +31,7 @@ const char* flagOf(Setting s) {
     case Setting::Side: return "--side";
     case Setting::CalibPose: return "--calib-pose";
     case Setting::MinHeadingExcitation: return "--min-heading-excitation";
+    case Setting::MaxHeadingSigma: return "--max-heading-sigma";
     case Setting::Knees: return "--knee";
     case Setting::Resample: return "--resample";
   }

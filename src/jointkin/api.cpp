@@ -133,6 +133,7 @@ void checkEstimateOptions(const EstimateOptions& o) {
           "must be >= 0 s");
   require(p.align_window_s > 0.0, "align_window_s", "must be positive");
   checkMinHeadingExcitation(p.min_heading_excitation);
+  checkMaxHeadingSigma(p.max_heading_sigma_deg);
   require(isCutoff(p.derivative.lowpass_hz), "lowpass", "auto (-1), off (0) or a cut-off [Hz]");
   require(isCutoff(p.joint_center.lowpass_hz), "jc_lowpass", "auto (-1), off (0) or a cut-off [Hz]");
   require(p.joint_center.acc_bias_sigma >= 0.0, "jc_acc_bias", "must be >= 0 m/s^2");

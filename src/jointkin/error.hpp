@@ -35,6 +35,7 @@ enum class Setting {
   Side,                ///< KneeCalibrationOptions::side
   CalibPose,           ///< KneeCalibrationOptions::pose
   MinHeadingExcitation,  ///< PipelineOptions::min_heading_excitation
+  MaxHeadingSigma,     ///< PipelineOptions::max_heading_sigma_deg
   Knees,               ///< ChainKnee::joint (the joints given anatomical angles)
   Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
@@ -62,6 +63,7 @@ inline const char* settingName(Setting s) {
     case Setting::Knees: return "knees";
     case Setting::CalibPose: return "calib_pose";
     case Setting::MinHeadingExcitation: return "min_heading_excitation";
+    case Setting::MaxHeadingSigma: return "max_heading_sigma_deg";
     case Setting::Resample: return "resample";
   }
   return "";

@@ -113,6 +113,7 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else if (k == "jc_acc_bias") p.joint_center.acc_bias_sigma = v.cast<double>();
     else if (k == "align_window_s") p.align_window_s = v.cast<double>();
     else if (k == "min_heading_excitation") p.min_heading_excitation = v.cast<double>();
+    else if (k == "max_heading_sigma_deg") p.max_heading_sigma_deg = v.cast<double>();
     else if (k == "link_sigma") p.smoother.link_sigma = v.cast<double>();
     else if (k == "loss") p.smoother.loss = v.cast<std::string>();
     else if (k == "loss_scale") p.smoother.loss_scale = v.cast<double>();
@@ -148,7 +149,7 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else {
       throw py::type_error("unknown option '" + k +
                            "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
-                           "align_window_s, min_heading_excitation, link_sigma, loss, loss_scale, bias_segment_s, "
+                           "align_window_s, min_heading_excitation, max_heading_sigma_deg, link_sigma, loss, loss_scale, bias_segment_s, "
                            "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
                            "estimate_bias, bias_rw, side, calib_pose, any_pose, gait, "
                            "knee_calibration)");
@@ -496,10 +497,12 @@ py::dict runChainFile(const std::string& path, const py::object& chain, const py
 py::dict smoothChainFile(const std::string& path, const py::object& chain, const py::object& tree,
                          const std::string& calibrate, const std::string& euler,
                          const std::string& acc_unit, const std::string& gyr_unit, bool resample,
-                         double min_heading_excitation, const py::object& knees) {
+                         double min_heading_excitation, double max_heading_sigma_deg,
+                         const py::object& knees) {
   ChainOptions co;
   co.calibrate = calibrate;
   co.pipeline.min_heading_excitation = min_heading_excitation;
+  co.pipeline.max_heading_sigma_deg = max_heading_sigma_deg;
   // Checked before the file is read ("pairs": the chain's own mode).
   if (calibrate != "pairs") setCalibrationMode(co.pipeline.smoother, calibrate);
   return runChainFile(path, chain, tree, co, "smooth", euler, acc_unit, gyr_unit, resample, knees);
@@ -510,7 +513,7 @@ py::dict filterChainFile(const std::string& path, const py::object& chain, const
                          double calib_seconds, int refits, const std::string& euler,
                          const std::string& acc_unit, const std::string& gyr_unit, bool resample,
                          const std::string& calibrate, double min_heading_excitation,
-                         const py::object& knees) {
+                         double max_heading_sigma_deg, const py::object& knees) {
   if (!(calib_seconds >= 0.0)) throw py::value_error("calib_seconds must be >= 0");
   if (refits < 0) throw py::value_error("refits must be >= 0");
   ChainOptions co;
@@ -518,6 +521,7 @@ py::dict filterChainFile(const std::string& path, const py::object& chain, const
   co.filter_refits = refits;
   co.calibrate = calibrate;
   co.pipeline.min_heading_excitation = min_heading_excitation;
+  co.pipeline.max_heading_sigma_deg = max_heading_sigma_deg;
   // Checked before the file is read ("pairs" is "rb" for the filter).
   if (calibrate != "pairs") setCalibrationMode(co.pipeline.smoother, calibrate);
   return runChainFile(path, chain, tree, co, "filter", euler, acc_unit, gyr_unit, resample, knees);
@@ -711,9 +715,11 @@ PYBIND11_MODULE(jointkin, m) {
   m.def("smooth_chain", &smoothChainFile, py::arg("path"), py::arg("chain") = py::none(),
         py::arg("tree") = py::none(), py::arg("calibrate") = "pairs", py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
-        py::arg("min_heading_excitation") = kMinHeadingExcitation, py::arg("knees") = py::none(),
+        py::arg("min_heading_excitation") = kMinHeadingExcitation,
+        py::arg("max_heading_sigma_deg") = kMaxHeadingSigmaDeg, py::arg("knees") = py::none(),
         "(path, chain=None, tree=None, calibrate='pairs', euler='xyz', acc_unit='m/s2', "
-        "gyr_unit='rad/s', resample=False, min_heading_excitation=0.1, knees=None) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
+        "gyr_unit='rad/s', resample=False, min_heading_excitation=0, max_heading_sigma_deg=20, "
+        "knees=None) -> dict. A chain CSV (t, acc_NAME_x ... gyr_NAME_z "
         "per sensor) smoothed as one chain (calibrate 'pairs': every joint by its own "
         "two-sensor calibration solve, then the chain with them held; or 'rb', 'r', 'b', "
         "'none' in the chain's own solve, as `smooth --calibrate`): chain = the sensor names from the root down "
@@ -727,9 +733,10 @@ PYBIND11_MODULE(jointkin, m) {
         py::arg("refits") = ChainOptions::kFilterRefits, py::arg("euler") = "xyz",
         py::arg("acc_unit") = "m/s2", py::arg("gyr_unit") = "rad/s", py::arg("resample") = false,
         py::arg("calibrate") = "rb", py::arg("min_heading_excitation") = kMinHeadingExcitation,
-        py::arg("knees") = py::none(),
+        py::arg("max_heading_sigma_deg") = kMaxHeadingSigmaDeg, py::arg("knees") = py::none(),
         "(path, chain=None, tree=None, calib_seconds=0, refits=8, euler='xyz', acc_unit='m/s2', "
-        "gyr_unit='rad/s', resample=False, calibrate='rb', min_heading_excitation=0.1, knees=None) -> dict. A chain CSV filtered as one "
+        "gyr_unit='rad/s', resample=False, calibrate='rb', min_heading_excitation=0, "
+        "max_heading_sigma_deg=20, knees=None) -> dict. A chain CSV filtered as one "
         "chain (as `jointkin filter CHAIN.csv`): calib_seconds > 0 calibrates every joint on the "
         "first seconds only (as `filter --online`, no refits, no heading check); else on the whole trial by the "
         "chain smoother's calibration solve (calibrate 'rb', 'r' or 'b'), or with "

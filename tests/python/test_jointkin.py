@@ -191,8 +191,9 @@ def test_a_joint_centre_that_stays_put_is_refused(tmp_path):
     cli("simulate", "cycling", "--limb", "--duration", "40", "-o", pre)
     with pytest.raises(jointkin.EstimationError, match="joint pelvis-thigh_l: .*relative heading"):
         jointkin.smooth_chain(pre + ".csv")
-    r = jointkin.smooth_chain(pre + ".csv", chain=["pelvis", "thigh_l"], min_heading_excitation=0)
-    assert r["report"]["joints"][0]["heading_excitation"]["child"] < 0.05
+    r = jointkin.smooth_chain(pre + ".csv", chain=["pelvis", "thigh_l"], max_heading_sigma_deg=0)
+    h = r["report"]["joints"][0]["heading_observability"]
+    assert h["sigma_deg"] is None and h["profile_min_z"] < 3
 
 
 def test_library_messages_go_to_python_logging(trial, caplog):

@@ -29,6 +29,7 @@ double since(Clock::time_point t) {
 void checkChainOptions(const ChainOptions& options) {
   const PipelineOptions& opt = options.pipeline;
   checkMinHeadingExcitation(opt.min_heading_excitation);
+  checkMaxHeadingSigma(opt.max_heading_sigma_deg);
   if (opt.r1 || opt.r2 || opt.acc_bias1 || opt.acc_bias2) {
     throw InputError::badSetting(Setting::JointCenterVectors,
                                  "a chain estimates r and the accelerometer biases per joint; "
@@ -69,6 +70,8 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
     if (co.calibrate == "pairs") co.calibrate = "rb";
     co.pipeline.smoother.refine_full_rate = false;
     co.pipeline.smoother.log_label += " [filter calibration]";
+    // The heading's verdict after the inner solve, outside its fallback.
+    co.pipeline.max_heading_sigma_deg = 0.0;
     ChainResult cal;
     try {
       cal = estimateChain(trial, spec, co);
@@ -90,7 +93,15 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
       start.joint_centers.push_back(je.joint_center);
     }
     for (const auto& q : cal.q_GS) start.q0.push_back(q.front());
+    for (const ChainJointEstimate& je : cal.joints) {
+      if (je.heading_sigma) {
+        checkHeadingObservability(*je.heading_sigma, options.pipeline.max_heading_sigma_deg, je.name);
+      }
+    }
     ChainResult res = runChainFilter(trial, spec, options, &start);
+    for (std::size_t j = 0; j < res.joints.size() && j < cal.joints.size(); ++j) {
+      res.joints[j].heading_sigma = cal.joints[j].heading_sigma;
+    }
     res.filter_smoother_iterations = cal.smoother.calibrationSolveIterations();
     res.times.initialise += cal.times.preprocess + cal.times.joint_center + cal.times.initialise +
                             cal.times.solve;
@@ -133,6 +144,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
   std::vector<LinkCalibration> pair_cal(J);
   std::vector<WeakBiasAnalysis> pair_weak(J);
   std::vector<int> pair_iterations(J, 0);
+  std::vector<HeadingSamples> heading_samples(J);
   forEachJointPair(trial, spec, options, by_pairs ? "start and calibration" : "start",
                    [&](std::size_t j, ImuTrial&& pair) {
     const ChainLink& l = spec.joints[j];
@@ -148,6 +160,8 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
       if (const auto at = m.find(given); at != std::string::npos) m.erase(at, given.size());
       throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + m);
     }
+    heading_samples[j] = headingSamples(pair.acc1, st.prep.gyr1, st.prep.dgyr1, pair.acc2,
+                                        st.prep.gyr2, st.prep.dgyr2, pair.dt());
     if (by_pairs) {
       // The pair's calibration solve (its reduced rate, no full-rate pass):
       // r, the biases and the orientations the chain starts from.
@@ -284,6 +298,16 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
       je.q_rel.resize(qp.size());
       for (std::size_t k = 0; k < qp.size(); ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
     }
+    // Every joint's relative heading at the estimate; a joint the motion
+    // leaves it undetermined is refused by name (heading_observability.hpp).
+    for (std::size_t j = 0; j < J; ++j) {
+      ChainJointEstimate& je = res.joints[j];
+      je.heading_sigma = headingObservability(heading_samples[j], res.q_GS[je.link.parent],
+                                              res.q_GS[je.link.child], je.calibration);
+      const std::string w =
+          checkHeadingObservability(*je.heading_sigma, opt.max_heading_sigma_deg, je.name);
+      if (!w.empty()) logger().warn("{}: smoother: {}", trial.source, w);
+    }
   };
   if (by_pairs && !so.refine_full_rate) {
     // No chain solve: the pairs' calibrations and orientations (composed
@@ -353,6 +377,10 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
       e["start_filter_mean_nis"] = je.filter_mean_nis;
     }
     e["joint_center"] = jointCenterJson(je.joint_center);
+    if (je.heading_sigma && je.heading_sigma->computed()) {
+      e["heading_observability"] =
+          headingObservabilityJson(*je.heading_sigma, options.pipeline.max_heading_sigma_deg);
+    }
     if (je.heading) {
       e["heading_excitation"] =
           headingExcitationJson(*je.heading, options.pipeline.min_heading_excitation, "parent", "child");

@@ -26,6 +26,8 @@ struct ChainJointEstimate {
   ChainLink link;
   JointCenterResult joint_center;  ///< the joint's own fit (the smoother's start)
   std::optional<HeadingExcitation> heading;  ///< parent as sensor 1 (offline runs)
+  /// The relative heading's sigma at the estimate (offline runs).
+  std::optional<HeadingObservability> heading_sigma;
   LinkCalibration calibration;     ///< final: r (parent as 1, child as 2) and the sensors' biases
   std::vector<Quat> q_rel;         ///< q_SparentSchild per sample
   /// Smoother: of the joint's start-up filter; filter: of the chain filter's

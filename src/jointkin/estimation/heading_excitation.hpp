@@ -51,8 +51,12 @@ inline constexpr double kHeadingBlockS = 0.25;
 inline constexpr double kHeadingWindowS = 2.0;
 /// The fit's gyro-bias corrections: one per segment of this length [s].
 inline constexpr double kHeadingSegmentS = 30.0;
-/// The default least excitation (PipelineOptions::min_heading_excitation).
-inline constexpr double kMinHeadingExcitation = 0.1;
+/// The default least excitation (PipelineOptions::min_heading_excitation):
+/// 0, no screen. Fitted on the project's own simulated families (0.061 vs
+/// 0.15), a threshold refused a fixed-base robot arm and recorded pendulum
+/// trials whose heading the estimate determines to a degree; the refusal
+/// is now the estimate's own heading sigma's (heading_observability.hpp).
+inline constexpr double kMinHeadingExcitation = 0.0;
 
 /// One sensor's excitation (see above) from its specific force `acc`, its
 /// bias-corrected rates `gyr` and angular acceleration `dgyr` (3 x n) at the

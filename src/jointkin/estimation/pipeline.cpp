@@ -1,9 +1,11 @@
 #include "jointkin/estimation/pipeline.hpp"
 
 #include <chrono>
+#include <cmath>
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/io/trial_summary.hpp"
 #include "jointkin/log.hpp"
 
 namespace jointkin {
@@ -80,6 +82,14 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   }
   checkFiniteOrientations(res.q_GS1, "the filter");
   checkFiniteOrientations(res.q_GS2, "the filter");
+  if (cal.heading_sigma || cal.heading_samples) {
+    // The smoother solve's profile, else one at the filter's orientations.
+    res.heading_sigma = cal.heading_sigma ? *cal.heading_sigma
+                                          : headingObservability(*cal.heading_samples, res.q_GS1,
+                                                                 res.q_GS2, res.calibration);
+    const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
+    if (!w.empty()) logger().warn("{}: filter: {}", trial.source, w);
+  }
   res.times.solve = since(t0);
   return res;
 }
@@ -173,13 +183,42 @@ SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
   return st;
 }
 
-PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
-                                   const PipelineOptions& opt) {
-  if (opt.method != "smooth" && opt.method != "filter") {
-    throw InputError("method", 0, 0, "unknown method '" + opt.method + "'");
+namespace {
+
+/// The options with the accelerometers' sampling (model/sampling.hpp)
+/// told to the angular acceleration, and what was found logged.
+PipelineOptions withSampling(const ImuTrial& trial, const TrialSampling& s, PipelineOptions o) {
+  for (int i = 1; i <= 2; ++i) {
+    const SensorSampling& ss = i == 1 ? s.sensor1 : s.sensor2;
+    for (const auto& [name, c] : {std::pair{"accelerometer", &ss.acc}, std::pair{"gyro", &ss.gyr}}) {
+      if (c->resampled()) {
+        logger().info("{}: sensor {}'s {}: resampled from about {} Hz ({} interpolation)",
+                      trial.source, i, name, shortNumber(c->native_hz), c->kind);
+      }
+    }
   }
-  if (opt.method == "filter") return runStreamFilter(trial, opt);
+  o.derivative.acc1 = s.sensor1.acc;
+  o.derivative.acc2 = s.sensor2.acc;
+  return o;
+}
+
+}  // namespace
+
+PipelineResult estimateJointAngles(const ImuTrial& trial_in, const TrialCheck& check,
+                                   const PipelineOptions& opt_in) {
+  if (opt_in.method != "smooth" && opt_in.method != "filter") {
+    throw InputError("method", 0, 0, "unknown method '" + opt_in.method + "'");
+  }
+  const TrialSampling sampling = opt_in.equalize_bands ? detectSampling(trial_in) : TrialSampling{};
+  const ImuTrial& trial = trial_in;
+  const PipelineOptions opt = withSampling(trial, sampling, opt_in);
+  if (opt.method == "filter") {
+    PipelineResult res = runStreamFilter(trial, opt);
+    res.sampling = sampling;
+    return res;
+  }
   PipelineResult res;
+  res.sampling = sampling;
   res.method = opt.method;
   SmootherStart st = startSmoother(trial, check, opt, res);
   PreparedTrial& prep = st.prep;
@@ -211,6 +250,14 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   res.calibration_source = sm.calibrated ? "smoother" : "joint-centre fit";
   res.r1 = res.calibration.r1;
   res.r2 = res.calibration.r2;
+  {
+    // The heading's sigma at the estimate (heading_observability.hpp).
+    const HeadingSamples hs = headingSamples(trial.acc1, prep.gyr1, prep.dgyr1, trial.acc2,
+                                             prep.gyr2, prep.dgyr2, trial.dt());
+    res.heading_sigma = headingObservability(hs, res.q_GS1, res.q_GS2, res.calibration);
+    const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
+    if (!w.empty()) logger().warn("{}: smoother: {}", trial.source, w);
+  }
   sm.q_GS.clear();
   res.smoother = std::move(sm);
   // Keep the scalars of the preparation only.
@@ -290,6 +337,19 @@ Json headingExcitationJson(const HeadingExcitation& h, double min_needed, const 
   return v;
 }
 
+Json headingObservabilityJson(const HeadingObservability& h, double max_sigma_deg) {
+  Json v = Json::object();
+  auto finite = [](double x) { return std::isfinite(x) ? Json(x) : Json(nullptr); };
+  v["sigma_deg"] = finite(h.sigma_deg);
+  v["offset_deg"] = finite(h.offset_deg);
+  v["profile_min_ratio"] = finite(h.profile_min_ratio);
+  v["profile_min_z"] = finite(h.profile_min_z);
+  v["max_sigma_deg"] = max_sigma_deg;
+  v["samples"] = h.samples;
+  v["blocks"] = h.blocks;
+  return v;
+}
+
 Json stageTimesJson(const StageTimes& t) {
   Json v = Json::object();
   v["read"] = t.read;
@@ -319,6 +379,14 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   if (r.method == "filter") v["buffered_samples"] = r.buffered;
   if (r.joint_center) v["joint_center"] = jointCenterJson(*r.joint_center);
   if (r.heading) v["heading_excitation"] = headingExcitationJson(*r.heading, opt.min_heading_excitation);
+  if (r.heading_sigma && r.heading_sigma->computed()) {
+    v["heading_observability"] = headingObservabilityJson(*r.heading_sigma, opt.max_heading_sigma_deg);
+  }
+  // Channels resampled from a native rate (model/sampling.hpp).
+  if (r.sampling.any()) v["sampling"] = samplingJson(r.sampling);
+  // The top-level r sigmas (after "calibration"), added once its reference
+  // is no longer held: an insertion into v may move its members.
+  Value top_sigmas = Value::object();
   {
     Value& c = v["calibration"];
     c["source"] = r.calibration_source;
@@ -333,7 +401,7 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
                               "acc_bias2_sigma_m_s2"};
       for (int i = 0; i < 4; ++i) {
         c[names[i]] = Vec3(sd.segment<3>(3 * i));
-        if (i < 2) v[names[i]] = Vec3(sd.segment<3>(3 * i));
+        if (i < 2) top_sigmas[names[i]] = Vec3(sd.segment<3>(3 * i));
       }
     }
     if (r.filter_calibration) {
@@ -354,6 +422,7 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
           100.0 * opt.smoother.hinge_sigma);
     }
   }
+  for (auto& [key, value] : top_sigmas.items()) v[key] = value;
   Value& pre = v["preprocess"];
   pre["still_start"] = r.prep.from_still;
   pre["gyr_bias1"] = r.prep.gyr_bias1;

@@ -10,11 +10,13 @@
 
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/heading_excitation.hpp"
+#include "jointkin/estimation/heading_observability.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/smoother.hpp"
 #include "jointkin/estimation/stream_filter.hpp"
 #include "jointkin/io/json_file.hpp"
+#include "jointkin/model/sampling.hpp"
 #include "jointkin/model/trial_check.hpp"
 
 namespace jointkin {
@@ -40,8 +42,15 @@ struct PipelineOptions {
   SmootherOptions smoother;
   double align_window_s = 30.0;  ///< motion used for the initial relative heading [s]
   /// The least heading excitation (heading_excitation.hpp) either sensor
-  /// must show before the angles are estimated; 0: no check.
+  /// must show before the angles are estimated; 0 (the default): no
+  /// screen, the estimate's own heading sigma decides.
   double min_heading_excitation = kMinHeadingExcitation;
+  /// Detect channels resampled from a lower native rate and give each
+  /// sensor's two channels one band (model/sampling.hpp).
+  bool equalize_bands = true;
+  /// Refuse a joint whose relative heading's 1-sigma from the estimate
+  /// (heading_observability.hpp) exceeds this [deg]; 0: no check.
+  double max_heading_sigma_deg = kMaxHeadingSigmaDeg;
 
   /// The filter's stream options: `stream` with r, the biases, the
   /// joint-centre, derivative and filter options and the alignment window
@@ -61,6 +70,11 @@ struct PipelineResult {
   /// How well the motion determines the relative heading (not computed by
   /// a filter with a calibration window).
   std::optional<HeadingExcitation> heading;
+  /// Channels found resampled from a native rate (model/sampling.hpp); the
+  /// estimators then worked on the trial with each sensor's bands equalized.
+  TrialSampling sampling;
+  /// How well the estimate's relative heading is determined (offline runs).
+  std::optional<HeadingObservability> heading_sigma;
   std::vector<Quat> q_GS1, q_GS2;  ///< estimated sensor orientations in G
   std::vector<Vec3> sigma_rel;     ///< filter: 1-sigma of q_S1S2 about S1 axes [rad]
   Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();
@@ -117,6 +131,10 @@ Json stageTimesJson(const StageTimes& times);
 /// and the least needed.
 Json headingExcitationJson(const HeadingExcitation& h, double min_needed,
                            const char* key1 = "sensor1", const char* key2 = "sensor2");
+
+/// The report's "heading_observability": the heading's 1-sigma, offset
+/// and profile ratio (null: unbounded), and the largest allowed.
+Json headingObservabilityJson(const HeadingObservability& h, double max_sigma_deg);
 
 /// The report JSON of docs/conventions.md (without reference metrics).
 Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "jointkin/estimation/filter.hpp"
+#include "jointkin/estimation/heading_observability.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/smoother.hpp"
 #include "jointkin/model/preprocess.hpp"
@@ -47,6 +48,9 @@ struct SmootherCalibration {
   int iterations = 0;
   double rate_hz = 0.0;  ///< solved at
   bool converged = false;
+  /// The relative heading's profile at this solve's orientations
+  /// (heading_observability.hpp).
+  std::optional<HeadingObservability> heading;
 };
 
 /// r and the accelerometer biases estimated with the orientations by the

@@ -149,6 +149,8 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     // motion: no check).
     cal.heading = headingExcitation(tr, prep);
     checkHeadingExcitation(*cal.heading, opt.min_heading_excitation);
+    cal.heading_samples =
+        headingSamples(tr.acc1, prep.gyr1, prep.dgyr1, tr.acc2, prep.gyr2, prep.dgyr2, tr.dt());
   }
   const double window =
       opt.calib_s > 0.0 ? std::min(opt.calib_s, opt.align_window_s) : opt.align_window_s;
@@ -169,6 +171,7 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     try {
       cal.smoother = calibrateBySmoother(tr, prep, cal.still, calibrationSoFar(cal), hinge,
                                          opt.filter, so, window);
+      if (opt.startsOnWholeInput()) cal.heading_sigma = cal.smoother->heading;
       const LinkCalibration& c = cal.smoother->calibration;
       cal.r1 = c.r1;
       cal.r2 = c.r2;
@@ -201,6 +204,7 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
       start.q_GS1 = sc.q_GS1_0;
       start.q_GS2 = sc.q_GS2_0;
       start_from_smoother = true;
+      if (opt.startsOnWholeInput()) cal.heading_sigma = sc.heading;
     } catch (const EstimationError& e) {
       cal.warnings.push_back("the smoother's start failed (" + e.withoutAdvice() +
                              "): the filter starts from the alignment");

@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "jointkin/estimation/heading_excitation.hpp"
+#include "jointkin/estimation/heading_observability.hpp"
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/smoother_start.hpp"
@@ -101,6 +102,14 @@ struct StreamCalibration {
   Vec3 acc_bias1 = Vec3::Zero(), acc_bias2 = Vec3::Zero();
   std::optional<JointCenterResult> joint_center;  ///< when r was estimated
   std::optional<HeadingExcitation> heading;       ///< offline only
+  /// Offline only: the samples the heading's sigma is profiled on once the
+  /// pass has the orientations (heading_observability.hpp).
+  std::optional<HeadingSamples> heading_samples;
+  /// Offline: the profile at the smoother solve's orientations that
+  /// calibrated or started the filter (the filter's own orientations follow
+  /// each sample's link and align its noise: an ergometer's hip looked
+  /// loosely determined, profile_min_z 2.3, where the smoother's is flat).
+  std::optional<HeadingObservability> heading_sigma;
   /// The smoother's refinement of r and the biases, when made.
   std::optional<SmootherCalibration> smoother;
   PreparedTrial prep;                             ///< scalars only

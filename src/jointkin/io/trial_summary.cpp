@@ -45,7 +45,23 @@ Json trialSummaryJson(const ImuTrial& trial, const TrialCheck& check) {
   } else {
     v["initial_still"] = nullptr;
   }
+  v["sampling"] = samplingJson(detectSampling(trial));
   v["warnings"] = check.warnings;
+  return v;
+}
+
+Json samplingJson(const TrialSampling& s) {
+  Json v = Json::object();
+  for (int i = 1; i <= 2; ++i) {
+    const SensorSampling& ss = i == 1 ? s.sensor1 : s.sensor2;
+    for (const auto& [name, c] : {std::pair{"acc", &ss.acc}, std::pair{"gyr", &ss.gyr}}) {
+      Json e = Json::object();
+      e["kind"] = c->kind;
+      e["native_hz"] = c->native_hz;
+      e["flat_fraction"] = c->flat_fraction;
+      v[std::string(name) + std::to_string(i)] = std::move(e);
+    }
+  }
   return v;
 }
 

@@ -294,8 +294,8 @@ PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats
   p.lowpass2 = chooseLowpass(p.gyr2, trial.rate_hz, noise2, begin, derivative);
   const Eigen::Matrix3Xd w1 = lowpassZeroPhase(p.gyr1, p.lowpass1.cutoff_hz, trial.rate_hz);
   const Eigen::Matrix3Xd w2 = lowpassZeroPhase(p.gyr2, p.lowpass2.cutoff_hz, trial.rate_hz);
-  p.dgyr1 = angularAcceleration(w1, trial.dt());
-  p.dgyr2 = angularAcceleration(w2, trial.dt());
+  p.dgyr1 = applySamplingKernel(angularAcceleration(w1, trial.dt()), derivative.acc1, trial.rate_hz);
+  p.dgyr2 = applySamplingKernel(angularAcceleration(w2, trial.dt()), derivative.acc2, trial.rate_hz);
   p.dgyr_err1 = angularAccelerationError(w1, trial.dt());
   p.dgyr_err2 = angularAccelerationError(w2, trial.dt());
   return p;

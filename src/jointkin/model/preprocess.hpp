@@ -8,6 +8,7 @@
 
 #include "jointkin/math/quaternion.hpp"
 #include "jointkin/model/imu_trial.hpp"
+#include "jointkin/model/sampling.hpp"
 
 namespace jointkin {
 
@@ -110,6 +111,11 @@ struct DerivativeOptions {
   double snr = 10.0;    ///< signal-band threshold over the noise floor (power)
   double factor = 2.5;  ///< cut-off / signal-band edge
   double min_hz = 2.0;  ///< lowest automatic cut-off [Hz]
+  /// Each sensor's accelerometer when it was resampled from a native rate
+  /// (model/sampling.hpp): its angular acceleration then gets the same
+  /// kernel, so the lever term K r of the link (eq. 5) carries the band
+  /// the accelerometer's samples do.
+  ChannelSampling acc1, acc2;
 };
 
 /// What the spectral rule found for one sensor.

@@ -483,6 +483,133 @@ class RobotMotion : public Motion {
 };
 
 // ---------------------------------------------------------------------------
+// Arm: a robot arm whose first link turns about a fixed base point in 3-D
+// (yaw, pitch and roll, each a sine of 0.2-1 Hz at speed 1, drawn per seed),
+// an elbow flexing 5-80 deg with ab/adduction and rotation. The base is a
+// point of segment 1 that never moves: that sensor alone sees no
+// horizontal acceleration of it, the joint centre swings sideways.
+class ArmMotion : public Motion {
+ public:
+  explicit ArmMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 3) {
+    sensor1_from_jc_seg1 = Vec3(0.03, 0.0, -0.16);  // on link 1, below the elbow
+    sensor2_from_jc_seg2 = Vec3(0.03, 0.0, 0.18);   // on link 2, beyond the elbow
+    ParamDraw u(p, 6007ULL);
+    heading_ = u.always(-kPi, kPi);
+    const double f = 2.0 * kPi * p.speed;
+    for (Axis& a : axes_) a.omega = f * u(0.2, 1.0);
+    axes_[0].amp = u(30.0, 60.0) * kRadPerDeg;  // yaw
+    axes_[1].amp = u(20.0, 40.0) * kRadPerDeg;  // pitch
+    axes_[2].amp = u(5.0, 15.0) * kRadPerDeg;   // roll
+    axes_[3].amp = 37.5 * kRadPerDeg;            // elbow 5-80 deg
+    axes_[4].amp = u(4.0, 10.0) * kRadPerDeg;   // ab/adduction
+    axes_[5].amp = u(8.0, 20.0) * kRadPerDeg;   // rotation
+    for (Axis& a : axes_) a.phase = u.always(-kPi, kPi);
+    pitch0_ = u(10.0, 30.0) * kRadPerDeg;
+    link1_ = u(0.25, 0.40);
+  }
+  std::string name() const override { return "arm"; }
+
+  MotionState at(double tv) const override {
+    const Jet2 t = Jet2::time(tv);
+    const Jet2 tm = t - Jet2(p_.static_s);
+    const Jet2 e = smoothstep(tm / 1.5);
+    auto sine = [&](const Axis& a) {
+      return e * a.amp * (sin(a.omega * tm + Jet2(a.phase)) - Jet2(std::sin(a.phase)));
+    };
+    std::vector<ElementaryRotation> chain = {{kZ, Jet2(heading_) + sine(axes_[0])},
+                                             {kY, Jet2(pitch0_) + sine(axes_[1])},
+                                             {kX, sine(axes_[2])}};
+    MotionState s;
+    s.seg1 = evalChain(chain);
+    const Jet2 elbow0(42.5 * kRadPerDeg + axes_[3].amp * std::sin(axes_[3].phase));
+    chain.push_back({kY, elbow0 + sine(axes_[3])});
+    if (dof_ >= 2) chain.push_back({kX, sine(axes_[4])});
+    if (dof_ >= 3) chain.push_back({kZ, sine(axes_[5])});
+    s.seg2 = evalChain(chain);
+    s.a_jc_G = leverAcceleration(s.seg1, Vec3(0.0, 0.0, link1_));
+    return s;
+  }
+
+ private:
+  struct Axis {
+    double amp = 0.0, omega = 1.0, phase = 0.0;
+  };
+  MotionParams p_;
+  int dof_ = 3;
+  double heading_ = 0.0, pitch0_ = 0.3, link1_ = 0.32;
+  Axis axes_[6];
+};
+
+// ---------------------------------------------------------------------------
+// Pendulum: a double pendulum hanging from a fixed pivot, released after
+// the still start and pushed again every 20-40 s; between pushes its swing
+// decays (time constant 15-60 s). Both links swing in their two modes
+// (0.5-0.8 Hz and 1.2-1.8 Hz at speed 1), the first with a small conical
+// part (3-10 deg across the plane); the joint between them is a hinge
+// (dof 2 and 3 add 1-3 deg of ab/adduction and rotation).
+class PendulumMotion : public Motion {
+ public:
+  explicit PendulumMotion(const MotionParams& p) : p_(p), dof_(p.dof > 0 ? p.dof : 1) {
+    sensor1_from_jc_seg1 = Vec3(0.03, 0.0, 0.15);   // on link 1, above the joint
+    sensor2_from_jc_seg2 = Vec3(0.03, 0.0, -0.15);  // on link 2, below it
+    ParamDraw u(p, 4241ULL);
+    heading_ = u.always(-kPi, kPi);
+    w1_ = 2.0 * kPi * p.speed * u(0.5, 0.8);
+    w2_ = 2.0 * kPi * p.speed * u(1.2, 1.8);
+    ph1_ = u.always(-kPi, kPi);
+    ph2_ = u.always(-kPi, kPi);
+    a1_ = u(15.0, 35.0) * kRadPerDeg;   // link 1, slow mode
+    a2_ = u(3.0, 10.0) * kRadPerDeg;    // link 1, fast mode
+    b1_ = u(1.2, 1.6);                  // the joint's share of each mode
+    b2_ = -u(1.5, 2.5);
+    cone_ = u(3.0, 10.0) * kRadPerDeg;
+    var_ = u(1.0, 3.0) * kRadPerDeg;
+    rot_ = u(1.0, 3.0) * kRadPerDeg;
+    tau_ = u(15.0, 60.0);
+    link1_ = u(0.25, 0.40);
+    for (double t = p.static_s; t < p.duration_s; t += u(20.0, 40.0)) {
+      pushes_.push_back({t, u(0.6, 1.0)});
+    }
+  }
+  std::string name() const override { return "pendulum"; }
+
+  MotionState at(double tv) const override {
+    const Jet2 t = Jet2::time(tv);
+    // The swing's amplitude: each push adds its share, which then decays.
+    Jet2 amp(0.0);
+    for (const Push& q : pushes_) {
+      if (tv <= q.t0) break;
+      const Jet2 since = t - Jet2(q.t0);
+      amp += q.size * smoothstep(since / 1.0) * exp(-since / tau_);
+    }
+    const Jet2 m1 = amp * sin(w1_ * t + Jet2(ph1_)), m2 = amp * sin(w2_ * t + Jet2(ph2_));
+    const Jet2 c1 = amp * cos(w1_ * t + Jet2(ph1_));
+    std::vector<ElementaryRotation> chain = {
+        {kZ, Jet2(heading_)}, {kY, a1_ * m1 + a2_ * m2}, {kX, cone_ * c1}};
+    MotionState s;
+    s.seg1 = evalChain(chain);
+    chain.push_back({kY, b1_ * a1_ * m1 + b2_ * a2_ * m2});
+    if (dof_ >= 2) chain.push_back({kX, var_ * m1});
+    if (dof_ >= 3) chain.push_back({kZ, rot_ * c1});
+    s.seg2 = evalChain(chain);
+    // The pivot is fixed, link1_ above the joint centre.
+    s.a_jc_G = leverAcceleration(s.seg1, Vec3(0.0, 0.0, link1_));
+    return s;
+  }
+
+ private:
+  struct Push {
+    double t0, size;
+  };
+  MotionParams p_;
+  int dof_ = 1;
+  double heading_ = 0.0, w1_ = 4.0, w2_ = 9.0, ph1_ = 0.0, ph2_ = 0.0;
+  double a1_ = 0.4, a2_ = 0.1, b1_ = 1.4, b2_ = -2.0, cone_ = 0.1, var_ = 0.03, rot_ = 0.03;
+  double tau_ = 30.0, link1_ = 0.32;
+  std::vector<Push> pushes_;
+};
+
+// ---------------------------------------------------------------------------
 // Arbitrary: smooth random 3-D rotation of both segments (segment 1 with a
 // slow heading drift) and a moving joint centre; sums of random sinusoids.
 class ArbitraryMotion : public Motion {
@@ -554,8 +681,8 @@ void Motion::requireLimb() const {
 }
 
 const std::vector<std::string>& motionNames() {
-  static const std::vector<std::string> names = {"gait",    "jog",   "chair",
-                                                 "cycling", "robot", "arbitrary"};
+  static const std::vector<std::string> names = {"gait",  "jog", "chair",    "cycling",
+                                                 "robot", "arm", "pendulum", "arbitrary"};
   return names;
 }
 
@@ -565,9 +692,12 @@ std::unique_ptr<Motion> makeMotion(const std::string& name, const MotionParams& 
   if (name == "chair") return std::make_unique<ChairMotion>(params);
   if (name == "cycling") return std::make_unique<CyclingMotion>(params);
   if (name == "robot") return std::make_unique<RobotMotion>(params);
+  if (name == "arm") return std::make_unique<ArmMotion>(params);
+  if (name == "pendulum") return std::make_unique<PendulumMotion>(params);
   if (name == "arbitrary") return std::make_unique<ArbitraryMotion>(params);
   throw InputError::badSetting(Setting::Motion,
-                               "unknown motion '" + name + "' (use gait, jog, chair, cycling, robot or arbitrary)");
+                               "unknown motion '" + name +
+                                   "' (use gait, jog, chair, cycling, robot, arm, pendulum or arbitrary)");
 }
 
 }  // namespace jointkin::sim

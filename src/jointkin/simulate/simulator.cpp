@@ -1,5 +1,6 @@
 #include "jointkin/simulate/simulator.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -96,6 +97,20 @@ std::unique_ptr<Motion> checkedMotion(const SimulationOptions& o) {
   if (o.static_s < 0.0 || o.static_s >= o.duration_s) {
     throw InputError::badSetting(Setting::StaticSeconds, "still start must be in [0, duration)");
   }
+  for (const double f : {o.acc_native_hz, o.gyr_native_hz}) {
+    if (!(f == 0.0 || (f >= 1.0 && f <= 1e5))) {
+      throw InputError::badSetting(Setting::Rate, "a channel's native rate must be 0 (the trial's) or 1 Hz to 100 kHz");
+    }
+  }
+  if (o.interp != "linear" && o.interp != "hold") {
+    throw InputError("interp", 0, 0, "unknown interpolation '" + o.interp + "' (use linear or hold)");
+  }
+  for (const double lag : {o.acc_lag1_s, o.acc_lag2_s}) {
+    if (!(std::abs(lag) <= 0.1)) throw InputError("acc_lag", 0, 0, "must be within +-0.1 s");
+  }
+  if (!(o.jitter_s >= 0.0 && o.jitter_s <= 0.01)) {
+    throw InputError("jitter", 0, 0, "must be 0 to 0.01 s");
+  }
   MotionParams mp;
   mp.duration_s = o.duration_s;
   mp.static_s = o.static_s;
@@ -173,6 +188,7 @@ Simulation simulate(const SimulationOptions& o) {
   const Vec3 g_G(0.0, 0.0, -kGravity);
   const double rw = g.gyr_bias_rw * std::sqrt(dt);
   auto noise3 = [&](double s) { return Vec3(s * N(rng), s * N(rng), s * N(rng)); };
+  std::vector<Vec3> gb1(o.resampled() ? n : 0), gb2(o.resampled() ? n : 0);
 
   for (std::size_t k = 0; k < n; ++k) {
     const double t = static_cast<double>(k) * dt;
@@ -187,6 +203,10 @@ Simulation simulate(const SimulationOptions& o) {
     tr.t[k] = t;
     tr.gyr1.col(c) = w1 + b1 + noise3(g.gyr_noise);
     tr.gyr2.col(c) = w2 + b2 + noise3(g.gyr_noise);
+    if (o.resampled()) {
+      gb1[k] = b1;
+      gb2[k] = b2;
+    }
     tr.acc1.col(c) = R_GS1.transpose() * (a_S1 - g_G) + sim.acc_bias1 + noise3(g.acc_noise);
     tr.acc2.col(c) = R_GS2.transpose() * (a_S2 - g_G) + sim.acc_bias2 + noise3(g.acc_noise);
     b1 += noise3(rw);
@@ -209,12 +229,68 @@ Simulation simulate(const SimulationOptions& o) {
   }
   sim.gyr_bias1_end = b1;
   sim.gyr_bias2_end = b2;
+  if (o.resampled()) {
+    // The channels again, as a recorder samples them (SimulationOptions):
+    // the noise-free reading at each native instant, its bias and noise,
+    // then interpolated onto the grid. (Noise drawn from its own stream:
+    // the set-up above stays as without these options.)
+    std::mt19937_64 srng(o.seed * 40503ULL + 7ULL);
+    auto snoise = [&](double s) { return Vec3(s * N(srng), s * N(srng), s * N(srng)); };
+    const auto reading = [&](double t, int sensor, bool acc) -> Vec3 {
+      const MotionState ms = motion->at(std::clamp(t, 0.0, o.duration_s));
+      const Mat3& R_seg_S = sensor == 1 ? R_seg1_S1 : R_seg2_S2;
+      const ChainKinematics& seg = sensor == 1 ? ms.seg1 : ms.seg2;
+      const Vec3& r = sensor == 1 ? sim.r1 : sim.r2;
+      const Vec3 w = R_seg_S.transpose() * seg.w;
+      if (!acc) return w;
+      const Vec3 dw = R_seg_S.transpose() * seg.dw;
+      const Mat3 R_GS = seg.R * R_seg_S;
+      const Vec3 a_S = ms.a_jc_G - R_GS * (dw.cross(r) + w.cross(w.cross(r)));
+      return R_GS.transpose() * (a_S - g_G);
+    };
+    const auto resample = [&](int sensor, bool acc) {
+      const double f = (acc ? o.acc_native_hz : o.gyr_native_hz) > 0.0
+                           ? (acc ? o.acc_native_hz : o.gyr_native_hz)
+                           : o.rate_hz;
+      const double lag = acc ? (sensor == 1 ? o.acc_lag1_s : o.acc_lag2_s) : 0.0;
+      const double T = static_cast<double>(n) * dt;
+      const auto m = static_cast<std::size_t>(std::ceil(T * f)) + 2;
+      std::vector<Vec3> v(m);
+      for (std::size_t j = 0; j < m; ++j) {
+        const double stamp = static_cast<double>(j) / f;
+        const double when = stamp - lag + (o.jitter_s > 0.0 ? o.jitter_s * N(srng) : 0.0);
+        const auto k = static_cast<std::size_t>(
+            std::clamp(std::floor(std::max(stamp, 0.0) * o.rate_hz), 0.0, static_cast<double>(n - 1)));
+        v[j] = reading(when, sensor, acc) +
+               (acc ? Vec3(sensor == 1 ? sim.acc_bias1 : sim.acc_bias2)
+                    : Vec3(sensor == 1 ? gb1[k] : gb2[k])) +
+               snoise(acc ? g.acc_noise : g.gyr_noise);
+      }
+      Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(n));
+      for (std::size_t k = 0; k < n; ++k) {
+        const double p = static_cast<double>(k) * dt * f;
+        const auto j = std::min(static_cast<std::size_t>(std::floor(p + 1e-9)), m - 2);
+        const double u = o.interp == "hold" ? 0.0 : std::clamp(p - static_cast<double>(j), 0.0, 1.0);
+        out.col(static_cast<Eigen::Index>(k)) = (1.0 - u) * v[j] + u * v[j + 1];
+      }
+      return out;
+    };
+    tr.acc1 = resample(1, true);
+    tr.acc2 = resample(2, true);
+    tr.gyr1 = resample(1, false);
+    tr.gyr2 = resample(2, false);
+  }
   return sim;
 }
 
 LimbSimulation simulateLimb(const SimulationOptions& o) {
   const auto motion = checkedMotion(o);
   motion->requireLimb();
+  if (o.resampled()) {
+    throw InputError::badSetting(Setting::Rate,
+                                 "native channel rates, accelerometer lags and jitter are for "
+                                 "two-sensor trials (not a limb) so far");
+  }
   constexpr int S = LimbState::kSegments;
   std::mt19937_64 rng(o.seed * 2654435761ULL + 11ULL);
   std::uniform_real_distribution<double> U(-1.0, 1.0);
@@ -373,7 +449,15 @@ Json Simulation::metadata() const {
   using Value = Json;
   const SimulationOptions& o = options;
   Value m = simulationJson(o, trial.size(), "jointkin simulate");
-  m["joint_dof"] = o.dof > 0 ? o.dof : (o.motion == "robot" ? 2 : 3);
+  m["joint_dof"] = o.dof > 0 ? o.dof : (o.motion == "robot" ? 2 : o.motion == "pendulum" ? 1 : 3);
+  if (o.resampled()) {
+    Value& sm = m["sampling"];
+    sm["acc_native_hz"] = o.acc_native_hz > 0.0 ? o.acc_native_hz : o.rate_hz;
+    sm["gyr_native_hz"] = o.gyr_native_hz > 0.0 ? o.gyr_native_hz : o.rate_hz;
+    sm["interp"] = o.interp;
+    sm["acc_lag_s"] = std::vector<double>{o.acc_lag1_s, o.acc_lag2_s};
+    sm["jitter_s"] = o.jitter_s;
+  }
   m["r1"] = r1;
   m["r2"] = r2;
   m["sensor_errors"] = sensorErrorsJson(o);

@@ -51,6 +51,20 @@ struct SimulationOptions {
   /// uniformly up to the grade's maxima. false: the fixed set-up of earlier
   /// versions (bundled samples, tests).
   bool vary = false;
+  /// Sampled as recorders deliver it: each channel at a native rate of its
+  /// own [Hz] (0: rate_hz) and its samples interpolated onto the trial's
+  /// grid ("linear" or "hold"); each sensor's accelerometer behind its own
+  /// gyro by acc_lag [s] (its sample stamped t is the specific force at
+  /// t - lag); and every native sample's instant off its stamp by a white
+  /// jitter of this std [s]. Two-sensor trials only.
+  double acc_native_hz = 0.0, gyr_native_hz = 0.0;
+  std::string interp = "linear";
+  double acc_lag1_s = 0.0, acc_lag2_s = 0.0;
+  double jitter_s = 0.0;
+  bool resampled() const {
+    return acc_native_hz > 0.0 || gyr_native_hz > 0.0 || acc_lag1_s != 0.0 ||
+           acc_lag2_s != 0.0 || jitter_s > 0.0;
+  }
 };
 
 struct Simulation {

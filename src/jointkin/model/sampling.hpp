@@ -1,0 +1,75 @@
+// jointkin: channels that were sampled at a native rate of their own and
+// interpolated onto the trial's grid, as some recorders and exports deliver
+// them (an accelerometer at 25 Hz and a gyro at 50 Hz written out at 100 Hz).
+//
+// Detection from the samples alone. Linear interpolation between native
+// samples makes a channel piecewise linear: its second difference
+// x[k+1] - 2 x[k] + x[k-1] vanishes (to the file's digits) wherever three
+// grid samples lie between the same two native ones, and is non-zero only
+// around each native instant. Sample-and-hold makes it piecewise constant:
+// the first difference vanishes between native samples. So the native
+// instants are the runs of non-vanishing differences; their count over the
+// span they cover is the native rate. A channel counts as resampled only
+// when, over the samples where it moves, at least 30 % of the differences
+// vanish and the runs come at regular spacings (the spread of the spacing
+// within 1.5 grid samples of its mean, at most 90 % of the grid rate): a
+// quantized channel's flat stretches are neither.
+//
+// Why it matters (paper eq. 4): the link compares the accelerometer with
+// terms made from the gyro (K r) sample by sample, so both must carry the
+// same filter. Linear interpolation from f_n acts on a channel as its
+// triangle kernel (half-width 1/f_n; response sinc^2(f/f_n), -12 % at
+// 5 Hz from 25.8 Hz), sample-and-hold as a box of 1/f_n (sinc(f/f_n) and
+// a delay of half a native sample). equalizeBands() gives each sensor's
+// accelerometer its gyro's kernel and the gyro its accelerometer's, so the
+// two channels of a sensor carry the same product of both.
+#pragma once
+
+#include <string>
+
+#include <Eigen/Core>
+
+#include "jointkin/model/imu_trial.hpp"
+
+namespace jointkin {
+
+struct ChannelSampling {
+  /// "native" (not resampled, or not told), "linear" or "hold".
+  std::string kind = "native";
+  double native_hz = 0.0;        ///< the estimated native rate (0 when native) [Hz]
+  double flat_fraction = 0.0;    ///< vanishing differences among the moving samples
+  bool resampled() const { return kind != "native"; }
+};
+
+struct SensorSampling {
+  ChannelSampling acc, gyr;
+};
+
+struct TrialSampling {
+  SensorSampling sensor1, sensor2;
+  bool any() const {
+    return sensor1.acc.resampled() || sensor1.gyr.resampled() || sensor2.acc.resampled() ||
+           sensor2.gyr.resampled();
+  }
+};
+
+/// One channel (3 x n at rate_hz) as described above.
+ChannelSampling detectSampling(const Eigen::Matrix3Xd& x, double rate_hz);
+
+TrialSampling detectSampling(const ImuTrial& trial);
+
+/// The trial with each sensor's two channels at one band (above); the
+/// trial itself where nothing was resampled.
+ImuTrial equalizeBands(const ImuTrial& trial, const TrialSampling& s);
+
+/// x (3 x n at rate_hz) through the kernel of a channel resampled as `c`
+/// says (the triangle of linear interpolation, the box of sample-and-
+/// hold); x itself when c is native.
+Eigen::Matrix3Xd applySamplingKernel(const Eigen::Matrix3Xd& x, const ChannelSampling& c,
+                                     double rate_hz);
+
+/// The lowest native Nyquist frequency of a sensor's two channels [Hz]
+/// (0: neither resampled).
+double nativeNyquist(const SensorSampling& s);
+
+}  // namespace jointkin

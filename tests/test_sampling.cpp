@@ -1,0 +1,106 @@
+// jointkin tests: channels sampled at a native rate of their own and
+// interpolated onto the trial's grid (model/sampling.hpp), as the
+// simulator makes them (SimulationOptions::acc_native_hz, ...).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/io/trial_csv.hpp"
+#include "jointkin/model/sampling.hpp"
+#include "jointkin/model/trial_check.hpp"
+#include "jointkin/simulate/simulator.hpp"
+#include "test_util.hpp"
+
+namespace jointkin {
+namespace {
+
+sim::Simulation gait(double duration_s, double acc_hz, double gyr_hz, const std::string& interp,
+                     unsigned seed = 3) {
+  sim::SimulationOptions o = test::simOptions("gait", duration_s, "good", seed);
+  o.vary = true;
+  o.acc_native_hz = acc_hz;
+  o.gyr_native_hz = gyr_hz;
+  o.interp = interp;
+  return sim::simulate(o);
+}
+
+double rmsDeg(const std::vector<Quat>& q1, const std::vector<Quat>& q2, const sim::Simulation& s,
+              std::size_t from) {
+  double ss = 0.0;
+  std::size_t n = 0;
+  for (std::size_t k = from; k < q1.size(); ++k, ++n) {
+    const double e = test::angleDeg(q1[k].conjugate() * q2[k], s.q_S1S2(k));
+    ss += e * e;
+  }
+  return std::sqrt(ss / static_cast<double>(n));
+}
+
+// The native rates come back from the samples alone: linear interpolation
+// from 25.8 Hz, sample-and-hold from 20 Hz; a channel at the grid's rate,
+// one at 49.8 Hz (no three grid samples between two native ones) and a
+// quantized channel are native.
+TEST(Sampling, NativeRatesAreFound) {
+  const sim::Simulation lin = gait(60.0, 25.8, 49.8, "linear");
+  const TrialSampling s = detectSampling(lin.trial);
+  for (const SensorSampling* ss : {&s.sensor1, &s.sensor2}) {
+    EXPECT_EQ(ss->acc.kind, "linear");
+    EXPECT_NEAR(ss->acc.native_hz, 25.8, 0.1);
+    EXPECT_FALSE(ss->gyr.resampled()) << ss->gyr.native_hz;
+  }
+  const sim::Simulation hold = gait(60.0, 20.0, 0.0, "hold");
+  const TrialSampling h = detectSampling(hold.trial);
+  EXPECT_EQ(h.sensor1.acc.kind, "hold");
+  EXPECT_NEAR(h.sensor1.acc.native_hz, 20.0, 0.1);
+  EXPECT_FALSE(h.sensor1.gyr.resampled());
+
+  const sim::Simulation clean = gait(60.0, 0.0, 0.0, "linear");
+  EXPECT_FALSE(detectSampling(clean.trial).any());
+  ImuTrial quantized = clean.trial;
+  quantized.acc1 = (quantized.acc1 / 0.01).array().round() * 0.01;  // a 10-mm/s^2 LSB
+  quantized.gyr1 = (quantized.gyr1 / 0.001).array().round() * 0.001;
+  EXPECT_FALSE(detectSampling(quantized).any());
+  for (const char* set : {"1D_01", "2D_01"}) {
+    const ImuTrial rec = readTrialCsv(test::sourcePath(std::string("tests/data/dfjimu/") + set + ".csv"));
+    EXPECT_FALSE(detectSampling(rec).any()) << set;
+  }
+}
+
+// The simulator's lag: with noise-free sensors and native rates at the
+// grid's, sensor 2's accelerometer 20 ms behind its gyro is the clean one
+// two samples earlier; its gyro is untouched.
+TEST(Sampling, SimulatedLagDelaysTheAccelerometer) {
+  sim::SimulationOptions o = test::simOptions("robot", 20.0, "ideal", 1);
+  const sim::Simulation clean = sim::simulate(o);
+  o.acc_lag2_s = 0.02;
+  const sim::Simulation lag = sim::simulate(o);
+  for (Eigen::Index k = 600; k < 1900; k += 97) {
+    EXPECT_LT((lag.trial.acc2.col(k) - clean.trial.acc2.col(k - 2)).norm(), 1e-9) << k;
+    EXPECT_LT((lag.trial.acc1.col(k) - clean.trial.acc1.col(k)).norm(), 1e-9) << k;
+    EXPECT_LT((lag.trial.gyr2.col(k) - clean.trial.gyr2.col(k)).norm(), 1e-9) << k;
+  }
+  EXPECT_THROW(sim::simulateLimb(o), InputError);
+}
+
+// The smoother on accelerometers interpolated from 25.8 Hz: with the
+// angular acceleration given their kernel the link compares like with
+// like. Measured on this 90-s trial: 0.13 deg against 0.19 without.
+TEST(Sampling, InterpolatedAccelerometersKeepTheLinkConsistent) {
+  const sim::Simulation s = gait(90.0, 25.8, 0.0, "linear");
+  const TrialCheck check = checkTrial(s.trial);
+  PipelineOptions on;
+  PipelineOptions off;
+  off.equalize_bands = false;
+  const PipelineResult a = estimateJointAngles(s.trial, check, on);
+  const PipelineResult b = estimateJointAngles(s.trial, check, off);
+  EXPECT_TRUE(a.sampling.sensor1.acc.resampled());
+  const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
+  const double with = rmsDeg(a.q_GS1, a.q_GS2, s, from), without = rmsDeg(b.q_GS1, b.q_GS2, s, from);
+  EXPECT_LT(with, 0.8 * without) << with << " " << without;
+  EXPECT_LT(with, 0.25);
+  const Json rep = pipelineReport(s.trial, check, on, a);
+  EXPECT_EQ(rep["sampling"]["acc1"]["kind"], "linear");
+}
+
+}  // namespace
+}  // namespace jointkin
