@@ -11,6 +11,7 @@
   scripts/validate.py --only-bias-prior    the same for "The accelerometer-bias prior"
   scripts/validate.py --only-heading       the same for "Heading observability" (which runs
                                            the heading rule solves, flags or refuses)
+  scripts/validate.py --only-sampling      the same for "Data sampled as recorders deliver it"
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -23,6 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from validation.common import (EXE, ROOT, angle_deg, dfjimu_score, not_at, qmul,  # noqa: E402
                                quats, refusal, run)
 from validation.heading import heading_tables  # noqa: E402
+from validation.sampling import sampling_tables  # noqa: E402
 
 SETS = ["1D_01", "1D_02", "1D_03", "1D_04", "1D_05", "2D_01", "2D_02", "2D_03", "2D_05",
         "2D_07", "3D_01", "3D_02", "3D_03", "3D_04", "3D_05"]
@@ -1267,26 +1269,24 @@ def full_chain_table(tmp, lines, seeds, duration):
     lines += ["The full chain (all four sensors, `smooth`) on the chair-rise and ergometer trials "
               "above: the joint whose centre stays put (chair rises: the ankle, the foot on the "
               "floor; ergometer: the hip on the saddle) has no observable relative heading about "
-              "gravity, and the run is expected to stop (exit 1) at that joint's heading-excitation "
-              "check (docs/algorithms.md, Pipeline step 2) or at its joint-centre fit. RMS error of "
-              "every joint of the runs that went through, median / 90th percentile / max; the runs "
-              "that stopped, how many at the heading check, the largest heading excitation "
-              "those reported (the larger of the joint's two sensors; the check needs 0.1) and "
-              "the first reason.", "",
-              "| motion | grade | seeds | hip ° | knee ° | ankle ° | stopped | at the heading check | largest excitation there | reason (first) |",
+              "gravity, and the run is expected to stop (exit 1) at that joint's heading check "
+              "after the solve (docs/algorithms.md, Pipeline step 8) or at its joint-centre fit. "
+              "RMS error of every joint of the runs that went through, median / 90th percentile "
+              "/ max; the runs that stopped, how many at the heading check, the largest "
+              "`profile_min_z` those reported (refused below 1) and the first reason.", "",
+              "| motion | grade | seeds | hip ° | knee ° | ankle ° | stopped | at the heading check | largest profile_min_z there | reason (first) |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for motion in sorted(LIMB_CHAIN_SUBSETS):
         for grade in ("good", "consumer"):
             rows = [limb_trial(tmp, motion, s, grade, duration, knee_alone=False) for s in seeds]
             ok = [r for r in rows if "fail" not in r]
             failed = [r["fail"] for r in rows if "fail" in r]
-            heading = [re.search(r"heading excitation ([0-9.]+) from sensor 1, ([0-9.]+) from sensor 2", f)
-                       for f in failed]
-            heading = [max(float(m.group(1)), float(m.group(2))) for m in heading if m]
+            heading = [re.search(r"raises the cost by ([-0-9.e]+) times its spread", f) for f in failed]
+            heading = [float(m.group(1)) for m in heading if m]
             cells = [" / ".join(dist([r["rms"][n] for r in ok])) if ok else "–" for n in LIMB_JOINTS]
             lines.append("| %s | %s | %d | %s | %s | %s | %d | %d | %s | %s |" % (
                 motion, grade, len(seeds), cells[0], cells[1], cells[2], len(failed), len(heading),
-                "%.3f" % max(heading) if heading else "–", failed[0][:160] if failed else "–"))
+                "%.2f" % max(heading) if heading else "–", failed[0][:160] if failed else "–"))
             print(lines[-1], flush=True)
 
 
@@ -1329,6 +1329,8 @@ def main():
                     help="only the accelerometer-bias prior section, replaced in place in --out")
     ap.add_argument("--only-heading", action="store_true",
                     help="only the heading-observability section, replaced in place in --out")
+    ap.add_argument("--only-sampling", action="store_true",
+                    help="only the resampled-data section, replaced in place in --out")
     ap.add_argument("--anatomical-duration", type=float, default=180.0,
                     help="simulated gait trials of the anatomical section [s]")
     a = ap.parse_args()
@@ -1345,6 +1347,8 @@ def main():
              lambda tmp, new: bias_prior_table(a.shared, tmp, new, list(range(1, 6)), 120.0)),
             (a.only_heading, "--only-heading", "## Heading observability",
              lambda tmp, new: heading_tables(a.shared, tmp, new, seeds, a.duration, SETS)),
+            (a.only_sampling, "--only-sampling", "## Data sampled as recorders deliver it",
+             lambda tmp, new: sampling_tables(tmp, new, list(range(1, 6)), a.duration)),
             (a.only_anatomical, "--only-anatomical", "## Anatomical knee angles",
              lambda tmp, new: anatomical_tables(a.shared, tmp, new, seeds, a.anatomical_duration))]
     for wanted, flag, title, make in only:
@@ -1384,6 +1388,7 @@ def main():
                 chain_tables(tmp, lines, list(range(1, a.seeds + 1)), a.duration)
                 heading_tables(a.shared, tmp, lines, list(range(1, a.seeds + 1)), a.duration,
                                SETS if os.path.isdir(a.shared) else [])
+                sampling_tables(tmp, lines, list(range(1, 6)), a.duration)
     with open(a.out + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(a.out + ".tmp", a.out)

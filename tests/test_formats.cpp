@@ -285,10 +285,20 @@ void expectOffsetRefused(const sim::Simulation& s, const std::string& why) {
     pairRecordings(readImuFile(d.file("a.csv")), readImuFile(d.file("b.csv")), o);
     FAIL() << "no error";
   } catch (const EstimationError& e) {
-    EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    const std::string m = e.what();
+    EXPECT_NE(m.find(why), std::string::npos) << m;
+    // The advice once (it was given twice where the overlap was short).
+    const auto first = m.find("give the offset");
+    EXPECT_NE(first, std::string::npos) << m;
+    EXPECT_EQ(m.find("give the offset", first + 1), std::string::npos) << m;
   } catch (const std::exception& e) {
     FAIL() << e.what();
   }
+}
+
+// Recordings too short to search the offset over.
+TEST(ClockOffset, RefusesATooShortOverlap) {
+  expectOffsetRefused(sim::simulate(test::simOptions("gait", 11, "good", 5)), "overlap");
 }
 
 // A recording without motion (one second at the end) is refused rather than

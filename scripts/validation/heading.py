@@ -22,7 +22,7 @@ def refusal(e):
     m = str(e).splitlines()[-1].split("estimation failed: ")[-1]
     if m.startswith("joint "):
         m = m.split(": ", 1)[-1]
-    return m.split(";")[0].split(" (")[0]
+    return m.split(";")[0].split(" (")[0].split(":")[0]
 
 # The rule's levels: heading_observability.hpp (kMaxHeadingSigmaDeg,
 # kWarnHeadingSigmaDeg, kHeadingMinZ, kHeadingFlatZ), read from the source so the table

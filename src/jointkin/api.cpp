@@ -189,6 +189,11 @@ JointAngles estimate(const ImuTrial& trial, const EstimateOptions& options) {
   a.calibration_source = res.calibration_source;
   a.calibration_covariance = res.calibration_covariance;
   a.warnings = check.warnings;
+  a.heading = res.heading_sigma;
+  if (res.heading_sigma) {
+    const std::string w = checkHeadingObservability(*res.heading_sigma, 0.0);
+    if (!w.empty()) a.warnings.push_back(w);
+  }
   a.report = pipelineReport(trial, check, p, res);
   if (options.anatomical) {
     KneeCalibrationOptions ko = *options.anatomical;

@@ -85,6 +85,9 @@ struct JointAngles {
   std::string calibration_source;      ///< "smoother", "joint-centre fit", "given", ...
   Eigen::MatrixXd calibration_covariance;  ///< 12x12 (r1, r2, b1, b2) when known, else 0x0
   std::vector<std::string> warnings;   ///< about the input (units, still start, saturation)
+  /// How well the data determine the relative heading at the estimate
+  /// (offline runs; estimation/heading_observability.hpp).
+  std::optional<HeadingObservability> heading;
   Json report;                         ///< the report of docs/conventions.md, as `--report`
   std::optional<AnatomicalAngles> anatomical;  ///< with EstimateOptions::anatomical
 };

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
@@ -139,6 +140,9 @@ HeadingSamples strided(const Eigen::Matrix3Xd& y1, const Eigen::Matrix3Xd& y2, s
   s.y2.resize(3, static_cast<Eigen::Index>(m));
   s.K1.resize(m);
   s.K2.resize(m);
+  for (auto* near : {&s.near1, &s.near2}) {
+    for (auto& x : *near) x.resize(3, static_cast<Eigen::Index>(m));
+  }
   for (std::size_t j = 0; j < m; ++j) {
     const std::size_t k = j * s.stride;
     const auto c = static_cast<Eigen::Index>(k), cj = static_cast<Eigen::Index>(j);
@@ -147,6 +151,12 @@ HeadingSamples strided(const Eigen::Matrix3Xd& y1, const Eigen::Matrix3Xd& y2, s
     s.y2.col(cj) = y2.col(c);
     s.K1[j] = kOf(1, k);
     s.K2[j] = kOf(2, k);
+    for (int o = -kLagReach; o <= kLagReach; ++o) {
+      const auto kk = static_cast<Eigen::Index>(
+          std::clamp<long>(static_cast<long>(k) + o, 0, static_cast<long>(n) - 1));
+      s.near1[static_cast<std::size_t>(o + kLagReach)].col(cj) = y1.col(kk);
+      s.near2[static_cast<std::size_t>(o + kLagReach)].col(cj) = y2.col(kk);
+    }
   }
   return s;
 }
@@ -163,16 +173,40 @@ HeadingSamples headingSamples(const Eigen::Matrix3Xd& y1, const Eigen::Matrix3Xd
   });
 }
 
-HeadingObservability headingObservability(const HeadingSamples& s, const std::vector<Quat>& q1,
-                                          const std::vector<Quat>& q2, const LinkCalibration& c) {
-  HeadingObservability h;
+namespace {
+
+/// The rows of a joint's profile at the estimate, their verticals and
+/// robust weights, the re-fit's prior and the blocks.
+struct LinkProfile {
+  std::vector<Row> rows;
+  Vec12 prior;
+  std::size_t block_len = 1, blocks = 0;
+};
+
+/// u_i = R_i (y_i - b_i + K_i r_i) of row j with sensor i's specific force
+/// taken `shift` samples later (interpolated between its neighbours).
+Vec3 shiftedForce(const HeadingSamples& s, int sensor, std::size_t j, double shift) {
+  const auto& near = sensor == 1 ? s.near1 : s.near2;
+  const double p = std::clamp(shift, -static_cast<double>(kLagReach), static_cast<double>(kLagReach));
+  const double f = std::floor(p);
+  const int lo = static_cast<int>(f) + kLagReach;
+  const int hi = std::min(lo + 1, 2 * kLagReach);
+  const double u = p - f;
+  const auto c = static_cast<Eigen::Index>(j);
+  return (1.0 - u) * Vec3(near[static_cast<std::size_t>(lo)].col(c)) +
+         u * Vec3(near[static_cast<std::size_t>(hi)].col(c));
+}
+
+std::optional<LinkProfile> buildProfile(const HeadingSamples& s, const std::vector<Quat>& q1,
+                                        const std::vector<Quat>& q2, const LinkCalibration& c) {
+  LinkProfile lp;
   const std::size_t m = s.index.size();
-  if (m == 0 || s.dt <= 0.0) return h;
+  if (m == 0 || s.dt <= 0.0) return std::nullopt;
   const std::size_t block_len = std::max<std::size_t>(
       1, static_cast<std::size_t>(std::lround(kHeadingSigmaBlockS / (s.dt * s.stride))));
   const std::size_t blocks = m / block_len;
-  if (blocks < 4) return h;
-  std::vector<Row> rows;
+  if (blocks < 4) return std::nullopt;
+  std::vector<Row>& rows = lp.rows;
   rows.reserve(m);
   Vec3 up = Vec3::Zero();
   for (std::size_t j = 0; j < m; ++j) {
@@ -186,12 +220,12 @@ HeadingObservability headingObservability(const HeadingSamples& s, const std::ve
     r.u2 = r.R2 * (s.y2.col(cj) - c.b2 + s.K2[j] * c.r2);
     r.P1 = r.R1 * s.K1[j];
     r.P2 = r.R2 * s.K2[j];
-    if (!r.u1.allFinite() || !r.u2.allFinite()) return h;
+    if (!r.u1.allFinite() || !r.u2.allFinite()) return std::nullopt;
     up += r.u1 + r.u2;
     rows.push_back(r);
   }
-  if (rows.empty() || rows.size() < blocks * block_len) return h;
-  if (!(up.norm() > 0.0)) return h;
+  if (rows.empty() || rows.size() < blocks * block_len) return std::nullopt;
+  if (!(up.norm() > 0.0)) return std::nullopt;
   // The vertical: gravity's direction in G, which the estimate's common
   // frame may turn slowly (the gyro-bias corrections): the mean of both
   // sensors' joint-centre specific force over kHeadingVerticalS around
@@ -227,9 +261,24 @@ HeadingObservability headingObservability(const HeadingSamples& s, const std::ve
   // the residual's variance per axis): it only holds what the data leave
   // free (a hinge's axis direction of r).
   const double s2 = std::max(var / (3.0 * std::max(wsum, 1.0)), 1e-12);
-  Vec12 prior;
+  Vec12& prior = lp.prior;
   prior << Vec3::Constant(s2 / (0.1 * 0.1)), Vec3::Constant(s2 / (0.1 * 0.1)),
       Vec3::Constant(s2 / (0.5 * 0.5)), Vec3::Constant(s2 / (0.5 * 0.5));
+  lp.block_len = block_len;
+  lp.blocks = blocks;
+  return lp;
+}
+
+}  // namespace
+
+HeadingObservability headingObservability(const HeadingSamples& s, const std::vector<Quat>& q1,
+                                          const std::vector<Quat>& q2, const LinkCalibration& c) {
+  HeadingObservability h;
+  std::optional<LinkProfile> lp = buildProfile(s, q1, q2, c);
+  if (!lp) return h;
+  const std::vector<Row>& rows = lp->rows;
+  const Vec12& prior = lp->prior;
+  const std::size_t block_len = lp->block_len, blocks = lp->blocks;
   h.samples = rows.size();
   h.blocks = blocks;
   const double B = static_cast<double>(blocks);
@@ -274,6 +323,72 @@ HeadingObservability headingObservability(const HeadingSamples& s, const std::ve
   // heading is where its start left it).
   if (!(h.profile_min_z >= kHeadingFlatZ)) h.sigma_deg = std::numeric_limits<double>::infinity();
   return h;
+}
+
+AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::vector<Quat>& q1,
+                                          const std::vector<Quat>& q2, const LinkCalibration& c) {
+  AccelerometerLag out;
+  std::optional<LinkProfile> lp = buildProfile(s, q1, q2, c);
+  if (!lp) return out;
+  std::vector<Row> rows = lp->rows;
+  const double B = static_cast<double>(lp->blocks);
+  const auto costAt = [&](double p1, double p2) {
+    for (std::size_t j = 0; j < rows.size(); ++j) {
+      Row& r = rows[j];
+      r.u1 = r.R1 * (shiftedForce(s, 1, j, p1) - c.b1) + r.P1 * c.r1;
+      r.u2 = r.R2 * (shiftedForce(s, 2, j, p2) - c.b2) + r.P2 * c.r2;
+    }
+    return evaluate(rows, 0.0, lp->prior, lp->block_len, lp->blocks);
+  };
+  // Both shifts together, on whole samples (a fractional shift interpolates
+  // and so low-passes, which the cost sees as well): a common lag of both
+  // accelerometers lies along a valley that one shift at a time does not
+  // leave. Then a parabola through the best and its neighbours per axis.
+  const int R = kLagReach;
+  const std::size_t side = static_cast<std::size_t>(2 * R + 1);
+  std::vector<ProfilePoint> grid(side * side);
+  std::size_t at = 0;
+  for (int i = -R; i <= R; ++i) {
+    for (int j = -R; j <= R; ++j) {
+      const std::size_t g = static_cast<std::size_t>(i + R) * side + static_cast<std::size_t>(j + R);
+      grid[g] = costAt(i, j);
+      if (grid[g].total < grid[at].total) at = g;
+    }
+  }
+  const int bi = static_cast<int>(at / side) - R, bj = static_cast<int>(at % side) - R;
+  const auto J = [&](int i, int j) {
+    return grid[static_cast<std::size_t>(i + R) * side + static_cast<std::size_t>(j + R)].total;
+  };
+  const auto refine = [&](int b, double lo, double mid, double hi, bool inside) {
+    const double den = lo - 2.0 * mid + hi;
+    return inside && den > 0.0 ? b + 0.5 * (lo - hi) / den : static_cast<double>(b);
+  };
+  double best[3] = {0.0, 0.0, 0.0};
+  best[1] = refine(bi, bi > -R ? J(bi - 1, bj) : 0.0, J(bi, bj), bi < R ? J(bi + 1, bj) : 0.0,
+                   bi > -R && bi < R);
+  best[2] = refine(bj, bj > -R ? J(bi, bj - 1) : 0.0, J(bi, bj), bj < R ? J(bi, bj + 1) : 0.0,
+                   bj > -R && bj < R);
+  // The drop from no shift to the best, against its spread over the blocks.
+  const ProfilePoint& none = grid[static_cast<std::size_t>(R) * side + static_cast<std::size_t>(R)];
+  const ProfilePoint& bp = grid[at];
+  std::vector<double> d(lp->blocks);
+  double mean = 0.0;
+  for (std::size_t k = 0; k < lp->blocks; ++k) {
+    d[k] = none.block[k] - bp.block[k];
+    mean += d[k];
+  }
+  mean /= B;
+  double ss = 0.0;
+  for (double x : d) ss += (x - mean) * (x - mean);
+  const double sd = std::sqrt(ss * B / (B - 1.0));
+  const double zz = sd > 0.0 ? (none.total - bp.total) / sd : 0.0;
+  double z[3] = {0.0, zz, zz};
+  out.lag1_s = best[1] * s.dt;
+  out.lag2_s = best[2] * s.dt;
+  out.z1 = z[1];
+  out.z2 = z[2];
+  out.estimated = true;
+  return out;
 }
 
 void checkMaxHeadingSigma(double max_sigma_deg) {

@@ -33,11 +33,13 @@
 // Each block also gets a free horizontal offset at every heading (see
 // evaluate() in the .cpp): without it the milliradian tilts the estimate
 // had fitted to the noise at its own heading made an ergometer's hip look
-// determined. Measured (docs/validation.md, "Heading observability"):
-// profile_min_z -1.1 to 0.6 on the ergometer hip and the chair-rise ankle,
-// 8 and more on every family whose joint centre moves sideways.
+// determined. Measured (docs/validation.md, "Heading observability", 180 s):
+// profile_min_z -2.2 to 0.75 on the ergometer hip and the chair-rise ankle,
+// 4.9 and more on every family whose joint centre moves sideways (at half
+// speed or faster), 5.9-17 on the recorded dfjimu sets.
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <limits>
 #include <string>
@@ -68,11 +70,17 @@ inline constexpr double kWarnHeadingSigmaDeg = 5.0;
 inline constexpr double kHeadingMinZ = 3.0;
 inline constexpr double kHeadingFlatZ = 1.0;
 
+/// How far the accelerometer-lag profile shifts a sensor's specific force
+/// either way [trial samples] (20 ms at 100 Hz).
+inline constexpr int kLagReach = 2;
+
 /// The samples of one joint the profile reads (every `stride`-th sample):
-/// both sensors' specific force and K = [w x]^2 + [dw x] (eq. 5).
+/// both sensors' specific force and K = [w x]^2 + [dw x] (eq. 5), and the
+/// specific force of the kLagReach trial samples either side of each.
 struct HeadingSamples {
   std::vector<std::size_t> index;  ///< trial sample of each
   Eigen::Matrix3Xd y1, y2;
+  std::array<Eigen::Matrix3Xd, 2 * kLagReach + 1> near1, near2;  ///< [kLagReach]: y itself
   std::vector<Mat3> K1, K2;
   std::size_t stride = 1;
   double dt = 0.0;  ///< the trial's step [s]
@@ -107,6 +115,24 @@ struct HeadingObservability {
 /// The profile at the estimate (orientations q1, q2 per trial sample, the
 /// calibration c). Not computed (blocks = 0) with fewer than 4 blocks.
 HeadingObservability headingObservability(const HeadingSamples& s, const std::vector<Quat>& q1,
+                                          const std::vector<Quat>& q2, const LinkCalibration& c);
+
+/// Each accelerometer's lag behind its own gyro, from the same link profile
+/// at the estimate: the shifts of both sensors' specific force in time
+/// (whole samples within kLagReach, then a parabola per sensor) that fit
+/// the link best, r and the biases re-fitted. A lag L turns gravity in the
+/// sensor's frame by about (w x g) L against the gyro's orientation; the
+/// link sees the two sensors' difference, (w_1 - w_2) x g L for a common
+/// one, wherever the joint moves.
+struct AccelerometerLag {
+  double lag1_s = 0.0, lag2_s = 0.0;  ///< positive: the accelerometer behind [s]
+  /// The cost's drop from no shift to the best, in units of its spread
+  /// over the blocks (as profile_min_z): noise below about 3 (one figure
+  /// for both sensors).
+  double z1 = 0.0, z2 = 0.0;
+  bool estimated = false;
+};
+AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::vector<Quat>& q1,
                                           const std::vector<Quat>& q2, const LinkCalibration& c);
 
 /// Throws InputError (Setting::MaxHeadingSigma) unless max_sigma_deg is

@@ -204,11 +204,54 @@ PipelineOptions withSampling(const ImuTrial& trial, const TrialSampling& s, Pipe
 
 }  // namespace
 
-PipelineResult estimateJointAngles(const ImuTrial& trial_in, const TrialCheck& check,
-                                   const PipelineOptions& opt_in) {
-  if (opt_in.method != "smooth" && opt_in.method != "filter") {
-    throw InputError("method", 0, 0, "unknown method '" + opt_in.method + "'");
+namespace {
+PipelineResult estimateOnce(const ImuTrial& trial_in, const TrialCheck& check,
+                            const PipelineOptions& opt_in);
+}  // namespace
+
+PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
+                                   const PipelineOptions& opt) {
+  if (opt.method != "smooth" && opt.method != "filter") {
+    throw InputError("method", 0, 0, "unknown method '" + opt.method + "'");
   }
+  if (opt.acc_lag_s) {
+    // Given: applied, not estimated.
+    PipelineOptions o = opt;
+    o.estimate_acc_lag = false;
+    PipelineResult res =
+        estimateOnce(shiftAccelerometers(trial, opt.acc_lag_s->first, opt.acc_lag_s->second), check, o);
+    res.acc_lag_applied = *opt.acc_lag_s;
+    return res;
+  }
+  PipelineResult res = estimateOnce(trial, check, opt);
+  // The smoother's estimate of the lags; where significant, compensated and
+  // solved again from the raw trial with the lags found so far (each round
+  // starts from a less distorted estimate: 12 ms found as 9, then 12).
+  std::pair<double, double> total{0.0, 0.0};
+  for (int round = 0; round < kLagRounds && res.acc_lag && opt.estimate_acc_lag; ++round) {
+    // The first round needs a significant drop and a quarter sample; later
+    // rounds refine what it found down to a tenth of a sample (the whole-
+    // sample grid then sits at no shift, and the parabola tells the rest).
+    const AccelerometerLag& l = *res.acc_lag;
+    const double least = (round == 0 ? 0.25 : 0.1) * trial.dt();
+    if ((round == 0 && !(l.z1 >= kHeadingMinZ)) ||
+        (std::abs(l.lag1_s) < least && std::abs(l.lag2_s) < least)) {
+      break;
+    }
+    total.first += l.lag1_s;
+    total.second += l.lag2_s;
+    logger().info("{}: accelerometers behind their gyros by {} / {} ms: compensated, solved again",
+                  trial.source, shortNumber(1e3 * total.first), shortNumber(1e3 * total.second));
+    res = estimateOnce(shiftAccelerometers(trial, total.first, total.second), check, opt);
+    res.acc_lag_applied = total;
+  }
+  return res;
+}
+
+namespace {
+
+PipelineResult estimateOnce(const ImuTrial& trial_in, const TrialCheck& check,
+                            const PipelineOptions& opt_in) {
   const TrialSampling sampling = opt_in.equalize_bands ? detectSampling(trial_in) : TrialSampling{};
   const ImuTrial& trial = trial_in;
   const PipelineOptions opt = withSampling(trial, sampling, opt_in);
@@ -252,11 +295,23 @@ PipelineResult estimateJointAngles(const ImuTrial& trial_in, const TrialCheck& c
   res.r2 = res.calibration.r2;
   {
     // The heading's sigma at the estimate (heading_observability.hpp).
+    const auto th = Clock::now();
     const HeadingSamples hs = headingSamples(trial.acc1, prep.gyr1, prep.dgyr1, trial.acc2,
                                              prep.gyr2, prep.dgyr2, trial.dt());
     res.heading_sigma = headingObservability(hs, res.q_GS1, res.q_GS2, res.calibration);
+    logger().info("{}: relative heading: 1-sigma {} deg, profile_min_z {} ({:.3f} s)", trial.source,
+                  shortNumber(res.heading_sigma->sigma_deg), shortNumber(res.heading_sigma->profile_min_z),
+                  since(th));
     const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
     if (!w.empty()) logger().warn("{}: smoother: {}", trial.source, w);
+    if (opt.estimate_acc_lag) {
+      const auto tl = Clock::now();
+      res.acc_lag = estimateAccelerometerLag(hs, res.q_GS1, res.q_GS2, res.calibration);
+      logger().info("{}: accelerometer lag behind the gyro: sensor 1 {} ms, sensor 2 {} ms (z {}, "
+                    "{:.3f} s)",
+                    trial.source, shortNumber(1e3 * res.acc_lag->lag1_s),
+                    shortNumber(1e3 * res.acc_lag->lag2_s), shortNumber(res.acc_lag->z1), since(tl));
+    }
   }
   sm.q_GS.clear();
   res.smoother = std::move(sm);
@@ -270,6 +325,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial_in, const TrialCheck& c
   res.prep = std::move(prep);
   return res;
 }
+
+}  // namespace
 
 /// Per joint: the 1-sigma of each direction of (b_parent, b_child) from the
 /// link, strongest first, and how many of the weakest were held (one joint:
@@ -384,6 +441,18 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   }
   // Channels resampled from a native rate (model/sampling.hpp).
   if (r.sampling.any()) v["sampling"] = samplingJson(r.sampling);
+  if (r.acc_lag || r.acc_lag_applied) {
+    // Each accelerometer behind its gyro: what was compensated (given or
+    // estimated) and what the last solve still found.
+    Value& al = v["acc_lag"];
+    const auto applied = r.acc_lag_applied.value_or(std::pair<double, double>{0.0, 0.0});
+    al["compensated_s"] = std::vector<double>{applied.first, applied.second};
+    al["source"] = !r.acc_lag_applied ? "none" : opt.acc_lag_s ? "given" : "estimated";
+    if (r.acc_lag) {
+      al["residual_s"] = std::vector<double>{r.acc_lag->lag1_s, r.acc_lag->lag2_s};
+      al["z"] = r.acc_lag->z1;
+    }
+  }
   // The top-level r sigmas (after "calibration"), added once its reference
   // is no longer held: an insertion into v may move its members.
   Value top_sigmas = Value::object();
@@ -475,6 +544,11 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
                  : r.filter_calibration ? &r.filter_calibration->weak_bias : nullptr;
   if (weak) {
     for (std::string& w : weakBiasWarnings(*weak)) warnings.push_back(std::move(w));
+  }
+  if (r.heading_sigma) {
+    // (0: the warning alone, whatever the limit; a refusal never gets here.)
+    const std::string w = checkHeadingObservability(*r.heading_sigma, 0.0);
+    if (!w.empty()) warnings.push_back(w);
   }
   v["warnings"] = warnings;
   return v;

@@ -21,6 +21,9 @@
 
 namespace jointkin {
 
+/// Rounds of the accelerometer lag's compensation (PipelineOptions).
+inline constexpr int kLagRounds = 3;
+
 struct PipelineOptions {
   std::string method = "smooth";  ///< smooth | filter
   std::optional<Vec3> r1, r2;     ///< given joint-centre vectors [m]; else estimated
@@ -45,6 +48,13 @@ struct PipelineOptions {
   /// must show before the angles are estimated; 0 (the default): no
   /// screen, the estimate's own heading sigma decides.
   double min_heading_excitation = kMinHeadingExcitation;
+  /// Each accelerometer's lag behind its gyro [s]: given (then applied), or
+  /// estimated after the smoother's solve and, where the link says so
+  /// (heading_observability.hpp AccelerometerLag: z >= 3, a quarter sample
+  /// or more; then down to a tenth), compensated and solved again (at most
+  /// kLagRounds times).
+  std::optional<std::pair<double, double>> acc_lag_s;
+  bool estimate_acc_lag = true;
   /// Detect channels resampled from a lower native rate and give each
   /// sensor's two channels one band (model/sampling.hpp).
   bool equalize_bands = true;
@@ -75,6 +85,10 @@ struct PipelineResult {
   TrialSampling sampling;
   /// How well the estimate's relative heading is determined (offline runs).
   std::optional<HeadingObservability> heading_sigma;
+  /// Each accelerometer's lag behind its gyro, from the estimate (smoother):
+  /// what the last solve found, and what the trial was compensated by.
+  std::optional<AccelerometerLag> acc_lag;
+  std::optional<std::pair<double, double>> acc_lag_applied;
   std::vector<Quat> q_GS1, q_GS2;  ///< estimated sensor orientations in G
   std::vector<Vec3> sigma_rel;     ///< filter: 1-sigma of q_S1S2 about S1 axes [rad]
   Vec3 r1 = Vec3::Zero(), r2 = Vec3::Zero();

@@ -151,6 +151,26 @@ ImuTrial equalizeBands(const ImuTrial& trial, const TrialSampling& s) {
   return out;
 }
 
+ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s) {
+  ImuTrial out = trial;
+  const Eigen::Index n = static_cast<Eigen::Index>(trial.size());
+  const auto shift = [&](const Eigen::Matrix3Xd& y, double lag, Eigen::Matrix3Xd& into) {
+    if (lag == 0.0 || n < 2) return;
+    const double p = lag * trial.rate_hz;  // samples
+    const double f = std::floor(p);
+    const double u = p - f;
+    const auto o = static_cast<Eigen::Index>(f);
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const Eigen::Index a = std::clamp<Eigen::Index>(k + o, 0, n - 1);
+      const Eigen::Index b = std::clamp<Eigen::Index>(k + o + 1, 0, n - 1);
+      into.col(k) = (1.0 - u) * y.col(a) + u * y.col(b);
+    }
+  };
+  shift(trial.acc1, lag1_s, out.acc1);
+  shift(trial.acc2, lag2_s, out.acc2);
+  return out;
+}
+
 double nativeNyquist(const SensorSampling& s) {
   double f = 0.0;
   for (const ChannelSampling* c : {&s.acc, &s.gyr}) {

@@ -68,6 +68,11 @@ ImuTrial equalizeBands(const ImuTrial& trial, const TrialSampling& s);
 Eigen::Matrix3Xd applySamplingKernel(const Eigen::Matrix3Xd& x, const ChannelSampling& c,
                                      double rate_hz);
 
+/// The trial with each sensor's accelerometer advanced by its lag behind
+/// its gyro [s] (its sample at t becomes the one at t + lag, interpolated
+/// linearly; held at the ends).
+ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s);
+
 /// The lowest native Nyquist frequency of a sensor's two channels [Hz]
 /// (0: neither resampled).
 double nativeNyquist(const SensorSampling& s);

@@ -310,7 +310,12 @@ ClockOffsetDecision decideClockOffset(const SingleImu& a, const SingleImu& b,
               "offset beyond it?)";
   }
   if (!failure.empty()) {
-    if (must) throw EstimationError(failure + "; give the offset (clock_offset_s)", Setting::ClockOffset);
+    // (A failure that already gives the advice keeps it once.)
+    const bool advised = failure.find("give the offset") != std::string::npos;
+    if (must) {
+      throw EstimationError(failure + (advised ? "" : "; give the offset (clock_offset_s)"),
+                            Setting::ClockOffset);
+    }
     // Files on one clock, and the check failed: go on with offset 0.
     d.warnings.push_back("clock offset not checked: " + failure +
                          "; paired with offset 0 (give the offset if the clocks differ: clock_offset_s)");

@@ -1,0 +1,82 @@
+"""Data sampled as recorders deliver it (simulate --acc-rate/--gyr-rate,
+--acc-lag): the same seeds sampled cleanly, with the accelerometers at 25 Hz
+and the gyros at 50 Hz linearly interpolated onto 100 Hz, and with each
+accelerometer 12 ms behind its gyro; smoother and filter, r estimated.
+
+  scripts/validate.py --only-sampling
+"""
+import concurrent.futures as cf
+import json
+import os
+
+import numpy as np
+
+from validation.common import angle_deg, quats, run
+from validation.heading import refusal
+
+FAMILIES = ["gait", "jog", "chair", "cycling", "robot", "arm", "pendulum", "arbitrary"]
+VARIANTS = [("clean", ()), ("acc 25 / gyr 50 Hz, linear", ("--acc-rate", "25", "--gyr-rate", "50")),
+            ("acc 25.8 / gyr 49.8 Hz, linear", ("--acc-rate", "25.8", "--gyr-rate", "49.8")),
+            ("acc 12 ms behind gyro", ("--acc-lag", "12"))]
+
+
+def one(tmp, motion, variant, extra, seed, duration):
+    pre = os.path.join(tmp, "s_%s_%d_%s" % (motion, seed, "".join(c for c in variant if c.isalnum())))
+    if not os.path.exists(pre + ".json"):
+        run(["simulate", motion, "--vary", "--seed", str(seed), "--duration", "%g" % duration,
+             "-o", pre] + list(extra))
+    meta = json.load(open(pre + ".json"))
+    _, qt = quats(pre + "_truth.csv", "q_")
+    out = {}
+    for method in ("smooth", "filter"):
+        try:
+            run([method, pre + ".csv", "-o", pre + "_" + method + ".csv", "--report",
+                 pre + "_" + method + ".json"])
+        except RuntimeError as e:
+            out[method] = dict(fail=refusal(e))
+            continue
+        t, q = quats(pre + "_" + method + ".csv", "q_")
+        start = meta["static_s"] + (0.0 if method == "smooth" else 10.0)
+        err = angle_deg(q, qt)[t >= start]
+        rep = json.load(open(pre + "_" + method + ".json"))
+        out[method] = dict(rms=float(np.sqrt(np.mean(err ** 2))),
+                           found=rep.get("sampling", {}).get("acc1", {}).get("native_hz", 0.0),
+                           lag=rep.get("acc_lag", {}).get("compensated_s") if "lag" in variant else None)
+    return out
+
+
+def sampling_tables(tmp, lines, seeds, duration):
+    lines += ["## Data sampled as recorders deliver it", "",
+              "The same seeds (`simulate MOTION --vary`, good grade, %g s, r estimated) sampled "
+              "cleanly at 100 Hz; with the accelerometers sampled at 25 Hz and the gyros at 50 Hz "
+              "(and at 25.8 / 49.8 Hz), each channel linearly interpolated onto 100 Hz "
+              "(`--acc-rate`, `--gyr-rate`); and with each accelerometer 12 ms behind its gyro "
+              "(`--acc-lag 12`). 90th percentile of the RMS angle error over %d seeds [°] "
+              "(failed runs counted apart); `found`: the native rate the pipeline found for sensor "
+              "1's accelerometer (median; docs/algorithms.md, Pipeline step 2); `lag found`: sensor "
+              "1's and 2's compensated lag (median, ms; the smoother's estimate, Pipeline step 7)." % (
+                  duration, len(seeds)), "",
+              "| family | method | " + " | ".join(v for v, _ in VARIANTS) + " | found [Hz] | lag found [ms] |",
+              "|---|---|" + "---|" * len(VARIANTS) + "---|---|"]
+    with cf.ThreadPoolExecutor(max_workers=2) as ex:
+        futs = {(m, v): [ex.submit(one, tmp, m, v, e, s, duration) for s in seeds]
+                for m in FAMILIES for v, e in VARIANTS}
+        for m in FAMILIES:
+            for method in ("smooth", "filter"):
+                row = [m, method]
+                found = []
+                for v, _ in VARIANTS:
+                    res = [f.result()[method] for f in futs[(m, v)]]
+                    ok = [r["rms"] for r in res if "rms" in r]
+                    bad = len(res) - len(ok)
+                    cell = "%.3f" % np.percentile(ok, 90) if ok else "–"
+                    if bad:
+                        cell += " (%d failed)" % bad
+                    row.append(cell)
+                    found += [r["found"] for r in res if r.get("found")]
+                row.append("%.1f" % np.median(found) if found else "–")
+                lags = [r["lag"] for v, _ in VARIANTS if "lag" in v
+                        for r in (f.result()[method] for f in futs[(m, v)]) if r.get("lag")]
+                row.append("%.1f / %.1f" % tuple(1e3 * np.median(np.array(lags), 0)) if lags else "–")
+                lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
