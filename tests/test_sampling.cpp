@@ -82,15 +82,16 @@ TEST(Sampling, SimulatedLagDelaysTheAccelerometer) {
   EXPECT_THROW(sim::simulateLimb(o), InputError);
 }
 
-// The smoother on accelerometers interpolated from 25.8 Hz: with the
-// angular acceleration given their kernel the link compares like with
-// like. Measured on this 90-s trial: 0.13 deg against 0.19 without.
+// The smoother on gait whose accelerometers were interpolated from 25.8 Hz:
+// with the angular acceleration given their kernel (equalize_bands, off by
+// default: it hurts cycling) the link compares like with like. Measured on
+// this 90-s trial: 0.13 deg against 0.19 without.
 TEST(Sampling, InterpolatedAccelerometersKeepTheLinkConsistent) {
   const sim::Simulation s = gait(90.0, 25.8, 0.0, "linear");
   const TrialCheck check = checkTrial(s.trial);
   PipelineOptions on;
+  on.equalize_bands = true;
   PipelineOptions off;
-  off.equalize_bands = false;
   const PipelineResult a = estimateJointAngles(s.trial, check, on);
   const PipelineResult b = estimateJointAngles(s.trial, check, off);
   EXPECT_TRUE(a.sampling.sensor1.acc.resampled());
@@ -98,7 +99,8 @@ TEST(Sampling, InterpolatedAccelerometersKeepTheLinkConsistent) {
   const double with = rmsDeg(a.q_GS1, a.q_GS2, s, from), without = rmsDeg(b.q_GS1, b.q_GS2, s, from);
   EXPECT_LT(with, 0.8 * without) << with << " " << without;
   EXPECT_LT(with, 0.25);
-  const Json rep = pipelineReport(s.trial, check, on, a);
+  EXPECT_TRUE(b.sampling.sensor1.acc.resampled());  // detected either way
+  const Json rep = pipelineReport(s.trial, check, off, b);
   EXPECT_EQ(rep["sampling"]["acc1"]["kind"], "linear");
 }
 

@@ -31,6 +31,7 @@ struct EstimateOpts {
   TrialInput in;
   PipelineOptions p;
   std::vector<double> r1, r2, b1, b2;
+  std::vector<double> acc_lag_ms;  ///< --acc-lag MS1,MS2 (given)
   std::string out, report, euler = "xyz", ref, plot, markdown;
   EvaluationOptions eval;
   bool online = false;
@@ -199,6 +200,9 @@ PipelineOptions pipelineOptions(const EstimateOpts& o) {
   // The filter's calibration buffer (--online, --calib-seconds) is refined
   // by the smoother only when asked.
   p.stream.refine_in_window = !o.calibrate.empty();
+  if (!o.acc_lag_ms.empty()) {
+    p.acc_lag_s = std::pair<double, double>{1e-3 * o.acc_lag_ms.front(), 1e-3 * o.acc_lag_ms.back()};
+  }
   p.r1 = vec3(o.r1);
   p.r2 = vec3(o.r2);
   if (p.r1.has_value() != p.r2.has_value()) {
@@ -965,6 +969,17 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
       ->check(kPositive);
+  cmd->add_flag("--resampling-kernel", o->p.equalize_bands,
+                "Give an accelerometer found resampled from a lower native rate its kernel on "
+                "the angular acceleration too (helps gait from 25 Hz, hurts cycling; "
+                "docs/algorithms.md)");
+  cmd->add_option("--acc-lag", o->acc_lag_ms,
+                  "Each accelerometer's lag behind its own gyro [ms]: one value for both sensors "
+                  "or two (sensor 1, sensor 2), applied as given; without it the smoother "
+                  "estimates and compensates it (docs/algorithms.md); 0 switches that off")
+      ->delimiter(',')
+      ->expected(1, 2)
+      ->check(rangeWithoutNan(-100.0, 100.0));
   cmd->add_option("--max-heading-sigma", o->p.max_heading_sigma_deg,
                   "Refuse a joint whose relative heading (rotation about the vertical) the "
                   "estimate leaves this uncertain [deg, 1-sigma from the link's cost profile; "

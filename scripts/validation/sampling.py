@@ -41,7 +41,7 @@ def one(tmp, motion, variant, extra, seed, duration):
         rep = json.load(open(pre + "_" + method + ".json"))
         out[method] = dict(rms=float(np.sqrt(np.mean(err ** 2))),
                            found=rep.get("sampling", {}).get("acc1", {}).get("native_hz", 0.0),
-                           lag=rep.get("acc_lag", {}).get("compensated_s") if "lag" in variant else None)
+                           lag=rep.get("acc_lag", {}).get("compensated_s") if "behind" in variant else None)
     return out
 
 
@@ -54,7 +54,8 @@ def sampling_tables(tmp, lines, seeds, duration):
               "(`--acc-lag 12`). 90th percentile of the RMS angle error over %d seeds [°] "
               "(failed runs counted apart); `found`: the native rate the pipeline found for sensor "
               "1's accelerometer (median; docs/algorithms.md, Pipeline step 2); `lag found`: sensor "
-              "1's and 2's compensated lag (median, ms; the smoother's estimate, Pipeline step 7)." % (
+              "1's and 2's compensated lag on the lagged trials (median, ms; estimated after the "
+              "smoother's solve or the filter's calibration solve, Pipeline step 2)." % (
                   duration, len(seeds)), "",
               "| family | method | " + " | ".join(v for v, _ in VARIANTS) + " | found [Hz] | lag found [ms] |",
               "|---|---|" + "---|" * len(VARIANTS) + "---|---|"]
@@ -75,7 +76,7 @@ def sampling_tables(tmp, lines, seeds, duration):
                     row.append(cell)
                     found += [r["found"] for r in res if r.get("found")]
                 row.append("%.1f" % np.median(found) if found else "–")
-                lags = [r["lag"] for v, _ in VARIANTS if "lag" in v
+                lags = [r["lag"] for v, _ in VARIANTS if "behind" in v
                         for r in (f.result()[method] for f in futs[(m, v)]) if r.get("lag")]
                 row.append("%.1f / %.1f" % tuple(1e3 * np.median(np.array(lags), 0)) if lags else "–")
                 lines.append("| " + " | ".join(row) + " |")

@@ -114,6 +114,18 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else if (k == "align_window_s") p.align_window_s = v.cast<double>();
     else if (k == "min_heading_excitation") p.min_heading_excitation = v.cast<double>();
     else if (k == "max_heading_sigma_deg") p.max_heading_sigma_deg = v.cast<double>();
+    else if (k == "acc_lag_s") {
+      // One lag for both accelerometers or (sensor 1, sensor 2) [s].
+      if (py::isinstance<py::float_>(v) || py::isinstance<py::int_>(v)) {
+        const double l = v.cast<double>();
+        p.acc_lag_s = std::pair<double, double>{l, l};
+      } else {
+        p.acc_lag_s = v.cast<std::pair<double, double>>();
+      }
+      if (!(std::abs(p.acc_lag_s->first) <= 0.1 && std::abs(p.acc_lag_s->second) <= 0.1)) {
+        throw py::value_error("acc_lag_s must be within +-0.1 s");
+      }
+    }
     else if (k == "link_sigma") p.smoother.link_sigma = v.cast<double>();
     else if (k == "loss") p.smoother.loss = v.cast<std::string>();
     else if (k == "loss_scale") p.smoother.loss_scale = v.cast<double>();
@@ -149,7 +161,7 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
     else {
       throw py::type_error("unknown option '" + k +
                            "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
-                           "align_window_s, min_heading_excitation, max_heading_sigma_deg, link_sigma, loss, loss_scale, bias_segment_s, "
+                           "align_window_s, min_heading_excitation, max_heading_sigma_deg, acc_lag_s, link_sigma, loss, loss_scale, bias_segment_s, "
                            "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
                            "estimate_bias, bias_rw, side, calib_pose, any_pose, gait, "
                            "knee_calibration)");

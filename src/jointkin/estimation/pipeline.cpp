@@ -64,6 +64,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
   }
   res.joint_center = cal.joint_center;
   res.heading = cal.heading;
+  if (opt.estimate_acc_lag) res.acc_lag = cal.acc_lag;
   res.alignment = cal.alignment;
   res.prep = cal.prep;
   res.buffered = cal.buffered;
@@ -197,8 +198,10 @@ PipelineOptions withSampling(const ImuTrial& trial, const TrialSampling& s, Pipe
       }
     }
   }
-  o.derivative.acc1 = s.sensor1.acc;
-  o.derivative.acc2 = s.sensor2.acc;
+  if (o.equalize_bands) {
+    o.derivative.acc1 = s.sensor1.acc;
+    o.derivative.acc2 = s.sensor2.acc;
+  }
   return o;
 }
 
@@ -234,6 +237,14 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     // sample grid then sits at no shift, and the parabola tells the rest).
     const AccelerometerLag& l = *res.acc_lag;
     const double least = (round == 0 ? 0.25 : 0.1) * trial.dt();
+    // Resampled channels carry their interpolation's kernel, which the
+    // shifts see as well (cycling from 25 / 50 Hz: "lags" of 20 ms, the
+    // grid's edge, and 0.09 -> 0.18 deg when compensated); a best shift at
+    // the edge of the grid is no estimate either.
+    const double edge = (kLagReach - 0.5) * trial.dt();
+    if (res.sampling.any() || std::abs(l.lag1_s) > edge || std::abs(l.lag2_s) > edge) {
+      break;
+    }
     if ((round == 0 && !(l.z1 >= kHeadingMinZ)) ||
         (std::abs(l.lag1_s) < least && std::abs(l.lag2_s) < least)) {
       break;
@@ -252,7 +263,7 @@ namespace {
 
 PipelineResult estimateOnce(const ImuTrial& trial_in, const TrialCheck& check,
                             const PipelineOptions& opt_in) {
-  const TrialSampling sampling = opt_in.equalize_bands ? detectSampling(trial_in) : TrialSampling{};
+  const TrialSampling sampling = detectSampling(trial_in);
   const ImuTrial& trial = trial_in;
   const PipelineOptions opt = withSampling(trial, sampling, opt_in);
   if (opt.method == "filter") {

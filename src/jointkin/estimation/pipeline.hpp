@@ -55,9 +55,11 @@ struct PipelineOptions {
   /// kLagRounds times).
   std::optional<std::pair<double, double>> acc_lag_s;
   bool estimate_acc_lag = true;
-  /// Detect channels resampled from a lower native rate and give each
-  /// sensor's two channels one band (model/sampling.hpp).
-  bool equalize_bands = true;
+  /// Give a resampled accelerometer's kernel to its sensor's angular
+  /// acceleration (model/sampling.hpp). Off by default: it helps gait and
+  /// jogging from 25 / 50 Hz and hurts cycling (docs/algorithms.md). The
+  /// resampled channels are detected and reported either way.
+  bool equalize_bands = false;
   /// Refuse a joint whose relative heading's 1-sigma from the estimate
   /// (heading_observability.hpp) exceeds this [deg]; 0: no check.
   double max_heading_sigma_deg = kMaxHeadingSigmaDeg;

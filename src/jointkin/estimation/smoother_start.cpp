@@ -90,9 +90,10 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
   out.rate_hz = sm.calibration_rate_hz > 0.0 ? sm.calibration_rate_hz : 1.0 / trial.dt();
   out.converged = sm.converged;
   if (sm.q_GS.size() == 2 && sm.q_GS[0].size() == trial.size()) {
-    out.heading = headingObservability(headingSamples(trial.acc1, prep.gyr1, prep.dgyr1, trial.acc2,
-                                                      prep.gyr2, prep.dgyr2, trial.dt()),
-                                       sm.q_GS[0], sm.q_GS[1], out.calibration);
+    const HeadingSamples hs = headingSamples(trial.acc1, prep.gyr1, prep.dgyr1, trial.acc2,
+                                             prep.gyr2, prep.dgyr2, trial.dt());
+    out.heading = headingObservability(hs, sm.q_GS[0], sm.q_GS[1], out.calibration);
+    out.acc_lag = estimateAccelerometerLag(hs, sm.q_GS[0], sm.q_GS[1], out.calibration);
   }
   return out;
 }

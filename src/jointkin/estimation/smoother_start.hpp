@@ -51,6 +51,8 @@ struct SmootherCalibration {
   /// The relative heading's profile at this solve's orientations
   /// (heading_observability.hpp).
   std::optional<HeadingObservability> heading;
+  /// Each accelerometer's lag behind its gyro at this solve's orientations.
+  std::optional<AccelerometerLag> acc_lag;
 };
 
 /// r and the accelerometer biases estimated with the orientations by the

@@ -171,7 +171,10 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     try {
       cal.smoother = calibrateBySmoother(tr, prep, cal.still, calibrationSoFar(cal), hinge,
                                          opt.filter, so, window);
-      if (opt.startsOnWholeInput()) cal.heading_sigma = cal.smoother->heading;
+      if (opt.startsOnWholeInput()) {
+        cal.heading_sigma = cal.smoother->heading;
+        cal.acc_lag = cal.smoother->acc_lag;
+      }
       const LinkCalibration& c = cal.smoother->calibration;
       cal.r1 = c.r1;
       cal.r2 = c.r2;
@@ -204,7 +207,10 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
       start.q_GS1 = sc.q_GS1_0;
       start.q_GS2 = sc.q_GS2_0;
       start_from_smoother = true;
-      if (opt.startsOnWholeInput()) cal.heading_sigma = sc.heading;
+      if (opt.startsOnWholeInput()) {
+        cal.heading_sigma = sc.heading;
+        cal.acc_lag = sc.acc_lag;
+      }
     } catch (const EstimationError& e) {
       cal.warnings.push_back("the smoother's start failed (" + e.withoutAdvice() +
                              "): the filter starts from the alignment");

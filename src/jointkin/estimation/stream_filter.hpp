@@ -110,6 +110,8 @@ struct StreamCalibration {
   /// each sample's link and align its noise: an ergometer's hip looked
   /// loosely determined, profile_min_z 2.3, where the smoother's is flat).
   std::optional<HeadingObservability> heading_sigma;
+  /// Offline: the accelerometers' lags at that solve's orientations.
+  std::optional<AccelerometerLag> acc_lag;
   /// The smoother's refinement of r and the biases, when made.
   std::optional<SmootherCalibration> smoother;
   PreparedTrial prep;                             ///< scalars only
