@@ -102,14 +102,12 @@ ProfilePoint evaluate(const std::vector<Row>& rows, double delta,
              db2 = d.segment<3>(9);
   for (std::size_t b = 0; b < blocks; ++b) {
     const std::size_t k0 = b * block_len, k1 = blockEnd(b);
-    cs.resize(k1 - k0);
     Vec3 m = Vec3::Zero();
     double ws = 0.0, e2 = 0.0;
     for (std::size_t k = k0; k < k1; ++k) {
       const Row& r = rows[k];
       const Mat3 Rv = turnAbout(r.v, cd, sd);
       const Vec3 e = (r.u1 + r.P1 * dr1 - r.R1 * db1) - Rv * (r.u2 + r.P2 * dr2 - r.R2 * db2);
-      cs[k - k0] = e;
       m.noalias() += r.w * (e - r.v * r.v.dot(e));
       ws += r.w;
       e2 += r.w * e.squaredNorm();
@@ -136,8 +134,6 @@ HeadingSamples strided(const Eigen::Matrix3Xd& y1, const Eigen::Matrix3Xd& y2, s
   s.stride = strideFor(n);
   const std::size_t m = n == 0 ? 0 : (n - 1) / s.stride + 1;
   s.index.resize(m);
-  s.y1.resize(3, static_cast<Eigen::Index>(m));
-  s.y2.resize(3, static_cast<Eigen::Index>(m));
   s.K1.resize(m);
   s.K2.resize(m);
   for (auto* near : {&s.near1, &s.near2}) {
@@ -145,10 +141,8 @@ HeadingSamples strided(const Eigen::Matrix3Xd& y1, const Eigen::Matrix3Xd& y2, s
   }
   for (std::size_t j = 0; j < m; ++j) {
     const std::size_t k = j * s.stride;
-    const auto c = static_cast<Eigen::Index>(k), cj = static_cast<Eigen::Index>(j);
+    const auto cj = static_cast<Eigen::Index>(j);
     s.index[j] = k;
-    s.y1.col(cj) = y1.col(c);
-    s.y2.col(cj) = y2.col(c);
     s.K1[j] = kOf(1, k);
     s.K2[j] = kOf(2, k);
     for (int o = -kLagReach; o <= kLagReach; ++o) {
@@ -216,8 +210,8 @@ std::optional<LinkProfile> buildProfile(const HeadingSamples& s, const std::vect
     Row r;
     r.R1 = q1[k].toRotationMatrix();
     r.R2 = q2[k].toRotationMatrix();
-    r.u1 = r.R1 * (s.y1.col(cj) - c.b1 + s.K1[j] * c.r1);
-    r.u2 = r.R2 * (s.y2.col(cj) - c.b2 + s.K2[j] * c.r2);
+    r.u1 = r.R1 * (s.near1[kLagReach].col(cj) - c.b1 + s.K1[j] * c.r1);
+    r.u2 = r.R2 * (s.near2[kLagReach].col(cj) - c.b2 + s.K2[j] * c.r2);
     r.P1 = r.R1 * s.K1[j];
     r.P2 = r.R2 * s.K2[j];
     if (!r.u1.allFinite() || !r.u2.allFinite()) return std::nullopt;

@@ -75,12 +75,12 @@ inline constexpr double kHeadingFlatZ = 1.0;
 inline constexpr int kLagReach = 2;
 
 /// The samples of one joint the profile reads (every `stride`-th sample):
-/// both sensors' specific force and K = [w x]^2 + [dw x] (eq. 5), and the
-/// specific force of the kLagReach trial samples either side of each.
+/// both sensors' specific force there and at the kLagReach trial samples
+/// either side, and K = [w x]^2 + [dw x] (eq. 5).
 struct HeadingSamples {
   std::vector<std::size_t> index;  ///< trial sample of each
-  Eigen::Matrix3Xd y1, y2;
-  std::array<Eigen::Matrix3Xd, 2 * kLagReach + 1> near1, near2;  ///< [kLagReach]: y itself
+  /// near1[kLagReach + o]: sensor 1's specific force o trial samples on.
+  std::array<Eigen::Matrix3Xd, 2 * kLagReach + 1> near1, near2;
   std::vector<Mat3> K1, K2;
   std::size_t stride = 1;
   double dt = 0.0;  ///< the trial's step [s]

@@ -205,11 +205,9 @@ PipelineOptions withSampling(const ImuTrial& trial, const TrialSampling& s, Pipe
   return o;
 }
 
-}  // namespace
+PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
+                            const TrialSampling& sampling, const PipelineOptions& opt_in);
 
-namespace {
-PipelineResult estimateOnce(const ImuTrial& trial_in, const TrialCheck& check,
-                            const PipelineOptions& opt_in);
 }  // namespace
 
 PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
@@ -217,16 +215,18 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   if (opt.method != "smooth" && opt.method != "filter") {
     throw InputError("method", 0, 0, "unknown method '" + opt.method + "'");
   }
+  // Of the trial as read (the shifts below interpolate its accelerometers).
+  const TrialSampling sampling = detectSampling(trial);
   if (opt.acc_lag_s) {
     // Given: applied, not estimated.
     PipelineOptions o = opt;
     o.estimate_acc_lag = false;
-    PipelineResult res =
-        estimateOnce(shiftAccelerometers(trial, opt.acc_lag_s->first, opt.acc_lag_s->second), check, o);
+    PipelineResult res = estimateOnce(
+        shiftAccelerometers(trial, opt.acc_lag_s->first, opt.acc_lag_s->second), check, sampling, o);
     res.acc_lag_applied = *opt.acc_lag_s;
     return res;
   }
-  PipelineResult res = estimateOnce(trial, check, opt);
+  PipelineResult res = estimateOnce(trial, check, sampling, opt);
   // The smoother's estimate of the lags; where significant, compensated and
   // solved again from the raw trial with the lags found so far (each round
   // starts from a less distorted estimate: 12 ms found as 9, then 12).
@@ -253,7 +253,7 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
     total.second += l.lag2_s;
     logger().info("{}: accelerometers behind their gyros by {} / {} ms: compensated, solved again",
                   trial.source, shortNumber(1e3 * total.first), shortNumber(1e3 * total.second));
-    res = estimateOnce(shiftAccelerometers(trial, total.first, total.second), check, opt);
+    res = estimateOnce(shiftAccelerometers(trial, total.first, total.second), check, sampling, opt);
     res.acc_lag_applied = total;
   }
   return res;
@@ -261,10 +261,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
 
 namespace {
 
-PipelineResult estimateOnce(const ImuTrial& trial_in, const TrialCheck& check,
-                            const PipelineOptions& opt_in) {
-  const TrialSampling sampling = detectSampling(trial_in);
-  const ImuTrial& trial = trial_in;
+PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
+                            const TrialSampling& sampling, const PipelineOptions& opt_in) {
   const PipelineOptions opt = withSampling(trial, sampling, opt_in);
   if (opt.method == "filter") {
     PipelineResult res = runStreamFilter(trial, opt);

@@ -68,7 +68,7 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
                                         const LinkCalibration& start,
                                         const std::optional<Vec6>& hinge_direction,
                                         const FilterOptions& fo, SmootherOptions so,
-                                        double align_window_s) {
+                                        double align_window_s, const HeadingSamples* profile) {
   LinkInputs in = makeLinkInputs(trial, prep, start.r1, start.r2, start.b1, start.b2);
   SmootherSeed seed = seedSmoother(trial, in, still, prep, fo, align_window_s);
   ChainInputs chain = chainFromLink(std::move(in));
@@ -89,11 +89,9 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
   out.iterations = sm.calibrationSolveIterations();
   out.rate_hz = sm.calibration_rate_hz > 0.0 ? sm.calibration_rate_hz : 1.0 / trial.dt();
   out.converged = sm.converged;
-  if (sm.q_GS.size() == 2 && sm.q_GS[0].size() == trial.size()) {
-    const HeadingSamples hs = headingSamples(trial.acc1, prep.gyr1, prep.dgyr1, trial.acc2,
-                                             prep.gyr2, prep.dgyr2, trial.dt());
-    out.heading = headingObservability(hs, sm.q_GS[0], sm.q_GS[1], out.calibration);
-    out.acc_lag = estimateAccelerometerLag(hs, sm.q_GS[0], sm.q_GS[1], out.calibration);
+  if (profile && sm.q_GS.size() == 2 && sm.q_GS[0].size() == trial.size()) {
+    out.heading = headingObservability(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
+    out.acc_lag = estimateAccelerometerLag(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
   }
   return out;
 }

@@ -60,11 +60,14 @@ struct SmootherCalibration {
 /// `start` (r, biases; typically the joint-centre fit's), near-hinge motion's
 /// unobservable direction of r held when `hinge_direction` is given. The
 /// orientations of that solve are not kept: the full-rate pass is skipped.
+/// With `profile` (the trial's HeadingSamples), the heading's profile and
+/// the accelerometers' lags at its orientations are kept too.
 SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTrial& prep,
                                         const std::optional<StillStats>& still,
                                         const LinkCalibration& start,
                                         const std::optional<Vec6>& hinge_direction,
                                         const FilterOptions& fo, SmootherOptions so,
-                                        double align_window_s);
+                                        double align_window_s,
+                                        const HeadingSamples* profile = nullptr);
 
 }  // namespace jointkin

@@ -170,11 +170,10 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     if (cal.joint_center && cal.joint_center->hinge) hinge = cal.joint_center->weakest_direction;
     try {
       cal.smoother = calibrateBySmoother(tr, prep, cal.still, calibrationSoFar(cal), hinge,
-                                         opt.filter, so, window);
-      if (opt.startsOnWholeInput()) {
-        cal.heading_sigma = cal.smoother->heading;
-        cal.acc_lag = cal.smoother->acc_lag;
-      }
+                                         opt.filter, so, window,
+                                         cal.heading_samples ? &*cal.heading_samples : nullptr);
+      cal.heading_sigma = cal.smoother->heading;
+      cal.acc_lag = cal.smoother->acc_lag;
       const LinkCalibration& c = cal.smoother->calibration;
       cal.r1 = c.r1;
       cal.r2 = c.r2;
@@ -202,15 +201,14 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     so.fix_bias = true;
     so.log_label += " [filter start]";
     try {
-      const SmootherCalibration sc = calibrateBySmoother(
-          tr, prep, cal.still, calibrationSoFar(cal), std::nullopt, opt.filter, so, window);
+      const SmootherCalibration sc =
+          calibrateBySmoother(tr, prep, cal.still, calibrationSoFar(cal), std::nullopt, opt.filter,
+                              so, window, cal.heading_samples ? &*cal.heading_samples : nullptr);
       start.q_GS1 = sc.q_GS1_0;
       start.q_GS2 = sc.q_GS2_0;
       start_from_smoother = true;
-      if (opt.startsOnWholeInput()) {
-        cal.heading_sigma = sc.heading;
-        cal.acc_lag = sc.acc_lag;
-      }
+      cal.heading_sigma = sc.heading;
+      cal.acc_lag = sc.acc_lag;
     } catch (const EstimationError& e) {
       cal.warnings.push_back("the smoother's start failed (" + e.withoutAdvice() +
                              "): the filter starts from the alignment");

@@ -141,16 +141,6 @@ TrialSampling detectSampling(const ImuTrial& trial) {
   return s;
 }
 
-ImuTrial equalizeBands(const ImuTrial& trial, const TrialSampling& s) {
-  if (!s.any()) return trial;
-  ImuTrial out = trial;
-  out.acc1 = applySamplingKernel(trial.acc1, s.sensor1.gyr, trial.rate_hz);
-  out.gyr1 = applySamplingKernel(trial.gyr1, s.sensor1.acc, trial.rate_hz);
-  out.acc2 = applySamplingKernel(trial.acc2, s.sensor2.gyr, trial.rate_hz);
-  out.gyr2 = applySamplingKernel(trial.gyr2, s.sensor2.acc, trial.rate_hz);
-  return out;
-}
-
 ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s) {
   ImuTrial out = trial;
   const Eigen::Index n = static_cast<Eigen::Index>(trial.size());
@@ -169,14 +159,6 @@ ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s
   shift(trial.acc1, lag1_s, out.acc1);
   shift(trial.acc2, lag2_s, out.acc2);
   return out;
-}
-
-double nativeNyquist(const SensorSampling& s) {
-  double f = 0.0;
-  for (const ChannelSampling* c : {&s.acc, &s.gyr}) {
-    if (c->resampled() && c->native_hz > 0.0) f = f > 0.0 ? std::min(f, 0.5 * c->native_hz) : 0.5 * c->native_hz;
-  }
-  return f;
 }
 
 }  // namespace jointkin

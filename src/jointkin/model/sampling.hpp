@@ -20,9 +20,9 @@
 // same filter. Linear interpolation from f_n acts on a channel as its
 // triangle kernel (half-width 1/f_n; response sinc^2(f/f_n), -12 % at
 // 5 Hz from 25.8 Hz), sample-and-hold as a box of 1/f_n (sinc(f/f_n) and
-// a delay of half a native sample). equalizeBands() gives each sensor's
-// accelerometer its gyro's kernel and the gyro its accelerometer's, so the
-// two channels of a sensor carry the same product of both.
+// a delay of half a native sample). applySamplingKernel() gives a
+// resampled accelerometer's kernel to its sensor's angular acceleration
+// (DerivativeOptions::acc1/2; opt-in, PipelineOptions::equalize_bands).
 #pragma once
 
 #include <string>
@@ -58,10 +58,6 @@ ChannelSampling detectSampling(const Eigen::Matrix3Xd& x, double rate_hz);
 
 TrialSampling detectSampling(const ImuTrial& trial);
 
-/// The trial with each sensor's two channels at one band (above); the
-/// trial itself where nothing was resampled.
-ImuTrial equalizeBands(const ImuTrial& trial, const TrialSampling& s);
-
 /// x (3 x n at rate_hz) through the kernel of a channel resampled as `c`
 /// says (the triangle of linear interpolation, the box of sample-and-
 /// hold); x itself when c is native.
@@ -72,9 +68,5 @@ Eigen::Matrix3Xd applySamplingKernel(const Eigen::Matrix3Xd& x, const ChannelSam
 /// its gyro [s] (its sample at t becomes the one at t + lag, interpolated
 /// linearly; held at the ends).
 ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s);
-
-/// The lowest native Nyquist frequency of a sensor's two channels [Hz]
-/// (0: neither resampled).
-double nativeNyquist(const SensorSampling& s);
 
 }  // namespace jointkin
