@@ -283,11 +283,23 @@ TEST(BadInput, OptionsStreamsRatesAndOddNames) {
   EXPECT_FALSE(fs::exists(d.file("a.csv")));
   // "nan" for a number: CLI11's ranges let it through (NaN fails no
   // comparison); refused before anything is read.
-  for (const char* opt : {"--align-window nan", "--min-heading-excitation NaN", "--jc-acc-bias -nan"}) {
+  for (const char* opt : {"--align-window nan", "--min-heading-excitation NaN", "--jc-acc-bias -nan",
+                          "--max-heading-sigma nan", "--acc-lag nan"}) {
     r = runJointkin("-q smooth " + q(src) + " -o " + q(d.file("a.csv")) + " " + opt);
     EXPECT_EQ(r.exit_code, 2) << opt;
     EXPECT_NE(r.err.find("is not a number"), std::string::npos) << opt << ": " << r.err;
     EXPECT_FALSE(fs::exists(d.file("a.csv"))) << opt;
+  }
+  // simulate's sampling options: the flag named, nothing written.
+  for (const auto& [opt, flag] :
+       {std::pair{"--acc-rate nan", "--acc-rate"}, std::pair{"--acc-rate 0.5", "--acc-rate"},
+        std::pair{"--gyr-rate 0.2", "--gyr-rate"}, std::pair{"--interp cubic", "--interp"},
+        std::pair{"--jitter -1", "--jitter"}, std::pair{"--acc-lag 1,2,3", "--acc-lag"},
+        std::pair{"--limb --acc-lag 5", "--limb"}}) {
+    r = runJointkin(std::string("-q simulate gait --duration 10 -o ") + q(d.file("sim")) + " " + opt);
+    EXPECT_EQ(r.exit_code, 2) << opt;
+    EXPECT_NE(r.err.find(flag), std::string::npos) << opt << ": " << r.err;
+    EXPECT_FALSE(fs::exists(d.file("sim.csv"))) << opt;
   }
   // 2 MiB of zeros without a line break on the online stream: an error, not memory.
   test::writeText(d.file("zeros"), std::string(2 << 20, '\0'));

@@ -91,12 +91,13 @@ Runner addSimulateCommand(CLI::App& app) {
       ->needs(per_sensor);
   cmd->add_option("--acc-rate", o->s.acc_native_hz,
                   "The accelerometers' native rate [Hz]: sampled there, then interpolated onto "
-                  "the trial's grid (--interp), as some exports deliver them; 0: the trial's rate")
+                  "the trial's grid (--interp), as some exports deliver them; 0: the trial's "
+                  "rate, else 1 Hz to 100 kHz")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1e5));
+      ->check(rangeWithoutNan(0.0, 1e5));
   cmd->add_option("--gyr-rate", o->s.gyr_native_hz, "The same for the gyros [Hz]")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1e5));
+      ->check(rangeWithoutNan(0.0, 1e5));
   cmd->add_option("--interp", o->s.interp,
                   "How native samples reach the grid: linear (interpolation) or hold "
                   "(sample-and-hold)")
@@ -113,6 +114,12 @@ Runner addSimulateCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(rangeWithoutNan(0.0, 10.0));
   return [o]() {
+    for (const auto& [flag, f] : {std::pair{"--acc-rate", o->s.acc_native_hz},
+                                  std::pair{"--gyr-rate", o->s.gyr_native_hz}}) {
+      if (f != 0.0 && f < 1.0) {
+        throw InputError(flag, 0, 0, "a native rate is 0 (the trial's) or 1 Hz to 100 kHz");
+      }
+    }
     if (!o->acc_lag_ms.empty()) {
       o->s.acc_lag1_s = 1e-3 * o->acc_lag_ms.front();
       o->s.acc_lag2_s = 1e-3 * o->acc_lag_ms.back();

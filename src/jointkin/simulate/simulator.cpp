@@ -97,9 +97,10 @@ std::unique_ptr<Motion> checkedMotion(const SimulationOptions& o) {
   if (o.static_s < 0.0 || o.static_s >= o.duration_s) {
     throw InputError::badSetting(Setting::StaticSeconds, "still start must be in [0, duration)");
   }
-  for (const double f : {o.acc_native_hz, o.gyr_native_hz}) {
+  for (const auto& [name, f] : {std::pair{"acc_native_hz", o.acc_native_hz},
+                                 std::pair{"gyr_native_hz", o.gyr_native_hz}}) {
     if (!(f == 0.0 || (f >= 1.0 && f <= 1e5))) {
-      throw InputError::badSetting(Setting::Rate, "a channel's native rate must be 0 (the trial's) or 1 Hz to 100 kHz");
+      throw InputError(name, 0, 0, "a channel's native rate must be 0 (the trial's) or 1 Hz to 100 kHz");
     }
   }
   if (o.interp != "linear" && o.interp != "hold") {
