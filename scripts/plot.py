@@ -97,7 +97,9 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--name", default=None)
     a = ap.parse_args()
-    if a.csv.endswith(".json"):
+    with open(a.csv) as f:  # jointkin may hand over its not yet renamed temporary file
+        is_json = f.read(1) == "{"
+    if a.csv.endswith(".json") or is_json:
         return plot_gait(a)
     d = np.genfromtxt(a.csv, delimiter=",", names=True)
     if d.size < 2:

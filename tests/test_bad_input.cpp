@@ -323,6 +323,100 @@ TEST(BadInput, OptionsStreamsRatesAndOddNames) {
   EXPECT_TRUE(fs::exists(d.path() / "out" / "s 1" / "it's a trial_filter.csv"));
 }
 
+// The second hostile pass (issue 37): outputs planned and checked before
+// anything is read, written all together or not at all; settings that would
+// give a wrong answer with exit 0 refused; a spike repaired, saturation that
+// dominates refused. Inputs untouched, nothing half-written, no temporaries.
+TEST(BadInput, SecondHostilePassOutputsAndPlausibility) {
+  TempDir d;
+  const std::string src = test::sourcePath("sample_data/sim_gait.csv");
+  const std::string ref = test::sourcePath("sample_data/sim_gait_ref.csv");
+  fs::copy_file(src, d.path() / "w.csv");
+  const std::string w = d.file("w.csv");
+  const std::string before = test::readText(w);
+  auto refused = [&](const std::string& args, const std::string& needle, int code = 2) {
+    const auto r = runJointkin("-q " + args);
+    EXPECT_EQ(r.exit_code, code) << args << "\n" << r.err;
+    EXPECT_NE(r.err.find(needle), std::string::npos) << args << "\n" << r.err;
+    return r;
+  };
+  // Two names of one file; the default output's name; an input as the default output.
+  refused("smooth " + q(w) + " -o " + q(d.file("a.csv")) + " --report " + q(d.path().string() + "/./a.csv"),
+          "--report and -o name one file");
+  EXPECT_FALSE(fs::exists(d.file("a.csv")));
+  refused("smooth " + q(w) + " --report " + q(d.file("w_smooth.csv")),
+          "--report and the default output name one file");
+  fs::copy_file(ref, d.path() / "w_filter.csv");
+  const std::string ref_before = test::readText(d.file("w_filter.csv"));
+  refused("filter " + q(w) + " --ref " + q(d.file("w_filter.csv")), "refusing to overwrite it");
+  EXPECT_EQ(test::readText(d.file("w_filter.csv")), ref_before);
+  // Folders that do not exist, or are files: before computing, nothing left.
+  refused("filter " + q(w) + " -o " + q(d.file("ok.csv")) + " --report " + q(d.file("nodir/x.json")),
+          "the folder " + d.file("nodir") + " does not exist");
+  refused("filter " + q(w) + " -o " + q(d.file("w.csv/x.csv")), "is not a folder");
+  EXPECT_FALSE(fs::exists(d.file("ok.csv")));
+  // A report that cannot be written: the angles are not left behind either.
+  if (fs::exists("/dev/full")) {
+    refused("filter " + q(w) + " -o " + q(d.file("ok.csv")) + " --report /dev/full", "No space left");
+    EXPECT_FALSE(fs::exists(d.file("ok.csv")));
+  }
+  // A 251-byte name (its temporary name would pass NAME_MAX) is written.
+  const std::string long_name = d.file(std::string(251, 'a') + ".csv");
+  auto r = runJointkin("-q filter " + q(w) + " -o " + q(long_name));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(long_name));
+  // Sensor names become file names: no '/', '..' or control characters.
+  refused("smooth --imu 'x/../../escaped=" + w + "' --imu b=" + q(w), "names become file names");
+  refused("smooth --imu 'a\tb=" + w + "' --imu b=" + q(w), "control character");
+  // A chain: a folder as its tree file; --side against the sensors' names
+  // (thigh_l, shank_l: ab/adduction and rotation flipped with exit 0 before);
+  // --knee naming no joint of the chain.
+  r = runJointkin("-q simulate gait --limb --duration 20 -o " + q(d.file("leg")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  refused("smooth " + q(d.file("leg.csv")) + " --tree " + q(d.path().string()), "is a folder, not a file");
+  refused("smooth " + q(d.file("leg.csv")) + " --anatomical --side right",
+          "knee 'thigh_l-shank_l': --side right contradicts its sensor names (left)");
+  refused("smooth " + q(d.file("leg.csv")) + " --anatomical --knee pelvis-foot_l",
+          "'pelvis-foot_l' is not a joint of the chain");
+  EXPECT_FALSE(fs::exists(d.file("leg_thigh_l-shank_l.csv")));
+  // Settings that gave a wrong answer with exit 0.
+  refused("smooth " + q(w) + " -o " + q(d.file("a.csv")) + " --static-seconds 20",
+          "--static-seconds: static_s 20 s holds motion");
+  refused("smooth " + q(w) + " -o " + q(d.file("a.csv")) + " --lowpass 0.001",
+          "--lowpass: lowpass 0.001 Hz is far below the motion's band");
+  refused("filter " + q(w) + " -o " + q(d.file("a.csv")) + " --r1 0,0,0 --r2 0,0,0",
+          "puts the sensor at the joint centre");
+  refused("smooth " + q(w) + " -o " + q(d.file("a.csv")) + " --bias-segment 0.01",
+          "--bias-segment: bias_segment_s 0.01 s");
+  EXPECT_FALSE(fs::exists(d.file("a.csv")));
+  // One accelerometer sample of 400 m/s^2: repaired (it moved r1 by 0.66 m).
+  auto lines = sampleLines();
+  setField(lines, 1500, 1, "400");
+  test::writeText(d.file("spike.csv"), joinLines(lines));
+  r = runJointkin("smooth " + q(d.file("spike.csv")) + " -o " + q(d.file("spike_out.csv")) + " --ref " +
+                  q(ref) + " --report " + q(d.file("spike.json")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("replace each by the mean of its neighbours"), std::string::npos) << r.err;
+  const double err = json::parseFile(d.file("spike.json")).at("evaluation").at("error_angle_deg").at("rms").get<double>();
+  EXPECT_LT(err, 0.5);
+  // Sensor 2's gyro clipped at +-2 rad/s (113 deg RMS with exit 0 before).
+  lines = sampleLines();
+  for (std::size_t k = 1; k < lines.size(); ++k) {
+    for (std::size_t c = 10; c <= 12; ++c) {
+      std::stringstream ss(lines[k]);
+      std::vector<std::string> f;
+      for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+      const double v = std::stod(f[c]);
+      if (std::abs(v) > 2.0) setField(lines, k, c, v > 0 ? "2" : "-2");
+    }
+  }
+  test::writeText(d.file("clip.csv"), joinLines(lines));
+  refused("filter " + q(d.file("clip.csv")) + " -o " + q(d.file("a.csv")), "sensor 2's gyro saturates on", 1);
+  EXPECT_FALSE(fs::exists(d.file("a.csv")));
+  EXPECT_EQ(test::readText(w), before);
+  EXPECT_FALSE(anyTempFile(d.path()));
+}
+
 // SIGTERM while an output is being written: the temporary file goes too.
 TEST(BadInput, TerminatedWriteLeavesNoTemporaryFile) {
   TempDir d;

@@ -88,7 +88,10 @@ TEST(Cli, OutputIntoMissingFolderFailsCleanly) {
   const auto r = runJointkin("info " + quoted(test::sourcePath("sample_data/sim_gait.csv")) +
                              " -o /nonexistent/dir/x.json");
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("/nonexistent/dir/x.json: cannot write output"), std::string::npos) << r.err;
+  // Refused before the trial is read: the folder is checked with the plan of outputs.
+  EXPECT_NE(r.err.find("/nonexistent/dir/x.json: -o: the folder /nonexistent/dir does not exist"),
+            std::string::npos)
+      << r.err;
 }
 
 TEST(Cli, SimulateWritesTheFourFiles) {

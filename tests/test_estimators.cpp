@@ -9,6 +9,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/estimation/stream_filter.hpp"
 #include "jointkin/estimation/smoother_residuals.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/json_file.hpp"
@@ -831,20 +832,56 @@ TEST(EstimatorCli, OnlineAndOfflineWithAGivenCalibration) {
   EXPECT_EQ(std::count(cal.out.begin(), cal.out.end(), '\n'), 3001);
 }
 
-// A bad row: everything before it is written, the message names the line,
-// exit code 2.
+// A bad row after the calibration window: everything before it is written,
+// the message names the line, exit code 2. Before the window is full there
+// is no calibration: the header alone (as a stream that ends there fails).
 TEST(EstimatorCli, OnlineBadRowFlushesAndExits2) {
   test::TempDir d;
   const std::string text = test::readText(test::sourcePath("sample_data/sim_gait.csv"));
+  for (const int rows : {2500, 1000}) {
+    std::size_t pos = 0;
+    for (int i = 0; i < rows + 1; ++i) pos = text.find('\n', pos) + 1;  // header + rows
+    test::writeText(d.file("bad.csv"), text.substr(0, pos) + "10.0,1,2,x,4,5,6,7,8,9,10,11,12\n");
+    const auto r = test::runJointkin("filter --online --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14",
+                                     d.file("bad.csv"));
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_NE(r.err.find("<stdin>:" + std::to_string(rows + 2) + ":4: column 'acc1_z': not a number: 'x'"),
+              std::string::npos)
+        << r.err;
+    // The 20-s window holds 2000 rows.
+    EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), rows > 2000 ? rows + 1 : 1);
+  }
+}
+
+// A stream that ends before its calibration window is full fails (exit 1),
+// as the chain stream does; push() after finish() is refused.
+TEST(EstimatorCli, OnlineStreamShorterThanItsWindowFails) {
+  test::TempDir d;
+  const std::string text = test::readText(test::sourcePath("sample_data/sim_gait.csv"));
   std::size_t pos = 0;
-  for (int i = 0; i < 1001; ++i) pos = text.find('\n', pos) + 1;  // header + 1000 rows
-  test::writeText(d.file("bad.csv"), text.substr(0, pos) + "10.0,1,2,x,4,5,6,7,8,9,10,11,12\n");
-  const auto r = test::runJointkin("filter --online --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14",
-                                   d.file("bad.csv"));
-  EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("<stdin>:1002:4: column 'acc1_z': not a number: 'x'"), std::string::npos)
-      << r.err;
-  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1001);  // header + 1000 rows
+  for (int i = 0; i < 1001; ++i) pos = text.find('\n', pos) + 1;  // 10 s
+  test::writeText(d.file("short.csv"), text.substr(0, pos));
+  const auto r = test::runJointkin("filter --online", d.file("short.csv"));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("before the filter's calibration window of 20 s was full"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--calib-seconds"), std::string::npos) << r.err;
+  StreamFilterOptions so;
+  so.calib_s = 0.0;
+  StreamFilter sf(so, "x");
+  std::vector<AngleRow> out;
+  TrialRow row;
+  for (int k = 0; k < 200; ++k) {
+    row.t = 0.01 * k;
+    row.acc1 = row.acc2 = Vec3(0.0, 0.0, 9.81);
+    row.gyr1 = row.gyr2 = Vec3(0.01 * k, 0.0, 0.0);
+    sf.push(row, out);
+  }
+  try {
+    sf.finish(out);
+  } catch (const EstimationError&) {
+  }
+  EXPECT_THROW(sf.push(row, out), std::logic_error);
+  EXPECT_THROW(sf.finish(out), std::logic_error);
 }
 
 TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {

@@ -149,6 +149,16 @@ void checkAnatomicalFlags(const EstimateOpts& o, bool chain) {
   }
 }
 
+/// "left" / "right" from a sensor name's suffix (_l, _left, _r, _right), or "".
+std::string sideOfName(const std::string& name) {
+  auto ends = [&](const std::string& x) {
+    return name.size() > x.size() && name.compare(name.size() - x.size(), x.size(), x) == 0;
+  };
+  if (ends("_l") || ends("_left")) return "left";
+  if (ends("_r") || ends("_right")) return "right";
+  return "";
+}
+
 /// Everything that can be checked before reading or computing: option
 /// combinations, given values, outputs that would overwrite an input.
 void checkEstimateOptions(const EstimateOpts& o) {
@@ -169,6 +179,18 @@ void checkEstimateOptions(const EstimateOpts& o) {
                      "--anatomical needs --side left or right (ab/adduction and rotation change "
                      "sign between the knees)");
   }
+  if (o.anatomical && !o.in.imu1.empty() && !o.in.imu2.empty()) {
+    // Per-sensor files named thigh_l.csv, shank_l.csv say the side too.
+    namespace fs = std::filesystem;
+    const std::string a = sideOfName(fs::path(o.in.imu1).stem().string()),
+                      b = sideOfName(fs::path(o.in.imu2).stem().string());
+    if (a == b && !a.empty() && a != o.side) {
+      throw InputError("--side", 0, 0,
+                       "--side " + o.side + " contradicts the sensor files' names (" + o.in.imu1 +
+                           ", " + o.in.imu2 + ": " + a +
+                           "); ab/adduction and rotation would change sign");
+    }
+  }
   checkAnatomicalFlags(o, false);
   if (o.format == "opensim" && o.out == "-") {
     throw InputError("-o", 0, 0, "--format opensim writes two files; -o - is not possible");
@@ -183,7 +205,9 @@ void checkEstimateOptions(const EstimateOpts& o) {
   const std::string sto = o.format == "opensim" && (!o.in.path.empty() || !o.in.imu1.empty())
                               ? orientationsPath(outputPath(o))
                               : "";
-  checkOutputs({{"-o", o.out}, {"--report", o.report}, {"--markdown", o.markdown},
+  const bool to_file = !o.online && (!o.in.path.empty() || !o.in.imu1.empty());
+  checkOutputs({{o.out.empty() ? "the default output" : "-o", to_file ? outputPath(o) : o.out},
+                {"--report", o.report}, {"--markdown", o.markdown},
                 {"--format opensim", sto}},
                {o.in.path, o.in.imu1, o.in.imu2, o.ref, o.knee_calibration});
   if (!o.ref.empty() && !std::filesystem::is_regular_file(o.ref)) {
@@ -287,15 +311,6 @@ std::string joined(const std::vector<std::string>& names) {
   return out;
 }
 
-/// "left" / "right" from a sensor name's suffix (_l, _left, _r, _right), or "".
-std::string sideOfName(const std::string& name) {
-  auto ends = [&](const std::string& x) {
-    return name.size() > x.size() && name.compare(name.size() - x.size(), x.size(), x) == 0;
-  };
-  if (ends("_l") || ends("_left")) return "left";
-  if (ends("_r") || ends("_right")) return "right";
-  return "";
-}
 
 /// A chain's knees for --anatomical: the --knee joints, or else every joint
 /// from a thigh* (femur*) to a shank* (tibia*) sensor; each knee's side from
@@ -322,13 +337,26 @@ std::vector<ChainKnee> chainKnees(const EstimateOpts& o, const std::vector<std::
     }
   }
   std::vector<ChainKnee> knees;
+  std::vector<std::string> chain_joints;
+  for (const ChainLink& l : spec.joints) chain_joints.push_back(ChainSpec::jointName(names, l));
   for (const std::string& j : joints) {
+    if (std::find(chain_joints.begin(), chain_joints.end(), j) == chain_joints.end()) {
+      throw InputError("--knee", 0, 0,
+                       "'" + j + "' is not a joint of the chain (its joints: " + joined(chain_joints) + ")");
+    }
+    const auto dash = j.find('-');
+    const std::string a = sideOfName(j.substr(0, dash)),
+                      b = dash == std::string::npos ? "" : sideOfName(j.substr(dash + 1));
+    const std::string named = a == b ? a : "";
     std::string side = o.side;
+    if (!side.empty() && !named.empty() && side != named) {
+      throw InputError("--side", 0, 0,
+                       "knee '" + j + "': --side " + side + " contradicts its sensor names (" + named +
+                           "); ab/adduction and rotation would change sign. Leave out --side (the "
+                           "names give the side) or correct the names");
+    }
     if (side.empty()) {
-      const auto dash = j.find('-');
-      const std::string a = sideOfName(j.substr(0, dash)),
-                        b = dash == std::string::npos ? "" : sideOfName(j.substr(dash + 1));
-      side = a == b ? a : "";
+      side = named;
       if (side.empty()) {
         throw InputError("--side", 0, 0,
                          "knee '" + j + "': its sensor names do not say the side (_l or _r); give --side left or right");
@@ -575,9 +603,11 @@ int runChain(const EstimateOpts& o) {
     for (const std::string& a : o.imus) {
       const auto eq = a.find('=');
       const std::string name = a.substr(0, eq == std::string::npos ? 0 : eq);
-      if (eq == std::string::npos || name.empty() || eq + 1 == a.size() ||
-          name.find_first_of(", \t=") != std::string::npos) {
+      if (eq == std::string::npos || name.empty() || eq + 1 == a.size()) {
         throw InputError("--imu", 0, 0, "expected NAME=FILE (a sensor name without spaces, commas or '='), got '" + a + "'");
+      }
+      if (const std::string why = sensorNameProblem(name); !why.empty()) {
+        throw InputError("--imu", 0, 0, why);
       }
       if (std::find(names.begin(), names.end(), name) != names.end()) {
         throw InputError("--imu", 0, 0, "sensor '" + name + "' is given twice");

@@ -127,7 +127,7 @@ void runPlotScript(const std::string& dir, const std::string& data, const std::s
 
 void plotFile(const std::string& dir, const std::string& data, const std::string& name) {
   makePlotFolder(dir);
-  runPlotScript(dir, data, name);
+  runPlotScript(dir, OutputTransaction::readablePath(data), name);
 }
 
 std::string plotData(const std::string& dir, const std::string& file, const std::string& text,
@@ -135,7 +135,7 @@ std::string plotData(const std::string& dir, const std::string& file, const std:
   makePlotFolder(dir);
   const std::string data = (std::filesystem::path(dir) / file).string();
   writeFileAtomically(data, text);
-  runPlotScript(dir, data, name);
+  runPlotScript(dir, OutputTransaction::readablePath(data), name);
   return data;
 }
 

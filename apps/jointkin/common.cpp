@@ -209,22 +209,56 @@ ImuTrial TrialInput::load(TrialCheck* check, Json* pairing) const {
   return trial;
 }
 
+namespace {
+
+/// The path made absolute and normal, symlinks in its existing part resolved:
+/// "./a.csv", "a.csv" and "d/../a.csv" are one name.
+std::string resolvedPath(const std::string& p) {
+  std::error_code ec;
+  std::filesystem::path r = std::filesystem::weakly_canonical(std::filesystem::absolute(p, ec), ec);
+  return ec ? std::filesystem::path(p).lexically_normal().string() : r.string();
+}
+
+bool sameName(const std::string& a, const std::string& b) {
+  if (a.empty() || b.empty() || a == "-" || b == "-") return false;
+  return a == b || resolvedPath(a) == resolvedPath(b) || sameFile(a, b);
+}
+
+}  // namespace
+
 void checkOutputs(const std::vector<std::pair<std::string, std::string>>& outputs,
                   const std::vector<std::string>& inputs) {
+  namespace fs = std::filesystem;
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const auto& [what, path] = outputs[i];
     if (path.empty() || path == "-") continue;
-    if (std::filesystem::is_directory(path)) {
+    std::error_code ec;
+    if (fs::is_directory(path, ec)) {
       throw InputError(path, 0, 0, what + " is a folder; give a file name");
     }
+    const fs::path p = path;
+    if (p.filename().string().size() > 255) {
+      throw InputError(path, 0, 0, what + ": the file name is longer than 255 bytes (NAME_MAX)");
+    }
+    const fs::path dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
+    const fs::file_status ds = fs::status(dir, ec);
+    if (!fs::exists(ds)) {
+      throw InputError(path, 0, 0, what + ": the folder " + dir.string() + " does not exist");
+    }
+    if (!fs::is_directory(ds)) {
+      throw InputError(path, 0, 0, what + ": " + dir.string() + " is not a folder");
+    }
+    if (::access(dir.c_str(), W_OK | X_OK) != 0 && !fs::exists(p, ec)) {
+      throw InputError(path, 0, 0, what + ": the folder " + dir.string() + " is not writable");
+    }
     for (const std::string& input : inputs) {
-      if (path == input || sameFile(input, path)) {
+      if (sameName(input, path)) {
         throw InputError(path, 0, 0,
                          what + " is the input file " + input + ": refusing to overwrite it");
       }
     }
     for (std::size_t j = 0; j < i; ++j) {
-      if (outputs[j].second == path || sameFile(outputs[j].second, path)) {
+      if (sameName(outputs[j].second, path)) {
         throw InputError(path, 0, 0, what + " and " + outputs[j].first + " name one file");
       }
     }

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <string>
 
 #include "common.hpp"
@@ -119,7 +120,12 @@ int main(int argc, char** argv) {
   removeTempFilesOnSignals();
   const std::string name = app.get_subcommands().front()->get_name();
   try {
+    // One run's files appear together or not at all (batch's own files are
+    // each a trial's record, written as they come).
+    std::optional<OutputTransaction> outputs;
+    if (name != "batch") outputs.emplace();
     const int status = runners.at(name)();
+    if (outputs && status == 0) outputs->commit();
     // Data on stdout that did not arrive (a full disk, a closed pipe) is a failure.
     errno = 0;
     if (std::fflush(stdout) != 0 || std::ferror(stdout)) {

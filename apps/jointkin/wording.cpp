@@ -33,6 +33,9 @@ const char* flagOf(Setting s) {
     case Setting::MinHeadingExcitation: return "--min-heading-excitation";
     case Setting::MaxHeadingSigma: return "--max-heading-sigma";
     case Setting::Knees: return "--knee";
+    case Setting::Lowpass: return "--lowpass";
+    case Setting::BiasSegment: return "--bias-segment";
+    case Setting::CalibSeconds: return "--calib-seconds";
     case Setting::Resample: return "--resample";
   }
   return "";

@@ -37,6 +37,9 @@ enum class Setting {
   MinHeadingExcitation,  ///< PipelineOptions::min_heading_excitation
   MaxHeadingSigma,     ///< PipelineOptions::max_heading_sigma_deg
   Knees,               ///< ChainKnee::joint (the joints given anatomical angles)
+  Lowpass,             ///< DerivativeOptions::lowpass_hz
+  BiasSegment,         ///< SmootherOptions::bias_segment_s
+  CalibSeconds,        ///< StreamFilterOptions::calib_s
   Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
 
@@ -64,6 +67,9 @@ inline const char* settingName(Setting s) {
     case Setting::CalibPose: return "calib_pose";
     case Setting::MinHeadingExcitation: return "min_heading_excitation";
     case Setting::MaxHeadingSigma: return "max_heading_sigma_deg";
+    case Setting::Lowpass: return "lowpass";
+    case Setting::BiasSegment: return "bias_segment_s";
+    case Setting::CalibSeconds: return "calib_s";
     case Setting::Resample: return "resample";
   }
   return "";

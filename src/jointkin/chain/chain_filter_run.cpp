@@ -1,6 +1,7 @@
 // jointkin: the chain filter's run over a trial (chain_estimator.hpp).
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <stdexcept>
 #include <chrono>
 #include <deque>
 #include <memory>
@@ -524,6 +525,7 @@ struct ChainStreamFilter::Impl {
   double t_prev = 0.0, dt = 0.0;
   long line_prev = 0;
   std::deque<double> t;  // times of the rows not yet filtered (from `next` on)
+  bool finished = false;  // finish() was called: push() and finish() throw
 
   void start() {
     const std::size_t S = head.names.size(), n = head_lines.size();
@@ -612,6 +614,7 @@ const ChainResult& ChainStreamFilter::result() const { return impl_->res; }
 void ChainStreamFilter::push(double t, const std::vector<Vec3>& acc, const std::vector<Vec3>& gyr,
                              long line, std::vector<ChainStreamRow>& out) {
   Impl& m = *impl_;
+  if (m.finished) throw std::logic_error("push() after finish(): the stream is closed (start a new filter)");
   const std::size_t S = m.head.names.size();
   if (acc.size() != S || gyr.size() != S) {
     throw InputError(m.head.source, line, 0, "a row with " + std::to_string(acc.size()) +
@@ -657,6 +660,8 @@ void ChainStreamFilter::push(double t, const std::vector<Vec3>& acc, const std::
 
 void ChainStreamFilter::finish(std::vector<ChainStreamRow>& out) {
   Impl& m = *impl_;
+  if (m.finished) throw std::logic_error("finish() called twice: the stream is closed (start a new filter)");
+  m.finished = true;
   if (!m.pass) {
     throw EstimationError("the stream ended after " + std::to_string(m.n_in) +
                           " rows, before the chain filter's calibration window of " +

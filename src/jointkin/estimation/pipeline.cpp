@@ -138,6 +138,11 @@ SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
                                            lp->rule + ", signal band to " +
                                            shortNumber(lp->band_edge_hz) + " Hz)"
                                      : "no low-pass (" + lp->rule + ")");
+    if (!lp->warning.empty()) {
+      const std::string w = "sensor " + std::string(lp == &prep.lowpass1 ? "1" : "2") + ": " + lp->warning;
+      logger().warn("{}: {}", trial.source, w);
+      res.warnings.push_back(w);
+    }
   }
   res.times.preprocess = since(t);
 
@@ -210,11 +215,40 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
 
 }  // namespace
 
-PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& check,
+namespace {
+/// estimateOnce, and the accelerometer-lag rounds after it.
+PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
+                              const PipelineOptions& opt);
+}  // namespace
+
+PipelineResult estimateJointAngles(const ImuTrial& input, const TrialCheck& check,
                                    const PipelineOptions& opt) {
   if (opt.method != "smooth" && opt.method != "filter") {
     throw InputError("method", 0, 0, "unknown method '" + opt.method + "'");
   }
+  for (const auto* r : {&opt.r1, &opt.r2}) {
+    // r runs from the joint centre to the sensor on the segment's surface:
+    // never (nearly) zero. A given zero made the link compare the sensors'
+    // accelerations as if both sat at the centre (29 deg RMS error).
+    if (*r && (*r)->norm() < kMinGivenR) {
+      throw InputError::badSetting(
+          Setting::JointCenterVectors,
+          std::string(r == &opt.r1 ? "r1" : "r2") + " of " + shortNumber(1e3 * (*r)->norm()) +
+              " mm puts the sensor at the joint centre; r runs from the joint centre to the "
+              "sensor (typically 5-30 cm): give the measured vector, or leave both out (estimated)");
+    }
+  }
+  checkSaturation(check);
+  // One-sample spikes (a glitch, an impact beyond the others) are replaced
+  // before anything is fitted (the trial check's warnings say so).
+  const std::optional<ImuTrial> despiked = withoutSpikes(input, nullptr);
+  return estimateRounds(despiked ? *despiked : input, check, opt);
+}
+
+namespace {
+
+PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
+                              const PipelineOptions& opt) {
   // Of the trial as read (the shifts below interpolate its accelerometers).
   const TrialSampling sampling = detectSampling(trial);
   if (opt.acc_lag_s) {
@@ -258,6 +292,8 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
   }
   return res;
 }
+
+}  // namespace
 
 namespace {
 
@@ -559,6 +595,7 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     const std::string w = checkHeadingObservability(*r.heading_sigma, 0.0);
     if (!w.empty()) warnings.push_back(w);
   }
+  for (const std::string& w : r.warnings) warnings.push_back(w);
   v["warnings"] = warnings;
   return v;
 }

@@ -77,6 +77,10 @@ struct StageTimes {
   double read = 0, preprocess = 0, joint_center = 0, initialise = 0, solve = 0, write = 0;
 };
 
+/// A given r shorter than this [m] is refused: the sensor would sit at the
+/// joint centre.
+inline constexpr double kMinGivenR = 0.005;
+
 struct PipelineResult {
   std::string method;
   /// How well the motion determines the relative heading (not computed by
@@ -116,6 +120,9 @@ struct PipelineResult {
   /// The filter: the smoother's refinement of its calibration, when made.
   std::optional<SmootherCalibration> filter_calibration;
   StageTimes times;
+  /// Doubts about this result (logged as they arise, and in the report's
+  /// warnings): a given cut-off below the motion's band, repaired spikes, ...
+  std::vector<std::string> warnings;
 
   /// q_S1S2[t] = q_GS1[t]* q_GS2[t] (paper eq. 10).
   std::vector<Quat> relative() const;

@@ -757,6 +757,14 @@ void judgeSolve(const ceres::Solver::Summary& summary, const ProgressMonitor& pr
 
 SmootherResult runSmoother(const ChainInputs& in, const std::vector<double>& gyr_noise,
                            const std::vector<std::vector<Quat>>& q0, const SmootherOptions& opt) {
+  if (opt.bias_segment_s > 0.0 && opt.bias_segment_s < kMinBiasSegment) {
+    // A bias block per few samples: memory and time grow without bound
+    // (0.01 s on a 40-s trial passed 2.3 GB), and the bias would absorb motion.
+    throw InputError::badSetting(
+        Setting::BiasSegment, "bias_segment_s " + shortNumber(opt.bias_segment_s) +
+                                  " s: gyro-bias segments must be at least " +
+                                  shortNumber(kMinBiasSegment) + " s long (a bias drifts over minutes)");
+  }
   const auto t0 = std::chrono::steady_clock::now();
   SmootherResult res;
   for (std::size_t j = 0; j < in.joints.size(); ++j) {

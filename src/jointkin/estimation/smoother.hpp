@@ -27,6 +27,9 @@ namespace jointkin {
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 
+/// The shortest gyro-bias segment accepted [s].
+inline constexpr double kMinBiasSegment = 1.0;
+
 struct SmootherOptions {
   /// Link noise std [m/s^2]; 0 = estimate it per joint from the link
   /// residuals at the starting point (1.4826 x their median absolute value,

@@ -1,6 +1,7 @@
 #include "jointkin/estimation/stream_filter.hpp"
 
 #include <algorithm>
+#include <stdexcept>
 #include <Eigen/Geometry>
 #include <cmath>
 #include <cstdio>
@@ -53,6 +54,7 @@ bool StreamFilter::calibrationReady() const {
 }
 
 void StreamFilter::push(const TrialRow& row, std::vector<AngleRow>& out) {
+  if (finished_) throw std::logic_error("push() after finish(): the stream is closed (start a new filter)");
   checkTiming(row);
   ++n_in_;
   if (!cal_.done) {
@@ -359,10 +361,22 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
 }
 
 void StreamFilter::finish(std::vector<AngleRow>& out) {
+  if (finished_) throw std::logic_error("finish() called twice: the stream is closed (start a new filter)");
+  finished_ = true;
   if (!cal_.done) {
     if (buffer_.size() < kRateSteps + 1 || dt_ <= 0.0) {
       throw EstimationError("input too short to calibrate the filter: " +
                             std::to_string(buffer_.size()) + " samples");
+    }
+    if (opt_.calib_s > 0.0) {
+      // As the chain stream: a stream that ends before its calibration window
+      // is full has had no calibration (a 10-s stream scored 1.6 deg with exit 0).
+      throw EstimationError("the stream ended after " + std::to_string(buffer_.size()) + " rows (" +
+                                shortNumber(buffer_.back().t - buffer_.front().t) +
+                                " s), before the filter's calibration window of " +
+                                shortNumber(opt_.calib_s) +
+                                " s was full; run the filter offline on the file, or shorten it (calib_s)",
+                            Setting::CalibSeconds);
     }
     calibrate(out);
   }

@@ -164,7 +164,9 @@ class StreamFilter {
   /// that are ready to `out`. Throws InputError (timing) naming the line.
   void push(const TrialRow& row, std::vector<AngleRow>& out);
   /// End of the input: appends the remaining rows. Throws EstimationError
-  /// when the input was too short to calibrate.
+  /// when the input was too short to calibrate, or (online, calib_s > 0)
+  /// ended before the calibration window was full. After it, push() and
+  /// finish() throw std::logic_error (the stream is closed).
   void finish(std::vector<AngleRow>& out);
 
   /// Expected number of rows (offline): reserves the start-up buffer.
@@ -198,6 +200,7 @@ class StreamFilter {
   std::size_t n_in_ = 0, n_out_ = 0, n_updates_ = 0;
   std::size_t stride_ = 1;  // link updates at every stride_-th sample
   double nis_sum_ = 0.0;
+  bool finished_ = false;  // finish() was called: push() and finish() throw
   // The last rows (bias-corrected rates), for the 5-point difference.
   std::deque<TrialRow> recent_;
   std::size_t recent_first_ = 0;  // sample index of recent_.front()

@@ -436,8 +436,7 @@ Json evaluationJson(const Evaluation& e, const EulerSequence& euler) {
 }
 
 AnatomicalReference readAnatomicalCsv(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   long n = 0;
   const std::vector<std::string> names = readHeaderFields(in, n, path);
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");

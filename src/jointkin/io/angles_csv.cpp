@@ -80,8 +80,7 @@ void writeAnglesCsv(const std::string& path, const AnglesTable& table) {
 }
 
 AnglesTable readAnglesCsv(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   long n = 0;
   const std::vector<std::string> names = readHeaderFields(in, n, path);
   std::string line;

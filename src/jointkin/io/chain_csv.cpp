@@ -62,6 +62,12 @@ ChainStreamReader::ChainStreamReader(std::istream& in, std::string name,
       line_(header_line),
       header_line_(header_line) {
   names_ = chainSensorNames(header_);
+  for (const std::string& n : names_) {
+    if (const std::string why = sensorNameProblem(n); !why.empty()) {
+      const auto col = std::find(header_.begin(), header_.end(), "acc_" + n + "_x") - header_.begin();
+      throw InputError(name_, header_line_, static_cast<long>(col) + 1, why);
+    }
+  }
   if (names_.size() < 2) {
     throw InputError(name_, header_line_, 0,
                      "a chain trial needs columns acc_NAME_x ... gyr_NAME_z for at least two "
@@ -113,8 +119,7 @@ bool ChainStreamReader::next(double& t, std::vector<Vec3>& acc, std::vector<Vec3
 }
 
 ChainTrial readChainCsv(const std::string& path, const TrialReadOptions& options) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, std::string("cannot open file: ") + std::strerror(errno));
+  std::ifstream in = openInputFile(path);
   long line = 0;
   std::vector<std::string> header = readHeaderFields(in, line, path);
   if (header.empty()) throw InputError(path, 0, 0, "empty file: no header and no data");

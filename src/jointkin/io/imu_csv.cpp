@@ -24,8 +24,7 @@ double medianStep(const std::vector<double>& t) {
 }  // namespace
 
 SingleImu readImuCsv(const std::string& path, const TrialReadOptions& options) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   long line = 0;
   const auto names = readHeaderFields(in, line, path);
   if (names.empty()) throw InputError(path, 0, 0, "empty file: no header");

@@ -284,8 +284,7 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
 
 /// The format, from the first lines of the file.
 ImuFormat detect(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   std::string text;
   for (int i = 0; i < 40 && readLineLimited(in, text, i + 1, path); ++i) {
     if (i == 0) stripBom(text);
@@ -323,8 +322,7 @@ const char* formatName(ImuFormat f) {
 SingleImu readImuFile(const std::string& path, const TrialReadOptions& options) {
   const ImuFormat f = detect(path);
   if (f == ImuFormat::Generic) return readImuCsv(path, options);
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   return readVendor(in, path, f == ImuFormat::XsensMtManager ? kMtManager : kDot, options);
 }
 

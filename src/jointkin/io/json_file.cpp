@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "jointkin/error.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin::json {
 
@@ -53,8 +54,7 @@ Json parse(const std::string& text, const std::string& source) {
 }
 
 Json parseFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   std::stringstream ss;
   ss << in.rdbuf();
   return parse(ss.str(), path);

@@ -56,8 +56,7 @@ std::string formatOpenSenseOrientations(double rate_hz, const std::vector<double
 }
 
 OpenSimTable readOpenSimTable(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   OpenSimTable tab;
   tab.path = path;
   std::string line;

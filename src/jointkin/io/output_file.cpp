@@ -12,6 +12,8 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <string>
+#include <vector>
 
 #include "jointkin/error.hpp"
 
@@ -23,6 +25,7 @@ namespace {
 // slots of plain memory: the handler may only use async-signal-safe calls.
 constexpr int kTempSlots = 64;
 constexpr std::size_t kTempPathMax = 4096;
+constexpr std::size_t kNameMax = 255;  // a file name's bytes (NAME_MAX on Linux)
 struct TempSlot {
   std::atomic<int> used{0};
   char path[kTempPathMax];
@@ -85,12 +88,19 @@ void removeTempFilesOnSignals() {
   }
 }
 
-void writeFileAtomically(const std::string& path, const std::string& text) {
-  if (path == "-") {
-    errno = 0;
-    if (!writeAll(stdout, text)) writeError("<stdout>", errno ? errno : EIO);
-    return;
-  }
+namespace {
+
+/// Where a write of `path` lands: "-" (stdout), a device / FIFO / socket
+/// (written directly), or a regular file (through a temporary beside it).
+struct Target {
+  std::string path;     ///< as given (for messages)
+  std::string file;     ///< the file written: a symlink resolved
+  bool direct = false;  ///< stdout or a non-regular file
+};
+
+Target resolveTarget(const std::string& path) {
+  Target t{path, path, path == "-"};
+  if (t.direct) return t;
   namespace fs = std::filesystem;
   std::error_code ec;
   // A symlink is written through: the file it points to is replaced.
@@ -99,37 +109,175 @@ void writeFileAtomically(const std::string& path, const std::string& text) {
     target = fs::weakly_canonical(target, ec);
     if (ec) writeError(path, ec.value());
   }
+  t.file = target.string();
   // Devices, FIFOs and sockets are written directly (they cannot be renamed onto).
   const fs::file_status st = fs::status(target, ec);
   if (!ec && fs::exists(st) && !fs::is_regular_file(st)) {
     if (fs::is_directory(st)) writeError(path, EISDIR);
-    std::FILE* f = std::fopen(target.c_str(), "wb");
-    if (!f) writeError(path, errno);
+    t.direct = true;
+  }
+  return t;
+}
+
+void writeDirect(const Target& t, const std::string& text) {
+  if (t.path == "-") {
     errno = 0;
-    const bool ok = writeAll(f, text);
-    const int err = errno;
-    if (std::fclose(f) != 0 || !ok) writeError(path, err ? err : EIO);
+    if (!writeAll(stdout, text)) writeError("<stdout>", errno ? errno : EIO);
     return;
   }
-  // A temporary name in the same directory, so that rename() is atomic.
-  const std::string tmp = target.string() + ".tmp." + std::to_string(::getpid());
-  const int slot = registerTemp(tmp);
+  std::FILE* f = std::fopen(t.file.c_str(), "wb");
+  if (!f) writeError(t.path, errno);
+  errno = 0;
+  const bool ok = writeAll(f, text);
+  const int err = errno;
+  if (std::fclose(f) != 0 || !ok) writeError(t.path, err ? err : EIO);
+}
+
+std::atomic<unsigned> g_temp_counter{0};
+
+/// A temporary name in the target's folder (rename() is atomic there):
+/// NAME.tmp.PID, or .jointkin.PID.N.tmp where that would pass NAME_MAX.
+std::string temporaryName(const std::string& file) {
+  namespace fs = std::filesystem;
+  const fs::path p = file;
+  const std::string suffix = ".tmp." + std::to_string(::getpid()) + "." +
+                             std::to_string(g_temp_counter.fetch_add(1));
+  if (p.filename().string().size() + suffix.size() <= kNameMax) return file + suffix;
+  return (p.parent_path() / (".jointkin" + suffix)).string();
+}
+
+/// Writes text to a temporary file beside t.file; its name (registered for
+/// removal on signals, slot in *slot). Throws InputError; nothing is left.
+std::string writeTemporary(const Target& t, const std::string& text, int* slot) {
+  const std::string tmp = temporaryName(t.file);
+  *slot = registerTemp(tmp);
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) {
     const int err = errno;
-    releaseTemp(slot);
-    writeError(path, err);
+    releaseTemp(*slot);
+    writeError(t.path, err);
   }
   errno = 0;
   const bool ok = writeAll(f, text);
   int err = errno;
   const bool closed = std::fclose(f) == 0;
   if (!closed && !err) err = errno;
-  if (!ok || !closed || std::rename(tmp.c_str(), target.c_str()) != 0) {
-    if (ok && closed) err = errno;
+  if (!ok || !closed) {
+    std::remove(tmp.c_str());
+    releaseTemp(*slot);
+    writeError(t.path, err ? err : EIO);
+  }
+  return tmp;
+}
+
+/// The thread's open transaction (the outermost), or null.
+thread_local OutputTransaction* t_transaction = nullptr;
+
+}  // namespace
+
+struct OutputTransaction::Staged {
+  Target target;
+  std::string text;  ///< direct targets: written at commit
+  std::string tmp;   ///< regular files: the temporary written now
+  int slot = -1;
+};
+
+OutputTransaction::OutputTransaction() {
+  if (!t_transaction) {
+    t_transaction = this;
+    owner_ = true;
+  }
+}
+
+OutputTransaction::~OutputTransaction() {
+  if (!owner_) return;
+  discard();
+  t_transaction = nullptr;
+}
+
+void OutputTransaction::discard() {
+  for (Staged& s : staged_) {
+    if (!s.tmp.empty()) {
+      std::remove(s.tmp.c_str());
+      releaseTemp(s.slot);
+    }
+  }
+  staged_.clear();
+}
+
+bool OutputTransaction::active() { return t_transaction != nullptr; }
+
+std::string OutputTransaction::readablePath(const std::string& path) {
+  if (t_transaction) {
+    for (const Staged& s : t_transaction->staged_) {
+      if (s.target.path == path && !s.tmp.empty()) return s.tmp;
+    }
+  }
+  return path;
+}
+
+void OutputTransaction::stage(const std::string& path, const std::string& text) {
+  Target t = resolveTarget(path);
+  for (Staged& s : staged_) {
+    if (s.target.file == t.file && t.file != "-") {
+      // One run writing one file twice is a bug of the run's plan; keep the last.
+      if (!s.tmp.empty()) {
+        std::remove(s.tmp.c_str());
+        releaseTemp(s.slot);
+        s.tmp = writeTemporary(t, text, &s.slot);
+      } else {
+        s.text = text;
+      }
+      return;
+    }
+  }
+  Staged s;
+  s.target = std::move(t);
+  if (s.target.direct) {
+    s.text = text;
+  } else {
+    s.tmp = writeTemporary(s.target, text, &s.slot);
+  }
+  staged_.push_back(std::move(s));
+}
+
+void OutputTransaction::commit() {
+  if (!owner_) return;
+  // Standard output and devices first: when one of them fails (a full
+  // device, a closed pipe), no file has been replaced yet.
+  for (Staged& s : staged_) {
+    if (s.target.direct) writeDirect(s.target, s.text);
+  }
+  for (Staged& s : staged_) {
+    if (s.tmp.empty()) continue;
+    if (std::rename(s.tmp.c_str(), s.target.file.c_str()) != 0) {
+      const int err = errno;
+      discard();
+      writeError(s.target.path, err);
+    }
+    releaseTemp(s.slot);
+    s.tmp.clear();
+  }
+  staged_.clear();
+}
+
+void writeFileAtomically(const std::string& path, const std::string& text) {
+  if (t_transaction) {
+    t_transaction->stage(path, text);
+    return;
+  }
+  const Target t = resolveTarget(path);
+  if (t.direct) {
+    writeDirect(t, text);
+    return;
+  }
+  int slot = -1;
+  const std::string tmp = writeTemporary(t, text, &slot);
+  if (std::rename(tmp.c_str(), t.file.c_str()) != 0) {
+    const int err = errno;
     std::remove(tmp.c_str());
     releaseTemp(slot);
-    writeError(path, err ? err : EIO);
+    writeError(path, err);
   }
   releaseTemp(slot);
 }

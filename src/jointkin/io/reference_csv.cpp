@@ -61,8 +61,7 @@ ChainReference readBodyRows(std::istream& in, const std::string& path, long n,
 }  // namespace
 
 Reference readReferenceCsv(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   static const char* kCols[] = {"t",    "q1_w", "q1_x", "q1_y", "q1_z",
                                 "q2_w", "q2_x", "q2_y", "q2_z"};
   long n = 0;
@@ -76,8 +75,7 @@ Reference readReferenceCsv(const std::string& path) {
 }
 
 ChainReference readChainReferenceCsv(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open file");
+  std::ifstream in = openInputFile(path);
   long n = 0;
   const std::vector<std::string> header = readHeaderFields(in, n, path);
   if (header.empty()) throw InputError(path, 0, 0, "empty file: no header");

@@ -1,7 +1,10 @@
 #include "jointkin/io/text_file.hpp"
 
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
+#include <cstring>
+#include <filesystem>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -9,6 +12,20 @@
 #include "jointkin/error.hpp"
 
 namespace jointkin {
+
+std::ifstream openInputFile(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    throw InputError(path, 0, 0, "is a folder, not a file");
+  }
+  errno = 0;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    throw InputError(path, 0, 0, std::string("cannot open file: ") +
+                                     std::strerror(errno ? errno : ENOENT));
+  }
+  return in;
+}
 
 std::string readFileLine(const std::string& path, long line_no) {
   std::ifstream in(path, std::ios::binary);

@@ -2,12 +2,17 @@
 #pragma once
 
 #include <cstddef>
+#include <fstream>
 #include <istream>
 #include <string>
 #include <string_view>
 #include <vector>
 
 namespace jointkin {
+
+/// Opens an input file for reading; InputError naming it when it is a
+/// folder, missing or unreadable (the system's reason).
+std::ifstream openInputFile(const std::string& path);
 
 /// Line `line_no` (1-based) of a file without its line end; "" if missing.
 std::string readFileLine(const std::string& path, long line_no);

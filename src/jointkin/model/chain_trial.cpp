@@ -27,6 +27,19 @@ ImuTrial ChainTrial::pairNamed(const std::string& a, const std::string& b) const
   return pair(sensorIndex(a, names, source, 0), sensorIndex(b, names, source, 0));
 }
 
+std::string sensorNameProblem(const std::string& name) {
+  if (name.empty()) return "an empty sensor name";
+  for (unsigned char c : name) {
+    if (c < 0x20 || c == 0x7f) return "a control character (a newline or tab) in sensor name '" + name + "'";
+    if (c == '/' || c == '\\') return "a '/' or '\\' in sensor name '" + name + "' (names become file names)";
+    if (c == ' ' || c == ',' || c == '=') return "a space, ',' or '=' in sensor name '" + name + "'";
+  }
+  if (name == "." || name.find("..") != std::string::npos) {
+    return "'..' or '.' as sensor name '" + name + "' (names become file names)";
+  }
+  return "";
+}
+
 ChainTrial selectSensors(const ChainTrial& trial, const std::vector<std::string>& keep,
                          const std::string& what) {
   for (const auto& k : keep) sensorIndex(k, trial.names, what, 0);
@@ -144,8 +157,7 @@ ChainSpec chainFromNames(const std::vector<std::string>& parts, const std::vecto
 }
 
 ChainSpec readTreeFile(const std::string& path, const std::vector<std::string>& names) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, 0, 0, "cannot open the tree file");
+  std::ifstream in = openInputFile(path);
   std::vector<ChainLink> links;
   std::string text;
   long line = 0;

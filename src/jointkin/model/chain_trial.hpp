@@ -41,6 +41,12 @@ struct ChainTrial {
   ImuTrial pairNamed(const std::string& a, const std::string& b) const;
 };
 
+/// Why `name` cannot name a sensor, or "" when it can. Sensor names become
+/// parts of file names (PREFIX_PARENT-CHILD.csv) and CSV headers: no '/',
+/// '\\', "..", control characters (a newline), spaces, ',' or '=', and not
+/// empty.
+std::string sensorNameProblem(const std::string& name);
+
 /// The trial with only the sensors `keep` (names, in the trial's order);
 /// throws InputError naming `what` for a name the trial does not have.
 ChainTrial selectSensors(const ChainTrial& trial, const std::vector<std::string>& keep,

@@ -6,6 +6,9 @@
 #include <cstdio>
 #include <unsupported/Eigen/FFT>
 
+#include "jointkin/error.hpp"
+#include "jointkin/io/text_file.hpp"
+
 namespace jointkin {
 
 namespace {
@@ -204,8 +207,30 @@ LowpassChoice chooseLowpass(const Eigen::Matrix3Xd& gyr, double rate_hz,
     return c;
   }
   if (opt.lowpass_hz > 0.0) {
+    // The given cut-off against the signal band the automatic rule finds.
+    DerivativeOptions automatic = opt;
+    automatic.lowpass_hz = -1.0;
+    const LowpassChoice a = chooseLowpass(gyr, rate_hz, noise_std, begin, automatic);
     c.rule = "given";
     c.cutoff_hz = opt.lowpass_hz;
+    c.band_edge_hz = a.band_edge_hz;
+    c.noise_floor = a.noise_floor;
+    // The zero-phase filter passes 99 % of the amplitude up to 0.4 x its
+    // cut-off: below the band's edge it removes motion from dw (and K r).
+    if (c.cutoff_hz < kMinCutoffOfBand * a.band_edge_hz) {
+      throw InputError::badSetting(
+          Setting::Lowpass,
+          "lowpass " + shortNumber(c.cutoff_hz) + " Hz is far below the motion's band (to " +
+              shortNumber(a.band_edge_hz) + " Hz): the angular acceleration would lose the motion "
+              "and the link's lever term K r with it; leave it automatic, or give at least " +
+              shortNumber(a.band_edge_hz) + " Hz");
+    }
+    if (c.cutoff_hz < a.band_edge_hz) {
+      c.warning = "lowpass " + shortNumber(c.cutoff_hz) + " Hz is below the motion's band (to " +
+                  shortNumber(a.band_edge_hz) +
+                  " Hz): the angular acceleration loses some motion (the automatic cut-off would be " +
+                  (a.cutoff_hz > 0.0 ? shortNumber(a.cutoff_hz) + " Hz" : std::string("none")) + ")";
+    }
     return c;
   }
   c.rule = "auto";

@@ -124,7 +124,15 @@ struct LowpassChoice {
   double band_edge_hz = 0.0;   ///< signal band's upper edge (automatic rule)
   double noise_floor = 0.0;    ///< white-noise PSD summed over axes [(rad/s)^2/Hz]
   std::string rule;            ///< "auto", "given", "off", "auto: ..." (why none)
+  /// A given cut-off below the signal band's edge: what that costs ("" if none).
+  std::string warning;
 };
+
+/// A given cut-off below this fraction of the signal band's edge is refused
+/// (InputError, Setting::Lowpass): the angular acceleration would be mostly
+/// gone (a cut-off at a quarter of the edge keeps 99 % of the amplitude only
+/// up to a tenth of the band).
+inline constexpr double kMinCutoffOfBand = 0.25;
 
 /// The automatic cut-off for one sensor's rates (bias removed or not);
 /// `noise_std`: the still start's per-axis gyro noise, or empty; samples
