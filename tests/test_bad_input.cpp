@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "jointkin/io/json_file.hpp"
+#include "jointkin/simulate/simulator.hpp"
 #include "test_util.hpp"
 
 namespace jointkin {
@@ -415,6 +416,39 @@ TEST(BadInput, SecondHostilePassOutputsAndPlausibility) {
   EXPECT_FALSE(fs::exists(d.file("a.csv")));
   EXPECT_EQ(test::readText(w), before);
   EXPECT_FALSE(anyTempFile(d.path()));
+}
+
+// Batch (issue 37): a trial that is a link keeps its place in the study (its
+// outputs went beside the link's target, overwriting a file there); links to
+// nothing and FIFOs named *.csv are rows, not silence; two recordings that map
+// to one trial name are refused before anything runs.
+TEST(BadInput, BatchLinksFifosAndCollidingNames) {
+  TempDir d;
+  const std::string src = test::sourcePath("sample_data/sim_gait.csv");
+  fs::create_directories(d.path() / "study" / "s1");
+  fs::create_directories(d.path() / "elsewhere");
+  fs::copy_file(src, d.path() / "elsewhere" / "walk.csv");
+  test::writeText(d.file("elsewhere/walk_filter.csv"), "unrelated\n");
+  fs::create_symlink(d.path() / "elsewhere" / "walk.csv", d.path() / "study" / "s1" / "walk.csv");
+  fs::create_symlink(d.path() / "nowhere.csv", d.path() / "study" / "s1" / "dangling.csv");
+  ASSERT_EQ(::mkfifo(d.file("study/s1/fifo.csv").c_str(), 0600), 0);
+  auto r = runJointkin("-q batch " + q(d.file("study")) + " -o " + q(d.file("out")) + " --method filter");
+  EXPECT_EQ(r.exit_code, 1) << r.err;  // two failed rows
+  EXPECT_EQ(test::readText(d.file("elsewhere/walk_filter.csv")), "unrelated\n");
+  EXPECT_TRUE(fs::exists(d.path() / "out" / "s1" / "walk_filter.csv"));
+  const std::string summary = test::readText(d.file("out/summary.csv"));
+  EXPECT_NE(summary.find("s1,walk,3000"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("s1,dangling,0,0,filter,0,,,,,,\"failed: not a regular file"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("s1,fifo,"), std::string::npos) << summary;
+  // Paired recordings: thigh_walk / shank_walk and walk_thigh / walk_shank are both "walk".
+  const auto sim = sim::simulate(test::simOptions("gait", 20, "good", 3));
+  fs::create_directories(d.path() / "pairs" / "s1");
+  for (const char* stem : {"pairs/s1/thigh_walk.csv", "pairs/s1/walk_thigh.csv"}) test::writeSensor(sim.trial, 1, d.file(stem));
+  for (const char* stem : {"pairs/s1/shank_walk.csv", "pairs/s1/walk_shank.csv"}) test::writeSensor(sim.trial, 2, d.file(stem));
+  r = runJointkin("-q batch " + q(d.file("pairs")) + " --imu1-tag thigh --imu2-tag shank -o " + q(d.file("pout")));
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("maps to the trial name s1/walk"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(d.file("pout")));
 }
 
 // SIGTERM while an output is being written: the temporary file goes too.

@@ -6,6 +6,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <mutex>
 #include <thread>
@@ -157,13 +159,16 @@ Runner addBatchCommand(CLI::App& app) {
     const bool paired = !o->tag1.empty();
     const auto trials =
         paired ? findStudyPairs(study, o->tag1, o->tag2, out) : findStudyTrials(study, out);
+    checkStudyTrials(trials);  // before anything runs
     if (o->list) {
       for (const auto& t : trials) {
+        // A trial that cannot run says why (a missing partner, not a trial).
+        const std::string why = t.problem.empty() ? "" : "\t(" + t.problem + ")";
         if (paired) {  // sensor 1, sensor 2, the trial's name with its sub-folder
-          std::printf("%s\t%s\t%s\n", t.csv.string().c_str(), t.imu2.string().c_str(),
-                      (t.relative.parent_path() / t.name).string().c_str());
+          std::printf("%s\t%s\t%s%s\n", t.csv.string().c_str(), t.imu2.string().c_str(),
+                      (t.relative.parent_path() / t.name).string().c_str(), why.c_str());
         } else {
-          std::printf("%s\n", t.csv.string().c_str());
+          std::printf("%s%s\n", t.csv.string().c_str(), why.c_str());
         }
       }
       std::fflush(stdout);
@@ -173,6 +178,16 @@ Runner addBatchCommand(CLI::App& app) {
       throw InputError(o->study, 0, 0,
                        paired ? "no file with '" + o->tag1 + "' in its name below this folder"
                               : std::string("no trial CSV below this folder"));
+    }
+    if (o->summarize.empty()) {
+      // The output folder made and writable before any trial runs.
+      std::error_code ec;
+      fs::create_directories(out, ec);
+      if (ec || !fs::is_directory(out) || ::access(out.c_str(), W_OK | X_OK) != 0) {
+        throw InputError(out.string(), 0, 0,
+                         "-o: cannot write the output folder: " +
+                             (ec ? ec.message() : std::string(std::strerror(errno ? errno : ENOTDIR))));
+      }
     }
     std::vector<SummaryRow> rows;
     if (o->summarize.empty()) {

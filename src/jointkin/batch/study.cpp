@@ -8,6 +8,7 @@
 #include <map>
 #include <atomic>
 
+#include "jointkin/error.hpp"
 #include "jointkin/io/chain_csv.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/parallel.hpp"
@@ -73,26 +74,41 @@ std::string trialProblem(const fs::path& p, std::vector<std::string>* chain) {
   return p.string() + ": column names are case-sensitive (lower case): " + list(other_case);
 }
 
-/// Calls f(path) for every regular file below `study`, outside `exclude`.
+/// Calls f(path, regular) for every file below `study`, outside `exclude`:
+/// regular files (also through a link) and, with regular false, what is not
+/// a folder either (a dangling link, a FIFO, a device), so that it can be
+/// reported instead of vanishing.
 template <typename F>
 void forEachStudyFile(const fs::path& study, const fs::path& exclude, F f) {
   const fs::path ex = exclude.empty() ? fs::path() : fs::weakly_canonical(exclude);
   for (auto it = fs::recursive_directory_iterator(study); it != fs::recursive_directory_iterator();
        ++it) {
-    if (!ex.empty() && it->is_directory() && fs::weakly_canonical(it->path()) == ex) {
+    std::error_code ec;
+    if (!ex.empty() && it->is_directory(ec) && fs::weakly_canonical(it->path()) == ex) {
       it.disable_recursion_pending();
       continue;
     }
-    if (it->is_regular_file()) f(it->path());
+    if (it->is_regular_file(ec)) {
+      f(it->path(), true);
+    } else if (!it->is_directory(ec)) {
+      f(it->path(), false);
+    }
   }
 }
 
 void finishTrial(StudyTrial& t, const fs::path& study) {
   const fs::path ref = t.csv.parent_path() / (t.name + "_ref.csv");
   if (fs::exists(ref)) t.ref = ref;
-  t.relative = fs::relative(t.csv, study);
+  // Lexically: a trial that is a link to a file elsewhere keeps its place in
+  // the study (fs::relative follows the link: its outputs went beside the
+  // link's target, its subject was "..").
+  const fs::path base = fs::absolute(study).lexically_normal();
+  t.relative = fs::absolute(t.csv).lexically_normal().lexically_relative(base);
   t.subject = t.relative.has_parent_path() ? t.relative.begin()->string() : "";
 }
+
+constexpr const char* kNotRegular =
+    "not a regular file (a dangling link, a FIFO or a device): not read";
 
 void sortTrials(std::vector<StudyTrial>& v) {
   std::sort(v.begin(), v.end(),
@@ -103,7 +119,7 @@ void sortTrials(std::vector<StudyTrial>& v) {
 
 std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& exclude) {
   std::vector<StudyTrial> out;
-  forEachStudyFile(study, exclude, [&](const fs::path& path) {
+  forEachStudyFile(study, exclude, [&](const fs::path& path, bool regular) {
     if (path.extension() != ".csv") return;
     const std::string stem = path.stem().string();
     bool skip = false;
@@ -113,7 +129,7 @@ std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& e
     }
     if (skip || stem == "summary") return;
     StudyTrial t;
-    const std::string problem = trialProblem(path, &t.chain);
+    const std::string problem = regular ? trialProblem(path, &t.chain) : kNotRegular;
     if (problem == "-") return;
     t.csv = path;
     t.problem = problem;
@@ -128,7 +144,7 @@ std::vector<StudyTrial> findStudyTrials(const fs::path& study, const fs::path& e
 std::vector<StudyTrial> findStudyPairs(const fs::path& study, const std::string& tag1,
                                        const std::string& tag2, const fs::path& exclude) {
   std::vector<StudyTrial> out;
-  forEachStudyFile(study, exclude, [&](const fs::path& path) {
+  forEachStudyFile(study, exclude, [&](const fs::path& path, bool regular) {
     const std::string file = path.filename().string(), ext = path.extension().string();
     if (ext != ".csv" && ext != ".txt" && ext != ".tsv") return;  // recordings, not sidecars
     const auto at = file.find(tag1);
@@ -138,7 +154,9 @@ std::vector<StudyTrial> findStudyPairs(const fs::path& study, const std::string&
     std::string partner = file;
     partner.replace(at, tag1.size(), tag2);
     t.imu2 = path.parent_path() / partner;
-    if (!fs::is_regular_file(t.imu2)) {
+    if (!regular) {
+      t.problem = kNotRegular;
+    } else if (!fs::is_regular_file(t.imu2)) {
       t.problem = "no sensor-2 file " + t.imu2.string() + " beside " + path.string();
     }
     std::string name = path.stem().string();
@@ -155,6 +173,29 @@ std::vector<StudyTrial> findStudyPairs(const fs::path& study, const std::string&
   });
   sortTrials(out);
   return out;
+}
+
+void checkStudyTrials(const std::vector<StudyTrial>& trials) {
+  std::map<fs::path, const StudyTrial*> by_name;
+  std::map<fs::path, const StudyTrial*> by_file;
+  for (const StudyTrial& t : trials) {
+    const fs::path key = t.relative.parent_path() / t.name;
+    const auto [at, fresh] = by_name.emplace(key, &t);
+    if (!fresh) {
+      throw InputError(t.csv.string(), 0, 0,
+                       "maps to the trial name " + key.string() + " as " + at->second->csv.string() +
+                           " does: their outputs would overwrite each other; rename one");
+    }
+    for (const fs::path& f : {t.csv, t.imu2}) {
+      if (f.empty()) continue;
+      const auto [other, first] = by_file.emplace(fs::absolute(f).lexically_normal(), &t);
+      if (!first) {
+        throw InputError(f.string(), 0, 0,
+                         "serves two trials (" + (other->second->relative.parent_path() / other->second->name).string() +
+                             " and " + key.string() + "): check --imu1-tag and --imu2-tag");
+      }
+    }
+  }
 }
 
 TrialOutputs trialOutputs(const StudyTrial& t, const fs::path& out, const std::string& method) {

@@ -41,6 +41,11 @@ std::vector<StudyTrial> findStudyPairs(const std::filesystem::path& study, const
                                        const std::string& tag2,
                                        const std::filesystem::path& exclude = {});
 
+/// Throws InputError (naming the files) when two recordings map to one
+/// trial name (their outputs would overwrite each other) or one file serves
+/// two trials (sensor 1 of one pair, sensor 2 of another).
+void checkStudyTrials(const std::vector<StudyTrial>& trials);
+
 /// Output paths of a trial under `out`, mirroring the study's folders.
 struct TrialOutputs {
   std::filesystem::path angles, report, log, plots;
