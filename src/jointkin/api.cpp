@@ -63,6 +63,22 @@ ImuTrial trialFromArrays(const double* acc1, const double* gyr1, const double* a
   if (!t && !(rate_hz > 0.0 && std::isfinite(rate_hz))) {
     throw InputError::badSetting(Setting::Rate, "the sampling rate must be positive and finite");
   }
+  if (!t && (rate_hz < kMinArrayRate || rate_hz > kMaxArrayRate)) {
+    throw InputError::badSetting(Setting::Rate, "rate_hz " + shortNumber(rate_hz) +
+                                                    " Hz: a sampling rate is within 1 Hz - 100 kHz");
+  }
+  if (t && n >= 2 && rate_hz > 0.0 && std::isfinite(rate_hz)) {
+    // Given both: they must agree (a rate_hz of 50 on 100-Hz data gave 121-163 deg).
+    std::vector<double> steps(n - 1);
+    for (std::size_t k = 1; k < n; ++k) steps[k - 1] = t[k] - t[k - 1];
+    std::nth_element(steps.begin(), steps.begin() + static_cast<long>(steps.size() / 2), steps.end());
+    const double from_t = 1.0 / steps[steps.size() / 2];
+    if (std::isfinite(from_t) && std::abs(from_t / rate_hz - 1.0) > 0.02) {
+      throw InputError::badSetting(Setting::Rate,
+                                   "rate_hz " + shortNumber(rate_hz) + " Hz contradicts t, whose median step gives " +
+                                       shortNumber(from_t) + " Hz (t in seconds?)");
+    }
+  }
   if (!std::isfinite(t0)) throw InputError(source, 0, 0, "start time t0 is not finite");
   ImuTrial trial;
   trial.source = source;

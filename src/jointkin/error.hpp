@@ -146,4 +146,11 @@ class EstimationError : public Error {
   }
 };
 
+/// The caller asked the computation to stop (interruptRequested(): Python's
+/// Ctrl-C); nothing was produced.
+class Interrupted : public Error {
+ public:
+  Interrupted() : Error("interrupted") {}
+};
+
 }  // namespace jointkin

@@ -34,6 +34,9 @@
 
 namespace jointkin {
 
+/// Sampling rates trialFromArrays accepts without time stamps [Hz].
+inline constexpr double kMinArrayRate = 1.0, kMaxArrayRate = 1e5;
+
 /// The library's version, "MAJOR.MINOR.PATCH".
 const char* version();
 

@@ -25,4 +25,12 @@ spdlog::logger& logger() { return *current(); }
 
 void setLogger(std::shared_ptr<spdlog::logger> l) { current() = l ? std::move(l) : defaultLogger(); }
 
+namespace {
+thread_local std::function<bool()> t_interrupt_check;
+}  // namespace
+
+void setInterruptCheck(std::function<bool()> check) { t_interrupt_check = std::move(check); }
+
+bool interruptRequested() { return t_interrupt_check && t_interrupt_check(); }
+
 }  // namespace jointkin

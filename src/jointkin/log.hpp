@@ -5,6 +5,7 @@
 // (the CLI: stderr at the level of -v/-q; Python: the logging module).
 #pragma once
 
+#include <functional>
 #include <memory>
 
 #include <spdlog/spdlog.h>
@@ -16,5 +17,13 @@ spdlog::logger& logger();
 /// Replaces it (nullptr: back to the default). Call before estimating, not
 /// while another thread estimates.
 void setLogger(std::shared_ptr<spdlog::logger> logger);
+
+/// A check that long computations call between their steps (the
+/// smoother's iterations) on this thread; when it returns true they stop
+/// and throw Interrupted. Empty: never (the default). The Python module
+/// installs one that runs Python's signal handlers (Ctrl-C).
+void setInterruptCheck(std::function<bool()> check);
+/// The check's answer (false without one).
+bool interruptRequested();
 
 }  // namespace jointkin

@@ -24,8 +24,40 @@ namespace {
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
+/// A computation without the GIL that still hears Ctrl-C: between the
+/// smoother's iterations the library asks (setInterruptCheck), the GIL is
+/// taken for a moment and Python's signal handlers run; a KeyboardInterrupt
+/// stops the computation (Interrupted, raised as KeyboardInterrupt).
+class ComputeScope {
+ public:
+  ComputeScope() {
+    setInterruptCheck([] {
+      py::gil_scoped_acquire gil;
+      if (PyErr_CheckSignals() == 0) return false;
+      PyErr_Clear();  // raised again as KeyboardInterrupt once the computation has unwound
+      return true;
+    });
+  }
+  ~ComputeScope() { setInterruptCheck(nullptr); }
+  ComputeScope(const ComputeScope&) = delete;
+  ComputeScope& operator=(const ComputeScope&) = delete;
+
+ private:
+  py::gil_scoped_release release_;
+};
+
 /// An (n, 3) array (or (3,) for n = 1) of `what`; throws ValueError.
 Array rows3(const py::handle& obj, const char* what, std::size_t* n) {
+  if (py::isinstance<py::array>(obj)) {
+    // forcecast would turn booleans, strings, dates and complex numbers into
+    // doubles without a word (a boolean acc1 ran to a 140-deg answer).
+    const char kind = py::reinterpret_borrow<py::array>(obj).dtype().kind();
+    if (kind != 'f' && kind != 'i' && kind != 'u') {
+      throw py::type_error(std::string(what) + ": an array of dtype kind '" + std::string(1, kind) +
+                           "' (" + py::str(py::reinterpret_borrow<py::array>(obj).dtype()).cast<std::string>() +
+                           "); expected real numbers (float or int)");
+    }
+  }
   Array a = Array::ensure(obj);
   if (!a) throw py::value_error(std::string(what) + ": not an array of numbers");
   if (a.ndim() == 1 && a.shape(0) == 3) a = a.reshape({py::ssize_t(1), py::ssize_t(3)});
@@ -97,6 +129,12 @@ double asCutoff(const py::handle& v, const char* what) {
   return x;
 }
 
+void applyOption(EstimateOptions& o, PipelineOptions& p, const std::string& k, const py::handle& v,
+                 std::optional<std::pair<double, double>>& calib_pose,
+                 std::optional<KneeCalibration>& given, bool& any_pose);
+void finishOptions(EstimateOptions& o, const std::optional<std::pair<double, double>>& calib_pose,
+                   const std::optional<KneeCalibration>& given, bool any_pose);
+
 /// The estimators' keyword options (docs/python.md lists them).
 void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
   PipelineOptions& p = o.pipeline;
@@ -106,6 +144,21 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
   for (const auto& item : kw) {
     const std::string k = item.first.cast<std::string>();
     const py::handle v = item.second;
+    try {
+      applyOption(o, p, k, v, calib_pose, given, any_pose);
+    } catch (const py::cast_error&) {
+      // pybind's "Unable to cast ..." without the keyword.
+      throw py::type_error(k + ": " + py::str(py::type::of(v).attr("__name__")).cast<std::string>() +
+                           " " + py::repr(v).cast<std::string>() + " is not of the type this option takes");
+    }
+  }
+  finishOptions(o, calib_pose, given, any_pose);
+}
+
+void applyOption(EstimateOptions& o, PipelineOptions& p, const std::string& k, const py::handle& v,
+                 std::optional<std::pair<double, double>>& calib_pose,
+                 std::optional<KneeCalibration>& given, bool& any_pose) {
+  {
     if (k == "euler") o.euler = EulerSequence::parse(v.cast<std::string>());
     else if (k == "still_s") o.still_s = v.cast<double>();
     else if (k == "lowpass") p.derivative.lowpass_hz = asCutoff(v, "lowpass");
@@ -167,6 +220,10 @@ void applyOptions(EstimateOptions& o, const py::kwargs& kw) {
                            "knee_calibration)");
     }
   }
+}
+
+void finishOptions(EstimateOptions& o, const std::optional<std::pair<double, double>>& calib_pose,
+                   const std::optional<KneeCalibration>& given, bool any_pose) {
   if (o.anatomical) {
     o.anatomical->pose = calib_pose;
     o.anatomical->require_upright = !any_pose;
@@ -257,7 +314,7 @@ py::dict run(const char* method, const py::object& acc1, const py::object& gyr1,
                                              TrialReadOptions().time_tolerance));
   JointAngles a;
   {
-    py::gil_scoped_release release;
+    ComputeScope compute;
     a = estimate(trial, o);
   }
   return resultDict(a);
@@ -287,7 +344,7 @@ class PyStreamFilter {
     }
     std::vector<AngleRow> out;
     {
-      py::gil_scoped_release release;
+      ComputeScope compute;
       for (std::size_t k = 0; k < n; ++k) {
         const TrialRow row = rowFromArrays(tt.data()[k], a1.data() + 3 * k, g1.data() + 3 * k,
                                            a2.data() + 3 * k, g2.data() + 3 * k, ++rows_,
@@ -301,7 +358,7 @@ class PyStreamFilter {
   py::dict finish() {
     std::vector<AngleRow> out;
     {
-      py::gil_scoped_release release;
+      ComputeScope compute;
       filter_->finish(out);
     }
     return rowsDict(out);
@@ -334,6 +391,16 @@ class PyStreamFilter {
   long rows_ = 0;
 };
 
+/// The `tree` keyword: (parent, child) name pairs; TypeError naming it otherwise.
+std::vector<std::pair<std::string, std::string>> treeLinks(const py::object& tree) {
+  try {
+    return tree.cast<std::vector<std::pair<std::string, std::string>>>();
+  } catch (const py::cast_error&) {
+    throw py::type_error("tree: expected a list of (parent, child) pairs of sensor names, got " +
+                         py::repr(tree).cast<std::string>());
+  }
+}
+
 /// A chain CSV and its joints (chain = names from the root down, or tree =
 /// (parent, child) pairs; neither: the file's order).
 std::pair<ChainTrial, ChainSpec> readChain(const std::string& path, const py::object& chain,
@@ -344,7 +411,7 @@ std::pair<ChainTrial, ChainSpec> readChain(const std::string& path, const py::ob
                                                      TrialReadOptions().time_tolerance));
   ChainSpec spec =
       !tree.is_none()
-          ? treeOf(tree.cast<std::vector<std::pair<std::string, std::string>>>(), trial.names, "tree")
+          ? treeOf(treeLinks(tree), trial.names, "tree")
           : chainOf(trial, chain.is_none() ? std::vector<std::string>{}
                                            : chain.cast<std::vector<std::string>>(),
                     "chain");
@@ -360,7 +427,7 @@ class PyChainStreamFilter {
       : names_(sensors), euler_(EulerSequence::parse(euler)) {
     if (!(calib_seconds > 0.0)) throw py::value_error("calib_seconds must be > 0 (the calibration window)");
     spec_ = !tree.is_none()
-                ? treeOf(tree.cast<std::vector<std::pair<std::string, std::string>>>(), names_, "tree")
+                ? treeOf(treeLinks(tree), names_, "tree")
                 : chainFromNames(chain.is_none() ? names_ : chain.cast<std::vector<std::string>>(),
                                  names_, "chain");
     ChainOptions co;
@@ -385,7 +452,7 @@ class PyChainStreamFilter {
     }
     std::vector<ChainStreamRow> out;
     {
-      py::gil_scoped_release release;
+      ComputeScope compute;
       std::vector<Vec3> av(names_.size()), gv(names_.size());
       for (py::ssize_t r = 0; r < k; ++r) {
         ++rows_;
@@ -406,7 +473,7 @@ class PyChainStreamFilter {
   py::dict finish() {
     std::vector<ChainStreamRow> out;
     {
-      py::gil_scoped_release release;
+      ComputeScope compute;
       filter_->finish(out);
     }
     return rowsDict(out);
@@ -499,7 +566,7 @@ py::dict runChainFile(const std::string& path, const py::object& chain, const py
   const auto [trial, spec] = readChain(path, chain, tree, acc_unit, gyr_unit, resample);
   ChainAngles a;
   {
-    py::gil_scoped_release release;
+    ComputeScope compute;
     a = method == "filter" ? filterChain(trial, spec, co, seq, kn) : smoothChain(trial, spec, co, seq, kn);
   }
   return chainDict(a);
@@ -543,7 +610,7 @@ py::dict readTrial(const std::string& path, const std::string& acc_unit,
                    const std::string& gyr_unit, bool resample, double time_tolerance) {
   ImuTrial tr;
   {
-    py::gil_scoped_release release;
+    ComputeScope compute;
     tr = readTrialCsv(path, readOptions(acc_unit, gyr_unit, resample, time_tolerance));
   }
   auto cols = [](const Eigen::Matrix3Xd& m) {
@@ -595,7 +662,7 @@ py::object evaluate(const py::object& t, const py::object& q, const std::string&
   const std::string joint_name = joint.is_none() ? std::string() : joint.cast<std::string>();
   Evaluation e;
   {
-    py::gil_scoped_release release;
+    ComputeScope compute;
     Reference r;
     std::optional<ImuTrial> tr;
     if (joint_name.empty()) {
@@ -620,6 +687,12 @@ py::object evaluate(const py::object& t, const py::object& q, const std::string&
 }
 
 void writeAngles(const std::string& path, const py::dict& result) {
+  for (const char* key : {"t", "q_S1S2"}) {
+    if (!result.contains(key)) {
+      throw py::value_error(std::string("result: no '") + key +
+                            "' (write_angles_csv takes a dict of smooth() or filter())");
+    }
+  }
   AnglesTable table;
   Array tt = Array::ensure(result["t"]);
   table.t.assign(tt.data(), tt.data() + tt.size());
@@ -692,6 +765,8 @@ PYBIND11_MODULE(jointkin, m) {
   py::register_exception_translator([](std::exception_ptr p) {
     try {
       if (p) std::rethrow_exception(p);
+    } catch (const Interrupted&) {
+      PyErr_SetNone(PyExc_KeyboardInterrupt);  // Ctrl-C during a computation
     } catch (const InputError& e) {
       input_error(e.what());
     } catch (const EstimationError& e) {

@@ -346,3 +346,70 @@ def test_filter_chain_matches_the_cli(tmp_path):
     assert online["report"]["filter"]["r_refits"] == 0
     with pytest.raises(ValueError):
         jointkin.filter_chain(pre + ".csv", refits=-1)
+
+
+def test_second_hostile_pass_python_cases(trial, tmp_path):
+    """Issue 37: wrong answers with no error, bare pybind errors, a closed stream."""
+    a = (trial["acc1"], trial["gyr1"], trial["acc2"], trial["gyr2"])
+    # A boolean (or any non-number) array is not cast to 0/1.
+    with pytest.raises(TypeError, match=r"acc1: an array of dtype kind 'b'"):
+        jointkin.smooth(trial["acc1"] > 0, *a[1:], 100.0)
+    # rate_hz against the time stamps; a rate no recorder has.
+    with pytest.raises(jointkin.InputError, match=r"rate_hz 50 Hz contradicts t, whose median step gives 100 Hz"):
+        jointkin.smooth(*a, 50.0, t=trial["t"])
+    with pytest.raises(jointkin.InputError, match=r"rate_hz 1e\+12 Hz"):
+        jointkin.smooth(*a, 1e12)
+    # A keyword of the wrong type names the keyword (was pybind's "Unable to cast").
+    with pytest.raises(TypeError, match=r"max_iterations: str 'many'"):
+        jointkin.smooth(*a, 100.0, max_iterations="many")
+    # Malformed tree pairs name the keyword.
+    with pytest.raises(TypeError, match=r"tree: expected a list of \(parent, child\) pairs"):
+        jointkin.ChainStreamFilter(["a", "b"], tree=[("a",)])
+    # An incomplete result dict is a ValueError naming the key, nothing written.
+    out = tmp_path / "a.csv"
+    with pytest.raises(ValueError, match=r"result: no 'q_S1S2'"):
+        jointkin.write_angles_csv(str(out), {"t": trial["t"]})
+    assert not out.exists()
+    # evaluate() of NaN rows (scored 0 deg) or all-zero quaternions (180 deg) is refused.
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(trial["t"]), 1))
+    q[10] = np.nan
+    with pytest.raises(jointkin.InputError, match=r"sample 10 .*not finite"):
+        jointkin.evaluate(trial["t"], q, str(REF))
+    with pytest.raises(jointkin.InputError, match=r"sample 0 .*not a unit quaternion \(norm 0\)"):
+        jointkin.evaluate(trial["t"], np.zeros_like(q), str(REF))
+    # push() after finish() raises; a stream shorter than its window fails.
+    sf = jointkin.StreamFilter(r1=GIVEN["r1"], r2=GIVEN["r2"])
+    sf.push(trial["t"][:1000], *(x[:1000] for x in a))
+    with pytest.raises(jointkin.EstimationError, match="calibration window"):
+        sf.finish()
+    with pytest.raises(RuntimeError, match=r"push\(\) after finish\(\)"):
+        sf.push(trial["t"][1000:1001], *(x[1000:1001] for x in a))
+
+
+def test_ctrl_c_interrupts_smooth(tmp_path):
+    """SIGINT during smooth() raises KeyboardInterrupt (it was swallowed)."""
+    script = tmp_path / "long.py"
+    script.write_text(
+        "import sys, time, numpy as np\n"
+        f"sys.path.insert(0, {str(Path(jointkin.__file__).parent)!r})\n"
+        "import jointkin\n"
+        f"tr = jointkin.read_trial({str(TRIAL)!r})\n"
+        "a = [np.tile(tr[k], (40, 1)) for k in ('acc1', 'gyr1', 'acc2', 'gyr2')]\n"
+        "print('start', flush=True)\n"
+        "t0 = time.time()\n"
+        "try:\n"
+        "    jointkin.smooth(*a, 100.0, max_iterations=1000, calibrate='none', r1=[0.01, 0.07, 0.2], r2=[0.02, -0.06, -0.14])\n"
+        "    print('finished', flush=True)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted %.1f' % (time.time() - t0), flush=True)\n")
+    import signal
+    import sys
+    import time
+    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "start"
+    time.sleep(2.0)
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    assert out.startswith("interrupted") or out.startswith("finished"), out
+    if out.startswith("finished"):
+        pytest.skip("smooth() ended before the signal came")

@@ -192,7 +192,7 @@ void checkStudyTrials(const std::vector<StudyTrial>& trials) {
       if (!first) {
         throw InputError(f.string(), 0, 0,
                          "serves two trials (" + (other->second->relative.parent_path() / other->second->name).string() +
-                             " and " + key.string() + "): check --imu1-tag and --imu2-tag");
+                             " and " + key.string() + "): check the sensor tags");
       }
     }
   }

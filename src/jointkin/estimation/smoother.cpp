@@ -49,6 +49,10 @@ class ProgressMonitor final : public ceres::IterationCallback {
     if (calib_) prev_calib_.assign(calib_, calib_ + calib_dim_);
   }
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    if (interruptRequested()) {
+      interrupted_ = true;
+      return ceres::SOLVER_ABORT;
+    }
     double change = 0.0, sum2 = 0.0, dr = 0.0, db = 0.0;
     if (s.iteration > 0 && s.step_is_successful) {
       std::vector<Quat> now = relative();
@@ -93,6 +97,7 @@ class ProgressMonitor final : public ceres::IterationCallback {
     return ceres::SOLVER_CONTINUE;
   }
   const std::string& reason() const { return reason_; }
+  bool interrupted() const { return interrupted_; }
   /// The largest angle change of the last successful step [deg]; infinite
   /// when no step succeeded.
   double lastChangeDeg() const { return last_change_deg_; }
@@ -124,6 +129,7 @@ class ProgressMonitor final : public ceres::IterationCallback {
   // (a start far from any solution) has not stopped moving, it never moved.
   double last_change_deg_ = std::numeric_limits<double>::infinity(), rms_change_deg_ = 0.0;
   std::string reason_;
+  bool interrupted_ = false;
 };
 
 std::unique_ptr<ceres::LossFunction> makeLoss(const std::string& name, double scale) {
@@ -714,6 +720,7 @@ struct SmootherProblem {
 /// Throws EstimationError otherwise.
 void judgeSolve(const ceres::Solver::Summary& summary, const ProgressMonitor& progress,
                 const SmootherOptions& opt, SmootherResult& res) {
+  if (progress.interrupted()) throw Interrupted();
   res.time_solve_s = summary.total_time_in_seconds;
   res.time_linear_solver_s = summary.linear_solver_time_in_seconds;
   res.time_jacobian_s = summary.jacobian_evaluation_time_in_seconds;

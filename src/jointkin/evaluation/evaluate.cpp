@@ -183,6 +183,13 @@ Evaluation scoreAtShift(const AnglesTable& est, const std::vector<Quat>& q_R1R2,
 
 Evaluation evaluateAngles(const AnglesTable& est, const Reference& ref,
                           const EvaluationOptions& opt) {
+  // An estimate with NaN rows scored 0 deg (a perfect score), zeros 180 deg.
+  for (std::size_t k = 0; k < est.q_S1S2.size(); ++k) {
+    if (const std::string why = quaternionProblem(est.q_S1S2[k]); !why.empty()) {
+      throw InputError("the estimate", 0, 0,
+                       "sample " + std::to_string(k) + " (t = " + shortNumber(est.t[k]) + " s): " + why);
+    }
+  }
   // The reference must overlap the estimate in time, at a comparable rate: a
   // time column in other units (ms) or another recording gave an R^2 of
   // -1e28, not an answer.

@@ -9,6 +9,13 @@
 
 namespace jointkin {
 
+std::string quaternionProblem(const Quat& q) {
+  const double n = q.norm();
+  if (!std::isfinite(n)) return "the quaternion is not finite (NaN or inf)";
+  if (std::abs(n - 1.0) > 0.1) return "not a unit quaternion (norm " + shortNumber(n) + ")";
+  return "";
+}
+
 namespace {
 std::string anatomicalColumn(int k) { return std::string(kAnatomicalAxes[k]) + "_deg"; }
 }
@@ -109,7 +116,11 @@ AnglesTable readAnglesCsv(const std::string& path) {
                              static_cast<long>(j) + 1);
     }
     table.t.push_back(v[0]);
-    table.q_S1S2.push_back(Quat(v[1], v[2], v[3], v[4]).normalized());
+    const Quat q(v[1], v[2], v[3], v[4]);
+    if (const std::string why = quaternionProblem(q); !why.empty()) {
+      throw InputError(path, n, static_cast<long>(idx[1]) + 1, why);
+    }
+    table.q_S1S2.push_back(q.normalized());
     if (has_anat) {
       Vec3 a;
       for (int k = 0; k < 3; ++k) {

@@ -29,6 +29,10 @@ struct AnglesTable {
   EulerSequence euler;          ///< sequence of the angle columns
 };
 
+/// Why q cannot be an orientation ("" when it can): not finite, or a norm
+/// off 1 by more than 0.1 (all zeros scored as 180 deg before).
+std::string quaternionProblem(const Quat& q);
+
 /// The header line (with '\n'); `sigma` adds the sigma_*_deg columns,
 /// `anatomical` the flexion/adduction/rotation columns, `anatomical_sigma`
 /// their sigma_*_deg.
