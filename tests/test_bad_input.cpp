@@ -451,6 +451,67 @@ TEST(BadInput, BatchLinksFifosAndCollidingNames) {
   EXPECT_FALSE(fs::exists(d.file("pout")));
 }
 
+// Messages of the second hostile pass: the flag, file, line and column named,
+// the right exit code, the cause said.
+TEST(BadInput, SecondHostilePassMessages) {
+  TempDir d;
+  const std::string src = test::sourcePath("sample_data/sim_gait.csv");
+  auto expect = [&](const std::string& args, int code, const std::string& needle) {
+    const auto r = runJointkin("-q " + args);
+    EXPECT_EQ(r.exit_code, code) << args << "\n" << r.err;
+    EXPECT_NE(r.err.find(needle), std::string::npos) << args << "\n" << r.err;
+  };
+  // cycles: an empty period range is bad usage (exit 1 before).
+  expect("filter " + q(src) + " -o " + q(d.file("f.csv")), 0, "");
+  expect("cycles " + q(d.file("f.csv")) + " --min-period 5 --max-period 1", 2, "--min-period: must be below --max-period");
+  // pair --rate below 1 Hz: named (was "do not overlap").
+  const auto sim = sim::simulate(test::simOptions("gait", 30, "good", 3));
+  test::writeSensor(sim.trial, 1, d.file("a.csv"));
+  test::writeSensor(sim.trial, 2, d.file("b.csv"));
+  expect("pair --imu1 " + q(d.file("a.csv")) + " --imu2 " + q(d.file("b.csv")) + " -o " + q(d.file("p.csv")) +
+             " --rate 0.5", 2, "--rate");
+  // Per-sensor time stamps in ms: said so (was "0.1 Hz", then "do not overlap").
+  test::writeSensor(sim.trial, 1, d.file("ms.csv"));
+  {
+    std::istringstream in(test::readText(d.file("ms.csv")));
+    std::string out, line;
+    for (long k = 0; std::getline(in, line); ++k) {
+      if (k > 0) {
+        const auto c = line.find(',');
+        line = std::to_string(1000.0 * std::stod(line.substr(0, c))) + line.substr(c);
+      }
+      out += line + "\n";
+    }
+    test::writeText(d.file("ms.csv"), out);
+  }
+  expect("smooth --imu1 " + q(d.file("ms.csv")) + " --imu2 " + q(d.file("b.csv")), 2, "is the column in ms or us?");
+  // A binary file is not "UTF-16 encoded".
+  expect("info /bin/ls", 2, "a binary file, not a CSV");
+  // A knee calibration with a number beyond double's range: its line and column.
+  test::writeText(d.file("k.json"), "{\n  \"a\": [1,\n 1e400]}\n");
+  expect("smooth " + q(src) + " -o " + q(d.file("k.csv")) + " --anatomical --side left --knee-calibration " +
+             q(d.file("k.json")), 2, "k.json:3:2: invalid JSON: number overflow");
+  // An -o path beyond PATH_MAX: bad input, not an internal error.
+  std::string deep = d.path().string();
+  while (deep.size() < 4200) deep += "/sub";
+  expect("filter " + q(src) + " -o " + q(deep + "/x.csv"), 2, "longer than 4095 bytes");
+  // evaluate --anatomical against a truth 1000 s later: the file and both spans named.
+  expect("smooth " + q(src) + " -o " + q(d.file("an.csv")) + " --anatomical --side left", 0, "");
+  std::istringstream tin(test::readText(test::sourcePath("sample_data/sim_gait_truth.csv")));
+  std::string late, line;
+  for (long k = 0; std::getline(tin, line); ++k) {
+    if (k > 0) {
+      const auto c = line.find(',');
+      line = std::to_string(1000.0 + std::stod(line.substr(0, c))) + line.substr(c);
+    }
+    late += line + "\n";
+  }
+  test::writeText(d.file("late_truth.csv"), late);
+  expect("evaluate --anatomical " + q(d.file("an.csv")) + " --ref " + q(d.file("late_truth.csv")), 2,
+         "late_truth.csv: only 0 of its samples match the angles in time: the reference spans 1000");
+  EXPECT_FALSE(anyTempFile(d.path()));
+}
+
 // SIGTERM while an output is being written: the temporary file goes too.
 TEST(BadInput, TerminatedWriteLeavesNoTemporaryFile) {
   TempDir d;

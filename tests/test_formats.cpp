@@ -261,8 +261,13 @@ TEST(ClockOffset, EstimatedFromTheJointCentreConstraint) {
   p = pairRecordings(a, readImuFile(d.file("c.csv")), o);
   EXPECT_TRUE(p.offset_check.applied);
   EXPECT_NEAR(p.clock_offset_s, -0.043, 0.004);
-  ASSERT_FALSE(p.warnings.empty());
-  EXPECT_NE(p.warnings.back().find("clocks differ"), std::string::npos);
+  auto warned = [&](const char* what) {
+    return std::any_of(p.warnings.begin(), p.warnings.end(),
+                       [&](const std::string& w) { return w.find(what) != std::string::npos; });
+  };
+  EXPECT_TRUE(warned("clocks differ"));
+  // 60 s: too short to check the clocks' drift, and said so.
+  EXPECT_TRUE(warned("clock drift not checked: the overlap"));
 
   writeVendor(s.trial, 2, Vendor::Dot, d.file("e.csv"), 1000000, 0);
   p = pairRecordings(a, readImuFile(d.file("e.csv")), o);
@@ -270,7 +275,8 @@ TEST(ClockOffset, EstimatedFromTheJointCentreConstraint) {
   EXPECT_FALSE(p.offset_check.applied);
   EXPECT_EQ(p.clock_offset_s, 0.0);
   EXPECT_NEAR(p.offset_check.estimate_s, 0.0, 0.004);
-  EXPECT_TRUE(p.warnings.empty());
+  ASSERT_EQ(p.warnings.size(), 1u);
+  EXPECT_TRUE(warned("clock drift not checked: the overlap"));
 }
 
 /// Sensor 2 of `s` on a clock 900 s off: the estimate must be refused with

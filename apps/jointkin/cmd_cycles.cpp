@@ -9,6 +9,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/evaluation/cycles.hpp"
 #include "jointkin/io/output_file.hpp"
+#include "jointkin/io/text_file.hpp"
 
 namespace jointkin::cli {
 
@@ -85,6 +86,11 @@ Runner addCyclesCommand(CLI::App& app) {
                   "With --gait or --anatomical: folder for NAME_gait.png / NAME_cycles.png (mean "
                   "+- SD over the cycle)");
   return [o]() {
+    if (!(o->c.min_period_s < o->c.max_period_s)) {
+      throw InputError("--min-period", 0, 0,
+                       "must be below --max-period (" + shortNumber(o->c.min_period_s) + " s against " +
+                           shortNumber(o->c.max_period_s) + " s)");
+    }
     if (o->gait) return runGait(*o);
     if (!o->trial.path.empty()) throw InputError("--trial", 0, 0, "needs --gait");
     if (!o->plot.empty() && !o->anatomical) throw InputError("--plot", 0, 0, "needs --gait or --anatomical");

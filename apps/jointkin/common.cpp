@@ -89,8 +89,8 @@ void addPairOptions(CLI::App* cmd, PairOptions& o) {
       ->transform(CLI::CheckedTransformer(by, CLI::ignore_case))
       ->default_str("auto");
   cmd->add_option("--rate", o.rate_hz,
-                  "Paired files: common rate [Hz], at most 10 kHz (default: the lower one)")
-      ->check(CLI::Range(0.0, 10000.0));
+                  "Paired files: common rate [Hz], 1 Hz to 10 kHz (default: the lower one)")
+      ->check(rangeWithoutNan(1.0, 10000.0));
   o.offset_mode = OffsetMode::Auto;
   cmd->add_option_function<std::string>(
          "--clock-offset",
@@ -232,6 +232,9 @@ void checkOutputs(const std::vector<std::pair<std::string, std::string>>& output
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const auto& [what, path] = outputs[i];
     if (path.empty() || path == "-") continue;
+    if (path.size() >= 4096) {
+      throw InputError(path.substr(0, 60) + "...", 0, 0, what + ": the path is longer than 4095 bytes (PATH_MAX)");
+    }
     std::error_code ec;
     if (fs::is_directory(path, ec)) {
       throw InputError(path, 0, 0, what + " is a folder; give a file name");
@@ -314,7 +317,7 @@ std::optional<std::pair<double, double>> parseCalibPose(const std::string& v) {
   double a = 0, b = 0;
   if (colon == std::string::npos || !parseDouble(v.data(), v.data() + colon, a) ||
       !parseDouble(v.data() + colon + 1, v.data() + v.size(), b) || !std::isfinite(a) ||
-      !std::isfinite(b) || !(a < b) || a < 0) {
+      !std::isfinite(b) || !(a < b)) {  // (times may be negative: a trial's own clock)
     throw InputError("--calib-pose", 0, 0,
                      "'" + v + "': give START:END in seconds of the trial's time, START < END");
   }

@@ -14,6 +14,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
+#include <new>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -138,6 +140,16 @@ int main(int argc, char** argv) {
     return 2;
   } catch (const EstimationError& e) {
     spdlog::error("estimation failed: {}", e.what());
+    return 1;
+  } catch (const std::filesystem::filesystem_error& e) {
+    // A path the system refuses (too long, a loop of links): bad input.
+    spdlog::error("{}: {}", e.path1().empty() ? std::string("<path>") : e.path1().string(),
+                  e.code().message());
+    return 2;
+  } catch (const std::bad_alloc&) {
+    spdlog::error(
+        "out of memory: the run needs more memory than this process may use (ulimit -v?); a "
+        "smooth of an hour at 100 Hz takes about 1.2 GB (docs/performance.md)");
     return 1;
   } catch (const std::exception& e) {
     spdlog::error("internal error: {}", e.what());

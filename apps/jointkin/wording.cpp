@@ -36,6 +36,7 @@ const char* flagOf(Setting s) {
     case Setting::Lowpass: return "--lowpass";
     case Setting::BiasSegment: return "--bias-segment";
     case Setting::CalibSeconds: return "--calib-seconds";
+    case Setting::AnyPose: return "--any-pose";
     case Setting::Resample: return "--resample";
   }
   return "";

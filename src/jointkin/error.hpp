@@ -40,6 +40,7 @@ enum class Setting {
   Lowpass,             ///< DerivativeOptions::lowpass_hz
   BiasSegment,         ///< SmootherOptions::bias_segment_s
   CalibSeconds,        ///< StreamFilterOptions::calib_s
+  AnyPose,             ///< KneeCalibrationOptions::require_upright false
   Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
 
@@ -70,6 +71,7 @@ inline const char* settingName(Setting s) {
     case Setting::Lowpass: return "lowpass";
     case Setting::BiasSegment: return "bias_segment_s";
     case Setting::CalibSeconds: return "calib_s";
+    case Setting::AnyPose: return "any_pose";
     case Setting::Resample: return "resample";
   }
   return "";

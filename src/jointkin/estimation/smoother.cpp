@@ -750,7 +750,12 @@ void judgeSolve(const ceres::Solver::Summary& summary, const ProgressMonitor& pr
                 opt.log_label, res.termination, res.iterations, res.initial_cost, res.final_cost,
                 res.time_setup_s + res.time_solve_s);
   if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
-    throw EstimationError("the smoother failed: " + summary.message);
+    // Ceres's "unrecoverable non-numeric causes": the factorisation's memory.
+    const bool memory = summary.message.find("non-numeric") != std::string::npos;
+    throw EstimationError("the smoother failed: " + summary.message +
+                          (memory ? " (most likely out of memory: an hour at 100 Hz needs about "
+                                    "1.2 GB; allow more (ulimit -v) or cut the trial)"
+                                  : ""));
   }
   if (!res.converged) {
     throw EstimationError("the smoother did not converge in " + std::to_string(res.iterations) +

@@ -465,6 +465,7 @@ AnatomicalReference readAnatomicalCsv(const std::string& path) {
     ref.angles_deg.emplace_back(v[1], v[2], v[3]);
   }
   if (ref.t.empty()) throw InputError(path, n, 0, "no data rows after the header");
+  ref.source = path;
   return ref;
 }
 
@@ -488,8 +489,13 @@ AnatomicalEvaluation evaluateAnatomical(const AnglesTable& est, const Anatomical
   }
   e.used = d.size();
   if (e.used < 10) {
-    throw EstimationError("anatomical evaluation: only " + std::to_string(e.used) +
-                          " samples of the reference match the angles in time");
+    // As plain evaluate: the reference that does not fit, and both spans.
+    const std::string spans = ref.t.empty() || est.t.empty() ? std::string() :
+        ": the reference spans " + shortNumber(ref.t.front()) + " to " + shortNumber(ref.t.back()) +
+        " s, the angles " + shortNumber(est.t.front()) + " to " + shortNumber(est.t.back()) + " s";
+    throw InputError(ref.source.empty() ? "the reference" : ref.source, 0, 0,
+                     "only " + std::to_string(e.used) +
+                         " of its samples match the angles in time" + spans);
   }
   Vec3 sum = Vec3::Zero(), sq = Vec3::Zero();
   for (const auto& v : d) {

@@ -157,6 +157,7 @@ struct AnatomicalEvaluation {
 struct AnatomicalReference {
   std::vector<double> t;
   std::vector<Vec3> angles_deg;
+  std::string source;  ///< the file, for messages
 };
 AnatomicalReference readAnatomicalCsv(const std::string& path);
 

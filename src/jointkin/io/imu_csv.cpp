@@ -84,6 +84,13 @@ void finishImuRead(SingleImu& imu, const std::vector<double>& values, std::size_
     imu.gyr.col(k) << r[3], r[4], r[5];
   }
   imu.rate_hz = 1.0 / medianStep(imu.t);
+  if (imu.rate_hz < 1.0) {
+    // A time column in ms read as s: 0.1 Hz, then "the recordings do not overlap".
+    throw InputError(imu.source, imu.lines.size() > 1 ? imu.lines[1] : 0, 0,
+                     "the time stamps step by " + shortNumber(1.0 / imu.rate_hz) +
+                         " (median): " + shortNumber(imu.rate_hz) +
+                         " Hz; jointkin reads the time in seconds (is the column in ms or us?)");
+  }
 }
 
 }  // namespace jointkin

@@ -247,6 +247,14 @@ SingleImu readVendor(std::istream& in, const std::string& path, const VendorSpec
     }
     double t = 0.0;
     if (use_stf) {
+      if (f[static_cast<std::size_t>(c_stf)].empty()) {
+        throw InputError(path, line, c_stf + 1,
+                         std::string("column 'SampleTimeFine': empty cell, though the first row has one") +
+                             (imu.header_rate_hz > 0.0 ? ""
+                                                       : " (time from PacketCounter would need the output "
+                                                         "rate: the '// Update Rate: ...Hz' metadata "
+                                                         "line is missing)"));
+      }
       number(c_stf, "SampleTimeFine", ticks);
       t = stf.next(ticks) * spec.tick_s;
       if (std::isnan(t)) {

@@ -48,8 +48,16 @@ Json parse(const std::string& text, const std::string& source) {
     throw InputError(source, line, col, "invalid JSON: " + reason(e.what()));
   } catch (const Json::exception& e) {
     // out_of_range 406: a number beyond double's range (found by fuzz_json);
-    // nlohmann gives no position for it.
-    throw InputError(source, 0, 0, "invalid JSON: " + reason(e.what()));
+    // nlohmann gives no position, only the number ("... parsing '1e400'"):
+    // its first place in the text is where it stands.
+    const std::string what = e.what();
+    long line = 0, col = 0;
+    const auto q1 = what.find('\''), q2 = what.rfind('\'');
+    if (q1 != std::string::npos && q2 > q1 + 1) {
+      const auto at = text.find(what.substr(q1 + 1, q2 - q1 - 1));
+      if (at != std::string::npos) lineColumn(text, at, line, col);
+    }
+    throw InputError(source, line, col, "invalid JSON: " + reason(what));
   }
 }
 

@@ -67,8 +67,15 @@ std::string headerHint(const std::vector<std::string>& names) {
   std::string all;
   for (const auto& n : names) all += n + ",";
   auto has = [&](const char* what) { return all.find(what) != std::string::npos; };
-  if (all.find('\0') != std::string::npos || has("\xFF\xFE") || has("\xFE\xFF")) {
+  if (has("\xFF\xFE") || has("\xFE\xFF")) {
     return " (the file looks UTF-16 encoded: save it as UTF-8 or ASCII)";
+  }
+  if (const auto nuls = std::count(all.begin(), all.end(), '\0'); nuls > 0) {
+    // UTF-16 text: a NUL beside every ASCII character; anything else with NULs is binary.
+    std::size_t alternate = 0;
+    for (std::size_t i = 1; i < all.size(); i += 2) alternate += (all[i] == '\0') != (all[i - 1] == '\0');
+    return 4 * alternate >= all.size() ? " (the file looks UTF-16 encoded: save it as UTF-8 or ASCII)"
+                                       : " (the file holds NUL bytes: a binary file, not a CSV)";
   }
   if (all.find('\r') != std::string::npos) {
     return " (the lines end in a bare carriage return: convert the line breaks to LF or CRLF)";
@@ -83,7 +90,8 @@ std::string headerHint(const std::vector<std::string>& names) {
   }
   if (const auto chain = chainSensorNames(names); chain.size() >= 2) {
     return " (a chain trial of " + std::to_string(chain.size()) +
-           " sensors: smooth reads it as one chain, docs/chain.md; filter and batch do not yet)";
+           " sensors: smooth, filter and batch read it as one chain, Python smooth_chain and "
+           "filter_chain, docs/chain.md)";
   }
   if (has("Acc_X") || has("PacketCounter") || has("SampleTimeFine") || has("Quat_")) {
     return " (a vendor export: give the sensors' files one per sensor (imu1,imu2), docs/formats.md)";

@@ -193,7 +193,14 @@ void estimateDrift(const SingleImu& a, const SingleImu& b, ClockOffsetOptions co
   if (!start.reliable) return;
   const double overlap = std::min(a.t.back(), b.t.back() + start.estimate_s) -
                          std::max(a.t.front(), b.t.front() + start.estimate_s);
-  if (!(overlap >= kClockDriftMinOverlapS)) return;
+  if (!(overlap >= kClockDriftMinOverlapS)) {
+    // Said, not silent: 300 ppm on a 60-s gait gave 1.74 deg (0.056 on one clock).
+    d.warnings.push_back("clock drift not checked: the overlap (" + shortNumber(overlap) +
+                         " s) is shorter than the " + shortNumber(kClockDriftMinOverlapS) +
+                         " s it needs; sensors whose clocks run apart (hundreds of ppm) give angles "
+                         "that drift out of step: record on one clock or longer");
+    return;
+  }
   co.at_end = true;
   co.search_s = std::max(3.0 * dt, kMaxClockDrift * overlap);
   ClockOffsetCheck end;
@@ -318,7 +325,7 @@ ClockOffsetDecision decideClockOffset(const SingleImu& a, const SingleImu& b,
     }
     // Files on one clock, and the check failed: go on with offset 0.
     d.warnings.push_back("clock offset not checked: " + failure +
-                         "; paired with offset 0 (give the offset if the clocks differ: clock_offset_s)");
+                         "; paired with offset 0 (clock_offset_s: give the offset if the clocks differ)");
     return d;
   }
   // Apply the estimate unless the files share a clock and it agrees with 0
@@ -399,6 +406,18 @@ PairResult pairRecordings(const SingleImu& a, const SingleImu& b, const PairOpti
                        ? pairImus(a, withClockRate(b, d.drift.rate, d.drift.origin_s), po)
                        : pairImus(a, b, po);
   for (const auto& w : d.warnings) res.warnings.push_back(w);
+  // Nominal rates that differ by more than a clock drift is corrected (but
+  // under 1 %, where they are taken as one rate): a drift the offset search
+  // cannot follow (5000 ppm over 40 s: 20.8 deg RMS), or a real difference.
+  const double ratio = a.rate_hz / b.rate_hz - 1.0;
+  if (std::abs(ratio) > kMaxClockDrift && std::abs(ratio) < 0.01) {
+    res.warnings.push_back("the files' sampling rates differ by " + shortNumber(std::abs(ratio) * 1e6) +
+                           " ppm (" + shortNumber(a.rate_hz) + " and " + shortNumber(b.rate_hz) +
+                           " Hz): if the sensors sample at one nominal rate, their clocks run that far "
+                           "apart, beyond the " + shortNumber(kMaxClockDrift * 1e6) +
+                           " ppm a drift is corrected by, and the angles drift out of step; check the "
+                           "time stamps");
+  }
   res.offset_check = d.check;
   res.drift = d.drift;
   return res;
