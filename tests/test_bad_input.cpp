@@ -55,6 +55,20 @@ void setField(std::vector<std::string>& lines, std::size_t line, std::size_t col
   lines[line] = out;
 }
 
+/// A CSV text with its first column (time) t -> scale t + shift below the header.
+std::string withTimes(const std::string& text, double scale, double shift = 0.0) {
+  std::istringstream in(text);
+  std::string out, line;
+  for (long k = 0; std::getline(in, line); ++k) {
+    if (k > 0) {
+      const auto c = line.find(',');
+      line = std::to_string(scale * std::stod(line.substr(0, c)) + shift) + line.substr(c);
+    }
+    out += line + "\n";
+  }
+  return out;
+}
+
 bool anyTempFile(const fs::path& dir) {
   for (const auto& e : fs::recursive_directory_iterator(dir)) {
     if (e.path().filename().string().find(".tmp.") != std::string::npos) return true;
@@ -249,16 +263,8 @@ TEST(BadInput, OutputsThatWouldLoseAFile) {
                   " -o " + q(d.file("p.csv")) + " --rate 1e6");
   EXPECT_EQ(r.exit_code, 2) << r.err;
   // evaluate: a reference whose time is in ms.
-  std::istringstream in(test::readText(test::sourcePath("sample_data/sim_gait_ref.csv")));
-  std::string ref, line;
-  for (long k = 0; std::getline(in, line); ++k) {
-    if (k > 0) {
-      const auto c = line.find(',');
-      line = std::to_string(1000.0 * std::stod(line.substr(0, c))) + line.substr(c);
-    }
-    ref += line + "\n";
-  }
-  test::writeText(d.file("ref_ms.csv"), ref);
+  test::writeText(d.file("ref_ms.csv"),
+                  withTimes(test::readText(test::sourcePath("sample_data/sim_gait_ref.csv")), 1000.0));
   r = runJointkin("-q filter " + q(src) + " -o " + q(d.file("f.csv")) + " --ref " +
                   q(d.file("ref_ms.csv")));
   EXPECT_EQ(r.exit_code, 2);
@@ -472,18 +478,7 @@ TEST(BadInput, SecondHostilePassMessages) {
              " --rate 0.5", 2, "--rate");
   // Per-sensor time stamps in ms: said so (was "0.1 Hz", then "do not overlap").
   test::writeSensor(sim.trial, 1, d.file("ms.csv"));
-  {
-    std::istringstream in(test::readText(d.file("ms.csv")));
-    std::string out, line;
-    for (long k = 0; std::getline(in, line); ++k) {
-      if (k > 0) {
-        const auto c = line.find(',');
-        line = std::to_string(1000.0 * std::stod(line.substr(0, c))) + line.substr(c);
-      }
-      out += line + "\n";
-    }
-    test::writeText(d.file("ms.csv"), out);
-  }
+  test::writeText(d.file("ms.csv"), withTimes(test::readText(d.file("ms.csv")), 1000.0));
   expect("smooth --imu1 " + q(d.file("ms.csv")) + " --imu2 " + q(d.file("b.csv")), 2, "is the column in ms or us?");
   // A binary file is not "UTF-16 encoded".
   expect("info /bin/ls", 2, "a binary file, not a CSV");
@@ -497,16 +492,8 @@ TEST(BadInput, SecondHostilePassMessages) {
   expect("filter " + q(src) + " -o " + q(deep + "/x.csv"), 2, "longer than 4095 bytes");
   // evaluate --anatomical against a truth 1000 s later: the file and both spans named.
   expect("smooth " + q(src) + " -o " + q(d.file("an.csv")) + " --anatomical --side left", 0, "");
-  std::istringstream tin(test::readText(test::sourcePath("sample_data/sim_gait_truth.csv")));
-  std::string late, line;
-  for (long k = 0; std::getline(tin, line); ++k) {
-    if (k > 0) {
-      const auto c = line.find(',');
-      line = std::to_string(1000.0 + std::stod(line.substr(0, c))) + line.substr(c);
-    }
-    late += line + "\n";
-  }
-  test::writeText(d.file("late_truth.csv"), late);
+  test::writeText(d.file("late_truth.csv"),
+                  withTimes(test::readText(test::sourcePath("sample_data/sim_gait_truth.csv")), 1.0, 1000.0));
   expect("evaluate --anatomical " + q(d.file("an.csv")) + " --ref " + q(d.file("late_truth.csv")), 2,
          "late_truth.csv: only 0 of its samples match the angles in time: the reference spans 1000");
   EXPECT_FALSE(anyTempFile(d.path()));
