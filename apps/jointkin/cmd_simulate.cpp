@@ -1,7 +1,12 @@
 // jointkin simulate: two segments, one IMU each, with ground truth.
 #include <spdlog/spdlog.h>
 
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
 #include "common.hpp"
+#include "jointkin/io/text_file.hpp"
 #include "jointkin/error.hpp"
 #include "jointkin/io/output_file.hpp"
 #include "jointkin/simulate/motion.hpp"
@@ -9,6 +14,22 @@
 #include "jointkin/io/trial_writer.hpp"
 
 namespace jointkin::cli {
+
+namespace {
+
+/// MemAvailable of /proc/meminfo [MB]; 0 when it cannot be read.
+double availableMemoryMb() {
+  std::ifstream in("/proc/meminfo");
+  std::string key;
+  double kb = 0.0;
+  std::string unit;
+  while (in >> key >> kb >> unit) {
+    if (key == "MemAvailable:") return kb / 1024.0;
+  }
+  return 0.0;
+}
+
+}  // namespace
 
 Runner addSimulateCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
@@ -137,6 +158,40 @@ Runner addSimulateCommand(CLI::App& app) {
       for (double& t : tr.t) t *= 1.0 + rate;
       return tr;
     };
+    // The prefix's folder is made (`-o sim/walk` in a fresh folder); the
+    // files are checked before the work, as every command's outputs.
+    {
+      namespace fs = std::filesystem;
+      const fs::path dir = fs::path(o->prefix).parent_path();
+      std::error_code ec;
+      if (!dir.empty() && !fs::exists(dir, ec)) {
+        fs::create_directories(dir, ec);
+        if (ec) throw InputError(o->prefix, 0, 0, "-o: cannot make the folder " + dir.string() + ": " + ec.message());
+      }
+      checkOutputs({{"-o", o->prefix + ".csv"}, {"-o", o->prefix + "_ref.csv"},
+                    {"-o", o->prefix + "_truth.csv"}, {"-o", o->prefix + ".json"}},
+                   {});
+    }
+    // Bounded: the whole trial and its CSV texts are held in memory, about
+    // 0.9 kB per sample for two sensors (measured: 2400 s at 100 Hz, 214 MB
+    // peak), 2.5 times that for a limb.
+    {
+      const double samples = o->s.duration_s * o->s.rate_hz;
+      const double mb = samples * 0.9e-3 * (o->limb ? 2.5 : 1.0) * (o->per_sensor ? 1.3 : 1.0);
+      const double avail = availableMemoryMb();
+      if (avail > 0.0 && mb > avail) {
+        throw InputError("--duration", 0, 0,
+                         shortNumber(o->s.duration_s) + " s at " + shortNumber(o->s.rate_hz) +
+                             " Hz would need about " + shortNumber(std::round(mb)) + " MB; " +
+                             shortNumber(std::round(avail)) +
+                             " MB are available: simulate shorter pieces (different --seed)");
+      }
+      if (mb > 200.0) {
+        spdlog::info("simulating {} s at {} Hz ({} samples, about {} MB; about {} s)", o->s.duration_s,
+                     o->s.rate_hz, static_cast<long>(samples), std::lround(mb),
+                     std::lround(samples * 7e-6 * (o->limb ? 2.5 : 1.0)));
+      }
+    }
     sim::SimulationOptions s = o->s;
     s.grade = sim::SensorGrade::named(s.grade_name);
     if (o->gyr_noise >= 0) s.grade.gyr_noise = o->gyr_noise;
