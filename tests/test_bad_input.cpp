@@ -386,6 +386,12 @@ TEST(BadInput, SecondHostilePassOutputsAndPlausibility) {
   refused("smooth " + q(d.file("leg.csv")) + " --anatomical --knee pelvis-foot_l",
           "'pelvis-foot_l' is not a joint of the chain");
   EXPECT_FALSE(fs::exists(d.file("leg_thigh_l-shank_l.csv")));
+  // A report may not replace simulate's truth sidecar (leg.json) without --force.
+  const std::string sidecar = test::readText(d.file("leg.json"));
+  refused("smooth " + q(d.file("leg.csv")) + " --report " + q(d.file("leg.json")),
+          "is not a smooth or filter report");
+  EXPECT_EQ(test::readText(d.file("leg.json")), sidecar);
+  EXPECT_FALSE(fs::exists(d.file("leg_orientations.csv")));
   // Settings that gave a wrong answer with exit 0.
   refused("smooth " + q(w) + " -o " + q(d.file("a.csv")) + " --static-seconds 20",
           "--static-seconds: static_s 20 s holds motion");

@@ -35,6 +35,7 @@ struct EstimateOpts {
   std::string out, report, euler = "xyz", ref, plot, markdown;
   EvaluationOptions eval;
   bool online = false;
+  bool force = false;  ///< --force: a --report may replace a file that is not a report
   bool anatomical = false, gait = false, any_pose = false;
   std::string side, calib_pose, format = "csv", knee_calibration;
   std::string chain, tree;  ///< smooth over N sensors: --chain a,b,c or --tree FILE
@@ -159,6 +160,26 @@ std::string sideOfName(const std::string& name) {
   return "";
 }
 
+/// --report over an existing file that is not a smooth/filter report (a
+/// simulation's PREFIX.json truth sidecar was lost so, docs/chain.md's
+/// example): refused unless --force.
+void checkReplacesAReport(const EstimateOpts& o) {
+  std::error_code ec;
+  if (o.force || o.report.empty() || o.report == "-" || !std::filesystem::is_regular_file(o.report, ec)) return;
+  bool report = false;
+  try {
+    const Json v = json::parseFile(o.report);
+    report = v.is_object() && v.contains("method") && v.contains("input");
+  } catch (const InputError&) {
+  }
+  if (!report) {
+    throw InputError(o.report, 0, 0,
+                     "--report: the file exists and is not a smooth or filter report (a "
+                     "simulation's sidecar?); refusing to replace it: name another file, or give "
+                     "--force");
+  }
+}
+
 /// Everything that can be checked before reading or computing: option
 /// combinations, given values, outputs that would overwrite an input.
 void checkEstimateOptions(const EstimateOpts& o) {
@@ -213,6 +234,7 @@ void checkEstimateOptions(const EstimateOpts& o) {
   if (!o.ref.empty() && !std::filesystem::is_regular_file(o.ref)) {
     throw InputError(o.ref, 0, 0, "--ref: no such file");
   }
+  checkReplacesAReport(o);
 }
 
 /// The estimate's options from the flags: given r and biases (both or
@@ -683,6 +705,7 @@ int runChain(const EstimateOpts& o) {
   not_outputs.push_back(o.tree);
   not_outputs.push_back(o.ref);
   checkOutputs(outs, not_outputs);
+  checkReplacesAReport(o);
   spdlog::info("{}: {} sensors, {} samples at {} Hz; joints {}", trial.source, trial.sensors(),
                trial.size(), trial.rate_hz, spec.jointList(trial.names));
   const ChainOptions co = chainOptions(o);
@@ -899,6 +922,8 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("-o,--output", o->out,
                   "Angles CSV to write ('-' = stdout; default TRIAL_" + method + ".csv)");
   cmd->add_option("--report", o->report, "Report JSON to write (solver summary, timings, r)");
+  cmd->add_flag("--force", o->force,
+                "Let --report replace an existing file that is not a smooth/filter report");
   cmd->add_option("--r1", o->r1, "Joint-centre vector of sensor 1, x,y,z [m] (default: estimated)")
       ->delimiter(',')
       ->expected(3);
