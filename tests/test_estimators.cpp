@@ -884,6 +884,23 @@ TEST(EstimatorCli, OnlineStreamShorterThanItsWindowFails) {
   EXPECT_THROW(sf.finish(out), std::logic_error);
 }
 
+// A calibration solve that does not converge from the filter's start (an
+// accelerometer 12 ms behind its gyro locked the start filter far off: exit 1
+// "did not converge in 100 iterations" before) is solved again from a start
+// that trusts the link less, and the answer is right.
+TEST(EstimatorCli, SmootherThatDoesNotConvergeIsSolvedAgain) {
+  test::TempDir d;
+  auto r = test::runJointkin("-q simulate gait --duration 180 --seed 1 --vary --acc-lag 12 -o " +
+                             ("'" + d.file("g") + "'"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::runJointkin("smooth " + ("'" + d.file("g.csv") + "'") + " -o " + ("'" + d.file("a.csv") + "'") +
+                        " --ref " + ("'" + d.file("g_ref.csv") + "'") + " --report " + ("'" + d.file("a.json") + "'"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("solved again from a start that trusts the link less"), std::string::npos) << r.err;
+  const Json rep = json::parseFile(d.file("a.json"));
+  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+}
+
 TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {
   test::TempDir d;
   std::string s =

@@ -213,6 +213,33 @@ PipelineOptions withSampling(const ImuTrial& trial, const TrialSampling& s, Pipe
 PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
                             const TrialSampling& sampling, const PipelineOptions& opt_in);
 
+/// estimateOnce; when the smoother does not converge from the filter's
+/// start, once more from a start filter that trusts the link less
+/// (kRetryLinkSigmaFactor x its sigma). A link the data contradict for a
+/// while (an accelerometer 12 ms behind its gyro, heel strikes on an
+/// unfiltered shank) can lock the start filter far off: the calibration
+/// solve then began at 1e12 in cost and stopped after 100 iterations
+/// (simulate gait --vary --acc-lag 12 --duration 180, seeds 1 and 5 of 8;
+/// from the less trusting start 0.22 / 0.05 deg, the six that converged
+/// unchanged). Only a failed solve is retried: converged ones stay as they were.
+PipelineResult estimateOnceOrRetry(const ImuTrial& trial, const TrialCheck& check,
+                                   const TrialSampling& sampling, const PipelineOptions& opt) {
+  try {
+    return estimateOnce(trial, check, sampling, opt);
+  } catch (const EstimationError& e) {
+    if (opt.method != "smooth" || e.setting() != Setting::MaxIterations) throw;
+    PipelineOptions o = opt;
+    o.filter.link_sigma *= kRetryLinkSigmaFactor;
+    const std::string w = "the smoother did not converge from the filter's start (" +
+                          e.withoutAdvice() + "); solved again from a start that trusts the link less (" +
+                          shortNumber(o.filter.link_sigma) + " m/s^2)";
+    logger().warn("{}: {}", trial.source, w);
+    PipelineResult res = estimateOnce(trial, check, sampling, o);
+    res.warnings.push_back(w);
+    return res;
+  }
+}
+
 }  // namespace
 
 namespace {
@@ -255,12 +282,12 @@ PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
     // Given: applied, not estimated.
     PipelineOptions o = opt;
     o.estimate_acc_lag = false;
-    PipelineResult res = estimateOnce(
+    PipelineResult res = estimateOnceOrRetry(
         shiftAccelerometers(trial, opt.acc_lag_s->first, opt.acc_lag_s->second), check, sampling, o);
     res.acc_lag_applied = *opt.acc_lag_s;
     return res;
   }
-  PipelineResult res = estimateOnce(trial, check, sampling, opt);
+  PipelineResult res = estimateOnceOrRetry(trial, check, sampling, opt);
   // The smoother's estimate of the lags; where significant, compensated and
   // solved again from the raw trial with the lags found so far (each round
   // starts from a less distorted estimate: 12 ms found as 9, then 12).
@@ -287,7 +314,7 @@ PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
     total.second += l.lag2_s;
     logger().info("{}: accelerometers behind their gyros by {} / {} ms: compensated, solved again",
                   trial.source, shortNumber(1e3 * total.first), shortNumber(1e3 * total.second));
-    res = estimateOnce(shiftAccelerometers(trial, total.first, total.second), check, sampling, opt);
+    res = estimateOnceOrRetry(shiftAccelerometers(trial, total.first, total.second), check, sampling, opt);
     res.acc_lag_applied = total;
   }
   return res;

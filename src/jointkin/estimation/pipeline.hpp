@@ -80,6 +80,9 @@ struct StageTimes {
 /// A given r shorter than this [m] is refused: the sensor would sit at the
 /// joint centre.
 inline constexpr double kMinGivenR = 0.005;
+/// A smoother that did not converge is solved once more from a start
+/// filter whose link sigma is this many times larger (0.2 -> 0.5 m/s^2).
+inline constexpr double kRetryLinkSigmaFactor = 2.5;
 
 struct PipelineResult {
   std::string method;
