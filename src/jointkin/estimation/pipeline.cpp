@@ -1,4 +1,5 @@
 #include "jointkin/estimation/pipeline.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
 
 #include <chrono>
 #include <cmath>
@@ -228,6 +229,11 @@ PipelineResult estimateOnceOrRetry(const ImuTrial& trial, const TrialCheck& chec
     return estimateOnce(trial, check, sampling, opt);
   } catch (const EstimationError& e) {
     if (opt.method != "smooth" || e.setting() != Setting::MaxIterations) throw;
+    // Sensors whose samples drift apart in time (a trial CSV not sampled on
+    // one clock) also stop the solve; a start that trusts the link less then
+    // converges to a wrong answer (400 ppm over 200 s: 4.7 deg RMS): that
+    // failure stays a failure, and the caller says why (clockDriftHint).
+    if (!clockDriftHint(trial).empty()) throw;
     PipelineOptions o = opt;
     o.filter.link_sigma *= kRetryLinkSigmaFactor;
     const std::string w = "the smoother did not converge from the filter's start (" +

@@ -345,20 +345,9 @@ ClockOffsetDecision decideClockOffset(const SingleImu& a, const SingleImu& b,
   return d;
 }
 
-void rethrowWithClockDriftHint(const ImuTrial& trial) {
-  const std::exception_ptr error = std::current_exception();
-  std::string what, hint;
-  Setting setting = Setting::None;
-  try {
-    std::rethrow_exception(error);
-  } catch (const EstimationError& e) {
-    what = e.withoutAdvice();  // more iterations would not help
-    setting = e.setting();
-  }
+std::string clockDriftHint(const ImuTrial& trial) {
   const double duration = trial.size() > 1 ? trial.t.back() - trial.t.front() : 0.0;
-  if (setting != Setting::MaxIterations || !(duration >= kClockDriftMinOverlapS)) {
-    std::rethrow_exception(error);
-  }
+  if (!(duration >= kClockDriftMinOverlapS)) return "";
   auto sensor = [&](int k) {
     SingleImu s;
     s.source = trial.source + (k == 1 ? " (sensor 1)" : " (sensor 2)");
@@ -380,7 +369,7 @@ void rethrowWithClockDriftHint(const ImuTrial& trial) {
     const ClockOffsetCheck end = estimateClockOffset(a, b, 0.0, co);
     const double change = end.estimate_s - start.estimate_s;
     if (start.reliable && end.reliable && std::abs(change) > 0.5 * dt) {
-      hint = "the two sensors' samples drift apart in time: the joint centre puts sensor 2 " +
+      return "the two sensors' samples drift apart in time: the joint centre puts sensor 2 " +
              shortNumber(start.estimate_s * 1e3) + " ms off sensor 1 at t = " +
              shortNumber(start.window_center_s) + " s and " + shortNumber(end.estimate_s * 1e3) +
              " ms at t = " + shortNumber(end.window_center_s) + " s (" +
@@ -391,6 +380,21 @@ void rethrowWithClockDriftHint(const ImuTrial& trial) {
   } catch (const std::exception&) {
     // no hint to give
   }
+  return "";
+}
+
+void rethrowWithClockDriftHint(const ImuTrial& trial) {
+  const std::exception_ptr error = std::current_exception();
+  std::string what;
+  Setting setting = Setting::None;
+  try {
+    std::rethrow_exception(error);
+  } catch (const EstimationError& e) {
+    what = e.withoutAdvice();  // more iterations would not help
+    setting = e.setting();
+  }
+  if (setting != Setting::MaxIterations) std::rethrow_exception(error);
+  const std::string hint = clockDriftHint(trial);
   if (hint.empty()) std::rethrow_exception(error);
   throw EstimationError(what + "; " + hint);
 }

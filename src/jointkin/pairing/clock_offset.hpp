@@ -74,6 +74,9 @@ ClockOffsetDecision decideClockOffset(const SingleImu& imu1, const SingleImu& im
 /// start and at its end, as the pairing does, more than half a sample
 /// apart): a trial CSV whose sensors were not sampled on one clock.
 [[noreturn]] void rethrowWithClockDriftHint(const ImuTrial& trial);
+/// The hint itself, or "" when the trial is shorter than
+/// kClockDriftMinOverlapS or its sensors do not drift apart.
+std::string clockDriftHint(const ImuTrial& trial);
 
 /// Pairs the two recordings as `options` say (pair_by, offset_mode): by
 /// packet counter, or by time stamps with the given or estimated offset.
