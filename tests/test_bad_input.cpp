@@ -486,8 +486,16 @@ TEST(BadInput, SecondHostilePassMessages) {
   test::writeSensor(sim.trial, 1, d.file("ms.csv"));
   test::writeText(d.file("ms.csv"), withTimes(test::readText(d.file("ms.csv")), 1000.0));
   expect("smooth --imu1 " + q(d.file("ms.csv")) + " --imu2 " + q(d.file("b.csv")), 2, "is the column in ms or us?");
-  // A binary file is not "UTF-16 encoded".
+  // A binary file is not "UTF-16 encoded"; a per-sensor export in UTF-16 is.
   expect("info /bin/ls", 2, "a binary file, not a CSV");
+  {
+    const std::string utf8 = test::readText(d.file("a.csv"));
+    std::string utf16 = "\xFF\xFE";
+    for (char c : utf8) utf16 += std::string(1, c) + '\0';
+    test::writeText(d.file("u16.csv"), utf16);
+  }
+  expect("smooth --imu1 " + q(d.file("u16.csv")) + " --imu2 " + q(d.file("b.csv")), 2,
+         "u16.csv:1: the file looks UTF-16 encoded");
   // A knee calibration with a number beyond double's range: its line and column.
   test::writeText(d.file("k.json"), "{\n  \"a\": [1,\n 1e400]}\n");
   expect("smooth " + q(src) + " -o " + q(d.file("k.csv")) + " --anatomical --side left --knee-calibration " +

@@ -295,7 +295,20 @@ ImuFormat detect(const std::string& path) {
   std::ifstream in = openInputFile(path);
   std::string text;
   for (int i = 0; i < 40 && readLineLimited(in, text, i + 1, path); ++i) {
-    if (i == 0) stripBom(text);
+    if (i == 0) {
+      // UTF-16 (a vendor export saved as "Unicode"): its byte-order mark, or
+      // a NUL beside every ASCII character. Said so, not "missing column".
+      std::size_t nul = 0;
+      for (char c : text) nul += c == '\0';
+      const bool bom = text.size() >= 2 && ((text[0] == '\xFF' && text[1] == '\xFE') ||
+                                            (text[0] == '\xFE' && text[1] == '\xFF'));
+      if (bom || (text.size() >= 8 && 3 * nul >= text.size())) {
+        throw InputError(path, 1, 0,
+                         "the file looks UTF-16 encoded (an export saved as Unicode?): save it as "
+                         "UTF-8 or ASCII");
+      }
+      stripBom(text);
+    }
     if (!text.empty() && text.back() == '\r') text.pop_back();
     if (text.find_first_not_of(" \t") == std::string::npos) continue;
     if (text.rfind("//", 0) == 0) return ImuFormat::XsensMtManager;
