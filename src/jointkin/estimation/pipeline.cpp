@@ -272,9 +272,9 @@ PipelineResult estimateJointAngles(const ImuTrial& input, const TrialCheck& chec
     }
   }
   checkSaturation(check);
-  // One-sample spikes (a glitch, an impact beyond the others) are replaced
-  // before anything is fitted (the trial check's warnings say so).
-  const std::optional<ImuTrial> despiked = withoutSpikes(input, nullptr);
+  // One-sample spikes (a glitch, an impact beyond the others) the trial
+  // check found are replaced before anything is fitted (its warnings say so).
+  const std::optional<ImuTrial> despiked = withoutSpikes(input, check);
   return estimateRounds(despiked ? *despiked : input, check, opt);
 }
 

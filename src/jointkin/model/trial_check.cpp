@@ -109,38 +109,25 @@ void checkSaturation(const TrialCheck& check) {
   }
 }
 
-std::optional<ImuTrial> withoutSpikes(const ImuTrial& trial, std::vector<std::string>* notes) {
+std::optional<ImuTrial> withoutSpikes(const ImuTrial& trial, const TrialCheck& check) {
   std::optional<ImuTrial> out;
-  const std::size_t n = trial.size();
-  if (n < 5) return out;
-  const char* names[4] = {"acc1", "gyr1", "acc2", "gyr2"};
-  for (int b = 0; b < 4; ++b) {
-    const bool gyro = b % 2 == 1;
-    const Eigen::Matrix3Xd& m = b == 0 ? trial.acc1 : b == 1 ? trial.gyr1 : b == 2 ? trial.acc2 : trial.gyr2;
-    for (int a = 0; a < 3; ++a) {
-      std::vector<double> x(n);
-      for (std::size_t k = 0; k < n; ++k) x[k] = m(a, static_cast<Eigen::Index>(k));
-      const std::vector<std::size_t> spikes = isolatedSpikes(x, spikeJump(stepScale(x, gyro), gyro));
-      if (spikes.empty()) continue;
-      if (!out) out = trial;
-      Eigen::Matrix3Xd& f = b == 0 ? out->acc1 : b == 1 ? out->gyr1 : b == 2 ? out->acc2 : out->gyr2;
-      for (std::size_t k : spikes) f(a, static_cast<Eigen::Index>(k)) = 0.5 * (x[k - 1] + x[k + 1]);
-      if (notes) {
-        notes->push_back(std::string(names[b]) + "_" + "xyz"[a] + ": " +
-                         std::to_string(spikes.size()) +
-                         " isolated spike(s) replaced by the mean of their neighbours (the first at t = " +
-                         num(trial.t[spikes.front()]) + " s: " + num(x[spikes.front()]) +
-                         (gyro ? " rad/s)" : " m/s^2)"));
-      }
+  for (const ChannelSpikes& c : check.spikes) {
+    if (!out) out = trial;
+    Eigen::Matrix3Xd& f = c.block == 0 ? out->acc1 : c.block == 1 ? out->gyr1 : c.block == 2 ? out->acc2 : out->gyr2;
+    for (std::size_t k : c.samples) {
+      const auto i = static_cast<Eigen::Index>(k);
+      f(c.axis, i) = 0.5 * (f(c.axis, i - 1) + f(c.axis, i + 1));  // isolated: neighbours untouched
     }
   }
   return out;
 }
 
-std::vector<std::string> sensorWarnings(const ImuTrial& trial, std::array<double, 4>* saturated) {
+std::vector<std::string> sensorWarnings(const ImuTrial& trial, std::array<double, 4>* saturated,
+                                        std::vector<ChannelSpikes>* spikes_found) {
   std::vector<std::string> w;
   const std::size_t n = trial.size();
   if (saturated) saturated->fill(0.0);
+  if (spikes_found) spikes_found->clear();
   if (n < 5) return w;
   const Eigen::Matrix3Xd* blocks[4] = {&trial.acc1, &trial.gyr1, &trial.acc2, &trial.gyr2};
   const char* names[4] = {"acc1", "gyr1", "acc2", "gyr2"};
@@ -187,7 +174,7 @@ std::vector<std::string> sensorWarnings(const ImuTrial& trial, std::array<double
         }
       }
       const double jump = spikeJump(s, gyro);
-      const std::vector<std::size_t> spikes = isolatedSpikes(x, jump);
+      std::vector<std::size_t> spikes = isolatedSpikes(x, jump);
       if (!spikes.empty()) {
         w.push_back(ch + ": " + std::to_string(spikes.size()) +
                     " isolated spike(s) (one sample away from both neighbours by more than " +
@@ -195,6 +182,7 @@ std::vector<std::string> sensorWarnings(const ImuTrial& trial, std::array<double
                     num(trial.t[spikes.front()]) +
                     " s; the estimators replace each by the mean of its neighbours");
       }
+      if (spikes_found && !spikes.empty()) spikes_found->push_back({b, a, std::move(spikes)});
     }
     if (saturated) {
       (*saturated)[static_cast<std::size_t>(b)] =
@@ -240,7 +228,7 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds, const TrialR
                   c.initial->period.duration());
     c.warnings.emplace_back(buf);
   }
-  for (auto& w : sensorWarnings(trial, &c.saturated)) c.warnings.push_back(std::move(w));
+  for (auto& w : sensorWarnings(trial, &c.saturated, &c.spikes)) c.warnings.push_back(std::move(w));
   if (read_info.resampled_gaps > 0) {
     c.warnings.push_back(
         "resampled onto a uniform grid: " + std::to_string(read_info.resampled_gaps) +

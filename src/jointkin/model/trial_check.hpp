@@ -12,6 +12,13 @@
 
 namespace jointkin {
 
+/// One channel's isolated one-sample spikes (sensorWarnings): block 0-3 =
+/// acc1, gyr1, acc2, gyr2, axis 0-2, the samples.
+struct ChannelSpikes {
+  int block = 0, axis = 0;
+  std::vector<std::size_t> samples;
+};
+
 struct TrialCheck {
   std::vector<StillPeriod> still_periods;  ///< both sensors still
   std::optional<StillStats> initial;       ///< initial still period, if any
@@ -19,6 +26,7 @@ struct TrialCheck {
   /// Fraction of the samples where some axis is saturated: acc1, gyr1,
   /// acc2, gyr2 (sensorWarnings).
   std::array<double, 4> saturated{};
+  std::vector<ChannelSpikes> spikes;  ///< isolated spikes, per channel that has any
 };
 
 /// Saturation that the estimate cannot survive, measured on a 60-s gait
@@ -42,15 +50,16 @@ TrialCheck checkTrial(const ImuTrial& trial, double static_seconds = 0.0,
 /// and a sampling rate below 20 Hz.
 /// `saturated` (if given): per block (acc1, gyr1, acc2, gyr2) the fraction
 /// of samples where some axis is saturated.
+/// `spikes` (if given): the isolated spikes found, per channel.
 std::vector<std::string> sensorWarnings(const ImuTrial& trial,
-                                        std::array<double, 4>* saturated = nullptr);
+                                        std::array<double, 4>* saturated = nullptr,
+                                        std::vector<ChannelSpikes>* spikes = nullptr);
 
-/// The trial with its isolated one-sample spikes (as sensorWarnings finds
-/// them: a sample leaving both neighbours, which agree, by more than 30
-/// times the channel's robust step and 200 m/s^2 / 20 rad/s) replaced by
-/// the mean of their neighbours, a note per channel in `notes`; nullopt when
-/// there is none. A single 400 m/s^2 sample moved the joint-centre fit's r1
-/// by 0.66 m (155 deg RMS error) before.
-std::optional<ImuTrial> withoutSpikes(const ImuTrial& trial, std::vector<std::string>* notes);
+/// The trial with the isolated one-sample spikes the check found (a sample
+/// leaving both neighbours, which agree, by more than 30 times the channel's
+/// robust step and 200 m/s^2 / 20 rad/s) replaced by the mean of their
+/// neighbours; nullopt when there is none. A single 400 m/s^2 sample moved
+/// the joint-centre fit's r1 by 0.66 m (155 deg RMS error) before.
+std::optional<ImuTrial> withoutSpikes(const ImuTrial& trial, const TrialCheck& check);
 
 }  // namespace jointkin
