@@ -82,26 +82,81 @@ TEST(Sampling, SimulatedLagDelaysTheAccelerometer) {
   EXPECT_THROW(sim::simulateLimb(o), InputError);
 }
 
+// The native samples come back from an interpolated channel, and a cubic
+// spline through them is much closer to the signal than the interpolation
+// was: a 1.2-Hz rotation of gravity and a 4-Hz ripple, sampled at 25.8 Hz
+// (off the grid) and at 25 Hz (on every fourth sample), linearly and by
+// sample-and-hold onto 100 Hz.
+TEST(Sampling, ResampledChannelsAreInterpolatedAgainFromTheirNativeSamples) {
+  const double rate = 100.0;
+  const auto signal = [](double t) {
+    const double a = 1.0 * std::sin(2.0 * M_PI * 1.2 * t);
+    return Eigen::Vector3d(9.81 * std::cos(a), 9.81 * std::sin(a), 0.8 * std::sin(2.0 * M_PI * 4.0 * t + 0.3));
+  };
+  const Eigen::Index n = 6000;
+  Eigen::Matrix3Xd truth(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) truth.col(k) = signal(static_cast<double>(k) / rate);
+  for (const double fn : {25.8, 25.0}) {
+    for (const std::string kind : {"linear", "hold"}) {
+      Eigen::Matrix3Xd x(3, n);
+      for (Eigen::Index k = 0; k < n; ++k) {
+        const double t = static_cast<double>(k) / rate;
+        const double j = std::floor(t * fn + 1e-9);
+        const double t0 = j / fn, t1 = (j + 1.0) / fn;
+        x.col(k) = kind == "hold" ? signal(t0)
+                                  : ((t1 - t) * signal(t0) + (t - t0) * signal(t1)) * fn;
+      }
+      ChannelSampling c = detectSampling(x, rate);
+      ASSERT_EQ(c.kind, kind) << fn;
+      const Eigen::Matrix3Xd y = reinterpolate(x, c);
+      EXPECT_EQ(c.interpolant, "spline") << fn << kind;  // a band well inside 12.5 Hz
+      EXPECT_GT(static_cast<double>(c.knots), 0.95 * fn * static_cast<double>(n) / rate) << fn << kind;
+      const Eigen::Index b = 100, m = n - 200;  // away from the ends
+      const double before = (x - truth).middleCols(b, m).cwiseAbs().maxCoeff();
+      const double after = (y - truth).middleCols(b, m).cwiseAbs().maxCoeff();
+          // Measured: linear 0.10-0.11 -> 0.0024-0.0027 m/s^2; hold 2.2-2.7 ->
+      // 0.37-0.44 (the half native interval's delay goes, the uncertainty
+      // of the instant within its grid interval stays).
+      EXPECT_LT(after, (kind == "linear" ? 0.05 : 0.5) * before) << fn << kind << " " << before << " -> " << after;
+    }
+  }
+  // A native channel is left as it is.
+  ChannelSampling native;
+  EXPECT_EQ(reinterpolate(truth, native), truth);
+  EXPECT_EQ(native.knots, 0u);
+}
+
 // The smoother on gait whose accelerometers were interpolated from 25.8 Hz:
-// with the angular acceleration given their kernel (equalize_bands, off by
-// default: it hurts cycling) the link compares like with like. Measured on
-// this 90-s trial: 0.13 deg against 0.19 without.
+// interpolated again from their native samples (the default) the link
+// compares like with like. Measured on this 90-s trial: 0.089 deg against
+// 0.143 as delivered; as delivered with the angular acceleration given their
+// kernel (equalize_bands): 0.087.
 TEST(Sampling, InterpolatedAccelerometersKeepTheLinkConsistent) {
   const sim::Simulation s = gait(90.0, 25.8, 0.0, "linear");
   const TrialCheck check = checkTrial(s.trial);
-  PipelineOptions on;
-  on.equalize_bands = true;
-  PipelineOptions off;
-  const PipelineResult a = estimateJointAngles(s.trial, check, on);
-  const PipelineResult b = estimateJointAngles(s.trial, check, off);
+  PipelineOptions again;
+  PipelineOptions kernel;
+  kernel.reinterpolate = false;
+  kernel.equalize_bands = true;
+  PipelineOptions delivered;
+  delivered.reinterpolate = false;
+  const PipelineResult a = estimateJointAngles(s.trial, check, again);
+  const PipelineResult k = estimateJointAngles(s.trial, check, kernel);
+  const PipelineResult b = estimateJointAngles(s.trial, check, delivered);
   EXPECT_TRUE(a.sampling.sensor1.acc.resampled());
+  EXPECT_GT(a.sampling.sensor1.acc.knots, 2000u);
+  EXPECT_EQ(b.sampling.sensor1.acc.knots, 0u);
   const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
   const double with = rmsDeg(a.q_GS1, a.q_GS2, s, from), without = rmsDeg(b.q_GS1, b.q_GS2, s, from);
+  const double kern = rmsDeg(k.q_GS1, k.q_GS2, s, from);
   EXPECT_LT(with, 0.8 * without) << with << " " << without;
+  EXPECT_LT(kern, 0.8 * without) << kern << " " << without;
   EXPECT_LT(with, 0.25);
   EXPECT_TRUE(b.sampling.sensor1.acc.resampled());  // detected either way
-  const Json rep = pipelineReport(s.trial, check, off, b);
+  const Json rep = pipelineReport(s.trial, check, delivered, b);
   EXPECT_EQ(rep["sampling"]["acc1"]["kind"], "linear");
+  EXPECT_EQ(pipelineReport(s.trial, check, again, a)["sampling"]["acc1"]["knots"],
+            a.sampling.sensor1.acc.knots);
 }
 
 // An accelerometer 12 ms behind its gyro (sensor 2 only): the link at the

@@ -32,6 +32,7 @@ struct EstimateOpts {
   PipelineOptions p;
   std::vector<double> r1, r2, b1, b2;
   std::vector<double> acc_lag_ms;  ///< --acc-lag MS1,MS2 (given)
+  bool as_delivered = false;       ///< --as-delivered
   std::string out, report, euler = "xyz", ref, plot, markdown;
   EvaluationOptions eval;
   bool online = false;
@@ -246,6 +247,7 @@ PipelineOptions pipelineOptions(const EstimateOpts& o) {
   // The filter's calibration buffer (--online, --calib-seconds) is refined
   // by the smoother only when asked.
   p.stream.refine_in_window = !o.calibrate.empty();
+  p.reinterpolate = !o.as_delivered;
   if (!o.acc_lag_ms.empty()) {
     p.acc_lag_s = std::pair<double, double>{1e-3 * o.acc_lag_ms.front(), 1e-3 * o.acc_lag_ms.back()};
   }
@@ -1024,10 +1026,14 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
                   "Seconds of motion used for the initial relative heading")
       ->capture_default_str()
       ->check(kPositive);
-  cmd->add_flag("--resampling-kernel", o->p.equalize_bands,
-                "Give an accelerometer found resampled from a lower native rate its kernel on "
-                "the angular acceleration too (helps gait from 25 Hz, hurts cycling; "
+  cmd->add_flag("--as-delivered", o->as_delivered,
+                "Estimate from channels found resampled from a lower native rate as they are "
+                "(default: interpolated again from their native samples by a cubic spline; "
                 "docs/algorithms.md)");
+  cmd->add_flag("--resampling-kernel", o->p.equalize_bands,
+                "Give an accelerometer found resampled and used as delivered (--as-delivered, or "
+                "its native samples not told apart) its kernel on the angular acceleration too "
+                "(docs/algorithms.md)");
   cmd->add_option("--acc-lag", o->acc_lag_ms,
                   "Each accelerometer's lag behind its own gyro [ms]: one value for both sensors "
                   "or two (sensor 1, sensor 2), applied as given; without it the smoother "

@@ -8,6 +8,7 @@ accelerometer 12 ms behind its gyro; smoother and filter, r estimated.
 import concurrent.futures as cf
 import json
 import os
+import threading
 
 import numpy as np
 
@@ -15,30 +16,42 @@ from validation.common import angle_deg, quats, run
 from validation.heading import refusal
 
 FAMILIES = ["gait", "jog", "chair", "cycling", "robot", "arm", "pendulum", "arbitrary"]
-VARIANTS = [("clean", ()), ("acc 25 / gyr 50 Hz, linear", ("--acc-rate", "25", "--gyr-rate", "50")),
-            ("acc 25.8 / gyr 49.8 Hz, linear", ("--acc-rate", "25.8", "--gyr-rate", "49.8")),
-            ("acc 12 ms behind gyro", ("--acc-lag", "12"))]
+# (column, simulate's options, the estimator's options)
+VARIANTS = [("clean", (), ()), ("clean at 25 Hz", ("--rate", "25"), ()),
+            ("acc 25 / gyr 50 Hz, linear", ("--acc-rate", "25", "--gyr-rate", "50"), ()),
+            ("25 / 50 Hz as delivered", ("--acc-rate", "25", "--gyr-rate", "50"), ("--as-delivered",)),
+            ("acc 25.8 / gyr 49.8 Hz, linear", ("--acc-rate", "25.8", "--gyr-rate", "49.8"), ()),
+            ("25.8 / 49.8 Hz as delivered", ("--acc-rate", "25.8", "--gyr-rate", "49.8"), ("--as-delivered",)),
+            ("acc 12 ms behind gyro", ("--acc-lag", "12"), ())]
 
 
-def one(tmp, motion, variant, extra, seed, duration):
-    pre = os.path.join(tmp, "s_%s_%d_%s" % (motion, seed, "".join(c for c in variant if c.isalnum())))
-    if not os.path.exists(pre + ".json"):
-        run(["simulate", motion, "--vary", "--seed", str(seed), "--duration", "%g" % duration,
-             "-o", pre] + list(extra))
+_LOCKS = {}
+_LOCKS_GUARD = threading.Lock()
+
+
+def one(tmp, motion, variant, extra, est_extra, seed, duration):
+    pre = os.path.join(tmp, "s_%s_%d_%s" % (motion, seed, "".join(c for c in " ".join(extra) if c.isalnum())))
+    with _LOCKS_GUARD:
+        lock = _LOCKS.setdefault(pre, threading.Lock())
+    with lock:
+        if not os.path.exists(pre + ".json"):
+            run(["simulate", motion, "--vary", "--seed", str(seed), "--duration", "%g" % duration,
+                 "-o", pre] + list(extra))
     meta = json.load(open(pre + ".json"))
     _, qt = quats(pre + "_truth.csv", "q_")
     out = {}
     for method in ("smooth", "filter"):
+        out_pre = pre + "_" + method + ("_d" if est_extra else "")
         try:
-            run([method, pre + ".csv", "-o", pre + "_" + method + ".csv", "--report",
-                 pre + "_" + method + ".json"])
+            run([method, pre + ".csv", "-o", out_pre + ".csv", "--report", out_pre + ".json"] +
+                list(est_extra))
         except RuntimeError as e:
             out[method] = dict(fail=refusal(e))
             continue
-        t, q = quats(pre + "_" + method + ".csv", "q_")
+        t, q = quats(out_pre + ".csv", "q_")
         start = meta["static_s"] + (0.0 if method == "smooth" else 10.0)
         err = angle_deg(q, qt)[t >= start]
-        rep = json.load(open(pre + "_" + method + ".json"))
+        rep = json.load(open(out_pre + ".json"))
         out[method] = dict(rms=float(np.sqrt(np.mean(err ** 2))),
                            found=rep.get("sampling", {}).get("acc1", {}).get("native_hz", 0.0),
                            lag=rep.get("acc_lag", {}).get("compensated_s") if "behind" in variant else None)
@@ -48,25 +61,30 @@ def one(tmp, motion, variant, extra, seed, duration):
 def sampling_tables(tmp, lines, seeds, duration):
     lines += ["## Data sampled as recorders deliver it", "",
               "The same seeds (`simulate MOTION --vary`, good grade, %g s, r estimated) sampled "
-              "cleanly at 100 Hz; with the accelerometers sampled at 25 Hz and the gyros at 50 Hz "
+              "cleanly at 100 Hz and at 25 Hz (both channels); with the accelerometers sampled at 25 Hz and the gyros at 50 Hz "
               "(and at 25.8 / 49.8 Hz), each channel linearly interpolated onto 100 Hz "
-              "(`--acc-rate`, `--gyr-rate`); and with each accelerometer 12 ms behind its gyro "
+              "(`--acc-rate`, `--gyr-rate`; the estimate finds them resampled and interpolates them "
+              "again from their native samples, Pipeline step 2; `as delivered`: the same trials with "
+              "`--as-delivered`, the channels used as they are); and with each accelerometer 12 ms behind its gyro "
               "(`--acc-lag 12`). 90th percentile of the RMS angle error over %d seeds [°] "
               "(failed runs counted apart); `found`: the native rate the pipeline found for sensor "
               "1's accelerometer (median; docs/algorithms.md, Pipeline step 2); `lag found`: sensor "
               "1's and 2's compensated lag on the lagged trials (median, ms; estimated after the "
               "smoother's solve or the filter's calibration solve, Pipeline step 2)." % (
                   duration, len(seeds)), "",
-              "| family | method | " + " | ".join(v for v, _ in VARIANTS) + " | found [Hz] | lag found [ms] |",
+              "| family | method | " + " | ".join(v for v, _, _ in VARIANTS) + " | found [Hz] | lag found [ms] |",
               "|---|---|" + "---|" * len(VARIANTS) + "---|---|"]
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
-        futs = {(m, v): [ex.submit(one, tmp, m, v, e, s, duration) for s in seeds]
-                for m in FAMILIES for v, e in VARIANTS}
+        # (Variants that share a simulation run it in turn: the first makes it.)
+        futs = {}
+        for m in FAMILIES:
+            for v, e, x in VARIANTS:
+                futs[(m, v)] = [ex.submit(one, tmp, m, v, e, x, s, duration) for s in seeds]
         for m in FAMILIES:
             for method in ("smooth", "filter"):
                 row = [m, method]
                 found = []
-                for v, _ in VARIANTS:
+                for v, _, _ in VARIANTS:
                     res = [f.result()[method] for f in futs[(m, v)]]
                     ok = [r["rms"] for r in res if "rms" in r]
                     bad = len(res) - len(ok)
@@ -76,7 +94,7 @@ def sampling_tables(tmp, lines, seeds, duration):
                     row.append(cell)
                     found += [r["found"] for r in res if r.get("found")]
                 row.append("%.1f" % np.median(found) if found else "–")
-                lags = [r["lag"] for v, _ in VARIANTS if "behind" in v
+                lags = [r["lag"] for v, _, _ in VARIANTS if "behind" in v
                         for r in (f.result()[method] for f in futs[(m, v)]) if r.get("lag")]
                 row.append("%.1f / %.1f" % tuple(1e3 * np.median(np.array(lags), 0)) if lags else "–")
                 lines.append("| " + " | ".join(row) + " |")

@@ -179,6 +179,7 @@ void applyOption(EstimateOptions& o, PipelineOptions& p, const std::string& k, c
         throw py::value_error("acc_lag_s must be within +-0.1 s");
       }
     }
+    else if (k == "as_delivered") p.reinterpolate = !v.cast<bool>();
     else if (k == "link_sigma") p.smoother.link_sigma = v.cast<double>();
     else if (k == "loss") p.smoother.loss = v.cast<std::string>();
     else if (k == "loss_scale") p.smoother.loss_scale = v.cast<double>();
@@ -214,7 +215,7 @@ void applyOption(EstimateOptions& o, PipelineOptions& p, const std::string& k, c
     else {
       throw py::type_error("unknown option '" + k +
                            "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
-                           "align_window_s, min_heading_excitation, max_heading_sigma_deg, acc_lag_s, link_sigma, loss, loss_scale, bias_segment_s, "
+                           "align_window_s, min_heading_excitation, max_heading_sigma_deg, acc_lag_s, as_delivered, link_sigma, loss, loss_scale, bias_segment_s, "
                            "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
                            "estimate_bias, bias_rw, side, calib_pose, any_pose, gait, "
                            "knee_calibration)");

@@ -413,3 +413,21 @@ def test_ctrl_c_interrupts_smooth(tmp_path):
     assert out.startswith("interrupted") or out.startswith("finished"), out
     if out.startswith("finished"):
         pytest.skip("smooth() ended before the signal came")
+
+
+def test_resampled_channels_interpolated_again_or_as_delivered(tmp_path):
+    pre = str(tmp_path / "rs")
+    cli("simulate", "gait", "--duration", "40", "--acc-rate", "25", "--gyr-rate", "50", "-o", pre)
+    tr = jointkin.read_trial(pre + ".csv")
+    args = (tr["acc1"], tr["gyr1"], tr["acc2"], tr["gyr2"], tr["rate_hz"])
+    again = jointkin.smooth(*args, t=tr["t"])
+    delivered = jointkin.smooth(*args, t=tr["t"], as_delivered=True)
+    s = again["report"]["sampling"]
+    assert s["acc1"]["kind"] == "linear" and s["acc1"]["knots"] > 900
+    assert s["acc1"]["interpolant"] in ("spline", "bessel")
+    assert delivered["report"]["sampling"]["acc1"]["knots"] == 0
+    for r, extra in ((again, ()), (delivered, ("--as-delivered",))):
+        out = tmp_path / "py.csv"
+        jointkin.write_angles_csv(str(out), r)
+        assert out.read_bytes() == cli("smooth", pre + ".csv", "-o", "-", *extra)
+    assert not np.array_equal(again["q_S1S2"], delivered["q_S1S2"])

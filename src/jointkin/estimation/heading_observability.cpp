@@ -410,7 +410,7 @@ std::string checkHeadingObservability(const HeadingObservability& h, double max_
         h.profile_min_ratio < 1.0
             ? fmt::format(", or the estimate does not fit the data (a heading 22.5 deg or more "
                           "away fits the link {:.1f} % better: a given r or biases the data "
-                          "contradict?)",
+                          "contradict, a wrong sampling rate or gyro unit?)",
                           100.0 * (1.0 - h.profile_min_ratio))
             : std::string();
     throw EstimationError(

@@ -280,10 +280,25 @@ PipelineResult estimateJointAngles(const ImuTrial& input, const TrialCheck& chec
 
 namespace {
 
+PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
+                                const TrialSampling& sampling, const PipelineOptions& opt);
+
 PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
                               const PipelineOptions& opt) {
   // Of the trial as read (the shifts below interpolate its accelerometers).
-  const TrialSampling sampling = detectSampling(trial);
+  TrialSampling sampling = detectSampling(trial);
+  if (opt.reinterpolate && sampling.any()) {
+    ImuTrial again = reinterpolate(trial, sampling);
+    PipelineOptions o = opt;
+    o.reinterpolate = false;
+    PipelineResult res = estimateRoundsOf(again, check, sampling, o);
+    return res;
+  }
+  return estimateRoundsOf(trial, check, sampling, opt);
+}
+
+PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
+                                const TrialSampling& sampling, const PipelineOptions& opt) {
   if (opt.acc_lag_s) {
     // Given: applied, not estimated.
     PipelineOptions o = opt;

@@ -60,6 +60,9 @@ struct PipelineOptions {
   /// jogging from 25 / 50 Hz and hurts cycling (docs/algorithms.md). The
   /// resampled channels are detected and reported either way.
   bool equalize_bands = false;
+  /// Interpolate resampled channels again from their native samples
+  /// (model/sampling.hpp reinterpolate()) before estimating.
+  bool reinterpolate = true;
   /// Refuse a joint whose relative heading's 1-sigma from the estimate
   /// (heading_observability.hpp) exceeds this [deg]; 0: no check.
   double max_heading_sigma_deg = kMaxHeadingSigmaDeg;

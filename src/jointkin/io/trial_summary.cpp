@@ -59,6 +59,8 @@ Json samplingJson(const TrialSampling& s) {
       e["kind"] = c->kind;
       e["native_hz"] = c->native_hz;
       e["flat_fraction"] = c->flat_fraction;
+      e["knots"] = c->knots;
+      if (c->knots > 0) e["interpolant"] = c->interpolant;
       v[std::string(name) + std::to_string(i)] = std::move(e);
     }
   }

@@ -38,6 +38,10 @@ struct ChannelSampling {
   std::string kind = "native";
   double native_hz = 0.0;        ///< the estimated native rate (0 when native) [Hz]
   double flat_fraction = 0.0;    ///< vanishing differences among the moving samples
+  /// Native samples the channel was interpolated again through
+  /// (reinterpolate()); 0: used as delivered.
+  std::size_t knots = 0;
+  std::string interpolant;  ///< "spline" or "bessel" when knots > 0
   bool resampled() const { return kind != "native"; }
 };
 
@@ -63,6 +67,21 @@ TrialSampling detectSampling(const ImuTrial& trial);
 /// hold); x itself when c is native.
 Eigen::Matrix3Xd applySamplingKernel(const Eigen::Matrix3Xd& x, const ChannelSampling& c,
                                      double rate_hz);
+
+/// A resampled channel interpolated again from its native samples: those
+/// recovered from the grid (linear: where the lines between kinks meet;
+/// hold: each step, at the middle of its grid interval) and passed through
+/// by a cubic: a natural cubic spline, whose error on a band well inside
+/// the native Nyquist falls as the fourth power of the native interval
+/// instead of the square (linear), or, where that predicts held-out native
+/// samples worse (content near the native Nyquist, aliased impacts: the
+/// spline rings), the local Bessel cubic. x itself when c is native or the
+/// native samples cannot be told apart. Fills c.knots and c.interpolant.
+Eigen::Matrix3Xd reinterpolate(const Eigen::Matrix3Xd& x, ChannelSampling& c);
+
+/// The trial with every resampled channel of `s` interpolated again
+/// (reinterpolate()); fills each channel's knots.
+ImuTrial reinterpolate(const ImuTrial& trial, TrialSampling& s);
 
 /// The trial with each sensor's accelerometer advanced by its lag behind
 /// its gyro [s] (its sample at t becomes the one at t + lag, interpolated
