@@ -132,14 +132,16 @@ if(JOINTKIN_FUZZ)
   # The readers alone (io/ and the Euler sequences they name), instrumented.
   file(GLOB JOINTKIN_IO_SOURCES CONFIGURE_DEPENDS src/jointkin/io/*.cpp)
   add_library(jointkin_io_fuzz STATIC ${JOINTKIN_IO_SOURCES} src/jointkin/math/euler.cpp
-              src/jointkin/model/imu_trial.cpp src/jointkin/model/chain_trial.cpp)
+              src/jointkin/model/imu_trial.cpp src/jointkin/model/chain_trial.cpp
+              src/jointkin/anatomy/knee_json.cpp)
   target_include_directories(jointkin_io_fuzz PUBLIC src)
   target_include_directories(jointkin_io_fuzz SYSTEM PRIVATE ${FCCP_INCLUDE_DIR})
   target_link_libraries(jointkin_io_fuzz PUBLIC Eigen3::Eigen spdlog::spdlog nlohmann_json::nlohmann_json Threads::Threads)
   set(JOINTKIN_FUZZ_FLAGS -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined
       -fno-sanitize-recover=undefined)
   target_compile_options(jointkin_io_fuzz PRIVATE ${JOINTKIN_FUZZ_FLAGS} -fsanitize=fuzzer-no-link)
-  foreach(target fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json fuzz_chain_csv)
+  foreach(target fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json fuzz_chain_csv
+                 fuzz_knee_calibration)
     add_executable(${target} tests/fuzz/${target}.cpp)
     target_compile_options(${target} PRIVATE ${JOINTKIN_FUZZ_FLAGS} -fsanitize=fuzzer)
     target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)

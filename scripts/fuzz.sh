@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Fuzzes the readers with libFuzzer (clang, AddressSanitizer + UBSan): the
 # trial CSV, the per-sensor/vendor formats, the reference/angles CSV, JSON and
-# the chain CSV with its tree file.
-#   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     (default 600, all five)
+# the chain CSV with its tree file, a knee calibration from JSON.
+#   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     (default 600, all six)
 # Seed corpus: the repository's fixtures. Findings (crash-*, leak-*, timeout-*)
 # go to build-fuzz/findings/TARGET/; the exit status is non-zero if any.
 # JOINTKIN_FUZZ_SEED=N makes a run reproducible (libFuzzer -seed=N).
@@ -11,7 +11,8 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 secs="${1:-600}"
 shift || true
 targets=("$@")
-((${#targets[@]})) || targets=(fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json fuzz_chain_csv)
+((${#targets[@]})) || targets=(fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json fuzz_chain_csv
+                                 fuzz_knee_calibration)
 "$root/scripts/setup.sh" fuzz
 build="$root/build-fuzz"
 CXX=clang++ cmake -S "$root" -B "$build" -DJOINTKIN_FUZZ=ON -DJOINTKIN_BUILD_TESTS=OFF \
@@ -25,6 +26,7 @@ seeds() {  # the fixtures each target starts from
     fuzz_reference) find "$root/sample_data" "$root/tests/data" -name '*_ref.csv' ;;
     fuzz_json) find "$root/sample_data" "$root/tests/data" -name '*.json' ;;
     fuzz_chain_csv) find "$root/tests/data/chain" -type f ;;
+    fuzz_knee_calibration) grep -rl '"q_S1F"' "$root/sample_data" "$root/tests/data" --include='*.json' || true ;;
   esac
 }
 status=0
