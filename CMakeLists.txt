@@ -120,6 +120,13 @@ if(JOINTKIN_BUILD_TESTS)
              COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python)
     set_tests_properties(Python.pytest PROPERTIES TIMEOUT 300 ENVIRONMENT
       "PYTHONPATH=${PROJECT_BINARY_DIR}/python;JOINTKIN_EXE=$<TARGET_FILE:jointkin>")
+    # Every shell command and Python example in README.md and docs/*.md, as
+    # written (tests/docs/run_examples.py; its exceptions listed there).
+    add_test(NAME Docs.ExamplesRun
+             COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/docs/run_examples.py
+                     --exe $<TARGET_FILE:jointkin>)
+    set_tests_properties(Docs.ExamplesRun PROPERTIES TIMEOUT 900 ENVIRONMENT
+      "JOINTKIN_PYTHONPATH=${PROJECT_BINARY_DIR}/python")
   endif()
 endif()
 
