@@ -670,3 +670,38 @@ TEST(ChainCli, BatchRunsChainTrialsWithARowPerJoint) {
 
 }  // namespace
 }  // namespace jointkin
+
+namespace jointkin {
+namespace {
+
+// A chain gets the two-sensor trial's refusals and repairs joint by joint: a
+// shank gyro clipped at +-2 rad/s (31 % of a gait's samples) refuses the
+// chain naming the joint and the sensor (it ran 100 iterations and said the
+// smoother did not converge); a 400 m/s^2 one-sample spike in the thigh's
+// accelerometer is replaced by its neighbours' mean before anything is fitted.
+TEST(ChainSmoother, SaturatedSensorIsRefusedAndASpikeRepaired) {
+  const sim::LimbSimulation s = sim::simulateLimb(test::simOptions("gait", 60.0, "good", 1));
+  ChainTrial clipped = s.trial;
+  clipped.gyr[2] = clipped.gyr[2].cwiseMax(-2.0).cwiseMin(2.0);
+  try {
+    estimateChain(clipped, s.spec);
+    ADD_FAILURE() << "a saturated shank gyro was not refused";
+  } catch (const EstimationError& e) {
+    EXPECT_NE(std::string(e.what()).find("joint thigh_l-shank_l: shank_l's gyro saturates"),
+              std::string::npos) << e.what();
+  }
+  ChainTrial spiked = s.trial;
+  spiked.acc[1](0, 2000) += 400.0;
+  const ChainResult a = estimateChain(spiked, s.spec);
+  const ChainResult b = estimateChain(s.trial, s.spec);
+  for (std::size_t j = 0; j < 3; ++j) {
+    double worst = 0.0;
+    for (std::size_t k = 0; k < a.joints[j].q_rel.size(); ++k) {
+      worst = std::max(worst, test::angleDeg(a.joints[j].q_rel[k], b.joints[j].q_rel[k]));
+    }
+    EXPECT_LT(worst, 0.01) << a.joints[j].name;
+  }
+}
+
+}  // namespace
+}  // namespace jointkin

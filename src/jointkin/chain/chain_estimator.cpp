@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstring>
+#include <optional>
 #include <thread>
 
 #include "jointkin/error.hpp"
@@ -22,6 +24,36 @@ std::vector<std::string> jointNames(const ChainResult& r) {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+/// The two-sensor trial checks that refuse or repair (model/trial_check.hpp),
+/// joint by joint: a sensor saturating beyond kMaxGyroSaturated /
+/// kMaxAccSaturated refuses the chain, naming the joint; isolated one-sample
+/// spikes are replaced by their neighbours' mean (a sensor in two joints is
+/// repaired alike: its neighbours stay untouched, so a second repair of the
+/// same sample changes nothing). The repaired trial, if any sample was.
+std::optional<ChainTrial> checkedChain(const ChainTrial& trial, const ChainSpec& spec, double static_s) {
+  std::optional<ChainTrial> out;
+  for (const ChainLink& l : spec.joints) {
+    const TrialCheck check = checkTrial(trial.pair(l.parent, l.child), static_s);
+    try {
+      checkSaturation(check);
+    } catch (const EstimationError& e) {
+      // The two-sensor message's "sensor 1/2" are the joint's parent and child.
+      std::string m = e.what();
+      for (const auto& [which, name] : {std::pair{"sensor 1's", trial.names[l.parent]},
+                                        std::pair{"sensor 2's", trial.names[l.child]}}) {
+        if (const auto at = m.find(which); at != std::string::npos) m.replace(at, std::strlen(which), name + "'s");
+      }
+      throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + m);
+    }
+    for (const ChannelSpikes& c : check.spikes) {
+      if (!out) out = trial;
+      const std::size_t sensor = c.block < 2 ? l.parent : l.child;
+      repairSpikes(c, c.block % 2 == 0 ? out->acc[sensor] : out->gyr[sensor]);
+    }
+  }
+  return out;
 }
 
 }  // namespace
@@ -54,9 +86,11 @@ void forEachJointPair(const ChainTrial& trial, const ChainSpec& spec, const Chai
   });
 }
 
-ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
+ChainResult estimateChain(const ChainTrial& input, const ChainSpec& spec,
                           const ChainOptions& options) {
   checkChainOptions(options);
+  const std::optional<ChainTrial> repaired = checkedChain(input, spec, options.static_s);
+  const ChainTrial& trial = repaired ? *repaired : input;
   if (options.method == "filter") {
     if (options.calib_s > 0.0 || options.calibrate == "none" || !options.filter_smoother_calibration) {
       return runChainFilter(trial, spec, options);

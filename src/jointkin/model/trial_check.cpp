@@ -109,15 +109,19 @@ void checkSaturation(const TrialCheck& check) {
   }
 }
 
+void repairSpikes(const ChannelSpikes& c, Eigen::Matrix3Xd& channel) {
+  for (const std::size_t k : c.samples) {
+    const auto i = static_cast<Eigen::Index>(k);
+    // isolated: the neighbours are untouched (a second repair changes nothing)
+    channel(c.axis, i) = 0.5 * (channel(c.axis, i - 1) + channel(c.axis, i + 1));
+  }
+}
+
 std::optional<ImuTrial> withoutSpikes(const ImuTrial& trial, const TrialCheck& check) {
   std::optional<ImuTrial> out;
   for (const ChannelSpikes& c : check.spikes) {
     if (!out) out = trial;
-    Eigen::Matrix3Xd& f = c.block == 0 ? out->acc1 : c.block == 1 ? out->gyr1 : c.block == 2 ? out->acc2 : out->gyr2;
-    for (std::size_t k : c.samples) {
-      const auto i = static_cast<Eigen::Index>(k);
-      f(c.axis, i) = 0.5 * (f(c.axis, i - 1) + f(c.axis, i + 1));  // isolated: neighbours untouched
-    }
+    repairSpikes(c, c.block == 0 ? out->acc1 : c.block == 1 ? out->gyr1 : c.block == 2 ? out->acc2 : out->gyr2);
   }
   return out;
 }

@@ -55,6 +55,10 @@ std::vector<std::string> sensorWarnings(const ImuTrial& trial,
                                         std::array<double, 4>* saturated = nullptr,
                                         std::vector<ChannelSpikes>* spikes = nullptr);
 
+/// c's spikes in `channel` (its block's matrix) replaced by their
+/// neighbours' mean.
+void repairSpikes(const ChannelSpikes& c, Eigen::Matrix3Xd& channel);
+
 /// The trial with the isolated one-sample spikes the check found (a sample
 /// leaving both neighbours, which agree, by more than 30 times the channel's
 /// robust step and 200 m/s^2 / 20 rad/s) replaced by the mean of their
