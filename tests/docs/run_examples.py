@@ -3,7 +3,10 @@
 README.md and docs/*.md runs as written, in order, in a scratch folder per
 document, on simulated data made first (PROLOGUE); it must exit 0, and the
 files it names with -o / --report (or its default output) must exist, the
-angle CSVs with the header docs/conventions.md gives.
+angle CSVs with the header docs/conventions.md gives. Every Python example
+runs (a fragment with the sample trial's arrays), every C++ example with a
+main() is built against an install of the build tree and run; what either
+prints is compared with the bare block after it.
 
   tests/docs/run_examples.py [--exe build/jointkin] [--keep] [--update] [DOC...]
 
@@ -37,6 +40,12 @@ ILLUSTRATIVE = {
     "legs.csv --tree": "two legs cannot be simulated yet (issue 41, item 5); trees: ChainCli tests",
     "knee_ext_smooth.csv": "a user's own repetitive movement (cycles: CyclesCli tests)",
     "[--plot] [--force]": "the synopsis, with its optional flags in brackets",
+}
+
+# C++ fragments (no main()) by a line of theirs -> why they are not built.
+ILLUSTRATIVE_CPP = {
+    "jointkin::JointAngles a = jointkin::smooth(jointkin::readTrialCsv(\"trial.csv\"));":
+        "README's one-line taste of the API; docs/library.md's examples are built",
 }
 
 # Placeholders in the docs -> what the scratch folder has (PROLOGUE).
@@ -113,13 +122,13 @@ def use(*args):
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 
 
-def python_blocks(doc):
-    """(line, code, expected output or None): a python block, and the bare
+def fenced_blocks(doc, lang="python"):
+    """(line, code, expected output or None): a `lang` block, and the bare
     fenced block right after it (blank lines between) as what it prints."""
     lines = (ROOT / doc).read_text().splitlines()
     out, i = [], 0
     while i < len(lines):
-        if lines[i].strip() == "```python":
+        if lines[i].strip() == "```" + lang:
             start, j = i + 1, i + 1
             while not lines[j].startswith("```"):
                 j += 1
@@ -157,11 +166,69 @@ def same_print(expected, got):
     return True
 
 
+CONSUMER = ROOT / "tests/consumer"
+CPP_CMAKE = """cmake_minimum_required(VERSION 3.18)
+project(doc_example LANGUAGES CXX)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_BUILD_TYPE Release)
+find_package(jointkin REQUIRED)
+add_executable(example main.cpp)
+target_link_libraries(example PRIVATE jointkin::jointkin)
+"""
+
+
+def run_cpp(doc, scratch, build_dir, failures):
+    """A C++ block with main(): built against an install of the build tree
+    and run in the scratch folder, its output compared with the block after
+    it; the consumer's block must be tests/consumer/main.cpp (which
+    Package.InstallConsumerDeb builds and runs); fragments without main()
+    are listed in ILLUSTRATIVE_CPP."""
+    ran = 0
+    prefix = scratch / "prefix"
+    for line, code, expected in fenced_blocks(doc, "cpp"):
+        if code.startswith("// consumer"):
+            if code.strip() != (CONSUMER / "main.cpp").read_text().strip():
+                failures.append("%s:%d: the consumer differs from tests/consumer/main.cpp" % (doc, line))
+            ran += 1
+            continue
+        if "int main(" not in code:
+            if not any(m in code for m in ILLUSTRATIVE_CPP):
+                failures.append("%s:%d: a C++ fragment not listed in ILLUSTRATIVE_CPP" % (doc, line))
+            continue
+        if not prefix.exists():
+            p = subprocess.run(["cmake", "--install", str(build_dir), "--prefix", str(prefix)],
+                               capture_output=True, text=True)
+            if p.returncode:
+                failures.append("%s: cmake --install failed: %s" % (doc, p.stderr.strip()))
+                return ran
+        src = scratch / ("cpp_%d" % line)
+        src.mkdir()
+        (src / "main.cpp").write_text(code + "\n")
+        (src / "CMakeLists.txt").write_text(CPP_CMAKE)
+        for argv in (["cmake", "-S", str(src), "-B", str(src / "b"), "-DCMAKE_PREFIX_PATH=" + str(prefix)],
+                     ["cmake", "--build", str(src / "b")]):
+            p = subprocess.run(argv, capture_output=True, text=True)
+            if p.returncode:
+                failures.append("%s:%d: the C++ example does not build: %s" % (
+                    doc, line, (p.stdout + p.stderr).strip()[-2000:]))
+                break
+        else:
+            p = subprocess.run([str(src / "b" / "example")], cwd=scratch, capture_output=True,
+                               text=True, timeout=600)
+            ran += 1
+            if p.returncode:
+                failures.append("%s:%d: the C++ example exited %d: %s" % (
+                    doc, line, p.returncode, p.stderr.strip()[-500:]))
+            elif expected is not None and not same_print(expected, p.stdout):
+                failures.append("%s:%d: the C++ example printed\n%s\nnot, as the doc says,\n%s" % (
+                    doc, line, p.stdout.rstrip(), expected))
+    return ran
+
+
 def run_python(doc, scratch, failures, update=False):
-    blocks = python_blocks(doc)
+    blocks = fenced_blocks(doc)
     if not blocks:
         return 0
-    (scratch / "sample_data").symlink_to(ROOT / "sample_data")
     cwd = os.getcwd()
     os.chdir(scratch)
     try:
@@ -214,6 +281,7 @@ def named_outputs(argv):
 
 def run_doc(doc, exe, scratch):
     failures = []
+    (scratch / "sample_data").symlink_to(ROOT / "sample_data")
     env = dict(os.environ, JOINTKIN_NO_COLOR="1")
     for cmd in PROLOGUE:
         argv = [exe if a == "jointkin" else a for a in cmd]
@@ -267,6 +335,8 @@ def run_doc(doc, exe, scratch):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--exe", default=os.environ.get("JOINTKIN_EXE", str(ROOT / "build/jointkin")))
+    ap.add_argument("--build-dir", help="the build tree the C++ examples install from "
+                    "(default: the folder of --exe)")
     ap.add_argument("--keep", action="store_true", help="keep the scratch folders")
     ap.add_argument("--update", action="store_true",
                     help="write what the Python examples print into the docs' output blocks")
@@ -279,7 +349,7 @@ def main():
     failures, total = [], 0
     try:
         for doc in a.docs:
-            if not commands(doc) and not python_blocks(doc):
+            if not commands(doc) and not fenced_blocks(doc) and not fenced_blocks(doc, "cpp"):
                 continue
             scratch = base / doc.replace("/", "_")
             scratch.mkdir()
@@ -289,9 +359,10 @@ def main():
                 continue
             f, ran = res
             ran += run_python(doc, scratch, f, a.update)
+            ran += run_cpp(doc, scratch, Path(a.build_dir or Path(exe).parent), f)
             failures += f
             total += ran
-            print("%s: %d commands and Python examples run, %d failed" % (doc, ran, len(f)),
+            print("%s: %d commands, Python and C++ examples run, %d failed" % (doc, ran, len(f)),
                   flush=True)
     finally:
         if a.keep:
@@ -300,8 +371,8 @@ def main():
             shutil.rmtree(base, ignore_errors=True)
     for f in failures:
         print("FAIL", f)
-    print("%d commands and Python examples run, %d failures; %d listed as illustrative" % (
-        total, len(failures), len(ILLUSTRATIVE)))
+    print("%d commands, Python and C++ examples run, %d failures; %d listed as illustrative" % (
+        total, len(failures), len(ILLUSTRATIVE) + len(ILLUSTRATIVE_CPP)))
     return 1 if failures else 0
 
 
