@@ -127,6 +127,12 @@ if(JOINTKIN_BUILD_TESTS)
                      --exe $<TARGET_FILE:jointkin>)
     set_tests_properties(Docs.ExamplesRun PROPERTIES TIMEOUT 900 ENVIRONMENT
       "JOINTKIN_PYTHONPATH=${PROJECT_BINARY_DIR}/python")
+    # The report JSON's keys, nesting and order as docs/conventions.md lists
+    # them (tests/docs/check_report_keys.py).
+    add_test(NAME Docs.ReportKeys
+             COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/docs/check_report_keys.py
+                     --exe $<TARGET_FILE:jointkin>)
+    set_tests_properties(Docs.ReportKeys PROPERTIES TIMEOUT 300)
   endif()
 endif()
 

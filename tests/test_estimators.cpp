@@ -887,7 +887,9 @@ TEST(EstimatorCli, OnlineStreamShorterThanItsWindowFails) {
 // A calibration solve that does not converge from the filter's start (an
 // accelerometer 12 ms behind its gyro locked the start filter far off: exit 1
 // "did not converge in 100 iterations" before) is solved again from a start
-// that trusts the link less, and the answer is right.
+// that trusts the link less, and the answer is right; the offline filter's
+// calibration solve likewise (before, it ran from the joint-centre fit: 4.6
+// deg RMS on this trial).
 TEST(EstimatorCli, SmootherThatDoesNotConvergeIsSolvedAgain) {
   test::TempDir d;
   auto r = test::runJointkin("-q simulate gait --duration 180 --seed 1 --vary --acc-lag 12 -o " +
@@ -899,6 +901,13 @@ TEST(EstimatorCli, SmootherThatDoesNotConvergeIsSolvedAgain) {
   EXPECT_NE(r.err.find("solved again from a start that trusts the link less"), std::string::npos) << r.err;
   const Json rep = json::parseFile(d.file("a.json"));
   EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  r = test::runJointkin("filter " + ("'" + d.file("g.csv") + "'") + " -o " + ("'" + d.file("f.csv") + "'") +
+                        " --ref " + ("'" + d.file("g_ref.csv") + "'") + " --report " + ("'" + d.file("f.json") + "'"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("the calibration solve did not converge from the filter's start"), std::string::npos)
+      << r.err;
+  const Json frep = json::parseFile(d.file("f.json"));
+  EXPECT_LT(frep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 1.0);
 }
 
 TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {

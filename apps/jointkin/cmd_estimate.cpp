@@ -113,10 +113,27 @@ int runOnline(const EstimateOpts& o, const PipelineOptions& p, std::vector<std::
   write();
   TrialStreamReader reader(std::cin, name, o.in.readOptions(), std::move(header), header_line);
   StreamFilter sf(so, name);
+  // The rows' times, for the report (8 bytes a row: an hour at 100 Hz 2.9 MB).
+  ImuTrial seen;
+  seen.source = name;
+  const auto t0 = std::chrono::steady_clock::now();
   filterStream(reader, sf, [&](const std::vector<AngleRow>& rows) {
-    for (const auto& r : rows) appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
+    for (const auto& r : rows) {
+      appendAnglesCsvRow(text, r.t, r.q_S1S2, seq, &r.sigma_rad);
+      if (!o.report.empty()) seen.t.push_back(r.t);
+    }
     write();
   });
+  if (!o.report.empty()) {
+    // Written once the stream has ended (none when it failed): the
+    // calibration and start-up the stream found, the filter's statistics.
+    PipelineResult res = streamFilterResult(sf, p, name);
+    if (sf.calibration().heading_sigma) res.heading_sigma = sf.calibration().heading_sigma;
+    seen.rate_hz = sf.calibration().rate_hz;
+    res.times.solve = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const Json report = pipelineReport(seen, TrialCheck{}, p, res);
+    writeFileAtomically(o.report, json::dump(report, 2) + "\n");
+  }
   return 0;
 }
 

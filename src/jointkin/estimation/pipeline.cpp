@@ -21,6 +21,45 @@ double since(Clock::time_point t) {
 
 }  // namespace
 
+/// What a finished stream filter found, as the pipeline reports it (no
+/// orientations: runStreamFilter adds them; filter --online has none).
+PipelineResult streamFilterResult(const StreamFilter& sf, const PipelineOptions& opt,
+                                  const std::string& source) {
+  PipelineResult res;
+  res.method = "filter";
+  const StreamCalibration& cal = sf.calibration();
+  res.r1 = cal.r1;
+  res.r2 = cal.r2;
+  res.calibration.r1 = cal.r1;
+  res.calibration.r2 = cal.r2;
+  res.calibration.b1 = cal.acc_bias1;
+  res.calibration.b2 = cal.acc_bias2;
+  if (cal.smoother) {
+    for (const std::string& w : weakBiasWarnings(cal.smoother->weak_bias)) {
+      logger().warn("{}: filter calibration: {}", source, w);
+    }
+    res.calibration_source = opt.r1 ? "given r; biases by the smoother" : "smoother";
+    res.calibration_covariance = cal.smoother->covariance;
+    res.filter_calibration = cal.smoother;
+  } else {
+    res.calibration_source = !opt.r1            ? "joint-centre fit"
+                             : cal.joint_center ? "given r; biases by the joint-centre fit"
+                                                : "given";
+  }
+  res.joint_center = cal.joint_center;
+  res.heading = cal.heading;
+  if (opt.estimate_acc_lag) res.acc_lag = cal.acc_lag;
+  res.alignment = cal.alignment;
+  res.prep = cal.prep;
+  res.buffered = cal.buffered;
+  res.filter_downweighted = sf.downweighted();
+  res.filter_mean_nis = sf.meanNis();
+  res.filter_link_sigma = cal.link_sigma;
+  res.filter_init_sigma2 = cal.init_sigma2;
+  res.filter_relock_times = sf.relockTimes();
+  return res;
+}
+
 /// The filter: the causal stream of stream_filter.hpp over the trial's rows,
 /// the same code as `filter --online`.
 PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt) {
@@ -42,38 +81,8 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
     sf.push(r, rows);
   }
   sf.finish(rows);
-  PipelineResult res;
-  res.method = "filter";
+  PipelineResult res = streamFilterResult(sf, opt, trial.source);
   const StreamCalibration& cal = sf.calibration();
-  res.r1 = cal.r1;
-  res.r2 = cal.r2;
-  res.calibration.r1 = cal.r1;
-  res.calibration.r2 = cal.r2;
-  res.calibration.b1 = cal.acc_bias1;
-  res.calibration.b2 = cal.acc_bias2;
-  if (cal.smoother) {
-    for (const std::string& w : weakBiasWarnings(cal.smoother->weak_bias)) {
-      logger().warn("{}: filter calibration: {}", trial.source, w);
-    }
-    res.calibration_source = opt.r1 ? "given r; biases by the smoother" : "smoother";
-    res.calibration_covariance = cal.smoother->covariance;
-    res.filter_calibration = cal.smoother;
-  } else {
-    res.calibration_source = !opt.r1            ? "joint-centre fit"
-                             : cal.joint_center ? "given r; biases by the joint-centre fit"
-                                                : "given";
-  }
-  res.joint_center = cal.joint_center;
-  res.heading = cal.heading;
-  if (opt.estimate_acc_lag) res.acc_lag = cal.acc_lag;
-  res.alignment = cal.alignment;
-  res.prep = cal.prep;
-  res.buffered = cal.buffered;
-  res.filter_downweighted = sf.downweighted();
-  res.filter_mean_nis = sf.meanNis();
-  res.filter_link_sigma = cal.link_sigma;
-  res.filter_init_sigma2 = cal.init_sigma2;
-  res.filter_relock_times = sf.relockTimes();
   res.q_GS1.reserve(rows.size());
   res.q_GS2.reserve(rows.size());
   res.sigma_rel.reserve(rows.size());

@@ -14,6 +14,7 @@
 #include "jointkin/estimation/initial_alignment.hpp"
 #include "jointkin/estimation/joint_center.hpp"
 #include "jointkin/estimation/smoother.hpp"
+#include "jointkin/estimation/smoother_start.hpp"
 #include "jointkin/estimation/stream_filter.hpp"
 #include "jointkin/io/json_file.hpp"
 #include "jointkin/model/sampling.hpp"
@@ -83,9 +84,6 @@ struct StageTimes {
 /// A given r shorter than this [m] is refused: the sensor would sit at the
 /// joint centre.
 inline constexpr double kMinGivenR = 0.005;
-/// A smoother that did not converge is solved once more from a start
-/// filter whose link sigma is this many times larger (0.2 -> 0.5 m/s^2).
-inline constexpr double kRetryLinkSigmaFactor = 2.5;
 
 struct PipelineResult {
   std::string method;
@@ -164,6 +162,12 @@ Json headingExcitationJson(const HeadingExcitation& h, double min_needed,
 /// The report's "heading_observability": the heading's 1-sigma, offset
 /// and profile ratio (null: unbounded), and the largest allowed.
 Json headingObservabilityJson(const HeadingObservability& h, double max_sigma_deg);
+
+/// What a finished stream filter found (its calibration, start-up and
+/// filter statistics), as a PipelineResult without orientations: for the
+/// report of `filter --online` (runStreamFilter adds the orientations).
+PipelineResult streamFilterResult(const StreamFilter& sf, const PipelineOptions& opt,
+                                  const std::string& source);
 
 /// The report JSON of docs/conventions.md (without reference metrics).
 Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,

@@ -4,6 +4,8 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/chain_inputs.hpp"
+#include "jointkin/io/text_file.hpp"
+#include "jointkin/pairing/clock_offset.hpp"
 
 namespace jointkin {
 
@@ -69,31 +71,51 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
                                         const std::optional<Vec6>& hinge_direction,
                                         const FilterOptions& fo, SmootherOptions so,
                                         double align_window_s, const HeadingSamples* profile) {
-  LinkInputs in = makeLinkInputs(trial, prep, start.r1, start.r2, start.b1, start.b2);
-  SmootherSeed seed = seedSmoother(trial, in, still, prep, fo, align_window_s);
-  ChainInputs chain = chainFromLink(std::move(in));
-  if (hinge_direction) chain.joints[0].hinge_direction = *hinge_direction;
-  std::vector<std::vector<Quat>> q0(2);
-  q0[0] = std::move(seed.q_GS1);
-  q0[1] = std::move(seed.q_GS2);
-  so.calibrate = true;
-  so.refine_full_rate = false;
-  so.covariance = true;
-  SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, q0, so);
-  SmootherCalibration out;
-  out.calibration = jointCalibration(sm.calibration, 0, chain.joints[0]);
-  out.covariance = std::move(sm.calibration_covariance);
-  out.q_GS1_0 = sm.q_GS[0].front();
-  out.q_GS2_0 = sm.q_GS[1].front();
-  out.weak_bias = std::move(sm.weak_bias);
-  out.iterations = sm.calibrationSolveIterations();
-  out.rate_hz = sm.calibration_rate_hz > 0.0 ? sm.calibration_rate_hz : 1.0 / trial.dt();
-  out.converged = sm.converged;
-  if (profile && sm.q_GS.size() == 2 && sm.q_GS[0].size() == trial.size()) {
-    out.heading = headingObservability(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
-    out.acc_lag = estimateAccelerometerLag(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
+  FilterOptions f = fo;
+  std::string retried;
+  for (int attempt = 0;; ++attempt) {
+    try {
+      LinkInputs in = makeLinkInputs(trial, prep, start.r1, start.r2, start.b1, start.b2);
+      SmootherSeed seed = seedSmoother(trial, in, still, prep, f, align_window_s);
+      ChainInputs chain = chainFromLink(std::move(in));
+      if (hinge_direction) chain.joints[0].hinge_direction = *hinge_direction;
+      std::vector<std::vector<Quat>> q0(2);
+      q0[0] = std::move(seed.q_GS1);
+      q0[1] = std::move(seed.q_GS2);
+      so.calibrate = true;
+      so.refine_full_rate = false;
+      so.covariance = true;
+      SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, q0, so);
+      SmootherCalibration out;
+      out.calibration = jointCalibration(sm.calibration, 0, chain.joints[0]);
+      out.covariance = std::move(sm.calibration_covariance);
+      out.q_GS1_0 = sm.q_GS[0].front();
+      out.q_GS2_0 = sm.q_GS[1].front();
+      out.weak_bias = std::move(sm.weak_bias);
+      out.iterations = sm.calibrationSolveIterations();
+      out.rate_hz = sm.calibration_rate_hz > 0.0 ? sm.calibration_rate_hz : 1.0 / trial.dt();
+      out.converged = sm.converged;
+      if (profile && sm.q_GS.size() == 2 && sm.q_GS[0].size() == trial.size()) {
+        out.heading = headingObservability(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
+        out.acc_lag = estimateAccelerometerLag(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
+      }
+      out.retried = retried;
+      return out;
+    } catch (const EstimationError& e) {
+      // The offline filter's calibration of a gait whose accelerometers lag
+      // their gyros by 12 ms began at 1e12 in cost and stopped after 100
+      // iterations (simulate gait --vary --acc-lag 12 --duration 180, seeds
+      // 1 and 5 of 5), as the smoother's did: the filter then ran from the
+      // joint-centre fit, 4.6 / 7.3 deg RMS.
+      if (attempt > 0 || e.setting() != Setting::MaxIterations || !clockDriftHint(trial).empty()) {
+        throw;
+      }
+      f.link_sigma *= kRetryLinkSigmaFactor;
+      retried = "the calibration solve did not converge from the filter's start (" +
+                e.withoutAdvice() + "); solved again from a start that trusts the link less (" +
+                shortNumber(f.link_sigma) + " m/s^2)";
+    }
   }
-  return out;
 }
 
 }  // namespace jointkin

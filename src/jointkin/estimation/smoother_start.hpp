@@ -6,6 +6,7 @@
 #pragma once
 
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "jointkin/estimation/filter.hpp"
@@ -37,6 +38,10 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
                           const std::optional<StillStats>& still, const PreparedTrial& prep,
                           FilterOptions fo, double align_window_s);
 
+/// A smoother that did not converge is solved once more from a start
+/// filter whose link sigma is this many times larger (0.2 -> 0.5 m/s^2).
+inline constexpr double kRetryLinkSigmaFactor = 2.5;
+
 /// The smoother's calibration of one joint, without the full-rate pass.
 struct SmootherCalibration {
   LinkCalibration calibration;
@@ -53,6 +58,9 @@ struct SmootherCalibration {
   std::optional<HeadingObservability> heading;
   /// Each accelerometer's lag behind its gyro at this solve's orientations.
   std::optional<AccelerometerLag> acc_lag;
+  /// Set when the first solve did not converge and this one started from a
+  /// filter trusting the link less (kRetryLinkSigmaFactor): what happened.
+  std::string retried;
 };
 
 /// r and the accelerometer biases estimated with the orientations by the
@@ -61,7 +69,10 @@ struct SmootherCalibration {
 /// unobservable direction of r held when `hinge_direction` is given. The
 /// orientations of that solve are not kept: the full-rate pass is skipped.
 /// With `profile` (the trial's HeadingSamples), the heading's profile and
-/// the accelerometers' lags at its orientations are kept too.
+/// the accelerometers' lags at its orientations are kept too. A solve that
+/// does not converge is run once more from a start filter trusting the link
+/// less, as the smoother's (pipeline.cpp estimateOnceOrRetry; not when the
+/// sensors' clocks drift apart, clockDriftHint): `retried` says so.
 SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTrial& prep,
                                         const std::optional<StillStats>& still,
                                         const LinkCalibration& start,

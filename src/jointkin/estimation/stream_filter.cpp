@@ -176,6 +176,7 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
                                          cal.heading_samples ? &*cal.heading_samples : nullptr);
       cal.heading_sigma = cal.smoother->heading;
       cal.acc_lag = cal.smoother->acc_lag;
+      if (!cal.smoother->retried.empty()) cal.warnings.push_back(cal.smoother->retried);
       const LinkCalibration& c = cal.smoother->calibration;
       cal.r1 = c.r1;
       cal.r2 = c.r2;
@@ -209,6 +210,7 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
       start.q_GS1 = sc.q_GS1_0;
       start.q_GS2 = sc.q_GS2_0;
       start_from_smoother = true;
+      if (!sc.retried.empty()) cal.warnings.push_back(sc.retried);
       cal.heading_sigma = sc.heading;
       cal.acc_lag = sc.acc_lag;
     } catch (const EstimationError& e) {
