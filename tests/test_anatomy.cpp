@@ -428,6 +428,19 @@ TEST_F(AnatomyCli, SmoothAnatomicalAgainstTruthAndOpenSimExport) {
   EXPECT_LT(ev.at("rmse_deg").at("flexion").get<double>(), 1.0) << r.out;
   EXPECT_LT(ev.at("rmse_deg").at("adduction").get<double>(), 4.0) << r.out;
   EXPECT_LT(ev.at("rmse_deg").at("rotation").get<double>(), 3.0) << r.out;
+  EXPECT_FALSE(ev.contains("warnings")) << r.out;
+  // The simulated leg is a left one: told right, the adduction and rotation
+  // come out with their signs turned, and evaluate says so (exit 0).
+  const std::string right = dir_->file("g_right.csv");
+  r = runJointkin("-q smooth " + trial + " --anatomical --side right -o " + quoted(right));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = runJointkin("evaluate --anatomical " + quoted(right) + " --ref " + quoted(dir_->file("g_truth.csv")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("fit the reference far better with their signs turned"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("(--side)"), std::string::npos) << r.err;
+  const Json evr = json::parse(r.out).at("anatomical");
+  EXPECT_LT(evr.at("rmse_other_side_deg").at("rotation").get<double>(),
+            0.5 * evr.at("rmse_deg").at("rotation").get<double>()) << r.out;
   // cycles --gait on the angles and the trial.
   r = runJointkin("-q cycles --gait " + quoted(out) + " --trial " + trial);
   ASSERT_EQ(r.exit_code, 0) << r.err;

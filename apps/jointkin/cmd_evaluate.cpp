@@ -247,6 +247,7 @@ Runner addEvaluateCommand(CLI::App& app) {
                    "deg ({:.3f}/{:.3f}/{:.3f} after a constant offset), {} samples",
                    o->ref, e.rmse_deg[0], e.rmse_deg[1], e.rmse_deg[2], e.rmse_offset_removed_deg[0],
                    e.rmse_offset_removed_deg[1], e.rmse_offset_removed_deg[2], e.used);
+      if (!e.side_warning.empty()) spdlog::warn("{}: {}", o->angles, e.side_warning);
       Json v = Json::object();
       v["input"] = o->angles;
       v["reference"] = o->ref;

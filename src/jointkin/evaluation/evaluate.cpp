@@ -475,15 +475,21 @@ AnatomicalEvaluation evaluateAnatomical(const AnglesTable& est, const Anatomical
   }
   AnatomicalEvaluation e;
   const double dt = est.t.size() > 1 ? (est.t.back() - est.t.front()) / static_cast<double>(est.t.size() - 1) : 1.0;
-  std::vector<Vec3> d;
+  std::vector<Vec3> d, other;
   Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
   std::size_t j = 0;
   for (std::size_t k = 0; k < ref.t.size(); ++k) {
     while (j + 1 < est.t.size() && std::abs(est.t[j + 1] - ref.t[k]) <= std::abs(est.t[j] - ref.t[k])) ++j;
     if (std::abs(est.t[j] - ref.t[k]) > 0.5 * dt + 1e-9) continue;
     Vec3 diff = est.anatomical_deg[j] - ref.angles_deg[k];
-    for (int a = 0; a < 3; ++a) diff[a] = std::remainder(diff[a], 360.0);
+    const Vec3 mirrored(est.anatomical_deg[j][0], -est.anatomical_deg[j][1], -est.anatomical_deg[j][2]);
+    Vec3 diff_other = mirrored - ref.angles_deg[k];
+    for (int a = 0; a < 3; ++a) {
+      diff[a] = std::remainder(diff[a], 360.0);
+      diff_other[a] = std::remainder(diff_other[a], 360.0);
+    }
     d.push_back(diff);
+    other.push_back(diff_other);
     lo = lo.cwiseMin(ref.angles_deg[k]);
     hi = hi.cwiseMax(ref.angles_deg[k]);
   }
@@ -497,17 +503,35 @@ AnatomicalEvaluation evaluateAnatomical(const AnglesTable& est, const Anatomical
                      "only " + std::to_string(e.used) +
                          " of its samples match the angles in time" + spans);
   }
-  Vec3 sum = Vec3::Zero(), sq = Vec3::Zero();
-  for (const auto& v : d) {
+  Vec3 sum = Vec3::Zero(), sq = Vec3::Zero(), sq_other = Vec3::Zero();
+  for (std::size_t i = 0; i < d.size(); ++i) {
+    const Vec3& v = d[i];
     sum += v;
     sq += v.cwiseAbs2();
     e.max_abs_deg = e.max_abs_deg.cwiseMax(v.cwiseAbs());
+    sq_other += other[i].cwiseAbs2();
   }
   const double m = static_cast<double>(e.used);
   e.offset_deg = sum / m;
   e.rmse_deg = (sq / m).cwiseSqrt();
   e.rmse_offset_removed_deg = (sq / m - e.offset_deg.cwiseAbs2()).cwiseMax(0.0).cwiseSqrt();
   e.reference_range_deg = hi - lo;
+  e.rmse_other_side_deg = (sq_other / m).cwiseSqrt();
+  // The other knee's angles are this one's with the adduction and rotation
+  // turned (conventions.md, Anatomical knee angles): a reference of the
+  // other leg fits the turned signs, however good the estimate. Flagged
+  // where they fit at least twice as well and by a degree or more (the
+  // simulated left leg given --side right: 5.19 -> 0.11 deg RMS over both).
+  const double direct = std::sqrt(0.5 * (e.rmse_deg[1] * e.rmse_deg[1] + e.rmse_deg[2] * e.rmse_deg[2]));
+  const double turned = std::sqrt(0.5 * (e.rmse_other_side_deg[1] * e.rmse_other_side_deg[1] +
+                                         e.rmse_other_side_deg[2] * e.rmse_other_side_deg[2]));
+  if (turned < 0.5 * direct && direct - turned >= 1.0) {
+    e.side_warning = "the adduction and rotation fit the reference far better with their signs "
+                     "turned (RMS " + shortNumber(std::round(100.0 * turned) / 100.0) + " against " +
+                     shortNumber(std::round(100.0 * direct) / 100.0) +
+                     " deg), as the other knee's angles are: was the estimate's side the "
+                     "reference's leg (side)?";
+  }
   return e;
 }
 
@@ -519,7 +543,9 @@ Json anatomicalEvaluationJson(const AnatomicalEvaluation& e) {
   v["rmse_offset_removed_deg"] = three(e.rmse_offset_removed_deg);
   v["max_abs_error_deg"] = three(e.max_abs_deg);
   v["reference_range_deg"] = three(e.reference_range_deg);
+  v["rmse_other_side_deg"] = three(e.rmse_other_side_deg);
   v["samples"] = e.used;
+  if (!e.side_warning.empty()) v["warnings"] = std::vector<std::string>{e.side_warning};
   return v;
 }
 

@@ -149,6 +149,12 @@ struct AnatomicalEvaluation {
   Vec3 rmse_offset_removed_deg = Vec3::Zero();  ///< after removing that constant offset
   Vec3 max_abs_deg = Vec3::Zero();
   Vec3 reference_range_deg = Vec3::Zero();  ///< max - min of the reference
+  /// With the adduction's and rotation's signs turned, as the other knee's
+  /// angles are (the flexion's as it is).
+  Vec3 rmse_other_side_deg = Vec3::Zero();
+  /// Set when the other side's signs fit the reference far better (the
+  /// estimate's side is probably not the reference's leg): what to check.
+  std::string side_warning;
   std::size_t used = 0;
 };
 
