@@ -328,6 +328,45 @@ TEST(ChainSmoother, ConsumerGradeFootPairStartsRight) {
   EXPECT_LT(test::rmsDeg(res.relative(), s, 2, static_cast<std::size_t>(5.0 * ankle.rate_hz)), 0.4);
 }
 
+// Both legs (simulate --limb --legs both): the left leg's four sensors as
+// --limb alone writes them, the right leg's three after them, the tree file
+// that --tree reads; every joint of the tree smoothed to its truth.
+TEST(ChainCli, BothLegsSimulatedAndSmoothedAsATree) {
+  TempDir tmp;
+  const std::string one = tmp.file("leg"), both = tmp.file("legs");
+  ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 60 -o '" + one + "'").exit_code, 0);
+  auto r = test::runJointkin("-q simulate gait --limb --legs both --duration 60 -o '" + both + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const ChainTrial a = readChainCsv(one + ".csv"), b = readChainCsv(both + ".csv");
+  ASSERT_EQ(b.sensors(), 7u);
+  EXPECT_EQ(b.names[4], "thigh_r");
+  for (std::size_t i = 0; i < a.sensors(); ++i) {
+    EXPECT_EQ(a.names[i], b.names[i]);
+    EXPECT_TRUE(a.acc[i].isApprox(b.acc[i], 0.0) && a.gyr[i].isApprox(b.gyr[i], 0.0)) << a.names[i];
+  }
+  EXPECT_EQ(test::readText(both + "_tree.txt").find("pelvis thigh_r\nthigh_r shank_r\nshank_r foot_r\n") !=
+                std::string::npos,
+            true);
+  r = test::runJointkin("-q smooth '" + both + ".csv' --tree '" + both + "_tree.txt' --ref '" + both +
+                        "_ref.csv' --report '" + both + "_rep.json'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Json joints = json::parseFile(both + "_rep.json").at("joints");
+  int n = 0;
+  for (const auto& [name, j] : joints.items()) {
+    EXPECT_LT(j.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.3) << name;
+    ++n;
+  }
+  EXPECT_EQ(n, 6);
+  // Both legs are a limb's, of gait or jogging.
+  r = test::runJointkin("-q simulate gait --legs both -o '" + tmp.file("x") + "'");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--legs both is for a limb"), std::string::npos) << r.err;
+  r = test::runJointkin("-q simulate chair --limb --legs both -o '" + tmp.file("x") + "'");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("both legs: gait and jog so far"), std::string::npos) << r.err;
+  EXPECT_FALSE(test::fs::exists(tmp.file("x.csv")));
+}
+
 TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
   TempDir tmp;
   const std::string p = tmp.file("limb");

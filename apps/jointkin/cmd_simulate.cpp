@@ -41,6 +41,7 @@ Runner addSimulateCommand(CLI::App& app) {
     std::string prefix;
     double gyr_noise = -1, acc_noise = -1, gyr_bias = -1, gyr_bias_rw = -1, acc_bias = -1;
     bool per_sensor = false, limb = false;
+    std::string legs = "left";
     double imu2_clock = 0.0, imu2_drift_ppm = 0.0;
     std::vector<double> acc_lag_ms;
     double jitter_ms = 0.0;
@@ -94,6 +95,12 @@ Runner addSimulateCommand(CLI::App& app) {
                 "rises keep the foot on the floor, the ergometer holds the hip); writes the "
                 "chain CSV PREFIX.csv, PREFIX_ref.csv (per sensor NAME_q_w..z: its reference body), "
                 "PREFIX_truth.csv (per joint PARENT-CHILD_q_w..z) and PREFIX.json");
+  cmd->add_option("--legs", o->legs,
+                  "With --limb: left (the four sensors) or both (gait, jog: thigh_r, shank_r, "
+                  "foot_r too, the left leg's motion half a stride later, mirrored; a tree from "
+                  "the pelvis, written as PREFIX_tree.txt for --tree)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"left", "both"}));
   CLI::Option* per_sensor = cmd->add_flag("--per-sensor", o->per_sensor,
                 "Also write the sensors' own files PREFIX_imu1.csv, PREFIX_imu2.csv (generic "
                 "per-sensor CSV, for --imu1/--imu2 and jointkin pair); with --limb "
@@ -146,6 +153,10 @@ Runner addSimulateCommand(CLI::App& app) {
       o->s.acc_lag2_s = 1e-3 * o->acc_lag_ms.back();
     }
     o->s.jitter_s = 1e-3 * o->jitter_ms;
+    if (o->legs == "both" && !o->limb) {
+      throw InputError("--legs", 0, 0, "--legs both is for a limb: give --limb too");
+    }
+    o->s.both_legs = o->legs == "both";
     if (o->s.resampled() && o->limb) {
       throw InputError("--limb", 0, 0,
                        "--acc-rate, --gyr-rate, --acc-lag and --jitter are for two-sensor trials "
@@ -169,7 +180,8 @@ Runner addSimulateCommand(CLI::App& app) {
         if (ec) throw InputError(o->prefix, 0, 0, "-o: cannot make the folder " + dir.string() + ": " + ec.message());
       }
       checkOutputs({{"-o", o->prefix + ".csv"}, {"-o", o->prefix + "_ref.csv"},
-                    {"-o", o->prefix + "_truth.csv"}, {"-o", o->prefix + ".json"}},
+                    {"-o", o->prefix + "_truth.csv"}, {"-o", o->prefix + ".json"},
+                    {"-o", o->s.both_legs ? o->prefix + "_tree.txt" : std::string()}},
                    {});
     }
     // Bounded: the whole trial and its CSV texts are held in memory, about
@@ -177,7 +189,8 @@ Runner addSimulateCommand(CLI::App& app) {
     // peak), 2.5 times that for a limb.
     {
       const double samples = o->s.duration_s * o->s.rate_hz;
-      const double mb = samples * 0.9e-3 * (o->limb ? 2.5 : 1.0) * (o->per_sensor ? 1.3 : 1.0);
+      const double sensors = o->limb ? (o->s.both_legs ? 4.4 : 2.5) : 1.0;
+      const double mb = samples * 0.9e-3 * sensors * (o->per_sensor ? 1.3 : 1.0);
       const double avail = availableMemoryMb();
       if (avail > 0.0 && mb > avail) {
         throw InputError("--duration", 0, 0,
@@ -189,7 +202,7 @@ Runner addSimulateCommand(CLI::App& app) {
       if (mb > 200.0) {
         spdlog::info("simulating {} s at {} Hz ({} samples, about {} MB; about {} s)", o->s.duration_s,
                      o->s.rate_hz, static_cast<long>(samples), std::lround(mb),
-                     std::lround(samples * 7e-6 * (o->limb ? 2.5 : 1.0)));
+                     std::lround(samples * 7e-6 * sensors));
       }
     }
     sim::SimulationOptions s = o->s;
@@ -219,7 +232,8 @@ Runner addSimulateCommand(CLI::App& app) {
       spdlog::info("simulated {} s of {} on a lower limb ({} sensors, {} samples at {} Hz, grade {})",
                    s.duration_s, s.motion, limb.trial.sensors(), limb.trial.size(), s.rate_hz,
                    s.grade_name);
-      spdlog::info("wrote {0}.csv, {0}_ref.csv, {0}_truth.csv, {0}.json", o->prefix);
+      spdlog::info("wrote {0}.csv, {0}_ref.csv, {0}_truth.csv, {0}.json{1}", o->prefix,
+                   o->s.both_legs ? ", " + o->prefix + "_tree.txt" : std::string());
       return 0;
     }
     const sim::Simulation result = sim::simulate(s);

@@ -37,7 +37,6 @@ ILLUSTRATIVE = {
     "some_logger |": "a user's logger streaming into the filter (streams: EstimatorCli and "
                      "ChainStream tests)",
     "MT_..._": "a vendor export's file-name pattern (the reader: Formats.XsensMtManagerExport)",
-    "legs.csv --tree": "two legs cannot be simulated yet (issue 41, item 5); trees: ChainCli tests",
     "knee_ext_smooth.csv": "a user's own repetitive movement (cycles: CyclesCli tests)",
     "[--plot] [--force]": "the synopsis, with its optional flags in brackets",
 }

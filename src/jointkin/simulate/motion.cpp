@@ -236,8 +236,47 @@ class GaitMotion : public LimbMotion {
       limb->a_origin_G[0] = a_hip;
       limb->a_origin_G[1] = a_hip;
       limb->a_origin_G[3] = s.a_jc_G + leverAcceleration(s.seg2, limb_distal_joint[2]);
+      rightLeg(e, A, phi, psi, a_hip, limb);
     }
     return s;
+  }
+
+  bool hasRightLeg() const override { return true; }
+
+  /// The right leg: the left's motion half a stride later, mirrored about
+  /// the sagittal plane (the rotations about x and z turned, so the right
+  /// knee's anatomical angles are the left's pattern), from the right hip
+  /// (right_hip_in_pelvis on the pelvis); its heel strikes' knee kinks at
+  /// its own phase (the hip's impact pulse is the left's alone).
+  void rightLeg(const Jet2& e, const Jet2& A, const Jet2& phi, const Jet2& psi, const Vec3& a_hip,
+                LimbState* limb) const {
+    const Jet2 ph = phi + Jet2(kPi);
+    const Jet2 hip_flex = 0.06 * e + 0.40 * A * sin(ph);
+    const Jet2 hip_add = -0.07 * A * sin(ph + Jet2(0.4));
+    const Jet2 hip_rot = -0.09 * A * sin(ph + Jet2(1.1));
+    Jet2 knee_flex = knee_amp_ * A *
+                     (Jet2(0.62) + 0.42 * sin(ph - Jet2(1.9)) + 0.18 * sin(2.0 * ph + Jet2(0.8)));
+    if (impact_acc_ > 0.0) {
+      const Jet2 xk = wrapPhase(ph) / (2.0 * kPi * f_ref_) / impact_knee_width_;
+      knee_flex += impact_knee_ * e * exp(-0.5 * xk * xk);
+    }
+    const Jet2 knee_var = -knee_var_ * A * sin(ph + Jet2(0.2));
+    const Jet2 knee_rot = -knee_rot_ * A * sin(ph - Jet2(0.5));
+    const Jet2 dorsi = ankle_amp_ * A *
+                       (Jet2(0.03) + 0.13 * sin(ph + Jet2(0.9)) + 0.07 * sin(2.0 * ph - Jet2(0.3)));
+    const Jet2 inv = -ankle_inv_ * A * sin(ph + Jet2(1.5));
+    const std::vector<ElementaryRotation> chain = {
+        {kZ, psi}, {kY, -hip_flex}, {kX, hip_add}, {kZ, hip_rot}};
+    limb->right[2] = footSegment(chain, knee_flex, knee_var, knee_rot, dof_, dorsi, inv);
+    MotionState r;
+    kneeSegments(chain, knee_flex, knee_var, knee_rot, dof_, &r);
+    limb->right[0] = r.seg1;
+    limb->right[1] = r.seg2;
+    limb->a_right_origin_G[0] = a_hip + leverAcceleration(limb->seg[0], right_hip_in_pelvis);
+    limb->a_right_origin_G[1] =
+        limb->a_right_origin_G[0] + leverAcceleration(r.seg1, Vec3(0.0, 0.0, -kThighLength));
+    limb->a_right_origin_G[2] = limb->a_right_origin_G[1] + leverAcceleration(r.seg2, limb_distal_joint[2]);
+    limb->has_right = true;
   }
 
   double cadenceSum() const {

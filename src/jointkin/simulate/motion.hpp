@@ -55,6 +55,12 @@ struct LimbState {
   static constexpr int kSegments = 4;
   ChainKinematics seg[kSegments];
   Vec3 a_origin_G[kSegments];
+  /// The right leg's thigh, shank and foot and the accelerations of their
+  /// origins (the right hip, knee and ankle centres), where the motion has
+  /// one (Motion::hasRightLeg).
+  bool has_right = false;
+  ChainKinematics right[3];
+  Vec3 a_right_origin_G[3];
 };
 
 class Motion {
@@ -67,6 +73,11 @@ class Motion {
   virtual LimbState limbAt(double t) const;
   /// Throws InputError (naming the motions that have one) unless hasLimb().
   void requireLimb() const;
+  /// Whether limbAt() fills the right leg too (LimbState::right).
+  virtual bool hasRightLeg() const { return false; }
+  /// The right hip centre in the pelvis's frame, from its origin (the left
+  /// hip) [m]: hip centres about 18 cm apart.
+  Vec3 right_hip_in_pelvis{0.0, -0.18, 0.0};
   /// Nominal sensor positions of the limb's segments relative to their
   /// origins, in the segment frames [m]: sacrum (on the midline, behind and
   /// above the left hip), lateral thigh, latero-cranial shank, foot dorsum.

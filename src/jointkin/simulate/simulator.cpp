@@ -292,46 +292,82 @@ LimbSimulation simulateLimb(const SimulationOptions& o) {
                                  "native channel rates, accelerometer lags and jitter are for "
                                  "two-sensor trials (not a limb) so far");
   }
-  constexpr int S = LimbState::kSegments;
+  if (o.both_legs && !motion->hasRightLeg()) {
+    throw InputError::badSetting(Setting::Motion, "both legs: gait and jog so far, not '" +
+                                                      o.motion + "'");
+  }
+  constexpr int L = LimbState::kSegments;  // the left leg's, with the pelvis
+  const int S = o.both_legs ? L + 3 : L;
+  const auto at = [](int i) { return static_cast<std::size_t>(i); };
   std::mt19937_64 rng(o.seed * 2654435761ULL + 11ULL);
+  // The right leg's own stream: the left leg's four sensors stay as
+  // without it.
+  std::mt19937_64 rng_r(o.seed * 2654435761ULL + 37ULL);
   std::uniform_real_distribution<double> U(-1.0, 1.0);
   std::normal_distribution<double> N(0.0, 1.0);
+  // (A normal distribution keeps the second value of a pair: one per stream.)
+  std::normal_distribution<double> N_r(0.0, 1.0);
 
   LimbSimulation sim;
   sim.options = o;
   ChainTrial& tr = sim.trial;
-  tr.source = "simulate:" + o.motion + " (limb)";
+  tr.source = "simulate:" + o.motion + (o.both_legs ? " (both legs)" : " (limb)");
   tr.names = {"pelvis", "thigh_l", "shank_l", "foot_l"};
-  for (std::size_t j = 1; j < S; ++j) sim.spec.joints.push_back({j - 1, j});
+  for (std::size_t j = 1; j < L; ++j) sim.spec.joints.push_back({j - 1, j});
+  if (o.both_legs) {
+    tr.names.insert(tr.names.end(), {"thigh_r", "shank_r", "foot_r"});
+    sim.spec.joints.push_back({0, 4});
+    sim.spec.joints.push_back({4, 5});
+    sim.spec.joints.push_back({5, 6});
+  }
   // Mounting and position of each sensor on its segment (relative to the
   // segment's origin, segment frame); with vary, the thigh and shank
-  // sensors anywhere over the middle of the segment.
-  Mat3 R_seg_S[S];
-  Vec3 c[S];
-  for (int i = 0; i < S; ++i) {
-    R_seg_S[i] = randomRotation(rng).toRotationMatrix();
-    c[i] = motion->limb_sensor_from_origin[i] +
-           Vec3(0.02 * U(rng), 0.02 * U(rng), 0.03 * U(rng));
+  // sensors anywhere over the middle of the segment. The right leg's
+  // nominal places are the left's mirrored (y turned).
+  std::vector<Mat3> R_seg_S(at(S));
+  std::vector<Vec3> c(at(S));
+  for (int i = 0; i < L; ++i) {
+    R_seg_S[at(i)] = randomRotation(rng).toRotationMatrix();
+    c[at(i)] = motion->limb_sensor_from_origin[i] +
+               Vec3(0.02 * U(rng), 0.02 * U(rng), 0.03 * U(rng));
   }
   if (o.vary) {
     std::uniform_real_distribution<double> along(0.2, 0.8);
-    for (int i : {1, 2}) c[i].z() = along(rng) * motion->limb_distal_joint[i].z();
+    for (int i : {1, 2}) c[at(i)].z() = along(rng) * motion->limb_distal_joint[i].z();
   }
-  // r to the proximal joint (the origin) and to the distal one.
-  for (std::size_t j = 0; j + 1 < S; ++j) {
-    sim.r_parent.push_back(R_seg_S[j].transpose() * (motion->limb_distal_joint[j] - c[j]));
-    sim.r_child.push_back(R_seg_S[j + 1].transpose() * (-c[j + 1]));
+  for (int i = L; i < S; ++i) {
+    const int left = i - L + 1;  // thigh_l, shank_l, foot_l
+    Vec3 nominal = motion->limb_sensor_from_origin[left];
+    nominal.y() = -nominal.y();
+    R_seg_S[at(i)] = randomRotation(rng_r).toRotationMatrix();
+    c[at(i)] = nominal + Vec3(0.02 * U(rng_r), 0.02 * U(rng_r), 0.03 * U(rng_r));
+    if (o.vary && left < 3) {
+      std::uniform_real_distribution<double> along(0.2, 0.8);
+      c[at(i)].z() = along(rng_r) * motion->limb_distal_joint[left].z();
+    }
+  }
+  // r to the proximal joint (the origin) and to the distal one: the
+  // parent's joint is its distal one, the pelvis's for the right leg its
+  // right hip.
+  for (const ChainLink& l : sim.spec.joints) {
+    const int p = static_cast<int>(l.parent), ch = static_cast<int>(l.child);
+    const Vec3 joint = p == 0 && ch == L ? motion->right_hip_in_pelvis
+                       : p >= L          ? motion->limb_distal_joint[p - L + 1]
+                                         : motion->limb_distal_joint[p];
+    sim.r_parent.push_back(R_seg_S[at(p)].transpose() * (joint - c[at(p)]));
+    sim.r_child.push_back(R_seg_S[at(ch)].transpose() * (-c[at(ch)]));
   }
   const SensorGrade& g = o.grade;
-  std::vector<Vec3> b(S);
+  std::vector<Vec3> b(at(S));
   for (int i = 0; i < S; ++i) {
+    std::mt19937_64& r = i < L ? rng : rng_r;
     if (o.vary) {
-      auto uniform3 = [&](double m) { return Vec3(m * U(rng), m * U(rng), m * U(rng)); };
-      b[i] = uniform3(g.gyr_bias_max);
+      auto uniform3 = [&](double m) { return Vec3(m * U(r), m * U(r), m * U(r)); };
+      b[at(i)] = uniform3(g.gyr_bias_max);
       sim.acc_bias.push_back(uniform3(g.acc_bias_max));
     } else {
-      b[i] = randomSigns(rng, g.gyr_bias);
-      sim.acc_bias.push_back(randomSigns(rng, g.acc_bias));
+      b[at(i)] = randomSigns(r, g.gyr_bias);
+      sim.acc_bias.push_back(randomSigns(r, g.acc_bias));
     }
   }
   sim.gyr_bias_start = b;
@@ -341,34 +377,49 @@ LimbSimulation simulateLimb(const SimulationOptions& o) {
   const auto nc = static_cast<Eigen::Index>(n);
   tr.rate_hz = o.rate_hz;
   tr.t.resize(n);
-  tr.acc.assign(S, Eigen::Matrix3Xd(3, nc));
-  tr.gyr.assign(S, Eigen::Matrix3Xd(3, nc));
-  sim.q_GS.assign(S, std::vector<Quat>(n));
+  tr.acc.assign(at(S), Eigen::Matrix3Xd(3, nc));
+  tr.gyr.assign(at(S), Eigen::Matrix3Xd(3, nc));
+  sim.q_GS.assign(at(S), std::vector<Quat>(n));
   sim.knee_deg.resize(n);
   sim.q_S1F = Quat(R_seg_S[1].transpose()).normalized();
   sim.q_S2T = Quat(R_seg_S[2].transpose()).normalized();
+  if (o.both_legs) {
+    sim.knee_r_deg.resize(n);
+    sim.q_S1F_r = Quat(R_seg_S[at(L)].transpose()).normalized();
+    sim.q_S2T_r = Quat(R_seg_S[at(L + 1)].transpose()).normalized();
+  }
   const Vec3 g_G(0.0, 0.0, -kGravity);
   const double rw = g.gyr_bias_rw * std::sqrt(dt);
-  auto noise3 = [&](double s) { return Vec3(s * N(rng), s * N(rng), s * N(rng)); };
+  auto noise3 = [&](std::mt19937_64& r, double sd) {
+    std::normal_distribution<double>& n3 = &r == &rng ? N : N_r;
+    return Vec3(sd * n3(r), sd * n3(r), sd * n3(r));
+  };
   for (std::size_t k = 0; k < n; ++k) {
     const double t = static_cast<double>(k) * dt;
     const LimbState ls = motion->limbAt(t);
     const auto col = static_cast<Eigen::Index>(k);
     tr.t[k] = t;
     for (int i = 0; i < S; ++i) {
-      const ChainKinematics& seg = ls.seg[i];
-      const Mat3 R_GS = seg.R * R_seg_S[i];
-      const Vec3 w = R_seg_S[i].transpose() * seg.w;
+      const bool right = i >= L;
+      std::mt19937_64& r = right ? rng_r : rng;
+      const ChainKinematics& seg = right ? ls.right[i - L] : ls.seg[i];
+      const Vec3& a_origin = right ? ls.a_right_origin_G[i - L] : ls.a_origin_G[i];
+      const Mat3& Rs = R_seg_S[at(i)];
+      const Vec3& ci = c[at(i)];
+      const Mat3 R_GS = seg.R * Rs;
+      const Vec3 w = Rs.transpose() * seg.w;
       // The sensor at c in the segment: a_S = a_origin + R (dw x c + w x (w x c)).
-      const Vec3 a_S = ls.a_origin_G[i] + seg.R * (seg.dw.cross(c[i]) + seg.w.cross(seg.w.cross(c[i])));
-      tr.gyr[static_cast<std::size_t>(i)].col(col) = w + b[i] + noise3(g.gyr_noise);
-      tr.acc[static_cast<std::size_t>(i)].col(col) =
-          R_GS.transpose() * (a_S - g_G) + sim.acc_bias[i] + noise3(g.acc_noise);
-      b[i] += noise3(rw);
-      sim.q_GS[i][k] = Quat(R_GS).normalized();
+      const Vec3 a_S = a_origin + seg.R * (seg.dw.cross(ci) + seg.w.cross(seg.w.cross(ci)));
+      tr.gyr[at(i)].col(col) = w + b[at(i)] + noise3(r, g.gyr_noise);
+      tr.acc[at(i)].col(col) = R_GS.transpose() * (a_S - g_G) + sim.acc_bias[at(i)] + noise3(r, g.acc_noise);
+      b[at(i)] += noise3(r, rw);
+      sim.q_GS[at(i)][k] = Quat(R_GS).normalized();
     }
     // The thigh and shank are the two-segment motion's (LimbMotion::limbAt).
     sim.knee_deg[k] = kneeAngles(ls.seg[1].R.transpose() * ls.seg[2].R, Side::Left) * kDegPerRad;
+    if (o.both_legs) {
+      sim.knee_r_deg[k] = kneeAngles(ls.right[0].R.transpose() * ls.right[1].R, Side::Right) * kDegPerRad;
+    }
   }
   sim.gyr_bias_end = b;
   // The reference's misalignments from their own generator: the trial is
@@ -412,13 +463,18 @@ Json LimbSimulation::metadata() const {
   Value& sr = m["q_SR"];
   for (std::size_t i = 0; i < q_SR.size(); ++i) sr[trial.names[i]] = json::quat(positiveW(q_SR[i]));
   m["reference"] = "PREFIX_ref.csv: NAME_q = q_BR of NAME's body = q_BG q_GS q_SR";
-  Value& a = m["anatomical"];
-  a["side"] = "left";
-  a["joint"] = ChainSpec::jointName(trial.names, spec.joints[1]);
-  a["q_S1F"] = json::quat(positiveW(q_S1F));
-  a["q_S2T"] = json::quat(positiveW(q_S2T));
-  a["j1"] = Vec3(q_S1F * Vec3::UnitY());
-  a["j2"] = Vec3(q_S2T * Vec3::UnitY());
+  const auto knee = [&](const char* side, std::size_t joint, const Quat& F, const Quat& T) {
+    Value a = Value::object();
+    a["side"] = side;
+    a["joint"] = ChainSpec::jointName(trial.names, spec.joints[joint]);
+    a["q_S1F"] = json::quat(positiveW(F));
+    a["q_S2T"] = json::quat(positiveW(T));
+    a["j1"] = Vec3(F * Vec3::UnitY());
+    a["j2"] = Vec3(T * Vec3::UnitY());
+    return a;
+  };
+  m["anatomical"] = knee("left", 1, q_S1F, q_S2T);
+  if (!knee_r_deg.empty()) m["anatomical_right"] = knee("right", 4, q_S1F_r, q_S2T_r);
   return m;
 }
 
@@ -430,10 +486,14 @@ void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
     for (std::size_t k = 0; k < sim.trial.size(); ++k) q[j][k] = sim.relative(j, k);
   }
   std::vector<std::pair<std::string, std::vector<double>>> knee;
-  const std::string& kj = joints[1];  // thigh_l-shank_l
-  for (int a = 0; a < 3; ++a) {
-    knee.emplace_back(kj + "_" + kAnatomicalAxes[a] + "_deg", std::vector<double>());
-    for (const Vec3& x : sim.knee_deg) knee.back().second.push_back(x[a]);
+  // thigh_l-shank_l, and with both legs thigh_r-shank_r.
+  for (const auto& [kj, deg] : {std::pair{joints[1], &sim.knee_deg},
+                                std::pair{joints.size() > 4 ? joints[4] : std::string(), &sim.knee_r_deg}}) {
+    if (deg->empty()) continue;
+    for (int a = 0; a < 3; ++a) {
+      knee.emplace_back(kj + "_" + kAnatomicalAxes[a] + "_deg", std::vector<double>());
+      for (const Vec3& x : *deg) knee.back().second.push_back(x[a]);
+    }
   }
   const std::string truth = formatQuaternionTable(sim.trial.t, joints, q, 12, knee);
   std::vector<std::vector<Quat>> q_BR(sim.trial.sensors(), std::vector<Quat>(sim.trial.size()));
@@ -444,6 +504,13 @@ void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix) {
   writeFileAtomically(prefix + "_ref.csv", formatQuaternionTable(sim.trial.t, sim.trial.names, q_BR, 12));
   writeFileAtomically(prefix + "_truth.csv", truth);
   writeFileAtomically(prefix + ".json", json::dump(sim.metadata(), 1) + "\n");
+  if (sim.trial.sensors() > LimbState::kSegments) {
+    std::string tree = "# jointkin simulate (both legs): parent child, one joint per line\n";
+    for (const ChainLink& l : sim.spec.joints) {
+      tree += sim.trial.names[l.parent] + " " + sim.trial.names[l.child] + "\n";
+    }
+    writeFileAtomically(prefix + "_tree.txt", tree);
+  }
 }
 
 Json Simulation::metadata() const {

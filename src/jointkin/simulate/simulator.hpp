@@ -61,6 +61,9 @@ struct SimulationOptions {
   std::string interp = "linear";
   double acc_lag1_s = 0.0, acc_lag2_s = 0.0;
   double jitter_s = 0.0;
+  /// A limb of both legs (simulateLimb): pelvis, thigh_l, shank_l, foot_l,
+  /// thigh_r, shank_r, foot_r, a tree from the pelvis (gait and jog).
+  bool both_legs = false;
   bool resampled() const {
     return acc_native_hz > 0.0 || gyr_native_hz > 0.0 || acc_lag1_s != 0.0 ||
            acc_lag2_s != 0.0 || jitter_s > 0.0;
@@ -112,6 +115,9 @@ struct LimbSimulation {
   /// segment frames in their sensors, as Simulation's.
   std::vector<Vec3> knee_deg;
   Quat q_S1F = Quat::Identity(), q_S2T = Quat::Identity();
+  /// With both legs, the right knee (thigh_r-shank_r) as the left's.
+  std::vector<Vec3> knee_r_deg;
+  Quat q_S1F_r = Quat::Identity(), q_S2T_r = Quat::Identity();
   /// The reference (PREFIX_ref.csv): one body per sensor, q_BRi = q_BG q_GSi
   /// q_SiRi, with constant misalignments of options.misalignment_deg.
   Quat q_BG = Quat::Identity();
@@ -126,12 +132,16 @@ struct LimbSimulation {
 };
 
 /// The limb for options.motion (gait or jog); throws InputError otherwise.
+/// With options.both_legs the right leg's three sensors follow the left
+/// leg's four, which are as without it (their own random streams).
 LimbSimulation simulateLimb(const SimulationOptions& options);
 
 /// Writes PREFIX.csv (the chain CSV), PREFIX_ref.csv (t, then per sensor
 /// NAME_q_w..z of its reference body), PREFIX_truth.csv (t, then per joint
 /// PARENT-CHILD_q_w..z, then the knee's thigh_l-shank_l_flexion_deg,
-/// _adduction_deg, _rotation_deg) and PREFIX.json, each atomically.
+/// _adduction_deg, _rotation_deg; both legs: the right knee's after them)
+/// and PREFIX.json, each atomically; with both legs also PREFIX_tree.txt
+/// (the tree's "parent child" lines, for --tree).
 void writeLimbSimulation(const LimbSimulation& sim, const std::string& prefix);
 
 /// Writes PREFIX.csv, PREFIX_ref.csv, PREFIX_truth.csv and PREFIX.json,
