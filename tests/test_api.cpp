@@ -80,10 +80,12 @@ TEST(Api, StreamGivesTheOfflineFilterAngles) {
   // Given r and biases: the same start-up offline and online (without them
   // offline fits the biases on the whole trial, which a stream cannot).
   EstimateOptions o;
-  o.pipeline.r1 = Vec3(0.01, 0.07, 0.2);
-  o.pipeline.r2 = Vec3(0.02, -0.06, -0.14);
-  o.pipeline.acc_bias1 = Vec3(0.01, 0, -0.02);
-  o.pipeline.acc_bias2 = Vec3(0, 0.02, 0);
+  // (The sample's true r and biases, sample_data/sim_gait.json: an r 15-20
+  // cm off is refused offline, checkLinkConsistency.)
+  o.pipeline.r1 = Vec3(0.119, 0.147, 0.034);
+  o.pipeline.r2 = Vec3(-0.077, 0.145, -0.019);
+  o.pipeline.acc_bias1 = Vec3(0.02, 0.02, -0.02);
+  o.pipeline.acc_bias2 = Vec3(0.02, -0.02, 0.02);
   const JointAngles offline = filter(trial, o);
   std::istringstream in(test::readText(path));
   TrialStreamReader reader(in, "<test>", {});

@@ -815,8 +815,11 @@ TEST(EstimatorCli, AGivenRTheDataContradictIsRefused) {
 TEST(EstimatorCli, OnlineAndOfflineWithAGivenCalibration) {
   test::TempDir d;
   const std::string trial = test::sourcePath("sample_data/sim_gait.csv");
+  // (The sample trial's true r and biases, sample_data/sim_gait.json: a
+  // given r 15-20 cm off it is refused offline, "the link does not fit".)
   const std::string r =
-      " --r1 0.01,0.07,0.2 --r2 0.02,-0.06,-0.14 --acc-bias1 0.01,0,-0.02 --acc-bias2 0,0.02,0";
+      " --r1 0.119,0.147,0.034 --r2 -0.077,0.145,-0.019 --acc-bias1 0.02,0.02,-0.02 --acc-bias2 "
+      "0.02,-0.02,0.02";
   const auto off = test::runJointkin("-q filter '" + trial + "' -o - --report '" +
                                      d.file("off.json") + "'" + r);
   const auto on = test::runJointkin("-q filter --online" + r, trial);
@@ -908,6 +911,50 @@ TEST(EstimatorCli, SmootherThatDoesNotConvergeIsSolvedAgain) {
       << r.err;
   const Json frep = json::parseFile(d.file("f.json"));
   EXPECT_LT(frep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 1.0);
+}
+
+// A gyro read in the wrong unit (rad/s data with --gyr-unit deg/s: rates 57
+// times too small) made angles 26-34 deg off with exit 0 where the heading
+// check let it through (simulate gait --vary, seeds 2 and 3): the link's
+// innovations are then about 30 times their expected size everywhere, and
+// both estimators refuse, naming the flag; the right unit passes.
+// Sensor 2's accelerometer 12 ms behind, sensor 1's not: the start filter
+// locked off, the solve converged 55 deg away (exit 0), and the link's lag
+// profile ran to the grid's edge; solved again from a start that trusts the
+// link less, the angles are right and the lag found.
+TEST(EstimatorCli, ALagProfileAtTheEdgeIsSolvedAgain) {
+  test::TempDir d;
+  auto r = test::runJointkin("-q simulate gait --duration 180 --seed 3 --acc-lag 0,12 -o '" +
+                             d.file("g") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::runJointkin("smooth '" + d.file("g.csv") + "' -o '" + d.file("a.csv") + "' --ref '" +
+                        d.file("g_ref.csv") + "' --report '" + d.file("a.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("the link preferred accelerometer shifts beyond"), std::string::npos) << r.err;
+  const Json rep = json::parseFile(d.file("a.json"));
+  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.002);
+}
+
+TEST(EstimatorCli, GyroInTheWrongUnitIsRefused) {
+  test::TempDir d;
+  const std::string g = "'" + d.file("g") + "'";
+  auto r = test::runJointkin("-q simulate gait --duration 90 --seed 2 --vary -o " + g);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* method : {"smooth", "filter"}) {
+    r = test::runJointkin(std::string("-q ") + method + " '" + d.file("g.csv") +
+                          "' --gyr-unit deg/s -o '" + d.file("x.csv") + "'");
+    EXPECT_EQ(r.exit_code, 1) << method;
+    EXPECT_NE(r.err.find("the link does not fit the data anywhere in the trial"), std::string::npos)
+        << r.err;
+    EXPECT_NE(r.err.find("(--gyr-unit)"), std::string::npos) << r.err;
+    EXPECT_FALSE(test::fs::exists(d.file("x.csv")));
+    r = test::runJointkin(std::string("-q ") + method + " '" + d.file("g.csv") + "' -o '" +
+                          d.file("x.csv") + "' --report '" + d.file("x.json") + "'");
+    ASSERT_EQ(r.exit_code, 0) << method << r.err;
+    EXPECT_LT(json::parseFile(d.file("x.json")).at("filter").at("median_nis").get<double>(), 10.0);
+    test::fs::remove(d.file("x.csv"));
+  }
 }
 
 TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {

@@ -2,7 +2,11 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <fmt/format.h>
 
+#include "jointkin/error.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
 
 namespace jointkin {
@@ -66,6 +70,7 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
   JointOrientationFilter f(options, in.dt, q_GS1, q_GS2, P0, b1, b2);
   LockMonitor lock(in.dt);
   double nis = 0.0;
+  NisMedian median;
   for (std::size_t j = 0; j < n; ++j) {
     const std::size_t k = backward ? n - 1 - j : j;
     if (j > 0) {
@@ -79,6 +84,7 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
     const auto c = static_cast<Eigen::Index>(k);
     f.update(in.a1.col(c), in.a2.col(c));
     nis += f.lastNis();
+    median.add(f.lastNis());
     const Vec3 a1 = in.a1.col(c), a2 = in.a2.col(c);
     if (auto C = lock.push(f.lastNis(), f.lastR1() * a1, f.lastR2() * a2)) {
       f.relock(*C);
@@ -89,11 +95,49 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
     run.sigma_rel[k] = f.relativeSigma();
   }
   run.mean_nis = nis / static_cast<double>(n);
+  run.median_nis = median.median();
   run.bias_correction1 = f.biasCorrection1();
   run.bias_correction2 = f.biasCorrection2();
   run.final_covariance = f.covariance();
   run.downweighted = f.downweighted();
   return run;
+}
+
+void NisMedian::add(double nis) {
+  if (!(nis == nis)) return;  // NaN: not counted
+  const double x = std::log10(std::max(nis, 1e-300)) - kLowDecade;
+  const int i = std::clamp(static_cast<int>(std::floor(x * kPerDecade)), 0,
+                           static_cast<int>(bins_.size()) - 1);
+  ++bins_[static_cast<std::size_t>(i)];
+  ++n_;
+}
+
+double NisMedian::median() const {
+  if (n_ == 0) return 0.0;
+  const std::uint64_t half = (n_ + 1) / 2;
+  std::uint64_t seen = 0;
+  for (std::size_t i = 0; i < bins_.size(); ++i) {
+    seen += bins_[i];
+    if (seen >= half) {
+      // The bin's geometric middle.
+      return std::pow(10.0, kLowDecade + (static_cast<double>(i) + 0.5) / kPerDecade);
+    }
+  }
+  return std::pow(10.0, kLowDecade + kDecades);
+}
+
+void checkLinkConsistency(double median_nis, const std::string& who, bool given) {
+  if (!(median_nis > kMaxMedianNis)) return;
+  throw EstimationError(
+      fmt::format("the link does not fit the data anywhere in the trial: {}'s link innovations "
+                  "are typically {:.0f} times their expected size (median NIS {:.3g}; about 3 "
+                  "where the model fits, at most 2 on recorded trials, {:.0f} allowed); {}a gyro "
+                  "read in the wrong unit (gyr_unit), a wrong sampling rate, accelerometer and "
+                  "gyro columns of different sensors, or sensors not on two segments of one "
+                  "joint?",
+                  who, std::sqrt(median_nis / 3.0), median_nis, kMaxMedianNis,
+                  given ? "a given r or biases the data contradict (r1,r2), " : ""),
+      Setting::GyrUnit);
 }
 
 }  // namespace jointkin

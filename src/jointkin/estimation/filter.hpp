@@ -7,6 +7,9 @@
 // start, and it drifts. (With body-frame deviations, R = R~ (I + [eta x]) as
 // the paper writes, F is the transposed step rotation, not I.)
 #pragma once
+#include <string>
+#include <cstdint>
+#include <array>
 
 #include <Eigen/Core>
 #include <deque>
@@ -93,12 +96,40 @@ class LockMonitor {
   std::size_t relocks_ = 0;
 };
 
+/// The median of the link updates' normalised innovation squared (NIS),
+/// from a histogram of 24 bins per decade over 1e-6 ... 1e9 (bounded memory
+/// for streams; within 5 % of the exact median).
+class NisMedian {
+ public:
+  void add(double nis);
+  /// 0 before any update.
+  double median() const;
+
+ private:
+  static constexpr int kPerDecade = 24, kLowDecade = -6, kDecades = 15;
+  std::array<std::uint64_t, kPerDecade * kDecades> bins_{};
+  std::uint64_t n_ = 0;
+};
+
+/// The link contradicts the data over the whole trial, not in spans: the
+/// median NIS of the (start) filter's link updates above this (3 where the
+/// link sigma fits; 0.14-2.1 on 96 simulated runs of eight motion families
+/// at good and consumer grade, 0.28-10.9 on the 15 recorded dfjimu sets; a
+/// gyro read in the wrong unit 1e3 and more; docs/algorithms.md).
+inline constexpr double kMaxMedianNis = 100.0;
+
+/// Throws EstimationError (Setting::GyrUnit) when median_nis exceeds
+/// kMaxMedianNis, naming the likely causes (first a given r or biases,
+/// when `given`); `who` starts the message ("the smoother's start filter").
+void checkLinkConsistency(double median_nis, const std::string& who, bool given = false);
+
 struct FilterRun {
   std::vector<Quat> q_GS1, q_GS2;
   Vec3 bias_correction1 = Vec3::Zero(), bias_correction2 = Vec3::Zero();  ///< at the end
   Mat12 final_covariance = Mat12::Zero();
   std::vector<Vec3> sigma_rel;  ///< relativeSigma() per sample [rad]
   double mean_nis = 0.0;
+  double median_nis = 0.0;
   std::size_t downweighted = 0;
   std::vector<std::size_t> relock_samples;  ///< where the lock was found lost and re-made
 };

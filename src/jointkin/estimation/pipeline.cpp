@@ -54,6 +54,7 @@ PipelineResult streamFilterResult(const StreamFilter& sf, const PipelineOptions&
   res.buffered = cal.buffered;
   res.filter_downweighted = sf.downweighted();
   res.filter_mean_nis = sf.meanNis();
+  res.filter_median_nis = sf.medianNis();
   res.filter_link_sigma = cal.link_sigma;
   res.filter_init_sigma2 = cal.init_sigma2;
   res.filter_relock_times = sf.relockTimes();
@@ -192,6 +193,7 @@ SmootherStart startSmoother(const ImuTrial& trial, const TrialCheck& check,
       seedSmoother(trial, st.in, check.initial, prep, opt.filter, opt.align_window_s);
   res.alignment = seed.alignment;
   res.filter_mean_nis = seed.forward_mean_nis;
+  res.filter_median_nis = seed.forward_median_nis;
   res.filter_downweighted = seed.forward_downweighted;
   st.q_GS1 = std::move(seed.q_GS1);
   st.q_GS2 = std::move(seed.q_GS2);
@@ -306,6 +308,26 @@ PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
   return estimateRoundsOf(trial, check, sampling, opt);
 }
 
+/// Does the link fit the data at all (filter.hpp checkLinkConsistency)?
+/// Asked of the last solve: the first of a jog whose accelerometers lag
+/// 12 ms started from a filter locked off (median NIS 7e3), its lag rounds
+/// then gave 0.08 deg. The offline filter's own link sigma follows its
+/// calibration (a gyro in the wrong unit made r 1 m long and the lever
+/// noise larger: median 105-140 in the filter, 1.9e3-3.7e3 in its
+/// calibration solve's start filter).
+void checkLinkFits(const PipelineResult& res, const PipelineOptions& opt) {
+  const bool given = opt.r1.has_value() || opt.acc_bias1.has_value();
+  if (res.method == "filter") {
+    if (res.filter_calibration) {
+      checkLinkConsistency(res.filter_calibration->seed_median_nis, "the filter's calibration solve",
+                           given);
+    }
+    checkLinkConsistency(res.filter_median_nis, "the filter", given);
+  } else {
+    checkLinkConsistency(res.filter_median_nis, "the smoother's start filter", given);
+  }
+}
+
 PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
                                 const TrialSampling& sampling, const PipelineOptions& opt) {
   if (opt.acc_lag_s) {
@@ -315,9 +337,45 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     PipelineResult res = estimateOnceOrRetry(
         shiftAccelerometers(trial, opt.acc_lag_s->first, opt.acc_lag_s->second), check, sampling, o);
     res.acc_lag_applied = *opt.acc_lag_s;
+    checkLinkFits(res, opt);
     return res;
   }
   PipelineResult res = estimateOnceOrRetry(trial, check, sampling, opt);
+  const double edge = (kLagReach - 0.5) * trial.dt();
+  const auto atEdge = [&](const PipelineResult& r) {
+    return r.acc_lag && r.acc_lag->z1 >= kHeadingMinZ &&
+           (std::abs(r.acc_lag->lag1_s) > edge || std::abs(r.acc_lag->lag2_s) > edge);
+  };
+  PipelineOptions cur = opt;
+  std::string edge_warning;
+  if (opt.method == "smooth" && opt.estimate_acc_lag && !res.sampling.any() && atEdge(res) &&
+      clockDriftHint(trial).empty()) {
+    // The link prefers a shift beyond the grid by far: a start filter that
+    // locked off and a solve that converged there (simulate gait --seed 3
+    // --duration 180 --acc-lag 0,12: 55 deg RMS with exit 0, the "lags"
+    // -20 / 2 ms; from a start filter trusting the link 2.5 times less 0.11
+    // deg, then the rounds 0.073). Solved again so; kept where its lags are
+    // inside the grid.
+    PipelineOptions o = opt;
+    o.filter.link_sigma *= kRetryLinkSigmaFactor;
+    try {
+      PipelineResult again = estimateOnceOrRetry(trial, check, sampling, o);
+      if (!atEdge(again)) {
+        const std::string w =
+            "the link preferred accelerometer shifts beyond +-" + shortNumber(1e3 * edge) +
+            " ms (" + shortNumber(1e3 * res.acc_lag->lag1_s) + " / " +
+            shortNumber(1e3 * res.acc_lag->lag2_s) +
+            " ms): solved again from a start filter that trusts the link less (" +
+            shortNumber(o.filter.link_sigma) + " m/s^2)";
+        logger().warn("{}: {}", trial.source, w);
+        res = std::move(again);
+        res.warnings.push_back(w);
+        edge_warning = w;
+        cur = o;
+      }
+    } catch (const EstimationError&) {
+    }
+  }
   // The smoother's estimate of the lags; where significant, compensated and
   // solved again from the raw trial with the lags found so far (each round
   // starts from a less distorted estimate: 12 ms found as 9, then 12).
@@ -332,7 +390,6 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     // shifts see as well (cycling from 25 / 50 Hz: "lags" of 20 ms, the
     // grid's edge, and 0.09 -> 0.18 deg when compensated); a best shift at
     // the edge of the grid is no estimate either.
-    const double edge = (kLagReach - 0.5) * trial.dt();
     if (res.sampling.any() || std::abs(l.lag1_s) > edge || std::abs(l.lag2_s) > edge) {
       break;
     }
@@ -344,9 +401,11 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     total.second += l.lag2_s;
     logger().info("{}: accelerometers behind their gyros by {} / {} ms: compensated, solved again",
                   trial.source, shortNumber(1e3 * total.first), shortNumber(1e3 * total.second));
-    res = estimateOnceOrRetry(shiftAccelerometers(trial, total.first, total.second), check, sampling, opt);
+    res = estimateOnceOrRetry(shiftAccelerometers(trial, total.first, total.second), check, sampling, cur);
+    if (!edge_warning.empty()) res.warnings.insert(res.warnings.begin(), edge_warning);
     res.acc_lag_applied = total;
   }
+  checkLinkFits(res, opt);
   return res;
 }
 
@@ -631,6 +690,8 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
   // The value used: smaller when the filter started from a smoother solve.
   f["init_sigma2_rad"] = r.filter_init_sigma2 > 0.0 ? r.filter_init_sigma2 : opt.filter.init_sigma2;
   f["mean_nis"] = r.filter_mean_nis;
+  f["median_nis"] = r.filter_median_nis;
+  if (r.filter_calibration) f["calibration_median_nis"] = r.filter_calibration->seed_median_nis;
   f["downweighted_updates"] = r.filter_downweighted;
   f["relocks"] = r.filter_relock_times.size();
   f["relock_times_s"] = r.filter_relock_times;

@@ -116,6 +116,7 @@ struct PipelineResult {
   std::optional<InitialAlignment> alignment;
   std::size_t buffered = 0;  ///< filter: rows held back for the start-up
   double filter_mean_nis = 0.0;
+  double filter_median_nis = 0.0;  ///< checkLinkConsistency's (filter.hpp)
   double filter_link_sigma = 0.0;  ///< used by the filter [m/s^2]
   double filter_init_sigma2 = 0.0;  ///< the filter's initial sigma of sensor 2 [rad]
   std::vector<double> filter_relock_times;  ///< [s], when the filter re-locked

@@ -50,6 +50,7 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
   checkFiniteOrientations(fwd.q_GS1, "the filter");
   checkFiniteOrientations(fwd.q_GS2, "the filter");
   seed.forward_mean_nis = fwd.mean_nis;
+  seed.forward_median_nis = fwd.median_nis;
   seed.forward_downweighted = fwd.downweighted;
   Mat12 Pend = fwd.final_covariance;
   Pend.topRows<6>().setZero();
@@ -95,6 +96,7 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
       out.iterations = sm.calibrationSolveIterations();
       out.rate_hz = sm.calibration_rate_hz > 0.0 ? sm.calibration_rate_hz : 1.0 / trial.dt();
       out.converged = sm.converged;
+      out.seed_median_nis = seed.forward_median_nis;
       if (profile && sm.q_GS.size() == 2 && sm.q_GS[0].size() == trial.size()) {
         out.heading = headingObservability(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
         out.acc_lag = estimateAccelerometerLag(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);

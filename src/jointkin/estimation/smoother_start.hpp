@@ -24,6 +24,7 @@ struct SmootherSeed {
   InitialAlignment alignment;
   std::vector<Quat> q_GS1, q_GS2;  ///< the backward pass's orientations, per sample
   double forward_mean_nis = 0.0;
+  double forward_median_nis = 0.0;  ///< checkLinkConsistency's (filter.hpp)
   std::size_t forward_downweighted = 0;
 };
 
@@ -58,6 +59,8 @@ struct SmootherCalibration {
   std::optional<HeadingObservability> heading;
   /// Each accelerometer's lag behind its gyro at this solve's orientations.
   std::optional<AccelerometerLag> acc_lag;
+  /// The median NIS of the solve's start filter (checkLinkConsistency).
+  double seed_median_nis = 0.0;
   /// Set when the first solve did not converge and this one started from a
   /// filter trusting the link less (kRetryLinkSigmaFactor): what happened.
   std::string retried;

@@ -333,6 +333,7 @@ void StreamFilter::emit(std::size_t k, std::vector<AngleRow>& out, bool at_end) 
     const Vec3 a2 = r.acc2 - cal_.acc_bias2 + leverTerm(r.gyr2, dw(2), cal_.r2);
     filter_->update(a1, a2);
     nis_sum_ += filter_->lastNis();
+    nis_median_.add(filter_->lastNis());
     ++n_updates_;
     relock = lock_->push(filter_->lastNis(), filter_->lastR1() * a1, filter_->lastR2() * a2);
   }

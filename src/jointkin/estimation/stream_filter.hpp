@@ -178,6 +178,8 @@ class StreamFilter {
   double meanNis() const {
     return n_updates_ ? nis_sum_ / static_cast<double>(n_updates_) : 0.0;
   }
+  /// Median NIS of the link updates so far (NisMedian).
+  double medianNis() const { return nis_median_.median(); }
   /// The link update rate [Hz] (the input's up to max_update_hz).
   double updateRateHz() const { return cal_.rate_hz / static_cast<double>(stride_); }
   /// Times [s] at which the lock was found lost and re-made (LockMonitor).
@@ -200,6 +202,7 @@ class StreamFilter {
   std::size_t n_in_ = 0, n_out_ = 0, n_updates_ = 0;
   std::size_t stride_ = 1;  // link updates at every stride_-th sample
   double nis_sum_ = 0.0;
+  NisMedian nis_median_;
   bool finished_ = false;  // finish() was called: push() and finish() throw
   // The last rows (bias-corrected rates), for the 5-point difference.
   std::deque<TrialRow> recent_;
