@@ -154,7 +154,7 @@ if(JOINTKIN_FUZZ)
       -fno-sanitize-recover=undefined)
   target_compile_options(jointkin_io_fuzz PRIVATE ${JOINTKIN_FUZZ_FLAGS} -fsanitize=fuzzer-no-link)
   foreach(target fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json fuzz_chain_csv
-                 fuzz_knee_calibration)
+                 fuzz_knee_calibration fuzz_trial_arrays)
     add_executable(${target} tests/fuzz/${target}.cpp)
     target_compile_options(${target} PRIVATE ${JOINTKIN_FUZZ_FLAGS} -fsanitize=fuzzer)
     target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Fuzzes the readers with libFuzzer (clang, AddressSanitizer + UBSan): the
 # trial CSV, the per-sensor/vendor formats, the reference/angles CSV, JSON and
-# the chain CSV with its tree file, a knee calibration from JSON.
-#   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     (default 600, all six)
+# the chain CSV with its tree file, a knee calibration from JSON, a trial from
+# arrays (the library's and the Python module's entry for numpy arrays).
+#   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     (default 600, all seven)
 # Seed corpus: the repository's fixtures. Findings (crash-*, leak-*, timeout-*)
 # go to build-fuzz/findings/TARGET/; the exit status is non-zero if any.
 # JOINTKIN_FUZZ_SEED=N makes a run reproducible (libFuzzer -seed=N).
@@ -12,7 +13,7 @@ secs="${1:-600}"
 shift || true
 targets=("$@")
 ((${#targets[@]})) || targets=(fuzz_trial_csv fuzz_imu_formats fuzz_reference fuzz_json fuzz_chain_csv
-                                 fuzz_knee_calibration)
+                                 fuzz_knee_calibration fuzz_trial_arrays)
 "$root/scripts/setup.sh" fuzz
 build="$root/build-fuzz"
 CXX=clang++ cmake -S "$root" -B "$build" -DJOINTKIN_FUZZ=ON -DJOINTKIN_BUILD_TESTS=OFF \
@@ -27,6 +28,7 @@ seeds() {  # the fixtures each target starts from
     fuzz_json) find "$root/sample_data" "$root/tests/data" -name '*.json' ;;
     fuzz_chain_csv) find "$root/tests/data/chain" -type f ;;
     fuzz_knee_calibration) grep -rl '"q_S1F"' "$root/sample_data" "$root/tests/data" --include='*.json' || true ;;
+    fuzz_trial_arrays) find "$root/tests/data/fuzz" -name 'trial_arrays*' 2>/dev/null || true ;;
   esac
 }
 status=0

@@ -3,6 +3,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/io/trial_arrays.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/model/preprocess.hpp"
 #include "test_util.hpp"
@@ -99,6 +100,25 @@ TEST(TrialCsv, UnitConversionOnRead) {
     EXPECT_TRUE(e.isBadSetting());
     EXPECT_EQ(e.setting(), Setting::GyrUnit);
     EXPECT_EQ(std::string(e.what()).rfind("gyr_unit: unknown gyroscope unit 'rpm'", 0), 0u)
+        << e.what();
+  }
+}
+
+// A time stamp far beyond the others: a gap of ~1e302 samples, named as
+// such (its count overflowed a long before: undefined behaviour that
+// fuzz_trial_arrays found under UBSan).
+TEST(TrialCsvErrors, AFarOffTimeStampIsAGapNotAnOverflow) {
+  double acc[15] = {}, gyr[15] = {};
+  for (int k = 0; k < 5; ++k) acc[3 * k + 2] = 9.81;
+  const double t[5] = {0.0, 0.01, 0.02, 0.03, 1e300};
+  TrialReadOptions read;
+  read.min_samples = 2;
+  try {
+    trialFromArrays(acc, gyr, acc, gyr, 5, 0.0, t, 0.0, "<arrays>", read);
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("gap in time of 1e+300 s (about 1e+302 samples missing"),
+              std::string::npos)
         << e.what();
   }
 }

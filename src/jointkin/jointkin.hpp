@@ -27,6 +27,7 @@
 #include "jointkin/evaluation/evaluate.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "jointkin/io/json_file.hpp"
+#include "jointkin/io/trial_arrays.hpp"
 #include "jointkin/io/trial_csv.hpp"
 #include "jointkin/io/trial_stream.hpp"
 #include "jointkin/io/trial_writer.hpp"
@@ -34,32 +35,8 @@
 
 namespace jointkin {
 
-/// Sampling rates trialFromArrays accepts without time stamps [Hz].
-inline constexpr double kMinArrayRate = 1.0, kMaxArrayRate = 1e5;
-
 /// The library's version, "MAJOR.MINOR.PATCH".
 const char* version();
-
-/// A trial from arrays. Each of acc1, gyr1, acc2, gyr2 holds n samples of
-/// (x, y, z) one after another (row-major n x 3, as a C-contiguous numpy
-/// array), in m/s^2 and rad/s, in the sensor's own frame; sensor 1 is on the
-/// proximal segment. `t` holds n time stamps [s] (strictly increasing,
-/// uniform within read.time_tolerance, or read.resample), or is null for
-/// samples at t0 + k / rate_hz. Values are checked as the CSV reader checks
-/// them (finite, within the sensors' physical range) and units converted
-/// from read.acc_unit / read.gyr_unit. Throws InputError naming `source`, the
-/// sample (as "line" k + 1) and the array.
-ImuTrial trialFromArrays(const double* acc1, const double* gyr1, const double* acc2,
-                         const double* gyr2, std::size_t n, double rate_hz,
-                         const double* t = nullptr, double t0 = 0.0,
-                         const std::string& source = "<arrays>",
-                         const TrialReadOptions& read = {});
-
-/// One sample from arrays of (x, y, z) each, checked and converted as
-/// trialFromArrays does; `line` names the sample in messages.
-TrialRow rowFromArrays(double t, const double* acc1, const double* gyr1, const double* acc2,
-                       const double* gyr2, long line, const std::string& source = "<arrays>",
-                       const TrialReadOptions& read = {});
 
 /// Anatomical knee angles of an estimate (anatomy/knee.hpp): the functional
 /// calibration and per sample (flexion, adduction, internal rotation) [deg];

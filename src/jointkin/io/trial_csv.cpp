@@ -385,10 +385,12 @@ double validateTiming(std::vector<double>& t, const std::vector<Eigen::Matrix3Xd
                               std::to_string(lineOf(i - 1)) +
                               ") and t = " + shortNumber(t[i]) + " s";
     if (step > dt) {
-      const long missing = std::lround(step / dt) - 1;
+      // (As a double: a far-off time stamp made lround overflow, found by
+      // fuzz_trial_arrays.)
+      const double missing = std::max(1.0, std::round(step / dt) - 1.0);
       throw InputError(path, lineOf(i), time_column,
                        "gap in time of " + shortNumber(step) + " s (about " +
-                           std::to_string(std::max(1L, missing)) + " samples missing at " +
+                           shortNumber(missing) + " samples missing at " +
                            shortNumber(rate_hz) + " Hz)" + where +
                            "; interpolate onto a regular grid (resample)",
                        Setting::Resample);
