@@ -84,7 +84,7 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
     const auto c = static_cast<Eigen::Index>(k);
     f.update(in.a1.col(c), in.a2.col(c));
     nis += f.lastNis();
-    median.add(f.lastNis());
+    if (!backward) median.add(f.lastNis());  // (read of forward runs only: the seed's)
     const Vec3 a1 = in.a1.col(c), a2 = in.a2.col(c);
     if (auto C = lock.push(f.lastNis(), f.lastR1() * a1, f.lastR2() * a2)) {
       f.relock(*C);

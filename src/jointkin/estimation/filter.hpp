@@ -129,7 +129,7 @@ struct FilterRun {
   Mat12 final_covariance = Mat12::Zero();
   std::vector<Vec3> sigma_rel;  ///< relativeSigma() per sample [rad]
   double mean_nis = 0.0;
-  double median_nis = 0.0;
+  double median_nis = 0.0;  ///< forward runs (NisMedian); 0 backward
   std::size_t downweighted = 0;
   std::vector<std::size_t> relock_samples;  ///< where the lock was found lost and re-made
 };

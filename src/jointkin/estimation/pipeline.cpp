@@ -246,10 +246,8 @@ PipelineResult estimateOnceOrRetry(const ImuTrial& trial, const TrialCheck& chec
     // failure stays a failure, and the caller says why (clockDriftHint).
     if (!clockDriftHint(trial).empty()) throw;
     PipelineOptions o = opt;
-    o.filter.link_sigma *= kRetryLinkSigmaFactor;
     const std::string w = "the smoother did not converge from the filter's start (" +
-                          e.withoutAdvice() + "); solved again from a start that trusts the link less (" +
-                          shortNumber(o.filter.link_sigma) + " m/s^2)";
+                          e.withoutAdvice() + "); " + trustTheLinkLess(o.filter);
     logger().warn("{}: {}", trial.source, w);
     PipelineResult res = estimateOnce(trial, check, sampling, o);
     res.warnings.push_back(w);
@@ -302,8 +300,7 @@ PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
     ImuTrial again = reinterpolate(trial, sampling);
     PipelineOptions o = opt;
     o.reinterpolate = false;
-    PipelineResult res = estimateRoundsOf(again, check, sampling, o);
-    return res;
+    return estimateRoundsOf(again, check, sampling, o);
   }
   return estimateRoundsOf(trial, check, sampling, opt);
 }
@@ -357,16 +354,14 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     // deg, then the rounds 0.073). Solved again so; kept where its lags are
     // inside the grid.
     PipelineOptions o = opt;
-    o.filter.link_sigma *= kRetryLinkSigmaFactor;
+    const std::string again_clause = trustTheLinkLess(o.filter);
     try {
       PipelineResult again = estimateOnceOrRetry(trial, check, sampling, o);
       if (!atEdge(again)) {
-        const std::string w =
-            "the link preferred accelerometer shifts beyond +-" + shortNumber(1e3 * edge) +
-            " ms (" + shortNumber(1e3 * res.acc_lag->lag1_s) + " / " +
-            shortNumber(1e3 * res.acc_lag->lag2_s) +
-            " ms): solved again from a start filter that trusts the link less (" +
-            shortNumber(o.filter.link_sigma) + " m/s^2)";
+        const std::string w = "the link preferred accelerometer shifts beyond +-" +
+                              shortNumber(1e3 * edge) + " ms (" +
+                              shortNumber(1e3 * res.acc_lag->lag1_s) + " / " +
+                              shortNumber(1e3 * res.acc_lag->lag2_s) + " ms): " + again_clause;
         logger().warn("{}: {}", trial.source, w);
         res = std::move(again);
         res.warnings.push_back(w);

@@ -66,6 +66,12 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
   return seed;
 }
 
+std::string trustTheLinkLess(FilterOptions& fo) {
+  fo.link_sigma *= kRetryLinkSigmaFactor;
+  return "solved again from a start that trusts the link less (" + shortNumber(fo.link_sigma) +
+         " m/s^2)";
+}
+
 SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTrial& prep,
                                         const std::optional<StillStats>& still,
                                         const LinkCalibration& start,
@@ -112,10 +118,8 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
       if (attempt > 0 || e.setting() != Setting::MaxIterations || !clockDriftHint(trial).empty()) {
         throw;
       }
-      f.link_sigma *= kRetryLinkSigmaFactor;
       retried = "the calibration solve did not converge from the filter's start (" +
-                e.withoutAdvice() + "); solved again from a start that trusts the link less (" +
-                shortNumber(f.link_sigma) + " m/s^2)";
+                e.withoutAdvice() + "); " + trustTheLinkLess(f);
     }
   }
 }

@@ -43,6 +43,11 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
 /// filter whose link sigma is this many times larger (0.2 -> 0.5 m/s^2).
 inline constexpr double kRetryLinkSigmaFactor = 2.5;
 
+/// Widens fo's link sigma by kRetryLinkSigmaFactor for a solve run once
+/// more; returns the clause that says so ("solved again from a start that
+/// trusts the link less (0.5 m/s^2)").
+std::string trustTheLinkLess(FilterOptions& fo);
+
 /// The smoother's calibration of one joint, without the full-rate pass.
 struct SmootherCalibration {
   LinkCalibration calibration;
