@@ -933,7 +933,16 @@ TEST(EstimatorCli, ALagProfileAtTheEdgeIsSolvedAgain) {
   EXPECT_NE(r.err.find("the link preferred accelerometer shifts beyond"), std::string::npos) << r.err;
   const Json rep = json::parseFile(d.file("a.json"));
   EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
-  EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.002);
+  EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.001);
+  // The offline filter's calibration solve likewise (3.98 deg with exit 0
+  // before; 0.071 now, the lags -0.2 / 11.9 ms).
+  r = test::runJointkin("filter '" + d.file("g.csv") + "' -o '" + d.file("f.csv") + "' --ref '" +
+                        d.file("g_ref.csv") + "' --report '" + d.file("f.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("the link preferred accelerometer shifts beyond"), std::string::npos) << r.err;
+  const Json frep = json::parseFile(d.file("f.json"));
+  EXPECT_LT(frep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_NEAR(frep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.001);
 }
 
 TEST(EstimatorCli, GyroInTheWrongUnitIsRefused) {

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 #include "jointkin/estimation/pipeline.hpp"
 #include "jointkin/io/trial_csv.hpp"
@@ -159,31 +160,45 @@ TEST(Sampling, InterpolatedAccelerometersKeepTheLinkConsistent) {
             a.sampling.sensor1.acc.knots);
 }
 
-// An accelerometer 12 ms behind its gyro (sensor 2 only): the link at the
-// smoother's estimate finds it (the whole-sample grid of both shifts, a
-// parabola, rounds of compensation and solving again) and the angles come
-// closer to the lag-free ones. Measured on this 90-s trial: the lag found
-// within 1.5 ms, the error 0.06 deg against 0.20 uncompensated.
+// Accelerometers 6 and 14 ms behind their gyros: the link at the smoother's
+// estimate finds them (the whole-sample grid of both shifts, parabolas along
+// and across the valley of equal shifts on band-limited shifts, rounds of
+// compensation and solving again) and the angles are as good as without a
+// lag. Before the band-limited shifts, 6 / 14 ms on this seed's 120-s gait
+// were found as 4.0 / 12.8 ms (0.16 deg against 0.06 without the lag).
+// Measured on this 90-s trial: 6.08 / 14.02 ms; 0.044 deg against 0.047
+// without the lag and 1.77 uncompensated.
 TEST(Sampling, AccelerometerLagIsFoundAndCompensated) {
   sim::SimulationOptions o = test::simOptions("gait", 90.0, "good", 3);
   o.vary = true;
-  o.acc_lag2_s = 0.012;
+  o.acc_lag1_s = 0.006;
+  o.acc_lag2_s = 0.014;
   const sim::Simulation s = sim::simulate(o);
+  // The same trial without the lag (the same noise: a lag of a nanosecond).
+  sim::SimulationOptions o0 = o;
+  o0.acc_lag1_s = o0.acc_lag2_s = 1e-9;
+  const sim::Simulation s0 = sim::simulate(o0);
   const TrialCheck check = checkTrial(s.trial);
   PipelineOptions on;
   PipelineOptions off;
   off.estimate_acc_lag = false;
   const PipelineResult a = estimateJointAngles(s.trial, check, on);
   const PipelineResult b = estimateJointAngles(s.trial, check, off);
+  const PipelineResult z = estimateJointAngles(s0.trial, checkTrial(s0.trial), on);
   ASSERT_TRUE(a.acc_lag_applied.has_value());
-  EXPECT_NEAR(a.acc_lag_applied->second, 0.012, 0.002);
-  EXPECT_NEAR(a.acc_lag_applied->first, 0.0, 0.003);
+  EXPECT_NEAR(a.acc_lag_applied->first, 0.006, 0.0005);
+  EXPECT_NEAR(a.acc_lag_applied->second, 0.014, 0.0005);
+  EXPECT_FALSE(z.acc_lag_applied.has_value());
   const auto from = static_cast<std::size_t>(5.0 * s.trial.rate_hz);
   const double with = rmsDeg(a.q_GS1, a.q_GS2, s, from), without = rmsDeg(b.q_GS1, b.q_GS2, s, from);
+  const double lag_free = rmsDeg(z.q_GS1, z.q_GS2, s0, from);
+  std::printf("lags found %.3f / %.3f ms; error %.3f deg, uncompensated %.3f, lag-free %.3f\n",
+              1e3 * a.acc_lag_applied->first, 1e3 * a.acc_lag_applied->second, with, without, lag_free);
+  EXPECT_LT(with, 1.5 * lag_free) << with << " " << lag_free;
   EXPECT_LT(with, 0.6 * without) << with << " " << without;
   // Given, the lag is applied as it is and not estimated.
   PipelineOptions given;
-  given.acc_lag_s = std::pair<double, double>{0.0, 0.012};
+  given.acc_lag_s = std::pair<double, double>{0.006, 0.014};
   const PipelineResult g = estimateJointAngles(s.trial, check, given);
   EXPECT_FALSE(g.acc_lag.has_value());
   EXPECT_LT(rmsDeg(g.q_GS1, g.q_GS2, s, from), 0.6 * without);

@@ -1,7 +1,8 @@
 """Data sampled as recorders deliver it (simulate --acc-rate/--gyr-rate,
 --acc-lag): the same seeds sampled cleanly, with the accelerometers at 25 Hz
 and the gyros at 50 Hz linearly interpolated onto 100 Hz, and with each
-accelerometer 12 ms behind its gyro; smoother and filter, r estimated.
+accelerometer 0-20 ms behind its gyro (drawn per seed and sensor); smoother
+and filter, r estimated.
 
   scripts/validate.py --only-sampling
 """
@@ -22,7 +23,13 @@ VARIANTS = [("clean", (), ()), ("clean at 25 Hz", ("--rate", "25"), ()),
             ("25 / 50 Hz as delivered", ("--acc-rate", "25", "--gyr-rate", "50"), ("--as-delivered",)),
             ("acc 25.8 / gyr 49.8 Hz, linear", ("--acc-rate", "25.8", "--gyr-rate", "49.8"), ()),
             ("25.8 / 49.8 Hz as delivered", ("--acc-rate", "25.8", "--gyr-rate", "49.8"), ("--as-delivered",)),
-            ("acc 12 ms behind gyro", ("--acc-lag", "12"), ())]
+            ("acc 0–20 ms behind gyro", "lags", ())]
+
+
+def seed_lags_ms(seed):
+    """Each sensor's accelerometer lag for a seed [ms], uniform in 0-20 (own stream)."""
+    rng = np.random.default_rng(1000 + seed)
+    return [float(x) for x in np.round(rng.uniform(0.0, 20.0, 2), 2)]
 
 
 _LOCKS = {}
@@ -30,6 +37,10 @@ _LOCKS_GUARD = threading.Lock()
 
 
 def one(tmp, motion, variant, extra, est_extra, seed, duration):
+    lags = None
+    if extra == "lags":
+        lags = seed_lags_ms(seed)
+        extra = ("--acc-lag", "%g,%g" % tuple(lags))
     pre = os.path.join(tmp, "s_%s_%d_%s" % (motion, seed, "".join(c for c in " ".join(extra) if c.isalnum())))
     with _LOCKS_GUARD:
         lock = _LOCKS.setdefault(pre, threading.Lock())
@@ -54,7 +65,10 @@ def one(tmp, motion, variant, extra, est_extra, seed, duration):
         rep = json.load(open(out_pre + ".json"))
         out[method] = dict(rms=float(np.sqrt(np.mean(err ** 2))),
                            found=rep.get("sampling", {}).get("acc1", {}).get("native_hz", 0.0),
-                           lag=rep.get("acc_lag", {}).get("compensated_s") if "behind" in variant else None)
+                           lag_err=(max(abs(1e3 * f - t) for f, t in zip(
+                               rep.get("acc_lag", {}).get("compensated_s", [0.0, 0.0]), lags))
+                               if lags else None),
+                           compensated=rep.get("acc_lag", {}).get("source") == "estimated")
     return out
 
 
@@ -65,15 +79,17 @@ def sampling_tables(tmp, lines, seeds, duration):
               "(and at 25.8 / 49.8 Hz), each channel linearly interpolated onto 100 Hz "
               "(`--acc-rate`, `--gyr-rate`; the estimate finds them resampled and interpolates them "
               "again from their native samples, Pipeline step 2; `as delivered`: the same trials with "
-              "`--as-delivered`, the channels used as they are); and with each accelerometer 12 ms behind its gyro "
-              "(`--acc-lag 12`). 90th percentile of the RMS angle error over %d seeds [°] "
+              "`--as-delivered`, the channels used as they are); and with each accelerometer behind its gyro "
+              "by 0–20 ms, drawn per seed and sensor (`--acc-lag L1,L2`). 90th percentile of the RMS angle error over %d seeds [°] "
               "(failed runs counted apart); `found`: the native rate the pipeline found for sensor "
-              "1's accelerometer (median; docs/algorithms.md, Pipeline step 2); `lag found`: sensor "
-              "1's and 2's compensated lag on the lagged trials (median, ms; estimated after the "
-              "smoother's solve or the filter's calibration solve, Pipeline step 2)." % (
+              "1's accelerometer (median; docs/algorithms.md, Pipeline step 2); `lag error`: the "
+              "compensated lag against the simulated one on the lagged trials, the larger of the "
+              "two sensors' (median / max over the seeds, ms; estimated after the smoother's solve "
+              "or the filter's calibration solve, Pipeline step 2); `lag-free compensated`: the clean "
+              "trials on which a lag was found and compensated (there is none)." % (
                   duration, len(seeds)), "",
-              "| family | method | " + " | ".join(v for v, _, _ in VARIANTS) + " | found [Hz] | lag found [ms] |",
-              "|---|---|" + "---|" * len(VARIANTS) + "---|---|"]
+              "| family | method | " + " | ".join(v for v, _, _ in VARIANTS) + " | found [Hz] | lag error [ms] | lag-free compensated |",
+              "|---|---|" + "---|" * len(VARIANTS) + "---|---|---|"]
     with cf.ThreadPoolExecutor(max_workers=2) as ex:
         # (Variants that share a simulation run it in turn: the first makes it.)
         futs = {}
@@ -94,8 +110,11 @@ def sampling_tables(tmp, lines, seeds, duration):
                     row.append(cell)
                     found += [r["found"] for r in res if r.get("found")]
                 row.append("%.1f" % np.median(found) if found else "–")
-                lags = [r["lag"] for v, _, _ in VARIANTS if "behind" in v
-                        for r in (f.result()[method] for f in futs[(m, v)]) if r.get("lag")]
-                row.append("%.1f / %.1f" % tuple(1e3 * np.median(np.array(lags), 0)) if lags else "–")
+                errs = [r["lag_err"] for v, _, _ in VARIANTS if "behind" in v
+                        for r in (f.result()[method] for f in futs[(m, v)])
+                        if r.get("lag_err") is not None]
+                row.append("%.2f / %.2f" % (np.median(errs), max(errs)) if errs else "–")
+                clean = [f.result()[method] for f in futs[(m, "clean")]]
+                row.append("%d of %d" % (sum(1 for r in clean if r.get("compensated")), len(clean)))
                 lines.append("| " + " | ".join(row) + " |")
     lines.append("")

@@ -10,6 +10,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
+#include "jointkin/model/sampling.hpp"
 
 namespace jointkin {
 
@@ -145,11 +146,11 @@ HeadingSamples strided(const Eigen::Matrix3Xd& y1, const Eigen::Matrix3Xd& y2, s
     s.index[j] = k;
     s.K1[j] = kOf(1, k);
     s.K2[j] = kOf(2, k);
-    for (int o = -kLagReach; o <= kLagReach; ++o) {
+    for (int o = -kLagWindow; o <= kLagWindow; ++o) {
       const auto kk = static_cast<Eigen::Index>(
           std::clamp<long>(static_cast<long>(k) + o, 0, static_cast<long>(n) - 1));
-      s.near1[static_cast<std::size_t>(o + kLagReach)].col(cj) = y1.col(kk);
-      s.near2[static_cast<std::size_t>(o + kLagReach)].col(cj) = y2.col(kk);
+      s.near1[static_cast<std::size_t>(o + kLagWindow)].col(cj) = y1.col(kk);
+      s.near2[static_cast<std::size_t>(o + kLagWindow)].col(cj) = y2.col(kk);
     }
   }
   return s;
@@ -177,18 +178,26 @@ struct LinkProfile {
   std::size_t block_len = 1, blocks = 0;
 };
 
-/// u_i = R_i (y_i - b_i + K_i r_i) of row j with sensor i's specific force
-/// taken `shift` samples later (interpolated between its neighbours).
-Vec3 shiftedForce(const HeadingSamples& s, int sensor, std::size_t j, double shift) {
+/// The lag profile reads shifted specific force through a band-limited
+/// kernel (model/sampling.hpp shiftKernel, cutoff 0.3 cycles per sample):
+/// its magnitude response is the same for every shift, so the noise it
+/// passes is too. Between two samples linear interpolation averages the
+/// noise away (its variance (1 - u)^2 + u^2 of a sample's), and the cost
+/// dropped towards half-sample shifts (0 / 12 ms found as 1.1 / 12.3 and
+/// then swinging +-0.6 ms between rounds; simulate gait --vary --seed 3
+/// --acc-lag 0,12).
+constexpr double kLagProfileCutoff = 0.3;
+
+/// Sensor i's specific force of row j read by kernel k (shiftKernel).
+Vec3 shiftedForce(const HeadingSamples& s, int sensor, std::size_t j, const ShiftKernel& k) {
   const auto& near = sensor == 1 ? s.near1 : s.near2;
-  const double p = std::clamp(shift, -static_cast<double>(kLagReach), static_cast<double>(kLagReach));
-  const double f = std::floor(p);
-  const int lo = static_cast<int>(f) + kLagReach;
-  const int hi = std::min(lo + 1, 2 * kLagReach);
-  const double u = p - f;
   const auto c = static_cast<Eigen::Index>(j);
-  return (1.0 - u) * Vec3(near[static_cast<std::size_t>(lo)].col(c)) +
-         u * Vec3(near[static_cast<std::size_t>(hi)].col(c));
+  Vec3 v = Vec3::Zero();
+  for (int m = 0; m < 2 * kShiftKernelHalf + 2; ++m) {
+    const int o = k.base + m - kShiftKernelHalf;
+    v.noalias() += k.w[static_cast<std::size_t>(m)] * near[static_cast<std::size_t>(o + kLagWindow)].col(c);
+  }
+  return v;
 }
 
 std::optional<LinkProfile> buildProfile(const HeadingSamples& s, const std::vector<Quat>& q1,
@@ -210,8 +219,8 @@ std::optional<LinkProfile> buildProfile(const HeadingSamples& s, const std::vect
     Row r;
     r.R1 = q1[k].toRotationMatrix();
     r.R2 = q2[k].toRotationMatrix();
-    r.u1 = r.R1 * (s.near1[kLagReach].col(cj) - c.b1 + s.K1[j] * c.r1);
-    r.u2 = r.R2 * (s.near2[kLagReach].col(cj) - c.b2 + s.K2[j] * c.r2);
+    r.u1 = r.R1 * (s.near1[kLagWindow].col(cj) - c.b1 + s.K1[j] * c.r1);
+    r.u2 = r.R2 * (s.near2[kLagWindow].col(cj) - c.b2 + s.K2[j] * c.r2);
     r.P1 = r.R1 * s.K1[j];
     r.P2 = r.R2 * s.K2[j];
     if (!r.u1.allFinite() || !r.u2.allFinite()) return std::nullopt;
@@ -327,17 +336,19 @@ AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::ve
   std::vector<Row> rows = lp->rows;
   const double B = static_cast<double>(lp->blocks);
   const auto costAt = [&](double p1, double p2) {
+    const double reach = kLagReach;
+    const ShiftKernel k1 = shiftKernel(std::clamp(p1, -reach, reach), kLagProfileCutoff);
+    const ShiftKernel k2 = shiftKernel(std::clamp(p2, -reach, reach), kLagProfileCutoff);
     for (std::size_t j = 0; j < rows.size(); ++j) {
       Row& r = rows[j];
-      r.u1 = r.R1 * (shiftedForce(s, 1, j, p1) - c.b1) + r.P1 * c.r1;
-      r.u2 = r.R2 * (shiftedForce(s, 2, j, p2) - c.b2) + r.P2 * c.r2;
+      r.u1 = r.R1 * (shiftedForce(s, 1, j, k1) - c.b1) + r.P1 * c.r1;
+      r.u2 = r.R2 * (shiftedForce(s, 2, j, k2) - c.b2) + r.P2 * c.r2;
     }
     return evaluate(rows, 0.0, lp->prior, lp->block_len, lp->blocks);
   };
-  // Both shifts together, on whole samples (a fractional shift interpolates
-  // and so low-passes, which the cost sees as well): a common lag of both
+  // Both shifts together, first on whole samples: a common lag of both
   // accelerometers lies along a valley that one shift at a time does not
-  // leave. Then a parabola through the best and its neighbours per axis.
+  // leave.
   const int R = kLagReach;
   const std::size_t side = static_cast<std::size_t>(2 * R + 1);
   std::vector<ProfilePoint> grid(side * side);
@@ -353,34 +364,65 @@ AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::ve
   const auto J = [&](int i, int j) {
     return grid[static_cast<std::size_t>(i + R) * side + static_cast<std::size_t>(j + R)].total;
   };
-  const auto refine = [&](int b, double lo, double mid, double hi, bool inside) {
+  // The cost is a narrow valley along equal shifts: a common lag turns
+  // gravity by (w1 - w2) x g L, a difference misaligns the joint centre's
+  // jerk (heel strikes) seen by the two, which a sample already misaligns
+  // fully, so across the valley the cost is no quadratic. The common shift
+  // from a parabola along the valley (the diagonal through the best), the
+  // difference from where each axis's parabola puts the valley's floor.
+  // (One parabola per axis for the lags themselves finds that floor at the
+  // other's whole sample: 12 ms at 100 Hz found as 10 / 10, 8 as 10, 4 as
+  // 0; simulate gait --vary --seed 2 --acc-lag L.)
+  const auto vertex = [](double lo, double mid, double hi, double limit) {
     const double den = lo - 2.0 * mid + hi;
-    return inside && den > 0.0 ? b + 0.5 * (lo - hi) / den : static_cast<double>(b);
+    return den > 0.0 ? std::clamp(0.5 * (lo - hi) / den, -limit, limit) : 0.0;
   };
-  double best[3] = {0.0, 0.0, 0.0};
-  best[1] = refine(bi, bi > -R ? J(bi - 1, bj) : 0.0, J(bi, bj), bi < R ? J(bi + 1, bj) : 0.0,
-                   bi > -R && bi < R);
-  best[2] = refine(bj, bj > -R ? J(bi, bj - 1) : 0.0, J(bi, bj), bj < R ? J(bi, bj + 1) : 0.0,
-                   bj > -R && bj < R);
-  // The drop from no shift to the best, against its spread over the blocks.
-  const ProfilePoint& none = grid[static_cast<std::size_t>(R) * side + static_cast<std::size_t>(R)];
-  const ProfilePoint& bp = grid[at];
-  std::vector<double> d(lp->blocks);
-  double mean = 0.0;
-  for (std::size_t k = 0; k < lp->blocks; ++k) {
-    d[k] = none.block[k] - bp.block[k];
-    mean += d[k];
+  double best[3] = {0.0, static_cast<double>(bi), static_cast<double>(bj)};
+  if (std::abs(bi) < R && std::abs(bj) < R) {
+    const double c = vertex(J(bi - 1, bj - 1), J(bi, bj), J(bi + 1, bj + 1), 0.5);
+    const double d1 = vertex(J(bi - 1, bj), J(bi, bj), J(bi + 1, bj), 0.5);
+    const double d2 = vertex(J(bi, bj - 1), J(bi, bj), J(bi, bj + 1), 0.5);
+    double mean = 0.5 * (bi + bj) + c;
+    double diff = (bi - bj) + 0.5 * (d1 - d2);
+    // Then on fractional shifts, along the valley and across it: within a
+    // few tenths of a sample the cost is a parabola (a whole sample from
+    // the floor it is not; 6 / 14 ms were found as 4.0 / 12.8 without).
+    for (const double h : {0.25, 0.1}) {
+      for (const bool along : {true, false}) {
+        const auto at = [&](double e) {
+          const double m = mean + (along ? e : 0.0), df = diff + (along ? 0.0 : e);
+          return costAt(m + 0.5 * df, m - 0.5 * df).total;
+        };
+        const double e = h * vertex(at(-h), at(0.0), at(h), 2.0);
+        (along ? mean : diff) += e;
+      }
+    }
+    best[1] = std::clamp(mean + 0.5 * diff, -static_cast<double>(R), static_cast<double>(R));
+    best[2] = std::clamp(mean - 0.5 * diff, -static_cast<double>(R), static_cast<double>(R));
   }
-  mean /= B;
-  double ss = 0.0;
-  for (double x : d) ss += (x - mean) * (x - mean);
-  const double sd = std::sqrt(ss * B / (B - 1.0));
-  const double zz = sd > 0.0 ? (none.total - bp.total) / sd : 0.0;
-  double z[3] = {0.0, zz, zz};
+  // The drop from no shift to the best, against its spread over the blocks:
+  // to the best whole sample, or to the refined shifts where that drops
+  // more (a lag under half a sample has its best whole sample at none).
+  const ProfilePoint& none = grid[static_cast<std::size_t>(R) * side + static_cast<std::size_t>(R)];
+  const auto zOf = [&](const ProfilePoint& bp) {
+    std::vector<double> d(lp->blocks);
+    double mean = 0.0;
+    for (std::size_t k = 0; k < lp->blocks; ++k) {
+      d[k] = none.block[k] - bp.block[k];
+      mean += d[k];
+    }
+    mean /= B;
+    double ss = 0.0;
+    for (double x : d) ss += (x - mean) * (x - mean);
+    const double sd = std::sqrt(ss * B / (B - 1.0));
+    return sd > 0.0 ? (none.total - bp.total) / sd : 0.0;
+  };
+  double zz = zOf(grid[at]);
+  if (best[1] != bi || best[2] != bj) zz = std::max(zz, zOf(costAt(best[1], best[2])));
   out.lag1_s = best[1] * s.dt;
   out.lag2_s = best[2] * s.dt;
-  out.z1 = z[1];
-  out.z2 = z[2];
+  out.z1 = zz;
+  out.z2 = zz;
   out.estimated = true;
   return out;
 }

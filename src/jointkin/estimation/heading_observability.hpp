@@ -48,6 +48,7 @@
 #include <Eigen/Core>
 
 #include "jointkin/estimation/link_model.hpp"
+#include "jointkin/model/sampling.hpp"
 #include "jointkin/math/quaternion.hpp"
 
 namespace jointkin {
@@ -71,16 +72,19 @@ inline constexpr double kHeadingMinZ = 3.0;
 inline constexpr double kHeadingFlatZ = 1.0;
 
 /// How far the accelerometer-lag profile shifts a sensor's specific force
-/// either way [trial samples] (20 ms at 100 Hz).
-inline constexpr int kLagReach = 2;
+/// either way [trial samples] (30 ms at 100 Hz).
+inline constexpr int kLagReach = 3;
+/// Samples either side of each row the lag profile reads (its shifts
+/// through model/sampling.hpp shiftKernel).
+inline constexpr int kLagWindow = kLagReach + kShiftKernelHalf + 1;
 
 /// The samples of one joint the profile reads (every `stride`-th sample):
-/// both sensors' specific force there and at the kLagReach trial samples
+/// both sensors' specific force there and at the kLagWindow trial samples
 /// either side, and K = [w x]^2 + [dw x] (eq. 5).
 struct HeadingSamples {
   std::vector<std::size_t> index;  ///< trial sample of each
-  /// near1[kLagReach + o]: sensor 1's specific force o trial samples on.
-  std::array<Eigen::Matrix3Xd, 2 * kLagReach + 1> near1, near2;
+  /// near1[kLagWindow + o]: sensor 1's specific force o trial samples on.
+  std::array<Eigen::Matrix3Xd, 2 * kLagWindow + 1> near1, near2;
   std::vector<Mat3> K1, K2;
   std::size_t stride = 1;
   double dt = 0.0;  ///< the trial's step [s]
@@ -119,7 +123,7 @@ HeadingObservability headingObservability(const HeadingSamples& s, const std::ve
 
 /// Each accelerometer's lag behind its own gyro, from the same link profile
 /// at the estimate: the shifts of both sensors' specific force in time
-/// (whole samples within kLagReach, then a parabola per sensor) that fit
+/// (whole samples within kLagReach, then parabolas along and across the valley of equal shifts) that fit
 /// the link best, r and the biases re-fitted. A lag L turns gravity in the
 /// sensor's frame by about (w x g) L against the gyro's orientation; the
 /// link sees the two sensors' difference, (w_1 - w_2) x g L for a common

@@ -120,6 +120,7 @@ StreamFilterOptions PipelineOptions::streamOptions() const {
   so.joint_center = joint_center;
   so.derivative = derivative;
   so.filter = filter;
+  so.calibration_start_filter = calibration_start_filter;
   so.smoother = smoother;
   return so;
 }
@@ -345,16 +346,23 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
   };
   PipelineOptions cur = opt;
   std::string edge_warning;
-  if (opt.method == "smooth" && opt.estimate_acc_lag && !res.sampling.any() && atEdge(res) &&
-      clockDriftHint(trial).empty()) {
+  if (opt.estimate_acc_lag && !res.sampling.any() && atEdge(res) && clockDriftHint(trial).empty()) {
     // The link prefers a shift beyond the grid by far: a start filter that
     // locked off and a solve that converged there (simulate gait --seed 3
     // --duration 180 --acc-lag 0,12: 55 deg RMS with exit 0, the "lags"
     // -20 / 2 ms; from a start filter trusting the link 2.5 times less 0.11
     // deg, then the rounds 0.073). Solved again so; kept where its lags are
-    // inside the grid.
+    // inside the grid. The offline filter's calibration solve likewise (its
+    // start filter alone: the filter pass keeps its link sigma): the same
+    // trial 3.98 deg with exit 0, now 0.07.
     PipelineOptions o = opt;
-    const std::string again_clause = trustTheLinkLess(o.filter);
+    std::string again_clause;
+    if (opt.method == "smooth") {
+      again_clause = trustTheLinkLess(o.filter);
+    } else {
+      o.calibration_start_filter = o.filter;
+      again_clause = trustTheLinkLess(*o.calibration_start_filter);
+    }
     try {
       PipelineResult again = estimateOnceOrRetry(trial, check, sampling, o);
       if (!atEdge(again)) {
@@ -376,11 +384,14 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
   // starts from a less distorted estimate: 12 ms found as 9, then 12).
   std::pair<double, double> total{0.0, 0.0};
   for (int round = 0; round < kLagRounds && res.acc_lag && opt.estimate_acc_lag; ++round) {
-    // The first round needs a significant drop and a quarter sample; later
-    // rounds refine what it found down to a tenth of a sample (the whole-
-    // sample grid then sits at no shift, and the parabola tells the rest).
+    // The first round needs a significant drop (z >= 3) and a tenth of a
+    // sample; later rounds refine what it found down to a fiftieth. On 40
+    // lag-free randomised trials (eight families, 180 s) the lag found was
+    // within 0.04 sample (0.37 ms), z up to 4.4; a quarter sample let 2.6 ms
+    // on one sensor of a pendulum through: 4.6 deg RMS, 0.14 compensated
+    // (simulate pendulum --vary --seed 4 --acc-lag 0.02,2.6).
     const AccelerometerLag& l = *res.acc_lag;
-    const double least = (round == 0 ? 0.25 : 0.1) * trial.dt();
+    const double least = (round == 0 ? 0.1 : 0.02) * trial.dt();
     // Resampled channels carry their interpolation's kernel, which the
     // shifts see as well (cycling from 25 / 50 Hz: "lags" of 20 ms, the
     // grid's edge, and 0.09 -> 0.18 deg when compensated); a best shift at

@@ -23,7 +23,7 @@
 namespace jointkin {
 
 /// Rounds of the accelerometer lag's compensation (PipelineOptions).
-inline constexpr int kLagRounds = 3;
+inline constexpr int kLagRounds = 5;
 
 struct PipelineOptions {
   std::string method = "smooth";  ///< smooth | filter
@@ -33,6 +33,9 @@ struct PipelineOptions {
   JointCenterOptions joint_center;
   DerivativeOptions derivative;  ///< the angular acceleration's low-pass
   FilterOptions filter;
+  /// The offline filter's calibration solve starts from this filter instead
+  /// of `filter` (StreamFilterOptions::calibration_start_filter).
+  std::optional<FilterOptions> calibration_start_filter;
   /// The filter's start-up (calibration buffer, still start); r1, r2 and the
   /// joint-centre and filter options are taken from the fields above.
   StreamFilterOptions stream = offlineStream();

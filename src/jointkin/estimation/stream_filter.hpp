@@ -64,6 +64,9 @@ struct StreamFilterOptions {
   JointCenterOptions joint_center;
   DerivativeOptions derivative;  ///< for the calibration's joint-centre fit
   FilterOptions filter;
+  /// The filter that starts the calibration's solve (smoother_start.hpp
+  /// seedSmoother): `filter` unless set (a retry that trusts the link less).
+  std::optional<FilterOptions> calibration_start_filter;
   /// The calibration's refinement: r and the biases that are not given are
   /// estimated with the orientations by the smoother (its calibration solve
   /// alone, at smoother.calibration_rate_hz) from the joint-centre fit's,

@@ -383,19 +383,42 @@ ImuTrial reinterpolate(const ImuTrial& trial, TrialSampling& s) {
   return out;
 }
 
+ShiftKernel shiftKernel(double shift, double cutoff) {
+  ShiftKernel k;
+  const double f = std::floor(shift);
+  k.base = static_cast<int>(f);
+  const double u = shift - f;
+  double sum = 0.0;
+  for (int m = 0; m < 2 * kShiftKernelHalf + 2; ++m) {
+    const double x = static_cast<double>(m - kShiftKernelHalf) - u;
+    const double a = 2.0 * cutoff * x;
+    const double sinc = std::abs(a) < 1e-12 ? 1.0 : std::sin(M_PI * a) / (M_PI * a);
+    const double hann = 0.5 * (1.0 + std::cos(M_PI * x / (kShiftKernelHalf + 1.0)));
+    k.w[static_cast<std::size_t>(m)] = sinc * hann;
+    sum += sinc * hann;
+  }
+  for (double& v : k.w) v /= sum;
+  return k;
+}
+
 ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s) {
+  // Linear interpolation's delay is not the shift above low frequencies:
+  // 6 / 14 ms compensated so left a 0.13 deg error where the band-limited
+  // kernel leaves 0.04, as without the lag (simulate gait --vary --seed 3
+  // --duration 120 --acc-lag 6,14: 0.058 without).
+  constexpr double kCutoff = 0.4;
   ImuTrial out = trial;
   const Eigen::Index n = static_cast<Eigen::Index>(trial.size());
   const auto shift = [&](const Eigen::Matrix3Xd& y, double lag, Eigen::Matrix3Xd& into) {
     if (lag == 0.0 || n < 2) return;
-    const double p = lag * trial.rate_hz;  // samples
-    const double f = std::floor(p);
-    const double u = p - f;
-    const auto o = static_cast<Eigen::Index>(f);
-    for (Eigen::Index k = 0; k < n; ++k) {
-      const Eigen::Index a = std::clamp<Eigen::Index>(k + o, 0, n - 1);
-      const Eigen::Index b = std::clamp<Eigen::Index>(k + o + 1, 0, n - 1);
-      into.col(k) = (1.0 - u) * y.col(a) + u * y.col(b);
+    const ShiftKernel k = shiftKernel(lag * trial.rate_hz, kCutoff);
+    for (Eigen::Index c = 0; c < n; ++c) {
+      Eigen::Vector3d v = Eigen::Vector3d::Zero();
+      for (int m = 0; m < 2 * kShiftKernelHalf + 2; ++m) {
+        const Eigen::Index a = std::clamp<Eigen::Index>(c + k.base + m - kShiftKernelHalf, 0, n - 1);
+        v.noalias() += k.w[static_cast<std::size_t>(m)] * y.col(a);
+      }
+      into.col(c) = v;
     }
   };
   shift(trial.acc1, lag1_s, out.acc1);

@@ -25,6 +25,7 @@
 // (DerivativeOptions::acc1/2; opt-in, PipelineOptions::equalize_bands).
 #pragma once
 
+#include <array>
 #include <string>
 
 #include <Eigen/Core>
@@ -83,9 +84,26 @@ Eigen::Matrix3Xd reinterpolate(const Eigen::Matrix3Xd& x, ChannelSampling& c);
 /// (reinterpolate()); fills each channel's knots.
 ImuTrial reinterpolate(const ImuTrial& trial, TrialSampling& s);
 
+/// Half-width of shiftKernel's weights [samples].
+inline constexpr int kShiftKernelHalf = 12;
+
+/// The weights that read a series `shift` samples on, band-limited: a
+/// Hann-windowed sinc low-pass at `cutoff` cycles per sample (its spectrum
+/// ends about 0.08 above, below Nyquist for a cutoff up to 0.42), centred
+/// on the shift: x(floor(shift) + m - kShiftKernelHalf) weighs w[m], unit
+/// gain at 0 Hz. Its magnitude response is the same for every shift and
+/// its delay is the shift at every frequency it passes; linear
+/// interpolation's is neither (between two samples it averages, more so
+/// the higher the frequency).
+struct ShiftKernel {
+  std::array<double, 2 * kShiftKernelHalf + 2> w{};
+  int base = 0;  ///< floor(shift)
+};
+ShiftKernel shiftKernel(double shift, double cutoff);
+
 /// The trial with each sensor's accelerometer advanced by its lag behind
-/// its gyro [s] (its sample at t becomes the one at t + lag, interpolated
-/// linearly; held at the ends).
+/// its gyro [s] (its sample at t becomes the one at t + lag, read by
+/// shiftKernel at 0.4 cycles per sample; held at the ends).
 ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s);
 
 }  // namespace jointkin
