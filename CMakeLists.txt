@@ -114,6 +114,14 @@ if(JOINTKIN_BUILD_TESTS)
              COMMAND ${PROJECT_SOURCE_DIR}/tests/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
                      "$<$<BOOL:${JOINTKIN_PYTHON}>:${Python3_EXECUTABLE}>")
     set_tests_properties(Package.InstallConsumerDeb PROPERTIES TIMEOUT 600)
+    # scripts/slurm_array.sh on a real one-node Slurm (tests/slurm; skipped,
+    # saying why, where Slurm cannot start).
+    if(Python3_EXECUTABLE)
+      add_test(NAME Slurm.EndToEnd
+               COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/slurm/test_slurm.py
+                       --exe $<TARGET_FILE:jointkin>)
+      set_tests_properties(Slurm.EndToEnd PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+    endif()
   endif()
   if(JOINTKIN_PYTHON)
     add_test(NAME Python.pytest

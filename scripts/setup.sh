@@ -9,6 +9,9 @@ packages=(cmake g++ make libeigen3-dev libceres-dev libcli11-dev libspdlog-dev l
           dpkg-dev file)
 # `setup.sh fuzz`: also what scripts/fuzz.sh needs (clang with libFuzzer).
 if [ "${1:-}" = fuzz ]; then packages+=(clang libfuzzer-14-dev); fi
+# `setup.sh slurm`: also a Slurm controller, node daemon and munge, for the
+# one-node Slurm of tests/slurm (Slurm.EndToEnd).
+if [ "${1:-}" = slurm ]; then packages+=(slurm-wlm munge); fi
 missing=()
 for p in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

@@ -15,6 +15,9 @@ if [ "${1:-}" = --sanitize ]; then
 fi
 build="${JOINTKIN_BUILD_DIR:-$root/build}"
 "$root/scripts/build.sh"
+# The one-node Slurm of Slurm.EndToEnd (the test skips, saying why, where it
+# cannot start: not root, or the packages could not be installed).
+"$root/scripts/setup.sh" slurm || echo "test.sh: Slurm not installed; Slurm.EndToEnd will skip" >&2
 (cd "$build" && ctest --output-on-failure -j "$(nproc 2>/dev/null || echo 2)" "$@")
 # The readers under AddressSanitizer + UBSan: a short, reproducible libFuzzer
 # run of each target from the fixtures (the full runs: scripts/fuzz.sh 600).

@@ -531,7 +531,7 @@ TEST(BadInput, TerminatedWriteLeavesNoTemporaryFile) {
 }
 
 // SIGTERM during a batch: the running trial stops, the summary of what ran is
-// written, exit 128 + 15, no temporary file left.
+// written, exit 128 + 15, no temporary file left, the trials' logs say why.
 TEST(BadInput, TerminatedBatchStopsCleanly) {
   TempDir d;
   const auto s = sim::simulate(test::simOptions("gait", 60, "good", 4));
@@ -549,6 +549,11 @@ TEST(BadInput, TerminatedBatchStopsCleanly) {
   const std::string csv = test::readText(out + "/summary.csv");
   EXPECT_NE(csv.find("interrupted"), std::string::npos) << csv;
   EXPECT_FALSE(anyTempFile(d.path()));
+  // The interrupted trials' logs say so: a summary made later from the
+  // folder (a Slurm task's, scripts/slurm_array.sh) gives the same reason.
+  fs::remove(out + "/summary.csv");
+  test::runJointkin("-q batch " + q(d.file("study")) + " --summarize " + q(out));
+  EXPECT_NE(test::readText(out + "/summary.csv").find("interrupted (signal 15)"), std::string::npos);
 }
 
 }  // namespace

@@ -1,4 +1,6 @@
 // jointkin batch: discovery, parallel runs, failures, summaries, re-runs.
+#include <sstream>
+
 #include "jointkin/batch/study.hpp"
 #include "jointkin/io/angles_csv.hpp"
 #include "test_util.hpp"
@@ -7,6 +9,8 @@ namespace jointkin {
 namespace {
 
 namespace fs = std::filesystem;
+
+std::string q(const std::string& s) { return "'" + s + "'"; }
 
 /// A study: s01/walk (simulated, with reference), s02/still-broken (truncated).
 void makeStudy(const test::TempDir& d) {
@@ -121,6 +125,58 @@ TEST(Batch, ListPrintsOneTrialPerLine) {
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 2);
   EXPECT_NE(r.out.find("s01/walk.csv"), std::string::npos);
+}
+
+// What a scheduler's tasks use (scripts/slurm_array.sh): --list --pending
+// --sizes lists what a run would do with each trial's data lines and
+// sensors; --trial runs one trial as the batch would, writing no summary;
+// --summarize then gives the rows a whole batch gives, a failure's reason
+// from its log included.
+TEST(Batch, OneTrialAtATimeGivesTheBatchsRows) {
+  test::TempDir d;
+  makeStudy(d);
+  const std::string study = q(d.path().string()), out = d.file("out"), whole = d.file("whole");
+  auto r = test::runJointkin("batch " + study + " -o " + q(out) + " --list --pending --sizes");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("s01/walk.csv\t2000\t2\n"), std::string::npos) << r.out;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 2) << r.out;
+  for (const char* t : {"s01/walk.csv", "s02/broken.csv"}) {
+    r = test::runJointkin("-q batch " + study + " -o " + q(out) + " --trial " + q(d.file(t)));
+    EXPECT_EQ(r.exit_code, std::string(t) == "s01/walk.csv" ? 0 : 1) << t << ": " << r.err;
+  }
+  EXPECT_FALSE(fs::exists(out + "/summary.csv"));  // the summary is not a task's
+  // Done: only the failed trial is pending.
+  r = test::runJointkin("batch " + study + " -o " + q(out) + " --list --pending");
+  EXPECT_EQ(r.out.find("s01/walk.csv"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("s02/broken.csv"), std::string::npos) << r.out;
+  r = test::runJointkin("-q batch " + study + " --summarize " + q(out));
+  EXPECT_EQ(r.exit_code, 1);
+  test::runJointkin("-q batch " + study + " -o " + q(whole) + " -j 1");
+  const auto noWall = [](const std::string& csv) {  // the summary without its wall_s column
+    std::string o;
+    std::istringstream in(csv);
+    for (std::string line; std::getline(in, line);) {
+      std::vector<std::string> f;
+      std::string cell;
+      std::istringstream l(line);
+      while (std::getline(l, cell, ',')) f.push_back(cell);
+      for (std::size_t k = 0; k < f.size(); ++k) {
+        if (k != 5) o += f[k] + ",";
+      }
+      o += "\n";
+    }
+    return o;
+  };
+  const std::string a = test::readText(out + "/summary.csv"), b = test::readText(whole + "/summary.csv");
+  EXPECT_NE(a.find("truncated row"), std::string::npos) << a;  // the reason, from the log
+  EXPECT_EQ(noWall(a), noWall(b));
+  // Not a trial of the study; flags that need --list.
+  r = test::runJointkin("batch " + study + " -o " + q(out) + " --trial " + q(d.file("s02/notes.csv")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--trial: not a trial of the study"), std::string::npos) << r.err;
+  r = test::runJointkin("batch " + study + " --pending");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--pending"), std::string::npos) << r.err;
 }
 
 // Paired recordings: s01/walk1_thigh.csv + walk1_shank.csv (+ walk1_ref.csv),

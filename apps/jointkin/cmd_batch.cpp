@@ -107,9 +107,10 @@ Runner addBatchCommand(CLI::App& app) {
       "NAME_ref.csv when present, or of a chain: a summary row per joint), in parallel, "
       "mirroring the folders in the output, with summary.csv/summary.md");
   struct Opts {
-    std::string study, out, method = "smooth", summarize, tag1, tag2;
+    std::string study, out, method = "smooth", summarize, tag1, tag2, trial;
     unsigned jobs = std::max(1u, std::thread::hardware_concurrency());
-    bool force = false, list = false, plot = false, anatomical = false;
+    bool force = false, list = false, plot = false, anatomical = false, pending = false,
+         sizes = false;
     std::string side, calib_pose;
   };
   auto o = std::make_shared<Opts>();
@@ -130,6 +131,16 @@ Runner addBatchCommand(CLI::App& app) {
   cmd->add_flag("--force", o->force, "Redo trials whose outputs are newer than their inputs");
   cmd->add_flag("--plot", o->plot, "Plots for trials with a reference");
   cmd->add_flag("--list", o->list, "Only print the trials, one per line");
+  cmd->add_flag("--pending", o->pending,
+                "With --list: only the trials a run would do (no report of the method in the "
+                "output folder, or one older than the trial's files; all with --force)");
+  cmd->add_flag("--sizes", o->sizes,
+                "With --list: each line also gets, after a tab, the trial's data lines (paired: "
+                "the longer file's) and its sensors (for a scheduler's memory request)");
+  cmd->add_option("--trial", o->trial,
+                  "Run only this trial of the study (its file as --list prints it; paired: "
+                  "sensor 1's), as the whole batch would, and write no summary (a scheduler's "
+                  "task: scripts/slurm_array.sh)");
   cmd->add_flag("--anatomical", o->anatomical,
                 "Anatomical knee angles and gait cycles for every trial (needs --side; a chain "
                 "trial: every knee's); the summary gets the cycle count and the flexion's range "
@@ -156,19 +167,48 @@ Runner addBatchCommand(CLI::App& app) {
       throw InputError(o->side.empty() ? "--calib-pose" : "--side", 0, 0, "needs --anatomical");
     }
     parseCalibPose(o->calib_pose);  // a bad value fails here, not in every trial
+    if ((o->pending || o->sizes) && !o->list) {
+      throw InputError(o->pending ? "--pending" : "--sizes", 0, 0, "needs --list");
+    }
+    if (!o->trial.empty() && (o->list || !o->summarize.empty())) {
+      throw InputError("--trial", 0, 0, o->list ? "not with --list" : "not with --summarize");
+    }
     const bool paired = !o->tag1.empty();
-    const auto trials =
+    auto trials =
         paired ? findStudyPairs(study, o->tag1, o->tag2, out) : findStudyTrials(study, out);
     checkStudyTrials(trials);  // before anything runs
+    if (!o->trial.empty()) {
+      // One trial, found by its file (the same file however the path is spelt).
+      std::error_code ec;
+      const fs::path want = fs::weakly_canonical(fs::path(o->trial), ec);
+      std::vector<StudyTrial> one;
+      for (auto& t : trials) {
+        std::error_code e2;
+        if (fs::weakly_canonical(t.csv, e2) == want && !ec && !e2) one.push_back(std::move(t));
+      }
+      if (one.empty()) {
+        throw InputError(o->trial, 0, 0,
+                         "--trial: not a trial of the study " + o->study + " (see --list)");
+      }
+      trials = std::move(one);
+    }
     if (o->list) {
       for (const auto& t : trials) {
+        if (o->pending && !o->force && trialUpToDate(t, trialOutputs(t, out, o->method), o->method)) {
+          continue;
+        }
+        const std::string size =
+            o->sizes ? "\t" + std::to_string(trialRows(t)) + "\t" +
+                           std::to_string(t.chain.empty() ? 2 : t.chain.size())
+                     : std::string();
         // A trial that cannot run says why (a missing partner, not a trial).
         const std::string why = t.problem.empty() ? "" : "\t(" + t.problem + ")";
         if (paired) {  // sensor 1, sensor 2, the trial's name with its sub-folder
-          std::printf("%s\t%s\t%s%s\n", t.csv.string().c_str(), t.imu2.string().c_str(),
-                      (t.relative.parent_path() / t.name).string().c_str(), why.c_str());
+          std::printf("%s\t%s\t%s%s%s\n", t.csv.string().c_str(), t.imu2.string().c_str(),
+                      (t.relative.parent_path() / t.name).string().c_str(), size.c_str(),
+                      why.c_str());
         } else {
-          std::printf("%s%s\n", t.csv.string().c_str(), why.c_str());
+          std::printf("%s%s%s\n", t.csv.string().c_str(), size.c_str(), why.c_str());
         }
       }
       std::fflush(stdout);
@@ -227,12 +267,17 @@ Runner addBatchCommand(CLI::App& app) {
     } else {
       rows = summarizeStudy(trials, out, o->method);
     }
+    std::size_t n_failed = 0;
+    for (const auto& r : rows) n_failed += r.status != "ok";
+    if (!o->trial.empty()) {
+      // A task of a scheduler: the summary is the summarising job's.
+      if (const int sig = g_stop_signal.load()) return 128 + sig;
+      return n_failed ? 1 : 0;
+    }
     std::error_code ec;
     fs::create_directories(out, ec);
     writeFileAtomically((out / "summary.csv").string(), summaryCsv(rows));
     writeFileAtomically((out / "summary.md").string(), summaryMarkdown(rows));
-    std::size_t n_failed = 0;
-    for (const auto& r : rows) n_failed += r.status != "ok";
     spdlog::info("batch: {} trials, {} failed; summary in {}", trials.size(), n_failed,
                  (out / "summary.csv").string());
     if (const int sig = g_stop_signal.load()) {

@@ -39,6 +39,8 @@ ILLUSTRATIVE = {
     "MT_..._": "a vendor export's file-name pattern (the reader: Formats.XsensMtManagerExport)",
     "knee_ext_smooth.csv": "a user's own repetitive movement (cycles: CyclesCli tests)",
     "[--plot] [--force]": "the synopsis, with its optional flags in brackets",
+    "scripts/slurm_array.sh": "needs a Slurm cluster (the script on a real one-node Slurm: "
+                              "Slurm.EndToEnd, tests/slurm)",
 }
 
 # C++ fragments (no main()) by a line of theirs -> why they are not built.

@@ -501,8 +501,10 @@ std::vector<SummaryRow> runStudy(
     if (fresh) {
       fs::remove(to.log, ec);  // the row is the report's, read once above
     } else if (!r.stopped.empty()) {
+      // Kept as the trial's log, so that a summary made later from the
+      // output folder (`--summarize`: a Slurm task cancelled) says so too.
       why = r.stopped;
-      fs::remove(to.log, ec);
+      writeFileAtomically(to.log.string(), "jointkin: error: " + why + "\n");
     } else if (r.status == 0 && fs::exists(to.report)) {
       row = reportRows(t, o.method, to.report, &why);
       if (why.empty()) fs::remove(to.log, ec);
@@ -525,11 +527,33 @@ std::vector<SummaryRow> summarizeStudy(const std::vector<StudyTrial>& trials, co
   std::vector<std::vector<SummaryRow>> rows(trials.size());
   for (std::size_t i = 0; i < trials.size(); ++i) {
     const TrialOutputs to = trialOutputs(trials[i], out, method);
-    std::string why = "no report " + to.report.string();
+    // No report: the reason its run logged (as the run's own summary
+    // gives it), or that it has not run.
+    std::string why = fs::exists(to.log) ? lastLogLine(to.log) : std::string();
+    if (why.empty()) why = "no report " + to.report.string();
     if (fs::exists(to.report)) rows[i] = reportRows(trials[i], method, to.report, &why);
     if (!why.empty()) rows[i] = {failedRow(trials[i], method, why)};
   }
   return flatten(rows);
+}
+
+std::size_t trialRows(const StudyTrial& t) {
+  const auto rowsOf = [](const fs::path& f) -> std::size_t {
+    std::ifstream in(f, std::ios::binary);
+    std::size_t lines = 0, chars = 0;
+    char buf[1 << 16];
+    bool last_newline = true;
+    while (in.read(buf, sizeof buf) || in.gcount() > 0) {
+      const std::streamsize got = in.gcount();
+      for (std::streamsize k = 0; k < got; ++k) lines += buf[k] == '\n';
+      last_newline = buf[got - 1] == '\n';
+      chars += static_cast<std::size_t>(got);
+    }
+    if (chars > 0 && !last_newline) ++lines;
+    return lines > 0 ? lines - 1 : 0;  // the header
+  };
+  if (!t.problem.empty()) return 0;
+  return std::max(rowsOf(t.csv), t.imu2.empty() ? 0 : rowsOf(t.imu2));
 }
 
 }  // namespace jointkin

@@ -118,7 +118,13 @@ std::vector<SummaryRow> runStudy(
     const std::function<void(std::size_t, std::size_t, const StudyTrial&, const SummaryRow&, bool)>&
         progress);
 
-/// The rows from the reports already under `out` (`batch --summarize`).
+/// A trial's size for a scheduler: the data lines of its file (paired
+/// recordings: the longer one's), header excluded; 0 when it cannot run.
+std::size_t trialRows(const StudyTrial& t);
+
+/// The rows from the reports already under `out` (`batch --summarize`); a
+/// trial without a report: the last line of its log (as the run gave it),
+/// else "no report".
 std::vector<SummaryRow> summarizeStudy(const std::vector<StudyTrial>& trials,
                                        const std::filesystem::path& out, const std::string& method);
 
