@@ -51,6 +51,10 @@ case "${1:-}" in
     : "${STUDY:?set STUDY to the study folder}"
     [ -d "$STUDY" ] || die "STUDY=$STUDY: not a folder" 2
     command -v sbatch >/dev/null 2>&1 || die "sbatch not found: run this on a Slurm submit host" 2
+    # What the tasks need, in their environment (--export=ALL: a path with a
+    # comma would split sbatch's --export=NAME=VALUE list).
+    export STUDY OUT METHOD IMU1_TAG="${IMU1_TAG:-}" IMU2_TAG="${IMU2_TAG:-}" FORCE="${FORCE:-0}" \
+      JOINTKIN="$jk"
     mkdir -p "$state"
     exec 9> "$state/lock"
     flock -n 9 || die "another submit to $OUT is running; try again when it is done"
@@ -74,9 +78,8 @@ case "${1:-}" in
       awk -F'\t' -v c="$c" -v m="$m" '$2 == c && $3 == m { print $1 }' "$state/requests.txt" > "$group"
       n=$(wc -l < "$group")
       n_total=$((n_total + n))
-      id=$(sbatch --parsable --job-name=jointkin-trials --array=1-"$n" --cpus-per-task="$c" \
-             --mem="${m}M" --output="$state/task_%A_%a.out" \
-             --export=ALL,OUT="$OUT",STUDY="$STUDY",METHOD="$METHOD",LIST="$group",IMU1_TAG="${IMU1_TAG:-}",IMU2_TAG="${IMU2_TAG:-}",FORCE="${FORCE:-0}",JOINTKIN="$jk" \
+      id=$(LIST="$group" sbatch --parsable --job-name=jointkin-trials --array=1-"$n" \
+             --cpus-per-task="$c" --mem="${m}M" --output="$state/task_%A_%a.out" --export=ALL \
              "$0" task)
       id="${id%%;*}"
       ids+=("$id")
@@ -85,8 +88,7 @@ case "${1:-}" in
     dep=()
     if ((${#ids[@]})); then dep=(--dependency="afterany:$(IFS=:; echo "${ids[*]}")"); fi
     sid=$(sbatch --parsable --job-name=jointkin-summary "${dep[@]}" --output="$state/summary_%j.out" \
-            --export=ALL,OUT="$OUT",STUDY="$STUDY",METHOD="$METHOD",IMU1_TAG="${IMU1_TAG:-}",IMU2_TAG="${IMU2_TAG:-}",JOINTKIN="$jk" \
-            "$0" summarize)
+            --export=ALL "$0" summarize)
     sid="${sid%%;*}"
     echo "${ids[*]} $sid" > "$state/jobs"
     echo "slurm_array.sh: $n_total trial(s) to run; summary job $sid writes $OUT/summary.csv" >&2

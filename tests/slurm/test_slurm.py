@@ -54,7 +54,8 @@ def same(a, b, what):
 class Slurm:
     def __init__(self, exe, work):
         self.exe, self.work = exe, work
-        self.dir = os.path.join(work, "slurm")
+        # Slurm's own folder without spaces (slurm.conf's values cannot hold them).
+        self.dir = tempfile.mkdtemp(prefix="jk_slurm_")
         r = subprocess.run([os.path.join(HERE, "one_node.sh"), "start", self.dir,
                             str(os.getpid())], capture_output=True, text=True)
         if r.returncode == 77:
@@ -117,7 +118,8 @@ def main():
     ap.add_argument("--keep", action="store_true", help="keep the work folder")
     a = ap.parse_args()
     exe = os.path.abspath(a.exe)
-    work = tempfile.mkdtemp(prefix="jk_slurm_")
+    # A space and a comma in every path (sbatch's --export list splits at commas).
+    work = tempfile.mkdtemp(prefix="jk slurm,")
     slurm = None
     try:
         slurm = Slurm(exe, work)
@@ -231,6 +233,8 @@ def main():
     finally:
         if slurm is not None:
             slurm.stop()
+            if not a.keep:
+                shutil.rmtree(slurm.dir, ignore_errors=True)
         if a.keep:
             print("work folder:", work)
         else:
