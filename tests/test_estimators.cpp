@@ -945,6 +945,36 @@ TEST(EstimatorCli, ALagProfileAtTheEdgeIsSolvedAgain) {
   EXPECT_NEAR(frep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.001);
 }
 
+// A jog whose sensor-1 accelerometer lags 12 ms: the smoother's start
+// locked off from the first two starts (link sigma 0.2 and 0.5 m/s^2, each
+// 100 iterations without converging: exit 1 before); from the third (1.25)
+// it converges and the lag rounds follow. And a lag that locked the offline
+// filter's first pass off flattened the heading profile that pass made: the
+// heading is judged on the estimate the rounds end with (refused before;
+// now 0.106 deg, the lags found).
+TEST(EstimatorCli, LaggedJogsAreSolved) {
+  test::TempDir d;
+  auto r = test::runJointkin("-q simulate jog --vary --seed 1 --duration 180 --acc-lag 12.25,0.31 -o '" +
+                             d.file("j1") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::runJointkin("smooth '" + d.file("j1.csv") + "' -o '" + d.file("a.csv") + "' --ref '" +
+                        d.file("j1_ref.csv") + "' --report '" + d.file("a.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("trusts the link less (1.25 m/s^2)"), std::string::npos) << r.err;
+  Json rep = json::parseFile(d.file("a.json"));
+  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(0).get<double>(), 0.01225, 0.001);
+  r = test::runJointkin("-q simulate jog --vary --seed 3 --duration 180 --acc-lag 3.76,5.13 -o '" +
+                        d.file("j3") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::runJointkin("-q filter '" + d.file("j3.csv") + "' -o '" + d.file("f.csv") + "' --ref '" +
+                        d.file("j3_ref.csv") + "' --report '" + d.file("f.json") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  rep = json::parseFile(d.file("f.json"));
+  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.00513, 0.001);
+}
+
 TEST(EstimatorCli, GyroInTheWrongUnitIsRefused) {
   test::TempDir d;
   const std::string g = "'" + d.file("g") + "'";

@@ -99,8 +99,10 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
     res.heading_sigma = cal.heading_sigma ? *cal.heading_sigma
                                           : headingObservability(*cal.heading_samples, res.q_GS1,
                                                                  res.q_GS2, res.calibration);
-    const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
-    if (!w.empty()) logger().warn("{}: filter: {}", trial.source, w);
+    if (!opt.defer_heading_check) {
+      const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
+      if (!w.empty()) logger().warn("{}: filter: {}", trial.source, w);
+    }
   }
   res.times.solve = since(t0);
   return res;
@@ -227,8 +229,10 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
                             const TrialSampling& sampling, const PipelineOptions& opt_in);
 
 /// estimateOnce; when the smoother does not converge from the filter's
-/// start, once more from a start filter that trusts the link less
-/// (kRetryLinkSigmaFactor x its sigma). A link the data contradict for a
+/// start, again from a start filter that trusts the link less
+/// (kRetryLinkSigmaFactor x its sigma, up to kRetrySolves times: a jog
+/// whose sensor-1 accelerometer lags 12 ms converged only from the second,
+/// simulate jog --vary --seed 1 --duration 180 --acc-lag 12.25,0.31). A link the data contradict for a
 /// while (an accelerometer 12 ms behind its gyro, heel strikes on an
 /// unfiltered shank) can lock the start filter far off: the calibration
 /// solve then began at 1e12 in cost and stopped after 100 iterations
@@ -247,12 +251,20 @@ PipelineResult estimateOnceOrRetry(const ImuTrial& trial, const TrialCheck& chec
     // failure stays a failure, and the caller says why (clockDriftHint).
     if (!clockDriftHint(trial).empty()) throw;
     PipelineOptions o = opt;
-    const std::string w = "the smoother did not converge from the filter's start (" +
-                          e.withoutAdvice() + "); " + trustTheLinkLess(o.filter);
-    logger().warn("{}: {}", trial.source, w);
-    PipelineResult res = estimateOnce(trial, check, sampling, o);
-    res.warnings.push_back(w);
-    return res;
+    std::string why = e.withoutAdvice();
+    for (int retry = 1;; ++retry) {
+      const std::string w = "the smoother did not converge from the filter's start (" + why +
+                            "); " + trustTheLinkLess(o.filter);
+      logger().warn("{}: {}", trial.source, w);
+      try {
+        PipelineResult res = estimateOnce(trial, check, sampling, o);
+        res.warnings.push_back(w);
+        return res;
+      } catch (const EstimationError& again) {
+        if (retry >= kRetrySolves || again.setting() != Setting::MaxIterations) throw;
+        why = again.withoutAdvice();
+      }
+    }
   }
 }
 
@@ -338,13 +350,20 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     checkLinkFits(res, opt);
     return res;
   }
-  PipelineResult res = estimateOnceOrRetry(trial, check, sampling, opt);
+  // The heading is checked on the estimate the lag rounds end with: a lag
+  // can lock the first solve's start off and flatten its profile, which
+  // refused a trial solved once compensated (simulate jog --vary --seed 3
+  // --duration 180 --acc-lag 3.76,5.13, filter: refused; 0.106 deg after
+  // the rounds).
+  PipelineOptions first = opt;
+  first.defer_heading_check = true;
+  PipelineResult res = estimateOnceOrRetry(trial, check, sampling, first);
   const double edge = (kLagReach - 0.5) * trial.dt();
   const auto atEdge = [&](const PipelineResult& r) {
     return r.acc_lag && r.acc_lag->z1 >= kHeadingMinZ &&
            (std::abs(r.acc_lag->lag1_s) > edge || std::abs(r.acc_lag->lag2_s) > edge);
   };
-  PipelineOptions cur = opt;
+  PipelineOptions cur = first;
   std::string edge_warning;
   if (opt.estimate_acc_lag && !res.sampling.any() && atEdge(res) && clockDriftHint(trial).empty()) {
     // The link prefers a shift beyond the grid by far: a start filter that
@@ -355,7 +374,7 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     // inside the grid. The offline filter's calibration solve likewise (its
     // start filter alone: the filter pass keeps its link sigma): the same
     // trial 3.98 deg with exit 0, now 0.07.
-    PipelineOptions o = opt;
+    PipelineOptions o = first;
     std::string again_clause;
     if (opt.method == "smooth") {
       again_clause = trustTheLinkLess(o.filter);
@@ -410,6 +429,12 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     res = estimateOnceOrRetry(shiftAccelerometers(trial, total.first, total.second), check, sampling, cur);
     if (!edge_warning.empty()) res.warnings.insert(res.warnings.begin(), edge_warning);
     res.acc_lag_applied = total;
+  }
+  if (res.heading_sigma) {
+    const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
+    if (!w.empty()) {
+      logger().warn("{}: {}: {}", trial.source, opt.method == "smooth" ? "smoother" : "filter", w);
+    }
   }
   checkLinkFits(res, opt);
   return res;
@@ -469,8 +494,10 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
     logger().info("{}: relative heading: 1-sigma {} deg, profile_min_z {} ({:.3f} s)", trial.source,
                   shortNumber(res.heading_sigma->sigma_deg), shortNumber(res.heading_sigma->profile_min_z),
                   since(th));
-    const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
-    if (!w.empty()) logger().warn("{}: smoother: {}", trial.source, w);
+    if (!opt.defer_heading_check) {
+      const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
+      if (!w.empty()) logger().warn("{}: smoother: {}", trial.source, w);
+    }
     if (opt.estimate_acc_lag) {
       const auto tl = Clock::now();
       res.acc_lag = estimateAccelerometerLag(hs, res.q_GS1, res.q_GS2, res.calibration);

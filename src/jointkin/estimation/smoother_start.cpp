@@ -115,7 +115,8 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
       // iterations (simulate gait --vary --acc-lag 12 --duration 180, seeds
       // 1 and 5 of 5), as the smoother's did: the filter then ran from the
       // joint-centre fit, 4.6 / 7.3 deg RMS.
-      if (attempt > 0 || e.setting() != Setting::MaxIterations || !clockDriftHint(trial).empty()) {
+      if (attempt >= kRetrySolves || e.setting() != Setting::MaxIterations ||
+          !clockDriftHint(trial).empty()) {
         throw;
       }
       retried = "the calibration solve did not converge from the filter's start (" +

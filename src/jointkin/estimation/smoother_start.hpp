@@ -39,9 +39,11 @@ SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
                           const std::optional<StillStats>& still, const PreparedTrial& prep,
                           FilterOptions fo, double align_window_s);
 
-/// A smoother that did not converge is solved once more from a start
-/// filter whose link sigma is this many times larger (0.2 -> 0.5 m/s^2).
+/// A smoother that did not converge is solved again from a start filter
+/// whose link sigma is this many times larger (0.2 -> 0.5 m/s^2), up to
+/// kRetrySolves times (then 1.25 m/s^2).
 inline constexpr double kRetryLinkSigmaFactor = 2.5;
+inline constexpr int kRetrySolves = 2;
 
 /// Widens fo's link sigma by kRetryLinkSigmaFactor for a solve run once
 /// more; returns the clause that says so ("solved again from a start that
