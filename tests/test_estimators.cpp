@@ -887,6 +887,20 @@ TEST(EstimatorCli, OnlineStreamShorterThanItsWindowFails) {
   EXPECT_THROW(sf.finish(out), std::logic_error);
 }
 
+/// `jointkin METHOD PRE.csv -o OUT.csv --ref PRE_ref.csv --report OUT.json`
+/// in d (METHOD may carry global flags: "-q filter").
+test::CommandResult runScored(const test::TempDir& d, const std::string& method,
+                              const std::string& pre, const std::string& out) {
+  return test::runJointkin(method + " '" + d.file(pre + ".csv") + "' -o '" + d.file(out + ".csv") +
+                           "' --ref '" + d.file(pre + "_ref.csv") + "' --report '" +
+                           d.file(out + ".json") + "'");
+}
+
+/// The RMS angle error against the reference in the report OUT.json.
+double reportedRms(const Json& rep) {
+  return rep.at("evaluation").at("error_angle_deg").at("rms").get<double>();
+}
+
 // A calibration solve that does not converge from the filter's start (an
 // accelerometer 12 ms behind its gyro locked the start filter far off: exit 1
 // "did not converge in 100 iterations" before) is solved again from a start
@@ -898,26 +912,17 @@ TEST(EstimatorCli, SmootherThatDoesNotConvergeIsSolvedAgain) {
   auto r = test::runJointkin("-q simulate gait --duration 180 --seed 1 --vary --acc-lag 12 -o " +
                              ("'" + d.file("g") + "'"));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  r = test::runJointkin("smooth " + ("'" + d.file("g.csv") + "'") + " -o " + ("'" + d.file("a.csv") + "'") +
-                        " --ref " + ("'" + d.file("g_ref.csv") + "'") + " --report " + ("'" + d.file("a.json") + "'"));
+  r = runScored(d, "smooth", "g", "a");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("solved again from a start that trusts the link less"), std::string::npos) << r.err;
-  const Json rep = json::parseFile(d.file("a.json"));
-  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
-  r = test::runJointkin("filter " + ("'" + d.file("g.csv") + "'") + " -o " + ("'" + d.file("f.csv") + "'") +
-                        " --ref " + ("'" + d.file("g_ref.csv") + "'") + " --report " + ("'" + d.file("f.json") + "'"));
+  EXPECT_LT(reportedRms(json::parseFile(d.file("a.json"))), 0.5);
+  r = runScored(d, "filter", "g", "f");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("the calibration solve did not converge from the filter's start"), std::string::npos)
       << r.err;
-  const Json frep = json::parseFile(d.file("f.json"));
-  EXPECT_LT(frep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 1.0);
+  EXPECT_LT(reportedRms(json::parseFile(d.file("f.json"))), 1.0);
 }
 
-// A gyro read in the wrong unit (rad/s data with --gyr-unit deg/s: rates 57
-// times too small) made angles 26-34 deg off with exit 0 where the heading
-// check let it through (simulate gait --vary, seeds 2 and 3): the link's
-// innovations are then about 30 times their expected size everywhere, and
-// both estimators refuse, naming the flag; the right unit passes.
 // Sensor 2's accelerometer 12 ms behind, sensor 1's not: the start filter
 // locked off, the solve converged 55 deg away (exit 0), and the link's lag
 // profile ran to the grid's edge; solved again from a start that trusts the
@@ -927,21 +932,19 @@ TEST(EstimatorCli, ALagProfileAtTheEdgeIsSolvedAgain) {
   auto r = test::runJointkin("-q simulate gait --duration 180 --seed 3 --acc-lag 0,12 -o '" +
                              d.file("g") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  r = test::runJointkin("smooth '" + d.file("g.csv") + "' -o '" + d.file("a.csv") + "' --ref '" +
-                        d.file("g_ref.csv") + "' --report '" + d.file("a.json") + "'");
+  r = runScored(d, "smooth", "g", "a");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("the link preferred accelerometer shifts beyond"), std::string::npos) << r.err;
   const Json rep = json::parseFile(d.file("a.json"));
-  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_LT(reportedRms(rep), 0.5);
   EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.001);
   // The offline filter's calibration solve likewise (3.98 deg with exit 0
   // before; 0.071 now, the lags -0.2 / 11.9 ms).
-  r = test::runJointkin("filter '" + d.file("g.csv") + "' -o '" + d.file("f.csv") + "' --ref '" +
-                        d.file("g_ref.csv") + "' --report '" + d.file("f.json") + "'");
+  r = runScored(d, "filter", "g", "f");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("the link preferred accelerometer shifts beyond"), std::string::npos) << r.err;
   const Json frep = json::parseFile(d.file("f.json"));
-  EXPECT_LT(frep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_LT(reportedRms(frep), 0.5);
   EXPECT_NEAR(frep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.001);
 }
 
@@ -957,24 +960,27 @@ TEST(EstimatorCli, LaggedJogsAreSolved) {
   auto r = test::runJointkin("-q simulate jog --vary --seed 1 --duration 180 --acc-lag 12.25,0.31 -o '" +
                              d.file("j1") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  r = test::runJointkin("smooth '" + d.file("j1.csv") + "' -o '" + d.file("a.csv") + "' --ref '" +
-                        d.file("j1_ref.csv") + "' --report '" + d.file("a.json") + "'");
+  r = runScored(d, "smooth", "j1", "a");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("trusts the link less (1.25 m/s^2)"), std::string::npos) << r.err;
   Json rep = json::parseFile(d.file("a.json"));
-  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_LT(reportedRms(rep), 0.5);
   EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(0).get<double>(), 0.01225, 0.001);
   r = test::runJointkin("-q simulate jog --vary --seed 3 --duration 180 --acc-lag 3.76,5.13 -o '" +
                         d.file("j3") + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  r = test::runJointkin("-q filter '" + d.file("j3.csv") + "' -o '" + d.file("f.csv") + "' --ref '" +
-                        d.file("j3_ref.csv") + "' --report '" + d.file("f.json") + "'");
+  r = runScored(d, "-q filter", "j3", "f");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   rep = json::parseFile(d.file("f.json"));
-  EXPECT_LT(rep.at("evaluation").at("error_angle_deg").at("rms").get<double>(), 0.5);
+  EXPECT_LT(reportedRms(rep), 0.5);
   EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.00513, 0.001);
 }
 
+// A gyro read in the wrong unit (rad/s data with --gyr-unit deg/s: rates 57
+// times too small) made angles 26-34 deg off with exit 0 where the heading
+// check let it through (simulate gait --vary, seeds 2 and 3): the link's
+// innovations are then about 30 times their expected size everywhere, and
+// both estimators refuse, naming the flag; the right unit passes.
 TEST(EstimatorCli, GyroInTheWrongUnitIsRefused) {
   test::TempDir d;
   const std::string g = "'" + d.file("g") + "'";

@@ -184,7 +184,7 @@ Runner addBatchCommand(CLI::App& app) {
       std::vector<StudyTrial> one;
       for (auto& t : trials) {
         std::error_code e2;
-        if (fs::weakly_canonical(t.csv, e2) == want && !ec && !e2) one.push_back(std::move(t));
+        if (!ec && fs::weakly_canonical(t.csv, e2) == want && !e2) one.push_back(std::move(t));
       }
       if (one.empty()) {
         throw InputError(o->trial, 0, 0,

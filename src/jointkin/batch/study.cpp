@@ -540,16 +540,15 @@ std::vector<SummaryRow> summarizeStudy(const std::vector<StudyTrial>& trials, co
 std::size_t trialRows(const StudyTrial& t) {
   const auto rowsOf = [](const fs::path& f) -> std::size_t {
     std::ifstream in(f, std::ios::binary);
-    std::size_t lines = 0, chars = 0;
+    std::size_t lines = 0;
     char buf[1 << 16];
-    bool last_newline = true;
+    char last = '\n';  // an empty file: no line
     while (in.read(buf, sizeof buf) || in.gcount() > 0) {
       const std::streamsize got = in.gcount();
-      for (std::streamsize k = 0; k < got; ++k) lines += buf[k] == '\n';
-      last_newline = buf[got - 1] == '\n';
-      chars += static_cast<std::size_t>(got);
+      lines += static_cast<std::size_t>(std::count(buf, buf + got, '\n'));
+      last = buf[got - 1];
     }
-    if (chars > 0 && !last_newline) ++lines;
+    if (last != '\n') ++lines;  // the last line without its newline
     return lines > 0 ? lines - 1 : 0;  // the header
   };
   if (!t.problem.empty()) return 0;

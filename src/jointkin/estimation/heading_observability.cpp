@@ -192,12 +192,7 @@ constexpr double kLagProfileCutoff = 0.3;
 Vec3 shiftedForce(const HeadingSamples& s, int sensor, std::size_t j, const ShiftKernel& k) {
   const auto& near = sensor == 1 ? s.near1 : s.near2;
   const auto c = static_cast<Eigen::Index>(j);
-  Vec3 v = Vec3::Zero();
-  for (int m = 0; m < 2 * kShiftKernelHalf + 2; ++m) {
-    const int o = k.base + m - kShiftKernelHalf;
-    v.noalias() += k.w[static_cast<std::size_t>(m)] * near[static_cast<std::size_t>(o + kLagWindow)].col(c);
-  }
-  return v;
+  return k.apply([&](int o) { return near[static_cast<std::size_t>(o + kLagWindow)].col(c); });
 }
 
 std::optional<LinkProfile> buildProfile(const HeadingSamples& s, const std::vector<Quat>& q1,

@@ -123,8 +123,8 @@ HeadingObservability headingObservability(const HeadingSamples& s, const std::ve
 
 /// Each accelerometer's lag behind its own gyro, from the same link profile
 /// at the estimate: the shifts of both sensors' specific force in time
-/// (whole samples within kLagReach, then parabolas along and across the valley of equal shifts) that fit
-/// the link best, r and the biases re-fitted. A lag L turns gravity in the
+/// (whole samples within kLagReach, then parabolas along and across the
+/// valley of equal shifts) that fit the link best, r and the biases re-fitted. A lag L turns gravity in the
 /// sensor's frame by about (w x g) L against the gyro's orientation; the
 /// link sees the two sensors' difference, (w_1 - w_2) x g L for a common
 /// one, wherever the joint moves.

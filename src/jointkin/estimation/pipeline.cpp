@@ -99,10 +99,7 @@ PipelineResult runStreamFilter(const ImuTrial& trial, const PipelineOptions& opt
     res.heading_sigma = cal.heading_sigma ? *cal.heading_sigma
                                           : headingObservability(*cal.heading_samples, res.q_GS1,
                                                                  res.q_GS2, res.calibration);
-    if (!opt.defer_heading_check) {
-      const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
-      if (!w.empty()) logger().warn("{}: filter: {}", trial.source, w);
-    }
+    // (Judged by estimateRoundsOf, on the estimate its lag rounds end with.)
   }
   res.times.solve = since(t0);
   return res;
@@ -230,40 +227,33 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
 
 /// estimateOnce; when the smoother does not converge from the filter's
 /// start, again from a start filter that trusts the link less
-/// (kRetryLinkSigmaFactor x its sigma, up to kRetrySolves times: a jog
-/// whose sensor-1 accelerometer lags 12 ms converged only from the second,
-/// simulate jog --vary --seed 1 --duration 180 --acc-lag 12.25,0.31). A link the data contradict for a
-/// while (an accelerometer 12 ms behind its gyro, heel strikes on an
-/// unfiltered shank) can lock the start filter far off: the calibration
-/// solve then began at 1e12 in cost and stopped after 100 iterations
-/// (simulate gait --vary --acc-lag 12 --duration 180, seeds 1 and 5 of 8;
-/// from the less trusting start 0.22 / 0.05 deg, the six that converged
-/// unchanged). Only a failed solve is retried: converged ones stay as they were.
+/// (retryTrustingTheLinkLess, up to kRetrySolves times: a jog whose
+/// sensor-1 accelerometer lags 12 ms converged only from the second retry,
+/// simulate jog --vary --seed 1 --duration 180 --acc-lag 12.25,0.31). A
+/// link the data contradict for a while (an accelerometer 12 ms behind its
+/// gyro, heel strikes on an unfiltered shank) can lock the start filter far
+/// off: the calibration solve then began at 1e12 in cost and stopped after
+/// 100 iterations (simulate gait --vary --acc-lag 12 --duration 180, seeds 1
+/// and 5 of 8; from the less trusting start 0.22 / 0.05 deg, the six that
+/// converged unchanged). Only a failed solve is retried: converged ones stay
+/// as they were.
 PipelineResult estimateOnceOrRetry(const ImuTrial& trial, const TrialCheck& check,
                                    const TrialSampling& sampling, const PipelineOptions& opt) {
-  try {
-    return estimateOnce(trial, check, sampling, opt);
-  } catch (const EstimationError& e) {
-    if (opt.method != "smooth" || e.setting() != Setting::MaxIterations) throw;
-    // Sensors whose samples drift apart in time (a trial CSV not sampled on
-    // one clock) also stop the solve; a start that trusts the link less then
-    // converges to a wrong answer (400 ppm over 200 s: 4.7 deg RMS): that
-    // failure stays a failure, and the caller says why (clockDriftHint).
-    if (!clockDriftHint(trial).empty()) throw;
-    PipelineOptions o = opt;
-    std::string why = e.withoutAdvice();
-    for (int retry = 1;; ++retry) {
-      const std::string w = "the smoother did not converge from the filter's start (" + why +
-                            "); " + trustTheLinkLess(o.filter);
-      logger().warn("{}: {}", trial.source, w);
-      try {
-        PipelineResult res = estimateOnce(trial, check, sampling, o);
-        res.warnings.push_back(w);
-        return res;
-      } catch (const EstimationError& again) {
-        if (retry >= kRetrySolves || again.setting() != Setting::MaxIterations) throw;
-        why = again.withoutAdvice();
+  PipelineOptions o = opt;
+  std::string w;
+  for (int retry = 0;; ++retry) {
+    try {
+      PipelineResult res = estimateOnce(trial, check, sampling, o);
+      if (!w.empty()) res.warnings.push_back(w);
+      return res;
+    } catch (const EstimationError& e) {
+      // (The offline filter's calibration solve retries on its own:
+      // calibrateBySmoother.)
+      if (o.method != "smooth" ||
+          !retryTrustingTheLinkLess(trial, e, retry, o.filter, "the smoother", w)) {
+        throw;
       }
+      logger().warn("{}: {}", trial.source, w);
     }
   }
 }
@@ -338,6 +328,23 @@ void checkLinkFits(const PipelineResult& res, const PipelineOptions& opt) {
   }
 }
 
+/// The checks of the estimate a trial ends with: its heading (refused or
+/// warned, heading_observability.hpp) and the link's fit. The heading is
+/// judged here, after the accelerometer-lag rounds, not on the first
+/// solve: a lag can lock that solve's start off and flatten its profile,
+/// which refused a trial solved once compensated (simulate jog --vary
+/// --seed 3 --duration 180 --acc-lag 3.76,5.13, filter: refused; 0.106 deg
+/// after the rounds).
+void checkEstimate(const ImuTrial& trial, const PipelineResult& res, const PipelineOptions& opt) {
+  if (res.heading_sigma) {
+    const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
+    if (!w.empty()) {
+      logger().warn("{}: {}: {}", trial.source, opt.method == "smooth" ? "smoother" : "filter", w);
+    }
+  }
+  checkLinkFits(res, opt);
+}
+
 PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
                                 const TrialSampling& sampling, const PipelineOptions& opt) {
   if (opt.acc_lag_s) {
@@ -347,23 +354,16 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     PipelineResult res = estimateOnceOrRetry(
         shiftAccelerometers(trial, opt.acc_lag_s->first, opt.acc_lag_s->second), check, sampling, o);
     res.acc_lag_applied = *opt.acc_lag_s;
-    checkLinkFits(res, opt);
+    checkEstimate(trial, res, opt);
     return res;
   }
-  // The heading is checked on the estimate the lag rounds end with: a lag
-  // can lock the first solve's start off and flatten its profile, which
-  // refused a trial solved once compensated (simulate jog --vary --seed 3
-  // --duration 180 --acc-lag 3.76,5.13, filter: refused; 0.106 deg after
-  // the rounds).
-  PipelineOptions first = opt;
-  first.defer_heading_check = true;
-  PipelineResult res = estimateOnceOrRetry(trial, check, sampling, first);
+  PipelineResult res = estimateOnceOrRetry(trial, check, sampling, opt);
   const double edge = (kLagReach - 0.5) * trial.dt();
   const auto atEdge = [&](const PipelineResult& r) {
     return r.acc_lag && r.acc_lag->z1 >= kHeadingMinZ &&
            (std::abs(r.acc_lag->lag1_s) > edge || std::abs(r.acc_lag->lag2_s) > edge);
   };
-  PipelineOptions cur = first;
+  PipelineOptions cur = opt;
   std::string edge_warning;
   if (opt.estimate_acc_lag && !res.sampling.any() && atEdge(res) && clockDriftHint(trial).empty()) {
     // The link prefers a shift beyond the grid by far: a start filter that
@@ -374,7 +374,7 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     // inside the grid. The offline filter's calibration solve likewise (its
     // start filter alone: the filter pass keeps its link sigma): the same
     // trial 3.98 deg with exit 0, now 0.07.
-    PipelineOptions o = first;
+    PipelineOptions o = opt;
     std::string again_clause;
     if (opt.method == "smooth") {
       again_clause = trustTheLinkLess(o.filter);
@@ -430,13 +430,7 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     if (!edge_warning.empty()) res.warnings.insert(res.warnings.begin(), edge_warning);
     res.acc_lag_applied = total;
   }
-  if (res.heading_sigma) {
-    const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
-    if (!w.empty()) {
-      logger().warn("{}: {}: {}", trial.source, opt.method == "smooth" ? "smoother" : "filter", w);
-    }
-  }
-  checkLinkFits(res, opt);
+  checkEstimate(trial, res, opt);
   return res;
 }
 
@@ -494,10 +488,7 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
     logger().info("{}: relative heading: 1-sigma {} deg, profile_min_z {} ({:.3f} s)", trial.source,
                   shortNumber(res.heading_sigma->sigma_deg), shortNumber(res.heading_sigma->profile_min_z),
                   since(th));
-    if (!opt.defer_heading_check) {
-      const std::string w = checkHeadingObservability(*res.heading_sigma, opt.max_heading_sigma_deg);
-      if (!w.empty()) logger().warn("{}: smoother: {}", trial.source, w);
-    }
+    // (Judged by estimateRoundsOf, on the estimate its lag rounds end with.)
     if (opt.estimate_acc_lag) {
       const auto tl = Clock::now();
       res.acc_lag = estimateAccelerometerLag(hs, res.q_GS1, res.q_GS2, res.calibration);

@@ -70,9 +70,6 @@ struct PipelineOptions {
   /// Refuse a joint whose relative heading's 1-sigma from the estimate
   /// (heading_observability.hpp) exceeds this [deg]; 0: no check.
   double max_heading_sigma_deg = kMaxHeadingSigmaDeg;
-  /// Internal: the heading's check (and its warning) left to the caller,
-  /// which applies it to the estimate after the accelerometer-lag rounds.
-  bool defer_heading_check = false;
 
   /// The filter's stream options: `stream` with r, the biases, the
   /// joint-centre, derivative and filter options and the alignment window

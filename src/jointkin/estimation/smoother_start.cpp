@@ -72,6 +72,17 @@ std::string trustTheLinkLess(FilterOptions& fo) {
          " m/s^2)";
 }
 
+bool retryTrustingTheLinkLess(const ImuTrial& trial, const EstimationError& e, int retry,
+                              FilterOptions& fo, const std::string& what, std::string& note) {
+  if (retry >= kRetrySolves || e.setting() != Setting::MaxIterations ||
+      !clockDriftHint(trial).empty()) {
+    return false;
+  }
+  note = what + " did not converge from the filter's start (" + e.withoutAdvice() + "); " +
+         trustTheLinkLess(fo);
+  return true;
+}
+
 SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTrial& prep,
                                         const std::optional<StillStats>& still,
                                         const LinkCalibration& start,
@@ -115,12 +126,7 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
       // iterations (simulate gait --vary --acc-lag 12 --duration 180, seeds
       // 1 and 5 of 5), as the smoother's did: the filter then ran from the
       // joint-centre fit, 4.6 / 7.3 deg RMS.
-      if (attempt >= kRetrySolves || e.setting() != Setting::MaxIterations ||
-          !clockDriftHint(trial).empty()) {
-        throw;
-      }
-      retried = "the calibration solve did not converge from the filter's start (" +
-                e.withoutAdvice() + "); " + trustTheLinkLess(f);
+      if (!retryTrustingTheLinkLess(trial, e, attempt, f, "the calibration solve", retried)) throw;
     }
   }
 }

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "jointkin/error.hpp"
 #include "jointkin/estimation/filter.hpp"
 #include "jointkin/estimation/heading_observability.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
@@ -49,6 +50,18 @@ inline constexpr int kRetrySolves = 2;
 /// more; returns the clause that says so ("solved again from a start that
 /// trusts the link less (0.5 m/s^2)").
 std::string trustTheLinkLess(FilterOptions& fo);
+
+/// After a solve of `what` ("the smoother") failed with e, the `retry`-th
+/// time (0: the first solve): whether to solve again from a start that
+/// trusts the link less. Yes when it did not converge (MaxIterations)
+/// within kRetrySolves retries; then fo is widened (trustTheLinkLess) and
+/// `note` says so ("the smoother did not converge from the filter's start
+/// (...); solved again ..."). No when the two sensors' samples drift apart
+/// in time (clockDriftHint): from a less trusting start such a trial
+/// converges to a wrong answer (400 ppm over 200 s: 4.7 deg RMS), so that
+/// failure stays a failure and the caller says why.
+bool retryTrustingTheLinkLess(const ImuTrial& trial, const EstimationError& e, int retry,
+                              FilterOptions& fo, const std::string& what, std::string& note);
 
 /// The smoother's calibration of one joint, without the full-rate pass.
 struct SmootherCalibration {

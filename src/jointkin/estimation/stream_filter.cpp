@@ -172,7 +172,8 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     if (cal.joint_center && cal.joint_center->hinge) hinge = cal.joint_center->weakest_direction;
     try {
       cal.smoother = calibrateBySmoother(tr, prep, cal.still, calibrationSoFar(cal), hinge,
-                                         opt.calibration_start_filter.value_or(opt.filter), so, window,
+                                         opt.calibration_start_filter.value_or(opt.filter), so,
+                                         window,
                                          cal.heading_samples ? &*cal.heading_samples : nullptr);
       cal.heading_sigma = cal.smoother->heading;
       cal.acc_lag = cal.smoother->acc_lag;
@@ -206,7 +207,8 @@ FilterStart startFilter(const ImuTrial& tr, const StreamFilterOptions& opt, doub
     try {
       const SmootherCalibration sc =
           calibrateBySmoother(tr, prep, cal.still, calibrationSoFar(cal), std::nullopt,
-                              opt.calibration_start_filter.value_or(opt.filter), so, window, cal.heading_samples ? &*cal.heading_samples : nullptr);
+                              opt.calibration_start_filter.value_or(opt.filter), so, window,
+                              cal.heading_samples ? &*cal.heading_samples : nullptr);
       start.q_GS1 = sc.q_GS1_0;
       start.q_GS2 = sc.q_GS2_0;
       start_from_smoother = true;

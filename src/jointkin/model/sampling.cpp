@@ -413,12 +413,7 @@ ImuTrial shiftAccelerometers(const ImuTrial& trial, double lag1_s, double lag2_s
     if (lag == 0.0 || n < 2) return;
     const ShiftKernel k = shiftKernel(lag * trial.rate_hz, kCutoff);
     for (Eigen::Index c = 0; c < n; ++c) {
-      Eigen::Vector3d v = Eigen::Vector3d::Zero();
-      for (int m = 0; m < 2 * kShiftKernelHalf + 2; ++m) {
-        const Eigen::Index a = std::clamp<Eigen::Index>(c + k.base + m - kShiftKernelHalf, 0, n - 1);
-        v.noalias() += k.w[static_cast<std::size_t>(m)] * y.col(a);
-      }
-      into.col(c) = v;
+      into.col(c) = k.apply([&](int o) { return y.col(std::clamp<Eigen::Index>(c + o, 0, n - 1)); });
     }
   };
   shift(trial.acc1, lag1_s, out.acc1);

@@ -98,6 +98,16 @@ inline constexpr int kShiftKernelHalf = 12;
 struct ShiftKernel {
   std::array<double, 2 * kShiftKernelHalf + 2> w{};
   int base = 0;  ///< floor(shift)
+  /// The shifted value: sum over m of w[m] x(base + m - kShiftKernelHalf),
+  /// x(o) = at(o), the series' column o samples from the one read.
+  template <class At>
+  Eigen::Vector3d apply(const At& at) const {
+    Eigen::Vector3d v = Eigen::Vector3d::Zero();
+    for (int m = 0; m < 2 * kShiftKernelHalf + 2; ++m) {
+      v.noalias() += w[static_cast<std::size_t>(m)] * at(base + m - kShiftKernelHalf);
+    }
+    return v;
+  }
 };
 ShiftKernel shiftKernel(double shift, double cutoff);
 
