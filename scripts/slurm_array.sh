@@ -99,7 +99,11 @@ case "${1:-}" in
     [ -n "$file" ] || die "task $SLURM_ARRAY_TASK_ID: no line in $LIST"
     # exec: Slurm's SIGTERM (scancel, a time limit) reaches the batch, which
     # stops the trial and logs it as interrupted.
-    exec "$jk" batch "$STUDY" -o "$OUT" --method "$METHOD" --trial "$file" "${tags[@]}" "${force[@]}"
+    # Its allocation's CPUs, not the node's cores; one, as the local batch
+    # gives each trial when trials run in parallel: the smoother's windows
+    # follow its threads, and with them its last digits.
+    exec "$jk" batch "$STUDY" -o "$OUT" --method "$METHOD" --trial "$file" \
+      --threads "${SLURM_CPUS_PER_TASK:-1}" "${tags[@]}" "${force[@]}"
     ;;
   summarize)
     : "${STUDY:?}"

@@ -177,6 +177,9 @@ TEST(Batch, OneTrialAtATimeGivesTheBatchsRows) {
   r = test::runJointkin("batch " + study + " --pending");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("--pending"), std::string::npos) << r.err;
+  r = test::runJointkin("batch " + study + " -o " + q(out) + " --threads 0");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--threads"), std::string::npos) << r.err;
 }
 
 // Paired recordings: s01/walk1_thigh.csv + walk1_shank.csv (+ walk1_ref.csv),

@@ -54,7 +54,9 @@ std::vector<std::string> trialCommand(const std::string& exe, const StudyTrial& 
     argv.insert(argv.end(), {"--ref", t.ref.string()});
     if (o.plot) argv.insert(argv.end(), {"--plot", to.plots.string()});
   }
-  if (o.jobs > 1 && o.method == "smooth") argv.insert(argv.end(), {"--threads", "1"});
+  if (o.method == "smooth" && (o.threads > 0 || o.jobs > 1)) {
+    argv.insert(argv.end(), {"--threads", std::to_string(o.threads > 0 ? o.threads : 1)});
+  }
   if (!o.side.empty()) {
     argv.insert(argv.end(), {"--anatomical", "--side", o.side, "--gait"});
     if (!o.calib_pose.empty()) argv.insert(argv.end(), {"--calib-pose", o.calib_pose});
@@ -109,6 +111,7 @@ Runner addBatchCommand(CLI::App& app) {
   struct Opts {
     std::string study, out, method = "smooth", summarize, tag1, tag2, trial;
     unsigned jobs = std::max(1u, std::thread::hardware_concurrency());
+    unsigned threads = 0;
     bool force = false, list = false, plot = false, anatomical = false, pending = false,
          sizes = false;
     std::string side, calib_pose;
@@ -121,6 +124,11 @@ Runner addBatchCommand(CLI::App& app) {
   cmd->add_option("-o,--output", o->out, "Output folder (default: STUDY/jointkin_METHOD)");
   cmd->add_option("--jobs,-j", o->jobs, "Trials at a time")
       ->capture_default_str()
+      ->check(CLI::Range(1u, 256u));
+  cmd->add_option("--threads", o->threads,
+                  "The smoother's threads per trial (its windows follow them, and so do its last "
+                  "digits; default: 1 when trials run in parallel, else all cores; a Slurm task: "
+                  "its CPUs)")
       ->check(CLI::Range(1u, 256u));
   cmd->add_option("--imu1-tag", o->tag1,
                   "Paired recordings instead of trial CSVs: files whose name contains this are "
@@ -237,6 +245,7 @@ Runner addBatchCommand(CLI::App& app) {
       ro.method = o->method;
       ro.jobs = std::min<unsigned>(std::min<unsigned>(o->jobs, kMaxJobs),
                                    static_cast<unsigned>(trials.size()));
+      ro.threads = o->threads;
       ro.force = o->force;
       ro.plot = o->plot;
       if (o->anatomical) {

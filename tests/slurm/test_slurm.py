@@ -129,6 +129,10 @@ def main():
             for k, m in enumerate(MOTIONS):
                 simulate(exe, os.path.join(study, "s%02d" % s, "day1", m), m, 10 * s + k)
         simulate(exe, os.path.join(study, "s05", "limb"), "gait", 7, extra=("--limb",))
+        # Five minutes: the smoother splits it into windows per thread, so a
+        # task that took the node's cores gave other last digits than the
+        # local batch's one thread per trial (4 of the 15 dfjimu sets).
+        simulate(exe, os.path.join(study, "s05", "five_min"), "gait", 8, duration=300)
         with open(os.path.join(study, "s05", "broken.csv"), "w") as f:
             f.write("t,acc1_x\n0,1\n")
         # Per-sensor pairs.

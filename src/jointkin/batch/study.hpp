@@ -86,6 +86,9 @@ std::string summaryMarkdown(const std::vector<SummaryRow>& rows);
 struct StudyRunOptions {
   std::string method = "smooth";  ///< smooth | filter
   unsigned jobs = 1;              ///< trials at a time
+  /// The smoother's threads per trial (its windows follow them, so they
+  /// shape the result); 0: one when trials run in parallel, else its default.
+  unsigned threads = 0;
   bool force = false;             ///< redo trials that are up to date
   bool plot = false;              ///< plots for trials with a reference
   /// Anatomical knee angles (and gait cycles) for every trial: the side
