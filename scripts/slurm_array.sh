@@ -35,7 +35,7 @@ tags=()
 if [ -n "${IMU1_TAG:-}" ]; then tags=(--imu1-tag "$IMU1_TAG" --imu2-tag "${IMU2_TAG:?set IMU2_TAG too}"); fi
 force=()
 if [ "${FORCE:-0}" = 1 ]; then force=(--force); fi
-die() { echo "slurm_array.sh: $*" >&2; exit "${2:-1}"; }
+die() { echo "slurm_array.sh: $1" >&2; exit "${2:-1}"; }
 
 # The jobs of the last submit still known to Slurm (queued, running, or
 # finishing), one id per line.
@@ -50,6 +50,9 @@ case "${1:-}" in
   submit)
     : "${STUDY:?set STUDY to the study folder}"
     [ -d "$STUDY" ] || die "STUDY=$STUDY: not a folder" 2
+    for v in CPUS MEM_MB; do
+      [[ -z "${!v:-}" || "${!v}" =~ ^[1-9][0-9]*$ ]] || die "$v=${!v}: give a whole number above 0" 2
+    done
     command -v sbatch >/dev/null 2>&1 || die "sbatch not found: run this on a Slurm submit host" 2
     # What the tasks need, in their environment (--export=ALL: a path with a
     # comma would split sbatch's --export=NAME=VALUE list).

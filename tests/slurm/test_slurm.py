@@ -142,6 +142,10 @@ def main():
             simulate(exe, pre, "gait", 40 + s, extra=("--per-sensor",))
             os.remove(pre + ".csv")
 
+        # Bad requests are refused before anything is listed or submitted.
+        r = slurm.script("submit", STUDY=study, OUT=os.path.join(work, "bad"), CPUS="two")
+        assert r.returncode == 2 and "CPUS=two: give a whole number" in r.stderr, r.stderr
+        assert not os.path.exists(os.path.join(work, "bad"))
         # 1. The whole study under Slurm and on one machine.
         out, local = os.path.join(work, "out"), os.path.join(work, "local")
         t0 = time.time()
