@@ -12,6 +12,7 @@
   scripts/validate.py --only-heading       the same for "Heading observability" (which runs
                                            the heading rule solves, flags or refuses)
   scripts/validate.py --only-sampling      the same for "Data sampled as recorders deliver it"
+  scripts/validate.py --only-rules         the same for "Rules on motions they were not fitted on"
 
 Recorded sets (dfjimu, with an optical reference and measured r) and
 simulated set-ups (jointkin simulate, with exact truth). Every number in the
@@ -24,6 +25,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from validation.common import (EXE, ROOT, angle_deg, dfjimu_score, not_at, qmul,  # noqa: E402
                                quats, refusal, run)
 from validation.heading import heading_tables  # noqa: E402
+from validation.rules import rules_tables  # noqa: E402
 from validation.sampling import sampling_tables  # noqa: E402
 
 SETS = ["1D_01", "1D_02", "1D_03", "1D_04", "1D_05", "2D_01", "2D_02", "2D_03", "2D_05",
@@ -1331,6 +1333,8 @@ def main():
                     help="only the heading-observability section, replaced in place in --out")
     ap.add_argument("--only-sampling", action="store_true",
                     help="only the resampled-data section, replaced in place in --out")
+    ap.add_argument("--only-rules", action="store_true",
+                    help="only the section on the rules that pick defaults or flag runs")
     ap.add_argument("--anatomical-duration", type=float, default=180.0,
                     help="simulated gait trials of the anatomical section [s]")
     a = ap.parse_args()
@@ -1349,6 +1353,8 @@ def main():
              lambda tmp, new: heading_tables(a.shared, tmp, new, seeds, a.duration, SETS)),
             (a.only_sampling, "--only-sampling", "## Data sampled as recorders deliver it",
              lambda tmp, new: sampling_tables(tmp, new, list(range(1, 6)), a.duration)),
+            (a.only_rules, "--only-rules", "## Rules on motions they were not fitted on",
+             lambda tmp, new: rules_tables(tmp, new, list(range(1, 6)), a.duration)),
             (a.only_anatomical, "--only-anatomical", "## Anatomical knee angles",
              lambda tmp, new: anatomical_tables(a.shared, tmp, new, seeds, a.anatomical_duration))]
     for wanted, flag, title, make in only:
@@ -1389,6 +1395,7 @@ def main():
                 heading_tables(a.shared, tmp, lines, list(range(1, a.seeds + 1)), a.duration,
                                SETS if os.path.isdir(a.shared) else [])
                 sampling_tables(tmp, lines, list(range(1, 6)), a.duration)
+                rules_tables(tmp, lines, list(range(1, 6)), a.duration)
     with open(a.out + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(a.out + ".tmp", a.out)

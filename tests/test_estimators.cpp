@@ -132,6 +132,21 @@ TEST(SmootherResiduals, JacobiansMatchNumericDifferentiation) {
     const std::vector<const ceres::Manifold*> mc = {&qm, &qm, nullptr, nullptr, nullptr};
     const double* pc[5] = {q1, q2, r, ba, bb};
     EXPECT_TRUE(jacobiansMatch(clink, mc, pc));
+
+    // And with the two accelerometer lags [s] as blocks 5 and 6.
+    const LaggedLinkCost llink(Vec3(1.0, 9.5, -2.0), Vec3(3.0, -8.0, 5.0), K1, Vec3(-0.5, 8.8, 3.0),
+                               Vec3(-6.0, 2.0, 9.0), K2, 10.0);
+    const double L1[1] = {0.012}, L2[1] = {-0.004};
+    const std::vector<const ceres::Manifold*> ml = {&qm, &qm, nullptr, nullptr, nullptr, nullptr, nullptr};
+    const double* pl[7] = {q1, q2, r, ba, bb, L1, L2};
+    EXPECT_TRUE(jacobiansMatch(llink, ml, pl));
+    // At zero lags it is the calibrated link.
+    const double zero[1] = {0.0};
+    const double* pz[7] = {q1, q2, r, ba, bb, zero, zero};
+    double el[3], ec[3];
+    ASSERT_TRUE(llink.Evaluate(pz, el, nullptr));
+    ASSERT_TRUE(clink.Evaluate(pc, ec, nullptr));
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(el[i], ec[i], 1e-12);
   }
 }
 

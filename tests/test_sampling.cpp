@@ -160,6 +160,16 @@ TEST(Sampling, InterpolatedAccelerometersKeepTheLinkConsistent) {
             a.sampling.sensor1.acc.knots);
 }
 
+/// A randomised good-grade trial whose accelerometers lag their gyros [s].
+sim::SimulationOptions laggedOptions(const std::string& motion, double duration,
+                                     unsigned long long seed, double lag1_s, double lag2_s) {
+  sim::SimulationOptions o = test::simOptions(motion, duration, "good", seed);
+  o.vary = true;
+  o.acc_lag1_s = lag1_s;
+  o.acc_lag2_s = lag2_s;
+  return o;
+}
+
 // Accelerometers 6 and 14 ms behind their gyros: the link at the smoother's
 // estimate finds them (the whole-sample grid of both shifts, parabolas along
 // and across the valley of equal shifts on band-limited shifts, rounds of
@@ -169,10 +179,7 @@ TEST(Sampling, InterpolatedAccelerometersKeepTheLinkConsistent) {
 // Measured on this 90-s trial: 6.08 / 14.02 ms; 0.044 deg against 0.047
 // without the lag and 1.77 uncompensated.
 TEST(Sampling, AccelerometerLagIsFoundAndCompensated) {
-  sim::SimulationOptions o = test::simOptions("gait", 90.0, "good", 3);
-  o.vary = true;
-  o.acc_lag1_s = 0.006;
-  o.acc_lag2_s = 0.014;
+  const sim::SimulationOptions o = laggedOptions("gait", 90.0, 3, 0.006, 0.014);
   const sim::Simulation s = sim::simulate(o);
   // The same trial without the lag (the same noise: a lag of a nanosecond).
   sim::SimulationOptions o0 = o;
@@ -206,6 +213,26 @@ TEST(Sampling, AccelerometerLagIsFoundAndCompensated) {
   const sim::Simulation clean = gait(60.0, 0.0, 0.0, "linear");
   const PipelineResult c = estimateJointAngles(clean.trial, checkTrial(clean.trial), on);
   EXPECT_FALSE(c.acc_lag_applied.has_value());
+}
+
+// Both accelerometers of an ergometer rider behind their gyros by about the
+// same (3.76 / 5.13 ms): the orientations of a solve that does not model the
+// lag absorb part of it, and the link's profile at that solve found -0.3 /
+// 3.5 ms (2.3 deg RMS, 0.047 with the true lags given). With the lags
+// unknowns of the calibration solve (LaggedLinkCost, the regressor dy/dt in
+// the rates' band), a second estimate that disagrees with the profile's, both
+// compensated and the one kept at which the link leaves the smaller lag:
+// 3.55 / 5.05 ms, 0.10 deg (measured on this trial).
+TEST(Sampling, ACommonLagOfBothAccelerometersIsFound) {
+  const sim::Simulation s = sim::simulate(laggedOptions("cycling", 180.0, 3, 0.00376, 0.00513));
+  const PipelineResult a = estimateJointAngles(s.trial, checkTrial(s.trial), PipelineOptions{});
+  ASSERT_TRUE(a.acc_lag_applied.has_value());
+  EXPECT_NEAR(a.acc_lag_applied->first, 0.00376, 0.0005);
+  EXPECT_NEAR(a.acc_lag_applied->second, 0.00513, 0.0005);
+  const double e = rmsDeg(a.q_GS1, a.q_GS2, s, static_cast<std::size_t>(5.0 * s.trial.rate_hz));
+  std::printf("lags found %.3f / %.3f ms; error %.3f deg\n", 1e3 * a.acc_lag_applied->first,
+              1e3 * a.acc_lag_applied->second, e);
+  EXPECT_LT(e, 0.3);
 }
 
 }  // namespace

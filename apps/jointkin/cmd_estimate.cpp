@@ -997,6 +997,12 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
     cmd->add_option("--link-sigma", o->p.filter.link_sigma, "Link noise std [m/s^2]")
         ->capture_default_str()
         ->check(kPositive);
+    cmd->add_option("--lost-lock-nis", o->p.filter.lost_lock_nis,
+                    "Lost-lock monitor: re-lock where the link's normalised innovation squared, "
+                    "averaged over 2 s, exceeds this (3 when consistent; docs/algorithms.md); 0: "
+                    "no monitor")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
   } else {
     cmd->add_option("--filter-link-sigma", o->p.filter.link_sigma,
                     "Link noise std of the filter that gives the start [m/s^2]")

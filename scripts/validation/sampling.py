@@ -23,7 +23,8 @@ VARIANTS = [("clean", (), ()), ("clean at 25 Hz", ("--rate", "25"), ()),
             ("25 / 50 Hz as delivered", ("--acc-rate", "25", "--gyr-rate", "50"), ("--as-delivered",)),
             ("acc 25.8 / gyr 49.8 Hz, linear", ("--acc-rate", "25.8", "--gyr-rate", "49.8"), ()),
             ("25.8 / 49.8 Hz as delivered", ("--acc-rate", "25.8", "--gyr-rate", "49.8"), ("--as-delivered",)),
-            ("acc 0–20 ms behind gyro", "lags", ())]
+            ("acc 0–20 ms behind gyro", "lags", ()),
+            ("the same, lags given", "lags", "given")]
 
 
 def seed_lags_ms(seed):
@@ -41,6 +42,8 @@ def one(tmp, motion, variant, extra, est_extra, seed, duration):
     if extra == "lags":
         lags = seed_lags_ms(seed)
         extra = ("--acc-lag", "%g,%g" % tuple(lags))
+        if est_extra == "given":
+            est_extra = extra
     pre = os.path.join(tmp, "s_%s_%d_%s" % (motion, seed, "".join(c for c in " ".join(extra) if c.isalnum())))
     with _LOCKS_GUARD:
         lock = _LOCKS.setdefault(pre, threading.Lock())
@@ -67,7 +70,7 @@ def one(tmp, motion, variant, extra, est_extra, seed, duration):
                            found=rep.get("sampling", {}).get("acc1", {}).get("native_hz", 0.0),
                            lag_err=(max(abs(1e3 * f - t) for f, t in zip(
                                rep.get("acc_lag", {}).get("compensated_s", [0.0, 0.0]), lags))
-                               if lags else None),
+                               if lags and not est_extra else None),
                            compensated=rep.get("acc_lag", {}).get("source") == "estimated")
     return out
 
@@ -80,7 +83,9 @@ def sampling_tables(tmp, lines, seeds, duration):
               "(`--acc-rate`, `--gyr-rate`; the estimate finds them resampled and interpolates them "
               "again from their native samples, Pipeline step 2; `as delivered`: the same trials with "
               "`--as-delivered`, the channels used as they are); and with each accelerometer behind its gyro "
-              "by 0–20 ms, drawn per seed and sensor (`--acc-lag L1,L2`). 90th percentile of the RMS angle error over %d seeds [°] "
+              "by 0–20 ms, drawn per seed and sensor (`--acc-lag L1,L2`; `lags given`: the same trials "
+              "with the true lags given to the estimator, `--acc-lag L1,L2`, what the data allow "
+              "once the lag is known). 90th percentile of the RMS angle error over %d seeds [°] "
               "(failed runs counted apart); `found`: the native rate the pipeline found for sensor "
               "1's accelerometer (median; docs/algorithms.md, Pipeline step 2); `lag error`: the "
               "compensated lag against the simulated one on the lagged trials, the larger of the "

@@ -192,6 +192,10 @@ void applyOption(EstimateOptions& o, PipelineOptions& p, const std::string& k, c
       p.stream.refine_in_window = true;
     }
     else if (k == "filter_link_sigma") p.filter.link_sigma = v.cast<double>();
+    else if (k == "lost_lock_nis") {
+      p.filter.lost_lock_nis = v.cast<double>();
+      if (!(p.filter.lost_lock_nis >= 0.0)) throw py::value_error("lost_lock_nis must be >= 0 (0: no monitor)");
+    }
     else if (k == "calib_s") p.stream.calib_s = v.cast<double>();
     else if (k == "estimate_bias") p.filter.estimate_bias = v.cast<bool>();
     else if (k == "bias_rw") p.filter.bias_random_walk = v.cast<double>();
@@ -216,7 +220,7 @@ void applyOption(EstimateOptions& o, PipelineOptions& p, const std::string& k, c
       throw py::type_error("unknown option '" + k +
                            "' (euler, still_s, lowpass, jc_lowpass, jc_acc_bias, "
                            "align_window_s, min_heading_excitation, max_heading_sigma_deg, acc_lag_s, as_delivered, link_sigma, loss, loss_scale, bias_segment_s, "
-                           "max_iterations, threads, calibrate, filter_link_sigma, calib_s, "
+                           "max_iterations, threads, calibrate, filter_link_sigma, lost_lock_nis, calib_s, "
                            "estimate_bias, bias_rw, side, calib_pose, any_pose, gait, "
                            "knee_calibration)");
     }

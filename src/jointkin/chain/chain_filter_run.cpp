@@ -60,7 +60,7 @@ class ChainFilterPass {
         res_(res),
         f_(d.options, d.dt, d.links, d.gyr_noise, d.q0,
            initialChainCovariance(d.options, d.q0.size(), d.root)),
-        locks_(d.links.size(), LockMonitor(d.dt * static_cast<double>(d.stride))),
+        locks_(d.links.size(), LockMonitor(d.dt * static_cast<double>(d.stride), lockOptions(d.options))),
         nis_sum_(d.links.size(), 0.0),
         phi_(d.q0.size()),
         dw_(d.q0.size()),

@@ -65,6 +65,9 @@ struct FilterOptions {
     return start_from_smoother ? std::min(init_sigma2, init_sigma_smoothed) : init_sigma2;
   }
   double huber_k = 3.0;  ///< innovation gate, Mahalanobis units; <= 0 = off
+  /// The lost-lock monitor's window mean NIS (LockOptions::nis_lost); 0 =
+  /// no monitor (`filter --lost-lock-nis`).
+  double lost_lock_nis = 100.0;
   /// Estimate the gyro-bias corrections; false = keep the still-start bias.
   bool estimate_bias = true;
   double init_bias_sigma = 0.005;  ///< initial std of db_i [rad/s]

@@ -31,7 +31,25 @@ struct SensorSteps {
   /// The 1-sigma of the gyro bias removed from the rates (LinkInputs::
   /// gyr_bias_sigma1) [rad/s]; 0 = not known.
   double gyr_bias_sigma = 0.0;
+  /// d y / dt at each sample [m/s^3] at the full rate (accelerometerRateInBand);
+  /// empty: formed from y where needed (accelerometerRate).
+  Eigen::Matrix3Xd y_rate;
 };
+
+/// The central difference of the specific force at every sample, one-sided
+/// at the ends [m/s^3]: what the lag's first-order term reads (LaggedLinkCost)
+/// when SensorSteps::y_rate is not given. Its white noise (the
+/// accelerometer's, sqrt(2) / (2 dt) times it) is an error in the lag's
+/// regressor that draws the lag towards zero: accelerometerRateInBand.
+inline Eigen::Matrix3Xd accelerometerRate(const Eigen::Matrix3Xd& y, double dt) {
+  const Eigen::Index n = y.cols();
+  Eigen::Matrix3Xd d = Eigen::Matrix3Xd::Zero(3, n);
+  if (n < 2) return d;
+  for (Eigen::Index k = 1; k + 1 < n; ++k) d.col(k) = (y.col(k + 1) - y.col(k - 1)) / (2.0 * dt);
+  d.col(0) = (y.col(1) - y.col(0)) / dt;
+  d.col(n - 1) = (y.col(n - 1) - y.col(n - 2)) / dt;
+  return d;
+}
 
 /// One joint: the link between a parent and a child sensor.
 struct ChainJoint {
@@ -125,10 +143,10 @@ struct ChainInputs {
 inline SensorSteps sensorStepsFromLink(LinkInputs&& in, bool first) {
   if (first) {
     return {std::move(in.y1), std::move(in.K1), std::move(in.phi1), std::move(in.dq1),
-            std::move(in.dw_err1), in.gyr_bias_sigma1};
+            std::move(in.dw_err1), in.gyr_bias_sigma1, Eigen::Matrix3Xd()};
   }
   return {std::move(in.y2), std::move(in.K2), std::move(in.phi2), std::move(in.dq2),
-          std::move(in.dw_err2), in.gyr_bias_sigma2};
+          std::move(in.dw_err2), in.gyr_bias_sigma2, Eigen::Matrix3Xd()};
 }
 
 /// The inverse of sensorStepsFromLink: the steps moved back into sensor 1

@@ -37,7 +37,7 @@ std::optional<Mat3> LockMonitor::push(double nis, const Vec3& u1, const Vec3& u2
   }
   if (nis_.size() < window_) return std::nullopt;
   window_nis_ = nis_sum_ / static_cast<double>(nis_.size());
-  if (!(window_nis_ > opt_.nis_lost)) return std::nullopt;
+  if (opt_.nis_lost <= 0.0 || !(window_nis_ > opt_.nis_lost)) return std::nullopt;
   Mat3 B = Mat3::Zero();
   Vec3 m1 = Vec3::Zero(), m2 = Vec3::Zero();
   for (const auto& [a, b] : pairs_) {
@@ -68,7 +68,7 @@ FilterRun runFilter(const LinkInputs& in, const FilterOptions& options, const Qu
   run.sigma_rel.resize(n);
   if (n == 0) return run;
   JointOrientationFilter f(options, in.dt, q_GS1, q_GS2, P0, b1, b2);
-  LockMonitor lock(in.dt);
+  LockMonitor lock(in.dt, lockOptions(options));
   double nis = 0.0;
   NisMedian median;
   for (std::size_t j = 0; j < n; ++j) {

@@ -74,9 +74,16 @@ class JointOrientationFilter {
 /// spans only one direction, e.g. standing still, the tilt part alone).
 struct LockOptions {
   double window_s = 2.0;    ///< sliding window [s]
-  double nis_lost = 100.0;  ///< window mean NIS that means "lost"
+  double nis_lost = 100.0;  ///< window mean NIS that means "lost"; <= 0: never
   double min_angle_deg = 5.0;  ///< smaller corrections are left to the filter [deg]
 };
+
+/// The monitor's options for a filter's (FilterOptions::lost_lock_nis).
+inline LockOptions lockOptions(const FilterOptions& f) {
+  LockOptions o;
+  o.nis_lost = f.lost_lock_nis;
+  return o;
+}
 
 class LockMonitor {
  public:

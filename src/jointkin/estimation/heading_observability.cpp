@@ -324,7 +324,8 @@ HeadingObservability headingObservability(const HeadingSamples& s, const std::ve
 }
 
 AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::vector<Quat>& q1,
-                                          const std::vector<Quat>& q2, const LinkCalibration& c) {
+                                          const std::vector<Quat>& q2, const LinkCalibration& c,
+                                          const std::vector<double>& solved) {
   AccelerometerLag out;
   std::optional<LinkProfile> lp = buildProfile(s, q1, q2, c);
   if (!lp) return out;
@@ -345,6 +346,21 @@ AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::ve
     const ShiftKernel k2 = shiftKernel(std::clamp(p2, -reach, reach), kLagProfileCutoff);
     return costWith([&](std::size_t j) { return shiftedForce(s, 1, j, k1); },
                     [&](std::size_t j) { return shiftedForce(s, 2, j, k2); });
+  };
+  // The drop from no shift to shifts `bp`, against its spread over the
+  // blocks.
+  const auto zAgainst = [&](const ProfilePoint& none, const ProfilePoint& bp) {
+    std::vector<double> d(lp->blocks);
+    double mean = 0.0;
+    for (std::size_t k = 0; k < lp->blocks; ++k) {
+      d[k] = none.block[k] - bp.block[k];
+      mean += d[k];
+    }
+    mean /= B;
+    double ss = 0.0;
+    for (double x : d) ss += (x - mean) * (x - mean);
+    const double sd = std::sqrt(ss * B / (B - 1.0));
+    return sd > 0.0 ? (none.total - bp.total) / sd : 0.0;
   };
   // Both shifts together, first on whole samples: a common lag of both
   // accelerometers lies along a valley that one shift at a time does not
@@ -419,19 +435,7 @@ AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::ve
   // to the best whole sample, or to the refined shifts where that drops
   // more (a lag under half a sample has its best whole sample at none).
   const ProfilePoint& none = grid[static_cast<std::size_t>(R) * side + static_cast<std::size_t>(R)];
-  const auto zOf = [&](const ProfilePoint& bp) {
-    std::vector<double> d(lp->blocks);
-    double mean = 0.0;
-    for (std::size_t k = 0; k < lp->blocks; ++k) {
-      d[k] = none.block[k] - bp.block[k];
-      mean += d[k];
-    }
-    mean /= B;
-    double ss = 0.0;
-    for (double x : d) ss += (x - mean) * (x - mean);
-    const double sd = std::sqrt(ss * B / (B - 1.0));
-    return sd > 0.0 ? (none.total - bp.total) / sd : 0.0;
-  };
+  const auto zOf = [&](const ProfilePoint& bp) { return zAgainst(none, bp); };
   double zz = zOf(grid[at]);
   if (best[1] != bi || best[2] != bj) zz = std::max(zz, zOf(costAt(best[1], best[2])));
   out.lag1_s = best[1] * s.dt;
@@ -439,6 +443,15 @@ AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::ve
   out.z1 = zz;
   out.z2 = zz;
   out.estimated = true;
+  if (solved.size() == 2) {
+    // The smoother's own estimate (LaggedLinkCost), with its z on the profile.
+    out.profile_lag1_s = out.lag1_s;
+    out.profile_lag2_s = out.lag2_s;
+    out.lag1_s = solved[0];
+    out.lag2_s = solved[1];
+    out.z1 = out.z2 = zAgainst(none, costAt(solved[0] / s.dt, solved[1] / s.dt));
+    out.jointly = true;
+  }
   return out;
 }
 

@@ -42,6 +42,7 @@
 #include <array>
 #include <cstddef>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -135,9 +136,16 @@ struct AccelerometerLag {
   /// for both sensors).
   double z1 = 0.0, z2 = 0.0;
   bool estimated = false;
+  bool jointly = false;  ///< the smoother's joint estimate, not the profile's
+  /// With a joint estimate: the profile's own lags beside it [s].
+  double profile_lag1_s = 0.0, profile_lag2_s = 0.0;
 };
+/// With `solved` (the smoother's lags of sensors 1 and 2, SmootherResult::
+/// acc_lag_s, PipelineOptions::joint_acc_lag) those lags, with their z on
+/// the profile; else the profile's own estimate.
 AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::vector<Quat>& q1,
-                                          const std::vector<Quat>& q2, const LinkCalibration& c);
+                                          const std::vector<Quat>& q2, const LinkCalibration& c,
+                                          const std::vector<double>& solved = {});
 
 /// Throws InputError (Setting::MaxHeadingSigma) unless max_sigma_deg is
 /// finite and >= 0 (0: no check).

@@ -215,6 +215,10 @@ PipelineOptions withSampling(const ImuTrial& trial, const TrialSampling& s, Pipe
       }
     }
   }
+  // The lag with the calibration in the smoother's solve (LaggedLinkCost),
+  // not on resampled channels: their interpolation's kernel is no lag
+  // (estimateRoundsOf leaves them uncompensated too).
+  o.smoother.estimate_acc_lag = o.joint_acc_lag && o.estimate_acc_lag && !s.any();
   if (o.equalize_bands) {
     o.derivative.acc1 = s.sensor1.acc;
     o.derivative.acc2 = s.sensor2.acc;
@@ -398,37 +402,110 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     } catch (const EstimationError&) {
     }
   }
-  // The smoother's estimate of the lags; where significant, compensated and
+  // The link's estimate of the lags; where significant, compensated and
   // solved again from the raw trial with the lags found so far (each round
   // starts from a less distorted estimate: 12 ms found as 9, then 12).
   std::pair<double, double> total{0.0, 0.0};
+  const auto solveShifted = [&](std::pair<double, double> t) {
+    PipelineResult r =
+        estimateOnceOrRetry(shiftAccelerometers(trial, t.first, t.second), check, sampling, cur);
+    if (!edge_warning.empty()) r.warnings.insert(r.warnings.begin(), edge_warning);
+    r.acc_lag_applied = t;
+    return r;
+  };
+  // What the link at a result's estimate leaves of the lag (the profile's
+  // estimate): the larger of the two [s].
+  const auto left = [](const PipelineResult& r) {
+    if (!r.acc_lag) return std::numeric_limits<double>::infinity();
+    const AccelerometerLag& x = *r.acc_lag;
+    return x.jointly ? std::max(std::abs(x.profile_lag1_s), std::abs(x.profile_lag2_s))
+                     : std::max(std::abs(x.lag1_s), std::abs(x.lag2_s));
+  };
   for (int round = 0; round < kLagRounds && res.acc_lag && opt.estimate_acc_lag; ++round) {
     // The first round needs a significant drop (z >= 3) and a tenth of a
-    // sample; later rounds refine what it found down to a fiftieth. On 40
+    // sample; later rounds refine what it found down to a hundredth (a
+    // jog's impacts: 12.10 / 0.42 ms for 12.25 / 0.31, a fiftieth's stop,
+    // gave 0.130 deg, the true lags 0.055, and the residual estimate was
+    // 0.149 / -0.106 ms; simulate jog --vary --seed 1 --acc-lag 12.25,0.31). On 40
     // lag-free randomised trials (eight families, 180 s) the lag found was
     // within 0.04 sample (0.37 ms), z up to 4.4; a quarter sample let 2.6 ms
     // on one sensor of a pendulum through: 4.6 deg RMS, 0.14 compensated
     // (simulate pendulum --vary --seed 4 --acc-lag 0.02,2.6).
     const AccelerometerLag& l = *res.acc_lag;
-    const double least = (round == 0 ? 0.1 : 0.02) * trial.dt();
+    const double least = (round == 0 ? 0.1 : 0.01) * trial.dt();
     // Resampled channels carry their interpolation's kernel, which the
     // shifts see as well (cycling from 25 / 50 Hz: "lags" of 20 ms, the
     // grid's edge, and 0.09 -> 0.18 deg when compensated); a best shift at
     // the edge of the grid is no estimate either.
-    if (res.sampling.any() || std::abs(l.lag1_s) > edge || std::abs(l.lag2_s) > edge) {
-      break;
+    // Later rounds of the smoother's estimate: one that the link at the
+    // estimate contradicts (z below 0: it fits worse shifted by it than not)
+    // is no refinement (a gait's thigh walked -0.4 ms a round from the truth
+    // so, z -13 to -16: simulate gait --vary --seed 4 --acc-lag 0.02,2.6).
+    const auto usable = [&](const AccelerometerLag& x) {
+      return std::abs(x.lag1_s) <= edge && std::abs(x.lag2_s) <= edge &&
+             (round > 0 ? !x.jointly || x.z1 >= 0.0 : x.z1 >= kHeadingMinZ) &&
+             (std::abs(x.lag1_s) >= least || std::abs(x.lag2_s) >= least);
+    };
+    if (res.sampling.any() || !usable(l)) break;
+    const std::pair<double, double> by_profile{total.first + l.lag1_s, total.second + l.lag2_s};
+    if (round == 0) {
+      // A second estimate: the smoother's, the lags unknowns of its
+      // calibration solve (LaggedLinkCost), whose orientations follow the
+      // lag. The profile at a solve without them finds what such a solve's
+      // orientations did not take up: on an ergometer (both segments
+      // turning about one axis) that solve takes up a common lag, and the
+      // profile found 7.6 / 7.1 ms as -4.4 / 1.5 (2.3 deg RMS; simulate
+      // cycling --vary --seed 2 --acc-lag 7.62,7.14); on a gait the
+      // smoother's orientations take up the thigh's lag, which its own
+      // estimate then barely sees (3.8 ms found as -0.2, the profile 3.7;
+      // simulate gait --vary --seed 3 --acc-lag 3.76,5.13). Where the two
+      // disagree, both are compensated and solved; kept: the result whose
+      // own estimate (the profile's) leaves the smaller lag, and the later
+      // rounds refine by the same estimate as the first. Only on trials where a lag is
+      // found: with the lags unknowns, the lag-free randomised cycling's
+      // solves settled elsewhere along the directions a near-hinge motion
+      // leaves flat (0.064 -> 0.139 deg on seed 5, lags found 0.04 ms).
+      PipelineOptions oj = cur;
+      oj.joint_acc_lag = true;
+      std::optional<AccelerometerLag> joint;
+      try {
+        joint = estimateOnceOrRetry(trial, check, sampling, oj).acc_lag;
+      } catch (const EstimationError&) {
+      }
+      if (joint && joint->jointly && usable(*joint)) {
+        const std::pair<double, double> by_solve{joint->lag1_s, joint->lag2_s};
+        if (std::abs(joint->lag1_s - l.lag1_s) >= least || std::abs(joint->lag2_s - l.lag2_s) >= least) {
+          logger().info("{}: accelerometers behind their gyros by {} / {} ms (the link at the "
+                        "estimate) or {} / {} ms (estimated with the orientations): both "
+                        "compensated and solved",
+                        trial.source, shortNumber(1e3 * by_profile.first),
+                        shortNumber(1e3 * by_profile.second), shortNumber(1e3 * by_solve.first),
+                        shortNumber(1e3 * by_solve.second));
+          PipelineResult a = solveShifted(by_profile);
+          cur.joint_acc_lag = true;
+          PipelineResult b = solveShifted(by_solve);
+          const bool take_b = left(b) < left(a);
+          cur.joint_acc_lag = take_b;
+          total = take_b ? by_solve : by_profile;
+          res = take_b ? std::move(b) : std::move(a);
+          continue;
+        }
+        // Agreeing: the smoother's, and its rounds (a profile's rounds on
+        // an ergometer approached 12.25 ms by 0.4, then 0.2 ms and stopped
+        // at 11.6: 0.27 deg for the filter, simulate cycling --vary --seed 1
+        // --acc-lag 12.25,0.31).
+        cur.joint_acc_lag = true;
+        total = by_solve;
+        logger().info("{}: accelerometers behind their gyros by {} / {} ms: compensated, solved again",
+                      trial.source, shortNumber(1e3 * total.first), shortNumber(1e3 * total.second));
+        res = solveShifted(total);
+        continue;
+      }
     }
-    if ((round == 0 && !(l.z1 >= kHeadingMinZ)) ||
-        (std::abs(l.lag1_s) < least && std::abs(l.lag2_s) < least)) {
-      break;
-    }
-    total.first += l.lag1_s;
-    total.second += l.lag2_s;
+    total = by_profile;
     logger().info("{}: accelerometers behind their gyros by {} / {} ms: compensated, solved again",
                   trial.source, shortNumber(1e3 * total.first), shortNumber(1e3 * total.second));
-    res = estimateOnceOrRetry(shiftAccelerometers(trial, total.first, total.second), check, sampling, cur);
-    if (!edge_warning.empty()) res.warnings.insert(res.warnings.begin(), edge_warning);
-    res.acc_lag_applied = total;
+    res = solveShifted(total);
   }
   checkEstimate(trial, res, opt);
   return res;
@@ -457,6 +534,12 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
   so.fix_bias = so.fix_bias || (opt.acc_bias1 && opt.acc_bias2);
   ChainInputs chain = chainFromLink(std::move(st.in));
   if (res.joint_center->hinge) chain.joints[0].hinge_direction = res.joint_center->weakest_direction;
+  if (so.estimate_acc_lag) {
+    chain.sensors[0].y_rate = accelerometerRateInBand(trial.acc1, lagRegressorCutoff(prep.lowpass1.cutoff_hz),
+                                                      trial.rate_hz);
+    chain.sensors[1].y_rate = accelerometerRateInBand(trial.acc2, lagRegressorCutoff(prep.lowpass2.cutoff_hz),
+                                                      trial.rate_hz);
+  }
   std::vector<std::vector<Quat>> start(2);
   start[0] = std::move(st.q_GS1);
   start[1] = std::move(st.q_GS2);
@@ -491,7 +574,8 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
     // (Judged by estimateRoundsOf, on the estimate its lag rounds end with.)
     if (opt.estimate_acc_lag) {
       const auto tl = Clock::now();
-      res.acc_lag = estimateAccelerometerLag(hs, res.q_GS1, res.q_GS2, res.calibration);
+      res.acc_lag = estimateAccelerometerLag(hs, res.q_GS1, res.q_GS2, res.calibration,
+                                             sm.acc_lag_s);
       logger().info("{}: accelerometer lag behind the gyro: sensor 1 {} ms, sensor 2 {} ms (z {}, "
                     "{:.3f} s)",
                     trial.source, shortNumber(1e3 * res.acc_lag->lag1_s),
@@ -636,6 +720,9 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     if (r.acc_lag) {
       al["residual_s"] = std::vector<double>{r.acc_lag->lag1_s, r.acc_lag->lag2_s};
       al["z"] = r.acc_lag->z1;
+      // Whose estimate that is: the smoother's, the lags unknowns of its
+      // solve, or the link's profile at a solve without them (step 2).
+      al["estimate"] = r.acc_lag->jointly ? "smoother" : "profile";
     }
   }
   // The top-level r sigmas (after "calibration"), added once its reference

@@ -54,11 +54,15 @@ struct PipelineOptions {
   double min_heading_excitation = kMinHeadingExcitation;
   /// Each accelerometer's lag behind its gyro [s]: given (then applied), or
   /// estimated after the smoother's solve and, where the link says so
-  /// (heading_observability.hpp AccelerometerLag: z >= 3, a quarter sample
-  /// or more; then down to a tenth), compensated and solved again (at most
-  /// kLagRounds times).
+  /// (heading_observability.hpp AccelerometerLag: z >= 3, a tenth of a
+  /// sample or more; then down to a hundredth), compensated and solved again
+  /// (at most kLagRounds times; estimateRoundsOf, docs/algorithms.md step 2).
   std::optional<std::pair<double, double>> acc_lag_s;
   bool estimate_acc_lag = true;
+  /// The lags as unknowns of the smoother's calibration solve
+  /// (SmootherOptions::estimate_acc_lag), for the first round's second
+  /// estimate (estimateRoundsOf); not for a trial's answer itself.
+  bool joint_acc_lag = false;
   /// Give a resampled accelerometer's kernel to its sensor's angular
   /// acceleration (model/sampling.hpp). Off by default: it helps gait and
   /// jogging from 25 / 50 Hz and hurts cycling (docs/algorithms.md). The

@@ -280,6 +280,13 @@ struct SmootherProblem {
   std::vector<WeakBiasAnalysis> weak_bias;
   std::deque<LinkCost> links;
   std::deque<CalibratedLinkCost> calib_links;
+  /// Each sensor's accelerometer lag [s] (SmootherOptions::estimate_acc_lag)
+  /// and the rate of its specific force that the lag's term reads.
+  bool with_lag;
+  std::vector<double> lag;
+  std::vector<Eigen::Matrix3Xd> y_rate;
+  std::deque<LaggedLinkCost> lag_links;
+  std::deque<ScalarPriorCost> lag_priors;
   std::deque<DynamicsCost> dyn;
   std::deque<RandomWalkStep> bias_steps;
   std::deque<ZeroMeanPrior> bias_priors;
@@ -319,6 +326,8 @@ struct SmootherProblem {
         bias(3 * N * n_seg, 0.0),
         calibrate(options.calibrate && !(options.fix_r && options.fix_bias) && canCalibrate(inputs)),
         calib(inputs.calibration.stacked()),
+        with_lag(calibrate && options.estimate_acc_lag),
+        lag(N, 0.0),
         prior(q0.front().front().normalized(), 1.0 / options.init_sigma),
         loss(makeLoss(options.loss, options.loss_scale)),
         problem(problemOptions()) {
@@ -416,6 +425,16 @@ struct SmootherProblem {
       problem.AddResidualBlock(&r_priors.back(), nullptr, rp(j));
       if (opt.fix_r) problem.SetParameterBlockConstant(rp(j));
     }
+    if (with_lag) {
+      lag_priors.emplace_back(opt.acc_lag_prior_sigma_s);
+      y_rate.resize(N);
+      for (std::size_t i = 0; i < N; ++i) {
+        const SensorSteps& st = in.sensors[i];
+        y_rate[i] = st.y_rate.cols() == st.y.cols() ? st.y_rate : accelerometerRate(st.y, in.dt);
+        problem.AddParameterBlock(&lag[i], 1);
+        problem.AddResidualBlock(&lag_priors.back(), nullptr, &lag[i]);
+      }
+    }
     acc_bias_priors.emplace_back(opt.acc_bias_prior_sigma);
     for (std::size_t i = 0; i < B; ++i) {
       problem.AddParameterBlock(abp(i), 3);
@@ -457,7 +476,15 @@ struct SmootherProblem {
       for (std::size_t j = 0; j < J; ++j) {
         const ChainJoint& jt = in.joints[j];
         const double s_link = link_weight[j][k];
-        if (calibrate) {
+        if (with_lag) {
+          const SensorSteps &p = in.sensors[jt.parent], &ch = in.sensors[jt.child];
+          lag_links.emplace_back(p.y.col(c) - jt.acc_offset_parent, y_rate[jt.parent].col(c), p.K[k],
+                                 ch.y.col(c) - jt.acc_offset_child, y_rate[jt.child].col(c), ch.K[k],
+                                 s_link);
+          problem.AddResidualBlock(&lag_links.back(), loss.get(), qp(jt.parent, k), qp(jt.child, k),
+                                   rp(j), abp(jt.bias_parent), abp(jt.bias_child), &lag[jt.parent],
+                                   &lag[jt.child]);
+        } else if (calibrate) {
           const SensorSteps &p = in.sensors[jt.parent], &ch = in.sensors[jt.child];
           calib_links.emplace_back(p.y.col(c) - jt.acc_offset_parent, p.K[k],
                                    ch.y.col(c) - jt.acc_offset_child, ch.K[k], s_link);
@@ -496,6 +523,9 @@ struct SmootherProblem {
       if (calibrate) {
         for (std::size_t j = 0; j < J; ++j) ordering->AddElementToGroup(rp(j), static_cast<int>(n));
         for (std::size_t i = 0; i < B; ++i) ordering->AddElementToGroup(abp(i), static_cast<int>(n));
+        if (with_lag) {
+          for (std::size_t i = 0; i < N; ++i) ordering->AddElementToGroup(&lag[i], static_cast<int>(n));
+        }
       }
       so.linear_solver_ordering = ordering;
     }
@@ -680,6 +710,12 @@ struct SmootherProblem {
       res.calibration.setStacked(calib.data());
       res.calibrated = true;
     }
+    if (with_lag) {
+      res.acc_lag_s = lag;
+      std::string ms;
+      for (double l : lag) ms += (ms.empty() ? "" : " / ") + shortNumber(1e3 * l);
+      logger().debug("smoother{}: accelerometer lags {} ms", opt.log_label, ms);
+    }
     res.bias_correction.assign(N, {});
     if (with_bias) {
       for (std::size_t j = 0; j < n_seg; ++j) {
@@ -701,12 +737,16 @@ struct SmootherProblem {
       const double thr = opt.loss_scale * res.link_sigma[j];
       for (std::size_t k = 0; k < n; ++k) {
         const auto c = static_cast<Eigen::Index>(k);
-        const Vec3 a1 = calibrate ? Vec3(p.y.col(c) - cal.acc_bias[jt.bias_parent] -
-                                         jt.acc_offset_parent + p.K[k] * cal.r_parent[j])
-                                  : Vec3(jt.a_parent.col(c));
-        const Vec3 a2 = calibrate ? Vec3(ch.y.col(c) - cal.acc_bias[jt.bias_child] -
-                                         jt.acc_offset_child + ch.K[k] * cal.r_child[j])
-                                  : Vec3(jt.a_child.col(c));
+        Vec3 a1 = calibrate ? Vec3(p.y.col(c) - cal.acc_bias[jt.bias_parent] -
+                                   jt.acc_offset_parent + p.K[k] * cal.r_parent[j])
+                            : Vec3(jt.a_parent.col(c));
+        Vec3 a2 = calibrate ? Vec3(ch.y.col(c) - cal.acc_bias[jt.bias_child] -
+                                   jt.acc_offset_child + ch.K[k] * cal.r_child[j])
+                            : Vec3(jt.a_child.col(c));
+        if (with_lag) {
+          a1 += lag[jt.parent] * y_rate[jt.parent].col(c);
+          a2 += lag[jt.child] * y_rate[jt.child].col(c);
+        }
         const Vec3 e = res.q_GS[jt.parent][k] * a1 - res.q_GS[jt.child][k] * a2;
         if (e.norm() > thr) ++res.outliers;
       }
@@ -873,6 +913,7 @@ ChainInputs sliceChainInputs(const ChainInputs& in, std::size_t begin, std::size
     o.y = s.y.middleCols(b, m);
     if (!s.K.empty()) o.K = cut(s.K);
     if (s.dw_err.cols() > 0) o.dw_err = s.dw_err.middleCols(b, m);
+    if (s.y_rate.cols() == s.y.cols()) o.y_rate = s.y_rate.middleCols(b, m);
     o.phi = cut(s.phi);
     o.dq = cut(s.dq);
     o.gyr_bias_sigma = s.gyr_bias_sigma;
@@ -902,6 +943,10 @@ ChainInputs decimateChainInputs(const ChainInputs& in, std::size_t m) {
     SensorSteps o;
     o.gyr_bias_sigma = s.gyr_bias_sigma;
     o.y.resize(3, ndc);
+    o.y_rate.resize(3, ndc);
+    // The rate from the full-rate samples either side, not the reduced ones.
+    const Eigen::Matrix3Xd rate =
+        s.y_rate.cols() == s.y.cols() ? s.y_rate : accelerometerRate(s.y, in.dt);
     if (!s.K.empty()) o.K.resize(nd);
     if (s.dw_err.cols() > 0) o.dw_err.resize(3, ndc);
     o.phi.assign(nd, Vec3::Zero());
@@ -909,6 +954,7 @@ ChainInputs decimateChainInputs(const ChainInputs& in, std::size_t m) {
     for (std::size_t j = 0; j < nd; ++j) {
       const std::size_t k = j * m;
       o.y.col(static_cast<Eigen::Index>(j)) = s.y.col(static_cast<Eigen::Index>(k));
+      o.y_rate.col(static_cast<Eigen::Index>(j)) = rate.col(static_cast<Eigen::Index>(k));
       if (!s.K.empty()) o.K[j] = s.K[k];
       if (s.dw_err.cols() > 0) {
         o.dw_err.col(static_cast<Eigen::Index>(j)) = s.dw_err.col(static_cast<Eigen::Index>(k));
@@ -1028,6 +1074,7 @@ SmootherResult calibrateReduced(const ChainInputs& in, const std::vector<double>
   SmootherResult res = runSmootherWindowed(full, gyr_noise, red.q_GS, fo);
   res.calibration = red.calibration;
   res.calibration_covariance = red.calibration_covariance;
+  res.acc_lag_s = red.acc_lag_s;
   res.weak_bias = red.weak_bias;
   res.calibrated = true;
   res.calibration_iterations = red.iterations;
@@ -1142,6 +1189,11 @@ SmootherResult runSmootherWindowed(const ChainInputs& in, const std::vector<doub
     total.time_jacobian_s += w.r.time_jacobian_s;
     total.time_preprocessor_s += w.r.time_preprocessor_s;
     total.last_angle_change_deg = std::max(total.last_angle_change_deg, w.r.last_angle_change_deg);
+    if (!w.r.acc_lag_s.empty()) {
+      total.acc_lag_s.resize(N, 0.0);
+      const double share = static_cast<double>(w.c1 - w.c0) / static_cast<double>(n);
+      for (std::size_t s = 0; s < N; ++s) total.acc_lag_s[s] += share * w.r.acc_lag_s[s];
+    }
   }
   total.calibration = in.calibration;
   if (wins.front().r.calibrated) {

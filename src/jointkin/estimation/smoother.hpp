@@ -88,6 +88,14 @@ struct SmootherOptions {
   /// combinations that the motion leaves unobserved (the relative
   /// orientation must vary for b1 and b2 to separate) rest on it.
   double acc_bias_prior_sigma = 0.2;
+  /// Estimate each accelerometer's lag behind its own gyro with the
+  /// calibration (LaggedLinkCost; only where the calibration is estimated),
+  /// zero-mean prior acc_lag_prior_sigma_s [s]: the lag of a time-varying
+  /// K r and gravity direction that the link sees, estimated jointly with
+  /// the orientations that would otherwise absorb part of it
+  /// (SmootherResult::acc_lag_s).
+  bool estimate_acc_lag = false;
+  double acc_lag_prior_sigma_s = 0.02;
   /// Near-hinge motion (ChainJoint::hinge_direction): the direction of a
   /// joint's r that the joint-centre fit found (nearly) unobservable is
   /// kept near the inputs' value (the point on the axis closest to the
@@ -246,6 +254,11 @@ struct SmootherResult {
   /// The calibration at the end (the inputs' when not estimated).
   ChainCalibration calibration;
   bool calibrated = false;  ///< estimated by the smoother
+  /// Per sensor: its accelerometer's lag behind its gyro from the
+  /// calibration solve (SmootherOptions::estimate_acc_lag), positive: the
+  /// accelerometer behind [s]; empty when not estimated. Windows: their
+  /// mean weighted by their cores' lengths.
+  std::vector<double> acc_lag_s;
   int calibration_iterations = 0;    ///< of the reduced-rate calibration solve
   double calibration_rate_hz = 0.0;  ///< its rate (0: estimated at the full rate)
   double solved_rate_hz = 0.0;       ///< the rate solved at when decimated (max_rate_hz), else 0

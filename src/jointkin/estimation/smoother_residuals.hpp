@@ -61,33 +61,87 @@ class CalibratedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 6, 3, 
       : y1_(y1), y2_(y2), K1_(K1), K2_(K2), s_(sqrt_info) {}
 
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    evaluateCalibratedLink(p, y1_, K1_, y2_, K2_, s_, residuals, jacobians);
+    return true;
+  }
+
+  /// The residual and the Jacobians of blocks 0-4 (q_GSp, q_GSc, r, b_p,
+  /// b_c) at the specific forces y1, y2; returns R_pc = R_GSp^T R_GSc.
+  static Mat3 evaluateCalibratedLink(double const* const* p, const Vec3& y1, const Mat3& K1,
+                                     const Vec3& y2, const Mat3& K2, double s, double* residuals,
+                                     double** jacobians) {
     const Quat q1 = quatFromParams(p[0]), q2 = quatFromParams(p[1]);
     const Eigen::Map<const Vec3> r1(p[2]), r2(p[2] + 3), b1(p[3]), b2(p[4]);
-    const Vec3 a1 = y1_ - b1 + K1_ * r1, a2 = y2_ - b2 + K2_ * r2;
+    const Vec3 a1 = y1 - b1 + K1 * r1, a2 = y2 - b2 + K2 * r2;
     const Mat3 R1 = q1.toRotationMatrix(), R2 = q2.toRotationMatrix();
     Mat3 J1, J2;
     const Vec3 e = linkResidualInS1(R1, a1, R2, a2, &J1, &J2);
-    Eigen::Map<Vec3>{residuals} = s_ * e;
+    Eigen::Map<Vec3>{residuals} = s * e;
+    const Mat3 R12 = R1.transpose() * R2;
     if (jacobians) {
       using Map3 = Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
-      if (jacobians[0]) ambientFromLeftJacobian<3>(s_ * J1, q1, jacobians[0]);
-      if (jacobians[1]) ambientFromLeftJacobian<3>(s_ * J2, q2, jacobians[1]);
-      const Mat3 R12 = R1.transpose() * R2;
+      if (jacobians[0]) ambientFromLeftJacobian<3>(s * J1, q1, jacobians[0]);
+      if (jacobians[1]) ambientFromLeftJacobian<3>(s * J2, q2, jacobians[1]);
       if (jacobians[2]) {
         Eigen::Map<Eigen::Matrix<double, 3, 6, Eigen::RowMajor>> Jr(jacobians[2]);
-        Jr.leftCols<3>() = s_ * K1_;
-        Jr.rightCols<3>() = -s_ * R12 * K2_;
+        Jr.leftCols<3>() = s * K1;
+        Jr.rightCols<3>() = -s * R12 * K2;
       }
-      if (jacobians[3]) Map3{jacobians[3]} = -s_ * Mat3::Identity();
-      if (jacobians[4]) Map3{jacobians[4]} = s_ * R12;
+      if (jacobians[3]) Map3{jacobians[3]} = -s * Mat3::Identity();
+      if (jacobians[4]) Map3{jacobians[4]} = s * R12;
     }
-    return true;
+    return R12;
   }
 
  private:
   const Vec3 y1_, y2_;
   const Mat3 K1_, K2_;
   const double s_;
+};
+
+// The calibrated link with each accelerometer's lag L behind its own gyro
+// as two more unknowns (seconds, one per sensor, shared by all samples): a
+// sample y(t) holds the specific force of t - L, so the force at t is
+// y(t + L), to first order y + L dy/dt (dy/dt from the samples either side),
+//   e = CalibratedLinkCost's e at y_p + L_p dy_p/dt, y_c + L_c dy_c/dt,
+//   de/dL_p = s dy_p/dt,  de/dL_c = -s R_pc dy_c/dt.
+// First order is enough where the pipeline's rounds shift the raw samples by
+// the lag found and solve again: each round's lag is what the last left.
+// Parameters: q_GSp[t], q_GSc[t], r, b_p, b_c, L_p, L_c.
+class LaggedLinkCost final : public ceres::SizedCostFunction<3, 4, 4, 6, 3, 3, 1, 1> {
+ public:
+  LaggedLinkCost(const Vec3& y1, const Vec3& dy1, const Mat3& K1, const Vec3& y2, const Vec3& dy2,
+                 const Mat3& K2, double sqrt_info)
+      : y1_(y1), y2_(y2), dy1_(dy1), dy2_(dy2), K1_(K1), K2_(K2), s_(sqrt_info) {}
+
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    const Mat3 R12 = CalibratedLinkCost::evaluateCalibratedLink(
+        p, y1_ + p[5][0] * dy1_, K1_, y2_ + p[6][0] * dy2_, K2_, s_, residuals, jacobians);
+    if (jacobians) {
+      if (jacobians[5]) Eigen::Map<Vec3>{jacobians[5]} = s_ * dy1_;
+      if (jacobians[6]) Eigen::Map<Vec3>{jacobians[6]} = -s_ * R12 * dy2_;
+    }
+    return true;
+  }
+
+ private:
+  const Vec3 y1_, y2_, dy1_, dy2_;
+  const Mat3 K1_, K2_;
+  const double s_;
+};
+
+// A zero-mean Gaussian prior on a scalar block: e = x / sigma.  [unitless]
+class ScalarPriorCost final : public ceres::SizedCostFunction<1, 1> {
+ public:
+  explicit ScalarPriorCost(double sigma) : inv_(1.0 / sigma) {}
+  bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
+    residuals[0] = inv_ * p[0][0];
+    if (jacobians && jacobians[0]) jacobians[0][0] = inv_;
+    return true;
+  }
+
+ private:
+  const double inv_;
 };
 
 // Gaussian prior on an N-vector block: e = L (c - c0), L^T L = the prior

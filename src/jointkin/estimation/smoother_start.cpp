@@ -97,12 +97,22 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
       SmootherSeed seed = seedSmoother(trial, in, still, prep, f, align_window_s);
       ChainInputs chain = chainFromLink(std::move(in));
       if (hinge_direction) chain.joints[0].hinge_direction = *hinge_direction;
+      if (so.estimate_acc_lag && profile) {
+        chain.sensors[0].y_rate =
+            accelerometerRateInBand(trial.acc1, lagRegressorCutoff(prep.lowpass1.cutoff_hz),
+                                    trial.rate_hz);
+        chain.sensors[1].y_rate =
+            accelerometerRateInBand(trial.acc2, lagRegressorCutoff(prep.lowpass2.cutoff_hz),
+                                    trial.rate_hz);
+      }
       std::vector<std::vector<Quat>> q0(2);
       q0[0] = std::move(seed.q_GS1);
       q0[1] = std::move(seed.q_GS2);
       so.calibrate = true;
       so.refine_full_rate = false;
       so.covariance = true;
+      // The lag only where the whole trial is solved and it can be judged.
+      so.estimate_acc_lag = so.estimate_acc_lag && profile != nullptr;
       SmootherResult sm = runSmootherWindowed(chain, {prep.gyr_noise1, prep.gyr_noise2}, q0, so);
       SmootherCalibration out;
       out.calibration = jointCalibration(sm.calibration, 0, chain.joints[0]);
@@ -116,7 +126,8 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
       out.seed_median_nis = seed.forward_median_nis;
       if (profile && sm.q_GS.size() == 2 && sm.q_GS[0].size() == trial.size()) {
         out.heading = headingObservability(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
-        out.acc_lag = estimateAccelerometerLag(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration);
+        out.acc_lag =
+            estimateAccelerometerLag(*profile, sm.q_GS[0], sm.q_GS[1], out.calibration, sm.acc_lag_s);
       }
       out.retried = retried;
       return out;

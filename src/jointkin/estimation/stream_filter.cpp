@@ -284,7 +284,7 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
   FilterStart start = startFilter(tr, opt_, dt_);
   stride_ = start.stride;
   filter_.emplace(start.filter, dt_, start.q_GS1, start.q_GS2, initialCovariance(start.filter));
-  lock_.emplace(dt_ * static_cast<double>(stride_));
+  lock_.emplace(dt_ * static_cast<double>(stride_), lockOptions(start.filter));
   cal_ = std::move(start.cal);
   cal_.buffered = buffer_.size();
   cal_.done = true;

@@ -326,6 +326,37 @@ PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats
   return p;
 }
 
+Eigen::Matrix3Xd accelerometerRateInBand(const Eigen::Matrix3Xd& acc, double cutoff_hz,
+                                         double rate_hz) {
+  // A Hann-windowed sinc, 1 in the band and 0 beyond it with a transition
+  // of about 4 / (2 M + 1) cycles per sample (4 Hz at 100 Hz): close to a
+  // projection onto the band, so the lag's least-squares coefficient on it
+  // is the lag (a Butterworth's gradual roll-off inside the motion's band,
+  // zero-phase at 10 Hz, found 3.8 ms as 5.2 on a gait).
+  const double c = std::min(cutoff_hz, 0.45 * rate_hz) / rate_hz;  // cycles per sample
+  const Eigen::Index n = acc.cols();
+  if (!(c > 0.0) || n < 3) return angularAcceleration(acc, 1.0 / rate_hz);
+  const int M = static_cast<int>(std::ceil(5.0 / c));
+  std::vector<double> w(static_cast<std::size_t>(2 * M + 1));
+  double sum = 0.0;
+  for (int m = -M; m <= M; ++m) {
+    const double a = 2.0 * c * m;
+    const double sinc = m == 0 ? 1.0 : std::sin(kPi * a) / (kPi * a);
+    const double v = sinc * 0.5 * (1.0 + std::cos(kPi * m / (M + 1.0)));
+    w[static_cast<std::size_t>(m + M)] = v;
+    sum += v;
+  }
+  Eigen::Matrix3Xd lp(3, n);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    Vec3 s = Vec3::Zero();
+    for (int m = -M; m <= M; ++m) {
+      s.noalias() += w[static_cast<std::size_t>(m + M)] * acc.col(std::clamp<Eigen::Index>(k + m, 0, n - 1));
+    }
+    lp.col(k) = s / sum;
+  }
+  return angularAcceleration(lp, 1.0 / rate_hz);
+}
+
 Eigen::Matrix3Xd lowpassZeroPhase(const Eigen::Matrix3Xd& x, double cutoff_hz, double rate_hz) {
   if (cutoff_hz <= 0.0 || x.cols() < 3) return x;
   // Bilinear-transform Butterworth biquad (2nd order).

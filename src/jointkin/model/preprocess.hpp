@@ -72,6 +72,29 @@ std::optional<StillStats> initialStill(const ImuTrial& trial,
 /// 3-point central one sample from the ends and one-sided at the ends.
 Eigen::Matrix3Xd angularAcceleration(const Eigen::Matrix3Xd& gyr, double dt);
 
+/// The accelerometer's rate d y / dt [m/s^3] below cutoff_hz (a windowed-sinc
+/// low-pass, then the 5-point difference): the regressor of
+/// an accelerometer's lag behind its gyro (LaggedLinkCost). Unfiltered, the
+/// accelerometer's white noise drew the lag found towards a third of the
+/// truth (simulate cycling --vary --seed 1 --acc-lag 12.25,0.31, a residual
+/// lag of 3.25 ms found as 1.03; 3.27 with the noise at 0.001 m/s^2).
+Eigen::Matrix3Xd accelerometerRateInBand(const Eigen::Matrix3Xd& acc, double cutoff_hz,
+                                         double rate_hz);
+
+/// The band of that regressor for a sensor whose rates were low-passed at
+/// `rates_cutoff_hz` (0: none): the same, or kLagRegressorHz where the rates
+/// have content up to the noise floor (impacts: heel strikes, foot falls).
+/// Unfiltered there, the derivative's noise outweighed the part of it that
+/// the link sees: a common lag of 3.8 / 3.6 ms on a gait whose shank rates
+/// reach Nyquist was found as 0.16 / -0.19 ms, with 10 Hz as 3.61 / 3.47
+/// (simulate gait --vary --seed 2 --acc-lag 7.62,7.14, half of it given).
+/// The first-order lag term holds below about 1 / (2 pi 20 ms) = 8 Hz for
+/// the largest lags anyway; the rounds of compensation refine the rest.
+constexpr double kLagRegressorHz = 10.0;
+inline double lagRegressorCutoff(double rates_cutoff_hz) {
+  return rates_cutoff_hz > 0.0 ? rates_cutoff_hz : kLagRegressorHz;
+}
+
 /// An estimate of the angular acceleration's truncation error per sample:
 /// the 5-point difference minus the 3-point one (w[k+1] - w[k-1]) / (2 dt)
 /// [rad/s^2]. Their gap is the 3-point stencil's leading error term
