@@ -461,10 +461,11 @@ TEST_F(AnatomyCli, SmoothAnatomicalAgainstTruthAndOpenSimExport) {
   r = runJointkin("-q cycles --anatomical " + quoted(dir_->file("g_truth.csv")));
   EXPECT_EQ(r.exit_code, 0) << "the truth CSV carries the anatomical columns too: " << r.err;
   // OpenSim: the .sto's orientations give the angles CSV's q_S1S2.
-  const std::string mot = dir_->file("g.mot");
+  const std::string mot = dir_->file("g_m.mot");
   r = runJointkin("-q smooth " + trial + " --anatomical --side left --format opensim -o " + quoted(mot));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const OpenSimTable sto = readOpenSimTable(dir_->file("g_orientations.sto"));
+  EXPECT_EQ(test::readText(dir_->file("g_m.csv")), test::readText(out)) << "the angles CSV beside the .mot";
+  const OpenSimTable sto = readOpenSimTable(dir_->file("g_m_orientations.sto"));
   const auto femur = sto.quaternions("femur_l_imu"), tibia = sto.quaternions("tibia_l_imu");
   const AnglesTable angles = readAnglesCsv(out);
   ASSERT_EQ(femur.size(), angles.q_S1S2.size());
@@ -477,6 +478,52 @@ TEST_F(AnatomyCli, SmoothAnatomicalAgainstTruthAndOpenSimExport) {
   const auto flex = m.numbers("knee_angle_l");
   for (std::size_t k = 0; k < flex.size(); k += 97) {
     EXPECT_NEAR(flex[k], angles.anatomical_deg[k][0], 1e-7);
+  }
+  // -o NAME.csv with --format opensim: the angles CSV there (it held the
+  // .mot's text, which OpenSim, reading by the extension, rejects), NAME.mot
+  // and NAME_orientations.sto beside it.
+  const std::string csv = dir_->file("g_os.csv");
+  r = runJointkin("-q smooth " + trial + " --anatomical --side left --format opensim -o " + quoted(csv));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(test::readText(csv), test::readText(out));
+  EXPECT_EQ(test::readText(dir_->file("g_os.mot")), test::readText(mot));
+  EXPECT_TRUE(std::filesystem::exists(dir_->file("g_os_orientations.sto")));
+  // A .mot whose CSV would be the trial itself is refused before the run.
+  const std::string trial_text = test::readText(dir_->file("g.csv"));
+  r = runJointkin("-q smooth " + trial + " --anatomical --side left --format opensim -o " +
+                  quoted(dir_->file("g.mot")));
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_EQ(test::readText(dir_->file("g.csv")), trial_text);
+  EXPECT_FALSE(std::filesystem::exists(dir_->file("g.mot")));
+}
+
+// --format opensim faces the subject along OpenSim's +X: in the exported
+// orientations the simulation's true femur frame has its anterior axis along
+// +x at the knee calibration's pose, whatever the mounting and the starting
+// heading (six randomised set-ups). Before, the orientations kept jointkin's
+// internal heading (sensor 1's at the start): 5-41 deg off on these seeds.
+TEST(AnatomyOpenSim, OrientationsFaceTheSubjectAlongX) {
+  TempDir d;
+  for (int seed = 1; seed <= 6; ++seed) {
+    const std::string g = d.file("g" + std::to_string(seed));
+    auto r = runJointkin("-q simulate gait --vary --duration 30 --seed " + std::to_string(seed) +
+                         " -o " + quoted(g));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    r = runJointkin("-q smooth " + quoted(g + ".csv") + " --anatomical --side left --format opensim -o " +
+                    quoted(g + "_s.csv") + " --report " + quoted(g + "_s.json"));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Json truth = json::parseFile(g + ".json"), rep = json::parseFile(g + "_s.json");
+    const Quat q_S1F = json::toQuat(truth.at("anatomical").at("q_S1F"), "q_S1F");
+    const double t_pose = rep.at("opensim").at("heading_time_s").get<double>();
+    const OpenSimTable sto = readOpenSimTable(g + "_s_orientations.sto");
+    const auto femur = sto.quaternions("femur_l_imu");
+    const auto k = static_cast<std::size_t>(std::lround(t_pose * 100.0));
+    ASSERT_LT(k, femur.size());
+    const Vec3 anterior = femur[k] * (q_S1F * Vec3::UnitX());
+    const double heading = std::atan2(anterior.y(), anterior.x()) * kDegPerRad;
+    EXPECT_LT(std::abs(heading), 5.0) << "seed " << seed << ": the true femur faces " << heading
+                                      << " deg from +x";
+    EXPECT_LT(std::abs(anterior.z()), 0.1) << "seed " << seed << ": levelled";
   }
 }
 

@@ -62,11 +62,24 @@ std::string defaultOutput(const std::string& trial, const std::string& method,
   return (p.parent_path() / (p.stem().string() + "_" + method + ext)).string();
 }
 
-/// The angles output: -o, or the default beside the trial.
+/// The angles CSV: -o, or the default beside the trial (TRIAL_METHOD.csv).
+/// With --format opensim it is written too, and -o may name the .mot
+/// instead (NAME.mot: the CSV is NAME.csv; OpenSim picks its reader by the
+/// extension, so a .mot's text in NAME.csv was unreadable to it).
 std::string outputPath(const EstimateOpts& o) {
-  if (!o.out.empty()) return o.out;
-  return defaultOutput(o.in.path.empty() ? o.in.imu1 : o.in.path, o.p.method,
-                       o.format == "opensim" ? ".mot" : ".csv");
+  namespace fs = std::filesystem;
+  if (!o.out.empty()) {
+    if (o.format == "opensim" && fs::path(o.out).extension() == ".mot") {
+      return fs::path(o.out).replace_extension(".csv").string();
+    }
+    return o.out;
+  }
+  return defaultOutput(o.in.path.empty() ? o.in.imu1 : o.in.path, o.p.method, ".csv");
+}
+
+/// --format opensim: the knee angles' .mot beside the angles CSV (NAME.mot).
+std::string motPath(const EstimateOpts& o) {
+  return std::filesystem::path(outputPath(o)).replace_extension(".mot").string();
 }
 
 /// --format opensim: the orientations file beside the .mot (NAME_orientations.sto).
@@ -241,13 +254,13 @@ void checkEstimateOptions(const EstimateOpts& o) {
   checkGivenVector(o.r2, "--r2", 2.0, "m");
   checkGivenVector(o.b1, "--acc-bias1", 5.0, "m/s^2");
   checkGivenVector(o.b2, "--acc-bias2", 5.0, "m/s^2");
-  const std::string sto = o.format == "opensim" && (!o.in.path.empty() || !o.in.imu1.empty())
-                              ? orientationsPath(outputPath(o))
-                              : "";
+  const bool opensim = o.format == "opensim" && (!o.in.path.empty() || !o.in.imu1.empty());
+  const std::string mot = opensim ? motPath(o) : "";
+  const std::string sto = opensim ? orientationsPath(mot) : "";
   const bool to_file = !o.online && (!o.in.path.empty() || !o.in.imu1.empty());
   checkOutputs({{o.out.empty() ? "the default output" : "-o", to_file ? outputPath(o) : o.out},
                 {"--report", o.report}, {"--markdown", o.markdown},
-                {"--format opensim", sto}},
+                {"--format opensim", mot}, {"--format opensim", sto}},
                {o.in.path, o.in.imu1, o.in.imu2, o.ref, o.knee_calibration});
   if (!o.ref.empty() && !std::filesystem::is_regular_file(o.ref)) {
     throw InputError(o.ref, 0, 0, "--ref: no such file");
@@ -294,6 +307,10 @@ constexpr const char* kKneeModel =
     "models with a 3-DoF knee";
 constexpr const char* kOpenSenseFrame =
     "levelled: z up (OpenSense: sensor_to_opensim_rotations -1.5707963 0 0)";
+/// Two sensors: also turned about z (heading_turn_deg).
+constexpr const char* kOpenSenseKneeFrame =
+    "levelled: z up, the femur's anterior axis along +x at the knee calibration's pose "
+    "(OpenSense: sensor_to_opensim_rotations -1.5707963 0 0)";
 
 /// Columns j of rows (n x 3) as three columns.
 std::vector<std::vector<double>> columnsOf(const std::vector<Vec3>& rows) {
@@ -308,16 +325,29 @@ std::vector<std::vector<double>> columnsOf(const std::vector<Vec3>& rows) {
 /// levelled sensor orientations as OpenSense's .sto. Both texts are made
 /// before either file is written.
 Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const AnglesTable& table,
-                  Side side, const std::string& mot_path) {
-  const std::string s = side == Side::Left ? "_l" : "_r";
-  const std::vector<std::string> coords = kneeCoordinates(side);
+                  const KneeCalibration& kc, const std::string& mot_path) {
+  const std::string s = kc.side == Side::Left ? "_l" : "_r";
+  const std::vector<std::string> coords = kneeCoordinates(kc.side);
   const std::string mot =
       formatOpenSimMotion("jointkin knee angles", table.t, coords, columnsOf(table.anatomical_deg));
   const Quat q_LG = levellingRotation(trial, res.q_GS1, res.q_GS2);
+  // The subject's heading: turned about the vertical so that the femur's
+  // anterior axis (the knee calibration's x_F) points along +X at the pose
+  // it was calibrated in. OpenSense's IMU placer takes the model's default
+  // pose, which faces +X, at its calibration frame; jointkin's own heading
+  // (sensor 1's at the start) left the femur 114 deg off +X on a simulated
+  // gait and knee_angle_r at 0 throughout (issue 39).
+  const double t_pose = 0.5 * (kc.pose_begin_s + kc.pose_end_s);
+  const auto k_pose = static_cast<std::size_t>(std::clamp(
+      std::lround((t_pose - trial.t.front()) * trial.rate_hz), 0L,
+      static_cast<long>(res.q_GS1.size()) - 1));
+  const Vec3 anterior = q_LG * res.q_GS1[k_pose] * (kc.q_S1F * Vec3::UnitX());
+  const double turn = -std::atan2(anterior.y(), anterior.x());
+  const Quat q_OL(Eigen::AngleAxisd(turn, Vec3::UnitZ()));
   std::vector<std::vector<Quat>> q(2);
   for (std::size_t k = 0; k < res.q_GS1.size(); ++k) {
-    q[0].push_back(q_LG * res.q_GS1[k]);
-    q[1].push_back(q_LG * res.q_GS2[k]);
+    q[0].push_back(q_OL * q_LG * res.q_GS1[k]);
+    q[1].push_back(q_OL * q_LG * res.q_GS2[k]);
   }
   const std::vector<std::string> imus = {"femur" + s + "_imu", "tibia" + s + "_imu"};
   const std::string sto = formatOpenSenseOrientations(trial.rate_hz, table.t, imus, q);
@@ -331,7 +361,9 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   v["model"] = kKneeModel;
   v["imus"] = imus;
   v["q_LG"] = json::quat(positiveW(q_LG));
-  v["frame"] = kOpenSenseFrame;
+  v["heading_turn_deg"] = turn * kDegPerRad;
+  v["heading_time_s"] = trial.t[k_pose];
+  v["frame"] = kOpenSenseKneeFrame;
   return v;
 }
 
@@ -868,12 +900,14 @@ int runEstimate(const EstimateOpts& o) {
   table.sigma_rad = res.sigma_rel;
   const std::string out = outputPath(o);
   Json anatomical, gait;
+  std::optional<KneeCalibration> kcal;
   if (knee) {
     const AnatomicalAngles an = anatomicalAngles(trial, res, *knee);
     table.anatomical_deg = an.angles_deg;
     table.anatomical_sigma_deg = an.sigma_deg;
     anatomical = kneeCalibrationJson(an.calibration);
     const KneeCalibration& kc = an.calibration;
+    kcal = kc;
     spdlog::info("knee ({}): flexion axis j1 = [{:.3f}, {:.3f}, {:.3f}] in S1 (spread {:.1f} deg, "
                  "halves {:.2f} deg apart); pose {:.2f}-{:.2f} s ({})",
                  sideName(kc.side), kc.j1.x(), kc.j1.y(), kc.j1.z(), kc.axis_spread_deg,
@@ -899,11 +933,8 @@ int runEstimate(const EstimateOpts& o) {
                                std::filesystem::path(out).stem().string(), o.markdown, &trial);
   }
   Json opensim;
-  if (o.format == "opensim") {
-    opensim = writeOpenSim(trial, res, table, knee->side, out);
-  } else {
-    writeAnglesCsv(out, table);
-  }
+  if (o.format == "opensim") opensim = writeOpenSim(trial, res, table, *kcal, motPath(o));
+  writeAnglesCsv(out, table);
   res.times.write = std::chrono::duration<double>(Clock::now() - t_write).count();
   Json report = pipelineReport(trial, check, p, res);
   if (!pairing.is_null()) report["pairing"] = pairing;
