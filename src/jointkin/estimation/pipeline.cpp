@@ -534,12 +534,7 @@ PipelineResult estimateOnce(const ImuTrial& trial, const TrialCheck& check,
   so.fix_bias = so.fix_bias || (opt.acc_bias1 && opt.acc_bias2);
   ChainInputs chain = chainFromLink(std::move(st.in));
   if (res.joint_center->hinge) chain.joints[0].hinge_direction = res.joint_center->weakest_direction;
-  if (so.estimate_acc_lag) {
-    chain.sensors[0].y_rate = accelerometerRateInBand(trial.acc1, lagRegressorCutoff(prep.lowpass1.cutoff_hz),
-                                                      trial.rate_hz);
-    chain.sensors[1].y_rate = accelerometerRateInBand(trial.acc2, lagRegressorCutoff(prep.lowpass2.cutoff_hz),
-                                                      trial.rate_hz);
-  }
+  if (so.estimate_acc_lag) setAccelerometerRates(chain, trial, prep);
   std::vector<std::vector<Quat>> start(2);
   start[0] = std::move(st.q_GS1);
   start[1] = std::move(st.q_GS2);

@@ -943,10 +943,9 @@ ChainInputs decimateChainInputs(const ChainInputs& in, std::size_t m) {
     SensorSteps o;
     o.gyr_bias_sigma = s.gyr_bias_sigma;
     o.y.resize(3, ndc);
-    o.y_rate.resize(3, ndc);
-    // The rate from the full-rate samples either side, not the reduced ones.
-    const Eigen::Matrix3Xd rate =
-        s.y_rate.cols() == s.y.cols() ? s.y_rate : accelerometerRate(s.y, in.dt);
+    // A given rate is the full rate's (not the reduced samples' difference).
+    const bool rate = s.y_rate.cols() == s.y.cols();
+    if (rate) o.y_rate.resize(3, ndc);
     if (!s.K.empty()) o.K.resize(nd);
     if (s.dw_err.cols() > 0) o.dw_err.resize(3, ndc);
     o.phi.assign(nd, Vec3::Zero());
@@ -954,7 +953,7 @@ ChainInputs decimateChainInputs(const ChainInputs& in, std::size_t m) {
     for (std::size_t j = 0; j < nd; ++j) {
       const std::size_t k = j * m;
       o.y.col(static_cast<Eigen::Index>(j)) = s.y.col(static_cast<Eigen::Index>(k));
-      o.y_rate.col(static_cast<Eigen::Index>(j)) = rate.col(static_cast<Eigen::Index>(k));
+      if (rate) o.y_rate.col(static_cast<Eigen::Index>(j)) = s.y_rate.col(static_cast<Eigen::Index>(k));
       if (!s.K.empty()) o.K[j] = s.K[k];
       if (s.dw_err.cols() > 0) {
         o.dw_err.col(static_cast<Eigen::Index>(j)) = s.dw_err.col(static_cast<Eigen::Index>(k));

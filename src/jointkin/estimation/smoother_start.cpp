@@ -83,6 +83,13 @@ bool retryTrustingTheLinkLess(const ImuTrial& trial, const EstimationError& e, i
   return true;
 }
 
+void setAccelerometerRates(ChainInputs& chain, const ImuTrial& trial, const PreparedTrial& prep) {
+  chain.sensors[0].y_rate =
+      accelerometerRateInBand(trial.acc1, lagRegressorCutoff(prep.lowpass1.cutoff_hz), trial.rate_hz);
+  chain.sensors[1].y_rate =
+      accelerometerRateInBand(trial.acc2, lagRegressorCutoff(prep.lowpass2.cutoff_hz), trial.rate_hz);
+}
+
 SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTrial& prep,
                                         const std::optional<StillStats>& still,
                                         const LinkCalibration& start,
@@ -97,14 +104,7 @@ SmootherCalibration calibrateBySmoother(const ImuTrial& trial, const PreparedTri
       SmootherSeed seed = seedSmoother(trial, in, still, prep, f, align_window_s);
       ChainInputs chain = chainFromLink(std::move(in));
       if (hinge_direction) chain.joints[0].hinge_direction = *hinge_direction;
-      if (so.estimate_acc_lag && profile) {
-        chain.sensors[0].y_rate =
-            accelerometerRateInBand(trial.acc1, lagRegressorCutoff(prep.lowpass1.cutoff_hz),
-                                    trial.rate_hz);
-        chain.sensors[1].y_rate =
-            accelerometerRateInBand(trial.acc2, lagRegressorCutoff(prep.lowpass2.cutoff_hz),
-                                    trial.rate_hz);
-      }
+      if (so.estimate_acc_lag && profile) setAccelerometerRates(chain, trial, prep);
       std::vector<std::vector<Quat>> q0(2);
       q0[0] = std::move(seed.q_GS1);
       q0[1] = std::move(seed.q_GS2);

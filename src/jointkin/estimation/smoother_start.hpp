@@ -86,6 +86,10 @@ struct SmootherCalibration {
   std::string retried;
 };
 
+/// The lag's regressor (SensorSteps::y_rate, accelerometerRateInBand) of a
+/// two-sensor chain from its trial, each sensor in its band (lagRegressorCutoff).
+void setAccelerometerRates(ChainInputs& chain, const ImuTrial& trial, const PreparedTrial& prep);
+
 /// r and the accelerometer biases estimated with the orientations by the
 /// smoother (`so`: its calibration mode, rate and priors) from the start
 /// `start` (r, biases; typically the joint-centre fit's), near-hinge motion's
