@@ -388,7 +388,7 @@ TEST(ChainCli, SmoothWritesEveryJointAndRefusesPairOptions) {
     EXPECT_LT(sigma, 2e-4) << s;
   }
   // Options of the two-sensor problem are refused before any work.
-  for (const char* flag : {"--knee-calibration k.json", "--r1 0 0 0.1 --r2 0 0 -0.1"}) {
+  for (const char* flag : {"--knee-calibration k.json", "--r1 0 0 0.1 --r2 0 0 -0.1", "--acc-lag 10"}) {
     const auto bad = test::runJointkin("-q smooth '" + p + ".csv' --anatomical " + flag + " -o '" +
                                        tmp.file("x") + "'");
     EXPECT_EQ(bad.exit_code, 2) << flag;
@@ -503,6 +503,24 @@ TEST(ChainCli, AJointWithoutExcitationNamesTheJoint) {
   EXPECT_EQ(r.err.find("--r1"), std::string::npos) << r.err;
   EXPECT_FALSE(test::fs::exists(tmp.file("out_pelvis-thigh_l.csv")));
   EXPECT_FALSE(test::fs::exists(tmp.file("out_orientations.csv")));
+}
+
+// A chain whose gyros are read in deg/s: the two-sensor refusal, per joint
+// and before the pairs' solves (the smoother ran them to 100 iterations and
+// asked for more; the offline filter fell back to the joint-centre fits and
+// left with exit 0, its links' median NIS 4-79 after their re-locks).
+TEST(ChainCli, AGyroInTheWrongUnitIsRefusedPerJoint) {
+  TempDir tmp;
+  const std::string p = tmp.file("limb");
+  ASSERT_EQ(test::runJointkin("-q simulate gait --limb --duration 60 --seed 2 -o '" + p + "'").exit_code, 0);
+  for (const char* method : {"smooth", "filter"}) {
+    const auto r = test::runJointkin(std::string("-q ") + method + " '" + p + ".csv' --gyr-unit deg/s -o '" +
+                                     tmp.file("out") + "'");
+    EXPECT_EQ(r.exit_code, 1) << method;
+    EXPECT_NE(r.err.find("joint pelvis-thigh_l: the smoother's start filter"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("(--gyr-unit)"), std::string::npos) << r.err;
+    EXPECT_FALSE(test::fs::exists(tmp.file("out_orientations.csv"))) << method;
+  }
 }
 
 // The check for a chain header must not read a piped trial's header away

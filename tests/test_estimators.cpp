@@ -963,6 +963,28 @@ TEST(EstimatorCli, ALagProfileAtTheEdgeIsSolvedAgain) {
   EXPECT_NEAR(frep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.012, 0.001);
 }
 
+// An accelerometer 35 ms behind its gyro, beyond the lag profile's +-25 ms
+// (+-2.5 samples at 100 Hz): the link prefers the grid's edge from every
+// start (30 / 0 ms, z 21 on this trial), so the estimate is refused, naming
+// the flag, and no output is written; the lags given, the trial is solved
+// (0.037 deg measured).
+TEST(EstimatorCli, ALagBeyondTheGridIsRefusedAndSolvedWhenGiven) {
+  test::TempDir d;
+  auto r = test::runJointkin("-q simulate gait --vary --seed 2 --duration 120 --acc-lag 35,5 -o '" +
+                             d.file("g") + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = runScored(d, "smooth", "g", "a");
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("prefers accelerometer shifts beyond +-25 ms"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("(--acc-lag)"), std::string::npos) << r.err;
+  EXPECT_FALSE(test::fs::exists(d.file("a.csv")));
+  EXPECT_FALSE(test::fs::exists(d.file("a.json")));
+  r = test::runJointkin("smooth '" + d.file("g.csv") + "' -o '" + d.file("b.csv") + "' --ref '" +
+                        d.file("g_ref.csv") + "' --report '" + d.file("b.json") + "' --acc-lag 35,5");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_LT(reportedRms(json::parseFile(d.file("b.json"))), 0.1);
+}
+
 // A jog whose sensor-1 accelerometer lags 12 ms: the smoother's start
 // locked off from the first two starts (link sigma 0.2 and 0.5 m/s^2, each
 // 100 iterations without converging: exit 1 before); from the third (1.25)
@@ -1015,6 +1037,17 @@ TEST(EstimatorCli, GyroInTheWrongUnitIsRefused) {
     EXPECT_LT(json::parseFile(d.file("x.json")).at("filter").at("median_nis").get<double>(), 10.0);
     test::fs::remove(d.file("x.csv"));
   }
+  // Online: its rows are out as they come, but the run fails at the end (it
+  // streamed with exit 0 at a median NIS of 2e3).
+  r = test::runJointkin("-q filter --online --gyr-unit deg/s", d.file("g.csv"));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("the filter's link innovations are typically"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("(--gyr-unit)"), std::string::npos) << r.err;
+  EXPECT_EQ(test::runJointkin("-q filter --online", d.file("g.csv")).exit_code, 0);
+  // A given lag is not applied online: refused, not ignored.
+  r = test::runJointkin("-q filter --online --acc-lag 10", d.file("g.csv"));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--acc-lag is for offline runs"), std::string::npos) << r.err;
 }
 
 TEST(EstimatorCli, NoExcitationIsExit1AndNoOutput) {

@@ -215,6 +215,24 @@ TEST(Sampling, AccelerometerLagIsFoundAndCompensated) {
   EXPECT_FALSE(c.acc_lag_applied.has_value());
 }
 
+/// A 180-s randomised trial of `motion` and `seed` whose accelerometers lag
+/// l1 / l2 [s]: estimated with the defaults, the lags found within tol_s and
+/// the angles within 0.3 deg RMS.
+PipelineResult expectLagsFound(const std::string& motion, unsigned long long seed, double l1, double l2,
+                               double tol_s) {
+  const sim::Simulation s = sim::simulate(laggedOptions(motion, 180.0, seed, l1, l2));
+  PipelineResult a = estimateJointAngles(s.trial, checkTrial(s.trial), PipelineOptions{});
+  EXPECT_TRUE(a.acc_lag_applied.has_value());
+  if (!a.acc_lag_applied) return a;
+  EXPECT_NEAR(a.acc_lag_applied->first, l1, tol_s);
+  EXPECT_NEAR(a.acc_lag_applied->second, l2, tol_s);
+  const double e = rmsDeg(a.q_GS1, a.q_GS2, s, static_cast<std::size_t>(5.0 * s.trial.rate_hz));
+  std::printf("seed %llu: lags found %.3f / %.3f ms; error %.3f deg\n", seed, 1e3 * a.acc_lag_applied->first,
+              1e3 * a.acc_lag_applied->second, e);
+  EXPECT_LT(e, 0.3);
+  return a;
+}
+
 // Both accelerometers of an ergometer rider behind their gyros by about the
 // same (3.76 / 5.13 ms): the orientations of a solve that does not model the
 // lag absorb part of it, and the link's profile at that solve found -0.3 /
@@ -224,15 +242,39 @@ TEST(Sampling, AccelerometerLagIsFoundAndCompensated) {
 // compensated and the one kept at which the link leaves the smaller lag:
 // 3.55 / 5.05 ms, 0.10 deg (measured on this trial).
 TEST(Sampling, ACommonLagOfBothAccelerometersIsFound) {
-  const sim::Simulation s = sim::simulate(laggedOptions("cycling", 180.0, 3, 0.00376, 0.00513));
-  const PipelineResult a = estimateJointAngles(s.trial, checkTrial(s.trial), PipelineOptions{});
-  ASSERT_TRUE(a.acc_lag_applied.has_value());
-  EXPECT_NEAR(a.acc_lag_applied->first, 0.00376, 0.0005);
-  EXPECT_NEAR(a.acc_lag_applied->second, 0.00513, 0.0005);
-  const double e = rmsDeg(a.q_GS1, a.q_GS2, s, static_cast<std::size_t>(5.0 * s.trial.rate_hz));
-  std::printf("lags found %.3f / %.3f ms; error %.3f deg\n", 1e3 * a.acc_lag_applied->first,
-              1e3 * a.acc_lag_applied->second, e);
-  EXPECT_LT(e, 0.3);
+  expectLagsFound("cycling", 3, 0.00376, 0.00513, 0.0005);
+}
+
+// 11.57 / 5.67 ms that the first solve took up nearly whole: the profile at
+// it read 0.79 / 0.78 ms at z 18, under the tenth of a sample it compensates
+// from, and the trial left uncompensated at 1.25 deg RMS. The smoother's
+// estimate is asked wherever the profile's is significant: 11.69 / 5.73 ms
+// after the rounds, 0.075 deg (measured on this trial).
+TEST(Sampling, ALagTheFirstSolveTookUpIsFoundBySolvingWithIt) {
+  expectLagsFound("cycling", 20, 0.01157, 0.00567, 0.001);
+}
+
+// An ergometer whose first solve took up the lags' difference (6.74 / 12.02
+// ms): the link at that solve prefers -30 / 0 ms, the edge of the profile's
+// grid, also from a start that trusts the link less, and the trial left
+// with 13.2 deg RMS and exit 0. Solved again with the lags unknowns of the
+// solve, then its rounds: 6.13 / 11.89 ms, 0.099 deg (measured on this
+// trial). Where no start leaves the edge the trial is refused
+// (EstimatorCli.ALagBeyondTheGridIsRefusedAndSolvedWhenGiven).
+TEST(Sampling, ASolveThatTookUpTheLagsIsSolvedWithThemAsUnknowns) {
+  const PipelineResult a = expectLagsFound("cycling", 6, 0.00674, 0.01202, 0.001);
+  bool warned = false;
+  for (const auto& w : a.warnings) warned |= w.find("estimated with the orientations") != std::string::npos;
+  EXPECT_TRUE(warned);
+}
+
+// An arm whose first solve read 30 / 20 ms for 18.37 / 16.43 ms (both the
+// first starts): the solve with the lags as unknowns found 18.12 / 16.40,
+// while the profile at it still read the grid's edge, which refused the
+// trial while the edge was judged by both. 18.33 / 16.41 ms, 0.035 deg
+// (measured on this trial).
+TEST(Sampling, LagsNearTheGridsEdgeAreSolvedNotRefused) {
+  expectLagsFound("arm", 17, 0.01837, 0.01643, 0.001);
 }
 
 }  // namespace

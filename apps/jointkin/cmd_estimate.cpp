@@ -114,6 +114,10 @@ int runOnline(const EstimateOpts& o, const PipelineOptions& p, std::vector<std::
   if (!o.out.empty() && o.out != "-") {
     throw InputError(o.out, 0, 0, "--online writes standard output; leave out -o");
   }
+  if (!o.acc_lag_ms.empty()) {
+    // (Silently ignored before: the stream neither shifts nor estimates lags.)
+    throw InputError("--acc-lag", 0, 0, "--acc-lag is for offline runs: the online filter neither applies nor estimates the lags");
+  }
   const EulerSequence seq = EulerSequence::parse(o.euler);
   const StreamFilterOptions so = p.onlineStreamOptions();
   const std::string name = "<stdin>";
@@ -527,7 +531,9 @@ void refuseForChain(const EstimateOpts& o,
       {"--imu1/--imu2", !o.in.imu1.empty() || !o.in.imu2.empty(), two},
       {"--r1/--r2", !o.r1.empty() || !o.r2.empty(), two},
       {"--acc-bias1/--acc-bias2", !o.b1.empty() || !o.b2.empty(), two},
-      {"--knee-calibration", !o.knee_calibration.empty(), two}};
+      {"--knee-calibration", !o.knee_calibration.empty(), two},
+      // (Silently ignored before: exit 0 with the lags neither applied nor estimated.)
+      {"--acc-lag", !o.acc_lag_ms.empty(), "is for two-sensor trials (a chain's lags are neither estimated nor applied)"}};
   refused.insert(refused.end(), extra.begin(), extra.end());
   for (const auto& [flag, set, why] : refused) {
     if (set) throw InputError(flag, 0, 0, std::string(flag) + " " + why);
@@ -1091,7 +1097,8 @@ CLI::App* addEstimateCommand(CLI::App& app, const std::string& method, const std
   cmd->add_option("--acc-lag", o->acc_lag_ms,
                   "Each accelerometer's lag behind its own gyro [ms]: one value for both sensors "
                   "or two (sensor 1, sensor 2), applied as given; without it the smoother "
-                  "estimates and compensates it (docs/algorithms.md); 0 switches that off")
+                  "estimates and compensates it (docs/algorithms.md); 0 switches that off. "
+                  "Two-sensor trials offline (refused for chains and --online)")
       ->delimiter(',')
       ->expected(1, 2)
       ->check(rangeWithoutNan(-100.0, 100.0));

@@ -37,6 +37,7 @@ const char* flagOf(Setting s) {
     case Setting::BiasSegment: return "--bias-segment";
     case Setting::CalibSeconds: return "--calib-seconds";
     case Setting::AnyPose: return "--any-pose";
+    case Setting::AccLag: return "--acc-lag";
     case Setting::Resample: return "--resample";
   }
   return "";

@@ -75,7 +75,7 @@ def one(tmp, motion, variant, extra, est_extra, seed, duration):
     return out
 
 
-def sampling_tables(tmp, lines, seeds, duration):
+def sampling_tables(tmp, lines, seeds, duration, lag_seeds=20):
     lines += ["## Data sampled as recorders deliver it", "",
               "The same seeds (`simulate MOTION --vary`, good grade, %g s, r estimated) sampled "
               "cleanly at 100 Hz and at 25 Hz (both channels); with the accelerometers sampled at 25 Hz and the gyros at 50 Hz "
@@ -118,6 +118,42 @@ def sampling_tables(tmp, lines, seeds, duration):
                 errs = [r["lag_err"] for v, _, _ in VARIANTS if "behind" in v
                         for r in (f.result()[method] for f in futs[(m, v)])
                         if r.get("lag_err") is not None]
+                row.append("%.2f / %.2f" % (np.median(errs), max(errs)) if errs else "–")
+                clean = [f.result()[method] for f in futs[(m, "clean")]]
+                row.append("%d of %d" % (sum(1 for r in clean if r.get("compensated")), len(clean)))
+                lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    lag_table(tmp, lines, list(range(1, lag_seeds + 1)), duration, len(seeds))
+
+
+def lag_table(tmp, lines, seeds, duration, shared):
+    """The lagged trials again over more seeds: clean, lagged (the lags
+    estimated) and lags given, p90 and the ratio to clean."""
+    lag_variants = [v for v in VARIANTS if v[0] == "clean" or v[1] == "lags"]
+    lines += ["### Lagged trials over %d seeds" % len(seeds), "",
+              "The clean and lagged columns above again over seeds 1–%d (the same trials for seeds "
+              "1–%d), %g s; `ratio`: lagged p90 / clean p90; `lag error` as above; `lag-free "
+              "compensated`: the clean trials on which a lag was found and compensated." % (
+                  seeds[-1], shared, duration), "",
+              "| family | method | clean | lagged, lags estimated | lags given | ratio | lag error [ms] "
+              "| lag-free compensated |", "|---|---|---|---|---|---|---|---|"]
+    with cf.ThreadPoolExecutor(max_workers=2) as ex:
+        futs = {(m, v): [ex.submit(one, tmp, m, v, e, x, s, duration) for s in seeds]
+                for m in FAMILIES for v, e, x in lag_variants}
+        for m in FAMILIES:
+            for method in ("smooth", "filter"):
+                row, p90 = [m, method], []
+                for v, _, _ in lag_variants:
+                    res = [f.result()[method] for f in futs[(m, v)]]
+                    ok = [r["rms"] for r in res if "rms" in r]
+                    p90.append(np.percentile(ok, 90) if ok else float("nan"))
+                    cell = "%.3f" % p90[-1] if ok else "–"
+                    if len(ok) < len(res):
+                        cell += " (%d failed)" % (len(res) - len(ok))
+                    row.append(cell)
+                row.append("%.2f" % (p90[1] / p90[0]))
+                errs = [r["lag_err"] for f in futs[(m, lag_variants[1][0])]
+                        for r in [f.result()[method]] if r.get("lag_err") is not None]
                 row.append("%.2f / %.2f" % (np.median(errs), max(errs)) if errs else "–")
                 clean = [f.result()[method] for f in futs[(m, "clean")]]
                 row.append("%d of %d" % (sum(1 for r in clean if r.get("compensated")), len(clean)))

@@ -41,6 +41,7 @@ enum class Setting {
   BiasSegment,         ///< SmootherOptions::bias_segment_s
   CalibSeconds,        ///< StreamFilterOptions::calib_s
   AnyPose,             ///< KneeCalibrationOptions::require_upright false
+  AccLag,              ///< PipelineOptions::acc_lag_s (given accelerometer lags)
   Resample,            ///< TrialFormat::resample (the last: front ends iterate up to it)
 };
 
@@ -72,6 +73,7 @@ inline const char* settingName(Setting s) {
     case Setting::BiasSegment: return "bias_segment_s";
     case Setting::CalibSeconds: return "calib_s";
     case Setting::AnyPose: return "any_pose";
+    case Setting::AccLag: return "acc_lag_s";
     case Setting::Resample: return "resample";
   }
   return "";

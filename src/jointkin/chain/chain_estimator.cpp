@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "jointkin/error.hpp"
+#include "jointkin/estimation/filter.hpp"
 #include "jointkin/log.hpp"
 #include "jointkin/parallel.hpp"
 
@@ -110,6 +111,10 @@ ChainResult estimateChain(const ChainTrial& input, const ChainSpec& spec,
     try {
       cal = estimateChain(trial, spec, co);
     } catch (const EstimationError& e) {
+      // A link that fits nowhere is no calibration failure: the filter with
+      // the fits would run on it (a gyro read in deg/s: exit 0, the filter's
+      // links at median NIS 4-79 by their re-locks).
+      if (e.setting() == Setting::GyrUnit) throw;
       // The filter does not need the chain smoother's calibration to run: it
       // keeps the joint-centre fits (and their refits), as the two-sensor
       // filter keeps the fit's, and says so.
@@ -194,6 +199,11 @@ ChainResult estimateChain(const ChainTrial& input, const ChainSpec& spec,
       if (const auto at = m.find(given); at != std::string::npos) m.erase(at, given.size());
       throw EstimationError("joint " + ChainSpec::jointName(trial.names, l) + ": " + m);
     }
+    // A link that fits nowhere (the two-sensor smoother's check, before its
+    // solve: a gyro read in deg/s ran the pairs' solves to 100 iterations and
+    // "allow more iterations").
+    checkLinkConsistency(prs[j].filter_median_nis,
+                         "joint " + ChainSpec::jointName(trial.names, l) + ": the smoother's start filter");
     heading_samples[j] = headingSamples(pair.acc1, st.prep.gyr1, st.prep.dgyr1, pair.acc2,
                                         st.prep.gyr2, st.prep.dgyr2, pair.dt());
     if (by_pairs) {
@@ -275,6 +285,7 @@ ChainResult estimateChain(const ChainTrial& input, const ChainSpec& spec,
     je.joint_center = *pr.joint_center;
     je.heading = pr.heading;
     je.filter_mean_nis = pr.filter_mean_nis;
+    je.filter_median_nis = pr.filter_median_nis;
     chain.calibration.r_parent[j] = by_pairs ? pair_cal[j].r1 : pr.joint_center->r1;
     chain.calibration.r_child[j] = by_pairs ? pair_cal[j].r2 : pr.joint_center->r2;
     // The joint's own fit of its sensors' biases (ChainJoint::acc_offset_*),
@@ -404,11 +415,13 @@ Json chainReport(const ChainTrial& trial, const ChainSpec& spec, const ChainOpti
     e["acc_bias_child"] = je.calibration.b2;
     if (filter) {
       e["mean_nis"] = je.filter_mean_nis;
+      e["median_nis"] = je.filter_median_nis;
       e["link_sigma_used_m_s2"] = je.link_sigma;
       e["relocks"] = je.relock_times.size();
       e["relock_times_s"] = je.relock_times;
     } else {
       e["start_filter_mean_nis"] = je.filter_mean_nis;
+      e["start_filter_median_nis"] = je.filter_median_nis;
     }
     e["joint_center"] = jointCenterJson(je.joint_center);
     if (je.heading_sigma && je.heading_sigma->computed()) {

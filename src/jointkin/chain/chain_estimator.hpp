@@ -33,6 +33,8 @@ struct ChainJointEstimate {
   /// Smoother: of the joint's start-up filter; filter: of the chain filter's
   /// updates of this joint's link (expect ~3).
   double filter_mean_nis = 0.0;
+  /// The same filter's median NIS (checkLinkConsistency, filter.hpp).
+  double filter_median_nis = 0.0;
   // The chain filter's only:
   std::vector<Vec3> sigma_rel;       ///< 1-sigma of q_rel about the parent's axes [rad]
   double link_sigma = 0.0;           ///< link std with the lever-noise term [m/s^2]
@@ -192,6 +194,11 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
 /// angles.
 /// `given`: the calibration and start to use instead of the joints' own
 /// start-ups' (then no refits).
+/// Throws EstimationError (checkLinkConsistency, filter.hpp) naming the
+/// first joint whose filter_median_nis says the link fits nowhere; `who`
+/// names the filter ("the chain filter").
+void checkChainLinks(const ChainResult& res, const std::string& who);
+
 ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
                            const ChainFilterStart* given = nullptr);
 

@@ -21,6 +21,12 @@
 
 namespace jointkin {
 
+void checkChainLinks(const ChainResult& res, const std::string& who) {
+  for (const ChainJointEstimate& je : res.joints) {
+    checkLinkConsistency(je.filter_median_nis, "joint " + je.name + ": " + who);
+  }
+}
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -62,6 +68,7 @@ class ChainFilterPass {
            initialChainCovariance(d.options, d.q0.size(), d.root)),
         locks_(d.links.size(), LockMonitor(d.dt * static_cast<double>(d.stride), lockOptions(d.options))),
         nis_sum_(d.links.size(), 0.0),
+        nis_median_(d.links.size()),
         phi_(d.q0.size()),
         dw_(d.q0.size()),
         a_(2 * d.links.size()) {}
@@ -92,6 +99,7 @@ class ChainFilterPass {
     ++updates_;
     for (std::size_t j = 0; j < J; ++j) {
       nis_sum_[j] += f_.lastNis(j);
+      nis_median_[j].add(f_.lastNis(j));
       const std::size_t p = d_.links[j].parent, ch = d_.links[j].child;
       if (auto C = locks_[j].push(f_.lastNis(j), f_.lastR(p) * a_[2 * j], f_.lastR(ch) * a_[2 * j + 1])) {
         f_.relock(j, *C);
@@ -110,6 +118,7 @@ class ChainFilterPass {
   void finish() {
     for (std::size_t j = 0; j < d_.links.size(); ++j) {
       res_.joints[j].filter_mean_nis = updates_ ? nis_sum_[j] / static_cast<double>(updates_) : 0.0;
+      res_.joints[j].filter_median_nis = nis_median_[j].median();
     }
     res_.filter_downweighted = f_.downweighted();
   }
@@ -120,6 +129,7 @@ class ChainFilterPass {
   ChainOrientationFilter<N> f_;
   std::vector<LockMonitor> locks_;
   std::vector<double> nis_sum_;
+  std::vector<NisMedian> nis_median_;
   std::size_t updates_ = 0;
   std::vector<Vec3> phi_, dw_, a_;
 };
@@ -463,6 +473,8 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     je.q_rel.resize(n);
     for (std::size_t k = 0; k < n; ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
   }
+  // As the two-sensor filter's (a gyro read in deg/s: exit 0 before).
+  checkChainLinks(res, "the chain filter");
   return res;
 }
 
@@ -668,6 +680,7 @@ void ChainStreamFilter::finish(std::vector<ChainStreamRow>& out) {
                           shortNumber(m.options.calib_s) + " s was full");
   }
   m.run(true, out);
+  checkChainLinks(m.res, "the chain filter");
 }
 
 }  // namespace jointkin

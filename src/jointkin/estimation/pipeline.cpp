@@ -349,6 +349,27 @@ void checkEstimate(const ImuTrial& trial, const PipelineResult& res, const Pipel
   checkLinkFits(res, opt);
 }
 
+/// The refusal of a trial whose link prefers accelerometer shifts beyond the
+/// lag profile's grid from every start tried; a link that fits nowhere is
+/// refused as such first (its advice names the likelier cause: a gyro read
+/// in deg/s also reads as shifts beyond the grid).
+[[noreturn]] void refuseLagBeyondTheGrid(const ImuTrial& trial, const PipelineResult& res,
+                                         const PipelineOptions& opt, double edge) {
+  checkLinkFits(res, opt);
+  const AccelerometerLag& l = *res.acc_lag;
+  const std::string drift = clockDriftHint(trial);
+  throw EstimationError(
+      "the link prefers accelerometer shifts beyond +-" + shortNumber(1e3 * edge) + " ms (" +
+          shortNumber(1e3 * l.lag1_s) + " / " + shortNumber(1e3 * l.lag2_s) +
+          " ms, z " + shortNumber(l.z1) +
+          ") from every start tried: the estimate cannot be trusted; " +
+          (drift.empty() ? std::string("accelerometers sampled far from their gyros, or the two "
+                                       "sensors not on one clock? Give the lags if they are known "
+                                       "(acc_lag_s)")
+                         : drift),
+      Setting::AccLag);
+}
+
 PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
                                 const TrialSampling& sampling, const PipelineOptions& opt) {
   if (opt.acc_lag_s) {
@@ -363,44 +384,67 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
   }
   PipelineResult res = estimateOnceOrRetry(trial, check, sampling, opt);
   const double edge = (kLagReach - 0.5) * trial.dt();
+  // A significant best shift beyond the grid by the profile's estimate; or,
+  // where the lags were estimated with the orientations, that estimate
+  // beyond it, whatever its z (no estimate there: a gyro read in deg/s gave
+  // -42 ms at z -14). (Not the profile's beside it: at a solve that models
+  // the lags it can still read the edge, 30 / 20 ms where the solve found
+  // 18.12 / 16.40 for 18.37 / 16.43; simulate arm --vary --seed 17
+  // --duration 180 --acc-lag 18.37,16.43.)
   const auto atEdge = [&](const PipelineResult& r) {
-    return r.acc_lag && r.acc_lag->z1 >= kHeadingMinZ &&
-           (std::abs(r.acc_lag->lag1_s) > edge || std::abs(r.acc_lag->lag2_s) > edge);
+    if (!r.acc_lag) return false;
+    const AccelerometerLag& l = *r.acc_lag;
+    const auto beyond = [&](double a, double b) { return std::abs(a) > edge || std::abs(b) > edge; };
+    if (l.jointly) return beyond(l.lag1_s, l.lag2_s);
+    return l.z1 >= kHeadingMinZ && beyond(l.lag1_s, l.lag2_s);
   };
   PipelineOptions cur = opt;
   std::string edge_warning;
-  if (opt.estimate_acc_lag && !res.sampling.any() && atEdge(res) && clockDriftHint(trial).empty()) {
-    // The link prefers a shift beyond the grid by far: a start filter that
-    // locked off and a solve that converged there (simulate gait --seed 3
-    // --duration 180 --acc-lag 0,12: 55 deg RMS with exit 0, the "lags"
-    // -20 / 2 ms; from a start filter trusting the link 2.5 times less 0.11
-    // deg, then the rounds 0.073). Solved again so; kept where its lags are
-    // inside the grid. The offline filter's calibration solve likewise (its
-    // start filter alone: the filter pass keeps its link sigma): the same
-    // trial 3.98 deg with exit 0, now 0.07.
-    PipelineOptions o = opt;
-    std::string again_clause;
+  const bool lag_rounds = opt.estimate_acc_lag && !res.sampling.any();
+  if (lag_rounds && atEdge(res)) {
+    // The link prefers a shift beyond the grid by far: the solve converged
+    // off the truth. Solved again, kept from the first start whose lags are
+    // inside the grid:
+    // - trusting the link 2.5 times less (a start filter that locked off:
+    //   simulate gait --seed 3 --duration 180 --acc-lag 0,12, 55 deg RMS
+    //   with exit 0, the "lags" -20 / 2 ms; so 0.11 deg, then the rounds
+    //   0.073). The offline filter's calibration solve likewise (its start
+    //   filter alone: the filter pass keeps its link sigma): the same trial
+    //   3.98 deg with exit 0, now 0.07;
+    // - with the lags unknowns of the solve (an ergometer's solve that took
+    //   up the lags' difference: simulate cycling --vary --seed 6 --duration
+    //   180 --acc-lag 6.74,12.02, 13.2 deg RMS with exit 0 and "lags" -30 /
+    //   0 ms from both starts above; so 3.3 / 11.2 ms, then the rounds 0.10
+    //   deg).
+    // Not conditional on clockDriftHint: on that ergometer it read the
+    // joint centre's offset as -22.5 ms at 30 s and +16.4 ms at 150 s.
+    std::vector<std::pair<PipelineOptions, std::string>> starts(2, {opt, ""});
     if (opt.method == "smooth") {
-      again_clause = trustTheLinkLess(o.filter);
+      starts[0].second = trustTheLinkLess(starts[0].first.filter);
     } else {
-      o.calibration_start_filter = o.filter;
-      again_clause = trustTheLinkLess(*o.calibration_start_filter);
+      starts[0].first.calibration_start_filter = opt.filter;
+      starts[0].second = trustTheLinkLess(*starts[0].first.calibration_start_filter);
     }
-    try {
-      PipelineResult again = estimateOnceOrRetry(trial, check, sampling, o);
-      if (!atEdge(again)) {
+    starts[1].first.joint_acc_lag = true;
+    starts[1].second = "solved again with the lags estimated with the orientations";
+    for (auto& [o, clause] : starts) {
+      try {
+        PipelineResult again = estimateOnceOrRetry(trial, check, sampling, o);
+        if (atEdge(again)) continue;
         const std::string w = "the link preferred accelerometer shifts beyond +-" +
                               shortNumber(1e3 * edge) + " ms (" +
                               shortNumber(1e3 * res.acc_lag->lag1_s) + " / " +
-                              shortNumber(1e3 * res.acc_lag->lag2_s) + " ms): " + again_clause;
+                              shortNumber(1e3 * res.acc_lag->lag2_s) + " ms): " + clause;
         logger().warn("{}: {}", trial.source, w);
         res = std::move(again);
         res.warnings.push_back(w);
         edge_warning = w;
         cur = o;
+        break;
+      } catch (const EstimationError&) {
       }
-    } catch (const EstimationError&) {
     }
+    if (edge_warning.empty()) refuseLagBeyondTheGrid(trial, res, opt, edge);
   }
   // The link's estimate of the lags; where significant, compensated and
   // solved again from the raw trial with the lags found so far (each round
@@ -441,14 +485,24 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     // estimate contradicts (z below 0: it fits worse shifted by it than not)
     // is no refinement (a gait's thigh walked -0.4 ms a round from the truth
     // so, z -13 to -16: simulate gait --vary --seed 4 --acc-lag 0.02,2.6).
-    const auto usable = [&](const AccelerometerLag& x) {
+    const auto significant = [&](const AccelerometerLag& x) {
       return std::abs(x.lag1_s) <= edge && std::abs(x.lag2_s) <= edge &&
-             (round > 0 ? !x.jointly || x.z1 >= 0.0 : x.z1 >= kHeadingMinZ) &&
-             (std::abs(x.lag1_s) >= least || std::abs(x.lag2_s) >= least);
+             (round > 0 ? !x.jointly || x.z1 >= 0.0 : x.z1 >= kHeadingMinZ);
     };
-    if (res.sampling.any() || !usable(l)) break;
+    const auto large = [&](const AccelerometerLag& x) {
+      return std::abs(x.lag1_s) >= least || std::abs(x.lag2_s) >= least;
+    };
+    const auto usable = [&](const AccelerometerLag& x) { return significant(x) && large(x); };
+    // The first round asks the smoother's estimate wherever the profile's is
+    // significant, however small: a solve that takes up a common lag leaves
+    // the profile little of it (11.57 / 5.67 ms on an ergometer read as
+    // 0.79 / 0.78 ms at z 18: 1.25 deg RMS uncompensated, 0.059 with the
+    // true lags; simulate cycling --vary --seed 20 --duration 180 --acc-lag
+    // 11.57,5.67).
+    const bool ask_solve = round == 0 && !l.jointly && significant(l);
+    if (res.sampling.any() || !(usable(l) || ask_solve)) break;
     const std::pair<double, double> by_profile{total.first + l.lag1_s, total.second + l.lag2_s};
-    if (round == 0) {
+    if (ask_solve) {
       // A second estimate: the smoother's, the lags unknowns of its
       // calibration solve (LaggedLinkCost), whose orientations follow the
       // lag. The profile at a solve without them finds what such a solve's
@@ -476,18 +530,22 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
         const std::pair<double, double> by_solve{joint->lag1_s, joint->lag2_s};
         if (std::abs(joint->lag1_s - l.lag1_s) >= least || std::abs(joint->lag2_s - l.lag2_s) >= least) {
           logger().info("{}: accelerometers behind their gyros by {} / {} ms (the link at the "
-                        "estimate) or {} / {} ms (estimated with the orientations): both "
-                        "compensated and solved",
+                        "estimate) or {} / {} ms (estimated with the orientations): {}",
                         trial.source, shortNumber(1e3 * by_profile.first),
                         shortNumber(1e3 * by_profile.second), shortNumber(1e3 * by_solve.first),
-                        shortNumber(1e3 * by_solve.second));
-          PipelineResult a = solveShifted(by_profile);
+                        shortNumber(1e3 * by_solve.second),
+                        large(l) ? "both compensated and solved" : "the second compensated and solved");
+          // (The profile's lags too small to compensate: the result as it is.
+          // l refers into res: read before res is replaced.)
+          const bool profile_large = large(l);
+          PipelineResult a = profile_large ? solveShifted(by_profile) : std::move(res);
           cur.joint_acc_lag = true;
           PipelineResult b = solveShifted(by_solve);
           const bool take_b = left(b) < left(a);
           cur.joint_acc_lag = take_b;
-          total = take_b ? by_solve : by_profile;
+          total = take_b ? by_solve : profile_large ? by_profile : total;
           res = take_b ? std::move(b) : std::move(a);
+          if (!take_b && !profile_large) break;
           continue;
         }
         // Agreeing: the smoother's, and its rounds (a profile's rounds on
@@ -501,12 +559,16 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
         res = solveShifted(total);
         continue;
       }
+      if (!large(l)) break;
     }
     total = by_profile;
     logger().info("{}: accelerometers behind their gyros by {} / {} ms: compensated, solved again",
                   trial.source, shortNumber(1e3 * total.first), shortNumber(1e3 * total.second));
     res = solveShifted(total);
   }
+  // Rounds that ended at the edge (the compensated solve converged off the
+  // truth again): no answer to trust.
+  if (lag_rounds && atEdge(res)) refuseLagBeyondTheGrid(trial, res, opt, edge);
   checkEstimate(trial, res, opt);
   return res;
 }

@@ -386,6 +386,10 @@ void StreamFilter::finish(std::vector<AngleRow>& out) {
     calibrate(out);
   }
   while (n_out_ < n_in_) emit(n_out_, out, true);
+  // Online, the offline filter's check of its pass (there the pipeline asks
+  // it of the result its lag rounds end with): a gyro read in deg/s streamed
+  // with exit 0 at a median NIS of 2e3. The rows out stand; the run fails.
+  if (!opt_.startsOnWholeInput()) checkLinkConsistency(nis_median_.median(), "the filter");
 }
 
 }  // namespace jointkin
