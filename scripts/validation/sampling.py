@@ -75,6 +75,28 @@ def one(tmp, motion, variant, extra, est_extra, seed, duration):
     return out
 
 
+def p90_cell(res):
+    """The 90th percentile of the runs' RMS errors as a cell (failed runs
+    counted apart), and the number (nan where none ran)."""
+    ok = [r["rms"] for r in res if "rms" in r]
+    p90 = np.percentile(ok, 90) if ok else float("nan")
+    cell = "%.3f" % p90 if ok else "–"
+    if len(ok) < len(res):
+        cell += " (%d failed)" % (len(res) - len(ok))
+    return cell, p90
+
+
+def lag_error_cell(res):
+    """Median / max of the runs' lag errors [ms]."""
+    errs = [r["lag_err"] for r in res if r.get("lag_err") is not None]
+    return "%.2f / %.2f" % (np.median(errs), max(errs)) if errs else "–"
+
+
+def compensated_cell(res):
+    """How many of the (lag-free) runs had a lag found and compensated."""
+    return "%d of %d" % (sum(1 for r in res if r.get("compensated")), len(res))
+
+
 def sampling_tables(tmp, lines, seeds, duration, lag_seeds=20):
     lines += ["## Data sampled as recorders deliver it", "",
               "The same seeds (`simulate MOTION --vary`, good grade, %g s, r estimated) sampled "
@@ -107,20 +129,12 @@ def sampling_tables(tmp, lines, seeds, duration, lag_seeds=20):
                 found = []
                 for v, _, _ in VARIANTS:
                     res = [f.result()[method] for f in futs[(m, v)]]
-                    ok = [r["rms"] for r in res if "rms" in r]
-                    bad = len(res) - len(ok)
-                    cell = "%.3f" % np.percentile(ok, 90) if ok else "–"
-                    if bad:
-                        cell += " (%d failed)" % bad
-                    row.append(cell)
+                    row.append(p90_cell(res)[0])
                     found += [r["found"] for r in res if r.get("found")]
                 row.append("%.1f" % np.median(found) if found else "–")
-                errs = [r["lag_err"] for v, _, _ in VARIANTS if "behind" in v
-                        for r in (f.result()[method] for f in futs[(m, v)])
-                        if r.get("lag_err") is not None]
-                row.append("%.2f / %.2f" % (np.median(errs), max(errs)) if errs else "–")
-                clean = [f.result()[method] for f in futs[(m, "clean")]]
-                row.append("%d of %d" % (sum(1 for r in clean if r.get("compensated")), len(clean)))
+                row.append(lag_error_cell([f.result()[method] for v, _, _ in VARIANTS if "behind" in v
+                                           for f in futs[(m, v)]]))
+                row.append(compensated_cell([f.result()[method] for f in futs[(m, "clean")]]))
                 lines.append("| " + " | ".join(row) + " |")
     lines.append("")
     lag_table(tmp, lines, list(range(1, lag_seeds + 1)), duration, len(seeds))
@@ -144,18 +158,11 @@ def lag_table(tmp, lines, seeds, duration, shared):
             for method in ("smooth", "filter"):
                 row, p90 = [m, method], []
                 for v, _, _ in lag_variants:
-                    res = [f.result()[method] for f in futs[(m, v)]]
-                    ok = [r["rms"] for r in res if "rms" in r]
-                    p90.append(np.percentile(ok, 90) if ok else float("nan"))
-                    cell = "%.3f" % p90[-1] if ok else "–"
-                    if len(ok) < len(res):
-                        cell += " (%d failed)" % (len(res) - len(ok))
+                    cell, value = p90_cell([f.result()[method] for f in futs[(m, v)]])
                     row.append(cell)
+                    p90.append(value)
                 row.append("%.2f" % (p90[1] / p90[0]))
-                errs = [r["lag_err"] for f in futs[(m, lag_variants[1][0])]
-                        for r in [f.result()[method]] if r.get("lag_err") is not None]
-                row.append("%.2f / %.2f" % (np.median(errs), max(errs)) if errs else "–")
-                clean = [f.result()[method] for f in futs[(m, "clean")]]
-                row.append("%d of %d" % (sum(1 for r in clean if r.get("compensated")), len(clean)))
+                row.append(lag_error_cell([f.result()[method] for f in futs[(m, lag_variants[1][0])]]))
+                row.append(compensated_cell([f.result()[method] for f in futs[(m, "clean")]]))
                 lines.append("| " + " | ".join(row) + " |")
     lines.append("")

@@ -465,7 +465,7 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     return x.jointly ? std::max(std::abs(x.profile_lag1_s), std::abs(x.profile_lag2_s))
                      : std::max(std::abs(x.lag1_s), std::abs(x.lag2_s));
   };
-  for (int round = 0; round < kLagRounds && res.acc_lag && opt.estimate_acc_lag; ++round) {
+  for (int round = 0; round < kLagRounds && res.acc_lag && lag_rounds; ++round) {
     // The first round needs a significant drop (z >= 3) and a tenth of a
     // sample; later rounds refine what it found down to a hundredth (a
     // jog's impacts: 12.10 / 0.42 ms for 12.25 / 0.31, a fiftieth's stop,
@@ -500,7 +500,7 @@ PipelineResult estimateRoundsOf(const ImuTrial& trial, const TrialCheck& check,
     // true lags; simulate cycling --vary --seed 20 --duration 180 --acc-lag
     // 11.57,5.67).
     const bool ask_solve = round == 0 && !l.jointly && significant(l);
-    if (res.sampling.any() || !(usable(l) || ask_solve)) break;
+    if (!(usable(l) || ask_solve)) break;
     const std::pair<double, double> by_profile{total.first + l.lag1_s, total.second + l.lag2_s};
     if (ask_solve) {
       // A second estimate: the smoother's, the lags unknowns of its
