@@ -523,6 +523,29 @@ TEST(ChainCli, AGyroInTheWrongUnitIsRefusedPerJoint) {
   }
 }
 
+// The same streamed: a gait's chain filter re-locks every 2 s and kept its
+// worst joint's median NIS at 49-87 (exit 0 under the bound of 100 before);
+// a chair rise's and a cycling limb's hips find no moving sample, and the
+// message now says why that is likely.
+TEST(ChainCli, AStreamedGyroInTheWrongUnitIsRefused) {
+  TempDir tmp;
+  for (const char* motion : {"gait", "chair", "cycling"}) {
+    const std::string p = tmp.file(motion);
+    ASSERT_EQ(test::runJointkin(std::string("-q simulate ") + motion + " --limb --duration 60 --seed 1 -o '" + p + "'").exit_code, 0);
+    const auto r = test::runJointkin("-q filter --online --gyr-unit deg/s", p + ".csv");
+    EXPECT_EQ(r.exit_code, 1) << motion;
+    EXPECT_NE(r.err.find("(--gyr-unit)"), std::string::npos) << motion << ": " << r.err;
+    if (std::string(motion) != "gait") {
+      EXPECT_NE(r.err.find("within a second while its rates add up to"), std::string::npos) << r.err;
+    }
+    // The same stream in its unit runs (not the chair rise's: its ankle
+    // barely moves in the 20 s it calibrates on).
+    if (std::string(motion) != "chair") {
+      EXPECT_EQ(test::runJointkin("-q filter --online", p + ".csv").exit_code, 0) << motion;
+    }
+  }
+}
+
 // The check for a chain header must not read a piped trial's header away
 // (the chain work broke `smooth /dev/stdin` until this was seen).
 TEST(ChainCli, APipedTwoSensorTrialStillSmooths) {

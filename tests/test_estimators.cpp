@@ -1013,6 +1013,26 @@ TEST(EstimatorCli, LaggedJogsAreSolved) {
   EXPECT_NEAR(rep.at("acc_lag").at("compensated_s").at(1).get<double>(), 0.00513, 0.001);
 }
 
+// A link that fits less well everywhere is not yet one that fits nowhere:
+// streamed online, where no lag is compensated, a gait whose accelerometers
+// lag 12 ms keeps its innovations 2-3 times their size (median NIS 16.9)
+// without ever losing its lock: 3.6 deg RMS (0.28 without the lag), exit 0
+// with a warning that names the lag; the bound for a filter that keeps its
+// lock stays 100.
+TEST(EstimatorCli, ALaggedStreamThatKeepsItsLockIsNotRefused) {
+  test::TempDir tmp;
+  const std::string p = tmp.file("lag");
+  ASSERT_EQ(test::runJointkin("-q simulate gait --vary --seed 1 --duration 90 --acc-lag 12 -o '" + p + "'").exit_code, 0);
+  const auto r = test::runJointkin("filter --online", p + ".csv");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("the angles may be off by degrees; an accelerometer lagging its gyro (--acc-lag"),
+            std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("lost its lock"), std::string::npos) << r.err;
+  // Without the lag: no such warning.
+  ASSERT_EQ(test::runJointkin("-q simulate gait --vary --seed 1 --duration 90 -o '" + p + "0'").exit_code, 0);
+  EXPECT_EQ(test::runJointkin("filter --online", p + "0.csv").err.find("may be off by degrees"), std::string::npos);
+}
+
 // A gyro read in the wrong unit (rad/s data with --gyr-unit deg/s: rates 57
 // times too small) made angles 26-34 deg off with exit 0 where the heading
 // check let it through (simulate gait --vary, seeds 2 and 3): the link's

@@ -549,7 +549,7 @@ int runChainStream(const EstimateOpts& o, std::vector<std::string> header, long 
                      {"--markdown", !o.markdown.empty(), "needs --ref"},
                      {"--report", !o.report.empty(), "is not written for a stream (its calibration is in the log)"},
                      {"--format opensim", o.format == "opensim", "writes files; not a stream"},
-                     {"-o", !o.out.empty() && o.out != "-", "--online writes standard output; leave out -o"}});
+                     {"-o", !o.out.empty() && o.out != "-", "with --online: the stream is written to standard output; leave it out"}});
   if (!o.chain.empty() && !o.tree.empty()) throw InputError("--tree", 0, 0, "give --chain or --tree, not both");
   const std::string name = "<stdin>";
   ChainStreamReader reader(std::cin, name, o.in.readOptions(), std::move(header), header_line);

@@ -13,6 +13,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/log.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -57,9 +58,11 @@ void parallelFor(std::size_t n, unsigned workers, Fn&& fn) {
   };
   std::vector<std::thread> pool;
   pool.reserve(w - 1);
+  StageProfile* const profile = currentProfile();  // the caller's run's (profile.hpp)
   for (unsigned t = 1; t < w; ++t) {
-    pool.emplace_back([&]() {
+    pool.emplace_back([&, profile]() {
       setInterruptCheck([&stop]() { return stop.load(); });
+      setCurrentProfile(profile);
       work();
       std::lock_guard<std::mutex> lock(m);
       if (--running == 0) done.notify_one();

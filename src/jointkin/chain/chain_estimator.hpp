@@ -197,7 +197,7 @@ ChainResult estimateChain(const ChainTrial& trial, const ChainSpec& spec,
 /// Throws EstimationError (checkLinkConsistency, filter.hpp) naming the
 /// first joint whose filter_median_nis says the link fits nowhere; `who`
 /// names the filter ("the chain filter").
-void checkChainLinks(const ChainResult& res, const std::string& who);
+void checkChainLinks(const ChainResult& res, const std::string& who, double span_s);
 
 ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec, const ChainOptions& options,
                            const ChainFilterStart* given = nullptr);

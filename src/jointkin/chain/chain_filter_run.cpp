@@ -18,12 +18,15 @@
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/model/preprocess.hpp"
 #include "jointkin/parallel.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
-void checkChainLinks(const ChainResult& res, const std::string& who) {
+void checkChainLinks(const ChainResult& res, const std::string& who, double span_s) {
   for (const ChainJointEstimate& je : res.joints) {
-    checkLinkConsistency(je.filter_median_nis, "joint " + je.name + ": " + who);
+    const std::string w = checkLinkConsistency(je.filter_median_nis, "joint " + je.name + ": " + who, false,
+                                               je.relock_times.size(), span_s);
+    if (!w.empty()) logger().warn("{}", w);
   }
 }
 
@@ -365,6 +368,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
   d.w.resize(S);
   for (std::size_t i = 0; i < S; ++i) d.w[i] = trial.gyr[i].colwise() - res.gyr_bias[i];
   auto pass = [&]() {
+    const StageTimer timer("chain filter pass");
     switch (S) {
       case 2:
         runLoop<2>(d, trial.t, res);
@@ -474,7 +478,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     for (std::size_t k = 0; k < n; ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
   }
   // As the two-sensor filter's (a gyro read in deg/s: exit 0 before).
-  checkChainLinks(res, "the chain filter");
+  checkChainLinks(res, "the chain filter", trial.t.size() > 1 ? trial.t.back() - trial.t.front() : 0.0);
   return res;
 }
 
@@ -680,7 +684,7 @@ void ChainStreamFilter::finish(std::vector<ChainStreamRow>& out) {
                           shortNumber(m.options.calib_s) + " s was full");
   }
   m.run(true, out);
-  checkChainLinks(m.res, "the chain filter");
+  checkChainLinks(m.res, "the chain filter", m.head.t.empty() ? 0.0 : m.t_prev - m.head.t.front());
 }
 
 }  // namespace jointkin

@@ -8,6 +8,8 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/estimation/initial_alignment.hpp"
+#include "jointkin/io/text_file.hpp"
+#include "jointkin/log.hpp"
 
 namespace jointkin {
 
@@ -126,16 +128,34 @@ double NisMedian::median() const {
   return std::pow(10.0, kLowDecade + kDecades);
 }
 
-void checkLinkConsistency(double median_nis, const std::string& who, bool given) {
-  if (!(median_nis > kMaxMedianNis)) return;
+std::string checkLinkConsistency(double median_nis, const std::string& who, bool given,
+                                 std::size_t relocks, double span_s) {
+  const bool relocking = relocks >= 3 && static_cast<double>(relocks) * kMaxRelockInterval >= span_s;
+  logger().info("{}'s median NIS {:.3g}, {} re-locks in {} s", who, median_nis, relocks,
+                shortNumber(span_s));
+  if (!(median_nis > kMaxMedianNis) && !(relocking && median_nis > kMaxMedianNisRelocking)) {
+    if (!(median_nis > kMaxMedianNisRelocking)) return "";
+    return fmt::format(
+        "{}'s link innovations are typically {:.0f} times their expected size (median NIS {:.3g}; "
+        "at most 3 on valid trials): the angles may be off by degrees; an accelerometer lagging "
+        "its gyro (acc_lag_s: compensated offline only), soft tissue or a loose strap, or a joint "
+        "centre that moves?",
+        who, std::sqrt(median_nis / 3.0), median_nis);
+  }
+  const std::string allowed =
+      median_nis > kMaxMedianNis
+          ? fmt::format("{:.0f} allowed", kMaxMedianNis)
+          : fmt::format("{:.0f} allowed where the filter keeps losing its lock, as here: {} times in "
+                        "{} s",
+                        kMaxMedianNisRelocking, relocks, shortNumber(span_s));
   throw EstimationError(
       fmt::format("the link does not fit the data anywhere in the trial: {}'s link innovations "
                   "are typically {:.0f} times their expected size (median NIS {:.3g}; about 3 "
-                  "where the model fits, at most 2 on recorded trials, {:.0f} allowed); {}a gyro "
+                  "where the model fits, at most 3 on valid trials, {}); {}a gyro "
                   "read in the wrong unit (gyr_unit), a wrong sampling rate, accelerometer and "
                   "gyro columns of different sensors, or sensors not on two segments of one "
                   "joint?",
-                  who, std::sqrt(median_nis / 3.0), median_nis, kMaxMedianNis,
+                  who, std::sqrt(median_nis / 3.0), median_nis, allowed,
                   given ? "a given r or biases the data contradict (r1,r2), " : ""),
       Setting::GyrUnit);
 }

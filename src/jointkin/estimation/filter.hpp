@@ -119,16 +119,34 @@ class NisMedian {
 };
 
 /// The link contradicts the data over the whole trial, not in spans: the
-/// median NIS of the (start) filter's link updates above this (3 where the
-/// link sigma fits; 0.14-2.1 on 96 simulated runs of eight motion families
-/// at good and consumer grade, 0.28-10.9 on the 15 recorded dfjimu sets; a
-/// gyro read in the wrong unit 1e3 and more; docs/algorithms.md).
+/// median NIS of the (start) filter's link updates above this (about 3
+/// where the link sigma fits; 0.13-2.74 on 159 simulated runs and joints of
+/// eight families and four limbs, good and consumer grade, online, offline
+/// and per chain joint; 0.15-1.40 on the 15 recorded dfjimu sets; a gyro
+/// read in the wrong unit 105 and more, offline; docs/algorithms.md).
 inline constexpr double kMaxMedianNis = 100.0;
 
+/// A filter that keeps re-locking: its re-locks reset the innovations, so
+/// its median understates the misfit (a chain streamed with its rad/s gyros
+/// read as deg/s re-locked every 2 s at medians 16.9-86.6 per joint, exit 0
+/// under kMaxMedianNis). Refused where the median exceeds this and the lock
+/// was lost at least once per kMaxRelockInterval seconds (and 3 times):
+/// none of the valid runs above re-locked at all, and a gait whose
+/// accelerometers lag 12 ms, streamed without the lag's compensation (0.7
+/// deg), reaches 16.9 without a re-lock.
+inline constexpr double kMaxMedianNisRelocking = 15.0;
+inline constexpr double kMaxRelockInterval = 10.0;  // [s]
+
 /// Throws EstimationError (Setting::GyrUnit) when median_nis exceeds
-/// kMaxMedianNis, naming the likely causes (first a given r or biases,
-/// when `given`); `who` starts the message ("the smoother's start filter").
-void checkLinkConsistency(double median_nis, const std::string& who, bool given = false);
+/// kMaxMedianNis, or kMaxMedianNisRelocking where the filter re-locked
+/// `relocks` times in `span_s` seconds as often as that allows, naming the
+/// likely causes (first a given r or biases, when `given`); `who` starts the
+/// message ("the smoother's start filter"). Else, where the median exceeds
+/// kMaxMedianNisRelocking (a lock kept, the link fitting worse than it
+/// should everywhere: that 12-ms lag streamed came out 3.6 deg RMS against
+/// 0.28 without it), returns a warning; else "".
+std::string checkLinkConsistency(double median_nis, const std::string& who, bool given = false,
+                                 std::size_t relocks = 0, double span_s = 0.0);
 
 struct FilterRun {
   std::vector<Quat> q_GS1, q_GS2;

@@ -12,6 +12,7 @@
 #include "jointkin/model/integrate.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/model/preprocess.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -138,6 +139,7 @@ double sensorHeadingExcitation(const Eigen::Matrix3Xd& acc, const Eigen::Matrix3
 }
 
 HeadingExcitation headingExcitation(const ImuTrial& trial, const PreparedTrial& prep) {
+  const StageTimer timer("heading excitation");
   HeadingExcitation h;
   h.sensor1 = sensorHeadingExcitation(trial.acc1, prep.gyr1, prep.dgyr1, trial.dt());
   h.sensor2 = sensorHeadingExcitation(trial.acc2, prep.gyr2, prep.dgyr2, trial.dt());

@@ -11,6 +11,7 @@
 #include "jointkin/error.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/model/sampling.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -271,6 +272,7 @@ std::optional<LinkProfile> buildProfile(const HeadingSamples& s, const std::vect
 
 HeadingObservability headingObservability(const HeadingSamples& s, const std::vector<Quat>& q1,
                                           const std::vector<Quat>& q2, const LinkCalibration& c) {
+  const StageTimer timer("heading observability");
   HeadingObservability h;
   std::optional<LinkProfile> lp = buildProfile(s, q1, q2, c);
   if (!lp) return h;
@@ -326,6 +328,7 @@ HeadingObservability headingObservability(const HeadingSamples& s, const std::ve
 AccelerometerLag estimateAccelerometerLag(const HeadingSamples& s, const std::vector<Quat>& q1,
                                           const std::vector<Quat>& q2, const LinkCalibration& c,
                                           const std::vector<double>& solved) {
+  const StageTimer timer("accelerometer-lag profile");
   AccelerometerLag out;
   std::optional<LinkProfile> lp = buildProfile(s, q1, q2, c);
   if (!lp) return out;

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <fmt/format.h>
 #include <memory>
 #include <optional>
 #include <random>
@@ -17,6 +18,7 @@
 #include "jointkin/math/stats.hpp"
 #include "jointkin/model/joint_center_accel.hpp"
 #include "jointkin/parallel.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -105,9 +107,11 @@ double jointCenterResidual(const Vec3& a1, const Vec3& w1, const Vec3& dw1, cons
 /// acceleration from the filtered rates; cut-off 0: as measured.
 struct Signals {
   Eigen::Matrix3Xd acc1, acc2, w1, w2, dw1, dw2;
+  double dt = 0.0;  ///< sample interval [s]
 };
 Signals signalsAt(const ImuTrial& trial, const PreparedTrial& prep, double cutoff_hz) {
   Signals g;
+  g.dt = trial.dt();
   g.acc1 = lowpassZeroPhase(trial.acc1, cutoff_hz, trial.rate_hz);
   g.acc2 = lowpassZeroPhase(trial.acc2, cutoff_hz, trial.rate_hz);
   g.w1 = lowpassZeroPhase(prep.gyr1, cutoff_hz, trial.rate_hz);
@@ -115,6 +119,43 @@ Signals signalsAt(const ImuTrial& trial, const PreparedTrial& prep, double cutof
   g.dw1 = angularAcceleration(g.w1, trial.dt());
   g.dw2 = angularAcceleration(g.w2, trial.dt());
   return g;
+}
+
+/// Where the fit finds too little rotation: a hint when a sensor's
+/// accelerometer turns more than its rates can have turned it. Within a
+/// span, the angle between two directions of the specific force is at most
+/// the rotation between them (the integral of |w|) plus what acceleration
+/// other than gravity tilts it by. A sensor whose specific force turns by
+/// 15 deg or more within a second while its rates there integrate to less
+/// than a quarter of that turned much faster than its gyro says: rad/s read
+/// as deg/s are 57 times too small (a chain streamed so said "0 moving
+/// samples" with no word of the unit; a cycling thigh turns by 18 deg within
+/// a second, its rates so read add up to 1.2).
+std::string unitHint(const Signals& g) {
+  const auto span = static_cast<Eigen::Index>(std::max(2.0, std::round(1.0 / g.dt)));
+  for (int i = 0; i < 2; ++i) {
+    const Eigen::Matrix3Xd& a = i == 0 ? g.acc1 : g.acc2;
+    const Eigen::Matrix3Xd& w = i == 0 ? g.w1 : g.w2;
+    if (w.cols() != a.cols()) continue;
+    for (Eigen::Index s0 = 0; s0 + 1 < a.cols(); s0 += span / 2) {
+      const Eigen::Index s1 = std::min(a.cols(), s0 + span);
+      const double n0 = a.col(s0).norm();
+      if (!(n0 > 0.0)) continue;
+      double turn = 0.0;
+      for (Eigen::Index k = s0 + 1; k < s1; ++k) {
+        const double n = a.col(k).norm();
+        if (n > 0.0) turn = std::max(turn, std::acos(std::clamp(a.col(s0).dot(a.col(k)) / (n0 * n), -1.0, 1.0)));
+      }
+      const double rates = w.middleCols(s0, s1 - s0).colwise().norm().sum() * g.dt;
+      if (turn >= 15.0 * M_PI / 180.0 && rates < 0.25 * turn) {
+        return fmt::format(
+            "; sensor {}'s accelerometer turns by {:.0f} deg within a second while its rates add up "
+            "to {:.1f} deg: a gyro read in the wrong unit (gyr_unit)?",
+            i + 1, turn * 180.0 / M_PI, rates * 180.0 / M_PI);
+      }
+    }
+  }
+  return "";
 }
 
 /// The excited, well-spread samples of the fit.
@@ -149,8 +190,9 @@ std::vector<Sample> selectSamples(const Signals& g, const JointCenterOptions& op
   if (candidates.size() < opt.min_samples) {
     throw EstimationError(
         "not enough excitation to estimate the joint centre: " + std::to_string(candidates.size()) +
-        " moving samples (at least " + std::to_string(opt.min_samples) +
-        " needed); record more movement of both segments, or give the vectors (r1,r2)",
+            " moving samples (at least " + std::to_string(opt.min_samples) +
+            " needed); record more movement of both segments, or give the vectors (r1,r2)" +
+            unitHint(g),
         Setting::JointCenterVectors);
   }
   // Well spread in time: an even stride over the candidates.
@@ -328,6 +370,7 @@ void rConditioning(const std::vector<Sample>& samples, const Fit& fit,
 JointCenterResult estimateJointCenter(const ImuTrial& trial, const PreparedTrial& prep,
                                       const JointCenterOptions& opt) {
   const auto t_start = std::chrono::steady_clock::now();
+  const StageTimer timer("joint-centre fit (with its low-pass cross-validation)");
   JointCenterResult res;
   const bool fixed = opt.fixed_r1.has_value() && opt.fixed_r2.has_value();
 

@@ -291,7 +291,13 @@ PipelineResult estimateJointAngles(const ImuTrial& input, const TrialCheck& chec
   // One-sample spikes (a glitch, an impact beyond the others) the trial
   // check found are replaced before anything is fitted (its warnings say so).
   const std::optional<ImuTrial> despiked = withoutSpikes(input, check);
-  return estimateRounds(despiked ? *despiked : input, check, opt);
+  // The run's own profile, unless an outer run (a chain's pairs) keeps one.
+  StageProfile own;
+  StageProfile* const outer = currentProfile();
+  const ProfileScope scope(outer ? outer : &own);
+  PipelineResult res = estimateRounds(despiked ? *despiked : input, check, opt);
+  res.profile = outer ? *outer : own;
+  return res;
 }
 
 namespace {
@@ -319,16 +325,20 @@ PipelineResult estimateRounds(const ImuTrial& trial, const TrialCheck& check,
 /// calibration (a gyro in the wrong unit made r 1 m long and the lever
 /// noise larger: median 105-140 in the filter, 1.9e3-3.7e3 in its
 /// calibration solve's start filter).
-void checkLinkFits(const PipelineResult& res, const PipelineOptions& opt) {
+void checkLinkFits(const ImuTrial& trial, const PipelineResult& res, const PipelineOptions& opt) {
   const bool given = opt.r1.has_value() || opt.acc_bias1.has_value();
   if (res.method == "filter") {
     if (res.filter_calibration) {
       checkLinkConsistency(res.filter_calibration->seed_median_nis, "the filter's calibration solve",
                            given);
     }
-    checkLinkConsistency(res.filter_median_nis, "the filter", given);
+    const double span = trial.t.size() > 1 ? trial.t.back() - trial.t.front() : 0.0;
+    const std::string w = checkLinkConsistency(res.filter_median_nis, "the filter", given,
+                                               res.filter_relock_times.size(), span);
+    if (!w.empty()) logger().warn("{}: {}", trial.source, w);
   } else {
-    checkLinkConsistency(res.filter_median_nis, "the smoother's start filter", given);
+    const std::string w = checkLinkConsistency(res.filter_median_nis, "the smoother's start filter", given);
+    if (!w.empty()) logger().warn("{}: {}", trial.source, w);
   }
 }
 
@@ -346,7 +356,7 @@ void checkEstimate(const ImuTrial& trial, const PipelineResult& res, const Pipel
       logger().warn("{}: {}: {}", trial.source, opt.method == "smooth" ? "smoother" : "filter", w);
     }
   }
-  checkLinkFits(res, opt);
+  checkLinkFits(trial, res, opt);
 }
 
 /// The refusal of a trial whose link prefers accelerometer shifts beyond the
@@ -355,7 +365,7 @@ void checkEstimate(const ImuTrial& trial, const PipelineResult& res, const Pipel
 /// in deg/s also reads as shifts beyond the grid).
 [[noreturn]] void refuseLagBeyondTheGrid(const ImuTrial& trial, const PipelineResult& res,
                                          const PipelineOptions& opt, double edge) {
-  checkLinkFits(res, opt);
+  checkLinkFits(trial, res, opt);
   const AccelerometerLag& l = *res.acc_lag;
   const std::string drift = clockDriftHint(trial);
   throw EstimationError(
@@ -745,6 +755,19 @@ Json stageTimesJson(const StageTimes& t) {
   return v;
 }
 
+Json profileJson(const StageProfile& p) {
+  Json v = Json::array();
+  for (const StageTime& s : p.stages()) {
+    Json e = Json::object();
+    e["stage"] = s.stage;
+    e["seconds"] = s.seconds;
+    e["calls"] = s.calls;
+    e["peak_rss_mb"] = s.peak_rss_mb;
+    v.push_back(std::move(e));
+  }
+  return v;
+}
+
 Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
                            const PipelineOptions& opt, const PipelineResult& r) {
   using Value = Json;
@@ -867,6 +890,7 @@ Json pipelineReport(const ImuTrial& trial, const TrialCheck& check,
     v["solver"] = smootherJson(*r.smoother, opt.smoother, trial.rate_hz);
   }
   v["time_s"] = stageTimesJson(r.times);
+  v["profile"] = profileJson(r.profile);
   // The trial's warnings and the calibration's (bias directions the motion
   // left open).
   std::vector<std::string> warnings = check.warnings;

@@ -19,6 +19,7 @@
 #include "jointkin/io/json_file.hpp"
 #include "jointkin/model/sampling.hpp"
 #include "jointkin/model/trial_check.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -132,6 +133,8 @@ struct PipelineResult {
   /// The filter: the smoother's refinement of its calibration, when made.
   std::optional<SmootherCalibration> filter_calibration;
   StageTimes times;
+  /// Where the run's time and memory went, stage by stage (profile.hpp).
+  StageProfile profile;
   /// Doubts about this result (logged as they arise, and in the report's
   /// warnings): a given cut-off below the motion's band, repaired spikes, ...
   std::vector<std::string> warnings;
@@ -162,6 +165,9 @@ PipelineResult estimateJointAngles(const ImuTrial& trial, const TrialCheck& chec
 Json smootherJson(const SmootherResult& s, const SmootherOptions& options, double trial_rate_hz);
 /// The stage times for reports ("time_s", with their total).
 Json stageTimesJson(const StageTimes& times);
+/// The stages of a profile for reports ("profile": stage, seconds, calls,
+/// peak_rss_mb, in the order they first ended).
+Json profileJson(const StageProfile& profile);
 /// The report's "heading_excitation": both sensors' (under the keys given)
 /// and the least needed.
 Json headingExcitationJson(const HeadingExcitation& h, double min_needed,

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <optional>
 #include <cmath>
 #include <limits>
 #include <deque>
@@ -16,6 +17,7 @@
 #include "jointkin/log.hpp"
 #include "jointkin/math/stats.hpp"
 #include "jointkin/parallel.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -818,6 +820,7 @@ SmootherResult runSmoother(const ChainInputs& in, const std::vector<double>& gyr
                                   shortNumber(kMinBiasSegment) + " s long (a bias drifts over minutes)");
   }
   const auto t0 = std::chrono::steady_clock::now();
+  std::optional<StageTimer> stage(std::in_place, "smoother: problem set-up");
   SmootherResult res;
   for (std::size_t j = 0; j < in.joints.size(); ++j) {
     double s = !opt.link_sigmas.empty() ? opt.link_sigmas[j]
@@ -844,10 +847,14 @@ SmootherResult runSmoother(const ChainInputs& in, const std::vector<double>& gyr
   so.callbacks.push_back(&progress);
   res.time_setup_s = seconds(t0);
 
+  stage.reset();
   ceres::Solver::Summary summary;
+  stage.emplace(p.calibrate ? "smoother: calibration solve" : "smoother: orientation solve");
   ceres::Solve(so, &p.problem, &summary);
+  stage.reset();
   judgeSolve(summary, progress, opt, res);
   if (p.calibrate && opt.covariance) {
+    const StageTimer timer("smoother: calibration covariance");
     res.calibration_covariance = opt.covariance_by_ceres ? p.calibrationCovarianceCeres(so.num_threads)
                                                          : p.calibrationCovariance();
   }

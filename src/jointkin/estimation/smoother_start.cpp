@@ -6,6 +6,7 @@
 #include "jointkin/estimation/chain_inputs.hpp"
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/pairing/clock_offset.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -40,6 +41,7 @@ double seedLinkSigma(const ImuTrial& trial, const PreparedTrial& prep, const Fil
 SmootherSeed seedSmoother(const ImuTrial& trial, const LinkInputs& in,
                           const std::optional<StillStats>& still, const PreparedTrial& prep,
                           FilterOptions fo, double align_window_s) {
+  const StageTimer timer("start filter (forward and backward)");
   SmootherSeed seed;
   seed.alignment = initialAlignment(trial, in, still, align_window_s);
   if (fo.gyr_noise1 <= 0.0) fo.gyr_noise1 = prep.gyr_noise1;

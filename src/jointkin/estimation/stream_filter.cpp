@@ -11,6 +11,7 @@
 #include "jointkin/estimation/link_model.hpp"
 #include "jointkin/io/text_file.hpp"
 #include "jointkin/log.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -295,6 +296,7 @@ void StreamFilter::calibrate(std::vector<AngleRow>& out) {
       source_, buffer_.size(), cal_.r1.x(), cal_.r1.y(), cal_.r1.z(), cal_.r2.x(), cal_.r2.y(),
       cal_.r2.z());
   // Catch up on the buffered rows.
+  const StageTimer timer("filter pass");
   std::vector<TrialRow> rows = std::move(buffer_);
   buffer_.clear();
   n_in_ = 0;
@@ -385,11 +387,18 @@ void StreamFilter::finish(std::vector<AngleRow>& out) {
     }
     calibrate(out);
   }
-  while (n_out_ < n_in_) emit(n_out_, out, true);
+  {
+    const StageTimer timer("filter pass");
+    while (n_out_ < n_in_) emit(n_out_, out, true);
+  }
   // Online, the offline filter's check of its pass (there the pipeline asks
   // it of the result its lag rounds end with): a gyro read in deg/s streamed
   // with exit 0 at a median NIS of 2e3. The rows out stand; the run fails.
-  if (!opt_.startsOnWholeInput()) checkLinkConsistency(nis_median_.median(), "the filter");
+  if (!opt_.startsOnWholeInput()) {
+    const std::string w = checkLinkConsistency(nis_median_.median(), "the filter", false, relock_times_.size(),
+                                               static_cast<double>(n_in_ > 0 ? n_in_ - 1 : 0) * dt_);
+    if (!w.empty()) logger().warn("{}: {}", source_, w);
+  }
 }
 
 }  // namespace jointkin

@@ -8,6 +8,7 @@
 
 #include "jointkin/error.hpp"
 #include "jointkin/io/text_file.hpp"
+#include "jointkin/profile.hpp"
 
 namespace jointkin {
 
@@ -291,6 +292,7 @@ LowpassChoice chooseLowpass(const Eigen::Matrix3Xd& gyr, double rate_hz,
 
 PreparedTrial prepareTrial(const ImuTrial& trial, const std::optional<StillStats>& still,
                            const DerivativeOptions& derivative) {
+  const StageTimer timer("preprocess");
   PreparedTrial p;
   p.from_still = still.has_value();
   if (still) {
