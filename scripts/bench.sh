@@ -20,6 +20,10 @@ echo
 
 "$jk" -q simulate gait --duration 420 --seed 1 -o "$tmp/g7"
 "$jk" -q simulate gait --duration 3600 --seed 5 -o "$tmp/g60"
+echo "## Where the time and memory go (the report's profile; the faster of 2 runs)"
+echo
+python3 "$root/scripts/profile_stages.py" --exe "$jk" "$tmp/g7.csv" "$tmp/g60.csv"
+echo
 echo "## End to end (best of 3; wall s / peak RSS MB)"
 echo
 echo "| command | 7 min (42,000 samples) | 1 hour (360,000 samples) |"
