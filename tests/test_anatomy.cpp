@@ -527,6 +527,46 @@ TEST(AnatomyOpenSim, OrientationsFaceTheSubjectAlongX) {
   }
 }
 
+// OpenSense's setup files: the placer calibrates on one row, the knee
+// calibration's pose (IMUPlacer takes its file's first row as the default
+// pose), with no heading correction and jointkin's z up turned to OpenSim's
+// y up; IK tracks the whole orientations file with the placer's model. Every
+// file a setup names is written beside it (OpenSim opens them from the
+// working directory), and the calibration row is the orientations' row there.
+TEST(AnatomyOpenSim, SetupFilesForOpenSenseNameTheFilesWritten) {
+  TempDir d;
+  const std::string g = d.file("walk");
+  ASSERT_EQ(runJointkin("-q simulate gait --duration 30 -o " + quoted(g)).exit_code, 0);
+  const auto r = runJointkin("-q smooth " + quoted(g + ".csv") + " --anatomical --side left --format opensim --report " +
+                             quoted(d.file("r.json")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string placer = test::readText(g + "_smooth_imu_placer.xml"), ik = test::readText(g + "_smooth_imu_ik.xml");
+  auto element = [](const std::string& xml, const std::string& tag) {
+    const auto a = xml.find("<" + tag + ">"), b = xml.find("</" + tag + ">");
+    EXPECT_NE(a, std::string::npos) << tag;
+    return a == std::string::npos || b == std::string::npos ? std::string() : xml.substr(a + tag.size() + 2, b - a - tag.size() - 2);
+  };
+  EXPECT_NE(placer.find("<IMUPlacer>"), std::string::npos);
+  EXPECT_NE(ik.find("<IMUInverseKinematicsTool>"), std::string::npos);
+  EXPECT_EQ(element(placer, "base_imu_label"), "");
+  EXPECT_EQ(element(placer, "sensor_to_opensim_rotations"), "-1.5707963267948966 0 0");
+  EXPECT_EQ(element(ik, "sensor_to_opensim_rotations"), "-1.5707963267948966 0 0");
+  EXPECT_EQ(element(placer, "output_model_file"), element(ik, "model_file"));
+  EXPECT_EQ(element(ik, "orientations_file"), "walk_smooth_orientations.sto");
+  EXPECT_EQ(element(ik, "time_range"), "0 29.99");
+  const std::string cal_name = element(placer, "orientation_file_for_calibration");
+  EXPECT_EQ(cal_name, "walk_smooth_calibration_orientations.sto");
+  const OpenSimTable cal = readOpenSimTable(d.file(cal_name)), all = readOpenSimTable(g + "_smooth_orientations.sto");
+  ASSERT_EQ(cal.rows.size(), 1u);
+  EXPECT_EQ(cal.labels, all.labels);
+  const Json rep = json::parseFile(d.file("r.json"));
+  const double t_pose = rep.at("opensim").at("heading_time_s").get<double>();
+  EXPECT_NEAR(cal.numbers("time")[0], t_pose, 1e-9);
+  const auto k = static_cast<std::size_t>(std::lround(t_pose * 100.0));
+  EXPECT_EQ(cal.rows[0], all.rows[k]);
+  EXPECT_EQ(rep.at("opensim").at("imu_placer_setup").get<std::string>(), g + "_smooth_imu_placer.xml");
+}
+
 TEST_F(AnatomyCli, AKneeCalibrationIsReusedFromAReport) {
   const std::string trial = quoted(dir_->file("g.csv"));
   const std::string a = dir_->file("kc_a.csv"), rep = dir_->file("kc_a.json"), b = dir_->file("kc_b.csv");

@@ -89,6 +89,19 @@ std::string orientationsPath(const std::string& mot) {
   return (p.parent_path() / (p.stem().string() + "_orientations.sto")).string();
 }
 
+/// --format opensim on two sensors: OpenSense's setup files beside the .mot
+/// (NAME_imu_placer.xml, NAME_imu_ik.xml) and the one-row orientations the
+/// placer calibrates on (NAME_calibration_orientations.sto).
+struct OpenSensePaths {
+  std::string calibration, placer, ik;
+};
+OpenSensePaths openSensePaths(const std::string& mot) {
+  namespace fs = std::filesystem;
+  const fs::path p(mot);
+  auto beside = [&](const std::string& tail) { return (p.parent_path() / (p.stem().string() + tail)).string(); };
+  return {beside("_calibration_orientations.sto"), beside("_imu_placer.xml"), beside("_imu_ik.xml")};
+}
+
 /// The knee calibration's options from the flags (checked; before reading
 /// the trial). `side`: the knee's (a chain's knee may take it from its name).
 KneeCalibrationOptions kneeOptions(const EstimateOpts& o, const std::string& side) {
@@ -261,10 +274,13 @@ void checkEstimateOptions(const EstimateOpts& o) {
   const bool opensim = o.format == "opensim" && (!o.in.path.empty() || !o.in.imu1.empty());
   const std::string mot = opensim ? motPath(o) : "";
   const std::string sto = opensim ? orientationsPath(mot) : "";
+  const OpenSensePaths os = opensim ? openSensePaths(mot) : OpenSensePaths{};
   const bool to_file = !o.online && (!o.in.path.empty() || !o.in.imu1.empty());
   checkOutputs({{o.out.empty() ? "the default output" : "-o", to_file ? outputPath(o) : o.out},
                 {"--report", o.report}, {"--markdown", o.markdown},
-                {"--format opensim", mot}, {"--format opensim", sto}},
+                {"--format opensim", mot}, {"--format opensim", sto},
+                {"--format opensim", os.calibration}, {"--format opensim", os.placer},
+                {"--format opensim", os.ik}},
                {o.in.path, o.in.imu1, o.in.imu2, o.ref, o.knee_calibration});
   if (!o.ref.empty() && !std::filesystem::is_regular_file(o.ref)) {
     throw InputError(o.ref, 0, 0, "--ref: no such file");
@@ -356,11 +372,31 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   const std::vector<std::string> imus = {"femur" + s + "_imu", "tibia" + s + "_imu"};
   const std::string sto = formatOpenSenseOrientations(trial.rate_hz, table.t, imus, q);
   const std::string sto_path = orientationsPath(mot_path);
+  // OpenSense's placer takes its file's first row as the model's default
+  // (upright) pose: the row of the knee calibration's pose alone.
+  const std::string calibration = formatOpenSenseOrientations(
+      trial.rate_hz, {table.t[k_pose]}, imus, {{q[0][k_pose]}, {q[1][k_pose]}});
+  const OpenSensePaths os = openSensePaths(mot_path);
+  namespace fs = std::filesystem;
+  auto name = [](const std::string& path) { return fs::path(path).filename().string(); };
+  OpenSenseSetup setup;
+  setup.calibrated_model_file = fs::path(mot_path).stem().string() + "_calibrated.osim";
+  setup.calibration_orientations = name(os.calibration);
+  setup.orientations = name(sto_path);
+  setup.t_begin = table.t.front();
+  setup.t_end = table.t.back();
+  setup.output_motion_file = fs::path(mot_path).stem().string() + "_opensense_ik.mot";
   writeFileAtomically(mot_path, mot);
   writeFileAtomically(sto_path, sto);
+  writeFileAtomically(os.calibration, calibration);
+  writeFileAtomically(os.placer, formatImuPlacerSetup(setup));
+  writeFileAtomically(os.ik, formatImuIkSetup(setup));
   Json v = Json::object();
   v["motion"] = mot_path;
   v["orientations"] = sto_path;
+  v["calibration_orientations"] = os.calibration;
+  v["imu_placer_setup"] = os.placer;
+  v["imu_ik_setup"] = os.ik;
   v["coordinates"] = coords;
   v["model"] = kKneeModel;
   v["imus"] = imus;

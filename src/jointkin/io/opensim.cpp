@@ -55,6 +55,64 @@ std::string formatOpenSenseOrientations(double rate_hz, const std::vector<double
   return out;
 }
 
+namespace {
+
+/// Text for an XML element's content (&, <, > escaped).
+std::string xmlText(const std::string& v) {
+  std::string out;
+  for (const char c : v) {
+    if (c == '&') out += "&amp;";
+    else if (c == '<') out += "&lt;";
+    else if (c == '>') out += "&gt;";
+    else out += c;
+  }
+  return out;
+}
+
+// jointkin's levelled frame has z up; OpenSim's ground has y up: -90 deg
+// about X (the rotation OpenSense's examples give for z-up sensor frames).
+constexpr const char* kZUpToOpenSim = "-1.5707963267948966 0 0";
+
+}  // namespace
+
+std::string formatImuPlacerSetup(const OpenSenseSetup& s) {
+  return "<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\n"
+         "<OpenSimDocument Version=\"40000\">\n"
+         "\t<IMUPlacer>\n"
+         "\t\t<!--Written by jointkin: opensense -C this file. The model to calibrate (its default pose faces +X, upright).-->\n"
+         "\t\t<model_file>" + xmlText(s.model_file) + "</model_file>\n"
+         "\t\t<!--No heading correction: the orientations face +X at the calibration row already.-->\n"
+         "\t\t<base_imu_label></base_imu_label>\n"
+         "\t\t<base_heading_axis></base_heading_axis>\n"
+         "\t\t<!--jointkin's frame has z up, OpenSim's y.-->\n"
+         "\t\t<sensor_to_opensim_rotations>" + std::string(kZUpToOpenSim) + "</sensor_to_opensim_rotations>\n"
+         "\t\t<!--One row: the knee calibration's upright pose.-->\n"
+         "\t\t<orientation_file_for_calibration>" + xmlText(s.calibration_orientations) +
+         "</orientation_file_for_calibration>\n"
+         "\t\t<output_model_file>" + xmlText(s.calibrated_model_file) + "</output_model_file>\n"
+         "\t</IMUPlacer>\n"
+         "</OpenSimDocument>\n";
+}
+
+std::string formatImuIkSetup(const OpenSenseSetup& s) {
+  std::string range;
+  appendNumber(range, s.t_begin, 12);
+  range += ' ';
+  appendNumber(range, s.t_end, 12);
+  return "<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\n"
+         "<OpenSimDocument Version=\"40000\">\n"
+         "\t<IMUInverseKinematicsTool>\n"
+         "\t\t<!--Written by jointkin: opensense -IK this file, after opensense -C with the placer's setup.-->\n"
+         "\t\t<sensor_to_opensim_rotations>" + std::string(kZUpToOpenSim) + "</sensor_to_opensim_rotations>\n"
+         "\t\t<time_range>" + range + "</time_range>\n"
+         "\t\t<model_file>" + xmlText(s.calibrated_model_file) + "</model_file>\n"
+         "\t\t<orientations_file>" + xmlText(s.orientations) + "</orientations_file>\n"
+         "\t\t<results_directory>.</results_directory>\n"
+         "\t\t<output_motion_file>" + xmlText(s.output_motion_file) + "</output_motion_file>\n"
+         "\t</IMUInverseKinematicsTool>\n"
+         "</OpenSimDocument>\n";
+}
+
 OpenSimTable readOpenSimTable(const std::string& path) {
   std::ifstream in = openInputFile(path);
   OpenSimTable tab;

@@ -32,6 +32,29 @@ std::string formatOpenSenseOrientations(double rate_hz, const std::vector<double
                                         const std::vector<std::string>& names,
                                         const std::vector<std::vector<Quat>>& q);
 
+/// OpenSense's two setup files for the orientations above (the `opensense
+/// -C` IMUPlacer and `opensense -IK` IMUInverseKinematicsTool settings, as
+/// opensim-core's IMUPlacer.h / IMUInverseKinematicsTool.h declare their
+/// properties). Paths as given (OpenSim opens them from the working
+/// directory, not the setup's).
+struct OpenSenseSetup {
+  std::string model_file = "Rajagopal_2015.osim";  ///< the model to calibrate
+  std::string calibrated_model_file;  ///< IMUPlacer's output, IK's model
+  /// The orientations IMUPlacer calibrates on: it takes the file's first
+  /// row as the model's default pose (IMUPlacer.cpp: times[0]).
+  std::string calibration_orientations;
+  std::string orientations;  ///< the orientations IK tracks
+  double t_begin = 0.0, t_end = 0.0;  ///< IK's time range [s]
+  std::string output_motion_file;     ///< IK's .mot
+};
+/// The IMUPlacer setup: no heading correction (base_imu_label empty: the
+/// orientations already face the model's +X at the calibration row) and
+/// jointkin's z-up frame turned to OpenSim's y-up (sensor_to_opensim_rotations
+/// -pi/2 0 0).
+std::string formatImuPlacerSetup(const OpenSenseSetup& s);
+/// The IMUInverseKinematicsTool setup (the same rotation).
+std::string formatImuIkSetup(const OpenSenseSetup& s);
+
 /// A Storage / TimeSeriesTable file as read back: the header's key=value
 /// lines, the column labels (time first) and the cells as text.
 struct OpenSimTable {
