@@ -1,7 +1,9 @@
 // Anatomical knee angles (anatomy/knee.hpp), gait cycles (anatomy/gait_cycles.hpp)
 // and the OpenSim files (io/opensim.hpp), against the simulator's truth and
 // independent definitions.
+#include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <random>
 
 #include "jointkin/anatomy/gait_cycles.hpp"
@@ -565,6 +567,56 @@ TEST(AnatomyOpenSim, SetupFilesForOpenSenseNameTheFilesWritten) {
   const auto k = static_cast<std::size_t>(std::lround(t_pose * 100.0));
   EXPECT_EQ(cal.rows[0], all.rows[k]);
   EXPECT_EQ(rep.at("opensim").at("imu_placer_setup").get<std::string>(), g + "_smooth_imu_placer.xml");
+}
+
+// OpenSense's logic on the files jointkin writes, emulated: the orientations
+// turned by sensor_to_opensim_rotations (IMUPlacer and IMU IK left-multiply
+// every orientation, OpenSenseUtilities::rotateOrientationTable); IMUPlacer's
+// offset of each IMU from its body, R_FB = R_GB(default pose)^T R_GI(first
+// row of the calibration file), with Rajagopal's default pose taken as body
+// frames along ground (X anterior, Y up, Z right); then each body from its
+// IMU, R_GB(t) = R_GI(t) R_FB^T, and the knee's flexion as IK reads it for a
+// knee that turns about the femur's Z: minus the angle of R_femur^T R_tibia
+// about Z (Rajagopal's knee_angle, flexion positive, moves the foot back).
+// Against jointkin's own .mot, 20 random mountings and starting headings.
+TEST(AnatomyOpenSim, OpenSensesKneeAngleFollowsJointkinsMotion) {
+  TempDir d;
+  for (const char* kind : {"", " --limb"}) {  // two sensors; pelvis, thigh, shank, foot
+    std::vector<double> rms_all;
+    for (int seed = 1; seed <= 20; ++seed) {
+      const std::string g = d.file("g" + std::to_string(seed) + (*kind ? "l" : ""));
+      ASSERT_EQ(runJointkin("-q simulate gait" + std::string(kind) + " --vary --duration 30 --seed " +
+                            std::to_string(seed) + " -o " + quoted(g)).exit_code, 0);
+      const auto r = runJointkin("-q smooth " + quoted(g + ".csv") + " --anatomical --side left --format opensim -o " +
+                                 quoted(g + "_s.csv"));
+      ASSERT_EQ(r.exit_code, 0) << r.err;
+      const OpenSimTable sto = readOpenSimTable(g + "_s_orientations.sto");
+      const OpenSimTable cal = readOpenSimTable(g + "_s_calibration_orientations.sto");
+      const OpenSimTable mot = readOpenSimTable(g + "_s.mot");
+      const Eigen::Matrix3d R_so = Eigen::AngleAxisd(-1.5707963267948966, Vec3::UnitX()).toRotationMatrix();
+      // R_FB = I^T R_GI(first calibration row): the default pose's bodies along ground.
+      const Eigen::Matrix3d R_FB_f = R_so * cal.quaternions("femur_l_imu")[0].toRotationMatrix();
+      const Eigen::Matrix3d R_FB_t = R_so * cal.quaternions("tibia_l_imu")[0].toRotationMatrix();
+      const auto femur = sto.quaternions("femur_l_imu"), tibia = sto.quaternions("tibia_l_imu");
+      const auto flexion = mot.numbers("knee_angle_l");
+      ASSERT_EQ(femur.size(), flexion.size());
+      double sum = 0.0;
+      for (std::size_t k = 0; k < femur.size(); ++k) {
+        const Eigen::Matrix3d B_f = R_so * femur[k].toRotationMatrix() * R_FB_f.transpose();
+        const Eigen::Matrix3d B_t = R_so * tibia[k].toRotationMatrix() * R_FB_t.transpose();
+        const Eigen::Matrix3d rel = B_f.transpose() * B_t;
+        const double e = -std::atan2(rel(1, 0), rel(0, 0)) * kDegPerRad - flexion[k];
+        sum += e * e;
+      }
+      const double rms = std::sqrt(sum / static_cast<double>(femur.size()));
+      rms_all.push_back(rms);
+      EXPECT_LT(rms, 1.5) << "seed " << seed << kind << ": OpenSense's knee_angle_l " << rms
+                          << " deg RMS from jointkin's";
+    }
+    std::sort(rms_all.begin(), rms_all.end());
+    std::cout << "OpenSense emulation" << kind << ", knee_angle_l against jointkin's .mot over 20 seeds: median "
+              << rms_all[10] << ", max " << rms_all.back() << " deg RMS\n";
+  }
 }
 
 TEST_F(AnatomyCli, AKneeCalibrationIsReusedFromAReport) {

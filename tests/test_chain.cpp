@@ -468,7 +468,10 @@ TEST(ChainCli, AnatomicalKneeAndOpenSimFiles) {
   const OpenSimTable sto = readOpenSimTable(tmp.file("out_orientations.sto"));
   ASSERT_EQ(sto.labels, (std::vector<std::string>{"time", "pelvis_imu", "femur_l_imu", "tibia_l_imu", "calcn_l_imu"}));
   const Json rep = json::parseFile(tmp.file("rep.json"));
-  const Quat q_LG = json::toQuat(rep.at("opensim").at("q_LG"));
+  // Levelled (q_LG), then turned about the vertical to face +X at the knee's pose.
+  const Quat q_LG = Quat(Eigen::AngleAxisd(rep.at("opensim").at("heading_turn_deg").get<double>() / kDegPerRad,
+                                           Vec3::UnitZ())) *
+                    json::toQuat(rep.at("opensim").at("q_LG"));
   const std::string orient = test::readText(tmp.file("out_orientations.csv"));
   const std::vector<std::string> rows = splitFields(orient, '\n');
   for (std::size_t k = 0; k < flex.size(); k += 211) {

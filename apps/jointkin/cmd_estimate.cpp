@@ -341,6 +341,35 @@ std::vector<std::vector<double>> columnsOf(const std::vector<Vec3>& rows) {
   return cols;
 }
 
+/// OpenSense's setup files for the orientations `q` of `sto_path` (beside
+/// `mot_path`, openSensePaths) and the one row they calibrate on, the pose's
+/// sample k_pose: appended to `files` (path, text); their paths in `v`.
+void openSenseSetups(const std::string& mot_path, const std::string& sto_path, double rate_hz,
+                     const std::vector<double>& t, const std::vector<std::string>& imus,
+                     const std::vector<std::vector<Quat>>& q, std::size_t k_pose,
+                     std::vector<std::pair<std::string, std::string>>& files, Json& v) {
+  namespace fs = std::filesystem;
+  auto name = [](const std::string& path) { return fs::path(path).filename().string(); };
+  // OpenSense's placer takes its file's first row as the model's default
+  // (upright) pose: the row of the knee calibration's pose alone.
+  std::vector<std::vector<Quat>> row;
+  for (const auto& col : q) row.push_back({col[k_pose]});
+  const OpenSensePaths os = openSensePaths(mot_path);
+  OpenSenseSetup setup;
+  setup.calibrated_model_file = fs::path(mot_path).stem().string() + "_calibrated.osim";
+  setup.calibration_orientations = name(os.calibration);
+  setup.orientations = name(sto_path);
+  setup.t_begin = t.front();
+  setup.t_end = t.back();
+  setup.output_motion_file = fs::path(mot_path).stem().string() + "_opensense_ik.mot";
+  files.emplace_back(os.calibration, formatOpenSenseOrientations(rate_hz, {t[k_pose]}, imus, row));
+  files.emplace_back(os.placer, formatImuPlacerSetup(setup));
+  files.emplace_back(os.ik, formatImuIkSetup(setup));
+  v["calibration_orientations"] = os.calibration;
+  v["imu_placer_setup"] = os.placer;
+  v["imu_ik_setup"] = os.ik;
+}
+
 /// --format opensim: the knee angles as a .mot (kneeCoordinates), and the
 /// levelled sensor orientations as OpenSense's .sto. Both texts are made
 /// before either file is written.
@@ -351,19 +380,12 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   const std::string mot =
       formatOpenSimMotion("jointkin knee angles", table.t, coords, columnsOf(table.anatomical_deg));
   const Quat q_LG = levellingRotation(trial, res.q_GS1, res.q_GS2);
-  // The subject's heading: turned about the vertical so that the femur's
-  // anterior axis (the knee calibration's x_F) points along +X at the pose
-  // it was calibrated in. OpenSense's IMU placer takes the model's default
-  // pose, which faces +X, at its calibration frame; jointkin's own heading
-  // (sensor 1's at the start) left the femur 114 deg off +X on a simulated
-  // gait and knee_angle_r at 0 throughout (issue 39).
-  const double t_pose = 0.5 * (kc.pose_begin_s + kc.pose_end_s);
-  const auto k_pose = static_cast<std::size_t>(std::clamp(
-      std::lround((t_pose - trial.t.front()) * trial.rate_hz), 0L,
-      static_cast<long>(res.q_GS1.size()) - 1));
-  const Vec3 anterior = q_LG * res.q_GS1[k_pose] * (kc.q_S1F * Vec3::UnitX());
-  const double turn = -std::atan2(anterior.y(), anterior.x());
-  const Quat q_OL(Eigen::AngleAxisd(turn, Vec3::UnitZ()));
+  // The subject facing +X at the knee calibration's pose (subjectHeading).
+  const SubjectHeading h = subjectHeading(q_LG, res.q_GS1, kc.q_S1F, kc.pose_begin_s, kc.pose_end_s,
+                                          trial.t.front(), trial.rate_hz);
+  const std::size_t k_pose = h.k_pose;
+  const double turn = h.turn_rad;
+  const Quat& q_OL = h.q_OL;
   std::vector<std::vector<Quat>> q(2);
   for (std::size_t k = 0; k < res.q_GS1.size(); ++k) {
     q[0].push_back(q_OL * q_LG * res.q_GS1[k]);
@@ -372,31 +394,12 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   const std::vector<std::string> imus = {"femur" + s + "_imu", "tibia" + s + "_imu"};
   const std::string sto = formatOpenSenseOrientations(trial.rate_hz, table.t, imus, q);
   const std::string sto_path = orientationsPath(mot_path);
-  // OpenSense's placer takes its file's first row as the model's default
-  // (upright) pose: the row of the knee calibration's pose alone.
-  const std::string calibration = formatOpenSenseOrientations(
-      trial.rate_hz, {table.t[k_pose]}, imus, {{q[0][k_pose]}, {q[1][k_pose]}});
-  const OpenSensePaths os = openSensePaths(mot_path);
-  namespace fs = std::filesystem;
-  auto name = [](const std::string& path) { return fs::path(path).filename().string(); };
-  OpenSenseSetup setup;
-  setup.calibrated_model_file = fs::path(mot_path).stem().string() + "_calibrated.osim";
-  setup.calibration_orientations = name(os.calibration);
-  setup.orientations = name(sto_path);
-  setup.t_begin = table.t.front();
-  setup.t_end = table.t.back();
-  setup.output_motion_file = fs::path(mot_path).stem().string() + "_opensense_ik.mot";
-  writeFileAtomically(mot_path, mot);
-  writeFileAtomically(sto_path, sto);
-  writeFileAtomically(os.calibration, calibration);
-  writeFileAtomically(os.placer, formatImuPlacerSetup(setup));
-  writeFileAtomically(os.ik, formatImuIkSetup(setup));
   Json v = Json::object();
+  std::vector<std::pair<std::string, std::string>> files = {{mot_path, mot}, {sto_path, sto}};
+  openSenseSetups(mot_path, sto_path, trial.rate_hz, table.t, imus, q, k_pose, files, v);
+  for (const auto& [path, text] : files) writeFileAtomically(path, text);
   v["motion"] = mot_path;
   v["orientations"] = sto_path;
-  v["calibration_orientations"] = os.calibration;
-  v["imu_placer_setup"] = os.placer;
-  v["imu_ik_setup"] = os.ik;
   v["coordinates"] = coords;
   v["model"] = kKneeModel;
   v["imus"] = imus;
@@ -515,10 +518,26 @@ Json chainOpenSimFiles(const ChainTrial& trial, const ChainAngles& res, const st
     q_GS.push_back(&res.q_GS[i]);
   }
   const Quat q_LG = levellingRotation(acc, q_GS);
+  // With knees: the subject facing +X at the first knee's calibration pose,
+  // as for two sensors (subjectHeading; the same turn for every sensor).
+  SubjectHeading h;
+  const ChainJointAngles* first = nullptr;
+  if (!knees.empty()) {
+    const auto j = std::find_if(res.joints.begin(), res.joints.end(),
+                                [&](const ChainJointAngles& x) { return x.name == knees.front().joint; });
+    const auto femur = j == res.joints.end() ? trial.names.end()
+                                             : std::find(trial.names.begin(), trial.names.end(), j->parent);
+    if (femur != trial.names.end() && j->anatomical) {
+      first = &*j;
+      const KneeCalibration& kc = j->anatomical->calibration;
+      h = subjectHeading(q_LG, res.q_GS[static_cast<std::size_t>(femur - trial.names.begin())], kc.q_S1F,
+                         kc.pose_begin_s, kc.pose_end_s, trial.t.front(), trial.rate_hz);
+    }
+  }
   std::vector<std::vector<Quat>> q(trial.sensors());
   for (std::size_t i = 0; i < trial.sensors(); ++i) {
     q[i].reserve(res.q_GS[i].size());
-    for (const Quat& x : res.q_GS[i]) q[i].push_back(q_LG * x);
+    for (const Quat& x : res.q_GS[i]) q[i].push_back(h.q_OL * q_LG * x);
   }
   Json v = Json::object();
   const std::string sto = prefix + "_orientations.sto";
@@ -537,9 +556,15 @@ Json chainOpenSimFiles(const ChainTrial& trial, const ChainAngles& res, const st
     v["motion"] = mot;
     v["coordinates"] = names.coordinates;
     v["model"] = kKneeModel;
+    if (first) {
+      openSenseSetups(mot, sto, trial.rate_hz, trial.t, names.imus, q, h.k_pose, files, v);
+      v["heading_turn_deg"] = h.turn_rad * kDegPerRad;
+      v["heading_time_s"] = trial.t[h.k_pose];
+      v["heading_knee"] = first->name;
+    }
   }
   v["q_LG"] = json::quat(positiveW(q_LG));
-  v["frame"] = kOpenSenseFrame;
+  v["frame"] = first ? kOpenSenseKneeFrame : kOpenSenseFrame;
   return v;
 }
 
@@ -790,7 +815,11 @@ int runChain(const EstimateOpts& o) {
   if (o.format == "opensim") {
     chainOpenSimNames(trial.names, knees);  // the names checked before the solve
     outs.push_back({"--format opensim", prefix + "_orientations.sto"});
-    if (!knees.empty()) outs.push_back({"--format opensim", prefix + ".mot"});
+    if (!knees.empty()) {
+      outs.push_back({"--format opensim", prefix + ".mot"});
+      const OpenSensePaths os = openSensePaths(prefix + ".mot");
+      for (const std::string* f : {&os.calibration, &os.placer, &os.ik}) outs.push_back({"--format opensim", *f});
+    }
   }
   for (const auto& l : spec.joints) outs.push_back({"-o", prefix + "_" + ChainSpec::jointName(trial.names, l) + ".csv"});
   if (!o.markdown.empty()) outs.push_back({"--markdown", o.markdown});

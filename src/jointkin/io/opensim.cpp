@@ -84,7 +84,7 @@ std::string formatImuPlacerSetup(const OpenSenseSetup& s) {
          "\t\t<!--No heading correction: the orientations face +X at the calibration row already.-->\n"
          "\t\t<base_imu_label></base_imu_label>\n"
          "\t\t<base_heading_axis></base_heading_axis>\n"
-         "\t\t<!--jointkin's frame has z up, OpenSim's y.-->\n"
+         "\t\t<!--The orientations' frame (jointkin's) has z up, OpenSim's y.-->\n"
          "\t\t<sensor_to_opensim_rotations>" + std::string(kZUpToOpenSim) + "</sensor_to_opensim_rotations>\n"
          "\t\t<!--One row: the knee calibration's upright pose.-->\n"
          "\t\t<orientation_file_for_calibration>" + xmlText(s.calibration_orientations) +
@@ -111,6 +111,19 @@ std::string formatImuIkSetup(const OpenSenseSetup& s) {
          "\t\t<output_motion_file>" + xmlText(s.output_motion_file) + "</output_motion_file>\n"
          "\t</IMUInverseKinematicsTool>\n"
          "</OpenSimDocument>\n";
+}
+
+SubjectHeading subjectHeading(const Quat& q_LG, const std::vector<Quat>& q_GS_femur, const Quat& q_SF,
+                              double pose_begin_s, double pose_end_s, double t0, double rate_hz) {
+  SubjectHeading h;
+  if (q_GS_femur.empty()) return h;
+  const double t_pose = 0.5 * (pose_begin_s + pose_end_s);
+  h.k_pose = static_cast<std::size_t>(std::clamp(std::lround((t_pose - t0) * rate_hz), 0L,
+                                                 static_cast<long>(q_GS_femur.size()) - 1));
+  const Vec3 anterior = q_LG * q_GS_femur[h.k_pose] * (q_SF * Vec3::UnitX());
+  h.turn_rad = -std::atan2(anterior.y(), anterior.x());
+  h.q_OL = Quat(Eigen::AngleAxisd(h.turn_rad, Vec3::UnitZ()));
+  return h;
 }
 
 OpenSimTable readOpenSimTable(const std::string& path) {

@@ -85,6 +85,23 @@ Quat levellingRotation(const ImuTrial& trial, const std::vector<Quat>& q_GS1,
 Quat levellingRotation(const std::vector<const Eigen::Matrix3Xd*>& acc,
                        const std::vector<const std::vector<Quat>*>& q_GS);
 
+/// The subject's heading for OpenSense: the turn about the vertical (z of
+/// the levelled frame L) that points the femur's anterior axis along +x at
+/// the knee calibration's pose, q_OL, and that pose's sample. OpenSense's
+/// IMU placer takes the model's default pose, which faces +X, at its
+/// calibration frame; jointkin's own heading (sensor 1's at the start) left
+/// the femur 114 deg off +X on a simulated gait and knee_angle_r at 0
+/// throughout (issue 39). `q_GS_femur`: the femur sensor's orientations in
+/// G, `q_SF`: the femur's frame in that sensor (KneeCalibration::q_S1F),
+/// the pose [pose_begin_s, pose_end_s] on a trial from t0 at rate_hz.
+struct SubjectHeading {
+  Quat q_OL = Quat::Identity();
+  double turn_rad = 0.0;
+  std::size_t k_pose = 0;
+};
+SubjectHeading subjectHeading(const Quat& q_LG, const std::vector<Quat>& q_GS_femur, const Quat& q_SF,
+                              double pose_begin_s, double pose_end_s, double t0, double rate_hz);
+
 /// The orientations file's column of a chain's sensor: BODY_imu, the names
 /// of jointkin's limb mapped to the bodies of OpenSim's lower-limb models
 /// (thigh* -> femur*, shank* -> tibia*, foot* -> calcn*: thigh_l ->
