@@ -106,7 +106,14 @@ if(JOINTKIN_BUILD_TESTS)
     JOINTKIN_EXE="$<TARGET_FILE:jointkin>"
     JOINTKIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(jointkin_tests jointkin)
-  gtest_discover_tests(jointkin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # Under the sanitizers the estimators run several times slower: the
+  # heaviest cases took over 300 s there (scripts/test.sh --sanitize).
+  if(JOINTKIN_SANITIZE)
+    set(JOINTKIN_TEST_TIMEOUT 1500)
+  else()
+    set(JOINTKIN_TEST_TIMEOUT 300)
+  endif()
+  gtest_discover_tests(jointkin_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${JOINTKIN_TEST_TIMEOUT})
   # Install, CMake package, example consumer and .deb (tests/package_test.sh);
   # not for the sanitized build (the consumer would need the sanitizer runtime).
   if(NOT JOINTKIN_SANITIZE)
