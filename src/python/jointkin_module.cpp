@@ -746,8 +746,13 @@ class PythonLoggingSink : public spdlog::sinks::base_sink<spdlog::details::null_
     py::gil_scoped_acquire gil;
     try {
       py::module_::import("logging").attr("getLogger")("jointkin").attr("log")(level, text);
-    } catch (const py::error_already_set&) {
-      // a logging handler that fails must not end the estimation
+    } catch (const py::error_already_set& e) {
+      // A logging handler that fails must not end the estimation; but a
+      // Ctrl-C that Python delivered inside the handler is handed back, so
+      // that the computation's next interrupt check (ComputeScope) sees it
+      // (it was swallowed here: under load, a SIGINT 2 s into a long
+      // smooth() left it running its 1000 iterations).
+      if (e.matches(PyExc_KeyboardInterrupt)) PyErr_SetInterrupt();
     }
   }
   void flush_() override {}

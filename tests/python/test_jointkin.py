@@ -415,6 +415,30 @@ def test_ctrl_c_interrupts_smooth(tmp_path):
         pytest.skip("smooth() ended before the signal came")
 
 
+def test_ctrl_c_inside_a_logging_handler_still_interrupts():
+    """A KeyboardInterrupt that Python delivers while jointkin's log record is
+    handled stops the computation: the sink swallowed it (a SIGINT 2 s into a
+    long smooth() under load was lost and the run went on)."""
+    import logging
+
+    class Interrupting(logging.Handler):
+        def emit(self, record):
+            raise KeyboardInterrupt
+
+    log = logging.getLogger("jointkin")
+    h = Interrupting()
+    log.addHandler(h)
+    old = log.level
+    log.setLevel(logging.INFO)
+    try:
+        tr = jointkin.read_trial(str(TRIAL))
+        with pytest.raises(KeyboardInterrupt):
+            jointkin.smooth(tr["acc1"], tr["gyr1"], tr["acc2"], tr["gyr2"], tr["rate_hz"])
+    finally:
+        log.removeHandler(h)
+        log.setLevel(old)
+
+
 def test_resampled_channels_interpolated_again_or_as_delivered(tmp_path):
     pre = str(tmp_path / "rs")
     cli("simulate", "gait", "--duration", "40", "--acc-rate", "25", "--gyr-rate", "50", "-o", pre)
