@@ -383,20 +383,17 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   // The subject facing +X at the knee calibration's pose (subjectHeading).
   const SubjectHeading h = subjectHeading(q_LG, res.q_GS1, kc.q_S1F, kc.pose_begin_s, kc.pose_end_s,
                                           trial.t.front(), trial.rate_hz);
-  const std::size_t k_pose = h.k_pose;
-  const double turn = h.turn_rad;
-  const Quat& q_OL = h.q_OL;
   std::vector<std::vector<Quat>> q(2);
   for (std::size_t k = 0; k < res.q_GS1.size(); ++k) {
-    q[0].push_back(q_OL * q_LG * res.q_GS1[k]);
-    q[1].push_back(q_OL * q_LG * res.q_GS2[k]);
+    q[0].push_back(h.q_OL * q_LG * res.q_GS1[k]);
+    q[1].push_back(h.q_OL * q_LG * res.q_GS2[k]);
   }
   const std::vector<std::string> imus = {"femur" + s + "_imu", "tibia" + s + "_imu"};
   const std::string sto = formatOpenSenseOrientations(trial.rate_hz, table.t, imus, q);
   const std::string sto_path = orientationsPath(mot_path);
   Json v = Json::object();
   std::vector<std::pair<std::string, std::string>> files = {{mot_path, mot}, {sto_path, sto}};
-  openSenseSetups(mot_path, sto_path, trial.rate_hz, table.t, imus, q, k_pose, files, v);
+  openSenseSetups(mot_path, sto_path, trial.rate_hz, table.t, imus, q, h.k_pose, files, v);
   for (const auto& [path, text] : files) writeFileAtomically(path, text);
   v["motion"] = mot_path;
   v["orientations"] = sto_path;
@@ -404,8 +401,8 @@ Json writeOpenSim(const ImuTrial& trial, const PipelineResult& res, const Angles
   v["model"] = kKneeModel;
   v["imus"] = imus;
   v["q_LG"] = json::quat(positiveW(q_LG));
-  v["heading_turn_deg"] = turn * kDegPerRad;
-  v["heading_time_s"] = trial.t[k_pose];
+  v["heading_turn_deg"] = h.turn_rad * kDegPerRad;
+  v["heading_time_s"] = trial.t[h.k_pose];
   v["frame"] = kOpenSenseKneeFrame;
   return v;
 }

@@ -478,7 +478,7 @@ ChainResult runChainFilter(const ChainTrial& trial, const ChainSpec& spec,
     for (std::size_t k = 0; k < n; ++k) je.q_rel[k] = qp[k].conjugate() * qc[k];
   }
   // As the two-sensor filter's (a gyro read in deg/s: exit 0 before).
-  checkChainLinks(res, "the chain filter", trial.t.size() > 1 ? trial.t.back() - trial.t.front() : 0.0);
+  checkChainLinks(res, "the chain filter", trial.duration());
   return res;
 }
 

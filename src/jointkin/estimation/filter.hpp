@@ -132,8 +132,9 @@ inline constexpr double kMaxMedianNis = 100.0;
 /// under kMaxMedianNis). Refused where the median exceeds this and the lock
 /// was lost at least once per kMaxRelockInterval seconds (and 3 times):
 /// none of the valid runs above re-locked at all, and a gait whose
-/// accelerometers lag 12 ms, streamed without the lag's compensation (0.7
-/// deg), reaches 16.9 without a re-lock.
+/// accelerometers lag 12 ms, streamed without the lag's compensation (3.6
+/// deg RMS, 0.28 without the lag: warned, not refused), reaches 16.9
+/// without a re-lock.
 inline constexpr double kMaxMedianNisRelocking = 15.0;
 inline constexpr double kMaxRelockInterval = 10.0;  // [s]
 

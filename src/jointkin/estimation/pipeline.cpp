@@ -332,9 +332,8 @@ void checkLinkFits(const ImuTrial& trial, const PipelineResult& res, const Pipel
       checkLinkConsistency(res.filter_calibration->seed_median_nis, "the filter's calibration solve",
                            given);
     }
-    const double span = trial.t.size() > 1 ? trial.t.back() - trial.t.front() : 0.0;
     const std::string w = checkLinkConsistency(res.filter_median_nis, "the filter", given,
-                                               res.filter_relock_times.size(), span);
+                                               res.filter_relock_times.size(), trial.duration());
     if (!w.empty()) logger().warn("{}: {}", trial.source, w);
   } else {
     const std::string w = checkLinkConsistency(res.filter_median_nis, "the smoother's start filter", given);

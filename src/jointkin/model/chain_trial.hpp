@@ -23,6 +23,7 @@ struct ChainTrial {
   std::size_t size() const { return t.size(); }
   std::size_t sensors() const { return names.size(); }
   double dt() const { return 1.0 / rate_hz; }
+  double duration() const { return t.empty() ? 0.0 : t.back() - t.front(); }  ///< as ImuTrial's
 
   /// Sensors a (as sensor 1) and b (as sensor 2) as a two-IMU trial.
   ImuTrial pair(std::size_t a, std::size_t b) const {
